@@ -1,0 +1,179 @@
+"""Equations of motion of the curve-fitted flexible vehicle (seed eqs. 1-5), in plain floats.
+
+State vector (index: name, unit)::
+
+    0 V [ft/s]   1 gamma [rad]   2 theta [rad]   3 q [rad/s]   4 h [ft]
+    5 eta1       6 eta1_dot      7 eta2          8 eta2_dot
+    9 Phi [-]    10 Phi_dot [1/s]  11 delta_e [rad]
+
+The functions here take the *actuator inputs* (the commands after disturbance, saturation and
+effectiveness loss, see :mod:`hsvl1.vehicle`) and a :class:`Coefficients` object holding the values in
+force at that instant (nominal values times the scenario factors). Plain ``math`` on floats is used on
+purpose: for a 12-state model it is several times faster than numpy, and this right-hand side is the
+hot path of every simulation.
+
+Reading of seed eq. 1 adopted here: the seed prints the cross-coupling term of mode ``i`` as
+``psi_i psi_j eta_i''/Iyy``; the derivation from ``q' = (M + psi_1 eta_1'' + psi_2 eta_2'')/Iyy`` and
+``eta_i'' + 2 zeta_i omega_i eta_i' + omega_i^2 eta_i = N_i - psi_i q'`` (Parker et al. 2007) gives the
+*other* mode, ``psi_i psi_j eta_j''/Iyy``, which is what is implemented (SPEC section 2).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import fields
+
+from hsvl1.parameters import VehicleParameters
+
+STATE_NAMES: tuple[str, ...] = (
+    "V", "gamma", "theta", "q", "h", "eta1", "eta1_dot", "eta2", "eta2_dot",
+    "Phi", "Phi_dot", "delta_e",
+)
+N_STATES = len(STATE_NAMES)
+IV, IGAMMA, ITHETA, IQ, IH, IETA1, IETA1D, IETA2, IETA2D, IPHI, IPHID, IDE = range(N_STATES)
+
+
+class Coefficients:
+    """Mutable set of model coefficients in force at one instant.
+
+    Starts as a copy of a :class:`~hsvl1.parameters.VehicleParameters`; the scenario processes scale
+    some entries in place (aerodynamic factors, mass, inertia, geometry) without allocating.
+
+    Parameters
+    ----------
+    nominal : VehicleParameters
+        Values to start from; also kept as :attr:`nominal` for later rescaling.
+    """
+
+    __slots__ = tuple(f.name for f in fields(VehicleParameters)) + ("nominal",)
+
+    def __init__(self, nominal: VehicleParameters) -> None:
+        self.nominal = nominal
+        for f in fields(VehicleParameters):
+            setattr(self, f.name, getattr(nominal, f.name))
+
+    def scale(self, *, eps_CL_a: float = 1.0, eps_CL_de: float = 1.0, eps_CD_a: float = 1.0,
+              eps_CM_a: float = 1.0, eps_ce: float = 1.0, mass_factor: float = 1.0,
+              inertia_factor: float = 1.0, eps_S: float = 1.0, eps_cbar: float = 1.0,
+              eps_zT: float = 1.0) -> None:
+        """Set the scaled entries to ``factor * nominal`` (SPEC section 4, seed eq. 26, Table 3)."""
+        n = self.nominal
+        self.CL_a = eps_CL_a * n.CL_a
+        self.CL_de = eps_CL_de * n.CL_de
+        self.CD_a = eps_CD_a * n.CD_a
+        self.CM_a = eps_CM_a * n.CM_a
+        self.ce = eps_ce * n.ce
+        self.m = mass_factor * n.m
+        self.Iyy = inertia_factor * n.Iyy
+        self.S = eps_S * n.S
+        self.cbar = eps_cbar * n.cbar
+        self.zT = eps_zT * n.zT
+
+
+def density(h: float, c: Coefficients | VehicleParameters) -> float:
+    """Air density [slug/ft^3] at altitude ``h`` [ft] (seed eq. 4)."""
+    return c.rho0 * math.exp(-(h - c.h0) / c.hs)
+
+
+def thrust(alpha: float, Phi: float, c: Coefficients | VehicleParameters) -> float:
+    """Thrust T [lbf/ft] (seed eq. 2, coefficients of seed eq. 3)."""
+    return ((c.beta1 * Phi + c.beta2) * alpha ** 3 + (c.beta3 * Phi + c.beta4) * alpha ** 2
+            + (c.beta5 * Phi + c.beta6) * alpha + (c.beta7 * Phi + c.beta8))
+
+
+def forces(V: float, alpha: float, h: float, Phi: float, delta_e: float,
+           c: Coefficients | VehicleParameters) -> tuple[float, float, float, float, float, float]:
+    """Thrust, lift, drag, pitching moment and generalized modal forces.
+
+    Parameters
+    ----------
+    V, alpha, h, Phi, delta_e : float
+        Speed [ft/s], angle of attack [rad], altitude [ft], fuel-to-air ratio [-], elevator [rad].
+    c : Coefficients or VehicleParameters
+        Coefficients in force.
+
+    Returns
+    -------
+    tuple of float
+        ``(T, L, D, M, N1, N2)`` in lbf/ft, lbf/ft, lbf/ft, lbf ft/ft, and modal units (seed eq. 2).
+    """
+    qbar = 0.5 * density(h, c) * V * V
+    a2 = alpha * alpha
+    CL = c.CL_a * alpha + c.CL_de * delta_e + c.CL_0                                   # eq. 3
+    CD = (c.CD_a2 * a2 + c.CD_a * alpha + c.CD_de2 * delta_e * delta_e
+          + c.CD_de * delta_e + c.CD_0)                                               # eq. 3
+    CM = c.CM_a2 * a2 + c.CM_a * alpha + c.CM_0 + c.ce * delta_e                      # eq. 3
+    T = thrust(alpha, Phi, c)                                                         # eq. 2
+    L = qbar * c.S * CL                                                               # eq. 2
+    D = qbar * c.S * CD                                                               # eq. 2
+    M = c.zT * T + qbar * c.S * c.cbar * CM                                           # eq. 2
+    N1 = c.N1_a2 * a2 + c.N1_a * alpha + c.N1_0                                       # eq. 2
+    N2 = c.N2_a2 * a2 + c.N2_a * alpha + c.N2_0                                       # eq. 2
+    return T, L, D, M, N1, N2
+
+
+def pitch_and_modal_accelerations(M: float, eta1: float, eta1_dot: float, eta2: float,
+                                  eta2_dot: float, N1: float, N2: float,
+                                  c: Coefficients | VehicleParameters) -> tuple[float, float, float]:
+    """Solve the coupled rows of seed eq. 1 for ``(q', eta1'', eta2'')``.
+
+    The three rows are linear in the accelerations. With ``k_i = 1 + psi_i^2/Iyy`` and the modal
+    right-hand sides ``F_i = -2 zeta_i omega_i eta_i' - omega_i^2 eta_i + N_i - psi_i M/Iyy``::
+
+        k1 eta1'' + (psi1 psi2/Iyy) eta2'' = F1
+        (psi1 psi2/Iyy) eta1'' + k2 eta2'' = F2
+        q' = (M + psi1 eta1'' + psi2 eta2'') / Iyy
+
+    which is solved in closed form (Cramer's rule on the 2x2 block).
+    """
+    Iyy = c.Iyy
+    p1 = c.psi1
+    p2 = c.psi2
+    k1 = 1.0 + p1 * p1 / Iyy                                                          # eq. 1
+    k2 = 1.0 + p2 * p2 / Iyy                                                          # eq. 1
+    k12 = p1 * p2 / Iyy
+    F1 = -2.0 * c.zeta1 * c.omega1 * eta1_dot - c.omega1 ** 2 * eta1 + N1 - p1 * M / Iyy
+    F2 = -2.0 * c.zeta2 * c.omega2 * eta2_dot - c.omega2 ** 2 * eta2 + N2 - p2 * M / Iyy
+    det = k1 * k2 - k12 * k12
+    eta1_dd = (F1 * k2 - k12 * F2) / det
+    eta2_dd = (k1 * F2 - k12 * F1) / det
+    q_dot = (M + p1 * eta1_dd + p2 * eta2_dd) / Iyy                                    # eq. 1
+    return q_dot, eta1_dd, eta2_dd
+
+
+def derivatives(x: list[float] | tuple[float, ...], Phi_in: float, delta_e_in: float,
+                c: Coefficients | VehicleParameters) -> list[float]:
+    """Time derivative of the 12-element state (seed eqs. 1-5, SPEC section 2).
+
+    Parameters
+    ----------
+    x : sequence of float
+        State in the order of :data:`STATE_NAMES`.
+    Phi_in : float
+        Input of the engine model (seed eq. 5's ``Phi_c`` after saturation and effectiveness).
+    delta_e_in : float
+        Input of the first-order elevator actuator [rad].
+    c : Coefficients or VehicleParameters
+        Coefficients in force.
+
+    Returns
+    -------
+    list of float
+        ``dx/dt`` in the same order.
+    """
+    V, gamma, theta, q, h, eta1, eta1_dot, eta2, eta2_dot, Phi, Phi_dot, de = x
+    alpha = theta - gamma
+    T, L, D, M, N1, N2 = forces(V, alpha, h, Phi, de, c)
+    m = c.m
+    sin_g = math.sin(gamma)
+    cos_g = math.cos(gamma)
+    V_dot = (T * math.cos(alpha) - D) / m - c.g * sin_g                               # eq. 1
+    gamma_dot = (L + T * math.sin(alpha)) / (m * V) - c.g * cos_g / V                 # eq. 1
+    q_dot, eta1_dd, eta2_dd = pitch_and_modal_accelerations(
+        M, eta1, eta1_dot, eta2, eta2_dot, N1, N2, c)                                 # eq. 1
+    h_dot = V * sin_g                                                                 # SPEC 2
+    we = c.omega_e
+    Phi_dd = -2.0 * c.zeta_e * we * Phi_dot - we * we * Phi + we * we * Phi_in        # eq. 5
+    de_dot = (delta_e_in - de) / c.tau_e                                              # SPEC 2
+    return [V_dot, gamma_dot, q, q_dot, h_dot, eta1_dot, eta1_dd, eta2_dot, eta2_dd,
+            Phi_dot, Phi_dd, de_dot]
