@@ -1,0 +1,161 @@
+"""The one interface every simulation block of the core offers.
+
+Each of the six units of the system (vehicle, baseline, three L1 augmenters, reference generator) is a
+:class:`Block` in the core. The FMU adapters (``components/<ModelName>/``) and the master's direct engine
+(``cosim``) drive blocks only through this interface, so that a co-simulation through FMI and an
+in-process run execute the very same arithmetic.
+
+Timing convention (SPEC sections 1 and 6)
+-----------------------------------------
+Time is ``t_k = k h``. :meth:`Block.initialize` is called once with the inputs at ``t_0`` and makes the
+outputs valid at ``t_0``. :meth:`Block.do_step` is called with the inputs at ``t_k`` and
+
+* for a *continuous* block (the vehicle) integrates over ``[t_k, t_k + h]`` with the inputs held and
+  leaves the outputs valid at ``t_{k+1}`` (ordinary FMI semantics);
+* for a *sampled* block (reference generator, controllers) samples its inputs at ``t_k`` and leaves the
+  outputs it holds over ``[t_k, t_{k+1})``, then advances its internal state to ``t_{k+1}``.
+
+With the Gauss-Seidel order reference, augmenters, baseline, vehicle this gives the commands computed
+from the measurements at ``t_k`` applied over the same step; Jacobi adds one step of delay.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, ClassVar, Mapping, Sequence
+
+
+class BlockInputError(ValueError):
+    """An input of :meth:`Block.do_step` was refused (non-finite value, wrong step size).
+
+    The block's state is left as it was before the call.
+    """
+
+
+class BlockParameterError(ValueError):
+    """A parameter value was refused when the block was built; the message names the parameter."""
+
+
+@dataclass(frozen=True)
+class Variable:
+    """Declaration of one block variable, shared by the FMU adapters and the documentation.
+
+    Attributes
+    ----------
+    name : str
+        Exact variable name (also the FMI name).
+    unit : str
+        Unit, ``"-"`` when dimensionless, ``"rad"`` for angles.
+    description : str
+        One line for the model description.
+    start : float
+        Start value (parameters: default; outputs: value before initialization).
+    kind : str
+        ``"real"``, ``"integer"`` or ``"boolean"``.
+    depends_on : tuple of str or None
+        Outputs only: names of the inputs the output depends on *directly* within a step (FMI
+        ``dependencies``); ``()`` when it depends on state only. ``None`` for inputs and parameters.
+    """
+
+    name: str
+    unit: str
+    description: str
+    start: float = 0.0
+    kind: str = "real"
+    depends_on: tuple[str, ...] | None = None
+
+
+class Block:
+    """Base class of the core blocks (see the module docstring for the timing convention).
+
+    Subclasses declare :attr:`INPUTS`, :attr:`OUTPUTS`, :attr:`PARAMETERS` (and optionally
+    :attr:`CALCULATED`, parameters computed at initialization) and are built from a mapping of
+    parameter values; missing names take their declared start value.
+    """
+
+    MODEL_NAME: ClassVar[str] = ""
+    DESCRIPTION: ClassVar[str] = ""
+    INPUTS: ClassVar[tuple[Variable, ...]] = ()
+    OUTPUTS: ClassVar[tuple[Variable, ...]] = ()
+    PARAMETERS: ClassVar[tuple[Variable, ...]] = ()
+    CALCULATED: ClassVar[tuple[Variable, ...]] = ()
+
+    def __init__(self, parameters: Mapping[str, float] | None = None) -> None:
+        values = {p.name: p.start for p in self.PARAMETERS}
+        for name, value in (parameters or {}).items():
+            if name not in values:
+                raise BlockParameterError(f"{self.MODEL_NAME}: unknown parameter {name!r}")
+            values[name] = value
+        for p in self.PARAMETERS:
+            v = values[p.name]
+            if p.kind == "real":
+                v = float(v)
+                if not math.isfinite(v):
+                    raise BlockParameterError(
+                        f"{self.MODEL_NAME}: parameter {p.name} must be finite, got {v!r}")
+            elif p.kind == "integer":
+                if float(v) != int(v):
+                    raise BlockParameterError(
+                        f"{self.MODEL_NAME}: parameter {p.name} must be an integer, got {v!r}")
+                v = int(v)
+            else:
+                v = bool(v)
+            values[p.name] = v
+        self.parameters: dict[str, Any] = values
+
+    # -- interface -------------------------------------------------------------------------------
+    def initialize(self, inputs: Sequence[float]) -> None:
+        """Make the outputs valid at ``t_0`` given the inputs at ``t_0`` (in :attr:`INPUTS` order)."""
+        raise NotImplementedError
+
+    def do_step(self, t: float, h: float, inputs: Sequence[float]) -> None:
+        """Advance one communication step (see the module docstring).
+
+        Raises
+        ------
+        BlockInputError
+            On a non-finite input or a refused step size; the state is then unchanged.
+        """
+        raise NotImplementedError
+
+    def outputs(self) -> list[float]:
+        """Current output values in :attr:`OUTPUTS` order."""
+        raise NotImplementedError
+
+    def calculated(self) -> list[float]:
+        """Values of :attr:`CALCULATED` (valid after :meth:`initialize`)."""
+        return []
+
+    def get_state(self) -> dict[str, Any]:
+        """Everything needed to resume bit-identically, as JSON-serializable plain values."""
+        raise NotImplementedError
+
+    def set_state(self, state: Mapping[str, Any]) -> None:
+        """Restore what :meth:`get_state` returned."""
+        raise NotImplementedError
+
+    # -- helpers for subclasses ------------------------------------------------------------------
+    @classmethod
+    def input_names(cls) -> tuple[str, ...]:
+        """Names of :attr:`INPUTS` in order."""
+        return tuple(v.name for v in cls.INPUTS)
+
+    @classmethod
+    def output_names(cls) -> tuple[str, ...]:
+        """Names of :attr:`OUTPUTS` in order."""
+        return tuple(v.name for v in cls.OUTPUTS)
+
+    def check_inputs(self, inputs: Sequence[float]) -> None:
+        """Raise :class:`BlockInputError` naming the first non-finite input."""
+        for var, value in zip(self.INPUTS, inputs):
+            if not math.isfinite(value):
+                raise BlockInputError(
+                    f"{self.MODEL_NAME}: input {var.name} is not finite ({value!r}); step refused")
+
+    def require_positive(self, *names: str) -> None:
+        """Raise :class:`BlockParameterError` unless every named parameter is > 0."""
+        for name in names:
+            if not self.parameters[name] > 0:
+                raise BlockParameterError(
+                    f"{self.MODEL_NAME}: parameter {name} must be > 0, got {self.parameters[name]!r}")
