@@ -1,0 +1,261 @@
+"""The ``HypersonicVehicle`` block: flexible curve-fitted vehicle with actuators and scenario processes.
+
+Signal path of each command (SPEC sections 2 and 4)::
+
+    Phi_c     -> + d_Phi     -> saturate [Phi_min, Phi_max] -> x Phi effectiveness     -> engine (eq. 5)
+    delta_e_c -> + d_delta_e -> saturate [-de_max, de_max]  -> x delta_e effectiveness -> elevator lag
+
+The commands are held over the communication step ``[t_k, t_k + h]`` (so are the disturbance of step
+``k`` and the effectiveness at ``t_k``); the aerodynamic factors, mass and inertia are evaluated at every
+Runge-Kutta stage time. At :meth:`Vehicle.initialize` the vehicle trims itself (``V' = gamma' = q' = 0``,
+modes at rest) at ``V_init, h_init, gamma_init`` with the coefficients in force at ``t = 0``.
+
+Outputs after a step are valid at ``t_{k+1}``; the diagnostic outputs describe what the vehicle
+experiences from that instant (factors, mass and inertia at ``t_{k+1}``, the disturbance of step
+``k + 1``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import fields
+from typing import Any, Mapping, Sequence
+
+from hsvl1.block import Block, BlockInputError, BlockParameterError, Variable
+from hsvl1.integrator import rk4_step
+from hsvl1.model import (IDE, IETA1, IETA1D, IETA2, IETA2D, IGAMMA, IH, IPHI, IQ, ITHETA, IV,
+                         Coefficients, derivatives)
+from hsvl1.parameters import PARAMETER_ENTRIES, VEHICLE_PARAMETER_NAMES, VehicleParameters
+from hsvl1.scenario_processes import ScenarioProcesses, ScenarioSettings
+from hsvl1.trim import TrimError, TrimPoint, solve_trim
+
+#: Default RK4 substeps per communication step (converged: see tests/core/test_integrator.py).
+DEFAULT_SUBSTEPS = 2
+
+
+def _entry_variable(name: str) -> Variable:
+    e = PARAMETER_ENTRIES[name]
+    note = f"; {e.note}" if e.note else ""
+    return Variable(name, e.unit, f"{e.group} parameter ({e.source}){note}", e.value)
+
+
+_SCENARIO_DEFAULTS = ScenarioSettings()
+
+_SCENARIO_VARIABLES: tuple[Variable, ...] = (
+    Variable("aero_uncertainty", "-", "scenario II: time-varying aerodynamic factors on", 0.0,
+             "boolean"),
+    Variable("aero_sigma", "-", "standard deviation of the aerodynamic factors",
+             _SCENARIO_DEFAULTS.aero_sigma),
+    Variable("aero_corr_time", "s", "interval between aerodynamic factor samples (linear "
+             "interpolation between)", _SCENARIO_DEFAULTS.aero_corr_time),
+    Variable("input_disturbance", "-", "scenario III: noise added to both commands", 0.0,
+             "boolean"),
+    Variable("Phi_dist_3sigma", "-", "3-sigma of the fuel-to-air ratio disturbance",
+             _SCENARIO_DEFAULTS.Phi_dist_3sigma),
+    Variable("delta_e_dist_3sigma", "rad", "3-sigma of the elevator disturbance",
+             _SCENARIO_DEFAULTS.delta_e_dist_3sigma),
+    Variable("parametric_variation", "-", "scenario IV: mass/inertia decrease, geometry off-nominal",
+             0.0, "boolean"),
+    Variable("mass_loss_fraction", "-", "fraction of m and Iyy lost linearly over T_sim",
+             _SCENARIO_DEFAULTS.mass_loss_fraction),
+    Variable("T_sim", "s", "duration over which the mass loss accrues", _SCENARIO_DEFAULTS.T_sim),
+    Variable("geometry_3sigma", "-", "3-sigma of the S, cbar, zT factors",
+             _SCENARIO_DEFAULTS.geometry_3sigma),
+    Variable("reduced_control", "-", "scenario V: actuator effectiveness loss", 0.0, "boolean"),
+    Variable("Phi_effectiveness", "-", "engine effectiveness after Phi_fault_time",
+             _SCENARIO_DEFAULTS.Phi_effectiveness),
+    Variable("Phi_fault_time", "s", "time of the engine effectiveness loss",
+             _SCENARIO_DEFAULTS.Phi_fault_time),
+    Variable("delta_e_effectiveness", "-", "elevator effectiveness after delta_e_fault_time",
+             _SCENARIO_DEFAULTS.delta_e_effectiveness),
+    Variable("delta_e_fault_time", "s", "time of the elevator effectiveness loss",
+             _SCENARIO_DEFAULTS.delta_e_fault_time),
+    Variable("seed", "-", "seed of every random scenario process", 0.0, "integer"),
+)
+
+_STATE_OUT = ("V", "gamma", "theta", "q", "h")
+
+
+class Vehicle(Block):
+    """Curve-fitted flexible hypersonic vehicle (seed eqs. 1-5), actuators and scenario processes."""
+
+    MODEL_NAME = "HypersonicVehicle"
+    DESCRIPTION = ("Flexible curve-fitted air-breathing hypersonic vehicle (Parker et al.), "
+                   "longitudinal, with engine and elevator actuators and scenario uncertainties")
+    INPUTS = (
+        Variable("Phi_c", "-", "commanded fuel-to-air ratio", 0.0),
+        Variable("delta_e_c", "rad", "commanded elevator deflection", 0.0),
+    )
+    OUTPUTS = tuple(Variable(n, u, d, s, depends_on=()) for n, u, d, s in (
+        ("V", "ft/s", "airspeed", PARAMETER_ENTRIES["V_init"].value),
+        ("gamma", "rad", "flight-path angle", 0.0),
+        ("theta", "rad", "pitch angle", 0.0),
+        ("q", "rad/s", "pitch rate", 0.0),
+        ("h", "ft", "altitude", PARAMETER_ENTRIES["h_init"].value),
+        ("alpha", "rad", "angle of attack theta - gamma", 0.0),
+        ("eta1", "-", "first flexible mode", 0.0),
+        ("eta1_dot", "1/s", "rate of the first flexible mode", 0.0),
+        ("eta2", "-", "second flexible mode", 0.0),
+        ("eta2_dot", "1/s", "rate of the second flexible mode", 0.0),
+        ("Phi", "-", "actual fuel-to-air ratio (engine model output)", 0.0),
+        ("delta_e", "rad", "actual elevator deflection", 0.0),
+        ("eps_CL_a", "-", "factor on CL_a in force", 1.0),
+        ("eps_CL_de", "-", "factor on CL_de in force", 1.0),
+        ("eps_CD_a", "-", "factor on CD_a in force", 1.0),
+        ("eps_CM_a", "-", "factor on CM_a in force", 1.0),
+        ("eps_ce", "-", "factor on ce in force", 1.0),
+        ("eps_S", "-", "factor on S in force", 1.0),
+        ("eps_cbar", "-", "factor on cbar in force", 1.0),
+        ("eps_zT", "-", "factor on zT in force", 1.0),
+        ("m_t", "slug/ft", "current mass", PARAMETER_ENTRIES["m"].value),
+        ("Iyy_t", "slug ft^2/ft", "current pitch inertia", PARAMETER_ENTRIES["Iyy"].value),
+        ("d_Phi", "-", "disturbance added to Phi_c over the coming step", 0.0),
+        ("d_delta_e", "rad", "disturbance added to delta_e_c over the coming step", 0.0),
+    ))
+    PARAMETERS = (
+        tuple(_entry_variable(n) for n in VEHICLE_PARAMETER_NAMES)
+        + tuple(_entry_variable(n) for n in ("V_init", "h_init", "gamma_init"))
+        + (Variable("substeps", "-", "RK4 substeps per communication step", DEFAULT_SUBSTEPS,
+                    "integer"),)
+        + _SCENARIO_VARIABLES
+    )
+    CALCULATED = (
+        Variable("alpha_trim", "rad", "trim angle of attack (solved at initialization)", 0.0),
+        Variable("Phi_trim", "-", "trim fuel-to-air ratio (solved at initialization)", 0.0),
+        Variable("delta_e_trim", "rad", "trim elevator deflection (solved at initialization)", 0.0),
+        Variable("eta1_trim", "-", "static first-mode deflection at trim", 0.0),
+        Variable("eta2_trim", "-", "static second-mode deflection at trim", 0.0),
+    )
+
+    def __init__(self, parameters: Mapping[str, float] | None = None) -> None:
+        super().__init__(parameters)
+        p = self.parameters
+        self.nominal = VehicleParameters(**{n: p[n] for n in VEHICLE_PARAMETER_NAMES})
+        try:
+            self.nominal.validate()
+            self.settings = ScenarioSettings(**{f.name: p[f.name]
+                                                for f in fields(ScenarioSettings)})
+            self.settings.validate()
+        except ValueError as exc:
+            raise BlockParameterError(f"{self.MODEL_NAME}: {exc}") from None
+        if p["substeps"] < 1:
+            raise BlockParameterError(
+                f"{self.MODEL_NAME}: parameter substeps must be >= 1, got {p['substeps']!r}")
+        if not p["V_init"] > 0.0:
+            raise BlockParameterError(
+                f"{self.MODEL_NAME}: parameter V_init must be > 0, got {p['V_init']!r}")
+        self.substeps: int = p["substeps"]
+        self.processes = ScenarioProcesses(self.settings)
+        self.coefficients = Coefficients(self.nominal)
+        self.state: list[float] = [math.nan] * 12
+        self.trim: TrimPoint | None = None
+        self.time = 0.0
+        self._next_k = 0
+        self._outputs: list[float] = [v.start for v in self.OUTPUTS]
+
+    # -- Block interface -------------------------------------------------------------------------
+    def initialize(self, inputs: Sequence[float] = ()) -> None:
+        """Trim at ``V_init, h_init, gamma_init`` with the coefficients in force at ``t = 0``.
+
+        Raises
+        ------
+        BlockParameterError
+            If no trim exists for the parameters (message names the initial condition).
+        """
+        p = self.parameters
+        self.processes.apply(self.coefficients, 0.0)
+        try:
+            self.trim = solve_trim(p["V_init"], p["h_init"], p["gamma_init"], self.coefficients)
+        except (TrimError, ArithmeticError, ValueError) as exc:
+            raise BlockParameterError(
+                f"{self.MODEL_NAME}: no trim for parameters V_init/h_init/gamma_init and the "
+                f"vehicle data ({exc})") from None
+        self.state = list(self.trim.state)
+        self.time = 0.0
+        self._next_k = 0
+        self._update_outputs(0.0, 0)
+
+    def do_step(self, t: float, h: float, inputs: Sequence[float]) -> None:
+        """Integrate ``[t, t + h]`` with the commands held (RK4, :attr:`substeps` substeps).
+
+        A state leaving the floating-point range (e.g. a diverging run) becomes NaN rather than
+        raising, so that a master sees a non-finite output and records the run as unstable.
+        """
+        self.check_inputs(inputs)
+        if not (h > 0.0 and math.isfinite(h)):
+            raise BlockInputError(f"{self.MODEL_NAME}: communication step {h!r} must be > 0")
+        k = int(round(t / h))
+        Phi_c, de_c = inputs[0], inputs[1]
+        c = self.coefficients
+        n = self.nominal
+        proc = self.processes
+        d_Phi, d_de = proc.disturbances(k)
+        eff_Phi, eff_de = proc.effectiveness(t)
+        Phi_in = eff_Phi * min(max(Phi_c + d_Phi, n.Phi_min), n.Phi_max)        # SPEC 2, 4
+        de_in = eff_de * min(max(de_c + d_de, -n.de_max), n.de_max)            # SPEC 2, 4
+        if proc.time_varying:
+            def f(tau: float, x: list[float]) -> list[float]:
+                proc.apply(c, tau)
+                return derivatives(x, Phi_in, de_in, c)
+        else:
+            def f(tau: float, x: list[float]) -> list[float]:
+                return derivatives(x, Phi_in, de_in, c)
+        x = self.state
+        dt = h / self.substeps
+        try:
+            for i in range(self.substeps):
+                x = rk4_step(f, t + i * dt, x, dt)
+        except (ArithmeticError, ValueError):
+            x = [math.nan] * 12
+        self.state = x
+        self.time = t + h
+        self._next_k = k + 1
+        self._update_outputs(self.time, k + 1)
+
+    def outputs(self) -> list[float]:
+        """Current outputs in :attr:`OUTPUTS` order."""
+        return self._outputs
+
+    def calculated(self) -> list[float]:
+        """Trim values (valid after :meth:`initialize`)."""
+        if self.trim is None:
+            return [v.start for v in self.CALCULATED]
+        tp = self.trim
+        return [tp.alpha, tp.Phi, tp.delta_e, tp.eta1, tp.eta2]
+
+    def get_state(self) -> dict[str, Any]:
+        """Integrator state, time, step counter and random-process state (JSON-serializable)."""
+        return {"state": list(self.state), "time": self.time, "next_k": self._next_k,
+                "processes": self.processes.get_state(),
+                "trim": None if self.trim is None else list(self.calculated()) + [
+                    list(self.trim.state), self.trim.residual],
+                "outputs": list(self._outputs)}
+
+    def set_state(self, state: Mapping[str, Any]) -> None:
+        """Restore :meth:`get_state`."""
+        self.state = [float(v) for v in state["state"]]
+        self.time = float(state["time"])
+        self._next_k = int(state["next_k"])
+        self.processes.set_state(state["processes"])
+        tr = state["trim"]
+        if tr is not None:
+            self.trim = TrimPoint(alpha=tr[0], Phi=tr[1], delta_e=tr[2], eta1=tr[3], eta2=tr[4],
+                                  state=tuple(tr[5]), residual=tr[6])
+        self._outputs = [float(v) for v in state["outputs"]]
+        self.processes.apply(self.coefficients, self.time)
+
+    # -- internals -------------------------------------------------------------------------------
+    def _update_outputs(self, t: float, k: int) -> None:
+        x = self.state
+        proc = self.processes
+        a = proc.aero_factors(t)
+        g = proc.geometry_factors
+        mi = proc.mass_inertia_factor(t)
+        d = proc.disturbances(k)
+        n = self.nominal
+        self._outputs = [
+            x[IV], x[IGAMMA], x[ITHETA], x[IQ], x[IH], x[ITHETA] - x[IGAMMA],
+            x[IETA1], x[IETA1D], x[IETA2], x[IETA2D], x[IPHI], x[IDE],
+            a[0], a[1], a[2], a[3], a[4], g[0], g[1], g[2],
+            mi * n.m, mi * n.Iyy, d[0], d[1],
+        ]
