@@ -1,0 +1,32 @@
+# Top-level entry points (SPEC section 6). Everything runs in the project's own venv.
+PYTHON_BOOT ?= python3.11
+VENV        := .venv
+PY          := $(VENV)/bin/python
+VENV_STAMP  := $(VENV)/.installed-stamp
+
+.PHONY: venv fmus run test bench clean
+
+venv: $(VENV_STAMP)
+
+# Re-installed only when pyproject.toml changes (or the venv is missing).
+$(VENV_STAMP): pyproject.toml
+	test -x $(PY) || $(PYTHON_BOOT) -m venv $(VENV)
+	$(PY) -m pip install -e ".[test]"
+	touch $@
+
+# Builds build/fmus/<ModelName>.fmu (only what changed) and build/HypersonicL1.ssp, validates all.
+fmus: venv
+	$(PY) build_fmus.py
+
+run: fmus
+	$(PY) cosim/run.py
+
+test: fmus
+	$(PY) -m pytest
+
+bench: fmus
+	$(PY) benchmarks/run_benchmarks.py
+
+clean:
+	rm -rf build .pytest_cache .hypothesis
+	find . -path ./$(VENV) -prune -o -name __pycache__ -type d -exec rm -rf {} +

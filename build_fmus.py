@@ -1,0 +1,530 @@
+#!/usr/bin/env python3
+"""Build the six FMI 2.0 co-simulation FMUs and the SSP system of the project.
+
+Usage::
+
+    python build_fmus.py            # build what changed, validate everything, pack the SSP
+    python build_fmus.py --force    # rebuild every FMU
+    python build_fmus.py --only L1Pitch,L1Velocity
+
+Steps
+-----
+1. For each unit of :data:`UNITS`, hash its sources (slave script, the whole ``components/hsvl1``
+   package with its data, this file, the pythonfmu version). If the hash equals the one recorded in
+   ``build/fmu_stamps.json`` and the FMU exists, the unit is skipped; otherwise
+   ``python -m pythonfmu build -f <script> -d <tmp> --handle-state --serialize-state
+   [--no-variable-step] components/hsvl1`` runs in a subprocess (PythonFMU imports the slave module,
+   and a module once imported keeps its code in a process) and the FMU is moved to
+   ``build/fmus/<ModelName>.fmu``.
+2. The model description needs no rewriting: :meth:`hsvl1.fmi_adapter.BlockSlave.to_xml` already
+   writes units, true output ``dependencies``, ``InitialUnknowns`` and the ``DefaultExperiment``.
+   This script checks the archive's ``modelDescription.xml`` against the core Block declarations
+   (names, causalities, value references, dependencies) and runs
+   ``fmpy.validation.validate_fmu`` on every FMU; any problem makes it exit with status 1.
+3. ``components/<ModelName>/README.md`` is regenerated from the Block declarations (variable
+   tables) and the equation notes in :data:`UNITS`, so the documentation cannot drift.
+4. ``build/HypersonicL1.ssp`` is written: ``SystemStructure.ssd`` (from the hand-written
+   ``components/HypersonicL1.ssd``, validated against the SSP 1.0 schema and checked against the FMUs)
+   plus ``resources/<ModelName>.fmu``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import importlib
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+import xml.etree.ElementTree as ET
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterable, Sequence
+
+ROOT = Path(__file__).resolve().parent
+COMPONENTS = ROOT / "components"
+CORE_DIR = COMPONENTS / "hsvl1"
+BUILD_DIR = ROOT / "build"
+FMU_DIR = BUILD_DIR / "fmus"
+STAMP_FILE = BUILD_DIR / "fmu_stamps.json"
+SSD_SOURCE = COMPONENTS / "HypersonicL1.ssd"
+SSP_FILE = BUILD_DIR / "HypersonicL1.ssp"
+
+if str(COMPONENTS) not in sys.path:  # work from a plain checkout too (no editable install)
+    sys.path.insert(0, str(COMPONENTS))
+
+
+@dataclass(frozen=True)
+class Unit:
+    """One FMU of the system.
+
+    Attributes
+    ----------
+    model : str
+        FMI model name (= slave class name = FMU file stem).
+    script : str
+        Slave script file name inside ``components/<model>/`` (unique module name).
+    core : str
+        ``"module:Class"`` of the core Block inside ``hsvl1``.
+    variable_step : bool
+        Whether the unit accepts communication steps other than its design step.
+    summary : str
+        One paragraph for the README.
+    equations : tuple of str
+        README bullet points naming the seed equations the unit implements.
+    """
+
+    model: str
+    script: str
+    core: str
+    variable_step: bool
+    summary: str
+    equations: tuple[str, ...]
+
+    @property
+    def script_path(self) -> Path:
+        """Absolute path of the slave script."""
+        return COMPONENTS / self.model / self.script
+
+    @property
+    def fmu_path(self) -> Path:
+        """Where the built FMU goes."""
+        return FMU_DIR / f"{self.model}.fmu"
+
+    def block_class(self) -> type:
+        """Import and return the core Block class."""
+        module, cls = self.core.split(":")
+        return getattr(importlib.import_module(f"hsvl1.{module}"), cls)
+
+
+UNITS: tuple[Unit, ...] = (
+    Unit("HypersonicVehicle", "hsvl1_slave_hypersonic_vehicle.py", "vehicle:Vehicle", True,
+         "The curve-fitted flexible air-breathing hypersonic vehicle (longitudinal), its engine and "
+         "elevator actuators, and the scenario processes of SPEC section 4 (aerodynamic "
+         "uncertainty, input disturbances, parametric variation, reduced control functionality). "
+         "It trims itself at initialization (calculated parameters `*_trim`) and integrates with "
+         "fixed-step RK4, `substeps` substeps per communication step.",
+         ("Rigid-body and flexible-mode equations of motion: seed eq. 1 (with `h_dot = V sin(gamma)`"
+          ", SPEC 2; `q_dot`, `eta1_ddot`, `eta2_ddot` solved together, `k_i = 1 + psi_i^2/Iyy`).",
+          "Thrust curve fit: seed eq. 2. Aerodynamic coefficients: seed eq. 3. "
+          "Forces, moment, dynamic pressure and exponential atmosphere: seed eq. 4.",
+          "Engine dynamics on `Phi`: seed eq. 5 (`zeta_e`, `omega_e`); elevator: first-order lag "
+          "`tau_e` (SPEC 2); commands saturated before the actuators.",
+          "Scenario II factors: seed eq. 26 / Table 2; scenario III disturbances: seed eq. 27; "
+          "scenarios IV and V: SPEC section 4.")),
+    Unit("BaselineController", "hsvl1_slave_baseline_controller.py",
+         "baseline:BaselineController", True,
+         "Pole-placement state feedback designed on the 4-state linearization at trim; sums trim, "
+         "baseline increment and L1 augmentation into the actuator commands sent to the vehicle. "
+         "Sampled: the commands computed from the inputs at `t_k` are held over the step.",
+         ("Linearized model `chi_dot = A chi + B du + F`: seed eqs. 6-8 (Appendix).",
+          "Gain matrix `K` (parameters `K[i,j]`): seed eqs. 9-10.",
+          "Law `du_b = -K chi`: seed eq. 11, with `chi = [theta - (gamma_ref + alpha_trim), q, "
+          "gamma - gamma_ref, V - V_ref]` (SPEC 3).",
+          "Commands `Phi_c = Phi_trim + Phi_b + Phi_a`, `delta_e_c = delta_e_trim + delta_e_b + "
+          "delta_e_a` (SPEC 3).")),
+    Unit("L1Velocity", "hsvl1_slave_l1_velocity.py", "l1_blocks:L1Velocity", False,
+         "Outer-loop L1 adaptive augmenter of the velocity channel; output `Phi_a` is added to the "
+         "baseline's fuel-to-air ratio command. Sampled at `T_s` = 0.01 s, which must equal the "
+         "communication step (any other step is refused with fmi2Discard).",
+         ("Velocity dynamics `V_dot = R_V V + R_Phi Phi + f_V*`: seed eq. 15; input gain "
+          "`b_V = R_Phi` (Appendix).",
+          "State predictor: seed eq. 17; piecewise-constant adaptation law: seed eqs. 18-19.",
+          "Control law and filter `D(s)`: seed eqs. 20-21.")),
+    Unit("L1FlightPath", "hsvl1_slave_l1_flight_path.py", "l1_blocks:L1FlightPath", False,
+         "Outer-loop L1 adaptive augmenter of the flight-path channel; outputs the virtual pitch "
+         "command `theta_c` and its rate `q_c` (taken from the filter state), which `L1Pitch` "
+         "tracks. Sampled at `T_s` = 0.01 s = communication step.",
+         ("Flight-path dynamics: seed eqs. 14 and 16; input gain `b_gamma = -N_alpha` (Appendix).",
+          "State predictor: seed eq. 17; adaptation law: seed eqs. 18-19.",
+          "Control law `theta_c`, filter `D_gamma(s)` and `C_gamma(s)`: seed eqs. 20-21.")),
+    Unit("L1Pitch", "hsvl1_slave_l1_pitch.py", "l1_blocks:L1Pitch", False,
+         "Inner-loop L1 adaptive augmenter of the pitch-rate channel; output `delta_e_a` is added "
+         "to the baseline's elevator command so that `q` follows `q_c`. Sampled at `T_s` = 0.01 s "
+         "= communication step.",
+         ("Pitch dynamics: seed eqs. 12-13; input gain `b_q = M_delta_e` (Appendix).",
+          "State predictor, adaptation and control law with the structure of seed eqs. 17-21 "
+          "(seed section 3.2.3).")),
+    Unit("ReferenceGenerator", "hsvl1_slave_reference_generator.py",
+         "reference:ReferenceGenerator", True,
+         "Step schedule from the trimmed cruise (V_ref +800 ft/s at 70 s; gamma_ref +0.35 deg at "
+         "70 s, -0.65 deg at 110 s, +0.3 deg at 160 s) through the command filters, discretized "
+         "exactly. No inputs.",
+         ("Velocity filter `F_V(s)`: seed eq. 22 with eq. 24.",
+          "Flight-path filter `F_gamma(s)`: seed eq. 23 with eq. 25.",
+          "Schedule: seed section 4.1 as read by SPEC section 5.")),
+)
+
+UNIT_BY_NAME = {u.model: u for u in UNITS}
+
+GENERATED_NOTE = ("<!-- Generated by build_fmus.py from the core Block declarations and the notes in "
+                  "its UNITS table; edit those, not this file. -->")
+
+
+# -- hashing -------------------------------------------------------------------------------------
+def _iter_core_files() -> Iterable[Path]:
+    for path in sorted(CORE_DIR.rglob("*")):
+        if path.is_file() and "__pycache__" not in path.parts and path.suffix != ".pyc":
+            yield path
+
+
+def source_hash(unit: Unit) -> str:
+    """Hash of everything that goes into (or shapes) the unit's FMU.
+
+    Parameters
+    ----------
+    unit : Unit
+        The unit.
+
+    Returns
+    -------
+    str
+        Hex SHA-256 over the slave script, the ``hsvl1`` package files (path and content), this
+        script and the pythonfmu version.
+    """
+    import pythonfmu
+
+    h = hashlib.sha256()
+    h.update(f"pythonfmu {pythonfmu.__version__}\n".encode())
+    for path in (unit.script_path, Path(__file__).resolve(), *_iter_core_files()):
+        h.update(str(path.relative_to(ROOT)).encode() + b"\0")
+        h.update(path.read_bytes() + b"\0")
+    return h.hexdigest()
+
+
+def _load_stamps() -> dict[str, str]:
+    try:
+        return dict(json.loads(STAMP_FILE.read_text()))
+    except (OSError, ValueError):
+        return {}
+
+
+def _save_stamps(stamps: dict[str, str]) -> None:
+    BUILD_DIR.mkdir(parents=True, exist_ok=True)
+    tmp = STAMP_FILE.with_suffix(".tmp")
+    tmp.write_text(json.dumps(stamps, indent=2, sort_keys=True) + "\n")
+    os.replace(tmp, STAMP_FILE)
+
+
+# -- building ------------------------------------------------------------------------------------
+def build_unit(unit: Unit) -> None:
+    """Run ``pythonfmu build`` for one unit in a subprocess and move the FMU into place.
+
+    Raises
+    ------
+    RuntimeError
+        When the build fails (its output is included).
+    """
+    FMU_DIR.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(prefix=f"fmu_{unit.model}_", dir=BUILD_DIR) as tmp:
+        cmd = [sys.executable, "-m", "pythonfmu", "build", "-f", str(unit.script_path),
+               "-d", tmp, "--handle-state", "--serialize-state"]
+        if not unit.variable_step:
+            cmd.append("--no-variable-step")
+        cmd.append(str(CORE_DIR))
+        env = dict(os.environ)
+        env["PYTHONPATH"] = os.pathsep.join(
+            [str(COMPONENTS)] + ([env["PYTHONPATH"]] if env.get("PYTHONPATH") else []))
+        env["PYTHONDONTWRITEBYTECODE"] = "1"
+        proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True)
+        built = Path(tmp) / f"{unit.model}.fmu"
+        if proc.returncode != 0 or not built.exists():
+            raise RuntimeError(f"pythonfmu build of {unit.model} failed (exit {proc.returncode}):\n"
+                               f"{proc.stdout}\n{proc.stderr}")
+        os.replace(built, unit.fmu_path)
+
+
+# -- checking ------------------------------------------------------------------------------------
+def read_model_description_xml(fmu: Path) -> ET.Element:
+    """Parse ``modelDescription.xml`` of an FMU archive."""
+    with zipfile.ZipFile(fmu) as z:
+        return ET.fromstring(z.read("modelDescription.xml"))
+
+
+def check_model_description(unit: Unit, root: ET.Element) -> list[str]:
+    """Compare the archive's model description with the core Block declarations.
+
+    Returns
+    -------
+    list of str
+        Problems found (empty when consistent).
+    """
+    problems: list[str] = []
+    block = unit.block_class()
+    expected = ([(v, "input") for v in block.INPUTS] + [(v, "output") for v in block.OUTPUTS]
+                + [(v, "parameter") for v in block.PARAMETERS]
+                + [(v, "calculatedParameter") for v in block.CALCULATED])
+    svs = root.findall("ModelVariables/ScalarVariable")
+    if root.get("modelName") != unit.model:
+        problems.append(f"{unit.model}: modelName is {root.get('modelName')!r}")
+    if getattr(block, "MODEL_NAME", unit.model) != unit.model:
+        problems.append(f"{unit.model}: core block MODEL_NAME is {block.MODEL_NAME!r}")
+    if len(svs) != len(expected):
+        problems.append(f"{unit.model}: {len(svs)} variables in the model description, "
+                        f"{len(expected)} declared by the core block")
+        return problems
+    index = {sv.get("name"): i + 1 for i, sv in enumerate(svs)}
+    for i, (sv, (var, causality)) in enumerate(zip(svs, expected)):
+        if sv.get("name") != var.name or sv.get("causality") != causality:
+            problems.append(f"{unit.model}: variable {i + 1} is {sv.get('name')}/"
+                            f"{sv.get('causality')}, declared {var.name}/{causality}")
+        if sv.get("valueReference") != str(i):
+            problems.append(f"{unit.model}: {var.name} has valueReference "
+                            f"{sv.get('valueReference')}, expected {i}")
+    outputs = {u.get("index"): u.get("dependencies")
+               for u in root.findall("ModelStructure/Outputs/Unknown")}
+    for var in block.OUTPUTS:
+        want = " ".join(str(index[n]) for n in sorted(var.depends_on or (), key=index.get))
+        got = outputs.get(str(index[var.name]))
+        if got != want:
+            problems.append(f"{unit.model}: output {var.name} dependencies {got!r}, "
+                            f"expected {want!r}")
+    exp = root.find("DefaultExperiment")
+    if exp is None or exp.get("stopTime") != "300.0" or exp.get("stepSize") != "0.01":
+        problems.append(f"{unit.model}: DefaultExperiment missing or not 0..300 s step 0.01 s")
+    cs = root.find("CoSimulation")
+    if cs is None or cs.get("canGetAndSetFMUstate") != "true" \
+            or cs.get("canSerializeFMUstate") != "true":
+        problems.append(f"{unit.model}: FMU state capabilities not declared")
+    return problems
+
+
+def validate(fmu: Path) -> list[str]:
+    """``fmpy.validation.validate_fmu`` problems of one FMU."""
+    from fmpy.validation import validate_fmu
+
+    return list(validate_fmu(str(fmu)))
+
+
+def fmu_variables(fmu: Path) -> dict[str, str]:
+    """Variable name -> causality of an FMU."""
+    root = read_model_description_xml(fmu)
+    return {sv.get("name"): sv.get("causality")
+            for sv in root.findall("ModelVariables/ScalarVariable")}
+
+
+_SSD_NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
+           "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon"}
+
+
+def check_ssd(ssd: Path, fmus: dict[str, Path]) -> list[str]:
+    """Check the SSD against the SSP 1.0 schema and the FMUs it references.
+
+    Every component's ``source`` must be ``resources/<name>.fmu`` of a known FMU; every connector
+    must be a variable of that FMU with the same causality (``input``/``output``/``parameter``/
+    ``calculatedParameter``); every connection must run from an output (or calculated parameter)
+    connector to an input (or parameter) connector; no input may be driven twice.
+
+    Parameters
+    ----------
+    ssd : Path
+        The ``SystemStructure.ssd`` to check.
+    fmus : dict
+        Model name -> FMU path.
+
+    Returns
+    -------
+    list of str
+        Problems found.
+    """
+    from fmpy.ssp.ssd import validate_tree
+    from lxml import etree
+
+    problems: list[str] = []
+    try:
+        validate_tree(etree.parse(str(ssd)).getroot(), "SystemStructureDescription.xsd")
+    except Exception as exc:  # fmpy raises a plain Exception with the schema errors
+        problems.append(f"{ssd.name}: {exc}")
+    root = ET.parse(ssd).getroot()
+    system = root.find("ssd:System", _SSD_NS)
+    if system is None:
+        return problems + [f"{ssd.name}: no ssd:System"]
+    if system.find("ssd:Connectors", _SSD_NS) is not None:
+        problems.append(f"{ssd.name}: system-level connectors present (libcosim refuses them)")
+    if root.find("ssd:DefaultExperiment", _SSD_NS) is None:
+        problems.append(f"{ssd.name}: no ssd:DefaultExperiment")
+    kinds: dict[tuple[str, str], str] = {}
+    for comp in system.findall("ssd:Elements/ssd:Component", _SSD_NS):
+        name = comp.get("name")
+        source = comp.get("source", "")
+        model = Path(source).stem
+        if source != f"resources/{model}.fmu" or model not in fmus:
+            problems.append(f"{ssd.name}: component {name} has source {source!r}, not an FMU "
+                            "of the project")
+            continue
+        variables = fmu_variables(fmus[model])
+        for conn in comp.findall("ssd:Connectors/ssd:Connector", _SSD_NS):
+            cname, kind = conn.get("name"), conn.get("kind")
+            if cname not in variables:
+                problems.append(f"{ssd.name}: {name}.{cname} is not a variable of {model}.fmu")
+            elif variables[cname] != kind:
+                problems.append(f"{ssd.name}: {name}.{cname} has kind {kind!r} but causality "
+                                f"{variables[cname]!r} in {model}.fmu")
+            kinds[(name, cname)] = kind
+    driven: set[tuple[str, str]] = set()
+    for con in system.findall("ssd:Connections/ssd:Connection", _SSD_NS):
+        start = (con.get("startElement"), con.get("startConnector"))
+        end = (con.get("endElement"), con.get("endConnector"))
+        sk, ek = kinds.get(start), kinds.get(end)
+        if sk not in ("output", "calculatedParameter"):
+            problems.append(f"{ssd.name}: connection start {start[0]}.{start[1]} is "
+                            f"{sk or 'not a declared connector'}, not an output")
+        if ek not in ("input", "parameter"):
+            problems.append(f"{ssd.name}: connection end {end[0]}.{end[1]} is "
+                            f"{ek or 'not a declared connector'}, not an input")
+        if end in driven:
+            problems.append(f"{ssd.name}: {end[0]}.{end[1]} is driven by more than one connection")
+        driven.add(end)
+    return problems
+
+
+def write_ssp(fmus: dict[str, Path]) -> None:
+    """Write ``build/HypersonicL1.ssp`` (SSD plus the FMUs) atomically."""
+    tmp = SSP_FILE.with_suffix(".ssp.tmp")
+    with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
+        z.write(SSD_SOURCE, "SystemStructure.ssd")
+        for model, path in sorted(fmus.items()):
+            z.write(path, f"resources/{model}.fmu", compress_type=zipfile.ZIP_STORED)
+    os.replace(tmp, SSP_FILE)
+
+
+# -- README generation ---------------------------------------------------------------------------
+def _fmt(var, role: str) -> str:
+    if var.kind == "boolean":
+        return "true" if var.start else "false"
+    if var.kind == "integer":
+        return str(int(var.start))
+    return f"{float(var.start):.10g}"
+
+
+def _table(rows: Sequence, role: str, block) -> list[str]:
+    if not rows:
+        return ["(none)", ""]
+    if role == "output":
+        head = ["| name | unit | type | depends directly on | description |",
+                "|---|---|---|---|---|"]
+    elif role == "calculated":
+        head = ["| name | unit | type | description |", "|---|---|---|---|"]
+    else:
+        head = ["| name | unit | type | start | description |", "|---|---|---|---|---|"]
+    lines = list(head)
+    for v in rows:
+        desc = v.description.replace("|", "\\|")
+        unit = v.unit.replace("|", "\\|")
+        if role == "output":
+            deps = ", ".join(f"`{d}`" for d in v.depends_on) if v.depends_on else "state only"
+            lines.append(f"| `{v.name}` | {unit} | {v.kind} | {deps} | {desc} |")
+        elif role == "calculated":
+            lines.append(f"| `{v.name}` | {unit} | {v.kind} | {desc} |")
+        else:
+            lines.append(f"| `{v.name}` | {unit} | {v.kind} | {_fmt(v, role)} | {desc} |")
+    return lines + [""]
+
+
+def readme_text(unit: Unit) -> str:
+    """The complete ``README.md`` of a unit, generated from its Block declarations."""
+    block = unit.block_class()
+    lines = [f"# {unit.model}", "", GENERATED_NOTE, "",
+             f"FMI 2.0 co-simulation unit `build/fmus/{unit.model}.fmu`, built with PythonFMU from "
+             f"`{unit.script}` around the core block `hsvl1.{unit.core.replace(':', '.')}` "
+             "(generic adapter: `hsvl1.fmi_adapter.BlockSlave`).", "",
+             unit.summary, "", "## Equations (numbers of the seed paper)", ""]
+    lines += [f"- {e}" for e in unit.equations]
+    lines += ["", "## FMI behaviour", "",
+              "- Outputs are `initial=\"calculated\"`: valid after `fmi2ExitInitializationMode` (and "
+              "computed on demand when read during initialization mode).",
+              "- Parameters are `variability=\"fixed\"`: the core block is built from them when "
+              "initialization ends; a refused value makes `fmi2ExitInitializationMode` fail "
+              "(PythonFMU reports fmi2Fatal) after an fmi2Error log message naming the parameter.",
+              "- A non-finite input or a refused step size makes `fmi2DoStep` return fmi2Discard "
+              "with an error message naming the input; the state is unchanged.",
+              "- `canGetAndSetFMUstate` and `canSerializeFMUstate` are true; the state includes the "
+              "core block's internal state (bit-identical resumption).",
+              f"- `canHandleVariableCommunicationStepSize` is "
+              f"{'true' if unit.variable_step else 'false (the step must equal `T_s`)'}.",
+              "- Default experiment: 0 to 300 s, step 0.01 s.", "",
+              "## Inputs", ""]
+    lines += _table(block.INPUTS, "input", block)
+    lines += ["## Outputs", "",
+              "\"Depends directly on\" is the FMI `dependencies` of `ModelStructure/Outputs`.", ""]
+    lines += _table(block.OUTPUTS, "output", block)
+    lines += ["## Parameters", ""]
+    lines += _table(block.PARAMETERS, "parameter", block)
+    lines += ["## Calculated parameters", ""]
+    lines += _table(block.CALCULATED, "calculated", block)
+    return "\n".join(lines).rstrip() + "\n"
+
+
+def update_readme(unit: Unit) -> bool:
+    """Rewrite ``components/<model>/README.md`` if its content changed; return whether it did."""
+    path = COMPONENTS / unit.model / "README.md"
+    text = readme_text(unit)
+    if path.exists() and path.read_text() == text:
+        return False
+    path.write_text(text)
+    return True
+
+
+# -- main ----------------------------------------------------------------------------------------
+def main(argv: Sequence[str] | None = None) -> int:
+    """Command-line entry point; returns the exit status."""
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--force", action="store_true", help="rebuild every FMU")
+    parser.add_argument("--only", default="",
+                        help="comma-separated model names to consider (default: all six)")
+    parser.add_argument("--no-ssp", action="store_true", help="do not write the SSP archive")
+    args = parser.parse_args(argv)
+    names = [n for n in args.only.split(",") if n] or [u.model for u in UNITS]
+    unknown = [n for n in names if n not in UNIT_BY_NAME]
+    if unknown:
+        print(f"build_fmus: unknown model name(s) {', '.join(unknown)}", file=sys.stderr)
+        return 2
+    units = [UNIT_BY_NAME[n] for n in names]
+    stamps = _load_stamps()
+    problems: list[str] = []
+    for unit in units:
+        digest = source_hash(unit)
+        if not args.force and stamps.get(unit.model) == digest and unit.fmu_path.exists():
+            print(f"skipped  {unit.model:<20} (sources unchanged)")
+        else:
+            t0 = time.perf_counter()
+            try:
+                build_unit(unit)
+            except RuntimeError as exc:
+                print(str(exc), file=sys.stderr)
+                stamps.pop(unit.model, None)
+                _save_stamps(stamps)
+                return 1
+            stamps[unit.model] = digest
+            _save_stamps(stamps)
+            print(f"built    {unit.model:<20} -> {unit.fmu_path.relative_to(ROOT)} "
+                  f"({time.perf_counter() - t0:.1f} s)")
+        found = check_model_description(unit, read_model_description_xml(unit.fmu_path))
+        found += [f"{unit.model}: {p}" for p in validate(unit.fmu_path)]
+        print(f"{'valid   ' if not found else 'INVALID '} {unit.model:<20} "
+              f"({len(found)} problem{'s' if len(found) != 1 else ''})")
+        problems += found
+        if update_readme(unit):
+            print(f"updated  components/{unit.model}/README.md")
+    if not args.no_ssp and len(units) == len(UNITS):
+        fmus = {u.model: u.fmu_path for u in UNITS}
+        ssd_problems = check_ssd(SSD_SOURCE, fmus)
+        problems += ssd_problems
+        if not ssd_problems:
+            write_ssp(fmus)
+            print(f"packed   {SSP_FILE.relative_to(ROOT)}")
+    for p in problems:
+        print(f"problem: {p}", file=sys.stderr)
+    if problems:
+        print(f"build_fmus: {len(problems)} problem(s)", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,149 @@
+"""FMI behaviour of every unit: validation, stepping, independence, reset, refusals, FMU state."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from fmpy.fmi1 import FMICallException
+from fmpy.validation import validate_fmu
+
+import build_fmus
+from conftest import BAD_PARAMETERS, MODELS, base_inputs, input_sequence
+
+FMI_DISCARD, FMI_ERROR = 2, 3
+
+
+def _run(inst, seq, k0=0):
+    return [inst.step(k0 + i, row) for i, row in enumerate(seq)]
+
+
+def _setup(make_instance, extracted, trim_point, model, name="inst", parameters=None):
+    inst = make_instance(model, name)
+    base = base_inputs(model, extracted[model][1], trim_point)
+    inst.initialize(parameters, base)
+    return inst, base
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_validates_without_problems(built_fmus, model):
+    fmu = built_fmus[model]
+    assert validate_fmu(str(fmu)) == []
+    unit = build_fmus.UNIT_BY_NAME[model]
+    assert build_fmus.check_model_description(
+        unit, build_fmus.read_model_description_xml(fmu)) == []
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_steps_and_outputs_finite(make_instance, extracted, trim_point, model):
+    inst, base = _setup(make_instance, extracted, trim_point, model)
+    out0 = inst.output_values()
+    assert all(math.isfinite(x) for x in out0)
+    rows = _run(inst, input_sequence(base, inst.inputs, 10))
+    assert all(math.isfinite(x) for row in rows for x in row)
+    assert not [m for m in inst.messages if m[0] >= FMI_ERROR]
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_outputs_available_during_initialization(make_instance, extracted, trim_point, model):
+    """initial="calculated" outputs read in initialization mode equal those after it."""
+    inst = make_instance(model)
+    base = base_inputs(model, extracted[model][1], trim_point)
+    inst.fmu.setupExperiment(startTime=0.0)
+    inst.fmu.enterInitializationMode()
+    inst.set(base)
+    during = inst.output_values()
+    inst.fmu.exitInitializationMode()
+    assert inst.output_values() == during
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_two_instances_are_independent(make_instance, extracted, trim_point, model):
+    n = 30
+    a, base = _setup(make_instance, extracted, trim_point, model, "a")
+    b, _ = _setup(make_instance, extracted, trim_point, model, "b")
+    seq_a = input_sequence(base, a.inputs, n, variant=1)
+    seq_b = input_sequence(base, b.inputs, n, variant=-2)
+    inter_a, inter_b = [], []
+    for k in range(n):
+        inter_a.append(a.step(k, seq_a[k]))
+        inter_b.append(b.step(k, seq_b[k]))
+    alone_a, _ = _setup(make_instance, extracted, trim_point, model, "alone_a")
+    alone_b, _ = _setup(make_instance, extracted, trim_point, model, "alone_b")
+    assert _run(alone_a, seq_a) == inter_a
+    assert _run(alone_b, seq_b) == inter_b
+    if a.inputs:
+        assert inter_a != inter_b
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_reset_reproduces_the_run(make_instance, extracted, trim_point, model):
+    inst, base = _setup(make_instance, extracted, trim_point, model)
+    seq = input_sequence(base, inst.inputs, 25)
+    first = _run(inst, seq)
+    inst.fmu.reset()
+    inst.initialize(None, base)
+    assert _run(inst, seq) == first
+    fresh, _ = _setup(make_instance, extracted, trim_point, model, "fresh")
+    assert _run(fresh, seq) == first
+
+
+@pytest.mark.parametrize("model", [m for m in MODELS if m != "ReferenceGenerator"])
+def test_non_finite_input_is_discarded_and_state_kept(make_instance, extracted, trim_point,
+                                                      model):
+    inst, base = _setup(make_instance, extracted, trim_point, model)
+    ref, _ = _setup(make_instance, extracted, trim_point, model, "ref")
+    seq = input_sequence(base, inst.inputs, 12)
+    assert _run(inst, seq[:5]) == _run(ref, seq[:5])
+    before = inst.output_values()
+    bad_name = inst.inputs[-1]
+    bad = list(seq[5])
+    bad[-1] = math.nan
+    with pytest.raises(FMICallException) as info:
+        inst.step(5, bad)
+    assert info.value.status == FMI_DISCARD
+    assert inst.output_values() == before
+    errors = [m for m in inst.messages if m[0] == FMI_ERROR]
+    assert errors and bad_name in errors[-1][2] and errors[-1][1] == "logStatusError"
+    # the refused step left no trace: continuing equals a run that never saw it
+    assert _run(inst, seq[5:], 5) == _run(ref, seq[5:], 5)
+
+
+@pytest.mark.parametrize("model, name, value",
+                         [(m, n, v) for m in MODELS for n, v in BAD_PARAMETERS[m]])
+def test_bad_parameter_fails_initialization_and_process_survives(
+        make_instance, extracted, trim_point, model, name, value):
+    inst = make_instance(model, "bad")
+    inst.fmu.setupExperiment(startTime=0.0)
+    inst.fmu.enterInitializationMode()
+    inst.set({name: value})
+    with pytest.raises(FMICallException) as info:
+        inst.fmu.exitInitializationMode()
+    assert info.value.status >= FMI_ERROR
+    assert any(m[0] == FMI_ERROR and name in m[2] for m in inst.messages), inst.messages
+    inst.fmu.freeInstance()
+    inst.alive = False
+    # the process and other instances go on
+    ok, base = _setup(make_instance, extracted, trim_point, model, "after")
+    assert all(math.isfinite(x) for x in _run(ok, input_sequence(base, ok.inputs, 3))[-1])
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_fmu_state_save_restore_is_bit_identical(make_instance, extracted, trim_point, model):
+    inst, base = _setup(make_instance, extracted, trim_point, model)
+    seq = input_sequence(base, inst.inputs, 220)
+    _run(inst, seq[:20])
+    state = inst.fmu.getFMUstate()
+    first = _run(inst, seq[20:120], 20)
+    inst.fmu.setFMUstate(state)
+    second = _run(inst, seq[20:120], 20)
+    assert second == first
+    # serialized into a second instance
+    blob = inst.fmu.serializeFMUstate(state)
+    inst.fmu.freeFMUstate(state)
+    other, _ = _setup(make_instance, extracted, trim_point, model, "other")
+    _run(other, seq[:3])  # somewhere else entirely
+    restored = other.fmu.deSerializeFMUstate(blob)
+    other.fmu.setFMUstate(restored)
+    other.fmu.freeFMUstate(restored)
+    assert _run(other, seq[20:120], 20) == first
