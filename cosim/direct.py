@@ -1,0 +1,183 @@
+"""``--engine direct``: the same core blocks in one process, without FMI.
+
+The wiring comes from the same SSD as the FMI engine; each component's source FMU name (its model
+name) is mapped to a core :class:`hsvl1.block.Block` class through :data:`BLOCK_REGISTRY`. The
+schedule, the initialization sweeps and the loop are those of :mod:`cosim.schedule`, so in
+Gauss-Seidel mode the two engines hand the same doubles to the same arithmetic in the same order and
+agree bit for bit (provided the FMU adapters forward values unchanged).
+"""
+
+from __future__ import annotations
+
+import importlib
+import time as _time
+from typing import Any, Callable, Mapping
+
+import numpy as np
+
+from cosim.runtypes import ConfigError, RunResult, RunSpec, StartValue
+from cosim.schedule import (StepError, UnitInfo, UnitSlots, build_schedule, initialize,
+                            resolve_start_values, run_loop)
+from cosim.ssp import Component, SystemDescription, load_system
+
+#: Model name -> ``"module:Class"`` of the core block. Tests may add entries.
+BLOCK_REGISTRY: dict[str, str] = {
+    "HypersonicVehicle": "hsvl1.vehicle:Vehicle",
+    "BaselineController": "hsvl1.baseline:BaselineController",
+    "L1Velocity": "hsvl1.l1_blocks:L1Velocity",
+    "L1FlightPath": "hsvl1.l1_blocks:L1FlightPath",
+    "L1Pitch": "hsvl1.l1_blocks:L1Pitch",
+    "ReferenceGenerator": "hsvl1.reference:ReferenceGenerator",
+}
+
+
+def block_class(model_name: str, overrides: Mapping[str, str] | None = None) -> type:
+    """Import the core block class registered for ``model_name``.
+
+    Raises
+    ------
+    ConfigError
+        If no class is registered or it cannot be imported.
+    """
+    target = (overrides or {}).get(model_name) or BLOCK_REGISTRY.get(model_name)
+    if target is None:
+        raise ConfigError(f"direct engine: no core block registered for model {model_name!r}")
+    module, _, cls = target.partition(":")
+    try:
+        obj = getattr(importlib.import_module(module), cls)
+    except (ImportError, AttributeError) as exc:
+        raise ConfigError(f"direct engine: cannot load {target} for {model_name} ({exc})") from None
+    if getattr(obj, "MODEL_NAME", model_name) != model_name:
+        raise ConfigError(f"direct engine: {target} has MODEL_NAME {obj.MODEL_NAME!r}, "
+                          f"expected {model_name!r}")
+    return obj
+
+
+def unit_info(component: Component, overrides: Mapping[str, str] | None = None) -> UnitInfo:
+    """:class:`UnitInfo` of a component from its core block's declarations."""
+    cls = block_class(component.model_name, overrides)
+    params = {p.name: p.kind for p in cls.PARAMETERS}
+    params.update({v.name: "real" for v in cls.INPUTS})
+    return UnitInfo(component.name, component.model_name,
+                    tuple(v.name for v in cls.INPUTS), tuple(float(v.start) for v in cls.INPUTS),
+                    tuple(v.name for v in cls.OUTPUTS),
+                    tuple(v.name for v in getattr(cls, "CALCULATED", ())), params)
+
+
+def describe(ssp: str, overrides: Mapping[str, str] | None = None
+             ) -> tuple[SystemDescription, dict[str, UnitInfo]]:
+    """The full system of ``ssp`` and each component's :class:`UnitInfo` (FMUs not needed)."""
+    system = load_system(ssp, require_fmus=False)
+    return system, {c.name: unit_info(c, overrides) for c in system.components}
+
+
+class BlockDriver:
+    """Drives one core block with the :mod:`cosim.schedule` driver protocol.
+
+    Parameters
+    ----------
+    slots : UnitSlots
+    cls : type
+        The block class.
+    parameters : mapping
+        Parameter values (inputs excluded).
+    """
+
+    def __init__(self, slots: UnitSlots, cls: type, parameters: Mapping[str, StartValue]) -> None:
+        self.slots = slots
+        self.name = slots.info.name
+        self.cls = cls
+        self.parameters = dict(parameters)
+        self.block = self._build(self.parameters)
+
+    def _build(self, parameters: Mapping[str, StartValue]) -> Any:
+        try:
+            return self.cls(parameters)
+        except Exception as exc:
+            raise StepError(f"{self.name}: building the block failed ({exc})", self.name, 0.0,
+                            "__init__") from None
+
+    def init_visit(self, sig: np.ndarray) -> None:
+        """Initialize from the current inputs; linked parameters rebuild the block on change."""
+        s = self.slots
+        if s.param_links:
+            new = dict(self.parameters)
+            new.update({p: float(sig[i]) for p, i in s.param_links})
+            if new != self.parameters:
+                self.parameters = new
+                self.block = self._build(new)
+        try:
+            self.block.initialize(sig[s.in_idx].tolist())
+            sig[s.out_start:s.out_stop] = self.block.outputs()
+            if s.info.calculated:
+                sig[s.calc_start:s.calc_stop] = self.block.calculated()
+        except Exception as exc:
+            raise StepError(f"{self.name}: initialize failed ({exc})", self.name, 0.0,
+                            "initialize") from None
+
+    def stepper(self, src: np.ndarray, sig: np.ndarray, h: float) -> Callable[[float], None]:
+        """``step(t)``: ``do_step(t, h, inputs from src)``, outputs into ``sig``."""
+        do_step, outputs = self.block.do_step, self.block.outputs
+        idx = self.slots.in_idx
+        a, z = self.slots.out_start, self.slots.out_stop
+        name = self.name
+
+        def step(t: float) -> None:
+            try:
+                do_step(t, h, src[idx].tolist())
+            except Exception as exc:
+                raise StepError(f"{name}: do_step at t = {t:.2f} s failed: {exc}", name, t,
+                                "do_step") from None
+            sig[a:z] = outputs()
+        return step
+
+
+def run(spec: RunSpec, progress: Callable[[int], None] | None = None) -> RunResult:
+    """Run one simulation with the core blocks in this process (same contract as
+    :func:`cosim.master.run`)."""
+    wall0 = _time.perf_counter()
+    n = spec.n_steps()
+    full = load_system(spec.ssp, require_fmus=False)
+    system = full.without(spec.drop)
+    kept = {c.name for c in system.components}
+    dropped = {x for c in full.components if c.name not in kept for x in (c.name, c.model_name)}
+    infos = {c.name: unit_info(c, spec.blocks) for c in system.components}
+    sched = build_schedule(system, infos, spec.order)
+    starts = resolve_start_values(system, infos, spec.start_values, spec.seed,
+                                  ignore=tuple(dropped))
+    sig = np.zeros(sched.n_signals)
+    for slots in sched.units:
+        ui = slots.info
+        for j, nm in enumerate(ui.inputs):
+            pos = sched.free_inputs.get((ui.name, nm))
+            if pos is not None:
+                sig[pos] = float(starts[ui.name].get(nm, ui.input_starts[j]))
+    info: dict[str, Any] = {"engine": "direct", "scheme": spec.scheme, "seed": spec.seed,
+                            "start_values": {c: dict(v) for c, v in starts.items() if v},
+                            "blocks": {c: spec.blocks.get(infos[c].model_name)
+                                       or BLOCK_REGISTRY.get(infos[c].model_name, "")
+                                       for c in infos}}
+    try:
+        drivers = []
+        for slots in sched.units:
+            ui = slots.info
+            cls = block_class(ui.model_name, spec.blocks)
+            params = {k: v for k, v in starts[ui.name].items() if k not in ui.inputs}
+            drivers.append(BlockDriver(slots, cls, params))
+        info["init_sweeps"] = initialize(drivers, sig, sched.n_signals)
+    except StepError as exc:
+        return RunResult(spec, "error", 0.0, f"initialization: {exc}", info=info)
+    calculated = {s.info.name: {nm: float(sig[s.calc_start + i])
+                                for i, nm in enumerate(s.info.calculated)}
+                  for s in sched.units if s.info.calculated}
+    data = np.zeros((n + 1, sched.n_logged))
+    prev = sig.copy() if spec.scheme == "jacobi" else None
+    src = prev if prev is not None else sig
+    steppers = [d.stepper(src, sig, spec.step) for d in drivers]
+    outcome = run_loop(sched, steppers, sig, prev, data, spec, progress)
+    info["wall_time_s"] = _time.perf_counter() - wall0
+    info["steps"] = outcome.rows - 1
+    rows = outcome.rows
+    return RunResult(spec, outcome.status,
+                     outcome.t_stop if outcome.status == "unstable" else None, outcome.message,
+                     np.arange(rows) * spec.step, sched.names, data[:rows], calculated, info)

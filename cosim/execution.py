@@ -1,0 +1,147 @@
+"""Execute a list of runs, in parallel worker processes through dask.distributed.
+
+:func:`execute` takes any list of :class:`~cosim.runtypes.RunSpec` (the scenario matrix now, a
+Monte-Carlo sample later) and returns one :class:`~cosim.runtypes.RunResult` per spec, in the same
+order. A run that fails (FMU error, worker crash) becomes a result with status ``error``; the others
+go on. Each worker process keeps its FMU instances between runs (:mod:`cosim.master`).
+
+A single run without ``scheduler`` runs in this process with a per-step progress bar; several runs
+start a ``LocalCluster`` (one single-threaded worker process per core by default) or use an
+existing cluster given by its scheduler address, with a progress bar over runs.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import sys
+import uuid
+from pathlib import Path
+from typing import Callable, Sequence
+
+from cosim.runtypes import RunResult, RunSpec
+
+log = logging.getLogger("cosim.execution")
+REPO_ROOT = Path(__file__).resolve().parent.parent
+
+
+def run_one(spec: RunSpec, progress: Callable[[int], None] | None = None) -> RunResult:
+    """Run one spec with its engine; never raises (failures become ``status="error"``)."""
+    try:
+        if spec.engine == "direct":
+            from cosim import direct as engine
+        else:
+            from cosim import master as engine  # type: ignore[no-redef]
+        return engine.run(spec, progress)
+    except Exception as exc:  # a failing run must not lose the others
+        return RunResult(spec, "error", message=f"{type(exc).__name__}: {exc}")
+
+
+def _progress_bar(enabled: bool, **kw):
+    from tqdm import tqdm
+
+    return tqdm(disable=not enabled, file=sys.stderr, dynamic_ncols=True, **kw)
+
+
+def _run_in_process(specs: Sequence[RunSpec], progress: bool,
+                    on_result: Callable[[RunResult], None] | None) -> list[RunResult]:
+    results = []
+    for spec in specs:
+        n = spec.n_steps()
+        with _progress_bar(progress, total=n, desc=spec.name, unit="step",
+                           mininterval=0.5) as bar:
+            def tick(k: int) -> None:
+                bar.update(k - bar.n)
+            res = run_one(spec, tick)
+        if on_result:
+            on_result(res)
+        results.append(res)
+    return results
+
+
+def _quiet_dask() -> None:
+    for name in list(logging.root.manager.loggerDict):
+        if name == "distributed" or name.startswith("distributed."):
+            logging.getLogger(name).setLevel(logging.ERROR)
+
+
+def worker_environment() -> None:
+    """Make ``cosim`` importable in spawned worker processes (``PYTHONPATH`` += repo root)."""
+    parts = [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p]
+    for extra in (str(REPO_ROOT),):
+        if extra not in parts:
+            parts.insert(0, extra)
+    os.environ["PYTHONPATH"] = os.pathsep.join(parts)
+
+
+def execute(specs: Sequence[RunSpec], *, workers: int | None = None,
+            scheduler: str | None = None, progress: bool = True,
+            on_result: Callable[[RunResult], None] | None = None) -> list[RunResult]:
+    """Run every spec and return the results in the order of ``specs``.
+
+    Parameters
+    ----------
+    specs : sequence of RunSpec
+    workers : int, optional
+        Worker processes of the local cluster (default: number of cores, at most one per run).
+    scheduler : str, optional
+        Address of an existing dask scheduler; its workers must be able to import ``cosim`` and
+        ``hsvl1`` and read the SSP path.
+    progress : bool
+        Show a tqdm bar (per step for a single in-process run, per run otherwise) on stderr.
+    on_result : callable, optional
+        Called in this process with each result as soon as it arrives (used to write files
+        incrementally, so that Ctrl-C keeps what finished).
+
+    Raises
+    ------
+    KeyboardInterrupt
+        Passed on after the cluster is shut down; results delivered so far went to ``on_result``.
+    """
+    specs = list(specs)
+    if not specs:
+        return []
+    if scheduler is None and (len(specs) == 1 or workers == 0):
+        return _run_in_process(specs, progress, on_result)
+    from dask.distributed import Client, LocalCluster, as_completed
+
+    _quiet_dask()
+    cluster = None
+    if scheduler is None:
+        worker_environment()
+        n = max(1, min(workers or os.cpu_count() or 1, len(specs)))
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                               dashboard_address=None, silence_logs=logging.ERROR)
+        client = Client(cluster)
+    else:
+        client = Client(scheduler, timeout="20s")
+    results: list[RunResult | None] = [None] * len(specs)
+    try:
+        tag = uuid.uuid4().hex[:8]
+        futures = client.map(run_one, specs, pure=False,
+                             key=[f"run-{s.name}-{i}-{tag}" for i, s in enumerate(specs)])
+        where = {f.key: i for i, f in enumerate(futures)}
+        with _progress_bar(progress, total=len(specs), desc="runs", unit="run") as bar:
+            for fut in as_completed(futures):
+                i = where[fut.key]
+                try:
+                    res = fut.result()
+                except Exception as exc:  # worker died, task lost, ...
+                    res = RunResult(specs[i], "error",
+                                    message=f"worker failed: {type(exc).__name__}: {exc}")
+                results[i] = res
+                if on_result:
+                    on_result(res)
+                bar.set_postfix_str(f"{res.spec.name}: {res.status}", refresh=False)
+                bar.update(1)
+    finally:
+        try:
+            client.close(timeout=10)
+        except Exception:
+            pass
+        if cluster is not None:
+            try:
+                cluster.close(timeout=10)
+            except Exception:
+                pass
+    return [r for r in results if r is not None]

@@ -1,0 +1,120 @@
+"""Figures of the paper's section 4 (matplotlib, Agg backend), written to ``OUT/figures/``.
+
+- ``fig04_reference.png``: reference trajectories ``V_ref`` and ``gamma_ref`` (Figure 4).
+- ``figNN_<scenario>_tracking.png``: ``V - V_ref`` [ft/s] and ``gamma - gamma_ref`` [deg],
+  baseline above, augmented below (Figures 5, 7, ..., 15).
+- ``figNN_<scenario>_controls.png``: ``Phi`` [-] and ``delta_e`` [deg], baseline above, augmented
+  below (Figures 6, 8, ..., 16).
+"""
+
+from __future__ import annotations
+
+import io
+import math
+import os
+from pathlib import Path
+from typing import Mapping, Sequence
+
+from cosim.results_io import atomic_write
+from cosim.runtypes import RunResult
+
+SCENARIO_FIGURES = {"I": 5, "II": 7, "III": 9, "IV": 11, "V": 13, "VI": 15}
+DEG = 180.0 / math.pi
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg", force=True)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig, path: Path) -> Path:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110)
+    _pyplot().close(fig)
+    return atomic_write(path, buf.getvalue())
+
+
+def plot_reference(result: RunResult, out: str | os.PathLike[str]) -> Path:
+    """Figure 4: the reference trajectories of one run."""
+    plt = _pyplot()
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True)
+    a1.plot(result.time, result.signal("V_ref"), color="C0")
+    a1.set_ylabel("V_ref [ft/s]")
+    a2.plot(result.time, result.signal("gamma_ref") * DEG, color="C1")
+    a2.set_ylabel("gamma_ref [deg]")
+    a2.set_xlabel("time [s]")
+    for a in (a1, a2):
+        a.grid(True, alpha=0.3)
+    fig.suptitle("Figure 4 - Reference trajectories")
+    fig.tight_layout()
+    return _save(fig, Path(out) / "figures" / "fig04_reference.png")
+
+
+def _mark(ax, r: RunResult) -> None:
+    if r.status == "unstable" and r.t_unstable is not None:
+        ax.axvline(r.t_unstable, color="red", lw=0.8, ls="--")
+        ax.text(r.t_unstable, ax.get_ylim()[1], f" unstable at t = {r.t_unstable:.2f} s",
+                color="red", va="top", fontsize=8)
+
+
+def _pair_figure(runs: Mapping[str, RunResult], scenario: str, name: str, kind: str,
+                 out: Path) -> Path:
+    plt = _pyplot()
+    ctrls = [c for c in ("baseline", "augmented") if c in runs]
+    fig, axes = plt.subplots(len(ctrls), 2, figsize=(11, 3.2 * len(ctrls) + 0.6), squeeze=False,
+                             sharex=True)
+    for row, ctrl in enumerate(ctrls):
+        r = runs[ctrl]
+        if kind == "tracking":
+            series = [(r.signal("V") - r.signal("V_ref"), "V - V_ref [ft/s]"),
+                      ((r.signal("gamma") - r.signal("gamma_ref")) * DEG,
+                       "gamma - gamma_ref [deg]")]
+        else:
+            series = [(r.signal("Phi"), "Phi [-]"), (r.signal("delta_e") * DEG, "delta_e [deg]")]
+        for col, (y, label) in enumerate(series):
+            ax = axes[row][col]
+            ax.plot(r.time, y, lw=0.8, color="C0" if ctrl == "baseline" else "C2")
+            ax.set_ylabel(label)
+            ax.set_title(f"{ctrl}", fontsize=9)
+            ax.grid(True, alpha=0.3)
+            _mark(ax, r)
+        for col in range(2):
+            axes[-1][col].set_xlabel("time [s]")
+    num = SCENARIO_FIGURES.get(scenario)
+    what = "Tracking errors" if kind == "tracking" else "Control inputs"
+    fignum = f"Figure {num + (kind != 'tracking')} - " if num else ""
+    fig.suptitle(f"{fignum}{what}: scenario {scenario} ({name}). Above: baseline, below: "
+                 "L1 augmented")
+    fig.tight_layout()
+    stem = f"fig{num + (kind != 'tracking'):02d}_" if num else "fig_"
+    return _save(fig, out / "figures" / f"{stem}{scenario}_{kind}.png")
+
+
+def plot_scenario(runs: Mapping[str, RunResult], scenario: str, name: str,
+                  out: str | os.PathLike[str]) -> list[Path]:
+    """Tracking-error and control-input figures of one scenario (``runs`` by controller)."""
+    usable = {c: r for c, r in runs.items() if r.status in ("ok", "unstable") and r.data.size}
+    if not usable:
+        return []
+    return [_pair_figure(usable, scenario, name, k, Path(out)) for k in ("tracking", "controls")]
+
+
+def plot_all(results: Sequence[RunResult], out: str | os.PathLike[str],
+             names: Mapping[str, str] | None = None) -> list[Path]:
+    """Figure 4 (from the first usable run) and the per-scenario figures."""
+    paths: list[Path] = []
+    usable = [r for r in results if r.status in ("ok", "unstable") and r.data.size]
+    if not usable:
+        return paths
+    longest = max(usable, key=lambda r: r.time[-1])
+    paths.append(plot_reference(longest, out))
+    by_scen: dict[str, dict[str, RunResult]] = {}
+    for r in usable:
+        by_scen.setdefault(r.spec.scenario, {})[r.spec.controller] = r
+    for scen, runs in by_scen.items():
+        paths += plot_scenario(runs, scen, (names or {}).get(scen, ""), out)
+    return paths

@@ -1,0 +1,153 @@
+"""Output files of SPEC section 6, each written atomically (temp file in the same directory, then
+``os.replace``), so that an interrupted run never leaves a half-written file.
+
+- ``OUT/timeseries/<name>.csv``: quoted header, first column ``time``, then :data:`TIMESERIES_COLUMNS`
+  and the augmentation signals present, one row per logged step.
+- ``OUT/metrics.csv`` and ``OUT/metrics.md`` (see :mod:`cosim.metrics`).
+- ``OUT/run_metadata.json``: tool versions, FMU GUIDs, seeds, scheme, engine, wall time per run.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import platform
+import sys
+import tempfile
+from importlib import metadata as _md
+from pathlib import Path
+from typing import Any, Iterable, Mapping, Sequence
+
+import numpy as np
+
+from cosim.runtypes import RunResult
+
+#: Columns every time series has (SPEC section 6), after ``time``.
+TIMESERIES_COLUMNS: tuple[str, ...] = (
+    "V", "V_ref", "gamma", "gamma_ref", "theta", "q", "h", "alpha", "Phi", "delta_e", "Phi_c",
+    "delta_e_c")
+#: Further columns written when the run has them.
+EXTRA_COLUMNS: tuple[str, ...] = (
+    "Phi_b", "delta_e_b", "Phi_a", "delta_e_a", "theta_c", "q_c", "eta1", "eta2",
+    "d_Phi", "d_delta_e")
+
+
+def atomic_write(path: str | os.PathLike[str], data: str | bytes) -> Path:
+    """Write ``data`` to ``path`` atomically (parent directories are created)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data.encode("utf-8") if isinstance(data, str) else data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
+    return path
+
+
+def timeseries_columns(result: RunResult, full: bool = False) -> list[str]:
+    """Columns of the time series of ``result`` (all logged signals when ``full``)."""
+    if full:
+        return list(result.names)
+    cols = [c for c in TIMESERIES_COLUMNS if result.has(c)]
+    cols += [c for c in EXTRA_COLUMNS if result.has(c) and c not in cols]
+    return cols
+
+
+def timeseries_csv(result: RunResult, full: bool = False) -> str:
+    """Time-series CSV text of a run (quoted header; values with 12 significant digits)."""
+    cols = timeseries_columns(result, full)
+    idx = [result.names.index(c) for c in cols]
+    table = np.column_stack([result.time] + [result.data[:, i] for i in idx]) \
+        if result.data.size else np.zeros((0, len(cols) + 1))
+    table = table + 0.0  # no "-0" in the file
+    buf = io.StringIO()
+    buf.write(",".join(f'"{c}"' for c in ["time"] + cols) + "\n")
+    fmt = ["%.10g"] + ["%.12g"] * len(cols)
+    np.savetxt(buf, table, fmt=fmt, delimiter=",")
+    return buf.getvalue()
+
+
+def write_timeseries(out: str | os.PathLike[str], result: RunResult, full: bool = False) -> Path:
+    """Write ``OUT/timeseries/<name>.csv``."""
+    return atomic_write(Path(out) / "timeseries" / f"{result.spec.name}.csv",
+                        timeseries_csv(result, full))
+
+
+def read_timeseries(path: str | os.PathLike[str]) -> dict[str, np.ndarray]:
+    """Read a time-series CSV back into ``{column: array}``."""
+    with open(path, encoding="utf-8") as f:
+        header = [h.strip().strip('"') for h in f.readline().strip().split(",")]
+        data = np.loadtxt(f, delimiter=",", ndmin=2)
+    return {h: data[:, i] for i, h in enumerate(header)}
+
+
+def tool_versions() -> dict[str, str]:
+    """Versions of Python and the packages the master depends on."""
+    out = {"python": sys.version.split()[0], "platform": platform.platform()}
+    for pkg in ("numpy", "scipy", "fmpy", "pythonfmu", "dask", "distributed", "matplotlib",
+                "hypersonic-l1-cosim"):
+        try:
+            out[pkg] = _md.version(pkg)
+        except _md.PackageNotFoundError:
+            out[pkg] = "not installed"
+    return out
+
+
+def run_record(result: RunResult) -> dict[str, Any]:
+    """The metadata of one run as plain JSON values."""
+    s = result.spec
+    info = dict(result.info)
+    return {
+        "name": s.name, "scenario": s.scenario, "controller": s.controller,
+        "status": result.status, "t_unstable": result.t_unstable, "message": result.message,
+        "engine": s.engine, "scheme": s.scheme, "seed": s.seed, "t_end": s.t_end,
+        "step": s.step, "dropped_components": list(s.drop),
+        "wall_time_s": info.pop("wall_time_s", None), "steps": info.pop("steps", None),
+        "fmu_guids": info.pop("guids", {}), "calculated": result.calculated,
+        "fmu_messages": result.fmu_messages[:50], **_jsonable(info),
+    }
+
+
+def _jsonable(x: Any) -> Any:
+    if isinstance(x, Mapping):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, (np.floating, np.integer, np.bool_)):
+        return x.item()
+    return x
+
+
+def write_metadata(out: str | os.PathLike[str], results: Iterable[RunResult],
+                   extra: Mapping[str, Any] | None = None) -> Path:
+    """Write ``OUT/run_metadata.json`` (tool versions, options, one record per run)."""
+    doc = {"tools": tool_versions(), **_jsonable(dict(extra or {})),
+           "runs": [run_record(r) for r in results]}
+    return atomic_write(Path(out) / "run_metadata.json", json.dumps(doc, indent=2) + "\n")
+
+
+def write_metrics(out: str | os.PathLike[str], results: Sequence[RunResult],
+                  paper: Mapping[str, Any] | None = None) -> tuple[Path, Path]:
+    """Write ``OUT/metrics.csv`` and ``OUT/metrics.md`` for the given runs."""
+    from cosim.metrics import metrics_csv, metrics_markdown, run_metrics
+
+    rows = [row for r in results for row in run_metrics(r)]
+    failures = {r.spec.name: r.message for r in results if r.status == "error"}
+    if paper is None:
+        try:
+            from hsvl1.parameters import load_paper_results
+
+            paper = load_paper_results()
+        except Exception:  # the tables are a comparison aid, not required
+            paper = {}
+    return (atomic_write(Path(out) / "metrics.csv", metrics_csv(rows)),
+            atomic_write(Path(out) / "metrics.md", metrics_markdown(rows, paper, failures)))

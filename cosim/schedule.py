@@ -1,0 +1,422 @@
+"""Signal layout, execution order, start values and the fixed-step loop shared by both engines.
+
+Both engines (:mod:`cosim.master` through FMI, :mod:`cosim.direct` in-process) build the same
+:class:`Schedule` from the same system description and run the same :func:`run_loop`; they differ
+only in how one unit is initialized and stepped (a *driver*). That is what makes them agree bit for
+bit in Gauss-Seidel mode.
+
+Signal vector
+-------------
+All values exchanged live in one float64 vector ``sig``:
+
+``[ sampled units' outputs | continuous units' outputs | calculated parameters | free inputs ]``
+
+Each unit's outputs are contiguous, so an FMU writes them in place with one ``getReal``. An input that
+no connection feeds gets a slot in the *free inputs* region holding its start value, so every input
+is gathered by one index array.
+
+Timing of the logged rows (``hsvl1.block`` convention)
+------------------------------------------------------
+Row ``k`` is time ``t_k = k h``. After the step at ``t_k`` a sampled unit's outputs are those it holds
+over ``[t_k, t_{k+1})`` and go to row ``k``; a continuous unit's outputs are valid at ``t_{k+1}`` and go
+to row ``k + 1``. Row 0 of the continuous units is the initialized state; the sampled units' last row
+repeats the values held over the last step.
+
+Initialization
+--------------
+In initialization mode the units are visited in execution order, each given its inputs from the
+current signal values and read back; sweeps repeat until no signal changes (at most
+``len(units) + 2`` sweeps), so that the vehicle's trim outputs reach the controllers.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Callable, Mapping, Protocol, Sequence
+
+import numpy as np
+
+from cosim.runtypes import CONTINUOUS_MODELS, ConfigError, RunSpec, StartValue
+from cosim.ssp import SystemDescription
+
+
+@dataclass(frozen=True)
+class UnitInfo:
+    """Variables of one unit, as the engine sees them.
+
+    Attributes
+    ----------
+    name, model_name : str
+    inputs : tuple of str
+        Real inputs, in the order the unit takes them.
+    input_starts : tuple of float
+        Their start values.
+    outputs : tuple of str
+        Real outputs in the order the unit gives them.
+    calculated : tuple of str
+        Real calculated parameters.
+    parameters : dict of str to str
+        Settable variables (parameters, inputs) to their kind ``real|integer|boolean``.
+    """
+
+    name: str
+    model_name: str
+    inputs: tuple[str, ...]
+    input_starts: tuple[float, ...]
+    outputs: tuple[str, ...]
+    calculated: tuple[str, ...] = ()
+    parameters: dict[str, str] = field(default_factory=dict)
+
+    @property
+    def continuous(self) -> bool:
+        """True for a unit whose outputs after a step are valid at the end of the step."""
+        return self.model_name in CONTINUOUS_MODELS
+
+
+@dataclass
+class UnitSlots:
+    """Where one unit's values sit in the signal vector."""
+
+    info: UnitInfo
+    out_start: int
+    calc_start: int
+    in_idx: np.ndarray
+    param_links: list[tuple[str, int]] = field(default_factory=list)
+
+    @property
+    def out_stop(self) -> int:
+        """End (exclusive) of the output slice."""
+        return self.out_start + len(self.info.outputs)
+
+    @property
+    def calc_stop(self) -> int:
+        """End (exclusive) of the calculated-parameter slice."""
+        return self.calc_start + len(self.info.calculated)
+
+
+@dataclass
+class Schedule:
+    """Execution order and signal layout of one system (see the module docstring)."""
+
+    units: list[UnitSlots]
+    n_signals: int
+    n_sampled: int
+    n_logged: int
+    names: tuple[str, ...]
+    free_inputs: dict[tuple[str, str], int]
+    index: dict[tuple[str, str], int]
+
+    def unit(self, name: str) -> UnitSlots:
+        """Slots of the unit called ``name`` (component or model name)."""
+        for u in self.units:
+            if u.info.name == name:
+                return u
+        for u in self.units:
+            if u.info.model_name == name:
+                return u
+        raise KeyError(name)
+
+    def find(self, model: str, var: str) -> int | None:
+        """Signal index of output/calculated ``var`` of the unit with that model name, if any."""
+        for u in self.units:
+            if u.info.model_name == model or u.info.name == model:
+                return self.index.get((u.info.name, var))
+        return None
+
+
+def execution_order(system: SystemDescription, order: Sequence[str]) -> list[str]:
+    """Component names in execution order: those named (or whose model is named) in ``order``
+    first, in that order, then the rest in SSD order."""
+    rank: dict[str, int] = {}
+    for c in system.components:
+        for i, key in enumerate(order):
+            if key in (c.name, c.model_name):
+                rank[c.name] = i
+                break
+    named = sorted((c.name for c in system.components if c.name in rank), key=rank.__getitem__)
+    return named + [c.name for c in system.components if c.name not in rank]
+
+
+def build_schedule(system: SystemDescription, infos: Mapping[str, UnitInfo],
+                   order: Sequence[str]) -> Schedule:
+    """Lay out the signal vector and resolve every connection to an index.
+
+    Raises
+    ------
+    ConfigError
+        If a connection names a variable that is not an output/calculated parameter of its start
+        or not an input/parameter of its end.
+    """
+    names_in_order = execution_order(system, order)
+    units = [infos[n] for n in names_in_order]
+    index: dict[tuple[str, str], int] = {}
+    out_start: dict[str, int] = {}
+    pos = 0
+    n_sampled = 0
+    for continuous in (False, True):
+        for u in units:
+            if u.continuous != continuous:
+                continue
+            out_start[u.name] = pos
+            for n in u.outputs:
+                index[(u.name, n)] = pos
+                pos += 1
+        if not continuous:
+            n_sampled = pos
+    n_logged = pos
+    calc_start: dict[str, int] = {}
+    for u in units:
+        calc_start[u.name] = pos
+        for n in u.calculated:
+            index[(u.name, n)] = pos
+            pos += 1
+    feeds: dict[tuple[str, str], int] = {}
+    param_links: dict[str, list[tuple[str, int]]] = {u.name: [] for u in units}
+    for k in system.connections:
+        src = index.get((k.start_element, k.start_connector))
+        if src is None:
+            raise ConfigError(f"connection {k}: {k.start_element} has no output "
+                              f"{k.start_connector!r}")
+        end = infos[k.end_element]
+        if k.end_connector in end.inputs:
+            feeds[(k.end_element, k.end_connector)] = src
+        elif end.parameters.get(k.end_connector) == "real":
+            param_links[k.end_element].append((k.end_connector, src))
+        else:
+            raise ConfigError(f"connection {k}: {k.end_element} has no real input or parameter "
+                              f"{k.end_connector!r}")
+    free: dict[tuple[str, str], int] = {}
+    slots = []
+    for u in units:
+        idx = []
+        for n in u.inputs:
+            if (u.name, n) in feeds:
+                idx.append(feeds[(u.name, n)])
+            else:
+                free[(u.name, n)] = pos
+                idx.append(pos)
+                pos += 1
+        slots.append(UnitSlots(u, out_start[u.name], calc_start[u.name],
+                               np.asarray(idx, dtype=np.intp), param_links[u.name]))
+    # column names: plain where unique, Component.name otherwise
+    counts: dict[str, int] = {}
+    for u in units:
+        for n in u.outputs:
+            counts[n] = counts.get(n, 0) + 1
+    col = [""] * n_logged
+    for u in units:
+        for n in u.outputs:
+            col[index[(u.name, n)]] = n if counts[n] == 1 else f"{u.name}.{n}"
+    return Schedule(slots, pos, n_sampled, n_logged, tuple(col), free, index)
+
+
+def parse_value(raw: str) -> StartValue:
+    """Parse a ``--set`` value: ``true``/``false``, an integer or a float.
+
+    Raises
+    ------
+    ConfigError
+        If ``raw`` is none of these.
+    """
+    low = raw.strip().lower()
+    if low in ("true", "false"):
+        return low == "true"
+    try:
+        return int(low)
+    except ValueError:
+        pass
+    try:
+        return float(low)
+    except ValueError:
+        raise ConfigError(f"value {raw!r} is not a number or true/false") from None
+
+
+def split_target(target: str) -> tuple[str, str]:
+    """Split ``"Component.variable"`` at the first dot (variables may contain dots/brackets)."""
+    comp, dot, var = target.partition(".")
+    if not dot or not comp or not var:
+        raise ConfigError(f"start value target {target!r} is not Component.variable")
+    return comp, var
+
+
+def resolve_start_values(system: SystemDescription, infos: Mapping[str, UnitInfo],
+                         start_values: Mapping[str, StartValue], seed: int | None,
+                         ignore: Sequence[str] = ()) -> dict[str, dict[str, StartValue]]:
+    """Per-component typed start values: SSD bindings, then ``start_values``, then the seed.
+
+    Parameters
+    ----------
+    system : SystemDescription
+        The system actually run.
+    infos : mapping
+        :class:`UnitInfo` by component name.
+    start_values : mapping
+        ``{"Component.variable": value}``; the component may be given by its model name.
+    seed : int or None
+        Set on every component with an integer ``seed`` variable unless given explicitly.
+    ignore : sequence of str
+        Components (or model names) that were dropped: their targets are skipped silently.
+
+    Raises
+    ------
+    ConfigError
+        For an unknown component or variable, or a value of the wrong type.
+    """
+    out: dict[str, dict[str, StartValue]] = {c.name: dict(c.start_values)
+                                             for c in system.components}
+    for target, value in start_values.items():
+        comp, var = split_target(target)
+        if comp in ignore:
+            continue
+        try:
+            c = system.component(comp)
+        except KeyError:
+            raise ConfigError(f"unknown start value target {target!r}: no component "
+                              f"{comp!r}") from None
+        kind = infos[c.name].parameters.get(var)
+        if kind is None:
+            raise ConfigError(f"unknown start value target {target!r}: {c.name} has no "
+                              f"settable variable {var!r}")
+        out[c.name][var] = coerce(value, kind, target)
+    if seed is not None:
+        for c in system.components:
+            if infos[c.name].parameters.get("seed") == "integer" and "seed" not in out[c.name]:
+                out[c.name]["seed"] = int(seed)
+    return out
+
+
+def coerce(value: StartValue, kind: str, target: str) -> StartValue:
+    """Convert ``value`` to ``kind`` (``real|integer|boolean``) or raise :class:`ConfigError`."""
+    if kind == "real":
+        if isinstance(value, bool):
+            raise ConfigError(f"{target} is Real, got {value!r}")
+        return float(value)
+    if kind == "integer":
+        if isinstance(value, bool) or float(value) != int(value):
+            raise ConfigError(f"{target} is Integer, got {value!r}")
+        return int(value)
+    if kind == "boolean":
+        if isinstance(value, bool):
+            return value
+        if value in (0, 1):
+            return bool(value)
+        raise ConfigError(f"{target} is Boolean, got {value!r}")
+    raise ConfigError(f"{target} has unsupported type {kind}")
+
+
+# -- the loop ---------------------------------------------------------------------------------------
+
+class Driver(Protocol):
+    """How an engine initializes and steps one unit (see :mod:`cosim.master`, :mod:`cosim.direct`)."""
+
+    def init_visit(self, sig: np.ndarray) -> None:
+        """In initialization: push inputs (and linked parameters) from ``sig``, read back outputs
+        and calculated parameters into ``sig``."""
+
+    def stepper(self, src: np.ndarray, sig: np.ndarray, h: float) -> Callable[[float], None]:
+        """A function ``step(t)`` reading inputs from ``src`` and writing outputs into ``sig``."""
+
+
+class StepError(RuntimeError):
+    """A unit failed; the message names component, time and call."""
+
+    def __init__(self, message: str, component: str = "", time: float | None = None,
+                 call: str = "") -> None:
+        super().__init__(message)
+        self.component, self.time, self.call = component, time, call
+
+
+def initialize(drivers: Sequence[Driver], sig: np.ndarray, n_check: int) -> int:
+    """Initialization sweeps in execution order until ``sig[:n_check]`` stops changing.
+
+    Returns
+    -------
+    int
+        Number of sweeps made; ``-1`` if the values had not settled after the last sweep.
+    """
+    max_sweeps = len(drivers) + 2
+    last = sig.copy()
+    for sweep in range(1, max_sweeps + 1):
+        for d in drivers:
+            d.init_visit(sig)
+        if np.array_equal(sig[:n_check], last[:n_check], equal_nan=True) and sweep > 1:
+            return sweep
+        last[:] = sig
+    return -1
+
+
+@dataclass
+class LoopOutcome:
+    """What :func:`run_loop` returns: rows filled, status and reason."""
+
+    rows: int
+    status: str
+    t_stop: float | None = None
+    message: str = ""
+
+
+def run_loop(schedule: Schedule, steppers: Sequence[Callable[[float], None]], sig: np.ndarray,
+             prev: np.ndarray | None, data: np.ndarray, spec: RunSpec,
+             progress: Callable[[int], None] | None = None) -> LoopOutcome:
+    """Fixed-step loop ``t_k = k h``; fills ``data`` (``n_steps + 1`` rows) as described above.
+
+    ``prev`` is the snapshot buffer of the Jacobi scheme (``None`` for Gauss-Seidel: every unit
+    then reads ``sig`` as updated by the units before it).
+    """
+    n = spec.n_steps()
+    h = spec.step
+    S, L = schedule.n_sampled, schedule.n_logged
+    data[0, :L] = sig[:L]
+    ia = schedule.find("HypersonicVehicle", "alpha")
+    iv = schedule.find("HypersonicVehicle", "V")
+    ir = schedule.find("ReferenceGenerator", "V_ref")
+    amax = math.radians(spec.envelope.alpha_max_deg)
+    vmax = spec.envelope.dV_max
+    check_a = ia is not None
+    check_v = iv is not None and ir is not None
+    ia = ia or 0
+    iv = iv or 0
+    ir = ir or 0
+    logged = sig[:L]
+    add = np.add.reduce
+    copyto = np.copyto
+    every = max(1, n // 200)
+    k = 0
+    try:
+        for k in range(n):
+            t = k * h
+            if prev is not None:
+                copyto(prev, sig)
+            for step in steppers:
+                step(t)
+            data[k, :S] = sig[:S]
+            data[k + 1, S:L] = sig[S:L]
+            s = float(add(logged))
+            if s - s != 0.0:
+                bad = [schedule.names[i] for i in range(L) if not math.isfinite(sig[i])]
+                return _stop(data, k, S, "unstable", f"non-finite {', '.join(bad[:4])}", h)
+            if check_a and not abs(sig[ia]) <= amax:
+                return _stop(data, k, S, "unstable",
+                             f"|alpha| = {math.degrees(abs(sig[ia])):.3g} deg > "
+                             f"{spec.envelope.alpha_max_deg:g} deg", h)
+            if check_v and not abs(sig[iv] - sig[ir]) <= vmax:
+                return _stop(data, k, S, "unstable",
+                             f"|V - V_ref| = {abs(sig[iv] - sig[ir]):.4g} ft/s > "
+                             f"{vmax:g} ft/s", h)
+            if progress is not None and k % every == 0:
+                progress(k)
+    except StepError as exc:
+        if k > 0:
+            data[k, :S] = data[k - 1, :S]
+        return LoopOutcome(k + 1, "error", k * h, str(exc))
+    data[n, :S] = data[n - 1, :S]
+    if progress is not None:
+        progress(n)
+    return LoopOutcome(n + 1, "ok")
+
+
+def _stop(data: np.ndarray, k: int, S: int, status: str, why: str, h: float) -> LoopOutcome:
+    data[k + 1, :S] = data[k, :S]
+    t = (k + 1) * h
+    return LoopOutcome(k + 2, status, t, f"{why} at t = {t:.2f} s")
