@@ -1,0 +1,325 @@
+"""The three L1 augmenters ``L1Velocity``, ``L1FlightPath``, ``L1Pitch`` (seed 3.2, SPEC 3).
+
+Each wraps one :class:`hsvl1.l1_law.ScalarL1Loop` and differs only in its state, reference, control
+and input gain ``b(t)`` (recomputed every sample with the *nominal* parameters at the measured state,
+seed 3.2.2 and Appendix):
+
+=================  ==========  ==============  =================  ===============================
+block              state x     reference r     control u          b(t)
+=================  ==========  ==============  =================  ===============================
+``L1Velocity``     ``V``       ``V_ref``       ``Phi_a``          ``R_Phi`` (> 0)
+``L1FlightPath``   ``gamma``   ``gamma_ref``   ``theta_c``        ``-N_alpha`` (> 0)
+``L1Pitch``        ``q``       ``q_c``         ``delta_e_a``      ``M_delta_e`` (< 0)
+=================  ==========  ==============  =================  ===============================
+
+Deviation coordinates (design decision). At the first :meth:`do_step` each block latches the measured
+state ``y0`` (and the flight-path block also ``theta0 = gamma0 + alpha0``); the loop then works on
+``x = y - y0`` and ``r = r_ref - y0``, with predictor, accumulator, estimate and filter starting at zero,
+so that a trimmed vehicle with ``r_ref(t_0) = y0`` sees no start-up transient. Outputs are reported
+in absolute terms where that is meaningful: ``V_hat = V0 + x^``, ``gamma_hat = gamma0 + x^``,
+``q_hat = q0 + x^``, ``theta_c = theta0 + u``; ``Phi_a``, ``delta_e_a`` are increments (added by the
+baseline to trim and baseline commands), ``q_c = d theta_c/dt`` is taken from the second filter state
+(``D_gamma`` is second order), not by differencing.
+
+How ``theta_c`` is consumed: only through ``q_c``, which :class:`L1Pitch` tracks with ``delta_e_a``
+(seed 3.2.3, Figure 3). The baseline does not read ``theta_c``; its pitch error stays
+``theta - (gamma_ref + alpha_trim)`` (SPEC 3). ``theta_c`` is an output for plotting and diagnosis.
+
+Sampled timing (see :mod:`hsvl1.block`): ``do_step(t_k, h, inputs(t_k))`` computes ``x~_k``,
+``sigma^_k`` from the inputs at ``t_k`` and holds over ``[t_k, t_{k+1})`` the outputs
+``u_k = C z_k`` (filter output at ``t_k``), ``x^_k`` (the prediction for ``t_k``) and ``sigma^_k``, then
+advances predictor and filter to ``t_{k+1}``. The control output therefore depends on the inputs of
+earlier samples only (the filter is strictly proper); ``sigma_hat`` depends on the current inputs;
+the absolute ``*_hat``/``theta_c`` outputs depend on the current state input through the latch at the
+first step. ``depends_on`` declares exactly that. ``initialize`` resets the loop and sets provisional
+outputs (zero controls, hats equal to the inputs given); the latch happens at the first ``do_step``,
+so inputs not yet valid during FMI initialization cannot corrupt it.
+
+Refusals: a step ``h`` different from ``T_s`` (relative tolerance 1e-9), a non-finite input or an
+input gain that is zero or non-finite raise :class:`~hsvl1.block.BlockInputError` with the state
+unchanged; invalid parameters raise :class:`~hsvl1.block.BlockParameterError` in ``__init__``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, ClassVar, Mapping, Sequence
+
+from hsvl1 import design
+from hsvl1.block import Block, BlockInputError, BlockParameterError, Variable
+from hsvl1.l1_law import FilterRealization, ScalarL1Loop, integrator_filter, second_order_filter
+from hsvl1.parameters import PARAMETER_ENTRIES, VehicleParameters
+
+_NOM = VehicleParameters.nominal()
+_STEP_TOL = 1e-9
+
+
+# -- input gains from the Appendix, nominal parameters, plain floats -------------------------------
+def b_velocity(alpha: float, c: VehicleParameters = _NOM) -> float:
+    """``b_V = R_Phi = (dT/dPhi) cos(alpha) / m`` (Appendix), ``dT/dPhi`` from eqs. 2-3."""
+    a2 = alpha * alpha
+    T_Phi = c.beta1 * a2 * alpha + c.beta3 * a2 + c.beta5 * alpha + c.beta7
+    return T_Phi * math.cos(alpha) / c.m
+
+
+def b_flight_path(V: float, alpha: float, h: float, Phi: float,
+                  c: VehicleParameters = _NOM) -> float:
+    """``b_gamma = -N_alpha = (T_alpha sin(alpha) + T cos(alpha) + qbar S CL_a) / (m V)`` (Appendix)."""
+    a2 = alpha * alpha
+    C3 = c.beta1 * Phi + c.beta2
+    C2 = c.beta3 * Phi + c.beta4
+    C1 = c.beta5 * Phi + c.beta6
+    C0 = c.beta7 * Phi + c.beta8
+    T = C3 * a2 * alpha + C2 * a2 + C1 * alpha + C0                      # eq. 2
+    T_a = 3.0 * C3 * a2 + 2.0 * C2 * alpha + C1
+    qbar = 0.5 * c.rho0 * math.exp(-(h - c.h0) / c.hs) * V * V           # eq. 4
+    return (T_a * math.sin(alpha) + T * math.cos(alpha) + qbar * c.S * c.CL_a) / (c.m * V)
+
+
+def b_pitch(V: float, h: float, c: VehicleParameters = _NOM) -> float:
+    """``b_q = M_delta_e = qbar S cbar c_e / Iyy`` (Appendix)."""
+    qbar = 0.5 * c.rho0 * math.exp(-(h - c.h0) / c.hs) * V * V           # eq. 4
+    return qbar * c.S * c.cbar * c.ce / c.Iyy
+
+
+# -- shared machinery --------------------------------------------------------------------------------
+def _common_parameters(loop: Mapping[str, float], unit_k: str, unit_b: str) -> tuple[Variable, ...]:
+    return (
+        Variable("A_m", "1/s", "desired pole of the state predictor (eq. 17), < 0", loop["A_m"]),
+        Variable("k", unit_k, "feedback gain of the control law (eq. 20), > 0", loop["k"]),
+        Variable("omega_0", "-", f"nominal input gain (eq. 17), > 0; b(t) in {unit_b}",
+                 loop["omega_0"]),
+        Variable("T_s", "s", "adaptation sample period = communication step (seed 3.2.2)",
+                 design.T_S),
+        Variable("accumulator", "-", "modified piecewise-constant law with accumulator h "
+                 "(eq. 18); false holds h at 0 (standard law)", 1.0, "boolean"),
+    )
+
+
+class _L1Block(Block):
+    """Common logic of the three augmenters; subclasses define the signal mapping."""
+
+    #: Index in INPUTS of the measured state and of the reference.
+    _X: ClassVar[int] = 0
+    _R: ClassVar[int] = 1
+
+    def __init__(self, parameters: Mapping[str, float] | None = None) -> None:
+        super().__init__(parameters)
+        p = self.parameters
+        if not p["A_m"] < 0.0:
+            raise BlockParameterError(
+                f"{self.MODEL_NAME}: parameter A_m must be < 0 (Hurwitz), got {p['A_m']!r}")
+        self.require_positive("k", "omega_0", "T_s", *self._filter_parameter_names())
+        try:
+            self.loop = ScalarL1Loop(p["A_m"], p["k"], p["omega_0"], p["T_s"], self._filter(),
+                                     use_accumulator=p["accumulator"])
+        except ValueError as exc:
+            raise BlockParameterError(f"{self.MODEL_NAME}: {exc}") from None
+        self.T_s = p["T_s"]
+        self.y0: float | None = None
+        self.k_next = 0
+        self._out = [v.start for v in self.OUTPUTS]
+
+    # hooks
+    def _filter(self) -> FilterRealization:
+        return integrator_filter()
+
+    def _filter_parameter_names(self) -> tuple[str, ...]:
+        return ()
+
+    def _b(self, inputs: Sequence[float]) -> float:
+        raise NotImplementedError
+
+    def _latch(self, inputs: Sequence[float]) -> None:
+        self.y0 = inputs[self._X]
+
+    def _provisional(self, inputs: Sequence[float]) -> list[float]:
+        raise NotImplementedError
+
+    def _make_outputs(self, u: float, x_hat: float, sigma_hat: float) -> list[float]:
+        raise NotImplementedError
+
+    # -- Block interface -------------------------------------------------------------------------
+    def initialize(self, inputs: Sequence[float]) -> None:
+        """Reset the loop; provisional outputs (zero control, hats = inputs); latch at first step."""
+        self.check_inputs(inputs)
+        self.loop.reset()
+        self.y0 = None
+        self.k_next = 0
+        self._out = self._provisional(inputs)
+
+    def do_step(self, t: float, h: float, inputs: Sequence[float]) -> None:
+        """One adaptation sample at ``t_k`` (eqs. 17-20); see the module docstring for timing.
+
+        Raises
+        ------
+        BlockInputError
+            If ``h`` differs from ``T_s``, an input is not finite, or ``b(t)`` is zero/non-finite.
+        """
+        if not (math.isfinite(h) and abs(h - self.T_s) <= _STEP_TOL * self.T_s):
+            raise BlockInputError(
+                f"{self.MODEL_NAME}: communication step h={h!r} s differs from T_s={self.T_s!r} s; "
+                "the L1 law is discretized for T_s only, step refused")
+        self.check_inputs(inputs)
+        b = self._b(inputs)
+        if not (math.isfinite(b) and b != 0.0):
+            raise BlockInputError(
+                f"{self.MODEL_NAME}: input gain b(t)={b!r} from the inputs is not usable; "
+                "step refused")
+        if self.y0 is None:
+            self._latch(inputs)
+        y0 = self.y0
+        x = inputs[self._X] - y0                                           # deviation coordinates
+        r = inputs[self._R] - y0
+        x_hat_k = self.loop.x_hat
+        u = self.loop.step(x, r, b)                                        # eqs. 17-20
+        self._out = self._make_outputs(u, x_hat_k, self.loop.sigma_hat)
+        self.k_next += 1
+
+    def outputs(self) -> list[float]:
+        """Held outputs in :attr:`OUTPUTS` order."""
+        return self._out
+
+    def get_state(self) -> dict[str, Any]:
+        """Loop state, latched offsets, step counter and held outputs (JSON-serializable)."""
+        return {"loop": self.loop.get_state(), "latch": self._latch_state(),
+                "k_next": self.k_next, "outputs": list(self._out)}
+
+    def set_state(self, state: Mapping[str, Any]) -> None:
+        """Restore :meth:`get_state`."""
+        self.loop.set_state(state["loop"])
+        self._set_latch_state(state["latch"])
+        self.k_next = int(state["k_next"])
+        self._out = [float(v) for v in state["outputs"]]
+
+    def _latch_state(self) -> list[float] | None:
+        return None if self.y0 is None else [self.y0]
+
+    def _set_latch_state(self, latch: list[float] | None) -> None:
+        self.y0 = None if latch is None else float(latch[0])
+
+
+class L1Velocity(_L1Block):
+    """Outer-loop L1 augmenter, velocity channel: ``Phi_a`` so that ``V`` tracks ``V_ref``."""
+
+    MODEL_NAME = "L1Velocity"
+    DESCRIPTION = "L1 adaptive augmentation of the velocity channel (seed 3.2.2), output Phi_a"
+    INPUTS = (
+        Variable("V", "ft/s", "measured airspeed", PARAMETER_ENTRIES["V_init"].value),
+        Variable("V_ref", "ft/s", "velocity reference", PARAMETER_ENTRIES["V_init"].value),
+        Variable("alpha", "rad", "measured angle of attack (for b_V = R_Phi)", 0.0),
+        Variable("h", "ft", "measured altitude (not used by R_Phi; kept for the interface)",
+                 PARAMETER_ENTRIES["h_init"].value),
+        Variable("Phi", "-", "actual fuel-to-air ratio (not used by R_Phi; interface)", 0.0),
+    )
+    OUTPUTS = (
+        Variable("Phi_a", "-", "fuel-to-air ratio augmentation (eq. 20)", 0.0, depends_on=()),
+        Variable("V_hat", "ft/s", "state predictor V0 + V^ (eq. 17)",
+                 PARAMETER_ENTRIES["V_init"].value, depends_on=("V",)),
+        Variable("sigma_hat", "-", "adaptive estimate (eq. 18), in Phi units", 0.0,
+                 depends_on=("V", "alpha")),
+    )
+    PARAMETERS = _common_parameters(design.VELOCITY, "1/s", "ft/s^2")
+
+    def _b(self, inputs: Sequence[float]) -> float:
+        return b_velocity(inputs[2])                                       # b_V = R_Phi
+
+    def _provisional(self, inputs: Sequence[float]) -> list[float]:
+        return [0.0, inputs[0], 0.0]
+
+    def _make_outputs(self, u: float, x_hat: float, sigma_hat: float) -> list[float]:
+        return [u, self.y0 + x_hat, sigma_hat]
+
+
+class L1FlightPath(_L1Block):
+    """Outer-loop L1 augmenter, flight-path channel: virtual command ``theta_c`` and ``q_c``."""
+
+    MODEL_NAME = "L1FlightPath"
+    DESCRIPTION = ("L1 adaptive augmentation of the flight-path channel (seed 3.2.2), outputs the "
+                   "virtual pitch command theta_c and its rate q_c")
+    INPUTS = (
+        Variable("gamma", "rad", "measured flight-path angle", 0.0),
+        Variable("gamma_ref", "rad", "flight-path reference", 0.0),
+        Variable("V", "ft/s", "measured airspeed", PARAMETER_ENTRIES["V_init"].value),
+        Variable("alpha", "rad", "measured angle of attack", 0.0),
+        Variable("h", "ft", "measured altitude", PARAMETER_ENTRIES["h_init"].value),
+        Variable("Phi", "-", "actual fuel-to-air ratio", 0.0),
+    )
+    OUTPUTS = (
+        Variable("theta_c", "rad", "virtual pitch command theta0 + u (eq. 20), absolute", 0.0,
+                 depends_on=("gamma", "alpha")),
+        Variable("q_c", "rad/s", "d theta_c/dt from the filter state", 0.0, depends_on=()),
+        Variable("gamma_hat", "rad", "state predictor gamma0 + gamma^ (eq. 17)", 0.0,
+                 depends_on=("gamma",)),
+        Variable("sigma_hat", "rad", "adaptive estimate (eq. 18), in theta units", 0.0,
+                 depends_on=("gamma", "V", "alpha", "h", "Phi")),
+    )
+    PARAMETERS = _common_parameters(design.FLIGHT_PATH, "1/s", "1/s") + (
+        Variable("omega_f", "rad/s", "pole of D(s) = omega_f/(s (s + omega_f)) (eq. 20)",
+                 design.FLIGHT_PATH["omega_f"]),
+    )
+
+    def __init__(self, parameters: Mapping[str, float] | None = None) -> None:
+        self.theta0: float | None = None
+        super().__init__(parameters)
+
+    def _filter(self) -> FilterRealization:
+        return second_order_filter(self.parameters["omega_f"])
+
+    def _filter_parameter_names(self) -> tuple[str, ...]:
+        return ("omega_f",)
+
+    def _b(self, inputs: Sequence[float]) -> float:
+        return b_flight_path(inputs[2], inputs[3], inputs[4], inputs[5])  # b_gamma = -N_alpha
+
+    def _latch(self, inputs: Sequence[float]) -> None:
+        self.y0 = inputs[0]
+        self.theta0 = inputs[0] + inputs[3]                                # theta = gamma + alpha
+
+    def initialize(self, inputs: Sequence[float]) -> None:
+        super().initialize(inputs)
+        self.theta0 = None
+
+    def _provisional(self, inputs: Sequence[float]) -> list[float]:
+        return [inputs[0] + inputs[3], 0.0, inputs[0], 0.0]
+
+    def _make_outputs(self, u: float, x_hat: float, sigma_hat: float) -> list[float]:
+        return [self.theta0 + u, self.loop.u_rate, self.y0 + x_hat, sigma_hat]
+
+    def _latch_state(self) -> list[float] | None:
+        return None if self.y0 is None else [self.y0, self.theta0]
+
+    def _set_latch_state(self, latch: list[float] | None) -> None:
+        if latch is None:
+            self.y0 = self.theta0 = None
+        else:
+            self.y0, self.theta0 = float(latch[0]), float(latch[1])
+
+
+class L1Pitch(_L1Block):
+    """Inner-loop L1 augmenter, pitch-rate channel: ``delta_e_a`` so that ``q`` tracks ``q_c``."""
+
+    MODEL_NAME = "L1Pitch"
+    DESCRIPTION = "L1 adaptive augmentation of the pitch-rate channel (seed 3.2.3), output delta_e_a"
+    INPUTS = (
+        Variable("q", "rad/s", "measured pitch rate", 0.0),
+        Variable("q_c", "rad/s", "pitch-rate command from L1FlightPath", 0.0),
+        Variable("V", "ft/s", "measured airspeed", PARAMETER_ENTRIES["V_init"].value),
+        Variable("h", "ft", "measured altitude", PARAMETER_ENTRIES["h_init"].value),
+    )
+    OUTPUTS = (
+        Variable("delta_e_a", "rad", "elevator augmentation (eq. 20)", 0.0, depends_on=()),
+        Variable("q_hat", "rad/s", "state predictor q0 + q^ (eq. 17)", 0.0, depends_on=("q",)),
+        Variable("sigma_hat", "rad", "adaptive estimate (eq. 18), in elevator units", 0.0,
+                 depends_on=("q", "V", "h")),
+    )
+    PARAMETERS = _common_parameters(design.PITCH, "1/s", "1/s^2")
+
+    def _b(self, inputs: Sequence[float]) -> float:
+        return b_pitch(inputs[2], inputs[3])                               # b_q = M_delta_e
+
+    def _provisional(self, inputs: Sequence[float]) -> list[float]:
+        return [0.0, inputs[0], 0.0]
+
+    def _make_outputs(self, u: float, x_hat: float, sigma_hat: float) -> list[float]:
+        return [u, self.y0 + x_hat, sigma_hat]

@@ -1,0 +1,183 @@
+"""The ``ReferenceGenerator`` block: step schedule and command filters (seed eqs. 22-25, SPEC 5).
+
+``V_ref = V0 + F_V(s) u_V``, ``gamma_ref = gamma0 + F_gamma(s) u_gamma`` where ``u_V, u_gamma`` are the
+step schedules (deviations from the trimmed cruise) and::
+
+    F_V(s)     = w_c1/(s + w_c1) * w_c2^2/(s^2 + 2 eps_c1 w_c2 s + w_c2^2)      (eq. 22)
+    F_gamma(s) = w_c3/(s + w_c3) * w_c4^2/(s^2 + 2 eps_c2 w_c4 s + w_c4^2)      (eq. 23)
+
+both with unit DC gain. Each filter is realized in cascade form (first-order lag feeding the
+second-order section) and discretized exactly with a zero-order hold on the schedule, which is exact
+because the schedule is piecewise constant and its steps fall on the communication grid.
+
+Sampled timing (see :mod:`hsvl1.block`): after :meth:`ReferenceGenerator.initialize` the outputs are
+``r(t_0)``; ``do_step(t_k, h)`` outputs ``r(t_k)`` (the filter output, which, the filters being
+strictly proper, depends on the state only) and then advances the filter state to ``t_{k+1}`` with the
+schedule value at ``t_k`` held.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+from scipy.signal import cont2discrete
+
+from hsvl1.block import Block, BlockInputError, BlockParameterError, Variable
+from hsvl1.parameters import PARAMETER_ENTRIES
+
+_DEG = math.pi / 180.0
+#: Relative tolerance on step times: a step at ``t_s`` is active from the grid point ``t_k >= t_s``.
+_TIME_TOL = 1e-9
+
+
+def filter_state_space(w1: float, w2: float, eps: float) -> tuple[np.ndarray, np.ndarray,
+                                                                    np.ndarray]:
+    """Continuous ``(A, B, C)`` of ``w1/(s+w1) * w2^2/(s^2 + 2 eps w2 s + w2^2)`` (eqs. 22-23).
+
+    States: ``[lag output, y, y']``; output ``y``.
+    """
+    A = np.array([[-w1, 0.0, 0.0],
+                  [0.0, 0.0, 1.0],
+                  [w2 * w2, -w2 * w2, -2.0 * eps * w2]])
+    B = np.array([w1, 0.0, 0.0])
+    C = np.array([0.0, 1.0, 0.0])
+    return A, B, C
+
+
+def filter_transfer_function(w1: float, w2: float, eps: float) -> tuple[list[float], list[float]]:
+    """Numerator and denominator of eq. 22/23 (descending powers of ``s``), for tests."""
+    num = [w1 * w2 * w2]
+    den = list(np.polymul([1.0, w1], [1.0, 2.0 * eps * w2, w2 * w2]))
+    return num, den
+
+
+class _DiscreteFilter:
+    """Exact ZOH discretization of one 3-state command filter, plain floats on the hot path."""
+
+    def __init__(self, w1: float, w2: float, eps: float, h: float) -> None:
+        A, B, C = filter_state_space(w1, w2, eps)
+        Ad, Bd, _, _, _ = cont2discrete((A, B.reshape(3, 1), C.reshape(1, 3), np.zeros((1, 1))),
+                                        h, method="zoh")
+        self.Ad = tuple(tuple(float(v) for v in row) for row in Ad)
+        self.Bd = tuple(float(v) for v in Bd[:, 0])
+
+    def advance(self, x: list[float], u: float) -> None:
+        """``x <- Ad x + Bd u`` in place."""
+        a, b = self.Ad, self.Bd
+        x0, x1, x2 = x
+        x[0] = a[0][0] * x0 + a[0][1] * x1 + a[0][2] * x2 + b[0] * u
+        x[1] = a[1][0] * x0 + a[1][1] * x1 + a[1][2] * x2 + b[1] * u
+        x[2] = a[2][0] * x0 + a[2][1] * x1 + a[2][2] * x2 + b[2] * u
+
+
+class ReferenceGenerator(Block):
+    """Filtered step references ``V_ref``, ``gamma_ref`` (seed eqs. 22-25, SPEC section 5)."""
+
+    MODEL_NAME = "ReferenceGenerator"
+    DESCRIPTION = "Step schedule and command filters F_V, F_gamma (seed eqs. 22-25)"
+    INPUTS = ()
+    OUTPUTS = (
+        Variable("V_ref", "ft/s", "filtered velocity reference", PARAMETER_ENTRIES["V_init"].value,
+                 depends_on=()),
+        Variable("gamma_ref", "rad", "filtered flight-path angle reference", 0.0, depends_on=()),
+    )
+    PARAMETERS = (
+        Variable("V0", "ft/s", "velocity reference before the first step (trimmed cruise)",
+                 PARAMETER_ENTRIES["V_init"].value),
+        Variable("gamma0", "rad", "flight-path reference before the first step",
+                 PARAMETER_ENTRIES["gamma_init"].value),
+        Variable("V_step_time", "s", "time of the velocity step", 70.0),
+        Variable("V_step", "ft/s", "size of the velocity step", 800.0),
+        Variable("gamma_step1_time", "s", "time of the first flight-path step", 70.0),
+        Variable("gamma_step1", "rad", "size of the first flight-path step (+0.35 deg)",
+                 0.35 * _DEG),
+        Variable("gamma_step2_time", "s", "time of the second flight-path step (seed: '70 s', "
+                 "read as 110 s, SPEC 5)", 110.0),
+        Variable("gamma_step2", "rad", "size of the second flight-path step (-0.65 deg)",
+                 -0.65 * _DEG),
+        Variable("gamma_step3_time", "s", "time of the third flight-path step", 160.0),
+        Variable("gamma_step3", "rad", "size of the third flight-path step (+0.3 deg)",
+                 0.3 * _DEG),
+        Variable("omega_c1", "rad/s", "F_V first-order corner (eq. 24)", 1.0),
+        Variable("omega_c2", "rad/s", "F_V second-order natural frequency (eq. 24)", 0.04),
+        Variable("eps_c1", "-", "F_V damping ratio (eq. 24)", 0.8),
+        Variable("omega_c3", "rad/s", "F_gamma first-order corner (eq. 25)", 2.0),
+        Variable("omega_c4", "rad/s", "F_gamma second-order natural frequency (eq. 25)", 0.12),
+        Variable("eps_c2", "-", "F_gamma damping ratio (eq. 25)", 0.9),
+    )
+
+    def __init__(self, parameters: Mapping[str, float] | None = None) -> None:
+        super().__init__(parameters)
+        self.require_positive("omega_c1", "omega_c2", "eps_c1", "omega_c3", "omega_c4", "eps_c2")
+        for name in ("V_step_time", "gamma_step1_time", "gamma_step2_time", "gamma_step3_time"):
+            if self.parameters[name] < 0.0:
+                raise BlockParameterError(
+                    f"{self.MODEL_NAME}: parameter {name} must be >= 0, got "
+                    f"{self.parameters[name]!r}")
+        p = self.parameters
+        self._V_steps = ((p["V_step_time"], p["V_step"]),)
+        self._g_steps = ((p["gamma_step1_time"], p["gamma_step1"]),
+                         (p["gamma_step2_time"], p["gamma_step2"]),
+                         (p["gamma_step3_time"], p["gamma_step3"]))
+        self._filters: dict[float, tuple[_DiscreteFilter, _DiscreteFilter]] = {}
+        self.xV = [0.0, 0.0, 0.0]
+        self.xg = [0.0, 0.0, 0.0]
+        self._out = [p["V0"], p["gamma0"]]
+
+    # -- schedule ----------------------------------------------------------------------------------
+    @staticmethod
+    def _schedule(steps: tuple[tuple[float, float], ...], t: float) -> float:
+        value = 0.0
+        for t_step, size in steps:
+            if t >= t_step - _TIME_TOL * max(1.0, abs(t_step)):
+                value += size
+        return value
+
+    def schedule(self, t: float) -> tuple[float, float]:
+        """Unfiltered step schedules ``(u_V, u_gamma)`` (deviations) at time ``t`` (SPEC 5)."""
+        return self._schedule(self._V_steps, t), self._schedule(self._g_steps, t)
+
+    def _discrete(self, h: float) -> tuple[_DiscreteFilter, _DiscreteFilter]:
+        f = self._filters.get(h)
+        if f is None:
+            p = self.parameters
+            f = (_DiscreteFilter(p["omega_c1"], p["omega_c2"], p["eps_c1"], h),
+                 _DiscreteFilter(p["omega_c3"], p["omega_c4"], p["eps_c2"], h))
+            self._filters[h] = f
+        return f
+
+    # -- Block interface -------------------------------------------------------------------------
+    def initialize(self, inputs: Sequence[float] = ()) -> None:
+        """Filters at rest: outputs ``r(t_0) = (V0, gamma0)``."""
+        self.xV = [0.0, 0.0, 0.0]
+        self.xg = [0.0, 0.0, 0.0]
+        self._out = [self.parameters["V0"], self.parameters["gamma0"]]
+
+    def do_step(self, t: float, h: float, inputs: Sequence[float] = ()) -> None:
+        """Output ``r(t_k)``, then advance the filters over ``[t_k, t_k + h]`` (eqs. 22-23)."""
+        if not (math.isfinite(h) and h > 0.0):
+            raise BlockInputError(f"{self.MODEL_NAME}: communication step {h!r} must be > 0")
+        if not math.isfinite(t):
+            raise BlockInputError(f"{self.MODEL_NAME}: time {t!r} is not finite")
+        p = self.parameters
+        fV, fg = self._discrete(h)
+        self._out = [p["V0"] + self.xV[1], p["gamma0"] + self.xg[1]]      # y = C x (eqs. 22-23)
+        uV, ug = self.schedule(t)
+        fV.advance(self.xV, uV)                                             # eq. 22, exact ZOH
+        fg.advance(self.xg, ug)                                             # eq. 23, exact ZOH
+
+    def outputs(self) -> list[float]:
+        """``[V_ref, gamma_ref]``."""
+        return self._out
+
+    def get_state(self) -> dict[str, Any]:
+        """Filter states and held outputs."""
+        return {"xV": list(self.xV), "xg": list(self.xg), "outputs": list(self._out)}
+
+    def set_state(self, state: Mapping[str, Any]) -> None:
+        """Restore :meth:`get_state`."""
+        self.xV = [float(v) for v in state["xV"]]
+        self.xg = [float(v) for v in state["xg"]]
+        self._out = [float(v) for v in state["outputs"]]
