@@ -442,7 +442,7 @@ class BlockSlave(Fmi2Slave):
         """Batched ``fmi2GetReal``."""
         self._check_get(vrs, self._layout.real, "Real")
         v = self._v
-        return [float(v[vr]) for vr in vrs]
+        return [v[vr] for vr in vrs]  # numbers; PythonFMU converts with PyFloat_AsDouble
 
     def get_integer(self, vrs: List[int]) -> List[int]:
         """Batched ``fmi2GetInteger``."""

@@ -9,7 +9,7 @@ from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
 
 import build_fmus
-from conftest import BAD_PARAMETERS, MODELS, base_inputs, input_sequence
+from fmu_harness import BAD_PARAMETERS, MODELS, base_inputs, input_sequence
 
 FMI_DISCARD, FMI_ERROR = 2, 3
 
@@ -147,3 +147,45 @@ def test_fmu_state_save_restore_is_bit_identical(make_instance, extracted, trim_
     other.fmu.setFMUstate(restored)
     other.fmu.freeFMUstate(restored)
     assert _run(other, seq[20:120], 20) == first
+
+
+def test_reset_after_failed_initialization(make_instance, extracted, trim_point):
+    model = "HypersonicVehicle"
+    inst = make_instance(model, "bad_then_reset")
+    inst.fmu.setupExperiment(startTime=0.0)
+    inst.fmu.enterInitializationMode()
+    inst.set({"m": -1.0})
+    with pytest.raises(FMICallException):
+        inst.fmu.exitInitializationMode()
+    inst.fmu.reset()
+    base = base_inputs(model, extracted[model][1], trim_point)
+    inst.initialize(None, base)
+    ref, _ = _setup(make_instance, extracted, trim_point, model, "ref")
+    seq = input_sequence(base, inst.inputs, 5)
+    assert _run(inst, seq) == _run(ref, seq)
+
+
+def test_setting_a_parameter_after_initialization_is_refused(make_instance, extracted,
+                                                            trim_point):
+    inst, _ = _setup(make_instance, extracted, trim_point, "L1Pitch")
+    with pytest.raises(FMICallException) as info:
+        inst.set({"k": 3.0})
+    assert info.value.status >= FMI_ERROR
+    assert any("k cannot be set after initialization" in m[2] for m in inst.messages)
+
+
+def test_many_instantiations_keep_the_interpreter_sound(extracted):
+    """PythonFMU 0.7.0 releases a borrowed reference to the slave module's globals on every
+    instantiation; the slave scripts compensate (``pin_script_globals``)."""
+    import gc
+
+    from fmu_harness import Instance
+
+    for i in range(40):
+        for model in MODELS:
+            unzip, md = extracted[model]
+            inst = Instance(unzip, md, f"churn{i}")
+            inst.free()
+        gc.collect()
+    import hsvl1.fmi_adapter  # the modules are still intact
+    assert hsvl1.fmi_adapter.BlockSlave.__name__ == "BlockSlave"

@@ -1,0 +1,81 @@
+"""The SSP system: SSD connections against the built FMUs, archive layout."""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+import zipfile
+
+import build_fmus
+from fmu_harness import MODELS
+
+NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription"}
+
+#: SPEC section 1 wiring, (start component, connector) -> set of (end component, connector)
+EXPECTED = {
+    ("ReferenceGenerator", "V_ref"): {("BaselineController", "V_ref"), ("L1Velocity", "V_ref")},
+    ("ReferenceGenerator", "gamma_ref"): {("BaselineController", "gamma_ref"),
+                                          ("L1FlightPath", "gamma_ref")},
+    ("HypersonicVehicle", "V"): {("BaselineController", "V"), ("L1Velocity", "V"),
+                                 ("L1FlightPath", "V"), ("L1Pitch", "V")},
+    ("HypersonicVehicle", "gamma"): {("BaselineController", "gamma"), ("L1FlightPath", "gamma")},
+    ("HypersonicVehicle", "theta"): {("BaselineController", "theta")},
+    ("HypersonicVehicle", "q"): {("BaselineController", "q"), ("L1Pitch", "q")},
+    ("HypersonicVehicle", "alpha"): {("L1Velocity", "alpha"), ("L1FlightPath", "alpha")},
+    ("HypersonicVehicle", "h"): {("L1Velocity", "h"), ("L1FlightPath", "h"), ("L1Pitch", "h")},
+    ("HypersonicVehicle", "Phi"): {("L1Velocity", "Phi"), ("L1FlightPath", "Phi")},
+    ("L1FlightPath", "q_c"): {("L1Pitch", "q_c")},
+    ("L1Velocity", "Phi_a"): {("BaselineController", "Phi_a")},
+    ("L1Pitch", "delta_e_a"): {("BaselineController", "delta_e_a")},
+    ("BaselineController", "Phi_c"): {("HypersonicVehicle", "Phi_c")},
+    ("BaselineController", "delta_e_c"): {("HypersonicVehicle", "delta_e_c")},
+}
+
+
+def _connections():
+    root = ET.parse(build_fmus.SSD_SOURCE).getroot()
+    out: dict[tuple[str, str], set[tuple[str, str]]] = {}
+    for c in root.iterfind("ssd:System/ssd:Connections/ssd:Connection", NS):
+        out.setdefault((c.get("startElement"), c.get("startConnector")), set()).add(
+            (c.get("endElement"), c.get("endConnector")))
+    return out
+
+
+def test_ssd_connections_match_fmus(built_fmus):
+    assert build_fmus.check_ssd(build_fmus.SSD_SOURCE, built_fmus) == []
+
+
+def test_ssd_connections_reference_existing_variables_with_matching_causality(built_fmus):
+    causality = {m: build_fmus.fmu_variables(p) for m, p in built_fmus.items()}
+    for (src, out), ends in _connections().items():
+        assert causality[src].get(out) == "output", (src, out)
+        for dst, inp in ends:
+            assert causality[dst].get(inp) == "input", (dst, inp)
+
+
+def test_ssd_wiring_is_the_specified_one():
+    assert _connections() == EXPECTED
+
+
+def test_every_input_of_the_system_is_driven(built_fmus):
+    driven = {end for ends in _connections().values() for end in ends}
+    for model, path in built_fmus.items():
+        for name, causality in build_fmus.fmu_variables(path).items():
+            if causality == "input":
+                assert (model, name) in driven, f"{model}.{name} is not connected"
+
+
+def test_ssp_archive_layout(built_fmus):
+    with zipfile.ZipFile(build_fmus.SSP_FILE) as z:
+        names = set(z.namelist())
+        assert names == {"SystemStructure.ssd"} | {f"resources/{m}.fmu" for m in MODELS}
+        assert z.read("SystemStructure.ssd") == build_fmus.SSD_SOURCE.read_bytes()
+        for m in MODELS:
+            assert z.read(f"resources/{m}.fmu") == built_fmus[m].read_bytes()
+
+
+def test_ssd_reads_with_fmpy(built_fmus):
+    from fmpy.ssp.ssd import read_ssd
+
+    ssd = read_ssd(str(build_fmus.SSP_FILE))
+    assert {c.name for c in ssd.system.elements} == set(MODELS)
+    assert len(ssd.system.connections) == sum(len(v) for v in EXPECTED.values())
