@@ -79,3 +79,25 @@ def test_ssd_reads_with_fmpy(built_fmus):
     ssd = read_ssd(str(build_fmus.SSP_FILE))
     assert {c.name for c in ssd.system.elements} == set(MODELS)
     assert len(ssd.system.connections) == sum(len(v) for v in EXPECTED.values())
+
+
+def test_libcosim_runs_the_ssp(built_fmus, tmp_path):
+    """A third-party engine (libcosim) loads the packed system and keeps the trimmed cruise."""
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimObserver import CosimObserver
+
+    log_output_level(CosimLogLevel.WARNING)
+    with zipfile.ZipFile(build_fmus.SSP_FILE) as z:
+        z.extractall(tmp_path)
+    ex = CosimExecution.from_ssp_file(ssp_path=str(tmp_path), step_size=int(1e7))
+    index = {s.name.decode(): s.index for s in ex.slave_infos()}
+    assert set(index) == set(MODELS)
+    obs = CosimObserver.create_last_value()
+    ex.add_observer(observer=obs)
+    assert ex.simulate_until(target_time=int(1e9))
+    vehicle = build_fmus.fmu_variables(built_fmus["HypersonicVehicle"])
+    vr = {name: i for i, name in enumerate(vehicle)}  # value reference = position
+    V, gamma = obs.last_real_values(slave_index=index["HypersonicVehicle"],
+                                    variable_references=[vr["V"], vr["gamma"]])
+    assert abs(V - 7702.0808) < 1e-3 and abs(gamma) < 1e-6
