@@ -89,6 +89,7 @@ class BlockDriver:
         self.cls = cls
         self.parameters = dict(parameters)
         self.block = self._build(self.parameters)
+        self._visited = False
 
     def _build(self, parameters: Mapping[str, StartValue]) -> Any:
         try:
@@ -98,14 +99,18 @@ class BlockDriver:
                             "__init__") from None
 
     def init_visit(self, sig: np.ndarray) -> None:
-        """Initialize from the current inputs; linked parameters rebuild the block on change."""
+        """Build a fresh block (with linked parameters) and initialize it from the current inputs.
+
+        This mirrors the FMU adapter, which re-creates and re-initializes its block whenever a
+        value is read in initialization mode after a set; the block's random generators, filters
+        and trim therefore start from the same place in both engines.
+        """
         s = self.slots
         if s.param_links:
-            new = dict(self.parameters)
-            new.update({p: float(sig[i]) for p, i in s.param_links})
-            if new != self.parameters:
-                self.parameters = new
-                self.block = self._build(new)
+            self.parameters.update({p: float(sig[i]) for p, i in s.param_links})
+        if self._visited:
+            self.block = self._build(self.parameters)
+        self._visited = True
         try:
             self.block.initialize(sig[s.in_idx].tolist())
             sig[s.out_start:s.out_stop] = self.block.outputs()

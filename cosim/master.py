@@ -26,7 +26,7 @@ import numpy as np
 from cosim.runtypes import ConfigError, RunResult, RunSpec, StartValue
 from cosim.schedule import (Schedule, StepError, UnitInfo, UnitSlots, build_schedule, initialize,
                             resolve_start_values, run_loop)
-from cosim.ssp import Component, SystemDescription, load_system, process_temp_dir
+from cosim.ssp import Component, SSPError, SystemDescription, load_system, process_temp_dir
 
 log = logging.getLogger("cosim.master")
 fmu_log = logging.getLogger("cosim.fmu")
@@ -461,6 +461,8 @@ def acquire_unit(component: Component) -> FmuUnit:
 def get_engine(ssp: str, drop: tuple[str, ...]) -> FmiEngine:
     """The per-process engine for ``(ssp, drop)``, created on first use and kept."""
     p = Path(ssp)
+    if not p.exists():
+        raise SSPError(f"{p}: no such SSP/SSD file")
     st = p.stat()
     key = (str(p.resolve()), st.st_mtime_ns, st.st_size, tuple(sorted(drop)))
     with _LOCK:

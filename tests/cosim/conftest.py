@@ -1,0 +1,57 @@
+"""Fixtures of the master's tests.
+
+- ``dummy_ssp``: six small test FMUs (dummy core blocks behind a generic adapter, built with
+  pythonfmu in a subprocess) packed with an SSD into an ``.ssp``; fast and independent of the
+  project's models.
+- ``real_ssp``: the project's ``build/HypersonicL1.ssp``; built by ``build_fmus.py`` in a subprocess
+  when it is missing (never skipped).
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent.parent
+FMU_SRC = HERE / "fmu_src"
+for p in (str(ROOT), str(HERE), str(FMU_SRC)):
+    if p not in sys.path:
+        sys.path.insert(0, p)
+# dask workers are spawned processes: let them import cosim and the dummy blocks too
+os.environ["PYTHONPATH"] = os.pathsep.join(
+    [str(ROOT), str(FMU_SRC)] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p])
+
+REAL_SSP = ROOT / "build" / "HypersonicL1.ssp"
+
+
+@pytest.fixture(scope="session")
+def dummy_ssp(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Path of the dummy system's ``.ssp``."""
+    from dummy_system import build_dummy_ssp
+
+    return build_dummy_ssp(tmp_path_factory.mktemp("dummy_system"))
+
+
+@pytest.fixture(scope="session")
+def real_ssp() -> Path:
+    """Path of the project's ``build/HypersonicL1.ssp`` (built if missing)."""
+    if not REAL_SSP.exists():
+        proc = subprocess.run([sys.executable, str(ROOT / "build_fmus.py")], cwd=ROOT,
+                              capture_output=True, text=True)
+        if proc.returncode != 0 or not REAL_SSP.exists():
+            pytest.fail(f"build_fmus.py failed:\n{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}")
+    return REAL_SSP
+
+
+@pytest.fixture
+def run_cli():
+    """Run ``python cosim/run.py ARGS`` from the repository root; returns the CompletedProcess."""
+    def _run(*args: str, timeout: float = 300) -> subprocess.CompletedProcess:
+        return subprocess.run([sys.executable, str(ROOT / "cosim" / "run.py"), *args], cwd=ROOT,
+                              capture_output=True, text=True, timeout=timeout)
+    return _run

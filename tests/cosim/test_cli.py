@@ -1,0 +1,98 @@
+"""The command line: errors give one line and exit 2; a short run through the SSP writes the
+SPEC's files."""
+
+from __future__ import annotations
+
+import csv
+import json
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cosim.results_io import atomic_write, read_timeseries
+
+
+def _one_line_exit_2(proc):
+    assert proc.returncode == 2, proc.stderr
+    lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1, proc.stderr
+    assert "Traceback" not in proc.stderr
+    return lines[0]
+
+
+@pytest.mark.parametrize("args, words", [
+    (["--scenarios", "I,VII"], "unknown scenario 'VII'"),
+    (["--controllers", "fancy"], "unknown controller 'fancy'"),
+    (["--t-end", "soon"], "--t-end"),
+    (["--t-end", "1.005"], "not a multiple"),
+    (["--scheme", "newton"], "--scheme"),
+    (["--bogus"], "unrecognized arguments"),
+    (["--workers", "0"], "--workers"),
+    (["--monte-carlo", "10"], "not implemented"),
+    (["--set", "HypersonicVehicle.no_such=1"], "no settable variable 'no_such'"),
+    (["--set", "Nobody.x=1"], "no component 'Nobody'"),
+    (["--set", "HypersonicVehicle.m=heavy"], "not a number"),
+    (["--set", "HypersonicVehicle.m"], "Component.variable=value"),
+    (["--set", "HypersonicVehicle.aero_uncertainty=2.5"], "Boolean"),
+])
+def test_bad_options_exit_2_with_one_line(run_cli, real_ssp, args, words):
+    line = _one_line_exit_2(run_cli("--ssp", str(real_ssp), "--t-end", "1", *args))
+    assert words in line
+
+
+def test_missing_and_malformed_ssp(run_cli, tmp_path: Path):
+    line = _one_line_exit_2(run_cli("--ssp", str(tmp_path / "none.ssp")))
+    assert "none.ssp" in line and "no such" in line
+    bad = tmp_path / "bad.ssp"
+    with zipfile.ZipFile(bad, "w") as z:
+        z.writestr("SystemStructure.ssd", "<ssd:oops")
+    assert "malformed XML" in _one_line_exit_2(run_cli("--ssp", str(bad)))
+    nofmu = tmp_path / "nofmu.ssp"
+    with zipfile.ZipFile(nofmu, "w") as z:
+        z.writestr("SystemStructure.ssd",
+                   '<ssd:SystemStructureDescription xmlns:ssd="http://ssp-standard.org/SSP1/'
+                   'SystemStructureDescription" version="1.0" name="x"><ssd:System name="x">'
+                   '<ssd:Elements><ssd:Component name="HypersonicVehicle" '
+                   'source="resources/HypersonicVehicle.fmu"/></ssd:Elements></ssd:System>'
+                   '</ssd:SystemStructureDescription>')
+    assert "not found" in _one_line_exit_2(run_cli("--ssp", str(nofmu)))
+
+
+def test_short_run_through_the_ssp_writes_results(run_cli, real_ssp, tmp_path: Path):
+    out = tmp_path / "res"
+    proc = run_cli("--ssp", str(real_ssp), "--scenarios", "I,V", "--t-end", "2", "--out",
+                   str(out), "--workers", "2", "--seed", "7")
+    assert proc.returncode == 0, proc.stderr
+    for name in ("I_baseline", "I_augmented", "V_baseline", "V_augmented"):
+        path = out / "timeseries" / f"{name}.csv"
+        header = path.read_text().splitlines()[0]
+        assert header.startswith('"time","V","V_ref","gamma","gamma_ref"')
+        ts = read_timeseries(path)
+        for col in ("V", "V_ref", "gamma", "gamma_ref", "theta", "q", "h", "alpha", "Phi",
+                    "delta_e", "Phi_c", "delta_e_c"):
+            assert col in ts and np.all(np.isfinite(ts[col]))
+        assert len(ts["time"]) == 201 and ts["time"][-1] == 2.0
+        assert np.allclose(np.diff(ts["time"]), 0.01)
+    rows = list(csv.DictReader((out / "metrics.csv").open()))
+    assert len(rows) == 16 and {r["status"] for r in rows} == {"ok"}
+    assert {r["controller"] for r in rows} == {"baseline", "augmented"}
+    md = (out / "metrics.md").read_text()
+    assert "Table 4" in md and "0.773" in md                    # paper value beside ours
+    meta = json.loads((out / "run_metadata.json").read_text())
+    assert meta["tools"]["fmpy"] == "0.3.32" and len(meta["runs"]) == 4
+    aug = next(r for r in meta["runs"] if r["name"] == "I_augmented")
+    assert aug["seed"] == 7 and aug["scheme"] == "gauss-seidel" and aug["engine"] == "fmi"
+    assert len(aug["fmu_guids"]) == 6 and aug["wall_time_s"] > 0
+    figs = sorted(p.name for p in (out / "figures").iterdir())
+    assert "fig04_reference.png" in figs and "fig13_V_tracking.png" in figs
+    assert "fig06_I_controls.png" in figs
+    assert not list(out.rglob("*.tmp"))
+
+
+def test_atomic_write_replaces_and_leaves_no_temp(tmp_path: Path):
+    p = tmp_path / "d" / "f.txt"
+    atomic_write(p, "one")
+    atomic_write(p, "two")
+    assert p.read_text() == "two" and [x.name for x in p.parent.iterdir()] == ["f.txt"]

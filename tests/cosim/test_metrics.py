@@ -1,0 +1,84 @@
+"""Eq. 28 on synthetic signals with known E_Linf and E_L2, and the metric files."""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+
+import numpy as np
+import pytest
+
+from cosim.metrics import e_l2, e_linf, metrics_csv, metrics_markdown, run_metrics
+from cosim.runtypes import RunResult, RunSpec
+
+
+def test_sine_error_has_amplitude_and_rms_energy():
+    t = np.arange(0, 30001) * 0.01          # 300 s, a whole number of periods of 0.1 Hz
+    e = 2.5 * np.sin(2 * np.pi * 0.1 * t)
+    assert e_linf(e) == pytest.approx(2.5, rel=1e-9)
+    # integral of A^2 sin^2 over whole periods = A^2 T / 2
+    assert e_l2(t, e) == pytest.approx(2.5 * math.sqrt(300.0 / 2), rel=1e-9)
+
+
+def test_constant_and_ramp_errors():
+    t = np.arange(0, 1001) * 0.01
+    assert e_l2(t, np.full_like(t, -3.0)) == pytest.approx(3.0 * math.sqrt(10.0), rel=1e-12)
+    assert e_linf(np.full_like(t, -3.0)) == 3.0
+    ramp = t.copy()                          # integral t^2 = T^3/3; trapezoid error O(h^2)
+    assert e_l2(t, ramp) == pytest.approx(math.sqrt(1000.0 / 3), rel=1e-5)
+
+
+def test_nan_samples_are_ignored():
+    t = np.arange(5) * 1.0
+    e = np.array([0.0, 1.0, np.nan, 1.0, 0.0])
+    assert e_linf(e) == 1.0
+    assert math.isfinite(e_l2(t, e))
+
+
+def _result(status="ok", t_unstable=None, scenario="V", controller="baseline"):
+    t = np.arange(0, 1001) * 0.01
+    names = ("V", "V_ref", "gamma", "gamma_ref")
+    data = np.column_stack([7700 + np.sin(t), np.full_like(t, 7700.0),
+                            np.radians(0.2) * np.ones_like(t), np.zeros_like(t)])
+    spec = RunSpec(ssp="x.ssp", scenario=scenario, controller=controller)
+    return RunResult(spec, status, t_unstable, "", t, names, data)
+
+
+def test_run_metrics_units_v_in_ft_s_gamma_in_deg():
+    rows = {(r.variable, r.metric): r.value for r in run_metrics(_result())}
+    assert rows[("V", "Linf")] == pytest.approx(1.0, rel=1e-6)
+    assert rows[("gamma", "Linf")] == pytest.approx(0.2, rel=1e-12)       # deg, not rad
+    assert rows[("gamma", "L2")] == pytest.approx(0.2 * math.sqrt(10.0), rel=1e-12)
+
+
+def test_metrics_csv_columns_and_unstable_rows():
+    rows = run_metrics(_result()) + run_metrics(_result("unstable", 7.68, controller="augmented"))
+    table = list(csv.DictReader(io.StringIO(metrics_csv(rows))))
+    assert list(table[0]) == ["scenario", "controller", "variable", "metric", "value", "status",
+                              "t_unstable"]
+    assert len(table) == 8
+    assert {r["status"] for r in table} == {"ok", "unstable"}
+    unstable = [r for r in table if r["status"] == "unstable"]
+    assert all(r["t_unstable"] == "7.68" for r in unstable)
+    assert all(r["t_unstable"] == "" for r in table if r["status"] == "ok")
+
+
+def test_error_runs_give_no_metric_rows():
+    r = _result()
+    r.status = "error"
+    assert run_metrics(r) == []
+
+
+def test_markdown_tables_beside_the_paper():
+    paper = {"Linf": {"baseline": {"V": {"V": "unstable", "gamma": "unstable"}},
+                      "augmented": {"V": {"V": 0.126, "gamma": 0.0267}}},
+             "L2": {"baseline": {"V": {"V": "unstable", "gamma": "unstable"}},
+                    "augmented": {"V": {"V": 0.34, "gamma": 0.0844}}}}
+    rows = run_metrics(_result("unstable", 212.34)) + run_metrics(
+        _result(controller="augmented"))
+    md = metrics_markdown(rows, paper)
+    assert "Table 4" in md and "Table 5" in md
+    assert "unstable at t = 212.34 s" in md
+    assert "| V | V [ft/s] |" in md and "gamma [deg]" in md
+    assert "0.126" in md and "0.0844" in md
