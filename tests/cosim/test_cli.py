@@ -96,3 +96,31 @@ def test_atomic_write_replaces_and_leaves_no_temp(tmp_path: Path):
     atomic_write(p, "one")
     atomic_write(p, "two")
     assert p.read_text() == "two" and [x.name for x in p.parent.iterdir()] == ["f.txt"]
+
+
+def test_ctrl_c_saves_what_finished(real_ssp, tmp_path: Path):
+    import signal
+    import subprocess
+    import sys
+
+    root = Path(__file__).resolve().parents[2]
+    out = tmp_path / "res"
+    proc = subprocess.Popen(
+        [sys.executable, str(root / "cosim" / "run.py"), "--ssp", str(real_ssp), "--scenarios",
+         "I,II,III", "--t-end", "60", "--out", str(out), "--no-plots", "--workers", "2"],
+        cwd=root, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True)
+    seen = []
+    for line in proc.stderr:                      # wait for the first finished run
+        seen.append(line)
+        if ": ok" in line or ": unstable" in line:
+            break
+    proc.send_signal(signal.SIGINT)
+    rest = proc.communicate(timeout=120)[1]
+    err = "".join(seen) + rest
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and "interrupted; saved" in err
+    done = list((out / "timeseries").glob("*.csv"))
+    assert 1 <= len(done) < 6
+    rows = list(csv.DictReader((out / "metrics.csv").open()))
+    assert len(rows) == 4 * len(done)
+    assert json.loads((out / "run_metadata.json").read_text())["interrupted"] is True

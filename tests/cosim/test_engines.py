@@ -158,3 +158,15 @@ def test_real_forced_divergence_is_unstable_with_time(real_ssp):
     assert r.status == "unstable" and 1.0 < r.t_unstable < 6.0
     assert r.data.shape[0] == round(r.t_unstable / 0.01) + 1
     assert master.run(RunSpec(**{**spec.__dict__, "start_values": {}})).status == "ok"
+
+
+def test_existing_scheduler_is_used(dummy_ssp):
+    from dask.distributed import LocalCluster
+
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
+                      dashboard_address=None) as cluster:
+        specs = [RunSpec(ssp=str(dummy_ssp), scenario=s, controller="augmented", t_end=0.5,
+                         label=f"{s}_x") for s in ("I", "II")]
+        results = execute(specs, scheduler=cluster.scheduler_address, progress=False)
+    assert [r.status for r in results] == ["ok", "ok"]
+    assert results[0].data.shape == results[1].data.shape
