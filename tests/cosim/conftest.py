@@ -3,8 +3,8 @@
 - ``dummy_ssp``: six small test FMUs (dummy core blocks behind a generic adapter, built with
   pythonfmu in a subprocess) packed with an SSD into an ``.ssp``; fast and independent of the
   project's models.
-- ``real_ssp``: the project's ``build/HypersonicL1.ssp``; built by ``build_fmus.py`` in a subprocess
-  when it is missing (never skipped).
+- ``real_ssp``: the project's ``build/HypersonicL1.ssp``, built (incrementally) by ``build_fmus.py``
+  in a subprocess at the start of the session (never skipped).
 """
 
 from __future__ import annotations
@@ -39,12 +39,13 @@ def dummy_ssp(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 @pytest.fixture(scope="session")
 def real_ssp() -> Path:
-    """Path of the project's ``build/HypersonicL1.ssp`` (built if missing)."""
-    if not REAL_SSP.exists():
-        proc = subprocess.run([sys.executable, str(ROOT / "build_fmus.py")], cwd=ROOT,
-                              capture_output=True, text=True)
-        if proc.returncode != 0 or not REAL_SSP.exists():
-            pytest.fail(f"build_fmus.py failed:\n{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}")
+    """Path of the project's ``build/HypersonicL1.ssp``, (re)built by ``build_fmus.py`` in a
+    subprocess (incremental, about a second when nothing changed), so that the FMUs never lag
+    behind the core code the direct engine runs."""
+    proc = subprocess.run([sys.executable, str(ROOT / "build_fmus.py")], cwd=ROOT,
+                          capture_output=True, text=True)
+    if proc.returncode != 0 or not REAL_SSP.exists():
+        pytest.fail(f"build_fmus.py failed:\n{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}")
     return REAL_SSP
 
 
