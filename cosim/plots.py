@@ -81,6 +81,7 @@ def _pair_figure(runs: Mapping[str, RunResult], scenario: str, name: str, kind: 
             ax.set_ylabel(label)
             ax.set_title(f"{ctrl}", fontsize=9)
             ax.grid(True, alpha=0.3)
+            ax.set_xlim(0.0, max(rr.spec.t_end for rr in runs.values()))
             _mark(ax, r)
         for col in range(2):
             axes[-1][col].set_xlabel("time [s]")
