@@ -96,6 +96,7 @@ def test_atomic_write_replaces_and_leaves_no_temp(tmp_path: Path):
     atomic_write(p, "one")
     atomic_write(p, "two")
     assert p.read_text() == "two" and [x.name for x in p.parent.iterdir()] == ["f.txt"]
+    assert p.stat().st_mode & 0o044          # readable by others, not mkstemp's 0600
 
 
 def test_ctrl_c_saves_what_finished(real_ssp, tmp_path: Path):
