@@ -79,7 +79,7 @@ def metrics_csv(rows: Iterable[MetricRow]) -> str:
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(CSV_COLUMNS)
     for r in sorted(rows, key=_sort_key):
-        w.writerow([r.scenario, r.controller, r.variable, r.metric, f"{r.value:.6g}", r.status,
+        w.writerow([r.scenario, r.controller, r.variable, r.metric, repr(float(r.value)), r.status,
                     "" if r.t_unstable is None else f"{r.t_unstable:.2f}"])
     return buf.getvalue()
 
