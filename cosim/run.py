@@ -136,6 +136,10 @@ def finish(out: Path, results: Sequence[RunResult], options: dict[str, Any], plo
 
     write_metrics(out, results)
     write_metadata(out, results, {"options": options, "interrupted": interrupted})
+    if results:
+        from cosim.report import write_report
+
+        write_report(out)
     if plots and results:
         from cosim.plots import plot_all
 

@@ -1,0 +1,59 @@
+"""The committed ``results/`` is what the code produces (not stale) and is self-consistent.
+
+This is the suite's one full-length regression run: scenario I, both controllers, 300 s.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import pytest
+
+from cosim.metrics import METRICS, VARIABLES, e_l2, e_linf
+from cosim.report import read_metrics
+from cosim.results_io import read_timeseries
+
+ROOT = Path(__file__).resolve().parent.parent.parent
+RESULTS = ROOT / "results"
+
+
+def test_committed_results_exist():
+    for name in ("metrics.csv", "metrics.md", "README.md", "design.md", "run_metadata.json"):
+        assert (RESULTS / name).is_file(), f"results/{name} missing: run `make run`"
+    assert len(list((RESULTS / "timeseries").glob("*.csv"))) == 12
+    assert (RESULTS / "figures" / "fig04_reference.png").is_file()
+
+
+def test_metrics_recomputed_from_committed_timeseries():
+    committed = read_metrics(RESULTS / "metrics.csv")
+    assert committed, "results/metrics.csv is empty"
+    checked = 0
+    for (scen, ctrl, var, metric), row in committed.items():
+        ts = read_timeseries(RESULTS / "timeseries" / f"{scen}_{ctrl}.csv")
+        ref, scale = {v[0]: (v[1], v[2]) for v in VARIABLES}[var]
+        err = (ts[var] - ts[ref]) * scale
+        t = ts["time"]
+        if row["status"] == "unstable":
+            keep = t <= row["t_unstable"] + 1e-9
+            t, err = t[keep], err[keep]
+        value = e_linf(err) if metric == "Linf" else e_l2(t, err)
+        # time series carry 12 significant digits: errors of V (~1e4 ft/s) keep about 1e-8 ft/s
+        assert value == pytest.approx(row["value"], rel=1e-6, abs=1e-7), (scen, ctrl, var, metric)
+        checked += 1
+    assert checked == len(committed) and set(METRICS) == {"Linf", "L2"}
+
+
+def test_fresh_scenario_I_reproduces_committed_metrics(real_ssp, run_cli, tmp_path):
+    """A fresh full-length run of scenario I gives the committed metrics to 1e-9 relative."""
+    proc = run_cli("--scenarios", "I", "--out", str(tmp_path), "--no-plots", "--workers", "2",
+                   timeout=600)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    fresh = read_metrics(tmp_path / "metrics.csv")
+    committed = read_metrics(RESULTS / "metrics.csv")
+    keys = [k for k in committed if k[0] == "I"]
+    assert len(keys) == 8
+    for k in keys:
+        assert fresh[k]["status"] == committed[k]["status"], k
+        a, b = fresh[k]["value"], committed[k]["value"]
+        assert math.isclose(a, b, rel_tol=1e-9, abs_tol=1e-12), (k, a, b)
