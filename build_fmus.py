@@ -470,6 +470,27 @@ def update_readme(unit: Unit) -> bool:
 
 
 # -- main ----------------------------------------------------------------------------------------
+DESIGN_REPORT = ROOT / "results" / "design.md"
+
+
+def update_design_report() -> bool:
+    """Write ``results/design.md`` from :mod:`hsvl1.design` (issue 3: the build writes it); only
+    touches the file when its content changes. Returns whether it was written."""
+    import tempfile
+
+    from hsvl1.design import write_design_report
+
+    DESIGN_REPORT.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory() as tmp:
+        fresh = Path(tmp) / "design.md"
+        write_design_report(fresh)
+        text = fresh.read_text()
+    if DESIGN_REPORT.exists() and DESIGN_REPORT.read_text() == text:
+        return False
+    DESIGN_REPORT.write_text(text)
+    return True
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Command-line entry point; returns the exit status."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
@@ -517,6 +538,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         if not ssd_problems:
             write_ssp(fmus)
             print(f"packed   {SSP_FILE.relative_to(ROOT)}")
+    if len(units) == len(UNITS) and update_design_report():
+        print(f"updated  {DESIGN_REPORT.relative_to(ROOT)}")
     for p in problems:
         print(f"problem: {p}", file=sys.stderr)
     if problems:
