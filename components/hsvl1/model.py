@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import fields
+from typing import Callable
 
 from hsvl1.parameters import VehicleParameters
 
@@ -177,3 +178,143 @@ def derivatives(x: list[float] | tuple[float, ...], Phi_in: float, delta_e_in: f
     de_dot = (delta_e_in - de) / c.tau_e                                              # SPEC 2
     return [V_dot, gamma_dot, q, q_dot, h_dot, eta1_dot, eta1_dd, eta2_dot, eta2_dd,
             Phi_dot, Phi_dd, de_dot]
+
+
+def rk4_hold(x: list[float], Phi_in: float, delta_e_in: float, c: Coefficients, t: float,
+             h: float, substeps: int,
+             apply: Callable[[Coefficients, float], None] | None = None) -> list[float]:
+    """Integrate :func:`derivatives` over ``[t, t + h]`` with the actuator inputs held.
+
+    This is ``substeps`` calls of :func:`hsvl1.integrator.rk4_step` on :func:`derivatives`, written
+    out on scalar locals: the coefficients are read once per step (once per stage when ``apply``
+    rescales them), constant sub-expressions are computed once, and no list is built per stage.
+    Every floating-point operation is the one of the reference functions, in the same order, so
+    the result is identical bit for bit (``tests/core/test_vehicle_model.py`` checks it).
+
+    Parameters
+    ----------
+    x : list of float
+        State at ``t`` (see :data:`STATE_NAMES`).
+    Phi_in, delta_e_in : float
+        Actuator inputs held over the step.
+    c : Coefficients
+        Coefficients in force (rescaled in place by ``apply`` if given).
+    t, h : float
+        Start and length of the step [s].
+    substeps : int
+        Equal RK4 substeps ``dt = h / substeps``.
+    apply : callable, optional
+        ``apply(c, tau)`` sets the coefficients in force at stage time ``tau`` (time-varying
+        scenario processes); ``None`` when they are constant.
+
+    Returns
+    -------
+    list of float
+        State at ``t + h``.
+
+    Raises
+    ------
+    ArithmeticError, ValueError
+        As the reference functions (overflow, division by zero, ``sin(inf)``).
+    """
+    exp, sin, cos = math.exp, math.sin, math.cos
+    # coefficients never rescaled by the scenario processes, and constants derived from them
+    rho0, h0, hs, g = c.rho0, c.h0, c.hs, c.g
+    CL_0, CD_a2, CD_de2, CD_de, CD_0 = c.CL_0, c.CD_a2, c.CD_de2, c.CD_de, c.CD_0
+    CM_a2, CM_0 = c.CM_a2, c.CM_0
+    b1, b2, b3, b4, b5, b6, b7, b8 = (c.beta1, c.beta2, c.beta3, c.beta4, c.beta5, c.beta6,
+                                      c.beta7, c.beta8)
+    p1, p2 = c.psi1, c.psi2
+    p11, p22, p12 = p1 * p1, p2 * p2, p1 * p2
+    zw1 = -2.0 * c.zeta1 * c.omega1
+    zw2 = -2.0 * c.zeta2 * c.omega2
+    w1sq = c.omega1 ** 2
+    w2sq = c.omega2 ** 2
+    N1_a2, N1_a, N1_0, N2_a2, N2_a, N2_0 = c.N1_a2, c.N1_a, c.N1_0, c.N2_a2, c.N2_a, c.N2_0
+    we = c.omega_e
+    zwe = -2.0 * c.zeta_e * we
+    we2 = we * we
+    we2_in = we * we * Phi_in
+    tau_e = c.tau_e
+    # rescaled coefficients (re-read per stage when apply is given)
+    CL_a, CL_de, CD_a, CM_a, ce = c.CL_a, c.CL_de, c.CD_a, c.CM_a, c.ce
+    m, Iyy, S, cbar, zT = c.m, c.Iyy, c.S, c.cbar, c.zT
+    k1 = 1.0 + p11 / Iyy
+    k2 = 1.0 + p22 / Iyy
+    k12 = p12 / Iyy
+    det = k1 * k2 - k12 * k12
+
+    def f(V: float, gamma: float, theta: float, q: float, hh: float, eta1: float,
+          eta1_dot: float, eta2: float, eta2_dot: float, Phi: float, Phi_dot: float,
+          de: float) -> tuple[float, ...]:
+        alpha = theta - gamma
+        qbar = 0.5 * (rho0 * exp(-(hh - h0) / hs)) * V * V
+        a2 = alpha * alpha
+        CL = CL_a * alpha + CL_de * de + CL_0
+        CD = CD_a2 * a2 + CD_a * alpha + CD_de2 * de * de + CD_de * de + CD_0
+        CM = CM_a2 * a2 + CM_a * alpha + CM_0 + ce * de
+        T = ((b1 * Phi + b2) * alpha ** 3 + (b3 * Phi + b4) * alpha ** 2
+             + (b5 * Phi + b6) * alpha + (b7 * Phi + b8))
+        qS = qbar * S
+        M = zT * T + qS * cbar * CM
+        sin_g = sin(gamma)
+        F1 = zw1 * eta1_dot - w1sq * eta1 + (N1_a2 * a2 + N1_a * alpha + N1_0) - p1 * M / Iyy
+        F2 = zw2 * eta2_dot - w2sq * eta2 + (N2_a2 * a2 + N2_a * alpha + N2_0) - p2 * M / Iyy
+        e1 = (F1 * k2 - k12 * F2) / det
+        e2 = (k1 * F2 - k12 * F1) / det
+        return ((T * cos(alpha) - qS * CD) / m - g * sin_g,
+                (qS * CL + T * sin(alpha)) / (m * V) - g * cos(gamma) / V,
+                q,
+                (M + p1 * e1 + p2 * e2) / Iyy,
+                V * sin_g,
+                eta1_dot, e1, eta2_dot, e2,
+                Phi_dot, zwe * Phi_dot - we2 * Phi + we2_in,
+                (delta_e_in - de) / tau_e)
+
+    def rescale(tau: float) -> None:
+        nonlocal CL_a, CL_de, CD_a, CM_a, ce, m, Iyy, S, cbar, zT, k1, k2, k12, det
+        apply(c, tau)  # type: ignore[misc]
+        CL_a, CL_de, CD_a, CM_a, ce = c.CL_a, c.CL_de, c.CD_a, c.CM_a, c.ce
+        m, Iyy, S, cbar, zT = c.m, c.Iyy, c.S, c.cbar, c.zT
+        k1 = 1.0 + p11 / Iyy
+        k2 = 1.0 + p22 / Iyy
+        k12 = p12 / Iyy
+        det = k1 * k2 - k12 * k12
+
+    x0, x1, x2, x3, x4, x5, x6, x7, x8, x9, x10, x11 = x
+    dt = h / substeps
+    half = 0.5 * dt
+    sixth = dt / 6.0
+    for i in range(substeps):
+        ts = t + i * dt
+        if apply is not None:
+            rescale(ts)
+        a = f(x0, x1, x2, x3, x4, x5, x6, x7, x8, x9, x10, x11)
+        if apply is not None:
+            rescale(ts + half)
+        b = f(x0 + half * a[0], x1 + half * a[1], x2 + half * a[2], x3 + half * a[3],
+              x4 + half * a[4], x5 + half * a[5], x6 + half * a[6], x7 + half * a[7],
+              x8 + half * a[8], x9 + half * a[9], x10 + half * a[10], x11 + half * a[11])
+        if apply is not None:
+            rescale(ts + half)
+        cc = f(x0 + half * b[0], x1 + half * b[1], x2 + half * b[2], x3 + half * b[3],
+               x4 + half * b[4], x5 + half * b[5], x6 + half * b[6], x7 + half * b[7],
+               x8 + half * b[8], x9 + half * b[9], x10 + half * b[10], x11 + half * b[11])
+        if apply is not None:
+            rescale(ts + dt)
+        d = f(x0 + dt * cc[0], x1 + dt * cc[1], x2 + dt * cc[2], x3 + dt * cc[3],
+              x4 + dt * cc[4], x5 + dt * cc[5], x6 + dt * cc[6], x7 + dt * cc[7],
+              x8 + dt * cc[8], x9 + dt * cc[9], x10 + dt * cc[10], x11 + dt * cc[11])
+        x0 = x0 + sixth * (a[0] + 2.0 * b[0] + 2.0 * cc[0] + d[0])
+        x1 = x1 + sixth * (a[1] + 2.0 * b[1] + 2.0 * cc[1] + d[1])
+        x2 = x2 + sixth * (a[2] + 2.0 * b[2] + 2.0 * cc[2] + d[2])
+        x3 = x3 + sixth * (a[3] + 2.0 * b[3] + 2.0 * cc[3] + d[3])
+        x4 = x4 + sixth * (a[4] + 2.0 * b[4] + 2.0 * cc[4] + d[4])
+        x5 = x5 + sixth * (a[5] + 2.0 * b[5] + 2.0 * cc[5] + d[5])
+        x6 = x6 + sixth * (a[6] + 2.0 * b[6] + 2.0 * cc[6] + d[6])
+        x7 = x7 + sixth * (a[7] + 2.0 * b[7] + 2.0 * cc[7] + d[7])
+        x8 = x8 + sixth * (a[8] + 2.0 * b[8] + 2.0 * cc[8] + d[8])
+        x9 = x9 + sixth * (a[9] + 2.0 * b[9] + 2.0 * cc[9] + d[9])
+        x10 = x10 + sixth * (a[10] + 2.0 * b[10] + 2.0 * cc[10] + d[10])
+        x11 = x11 + sixth * (a[11] + 2.0 * b[11] + 2.0 * cc[11] + d[11])
+    return [x0, x1, x2, x3, x4, x5, x6, x7, x8, x9, x10, x11]

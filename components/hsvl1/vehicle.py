@@ -22,9 +22,8 @@ from dataclasses import fields
 from typing import Any, Mapping, Sequence
 
 from hsvl1.block import Block, BlockInputError, BlockParameterError, Variable
-from hsvl1.integrator import rk4_step
 from hsvl1.model import (IDE, IETA1, IETA1D, IETA2, IETA2D, IGAMMA, IH, IPHI, IQ, ITHETA, IV,
-                         Coefficients, derivatives)
+                         Coefficients, rk4_hold)
 from hsvl1.parameters import PARAMETER_ENTRIES, VEHICLE_PARAMETER_NAMES, VehicleParameters
 from hsvl1.scenario_processes import ScenarioProcesses, ScenarioSettings
 from hsvl1.trim import TrimError, TrimPoint, solve_trim
@@ -72,6 +71,8 @@ _SCENARIO_VARIABLES: tuple[Variable, ...] = (
              _SCENARIO_DEFAULTS.delta_e_fault_time),
     Variable("seed", "-", "seed of every random scenario process", 0.0, "integer"),
 )
+
+_isfinite = math.isfinite
 
 _STATE_OUT = ("V", "gamma", "theta", "q", "h")
 
@@ -181,11 +182,12 @@ class Vehicle(Block):
         A state leaving the floating-point range (e.g. a diverging run) becomes NaN rather than
         raising, so that a master sees a non-finite output and records the run as unstable.
         """
-        self.check_inputs(inputs)
-        if not (h > 0.0 and math.isfinite(h)):
+        Phi_c, de_c = inputs[0], inputs[1]
+        if not (_isfinite(Phi_c) and _isfinite(de_c)):
+            self.check_inputs(inputs)  # raises, naming the input
+        if not (h > 0.0 and _isfinite(h)):
             raise BlockInputError(f"{self.MODEL_NAME}: communication step {h!r} must be > 0")
         k = int(round(t / h))
-        Phi_c, de_c = inputs[0], inputs[1]
         c = self.coefficients
         n = self.nominal
         proc = self.processes
@@ -193,18 +195,10 @@ class Vehicle(Block):
         eff_Phi, eff_de = proc.effectiveness(t)
         Phi_in = eff_Phi * min(max(Phi_c + d_Phi, n.Phi_min), n.Phi_max)        # SPEC 2, 4
         de_in = eff_de * min(max(de_c + d_de, -n.de_max), n.de_max)            # SPEC 2, 4
-        if proc.time_varying:
-            def f(tau: float, x: list[float]) -> list[float]:
-                proc.apply(c, tau)
-                return derivatives(x, Phi_in, de_in, c)
-        else:
-            def f(tau: float, x: list[float]) -> list[float]:
-                return derivatives(x, Phi_in, de_in, c)
-        x = self.state
-        dt = h / self.substeps
+        # RK4 on model.derivatives, written out (bit-identical to integrator.rk4_step)
         try:
-            for i in range(self.substeps):
-                x = rk4_step(f, t + i * dt, x, dt)
+            x = rk4_hold(self.state, Phi_in, de_in, c, t, h, self.substeps,
+                         proc.apply if proc.time_varying else None)
         except (ArithmeticError, ValueError):
             x = [math.nan] * 12
         self.state = x

@@ -104,3 +104,49 @@ def test_coefficients_scale_from_nominal():
     assert c.m == pytest.approx(0.75 * P.m)
     c.scale()
     assert c.CL_a == P.CL_a and c.m == P.m
+
+
+@pytest.mark.parametrize("substeps", [1, 2, 3])
+@pytest.mark.parametrize("time_varying", [False, True])
+def test_rk4_hold_is_bit_identical_to_rk4_step_on_derivatives(trim, substeps, time_varying):
+    """The written-out vehicle integrator equals integrator.rk4_step(derivatives) bit for bit."""
+    from hsvl1.integrator import rk4_step
+    from hsvl1.model import rk4_hold
+    from hsvl1.scenario_processes import ScenarioProcesses, ScenarioSettings
+
+    rng = np.random.default_rng(3)
+    proc = ScenarioProcesses(ScenarioSettings(aero_uncertainty=True, parametric_variation=True,
+                                              seed=5))
+    for trial in range(40):
+        x = [v * (1.0 + 0.05 * rng.standard_normal()) + 1e-3 * rng.standard_normal()
+             for v in trim.state]
+        Phi_in = trim.Phi * (1.0 + 0.2 * rng.standard_normal())
+        de_in = trim.delta_e * (1.0 + 0.2 * rng.standard_normal())
+        t, h = 0.01 * trial * 7, 0.01
+        c_ref, c_new = Coefficients(P), Coefficients(P)
+        proc.apply(c_ref, t)
+        proc.apply(c_new, t)
+
+        def f(tau, xx):
+            if time_varying:
+                proc.apply(c_ref, tau)
+            return derivatives(xx, Phi_in, de_in, c_ref)
+
+        ref = list(x)
+        dt = h / substeps
+        for i in range(substeps):
+            ref = rk4_step(f, t + i * dt, ref, dt)
+        new = rk4_hold(x, Phi_in, de_in, c_new, t, h, substeps,
+                       proc.apply if time_varying else None)
+        assert np.array(new).tobytes() == np.array(ref).tobytes()
+
+
+def test_rk4_hold_raises_like_the_reference(trim):
+    from hsvl1.model import rk4_hold
+
+    x = list(trim.state)
+    x[0] = 0.0  # V = 0: division by zero in gamma_dot
+    with pytest.raises(ZeroDivisionError):
+        derivatives(x, trim.Phi, trim.delta_e, P)
+    with pytest.raises(ZeroDivisionError):
+        rk4_hold(x, trim.Phi, trim.delta_e, Coefficients(P), 0.0, 0.01, 2)
