@@ -16,11 +16,16 @@ BASELINE_POLES: tuple[complex, ...] = (-3.0, -3.6, -1.5, -0.1)
 T_S = 0.01
 
 #: Velocity loop (state V, control Phi_a): D(s) = 1/s, C(s) = omega_0 k/(s + omega_0 k).
-VELOCITY = {"A_m": -5.0, "k": 12.0, "omega_0": 1.0}
+#: k = 8 (was 12): with m -25 % (scenario IV box) k = 12 destabilized the engine mode (14 rad/s).
+VELOCITY = {"A_m": -5.0, "k": 8.0, "omega_0": 1.0}
 #: Flight-path loop (state gamma, control theta_c): D(s) = omega_f/(s (s + omega_f)).
-FLIGHT_PATH = {"A_m": -0.8, "k": 0.6, "omega_0": 1.0, "omega_f": 6.0}
-#: Pitch-rate loop (state q, control delta_e_a): D(s) = 1/s.
-PITCH = {"A_m": -8.0, "k": 2.0, "omega_0": 1.0}
+#: k = 0.3 keeps the gamma/pitch cascade stable with the elevator at 50 % and 3-sigma aero (CM_a
+#: +30 %, c_e -30 %); A_m = -1.2 restores the ideal tracking lost by the lower k.
+FLIGHT_PATH = {"A_m": -1.2, "k": 0.3, "omega_0": 1.0, "omega_f": 6.0}
+#: Pitch-rate loop (state q, control delta_e_a): D(s) = omega_f/(s (s + omega_f)) [omega_f in rad/s].
+#: The roll-off at 10 rad/s attenuates the proportional path at the first bending mode (21 rad/s),
+#: which allows k = 8 (with D = 1/s the off-nominal limit was k of about 1.5-2).
+PITCH = {"A_m": -8.0, "k": 8.0, "omega_0": 1.0, "omega_f": 10.0}
 
 
 # -- design report -------------------------------------------------------------------------------
@@ -29,17 +34,17 @@ PITCH = {"A_m": -8.0, "k": 2.0, "omega_0": 1.0}
 #: (scenario, controller): (status, t_unstable, V Linf [ft/s], gamma Linf [deg], V L2, gamma L2)
 OBSERVED: dict[tuple[str, str], tuple[str, float | None, float, float, float, float]] = {
     ("I", "baseline"): ("ok", None, 4.838, 0.4903, 31.56, 2.865),
-    ("I", "augmented"): ("ok", None, 2.774, 0.04466, 18.29, 0.1941),
+    ("I", "augmented"): ("ok", None, 2.774, 0.04028, 18.29, 0.1462),
     ("II", "baseline"): ("ok", None, 9.017, 0.7241, 32.15, 3.894),
-    ("II", "augmented"): ("ok", None, 4.217, 0.1333, 18.40, 0.6483),
+    ("II", "augmented"): ("ok", None, 3.616, 0.1266, 18.34, 0.5785),
     ("III", "baseline"): ("ok", None, 4.887, 0.4911, 31.57, 2.866),
-    ("III", "augmented"): ("ok", None, 2.807, 0.04467, 18.29, 0.1941),
+    ("III", "augmented"): ("ok", None, 2.808, 0.04042, 18.29, 0.1462),
     ("IV", "baseline"): ("ok", None, 4.370, 0.8152, 27.81, 5.869),
-    ("IV", "augmented"): ("ok", None, 2.774, 0.04393, 18.92, 0.2098),
+    ("IV", "augmented"): ("ok", None, 2.774, 0.03720, 18.29, 0.1438),
     ("V", "baseline"): ("unstable", 202.05, 9.23, 0.7269, 36.77, 2.285),
-    ("V", "augmented"): ("unstable", 209.11, 10.42, 0.6047, 18.57, 1.123),
+    ("V", "augmented"): ("ok", None, 2.774, 0.04828, 18.30, 0.1634),
     ("VI", "baseline"): ("unstable", 202.25, 13.35, 1.161, 33.25, 6.489),
-    ("VI", "augmented"): ("ok", None, 6.337, 1.037, 18.49, 0.967),
+    ("VI", "augmented"): ("ok", None, 3.639, 0.1143, 18.36, 0.6057),
 }
 
 
@@ -148,8 +153,10 @@ def write_design_report(path: str = "results/design.md") -> str:
     w(f"| flight path | gamma | theta_c | -N_alpha = {b_g:.4g} | {f['A_m']} | {f['k']} | "
       f"{f['omega_0']} | {f['omega_f']:g}/(s (s + {f['omega_f']:g})) | second order, "
       f"omega_n = {wn:.3f} rad/s, zeta = {f['omega_f'] / (2 * wn):.3f} |")
+    wq = math.sqrt(p["omega_0"] * p["k"] * p["omega_f"])
     w(f"| pitch rate | q | delta_e_a | M_delta_e = {b_q:.4g} | {p['A_m']} | {p['k']} | "
-      f"{p['omega_0']} | 1/s | {p['omega_0'] * p['k']:g}/(s + {p['omega_0'] * p['k']:g}) |")
+      f"{p['omega_0']} | {p['omega_f']:g}/(s (s + {p['omega_f']:g})) | second order, "
+      f"omega_n = {wq:.3f} rad/s, zeta = {p['omega_f'] / (2 * wq):.3f} |")
     w("")
     w(f"T_s = {T_S} s for all loops; modified piecewise-constant law with accumulator (eqs. 18-19); "
       "predictor and filters discretized exactly (matrix exponential, zero-order hold). Each loop "
@@ -158,22 +165,40 @@ def write_design_report(path: str = "results/design.md") -> str:
       "q_c = dtheta_c/dt (second filter state), which the pitch loop tracks.")
     w("")
     w("Reasoning. At low frequency the loop with estimate sigma^ and filter C(s) acts like "
-      "u = -(C/(1-C)) [(s - A_m) x + A_m r]/(omega_0 b): for D = 1/s a PI law with proportional "
-      "gain k/b on x and integral gain k|A_m|/b on the error. Hence (i) A_m sets the ideal "
+      "u = -(C/(1-C)) [(s - A_m) x + A_m r]/(omega_0 b) with C/(1-C) = omega_0 k D(s): for D = 1/s "
+      "a PI law with proportional gain k/b on x and integral gain k|A_m|/b on the error; for "
+      "D = omega_f/(s (s + omega_f)) the same PI law below omega_f, rolled off as "
+      "k omega_f/(s b) above it. Hence (i) A_m sets the ideal "
       "(reference-system) tracking: a ramp of rate rho lags by rho/|A_m|; (ii) k sets the "
       "proportional gain, i.e. the loop crossover. The binding constraints found with a numerical "
       "linearization of the complete sampled loop (vehicle + baseline + three augmenters):")
     w("")
     w("- Pitch: the first bending mode (20 rad/s, zeta 0.02) is destabilized by the pitch loop's "
-      "proportional gain; with D_q = 1/s the nominal limit is k_q of about 6, and about 1.5-2 "
-      "with inertia -25 % and S, cbar +10 %. k_q = 2 is the compromise (the remaining corner is "
-      "reported, not hidden: see section 4). A large |A_m,q| = 8 adds integral action, which "
-      "helps the cascade.")
-    w("- Flight path: the virtual command theta_c reaches gamma through the pitch loop; the "
-      "outer loop must stay well below the pitch loop, in particular with the elevator at 50 % "
-      "(pitch loop gain halved): k_gamma = 0.6, omega_f = 6 (omega_n 1.9 rad/s), A_m,gamma = -0.8.")
-    w("- Velocity: the engine (20 rad/s) and the thrust-moment coupling limit k_V to about 12; "
-      "A_m,V = -5 gives a ramp lag of about 2.5 ft/s on the filtered 800 ft/s step.")
+      "proportional gain at high frequency. With D_q = 1/s the gain is flat up to the bending mode: "
+      "nominal limit k_q of about 6, off-nominal (Iyy -25 %, S, cbar +10 %) about 1.5-2. "
+      "D_q = omega_f/(s (s + omega_f)) with omega_f = 10 rad/s keeps the PI action below 10 rad/s "
+      "and divides the gain at 21 rad/s by about 2.3 (with 65 deg extra lag), which allows k_q = 8 "
+      "(omega_n 8.9 rad/s nominal, 5.9 rad/s with the elevator at 50 % and the modal factor). "
+      "omega_f = 5 or 8 rad/s reduced the margin of the gamma/pitch cascade (2-3 rad/s mode, "
+      "elevator at 50 %); 15 rad/s left the off-nominal bending mode marginal. |A_m,q| = 8 "
+      "(integral action); 12 reduces the cascade margin at 50 % elevator, 16 destabilizes it.")
+    w("- The off-nominal corner previously attributed to the pitch loop (Iyy, m -25 %, S, cbar "
+      "+10 %) was in fact two modes: the bending mode (pitch loop) and the engine mode at "
+      "14-16 rad/s, destabilized by the velocity loop because R_Phi grows with 1/m. In that "
+      "corner the baseline alone is marginal (bending mode +0.002 1/s); with the present "
+      "augmentation the slowest mode there is -0.21 1/s.")
+    w("- Flight path: the virtual command theta_c reaches gamma through the pitch loop; with the "
+      "elevator at 50 % combined with 3-sigma aerodynamics (CM_a +30 %, c_e -30 %) the cascade "
+      "mode at 2-3 rad/s is unstable for k_gamma >= 0.5 (the baseline alone is unstable there, "
+      "+0.27 1/s). k_gamma = 0.3, omega_f = 6 (omega_n 1.34 rad/s), A_m,gamma = -1.2 (the larger "
+      "|A_m| recovers the tracking lost by the lower k).")
+    w("- Velocity: k_V = 8 (was 12): with m -25 % k_V = 12 drives the engine mode (14 rad/s) "
+      "unstable (+0.38 1/s); k_V = 10 is marginal (-0.02). A_m,V = -5 gives a ramp lag of about "
+      "2.5 ft/s on the filtered 800 ft/s step.")
+    w("- Linearization of the complete sampled loop (slowest eigenvalue real part, 1/s): nominal "
+      "-0.18; engine 80 % and elevator 50 % -0.19; the same with m, Iyy -25 % -0.25; c_e +30 % "
+      "-0.16; m, Iyy -25 % with S, cbar +10 % -0.21 (bending); CM_a +30 % with c_e -30 % -0.26, "
+      "and with elevator 50 % -0.33; IV corner with elevator 50 % -0.27.")
     w("")
     w("## 4. L1-norm condition (seed 3.2.3)")
     w("")
@@ -196,7 +221,9 @@ def write_design_report(path: str = "results/design.md") -> str:
     w("The condition is sufficient, not necessary. Where it fails it fails at the smallest "
       "input gain (elevator at 50 % combined with low c_e, S, cbar), where C(s) is slowest; raising "
       "the filter bandwidth would satisfy it but is barred by the bending mode (pitch) and by the "
-      "cascade (flight path).")
+      "cascade (flight path). The lower k_gamma = 0.3, needed for the cascade with the elevator "
+      "at 50 %, makes the flight-path condition fail also at omega_0; the roll-off filter and "
+      "k_q = 8 lower the pitch lambda.")
     w("")
     w("## 5. Closed-loop results observed during the design")
     w("")
@@ -210,13 +237,33 @@ def write_design_report(path: str = "results/design.md") -> str:
         w(f"| {sc} | {ctl} | {st} | {'' if tu is None else tu} | {a:.4g} | {b_:.4g} | "
           f"{c_:.4g} | {d_:.4g} |")
     w("")
-    w("Scenario V (and VI for the baseline): 50 % elevator effectiveness from 200 s. The trim "
-      "deflection is about 12 deg and the commands saturate at 30 deg, so after the fault at most "
-      "15 deg act; the unstable short period (+1.7 1/s) grows while the pitch loop, whose "
-      "bandwidth is capped by the bending mode, is still catching up, the command saturates and "
-      "alpha diverges within 2-10 s. The augmented loop survives a few seconds longer in V and "
-      "survives VI with the seed used, but the paper's result (augmented stable in V) is not "
-      "reproduced with these vehicle data. Not forced.")
+    w("Seeds 1-3 (II, III, IV: all augmented runs stable and better than the baseline; V is "
+      "deterministic and stays stable). Scenario VI augmented: stable for seeds 0, 1, 2, 5, 6, 7; "
+      "unstable for seed 3 (228.8 s) and seed 4 (202.4 s). Baseline: unstable in V and in VI for "
+      "every seed at about 202 s.")
+    w("")
+    w("Scenario V: the elevator receives 50 % of the saturated command from 200 s. The trim "
+      "deflection is about 11.5-12.5 deg and the command saturates at 30 deg, so at most 15 deg "
+      "act and the steady command needed is about 23-25 deg. The baseline (no integral action, "
+      "loop gain halved against the unstable short period, +1.7 1/s) diverges within 2 s. With "
+      "the previous augmentation (D_q = 1/s, k_q = 2) the pitch loop was too slow; alpha drifted, "
+      "the command wound up to 86 deg while saturated and the unwinding overshoot grew into a "
+      "divergent oscillation. With the roll-off pitch loop (k_q = 8) the command saturates only "
+      "briefly (peak 34.5 deg at 200.6 s), is at the new trim (24.7 deg) at 201 s, alpha peaks "
+      "at 1.70 deg (from 1.18 deg) and scenario V stays stable.")
+    w("")
+    w("Scenario VI failures are at the controllability limit, not a tuning defect: with the "
+      "random aerodynamic factors (new sample every second) the elevator command needed for trim "
+      "alone at the commanded condition (V = 8502 ft/s, h = 85000 ft) ramps from 20 to 28.1 deg "
+      "within one second (seed 3, c_e factor 0.73 at 227 s) out of 30 deg, while alpha lags "
+      "the falling trim alpha by about 1 deg (the unstable short period then needs extra nose-"
+      "down elevator that is not available); seed 5 peaks at 30.1 deg at that condition and "
+      "survives only because the actual state is more favourable, i.e. the margin is thin for "
+      "every seed; seed 4 (S factor 0.92) starts the fault 4 deg of "
+      "command from the limit and the step loss of 6.7 deg of elevator at 200 s pushes (alpha, q) "
+      "out of the saturation-limited recoverable region of the unstable short period within "
+      "0.2 s (commands above 30 deg from 200.4 s). No pitch/flight-path retuning tried "
+      "(k_q 5-12, omega_f 10-15, A_m,q -2 to -16, k_gamma 0.2-0.6) saved seeds 3 or 4.")
     text = "\n".join(lines) + "\n"
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
     with open(path, "w", encoding="utf-8") as fh:

@@ -12,6 +12,10 @@ block              state x     reference r     control u          b(t)
 ``L1Pitch``        ``q``       ``q_c``         ``delta_e_a``      ``M_delta_e`` (< 0)
 =================  ==========  ==============  =================  ===============================
 
+Filters ``D(s)`` of eq. 20: ``1/s`` for ``L1Velocity``; ``omega_f/(s (s + omega_f))`` for
+``L1FlightPath`` (so that ``q_c`` is a filter state) and for ``L1Pitch`` (roll-off before the first
+bending mode). Design numbers in :mod:`hsvl1.design`.
+
 Deviation coordinates (design decision). At the first :meth:`do_step` each block latches the measured
 state ``y0`` (and the flight-path block also ``theta0 = gamma0 + alpha0``); the loop then works on
 ``x = y - y0`` and ``r = r_ref - y0``, with predictor, accumulator, estimate and filter starting at zero,
@@ -297,7 +301,12 @@ class L1FlightPath(_L1Block):
 
 
 class L1Pitch(_L1Block):
-    """Inner-loop L1 augmenter, pitch-rate channel: ``delta_e_a`` so that ``q`` tracks ``q_c``."""
+    """Inner-loop L1 augmenter, pitch-rate channel: ``delta_e_a`` so that ``q`` tracks ``q_c``.
+
+    ``D_q(s) = omega_f/(s (s + omega_f))`` (eq. 20, :func:`~hsvl1.l1_law.second_order_filter`): the
+    roll-off above ``omega_f`` attenuates the proportional path at the first bending mode
+    (about 21 rad/s), which allows a larger ``k`` than ``D_q = 1/s`` (see ``results/design.md``).
+    """
 
     MODEL_NAME = "L1Pitch"
     DESCRIPTION = "L1 adaptive augmentation of the pitch-rate channel (seed 3.2.3), output delta_e_a"
@@ -313,7 +322,16 @@ class L1Pitch(_L1Block):
         Variable("sigma_hat", "rad", "adaptive estimate (eq. 18), in elevator units", 0.0,
                  depends_on=("q", "V", "h")),
     )
-    PARAMETERS = _common_parameters(design.PITCH, "1/s", "1/s^2")
+    PARAMETERS = _common_parameters(design.PITCH, "1/s", "1/s^2") + (
+        Variable("omega_f", "rad/s", "roll-off pole of D(s) = omega_f/(s (s + omega_f)) (eq. 20); "
+                 "attenuates the loop gain at the first bending mode", design.PITCH["omega_f"]),
+    )
+
+    def _filter(self) -> FilterRealization:
+        return second_order_filter(self.parameters["omega_f"])
+
+    def _filter_parameter_names(self) -> tuple[str, ...]:
+        return ("omega_f",)
 
     def _b(self, inputs: Sequence[float]) -> float:
         return b_pitch(inputs[2], inputs[3])                               # b_q = M_delta_e

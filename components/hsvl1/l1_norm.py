@@ -165,7 +165,8 @@ def evaluate_design() -> list[LoopCheck]:
     out.append(_check("flight path", loop, -d.N_alpha, aG, (f_lo, f_hi)))
     # pitch: a = M_q = 0 in every scenario; omega: ce S cbar/Iyy, effectiveness 0.5, modal factor
     p = design.PITCH
-    loop = ScalarL1Loop(p["A_m"], p["k"], p["omega_0"], design.T_S, integrator_filter())
+    loop = ScalarL1Loop(p["A_m"], p["k"], p["omega_0"], design.T_S,
+                        second_order_filter(p["omega_f"]))       # D_q with roll-off (eq. 20)
     om_lo = aero_lo * geo_lo * geo_lo * 0.5 * _MODAL
     om_hi = aero_hi * geo_hi * geo_hi / m_lo * hi_q
     out.append(_check("pitch rate", loop, d.M_delta_e, (0.0, 0.0), (om_lo, om_hi)))

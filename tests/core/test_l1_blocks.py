@@ -5,6 +5,7 @@ import math
 
 import pytest
 
+from hsvl1 import design
 from hsvl1.block import BlockInputError, BlockParameterError
 from hsvl1.l1_blocks import (L1FlightPath, L1Pitch, L1Velocity, b_flight_path, b_pitch,
                              b_velocity)
@@ -108,9 +109,22 @@ def test_parameter_refusals(cls, name, value):
         cls({name: value})
 
 
-def test_omega_f_refused():
+@pytest.mark.parametrize("cls", [L1FlightPath, L1Pitch])
+def test_omega_f_refused(cls):
     with pytest.raises(BlockParameterError, match="omega_f"):
-        L1FlightPath({"omega_f": -1.0})
+        cls({"omega_f": -1.0})
+
+
+def test_pitch_filter_is_second_order_with_roll_off():
+    """D_q(s) = omega_f/(s (s + omega_f)): C(0) = 1 and |C| well below 1 at the bending mode."""
+    blk = L1Pitch()
+    assert blk.loop.n == 2
+    assert blk.parameters["omega_f"] == design.PITCH["omega_f"]
+    assert abs(blk.loop.C0 - 1.0) < 1e-12
+    # proportional path C/(1-C) = omega k D(s): rolls off above omega_f (first bending mode 21 rad/s)
+    s = 21.0j
+    C = blk.loop.C_of_s(s)[0]
+    assert abs(C / (1.0 - C)) < 0.5 * blk.parameters["k"]
 
 
 def test_interface_names_and_dependencies():
