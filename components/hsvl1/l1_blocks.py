@@ -165,11 +165,15 @@ class _L1Block(Block):
                 f"{self.MODEL_NAME}: communication step h={h!r} s differs from T_s={self.T_s!r} s; "
                 "the L1 law is discretized for T_s only, step refused")
         self.check_inputs(inputs)
-        b = self._b(inputs)
+        try:
+            b = self._b(inputs)
+        except ArithmeticError:                    # e.g. V = 0, or an overflowing density
+            b = math.nan
         if not (math.isfinite(b) and b != 0.0):
+            values = ", ".join(f"{v.name}={x!r}" for v, x in zip(self.INPUTS, inputs))
             raise BlockInputError(
-                f"{self.MODEL_NAME}: input gain b(t)={b!r} from the inputs is not usable; "
-                "step refused")
+                f"{self.MODEL_NAME}: input gain b(t)={b!r} (Appendix) is not usable for the "
+                f"inputs {values}; step refused")
         if self.y0 is None:
             self._latch(inputs)
         y0 = self.y0

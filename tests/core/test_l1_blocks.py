@@ -150,3 +150,20 @@ def test_state_roundtrip_bit_identical():
     a.do_step(20 * T, T, inp)
     b.do_step(20 * T, T, inp)
     assert a.outputs() == b.outputs()
+
+
+def test_out_of_envelope_inputs_refused_not_crashing():
+    """V = 0 (a host whose connectors start at 0) or an absurd altitude: refused, naming inputs."""
+    import pytest as _pytest
+
+    from hsvl1.block import BlockInputError as _E
+    from hsvl1.l1_blocks import L1FlightPath as _FP, L1Pitch as _P
+
+    fp = _FP()
+    fp.initialize([0.0] * len(fp.INPUTS))
+    with _pytest.raises(_E, match="V=0.0"):
+        fp.do_step(0.0, 0.01, [0.0] * len(fp.INPUTS))
+    p = _P()
+    p.initialize([0.0, 0.0, 7702.0, 85000.0])
+    with _pytest.raises(_E, match=r"h=-1000000000\.0"):
+        p.do_step(0.0, 0.01, [0.0, 0.0, 7702.0, -1e9])
