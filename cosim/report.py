@@ -129,6 +129,24 @@ def pattern_lines(rows: Mapping, paper: Mapping) -> list[str]:
     return ["| Scenario | This project | Paper | Same stability pattern |", "|---|---|---|---|"] + out
 
 
+def magnitude_lines(rows: Mapping, paper: Mapping) -> list[str]:
+    """One sentence per controller: range of our stable-run metrics relative to the paper's."""
+    out = []
+    for ctrl in ("baseline", "augmented"):
+        ratios = []
+        for (scen, c, var, metric), r in rows.items():
+            p = paper[metric][c][scen][var] if c == ctrl else None
+            if c != ctrl or r["status"] != "ok" or isinstance(p, str) or not p:
+                continue
+            ratios.append(r["value"] / p)
+        if ratios:
+            out.append(f"- {ctrl.capitalize()}: where stable, our metrics are "
+                       f"{min(ratios):.2g} to {max(ratios):.2g} times the paper's "
+                       f"(median {sorted(ratios)[len(ratios) // 2]:.2g}).")
+    return (["Absolute size against the paper (ours / paper, all stable entries of "
+             "Tables 4-5):", ""] + out) if out else []
+
+
 def _describe(status: tuple[str, float | None]) -> str:
     return "stable" if status[0] == "ok" else f"unstable at {status[1]:.2f} s"
 
@@ -174,6 +192,7 @@ def write_report(out: str | os.PathLike[str]) -> Path:
     L += ["", f"Where both controllers stayed stable, the augmented scheme has the smaller error in "
           f"{tally['augmented_better']} of {tally['compared']} comparisons"
           + (f"; it is worse in: {', '.join(tally['worse'])}." if tally["worse"] else ".")]
+    L += [""] + magnitude_lines(rows, paper)
     discussion = Path(__file__).with_name("report_discussion.md")
     if discussion.exists():
         L += ["", discussion.read_text().strip()]
