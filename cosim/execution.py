@@ -26,15 +26,24 @@ REPO_ROOT = Path(__file__).resolve().parent.parent
 
 
 def run_one(spec: RunSpec, progress: Callable[[int], None] | None = None) -> RunResult:
-    """Run one spec with its engine; never raises (failures become ``status="error"``)."""
+    """Run one spec with its engine; never raises (failures become ``status="error"``).
+
+    With ``spec.keep_data`` false the result is reduced to its metrics here, in the worker
+    (:func:`cosim.montecarlo.reduce_result`), so no time series travels back.
+    """
     try:
         if spec.engine == "direct":
             from cosim import direct as engine
         else:
             from cosim import master as engine  # type: ignore[no-redef]
-        return engine.run(spec, progress)
+        res = engine.run(spec, progress)
     except Exception as exc:  # a failing run must not lose the others
-        return RunResult(spec, "error", message=f"{type(exc).__name__}: {exc}")
+        res = RunResult(spec, "error", message=f"{type(exc).__name__}: {exc}")
+    if not spec.keep_data:
+        from cosim.montecarlo import reduce_result
+
+        res = reduce_result(res)
+    return res
 
 
 def _progress_bar(enabled: bool, **kw):

@@ -5,6 +5,7 @@ Usage (from the repository root)::
     python cosim/run.py                                  # all six scenarios, both controllers
     python cosim/run.py --scenarios I,V --t-end 60 --no-plots
     python cosim/run.py --engine direct --scheme jacobi --set HypersonicVehicle.substeps=8
+    python cosim/run.py --monte-carlo 50 --seed 1000 --out results   # OUT/montecarlo/
 
 Exit status: 0 when every run finished (``ok`` or ``unstable``), 1 when a run failed with an error,
 2 for bad options or an unusable system (one-line message on stderr), 130 on Ctrl-C (what finished
@@ -56,7 +57,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="worker processes (default: number of cores)")
     p.add_argument("--no-plots", action="store_true", help="skip the figures")
     p.add_argument("--engine", choices=ENGINES, default="fmi")
-    p.add_argument("--monte-carlo", type=int, default=None, metavar="N")
+    p.add_argument("--monte-carlo", type=int, default=None, metavar="N",
+                   help="N seeds (--seed, --seed+1, ...) of each random scenario, metrics only, "
+                        "into OUT/montecarlo/")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="address of an existing dask scheduler")
     p.add_argument("--set", action="append", default=[], metavar="C.V=X", dest="overrides",
@@ -82,8 +85,9 @@ def plan(args: argparse.Namespace) -> tuple[list[RunSpec], dict[str, Any]]:
     UsageError, ConfigError, SSPError, ScenarioError
     """
     book = load_scenarios()
-    if args.monte_carlo is not None:
-        raise UsageError("--monte-carlo is not implemented yet")
+    mc = args.monte_carlo is not None
+    if mc and args.monte_carlo < 1:
+        raise UsageError(f"--monte-carlo must be >= 1, got {args.monte_carlo}")
     scen = _split(args.scenarios, "scenarios") if args.scenarios else list(book.scenarios)
     scen = [s.upper() for s in scen]
     for s in scen:
@@ -112,6 +116,16 @@ def plan(args: argparse.Namespace) -> tuple[list[RunSpec], dict[str, Any]]:
     else:
         from cosim.master import describe  # type: ignore[no-redef]
     full, infos = describe(str(ssp))
+    if mc:  # only scenarios with a seeded process (II, III, IV, VI unless --set changes that)
+        from cosim.montecarlo import is_random
+
+        random = [s for s in scen if is_random({**book.scenario(s).start_values, **overrides})]
+        if args.scenarios and random != scen:
+            fixed = ", ".join(s for s in scen if s not in random)
+            raise UsageError(f"--monte-carlo: scenario(s) {fixed} have no random process")
+        scen = random
+        if not scen:
+            raise UsageError("--monte-carlo: no random scenario selected")
     specs = []
     for s in scen:
         starts = {**book.scenario(s).start_values, **overrides}
@@ -159,10 +173,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"{prog}: interrupted", file=sys.stderr)
         return 130
+    out = Path(args.out)
+    if args.monte_carlo is not None:  # runs.csv, summary.md, box plots under OUT/montecarlo
+        from cosim.montecarlo import run_campaign
+
+        status, campaign = run_campaign(specs, args.monte_carlo, options["seed"], out, options,
+                                        workers=args.workers, scheduler=args.scheduler,
+                                        plots=not args.no_plots)
+        n_err = sum(r.status == "error" for r in campaign.rows)
+        print(f"{len(campaign.rows)} Monte-Carlo run(s)"
+              + (" (interrupted)" if status == 130 else "")
+              + f"; results in {campaign.out}" + (f"; {n_err} failed" if n_err else ""),
+              file=sys.stderr)
+        return status
     from cosim.execution import execute
     from cosim.results_io import write_timeseries
 
-    out = Path(args.out)
     done: list[RunResult] = []
 
     def on_result(res: RunResult) -> None:

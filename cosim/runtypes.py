@@ -66,6 +66,9 @@ class RunSpec:
     blocks : mapping
         Direct engine only: ``{model name: "module:Class"}`` overriding
         :data:`cosim.direct.BLOCK_REGISTRY` (used by tests).
+    keep_data : bool
+        ``False``: the worker reduces the result to its metrics (``info["metrics"]``) and drops the
+        time series (Monte-Carlo campaigns, :mod:`cosim.montecarlo`).
     """
 
     ssp: str
@@ -82,6 +85,7 @@ class RunSpec:
     envelope: Envelope = Envelope()
     label: str = ""
     blocks: Mapping[str, str] = field(default_factory=dict)
+    keep_data: bool = True
 
     @property
     def name(self) -> str:

@@ -1,0 +1,152 @@
+"""Monte-Carlo campaigns (issue 6): CLI output, determinism across processes, interruption."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import pytest
+
+from cosim import montecarlo as mc
+from cosim.montecarlo import read_runs_csv
+from cosim.runtypes import RunResult, RunSpec
+
+METRICS = [f"{v}_{m}" for v, m in mc.METRIC_COLUMNS]
+
+
+def _ok(proc):
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "Traceback" not in proc.stderr
+
+
+def _by_key(rows):
+    return {(r["scenario"], r["controller"], r["seed"]): r for r in rows}
+
+
+@pytest.fixture(scope="module")
+def campaign_2_workers(tmp_path_factory, real_ssp):
+    """``--monte-carlo 2`` over all random scenarios, 2 workers, 2 s horizon."""
+    import subprocess
+    import sys
+
+    root = Path(__file__).resolve().parents[2]
+    out = tmp_path_factory.mktemp("mc2")
+    proc = subprocess.run([sys.executable, str(root / "cosim" / "run.py"), "--ssp", str(real_ssp),
+                           "--monte-carlo", "2", "--seed", "11", "--t-end", "2", "--workers", "2",
+                           "--out", str(out)], cwd=root, capture_output=True, text=True,
+                          timeout=300)
+    return proc, out
+
+
+def test_campaign_writes_rows_summary_and_box_plots(campaign_2_workers):
+    proc, out = campaign_2_workers
+    _ok(proc)
+    d = out / "montecarlo"
+    rows = read_runs_csv(d / "runs.csv")
+    assert list(rows[0]) == list(mc.RUN_COLUMNS)
+    assert len(rows) == 4 * 2 * 2  # II, III, IV, VI x controllers x seeds
+    assert {r["scenario"] for r in rows} == {"II", "III", "IV", "VI"}
+    assert {r["seed"] for r in rows} == {"11", "12"}
+    assert {r["controller"] for r in rows} == {"baseline", "augmented"}
+    for r in rows:
+        assert r["status"] == "ok"
+        assert all(math.isfinite(float(r[m])) and float(r[m]) >= 0.0 for m in METRICS)
+    text = (d / "summary.md").read_text()
+    for word in ("Scenario II, baseline", "Scenario VI, augmented", "p5", "p95",
+                 "fraction unstable"):
+        assert word in text
+    for s in ("II", "III", "IV", "VI"):
+        assert (d / f"box_{s}.png").stat().st_size > 1000
+    assert (d / "campaign.json").exists()
+    assert not (out / "timeseries").exists()  # no per-run time series
+    assert "runs" in proc.stderr  # tqdm bar over all runs
+
+
+def test_same_seed_same_result_on_one_process_or_many(campaign_2_workers, run_cli, real_ssp,
+                                                      tmp_path):
+    _, out2 = campaign_2_workers
+    proc = run_cli("--ssp", str(real_ssp), "--monte-carlo", "2", "--seed", "11", "--t-end", "2",
+                   "--workers", "1", "--scenarios", "VI,III", "--no-plots", "--out",
+                   str(tmp_path / "one"))
+    _ok(proc)
+    one = _by_key(read_runs_csv(tmp_path / "one" / "montecarlo" / "runs.csv"))
+    many = _by_key(read_runs_csv(out2 / "montecarlo" / "runs.csv"))
+    assert len(one) == 8
+    for key, row in one.items():
+        assert [row[m] for m in METRICS] == [many[key][m] for m in METRICS], key
+    # ... and a plain single run with that seed in a fresh process gives the same metrics
+    proc = run_cli("--ssp", str(real_ssp), "--scenarios", "VI", "--controllers", "augmented",
+                   "--seed", "12", "--t-end", "2", "--no-plots", "--out", str(tmp_path / "single"))
+    _ok(proc)
+    import csv
+
+    with open(tmp_path / "single" / "metrics.csv", newline="") as f:
+        single = {f"{r['variable']}_{r['metric']}": float(r["value"]) for r in csv.DictReader(f)}
+    for m in METRICS:
+        assert float(many[("VI", "augmented", "12")][m]) == pytest.approx(single[m], rel=1e-5)
+
+
+def test_direct_engine_campaign_matches_fmi(campaign_2_workers, run_cli, real_ssp, tmp_path):
+    _, out2 = campaign_2_workers
+    proc = run_cli("--ssp", str(real_ssp), "--monte-carlo", "1", "--seed", "12", "--t-end", "2",
+                   "--scenarios", "IV", "--engine", "direct", "--workers", "2", "--no-plots",
+                   "--out", str(tmp_path))
+    _ok(proc)
+    direct = _by_key(read_runs_csv(tmp_path / "montecarlo" / "runs.csv"))
+    many = _by_key(read_runs_csv(out2 / "montecarlo" / "runs.csv"))
+    for key, row in direct.items():
+        assert [row[m] for m in METRICS] == [many[key][m] for m in METRICS], key
+
+
+def test_is_random_and_seeds():
+    assert mc.is_random({"HypersonicVehicle.aero_uncertainty": True})
+    assert not mc.is_random({"HypersonicVehicle.reduced_control": True})
+    assert not mc.is_random({"HypersonicVehicle.input_disturbance": False})
+    assert mc.seeds(3, 5) == [5, 6, 7]
+    spec = RunSpec(ssp="x.ssp", scenario="II", controller="baseline")
+    out = mc.expand([spec], 2, 40)
+    assert [(s.seed, s.keep_data, s.name) for s in out] == [
+        (40, False, "II_baseline_seed40"), (41, False, "II_baseline_seed41")]
+
+
+def test_statistics():
+    st = mc.statistics([1.0, 2.0, 3.0, 4.0, math.nan])
+    assert st["n"] == 4 and st["mean"] == 2.5 and st["p50"] == 2.5
+    assert st["std"] == pytest.approx(math.sqrt(1.25))
+    assert st["p5"] == pytest.approx(1.15) and st["p95"] == pytest.approx(3.85)
+    assert math.isnan(mc.statistics([])["mean"])
+
+
+def _fake(seed: int, status: str = "ok") -> RunResult:
+    spec = RunSpec(ssp="x.ssp", scenario="IV", controller="augmented", seed=seed, keep_data=False)
+    return RunResult(spec, status, 1.5 if status == "unstable" else None,
+                     info={"metrics": {m: float(seed) for m in METRICS}, "wall_time_s": 0.1})
+
+
+def test_interrupt_keeps_finished_rows(tmp_path, monkeypatch):
+    import cosim.execution
+
+    def fake_execute(specs, *, workers=None, scheduler=None, progress=True, on_result=None):
+        on_result(_fake(1))
+        on_result(_fake(2, "unstable"))
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(cosim.execution, "execute", fake_execute)
+    spec = RunSpec(ssp="x.ssp", scenario="IV", controller="augmented")
+    status, camp = mc.run_campaign([spec], 5, 1, tmp_path, {"t_end": 2.0})
+    assert status == 130
+    rows = read_runs_csv(tmp_path / "montecarlo" / "runs.csv")
+    assert [(r["seed"], r["status"], r["t_unstable"]) for r in rows] == [
+        ("1", "ok", ""), ("2", "unstable", "1.50")]
+    summary = (tmp_path / "montecarlo" / "summary.md").read_text()
+    assert "1 ok, 1 unstable (fraction unstable 0.5)" in summary
+
+
+def test_runs_csv_is_rewritten_after_every_result(tmp_path):
+    camp = mc.Campaign(tmp_path)
+    for s in (3, 1, 2):
+        camp.add(_fake(s))
+        rows = read_runs_csv(tmp_path / "runs.csv")
+        assert len(rows) == len(camp.rows)
+    assert [r["seed"] for r in rows] == ["1", "2", "3"]
+    assert not list(tmp_path.glob(".*tmp"))
