@@ -1,0 +1,581 @@
+#!/usr/bin/env python3
+"""Performance benchmark of the co-simulation (issue 6), written to ``results/performance.md``.
+
+Usage (from the repository root, after ``make fmus``)::
+
+    python benchmarks/run_benchmarks.py                 # full: 300 s horizon, MC 1 vs 2 workers
+    python benchmarks/run_benchmarks.py --quick         # 30 s horizon, small MC (smoke test)
+
+Everything is measured in ONE run on this machine, side by side:
+
+1. **Direct vs FMI** on scenario I (augmented, Gauss-Seidel) over ``--t-end`` (300 s): the direct
+   in-process engine (``cosim.direct``) and the FMI co-simulation (``cosim.master``), each after a
+   1-s warm-up run in the same process (imports, FMU unpacking and instantiation are reported
+   separately as cold start). Wall time, macro steps per second, ratio FMI/direct, real-time factor.
+2. **Where the time goes**: per unit, the core block's ``do_step`` time in the direct engine
+   (instrumented run), and per FMU the wall time of its ``fmi2SetReal``, ``fmi2DoStep`` and
+   ``fmi2GetReal`` calls in an instrumented copy of the master's step loop. FMI overhead of a unit =
+   its three calls minus the block's compute.
+3. **The floor**: six do-nothing PythonFMU FMUs with exactly the variables of ours (names,
+   causalities, kinds generated from the Block declarations into ``build/bench/``, built with
+   pythonfmu in a subprocess, unique module names, globals pinned as in our slave scripts), driven
+   by a bare fmpy loop (preallocated ctypes buffers, raw ``fmi2SetReal``/``fmi2DoStep``/
+   ``fmi2GetReal``) for the same number of steps. Two variants are measured: ``plain`` (a bare
+   ``pythonfmu.Fmi2Slave`` registering the variables, ``do_step`` returns True) and ``adapter``
+   (our :class:`hsvl1.fmi_adapter.BlockSlave` around a block that does nothing). The floor used for
+   the target is the cheaper of the two (the stricter target).
+4. **Monte-Carlo throughput**: the same campaign (scenarios IV and VI, both controllers, seeds,
+   ``--mc-t-end`` s) on a LocalCluster with 1 and with 2 worker processes (cluster start excluded,
+   worker cold start included); efficiency ``t1 / (2 t2)``.
+
+Targets (issue 6): FMI overhead per FMU per macro step (FMI time minus direct time, / 6 / steps)
+within 1.2x the floor's per-FMU-per-step cost; the 300-s scenario in co-simulation >= 100x real time;
+2-worker Monte-Carlo efficiency >= 0.8.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ctypes
+import hashlib
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any, Callable
+
+ROOT = Path(__file__).resolve().parent.parent
+for p in (str(ROOT), str(ROOT / "components")):
+    if p not in sys.path:
+        sys.path.insert(0, p)
+
+import numpy as np  # noqa: E402
+
+from cosim.runtypes import RunSpec  # noqa: E402
+from cosim.scenarios import load_scenarios  # noqa: E402
+
+SSP = ROOT / "build" / "HypersonicL1.ssp"
+BENCH_DIR = ROOT / "build" / "bench"
+OUT_FILE = ROOT / "results" / "performance.md"
+STEP = 0.01
+TARGET_OVERHEAD_RATIO = 1.2
+TARGET_RTF = 100.0
+TARGET_EFFICIENCY = 0.8
+
+
+def log(msg: str) -> None:
+    """Progress line on stderr."""
+    print(f"[bench] {msg}", file=sys.stderr, flush=True)
+
+
+def spec_for(scenario: str, controller: str, t_end: float, engine: str, seed: int = 1,
+             keep_data: bool = True) -> RunSpec:
+    """A :class:`RunSpec` of the project's system."""
+    book = load_scenarios()
+    return RunSpec(ssp=str(SSP), scenario=scenario, controller=controller,
+                   drop=book.controller(controller).drop,
+                   start_values=dict(book.scenario(scenario).start_values), seed=seed,
+                   t_end=t_end, step=book.step, engine=engine, keep_data=keep_data,
+                   label=f"{scenario}_{controller}_seed{seed}")
+
+
+# -- 1. direct vs FMI --------------------------------------------------------------------------
+def cold_run(engine: str) -> float:
+    """A 1-s run (imports, FMU unpacking and instantiation happen here); its wall time."""
+    mod = _engine(engine)
+    t0 = time.perf_counter()
+    mod.run(spec_for("I", "augmented", 1.0, engine))
+    return time.perf_counter() - t0
+
+
+def _engine(engine: str) -> Any:
+    if engine == "direct":
+        from cosim import direct as mod
+    else:
+        from cosim import master as mod  # type: ignore[no-redef]
+    return mod
+
+
+def timed_run(engine: str, t_end: float) -> tuple[float, Any]:
+    """One measured run (after :func:`cold_run`); returns ``(wall_s, result)``."""
+    mod = _engine(engine)
+    spec = spec_for("I", "augmented", t_end, engine)
+    t0 = time.perf_counter()
+    res = mod.run(spec)
+    wall = time.perf_counter() - t0
+    if res.status != "ok":
+        raise RuntimeError(f"{engine} run: {res.status} {res.message}")
+    return wall, res
+
+
+# -- 2. where the time goes --------------------------------------------------------------------
+def direct_block_times(t_end: float) -> dict[str, float]:
+    """Seconds spent in each core block's ``do_step`` during a direct run."""
+    from cosim import direct
+
+    acc: dict[str, list[float]] = {}
+    orig = direct.BlockDriver.stepper
+    pc = time.perf_counter
+
+    def stepper(self, src, sig, h):  # type: ignore[no-untyped-def]
+        do = self.block.do_step
+        a = acc.setdefault(self.name, [0.0])
+
+        def timed(t: float, hh: float, x: Any) -> None:
+            t0 = pc()
+            do(t, hh, x)
+            a[0] += pc() - t0
+        self.block.do_step = timed
+        return orig(self, src, sig, h)
+
+    direct.BlockDriver.stepper = stepper  # type: ignore[method-assign]
+    try:
+        res = direct.run(spec_for("I", "augmented", t_end, "direct"))
+    finally:
+        direct.BlockDriver.stepper = orig  # type: ignore[method-assign]
+    if res.status != "ok":
+        raise RuntimeError(f"instrumented direct run: {res.status}")
+    return {k: v[0] for k, v in acc.items()}
+
+
+def fmi_call_times(t_end: float) -> dict[str, dict[str, float]]:
+    """Seconds per FMU in ``fmi2SetReal``, ``fmi2DoStep``, ``fmi2GetReal`` (instrumented loop)."""
+    from cosim import master
+
+    acc: dict[str, dict[str, float]] = {}
+    pc = time.perf_counter
+
+    def stepper(self, src, sig, h):  # type: ignore[no-untyped-def]
+        comp = self.fmu.component
+        set_real, get_real, do_step = (self._raw["fmi2SetReal"], self._raw["fmi2GetReal"],
+                                       self._raw["fmi2DoStep"])
+        n_in, in_vr, in_c, in_np, idx = self.n_in, self.in_vr, self.in_c, self.in_np, \
+            self.slots.in_idx
+        n_out, out_vr, out_c = self.n_out, self.out_vr, self.out_c
+        a = acc.setdefault(self.name, {"set": 0.0, "doStep": 0.0, "get": 0.0})
+        take = np.take
+
+        def step(t: float) -> None:
+            t0 = pc()
+            if n_in:
+                take(src, idx, out=in_np, mode="clip")
+                set_real(comp, in_vr, n_in, in_c)
+            t1 = pc()
+            do_step(comp, t, h, 1)
+            t2 = pc()
+            get_real(comp, out_vr, n_out, out_c)
+            t3 = pc()
+            a["set"] += t1 - t0
+            a["doStep"] += t2 - t1
+            a["get"] += t3 - t2
+        return step
+
+    orig = master.FmuUnit.stepper
+    master.FmuUnit.stepper = stepper  # type: ignore[method-assign]
+    try:
+        res = master.run(spec_for("I", "augmented", t_end, "fmi"))
+    finally:
+        master.FmuUnit.stepper = orig  # type: ignore[method-assign]
+    if res.status != "ok":
+        raise RuntimeError(f"instrumented FMI run: {res.status}")
+    return acc
+
+
+# -- 3. the floor ------------------------------------------------------------------------------
+_PLAIN = '''"""Do-nothing PythonFMU slave with the variables of {model} (benchmark floor, generated)."""
+import ctypes
+
+from pythonfmu import Fmi2Slave
+from pythonfmu.enums import Fmi2Causality, Fmi2Variability
+from pythonfmu.variables import Boolean, Integer, Real
+
+_incref = ctypes.pythonapi.Py_IncRef
+_incref.argtypes = [ctypes.py_object]
+_incref.restype = None
+_incref(globals())  # PythonFMU 0.7.0 releases a borrowed reference to the globals (see fmi_adapter)
+
+VARIABLES = {variables!r}
+_KIND = {{"real": Real, "integer": Integer, "boolean": Boolean}}
+_CAUS = {{"input": Fmi2Causality.input, "output": Fmi2Causality.output,
+         "parameter": Fmi2Causality.parameter,
+         "calculated": Fmi2Causality.calculatedParameter}}
+_VARI = {{"input": Fmi2Variability.continuous, "output": Fmi2Variability.continuous,
+         "parameter": Fmi2Variability.fixed, "calculated": Fmi2Variability.fixed}}
+
+
+class {cls}(Fmi2Slave):
+    """Registers the variables; do_step does nothing."""
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        for name, role, kind, start in VARIABLES:
+            setattr(self, name, start)
+            self.register_variable(_KIND[kind](name, causality=_CAUS[role],
+                                               variability=_VARI[role]))
+
+    def do_step(self, current_time, step_size):
+        return True
+'''
+
+_ADAPTER = '''"""Do-nothing BlockSlave with the variables of {model} (benchmark floor, generated)."""
+from hsvl1.block import Block, Variable
+from hsvl1.fmi_adapter import BlockSlave, pin_script_globals
+from {module} import {block} as _Real
+
+pin_script_globals(globals())
+
+
+class Null{block}(Block):
+    """Same declarations as the real block; does nothing."""
+
+    MODEL_NAME = {cls!r}
+    INPUTS = _Real.INPUTS
+    OUTPUTS = _Real.OUTPUTS
+    PARAMETERS = _Real.PARAMETERS
+    CALCULATED = getattr(_Real, "CALCULATED", ())
+
+    def __init__(self, parameters=None):
+        self.parameters = dict(parameters or {{}})
+        self._out = [float(v.start) for v in self.OUTPUTS]
+        self._calc = [float(v.start) for v in self.CALCULATED]
+
+    def initialize(self, inputs=()):
+        pass
+
+    def do_step(self, t, h, inputs):
+        pass
+
+    def outputs(self):
+        return self._out
+
+    def calculated(self):
+        return self._calc
+
+    def get_state(self):
+        return {{}}
+
+    def set_state(self, state):
+        pass
+
+
+class {cls}(BlockSlave):
+    """Do-nothing unit."""
+
+    BLOCK = Null{block}
+'''
+
+
+def floor_units() -> list[tuple[str, Any]]:
+    """``(model name, Block class)`` of the six units, in the default execution order."""
+    import build_fmus
+    from cosim.runtypes import DEFAULT_ORDER
+
+    by = {u.model: u for u in build_fmus.UNITS}
+    return [(m, by[m].block_class()) for m in DEFAULT_ORDER]
+
+
+def build_floor(variant: str) -> list[Path]:
+    """Generate and build (if changed) the six do-nothing FMUs of ``variant``."""
+    out = []
+    BENCH_DIR.mkdir(parents=True, exist_ok=True)
+    import pythonfmu
+
+    for model, cls in floor_units():
+        name = f"Null{model}" if variant == "plain" else f"NullA{model}"
+        module = f"bench_floor_{variant}_{model.lower()}"
+        if variant == "plain":
+            variables = ([(v.name, "input", "real", float(v.start)) for v in cls.INPUTS]
+                         + [(v.name, "output", "real", float(v.start)) for v in cls.OUTPUTS]
+                         + [(v.name, "parameter", v.kind, (float(v.start) if v.kind == "real"
+                                                            else int(v.start) if v.kind ==
+                                                            "integer" else bool(v.start)))
+                            for v in cls.PARAMETERS]
+                         + [(v.name, "calculated", "real", float(v.start))
+                            for v in getattr(cls, "CALCULATED", ())])
+            text = _PLAIN.format(model=model, variables=variables, cls=name)
+        else:
+            text = _ADAPTER.format(model=model, module=cls.__module__, block=cls.__name__,
+                                   cls=name)
+        script = BENCH_DIR / f"{module}.py"
+        fmu = BENCH_DIR / f"{name}.fmu"
+        stamp = hashlib.sha256((text + pythonfmu.__version__).encode()).hexdigest()
+        if variant == "adapter":  # the adapter variant bundles hsvl1
+            import build_fmus
+            for f in build_fmus._iter_core_files():
+                stamp = hashlib.sha256(stamp.encode() + f.read_bytes()).hexdigest()
+        stamp_file = BENCH_DIR / f"{name}.stamp"
+        if fmu.exists() and stamp_file.exists() and stamp_file.read_text() == stamp:
+            out.append(fmu)
+            continue
+        script.write_text(text)
+        with tempfile.TemporaryDirectory(dir=BENCH_DIR) as tmp:
+            cmd = [sys.executable, "-m", "pythonfmu", "build", "-f", str(script), "-d", tmp]
+            if variant == "adapter":
+                cmd.append(str(ROOT / "components" / "hsvl1"))
+            env = dict(os.environ, PYTHONDONTWRITEBYTECODE="1")
+            env["PYTHONPATH"] = os.pathsep.join([str(ROOT / "components"), str(BENCH_DIR)]
+                                                + [p for p in [env.get("PYTHONPATH")] if p])
+            proc = subprocess.run(cmd, cwd=BENCH_DIR, env=env, capture_output=True, text=True)
+            built = Path(tmp) / f"{name}.fmu"
+            if proc.returncode != 0 or not built.exists():
+                raise RuntimeError(f"building {name} failed:\n{proc.stdout}\n{proc.stderr}")
+            os.replace(built, fmu)
+        stamp_file.write_text(stamp)
+        out.append(fmu)
+    return out
+
+
+def floor_loop(fmus: list[Path], n_steps: int) -> tuple[float, dict[str, float]]:
+    """Bare fmpy loop (set inputs, doStep, get outputs per FMU per step); returns the loop's wall
+    time and the per-FMU call time."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    units = []
+    for path in fmus:
+        md = read_model_description(str(path))
+        unzip = extract(str(path), tempfile.mkdtemp(prefix="bench-floor-"))
+        fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzip,
+                        modelIdentifier=md.coSimulation.modelIdentifier,
+                        instanceName=md.modelName)
+        fmu.instantiate(loggingOn=False)
+        fmu.setupExperiment(startTime=0.0)
+        fmu.enterInitializationMode()
+        fmu.exitInitializationMode()
+        ins = [v.valueReference for v in md.modelVariables
+               if v.causality == "input" and v.type == "Real"]
+        outs = [v.valueReference for v in md.modelVariables
+                if v.causality == "output" and v.type == "Real"]
+        f = fmu._functions
+        units.append((md.modelName, fmu.component, f["fmi2SetReal"], f["fmi2DoStep"],
+                      f["fmi2GetReal"], len(ins), (ctypes.c_uint * max(1, len(ins)))(*ins),
+                      (ctypes.c_double * max(1, len(ins)))(), len(outs),
+                      (ctypes.c_uint * max(1, len(outs)))(*outs),
+                      (ctypes.c_double * max(1, len(outs)))(), fmu))
+    h = STEP
+    t0 = time.perf_counter()
+    for k in range(n_steps):
+        t = k * h
+        for (_n, comp, set_real, do_step, get_real, n_in, in_vr, in_c, n_out, out_vr, out_c,
+             _f) in units:
+            if n_in:
+                set_real(comp, in_vr, n_in, in_c)
+            do_step(comp, t, h, 1)
+            get_real(comp, out_vr, n_out, out_c)
+    wall = time.perf_counter() - t0
+    # per-FMU split (separate, shorter instrumented pass)
+    per: dict[str, float] = {}
+    pc = time.perf_counter
+    m = min(n_steps, 5000)
+    for (name, comp, set_real, do_step, get_real, n_in, in_vr, in_c, n_out, out_vr, out_c,
+         _f) in units:
+        a = pc()
+        for k in range(m):
+            if n_in:
+                set_real(comp, in_vr, n_in, in_c)
+            do_step(comp, (n_steps + k) * h, h, 1)
+            get_real(comp, out_vr, n_out, out_c)
+        per[name] = (pc() - a) / m
+    for u in units:
+        try:
+            u[-1].terminate()
+            u[-1].freeInstance()
+        except Exception:
+            pass
+    return wall, per
+
+
+def floor_in_subprocess(variant: str, n_steps: int) -> dict[str, Any]:
+    """Run :func:`floor_loop` in a fresh process (PythonFMU: one instance per module per
+    process, no interference with the master's FMUs)."""
+    fmus = build_floor(variant)
+    code = ("import json, sys; sys.path[:0] = [%r, %r]; import run_benchmarks as b; "
+            "w, per = b.floor_loop([__import__('pathlib').Path(p) for p in %r], %d); "
+            "print(json.dumps({'wall': w, 'per': per}))"
+            % (str(ROOT / "benchmarks"), str(ROOT), [str(f) for f in fmus], n_steps))
+    proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True)
+    if proc.returncode != 0:
+        raise RuntimeError(f"floor loop ({variant}) failed:\n{proc.stderr[-3000:]}")
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+# -- 4. Monte-Carlo throughput ----------------------------------------------------------------
+def mc_throughput(workers: int, n_seeds: int, t_end: float) -> float:
+    """Wall time of a campaign on a fresh LocalCluster of ``workers`` processes (start excluded)."""
+    import logging
+
+    from dask.distributed import Client, LocalCluster
+
+    from cosim.execution import _quiet_dask, execute, run_one, worker_environment
+
+    specs = [spec_for(s, c, t_end, "fmi", seed=1000 + i, keep_data=False)
+             for i in range(n_seeds) for s in ("IV", "VI") for c in ("baseline", "augmented")]
+    _quiet_dask()
+    worker_environment()
+    with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                      dashboard_address=":0", silence_logs=logging.ERROR) as cluster:
+        with Client(cluster) as client:
+            client.wait_for_workers(workers)
+            # warm every worker (imports, FMU unpacking, instantiation): steady-state throughput
+            client.run(run_one, spec_for("VI", "augmented", 0.1, "fmi", keep_data=False))
+            t0 = time.perf_counter()
+            res = execute(specs, scheduler=cluster.scheduler_address, progress=False)
+            wall = time.perf_counter() - t0
+    bad = [r for r in res if r.status == "error"]
+    if bad:
+        raise RuntimeError(f"MC run failed: {bad[0].message}")
+    return wall
+
+
+# -- report ------------------------------------------------------------------------------------
+def _ok(flag: bool) -> str:
+    return "**PASS**" if flag else "**FAIL**"
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run every measurement and write the report; returns 0 (targets are reported, not enforced)."""
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--t-end", type=float, default=300.0, help="horizon of scenario I [s]")
+    ap.add_argument("--mc-seeds", type=int, default=3, help="seeds per scenario/controller")
+    ap.add_argument("--mc-t-end", type=float, default=60.0, help="MC run horizon [s]")
+    ap.add_argument("--repeat", type=int, default=3,
+                    help="repetitions of the direct/FMI/floor timings (minimum reported)")
+    ap.add_argument("--quick", action="store_true", help="30-s horizon, tiny MC (smoke test)")
+    ap.add_argument("--out", default=str(OUT_FILE))
+    args = ap.parse_args(argv)
+    if args.quick:
+        args.t_end, args.mc_seeds, args.mc_t_end, args.repeat = 30.0, 1, 10.0, 1
+    if not SSP.exists():
+        print(f"{SSP} missing: run `make fmus`", file=sys.stderr)
+        return 2
+    n = int(round(args.t_end / STEP))
+    load0 = os.getloadavg()
+
+    log("floor FMUs (build if needed) ...")
+    build_floor("plain")
+    build_floor("adapter")
+    d_cold, f_cold = cold_run("direct"), cold_run("fmi")
+    d_walls, f_walls = [], []
+    for rep in range(args.repeat):  # interleaved; the minimum is the least disturbed run
+        log(f"direct engine and FMI co-simulation, scenario I, {args.t_end:g} s "
+            f"({rep + 1}/{args.repeat}) ...")
+        w, d_res = timed_run("direct", args.t_end)
+        d_walls.append(w)
+        w, f_res = timed_run("fmi", args.t_end)
+        f_walls.append(w)
+    d_wall, f_wall = min(d_walls), min(f_walls)
+    identical = d_res.data.tobytes() == f_res.data.tobytes()
+    log("floor loops ...")
+    floors = {}
+    for v in ("plain", "adapter"):
+        runs = [floor_in_subprocess(v, n) for _ in range(args.repeat)]
+        floors[v] = min(runs, key=lambda r: r["wall"])
+    log("instrumented runs ...")
+    blocks = direct_block_times(args.t_end)
+    calls = fmi_call_times(args.t_end)
+    log(f"Monte-Carlo throughput ({args.mc_seeds} seeds x IV,VI x 2 controllers, "
+        f"{args.mc_t_end:g} s) ...")
+    t1 = mc_throughput(1, args.mc_seeds, args.mc_t_end)
+    t2 = mc_throughput(2, args.mc_seeds, args.mc_t_end)
+    load1 = os.getloadavg()
+
+    n_units = 6
+    overhead_total = f_wall - d_wall
+    overhead_us = overhead_total / n_units / n * 1e6
+    floor_us = {v: f["wall"] / n_units / n * 1e6 for v, f in floors.items()}
+    floor_variant = min(floor_us, key=floor_us.get)
+    floor = floor_us[floor_variant]
+    rtf = args.t_end / f_wall
+    eff = t1 / (2.0 * t2)
+    n_mc = args.mc_seeds * 4
+    pass_overhead = overhead_us <= TARGET_OVERHEAD_RATIO * floor
+    pass_rtf = rtf >= TARGET_RTF
+    pass_eff = eff >= TARGET_EFFICIENCY
+
+    L: list[str] = []
+    L += ["# Performance", "",
+          f"Measured by `benchmarks/run_benchmarks.py` ({'quick' if args.quick else 'full'}) on "
+          f"{platform.node()} ({os.cpu_count()} cores, {platform.processor() or platform.machine()}"
+          f", Python {platform.python_version()}), {time.strftime('%Y-%m-%d %H:%M')}. Load "
+          f"average before/after: {load0[0]:.2f} / {load1[0]:.2f} (other processes on the machine "
+          "disturb every number here).", "",
+          "## Targets", "",
+          "| target | measured | required | result |", "|---|---|---|---|",
+          f"| FMI overhead per FMU per macro step vs floor | {overhead_us:.2f} us = "
+          f"{overhead_us / floor:.2f} x floor ({floor:.2f} us, {floor_variant}) | <= "
+          f"{TARGET_OVERHEAD_RATIO} x floor | {_ok(pass_overhead)} |",
+          f"| scenario I, {args.t_end:g} s, co-simulation | {rtf:.1f} x real time "
+          f"({f_wall:.2f} s) | >= {TARGET_RTF:g} x | {_ok(pass_rtf)} |",
+          f"| 2-worker Monte-Carlo efficiency t1/(2 t2) | {eff:.2f} | >= {TARGET_EFFICIENCY} | "
+          f"{_ok(pass_eff)} |", "",
+          f"## Direct engine vs FMI co-simulation (scenario I, augmented, {args.t_end:g} s, "
+          f"{n} macro steps)", "",
+          "| engine | wall [s] | macro steps/s | real-time factor | cold start [s] |",
+          "|---|---|---|---|---|",
+          f"| direct (in-process core blocks) | {d_wall:.3f} | {n / d_wall:,.0f} | "
+          f"{args.t_end / d_wall:.1f} | {d_cold:.2f} |",
+          f"| FMI (fmpy, six PythonFMU FMUs) | {f_wall:.3f} | {n / f_wall:,.0f} | {rtf:.1f} | "
+          f"{f_cold:.2f} |", "",
+          f"Ratio FMI / direct: **{f_wall / d_wall:.2f}**. FMI minus direct: {overhead_total:.3f} s"
+          f" = {overhead_us:.2f} us per FMU per macro step. The two engines' logged outputs are "
+          f"{'identical bit for bit' if identical else 'NOT identical'}. Wall times are of the "
+          f"fastest of {args.repeat} interleaved runs (all: direct "
+          + ", ".join(f"{w:.2f}" for w in d_walls) + "; FMI " + ", ".join(f"{w:.2f}" for w in f_walls)
+          + " s), after a 1-s warm-up run in the same process (cold start: imports, FMU "
+          "unpacking, instantiation, trim and L1 design of that first run).", "",
+          "## Where the co-simulation's time goes (per macro step)", "",
+          "Block compute: the core block's `do_step` in an instrumented direct run. FMI calls: "
+          "wall time of the unit's `fmi2SetReal` (incl. the input gather), `fmi2DoStep` and "
+          "`fmi2GetReal` in an instrumented copy of the master's loop (the timers add about "
+          "0.3 us per call). FMI overhead = calls - compute. Floor: the same three calls on the "
+          "do-nothing FMU with the same variables (bare fmpy loop).", "",
+          "| unit | block compute [us] | set [us] | doStep [us] | get [us] | FMI overhead [us] "
+          "| floor plain [us] | floor adapter [us] |",
+          "|---|---|---|---|---|---|---|---|"]
+    tot = {"c": 0.0, "s": 0.0, "d": 0.0, "g": 0.0}
+    for model, _cls in floor_units():
+        name = model  # component names equal model names in the SSD
+        c = blocks.get(name, 0.0) / n * 1e6
+        k = calls.get(name, {"set": 0.0, "doStep": 0.0, "get": 0.0})
+        s, dd, g = (k["set"] / n * 1e6, k["doStep"] / n * 1e6, k["get"] / n * 1e6)
+        tot["c"] += c
+        tot["s"] += s
+        tot["d"] += dd
+        tot["g"] += g
+        fp = floors["plain"]["per"].get(f"Null{model}", float("nan")) * 1e6
+        fa = floors["adapter"]["per"].get(f"NullA{model}", float("nan")) * 1e6
+        L.append(f"| {model} | {c:.1f} | {s:.1f} | {dd:.1f} | {g:.1f} | {s + dd + g - c:.1f} | "
+                 f"{fp:.1f} | {fa:.1f} |")
+    L += [f"| **all six** | {tot['c']:.1f} | {tot['s']:.1f} | {tot['d']:.1f} | {tot['g']:.1f} "
+          f"| {tot['s'] + tot['d'] + tot['g'] - tot['c']:.1f} | "
+          f"{floors['plain']['wall'] / n * 1e6:.1f} (loop) | "
+          f"{floors['adapter']['wall'] / n * 1e6:.1f} (loop) |", "",
+          f"Per macro step: FMI run {f_wall / n * 1e6:.1f} us, direct run {d_wall / n * 1e6:.1f} "
+          f"us, of which block compute {tot['c']:.1f} us; the rest of the direct run "
+          f"({d_wall / n * 1e6 - tot['c']:.1f} us) is the loop itself (input gather, output "
+          "copy, logging row, envelope checks). Floor loops (six FMUs, per macro step): plain "
+          f"{floors['plain']['wall'] / n * 1e6:.1f} us, adapter "
+          f"{floors['adapter']['wall'] / n * 1e6:.1f} us.", "",
+          "## Monte-Carlo throughput", "",
+          f"Campaign: scenarios IV and VI x baseline/augmented x {args.mc_seeds} seeds = "
+          f"{n_mc} runs of {args.mc_t_end:g} s (metrics only), FMI engine, fresh LocalCluster "
+          "(cluster start excluded; every worker is warmed with one 0.1-s run first, so this is the "
+          "steady-state throughput of workers that keep their FMU instances).", "",
+          "| workers | wall [s] | runs/min | simulated s per wall s |", "|---|---|---|---|",
+          f"| 1 | {t1:.2f} | {n_mc / t1 * 60:.1f} | {n_mc * args.mc_t_end / t1:.0f} |",
+          f"| 2 | {t2:.2f} | {n_mc / t2 * 60:.1f} | {n_mc * args.mc_t_end / t2:.0f} |", "",
+          f"Efficiency t1 / (2 t2) = **{eff:.2f}**.", ""]
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text("\n".join(L))
+    log(f"wrote {out}")
+    print("\n".join(L[:12]))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
