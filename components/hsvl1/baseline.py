@@ -111,6 +111,7 @@ def design_baseline(poles: tuple[complex, ...] = design.BASELINE_POLES) -> Basel
 
 _DESIGN = design_baseline()
 _K = _DESIGN.K
+_isfinite = math.isfinite
 
 
 class BaselineController(Block):
@@ -160,18 +161,19 @@ class BaselineController(Block):
         super().__init__(parameters)
         p = self.parameters
         self.K = tuple(tuple(p[f"K[{i},{j}]"] for j in range(1, 5)) for i in (1, 2))
+        # Hot-path constants as one flat tuple of plain floats: K row by row, then the trim values.
+        self._law = self.K[0] + self.K[1] + (p["alpha_trim"], p["Phi_trim"], p["delta_e_trim"])
         self._out = [p["Phi_trim"], p["delta_e_trim"], 0.0, 0.0]
 
     def _compute(self, inputs: Sequence[float]) -> list[float]:
         V, gamma, theta, q, V_ref, gamma_ref, Phi_a, de_a = inputs
-        p = self.parameters
-        chi0 = theta - (gamma_ref + p["alpha_trim"])                       # SPEC 3
+        k10, k11, k12, k13, k20, k21, k22, k23, alpha_trim, Phi_trim, de_trim = self._law
+        chi0 = theta - (gamma_ref + alpha_trim)                            # SPEC 3
         chi2 = gamma - gamma_ref
         chi3 = V - V_ref
-        k1, k2 = self.K
-        Phi_b = -(k1[0] * chi0 + k1[1] * q + k1[2] * chi2 + k1[3] * chi3)  # eq. 11
-        de_b = -(k2[0] * chi0 + k2[1] * q + k2[2] * chi2 + k2[3] * chi3)   # eq. 11
-        return [p["Phi_trim"] + Phi_b + Phi_a, p["delta_e_trim"] + de_b + de_a, Phi_b, de_b]
+        Phi_b = -(k10 * chi0 + k11 * q + k12 * chi2 + k13 * chi3)          # eq. 11
+        de_b = -(k20 * chi0 + k21 * q + k22 * chi2 + k23 * chi3)           # eq. 11
+        return [Phi_trim + Phi_b + Phi_a, de_trim + de_b + de_a, Phi_b, de_b]
 
     # -- Block interface -------------------------------------------------------------------------
     def initialize(self, inputs: Sequence[float]) -> None:
@@ -181,8 +183,13 @@ class BaselineController(Block):
 
     def do_step(self, t: float, h: float, inputs: Sequence[float]) -> None:
         """Sample the inputs at ``t_k`` and hold the commands over ``[t_k, t_k + h)``."""
-        self.check_inputs(inputs)
-        if not (math.isfinite(h) and h > 0.0):
+        try:                                       # fast path of Block.check_inputs, inlined
+            finite = _isfinite(sum(inputs))
+        except (TypeError, OverflowError):
+            finite = False
+        if not finite:
+            self.check_inputs(inputs)              # names the first non-finite input
+        if not (_isfinite(h) and h > 0.0):
             raise BlockInputError(f"{self.MODEL_NAME}: communication step {h!r} must be > 0")
         self._out = self._compute(inputs)
 

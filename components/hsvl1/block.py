@@ -25,6 +25,8 @@ import math
 from dataclasses import dataclass
 from typing import Any, ClassVar, Mapping, Sequence
 
+_isfinite = math.isfinite
+
 
 class BlockInputError(ValueError):
     """An input of :meth:`Block.do_step` was refused (non-finite value, wrong step size).
@@ -147,7 +149,19 @@ class Block:
         return tuple(v.name for v in cls.OUTPUTS)
 
     def check_inputs(self, inputs: Sequence[float]) -> None:
-        """Raise :class:`BlockInputError` naming the first non-finite input."""
+        """Raise :class:`BlockInputError` naming the first non-finite input.
+
+        Fast path: the sum of the inputs is finite only if every input is finite (a NaN or an
+        infinity propagates through the additions), so a finite sum accepts the inputs with one C
+        loop. A non-finite sum (a bad input, or an overflow of finite inputs) and any value ``sum``
+        refuses fall back to the checking loop, which names the first non-finite input exactly as
+        before (and accepts the overflow case).
+        """
+        try:
+            if _isfinite(sum(inputs)):
+                return
+        except (TypeError, OverflowError):
+            pass
         for var, value in zip(self.INPUTS, inputs):
             if not math.isfinite(value):
                 raise BlockInputError(

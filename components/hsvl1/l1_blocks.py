@@ -86,6 +86,51 @@ def b_pitch(V: float, h: float, c: VehicleParameters = _NOM) -> float:
     return qbar * c.S * c.cbar * c.ce / c.Iyy
 
 
+def _nominal_gain_functions(c: VehicleParameters = _NOM) -> tuple[Any, Any, Any]:
+    """Per-step versions of :func:`b_velocity`, :func:`b_flight_path`, :func:`b_pitch` for ``c``.
+
+    They take the block's input list and compute exactly the same floating-point operations in the
+    same order (bit-identical results); only the parameter look-ups are bound once as plain floats
+    (``0.5 rho0`` is the first product of eq. 4 either way).
+    """
+    beta1, beta2, beta3, beta4 = c.beta1, c.beta2, c.beta3, c.beta4
+    beta5, beta6, beta7, beta8 = c.beta5, c.beta6, c.beta7, c.beta8
+    m, S, CL_a, cbar, ce, Iyy = c.m, c.S, c.CL_a, c.cbar, c.ce, c.Iyy
+    half_rho0, h0, hs = 0.5 * c.rho0, c.h0, c.hs
+    exp, sin, cos = math.exp, math.sin, math.cos
+
+    def b_V(inputs: Sequence[float]) -> float:                  # L1Velocity: [V, V_ref, alpha, ..]
+        alpha = inputs[2]
+        a2 = alpha * alpha
+        T_Phi = beta1 * a2 * alpha + beta3 * a2 + beta5 * alpha + beta7
+        return T_Phi * cos(alpha) / m
+
+    def b_gamma(inputs: Sequence[float]) -> float:              # L1FlightPath: [.., V, alpha, h, Phi]
+        V = inputs[2]
+        alpha = inputs[3]
+        Phi = inputs[5]
+        a2 = alpha * alpha
+        C3 = beta1 * Phi + beta2
+        C2 = beta3 * Phi + beta4
+        C1 = beta5 * Phi + beta6
+        C0 = beta7 * Phi + beta8
+        T = C3 * a2 * alpha + C2 * a2 + C1 * alpha + C0                  # eq. 2
+        T_a = 3.0 * C3 * a2 + 2.0 * C2 * alpha + C1
+        qbar = half_rho0 * exp(-(inputs[4] - h0) / hs) * V * V           # eq. 4
+        return (T_a * sin(alpha) + T * cos(alpha) + qbar * S * CL_a) / (m * V)
+
+    def b_q(inputs: Sequence[float]) -> float:                  # L1Pitch: [q, q_c, V, h]
+        V = inputs[2]
+        qbar = half_rho0 * exp(-(inputs[3] - h0) / hs) * V * V           # eq. 4
+        return qbar * S * cbar * ce / Iyy
+
+    return b_V, b_gamma, b_q
+
+
+_B_V_NOM, _B_GAMMA_NOM, _B_Q_NOM = _nominal_gain_functions()
+_isfinite = math.isfinite
+
+
 # -- shared machinery --------------------------------------------------------------------------------
 def _common_parameters(loop: Mapping[str, float], unit_k: str, unit_b: str) -> tuple[Variable, ...]:
     return (
@@ -120,6 +165,7 @@ class _L1Block(Block):
         except ValueError as exc:
             raise BlockParameterError(f"{self.MODEL_NAME}: {exc}") from None
         self.T_s = p["T_s"]
+        self._h_tol = _STEP_TOL * self.T_s
         self.y0: float | None = None
         self.k_next = 0
         self._out = [v.start for v in self.OUTPUTS]
@@ -160,28 +206,34 @@ class _L1Block(Block):
         BlockInputError
             If ``h`` differs from ``T_s``, an input is not finite, or ``b(t)`` is zero/non-finite.
         """
-        if not (math.isfinite(h) and abs(h - self.T_s) <= _STEP_TOL * self.T_s):
+        if not (_isfinite(h) and abs(h - self.T_s) <= self._h_tol):
             raise BlockInputError(
                 f"{self.MODEL_NAME}: communication step h={h!r} s differs from T_s={self.T_s!r} s; "
                 "the L1 law is discretized for T_s only, step refused")
-        self.check_inputs(inputs)
+        try:                                       # fast path of Block.check_inputs, inlined
+            finite = _isfinite(sum(inputs))
+        except (TypeError, OverflowError):
+            finite = False
+        if not finite:
+            self.check_inputs(inputs)              # names the first non-finite input
         try:
             b = self._b(inputs)
         except ArithmeticError:                    # e.g. V = 0, or an overflowing density
             b = math.nan
-        if not (math.isfinite(b) and b != 0.0):
+        if not (_isfinite(b) and b != 0.0):
             values = ", ".join(f"{v.name}={x!r}" for v, x in zip(self.INPUTS, inputs))
             raise BlockInputError(
                 f"{self.MODEL_NAME}: input gain b(t)={b!r} (Appendix) is not usable for the "
                 f"inputs {values}; step refused")
-        if self.y0 is None:
-            self._latch(inputs)
         y0 = self.y0
-        x = inputs[self._X] - y0                                           # deviation coordinates
-        r = inputs[self._R] - y0
-        x_hat_k = self.loop.x_hat
-        u = self.loop.step(x, r, b)                                        # eqs. 17-20
-        self._out = self._make_outputs(u, x_hat_k, self.loop.sigma_hat)
+        if y0 is None:
+            self._latch(inputs)
+            y0 = self.y0
+        loop = self.loop
+        x_hat_k = loop.x_hat
+        # deviation coordinates x = y - y0, r = y_ref - y0; eqs. 17-20
+        u = loop.step(inputs[self._X] - y0, inputs[self._R] - y0, b)
+        self._out = self._make_outputs(u, x_hat_k, loop.sigma_hat)
         self.k_next += 1
 
     def outputs(self) -> list[float]:
@@ -229,8 +281,8 @@ class L1Velocity(_L1Block):
     )
     PARAMETERS = _common_parameters(design.VELOCITY, "1/s", "ft/s^2")
 
-    def _b(self, inputs: Sequence[float]) -> float:
-        return b_velocity(inputs[2])                                       # b_V = R_Phi
+    #: ``b_V = R_Phi`` = ``b_velocity(inputs[2])`` at nominal parameters (a plain function)
+    _b = staticmethod(_B_V_NOM)
 
     def _provisional(self, inputs: Sequence[float]) -> list[float]:
         return [0.0, inputs[0], 0.0]
@@ -277,8 +329,8 @@ class L1FlightPath(_L1Block):
     def _filter_parameter_names(self) -> tuple[str, ...]:
         return ("omega_f",)
 
-    def _b(self, inputs: Sequence[float]) -> float:
-        return b_flight_path(inputs[2], inputs[3], inputs[4], inputs[5])  # b_gamma = -N_alpha
+    #: ``b_gamma = -N_alpha`` = ``b_flight_path(*inputs[2:6])`` at nominal parameters
+    _b = staticmethod(_B_GAMMA_NOM)
 
     def _latch(self, inputs: Sequence[float]) -> None:
         self.y0 = inputs[0]
@@ -337,8 +389,8 @@ class L1Pitch(_L1Block):
     def _filter_parameter_names(self) -> tuple[str, ...]:
         return ("omega_f",)
 
-    def _b(self, inputs: Sequence[float]) -> float:
-        return b_pitch(inputs[2], inputs[3])                               # b_q = M_delta_e
+    #: ``b_q = M_delta_e`` = ``b_pitch(*inputs[2:4])`` at nominal parameters
+    _b = staticmethod(_B_Q_NOM)
 
     def _provisional(self, inputs: Sequence[float]) -> list[float]:
         return [0.0, inputs[0], 0.0]

@@ -181,6 +181,14 @@ class ScalarL1Loop:
         CA = C_D @ A_f
         self._CA = tuple(float(v) for v in CA)
         self.output_rate_exact = abs(float(C_D @ B_f)) == 0.0   # relative degree >= 2
+        # Per-step constants as one flat tuple of plain floats, unpacked at once by :meth:`step`
+        # (same values, same operations): e^{A_m T_s}, A_m^-1 (e^{A_m T_s} - 1), -e^{A_m T_s},
+        # -A_m (k_g = -A_m / b, eq. 20), omega_0, then C, C A_f, Ad row by row and Bd for n <= 2.
+        self._neg_e = -self.e_AT
+        self._neg_A_m = -self.A_m
+        self._fast = (self.e_AT, self.gamma_T, self._neg_e, self._neg_A_m, self.omega_0)
+        if n <= 2:
+            self._fast += self._C + self._CA + tuple(v for row in self._Ad for v in row) + self._Bd
         self.reset()
 
     # -- state -----------------------------------------------------------------------------------
@@ -236,30 +244,51 @@ class ScalarL1Loop:
             prediction for ``t_{k+1}``; :attr:`sigma_hat`, :attr:`x_tilde`, :attr:`u` and
             :attr:`u_rate` are the values of ``t_k``.
         """
-        e = self.e_AT
-        Phi = self.gamma_T * b                                              # eq. 19
-        x_tilde = self.x_hat - x                                            # eq. 18, x~ = x^ - x
+        n = self.n
+        if n == 2:
+            e, gamma_T, neg_e, neg_A_m, omega_0, C0, C1, CA0, CA1, A00, A01, A10, A11, B0, B1 = \
+                self._fast
+        else:
+            e, gamma_T, neg_e, neg_A_m, omega_0 = self._fast[:5]
+        Phi = gamma_T * b                                                   # eq. 19
+        x_hat = self.x_hat
+        x_tilde = x_hat - x                                                 # eq. 18, x~ = x^ - x
         if self.use_accumulator:
             h_acc = -x_tilde + self.h_acc                                   # eq. 18
         else:
             h_acc = 0.0
-        sigma_hat = (-e * x_tilde + h_acc) / Phi                            # eq. 18
+        sigma_hat = (neg_e * x_tilde + h_acc) / Phi                         # eq. 18, -e x~ + h
         z = self.z
-        C = self._C
-        n = self.n
-        u = 0.0
-        u_rate = 0.0
-        CA = self._CA
-        for i in range(n):
-            u += C[i] * z[i]                                                # eq. 20, u = C z
-            u_rate += CA[i] * z[i]                                          # du/dt (rel. degree 2)
-        x_hat_next = e * self.x_hat + Phi * (self.omega_0 * u + sigma_hat)  # eq. 17, exact
-        w = sigma_hat - self.k_g(b) * r                                     # eq. 20 filter input
-        Ad = self._Ad
-        Bd = self._Bd
-        if n == 1:
-            z[0] = Ad[0][0] * z[0] + Bd[0] * w
+        w_r = (neg_A_m / b) * r                                             # k_g(b) r, eq. 20
+        if n == 2:
+            z0, z1 = z
+            # The sums start from 0.0 like the general loop below (bit-identical, incl. -0.0).
+            u = 0.0 + C0 * z0 + C1 * z1                                     # eq. 20, u = C z
+            u_rate = 0.0 + CA0 * z0 + CA1 * z1                              # du/dt (rel. degree 2)
+            x_hat_next = e * x_hat + Phi * (omega_0 * u + sigma_hat)        # eq. 17, exact
+            w = sigma_hat - w_r                                             # eq. 20 filter input
+            z[0] = 0.0 + A00 * z0 + A01 * z1 + B0 * w
+            z[1] = 0.0 + A10 * z0 + A11 * z1 + B1 * w
+        elif n == 1:
+            C0, CA0, A00, B0 = self._fast[5:]
+            z0 = z[0]
+            u = 0.0 + C0 * z0                                               # eq. 20, u = C z
+            u_rate = 0.0 + CA0 * z0                                         # du/dt
+            x_hat_next = e * x_hat + Phi * (omega_0 * u + sigma_hat)        # eq. 17, exact
+            w = sigma_hat - w_r                                             # eq. 20 filter input
+            z[0] = A00 * z0 + B0 * w
         else:
+            C = self._C
+            CA = self._CA
+            u = 0.0
+            u_rate = 0.0
+            for i in range(n):
+                u += C[i] * z[i]                                            # eq. 20, u = C z
+                u_rate += CA[i] * z[i]                                      # du/dt (rel. degree 2)
+            x_hat_next = e * x_hat + Phi * (omega_0 * u + sigma_hat)        # eq. 17, exact
+            w = sigma_hat - w_r                                             # eq. 20 filter input
+            Ad = self._Ad
+            Bd = self._Bd
             new = [sum(Ad[i][j] * z[j] for j in range(n)) + Bd[i] * w for i in range(n)]
             z[:] = new
         self.x_tilde = x_tilde

@@ -122,6 +122,15 @@ class ReferenceGenerator(Block):
                          (p["gamma_step2_time"], p["gamma_step2"]),
                          (p["gamma_step3_time"], p["gamma_step3"]))
         self._filters: dict[float, tuple[_DiscreteFilter, _DiscreteFilter]] = {}
+        # Hot-path constants (plain floats): (activation threshold, size) of every step, the
+        # threshold being exactly the expression of :meth:`_schedule`; the flattened filter
+        # coefficients of the last step size (:meth:`_coefficients`).
+        self._thresholds = tuple(v for t_s, size in self._V_steps + self._g_steps
+                                 for v in (t_s - _TIME_TOL * max(1.0, abs(t_s)), size))
+        self._V0 = p["V0"]
+        self._gamma0 = p["gamma0"]
+        self._h_coef: float | None = None
+        self._coef: tuple[float, ...] = ()
         self.xV = [0.0, 0.0, 0.0]
         self.xg = [0.0, 0.0, 0.0]
         self._out = [p["V0"], p["gamma0"]]
@@ -148,12 +157,20 @@ class ReferenceGenerator(Block):
             self._filters[h] = f
         return f
 
+    def _coefficients(self, h: float) -> tuple[float, ...]:
+        """``Ad``, ``Bd`` of both filters for step ``h``, flattened row by row (last ``h`` cached)."""
+        fV, fg = self._discrete(h)
+        coef = tuple(v for f in (fV, fg) for row, b in zip(f.Ad, f.Bd) for v in row + (b,))
+        self._h_coef = h
+        self._coef = coef
+        return coef
+
     # -- Block interface -------------------------------------------------------------------------
     def initialize(self, inputs: Sequence[float] = ()) -> None:
         """Filters at rest: outputs ``r(t_0) = (V0, gamma0)``."""
         self.xV = [0.0, 0.0, 0.0]
         self.xg = [0.0, 0.0, 0.0]
-        self._out = [self.parameters["V0"], self.parameters["gamma0"]]
+        self._out = [self._V0, self._gamma0]
 
     def do_step(self, t: float, h: float, inputs: Sequence[float] = ()) -> None:
         """Output ``r(t_k)``, then advance the filters over ``[t_k, t_k + h]`` (eqs. 22-23)."""
@@ -161,12 +178,32 @@ class ReferenceGenerator(Block):
             raise BlockInputError(f"{self.MODEL_NAME}: communication step {h!r} must be > 0")
         if not math.isfinite(t):
             raise BlockInputError(f"{self.MODEL_NAME}: time {t!r} is not finite")
-        p = self.parameters
-        fV, fg = self._discrete(h)
-        self._out = [p["V0"] + self.xV[1], p["gamma0"] + self.xg[1]]      # y = C x (eqs. 22-23)
-        uV, ug = self.schedule(t)
-        fV.advance(self.xV, uV)                                             # eq. 22, exact ZOH
-        fg.advance(self.xg, ug)                                             # eq. 23, exact ZOH
+        # Same arithmetic as _DiscreteFilter.advance and schedule(t), unrolled on plain floats.
+        coef = self._coef if h == self._h_coef else self._coefficients(h)
+        (a00, a01, a02, b0, a10, a11, a12, b1, a20, a21, a22, b2,
+         c00, c01, c02, d0, c10, c11, c12, d1, c20, c21, c22, d2) = coef
+        xV = self.xV
+        xg = self.xg
+        x0, x1, x2 = xV
+        g0, g1, g2 = xg
+        self._out = [self._V0 + x1, self._gamma0 + g1]                   # y = C x (eqs. 22-23)
+        thV, sV, th1, s1, th2, s2, th3, s3 = self._thresholds              # schedule (SPEC 5)
+        uV = 0.0
+        if t >= thV:
+            uV += sV
+        ug = 0.0
+        if t >= th1:
+            ug += s1
+        if t >= th2:
+            ug += s2
+        if t >= th3:
+            ug += s3
+        xV[0] = a00 * x0 + a01 * x1 + a02 * x2 + b0 * uV                  # eq. 22, exact ZOH
+        xV[1] = a10 * x0 + a11 * x1 + a12 * x2 + b1 * uV
+        xV[2] = a20 * x0 + a21 * x1 + a22 * x2 + b2 * uV
+        xg[0] = c00 * g0 + c01 * g1 + c02 * g2 + d0 * ug                  # eq. 23, exact ZOH
+        xg[1] = c10 * g0 + c11 * g1 + c12 * g2 + d1 * ug
+        xg[2] = c20 * g0 + c21 * g1 + c22 * g2 + d2 * ug
 
     def outputs(self) -> list[float]:
         """``[V_ref, gamma_ref]``."""
