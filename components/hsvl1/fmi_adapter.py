@@ -48,6 +48,15 @@ Stepping, errors
 (non-finite input, refused step size) is logged with status ``error`` and the step returns
 ``fmi2Discard`` with the state untouched. No logging, no allocation beyond the output copy per step.
 
+Start-up hold (for masters without initial-value propagation). FMPy's own SSP runner
+(``fmpy.ssp.simulate_ssp``) starts every connector at 0.0 and propagates nothing during
+initialization, so each unit's *first* ``fmi2DoStep`` receives all-zero inputs. A block that refuses
+exactly that (an L1 augmenter at ``V = 0``) would stop such a master at ``t = 0``. Therefore, when the
+first step after initialization is refused and *every* input is exactly ``0.0``, the step is skipped
+instead: state and outputs stay as initialization left them (zero augmentation), a warning is logged
+and the call returns ``fmi2OK``. Any other refusal, including all later ones and every non-finite
+input, still gives ``fmi2Discard``.
+
 State
 -----
 ``fmi2GetFMUstate``/``fmi2SetFMUstate`` and (de)serialization carry the value list, the mode and
@@ -235,6 +244,7 @@ class BlockSlave(Fmi2Slave):
         self._block: Optional[Block] = None
         self._built_from: Optional[tuple[Any, ...]] = None
         self._lazy_valid = False
+        self._stepped = False  # a step has succeeded since initialization (start-up hold)
         self._in = lay.inputs
         self._out = lay.outputs
         v = self._v
@@ -327,6 +337,7 @@ class BlockSlave(Fmi2Slave):
         if not (self._lazy_valid and self._block is not None):
             self._initialize_block()
         self._mode = _STEPPING
+        self._stepped = False
 
     def do_step(self, current_time: float, step_size: float) -> bool:
         """One communication step; ``False`` (fmi2Discard) when the block refuses its inputs."""
@@ -335,6 +346,11 @@ class BlockSlave(Fmi2Slave):
         try:
             block.do_step(current_time, step_size, v[self._in])  # type: ignore[union-attr]
         except BlockInputError as exc:
+            if not self._stepped and self._startup_hold(step_size, v[self._in]):
+                self.log(f"{self.modelName}: first step at t={current_time!r} with every input 0.0 "
+                         f"(connectors not initialized by the master?) refused ({exc}); step "
+                         "skipped, outputs held at their initialized values", Fmi2Status.warning)
+                return True
             self.log(str(exc), Fmi2Status.error)
             return False
         except Exception as exc:
@@ -344,7 +360,19 @@ class BlockSlave(Fmi2Slave):
             self._fail(f"{self.modelName}: step at t={current_time!r} failed: "
                        f"{type(exc).__name__}: {exc}", Fmi2Status.fatal, exc)
         v[self._out] = block.outputs()  # type: ignore[union-attr]
+        self._stepped = True
         return True
+
+    def _startup_hold(self, step_size: float, inputs: Sequence[Any]) -> bool:
+        """Whether a refused first step is the all-zero start of a non-propagating master.
+
+        True if the unit has inputs, all of them exactly 0.0, and the step size is the block's
+        sample period ``T_s`` (when it has one), so that a wrong step is still refused.
+        """
+        if not inputs or any(inputs):
+            return False
+        t_s = getattr(self._block, "T_s", None)
+        return t_s is None or abs(step_size - t_s) <= 1e-9 * abs(t_s)
 
     # -- failure path --------------------------------------------------------------------------
     def _fail(self, message: str, status: Fmi2Status = Fmi2Status.error,
@@ -485,6 +513,7 @@ class BlockSlave(Fmi2Slave):
             "mode": self._mode,
             "values": list(self._v),
             "lazy_valid": self._lazy_valid,
+            "stepped": self._stepped,
             "block": None if self._block is None else self._block.get_state(),
         }
         # A JSON round trip makes the snapshot independent of the live objects and makes
@@ -517,3 +546,4 @@ class BlockSlave(Fmi2Slave):
             self._block.set_state(block_state)
         self._mode = int(state["mode"])
         self._lazy_valid = bool(state["lazy_valid"]) and self._block is not None
+        self._stepped = bool(state.get("stepped", True))
