@@ -165,6 +165,7 @@ class _L1Block(Block):
         except ValueError as exc:
             raise BlockParameterError(f"{self.MODEL_NAME}: {exc}") from None
         self.T_s = p["T_s"]
+        self._iv = self.input_names().index("V")   # every augmenter measures the airspeed
         self._h_tol = _STEP_TOL * self.T_s
         self.y0: float | None = None
         self.k_next = 0
@@ -216,9 +217,13 @@ class _L1Block(Block):
             finite = False
         if not finite:
             self.check_inputs(inputs)              # names the first non-finite input
+        if not inputs[self._iv] > 0.0:             # airspeed outside the model's envelope
+            raise BlockInputError(
+                f"{self.MODEL_NAME}: input V={inputs[self._iv]!r} ft/s is outside the model "
+                "envelope (V must be > 0); step refused")
         try:
             b = self._b(inputs)
-        except ArithmeticError:                    # e.g. V = 0, or an overflowing density
+        except ArithmeticError:                    # e.g. an overflowing density
             b = math.nan
         if not (_isfinite(b) and b != 0.0):
             values = ", ".join(f"{v.name}={x!r}" for v, x in zip(self.INPUTS, inputs))

@@ -169,8 +169,10 @@ class Vehicle(Block):
             self.trim = solve_trim(p["V_init"], p["h_init"], p["gamma_init"], self.coefficients)
         except (TrimError, ArithmeticError, ValueError) as exc:
             raise BlockParameterError(
-                f"{self.MODEL_NAME}: no trim for parameters V_init/h_init/gamma_init and the "
-                f"vehicle data ({exc})") from None
+                f"{self.MODEL_NAME}: no trim exists for the parameters as set (initial "
+                f"condition V_init={p['V_init']!r}, h_init={p['h_init']!r}, "
+                f"gamma_init={p['gamma_init']!r} with the aerodynamic, propulsion and mass "
+                f"parameters given): {exc}") from None
         self.state = list(self.trim.state)
         self.time = 0.0
         self._next_k = 0

@@ -163,6 +163,12 @@ def test_out_of_envelope_inputs_refused_not_crashing():
     fp.initialize([0.0] * len(fp.INPUTS))
     with _pytest.raises(_E, match="V=0.0"):
         fp.do_step(0.0, 0.01, [0.0] * len(fp.INPUTS))
+    from hsvl1.l1_blocks import L1Velocity as _V
+    v = _V()
+    v.initialize([0.0] * len(v.INPUTS))
+    with _pytest.raises(_E, match="V=0.0"):              # all-zero first step of a naive host
+        v.do_step(0.0, 0.01, [0.0] * len(v.INPUTS))
+    assert v.y0 is None                                  # nothing latched
     p = _P()
     p.initialize([0.0, 0.0, 7702.0, 85000.0])
     with _pytest.raises(_E, match=r"h=-1000000000\.0"):

@@ -118,11 +118,6 @@ def test_libcosim_matches_master_jacobi(runs, variant):
         assert err <= tol, f"{name}: max |libcosim - master| = {err:.3g} > {tol:.3g}"
 
 
-@pytest.mark.xfail(strict=False, reason=(
-    "L1Velocity accepts the all-zero first step of fmpy.ssp (its b(t) = R_Phi(alpha=0) is usable) "
-    "and latches V0 = 0, so its deviation coordinates are off by 7702 ft/s; needs L1Velocity to "
-    "refuse V <= 0 (out of envelope) like L1FlightPath and L1Pitch, then the start-up hold of "
-    "hsvl1.fmi_adapter applies. Remove this marker when hsvl1.l1_blocks does."))
 @pytest.mark.parametrize("variant", sorted(VARIANTS))
 def test_fmpy_ssp_matches_master_jacobi(runs, variant):
     """fmpy.ssp equals the master (Jacobi) up to its zero-start transient; see the module docstring."""
