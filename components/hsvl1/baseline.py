@@ -183,12 +183,7 @@ class BaselineController(Block):
 
     def do_step(self, t: float, h: float, inputs: Sequence[float]) -> None:
         """Sample the inputs at ``t_k`` and hold the commands over ``[t_k, t_k + h)``."""
-        try:                                       # fast path of Block.check_inputs, inlined
-            finite = _isfinite(sum(inputs))
-        except (TypeError, OverflowError):
-            finite = False
-        if not finite:
-            self.check_inputs(inputs)              # names the first non-finite input
+        self.check_inputs(inputs)                  # names the first non-finite input
         if not (_isfinite(h) and h > 0.0):
             raise BlockInputError(f"{self.MODEL_NAME}: communication step {h!r} must be > 0")
         self._out = self._compute(inputs)

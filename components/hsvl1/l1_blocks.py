@@ -211,12 +211,7 @@ class _L1Block(Block):
             raise BlockInputError(
                 f"{self.MODEL_NAME}: communication step h={h!r} s differs from T_s={self.T_s!r} s; "
                 "the L1 law is discretized for T_s only, step refused")
-        try:                                       # fast path of Block.check_inputs, inlined
-            finite = _isfinite(sum(inputs))
-        except (TypeError, OverflowError):
-            finite = False
-        if not finite:
-            self.check_inputs(inputs)              # names the first non-finite input
+        self.check_inputs(inputs)                  # names the first non-finite input
         if not inputs[self._iv] > 0.0:             # airspeed outside the model's envelope
             raise BlockInputError(
                 f"{self.MODEL_NAME}: input V={inputs[self._iv]!r} ft/s is outside the model "
