@@ -14,7 +14,9 @@ from __future__ import annotations
 
 import logging
 import os
+import signal
 import sys
+import threading
 import uuid
 from pathlib import Path
 from typing import Callable, Sequence
@@ -22,6 +24,26 @@ from typing import Callable, Sequence
 from cosim.runtypes import RunResult, RunSpec
 
 log = logging.getLogger("cosim.execution")
+
+#: Set by :func:`install_interrupt_flag`'s SIGINT handler. A KeyboardInterrupt raised while the main
+#: thread is inside dask's client machinery can be swallowed there; the loops below also stop
+#: when this flag is set, so one Ctrl-C always ends the batch after at most the run in hand.
+INTERRUPTED = threading.Event()
+
+
+def install_interrupt_flag() -> None:
+    """Make SIGINT set :data:`INTERRUPTED` and raise KeyboardInterrupt (main thread only)."""
+    def _handler(signum: int, frame: object) -> None:
+        INTERRUPTED.set()
+        raise KeyboardInterrupt
+
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, _handler)
+
+
+def _check_interrupted() -> None:
+    if INTERRUPTED.is_set():
+        raise KeyboardInterrupt
 REPO_ROOT = Path(__file__).resolve().parent.parent
 
 
@@ -65,6 +87,7 @@ def _run_in_process(specs: Sequence[RunSpec], progress: bool,
         if on_result:
             on_result(res)
         results.append(res)
+        _check_interrupted()
     return results
 
 
@@ -143,6 +166,7 @@ def execute(specs: Sequence[RunSpec], *, workers: int | None = None,
                     on_result(res)
                 bar.set_postfix_str(f"{res.spec.name}: {res.status}", refresh=False)
                 bar.update(1)
+                _check_interrupted()
     finally:
         try:
             client.close(timeout=10)

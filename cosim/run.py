@@ -164,6 +164,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the exit status."""
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     prog = "cosim/run.py"
+    from cosim.execution import install_interrupt_flag
+
+    install_interrupt_flag()
     try:
         args = build_parser().parse_args(argv)
         specs, options = plan(args)

@@ -109,7 +109,7 @@ def test_ctrl_c_saves_what_finished(real_ssp, tmp_path: Path):
     out = tmp_path / "res"
     proc = subprocess.Popen(
         [sys.executable, str(root / "cosim" / "run.py"), "--ssp", str(real_ssp), "--scenarios",
-         "I,II,III", "--t-end", "60", "--out", str(out), "--no-plots", "--workers", "2"],
+         "I,II,III", "--t-end", "150", "--out", str(out), "--no-plots", "--workers", "2"],
         cwd=root, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True)
     seen = []
     for line in proc.stderr:                      # wait for the first finished run

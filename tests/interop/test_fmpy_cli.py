@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from interop_common import FMU_DIR, MODELS
+from interop_common import rerun_on_signal, FMU_DIR, MODELS
 
 FMPY = Path(sys.executable).with_name("fmpy")
 
@@ -27,9 +27,7 @@ def test_fmpy_simulate_command_line(built, model, tmp_path):
     cmd = [str(FMPY) if FMPY.exists() else "fmpy", "simulate", str(FMU_DIR / f"{model}.fmu"),
            "--stop-time", "1.0", "--output-interval", "0.01", "--output-file", str(out)]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
-    if proc.returncode < 0:  # known intermittent host abort at free (see test_third_party_engines): once more
-        warnings.warn(f"fmpy simulate {model} died with signal {-proc.returncode}; retrying once")
-        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    proc = rerun_on_signal(proc, cmd, f"fmpy simulate {model}", timeout=120)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     with out.open() as f:
         rows = list(csv.reader(f))
