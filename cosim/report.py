@@ -201,7 +201,7 @@ def write_report(out: str | os.PathLike[str]) -> Path:
         L += ["", "## Monte-Carlo campaign", "",
               "See `montecarlo/` (one row per run in `runs.csv`, box plots); its summary:", ""]
         body = mc.read_text().strip().splitlines()
-        L += [ln for ln in body if not ln.startswith("# ")]
+        L += ["#" + ln if ln.startswith("## ") else ln for ln in body if not ln.startswith("# ")]
     if (out / "performance.md").exists():
         L += ["", "## Performance", "", "Measured by `make bench`: see `performance.md`."]
     L += ["", "## Files", "",
