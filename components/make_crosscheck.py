@@ -136,14 +136,7 @@ def run_simulation(model: str, fmu: Path, in_csv: Path | None, out_json: Path) -
     """:func:`simulate` in a fresh interpreter; raise with its stderr on failure."""
     cmd = [sys.executable, str(Path(__file__).resolve()), "--simulate", model, str(fmu),
            str(in_csv) if in_csv else "-", str(out_json)]
-    for _attempt in range(5):
-        proc = subprocess.run(cmd, capture_output=True, text=True)
-        if proc.returncode >= 0:
-            break
-        # Known, intermittent: the host process sometimes aborts in glibc ("corrupted
-        # double-linked list") when PythonFMU instances are freed; a fresh process succeeds.
-        print(f"warning: {model}: simulation process died with signal {-proc.returncode}; "
-              "retrying", file=sys.stderr)
+    proc = subprocess.run(cmd, capture_output=True, text=True)
     if proc.returncode != 0:
         raise RuntimeError(f"{model}: simulation failed (exit {proc.returncode}):\n"
                            f"{proc.stdout}\n{proc.stderr}")

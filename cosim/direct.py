@@ -16,8 +16,8 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from cosim.runtypes import ConfigError, RunResult, RunSpec, StartValue
-from cosim.schedule import (StepError, UnitInfo, UnitSlots, build_schedule, initialize,
-                            resolve_start_values, run_loop)
+from cosim.schedule import (StepError, UnitInfo, UnitSlots, apply_free_inputs, build_schedule,
+                            initialize, resolve_start_values, run_loop)
 from cosim.ssp import Component, SystemDescription, load_system
 
 #: Model name -> ``"module:Class"`` of the core block. Tests may add entries.
@@ -151,12 +151,7 @@ def run(spec: RunSpec, progress: Callable[[int], None] | None = None) -> RunResu
     starts = resolve_start_values(system, infos, spec.start_values, spec.seed,
                                   ignore=tuple(dropped))
     sig = np.zeros(sched.n_signals)
-    for slots in sched.units:
-        ui = slots.info
-        for j, nm in enumerate(ui.inputs):
-            pos = sched.free_inputs.get((ui.name, nm))
-            if pos is not None:
-                sig[pos] = float(starts[ui.name].get(nm, ui.input_starts[j]))
+    apply_free_inputs(sched, starts, sig)
     info: dict[str, Any] = {"engine": "direct", "scheme": spec.scheme, "seed": spec.seed,
                             "start_values": {c: dict(v) for c, v in starts.items() if v},
                             "blocks": {c: spec.blocks.get(infos[c].model_name)

@@ -24,8 +24,8 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from cosim.runtypes import ConfigError, RunResult, RunSpec, StartValue
-from cosim.schedule import (Schedule, StepError, UnitInfo, UnitSlots, build_schedule, initialize,
-                            resolve_start_values, run_loop)
+from cosim.schedule import (Schedule, StepError, UnitInfo, UnitSlots, apply_free_inputs,
+                            build_schedule, initialize, resolve_start_values, run_loop)
 from cosim.ssp import Component, SSPError, SystemDescription, load_system, process_temp_dir
 
 log = logging.getLogger("cosim.master")
@@ -368,7 +368,7 @@ class FmiEngine:
         starts = resolve_start_values(self.system, self.infos, spec.start_values, spec.seed,
                                       ignore=tuple(self.dropped))
         sig = np.zeros(sched.n_signals)
-        _apply_free_inputs(sched, starts, sig)
+        apply_free_inputs(sched, starts, sig)
         units: list[FmuUnit] = []
         info: dict[str, Any] = {"engine": "fmi", "scheme": spec.scheme, "seed": spec.seed,
                                 "start_values": {c: dict(v) for c, v in starts.items() if v}}
@@ -403,15 +403,6 @@ class FmiEngine:
                          data[:rows], calculated, info,
                          [m for u in units for m in u.warnings()])
 
-
-def _apply_free_inputs(sched: Schedule, starts: Mapping[str, Mapping[str, StartValue]],
-                       sig: np.ndarray) -> None:
-    for slots in sched.units:
-        info = slots.info
-        for j, name in enumerate(info.inputs):
-            pos = sched.free_inputs.get((info.name, name))
-            if pos is not None:
-                sig[pos] = float(starts[info.name].get(name, info.input_starts[j]))
 
 
 def _calculated(sched: Schedule, sig: np.ndarray) -> dict[str, dict[str, float]]:

@@ -286,6 +286,18 @@ def resolve_start_values(system: SystemDescription, infos: Mapping[str, UnitInfo
     return out
 
 
+
+def apply_free_inputs(sched: Schedule, starts: Mapping[str, Mapping[str, StartValue]],
+                      sig: np.ndarray) -> None:
+    """Put the start value of every input no connection feeds into its slot of ``sig``
+    (the scenario's or ``--set`` value if given, else the unit's declared start)."""
+    for slots in sched.units:
+        info = slots.info
+        for j, name in enumerate(info.inputs):
+            pos = sched.free_inputs.get((info.name, name))
+            if pos is not None:
+                sig[pos] = float(starts[info.name].get(name, info.input_starts[j]))
+
 def coerce(value: StartValue, kind: str, target: str) -> StartValue:
     """Convert ``value`` to ``kind`` (``real|integer|boolean``) or raise :class:`ConfigError`."""
     if kind == "real":

@@ -180,6 +180,17 @@ def derivatives(x: list[float] | tuple[float, ...], Phi_in: float, delta_e_in: f
             Phi_dot, Phi_dd, de_dot]
 
 
+def _scaled_terms(c: Coefficients, p11: float, p22: float, p12: float) -> tuple[float, ...]:
+    """Coefficients the scenario processes rescale, and the modal-coupling terms of eq. 1 that
+    depend on ``Iyy`` (``k_i = 1 + psi_i^2/Iyy``, ``k12 = psi1 psi2/Iyy``, the 2x2 determinant)."""
+    Iyy = c.Iyy
+    k1 = 1.0 + p11 / Iyy                                                              # eq. 1
+    k2 = 1.0 + p22 / Iyy                                                              # eq. 1
+    k12 = p12 / Iyy
+    return (c.CL_a, c.CL_de, c.CD_a, c.CM_a, c.ce, c.m, Iyy, c.S, c.cbar, c.zT,
+            k1, k2, k12, k1 * k2 - k12 * k12)
+
+
 def rk4_hold(x: list[float], Phi_in: float, delta_e_in: float, c: Coefficients, t: float,
              h: float, substeps: int,
              apply: Callable[[Coefficients, float], None] | None = None) -> list[float]:
@@ -237,12 +248,8 @@ def rk4_hold(x: list[float], Phi_in: float, delta_e_in: float, c: Coefficients, 
     we2_in = we * we * Phi_in
     tau_e = c.tau_e
     # rescaled coefficients (re-read per stage when apply is given)
-    CL_a, CL_de, CD_a, CM_a, ce = c.CL_a, c.CL_de, c.CD_a, c.CM_a, c.ce
-    m, Iyy, S, cbar, zT = c.m, c.Iyy, c.S, c.cbar, c.zT
-    k1 = 1.0 + p11 / Iyy
-    k2 = 1.0 + p22 / Iyy
-    k12 = p12 / Iyy
-    det = k1 * k2 - k12 * k12
+    CL_a, CL_de, CD_a, CM_a, ce, m, Iyy, S, cbar, zT, k1, k2, k12, det = _scaled_terms(
+        c, p11, p22, p12)
 
     def f(V: float, gamma: float, theta: float, q: float, hh: float, eta1: float,
           eta1_dot: float, eta2: float, eta2_dot: float, Phi: float, Phi_dot: float,
@@ -274,12 +281,8 @@ def rk4_hold(x: list[float], Phi_in: float, delta_e_in: float, c: Coefficients, 
     def rescale(tau: float) -> None:
         nonlocal CL_a, CL_de, CD_a, CM_a, ce, m, Iyy, S, cbar, zT, k1, k2, k12, det
         apply(c, tau)  # type: ignore[misc]
-        CL_a, CL_de, CD_a, CM_a, ce = c.CL_a, c.CL_de, c.CD_a, c.CM_a, c.ce
-        m, Iyy, S, cbar, zT = c.m, c.Iyy, c.S, c.cbar, c.zT
-        k1 = 1.0 + p11 / Iyy
-        k2 = 1.0 + p22 / Iyy
-        k12 = p12 / Iyy
-        det = k1 * k2 - k12 * k12
+        CL_a, CL_de, CD_a, CM_a, ce, m, Iyy, S, cbar, zT, k1, k2, k12, det = _scaled_terms(
+            c, p11, p22, p12)
 
     x0, x1, x2, x3, x4, x5, x6, x7, x8, x9, x10, x11 = x
     dt = h / substeps

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from interop_common import rerun_on_signal, FMU_DIR, MODELS
+from interop_common import FMU_DIR, MODELS
 
 FMPY = Path(sys.executable).with_name("fmpy")
 
@@ -34,7 +34,6 @@ def test_fmpy_simulate_command_line(built, model, tmp_path):
         warnings.warn(f"fmpy simulate {model}: SIGABRT at process exit after writing the result "
                       f"({proc.stderr.strip()[-80:]!r}); PythonFMU exit defect")
     else:
-        proc = rerun_on_signal(proc, cmd, f"fmpy simulate {model}", timeout=120)
         assert proc.returncode == 0, proc.stdout + proc.stderr
     with out.open() as f:
         rows = list(csv.reader(f))

@@ -16,7 +16,7 @@ import sys
 
 import pytest
 
-from interop_common import HERE, MODELS, ROOT, rerun_on_signal
+from interop_common import HERE, MODELS, ROOT
 
 MAX_EXAMPLES = 40
 
@@ -30,8 +30,7 @@ def fuzz_runs(built) -> dict[str, subprocess.CompletedProcess]:
     out = {}
     for m, p in procs.items():
         stdout, stderr = p.communicate(timeout=600)
-        done = subprocess.CompletedProcess(p.args, p.returncode, stdout, stderr)
-        out[m] = rerun_on_signal(done, list(p.args), f"fuzz worker {m}", cwd=ROOT, timeout=600)
+        out[m] = subprocess.CompletedProcess(p.args, p.returncode, stdout, stderr)
     return out
 
 

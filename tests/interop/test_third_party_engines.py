@@ -38,13 +38,12 @@ from __future__ import annotations
 
 import subprocess
 import sys
-import warnings
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from interop_common import HERE, SIGNAL_ATTEMPTS
+from interop_common import HERE
 
 T_END = 20.0
 EARLY_STEPS = {"ReferenceGenerator.V_step_time": 1.005,
@@ -87,15 +86,6 @@ def runs(built: Path, tmp_path_factory: pytest.TempPathFactory) -> dict:
     results: dict = {}
     for (variant, engine), (proc, out) in procs.items():
         stdout, stderr = proc.communicate(timeout=300)
-        attempt = 1
-        while proc.returncode < 0 and attempt < SIGNAL_ATTEMPTS:
-            # Known intermittent host abort (glibc "corrupted double-linked list") with PythonFMU
-            # instances freed by fmpy; reported, not masked: warn and run again.
-            warnings.warn(f"{engine} ({variant}) died with signal {-proc.returncode}: "
-                          f"{stderr.strip()[-200:]}; attempt {attempt + 1}")
-            proc = _run(engine, built, VARIANTS[variant], out)
-            stdout, stderr = proc.communicate(timeout=300)
-            attempt += 1
         results[(variant, engine)] = (
             dict(np.load(out)) if proc.returncode == 0 and out.exists()
             else f"exit {proc.returncode}\n{stdout[-2000:]}\n{stderr[-4000:]}")
