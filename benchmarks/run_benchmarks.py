@@ -25,8 +25,10 @@ Everything is measured in ONE run on this machine, side by side:
    (our :class:`hsvl1.fmi_adapter.BlockSlave` around a block that does nothing). The floor used for
    the target is the cheaper of the two (the stricter target).
 4. **Monte-Carlo throughput**: the same campaign (scenarios IV and VI, both controllers, seeds,
-   ``--mc-t-end`` s) on a LocalCluster with 1 and with 2 worker processes (cluster start excluded,
-   worker cold start included); efficiency ``t1 / (2 t2)``.
+   ``--mc-t-end`` s) on a LocalCluster with 1 and with 2 worker processes (cluster start and one
+   warm-up run per worker excluded); efficiency ``t1 / (2 t2)``. Beside it, what the machine gives a
+   second process without dask: the floor loop and a pure-Python arithmetic loop, each run alone
+   and as two concurrent copies.
 
 Targets (issue 6): FMI overhead per FMU per macro step (FMI time minus direct time, / 6 / steps)
 within 1.2x the floor's per-FMU-per-step cost; the 300-s scenario in co-simulation >= 100x real time;
@@ -157,12 +159,12 @@ def fmi_call_times(t_end: float) -> dict[str, dict[str, float]]:
             self.slots.in_idx
         n_out, out_vr, out_c = self.n_out, self.out_vr, self.out_c
         a = acc.setdefault(self.name, {"set": 0.0, "doStep": 0.0, "get": 0.0})
-        take = np.take
+        take = src.take  # as cosim.master.FmuUnit.stepper
 
         def step(t: float) -> None:
             t0 = pc()
             if n_in:
-                take(src, idx, out=in_np, mode="clip")
+                take(idx, None, in_np, "clip")
                 set_real(comp, in_vr, n_in, in_c)
             t1 = pc()
             do_step(comp, t, h, 1)
@@ -389,18 +391,56 @@ def floor_loop(fmus: list[Path], n_steps: int) -> tuple[float, dict[str, float]]
     return wall, per
 
 
-def floor_in_subprocess(variant: str, n_steps: int) -> dict[str, Any]:
-    """Run :func:`floor_loop` in a fresh process (PythonFMU: one instance per module per
-    process, no interference with the master's FMUs)."""
+def _floor_code(variant: str, n_steps: int) -> str:
     fmus = build_floor(variant)
-    code = ("import json, sys; sys.path[:0] = [%r, %r]; import run_benchmarks as b; "
+    return ("import json, sys; sys.path[:0] = [%r, %r]; import run_benchmarks as b; "
             "w, per = b.floor_loop([__import__('pathlib').Path(p) for p in %r], %d); "
             "print(json.dumps({'wall': w, 'per': per}))"
             % (str(ROOT / "benchmarks"), str(ROOT), [str(f) for f in fmus], n_steps))
-    proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True)
-    if proc.returncode != 0:
-        raise RuntimeError(f"floor loop ({variant}) failed:\n{proc.stderr[-3000:]}")
-    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def _python_kernel_code(n_calls: int) -> str:
+    """A pure-Python arithmetic workload: the reference vehicle kernel, ``n_calls`` steps."""
+    return ("import json, sys, time; sys.path[:0] = [%r]; "
+            "from hsvl1.vehicle import Vehicle; from hsvl1.model import rk4_hold_python as f; "
+            "v = Vehicle(); v.initialize(); x = list(v.state); c = v.coefficients; "
+            "t0 = time.perf_counter(); [f(x, 0.3, 0.2, c, 0.0, 0.01, 2) for _ in range(%d)]; "
+            "print(json.dumps({'wall': time.perf_counter() - t0}))"
+            % (str(ROOT / "components"), n_calls))
+
+
+def _run_concurrently(code: str, copies: int, what: str) -> list[dict[str, Any]]:
+    """Run ``copies`` fresh processes of ``python -c code`` at the same time; each prints one
+    JSON line with its own ``wall`` (interpreter start excluded)."""
+    procs = [subprocess.Popen([sys.executable, "-c", code], cwd=ROOT, stdout=subprocess.PIPE,
+                              stderr=subprocess.PIPE, text=True) for _ in range(copies)]
+    out = []
+    for proc in procs:
+        stdout, stderr = proc.communicate()
+        if proc.returncode != 0:
+            raise RuntimeError(f"{what} failed:\n{stderr[-3000:]}")
+        out.append(json.loads(stdout.strip().splitlines()[-1]))
+    return out
+
+
+def floor_in_subprocess(variant: str, n_steps: int) -> dict[str, Any]:
+    """Run :func:`floor_loop` in a fresh process (PythonFMU: one instance per module per
+    process, no interference with the master's FMUs)."""
+    return _run_concurrently(_floor_code(variant, n_steps), 1, f"floor loop ({variant})")[0]
+
+
+def machine_scaling(n_steps: int) -> dict[str, float]:
+    """Efficiency ``t1 / t2`` of two identical processes run at once against one alone, without
+    dask: for the floor loop (the FMI call path) and for a pure-Python arithmetic loop. It tells
+    how much of a second core this machine gives to each kind of work, which bounds the
+    Monte-Carlo efficiency whatever the execution layer does."""
+    result = {}
+    for name, code in (("floor", _floor_code("plain", n_steps)),
+                       ("python", _python_kernel_code(2 * n_steps))):
+        alone = min(_run_concurrently(code, 1, name)[0]["wall"] for _ in range(2))
+        pair = min(max(r["wall"] for r in _run_concurrently(code, 2, name)) for _ in range(2))
+        result[name] = alone / pair
+    return result
 
 
 # -- 4. Monte-Carlo throughput ----------------------------------------------------------------
@@ -479,8 +519,13 @@ def main(argv: list[str] | None = None) -> int:
     calls = fmi_call_times(args.t_end)
     log(f"Monte-Carlo throughput ({args.mc_seeds} seeds x IV,VI x 2 controllers, "
         f"{args.mc_t_end:g} s) ...")
-    t1 = mc_throughput(1, args.mc_seeds, args.mc_t_end)
-    t2 = mc_throughput(2, args.mc_seeds, args.mc_t_end)
+    mc_walls: dict[int, list[float]] = {1: [], 2: []}
+    for _rep in range(max(1, args.repeat - 1)):  # interleaved; the minimum of each is reported
+        for workers in (1, 2):
+            mc_walls[workers].append(mc_throughput(workers, args.mc_seeds, args.mc_t_end))
+    t1, t2 = min(mc_walls[1]), min(mc_walls[2])
+    log("machine scaling (1 vs 2 concurrent processes, no dask) ...")
+    scaling = machine_scaling(min(n, 30000))
     load1 = os.getloadavg()
 
     n_units = 6
@@ -496,13 +541,17 @@ def main(argv: list[str] | None = None) -> int:
     pass_rtf = rtf >= TARGET_RTF
     pass_eff = eff >= TARGET_EFFICIENCY
 
+    from hsvl1.model import KERNEL as vehicle_kernel
+
     L: list[str] = []
     L += ["# Performance", "",
           f"Measured by `benchmarks/run_benchmarks.py` ({'quick' if args.quick else 'full'}) on "
           f"{platform.node()} ({os.cpu_count()} cores, {platform.processor() or platform.machine()}"
           f", Python {platform.python_version()}), {time.strftime('%Y-%m-%d %H:%M')}. Load "
           f"average before/after: {load0[0]:.2f} / {load1[0]:.2f} (other processes on the machine "
-          "disturb every number here).", "",
+          "disturb every number here). Vehicle kernel: "
+          f"{'compiled (`hsvl1._rk4_kernel`)' if vehicle_kernel == 'compiled' else 'pure Python'}"
+          ".", "",
           "## Targets", "",
           "| target | measured | required | result |", "|---|---|---|---|",
           f"| FMI overhead per FMU per macro step vs floor | {overhead_us:.2f} us = "
@@ -568,7 +617,16 @@ def main(argv: list[str] | None = None) -> int:
           "| workers | wall [s] | runs/min | simulated s per wall s |", "|---|---|---|---|",
           f"| 1 | {t1:.2f} | {n_mc / t1 * 60:.1f} | {n_mc * args.mc_t_end / t1:.0f} |",
           f"| 2 | {t2:.2f} | {n_mc / t2 * 60:.1f} | {n_mc * args.mc_t_end / t2:.0f} |", "",
-          f"Efficiency t1 / (2 t2) = **{eff:.2f}**.", ""]
+          f"Efficiency t1 / (2 t2) = **{eff:.2f}** (fastest of {len(mc_walls[1])} interleaved "
+          f"campaigns each; all: 1 worker {', '.join(f'{w:.2f}' for w in mc_walls[1])} s, "
+          f"2 workers {', '.join(f'{w:.2f}' for w in mc_walls[2])} s).", "",
+          "What the machine itself gives: two identical processes started together against one "
+          "alone, without dask (efficiency = wall alone / slower wall of the pair, best of 2): "
+          f"the floor loop (six do-nothing FMUs, the FMI call path) **{scaling['floor']:.2f}**, "
+          "a pure-Python arithmetic loop (the reference vehicle kernel) "
+          f"**{scaling['python']:.2f}**. The co-simulation's time is mostly the FMI call path, "
+          "so its Monte-Carlo efficiency cannot exceed the first number by much, whatever the "
+          "execution layer does.", ""]
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text("\n".join(L))

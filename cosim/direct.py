@@ -126,10 +126,11 @@ class BlockDriver:
         idx = self.slots.in_idx
         a, z = self.slots.out_start, self.slots.out_stop
         name = self.name
+        take = src.take
 
         def step(t: float) -> None:
             try:
-                do_step(t, h, src[idx].tolist())
+                do_step(t, h, take(idx).tolist())
             except Exception as exc:
                 raise StepError(f"{name}: do_step at t = {t:.2f} s failed: {exc}", name, t,
                                 "do_step") from None

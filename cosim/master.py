@@ -6,7 +6,7 @@ Monte-Carlo worker needs. Instances are created with logging on; FMU messages go
 logger ``cosim.fmu`` and warnings/errors are kept with the run's result.
 
 The per-step loop is lean: every unit makes one ``fmi2SetReal`` (inputs gathered by one
-``numpy.take`` into a preallocated ctypes buffer), one ``fmi2DoStep`` and one ``fmi2GetReal`` that
+``ndarray.take`` into a preallocated ctypes buffer), one ``fmi2DoStep`` and one ``fmi2GetReal`` that
 writes the outputs straight into the signal vector; nothing is allocated per step except Python
 floats. A status other than OK/warning (including ``fmi2Discard`` from ``doStep``) stops the run
 as an error naming the component, the time and the call.
@@ -269,12 +269,12 @@ class FmuUnit:
         n_in, in_vr, in_c, in_np, idx = self.n_in, self.in_vr, self.in_c, self.in_np, \
             self.slots.in_idx
         n_out, out_vr, out_c = self.n_out, self.out_vr, self.out_c
-        take = np.take
+        take = src.take  # the bound method: np.take's Python wrapper costs ~1 us per call
         fail = self._fail
 
         if n_in:
             def step(t: float) -> None:
-                take(src, idx, out=in_np, mode="clip")
+                take(idx, None, in_np, "clip")
                 st = set_real(comp, in_vr, n_in, in_c)
                 if st > 1:
                     fail("fmi2SetReal", st, t)

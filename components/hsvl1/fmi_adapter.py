@@ -191,6 +191,10 @@ class VariableLayout:
         self.settable_step = frozenset(range(self.inputs.start, self.inputs.stop))
         self.lazy = frozenset(range(self.outputs.start, self.outputs.stop)) | frozenset(
             range(self.calculated.start, self.calculated.stop))
+        #: the whole input / output range as a list when every variable in it is Real (else
+        #: None): the requests a master makes every step, served without per-reference checks
+        self.real_input_refs: list[int] | None = _all_real(self.inputs, self.real)
+        self.real_output_refs: list[int] | None = _all_real(self.outputs, self.real)
         self.parameter_names: tuple[str, ...] = tuple(v.name for v in block.PARAMETERS)
         self.start_values: tuple[Any, ...] = tuple(_typed(v.kind, v.start) for v, _ in variables)
         index = {v.name: i for i, (v, _) in enumerate(variables)}
@@ -206,6 +210,11 @@ class VariableLayout:
             deps[var.name] = tuple(sorted(index[n] for n in var.depends_on))
         #: output name -> value references of the inputs it depends on directly
         self.output_dependencies: dict[str, tuple[int, ...]] = deps
+
+
+def _all_real(refs: slice, real: frozenset) -> list[int] | None:
+    out = list(range(refs.start, refs.stop))
+    return out if out and real.issuperset(out) else None
 
 
 @lru_cache(maxsize=None)
@@ -468,6 +477,8 @@ class BlockSlave(Fmi2Slave):
 
     def get_real(self, vrs: List[int]) -> List[float]:
         """Batched ``fmi2GetReal``."""
+        if self._mode == _STEPPING and vrs == self._layout.real_output_refs:
+            return self._v[self._out]  # every output, in order: nothing to check
         self._check_get(vrs, self._layout.real, "Real")
         v = self._v
         return [v[vr] for vr in vrs]  # numbers; PythonFMU converts with PyFloat_AsDouble
@@ -486,6 +497,9 @@ class BlockSlave(Fmi2Slave):
 
     def set_real(self, vrs: List[int], values: List[float]) -> None:
         """Batched ``fmi2SetReal``."""
+        if self._mode == _STEPPING and vrs == self._layout.real_input_refs:
+            self._v[self._in] = values  # every input, in order: nothing to check
+            return
         self._check_set(vrs, self._layout.real, "Real")
         v = self._v
         for vr, x in zip(vrs, values):

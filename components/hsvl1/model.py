@@ -10,7 +10,8 @@ The functions here take the *actuator inputs* (the commands after disturbance, s
 effectiveness loss, see :mod:`hsvl1.vehicle`) and a :class:`Coefficients` object holding the values in
 force at that instant (nominal values times the scenario factors). Plain ``math`` on floats is used on
 purpose: for a 12-state model it is several times faster than numpy, and this right-hand side is the
-hot path of every simulation.
+hot path of every simulation. The vehicle's integrator :func:`rk4_hold` runs a compiled twin of
+:func:`rk4_hold_python` (``hsvl1/_rk4_kernel.pyx``, Cython) where it is built, bit-identical to it.
 
 Reading of seed eq. 1 adopted here: the seed prints the cross-coupling term of mode ``i`` as
 ``psi_i psi_j eta_i''/Iyy``; the derivation from ``q' = (M + psi_1 eta_1'' + psi_2 eta_2'')/Iyy`` and
@@ -21,6 +22,7 @@ Reading of seed eq. 1 adopted here: the seed prints the cross-coupling term of m
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import fields
 from typing import Callable
 
@@ -191,10 +193,13 @@ def _scaled_terms(c: Coefficients, p11: float, p22: float, p12: float) -> tuple[
             k1, k2, k12, k1 * k2 - k12 * k12)
 
 
-def rk4_hold(x: list[float], Phi_in: float, delta_e_in: float, c: Coefficients, t: float,
-             h: float, substeps: int,
-             apply: Callable[[Coefficients, float], None] | None = None) -> list[float]:
+def rk4_hold_python(x: list[float], Phi_in: float, delta_e_in: float, c: Coefficients,
+                    t: float, h: float, substeps: int,
+                    apply: Callable[[Coefficients, float], None] | None = None) -> list[float]:
     """Integrate :func:`derivatives` over ``[t, t + h]`` with the actuator inputs held.
+
+    This is the pure-Python reference of the vehicle kernel; :func:`rk4_hold` runs its compiled
+    twin (``hsvl1._rk4_kernel``, bit-identical) when that is built, and this function otherwise.
 
     This is ``substeps`` calls of :func:`hsvl1.integrator.rk4_step` on :func:`derivatives`, written
     out on scalar locals: the coefficients are read once per step (once per stage when ``apply``
@@ -321,3 +326,28 @@ def rk4_hold(x: list[float], Phi_in: float, delta_e_in: float, c: Coefficients, 
         x10 = x10 + sixth * (a[10] + 2.0 * b[10] + 2.0 * cc[10] + d[10])
         x11 = x11 + sixth * (a[11] + 2.0 * b[11] + 2.0 * cc[11] + d[11])
     return [x0, x1, x2, x3, x4, x5, x6, x7, x8, x9, x10, x11]
+
+
+try:  # the compiled twin of rk4_hold_python, built by the editable install (pyproject.toml)
+    from hsvl1._rk4_kernel import rk4_hold as _compiled_rk4_hold
+except ImportError:  # not built, or built for another Python: the reference runs instead
+    _compiled_rk4_hold = None
+
+#: Set ``HSVL1_PURE_PYTHON=1`` to run the pure-Python reference even where the kernel is built.
+_FORCE_PYTHON = os.environ.get("HSVL1_PURE_PYTHON", "") not in ("", "0")
+
+#: Which vehicle kernel :func:`rk4_hold` runs in this process: ``"compiled"`` or ``"python"``.
+KERNEL: str = "python" if _compiled_rk4_hold is None or _FORCE_PYTHON else "compiled"
+
+
+def rk4_hold(x: list[float], Phi_in: float, delta_e_in: float, c: Coefficients, t: float,
+             h: float, substeps: int,
+             apply: Callable[[Coefficients, float], None] | None = None) -> list[float]:
+    """:func:`rk4_hold_python`, compiled when :data:`KERNEL` is ``"compiled"``.
+
+    Same arguments, result (bit for bit) and exceptions as :func:`rk4_hold_python`.
+    """
+    if _compiled_rk4_hold is not None and not _FORCE_PYTHON:
+        return _compiled_rk4_hold(x, Phi_in, delta_e_in, c, t, h, substeps, apply,
+                                  _scaled_terms)
+    return rk4_hold_python(x, Phi_in, delta_e_in, c, t, h, substeps, apply)

@@ -1,0 +1,197 @@
+# cython: language_level=3, boundscheck=False, wraparound=False, cdivision=False
+"""Compiled twin of :func:`hsvl1.model.rk4_hold_python` (issue 6: a compiled vehicle kernel).
+
+The same RK4 on the same right-hand side (seed eqs. 1-5, SPEC section 2), on C doubles. It is
+meant to be *bit-identical* to the pure-Python reference, so that switching between the two never
+changes a result:
+
+* every expression is written in the reference's order (Cython emits fully parenthesized C, and
+  the build passes ``-ffp-contract=off`` so no fused multiply-add is formed);
+* ``x ** n`` goes through :func:`_py_pow`, which is CPython's ``float.__pow__`` for the cases met
+  here (``pow(|x|, n)`` negated for odd ``n``); the build passes ``-fno-builtin-pow`` so the C
+  compiler does not turn ``pow(x, 2.0)`` into ``x * x``;
+* ``exp``, ``sin``, ``cos`` are the same libm functions CPython's :mod:`math` calls, and raise the
+  same exceptions (``OverflowError`` on overflow, ``ValueError`` for ``sin(inf)``), as does
+  division by zero (``ZeroDivisionError``, Cython's ``cdivision=False``).
+
+``tests/core/test_rk4_kernel.py`` checks the identity on random states, with and without
+time-varying coefficients, and the exceptions.
+"""
+
+from libc.math cimport exp, sin, cos, pow, fabs, floor, isinf, isfinite, isnan
+
+
+cdef double _py_pow(double x, double n) except? -1.0:
+    """``x ** n`` for a positive integral ``n``, as CPython's ``float_pow`` computes it."""
+    cdef bint negate = False
+    cdef double r
+    if isnan(x) or isinf(x):
+        return pow(x, n)            # float_pow: nan stays nan; inf ** n is +-inf, no error
+    if x == 0.0:
+        return x if fmod_odd(n) else 0.0
+    if x < 0.0:
+        x = -x
+        negate = fmod_odd(n)
+    if x == 1.0:
+        return -1.0 if negate else 1.0
+    r = pow(x, n)
+    if isinf(r):  # CPython: OverflowError on overflow (glibc reports no error on underflow)
+        raise OverflowError("(34, 'Numerical result out of range')")
+    return -r if negate else r
+
+
+cdef inline bint fmod_odd(double n):
+    """``n`` is an odd integer (``n`` is integral here)."""
+    return fabs(n - 2.0 * floor(n / 2.0)) == 1.0
+
+
+cdef inline double _exp(double x) except? -1.0:
+    """:func:`math.exp`: ``OverflowError`` when a finite argument overflows."""
+    cdef double r = exp(x)
+    if isinf(r) and isfinite(x):
+        raise OverflowError("math range error")
+    return r
+
+
+cdef inline double _sin(double x) except? -1.0:
+    """:func:`math.sin`: ``ValueError`` for an infinite argument."""
+    if isinf(x):
+        raise ValueError("math domain error")
+    return sin(x)
+
+
+cdef inline double _cos(double x) except? -1.0:
+    """:func:`math.cos`: ``ValueError`` for an infinite argument."""
+    if isinf(x):
+        raise ValueError("math domain error")
+    return cos(x)
+
+
+cdef struct Constants:
+    # coefficients never rescaled by the scenario processes, and constants derived from them
+    double rho0, h0, hs, g
+    double CL_0, CD_a2, CD_de2, CD_de, CD_0, CM_a2, CM_0
+    double b1, b2, b3, b4, b5, b6, b7, b8
+    double p1, p2
+    double zw1, zw2, w1sq, w2sq
+    double N1_a2, N1_a, N1_0, N2_a2, N2_a, N2_0
+    double zwe, we2, we2_in, tau_e, delta_e_in
+    # rescaled coefficients (re-read per stage when apply is given): hsvl1.model._scaled_terms
+    double CL_a, CL_de, CD_a, CM_a, ce, m, Iyy, S, cbar, zT, k1, k2, k12, det
+
+
+cdef int _load_scaled(Constants* k, object terms) except -1:
+    (k.CL_a, k.CL_de, k.CD_a, k.CM_a, k.ce, k.m, k.Iyy, k.S, k.cbar, k.zT,
+     k.k1, k.k2, k.k12, k.det) = terms
+    return 0
+
+
+cdef int _f(const Constants* k, const double* s, double* out) except -1:
+    """Right-hand side, written as ``f`` in :func:`hsvl1.model.rk4_hold_python`."""
+    cdef double V = s[0], gamma = s[1], theta = s[2], q = s[3], hh = s[4]
+    cdef double eta1 = s[5], eta1_dot = s[6], eta2 = s[7], eta2_dot = s[8]
+    cdef double Phi = s[9], Phi_dot = s[10], de = s[11]
+    cdef double alpha, qbar, a2, CL, CD, CM, T, qS, M, sin_g, F1, F2, e1, e2
+    alpha = theta - gamma
+    qbar = 0.5 * (k.rho0 * _exp(-(hh - k.h0) / k.hs)) * V * V                 # eqs. 2, 4
+    a2 = alpha * alpha
+    CL = k.CL_a * alpha + k.CL_de * de + k.CL_0                                     # eq. 3
+    CD = k.CD_a2 * a2 + k.CD_a * alpha + k.CD_de2 * de * de + k.CD_de * de + k.CD_0  # eq. 3
+    CM = k.CM_a2 * a2 + k.CM_a * alpha + k.CM_0 + k.ce * de                         # eq. 3
+    T = ((k.b1 * Phi + k.b2) * _py_pow(alpha, 3.0) + (k.b3 * Phi + k.b4) * _py_pow(alpha, 2.0)
+         + (k.b5 * Phi + k.b6) * alpha + (k.b7 * Phi + k.b8))                   # eqs. 2, 3
+    qS = qbar * k.S
+    M = k.zT * T + qS * k.cbar * CM                                                 # eq. 2
+    sin_g = _sin(gamma)
+    F1 = (k.zw1 * eta1_dot - k.w1sq * eta1 + (k.N1_a2 * a2 + k.N1_a * alpha + k.N1_0)
+          - k.p1 * M / k.Iyy)                                                   # eqs. 1, 2
+    F2 = (k.zw2 * eta2_dot - k.w2sq * eta2 + (k.N2_a2 * a2 + k.N2_a * alpha + k.N2_0)
+          - k.p2 * M / k.Iyy)                                                   # eqs. 1, 2
+    e1 = (F1 * k.k2 - k.k12 * F2) / k.det
+    e2 = (k.k1 * F2 - k.k12 * F1) / k.det
+    out[0] = (T * _cos(alpha) - qS * CD) / k.m - k.g * sin_g                        # eq. 1
+    out[1] = (qS * CL + T * _sin(alpha)) / (k.m * V) - k.g * _cos(gamma) / V        # eq. 1
+    out[2] = q
+    out[3] = (M + k.p1 * e1 + k.p2 * e2) / k.Iyy                                    # eq. 1
+    out[4] = V * sin_g                                                              # SPEC 2
+    out[5] = eta1_dot
+    out[6] = e1
+    out[7] = eta2_dot
+    out[8] = e2
+    out[9] = Phi_dot
+    out[10] = k.zwe * Phi_dot - k.we2 * Phi + k.we2_in                              # eq. 5
+    out[11] = (k.delta_e_in - de) / k.tau_e                                         # SPEC 2
+    return 0
+
+
+def rk4_hold(list x, double Phi_in, double delta_e_in, object c, double t, double h,
+             int substeps, object apply, object scaled_terms):
+    """Compiled :func:`hsvl1.model.rk4_hold_python` (same arguments, plus ``scaled_terms``,
+    which is :func:`hsvl1.model._scaled_terms`, passed in so that it has one definition)."""
+    cdef Constants k
+    cdef double xs[12]
+    cdef double st[12]
+    cdef double a[12]
+    cdef double b[12]
+    cdef double cc[12]
+    cdef double d[12]
+    cdef double dt, half, sixth, ts, p11, p22, p12, we
+    cdef int i, j
+    cdef bint varying = apply is not None
+    k.rho0, k.h0, k.hs, k.g = c.rho0, c.h0, c.hs, c.g
+    k.CL_0, k.CD_a2, k.CD_de2, k.CD_de, k.CD_0 = c.CL_0, c.CD_a2, c.CD_de2, c.CD_de, c.CD_0
+    k.CM_a2, k.CM_0 = c.CM_a2, c.CM_0
+    k.b1, k.b2, k.b3, k.b4 = c.beta1, c.beta2, c.beta3, c.beta4
+    k.b5, k.b6, k.b7, k.b8 = c.beta5, c.beta6, c.beta7, c.beta8
+    k.p1, k.p2 = c.psi1, c.psi2
+    p11 = k.p1 * k.p1
+    p22 = k.p2 * k.p2
+    p12 = k.p1 * k.p2
+    k.zw1 = -2.0 * <double>c.zeta1 * <double>c.omega1
+    k.zw2 = -2.0 * <double>c.zeta2 * <double>c.omega2
+    k.w1sq = _py_pow(c.omega1, 2.0)
+    k.w2sq = _py_pow(c.omega2, 2.0)
+    k.N1_a2, k.N1_a, k.N1_0 = c.N1_a2, c.N1_a, c.N1_0
+    k.N2_a2, k.N2_a, k.N2_0 = c.N2_a2, c.N2_a, c.N2_0
+    we = c.omega_e
+    k.zwe = -2.0 * <double>c.zeta_e * we
+    k.we2 = we * we
+    k.we2_in = we * we * Phi_in
+    k.tau_e = c.tau_e
+    k.delta_e_in = delta_e_in
+    _load_scaled(&k, scaled_terms(c, p11, p22, p12))
+    if len(x) != 12:
+        raise ValueError(f"state must have 12 entries, got {len(x)}")
+    for j in range(12):
+        xs[j] = x[j]
+    dt = h / substeps
+    half = 0.5 * dt
+    sixth = dt / 6.0
+    for i in range(substeps):
+        ts = t + i * dt
+        if varying:
+            apply(c, ts)
+            _load_scaled(&k, scaled_terms(c, p11, p22, p12))
+        _f(&k, xs, a)
+        if varying:
+            apply(c, ts + half)
+            _load_scaled(&k, scaled_terms(c, p11, p22, p12))
+        for j in range(12):
+            st[j] = xs[j] + half * a[j]
+        _f(&k, st, b)
+        if varying:
+            apply(c, ts + half)
+            _load_scaled(&k, scaled_terms(c, p11, p22, p12))
+        for j in range(12):
+            st[j] = xs[j] + half * b[j]
+        _f(&k, st, cc)
+        if varying:
+            apply(c, ts + dt)
+            _load_scaled(&k, scaled_terms(c, p11, p22, p12))
+        for j in range(12):
+            st[j] = xs[j] + dt * cc[j]
+        _f(&k, st, d)
+        for j in range(12):
+            xs[j] = xs[j] + sixth * (a[j] + 2.0 * b[j] + 2.0 * cc[j] + d[j])
+    return [xs[0], xs[1], xs[2], xs[3], xs[4], xs[5], xs[6], xs[7], xs[8], xs[9], xs[10],
+            xs[11]]
