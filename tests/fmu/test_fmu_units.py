@@ -77,6 +77,27 @@ def test_two_instances_are_independent(make_instance, extracted, trim_point, mod
 
 
 @pytest.mark.parametrize("model", MODELS)
+def test_inputs_and_outputs_in_any_order_match_the_whole_range_calls(make_instance, extracted,
+                                                                     trim_point, model):
+    """The adapter serves "all inputs / all outputs, in order" by a fast path; reversed and
+    one-by-one requests (the checked path) must give the same run, bit for bit."""
+    n = 20
+    whole, base = _setup(make_instance, extracted, trim_point, model, "whole")
+    piecewise, _ = _setup(make_instance, extracted, trim_point, model, "piecewise")
+    seq = input_sequence(base, whole.inputs, n, variant=3)
+    in_vr = [piecewise.vars[name].valueReference for name in piecewise.inputs]
+    out_vr = [piecewise.vars[name].valueReference for name in piecewise.outputs]
+    for k in range(n):
+        expected = whole.step(k, seq[k])
+        if in_vr:
+            piecewise.fmu.setReal(in_vr[::-1], list(seq[k])[::-1])
+            piecewise.fmu.setReal(in_vr[:1], list(seq[k])[:1])
+        piecewise.fmu.doStep(k * 0.01, 0.01)
+        assert piecewise.fmu.getReal(out_vr[::-1])[::-1] == expected
+        assert [piecewise.fmu.getReal([vr])[0] for vr in out_vr] == expected
+
+
+@pytest.mark.parametrize("model", MODELS)
 def test_reset_reproduces_the_run(make_instance, extracted, trim_point, model):
     inst, base = _setup(make_instance, extracted, trim_point, model)
     seq = input_sequence(base, inst.inputs, 25)
