@@ -399,21 +399,18 @@ def _floor_code(variant: str, n_steps: int) -> str:
             % (str(ROOT / "benchmarks"), str(ROOT), [str(f) for f in fmus], n_steps))
 
 
-def _python_kernel_code(n_calls: int) -> str:
-    """A pure-Python arithmetic workload: the reference vehicle kernel, ``n_calls`` steps."""
-    return ("import json, sys, time; sys.path[:0] = [%r]; "
-            "from hsvl1.vehicle import Vehicle; from hsvl1.model import rk4_hold_python as f; "
-            "v = Vehicle(); v.initialize(); x = list(v.state); c = v.coefficients; "
-            "t0 = time.perf_counter(); [f(x, 0.3, 0.2, c, 0.0, 0.01, 2) for _ in range(%d)]; "
-            "print(json.dumps({'wall': time.perf_counter() - t0}))"
-            % (str(ROOT / "components"), n_calls))
+def _campaign_code(n_seeds: int, t_end: float, part: int, parts: int) -> str:
+    return ("import json, sys; sys.path[:0] = [%r, %r]; import run_benchmarks as b; "
+            "print(json.dumps({'wall': b.campaign_part(%d, %r, %d, %d)})); "
+            "from hsvl1.fmi_host import exit_without_teardown; exit_without_teardown(0)"
+            % (str(ROOT / "benchmarks"), str(ROOT), n_seeds, t_end, part, parts))
 
 
-def _run_concurrently(code: str, copies: int, what: str) -> list[dict[str, Any]]:
-    """Run ``copies`` fresh processes of ``python -c code`` at the same time; each prints one
-    JSON line with its own ``wall`` (interpreter start excluded)."""
+def _run_concurrently(codes: list[str], what: str) -> list[dict[str, Any]]:
+    """Run one fresh ``python -c code`` process per entry of ``codes``, all at the same time;
+    each prints one JSON line with its own ``wall`` (interpreter start excluded)."""
     procs = [subprocess.Popen([sys.executable, "-c", code], cwd=ROOT, stdout=subprocess.PIPE,
-                              stderr=subprocess.PIPE, text=True) for _ in range(copies)]
+                              stderr=subprocess.PIPE, text=True) for code in codes]
     out = []
     for proc in procs:
         stdout, stderr = proc.communicate()
@@ -426,24 +423,47 @@ def _run_concurrently(code: str, copies: int, what: str) -> list[dict[str, Any]]
 def floor_in_subprocess(variant: str, n_steps: int) -> dict[str, Any]:
     """Run :func:`floor_loop` in a fresh process (PythonFMU: one instance per module per
     process, no interference with the master's FMUs)."""
-    return _run_concurrently(_floor_code(variant, n_steps), 1, f"floor loop ({variant})")[0]
+    return _run_concurrently([_floor_code(variant, n_steps)], f"floor loop ({variant})")[0]
 
 
-def machine_scaling(n_steps: int) -> dict[str, float]:
-    """Efficiency ``t1 / t2`` of two identical processes run at once against one alone, without
-    dask: for the floor loop (the FMI call path) and for a pure-Python arithmetic loop. It tells
-    how much of a second core this machine gives to each kind of work, which bounds the
-    Monte-Carlo efficiency whatever the execution layer does."""
-    result = {}
-    for name, code in (("floor", _floor_code("plain", n_steps)),
-                       ("python", _python_kernel_code(2 * n_steps))):
-        alone = min(_run_concurrently(code, 1, name)[0]["wall"] for _ in range(2))
-        pair = min(max(r["wall"] for r in _run_concurrently(code, 2, name)) for _ in range(2))
-        result[name] = alone / pair
-    return result
+def machine_scaling(n_steps: int, n_seeds: int, t_end: float) -> dict[str, float]:
+    """What a second process gives on this machine, without dask.
+
+    ``floor``: the floor loop alone against two copies at once (``t_alone / t_pair``).
+    ``campaign``: the Monte-Carlo campaign of :func:`mc_throughput` in one plain process against
+    split over two plain processes at once (``t_one / (2 t_two)``, as the dask efficiency).
+    Best of 2 each.
+    """
+    floor = _floor_code("plain", n_steps)
+    one_part = [_campaign_code(n_seeds, t_end, 0, 1)]
+    two_parts = [_campaign_code(n_seeds, t_end, i, 2) for i in range(2)]
+
+    def best(codes: list[str], what: str) -> float:
+        return min(max(r["wall"] for r in _run_concurrently(codes, what)) for _ in range(2))
+
+    return {"floor": best([floor], "floor") / best([floor, floor], "floor pair"),
+            "campaign": best(one_part, "campaign") / (2.0 * best(two_parts, "campaign halves"))}
 
 
 # -- 4. Monte-Carlo throughput ----------------------------------------------------------------
+def mc_specs(n_seeds: int, t_end: float) -> list[RunSpec]:
+    """The benchmark campaign: scenarios IV and VI, both controllers, ``n_seeds`` seeds."""
+    return [spec_for(s, c, t_end, "fmi", seed=1000 + i, keep_data=False)
+            for i in range(n_seeds) for s in ("IV", "VI") for c in ("baseline", "augmented")]
+
+
+def campaign_part(n_seeds: int, t_end: float, part: int, parts: int) -> float:
+    """Wall time of runs ``part::parts`` of :func:`mc_specs`, one after the other in this
+    process without dask (after one warm-up run)."""
+    from cosim.execution import run_one
+
+    run_one(spec_for("VI", "augmented", 0.1, "fmi", keep_data=False))
+    t0 = time.perf_counter()
+    for spec in mc_specs(n_seeds, t_end)[part::parts]:
+        run_one(spec)
+    return time.perf_counter() - t0
+
+
 def mc_throughput(workers: int, n_seeds: int, t_end: float) -> float:
     """Wall time of a campaign on a fresh LocalCluster of ``workers`` processes (start excluded)."""
     import logging
@@ -452,8 +472,7 @@ def mc_throughput(workers: int, n_seeds: int, t_end: float) -> float:
 
     from cosim.execution import _quiet_dask, execute, run_one, worker_environment
 
-    specs = [spec_for(s, c, t_end, "fmi", seed=1000 + i, keep_data=False)
-             for i in range(n_seeds) for s in ("IV", "VI") for c in ("baseline", "augmented")]
+    specs = mc_specs(n_seeds, t_end)
     _quiet_dask()
     worker_environment()
     with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
@@ -500,20 +519,19 @@ def main(argv: list[str] | None = None) -> int:
     build_floor("adapter")
     d_cold, f_cold = cold_run("direct"), cold_run("fmi")
     d_walls, f_walls = [], []
-    for rep in range(args.repeat):  # interleaved; the minimum is the least disturbed run
-        log(f"direct engine and FMI co-simulation, scenario I, {args.t_end:g} s "
-            f"({rep + 1}/{args.repeat}) ...")
+    floor_runs: dict[str, list[dict[str, Any]]] = {"plain": [], "adapter": []}
+    for rep in range(args.repeat):  # interleaved (slow drifts of the machine hit all alike);
+        log(f"direct engine, FMI co-simulation (scenario I, {args.t_end:g} s) and floor loops "
+            f"({rep + 1}/{args.repeat}) ...")  # the minimum is the least disturbed run
         w, d_res = timed_run("direct", args.t_end)
         d_walls.append(w)
         w, f_res = timed_run("fmi", args.t_end)
         f_walls.append(w)
+        for v in ("plain", "adapter"):
+            floor_runs[v].append(floor_in_subprocess(v, n))
     d_wall, f_wall = min(d_walls), min(f_walls)
     identical = d_res.data.tobytes() == f_res.data.tobytes()
-    log("floor loops ...")
-    floors = {}
-    for v in ("plain", "adapter"):
-        runs = [floor_in_subprocess(v, n) for _ in range(args.repeat)]
-        floors[v] = min(runs, key=lambda r: r["wall"])
+    floors = {v: min(runs, key=lambda r: r["wall"]) for v, runs in floor_runs.items()}
     log("instrumented runs ...")
     blocks = direct_block_times(args.t_end)
     calls = fmi_call_times(args.t_end)
@@ -525,7 +543,7 @@ def main(argv: list[str] | None = None) -> int:
             mc_walls[workers].append(mc_throughput(workers, args.mc_seeds, args.mc_t_end))
     t1, t2 = min(mc_walls[1]), min(mc_walls[2])
     log("machine scaling (1 vs 2 concurrent processes, no dask) ...")
-    scaling = machine_scaling(min(n, 30000))
+    scaling = machine_scaling(min(n, 30000), args.mc_seeds, args.mc_t_end)
     load1 = os.getloadavg()
 
     n_units = 6
@@ -574,6 +592,9 @@ def main(argv: list[str] | None = None) -> int:
           f"{'identical bit for bit' if identical else 'NOT identical'}. Wall times are of the "
           f"fastest of {args.repeat} interleaved runs (all: direct "
           + ", ".join(f"{w:.2f}" for w in d_walls) + "; FMI " + ", ".join(f"{w:.2f}" for w in f_walls)
+          + " s; floor loops, each in a fresh process: plain "
+          + ", ".join(f"{r['wall']:.2f}" for r in floor_runs["plain"]) + ", adapter "
+          + ", ".join(f"{r['wall']:.2f}" for r in floor_runs["adapter"])
           + " s), after a 1-s warm-up run in the same process (cold start: imports, FMU "
           "unpacking, instantiation, trim and L1 design of that first run).", "",
           "## Where the co-simulation's time goes (per macro step)", "",
@@ -620,13 +641,13 @@ def main(argv: list[str] | None = None) -> int:
           f"Efficiency t1 / (2 t2) = **{eff:.2f}** (fastest of {len(mc_walls[1])} interleaved "
           f"campaigns each; all: 1 worker {', '.join(f'{w:.2f}' for w in mc_walls[1])} s, "
           f"2 workers {', '.join(f'{w:.2f}' for w in mc_walls[2])} s).", "",
-          "What the machine itself gives: two identical processes started together against one "
-          "alone, without dask (efficiency = wall alone / slower wall of the pair, best of 2): "
-          f"the floor loop (six do-nothing FMUs, the FMI call path) **{scaling['floor']:.2f}**, "
-          "a pure-Python arithmetic loop (the reference vehicle kernel) "
-          f"**{scaling['python']:.2f}**. The co-simulation's time is mostly the FMI call path, "
-          "so its Monte-Carlo efficiency cannot exceed the first number by much, whatever the "
-          "execution layer does.", ""]
+          "What the machine itself gives a second process, without dask (best of 2 each): the "
+          "same campaign run in one plain process against split over two plain processes at "
+          f"once, t_one / (2 t_two) = **{scaling['campaign']:.2f}**; the floor loop (six "
+          "do-nothing FMUs, the FMI call path) alone against two copies at once, t_alone / "
+          f"t_pair = **{scaling['floor']:.2f}**. These bound what any execution layer can reach "
+          "here; both vary from run to run with the load on the host of this virtual machine.",
+          ""]
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text("\n".join(L))
