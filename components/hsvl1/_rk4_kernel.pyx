@@ -124,6 +124,22 @@ cdef int _f(const Constants* k, const double* s, double* out) except -1:
     return 0
 
 
+cdef int _rescale(Constants* k, object c, object apply, object scaled_terms, double tau,
+                  double p11, double p22, double p12) except -1:
+    """Coefficients in force at stage time ``tau`` (``rescale`` of the reference)."""
+    apply(c, tau)
+    return _load_scaled(k, scaled_terms(c, p11, p22, p12))
+
+
+cdef inline int _stage(const Constants* k, const double* xs, const double* slope, double w,
+                       double* st, double* out) except -1:
+    """``out = f(xs + w * slope)``, ``st`` the scratch state (one RK4 stage)."""
+    cdef int j
+    for j in range(12):
+        st[j] = xs[j] + w * slope[j]
+    return _f(k, st, out)
+
+
 def rk4_hold(list x, double Phi_in, double delta_e_in, object c, double t, double h,
              int substeps, object apply, object scaled_terms):
     """Compiled :func:`hsvl1.model.rk4_hold_python` (same arguments, plus ``scaled_terms``,
@@ -170,27 +186,17 @@ def rk4_hold(list x, double Phi_in, double delta_e_in, object c, double t, doubl
     for i in range(substeps):
         ts = t + i * dt
         if varying:
-            apply(c, ts)
-            _load_scaled(&k, scaled_terms(c, p11, p22, p12))
+            _rescale(&k, c, apply, scaled_terms, ts, p11, p22, p12)
         _f(&k, xs, a)
         if varying:
-            apply(c, ts + half)
-            _load_scaled(&k, scaled_terms(c, p11, p22, p12))
-        for j in range(12):
-            st[j] = xs[j] + half * a[j]
-        _f(&k, st, b)
+            _rescale(&k, c, apply, scaled_terms, ts + half, p11, p22, p12)
+        _stage(&k, xs, a, half, st, b)
         if varying:
-            apply(c, ts + half)
-            _load_scaled(&k, scaled_terms(c, p11, p22, p12))
-        for j in range(12):
-            st[j] = xs[j] + half * b[j]
-        _f(&k, st, cc)
+            _rescale(&k, c, apply, scaled_terms, ts + half, p11, p22, p12)
+        _stage(&k, xs, b, half, st, cc)
         if varying:
-            apply(c, ts + dt)
-            _load_scaled(&k, scaled_terms(c, p11, p22, p12))
-        for j in range(12):
-            st[j] = xs[j] + dt * cc[j]
-        _f(&k, st, d)
+            _rescale(&k, c, apply, scaled_terms, ts + dt, p11, p22, p12)
+        _stage(&k, xs, cc, dt, st, d)
         for j in range(12):
             xs[j] = xs[j] + sixth * (a[j] + 2.0 * b[j] + 2.0 * cc[j] + d[j])
     return [xs[0], xs[1], xs[2], xs[3], xs[4], xs[5], xs[6], xs[7], xs[8], xs[9], xs[10],
