@@ -641,12 +641,14 @@ def main(argv: list[str] | None = None) -> int:
           f"Efficiency t1 / (2 t2) = **{eff:.2f}** (fastest of {len(mc_walls[1])} interleaved "
           f"campaigns each; all: 1 worker {', '.join(f'{w:.2f}' for w in mc_walls[1])} s, "
           f"2 workers {', '.join(f'{w:.2f}' for w in mc_walls[2])} s).", "",
-          "What the machine itself gives a second process, without dask (best of 2 each): the "
+          "For reference, what the machine itself gives a second process, without dask (best "
+          "of 2 each): the "
           "same campaign run in one plain process against split over two plain processes at "
           f"once, t_one / (2 t_two) = **{scaling['campaign']:.2f}**; the floor loop (six "
           "do-nothing FMUs, the FMI call path) alone against two copies at once, t_alone / "
-          f"t_pair = **{scaling['floor']:.2f}**. These bound what any execution layer can reach "
-          "here; both vary from run to run with the load on the host of this virtual machine.",
+          f"t_pair = **{scaling['floor']:.2f}**. The execution layer adds little where the dask "
+          "efficiency is close to the first number; all three vary from run to run with the "
+          "load on the host of this virtual machine.",
           ""]
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
