@@ -94,7 +94,23 @@ def test_reduced_control_cuts_actuator_input():
     u = [v.trim.Phi, v.trim.delta_e]
     _run(v, 300, u)                                     # 3 s >> tau_e and engine time constant
     Phi, de = v.outputs()[10], v.outputs()[11]
+    # SPEC 4, scenario V: from the fault times the engine gets Phi_effectiveness (0.8) and the
+    # elevator delta_e_effectiveness (0.5) times the commanded, saturated input
+    assert Phi == pytest.approx(0.8 * u[0], rel=1e-3)
     assert de == pytest.approx(0.5 * u[1], rel=1e-3)
+
+
+def test_reduced_control_acts_only_after_its_fault_times():
+    v = _fresh(reduced_control=True, Phi_fault_time=2.0, delta_e_fault_time=4.0, substeps=4)
+    u = [v.trim.Phi, v.trim.delta_e]
+    seen = {}
+    for k in range(600):
+        v.do_step(k * H, H, u)
+        seen[k + 1] = (v.outputs()[10], v.outputs()[11])   # state at t = (k+1) H
+    assert seen[190] == pytest.approx((u[0], u[1]), rel=1e-6)       # 1.9 s: both healthy
+    assert seen[390][0] == pytest.approx(0.8 * u[0], rel=1e-3)      # 3.9 s: engine degraded,
+    assert seen[390][1] == pytest.approx(u[1], rel=1e-6)            # elevator still healthy
+    assert seen[600] == pytest.approx((0.8 * u[0], 0.5 * u[1]), rel=1e-3)
 
 
 def test_saturation_before_actuator():
