@@ -155,10 +155,12 @@ UNITS: tuple[Unit, ...] = (
           "State predictor, adaptation and control law with the structure of seed eqs. 17-21 "
           "(seed section 3.2.3).")),
     Unit("ReferenceGenerator", "hsvl1_slave_reference_generator.py",
-         "reference:ReferenceGenerator", True,
+         "reference:ReferenceGenerator", False,
          "Step schedule from the trimmed cruise (V_ref +800 ft/s at 70 s; gamma_ref +0.35 deg at "
          "70 s, -0.65 deg at 110 s, +0.3 deg at 160 s) through the command filters, discretized "
-         "exactly. No inputs.",
+         "exactly. No inputs. Sampled at `T_s` = 0.01 s, which must equal the communication step: "
+         "the output `r(t_k)` is held over the step, so a longer step would give a different "
+         "signal; any other step is refused with fmi2Discard.",
          ("Velocity filter `F_V(s)`: seed eq. 22 with eq. 24.",
           "Flight-path filter `F_gamma(s)`: seed eq. 23 with eq. 25.",
           "Schedule: seed section 4.1 as read by SPEC section 5.")),

@@ -175,17 +175,52 @@ class BaselineController(Block):
         de_b = -(k20 * chi0 + k21 * q + k22 * chi2 + k23 * chi3)           # eq. 11
         return [Phi_trim + Phi_b + Phi_a, de_trim + de_b + de_a, Phi_b, de_b]
 
+    def _trim_outputs(self, inputs: Sequence[float]) -> list[float]:
+        """Commands with zero baseline increment (``chi = 0``, eq. 11): trim plus augmentation."""
+        _, _, _, _, _, _, Phi_a, de_a = inputs
+        _, _, _, _, _, _, _, _, _, Phi_trim, de_trim = self._law
+        return [Phi_trim + Phi_a, de_trim + de_a, 0.0, 0.0]
+
+    @staticmethod
+    def unphysical_start(inputs: Sequence[float]) -> bool:
+        """Whether the measured airspeed is finite but not physical (``V <= 0``).
+
+        That is what a master that has not propagated the vehicle's initial outputs delivers (its
+        connectors still at 0.0). A non-finite ``V`` is not "not yet physical": it is refused.
+        """
+        V = inputs[0]
+        return _isfinite(V) and V <= 0.0
+
     # -- Block interface -------------------------------------------------------------------------
     def initialize(self, inputs: Sequence[float]) -> None:
-        """Outputs from the inputs at ``t_0`` (a static law)."""
+        """Outputs from the inputs at ``t_0`` (a static law).
+
+        If the measurements are not physical yet (:meth:`unphysical_start`: a master that
+        initializes the baseline before the vehicle and propagates nothing), the outputs are the
+        trim commands with zero baseline increment instead of a law evaluated at ``V = 0``.
+        """
         self.check_inputs(inputs)
-        self._out = self._compute(inputs)
+        if self.unphysical_start(inputs):
+            self._out = self._trim_outputs(inputs)
+        else:
+            self._out = self._compute(inputs)
 
     def do_step(self, t: float, h: float, inputs: Sequence[float]) -> None:
-        """Sample the inputs at ``t_k`` and hold the commands over ``[t_k, t_k + h)``."""
+        """Sample the inputs at ``t_k`` and hold the commands over ``[t_k, t_k + h)``.
+
+        Raises
+        ------
+        BlockInputError
+            On a non-finite input, a step ``h <= 0``, or an airspeed ``V <= 0`` (outside the
+            model's envelope); the held commands are then unchanged.
+        """
         self.check_inputs(inputs)                  # names the first non-finite input
         if not (_isfinite(h) and h > 0.0):
             raise BlockInputError(f"{self.MODEL_NAME}: communication step {h!r} must be > 0")
+        if not inputs[0] > 0.0:                    # airspeed outside the model's envelope
+            raise BlockInputError(
+                f"{self.MODEL_NAME}: input V={inputs[0]!r} ft/s is outside the model envelope "
+                "(V must be > 0); step refused")
         self._out = self._compute(inputs)
 
     def outputs(self) -> list[float]:

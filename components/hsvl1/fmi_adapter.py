@@ -48,14 +48,19 @@ Stepping, errors
 (non-finite input, refused step size) is logged with status ``error`` and the step returns
 ``fmi2Discard`` with the state untouched. No logging, no allocation beyond the output copy per step.
 
-Start-up hold (for masters without initial-value propagation). FMPy's own SSP runner
-(``fmpy.ssp.simulate_ssp``) starts every connector at 0.0 and propagates nothing during
-initialization, so each unit's *first* ``fmi2DoStep`` receives all-zero inputs. A block that refuses
-exactly that (an L1 augmenter at ``V = 0``) would stop such a master at ``t = 0``. Therefore, when the
-first step after initialization is refused and *every* input is exactly ``0.0``, the step is skipped
-instead: state and outputs stay as initialization left them (zero augmentation), a warning is logged
-and the call returns ``fmi2OK``. Any other refusal, including all later ones and every non-finite
-input, still gives ``fmi2Discard``.
+Start-up hold (for masters without initial-value propagation). Some hosts start every connector
+at 0.0 and propagate nothing during initialization (FMPy's own SSP runner ``fmpy.ssp.simulate_ssp``;
+cofmupy, which also sets every input to 0 before initializing), or initialize a unit before the
+one that feeds it (an fmucontainer whose SSD lists a controller before the vehicle). A controller's
+*first* ``fmi2DoStep`` may then receive a measured airspeed ``V = 0``, which every controller
+refuses (outside the model's envelope), and which would stop such a master at ``t = 0``. Therefore,
+when the first step after initialization is refused and the block says its measurements are not
+physical yet (its ``unphysical_start(inputs)``: the baseline and the L1 units, measured ``V``
+finite and ``<= 0``), all inputs are finite and the step size is valid, the step is skipped instead: state and
+outputs stay as initialization left them (trim commands, zero augmentation), a warning is logged
+and the call returns ``fmi2OK``. Only that first step is ever held; any other refusal, including
+every later one, every non-finite input and a wrong step size, still gives ``fmi2Discard``. A master
+that propagates initial values (the project's own, libcosim) never triggers the hold.
 
 State
 -----
@@ -69,6 +74,7 @@ from __future__ import annotations
 
 import ctypes
 import json
+import math
 from abc import abstractmethod
 from functools import lru_cache
 from typing import Any, Dict, List, NoReturn, Optional, Sequence
@@ -356,10 +362,13 @@ class BlockSlave(Fmi2Slave):
             block.do_step(current_time, step_size, v[self._in])  # type: ignore[union-attr]
         except BlockInputError as exc:
             if not self._stepped and self._startup_hold(step_size, v[self._in]):
-                self.log(f"{self.modelName}: first step at t={current_time!r} with every input 0.0 "
-                         f"(connectors not initialized by the master?) refused ({exc}); step "
-                         "skipped, outputs held at their initialized values", Fmi2Status.warning)
+                self._stepped = True  # only the first step after initialization is held
+                self.log(f"{self.modelName}: first step at t={current_time!r} with measurements "
+                         "that are not physical yet (connectors not initialized by the master?) "
+                         f"refused ({exc}); step skipped, outputs held at their initialized "
+                         "values", Fmi2Status.warning)
                 return True
+            self._stepped = True
             self.log(str(exc), Fmi2Status.error)
             return False
         except Exception as exc:
@@ -373,12 +382,19 @@ class BlockSlave(Fmi2Slave):
         return True
 
     def _startup_hold(self, step_size: float, inputs: Sequence[Any]) -> bool:
-        """Whether a refused first step is the all-zero start of a non-propagating master.
+        """Whether a refused first step is the start of a master that propagated nothing.
 
-        True if the unit has inputs, all of them exactly 0.0, and the step size is the block's
-        sample period ``T_s`` (when it has one), so that a wrong step is still refused.
+        True if the block declares ``unphysical_start(inputs)`` (the controllers: measured
+        airspeed finite and ``<= 0``) and it holds, every input is finite, and the step size is
+        valid: finite, ``> 0`` and equal to the block's sample period ``T_s`` when it has one. So
+        a non-finite input or a wrong step is still refused on the first step too.
         """
-        if not inputs or any(inputs):
+        unphysical = getattr(self._block, "unphysical_start", None)
+        if unphysical is None or not inputs or not unphysical(inputs):
+            return False
+        if not all(math.isfinite(x) for x in inputs):
+            return False
+        if not (math.isfinite(step_size) and step_size > 0.0):
             return False
         t_s = getattr(self._block, "T_s", None)
         return t_s is None or abs(step_size - t_s) <= 1e-9 * abs(t_s)

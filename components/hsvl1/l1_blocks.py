@@ -190,6 +190,16 @@ class _L1Block(Block):
     def _make_outputs(self, u: float, x_hat: float, sigma_hat: float) -> list[float]:
         raise NotImplementedError
 
+    def unphysical_start(self, inputs: Sequence[float]) -> bool:
+        """Whether the measured airspeed is finite but not physical (``V <= 0``).
+
+        That is what a master that has not propagated the vehicle's initial outputs delivers (its
+        connectors still at 0.0); :meth:`do_step` refuses it like any out-of-envelope airspeed. A
+        non-finite ``V`` is not "not yet physical": it is refused as a non-finite input.
+        """
+        V = inputs[self._iv]
+        return _isfinite(V) and V <= 0.0
+
     # -- Block interface -------------------------------------------------------------------------
     def initialize(self, inputs: Sequence[float]) -> None:
         """Reset the loop; provisional outputs (zero control, hats = inputs); latch at first step."""

@@ -25,11 +25,14 @@ import numpy as np
 from scipy.signal import cont2discrete
 
 from hsvl1.block import Block, BlockInputError, BlockParameterError, Variable
+from hsvl1.design import T_S
 from hsvl1.parameters import PARAMETER_ENTRIES
 
 _DEG = math.pi / 180.0
 #: Relative tolerance on step times: a step at ``t_s`` is active from the grid point ``t_k >= t_s``.
 _TIME_TOL = 1e-9
+#: Relative tolerance on the communication step against :data:`~hsvl1.design.T_S`.
+_STEP_TOL = 1e-9
 
 
 def filter_state_space(w1: float, w2: float, eps: float) -> tuple[np.ndarray, np.ndarray,
@@ -73,7 +76,14 @@ class _DiscreteFilter:
 
 
 class ReferenceGenerator(Block):
-    """Filtered step references ``V_ref``, ``gamma_ref`` (seed eqs. 22-25, SPEC section 5)."""
+    """Filtered step references ``V_ref``, ``gamma_ref`` (seed eqs. 22-25, SPEC section 5).
+
+    A sampled unit at the system's sample period ``T_s`` = :data:`T_S` (SPEC section 4): after the
+    step from ``t_k`` it holds ``r(t_k)`` over ``[t_k, t_k + T_s)``. With a longer step ``H`` it
+    would hold ``r(t_k)`` over ``[t_k, t_k + H)``, a different signal at the common times (the
+    filter states agree, the held outputs lag by ``H`` instead of ``T_s``), so every step other
+    than ``T_s`` is refused like the L1 augmenters do.
+    """
 
     MODEL_NAME = "ReferenceGenerator"
     DESCRIPTION = "Step schedule and command filters F_V, F_gamma (seed eqs. 22-25)"
@@ -173,9 +183,19 @@ class ReferenceGenerator(Block):
         self._out = [self._V0, self._gamma0]
 
     def do_step(self, t: float, h: float, inputs: Sequence[float] = ()) -> None:
-        """Output ``r(t_k)``, then advance the filters over ``[t_k, t_k + h]`` (eqs. 22-23)."""
-        if not (math.isfinite(h) and h > 0.0):
-            raise BlockInputError(f"{self.MODEL_NAME}: communication step {h!r} must be > 0")
+        """Output ``r(t_k)``, then advance the filters over ``[t_k, t_k + h]`` (eqs. 22-23).
+
+        Raises
+        ------
+        BlockInputError
+            If ``h`` is not the sample period :data:`T_S` (see the class docstring) or ``t`` is
+            not finite; the state is then unchanged.
+        """
+        if not (math.isfinite(h) and abs(h - T_S) <= _STEP_TOL * T_S):
+            raise BlockInputError(
+                f"{self.MODEL_NAME}: communication step h={h!r} s differs from the sample period "
+                f"T_s={T_S!r} s (SPEC 4); the output is r(t_k) held over each step, so another "
+                "step would change the signal, step refused")
         if not math.isfinite(t):
             raise BlockInputError(f"{self.MODEL_NAME}: time {t!r} is not finite")
         # Same arithmetic as _DiscreteFilter.advance and schedule(t), unrolled on plain floats.

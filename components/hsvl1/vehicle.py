@@ -23,7 +23,7 @@ from typing import Any, Mapping, Sequence
 
 from hsvl1.block import Block, BlockInputError, BlockParameterError, Variable
 from hsvl1.model import (IDE, IETA1, IETA1D, IETA2, IETA2D, IGAMMA, IH, IPHI, IQ, ITHETA, IV,
-                         Coefficients, rk4_hold)
+                         STATE_NAMES, Coefficients, rk4_hold)
 from hsvl1.parameters import PARAMETER_ENTRIES, VEHICLE_PARAMETER_NAMES, VehicleParameters
 from hsvl1.scenario_processes import ScenarioProcesses, ScenarioSettings
 from hsvl1.trim import TrimError, TrimPoint, solve_trim
@@ -73,6 +73,15 @@ _SCENARIO_VARIABLES: tuple[Variable, ...] = (
 )
 
 _isfinite = math.isfinite
+
+
+class VehicleStateError(BlockInputError):
+    """A step would leave the vehicle's state non-finite (diverging vehicle); it is refused.
+
+    Like every :class:`~hsvl1.block.BlockInputError`, the block's state is left as it was before
+    the call, and the FMU adapter turns it into ``fmi2Discard`` with the message logged as error.
+    """
+
 
 _STATE_OUT = ("V", "gamma", "theta", "q", "h")
 
@@ -181,8 +190,17 @@ class Vehicle(Block):
     def do_step(self, t: float, h: float, inputs: Sequence[float]) -> None:
         """Integrate ``[t, t + h]`` with the commands held (RK4, :attr:`substeps` substeps).
 
-        A state leaving the floating-point range (e.g. a diverging run) becomes NaN rather than
-        raising, so that a master sees a non-finite output and records the run as unstable.
+        Raises
+        ------
+        BlockInputError
+            On a non-finite command or a step ``h <= 0``.
+        VehicleStateError
+            If the step would leave the floating-point range (a diverging vehicle: the RK4 of
+            eqs. 1-5 fails on an overflow, or a state variable becomes NaN or infinite). The
+            message names the step's time and the state variables that left (when the RK4 failed
+            before a new state was formed: the arithmetic error and the state at ``t``). State,
+            time and outputs stay at ``t``: the outputs are those of the last successful time,
+            as FMI expects after ``fmi2Discard``.
         """
         Phi_c, de_c = inputs[0], inputs[1]
         if not (_isfinite(Phi_c) and _isfinite(de_c)):
@@ -201,8 +219,12 @@ class Vehicle(Block):
         try:
             x = rk4_hold(self.state, Phi_in, de_in, c, t, h, self.substeps,
                          proc.apply if proc.time_varying else None)
-        except (ArithmeticError, ValueError):
-            x = [math.nan] * 12
+        except (ArithmeticError, ValueError) as exc:
+            raise self._state_error(t, h, None, exc) from None
+        if not _isfinite(sum(x)):                  # a NaN or an infinity propagates to the sum
+            err = self._state_error(t, h, x, None)
+            if err is not None:                    # (None: only the sum overflowed)
+                raise err
         self.state = x
         self.time = t + h
         self._next_k = k + 1
@@ -241,6 +263,24 @@ class Vehicle(Block):
         self.processes.apply(self.coefficients, self.time)
 
     # -- internals -------------------------------------------------------------------------------
+    def _state_error(self, t: float, h: float, x: list[float] | None,
+                     exc: BaseException | None) -> VehicleStateError | None:
+        """The refusal of a step from ``t`` whose new state ``x`` (``None``: the RK4 raised
+        ``exc``) is not finite; ``None`` if every component of ``x`` is finite after all."""
+        span = f"in the step from t={t!r} s to t={t + h!r} s"
+        if x is not None:
+            bad = [f"{n}={v!r}" for n, v in zip(STATE_NAMES, x) if not math.isfinite(v)]
+            if not bad:
+                return None
+            return VehicleStateError(
+                f"{self.MODEL_NAME}: state left the floating-point range {span}: "
+                f"{', '.join(bad)}; step refused, state kept at t={t!r} s")
+        now = ", ".join(f"{n}={v:.6g}" for n, v in zip(STATE_NAMES, self.state))
+        return VehicleStateError(
+            f"{self.MODEL_NAME}: state left the floating-point range {span} (the RK4 of eqs. 1-5 "
+            f"failed: {type(exc).__name__}: {exc}); state at t={t!r} s: {now}; step "
+            "refused, state kept")
+
     def _update_outputs(self, t: float, k: int) -> None:
         x = self.state
         proc = self.processes

@@ -113,8 +113,15 @@ def test_state_round_trip_bit_identical():
     assert _run(v, 50) == first
 
 
-def test_divergence_gives_nan_not_exception():
+def test_divergence_is_refused_naming_time_and_state_kept():
+    """An RK4 that overflows (absurd altitude -> density overflow): refused, state kept at t."""
+    from hsvl1.vehicle import VehicleStateError
+
     v = _fresh()
-    v.state[4] = -1e7                                   # absurd altitude -> density overflow
-    v.do_step(0.0, H, [0.2, 0.2])
-    assert any(math.isnan(o) for o in v.outputs()[:12])
+    v.state[4] = -1e7
+    before = (list(v.state), v.time, list(v.outputs()))
+    with pytest.raises(VehicleStateError, match=r"from t=0\.0 s to t=0\.01 s .*failed: "
+                                                r"OverflowError.*h=-1e\+07") as info:
+        v.do_step(0.0, H, [0.2, 0.2])
+    assert isinstance(info.value, BlockInputError)      # the adapter's Discard path
+    assert (list(v.state), v.time, list(v.outputs())) == before
