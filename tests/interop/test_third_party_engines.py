@@ -23,15 +23,15 @@ fmpy.ssp (tolerances per signal in :data:`FMPY_TOL`: whole run and last 2 s)
     (it applies only its ``parameter_set`` argument, not the SSD's parameter bindings, and has no
     connector start values). So on the first step (``t = 0``) every unit receives all-zero inputs:
     the vehicle flies ``[0, h)`` with ``Phi_c = delta_e_c = 0`` instead of the trim commands; the
-    baseline computes its command for the second step from zero measurements (``V = V_ref = 0``,
-    ``theta = 0``: the pitch error ``-alpha_trim`` gives ``Phi_c`` below 0, saturated, and
-    ``delta_e_c`` near 0.03 rad); the L1 units refuse ``V = 0`` and hold their initialized outputs
-    (the adapter's start-up hold, ``hsvl1.fmi_adapter``) and latch their operating point one step
-    later. From the second step on the exchange is the same Jacobi exchange as the master's. The
-    two-step kick is a transient the closed loop removes (measured with all three L1 units
-    refusing ``V = 0``: peaks 0.17 ft/s in V, 5e-5 rad in gamma, 0.13 ft in h): every difference must decay to under 5 %
-    of its peak in the last 2 s, except the altitude, which no loop controls (an offset of a few
-    hundredths of a foot stays), and the reference, which has no inputs and must agree exactly.
+    baseline and the L1 units refuse the measured ``V = 0`` and hold their initialized outputs for
+    that one step (the adapter's start-up hold, ``hsvl1.fmi_adapter``: trim commands, zero
+    augmentation), and the L1 units latch their operating point one step later. From the second
+    step on the exchange is the same Jacobi exchange as the master's. The one-step kick is a
+    transient the closed loop removes (measured, nominal variant: peaks 0.09 ft/s in V, 2.8e-5 rad
+    in gamma, 0.08 ft in h; before the baseline held its first step too: 0.17 ft/s, 5e-5 rad): every
+    difference must decay to under 5 % of its peak in the last 2 s, except the altitude, which no
+    loop controls (an offset of a few hundredths of a foot stays), and the reference, which has no
+    inputs and must agree exactly.
 """
 
 from __future__ import annotations
