@@ -45,8 +45,10 @@ parameter and the call fails (PythonFMU turns the exception into a non-OK status
 Stepping, errors
 ----------------
 ``fmi2DoStep`` hands the inputs to :meth:`Block.do_step`; a :class:`~hsvl1.block.BlockInputError`
-(non-finite input, refused step size) is logged with status ``error`` and the step returns
-``fmi2Discard`` with the state untouched. No logging, no allocation beyond the output copy per step.
+(non-finite input, refused step size, an airspeed outside a controller's envelope, a vehicle step
+that would leave the floating-point range: :class:`~hsvl1.vehicle.VehicleStateError`) is logged
+with status ``error`` and the step returns ``fmi2Discard`` with the state and the outputs untouched
+(those of the last successful time). No logging, no allocation beyond the output copy per step.
 
 Start-up hold (for masters without initial-value propagation). Some hosts start every connector
 at 0.0 and propagate nothing during initialization (FMPy's own SSP runner ``fmpy.ssp.simulate_ssp``;
