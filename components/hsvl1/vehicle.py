@@ -220,9 +220,9 @@ class Vehicle(Block):
             x = rk4_hold(self.state, Phi_in, de_in, c, t, h, self.substeps,
                          proc.apply if proc.time_varying else None)
         except (ArithmeticError, ValueError) as exc:
-            raise self._state_error(t, h, None, exc) from None
+            raise self._refused(t, h, None, exc) from None
         if not _isfinite(sum(x)):                  # a NaN or an infinity propagates to the sum
-            err = self._state_error(t, h, x, None)
+            err = self._refused(t, h, x, None)
             if err is not None:                    # (None: only the sum overflowed)
                 raise err
         self.state = x
@@ -263,10 +263,14 @@ class Vehicle(Block):
         self.processes.apply(self.coefficients, self.time)
 
     # -- internals -------------------------------------------------------------------------------
-    def _state_error(self, t: float, h: float, x: list[float] | None,
-                     exc: BaseException | None) -> VehicleStateError | None:
+    def _refused(self, t: float, h: float, x: list[float] | None,
+                 exc: BaseException | None) -> VehicleStateError | None:
         """The refusal of a step from ``t`` whose new state ``x`` (``None``: the RK4 raised
-        ``exc``) is not finite; ``None`` if every component of ``x`` is finite after all."""
+        ``exc``) is not finite; ``None`` if every component of ``x`` is finite after all.
+
+        (The coefficients the RK4 rescaled at its stage times need no restoring: every step
+        rescales them at its own start.)
+        """
         span = f"in the step from t={t!r} s to t={t + h!r} s"
         if x is not None:
             bad = [f"{n}={v!r}" for n, v in zip(STATE_NAMES, x) if not math.isfinite(v)]

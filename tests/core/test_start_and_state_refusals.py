@@ -160,3 +160,16 @@ def test_reference_accepts_T_s_within_round_off():
         b.do_step(k * H, 0.01 * (1 + 1e-12), [])
     assert a.outputs()[0] == pytest.approx(b.outputs()[0], rel=1e-12)
     assert a.outputs()[0] > 7702.0808
+
+
+def test_finite_state_whose_sum_overflows_is_accepted(monkeypatch):
+    """The fast check sums the state; a sum that overflows with every component finite is no
+    refusal (the per-variable check decides)."""
+    import hsvl1.vehicle as vehicle_module
+
+    big = [1e308] * 12
+    monkeypatch.setattr(vehicle_module, "rk4_hold", lambda *args: list(big))
+    v = Vehicle()
+    v.initialize([])
+    v.do_step(0.0, H, [0.2, 0.2])
+    assert v.state == big and v.time == H
