@@ -45,7 +45,7 @@ import xml.etree.ElementTree as ET
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterable, Sequence
+from typing import Any, Iterable, Sequence
 
 ROOT = Path(__file__).resolve().parent
 COMPONENTS = ROOT / "components"
@@ -293,6 +293,7 @@ def check_model_description(unit: Unit, root: ET.Element) -> list[str]:
         if sv.get("valueReference") != str(i):
             problems.append(f"{unit.model}: {var.name} has valueReference "
                             f"{sv.get('valueReference')}, expected {i}")
+        problems.extend(_check_bounds(unit.model, sv, var))
     outputs = {u.get("index"): u.get("dependencies")
                for u in root.findall("ModelStructure/Outputs/Unknown")}
     for var in block.OUTPUTS:
@@ -308,6 +309,35 @@ def check_model_description(unit: Unit, root: ET.Element) -> list[str]:
     if cs is None or cs.get("canGetAndSetFMUstate") != "true" \
             or cs.get("canSerializeFMUstate") != "true":
         problems.append(f"{unit.model}: FMU state capabilities not declared")
+    return problems
+
+
+def _check_bounds(model: str, sv: ET.Element, var: Any) -> list[str]:
+    """``min``/``max`` of one ScalarVariable against the Block declaration (``Variable.min/max``).
+
+    Only Real and Integer may carry bounds; each must equal the declared bound exactly.
+    """
+    problems: list[str] = []
+    typ = next(iter(sv), None)
+    if typ is None:
+        return [f"{model}: {var.name} has no type element"]
+    for attr in ("min", "max"):
+        declared = getattr(var, attr, None)
+        raw = typ.get(attr)
+        if declared is None:
+            if raw is not None:
+                problems.append(f"{model}: {var.name} has {attr}={raw!r}, none declared")
+            continue
+        if typ.tag not in ("Real", "Integer"):
+            problems.append(f"{model}: {var.name} is {typ.tag}, cannot carry {attr}")
+            continue
+        try:
+            ok = raw is not None and (float(raw) == float(declared) if typ.tag == "Real"
+                                      else int(raw) == int(declared))
+        except ValueError:
+            ok = False
+        if not ok:
+            problems.append(f"{model}: {var.name} {attr}={raw!r}, declared {declared!r}")
     return problems
 
 

@@ -22,10 +22,19 @@ from the measurements at ``t_k`` applied over the same step; Jacobi adds one ste
 from __future__ import annotations
 
 import math
+import sys
 from dataclasses import dataclass
 from typing import Any, ClassVar, Mapping, Sequence
 
 _isfinite = math.isfinite
+
+#: Smallest positive normal double: the ``min`` that stands for "> 0" on a Real (FMI 2 bounds are
+#: inclusive, see :class:`Variable`).
+POSITIVE: float = sys.float_info.min
+#: Largest double below 1: the ``max`` that stands for "< 1".
+BELOW_ONE: float = math.nextafter(1.0, 0.0)
+#: Range of an FMI 2 Integer (``fmi2Integer`` is a C ``int``, 32 bits).
+INT32_MIN, INT32_MAX = -2**31, 2**31 - 1
 
 
 class BlockInputError(ValueError):
@@ -58,6 +67,11 @@ class Variable:
     depends_on : tuple of str or None
         Outputs only: names of the inputs the output depends on *directly* within a step (FMI
         ``dependencies``); ``()`` when it depends on state only. ``None`` for inputs and parameters.
+    min, max : float or None
+        Inclusive physical bounds (FMI ``min``/``max`` attributes), ``None`` where unbounded. FMI 2
+        cannot express an exclusive bound on a Real; ``> 0`` is declared as ``min=POSITIVE`` (the
+        smallest positive normal double) and ``< 0`` as ``max=-POSITIVE``; the core check of the
+        block stays the authority.
     """
 
     name: str
@@ -66,6 +80,16 @@ class Variable:
     start: float = 0.0
     kind: str = "real"
     depends_on: tuple[str, ...] | None = None
+    min: float | None = None
+    max: float | None = None
+
+    def __post_init__(self) -> None:
+        lo, hi = self.min, self.max
+        if lo is not None and hi is not None and not lo <= hi:
+            raise ValueError(f"variable {self.name}: min {lo!r} > max {hi!r}")
+        if (lo is not None and self.start < lo) or (hi is not None and self.start > hi):
+            raise ValueError(f"variable {self.name}: start {self.start!r} outside "
+                             f"[{lo!r}, {hi!r}]")
 
 
 class Block:

@@ -28,7 +28,7 @@ the Block's declaration order, so that inputs and outputs are contiguous slices 
 * calculated: ``causality="calculatedParameter"``, ``variability="fixed"``, ``initial="calculated"``.
 
 The model description written by :meth:`BlockSlave.to_xml` is complete: units
-(``UnitDefinitions``), output ``dependencies`` from ``Variable.depends_on`` (``""`` for outputs that
+(``UnitDefinitions``), the physical bounds ``Variable.min``/``Variable.max`` as FMI ``min``/``max``, output ``dependencies`` from ``Variable.depends_on`` (``""`` for outputs that
 depend on state only), ``InitialUnknowns`` (outputs and calculated parameters, with their
 dependencies on inputs and parameters) and a ``DefaultExperiment``; ``fmpy.validation.validate_fmu``
 finds no problem in it.
@@ -297,6 +297,13 @@ class BlockSlave(Fmi2Slave):
                 typ.set("unit", var.unit)
                 if var.unit not in units:
                     units.append(var.unit)
+            if var.kind in ("real", "integer") and (var.min is not None or var.max is not None):
+                typ = elem.find("Real" if var.kind == "real" else "Integer")
+                assert typ is not None
+                for attr, bound in (("min", var.min), ("max", var.max)):
+                    if bound is not None:  # repr: exact round trip; FMI bounds are inclusive
+                        typ.set(attr, repr(float(bound)) if var.kind == "real"
+                                else str(int(bound)))
         if units:
             unit_defs = Element("UnitDefinitions")
             for u in units:

@@ -50,7 +50,7 @@ import math
 from typing import Any, ClassVar, Mapping, Sequence
 
 from hsvl1 import design
-from hsvl1.block import Block, BlockInputError, BlockParameterError, Variable
+from hsvl1.block import POSITIVE, Block, BlockInputError, BlockParameterError, Variable
 from hsvl1.l1_law import FilterRealization, ScalarL1Loop, integrator_filter, second_order_filter
 from hsvl1.parameters import PARAMETER_ENTRIES, VehicleParameters
 
@@ -134,12 +134,14 @@ _isfinite = math.isfinite
 # -- shared machinery --------------------------------------------------------------------------------
 def _common_parameters(loop: Mapping[str, float], unit_k: str, unit_b: str) -> tuple[Variable, ...]:
     return (
-        Variable("A_m", "1/s", "desired pole of the state predictor (eq. 17), < 0", loop["A_m"]),
-        Variable("k", unit_k, "feedback gain of the control law (eq. 20), > 0", loop["k"]),
+        Variable("A_m", "1/s", "desired pole of the state predictor (eq. 17), < 0", loop["A_m"],
+                 max=-POSITIVE),
+        Variable("k", unit_k, "feedback gain of the control law (eq. 20), > 0", loop["k"],
+                 min=POSITIVE),
         Variable("omega_0", "-", f"nominal input gain (eq. 17), > 0; b(t) in {unit_b}",
-                 loop["omega_0"]),
+                 loop["omega_0"], min=POSITIVE),
         Variable("T_s", "s", "adaptation sample period = communication step (seed 3.2.2)",
-                 design.T_S),
+                 design.T_S, min=POSITIVE),
         Variable("accumulator", "-", "modified piecewise-constant law with accumulator h "
                  "(eq. 18); false holds h at 0 (standard law)", 1.0, "boolean"),
     )
@@ -316,7 +318,7 @@ class L1FlightPath(_L1Block):
     )
     PARAMETERS = _common_parameters(design.FLIGHT_PATH, "1/s", "1/s") + (
         Variable("omega_f", "rad/s", "pole of D(s) = omega_f/(s (s + omega_f)) (eq. 20)",
-                 design.FLIGHT_PATH["omega_f"]),
+                 design.FLIGHT_PATH["omega_f"], min=POSITIVE),
     )
 
     def __init__(self, parameters: Mapping[str, float] | None = None) -> None:
@@ -380,7 +382,8 @@ class L1Pitch(_L1Block):
     )
     PARAMETERS = _common_parameters(design.PITCH, "1/s", "1/s^2") + (
         Variable("omega_f", "rad/s", "roll-off pole of D(s) = omega_f/(s (s + omega_f)) (eq. 20); "
-                 "attenuates the loop gain at the first bending mode", design.PITCH["omega_f"]),
+                 "attenuates the loop gain at the first bending mode", design.PITCH["omega_f"],
+                 min=POSITIVE),
     )
 
     def _filter(self) -> FilterRealization:

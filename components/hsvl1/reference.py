@@ -24,7 +24,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 from scipy.signal import cont2discrete
 
-from hsvl1.block import Block, BlockInputError, BlockParameterError, Variable
+from hsvl1.block import POSITIVE, Block, BlockInputError, BlockParameterError, Variable
 from hsvl1.parameters import PARAMETER_ENTRIES
 
 _DEG = math.pi / 180.0
@@ -88,24 +88,26 @@ class ReferenceGenerator(Block):
                  PARAMETER_ENTRIES["V_init"].value),
         Variable("gamma0", "rad", "flight-path reference before the first step",
                  PARAMETER_ENTRIES["gamma_init"].value),
-        Variable("V_step_time", "s", "time of the velocity step", 70.0),
+        Variable("V_step_time", "s", "time of the velocity step", 70.0, min=0.0),
         Variable("V_step", "ft/s", "size of the velocity step", 800.0),
-        Variable("gamma_step1_time", "s", "time of the first flight-path step", 70.0),
+        Variable("gamma_step1_time", "s", "time of the first flight-path step", 70.0, min=0.0),
         Variable("gamma_step1", "rad", "size of the first flight-path step (+0.35 deg)",
                  0.35 * _DEG),
         Variable("gamma_step2_time", "s", "time of the second flight-path step (seed: '70 s', "
-                 "read as 110 s, SPEC 5)", 110.0),
+                 "read as 110 s, SPEC 5)", 110.0, min=0.0),
         Variable("gamma_step2", "rad", "size of the second flight-path step (-0.65 deg)",
                  -0.65 * _DEG),
-        Variable("gamma_step3_time", "s", "time of the third flight-path step", 160.0),
+        Variable("gamma_step3_time", "s", "time of the third flight-path step", 160.0, min=0.0),
         Variable("gamma_step3", "rad", "size of the third flight-path step (+0.3 deg)",
                  0.3 * _DEG),
-        Variable("omega_c1", "rad/s", "F_V first-order corner (eq. 24)", 1.0),
-        Variable("omega_c2", "rad/s", "F_V second-order natural frequency (eq. 24)", 0.04),
-        Variable("eps_c1", "-", "F_V damping ratio (eq. 24)", 0.8),
-        Variable("omega_c3", "rad/s", "F_gamma first-order corner (eq. 25)", 2.0),
-        Variable("omega_c4", "rad/s", "F_gamma second-order natural frequency (eq. 25)", 0.12),
-        Variable("eps_c2", "-", "F_gamma damping ratio (eq. 25)", 0.9),
+        Variable("omega_c1", "rad/s", "F_V first-order corner (eq. 24)", 1.0, min=POSITIVE),
+        Variable("omega_c2", "rad/s", "F_V second-order natural frequency (eq. 24)", 0.04,
+                 min=POSITIVE),
+        Variable("eps_c1", "-", "F_V damping ratio (eq. 24)", 0.8, min=POSITIVE),
+        Variable("omega_c3", "rad/s", "F_gamma first-order corner (eq. 25)", 2.0, min=POSITIVE),
+        Variable("omega_c4", "rad/s", "F_gamma second-order natural frequency (eq. 25)", 0.12,
+                 min=POSITIVE),
+        Variable("eps_c2", "-", "F_gamma damping ratio (eq. 25)", 0.9, min=POSITIVE),
     )
 
     def __init__(self, parameters: Mapping[str, float] | None = None) -> None:

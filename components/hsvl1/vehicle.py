@@ -21,7 +21,8 @@ import math
 from dataclasses import fields
 from typing import Any, Mapping, Sequence
 
-from hsvl1.block import Block, BlockInputError, BlockParameterError, Variable
+from hsvl1.block import (BELOW_ONE, INT32_MAX, POSITIVE, Block, BlockInputError,
+                         BlockParameterError, Variable)
 from hsvl1.model import (IDE, IETA1, IETA1D, IETA2, IETA2D, IGAMMA, IH, IPHI, IQ, ITHETA, IV,
                          Coefficients, rk4_hold)
 from hsvl1.parameters import PARAMETER_ENTRIES, VEHICLE_PARAMETER_NAMES, VehicleParameters
@@ -32,10 +33,17 @@ from hsvl1.trim import TrimError, TrimPoint, solve_trim
 DEFAULT_SUBSTEPS = 2
 
 
+#: Parameters that must be > 0 (VehicleParameters.validate, Vehicle.__init__): declared min.
+_POSITIVE_PARAMETERS = frozenset(("m", "Iyy", "S", "cbar", "g", "rho0", "hs", "zeta1", "zeta2",
+                                  "omega1", "omega2", "zeta_e", "omega_e", "tau_e", "de_max",
+                                  "V_init"))
+
+
 def _entry_variable(name: str) -> Variable:
     e = PARAMETER_ENTRIES[name]
     note = f"; {e.note}" if e.note else ""
-    return Variable(name, e.unit, f"{e.group} parameter ({e.source}){note}", e.value)
+    lo = POSITIVE if name in _POSITIVE_PARAMETERS else None
+    return Variable(name, e.unit, f"{e.group} parameter ({e.source}){note}", e.value, min=lo)
 
 
 _SCENARIO_DEFAULTS = ScenarioSettings()
@@ -44,32 +52,34 @@ _SCENARIO_VARIABLES: tuple[Variable, ...] = (
     Variable("aero_uncertainty", "-", "scenario II: time-varying aerodynamic factors on", 0.0,
              "boolean"),
     Variable("aero_sigma", "-", "standard deviation of the aerodynamic factors",
-             _SCENARIO_DEFAULTS.aero_sigma),
+             _SCENARIO_DEFAULTS.aero_sigma, min=0.0),
     Variable("aero_corr_time", "s", "interval between aerodynamic factor samples (linear "
-             "interpolation between)", _SCENARIO_DEFAULTS.aero_corr_time),
+             "interpolation between)", _SCENARIO_DEFAULTS.aero_corr_time, min=POSITIVE),
     Variable("input_disturbance", "-", "scenario III: noise added to both commands", 0.0,
              "boolean"),
     Variable("Phi_dist_3sigma", "-", "3-sigma of the fuel-to-air ratio disturbance",
-             _SCENARIO_DEFAULTS.Phi_dist_3sigma),
+             _SCENARIO_DEFAULTS.Phi_dist_3sigma, min=0.0),
     Variable("delta_e_dist_3sigma", "rad", "3-sigma of the elevator disturbance",
-             _SCENARIO_DEFAULTS.delta_e_dist_3sigma),
+             _SCENARIO_DEFAULTS.delta_e_dist_3sigma, min=0.0),
     Variable("parametric_variation", "-", "scenario IV: mass/inertia decrease, geometry off-nominal",
              0.0, "boolean"),
     Variable("mass_loss_fraction", "-", "fraction of m and Iyy lost linearly over T_sim",
-             _SCENARIO_DEFAULTS.mass_loss_fraction),
-    Variable("T_sim", "s", "duration over which the mass loss accrues", _SCENARIO_DEFAULTS.T_sim),
+             _SCENARIO_DEFAULTS.mass_loss_fraction, min=0.0, max=BELOW_ONE),
+    Variable("T_sim", "s", "duration over which the mass loss accrues", _SCENARIO_DEFAULTS.T_sim,
+             min=POSITIVE),
     Variable("geometry_3sigma", "-", "3-sigma of the S, cbar, zT factors",
-             _SCENARIO_DEFAULTS.geometry_3sigma),
+             _SCENARIO_DEFAULTS.geometry_3sigma, min=0.0),
     Variable("reduced_control", "-", "scenario V: actuator effectiveness loss", 0.0, "boolean"),
     Variable("Phi_effectiveness", "-", "engine effectiveness after Phi_fault_time",
-             _SCENARIO_DEFAULTS.Phi_effectiveness),
+             _SCENARIO_DEFAULTS.Phi_effectiveness, min=POSITIVE, max=1.0),
     Variable("Phi_fault_time", "s", "time of the engine effectiveness loss",
              _SCENARIO_DEFAULTS.Phi_fault_time),
     Variable("delta_e_effectiveness", "-", "elevator effectiveness after delta_e_fault_time",
-             _SCENARIO_DEFAULTS.delta_e_effectiveness),
+             _SCENARIO_DEFAULTS.delta_e_effectiveness, min=POSITIVE, max=1.0),
     Variable("delta_e_fault_time", "s", "time of the elevator effectiveness loss",
              _SCENARIO_DEFAULTS.delta_e_fault_time),
-    Variable("seed", "-", "seed of every random scenario process", 0.0, "integer"),
+    Variable("seed", "-", "seed of every random scenario process", 0.0, "integer",
+             min=0, max=INT32_MAX),
 )
 
 _isfinite = math.isfinite
@@ -117,7 +127,7 @@ class Vehicle(Block):
         tuple(_entry_variable(n) for n in VEHICLE_PARAMETER_NAMES)
         + tuple(_entry_variable(n) for n in ("V_init", "h_init", "gamma_init"))
         + (Variable("substeps", "-", "RK4 substeps per communication step", DEFAULT_SUBSTEPS,
-                    "integer"),)
+                    "integer", min=1, max=INT32_MAX),)
         + _SCENARIO_VARIABLES
     )
     CALCULATED = (
