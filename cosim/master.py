@@ -72,6 +72,7 @@ def unit_info(component: Component) -> UnitInfo:
     _, md = extract_fmu(component.path)
     inputs, starts, outputs, calc = [], [], [], []
     params: dict[str, str] = {}
+    bounds: dict[str, tuple[float | None, float | None]] = {}
     for v in md.modelVariables:
         kind = _KIND.get(v.type)
         if v.causality == "input" and kind == "real":
@@ -83,8 +84,20 @@ def unit_info(component: Component) -> UnitInfo:
             calc.append(v.name)
         if v.causality in ("parameter", "input") and v.variability != "constant" and kind:
             params[v.name] = kind
+            if v.min is not None or v.max is not None:
+                bounds[v.name] = (_bound(v.min), _bound(v.max))
     return UnitInfo(component.name, md.modelName or component.model_name, tuple(inputs),
-                    tuple(starts), tuple(outputs), tuple(calc), params)
+                    tuple(starts), tuple(outputs), tuple(calc), params, bounds)
+
+
+def _bound(raw: Any) -> float | None:
+    """An FMI ``min``/``max`` attribute as a number (fmpy keeps the text), ``None`` if absent."""
+    if raw is None:
+        return None
+    try:
+        return float(raw)
+    except (TypeError, ValueError):
+        return None
 
 
 def describe(ssp: str) -> tuple[SystemDescription, dict[str, UnitInfo]]:

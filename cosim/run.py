@@ -78,34 +78,49 @@ def _split(raw: str, what: str) -> list[str]:
 
 
 def plan(args: argparse.Namespace) -> tuple[list[RunSpec], dict[str, Any]]:
-    """Turn parsed options into run specs, checking everything that can be checked up front.
+    """Turn parsed options into run specs, checking everything that can be checked up front
+    (:mod:`cosim.validation`: values, ranges, ``--out``, ``--scheduler``) before anything runs.
 
     Raises
     ------
     UsageError, ConfigError, SSPError, ScenarioError
     """
+    from cosim import validation as check
+
     book = load_scenarios()
     mc = args.monte_carlo is not None
     if mc and args.monte_carlo < 1:
         raise UsageError(f"--monte-carlo must be >= 1, got {args.monte_carlo}")
     scen = _split(args.scenarios, "scenarios") if args.scenarios else list(book.scenarios)
     scen = [s.upper() for s in scen]
+    check.check_unique(scen, "--scenarios")
     for s in scen:
         book.scenario(s)
     ctrls = [c.lower() for c in _split(args.controllers, "controllers")]
+    check.check_unique(ctrls, "--controllers")
     for c in ctrls:
         book.controller(c)
     if args.workers is not None and args.workers < 1:
         raise UsageError(f"--workers must be >= 1, got {args.workers}")
     t_end = book.t_end if args.t_end is None else args.t_end
+    check.check_t_end(t_end, book.step)
     seed = book.seed if args.seed is None else args.seed
     overrides: dict[str, Any] = {}
+    origins: dict[str, str] = {}
     for item in args.overrides:
         target, eq, raw = item.partition("=")
         if not eq:
             raise UsageError(f"--set {item!r}: expected Component.variable=value")
-        split_target(target.strip())
-        overrides[target.strip()] = parse_value(raw)
+        target = target.strip()
+        split_target(target)
+        try:
+            overrides[target] = parse_value(raw)
+        except ConfigError as exc:
+            raise ConfigError(f"--set {item}: {exc}") from None
+        origins[target] = f"--set {target}={raw.strip()}"
+    check.check_output_dir(Path(args.out))
+    if args.scheduler:
+        check.check_scheduler(args.scheduler)
     ssp = Path(args.ssp) if args.ssp else (DEFAULT_SSP if DEFAULT_SSP.exists()
                                            else REPO_ROOT / DEFAULT_SSP)
     if not ssp.exists():
@@ -116,6 +131,13 @@ def plan(args: argparse.Namespace) -> tuple[list[RunSpec], dict[str, Any]]:
     else:
         from cosim.master import describe  # type: ignore[no-redef]
     full, infos = describe(str(ssp))
+    seeded = [n for n, i in infos.items() if i.parameters.get("seed") == "integer"]
+    for target in overrides:
+        comp = split_target(target)[0]
+        if args.seed is not None and split_target(target)[1] == "seed" and full.has_component(comp):
+            raise ConfigError(f"{origins[target]} conflicts with --seed {args.seed}; give one")
+    if seeded:
+        check.check_seed(seed, infos, args.monte_carlo or 1)
     if mc:  # only scenarios with a seeded process (II, III, IV, VI unless --set changes that)
         from cosim.montecarlo import is_random
 
@@ -126,9 +148,13 @@ def plan(args: argparse.Namespace) -> tuple[list[RunSpec], dict[str, Any]]:
         scen = random
         if not scen:
             raise UsageError("--monte-carlo: no random scenario selected")
+    configurations = [(c, book.controller(c).drop) for c in ctrls]
     specs = []
     for s in scen:
         starts = {**book.scenario(s).start_values, **overrides}
+        check.check_start_values(full, infos, starts,
+                                 {t: origins.get(t, f"scenario {s}: {t}") for t in starts},
+                                 configurations)
         resolve_start_values(full, infos, starts, seed)  # raises for unknown targets
         for c in ctrls:
             spec = RunSpec(ssp=str(ssp), scenario=s, controller=c, drop=book.controller(c).drop,

@@ -58,6 +58,9 @@ class UnitInfo:
         Real calculated parameters.
     parameters : dict of str to str
         Settable variables (parameters, inputs) to their kind ``real|integer|boolean``.
+    bounds : dict of str to (float or None, float or None)
+        Declared inclusive ``(min, max)`` of settable variables that have one (FMI ``min``/``max``
+        of the model description, or ``hsvl1.block.Variable.min/max`` for the direct engine).
     """
 
     name: str
@@ -67,6 +70,7 @@ class UnitInfo:
     outputs: tuple[str, ...]
     calculated: tuple[str, ...] = ()
     parameters: dict[str, str] = field(default_factory=dict)
+    bounds: dict[str, tuple[float | None, float | None]] = field(default_factory=dict)
 
     @property
     def continuous(self) -> bool:
