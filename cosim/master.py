@@ -36,7 +36,14 @@ _LEVEL = (logging.DEBUG, logging.WARNING, logging.WARNING, logging.ERROR, loggin
           logging.INFO)
 _KIND = {"Real": "real", "Integer": "integer", "Boolean": "boolean"}
 
+#: PythonFMU's own text for an exception it caught; never shown without the unit's reason.
+_GENERIC = ("PyObject_CallMethod", "Fatal py exception encountered")
+
 _LOCK = threading.RLock()
+#: Instance name -> unit, for the FMI logger. fmpy's native logger proxy (``addLoggerProxy``)
+#: keeps one Python logger for the whole process (the last registered), so every unit's callback
+#: dispatches on the ``instanceName`` the FMU passes instead of on the closure it was made in.
+_BY_INSTANCE: dict[str, "FmuUnit"] = {}
 _EXTRACTED: dict[tuple[str, int, int], tuple[Path, Any]] = {}
 _ENGINES: dict[tuple[Any, ...], "FmiEngine"] = {}
 _UNITS: dict[str, "FmuUnit"] = {}
@@ -127,6 +134,8 @@ class FmuUnit:
         self.messages: list[tuple[int, str]] = []
         self.broken = False
         self.fresh = True
+        self.instance_name = component.name
+        _BY_INSTANCE[component.name] = self
         self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=str(unzip),
                              modelIdentifier=md.coSimulation.modelIdentifier,
                              instanceName=component.name)
@@ -147,11 +156,13 @@ class FmuUnit:
 
         def logger(env: Any, instance: bytes | None, status: int, category: bytes | None,
                    message: bytes | None) -> None:
-            text = message.decode("utf-8", "replace") if message else ""
-            if len(self.messages) < 1000:
-                self.messages.append((int(status), text))
+            text = " ".join((message.decode("utf-8", "replace") if message else "").split())
+            name = instance.decode("utf-8", "replace") if instance else ""
+            unit = _BY_INSTANCE.get(name, self)
+            if len(unit.messages) < 1000:
+                unit.messages.append((int(status), text))
             level = _LEVEL[status] if 0 <= status < len(_LEVEL) else logging.ERROR
-            fmu_log.log(level, "%s [%s] %s", self.name,
+            fmu_log.log(level, "%s [%s] %s", unit.name,
                         _STATUS[status] if 0 <= status < 6 else status, text)
 
         cb = fmi2CallbackFunctions()
@@ -168,8 +179,19 @@ class FmuUnit:
         return cb
 
     def _explain(self, text: str) -> str:
+        """``"<unit>: <first error it logged> (<text>)"``; PythonFMU's generic exception text only
+        with a note that the unit gave no reason of its own."""
         errs = [m for s, m in self.messages if s >= 2 and m]
-        return f"{text}: {errs[-1]}" if errs else text
+        own = [m for m in errs if not any(g in m for g in _GENERIC)]
+        if own:
+            cause = own[0]
+            for prefix in (f"{self.name}: ", f"{self.md.modelName}: "):
+                cause = cause.removeprefix(prefix)
+            return f"{self.name}: {cause} ({text.removeprefix(self.name + ': ')})"
+        if errs:
+            return (f"{text}; the unit logged no reason, only PythonFMU's generic "
+                    f"'{errs[0]}'")
+        return f"{text}; the unit logged no message"
 
     def warnings(self) -> list[str]:
         """Messages of status warning or worse logged since the last :meth:`prepare`."""
