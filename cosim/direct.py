@@ -15,6 +15,7 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
+from cosim import breadcrumb
 from cosim.runtypes import ConfigError, RunResult, RunSpec, StartValue
 from cosim.schedule import (StepError, UnitInfo, UnitSlots, apply_free_inputs, build_schedule,
                             initialize, resolve_start_values, run_loop)
@@ -95,6 +96,7 @@ class BlockDriver:
         self._visited = False
 
     def _build(self, parameters: Mapping[str, StartValue]) -> Any:
+        breadcrumb.current().mark(self.name, "building the block")
         try:
             return self.cls(parameters)
         except Exception as exc:
@@ -114,6 +116,7 @@ class BlockDriver:
         if self._visited:
             self.block = self._build(self.parameters)
         self._visited = True
+        breadcrumb.current().mark(self.name, "initialize")
         try:
             self.block.initialize(sig[s.in_idx].tolist())
             sig[s.out_start:s.out_stop] = self.block.outputs()
@@ -130,8 +133,12 @@ class BlockDriver:
         a, z = self.slots.out_start, self.slots.out_stop
         name = self.name
         take = src.take
+        crumb = breadcrumb.current()
+        ci, uid, c_step = crumb.ints, crumb.unit_id(name), breadcrumb.CALL_ID["do_step"]
 
         def step(t: float) -> None:
+            ci[0] = uid
+            ci[1] = c_step
             try:
                 do_step(t, h, take(idx).tolist())
             except Exception as exc:

@@ -5,15 +5,21 @@ Monte-Carlo sample later) and returns one :class:`~cosim.runtypes.RunResult` per
 order. A run that fails (FMU error, worker crash) becomes a result with status ``error``; the others
 go on. Each worker process keeps its FMU instances between runs (:mod:`cosim.master`).
 
-A single run without ``scheduler`` runs in this process with a per-step progress bar; several runs
-start a ``LocalCluster`` (one single-threaded worker process per core by default) or use an
-existing cluster given by its scheduler address, with a progress bar over runs.
+Every run executes in a forked child process (:mod:`cosim.isolation`): a unit that crashes its
+process (a signal in native code) ends only that run, as an ``error`` naming the unit, the FMI call,
+the time and the signal. A single run without ``scheduler`` forks from this process and shows a
+per-step progress bar; several runs start a ``LocalCluster`` (one single-threaded worker process per
+core by default) or use an existing cluster given by its scheduler address, with a progress bar
+over runs; each dask task forks its run from its worker. What goes through the scheduler is plain
+data (``pickle.loads`` and bytes, :class:`cosim.isolation.RemoteRun`), so the scheduler needs only
+dask; the workers need an install of this project.
 """
 
 from __future__ import annotations
 
 import logging
 import os
+import pickle
 import signal
 import sys
 import threading
@@ -21,6 +27,7 @@ import uuid
 from pathlib import Path
 from typing import Callable, Sequence
 
+from cosim.isolation import RemoteRun
 from cosim.runtypes import RunResult, RunSpec
 
 log = logging.getLogger("cosim.execution")
@@ -76,14 +83,11 @@ def _progress_bar(enabled: bool, **kw):
 
 def _run_in_process(specs: Sequence[RunSpec], progress: bool,
                     on_result: Callable[[RunResult], None] | None) -> list[RunResult]:
+    from cosim.isolation import run_isolated
+
     results = []
     for spec in specs:
-        n = spec.n_steps()
-        with _progress_bar(progress, total=n, desc=spec.name, unit="step",
-                           mininterval=0.5) as bar:
-            def tick(k: int) -> None:
-                bar.update(k - bar.n)
-            res = run_one(spec, tick)
+        res = run_isolated(spec, progress)
         if on_result:
             on_result(res)
         results.append(res)
@@ -104,6 +108,27 @@ def worker_environment() -> None:
         if extra not in parts:
             parts.insert(0, extra)
     os.environ["PYTHONPATH"] = os.pathsep.join(parts)
+
+
+def worker_failure(exc: BaseException) -> str:
+    """One line for a task that raised on its worker instead of returning a result."""
+    if isinstance(exc, ImportError) and getattr(exc, "name", None):
+        top = str(exc.name).split(".")[0]
+        if top in ("cosim", "hsvl1"):
+            return (f"the dask worker cannot import {top!r} ({exc}); install this project on "
+                    "every worker (cosim/README.md, 'Real clusters')")
+    text = " ".join(str(exc).split())
+    return f"worker failed: {type(exc).__name__}: {text}"
+
+
+def _unpack(blob: object, spec: RunSpec) -> RunResult:
+    """A worker's answer (pickled :class:`RunResult`) as a result."""
+    if not isinstance(blob, (bytes, bytearray)):
+        raise TypeError(f"unexpected answer of type {type(blob).__name__} from the worker")
+    res = pickle.loads(blob)
+    if not isinstance(res, RunResult):
+        raise TypeError(f"unexpected answer {type(res).__name__} from the worker")
+    return res
 
 
 def execute(specs: Sequence[RunSpec], *, workers: int | None = None,
@@ -146,21 +171,20 @@ def execute(specs: Sequence[RunSpec], *, workers: int | None = None,
                                dashboard_address=None, silence_logs=logging.ERROR)
         client = Client(cluster)
     else:
-        client = Client(scheduler, timeout="20s")
+        client = Client(scheduler, timeout="10s")
     results: list[RunResult | None] = [None] * len(specs)
     try:
         tag = uuid.uuid4().hex[:8]
-        futures = client.map(run_one, specs, pure=False,
-                             key=[f"run-{s.name}-{i}-{tag}" for i, s in enumerate(specs)])
+        futures = [client.submit(pickle.loads, RemoteRun(s).payload(), pure=False,
+                                 key=f"run-{s.name}-{i}-{tag}") for i, s in enumerate(specs)]
         where = {f.key: i for i, f in enumerate(futures)}
         with _progress_bar(progress, total=len(specs), desc="runs", unit="run") as bar:
             for fut in as_completed(futures):
                 i = where[fut.key]
                 try:
-                    res = fut.result()
-                except Exception as exc:  # worker died, task lost, ...
-                    res = RunResult(specs[i], "error",
-                                    message=f"worker failed: {type(exc).__name__}: {exc}")
+                    res = _unpack(fut.result(), specs[i])
+                except Exception as exc:  # worker died, task lost, project not installed ...
+                    res = RunResult(specs[i], "error", message=worker_failure(exc))
                 results[i] = res
                 if on_result:
                     on_result(res)

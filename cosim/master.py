@@ -23,6 +23,7 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
+from cosim import breadcrumb
 from cosim.runtypes import ConfigError, RunResult, RunSpec, StartValue
 from cosim.schedule import (Schedule, StepError, UnitInfo, UnitSlots, apply_free_inputs,
                             build_schedule, initialize, resolve_start_values, run_loop)
@@ -136,10 +137,18 @@ class FmuUnit:
         self.fresh = True
         self.instance_name = component.name
         _BY_INSTANCE[component.name] = self
-        self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=str(unzip),
-                             modelIdentifier=md.coSimulation.modelIdentifier,
-                             instanceName=component.name)
+        breadcrumb.current().mark(self.name, "loading the FMU binary")
+        try:
+            self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=str(unzip),
+                                 modelIdentifier=md.coSimulation.modelIdentifier,
+                                 instanceName=component.name)
+        except Exception as exc:  # missing or truncated shared library, missing symbol, ...
+            text = " ".join(str(exc).split())
+            raise StepError(f"{self.name}: cannot load the FMU binary of {component.source} "
+                            f"({type(exc).__name__}: {text})", self.name, None,
+                            "loading the FMU binary") from None
         self._callbacks = self._make_callbacks()
+        breadcrumb.current().mark(self.name, "fmi2Instantiate")
         try:
             self.fmu.instantiate(callbacks=self._callbacks, loggingOn=True)
         except Exception as exc:
@@ -201,6 +210,7 @@ class FmuUnit:
     def _call(self, call: str, fn: Callable[[], Any], t: float | None) -> None:
         from fmpy.fmi1 import FMICallException
 
+        breadcrumb.current().mark(self.name, call)
         try:
             fn()
         except FMICallException as exc:
@@ -306,24 +316,35 @@ class FmuUnit:
         n_out, out_vr, out_c = self.n_out, self.out_vr, self.out_c
         take = src.take  # the bound method: np.take's Python wrapper costs ~1 us per call
         fail = self._fail
+        crumb = breadcrumb.current()
+        ci, uid = crumb.ints, crumb.unit_id(self.name)  # plain int stores: where a crash happened
+        c_set, c_step, c_get = (breadcrumb.CALL_ID[c] for c in ("fmi2SetReal", "fmi2DoStep",
+                                                                  "fmi2GetReal"))
 
         if n_in:
             def step(t: float) -> None:
+                ci[0] = uid
+                ci[1] = c_set
                 take(idx, None, in_np, "clip")
                 st = set_real(comp, in_vr, n_in, in_c)
                 if st > 1:
                     fail("fmi2SetReal", st, t)
+                ci[1] = c_step
                 st = do_step(comp, t, h, 1)
                 if st > 1:
                     fail("fmi2DoStep", st, t)
+                ci[1] = c_get
                 st = get_real(comp, out_vr, n_out, out_c)
                 if st > 1:
                     fail("fmi2GetReal", st, t)
         else:
             def step(t: float) -> None:
+                ci[0] = uid
+                ci[1] = c_step
                 st = do_step(comp, t, h, 1)
                 if st > 1:
                     fail("fmi2DoStep", st, t)
+                ci[1] = c_get
                 st = get_real(comp, out_vr, n_out, out_c)
                 if st > 1:
                     fail("fmi2GetReal", st, t)

@@ -37,6 +37,7 @@ from typing import Callable, Mapping, Protocol, Sequence
 
 import numpy as np
 
+from cosim import breadcrumb
 from cosim.runtypes import CONTINUOUS_MODELS, ConfigError, RunSpec, StartValue
 from cosim.ssp import SystemDescription
 
@@ -398,9 +399,11 @@ def run_loop(schedule: Schedule, steppers: Sequence[Callable[[float], None]], si
     add = np.add.reduce
     copyto = np.copyto
     every = max(1, n // 200)
+    ci = breadcrumb.current().ints  # ci[2]: the step in hand, read if the process crashes
     k = 0
     try:
         for k in range(n):
+            ci[2] = k
             t = k * h
             if prev is not None:
                 copyto(prev, sig)

@@ -1,0 +1,208 @@
+"""Every run in its own forked child process, so that a unit that crashes cannot take the batch down.
+
+:func:`run_isolated` forks (a few milliseconds: the child shares the parent's imported modules,
+extracted FMUs and, in a dask worker, its FMU instances copy-on-write), runs the spec in the child
+(:func:`cosim.execution.run_one`) and receives the pickled :class:`~cosim.runtypes.RunResult`
+through a pipe. A child that dies without delivering a result (killed by a signal: SIGSEGV in a
+unit's native code, SIGBUS from a truncated FMU binary, ...; or an ``exit`` inside a unit) becomes
+a result with status ``error`` whose message names the unit, the FMI call and the time read from
+the child's :mod:`cosim.breadcrumb`, and the signal.
+
+In a dask worker (:func:`run_in_worker`) the parent extracts the system before forking and, after
+a first run of a configuration succeeded in a child, instantiates its FMUs once in the worker
+process itself; later children inherit those fresh instances instead of instantiating their own.
+"""
+
+from __future__ import annotations
+
+import os
+import pickle
+import signal
+import sys
+from typing import Any
+
+from cosim import breadcrumb
+from cosim.runtypes import RunResult, RunSpec
+
+_WARM: set[tuple[str, str, tuple[str, ...]]] = set()
+
+
+def _signal_name(signum: int) -> str:
+    try:
+        name = signal.Signals(signum).name
+    except ValueError:
+        name = f"signal {signum}"
+    desc = signal.strsignal(signum) or ""
+    return f"{name} ({desc})" if desc else name
+
+
+def crash_message(spec: RunSpec, crumb: breadcrumb.Breadcrumb, how: str) -> str:
+    """One line: which unit was in which call at which time when the child ended ``how``."""
+    unit, call, step = crumb.read()
+    who = unit or "the run"
+    where = f" in {call}" if call else ""
+    when = (f" at t = {step * spec.step:.2f} s" if step >= 0 else " during set-up or "
+            "initialization")
+    return f"{who}: the run's process {how}{where}{when}"
+
+
+def _child(spec: RunSpec, progress: bool, wfd: int) -> None:  # pragma: no cover - in the child
+    code = 0
+    try:
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
+        from cosim.execution import run_one
+
+        if progress:
+            from cosim.execution import _progress_bar
+
+            with _progress_bar(True, total=spec.n_steps(), desc=spec.name, unit="step",
+                               mininterval=0.5) as bar:
+                def tick(k: int) -> None:
+                    bar.update(k - bar.n)
+                res = run_one(spec, tick)
+        else:
+            res = run_one(spec)
+        blob = pickle.dumps(res, protocol=pickle.HIGHEST_PROTOCOL)
+        with os.fdopen(wfd, "wb", closefd=True) as w:
+            w.write(blob)
+    except KeyboardInterrupt:
+        code = 130
+    except BaseException:  # noqa: BLE001 - the parent reports a child without a result
+        code = 70
+    finally:
+        try:
+            sys.stderr.flush()
+            sys.stdout.flush()
+        except Exception:
+            pass
+        os._exit(code)
+
+
+def run_isolated(spec: RunSpec, progress: bool = False) -> RunResult:
+    """Run ``spec`` in a forked child; never raises except KeyboardInterrupt.
+
+    Parameters
+    ----------
+    spec : RunSpec
+    progress : bool
+        Show the per-step tqdm bar (drawn by the child on the inherited stderr).
+
+    Returns
+    -------
+    RunResult
+        The child's result, or status ``error`` naming unit, call, time and signal if the child
+        died without one.
+    """
+    crumb = breadcrumb.fresh()
+    rfd, wfd = os.pipe()
+    sys.stderr.flush()
+    sys.stdout.flush()
+    pid = os.fork()
+    if pid == 0:  # pragma: no cover - the child
+        os.close(rfd)
+        _child(spec, progress, wfd)
+    os.close(wfd)
+    chunks: list[bytes] = []
+    try:
+        with os.fdopen(rfd, "rb", closefd=True) as r:
+            while True:
+                chunk = r.read(1 << 20)
+                if not chunk:
+                    break
+                chunks.append(chunk)
+        _, status = os.waitpid(pid, 0)
+    except BaseException:
+        _kill(pid)
+        raise
+    blob = b"".join(chunks)
+    if os.WIFSIGNALED(status):
+        sig = os.WTERMSIG(status)
+        if sig == signal.SIGINT:
+            raise KeyboardInterrupt
+        return RunResult(spec, "error", message=crash_message(
+            spec, crumb, f"was killed by {_signal_name(sig)}"))
+    code = os.WEXITSTATUS(status)
+    if code == 130:
+        raise KeyboardInterrupt
+    if code != 0 or not blob:
+        return RunResult(spec, "error", message=crash_message(
+            spec, crumb, f"exited with status {code} without a result"))
+    try:
+        return pickle.loads(blob)
+    except Exception as exc:
+        return RunResult(spec, "error", message=f"the run's result could not be read "
+                                                f"({type(exc).__name__}: {exc})")
+
+
+def _kill(pid: int) -> None:
+    try:
+        os.kill(pid, signal.SIGKILL)
+    except ProcessLookupError:
+        pass
+    try:
+        os.waitpid(pid, 0)
+    except ChildProcessError:
+        pass
+
+
+def _prepare(spec: RunSpec) -> None:
+    """Extract the system (and, for FMI, its FMUs: no binary is loaded) in this process, so that
+    children share one copy and create no temporary directories of their own."""
+    try:
+        if spec.engine == "direct":
+            from cosim.ssp import load_system
+
+            load_system(spec.ssp, require_fmus=False)
+        else:
+            from cosim.master import describe
+
+            describe(spec.ssp)
+    except Exception:  # the child reports it as the run's error
+        pass
+
+
+def _warm(spec: RunSpec) -> None:
+    """Instantiate the FMUs of ``spec``'s configuration in this process (once); children then
+    inherit fresh instances. Only called after a child ran the configuration without crashing."""
+    key = (spec.engine, spec.ssp, tuple(sorted(spec.drop)))
+    if spec.engine != "fmi" or key in _WARM:
+        return
+    _WARM.add(key)
+    try:
+        from cosim.master import acquire_unit, get_engine
+
+        engine = get_engine(spec.ssp, tuple(spec.drop))
+        for c in engine.system.components:
+            acquire_unit(c)
+    except Exception:  # children instantiate on their own
+        pass
+
+
+def run_in_worker(spec: RunSpec) -> bytes:
+    """What a dask task runs: :func:`run_isolated`, result pickled (plain bytes for the cluster)."""
+    _prepare(spec)
+    res = run_isolated(spec)
+    if res.status != "error":
+        _warm(spec)
+    return pickle.dumps(res, protocol=pickle.HIGHEST_PROTOCOL)
+
+
+class RemoteRun:
+    """A run as plain data for a dask scheduler: ``pickle.loads(bytes)`` on a worker *calls*
+    :func:`run_in_worker` (via ``__reduce__``), so the scheduler handles only the builtin
+    ``pickle.loads`` and bytes and needs nothing but dask installed.
+
+    Parameters
+    ----------
+    spec : RunSpec
+    """
+
+    def __init__(self, spec: RunSpec) -> None:
+        self.spec = spec
+
+    def __reduce__(self) -> tuple[Any, tuple[Any, ...]]:
+        return (run_in_worker, (self.spec,))
+
+    def payload(self) -> bytes:
+        """The bytes to submit as ``client.submit(pickle.loads, payload)``."""
+        return pickle.dumps(self, protocol=pickle.HIGHEST_PROTOCOL)
