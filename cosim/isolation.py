@@ -115,6 +115,8 @@ def run_isolated(spec: RunSpec, progress: bool = False) -> RunResult:
         _kill(pid)
         raise
     blob = b"".join(chunks)
+    if progress and not blob:  # the child's progress bar was left mid-line
+        sys.stderr.write("\n")
     if os.WIFSIGNALED(status):
         sig = os.WTERMSIG(status)
         if sig == signal.SIGINT:

@@ -38,7 +38,7 @@ _LEVEL = (logging.DEBUG, logging.WARNING, logging.WARNING, logging.ERROR, loggin
 _KIND = {"Real": "real", "Integer": "integer", "Boolean": "boolean"}
 
 #: PythonFMU's own text for an exception it caught; never shown without the unit's reason.
-_GENERIC = ("PyObject_CallMethod", "Fatal py exception encountered")
+_GENERIC = ("PyObject_CallMethod\nunknown error", "PyObject_CallMethod unknown error")
 
 _LOCK = threading.RLock()
 #: Instance name -> unit, for the FMI logger. fmpy's native logger proxy (``addLoggerProxy``)
@@ -50,8 +50,16 @@ _ENGINES: dict[tuple[Any, ...], "FmiEngine"] = {}
 _UNITS: dict[str, "FmuUnit"] = {}
 
 
-def extract_fmu(path: Path) -> tuple[Path, Any]:
+def extract_fmu(path: Path, label: str | None = None) -> tuple[Path, Any]:
     """Extract ``path`` once per process; return ``(unzip directory, model description)``.
+
+    Parameters
+    ----------
+    path : Path
+        The FMU file (for an SSP: inside the SSP's temporary extraction directory).
+    label : str, optional
+        How messages name the FMU (e.g. ``"x.ssp: resources/L1Pitch.fmu (component L1Pitch)"``);
+        default: ``path``.
 
     Raises
     ------
@@ -60,6 +68,7 @@ def extract_fmu(path: Path) -> tuple[Path, Any]:
     """
     from fmpy import extract, read_model_description
 
+    where = label or str(path)
     st = path.stat()
     key = (str(path.resolve()), st.st_mtime_ns, st.st_size)
     with _LOCK:
@@ -67,17 +76,31 @@ def extract_fmu(path: Path) -> tuple[Path, Any]:
             try:
                 md = read_model_description(str(path))
             except Exception as exc:  # fmpy raises plain Exceptions for bad archives
-                raise ConfigError(f"{path}: not a readable FMU ({exc})") from None
+                why = " ".join(str(exc).split())
+                raise ConfigError(f"{where}: not a readable FMU, the archive is corrupt or "
+                                  f"incomplete ({why})") from None
             if md.fmiVersion != "2.0" or md.coSimulation is None:
-                raise ConfigError(f"{path}: not an FMI 2.0 co-simulation FMU")
-            unzip = Path(extract(str(path), process_temp_dir(f"hsvl1-{path.stem}-")))
+                raise ConfigError(f"{where}: not an FMI 2.0 co-simulation FMU")
+            try:
+                unzip = Path(extract(str(path), process_temp_dir(f"hsvl1-{path.stem}-")))
+            except Exception as exc:  # a damaged member (CRC, truncated data)
+                why = " ".join(str(exc).split())
+                raise ConfigError(f"{where}: the FMU archive is corrupt ({type(exc).__name__}: "
+                                  f"{why})") from None
             _EXTRACTED[key] = (unzip, md)
         return _EXTRACTED[key]
 
 
-def unit_info(component: Component) -> UnitInfo:
-    """:class:`UnitInfo` of a component from its FMU's model description."""
-    _, md = extract_fmu(component.path)
+def _label(component: Component, origin: Path | None) -> str:
+    """How messages name a component's FMU: by its name in the SSP, not a temporary path."""
+    where = f"{origin}: " if origin is not None else ""
+    return f"{where}{component.source} (component {component.name})"
+
+
+def unit_info(component: Component, origin: Path | None = None) -> UnitInfo:
+    """:class:`UnitInfo` of a component from its FMU's model description (``origin``: the SSP,
+    for messages)."""
+    _, md = extract_fmu(component.path, _label(component, origin))
     inputs, starts, outputs, calc = [], [], [], []
     params: dict[str, str] = {}
     bounds: dict[str, tuple[float | None, float | None]] = {}
@@ -111,7 +134,7 @@ def _bound(raw: Any) -> float | None:
 def describe(ssp: str) -> tuple[SystemDescription, dict[str, UnitInfo]]:
     """The full system of ``ssp`` and the :class:`UnitInfo` of each component (no instances)."""
     system = load_system(ssp)
-    return system, {c.name: unit_info(c) for c in system.components}
+    return system, {c.name: unit_info(c, system.origin) for c in system.components}
 
 
 class FmuUnit:
@@ -401,7 +424,7 @@ class FmiEngine:
     def __init__(self, ssp: str, drop: tuple[str, ...]) -> None:
         self.full = load_system(ssp)
         self.system = self.full.without(drop)
-        self.infos = {c.name: unit_info(c) for c in self.system.components}
+        self.infos = {c.name: unit_info(c, self.full.origin) for c in self.system.components}
         kept = {c.name for c in self.system.components}
         self.dropped = {n for c in self.full.components if c.name not in kept
                         for n in (c.name, c.model_name)}

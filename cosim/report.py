@@ -169,7 +169,7 @@ def write_report(out: str | os.PathLike[str]) -> Path:
           f"overrides: {opts.get('overrides') or 'none'}.",
           f"- Tools: " + ", ".join(f"{k} {v}" for k, v in meta.get("tools", {}).items()) + ".",
           "- Runs and wall times: " + ", ".join(
-              f"{r['name']} {r['status']} ({r.get('wall_time_s', float('nan')):.1f} s)"
+              f"{r['name']} {r['status']} ({r.get('wall_time_s') or float('nan'):.1f} s)"
               for r in meta.get("runs", [])) + ".", "",
           "| Scenario | Name | Start values (besides `seed`) |", "|---|---|---|"]
     for scen in SCENARIOS:

@@ -194,10 +194,23 @@ def _extract_ssp(path: Path) -> Path:
                         if p.is_absolute() or ".." in p.parts:
                             raise SSPError(f"{path}: unsafe member name {member!r} in archive")
                     archive.extractall(target)
-            except zipfile.BadZipFile as exc:
-                raise SSPError(f"{path}: not a valid SSP (zip) archive: {exc}") from None
+            except (zipfile.BadZipFile, OSError, EOFError, ValueError) as exc:
+                shutil.rmtree(target, ignore_errors=True)
+                raise SSPError(f"{path}: the SSP archive is corrupt ({type(exc).__name__}: "
+                               f"{exc})") from None
             _EXTRACTED[key] = target
         return _EXTRACTED[key]
+
+
+def _looks_like_zip(path: Path) -> bool:
+    """True for a file named ``.ssp`` or starting with a zip signature (``PK``)."""
+    if path.suffix.lower() == ".ssp":
+        return True
+    try:
+        with open(path, "rb") as f:
+            return f.read(2) == b"PK"
+    except OSError:
+        return False
 
 
 def load_system(path: str | os.PathLike[str], *, require_fmus: bool = True) -> SystemDescription:
@@ -228,6 +241,9 @@ def load_system(path: str | os.PathLike[str], *, require_fmus: bool = True) -> S
     elif zipfile.is_zipfile(origin):
         root = _extract_ssp(origin)
         ssd = root / SSD_FILE
+    elif _looks_like_zip(origin):
+        raise SSPError(f"{origin}: the SSP archive is corrupt or truncated (a zip file whose "
+                       "directory cannot be read)")
     else:
         root, ssd = origin.parent, origin
     if not ssd.is_file():
