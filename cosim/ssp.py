@@ -203,9 +203,8 @@ def _extract_ssp(path: Path) -> Path:
 
 
 def _looks_like_zip(path: Path) -> bool:
-    """True for a file named ``.ssp`` or starting with a zip signature (``PK``)."""
-    if path.suffix.lower() == ".ssp":
-        return True
+    """True for a file starting with a zip signature (``PK``): an archive, damaged if
+    :func:`zipfile.is_zipfile` refuses it (a text file is read as a bare SSD instead)."""
     try:
         with open(path, "rb") as f:
             return f.read(2) == b"PK"
