@@ -1,0 +1,251 @@
+"""Bad input and faulty units, through the CLI in subprocesses (issue 10, items 2, 3, 4).
+
+Every case asserts the documented exit status (0, 1, 2, 130, never a signal), no Python traceback
+on stderr, and one stderr line naming the cause (component, variable, value, allowed range; or the
+unit, the FMI call, the time and the signal). Horizons are a few steps.
+
+Faulty FMUs are copies of the project's ``build/HypersonicL1.ssp`` with one FMU changed (its slave
+script replaced, its binary truncated, the archive damaged), made in a temporary directory.
+"""
+
+from __future__ import annotations
+
+import io
+import sys
+import time
+import zipfile
+from pathlib import Path
+
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _input_helpers import (SSP, assert_clean, fmu_members, run_cli, short_run,  # noqa: E402
+                            ssp_with_fmu)
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _built(request: pytest.FixtureRequest) -> None:
+    """The project's SSP, (re)built once (tests/cosim's ``real_ssp`` does the same)."""
+    import subprocess
+
+    root = Path(__file__).resolve().parents[2]
+    proc = subprocess.run([sys.executable, str(root / "build_fmus.py")], cwd=root,
+                          capture_output=True, text=True)
+    if proc.returncode != 0 or not SSP.exists():
+        pytest.fail(f"build_fmus.py failed:\n{proc.stdout[-2000:]}\n{proc.stderr[-2000:]}")
+
+
+# -- values refused before anything runs: exit 2, one line naming variable, value and range --------
+
+BAD_VALUES = [
+    # (arguments, words the message must hold)
+    (["--set", "HypersonicVehicle.m=-300"], ["HypersonicVehicle.m", "-300", "> 0"]),
+    (["--set", "HypersonicVehicle.Iyy=0"], ["HypersonicVehicle.Iyy", "= 0", "> 0"]),
+    (["--set", "L1Pitch.k=nan"], ["L1Pitch.k", "nan", "not finite", "> 0"]),
+    (["--set", "L1Velocity.omega_0=inf"], ["L1Velocity.omega_0", "inf", "not finite"]),
+    (["--set", "L1Pitch.A_m=1"], ["L1Pitch.A_m", "= 1", "< 0"]),
+    (["--set", "L1FlightPath.omega_f=-2"], ["L1FlightPath.omega_f", "-2", "> 0"]),
+    (["--set", "ReferenceGenerator.eps_c1=0"], ["ReferenceGenerator.eps_c1", "> 0"]),
+    (["--set", "HypersonicVehicle.substeps=0"], ["HypersonicVehicle.substeps", "= 0",
+                                                  "[1, 2147483647]"]),
+    (["--set", "HypersonicVehicle.substeps=1.5"], ["HypersonicVehicle.substeps", "1.5",
+                                                    "Integer expected"]),
+    (["--set", "HypersonicVehicle.substeps=1e20"], ["HypersonicVehicle.substeps",
+                                                     "32 bits"]),
+    (["--set", "HypersonicVehicle.Phi_effectiveness=1.5"],
+     ["HypersonicVehicle.Phi_effectiveness", "1.5", "(0, 1]"]),
+    (["--set", "HypersonicVehicle.mass_loss_fraction=1"],
+     ["HypersonicVehicle.mass_loss_fraction", "[0, 1)"]),
+    (["--set", "HypersonicVehicle.aero_sigma=-0.1"], ["HypersonicVehicle.aero_sigma", ">= 0"]),
+    (["--set", "HypersonicVehicle.reduced_control=2"], ["HypersonicVehicle.reduced_control",
+                                                         "Boolean expected"]),
+    (["--set", "L1Pitch.A_m=true"], ["L1Pitch.A_m", "True", "not a Boolean"]),
+    (["--set", "HypersonicVehicle.m=heavy"], ["HypersonicVehicle.m=heavy", "not a number"]),
+    (["--set", "BaselineController.Phi_a=0.1"], ["BaselineController.Phi_a", "connected",
+                                                  "L1Velocity.Phi_a"]),
+    (["--set", "HypersonicVehicle.Phi_c=0.2"], ["HypersonicVehicle.Phi_c", "connected"]),
+    (["--set", "HypersonicVehicle.seed=7", "--seed", "1"], ["HypersonicVehicle.seed=7",
+                                                             "--seed 1", "conflicts"]),
+    (["--seed", "4294967296"], ["--seed", "HypersonicVehicle.seed", "4294967296", "32 bits"]),
+    (["--seed", "-1"], ["--seed", "HypersonicVehicle.seed", "-1", "[0, 2147483647]"]),
+    (["--t-end", "inf"], ["--t-end inf", "(0, 10000]"]),
+    (["--t-end", "nan"], ["--t-end nan", "(0, 10000]"]),
+    (["--t-end", "0"], ["--t-end 0", "(0, 10000]"]),
+    (["--t-end", "-5"], ["--t-end -5", "(0, 10000]"]),
+    (["--t-end", "1e8"], ["--t-end 1", "(0, 10000]"]),
+    (["--t-end", "0.015"], ["0.015", "not a multiple of the step"]),
+    (["--scenarios", "I,I"], ["--scenarios", "I is given twice"]),
+    (["--controllers", "augmented,augmented"], ["--controllers", "augmented is given twice"]),
+]
+
+
+@pytest.mark.parametrize("args, words", BAD_VALUES,
+                         ids=[" ".join(a) for a, _ in BAD_VALUES])
+def test_bad_value_refused_up_front(tmp_path: Path, args: list[str], words: list[str]):
+    out = tmp_path / "out"
+    t0 = time.perf_counter()
+    proc = short_run(out, *args)
+    assert_clean(proc, 2, "error:", *words)
+    assert len([ln for ln in proc.stderr.splitlines() if ln.strip()]) == 1, proc.stderr
+    assert time.perf_counter() - t0 < 60
+    assert not (out / "metrics.csv").exists()  # nothing was simulated or written
+
+
+def test_monte_carlo_seed_range_checked_for_the_last_seed(tmp_path: Path):
+    proc = run_cli("--monte-carlo", "3", "--seed", "2147483646", "--scenarios", "II",
+                   "--no-plots", "--t-end", "0.05", "--out", str(tmp_path / "o"))
+    assert_clean(proc, 2, "--monte-carlo", "2147483648", "32 bits")
+
+
+def test_direct_engine_checks_the_same_bounds(tmp_path: Path):
+    proc = short_run(tmp_path / "o", "--engine", "direct", "--set", "HypersonicVehicle.m=-300")
+    assert_clean(proc, 2, "HypersonicVehicle.m", "-300", "> 0")
+
+
+# -- --out and --scheduler: found before simulating ------------------------------------------------
+
+def test_out_is_a_file(tmp_path: Path):
+    f = tmp_path / "afile"
+    f.write_text("x")
+    assert_clean(short_run(f), 2, "--out", "afile", "is a file")
+
+
+def test_out_below_a_file(tmp_path: Path):
+    f = tmp_path / "afile"
+    f.write_text("x")
+    assert_clean(short_run(f / "sub" / "dir"), 2, "--out", "afile", "is a file")
+
+
+def test_out_unwritable(tmp_path: Path):
+    ro = Path("/proc/hsvl1-no-such-place/out")  # /proc refuses new entries even for root
+    assert_clean(short_run(ro), 2, "--out", "cannot write in /proc")
+
+
+def test_unreachable_scheduler_fails_fast(tmp_path: Path):
+    import socket
+
+    with socket.socket() as s:  # a port nobody listens on
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    t0 = time.perf_counter()
+    proc = short_run(tmp_path / "o", "--scheduler", f"tcp://127.0.0.1:{port}")
+    assert_clean(proc, 2, "--scheduler", f"127.0.0.1:{port}", "cannot connect")
+    assert time.perf_counter() - t0 < 20
+
+
+def test_malformed_scheduler_address(tmp_path: Path):
+    assert_clean(short_run(tmp_path / "o", "--scheduler", "no-port-here"), 2,
+                 "--scheduler", "expected tcp://HOST:PORT")
+
+
+# -- corrupted inputs ------------------------------------------------------------------------------
+
+def test_truncated_ssp_is_reported_as_a_corrupt_archive(tmp_path: Path):
+    data = SSP.read_bytes()
+    bad = tmp_path / "trunc.ssp"
+    bad.write_bytes(data[:len(data) // 2])
+    line = assert_clean(short_run(tmp_path / "o", "--ssp", str(bad)), 2, "trunc.ssp", "corrupt")
+    assert "malformed XML" not in line
+
+
+def test_broken_fmu_inside_ssp_is_named_by_its_ssp_name(tmp_path: Path):
+    ssp = ssp_with_fmu(tmp_path, "L1Pitch", fmu_bytes=b"PK\x03\x04 not an archive")
+    line = assert_clean(short_run(tmp_path / "o", "--ssp", str(ssp)), 2,
+                        "variant.ssp", "resources/L1Pitch.fmu", "component L1Pitch", "corrupt")
+    assert "hsvl1-ssp-" not in line  # not the temporary extraction path
+
+
+def test_damaged_member_of_an_fmu(tmp_path: Path):
+    with zipfile.ZipFile(SSP) as z:
+        fmu = bytearray(z.read("resources/L1Pitch.fmu"))
+    mid = len(fmu) // 2
+    fmu[mid:mid + 64] = bytes(64)
+    ssp = ssp_with_fmu(tmp_path, "L1Pitch", fmu_bytes=bytes(fmu))
+    assert_clean(short_run(tmp_path / "o", "--ssp", str(ssp)), 2, "resources/L1Pitch.fmu",
+                 "corrupt")
+
+
+# -- failing and crashing units: exit 1, the unit's own reason, the batch goes on -------------------
+
+_SLAVE = "resources/hsvl1_slave_l1_pitch.py"
+_CRASHING_SLAVE = b'''import os, signal
+from hsvl1 import l1_blocks as core
+from hsvl1.fmi_adapter import BlockSlave, pin_script_globals
+
+pin_script_globals(globals())
+
+
+class L1Pitch(BlockSlave):
+    BLOCK = core.L1Pitch
+
+    def do_step(self, current_time, step_size):
+        if current_time >= 0.025:  # the step at t = 0.03 s
+            os.kill(os.getpid(), signal.SIGSEGV)
+        return super().do_step(current_time, step_size)
+'''
+
+
+@pytest.fixture(scope="module")
+def crashing_ssp(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The project's SSP with an L1Pitch whose slave kills its process with SIGSEGV at 0.03 s."""
+    assert _SLAVE in fmu_members("L1Pitch")
+    return ssp_with_fmu(tmp_path_factory.mktemp("crash"), "L1Pitch", {_SLAVE: _CRASHING_SLAVE})
+
+
+def test_crashing_unit_single_run(tmp_path: Path, crashing_ssp: Path):
+    proc = short_run(tmp_path / "o", "--ssp", str(crashing_ssp))
+    assert_clean(proc, 1, "I_augmented: error", "L1Pitch", "SIGSEGV", "fmi2DoStep",
+                 "t = 0.03 s")
+
+
+def test_crashing_unit_does_not_take_the_batch_down(tmp_path: Path, crashing_ssp: Path):
+    proc = run_cli("--scenarios", "I", "--controllers", "baseline,augmented", "--no-plots",
+                   "--t-end", "0.05", "--workers", "2", "--ssp", str(crashing_ssp),
+                   "--out", str(tmp_path / "o"))
+    assert_clean(proc, 1, "I_augmented: error", "L1Pitch", "SIGSEGV", "fmi2DoStep")
+    assert_clean(proc, 1, "I_baseline: ok")  # the baseline has no L1Pitch and finishes
+
+
+def test_truncated_fmu_binary_is_that_runs_error(tmp_path: Path):
+    so = next(m for m in fmu_members("L1Pitch") if m.startswith("binaries/linux64/"))
+    ssp = ssp_with_fmu(tmp_path, "L1Pitch", {so: lambda b: b[:len(b) // 3]})
+    assert_clean(short_run(tmp_path / "o", "--ssp", str(ssp)), 1, "I_augmented: error",
+                 "L1Pitch", "FMU binary")
+
+
+def test_broken_slave_script_names_the_unit_and_the_reason(tmp_path: Path):
+    ssp = ssp_with_fmu(tmp_path, "L1Pitch",
+                       {_SLAVE: b"raise RuntimeError('slave script is broken')\n"})
+    line = assert_clean(short_run(tmp_path / "o", "--ssp", str(ssp)), 1, "I_augmented: error",
+                        "L1Pitch", "slave script is broken", "fmi2Instantiate")
+    assert "unknown error" not in line
+
+
+def test_unit_refusing_a_parameter_combination_names_its_reason(tmp_path: Path):
+    # each value is inside its declared range; only the vehicle's own check knows Phi_max > Phi_min
+    proc = short_run(tmp_path / "o", "--set", "HypersonicVehicle.Phi_min=1.5")
+    line = assert_clean(proc, 1, "I_augmented: error", "HypersonicVehicle", "Phi_max",
+                        "must exceed Phi_min", "fmi2")
+    assert "PyObject_CallMethod" not in line
+
+
+@pytest.mark.parametrize("target, value, words", [
+    ("L1Pitch.k", float("nan"), ["L1Pitch: parameter k must be finite", "fmi2GetReal"]),
+    ("HypersonicVehicle.m", -300.0, ["HypersonicVehicle: parameter m must be > 0", "fmi2"]),
+])
+def test_api_values_past_validation_give_the_units_first_error(target: str, value: float,
+                                                               words: list[str]):
+    """Through the API (no CLI validation), the run's message is the failing unit's own first
+    error, attributed to it, with the FMI call; never PythonFMU's generic text alone."""
+    from cosim.execution import execute
+    from cosim.runtypes import RunSpec
+
+    spec = RunSpec(ssp=str(SSP), scenario="I", controller="augmented",
+                   start_values={target: value}, t_end=0.05)
+    (res,) = execute([spec], progress=False)
+    assert res.status == "error"
+    for w in words:
+        assert w in res.message, res.message
+    assert "PyObject_CallMethod" not in res.message
+    unit = target.split(".")[0]
+    assert any(m.startswith(f"{unit} [error]") for m in res.fmu_messages), res.fmu_messages
