@@ -121,6 +121,29 @@ def worker_failure(exc: BaseException) -> str:
     return f"worker failed: {type(exc).__name__}: {text}"
 
 
+def _submit_shipped(client, specs: Sequence[RunSpec], tag: str) -> list:
+    """Submit ``specs`` to an external cluster with each SSP scattered once as bytes
+    (:class:`cosim.isolation.ClusterRunner`); returns one future per spec."""
+    import hashlib
+    import operator
+
+    from cosim.isolation import ClusterRunner
+
+    runner = client.submit(pickle.loads, ClusterRunner().payload(), pure=False,
+                           key=f"hsvl1-runner-{tag}")
+    shipped: dict[str, tuple[object, str]] = {}
+    futures = []
+    for i, s in enumerate(specs):
+        if s.ssp not in shipped:
+            data = Path(s.ssp).read_bytes()
+            digest = hashlib.sha256(data).hexdigest()
+            shipped[s.ssp] = (client.scatter(data, hash=False), digest)
+        fut, digest = shipped[s.ssp]
+        futures.append(client.submit(operator.call, runner, pickle.dumps(s), fut, digest,
+                                     pure=False, key=f"run-{s.name}-{i}-{tag}"))
+    return futures
+
+
 def _unpack(blob: object, spec: RunSpec) -> RunResult:
     """A worker's answer (pickled :class:`RunResult`) as a result."""
     if not isinstance(blob, (bytes, bytearray)):
@@ -175,8 +198,11 @@ def execute(specs: Sequence[RunSpec], *, workers: int | None = None,
     results: list[RunResult | None] = [None] * len(specs)
     try:
         tag = uuid.uuid4().hex[:8]
-        futures = [client.submit(pickle.loads, RemoteRun(s).payload(), pure=False,
-                                 key=f"run-{s.name}-{i}-{tag}") for i, s in enumerate(specs)]
+        if scheduler is None:  # local workers read the SSP where it is
+            futures = [client.submit(pickle.loads, RemoteRun(s).payload(), pure=False,
+                                     key=f"run-{s.name}-{i}-{tag}") for i, s in enumerate(specs)]
+        else:  # an external cluster: ship the SSP(s) once, as data
+            futures = _submit_shipped(client, specs, tag)
         where = {f.key: i for i, f in enumerate(futures)}
         with _progress_bar(progress, total=len(specs), desc="runs", unit="run") as bar:
             for fut in as_completed(futures):

@@ -189,6 +189,54 @@ def run_in_worker(spec: RunSpec) -> bytes:
     return pickle.dumps(res, protocol=pickle.HIGHEST_PROTOCOL)
 
 
+def _materialize(data: bytes, digest: str, name: str) -> str:
+    """The shipped SSP as a file on this worker (content-addressed, written once per worker)."""
+    import hashlib
+    import tempfile
+    from pathlib import Path
+
+    folder = Path(tempfile.gettempdir()) / f"hsvl1-shipped-{os.getuid()}"
+    folder.mkdir(mode=0o700, exist_ok=True)
+    target = folder / f"{digest[:16]}-{Path(name).name}"
+    if not target.is_file() or target.stat().st_size != len(data):
+        if hashlib.sha256(data).hexdigest() != digest:
+            raise ValueError(f"the SSP {name} arrived damaged (checksum mismatch)")
+        tmp = folder / f".{target.name}.{os.getpid()}.tmp"
+        tmp.write_bytes(data)
+        os.replace(tmp, target)
+    return str(target)
+
+
+class ClusterRunner:
+    """Runs specs on the workers of an external cluster with the SSP shipped as data.
+
+    Submitted as ``client.submit(pickle.loads, ClusterRunner().payload())`` once per batch; each
+    run is then ``client.submit(operator.call, runner, RemoteRun(spec).payload(), ssp, digest)``
+    with ``ssp`` a scattered future of the SSP's bytes. The scheduler sees only builtins
+    (``pickle.loads``, ``operator.call``), bytes and futures, so it needs nothing but dask; a
+    worker needs only an install of this project (no shared file system, no copy of the SSP).
+    """
+
+    def __call__(self, spec_payload: bytes, ssp: bytes, digest: str) -> bytes:
+        """Run one spec (pickled :class:`RunSpec`) against the shipped SSP; pickled result."""
+        from dataclasses import replace
+
+        spec = pickle.loads(spec_payload)
+        if isinstance(spec, bytes):  # RemoteRun payloads unpickle to the worker's answer
+            raise TypeError("ClusterRunner takes a pickled RunSpec")
+        local = replace(spec, ssp=_materialize(ssp, digest, spec.ssp))
+        _prepare(local)
+        res = run_isolated(local)
+        if res.status != "error":
+            _warm(local)
+        res.spec = spec  # report the spec as the user gave it
+        return pickle.dumps(res, protocol=pickle.HIGHEST_PROTOCOL)
+
+    def payload(self) -> bytes:
+        """Pickled self (unpickled on a worker by ``pickle.loads``)."""
+        return pickle.dumps(self, protocol=pickle.HIGHEST_PROTOCOL)
+
+
 class RemoteRun:
     """A run as plain data for a dask scheduler: ``pickle.loads(bytes)`` on a worker *calls*
     :func:`run_in_worker` (via ``__reduce__``), so the scheduler handles only the builtin
