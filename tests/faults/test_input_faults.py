@@ -249,3 +249,53 @@ def test_api_values_past_validation_give_the_units_first_error(target: str, valu
     assert "PyObject_CallMethod" not in res.message
     unit = target.split(".")[0]
     assert any(m.startswith(f"{unit} [error]") for m in res.fmu_messages), res.fmu_messages
+
+
+def test_unit_exiting_its_process_is_that_runs_error(tmp_path: Path):
+    script = _CRASHING_SLAVE.replace(b"os.kill(os.getpid(), signal.SIGSEGV)", b"os._exit(3)")
+    ssp = ssp_with_fmu(tmp_path, "L1Pitch", {_SLAVE: script})
+    assert_clean(short_run(tmp_path / "o", "--ssp", str(ssp)), 1, "I_augmented: error",
+                 "L1Pitch", "exited with status 3", "fmi2DoStep", "t = 0.03 s")
+
+
+# -- the declared bounds reach the model descriptions, and the build checks them -------------------
+
+def test_model_descriptions_declare_the_bounds():
+    from fmpy import read_model_description
+
+    with zipfile.ZipFile(SSP) as z:
+        md = read_model_description(io.BytesIO(z.read("resources/HypersonicVehicle.fmu")))
+    v = {x.name: x for x in md.modelVariables}
+    assert float(v["m"].min) == sys.float_info.min and v["m"].max is None
+    assert (v["substeps"].min, v["substeps"].max) == ("1", "2147483647")
+    assert (float(v["Phi_effectiveness"].min), float(v["Phi_effectiveness"].max)) == \
+        (sys.float_info.min, 1.0)
+    assert v["reduced_control"].min is None
+
+
+def test_build_check_flags_a_bound_that_differs_from_the_declaration():
+    import xml.etree.ElementTree as ET
+
+    root_dir = Path(__file__).resolve().parents[2]
+    sys.path.insert(0, str(root_dir))
+    import build_fmus
+    from hsvl1.block import POSITIVE, Variable
+
+    var = Variable("m", "slug/ft", "mass", 300.0, min=POSITIVE)
+    good = ET.fromstring(f'<ScalarVariable name="m"><Real start="300" min="{POSITIVE!r}"/>'
+                         '</ScalarVariable>')
+    assert build_fmus._check_bounds("X", good, var) == []
+    for xml in ('<ScalarVariable name="m"><Real start="300"/></ScalarVariable>',
+                '<ScalarVariable name="m"><Real start="300" min="0.0"/></ScalarVariable>',
+                f'<ScalarVariable name="m"><Real min="{POSITIVE!r}" max="1"/></ScalarVariable>'):
+        problems = build_fmus._check_bounds("X", ET.fromstring(xml), var)
+        assert problems and "X: m" in problems[0], xml
+
+
+def test_variable_refuses_a_start_outside_its_bounds():
+    from hsvl1.block import Variable
+
+    with pytest.raises(ValueError, match="outside"):
+        Variable("k", "-", "gain", -1.0, min=0.0)
+    with pytest.raises(ValueError, match="min"):
+        Variable("k", "-", "gain", 0.5, min=1.0, max=0.0)
