@@ -26,9 +26,15 @@ _SLOT = 64            # bytes per unit name
 _MAX_UNITS = (4096 - _HEADER) // _SLOT
 
 
+def where(uid: int, call: str) -> int:
+    """The value of ``ints[0]`` saying "unit ``uid`` is in ``call``" (one store per call)."""
+    return (uid << 8) | CALL_ID.get(call, 0) if uid >= 0 else -1
+
+
 class Breadcrumb:
-    """One page of shared memory: ``ints[0]`` unit id, ``ints[1]`` call id, ``ints[2]`` step
-    index (``-1`` before the first step), then the unit names."""
+    """One page of shared memory: ``ints[0]`` unit and call as :func:`where` encodes them
+    (``-1``: none yet), ``ints[2]`` the step index (``-1`` before the first step), ``ints[3]`` the
+    number of registered names, then the unit names."""
 
     def __init__(self) -> None:
         self._mm = mmap.mmap(-1, 4096)  # MAP_SHARED | MAP_ANONYMOUS: seen by a forked parent
@@ -52,13 +58,14 @@ class Breadcrumb:
         return uid
 
     def mark(self, unit: str, call: str) -> None:
-        """Record that ``unit`` is now in ``call`` (not for the per-step path: see :attr:`ints`)."""
-        self.ints[0] = self.unit_id(unit)
-        self.ints[1] = CALL_ID.get(call, 0)
+        """Record that ``unit`` is now in ``call`` (the per-step path stores precomputed
+        :func:`where` values into ``ints[0]`` directly)."""
+        self.ints[0] = where(self.unit_id(unit), call)
 
     def read(self) -> tuple[str | None, str | None, int]:
         """``(unit, call, step)`` last recorded (``None`` where nothing was recorded)."""
-        uid, cid, step, n = (int(self.ints[i]) for i in range(4))
+        code, step, n = int(self.ints[0]), int(self.ints[2]), int(self.ints[3])
+        uid, cid = (code >> 8, code & 0xFF) if code >= 0 else (-1, 0)
         unit = None
         if 0 <= uid < min(n, _MAX_UNITS):
             off = _HEADER + uid * _SLOT

@@ -134,11 +134,10 @@ class BlockDriver:
         name = self.name
         take = src.take
         crumb = breadcrumb.current()
-        ci, uid, c_step = crumb.ints, crumb.unit_id(name), breadcrumb.CALL_ID["do_step"]
+        ci, c_step = crumb.ints, breadcrumb.where(crumb.unit_id(name), "do_step")
 
         def step(t: float) -> None:
-            ci[0] = uid
-            ci[1] = c_step
+            ci[0] = c_step
             try:
                 do_step(t, h, take(idx).tolist())
             except Exception as exc:

@@ -340,34 +340,32 @@ class FmuUnit:
         take = src.take  # the bound method: np.take's Python wrapper costs ~1 us per call
         fail = self._fail
         crumb = breadcrumb.current()
-        ci, uid = crumb.ints, crumb.unit_id(self.name)  # plain int stores: where a crash happened
-        c_set, c_step, c_get = (breadcrumb.CALL_ID[c] for c in ("fmi2SetReal", "fmi2DoStep",
-                                                                  "fmi2GetReal"))
+        ci, uid = crumb.ints, crumb.unit_id(self.name)  # one int store per call: where a crash
+        c_set, c_step, c_get = (breadcrumb.where(uid, c)  # happened (cosim/breadcrumb.py)
+                                for c in ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal"))
 
         if n_in:
             def step(t: float) -> None:
-                ci[0] = uid
-                ci[1] = c_set
+                ci[0] = c_set
                 take(idx, None, in_np, "clip")
                 st = set_real(comp, in_vr, n_in, in_c)
                 if st > 1:
                     fail("fmi2SetReal", st, t)
-                ci[1] = c_step
+                ci[0] = c_step
                 st = do_step(comp, t, h, 1)
                 if st > 1:
                     fail("fmi2DoStep", st, t)
-                ci[1] = c_get
+                ci[0] = c_get
                 st = get_real(comp, out_vr, n_out, out_c)
                 if st > 1:
                     fail("fmi2GetReal", st, t)
         else:
             def step(t: float) -> None:
-                ci[0] = uid
-                ci[1] = c_step
+                ci[0] = c_step
                 st = do_step(comp, t, h, 1)
                 if st > 1:
                     fail("fmi2DoStep", st, t)
-                ci[1] = c_get
+                ci[0] = c_get
                 st = get_real(comp, out_vr, n_out, out_c)
                 if st > 1:
                     fail("fmi2GetReal", st, t)

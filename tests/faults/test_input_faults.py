@@ -299,3 +299,54 @@ def test_variable_refuses_a_start_outside_its_bounds():
         Variable("k", "-", "gain", -1.0, min=0.0)
     with pytest.raises(ValueError, match="min"):
         Variable("k", "-", "gain", 0.5, min=1.0, max=0.0)
+
+
+def test_breadcrumb_survives_in_the_parent():
+    """What a child writes into the breadcrumb is what the parent reads after the child died."""
+    import os
+    import signal
+
+    from cosim import breadcrumb
+    from cosim.isolation import crash_message
+    from cosim.runtypes import RunSpec
+
+    crumb = breadcrumb.fresh()
+    assert crumb.read() == (None, None, -1)
+    pid = os.fork()
+    if pid == 0:  # pragma: no cover - the child
+        crumb.mark("BaselineController", "fmi2SetupExperiment")
+        crumb.ints[0] = breadcrumb.where(crumb.unit_id("L1Velocity"), "fmi2GetReal")
+        crumb.ints[2] = 41
+        os.kill(os.getpid(), signal.SIGKILL)
+    os.waitpid(pid, 0)
+    assert crumb.read() == ("L1Velocity", "fmi2GetReal", 41)
+    spec = RunSpec(ssp="x.ssp", scenario="I", controller="augmented")
+    assert crash_message(spec, crumb, "was killed") == \
+        "L1Velocity: the run's process was killed in fmi2GetReal at t = 0.41 s"
+
+
+def test_ctrl_c_during_an_isolated_run_exits_130(tmp_path: Path):
+    """Ctrl-C (SIGINT to the process group, as a terminal sends it) while the run's child is
+    stepping: exit 130, no traceback, and no child left behind."""
+    import os
+    import signal
+    import subprocess
+
+    from _input_helpers import RUN, ROOT
+
+    proc = subprocess.Popen([sys.executable, str(RUN), "--scenarios", "I", "--controllers",
+                             "augmented", "--no-plots", "--t-end", "300",
+                             "--out", str(tmp_path / "o")], cwd=ROOT, stderr=subprocess.PIPE,
+                            text=True, start_new_session=True)
+    seen = ""
+    deadline = time.monotonic() + 120
+    while "step/s" not in seen and time.monotonic() < deadline:  # the child is stepping
+        seen += proc.stderr.read(64) if proc.stderr else ""
+    os.killpg(proc.pid, signal.SIGINT)
+    rest = proc.communicate(timeout=60)[1]
+    err = seen + rest
+    assert proc.returncode == 130, err[-2000:]
+    assert "Traceback" not in err
+    assert "interrupted" in err
+    with pytest.raises(ProcessLookupError):
+        os.killpg(proc.pid, 0)  # the whole group (parent and run child) is gone
