@@ -93,6 +93,7 @@ def run_isolated(spec: RunSpec, progress: bool = False) -> RunResult:
         The child's result, or status ``error`` naming unit, call, time and signal if the child
         died without one.
     """
+    _prepare(spec)  # temporary directories belong to this process, which removes them at exit
     crumb = breadcrumb.fresh()
     rfd, wfd = os.pipe()
     sys.stderr.flush()
@@ -182,7 +183,6 @@ def _warm(spec: RunSpec) -> None:
 
 def run_in_worker(spec: RunSpec) -> bytes:
     """What a dask task runs: :func:`run_isolated`, result pickled (plain bytes for the cluster)."""
-    _prepare(spec)
     res = run_isolated(spec)
     if res.status != "error":
         _warm(spec)
@@ -225,7 +225,6 @@ class ClusterRunner:
         if isinstance(spec, bytes):  # RemoteRun payloads unpickle to the worker's answer
             raise TypeError("ClusterRunner takes a pickled RunSpec")
         local = replace(spec, ssp=_materialize(ssp, digest, spec.ssp))
-        _prepare(local)
         res = run_isolated(local)
         if res.status != "error":
             _warm(local)

@@ -350,3 +350,36 @@ def test_ctrl_c_during_an_isolated_run_exits_130(tmp_path: Path):
     assert "interrupted" in err
     with pytest.raises(ProcessLookupError):
         os.killpg(proc.pid, 0)  # the whole group (parent and run child) is gone
+
+
+def test_child_ending_without_a_result_is_that_runs_error(monkeypatch: pytest.MonkeyPatch):
+    """A child that leaves through SystemExit (no result written) becomes an error result."""
+    import cosim.execution
+    from cosim.isolation import run_isolated
+    from cosim.runtypes import RunSpec
+
+    def leave(spec, progress=None):
+        raise SystemExit(5)
+
+    monkeypatch.setattr(cosim.execution, "run_one", leave)  # inherited by the forked child
+    spec = RunSpec(ssp=str(SSP), scenario="I", controller="augmented", t_end=0.05,
+                   engine="direct")
+    res = run_isolated(spec)
+    assert res.status == "error"
+    assert "exited with status 70 without a result" in res.message
+
+
+def test_shipped_ssp_is_checked_against_its_digest(tmp_path: Path,
+                                                   monkeypatch: pytest.MonkeyPatch):
+    import hashlib
+    import tempfile
+
+    from cosim.isolation import _materialize
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    data = b"ssp bytes"
+    good = hashlib.sha256(data).hexdigest()
+    path = Path(_materialize(data, good, "/somewhere/x.ssp"))
+    assert path.read_bytes() == data and path.name.endswith("-x.ssp")
+    with pytest.raises(ValueError, match="checksum mismatch"):
+        _materialize(b"other bytes", hashlib.sha256(b"third").hexdigest(), "y.ssp")
