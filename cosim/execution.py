@@ -165,8 +165,8 @@ def execute(specs: Sequence[RunSpec], *, workers: int | None = None,
     workers : int, optional
         Worker processes of the local cluster (default: number of cores, at most one per run).
     scheduler : str, optional
-        Address of an existing dask scheduler; its workers must be able to import ``cosim`` and
-        ``hsvl1`` and read the SSP path.
+        Address of an existing dask scheduler (it needs only dask); its workers need an install
+        of this project. The SSP is shipped to them as bytes (:class:`cosim.isolation.ClusterRunner`).
     progress : bool
         Show a tqdm bar (per step for a single in-process run, per run otherwise) on stderr.
     on_result : callable, optional
