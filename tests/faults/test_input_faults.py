@@ -221,12 +221,19 @@ def test_broken_slave_script_names_the_unit_and_the_reason(tmp_path: Path):
     assert "unknown error" not in line
 
 
-def test_unit_refusing_a_parameter_combination_names_its_reason(tmp_path: Path):
-    # each value is inside its declared range; only the vehicle's own check knows Phi_max > Phi_min
-    proc = short_run(tmp_path / "o", "--set", "HypersonicVehicle.Phi_min=1.5")
-    line = assert_clean(proc, 1, "I_augmented: error", "HypersonicVehicle", "Phi_max",
-                        "must exceed Phi_min", "fmi2")
+@pytest.mark.parametrize("engine", ["fmi", "direct"])
+@pytest.mark.parametrize("setting, words", [
+    # each value is inside its declared range; only the vehicle's own checks know better
+    ("HypersonicVehicle.Phi_min=1.5", ["Phi_max", "must exceed Phi_min"]),
+    ("HypersonicVehicle.V_init=100", ["no trim exists", "V_init=100.0"]),
+])
+def test_unit_refusing_a_parameter_set_names_its_reason(tmp_path: Path, engine: str,
+                                                        setting: str, words: list[str]):
+    proc = short_run(tmp_path / "o", "--engine", engine, "--set", setting)
+    line = assert_clean(proc, 1, "I_augmented: error", "HypersonicVehicle", *words)
     assert "PyObject_CallMethod" not in line
+    if engine == "fmi":
+        assert "fmi2" in line  # the FMI call that failed
 
 
 @pytest.mark.parametrize("target, value, words", [
