@@ -15,6 +15,7 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
+from cosim import breadcrumb
 from cosim.runtypes import ConfigError, RunResult, RunSpec, StartValue
 from cosim.schedule import (StepError, UnitInfo, UnitSlots, apply_free_inputs, build_schedule,
                             initialize, resolve_start_values, run_loop)
@@ -58,10 +59,13 @@ def unit_info(component: Component, overrides: Mapping[str, str] | None = None) 
     cls = block_class(component.model_name, overrides)
     params = {p.name: p.kind for p in cls.PARAMETERS}
     params.update({v.name: "real" for v in cls.INPUTS})
+    bounds = {v.name: (getattr(v, "min", None), getattr(v, "max", None))
+              for v in (*cls.PARAMETERS, *cls.INPUTS)
+              if getattr(v, "min", None) is not None or getattr(v, "max", None) is not None}
     return UnitInfo(component.name, component.model_name,
                     tuple(v.name for v in cls.INPUTS), tuple(float(v.start) for v in cls.INPUTS),
                     tuple(v.name for v in cls.OUTPUTS),
-                    tuple(v.name for v in getattr(cls, "CALCULATED", ())), params)
+                    tuple(v.name for v in getattr(cls, "CALCULATED", ())), params, bounds)
 
 
 def describe(ssp: str, overrides: Mapping[str, str] | None = None
@@ -92,6 +96,7 @@ class BlockDriver:
         self._visited = False
 
     def _build(self, parameters: Mapping[str, StartValue]) -> Any:
+        breadcrumb.current().mark(self.name, "building the block")
         try:
             return self.cls(parameters)
         except Exception as exc:
@@ -111,6 +116,7 @@ class BlockDriver:
         if self._visited:
             self.block = self._build(self.parameters)
         self._visited = True
+        breadcrumb.current().mark(self.name, "initialize")
         try:
             self.block.initialize(sig[s.in_idx].tolist())
             sig[s.out_start:s.out_stop] = self.block.outputs()
@@ -127,8 +133,11 @@ class BlockDriver:
         a, z = self.slots.out_start, self.slots.out_stop
         name = self.name
         take = src.take
+        crumb = breadcrumb.current()
+        ci, c_step = crumb.ints, breadcrumb.where(crumb.unit_id(name), "do_step")
 
         def step(t: float) -> None:
+            ci[0] = c_step
             try:
                 do_step(t, h, take(idx).tolist())
             except Exception as exc:

@@ -23,6 +23,7 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
+from cosim import breadcrumb
 from cosim.runtypes import ConfigError, RunResult, RunSpec, StartValue
 from cosim.schedule import (Schedule, StepError, UnitInfo, UnitSlots, apply_free_inputs,
                             build_schedule, initialize, resolve_start_values, run_loop)
@@ -36,14 +37,29 @@ _LEVEL = (logging.DEBUG, logging.WARNING, logging.WARNING, logging.ERROR, loggin
           logging.INFO)
 _KIND = {"Real": "real", "Integer": "integer", "Boolean": "boolean"}
 
+#: PythonFMU's own text for an exception it caught; never shown without the unit's reason.
+_GENERIC = ("PyObject_CallMethod\nunknown error", "PyObject_CallMethod unknown error")
+
 _LOCK = threading.RLock()
+#: Instance name -> unit, for the FMI logger. fmpy's native logger proxy (``addLoggerProxy``)
+#: keeps one Python logger for the whole process (the last registered), so every unit's callback
+#: dispatches on the ``instanceName`` the FMU passes instead of on the closure it was made in.
+_BY_INSTANCE: dict[str, "FmuUnit"] = {}
 _EXTRACTED: dict[tuple[str, int, int], tuple[Path, Any]] = {}
 _ENGINES: dict[tuple[Any, ...], "FmiEngine"] = {}
 _UNITS: dict[str, "FmuUnit"] = {}
 
 
-def extract_fmu(path: Path) -> tuple[Path, Any]:
+def extract_fmu(path: Path, label: str | None = None) -> tuple[Path, Any]:
     """Extract ``path`` once per process; return ``(unzip directory, model description)``.
+
+    Parameters
+    ----------
+    path : Path
+        The FMU file (for an SSP: inside the SSP's temporary extraction directory).
+    label : str, optional
+        How messages name the FMU (e.g. ``"x.ssp: resources/L1Pitch.fmu (component L1Pitch)"``);
+        default: ``path``.
 
     Raises
     ------
@@ -52,6 +68,7 @@ def extract_fmu(path: Path) -> tuple[Path, Any]:
     """
     from fmpy import extract, read_model_description
 
+    where = label or str(path)
     st = path.stat()
     key = (str(path.resolve()), st.st_mtime_ns, st.st_size)
     with _LOCK:
@@ -59,19 +76,34 @@ def extract_fmu(path: Path) -> tuple[Path, Any]:
             try:
                 md = read_model_description(str(path))
             except Exception as exc:  # fmpy raises plain Exceptions for bad archives
-                raise ConfigError(f"{path}: not a readable FMU ({exc})") from None
+                why = " ".join(str(exc).split())
+                raise ConfigError(f"{where}: not a readable FMU, the archive is corrupt or "
+                                  f"incomplete ({why})") from None
             if md.fmiVersion != "2.0" or md.coSimulation is None:
-                raise ConfigError(f"{path}: not an FMI 2.0 co-simulation FMU")
-            unzip = Path(extract(str(path), process_temp_dir(f"hsvl1-{path.stem}-")))
+                raise ConfigError(f"{where}: not an FMI 2.0 co-simulation FMU")
+            try:
+                unzip = Path(extract(str(path), process_temp_dir(f"hsvl1-{path.stem}-")))
+            except Exception as exc:  # a damaged member (CRC, truncated data)
+                why = " ".join(str(exc).split())
+                raise ConfigError(f"{where}: the FMU archive is corrupt ({type(exc).__name__}: "
+                                  f"{why})") from None
             _EXTRACTED[key] = (unzip, md)
         return _EXTRACTED[key]
 
 
-def unit_info(component: Component) -> UnitInfo:
-    """:class:`UnitInfo` of a component from its FMU's model description."""
-    _, md = extract_fmu(component.path)
+def _label(component: Component, origin: Path | None) -> str:
+    """How messages name a component's FMU: by its name in the SSP, not a temporary path."""
+    where = f"{origin}: " if origin is not None else ""
+    return f"{where}{component.source} (component {component.name})"
+
+
+def unit_info(component: Component, origin: Path | None = None) -> UnitInfo:
+    """:class:`UnitInfo` of a component from its FMU's model description (``origin``: the SSP,
+    for messages)."""
+    _, md = extract_fmu(component.path, _label(component, origin))
     inputs, starts, outputs, calc = [], [], [], []
     params: dict[str, str] = {}
+    bounds: dict[str, tuple[float | None, float | None]] = {}
     for v in md.modelVariables:
         kind = _KIND.get(v.type)
         if v.causality == "input" and kind == "real":
@@ -83,14 +115,26 @@ def unit_info(component: Component) -> UnitInfo:
             calc.append(v.name)
         if v.causality in ("parameter", "input") and v.variability != "constant" and kind:
             params[v.name] = kind
+            if v.min is not None or v.max is not None:
+                bounds[v.name] = (_bound(v.min), _bound(v.max))
     return UnitInfo(component.name, md.modelName or component.model_name, tuple(inputs),
-                    tuple(starts), tuple(outputs), tuple(calc), params)
+                    tuple(starts), tuple(outputs), tuple(calc), params, bounds)
+
+
+def _bound(raw: Any) -> float | None:
+    """An FMI ``min``/``max`` attribute as a number (fmpy keeps the text), ``None`` if absent."""
+    if raw is None:
+        return None
+    try:
+        return float(raw)
+    except (TypeError, ValueError):
+        return None
 
 
 def describe(ssp: str) -> tuple[SystemDescription, dict[str, UnitInfo]]:
     """The full system of ``ssp`` and the :class:`UnitInfo` of each component (no instances)."""
     system = load_system(ssp)
-    return system, {c.name: unit_info(c) for c in system.components}
+    return system, {c.name: unit_info(c, system.origin) for c in system.components}
 
 
 class FmuUnit:
@@ -114,10 +158,20 @@ class FmuUnit:
         self.messages: list[tuple[int, str]] = []
         self.broken = False
         self.fresh = True
-        self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=str(unzip),
-                             modelIdentifier=md.coSimulation.modelIdentifier,
-                             instanceName=component.name)
+        self.instance_name = component.name
+        _BY_INSTANCE[component.name] = self
+        breadcrumb.current().mark(self.name, "loading the FMU binary")
+        try:
+            self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=str(unzip),
+                                 modelIdentifier=md.coSimulation.modelIdentifier,
+                                 instanceName=component.name)
+        except Exception as exc:  # missing or truncated shared library, missing symbol, ...
+            text = " ".join(str(exc).split())
+            raise StepError(f"{self.name}: cannot load the FMU binary of {component.source} "
+                            f"({type(exc).__name__}: {text})", self.name, None,
+                            "loading the FMU binary") from None
         self._callbacks = self._make_callbacks()
+        breadcrumb.current().mark(self.name, "fmi2Instantiate")
         try:
             self.fmu.instantiate(callbacks=self._callbacks, loggingOn=True)
         except Exception as exc:
@@ -134,11 +188,13 @@ class FmuUnit:
 
         def logger(env: Any, instance: bytes | None, status: int, category: bytes | None,
                    message: bytes | None) -> None:
-            text = message.decode("utf-8", "replace") if message else ""
-            if len(self.messages) < 1000:
-                self.messages.append((int(status), text))
+            text = " ".join((message.decode("utf-8", "replace") if message else "").split())
+            name = instance.decode("utf-8", "replace") if instance else ""
+            unit = _BY_INSTANCE.get(name, self)
+            if len(unit.messages) < 1000:
+                unit.messages.append((int(status), text))
             level = _LEVEL[status] if 0 <= status < len(_LEVEL) else logging.ERROR
-            fmu_log.log(level, "%s [%s] %s", self.name,
+            fmu_log.log(level, "%s [%s] %s", unit.name,
                         _STATUS[status] if 0 <= status < 6 else status, text)
 
         cb = fmi2CallbackFunctions()
@@ -155,8 +211,19 @@ class FmuUnit:
         return cb
 
     def _explain(self, text: str) -> str:
+        """``"<unit>: <first error it logged> (<text>)"``; PythonFMU's generic exception text only
+        with a note that the unit gave no reason of its own."""
         errs = [m for s, m in self.messages if s >= 2 and m]
-        return f"{text}: {errs[-1]}" if errs else text
+        own = [m for m in errs if not any(g in m for g in _GENERIC)]
+        if own:
+            cause = own[0]
+            for prefix in (f"{self.name}: ", f"{self.md.modelName}: "):
+                cause = cause.removeprefix(prefix)
+            return f"{self.name}: {cause} ({text.removeprefix(self.name + ': ')})"
+        if errs:
+            return (f"{text}; the unit logged no reason, only PythonFMU's generic "
+                    f"'{errs[0]}'")
+        return f"{text}; the unit logged no message"
 
     def warnings(self) -> list[str]:
         """Messages of status warning or worse logged since the last :meth:`prepare`."""
@@ -166,6 +233,7 @@ class FmuUnit:
     def _call(self, call: str, fn: Callable[[], Any], t: float | None) -> None:
         from fmpy.fmi1 import FMICallException
 
+        breadcrumb.current().mark(self.name, call)
         try:
             fn()
         except FMICallException as exc:
@@ -271,24 +339,33 @@ class FmuUnit:
         n_out, out_vr, out_c = self.n_out, self.out_vr, self.out_c
         take = src.take  # the bound method: np.take's Python wrapper costs ~1 us per call
         fail = self._fail
+        crumb = breadcrumb.current()
+        ci, uid = crumb.ints, crumb.unit_id(self.name)  # one int store per call: where a crash
+        c_set, c_step, c_get = (breadcrumb.where(uid, c)  # happened (cosim/breadcrumb.py)
+                                for c in ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal"))
 
         if n_in:
             def step(t: float) -> None:
+                ci[0] = c_set
                 take(idx, None, in_np, "clip")
                 st = set_real(comp, in_vr, n_in, in_c)
                 if st > 1:
                     fail("fmi2SetReal", st, t)
+                ci[0] = c_step
                 st = do_step(comp, t, h, 1)
                 if st > 1:
                     fail("fmi2DoStep", st, t)
+                ci[0] = c_get
                 st = get_real(comp, out_vr, n_out, out_c)
                 if st > 1:
                     fail("fmi2GetReal", st, t)
         else:
             def step(t: float) -> None:
+                ci[0] = c_step
                 st = do_step(comp, t, h, 1)
                 if st > 1:
                     fail("fmi2DoStep", st, t)
+                ci[0] = c_get
                 st = get_real(comp, out_vr, n_out, out_c)
                 if st > 1:
                     fail("fmi2GetReal", st, t)
@@ -345,7 +422,7 @@ class FmiEngine:
     def __init__(self, ssp: str, drop: tuple[str, ...]) -> None:
         self.full = load_system(ssp)
         self.system = self.full.without(drop)
-        self.infos = {c.name: unit_info(c) for c in self.system.components}
+        self.infos = {c.name: unit_info(c, self.full.origin) for c in self.system.components}
         kept = {c.name for c in self.system.components}
         self.dropped = {n for c in self.full.components if c.name not in kept
                         for n in (c.name, c.model_name)}

@@ -37,6 +37,7 @@ from typing import Callable, Mapping, Protocol, Sequence
 
 import numpy as np
 
+from cosim import breadcrumb
 from cosim.runtypes import CONTINUOUS_MODELS, ConfigError, RunSpec, StartValue
 from cosim.ssp import SystemDescription
 
@@ -58,6 +59,9 @@ class UnitInfo:
         Real calculated parameters.
     parameters : dict of str to str
         Settable variables (parameters, inputs) to their kind ``real|integer|boolean``.
+    bounds : dict of str to (float or None, float or None)
+        Declared inclusive ``(min, max)`` of settable variables that have one (FMI ``min``/``max``
+        of the model description, or ``hsvl1.block.Variable.min/max`` for the direct engine).
     """
 
     name: str
@@ -67,6 +71,7 @@ class UnitInfo:
     outputs: tuple[str, ...]
     calculated: tuple[str, ...] = ()
     parameters: dict[str, str] = field(default_factory=dict)
+    bounds: dict[str, tuple[float | None, float | None]] = field(default_factory=dict)
 
     @property
     def continuous(self) -> bool:
@@ -394,9 +399,11 @@ def run_loop(schedule: Schedule, steppers: Sequence[Callable[[float], None]], si
     add = np.add.reduce
     copyto = np.copyto
     every = max(1, n // 200)
+    ci = breadcrumb.current().ints  # ci[2]: the step in hand, read if the process crashes
     k = 0
     try:
         for k in range(n):
+            ci[2] = k
             t = k * h
             if prev is not None:
                 copyto(prev, sig)
