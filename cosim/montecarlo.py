@@ -34,7 +34,6 @@ import csv
 import io
 import json
 import math
-import sys
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -180,10 +179,23 @@ def summary_markdown(rows: Sequence[RunRow], options: Mapping[str, Any] | None =
     options = options or {}
     out = ["# Monte-Carlo campaign", ""]
     if options:
-        out += [f"Seeds {options.get('seed_first')}..{options.get('seed_last')} "
+        planned = options.get("runs_planned", len(rows))
+        complete = len(rows) >= planned and not options.get("interrupted") \
+            and not options.get("error")
+        word = "" if complete else "planned "
+        out += [f"Seeds {word}{options.get('seed_first')}..{options.get('seed_last')} "
                 f"({options.get('n_seeds')} per scenario and controller), horizon "
                 f"{options.get('t_end')} s, step {options.get('step')} s, scheme "
                 f"{options.get('scheme')}, engine {options.get('engine')}.", ""]
+        if not complete:
+            why = ("interrupted (Ctrl-C)" if options.get("interrupted")
+                   else f"stopped by an error ({options.get('error')})" if options.get("error")
+                   else "incomplete")
+            ran = seed_coverage(rows, options.get("groups", 0))
+            out += [f"**Not the full campaign**: {why} after {len(rows)} of {planned} planned "
+                    f"runs. Seeds that ran: {ran['ran'] or 'none'}; of these, complete (every "
+                    f"scenario and controller): {ran['complete'] or 'none'}. The statistics below "
+                    "cover only the runs listed in `runs.csv`.", ""]
     out += ["Statistics over the runs that stayed in the envelope (status ok); `unstable` is the "
             "fraction of runs that left it (their metrics, which cover only the time up to the "
             "stop, are excluded), `errors` the runs that failed. std is the population standard "
@@ -219,6 +231,30 @@ def summary_markdown(rows: Sequence[RunRow], options: Mapping[str, Any] | None =
                    + " | ".join(_g(x) for x in means) + " |")
     out.append("")
     return "\n".join(out)
+
+
+def seed_ranges(values: Iterable[int]) -> str:
+    """Compact text of a set of seeds: ``"1..4, 7, 9..10"``."""
+    vals = sorted(set(values))
+    parts: list[str] = []
+    i = 0
+    while i < len(vals):
+        j = i
+        while j + 1 < len(vals) and vals[j + 1] == vals[j] + 1:
+            j += 1
+        parts.append(str(vals[i]) if i == j else f"{vals[i]}..{vals[j]}")
+        i = j + 1
+    return ", ".join(parts)
+
+
+def seed_coverage(rows: Sequence[RunRow], groups: int) -> dict[str, str]:
+    """Which seeds have at least one row (``ran``) and which have ``groups`` rows, i.e. every
+    scenario and controller (``complete``), as :func:`seed_ranges` text."""
+    count: dict[int, int] = {}
+    for r in rows:
+        count[r.seed] = count.get(r.seed, 0) + 1
+    return {"ran": seed_ranges(count),
+            "complete": seed_ranges(s for s, c in count.items() if groups and c >= groups)}
 
 
 def plot_boxes(rows: Sequence[RunRow], out: Path) -> list[Path]:
@@ -265,6 +301,8 @@ class Campaign:
     def __init__(self, out: Path) -> None:
         self.out = Path(out)
         self.rows: list[RunRow] = []
+        #: The batch-level error that stopped the campaign ("" if none).
+        self.error = ""
 
     def add(self, result: RunResult) -> RunRow:
         """Record one result and rewrite ``runs.csv`` atomically."""
@@ -325,6 +363,8 @@ def run_campaign(specs: Sequence[RunSpec], n: int, base_seed: int, out: Path,
     sd = seeds(n, base_seed)
     opts = {**dict(options), "n_seeds": n, "seed_first": sd[0], "seed_last": sd[-1],
             "runs_planned": len(mc_specs), "workers": workers, "scheduler": scheduler}
+    from cosim.sigdefer import deferred_sigint
+
     t0 = time.perf_counter()
     status = 0
     try:
@@ -333,14 +373,19 @@ def run_campaign(specs: Sequence[RunSpec], n: int, base_seed: int, out: Path,
     except KeyboardInterrupt:
         status = 130
     except Exception as exc:  # cluster could not start, scheduler unreachable, ...
-        print(f"cosim/run.py: error: {type(exc).__name__}: {exc}", file=sys.stderr)
+        campaign.error = f"{type(exc).__name__}: {exc}".splitlines()[0]
         status = 1
-    opts["wall_time_total_s"] = time.perf_counter() - t0
-    opts["interrupted"] = status == 130
-    try:
-        campaign.finish(opts, plots=plots and status == 0)
-    except KeyboardInterrupt:
-        return 130, campaign
+    with deferred_sigint() as sig:
+        opts["wall_time_total_s"] = time.perf_counter() - t0
+        opts["interrupted"] = status == 130
+        opts["error"] = campaign.error
+        opts["groups"] = len(specs)
+        opts["runs_finished"] = len(campaign.rows)
+        opts["seeds_run"] = seed_coverage(campaign.rows, len(specs))["ran"]
+        if campaign.rows:
+            campaign.finish(opts, plots=plots and status == 0)
+    if sig.received:
+        status = 130
     if status == 0 and any(r.status == "error" for r in campaign.rows):
         status = 1
     return status, campaign

@@ -13,7 +13,7 @@ import io
 import math
 import os
 from pathlib import Path
-from typing import Mapping, Sequence
+from typing import Callable, Mapping, Sequence
 
 from cosim.results_io import atomic_write
 from cosim.runtypes import RunResult
@@ -91,8 +91,20 @@ def _pair_figure(runs: Mapping[str, RunResult], scenario: str, name: str, kind: 
     fig.suptitle(f"{fignum}{what}: scenario {scenario} ({name}). Above: baseline, below: "
                  "L1 augmented")
     fig.tight_layout()
+    return _save(fig, out / "figures" / figure_name(scenario, kind))
+
+
+def figure_name(scenario: str, kind: str) -> str:
+    """File name of the ``kind`` (``tracking``/``controls``) figure of ``scenario``."""
+    num = SCENARIO_FIGURES.get(scenario)
     stem = f"fig{num + (kind != 'tracking'):02d}_" if num else "fig_"
-    return _save(fig, out / "figures" / f"{stem}{scenario}_{kind}.png")
+    return f"{stem}{scenario}_{kind}.png"
+
+
+def expected_figures(scenarios: Sequence[str]) -> set[str]:
+    """Names of the files :func:`plot_all` writes when ``scenarios`` have a usable run."""
+    names = {figure_name(s, k) for s in scenarios for k in ("tracking", "controls")}
+    return names | {"fig04_reference.png"} if names else set()
 
 
 def plot_scenario(runs: Mapping[str, RunResult], scenario: str, name: str,
@@ -104,18 +116,33 @@ def plot_scenario(runs: Mapping[str, RunResult], scenario: str, name: str,
     return [_pair_figure(usable, scenario, name, k, Path(out)) for k in ("tracking", "controls")]
 
 
+class PlotsInterrupted(Exception):
+    """:func:`plot_all` stopped because its ``stop`` callback said so."""
+
+
 def plot_all(results: Sequence[RunResult], out: str | os.PathLike[str],
-             names: Mapping[str, str] | None = None) -> list[Path]:
-    """Figure 4 (from the first usable run) and the per-scenario figures."""
+             names: Mapping[str, str] | None = None,
+             stop: Callable[[], bool] | None = None) -> list[Path]:
+    """Figure 4 (from the longest usable run) and the per-scenario figures.
+
+    ``stop`` is asked before every figure; when it returns True, :class:`PlotsInterrupted` is
+    raised (the figures written so far stay in ``out/figures``).
+    """
+    def check() -> None:
+        if stop is not None and stop():
+            raise PlotsInterrupted("figures interrupted")
+
     paths: list[Path] = []
     usable = [r for r in results if r.status in ("ok", "unstable") and r.data.size]
     if not usable:
         return paths
     longest = max(usable, key=lambda r: r.time[-1])
+    check()
     paths.append(plot_reference(longest, out))
     by_scen: dict[str, dict[str, RunResult]] = {}
     for r in usable:
         by_scen.setdefault(r.spec.scenario, {})[r.spec.controller] = r
     for scen, runs in by_scen.items():
+        check()
         paths += plot_scenario(runs, scen, (names or {}).get(scen, ""), out)
     return paths

@@ -58,7 +58,7 @@ def read_metrics(path: Path) -> dict[tuple[str, str, str, str], dict[str, Any]]:
     with open(path, newline="") as stream:
         for r in csv.DictReader(stream):
             key = (r["scenario"], r["controller"], r["variable"], r["metric"])
-            rows[key] = {"value": float(r["value"]), "status": r["status"],
+            rows[key] = {"value": float(r["value"] or "nan"), "status": r["status"],
                          "t_unstable": float(r["t_unstable"]) if r["t_unstable"] else None}
     return rows
 
@@ -102,11 +102,12 @@ def comparison_table(rows: Mapping, paper: Mapping) -> tuple[list[str], dict[str
                     else:
                         tally["worse"].append(f"{scen} {var} {metric}")
                 else:
-                    ours = "; ".join(f"{c} unstable at {r['t_unstable']:.2f} s"
+                    ours = "; ".join(f"{c} {_describe((r['status'], r['t_unstable']))}"
                                      for c, r in (("baseline", b), ("augmented", a))
                                      if r["status"] != "ok")
-                cell = lambda r: (_fmt(r["value"]) + ("" if r["status"] == "ok" else
-                                  f" (unstable at {r['t_unstable']:.2f} s)"))
+                cell = lambda r: ("failed" if r["status"] == "error" else _fmt(r["value"])
+                                  + ("" if r["status"] == "ok" else
+                                     f" ({_describe((r['status'], r['t_unstable']))})"))
                 lines.append(f"| {scen} | {var} [{UNITS[var]}] | {metric} | {cell(b)} | "
                              f"{cell(a)} | {ours} | {p_ratio} |")
     return lines, tally
@@ -148,7 +149,46 @@ def magnitude_lines(rows: Mapping, paper: Mapping) -> list[str]:
 
 
 def _describe(status: tuple[str, float | None]) -> str:
-    return "stable" if status[0] == "ok" else f"unstable at {status[1]:.2f} s"
+    if status[0] == "ok":
+        return "stable"
+    if status[0] == "error":
+        return "failed (error)"
+    return "unstable" + ("" if status[1] is None else f" at {status[1]:.2f} s")
+
+
+def _wall(x: Any) -> str:
+    return f"{x:.1f} s" if isinstance(x, (int, float)) and math.isfinite(x) else "-"
+
+
+def batch_lines(meta: Mapping[str, Any]) -> list[str]:
+    """The section saying what this batch was: complete or interrupted after N of M runs, the
+    batch-level error if any, and one table row per run present (status, wall time, reason)."""
+    batch = meta.get("batch", {})
+    runs = meta.get("runs", [])
+    planned = batch.get("runs_planned", len(runs))
+    state = batch.get("state", "interrupted" if meta.get("interrupted") else "complete")
+    failed = [r for r in runs if r.get("status") == "error"]
+    if state == "complete":
+        head = f"Complete: all {planned} planned run(s) finished"
+    elif state == "interrupted":
+        head = f"Interrupted (Ctrl-C) after {len(runs)} of {planned} planned run(s)"
+    else:
+        head = f"Stopped by an error after {len(runs)} of {planned} planned run(s)"
+    head += f"; {len(failed)} failed with an error." if failed else "."
+    L = ["## This batch", "", f"{head} Batch `{batch.get('id', '?')}`; every file of this "
+         "batch (metrics, time series, figures) is listed here, nothing of an earlier batch is "
+         "kept.", ""]
+    if batch.get("error"):
+        L += [f"Batch error: {batch['error']}", ""]
+    if batch.get("figures"):
+        L += [f"Figures: {batch['figures']}.", ""]
+    L += ["| Run | Status | Wall time | Time series | Reason |", "|---|---|---|---|---|"]
+    for r in runs:
+        why = (r.get("message") or "").replace("|", "/").replace("\n", " ")
+        ts = f"`{r['timeseries']}`" if r.get("timeseries") else "none"
+        L.append(f"| {r['name']} | {r['status']} | {_wall(r.get('wall_time_s'))} | {ts} | "
+                 f"{why} |")
+    return L
 
 
 def write_report(out: str | os.PathLike[str]) -> Path:
@@ -168,10 +208,9 @@ def write_report(out: str | os.PathLike[str]) -> Path:
           f"{opts.get('step')} s, horizon {opts.get('t_end')} s, seed {opts.get('seed')}; "
           f"overrides: {opts.get('overrides') or 'none'}.",
           f"- Tools: " + ", ".join(f"{k} {v}" for k, v in meta.get("tools", {}).items()) + ".",
-          "- Runs and wall times: " + ", ".join(
-              f"{r['name']} {r['status']} ({r.get('wall_time_s', float('nan')):.1f} s)"
-              for r in meta.get("runs", [])) + ".", "",
-          "| Scenario | Name | Start values (besides `seed`) |", "|---|---|---|"]
+          ""]
+    L += batch_lines(meta)
+    L += ["", "| Scenario | Name | Start values (besides `seed`) |", "|---|---|---|"]
     for scen in SCENARIOS:
         s = book.scenarios.get(scen)
         if s is None:

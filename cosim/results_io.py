@@ -3,7 +3,8 @@
 
 - ``OUT/timeseries/<name>.csv``: quoted header, first column ``time``, then :data:`TIMESERIES_COLUMNS`
   and the augmentation signals present, one row per logged step.
-- ``OUT/metrics.csv`` and ``OUT/metrics.md`` (see :mod:`cosim.metrics`).
+- ``OUT/metrics.csv`` and ``OUT/metrics.md`` (see :mod:`cosim.metrics`); a run that ended in
+  ``error`` has its four rows with value ``nan`` and status ``error``.
 - ``OUT/run_metadata.json``: tool versions, FMU GUIDs, seeds, scheme, engine, wall time per run.
 """
 
@@ -11,6 +12,7 @@ from __future__ import annotations
 
 import io
 import json
+import math
 import os
 import platform
 import sys
@@ -21,6 +23,7 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
+from cosim.metrics import METRICS, VARIABLES, MetricRow
 from cosim.runtypes import RunResult
 
 #: Columns every time series has (SPEC section 6), after ``time``.
@@ -81,6 +84,12 @@ def timeseries_csv(result: RunResult, full: bool = False) -> str:
     return buf.getvalue()
 
 
+def has_timeseries(result: RunResult) -> bool:
+    """True if ``result`` gets a time-series file (it logged at least one row; a run that failed
+    part-way keeps its data up to the failure)."""
+    return result.data.ndim == 2 and result.data.shape[0] > 0 and result.data.size > 0
+
+
 def write_timeseries(out: str | os.PathLike[str], result: RunResult, full: bool = False) -> Path:
     """Write ``OUT/timeseries/<name>.csv``."""
     return atomic_write(Path(out) / "timeseries" / f"{result.spec.name}.csv",
@@ -118,6 +127,7 @@ def run_record(result: RunResult) -> dict[str, Any]:
         "step": s.step, "dropped_components": list(s.drop),
         "wall_time_s": info.pop("wall_time_s", None), "steps": info.pop("steps", None),
         "fmu_guids": info.pop("guids", {}), "calculated": result.calculated,
+        "timeseries": f"timeseries/{s.name}.csv" if has_timeseries(result) else None,
         "fmu_messages": result.fmu_messages[:50], **_jsonable(info),
     }
 
@@ -140,12 +150,23 @@ def write_metadata(out: str | os.PathLike[str], results: Iterable[RunResult],
     return atomic_write(Path(out) / "run_metadata.json", json.dumps(doc, indent=2) + "\n")
 
 
+def error_rows(result: RunResult) -> list[MetricRow]:
+    """The four ``metrics.csv`` rows of a run that ended in ``error``: value NaN, status
+    ``error``, no ``t_unstable`` (the reason is in ``metrics.md``, ``run_metadata.json`` and the
+    README); none for any other status."""
+    if result.status != "error":
+        return []
+    return [MetricRow(result.spec.scenario, result.spec.controller, var, metric, math.nan,
+                      "error", None) for var, _ref, _scale, _unit in VARIABLES for metric in METRICS]
+
+
 def write_metrics(out: str | os.PathLike[str], results: Sequence[RunResult],
                   paper: Mapping[str, Any] | None = None) -> tuple[Path, Path]:
     """Write ``OUT/metrics.csv`` and ``OUT/metrics.md`` for the given runs."""
     from cosim.metrics import metrics_csv, metrics_markdown, run_metrics
 
     rows = [row for r in results for row in run_metrics(r)]
+    failed = [row for r in results for row in error_rows(r)]
     failures = {r.spec.name: r.message for r in results if r.status == "error"}
     if paper is None:
         try:
@@ -154,5 +175,5 @@ def write_metrics(out: str | os.PathLike[str], results: Sequence[RunResult],
             paper = load_paper_results()
         except Exception:  # the tables are a comparison aid, not required
             paper = {}
-    return (atomic_write(Path(out) / "metrics.csv", metrics_csv(rows)),
+    return (atomic_write(Path(out) / "metrics.csv", metrics_csv(rows + failed)),
             atomic_write(Path(out) / "metrics.md", metrics_markdown(rows, paper, failures)))

@@ -7,9 +7,11 @@ Usage (from the repository root)::
     python cosim/run.py --engine direct --scheme jacobi --set HypersonicVehicle.substeps=8
     python cosim/run.py --monte-carlo 50 --seed 1000 --out results   # OUT/montecarlo/
 
-Exit status: 0 when every run finished (``ok`` or ``unstable``), 1 when a run failed with an error,
-2 for bad options or an unusable system (one-line message on stderr), 130 on Ctrl-C (what finished
-is saved).
+Exit status: 0 when every run finished (``ok`` or ``unstable``), 1 when a run failed with an error
+or the batch stopped on an error (cluster, writing), 2 for bad options, an unusable system or an
+unusable ``--out`` (one-line message on stderr, nothing simulated), 130 on Ctrl-C (what finished is
+saved). The output directory is replaced as a whole at the end of a batch (:mod:`cosim.output_dir`,
+:mod:`cosim.batch`).
 """
 
 from __future__ import annotations
@@ -17,14 +19,13 @@ from __future__ import annotations
 import argparse
 import logging
 import sys
-import time
 from pathlib import Path
 from typing import Any, NoReturn, Sequence
 
 if __package__ in (None, ""):  # run as a script: make the repository root importable
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from cosim.runtypes import ENGINES, SCHEMES, ConfigError, RunResult, RunSpec  # noqa: E402
+from cosim.runtypes import ENGINES, SCHEMES, ConfigError, RunSpec  # noqa: E402
 from cosim.scenarios import ScenarioError, load_scenarios  # noqa: E402
 from cosim.schedule import parse_value, resolve_start_values, split_target  # noqa: E402
 from cosim.ssp import SSPError  # noqa: E402
@@ -143,32 +144,41 @@ def plan(args: argparse.Namespace) -> tuple[list[RunSpec], dict[str, Any]]:
     return specs, options
 
 
-def finish(out: Path, results: Sequence[RunResult], options: dict[str, Any], plots: bool,
-           interrupted: bool = False) -> None:
-    """Write metrics (CSV, Markdown), metadata and, unless disabled, the figures."""
-    from cosim.results_io import write_metadata, write_metrics
-
-    write_metrics(out, results)
-    write_metadata(out, results, {"options": options, "interrupted": interrupted})
-    if results:
-        from cosim.report import write_report
-
-        write_report(out)
-    if plots and results:
-        from cosim.plots import plot_all
-
-        plot_all(results, out, options.get("scenario_names"))
+def _refuse_seed_override(overrides: Sequence[str]) -> None:
+    """``--set C.seed=N`` would run seed N while every record says ``--seed``: refused."""
+    for item in overrides:
+        target, eq, raw = item.partition("=")
+        if eq and target.strip().endswith(".seed"):
+            raise UsageError(f"--set {item}: the seed is set with --seed {raw.strip()} (it goes "
+                             "to every component with a seed and is recorded as the run's seed)")
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point; returns the exit status."""
+    """Entry point; returns the exit status (module docstring, ``cosim/README.md``).
+
+    The batch runs inside a private temporary root (:class:`cosim.scratch.ScratchRoot`, removed on
+    every exit path) and writes through the output model of :mod:`cosim.output_dir`.
+    """
+    from cosim.scratch import ScratchRoot
+
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    try:
+        with ScratchRoot():
+            return _main(argv)
+    except KeyboardInterrupt:  # between the batch's own handlers: nothing was committed
+        print("cosim/run.py: interrupted; nothing written", file=sys.stderr)
+        return 130
+
+
+def _main(argv: Sequence[str] | None) -> int:
     prog = "cosim/run.py"
     from cosim.execution import install_interrupt_flag
+    from cosim.output_dir import OutputError
 
     install_interrupt_flag()
     try:
         args = build_parser().parse_args(argv)
+        _refuse_seed_override(args.overrides)
         specs, options = plan(args)
     except (UsageError, ConfigError, SSPError, ScenarioError) as exc:
         print(f"{prog}: error: {exc}", file=sys.stderr)
@@ -176,62 +186,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"{prog}: interrupted", file=sys.stderr)
         return 130
-    out = Path(args.out)
-    if args.monte_carlo is not None:  # runs.csv, summary.md, box plots under OUT/montecarlo
-        from cosim.montecarlo import run_campaign
+    from cosim.batch import run_campaign_batch, run_matrix
 
-        status, campaign = run_campaign(specs, args.monte_carlo, options["seed"], out, options,
-                                        workers=args.workers, scheduler=args.scheduler,
-                                        plots=not args.no_plots)
-        n_err = sum(r.status == "error" for r in campaign.rows)
-        print(f"{len(campaign.rows)} Monte-Carlo run(s)"
-              + (" (interrupted)" if status == 130 else "")
-              + f"; results in {campaign.out}" + (f"; {n_err} failed" if n_err else ""),
-              file=sys.stderr)
-        return status
-    from cosim.execution import execute
-    from cosim.results_io import write_timeseries
-
-    done: list[RunResult] = []
-
-    def on_result(res: RunResult) -> None:
-        done.append(res)
-        if res.data.size:
-            write_timeseries(out, res, full=args.full_timeseries)
-        line = f"{res.spec.name}: {res.status}"
-        if res.message:
-            line += f" ({res.message})"
-        wall = res.info.get("wall_time_s")
-        if wall is not None:
-            line += f" [{wall:.1f} s]"
-        from tqdm import tqdm
-
-        tqdm.write(line, file=sys.stderr)
-
-    t0 = time.perf_counter()
     try:
-        execute(specs, workers=args.workers, scheduler=args.scheduler, progress=True,
-                on_result=on_result)
-    except KeyboardInterrupt:
-        finish(out, done, options, plots=False, interrupted=True)
-        print(f"{prog}: interrupted; saved {len(done)} finished run(s) in {out}", file=sys.stderr)
-        return 130
-    except Exception as exc:  # cluster could not start, scheduler unreachable, ...
-        finish(out, done, options, plots=False)
-        print(f"{prog}: error: {type(exc).__name__}: {exc}", file=sys.stderr)
-        return 1
-    order = {s.name: i for i, s in enumerate(specs)}
-    done.sort(key=lambda r: order.get(r.spec.name, 0))
-    options["wall_time_total_s"] = time.perf_counter() - t0
-    try:
-        finish(out, done, options, plots=not args.no_plots)
-    except KeyboardInterrupt:
-        print(f"{prog}: interrupted while writing results", file=sys.stderr)
-        return 130
-    failed = [r for r in done if r.status == "error"]
-    print(f"{len(done)} run(s) in {options['wall_time_total_s']:.1f} s; results in {out}"
-          + (f"; {len(failed)} failed" if failed else ""), file=sys.stderr)
-    return 1 if failed else 0
+        if args.monte_carlo is not None:  # runs.csv, summary.md, box plots under OUT/montecarlo
+            return run_campaign_batch(specs, args.monte_carlo, options["seed"], options,
+                                      args.out, workers=args.workers, scheduler=args.scheduler,
+                                      plots=not args.no_plots, prog=prog, protect=[REPO_ROOT])
+        return run_matrix(specs, options, args.out, workers=args.workers,
+                          scheduler=args.scheduler, plots=not args.no_plots,
+                          full_timeseries=args.full_timeseries, prog=prog, protect=[REPO_ROOT])
+    except OutputError as exc:
+        print(f"{prog}: error: {exc}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

@@ -409,13 +409,11 @@ def run_loop(schedule: Schedule, steppers: Sequence[Callable[[float], None]], si
                 bad = [schedule.names[i] for i in range(L) if not math.isfinite(sig[i])]
                 return _stop(data, k, S, "unstable", f"non-finite {', '.join(bad[:4])}", h)
             if check_a and not abs(sig[ia]) <= amax:
-                return _stop(data, k, S, "unstable",
-                             f"|alpha| = {math.degrees(abs(sig[ia])):.3g} deg > "
-                             f"{spec.envelope.alpha_max_deg:g} deg", h)
+                return _stop(data, k, S, "unstable", "|alpha| = " + exceeds(
+                    math.degrees(abs(sig[ia])), spec.envelope.alpha_max_deg, "deg", 3), h)
             if check_v and not abs(sig[iv] - sig[ir]) <= vmax:
-                return _stop(data, k, S, "unstable",
-                             f"|V - V_ref| = {abs(sig[iv] - sig[ir]):.4g} ft/s > "
-                             f"{vmax:g} ft/s", h)
+                return _stop(data, k, S, "unstable", "|V - V_ref| = " + exceeds(
+                    abs(sig[iv] - sig[ir]), vmax, "ft/s"), h)
             if progress is not None and k % every == 0:
                 progress(k)
     except StepError as exc:
@@ -426,6 +424,17 @@ def run_loop(schedule: Schedule, steppers: Sequence[Callable[[float], None]], si
     if progress is not None:
         progress(n)
     return LoopOutcome(n + 1, "ok")
+
+
+def exceeds(value: float, limit: float, unit: str, digits: int = 4) -> str:
+    """``"<value> <unit> > <limit> <unit>"`` with as many digits as it takes for the two numbers
+    to read differently (``20.00004 deg > 20 deg``, never ``20 deg > 20 deg``; SPEC section 6,
+    envelope)."""
+    for digits in range(digits, 18):
+        v, lim = f"{value:.{digits}g}", f"{limit:.{digits}g}"
+        if v != lim:
+            break
+    return f"{v} {unit} > {lim} {unit}"
 
 
 def _stop(data: np.ndarray, k: int, S: int, status: str, why: str, h: float) -> LoopOutcome:

@@ -1,0 +1,241 @@
+"""One scenario-matrix batch: execute the runs, write their files, replace ``--out`` at the end.
+
+The output model is :mod:`cosim.output_dir`. In short: every file goes to a private staging
+directory; time series as each run arrives, the rest when the batch ends; the staging directory then
+replaces the batch's own files in ``--out`` at once. How the batch ends decides what is committed:
+
+===============================  ==========================================================  ====
+ending                           ``--out`` afterwards                                        exit
+===============================  ==========================================================  ====
+all runs finished ok/unstable    this batch, ``state = complete``                            0
+some runs ended in ``error``     this batch, their rows ``status = error`` with the reason   1
+Ctrl-C after N of M runs         this batch's N runs, ``state = interrupted``, no figures    130
+batch error (cluster lost, ...)  this batch's N runs, ``state = failed`` with the reason     1
+no run finished (Ctrl-C, error)  unchanged: the previous batch stays whole                   130/1
+writing failed (disk full, ...)  unchanged                                                   1
+===============================  ==========================================================  ====
+
+``run_metadata.json["batch"]`` and the README's section "This batch" say which it was. A run is
+listed (``metrics.csv``, metadata, README) exactly when its time series, if it has data, is in the
+staging directory: files are reconciled with the list of finished runs just before the commit, so a
+Ctrl-C between writing a time series and recording its run cannot make them disagree.
+"""
+
+from __future__ import annotations
+
+import shutil
+import sys
+import time
+import uuid
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+from cosim.output_dir import MATRIX_OWNED, BatchOutput
+from cosim.runtypes import RunResult, RunSpec
+from cosim.sigdefer import DeferredSigint, deferred_sigint
+
+
+def _say(line: str) -> None:
+    try:
+        from tqdm import tqdm
+
+        tqdm.write(line, file=sys.stderr)
+    except Exception:  # progress output must never fail a batch
+        print(line, file=sys.stderr)
+
+
+def run_line(res: RunResult) -> str:
+    """The one-line progress report of a finished run."""
+    line = f"{res.spec.name}: {res.status}"
+    if res.message:
+        line += f" ({res.message})"
+    wall = res.info.get("wall_time_s")
+    if isinstance(wall, (int, float)):
+        line += f" [{wall:.1f} s]"
+    return line
+
+
+def reconcile_timeseries(stage: Path, done: Sequence[RunResult], full: bool) -> None:
+    """Make ``stage/timeseries`` hold exactly one file per finished run that has data."""
+    from cosim.results_io import has_timeseries, write_timeseries
+
+    wanted = {f"{r.spec.name}.csv": r for r in done if has_timeseries(r)}
+    ts = stage / "timeseries"
+    if ts.is_dir():
+        for p in ts.iterdir():
+            if p.name not in wanted:
+                p.unlink()
+    for name, r in wanted.items():
+        if not (ts / name).is_file():
+            write_timeseries(stage, r, full=full)
+
+
+def _figures(stage: Path, done: Sequence[RunResult], options: dict[str, Any],
+             sig: DeferredSigint) -> str:
+    from cosim.plots import PlotsInterrupted, plot_all
+
+    try:
+        paths = plot_all(done, stage, options.get("scenario_names"), stop=lambda: sig.received)
+    except PlotsInterrupted:
+        shutil.rmtree(stage / "figures", ignore_errors=True)
+        return "not written (interrupted while plotting)"
+    except Exception as exc:  # a figure must not cost the tables
+        shutil.rmtree(stage / "figures", ignore_errors=True)
+        return f"not written (plotting failed: {type(exc).__name__}: {exc})"
+    return f"{len(paths)} written" if paths else "none (no run with data)"
+
+
+def write_batch(bo: BatchOutput, done: Sequence[RunResult], options: dict[str, Any],
+                batch: dict[str, Any], *, plots: bool, full: bool, sig: DeferredSigint) -> None:
+    """Write tables, metadata, figures and README into the staging directory and commit it.
+
+    ``batch`` (``run_metadata.json["batch"]``) gets its ``figures`` entry here.
+    """
+    from cosim.report import write_report
+    from cosim.results_io import write_metadata, write_metrics
+
+    stage = bo.staging
+    reconcile_timeseries(stage, done, full)
+    if not plots:
+        batch["figures"] = "not written (--no-plots)"
+    elif batch["state"] != "complete":
+        batch["figures"] = f"not written (batch {batch['state']})"
+    else:
+        batch["figures"] = _figures(stage, done, options, sig)
+    write_metrics(stage, done)
+    write_metadata(stage, done, {"options": options, "batch": batch,
+                                 "interrupted": batch["state"] == "interrupted"})
+    bo.carry_over()
+    write_report(stage)
+    bo.commit()
+
+
+def run_matrix(specs: Sequence[RunSpec], options: dict[str, Any], out: str | Path, *,
+               workers: int | None, scheduler: str | None, plots: bool, full_timeseries: bool,
+               prog: str = "cosim/run.py", protect: Sequence[str | Path] = (),
+               execute: Callable[..., Any] | None = None) -> int:
+    """Run the batch ``specs`` into ``out`` (see the module docstring); returns the exit status.
+
+    Raises
+    ------
+    cosim.output_dir.OutputError
+        ``out`` cannot be used (checked before any simulation).
+    """
+    from cosim.results_io import write_timeseries
+
+    if execute is None:
+        from cosim.execution import execute
+    batch: dict[str, Any] = {"id": uuid.uuid4().hex[:12], "runs_planned": len(specs),
+                             "state": "complete", "error": ""}
+    with BatchOutput(out, MATRIX_OWNED, protect=protect) as bo:
+        done: list[RunResult] = []
+
+        def on_result(res: RunResult) -> None:
+            if res.data.size:
+                write_timeseries(bo.staging, res, full=full_timeseries)
+            done.append(res)
+            _say(run_line(res))
+
+        t0 = time.perf_counter()
+        try:
+            execute(specs, workers=workers, scheduler=scheduler, progress=True,
+                    on_result=on_result)
+        except KeyboardInterrupt:
+            batch["state"] = "interrupted"
+        except Exception as exc:  # cluster could not start, scheduler unreachable or lost, ...
+            batch["state"] = "failed"
+            batch["error"] = f"{type(exc).__name__}: {exc}".splitlines()[0]
+        with deferred_sigint() as sig:
+            if not done:
+                bo.discard()
+                if batch["state"] == "failed":
+                    print(f"{prog}: error: {batch['error']}; no run finished, {out} left "
+                          "unchanged", file=sys.stderr)
+                    return 1
+                print(f"{prog}: interrupted before any run finished; {out} left unchanged",
+                      file=sys.stderr)
+                return 130
+            order = {s.name: i for i, s in enumerate(specs)}
+            done.sort(key=lambda r: order.get(r.spec.name, len(order)))
+            options = {**options, "wall_time_total_s": time.perf_counter() - t0}
+            batch["runs_finished"] = len(done)
+            batch["runs_failed"] = sum(r.status == "error" for r in done)
+            try:
+                write_batch(bo, done, options, batch, plots=plots, full=full_timeseries,
+                            sig=sig)
+            except Exception as exc:  # disk full, permissions changed under us, ...
+                bo.discard()
+                print(f"{prog}: error: cannot write the results: {type(exc).__name__}: {exc}; "
+                      f"{out} left unchanged", file=sys.stderr)
+                return 1
+        n_failed = batch["runs_failed"]
+        if batch["state"] == "interrupted" or sig.received:
+            print(f"{prog}: interrupted; saved {len(done)} of {len(specs)} run(s) in {out}"
+                  + (f"; {n_failed} failed" if n_failed else ""), file=sys.stderr)
+            return 130
+        if batch["state"] == "failed":
+            print(f"{prog}: error: {batch['error']}; saved {len(done)} of {len(specs)} run(s) in "
+                  f"{out}", file=sys.stderr)
+            return 1
+        print(f"{len(done)} run(s) in {options['wall_time_total_s']:.1f} s; results in {out}"
+              + (f"; {n_failed} failed" if n_failed else ""), file=sys.stderr)
+        return 1 if n_failed else 0
+
+
+def run_campaign_batch(specs: Sequence[RunSpec], n: int, base_seed: int,
+                       options: dict[str, Any], out: str | Path, *, workers: int | None,
+                       scheduler: str | None, plots: bool, prog: str = "cosim/run.py",
+                       protect: Sequence[str | Path] = ()) -> int:
+    """A Monte-Carlo campaign (:func:`cosim.montecarlo.run_campaign`) as one batch that owns
+    ``out/montecarlo`` (:data:`cosim.output_dir.CAMPAIGN_OWNED`); returns the exit status.
+
+    The campaign is staged like a matrix batch; when the kept matrix files are present the README
+    is re-rendered, so that its campaign section is this campaign's summary.
+
+    Raises
+    ------
+    cosim.output_dir.OutputError
+        ``out`` cannot be used (checked before any simulation).
+    """
+    from cosim.montecarlo import run_campaign
+    from cosim.output_dir import CAMPAIGN_OWNED
+    from cosim.report import write_report
+
+    with BatchOutput(out, CAMPAIGN_OWNED, protect=protect) as bo:
+        status, campaign = run_campaign(specs, n, base_seed, bo.staging, options,
+                                        workers=workers, scheduler=scheduler, plots=plots)
+        where = Path(out) / "montecarlo"
+        with deferred_sigint() as sig:
+            if not campaign.rows:
+                bo.discard()
+                if campaign.error:
+                    print(f"{prog}: error: {campaign.error}; no run finished, {where} left "
+                          "unchanged", file=sys.stderr)
+                    return 1
+                print(f"{prog}: interrupted before any run finished; {where} left unchanged",
+                      file=sys.stderr)
+                return 130
+            try:
+                bo.carry_over()
+                stage = bo.staging
+                if (stage / "metrics.csv").is_file() and (stage / "run_metadata.json").is_file():
+                    try:
+                        write_report(stage)
+                    except Exception as exc:  # an old matrix batch we cannot read: keep its README
+                        _say(f"{prog}: warning: README.md not re-rendered: "
+                             f"{type(exc).__name__}: {exc}")
+                bo.commit()
+            except Exception as exc:
+                bo.discard()
+                print(f"{prog}: error: cannot write the results: {type(exc).__name__}: {exc}; "
+                      f"{where} left unchanged", file=sys.stderr)
+                return 1
+        if sig.received:
+            status = 130
+        n_err = sum(r.status == "error" for r in campaign.rows)
+        planned = len(specs) * n
+        head = (f"{prog}: interrupted; " if status == 130 else
+                f"{prog}: error: {campaign.error}; " if campaign.error else "")
+        print(f"{head}{len(campaign.rows)} of {planned} Monte-Carlo run(s); results in {where}"
+              + (f"; {n_err} failed" if n_err else ""), file=sys.stderr)
+        return status

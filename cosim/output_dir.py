@@ -1,0 +1,266 @@
+"""The output model of the master: a batch replaces the files it owns in ``--out`` all at once.
+
+A *batch* is one invocation of ``cosim/run.py``. It never writes into ``OUT`` itself:
+
+1. :meth:`BatchOutput.open` checks ``OUT`` (a directory or absent, not a file, not an ancestor of
+   the working directory or the repository), takes the lock ``.<name>.lock`` beside ``OUT``
+   (``flock`` plus the holder's pid; a second batch into the same ``OUT`` is refused, the lock of
+   a dead process is taken over because the kernel drops its ``flock``) and creates the staging
+   directory ``.<name>.staging-<pid>`` beside ``OUT``, on the same file system.
+2. The batch writes everything into :attr:`BatchOutput.staging`.
+3. :meth:`BatchOutput.carry_over` hard-links (or copies) into the staging directory every entry of
+   the old ``OUT`` the batch does *not* own: a matrix batch owns :data:`MATRIX_OWNED`, a
+   Monte-Carlo campaign :data:`CAMPAIGN_OWNED`; files of other commands (``performance.md``,
+   ``design.md``) and of the other kind of batch are kept.
+4. :meth:`BatchOutput.commit` swaps the staging directory and ``OUT`` in one ``renameat2``
+   ``RENAME_EXCHANGE`` call (fallback where the kernel or file system lacks it: two renames) and
+   removes the old content. A batch that is abandoned (:meth:`BatchOutput.discard`, e.g. no run
+   finished) leaves ``OUT`` untouched.
+
+So after any ending, ``OUT`` holds exactly one batch's files (plus the kept files of other
+commands), never a mixture. A staging directory left by a killed process (``SIGKILL``) is removed by
+the next batch that takes the lock.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import errno
+import fcntl
+import logging
+import os
+import shutil
+from pathlib import Path
+from typing import Iterable
+
+log = logging.getLogger("cosim.output_dir")
+
+#: Entries of ``OUT`` a scenario-matrix batch owns (replaced as a whole; SPEC section 6).
+MATRIX_OWNED: frozenset[str] = frozenset(
+    {"metrics.csv", "metrics.md", "run_metadata.json", "README.md", "timeseries", "figures"})
+#: Entries of ``OUT`` a Monte-Carlo campaign owns (``README.md`` is re-rendered from the kept
+#: matrix files when they are present, so that its campaign section matches).
+CAMPAIGN_OWNED: frozenset[str] = frozenset({"montecarlo"})
+
+_RENAME_EXCHANGE = 2
+_AT_FDCWD = -100
+
+
+class OutputError(Exception):
+    """``--out`` cannot be used (a file, not writable, locked by another batch, ...)."""
+
+
+class OutputBusy(OutputError):
+    """Another live batch holds the lock of the same ``--out``."""
+
+
+def _exchange(a: Path, b: Path) -> bool:
+    """Atomically swap the paths ``a`` and ``b`` (both exist); False if the system cannot."""
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        fn = libc.renameat2
+    except (OSError, AttributeError):
+        return False
+    fn.argtypes = [ctypes.c_int, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p, ctypes.c_uint]
+    if fn(_AT_FDCWD, os.fsencode(a), _AT_FDCWD, os.fsencode(b), _RENAME_EXCHANGE) == 0:
+        return True
+    err = ctypes.get_errno()
+    if err in (errno.ENOSYS, errno.EINVAL, errno.ENOTSUP, errno.EOPNOTSUPP):
+        return False
+    raise OSError(err, os.strerror(err), str(b))
+
+
+def _link_tree(src: Path, dst: Path) -> None:
+    """Recreate ``src`` at ``dst``: directories made, files hard-linked (copied if that fails)."""
+    if src.is_symlink():
+        os.symlink(os.readlink(src), dst)
+    elif src.is_dir():
+        dst.mkdir()
+        shutil.copystat(src, dst)
+        for child in src.iterdir():
+            _link_tree(child, dst / child.name)
+    else:
+        try:
+            os.link(src, dst)
+        except OSError:
+            shutil.copy2(src, dst)
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def _describe(exc: OSError) -> str:
+    return exc.strerror or type(exc).__name__
+
+
+class BatchOutput:
+    """Staging directory, lock and atomic replacement of one batch's output (module docstring).
+
+    Parameters
+    ----------
+    out : path-like
+        The ``--out`` directory as given.
+    owned : iterable of str
+        Names of the top-level entries of ``out`` this batch replaces.
+    protect : iterable of path-like
+        Directories ``out`` must not be or contain (default: the working directory).
+
+    Use as a context manager: ``__exit__`` discards the staging directory unless
+    :meth:`commit` ran, and releases the lock.
+    """
+
+    def __init__(self, out: str | os.PathLike[str], owned: Iterable[str],
+                 protect: Iterable[str | os.PathLike[str]] = ()) -> None:
+        self.given = str(out)
+        self.target = Path(os.path.realpath(os.path.abspath(out)))
+        self.owned = frozenset(owned)
+        self.protect = [Path(os.path.realpath(p)) for p in (*protect, os.getcwd())]
+        name = self.target.name or "out"
+        self.lock_path = self.target.parent / f".{name}.lock"
+        self._staging_prefix = f".{name}.staging-"
+        self.staging = self.target.parent / f"{self._staging_prefix}{os.getpid()}"
+        self._fd: int | None = None
+        self.committed = False
+
+    # -- opening ------------------------------------------------------------------------------
+
+    def _fail(self, why: str) -> OutputError:
+        return OutputError(f"--out {self.given}: {why}")
+
+    def _check_target(self) -> None:
+        t = self.target
+        if t.exists() and not t.is_dir():
+            raise self._fail("is a file, not a directory")
+        for p in self.protect:
+            if p == t or t in p.parents:
+                raise self._fail(f"contains {p}, which a batch must not replace; give a "
+                                 "directory of its own")
+        try:
+            t.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise self._fail(f"cannot create {t.parent}: {_describe(exc)}") from None
+        if t.exists() and not os.access(t, os.W_OK | os.X_OK):
+            raise self._fail("not writable (permission denied)")
+
+    def _lock(self) -> None:
+        for _attempt in range(20):
+            try:
+                fd = os.open(self.lock_path, os.O_RDWR | os.O_CREAT, 0o644)
+            except OSError as exc:
+                raise self._fail(f"cannot write in {self.lock_path.parent}: "
+                                 f"{_describe(exc)}") from None
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                holder = os.pread(fd, 64, 0).decode("ascii", "replace").strip() or "unknown"
+                os.close(fd)
+                raise OutputBusy(f"--out {self.given}: another batch is writing it (pid "
+                                 f"{holder}, lock {self.lock_path}); wait until it ends") from None
+            except OSError as exc:
+                os.close(fd)
+                raise self._fail(f"cannot lock {self.lock_path}: {_describe(exc)}") from None
+            try:  # the holder we waited for may have unlinked the file: lock the current one
+                same = os.fstat(fd).st_ino == os.stat(self.lock_path).st_ino
+            except FileNotFoundError:
+                same = False
+            if same:
+                old = os.pread(fd, 64, 0).decode("ascii", "replace").strip()
+                if old and old != str(os.getpid()):
+                    log.info("took over the lock of pid %s (%s)", old,
+                             "alive" if old.isdigit() and _pid_alive(int(old)) else "dead")
+                os.ftruncate(fd, 0)
+                os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+                self._fd = fd
+                return
+            os.close(fd)
+        raise self._fail(f"cannot lock {self.lock_path}: it keeps being replaced")
+
+    def _remove_stale(self) -> None:
+        for p in self.target.parent.glob(f"{self._staging_prefix}*"):
+            shutil.rmtree(p, ignore_errors=True)  # we hold the lock: nobody else stages now
+
+    def open(self) -> "BatchOutput":
+        """Check ``out``, take the lock, create an empty staging directory.
+
+        Raises
+        ------
+        OutputError
+            ``out`` is a file, a protected directory, not writable, or (:class:`OutputBusy`)
+            locked by another live batch.
+        """
+        self._check_target()
+        self._lock()
+        try:
+            self._remove_stale()
+            self.staging.mkdir()
+        except OSError as exc:
+            self.close()
+            raise self._fail(f"cannot create {self.staging}: {_describe(exc)}") from None
+        return self
+
+    def __enter__(self) -> "BatchOutput":
+        return self.open()
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # -- ending -------------------------------------------------------------------------------
+
+    def carry_over(self) -> list[str]:
+        """Link the entries of the old ``out`` that this batch does not own into the staging
+        directory (temporary ``.*.tmp`` files of interrupted writers are dropped); returns their
+        names."""
+        kept = []
+        if not self.target.is_dir():
+            return kept
+        for child in sorted(self.target.iterdir()):
+            if child.name in self.owned or (child.name.startswith(".")
+                                            and child.name.endswith(".tmp")):
+                continue
+            dst = self.staging / child.name
+            if dst.exists() or dst.is_symlink():
+                continue
+            _link_tree(child, dst)
+            kept.append(child.name)
+        return kept
+
+    def commit(self) -> None:
+        """Make the staging directory ``out`` (atomically where the system allows), remove the
+        old content."""
+        if self.committed:
+            return
+        t, s = self.target, self.staging
+        if not t.exists():
+            os.rename(s, t)
+        elif _exchange(s, t):
+            shutil.rmtree(s, ignore_errors=True)
+        else:  # no RENAME_EXCHANGE: a short window in which ``out`` does not exist
+            old = t.parent / f"{self._staging_prefix}{os.getpid()}-old"
+            os.rename(t, old)
+            os.rename(s, t)
+            shutil.rmtree(old, ignore_errors=True)
+        self.committed = True
+
+    def discard(self) -> None:
+        """Remove the staging directory; ``out`` stays as it was."""
+        if not self.committed:
+            shutil.rmtree(self.staging, ignore_errors=True)
+
+    def close(self) -> None:
+        """Discard unless committed, then release the lock (idempotent)."""
+        self.discard()
+        if self._fd is not None:
+            try:
+                os.unlink(self.lock_path)
+            except OSError:
+                pass
+            os.close(self._fd)
+            self._fd = None
+
