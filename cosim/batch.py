@@ -177,9 +177,15 @@ def run_matrix(specs: Sequence[RunSpec], options: dict[str, Any], out: str | Pat
             print(f"{prog}: error: {batch['error']}; saved {len(done)} of {len(specs)} run(s) in "
                   f"{out}", file=sys.stderr)
             return 1
-        print(f"{len(done)} run(s) in {options['wall_time_total_s']:.1f} s; results in {out}"
-              + (f"; {n_failed} failed" if n_failed else ""), file=sys.stderr)
-        return 1 if n_failed else 0
+        if n_failed:
+            first = next(r for r in done if r.status == "error")
+            print(f"{prog}: error: {n_failed} of {len(done)} run(s) failed, first "
+                  f"{first.spec.name}: {first.message.splitlines()[0] if first.message else '?'}; "
+                  f"results in {out}", file=sys.stderr)
+            return 1
+        print(f"{len(done)} run(s) in {options['wall_time_total_s']:.1f} s; results in {out}",
+              file=sys.stderr)
+        return 0
 
 
 def run_campaign_batch(specs: Sequence[RunSpec], n: int, base_seed: int,

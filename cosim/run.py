@@ -16,11 +16,20 @@ saved). The output directory is replaced as a whole at the end of a batch (:mod:
 
 from __future__ import annotations
 
-import argparse
-import logging
+import signal
 import sys
-from pathlib import Path
-from typing import Any, NoReturn, Sequence
+
+if __name__ == "__main__":  # Ctrl-C before main() installs its handler: quiet exit 130
+    def _early_sigint(signum: int, frame: object) -> None:
+        sys.stderr.write("cosim/run.py: interrupted during start-up; nothing written\n")
+        raise SystemExit(130)
+
+    signal.signal(signal.SIGINT, _early_sigint)
+
+import argparse  # noqa: E402
+import logging  # noqa: E402
+from pathlib import Path  # noqa: E402
+from typing import Any, NoReturn, Sequence  # noqa: E402
 
 if __package__ in (None, ""):  # run as a script: make the repository root importable
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
@@ -159,9 +168,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     The batch runs inside a private temporary root (:class:`cosim.scratch.ScratchRoot`, removed on
     every exit path) and writes through the output model of :mod:`cosim.output_dir`.
     """
+    from cosim.execution import install_interrupt_flag
     from cosim.scratch import ScratchRoot
 
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    install_interrupt_flag()
     try:
         with ScratchRoot():
             return _main(argv)
@@ -172,10 +183,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 def _main(argv: Sequence[str] | None) -> int:
     prog = "cosim/run.py"
-    from cosim.execution import install_interrupt_flag
     from cosim.output_dir import OutputError
 
-    install_interrupt_flag()
     try:
         args = build_parser().parse_args(argv)
         _refuse_seed_override(args.overrides)
@@ -202,7 +211,9 @@ def _main(argv: Sequence[str] | None) -> int:
 
 
 if __name__ == "__main__":
+    _status = main()
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the batch has ended: a late Ctrl-C changes nothing
     from hsvl1.fmi_host import exit_without_teardown
 
     # PythonFMU 0.7.0 can abort at process exit (hsvl1/fmi_host.py); leave without C teardown.
-    exit_without_teardown(main())
+    exit_without_teardown(_status)
