@@ -142,6 +142,11 @@ class BatchOutput:
             if p == t or t in p.parents:
                 raise self._fail(f"contains {p}, which a batch must not replace; give a "
                                  "directory of its own")
+        for anc in t.parents:
+            if anc.exists():
+                if not anc.is_dir():
+                    raise self._fail(f"cannot create it below {anc}, which is a file")
+                break
         try:
             t.parent.mkdir(parents=True, exist_ok=True)
         except OSError as exc:

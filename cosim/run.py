@@ -211,9 +211,9 @@ def _main(argv: Sequence[str] | None) -> int:
 
 
 if __name__ == "__main__":
+    from hsvl1.fmi_host import exit_without_teardown  # before main(): FMUs put their own hsvl1 copy
+    #                                                   on sys.path, in the scratch main() removes
     _status = main()
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the batch has ended: a late Ctrl-C changes nothing
-    from hsvl1.fmi_host import exit_without_teardown
-
     # PythonFMU 0.7.0 can abort at process exit (hsvl1/fmi_host.py); leave without C teardown.
     exit_without_teardown(_status)
