@@ -126,7 +126,9 @@ def pattern_lines(rows: Mapping, paper: Mapping) -> list[str]:
                   f"augmented {word[_paper_status(paper, 'augmented', scen)]}")
         same = (sb[0] == _paper_status(paper, "baseline", scen)
                 and sa[0] == _paper_status(paper, "augmented", scen))
-        out.append(f"| {scen} | {ours} | {theirs} | {'yes' if same else '**no**'} |")
+        verdict = ("n/a (a run failed)" if "error" in (sb[0], sa[0])
+                   else "yes" if same else "**no**")
+        out.append(f"| {scen} | {ours} | {theirs} | {verdict} |")
     return ["| Scenario | This project | Paper | Same stability pattern |", "|---|---|---|---|"] + out
 
 

@@ -1,0 +1,306 @@
+"""The output model in-process (issue 10): lock, staging, carry-over, commit, the writing flow of a
+batch with a stand-in ``execute``, the scratch root, and the texts that must not lie."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cosim import output_dir as od
+from cosim.batch import reconcile_timeseries, run_matrix
+from cosim.montecarlo import RunRow, seed_coverage, seed_ranges, summary_markdown
+from cosim.output_dir import MATRIX_OWNED, BatchOutput, OutputBusy, OutputError
+from cosim.runtypes import RunResult, RunSpec
+from cosim.schedule import exceeds
+from cosim.scratch import PREFIX, ScratchRoot, remove_stale_roots
+
+ROOT = Path(__file__).resolve().parents[2]
+NAMES = ("V", "V_ref", "gamma", "gamma_ref", "theta", "q", "h", "alpha", "Phi", "delta_e",
+         "Phi_c", "delta_e_c")
+
+
+def _result(scen: str, ctrl: str, status: str = "ok", n: int = 11) -> RunResult:
+    spec = RunSpec(ssp="x.ssp", scenario=scen, controller=ctrl, t_end=0.1)
+    if status == "error" and n == 0:
+        return RunResult(spec, "error", message="L1Pitch: fmi2DoStep at t = 0.00 s failed")
+    t = np.arange(n) * 0.01
+    data = np.zeros((n, len(NAMES)))
+    data[:, 0] = 7000.0 + np.sin(t)
+    data[:, 1] = 7000.0
+    data[:, 2] = 0.01 * t
+    return RunResult(spec, status, t[-1] if status == "unstable" else None,
+                     "boom" if status == "error" else "", t, NAMES, data,
+                     info={"wall_time_s": 0.5} if status != "error" else {})
+
+
+def _dir(path: Path, files: dict[str, str]) -> Path:
+    for rel, text in files.items():
+        p = path / rel
+        p.parent.mkdir(parents=True, exist_ok=True)
+        p.write_text(text)
+    return path
+
+
+# -- BatchOutput ------------------------------------------------------------------------------
+
+def test_commit_replaces_owned_entries_and_keeps_the_others(tmp_path):
+    out = _dir(tmp_path / "res", {"metrics.csv": "old", "timeseries/VI_baseline.csv": "old",
+                                  "performance.md": "perf", "montecarlo/runs.csv": "mc",
+                                  ".metrics.csv.x.tmp": "junk"})
+    with BatchOutput(out, MATRIX_OWNED) as bo:
+        assert bo.staging.parent == tmp_path and bo.lock_path.read_text() == f"{os.getpid()}\n"
+        _dir(bo.staging, {"metrics.csv": "new", "timeseries/I_baseline.csv": "new"})
+        assert sorted(bo.carry_over()) == ["montecarlo", "performance.md"]
+        bo.commit()
+    files = sorted(str(p.relative_to(out)) for p in out.rglob("*") if p.is_file())
+    assert files == ["metrics.csv", "montecarlo/runs.csv", "performance.md",
+                     "timeseries/I_baseline.csv"]
+    assert (out / "metrics.csv").read_text() == "new"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["res"]   # no lock, no staging left
+
+
+def test_commit_without_rename_exchange(tmp_path, monkeypatch):
+    monkeypatch.setattr(od, "_exchange", lambda a, b: False)
+    out = _dir(tmp_path / "res", {"metrics.csv": "old"})
+    with BatchOutput(out, MATRIX_OWNED) as bo:
+        _dir(bo.staging, {"metrics.csv": "new"})
+        bo.commit()
+    assert (out / "metrics.csv").read_text() == "new"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["res"]
+
+
+def test_abandoned_batch_leaves_the_target_untouched(tmp_path):
+    out = _dir(tmp_path / "res", {"metrics.csv": "old"})
+    with pytest.raises(KeyboardInterrupt):
+        with BatchOutput(out, MATRIX_OWNED) as bo:
+            _dir(bo.staging, {"metrics.csv": "new"})
+            raise KeyboardInterrupt
+    assert (out / "metrics.csv").read_text() == "old"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["res"]
+
+
+def test_lock_held_by_a_live_process_is_refused(tmp_path):
+    out = tmp_path / "res"
+    holder = subprocess.Popen(
+        [sys.executable, "-c", textwrap.dedent(f"""
+            import sys, time
+            sys.path.insert(0, {str(ROOT)!r})
+            from cosim.output_dir import BatchOutput
+            with BatchOutput({str(out)!r}, ["metrics.csv"]):
+                print("locked", flush=True)
+                time.sleep(60)
+        """)], stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "locked"
+        with pytest.raises(OutputBusy, match=f"another batch is writing it \\(pid {holder.pid},"):
+            BatchOutput(out, MATRIX_OWNED).open()
+        assert (tmp_path / ".res.lock").read_text().strip() == str(holder.pid)
+    finally:
+        holder.kill()
+        holder.wait()
+    with BatchOutput(out, MATRIX_OWNED) as bo:   # the kernel dropped the dead holder's lock
+        assert bo.lock_path.read_text().strip() == str(os.getpid())
+
+
+def test_stale_lock_and_staging_of_a_dead_pid_are_taken_over(tmp_path):
+    dead = subprocess.Popen(["true"])
+    dead.wait()
+    (tmp_path / ".res.lock").write_text(f"{dead.pid}\n")
+    _dir(tmp_path / f".res.staging-{dead.pid}", {"metrics.csv": "half"})
+    with BatchOutput(tmp_path / "res", MATRIX_OWNED) as bo:
+        assert bo.lock_path.read_text() == f"{os.getpid()}\n"
+        assert not (tmp_path / f".res.staging-{dead.pid}").exists()
+    assert not (tmp_path / ".res.lock").exists()
+
+
+@pytest.mark.parametrize("case, words", [
+    ("file", "is a file, not a directory"),
+    ("below-file", "which is a file"),
+    ("cwd", "directory of its own"),
+    ("protected", "directory of its own"),
+])
+def test_unusable_out_is_refused_before_anything_is_written(tmp_path, monkeypatch, case, words):
+    (tmp_path / "f").write_text("x")
+    protect: list[Path] = []
+    target = {"file": tmp_path / "f", "below-file": tmp_path / "f" / "res",
+              "cwd": tmp_path, "protected": tmp_path / "p"}[case]
+    if case == "cwd":
+        monkeypatch.chdir(tmp_path / "..")
+        target = Path(os.getcwd())
+    if case == "protected":
+        (tmp_path / "p" / "repo").mkdir(parents=True)
+        protect = [tmp_path / "p" / "repo"]
+    with pytest.raises(OutputError, match=words):
+        BatchOutput(target, MATRIX_OWNED, protect=protect).open()
+    assert not list(tmp_path.glob(".*"))
+
+
+# -- the writing flow of a batch --------------------------------------------------------------
+
+def _specs(*names: str) -> list[RunSpec]:
+    return [RunSpec(ssp="x.ssp", scenario=n.split("_")[0], controller=n.split("_")[1], t_end=0.1)
+            for n in names]
+
+
+OPTIONS = {"engine": "fmi", "scheme": "gauss-seidel", "seed": 1, "t_end": 0.1, "step": 0.01,
+           "overrides": {}, "scenarios": ["I"], "controllers": ["baseline", "augmented"]}
+
+
+def _fake_execute(results, then=None):
+    def execute(specs, *, workers, scheduler, progress, on_result):
+        for r in results:
+            on_result(r)
+        if then is not None:
+            raise then
+        return results
+    return execute
+
+
+def test_batch_with_an_error_run_writes_report_and_rows(tmp_path, capsys):
+    out = tmp_path / "res"
+    res = [_result("I", "baseline"), _result("I", "augmented", "error", n=0)]
+    status = run_matrix(_specs("I_baseline", "I_augmented"), OPTIONS, out, workers=None,
+                        scheduler=None, plots=False, full_timeseries=False,
+                        execute=_fake_execute(res))
+    assert status == 1
+    assert "1 of 2 run(s) failed, first I_augmented" in capsys.readouterr().err
+    rows = (out / "metrics.csv").read_text().splitlines()
+    assert "I,augmented,V,Linf,nan,error," in rows and len(rows) == 9
+    readme = (out / "README.md").read_text()
+    assert "| I_augmented | error | - | none | L1Pitch: fmi2DoStep" in readme
+    meta = json.loads((out / "run_metadata.json").read_text())
+    assert meta["batch"]["state"] == "complete" and meta["batch"]["runs_failed"] == 1
+    assert [p.name for p in (out / "timeseries").iterdir()] == ["I_baseline.csv"]
+
+
+def test_interrupted_batch_is_committed_with_what_finished(tmp_path):
+    out = _dir(tmp_path / "res", {"timeseries/VI_baseline.csv": "old", "metrics.csv": "old"})
+    status = run_matrix(_specs("I_baseline", "I_augmented", "V_baseline"), OPTIONS, out,
+                        workers=None, scheduler=None, plots=True, full_timeseries=False,
+                        execute=_fake_execute([_result("I", "baseline")], KeyboardInterrupt()))
+    assert status == 130
+    meta = json.loads((out / "run_metadata.json").read_text())
+    assert meta["interrupted"] is True and meta["batch"]["state"] == "interrupted"
+    assert meta["batch"]["figures"] == "not written (batch interrupted)"
+    assert sorted(p.name for p in (out / "timeseries").iterdir()) == ["I_baseline.csv"]
+    assert "Interrupted (Ctrl-C) after 1 of 3 planned run(s)" in (out / "README.md").read_text()
+
+
+@pytest.mark.parametrize("ending, status", [(KeyboardInterrupt(), 130),
+                                            (OSError("Timed out trying to connect"), 1)])
+def test_batch_without_a_finished_run_leaves_out_unchanged(tmp_path, capsys, ending, status):
+    out = _dir(tmp_path / "res", {"metrics.csv": "old"})
+    got = run_matrix(_specs("I_baseline"), OPTIONS, out, workers=None, scheduler="tcp://x:1",
+                     plots=False, full_timeseries=False, execute=_fake_execute([], ending))
+    assert got == status and "left unchanged" in capsys.readouterr().err
+    assert [p.name for p in out.iterdir()] == ["metrics.csv"]
+    assert (out / "metrics.csv").read_text() == "old"
+
+
+def test_ctrl_c_between_time_series_and_record_cannot_list_a_run_without_data(tmp_path,
+                                                                               monkeypatch):
+    """The race of issue 10: the interrupt arrives after the file is written but before the run
+    is recorded; the run is then not listed and its file is not kept."""
+    import cosim.results_io as rio
+
+    real = rio.write_timeseries
+    calls = []
+
+    def write_then_interrupt(out, res, full=False):
+        path = real(out, res, full)
+        calls.append(res.spec.name)
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        return path
+
+    monkeypatch.setattr(rio, "write_timeseries", write_then_interrupt)
+    out = tmp_path / "res"
+    status = run_matrix(_specs("I_baseline", "I_augmented"), OPTIONS, out, workers=None,
+                        scheduler=None, plots=False, full_timeseries=False,
+                        execute=_fake_execute([_result("I", "baseline"),
+                                               _result("I", "augmented")]))
+    assert status == 130
+    meta = json.loads((out / "run_metadata.json").read_text())
+    assert [r["name"] for r in meta["runs"]] == ["I_baseline"]
+    assert [p.name for p in (out / "timeseries").iterdir()] == ["I_baseline.csv"]
+    assert {ln.split(",")[1] for ln in (out / "metrics.csv").read_text().splitlines()[1:]} == \
+        {"baseline"}
+
+
+def test_reconcile_timeseries(tmp_path):
+    _dir(tmp_path, {"timeseries/stale.csv": "x"})
+    reconcile_timeseries(tmp_path, [_result("I", "baseline"), _result("I", "augmented",
+                                                                      "error", n=0)], False)
+    assert [p.name for p in (tmp_path / "timeseries").iterdir()] == ["I_baseline.csv"]
+
+
+# -- scratch root -----------------------------------------------------------------------------
+
+def test_scratch_root_is_removed_and_tmpdir_restored(tmp_path, monkeypatch):
+    monkeypatch.setenv("TMPDIR", str(tmp_path))
+    monkeypatch.setattr(tempfile, "tempdir", None)
+    dead = subprocess.Popen(["true"])
+    dead.wait()
+    stale = tmp_path / f"{PREFIX}{dead.pid}-abc"
+    _dir(stale, {"hsvl1-ssp-x/SystemStructure.ssd": "x"})
+    with pytest.raises(RuntimeError):
+        with ScratchRoot() as root:
+            assert not stale.exists()
+            assert os.environ["TMPDIR"] == str(root.path) == tempfile.gettempdir()
+            Path(tempfile.mkdtemp(prefix="hsvl1-ssp-")).joinpath("f").write_text("x")
+            raise RuntimeError("a batch that fails")
+    assert os.environ["TMPDIR"] == str(tmp_path) and list(tmp_path.iterdir()) == []
+
+
+def test_stale_roots_of_live_processes_are_kept(tmp_path):
+    live = tmp_path / f"{PREFIX}{os.getpid()}-abc"
+    live.mkdir()
+    assert remove_stale_roots(tmp_path) == [] and live.exists()
+
+
+# -- texts that must not lie ------------------------------------------------------------------
+
+def test_envelope_message_shows_the_difference():
+    assert exceeds(20.0000412, 20.0, "deg", 3) == "20.00004 deg > 20 deg"
+    assert exceeds(35.21, 20.0, "deg", 3) == "35.2 deg > 20 deg"
+    assert exceeds(2000.31, 2000.0, "ft/s") == "2000.3 ft/s > 2000 ft/s"
+
+
+def test_interrupted_campaign_summary_says_which_seeds_ran():
+    def row(seed, scen, ctrl):
+        return RunRow(seed, scen, ctrl, {"V_Linf": 1.0, "V_L2": 1.0, "gamma_Linf": 1.0,
+                                         "gamma_L2": 1.0}, "ok", None, 1.0, "")
+    rows = [row(5, "II", "baseline"), row(5, "II", "augmented"), row(6, "II", "baseline"),
+            row(8, "II", "augmented")]
+    assert seed_ranges([9, 5, 6, 7, 12]) == "5..7, 9, 12"
+    assert seed_coverage(rows, 2) == {"ran": "5..6, 8", "complete": "5"}
+    opts = {"seed_first": 5, "seed_last": 14, "n_seeds": 10, "runs_planned": 20,
+            "interrupted": True, "groups": 2, "t_end": 1.0}
+    text = summary_markdown(rows, opts)
+    assert "Seeds planned 5..14" in text
+    assert ("interrupted (Ctrl-C) after 4 of 20 planned runs. Seeds that ran: 5..6, 8; of "
+            "these, complete (every scenario and controller): 5.") in text
+    full = summary_markdown(rows, {**opts, "runs_planned": 4, "interrupted": False})
+    assert "Not the full campaign" not in full and "Seeds 5..14" in full
+
+
+def test_report_of_error_rows_and_missing_wall_time(tmp_path):
+    from cosim.report import write_report
+    from cosim.results_io import write_metadata, write_metrics
+
+    res = [_result("V", "baseline", "unstable"), _result("V", "augmented", "error", n=0)]
+    write_metrics(tmp_path, res)
+    write_metadata(tmp_path, res, {"options": OPTIONS})
+    text = write_report(tmp_path).read_text()
+    assert ("| V | baseline unstable at 0.10 s, augmented failed (error) | baseline unstable, "
+            "augmented stable | n/a (a run failed) |") in text
+    assert "| V_augmented | error | - | none |" in text
+    assert "| V | V [ft/s] | Linf | 0.0998 (unstable at 0.10 s) | failed |" in text
