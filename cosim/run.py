@@ -16,8 +16,12 @@ saved). The output directory is replaced as a whole at the end of a batch (:mod:
 
 from __future__ import annotations
 
+import argparse
+import logging
 import signal
 import sys
+from pathlib import Path
+from typing import Any, NoReturn, Sequence
 
 if __name__ == "__main__":  # Ctrl-C before main() installs its handler: quiet exit 130
     def _early_sigint(signum: int, frame: object) -> None:
@@ -25,11 +29,6 @@ if __name__ == "__main__":  # Ctrl-C before main() installs its handler: quiet e
         raise SystemExit(130)
 
     signal.signal(signal.SIGINT, _early_sigint)
-
-import argparse  # noqa: E402
-import logging  # noqa: E402
-from pathlib import Path  # noqa: E402
-from typing import Any, NoReturn, Sequence  # noqa: E402
 
 if __package__ in (None, ""):  # run as a script: make the repository root importable
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
