@@ -13,14 +13,16 @@ A campaign run is marked ``keep_data=False``: the worker computes the four metri
 with the number of runs. A run's outcome depends only on its spec (seed included), never on the
 worker or on the runs made before it in that process: same seed, same result on one process or many.
 
-Output under ``OUT/montecarlo/``:
+Output under ``OUT/montecarlo/``, written into the batch's staging directory and swapped in at the
+end like every batch (:mod:`cosim.output_dir`, :func:`cosim.batch.run_campaign_batch`):
 
 ``runs.csv``
     One row per finished run: ``seed,scenario,controller,V_Linf,V_L2,gamma_Linf,gamma_L2,status,
     t_unstable,wall_time_s,message``; rewritten atomically after every result, so an interrupted
     campaign keeps every finished row.
 ``summary.md``
-    Per scenario and controller: runs, fraction unstable, errors, and mean, std, p5, p50, p95 of
+    Per scenario and controller: runs, fraction unstable, errors; a campaign that did not finish
+    (Ctrl-C, cluster error) says so and names the seeds that ran (:func:`seed_coverage`), and mean, std, p5, p50, p95 of
     each metric over the runs that stayed in the envelope.
 ``box_<scenario>.png``
     Box plots baseline vs augmented of the four metrics (runs that stayed in the envelope).
