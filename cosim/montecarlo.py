@@ -21,9 +21,9 @@ end like every batch (:mod:`cosim.output_dir`, :func:`cosim.batch.run_campaign_b
     t_unstable,wall_time_s,message``; rewritten atomically after every result, so an interrupted
     campaign keeps every finished row.
 ``summary.md``
-    Per scenario and controller: runs, fraction unstable, errors; a campaign that did not finish
-    (Ctrl-C, cluster error) says so and names the seeds that ran (:func:`seed_coverage`), and mean, std, p5, p50, p95 of
-    each metric over the runs that stayed in the envelope.
+    Per scenario and controller: runs, fraction unstable, errors, and mean, std, p5, p50, p95 of
+    each metric over the runs that stayed in the envelope. A campaign that did not finish (Ctrl-C,
+    cluster error) says so and names the seeds that ran (:func:`seed_coverage`).
 ``box_<scenario>.png``
     Box plots baseline vs augmented of the four metrics (runs that stayed in the envelope).
 ``campaign.json``
