@@ -86,20 +86,20 @@ def _figures(stage: Path, done: Sequence[RunResult], options: dict[str, Any],
 
 
 def write_batch(bo: BatchOutput, done: Sequence[RunResult], options: dict[str, Any],
-                batch: dict[str, Any], *, plots: bool, full: bool, sig: DeferredSigint) -> None:
+                batch: dict[str, Any], *, skip_figures: str, full: bool,
+                sig: DeferredSigint) -> None:
     """Write tables, metadata, figures and README into the staging directory and commit it.
 
-    ``batch`` (``run_metadata.json["batch"]``) gets its ``figures`` entry here.
+    ``skip_figures`` is the reason not to draw figures (``""``: draw them). ``batch``
+    (``run_metadata.json["batch"]``) gets its ``figures`` entry here.
     """
     from cosim.report import write_report
     from cosim.results_io import write_metadata, write_metrics
 
     stage = bo.staging
     reconcile_timeseries(stage, done, full)
-    if not plots:
-        batch["figures"] = "not written (--no-plots)"
-    elif batch["state"] != "complete":
-        batch["figures"] = f"not written (batch {batch['state']})"
+    if skip_figures:
+        batch["figures"] = f"not written ({skip_figures})"
     else:
         batch["figures"] = _figures(stage, done, options, sig)
     write_metrics(stage, done)
@@ -137,10 +137,12 @@ def run_matrix(specs: Sequence[RunSpec], options: dict[str, Any], out: str | Pat
             _say(run_line(res))
 
         t0 = time.perf_counter()
+        ctrl_c = False
         try:
             execute(specs, workers=workers, scheduler=scheduler, progress=True,
                     on_result=on_result)
         except KeyboardInterrupt:
+            ctrl_c = True
             batch["state"] = "interrupted"
         except Exception as exc:  # cluster could not start, scheduler unreachable or lost, ...
             batch["state"] = "failed"
@@ -155,13 +157,17 @@ def run_matrix(specs: Sequence[RunSpec], options: dict[str, Any], out: str | Pat
                 print(f"{prog}: interrupted before any run finished; {out} left unchanged",
                       file=sys.stderr)
                 return 130
+            if ctrl_c and len(done) == len(specs):  # the interrupt came after the last run
+                batch["state"] = "complete"
             order = {s.name: i for i, s in enumerate(specs)}
             done.sort(key=lambda r: order.get(r.spec.name, len(order)))
             options = {**options, "wall_time_total_s": time.perf_counter() - t0}
             batch["runs_finished"] = len(done)
             batch["runs_failed"] = sum(r.status == "error" for r in done)
             try:
-                write_batch(bo, done, options, batch, plots=plots, full=full_timeseries,
+                skip = ("--no-plots" if not plots else "batch interrupted" if ctrl_c
+                        else "" if batch["state"] == "complete" else f"batch {batch['state']}")
+                write_batch(bo, done, options, batch, skip_figures=skip, full=full_timeseries,
                             sig=sig)
             except Exception as exc:  # disk full, permissions changed under us, ...
                 bo.discard()
@@ -169,7 +175,7 @@ def run_matrix(specs: Sequence[RunSpec], options: dict[str, Any], out: str | Pat
                       f"{out} left unchanged", file=sys.stderr)
                 return 1
         n_failed = batch["runs_failed"]
-        if batch["state"] == "interrupted" or sig.received:
+        if ctrl_c or sig.received:
             print(f"{prog}: interrupted; saved {len(done)} of {len(specs)} run(s) in {out}"
                   + (f"; {n_failed} failed" if n_failed else ""), file=sys.stderr)
             return 130

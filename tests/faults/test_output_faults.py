@@ -105,6 +105,9 @@ def test_ctrl_c_while_writing_the_results(real_ssp, seeded, tmp_path):
     assert_clean_exit(proc, 130, ["interrupted"], tmp_path / "tmp")
     st = check_output_dir(seeded, kept=kept_digests())
     assert st.runs == {"I_augmented": "ok"} and st.t_end == 5.0
+    assert st.state == "complete"                   # its one run finished before the Ctrl-C
+    assert st.meta["batch"]["figures"] in ("not written (batch interrupted)",
+                                           "not written (interrupted while plotting)")
 
 
 # -- concurrency and locks -------------------------------------------------------------------
