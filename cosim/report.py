@@ -248,8 +248,9 @@ def write_report(out: str | os.PathLike[str]) -> Path:
     L += ["", "## Files", "",
           "- `metrics.csv`, `metrics.md`: eq. 28 metrics (Tables 4-5 beside the paper's).",
           "- `timeseries/<scenario>_<controller>.csv`: one row per 0.01 s.",
-          "- `figures/`: `fig04_reference.png` (Figure 4) and per scenario the tracking errors "
-          "and control inputs, baseline above, augmented below (Figures 5-16).",
+          "- `figures/` (when written: see \"This batch\"): `fig04_reference.png` (Figure 4) and "
+          "per scenario the tracking errors and control inputs, baseline above, augmented below "
+          "(Figures 5-16).",
           "- `design.md`: the controller design (poles, gains, L1 loops, L1-norm condition).",
           "- `run_metadata.json`: tool versions, FMU GUIDs, seeds, scheme, wall time per run.", ""]
     return atomic_write(out / "README.md", "\n".join(L))

@@ -304,3 +304,61 @@ def test_report_of_error_rows_and_missing_wall_time(tmp_path):
             "augmented stable | n/a (a run failed) |") in text
     assert "| V_augmented | error | - | none |" in text
     assert "| V | V [ft/s] | Linf | 0.0998 (unstable at 0.10 s) | failed |" in text
+
+
+def test_failure_while_writing_leaves_out_unchanged(tmp_path, monkeypatch, capsys):
+    import cosim.report as report
+
+    def disk_full(out):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(report, "write_report", disk_full)
+    out = _dir(tmp_path / "res", {"metrics.csv": "old"})
+    status = run_matrix(_specs("I_baseline"), OPTIONS, out, workers=None, scheduler=None,
+                        plots=False, full_timeseries=False,
+                        execute=_fake_execute([_result("I", "baseline")]))
+    assert status == 1
+    assert "cannot write the results: OSError: [Errno 28] No space left on device" in \
+        capsys.readouterr().err
+    assert [p.name for p in out.iterdir()] == ["metrics.csv"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["res"]
+
+
+@pytest.mark.parametrize("ending, status, words", [
+    (OSError("Timed out trying to connect to tcp://x:1"), 1, "error: OSError: Timed out"),
+    (KeyboardInterrupt(), 130, "interrupted before any run finished")])
+def test_campaign_without_a_finished_run_leaves_montecarlo_unchanged(tmp_path, monkeypatch,
+                                                                      capsys, ending, status,
+                                                                      words):
+    import cosim.execution
+    from cosim.batch import run_campaign_batch
+
+    monkeypatch.setattr(cosim.execution, "execute", _fake_execute([], ending))
+    out = _dir(tmp_path / "res", {"montecarlo/runs.csv": "old", "metrics.csv": "old"})
+    spec = RunSpec(ssp="x.ssp", scenario="II", controller="baseline", t_end=0.1)
+    got = run_campaign_batch([spec], 3, 1, OPTIONS, out, workers=None, scheduler="tcp://x:1",
+                             plots=False)
+    err = capsys.readouterr().err
+    assert got == status and words in err and "left unchanged" in err
+    assert (out / "montecarlo" / "runs.csv").read_text() == "old"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["res"]
+
+
+def test_interrupted_campaign_is_committed_and_keeps_the_matrix_files(tmp_path, monkeypatch):
+    import cosim.execution
+    from cosim.batch import run_campaign_batch
+
+    spec = RunSpec(ssp="x.ssp", scenario="II", controller="baseline", t_end=0.1)
+    first = _result("II", "baseline")
+    first.spec = RunSpec(ssp="x.ssp", scenario="II", controller="baseline", t_end=0.1, seed=4)
+    monkeypatch.setattr(cosim.execution, "execute",
+                        _fake_execute([first], KeyboardInterrupt()))
+    out = _dir(tmp_path / "res", {"montecarlo/box_II.png": "old campaign", "performance.md": "p"})
+    assert run_campaign_batch([spec], 3, 4, OPTIONS, out, workers=None, scheduler=None,
+                              plots=True) == 130
+    mc = out / "montecarlo"
+    assert sorted(p.name for p in mc.iterdir()) == ["campaign.json", "runs.csv", "summary.md"]
+    summary = (mc / "summary.md").read_text()
+    assert "after 1 of 3 planned runs. Seeds that ran: 4;" in summary
+    assert json.loads((mc / "campaign.json").read_text())["options"]["seeds_run"] == "4"
+    assert (out / "performance.md").read_text() == "p"
