@@ -28,7 +28,7 @@ import sys
 import time
 import uuid
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, Mapping, Sequence
 
 from cosim.output_dir import MATRIX_OWNED, BatchOutput
 from cosim.runtypes import RunResult, RunSpec
@@ -110,6 +110,27 @@ def write_batch(bo: BatchOutput, done: Sequence[RunResult], options: dict[str, A
     bo.commit()
 
 
+def outcome(batch: Mapping[str, Any], done: Sequence[RunResult], planned: int, out: str,
+            prog: str, interrupted: bool) -> tuple[int, str]:
+    """Exit status and the one-line outcome message of a committed batch (``cosim/README.md``,
+    "Exit codes")."""
+    n_failed = sum(r.status == "error" for r in done)
+    if interrupted:
+        return 130, (f"{prog}: interrupted; saved {len(done)} of {planned} run(s) in {out}"
+                     + (f"; {n_failed} failed" if n_failed else ""))
+    if batch.get("state") == "failed":
+        return 1, (f"{prog}: error: {batch.get('error')}; saved {len(done)} of {planned} run(s) "
+                   f"in {out}")
+    if n_failed:
+        first = next(r for r in done if r.status == "error")
+        why = first.message.splitlines()[0] if first.message else "no message"
+        return 1, (f"{prog}: error: {n_failed} of {len(done)} run(s) failed, first "
+                   f"{first.spec.name}: {why}; results in {out}")
+    wall = batch.get("wall_time_total_s")
+    took = f" in {wall:.1f} s" if isinstance(wall, (int, float)) else ""
+    return 0, f"{len(done)} run(s){took}; results in {out}"
+
+
 def run_matrix(specs: Sequence[RunSpec], options: dict[str, Any], out: str | Path, *,
                workers: int | None, scheduler: str | None, plots: bool, full_timeseries: bool,
                prog: str = "cosim/run.py", protect: Sequence[str | Path] = (),
@@ -162,6 +183,7 @@ def run_matrix(specs: Sequence[RunSpec], options: dict[str, Any], out: str | Pat
             order = {s.name: i for i, s in enumerate(specs)}
             done.sort(key=lambda r: order.get(r.spec.name, len(order)))
             options = {**options, "wall_time_total_s": time.perf_counter() - t0}
+            batch["wall_time_total_s"] = options["wall_time_total_s"]
             batch["runs_finished"] = len(done)
             batch["runs_failed"] = sum(r.status == "error" for r in done)
             try:
@@ -174,24 +196,10 @@ def run_matrix(specs: Sequence[RunSpec], options: dict[str, Any], out: str | Pat
                 print(f"{prog}: error: cannot write the results: {type(exc).__name__}: {exc}; "
                       f"{out} left unchanged", file=sys.stderr)
                 return 1
-        n_failed = batch["runs_failed"]
-        if ctrl_c or sig.received:
-            print(f"{prog}: interrupted; saved {len(done)} of {len(specs)} run(s) in {out}"
-                  + (f"; {n_failed} failed" if n_failed else ""), file=sys.stderr)
-            return 130
-        if batch["state"] == "failed":
-            print(f"{prog}: error: {batch['error']}; saved {len(done)} of {len(specs)} run(s) in "
-                  f"{out}", file=sys.stderr)
-            return 1
-        if n_failed:
-            first = next(r for r in done if r.status == "error")
-            print(f"{prog}: error: {n_failed} of {len(done)} run(s) failed, first "
-                  f"{first.spec.name}: {first.message.splitlines()[0] if first.message else '?'}; "
-                  f"results in {out}", file=sys.stderr)
-            return 1
-        print(f"{len(done)} run(s) in {options['wall_time_total_s']:.1f} s; results in {out}",
-              file=sys.stderr)
-        return 0
+            status, line = outcome(batch, done, len(specs), str(out), prog,
+                                   ctrl_c or sig.received)
+            print(line, file=sys.stderr)
+            return status
 
 
 def run_campaign_batch(specs: Sequence[RunSpec], n: int, base_seed: int,
@@ -242,12 +250,12 @@ def run_campaign_batch(specs: Sequence[RunSpec], n: int, base_seed: int,
                 print(f"{prog}: error: cannot write the results: {type(exc).__name__}: {exc}; "
                       f"{where} left unchanged", file=sys.stderr)
                 return 1
-        if sig.received:
-            status = 130
-        n_err = sum(r.status == "error" for r in campaign.rows)
-        planned = len(specs) * n
-        head = (f"{prog}: interrupted; " if status == 130 else
-                f"{prog}: error: {campaign.error}; " if campaign.error else "")
-        print(f"{head}{len(campaign.rows)} of {planned} Monte-Carlo run(s); results in {where}"
-              + (f"; {n_err} failed" if n_err else ""), file=sys.stderr)
-        return status
+            if sig.received:
+                status = 130
+            n_err = sum(r.status == "error" for r in campaign.rows)
+            planned = len(specs) * n
+            head = (f"{prog}: interrupted; " if status == 130 else
+                    f"{prog}: error: {campaign.error}; " if campaign.error else "")
+            print(f"{head}{len(campaign.rows)} of {planned} Monte-Carlo run(s); results in {where}"
+                  + (f"; {n_err} failed" if n_err else ""), file=sys.stderr)
+            return status

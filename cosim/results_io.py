@@ -156,8 +156,9 @@ def error_rows(result: RunResult) -> list[MetricRow]:
     README); none for any other status."""
     if result.status != "error":
         return []
-    return [MetricRow(result.spec.scenario, result.spec.controller, var, metric, math.nan,
-                      "error", None) for var, _ref, _scale, _unit in VARIABLES for metric in METRICS]
+    s = result.spec
+    return [MetricRow(s.scenario, s.controller, var, metric, math.nan, "error", None)
+            for var, _ref, _scale, _unit in VARIABLES for metric in METRICS]
 
 
 def write_metrics(out: str | os.PathLike[str], results: Sequence[RunResult],

@@ -175,8 +175,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         with ScratchRoot():
             return _main(argv)
-    except KeyboardInterrupt:  # between the batch's own handlers: nothing was committed
-        print("cosim/run.py: interrupted; nothing written", file=sys.stderr)
+    except KeyboardInterrupt:  # in a gap between the batch's own handlers
+        print("cosim/run.py: interrupted", file=sys.stderr)
         return 130
 
 
@@ -213,6 +213,6 @@ if __name__ == "__main__":
     from hsvl1.fmi_host import exit_without_teardown  # before main(): FMUs put their own hsvl1 copy
     #                                                   on sys.path, in the scratch main() removes
     _status = main()
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the batch has ended: a late Ctrl-C changes nothing
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the batch has ended: a late Ctrl-C is moot
     # PythonFMU 0.7.0 can abort at process exit (hsvl1/fmi_host.py); leave without C teardown.
     exit_without_teardown(_status)

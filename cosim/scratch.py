@@ -8,8 +8,8 @@ fresh directory ``<system temp>/hsvl1-batch-<pid>-XXXX`` and removes that whole 
 batch ends, however it ends (normal end, error, Ctrl-C). Roots left by processes that were killed
 (``SIGKILL``) are removed by the next batch of the same user once their pid is gone.
 
-Workers of an external cluster (``--scheduler``) have their own environment; their unpacked files are
-theirs to clean (``atexit`` of the worker process).
+Workers of an external cluster (``--scheduler``) have their own environment; their unpacked files
+are theirs to clean (``atexit`` of the worker process).
 """
 
 from __future__ import annotations
@@ -85,10 +85,13 @@ class ScratchRoot:
         """Restore ``TMPDIR`` and remove the root (idempotent)."""
         if self.path is None:
             return
-        if self._env is None:
-            os.environ.pop("TMPDIR", None)
-        else:
-            os.environ["TMPDIR"] = self._env
-        tempfile.tempdir = self._tempdir
-        shutil.rmtree(self.path, ignore_errors=True)
-        self.path = None
+        from cosim.sigdefer import deferred_sigint
+
+        with deferred_sigint():  # a Ctrl-C now must not leave half of the root behind
+            if self._env is None:
+                os.environ.pop("TMPDIR", None)
+            else:
+                os.environ["TMPDIR"] = self._env
+            tempfile.tempdir = self._tempdir
+            shutil.rmtree(self.path, ignore_errors=True)
+            self.path = None

@@ -362,3 +362,21 @@ def test_interrupted_campaign_is_committed_and_keeps_the_matrix_files(tmp_path, 
     assert "after 1 of 3 planned runs. Seeds that ran: 4;" in summary
     assert json.loads((mc / "campaign.json").read_text())["options"]["seeds_run"] == "4"
     assert (out / "performance.md").read_text() == "p"
+
+
+@pytest.mark.parametrize("batch, statuses, interrupted, code, line", [
+    ({"state": "complete", "wall_time_total_s": 2.04}, ["ok", "unstable"], False, 0,
+     "2 run(s) in 2.0 s; results in OUT"),
+    ({"state": "complete"}, ["ok", "error"], False, 1,
+     "cosim/run.py: error: 1 of 2 run(s) failed, first I_augmented: boom; results in OUT"),
+    ({"state": "failed", "error": "CommClosedError: lost"}, ["ok"], False, 1,
+     "cosim/run.py: error: CommClosedError: lost; saved 1 of 3 run(s) in OUT"),
+    ({"state": "interrupted"}, ["ok", "error"], True, 130,
+     "cosim/run.py: interrupted; saved 2 of 3 run(s) in OUT; 1 failed"),
+])
+def test_outcome_line(batch, statuses, interrupted, code, line):
+    from cosim.batch import outcome
+
+    done = [_result("I", c, st) for c, st in zip(("baseline", "augmented"), statuses)]
+    assert outcome(batch, done, 3 if batch["state"] != "complete" else 2, "OUT",
+                   "cosim/run.py", interrupted) == (code, line)

@@ -126,7 +126,8 @@ def start_cli(args: Sequence[str], tmpdir: Path) -> Cli:
     return cli
 
 
-def run_cli(args: Sequence[str], tmpdir: Path, timeout: float = 240.0) -> subprocess.CompletedProcess:
+def run_cli(args: Sequence[str], tmpdir: Path,
+            timeout: float = 240.0) -> subprocess.CompletedProcess:
     """Run ``cosim/run.py ARGS`` to the end with ``TMPDIR=tmpdir``."""
     try:
         return subprocess.run([sys.executable, str(RUN), *map(str, args)], cwd=ROOT,
@@ -302,7 +303,7 @@ def check_campaign_dir(out: Path) -> tuple[list[dict[str, str]], str]:
 
 # -- fault injection ----------------------------------------------------------------------------
 
-_FAULTY_SLAVE = '''"""L1Pitch with an injected fault (tests/faults/harness.py): the block fails at t >= {t}."""
+_FAULTY_SLAVE = '''"""L1Pitch with an injected fault (tests/faults/harness.py): fails at t >= {t}."""
 
 from hsvl1 import l1_blocks as core
 from hsvl1.fmi_adapter import BlockSlave, pin_script_globals
