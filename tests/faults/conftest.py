@@ -8,7 +8,6 @@
 
 from __future__ import annotations
 
-import hashlib
 import shutil
 import subprocess
 import sys
@@ -20,10 +19,8 @@ HERE = Path(__file__).resolve().parent
 if str(HERE) not in sys.path:
     sys.path.insert(0, str(HERE))
 
-from harness import ROOT, assert_clean_exit, check_output_dir, faulty_ssp, run_cli  # noqa: E402
-
-KEPT = {"performance.md": "# Performance\n\nwritten by `make bench`\n",
-        "design.md": "# Design\n\nwritten by the design command\n"}
+from harness import (KEPT, ROOT, assert_clean_exit, check_output_dir, faulty_ssp,  # noqa: E402
+                     run_cli)
 
 
 @pytest.fixture(scope="session")
@@ -57,11 +54,6 @@ def previous(real_ssp: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
     state = check_output_dir(out)
     assert set(state.runs) == {"II_baseline", "II_augmented", "III_baseline", "III_augmented"}
     return out
-
-
-def kept_digests() -> dict[str, str]:
-    """sha256 of the files of other commands in :data:`KEPT`."""
-    return {n: hashlib.sha256(t.encode()).hexdigest() for n, t in KEPT.items()}
 
 
 @pytest.fixture

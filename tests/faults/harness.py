@@ -169,6 +169,17 @@ def assert_clean_exit(proc: subprocess.CompletedProcess, code: int,
     return line
 
 
+#: Files of other commands put into the earlier batch's directory (``conftest.previous``); a batch
+#: must keep them.
+KEPT = {"performance.md": "# Performance\n\nwritten by `make bench`\n",
+        "design.md": "# Design\n\nwritten by the design command\n"}
+
+
+def kept_digests() -> dict[str, str]:
+    """sha256 of the files of other commands in :data:`KEPT`."""
+    return {n: hashlib.sha256(t.encode()).hexdigest() for n, t in KEPT.items()}
+
+
 # -- the consistency check --------------------------------------------------------------------
 
 def tree_digest(path: Path) -> dict[str, str]:

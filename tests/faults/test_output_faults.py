@@ -16,9 +16,8 @@ from pathlib import Path
 import psutil
 import pytest
 
-from conftest import kept_digests
-from harness import (assert_clean_exit, check_campaign_dir, check_output_dir, readme_runs,
-                     run_cli, start_cli, tree_digest)
+from harness import (assert_clean_exit, check_campaign_dir, check_output_dir, kept_digests,
+                     readme_runs, run_cli, start_cli, tree_digest)
 
 PREVIOUS = {"II_baseline", "II_augmented", "III_baseline", "III_augmented"}
 
