@@ -109,6 +109,26 @@ def test_ctrl_c_while_writing_the_results(real_ssp, seeded, tmp_path):
                                            "not written (interrupted while plotting)")
 
 
+def test_killed_batch_leaves_out_unchanged_and_the_next_one_cleans_up(real_ssp, seeded,
+                                                                       tmp_path):
+    before = tree_digest(seeded)
+    tmp = tmp_path / "tmp"
+    cli = start_cli(["--ssp", real_ssp, "--scenarios", "I,II", "--t-end", "30", "--out", seeded,
+                     "--no-plots", "--workers", "2"], tmp)
+    cli.wait_for(r"^[IV]+_\w+: (ok|unstable|error)")
+    children = psutil.Process(cli.proc.pid).children(recursive=True)
+    cli.proc.kill()                                  # SIGKILL: no handler runs
+    cli.finish()
+    assert not _gone(children), "worker processes outlived the killed batch"
+    assert tree_digest(seeded) == before             # nothing was committed
+    left = [p.name for p in seeded.parent.iterdir() if p.name.startswith(".res.")]
+    assert f".res.staging-{cli.proc.pid}" in left and list(tmp.iterdir())
+    proc = run_cli(["--ssp", real_ssp, "--scenarios", "I", "--controllers", "baseline",
+                    "--t-end", "1", "--out", seeded, "--no-plots"], tmp)
+    assert_clean_exit(proc, 0, ["1 run(s)"], tmp)    # TMPDIR empty again: stale root removed
+    assert check_output_dir(seeded, kept=kept_digests()).runs == {"I_baseline": "ok"}
+
+
 # -- concurrency and locks -------------------------------------------------------------------
 
 def test_second_batch_into_the_same_out_is_refused(real_ssp, seeded, tmp_path):
