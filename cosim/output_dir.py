@@ -249,7 +249,11 @@ class BatchOutput:
         else:  # no RENAME_EXCHANGE: a short window in which ``out`` does not exist
             old = t.parent / f"{self._staging_prefix}{os.getpid()}-old"
             os.rename(t, old)
-            os.rename(s, t)
+            try:
+                os.rename(s, t)
+            except BaseException:
+                os.rename(old, t)  # put the previous batch back
+                raise
             shutil.rmtree(old, ignore_errors=True)
         self.committed = True
 

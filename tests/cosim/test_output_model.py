@@ -380,3 +380,22 @@ def test_outcome_line(batch, statuses, interrupted, code, line):
     done = [_result("I", c, st) for c, st in zip(("baseline", "augmented"), statuses)]
     assert outcome(batch, done, 3 if batch["state"] != "complete" else 2, "OUT",
                    "cosim/run.py", interrupted) == (code, line)
+
+
+def test_failed_fallback_swap_puts_the_previous_batch_back(tmp_path, monkeypatch):
+    monkeypatch.setattr(od, "_exchange", lambda a, b: False)
+    real = os.rename
+
+    def rename(a, b):
+        if Path(a).name.startswith(".res.staging-") and not Path(a).name.endswith("-old"):
+            raise OSError(5, "Input/output error")
+        return real(a, b)
+
+    monkeypatch.setattr(od.os, "rename", rename)
+    out = _dir(tmp_path / "res", {"metrics.csv": "old"})
+    with pytest.raises(OSError, match="Input/output error"):
+        with BatchOutput(out, MATRIX_OWNED) as bo:
+            _dir(bo.staging, {"metrics.csv": "new"})
+            bo.commit()
+    assert (out / "metrics.csv").read_text() == "old"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["res"]
