@@ -399,3 +399,20 @@ def test_failed_fallback_swap_puts_the_previous_batch_back(tmp_path, monkeypatch
             bo.commit()
     assert (out / "metrics.csv").read_text() == "old"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["res"]
+
+
+def test_batch_stopped_by_a_cluster_error_is_committed_as_failed(tmp_path, capsys):
+    out = tmp_path / "res"
+    status = run_matrix(_specs("I_baseline", "I_augmented"), OPTIONS, out, workers=None,
+                        scheduler="tcp://x:1", plots=True, full_timeseries=False,
+                        execute=_fake_execute([_result("I", "baseline")],
+                                              RuntimeError("scheduler lost\nmore lines")))
+    assert status == 1
+    assert capsys.readouterr().err.strip().splitlines()[-1] == (
+        f"cosim/run.py: error: RuntimeError: scheduler lost; saved 1 of 2 run(s) in {out}")
+    meta = json.loads((out / "run_metadata.json").read_text())
+    assert meta["batch"]["state"] == "failed" and meta["batch"]["figures"] == \
+        "not written (batch failed)"
+    readme = (out / "README.md").read_text()
+    assert "Stopped by an error after 1 of 2 planned run(s)" in readme
+    assert "Batch error: RuntimeError: scheduler lost" in readme
