@@ -20,6 +20,10 @@ A *batch* is one invocation of ``cosim/run.py``. It never writes into ``OUT`` it
 So after any ending, ``OUT`` holds exactly one batch's files (plus the kept files of other
 commands), never a mixture. A staging directory left by a killed process (``SIGKILL``) is removed by
 the next batch that takes the lock.
+
+A mount point (a container volume) cannot be renamed: then the lock (``.hsvl1-batch.lock``) and the
+staging directory (``.hsvl1-staging-<pid>``) are inside ``OUT`` and :meth:`BatchOutput.commit` swaps
+each owned entry on its own (every swap atomic, the set of them not).
 """
 
 from __future__ import annotations
@@ -123,9 +127,14 @@ class BatchOutput:
         self.owned = frozenset(owned)
         self.protect = [Path(os.path.realpath(p)) for p in (*protect, os.getcwd())]
         name = self.target.name or "out"
-        self.lock_path = self.target.parent / f".{name}.lock"
-        self._staging_prefix = f".{name}.staging-"
-        self.staging = self.target.parent / f"{self._staging_prefix}{os.getpid()}"
+        #: ``out`` is a mount point (a container volume, say): it cannot be renamed, so the
+        #: lock and the staging directory go inside it and :meth:`commit` swaps entry by entry.
+        self.inplace = os.path.ismount(self.target)
+        home = self.target if self.inplace else self.target.parent
+        self.lock_path = home / (".hsvl1-batch.lock" if self.inplace else f".{name}.lock")
+        self._staging_prefix = ".hsvl1-staging-" if self.inplace else f".{name}.staging-"
+        self._home = home
+        self.staging = home / f"{self._staging_prefix}{os.getpid()}"
         self._fd: int | None = None
         self.committed = False
 
@@ -188,7 +197,7 @@ class BatchOutput:
         raise self._fail(f"cannot lock {self.lock_path}: it keeps being replaced")
 
     def _remove_stale(self) -> None:
-        for p in self.target.parent.glob(f"{self._staging_prefix}*"):
+        for p in self._home.glob(f"{self._staging_prefix}*"):
             shutil.rmtree(p, ignore_errors=True)  # we hold the lock: nobody else stages now
 
     def open(self) -> "BatchOutput":
@@ -229,6 +238,9 @@ class BatchOutput:
             if child.name in self.owned or (child.name.startswith(".")
                                             and child.name.endswith(".tmp")):
                 continue
+            if child == self.staging or child == self.lock_path \
+                    or child.name.startswith(self._staging_prefix):
+                continue
             dst = self.staging / child.name
             if dst.exists() or dst.is_symlink():
                 continue
@@ -242,7 +254,9 @@ class BatchOutput:
         if self.committed:
             return
         t, s = self.target, self.staging
-        if not t.exists():
+        if self.inplace:
+            self._commit_entries()
+        elif not t.exists():
             os.rename(s, t)
         elif _exchange(s, t):
             shutil.rmtree(s, ignore_errors=True)
@@ -256,6 +270,22 @@ class BatchOutput:
                 raise
             shutil.rmtree(old, ignore_errors=True)
         self.committed = True
+
+    def _commit_entries(self) -> None:
+        """In-place commit (``out`` is a mount point): swap each owned entry on its own (each
+        swap atomic, the set not: a crash in the middle of these few renames can mix them)."""
+        t, s = self.target, self.staging
+        for name in sorted(self.owned):
+            src, dst = s / name, t / name
+            if src.exists():
+                if dst.exists() and _exchange(src, dst):
+                    continue
+                if dst.is_dir() and not dst.is_symlink():
+                    os.rename(dst, s / f".{name}.old")
+                os.replace(src, dst)
+            elif dst.exists() or dst.is_symlink():
+                os.rename(dst, s / f".{name}.old")  # not produced by this batch: it goes
+        shutil.rmtree(s, ignore_errors=True)
 
     def discard(self) -> None:
         """Remove the staging directory; ``out`` stays as it was."""

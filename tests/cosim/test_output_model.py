@@ -416,3 +416,22 @@ def test_batch_stopped_by_a_cluster_error_is_committed_as_failed(tmp_path, capsy
     readme = (out / "README.md").read_text()
     assert "Stopped by an error after 1 of 2 planned run(s)" in readme
     assert "Batch error: RuntimeError: scheduler lost" in readme
+
+
+@pytest.mark.parametrize("exchange", [True, False])
+def test_mount_point_out_is_committed_entry_by_entry(tmp_path, monkeypatch, exchange):
+    out = _dir(tmp_path / "vol", {"metrics.csv": "old", "figures/fig05_I_tracking.png": "old",
+                                  "timeseries/VI_baseline.csv": "old", "performance.md": "p"})
+    real_ismount = os.path.ismount
+    monkeypatch.setattr(od.os.path, "ismount", lambda p: Path(p) == out or real_ismount(p))
+    if not exchange:
+        monkeypatch.setattr(od, "_exchange", lambda a, b: False)
+    with BatchOutput(out, MATRIX_OWNED) as bo:
+        assert bo.inplace and bo.staging.parent == out and bo.lock_path.parent == out
+        _dir(bo.staging, {"metrics.csv": "new", "timeseries/I_baseline.csv": "new"})
+        assert bo.carry_over() == ["performance.md"]
+        bo.commit()
+    files = sorted(str(p.relative_to(out)) for p in out.rglob("*"))
+    assert files == ["metrics.csv", "performance.md", "timeseries", "timeseries/I_baseline.csv"]
+    assert (out / "metrics.csv").read_text() == "new"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["vol"]
