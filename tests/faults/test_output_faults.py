@@ -9,6 +9,7 @@ commands) so that anything left of that batch is caught by ``harness.check_outpu
 
 from __future__ import annotations
 
+import hashlib
 import os
 import time
 from pathlib import Path
@@ -219,6 +220,18 @@ def test_partial_rerun_replaces_a_longer_batch(real_ssp, seeded, tmp_path):
     st = check_output_dir(seeded, kept=kept_digests())
     assert st.runs == {"I_baseline": "ok", "I_augmented": "ok"} and st.state == "complete"
     assert not (seeded / "figures").exists()        # --no-plots: the old figures went too
+
+
+def test_matrix_batch_keeps_the_campaign_and_reports_it(real_ssp, seeded, tmp_path):
+    summary = "# Monte-Carlo campaign\n\nSeeds 1..3 (marker 7f3a).\n"
+    (seeded / "montecarlo").mkdir()
+    (seeded / "montecarlo" / "summary.md").write_text(summary)
+    proc = run_cli(["--ssp", real_ssp, "--scenarios", "I", "--controllers", "baseline",
+                    "--t-end", "1", "--out", seeded, "--no-plots"], tmp_path / "tmp")
+    assert_clean_exit(proc, 0, ["1 run(s)"], tmp_path / "tmp")
+    check_output_dir(seeded, kept={**kept_digests(), "montecarlo/summary.md":
+                                   hashlib.sha256(summary.encode()).hexdigest()})
+    assert "Seeds 1..3 (marker 7f3a)." in (seeded / "README.md").read_text()
 
 
 # -- Monte-Carlo ------------------------------------------------------------------------------
