@@ -9,7 +9,7 @@ ending                           ``--out`` afterwards                           
 ===============================  ==========================================================  ====
 all runs finished ok/unstable    this batch, ``state = complete``                            0
 some runs ended in ``error``     this batch, their rows ``status = error`` with the reason   1
-Ctrl-C after N of M runs         this batch's N runs, ``state = interrupted``, no figures    130
+Ctrl-C after N of M runs         this batch's N runs, ``interrupted`` (N = M: ``complete``)  130
 batch error (cluster lost, ...)  this batch's N runs, ``state = failed`` with the reason     1
 no run finished (Ctrl-C, error)  unchanged: the previous batch stays whole                   130/1
 writing failed (disk full, ...)  unchanged                                                   1
