@@ -143,8 +143,11 @@ def plan(args: argparse.Namespace) -> tuple[list[RunSpec], dict[str, Any]]:
     seeded = [n for n, i in infos.items() if i.parameters.get("seed") == "integer"]
     for target in overrides:
         comp = split_target(target)[0]
-        if args.seed is not None and split_target(target)[1] == "seed" and full.has_component(comp):
-            raise ConfigError(f"{origins[target]} conflicts with --seed {args.seed}; give one")
+        if split_target(target)[1] == "seed" and full.has_component(comp):
+            # the run's seed is recorded as --seed: a per-component seed would be misreported
+            given = f"--seed {args.seed}" if args.seed is not None else f"--seed (default {seed})"
+            raise ConfigError(f"{origins[target]} conflicts with {given}; give the seed with "
+                              "--seed only (it goes to every component with a seed)")
     if seeded:
         check.check_seed(seed, infos, args.monte_carlo or 1)
     if mc:  # only scenarios with a seeded process (II, III, IV, VI unless --set changes that)
@@ -178,15 +181,6 @@ def plan(args: argparse.Namespace) -> tuple[list[RunSpec], dict[str, Any]]:
     return specs, options
 
 
-def _refuse_seed_override(overrides: Sequence[str]) -> None:
-    """``--set C.seed=N`` would run seed N while every record says ``--seed``: refused."""
-    for item in overrides:
-        target, eq, raw = item.partition("=")
-        if eq and target.strip().endswith(".seed"):
-            raise UsageError(f"--set {item}: the seed is set with --seed {raw.strip()} (it goes "
-                             "to every component with a seed and is recorded as the run's seed)")
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the exit status (module docstring, ``cosim/README.md``).
 
@@ -212,7 +206,6 @@ def _main(argv: Sequence[str] | None) -> int:
 
     try:
         args = build_parser().parse_args(argv)
-        _refuse_seed_override(args.overrides)
         specs, options = plan(args)
     except (UsageError, ConfigError, SSPError, ScenarioError) as exc:
         print(f"{prog}: error: {exc}", file=sys.stderr)

@@ -179,7 +179,7 @@ def test_out_below_a_file(real_ssp, tmp_path):
     target = tmp_path / "plain" / "res"
     proc = run_cli(["--ssp", real_ssp, "--scenarios", "I", "--t-end", "1", "--out", target],
                    tmp_path / "tmp")
-    assert_clean_exit(proc, 2, [str(target), f"below {tmp_path / 'plain'}, which is a file"],
+    assert_clean_exit(proc, 2, [str(target), f"{tmp_path / 'plain'} is a file"],
                       tmp_path / "tmp")
 
 
@@ -209,7 +209,9 @@ def test_unreachable_scheduler_leaves_the_old_directory(real_ssp, seeded, tmp_pa
     before = tree_digest(seeded)
     proc = run_cli(["--ssp", real_ssp, "--scenarios", "I", "--t-end", "1", "--out", seeded,
                     "--scheduler", "tcp://127.0.0.1:9"], tmp_path / "tmp", timeout=120)
-    assert_clean_exit(proc, 1, ["no run finished", "left unchanged"], tmp_path / "tmp")
+    # found up front (cosim/validation.py), before anything is simulated or staged
+    assert_clean_exit(proc, 2, ["--scheduler tcp://127.0.0.1:9", "cannot connect"],
+                      tmp_path / "tmp")
     assert tree_digest(seeded) == before
 
 
@@ -262,7 +264,7 @@ def test_interrupted_campaign_summary_names_the_seeds_that_ran(real_ssp, seeded,
 
 def test_seed_given_by_set_is_refused(real_ssp, tmp_path):
     proc = run_cli(["--ssp", real_ssp, "--scenarios", "II", "--t-end", "1", "--set",
-                    "HypersonicVehicle.seed=7", "--seed", "1", "--out", tmp_path / "res"],
-                   tmp_path / "tmp")
-    assert_clean_exit(proc, 2, ["HypersonicVehicle.seed=7", "--seed 7"], tmp_path / "tmp")
+                    "HypersonicVehicle.seed=7", "--out", tmp_path / "res"], tmp_path / "tmp")
+    assert_clean_exit(proc, 2, ["HypersonicVehicle.seed=7", "conflicts", "--seed (default 1)"],
+                      tmp_path / "tmp")
     assert not (tmp_path / "res").exists()
