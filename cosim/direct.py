@@ -14,6 +14,7 @@ import time as _time
 from typing import Any, Callable, Mapping
 
 import numpy as np
+from hsvl1.block import BlockDivergedError
 
 from cosim import breadcrumb
 from cosim.runtypes import ConfigError, RunResult, RunSpec, StartValue
@@ -142,7 +143,7 @@ class BlockDriver:
                 do_step(t, h, take(idx).tolist())
             except Exception as exc:
                 raise StepError(f"{name}: do_step at t = {t:.2f} s failed: {exc}", name, t,
-                                "do_step") from None
+                                "do_step", isinstance(exc, BlockDivergedError)) from None
             sig[a:z] = outputs()
         return step
 

@@ -25,14 +25,17 @@ import numpy as np
 
 from cosim import breadcrumb
 from cosim.runtypes import ConfigError, RunResult, RunSpec, StartValue
-from cosim.schedule import (Schedule, StepError, UnitInfo, UnitSlots, apply_free_inputs,
-                            build_schedule, initialize, resolve_start_values, run_loop)
+from cosim.schedule import (DIVERGED_LOG_CATEGORY, Schedule, StepError, UnitInfo, UnitSlots,
+                            apply_free_inputs, build_schedule, initialize, resolve_start_values,
+                            run_loop)
 from cosim.ssp import Component, SSPError, SystemDescription, load_system, process_temp_dir
 
 log = logging.getLogger("cosim.master")
 fmu_log = logging.getLogger("cosim.fmu")
 
 _STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
+#: log category of a unit whose state would become non-finite (bytes, as the logger receives it)
+_DIVERGED_CATEGORY = DIVERGED_LOG_CATEGORY.encode()  # cosim.schedule: the convention
 _LEVEL = (logging.DEBUG, logging.WARNING, logging.WARNING, logging.ERROR, logging.CRITICAL,
           logging.INFO)
 _KIND = {"Real": "real", "Integer": "integer", "Boolean": "boolean"}
@@ -156,6 +159,8 @@ class FmuUnit:
         self.guid = md.guid
         self.vars = {v.name: v for v in md.modelVariables}
         self.messages: list[tuple[int, str]] = []
+        #: a message logged under hsvl1.block.DIVERGED_LOG_CATEGORY since the last prepare()
+        self.diverged = False
         self.broken = False
         self.fresh = True
         self.instance_name = component.name
@@ -193,6 +198,8 @@ class FmuUnit:
             unit = _BY_INSTANCE.get(name, self)
             if len(unit.messages) < 1000:
                 unit.messages.append((int(status), text))
+            if category == _DIVERGED_CATEGORY:
+                unit.diverged = True
             level = _LEVEL[status] if 0 <= status < len(_LEVEL) else logging.ERROR
             fmu_log.log(level, "%s [%s] %s", unit.name,
                         _STATUS[status] if 0 <= status < 6 else status, text)
@@ -241,7 +248,7 @@ class FmuUnit:
             label = _STATUS[exc.status] if 0 <= exc.status < 6 else str(exc.status)
             at = f" at t = {t:.2f} s" if t is not None else ""
             raise StepError(self._explain(f"{self.name}: {call}{at} returned {label}"),
-                            self.name, t, call) from None
+                            self.name, t, call, self.diverged and exc.status == 2) from None
         except Exception as exc:
             self.broken = True
             raise StepError(self._explain(f"{self.name}: {call} failed ({exc})"),
@@ -258,6 +265,7 @@ class FmuUnit:
         self.fresh = False
         self.broken = False
         self.messages.clear()
+        self.diverged = False
         self._call("fmi2SetupExperiment",
                    lambda: fmu.setupExperiment(startTime=0.0, stopTime=t_end), 0.0)
         by_kind: dict[str, tuple[list[int], list[Any]]] = {"real": ([], []), "integer": ([], []),
@@ -389,7 +397,7 @@ class FmuUnit:
         self.broken = True
         label = _STATUS[status] if 0 <= status < 6 else str(status)
         raise StepError(self._explain(f"{self.name}: {call} at t = {t:.2f} s returned {label}"),
-                        self.name, t, call)
+                        self.name, t, call, self.diverged and status == 2)
 
     def finish(self) -> None:
         """Terminate after a run (errors ignored: the next run resets or re-creates)."""

@@ -335,13 +335,23 @@ class Driver(Protocol):
         """A function ``step(t)`` reading inputs from ``src`` and writing outputs into ``sig``."""
 
 
+#: FMI log category under which a unit reports that its state would become non-finite (the
+#: system diverged; ``hsvl1.block.DIVERGED_LOG_CATEGORY`` for the project's units, declared in
+#: their ``LogCategories``). A doStep Discard with such a message is the envelope's "non-finite
+#: state" (SPEC 5), i.e. ``unstable``, not an ``error``; any FMU may use the category.
+DIVERGED_LOG_CATEGORY = "logStateDiverged"
+
+
 class StepError(RuntimeError):
     """A unit failed; the message names component, time and call."""
 
     def __init__(self, message: str, component: str = "", time: float | None = None,
-                 call: str = "") -> None:
+                 call: str = "", diverged: bool = False) -> None:
         super().__init__(message)
         self.component, self.time, self.call = component, time, call
+        #: the unit refused the step because its state would become non-finite (FMI log
+        #: category ``hsvl1.block.DIVERGED_LOG_CATEGORY``): the run left the envelope (SPEC 5)
+        self.diverged = diverged
 
 
 def initialize(drivers: Sequence[Driver], sig: np.ndarray, n_check: int) -> int:
@@ -426,6 +436,8 @@ def run_loop(schedule: Schedule, steppers: Sequence[Callable[[float], None]], si
     except StepError as exc:
         if k > 0:
             data[k, :S] = data[k - 1, :S]
+        if exc.diverged:  # a non-finite state is the envelope's first criterion (SPEC 5)
+            return LoopOutcome(k + 1, "unstable", (k + 1) * h, f"non-finite state ({exc})")
         return LoopOutcome(k + 1, "error", k * h, str(exc))
     data[n, :S] = data[n - 1, :S]
     if progress is not None:

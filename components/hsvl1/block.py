@@ -44,6 +44,21 @@ class BlockInputError(ValueError):
     """
 
 
+class BlockDivergedError(BlockInputError):
+    """A step was refused because the block's own state would become non-finite.
+
+    The simulated system has diverged (not a wrong input): the FMU adapter logs it under the log
+    category :data:`DIVERGED_LOG_CATEGORY` and returns ``fmi2Discard``; masters that know the
+    category (the project's) stop the run as ``unstable`` (non-finite state, SPEC 5 envelope)
+    instead of ``error``. The block's state is left as it was before the call.
+    """
+
+
+#: FMI log category of a :class:`BlockDivergedError` refusal (declared in every unit's
+#: ``LogCategories``): a host can tell a diverged system from a failed unit.
+DIVERGED_LOG_CATEGORY = "logStateDiverged"
+
+
 class BlockParameterError(ValueError):
     """A parameter value was refused when the block was built; the message names the parameter."""
 

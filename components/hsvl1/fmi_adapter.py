@@ -48,7 +48,10 @@ Stepping, errors
 (non-finite input, refused step size, an airspeed outside a controller's envelope, a vehicle step
 that would leave the floating-point range: :class:`~hsvl1.vehicle.VehicleStateError`) is logged
 with status ``error`` and the step returns ``fmi2Discard`` with the state and the outputs untouched
-(those of the last successful time). No logging, no allocation beyond the output copy per step.
+(those of the last successful time). A diverged state (:class:`~hsvl1.block.BlockDivergedError`)
+is logged under the category ``logStateDiverged`` (declared in ``LogCategories``), so that a host
+can tell a diverged system from a failed unit; the project's master stops such a run as
+``unstable``. No logging, no allocation beyond the output copy per step.
 
 Start-up hold (for masters without initial-value propagation). Some hosts start every connector
 at 0.0 and propagate nothing during initialization (FMPy's own SSP runner ``fmpy.ssp.simulate_ssp``;
@@ -87,7 +90,8 @@ from pythonfmu.default_experiment import DefaultExperiment
 from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Status, Fmi2Variability
 from pythonfmu.variables import Boolean, Integer, Real, ScalarVariable
 
-from hsvl1.block import Block, BlockInputError, BlockParameterError, Variable
+from hsvl1.block import (DIVERGED_LOG_CATEGORY, Block, BlockDivergedError, BlockInputError,
+                         BlockParameterError, Variable)
 
 __all__ = ["BlockSlave", "DEFAULT_EXPERIMENT", "VariableLayout", "layout_of", "pin_script_globals"]
 
@@ -240,6 +244,10 @@ class BlockSlave(Fmi2Slave):
     """
 
     author = "hypersonic-l1-cosim"
+    #: PythonFMU's categories plus the one of a diverged state (:class:`BlockDivergedError`)
+    log_categories = {**Fmi2Slave.log_categories, DIVERGED_LOG_CATEGORY: (
+        "A step refused because the unit's state would become non-finite: the simulated system "
+        "diverged (logged with status error; the step returns fmi2Discard).")}
     version = "0.1.0"
     default_experiment = DefaultExperiment(start_time=DEFAULT_EXPERIMENT["startTime"],
                                            stop_time=DEFAULT_EXPERIMENT["stopTime"],
@@ -378,7 +386,8 @@ class BlockSlave(Fmi2Slave):
                          "values", Fmi2Status.warning)
                 return True
             self._stepped = True
-            self.log(str(exc), Fmi2Status.error)
+            self.log(str(exc), Fmi2Status.error, DIVERGED_LOG_CATEGORY
+                     if isinstance(exc, BlockDivergedError) else None)
             return False
         except Exception as exc:
             if block is None:

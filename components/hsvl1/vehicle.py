@@ -21,8 +21,8 @@ import math
 from dataclasses import fields
 from typing import Any, Mapping, Sequence
 
-from hsvl1.block import (BELOW_ONE, INT32_MAX, POSITIVE, Block, BlockInputError,
-                         BlockParameterError, Variable)
+from hsvl1.block import (BELOW_ONE, INT32_MAX, POSITIVE, Block, BlockDivergedError,
+                         BlockInputError, BlockParameterError, Variable)
 from hsvl1.model import (IDE, IETA1, IETA1D, IETA2, IETA2D, IGAMMA, IH, IPHI, IQ, ITHETA, IV,
                          STATE_NAMES, Coefficients, rk4_hold)
 from hsvl1.parameters import PARAMETER_ENTRIES, VEHICLE_PARAMETER_NAMES, VehicleParameters
@@ -85,7 +85,7 @@ _SCENARIO_VARIABLES: tuple[Variable, ...] = (
 _isfinite = math.isfinite
 
 
-class VehicleStateError(BlockInputError):
+class VehicleStateError(BlockDivergedError):
     """A step would leave the vehicle's state non-finite (diverging vehicle); it is refused.
 
     Like every :class:`~hsvl1.block.BlockInputError`, the block's state is left as it was before

@@ -3,6 +3,7 @@ timing convention, divergence and FMU errors."""
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -170,3 +171,25 @@ def test_existing_scheduler_is_used(dummy_ssp):
         results = execute(specs, scheduler=cluster.scheduler_address, progress=False)
     assert [r.status for r in results] == ["ok", "ok"]
     assert results[0].data.shape == results[1].data.shape
+
+
+@pytest.mark.parametrize("engine", ["fmi", "direct"])
+def test_a_diverged_vehicle_state_is_unstable_not_error(real_ssp, engine):
+    """The vehicle alone, open loop with zero commands and the alpha and speed limits switched
+    off, runs until it refuses a step whose state would become non-finite (fmi2Discard, log
+    category ``logStateDiverged``): the run is ``unstable`` (SPEC 5, non-finite state), not
+    ``error``."""
+    from hsvl1.block import DIVERGED_LOG_CATEGORY
+
+    from cosim.runtypes import Envelope
+    from cosim.schedule import DIVERGED_LOG_CATEGORY as MASTER_CATEGORY
+
+    assert MASTER_CATEGORY == DIVERGED_LOG_CATEGORY            # one convention on both sides
+    spec = RunSpec(ssp=str(real_ssp), scenario="I", controller="baseline",
+                   drop=L1 + ("BaselineController",), t_end=20.0, engine=engine,
+                   envelope=Envelope(alpha_max_deg=math.inf, dV_max=math.inf))
+    r = (master if engine == "fmi" else direct).run(spec)
+    assert r.status == "unstable", r.message
+    assert "non-finite state" in r.message and "HypersonicVehicle" in r.message
+    assert 5.0 < r.t_unstable < 8.0                            # open loop leaves at about 6.07 s
+    assert np.all(np.isfinite(r.data))                         # rows up to the last good state
