@@ -10,11 +10,17 @@ Usage::
 Steps
 -----
 1. For each unit of :data:`UNITS`, hash its sources (slave script, the whole ``components/hsvl1``
-   package with its data, this file, the pythonfmu version). If the hash equals the one recorded in
-   ``build/fmu_stamps.json`` and the FMU exists, the unit is skipped; otherwise
+   package with its data, this file, the pythonfmu version). The unit is skipped only when
+   ``build/fmu_stamps.json`` records that hash *and* the FMU passes :func:`stale_reason` (the archive
+   exists, opens, passes its CRC checks, holds the expected members and has the SHA-256 recorded
+   when it was built); a missing, truncated, corrupt or stale FMU is rebuilt, and the reason is
+   printed. A build stages the core as ``hsvl1_<hash>`` and the slave script as
+   ``<script>_<hash>.py`` (:func:`bundle_names`: per-build names, so that no two different FMUs,
+   and no FMU and the host's installed ``hsvl1``, share a module in one process; the core imports
+   itself relatively, which :func:`absolute_core_imports` enforces), then runs
    ``python -m pythonfmu build -f <script> -d <tmp> --handle-state --serialize-state
-   [--no-variable-step] components/hsvl1`` runs in a subprocess (PythonFMU imports the slave module,
-   and a module once imported keeps its code in a process) and the FMU is moved to
+   [--no-variable-step] <staged package>`` in a subprocess (PythonFMU imports the slave module,
+   and a module once imported keeps its code in a process) and moves the FMU to
    ``build/fmus/<ModelName>.fmu``.
 2. The model description needs no rewriting: :meth:`hsvl1.fmi_adapter.BlockSlave.to_xml` already
    writes units, true output ``dependencies``, ``InitialUnknowns`` and the ``DefaultExperiment``.
@@ -31,6 +37,7 @@ Steps
 from __future__ import annotations
 
 import argparse
+import ast
 import fnmatch
 import hashlib
 import importlib
@@ -212,23 +219,120 @@ def source_hash(unit: Unit) -> str:
     return h.hexdigest()
 
 
-def _load_stamps() -> dict[str, str]:
+def _load_stamps() -> dict[str, dict[str, str]]:
     try:
-        return dict(json.loads(STAMP_FILE.read_text()))
+        raw = json.loads(STAMP_FILE.read_text())
     except (OSError, ValueError):
         return {}
+    # an entry of an older format (a bare source hash) is not a valid stamp: the unit is rebuilt
+    return {k: v for k, v in raw.items() if isinstance(v, dict)} if isinstance(raw, dict) else {}
 
 
-def _save_stamps(stamps: dict[str, str]) -> None:
+def _save_stamps(stamps: dict[str, dict[str, str]]) -> None:
     BUILD_DIR.mkdir(parents=True, exist_ok=True)
     tmp = STAMP_FILE.with_suffix(".tmp")
     tmp.write_text(json.dumps(stamps, indent=2, sort_keys=True) + "\n")
     os.replace(tmp, STAMP_FILE)
 
 
+def file_sha256(path: Path) -> str:
+    """Hex SHA-256 of a file's bytes."""
+    h = hashlib.sha256()
+    with path.open("rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+# -- isolation of the bundled code (issue 11 point 3) --------------------------------------------
+def bundle_names(unit: Unit, digest: str) -> tuple[str, str]:
+    """Per-build names of the bundled core package and of the slave module.
+
+    PythonFMU runs every unit inside the host's interpreter, where modules are cached by name: a
+    second FMU (or a second build of the same unit, or the host's installed ``hsvl1``) would
+    otherwise share the first one's code. Both names carry the unit's source hash, so two FMUs
+    share a module only when they were built from identical sources.
+
+    Parameters
+    ----------
+    unit : Unit
+        The unit.
+    digest : str
+        Its :func:`source_hash`.
+
+    Returns
+    -------
+    tuple of str
+        ``(package, module)``, e.g. ``("hsvl1_0123456789ab", "hsvl1_slave_l1_pitch_0123456789ab")``.
+    """
+    tag = digest[:12]
+    return f"{CORE_DIR.name}_{tag}", f"{Path(unit.script).stem}_{tag}"
+
+
+def absolute_core_imports(source: str, filename: str) -> list[str]:
+    """``import hsvl1...`` / ``from hsvl1... import`` statements of a Python source (with line numbers).
+
+    Inside an FMU the core must import itself relatively (``from .block import Block``), or it would
+    reach the host's installed ``hsvl1`` (or another FMU's copy) instead of its own bundled copy.
+    """
+    found = []
+    for node in ast.walk(ast.parse(source, filename)):
+        names = ([node.module or ""] if isinstance(node, ast.ImportFrom) and node.level == 0
+                 else [a.name for a in node.names] if isinstance(node, ast.Import) else [])
+        if any(n.split(".")[0] == CORE_DIR.name for n in names):
+            found.append(f"{filename}:{node.lineno}")
+    return found
+
+
+def stage_sources(unit: Unit, digest: str, stage: Path) -> tuple[Path, Path]:
+    """Write the slave script and the core package under their per-build names into ``stage``.
+
+    The script's ``from hsvl1... import`` lines are pointed at the per-build package; the core is
+    copied unchanged (its imports are relative).
+
+    Returns
+    -------
+    tuple of Path
+        ``(script, package directory)``.
+
+    Raises
+    ------
+    RuntimeError
+        When the bundled core imports ``hsvl1`` absolutely (it would not be isolated).
+    """
+    package, module = bundle_names(unit, digest)
+    pkg_dir = stage / package
+    shutil.copytree(CORE_DIR, pkg_dir, ignore=shutil.ignore_patterns(*_NOT_BUNDLED))
+    leaks = [hit for f in sorted(pkg_dir.rglob("*.py"))
+             for hit in absolute_core_imports(f.read_text(), f"{CORE_DIR.name}/"
+                                              f"{f.relative_to(pkg_dir)}")]
+    if leaks:
+        raise RuntimeError(f"{unit.model}: the core imports {CORE_DIR.name} absolutely at "
+                           f"{', '.join(leaks)}; use relative imports inside the package")
+    text = unit.script_path.read_text()
+    lines = text.splitlines(keepends=True)
+    for hit in absolute_core_imports(text, unit.script):
+        i = int(hit.rsplit(":", 1)[1]) - 1
+        lines[i] = lines[i].replace(f"from {CORE_DIR.name}", f"from {package}", 1)
+    script = stage / f"{module}.py"
+    script.write_text("".join(lines))
+    left = absolute_core_imports(script.read_text(), unit.script)
+    if left:
+        raise RuntimeError(f"{unit.model}: cannot point {', '.join(left)} at {package} (write the "
+                           f"slave script's core imports as 'from {CORE_DIR.name}... import ...')")
+    return script, pkg_dir
+
+
 # -- building ------------------------------------------------------------------------------------
-def build_unit(unit: Unit) -> None:
+def build_unit(unit: Unit, digest: str) -> None:
     """Run ``pythonfmu build`` for one unit in a subprocess and move the FMU into place.
+
+    Parameters
+    ----------
+    unit : Unit
+        The unit.
+    digest : str
+        Its :func:`source_hash` (names the bundled package and module, see :func:`bundle_names`).
 
     Raises
     ------
@@ -237,16 +341,17 @@ def build_unit(unit: Unit) -> None:
     """
     FMU_DIR.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix=f"fmu_{unit.model}_", dir=BUILD_DIR) as tmp:
-        cmd = [sys.executable, "-m", "pythonfmu", "build", "-f", str(unit.script_path),
+        stage = Path(tmp) / "stage"
+        stage.mkdir()
+        script, pkg_dir = stage_sources(unit, digest, stage)
+        cmd = [sys.executable, "-m", "pythonfmu", "build", "-f", str(script),
                "-d", tmp, "--handle-state", "--serialize-state"]
         if not unit.variable_step:
             cmd.append("--no-variable-step")
-        staged = Path(tmp) / "stage" / CORE_DIR.name
-        shutil.copytree(CORE_DIR, staged, ignore=shutil.ignore_patterns(*_NOT_BUNDLED))
-        cmd.append(str(staged))
+        cmd.append(str(pkg_dir))
         env = dict(os.environ)
         env["PYTHONPATH"] = os.pathsep.join(
-            [str(COMPONENTS)] + ([env["PYTHONPATH"]] if env.get("PYTHONPATH") else []))
+            [str(stage)] + ([env["PYTHONPATH"]] if env.get("PYTHONPATH") else []))
         env["PYTHONDONTWRITEBYTECODE"] = "1"
         proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True)
         built = Path(tmp) / f"{unit.model}.fmu"
@@ -254,6 +359,55 @@ def build_unit(unit: Unit) -> None:
             raise RuntimeError(f"pythonfmu build of {unit.model} failed (exit {proc.returncode}):\n"
                                f"{proc.stdout}\n{proc.stderr}")
         os.replace(built, unit.fmu_path)
+
+
+def stale_reason(unit: Unit, digest: str, stamp: object) -> str | None:
+    """Why the built FMU of ``unit`` cannot be reused, or ``None`` when it can (issue 10 point 5).
+
+    The FMU is reused only when it exists, its stamp records the current source hash, the archive
+    opens and its members pass their CRC check, it holds the per-build slave module and package
+    (:func:`bundle_names`), and its SHA-256 equals the one recorded when it was built.
+
+    Parameters
+    ----------
+    unit : Unit
+        The unit.
+    digest : str
+        Its current :func:`source_hash`.
+    stamp : object
+        Its entry of ``build/fmu_stamps.json`` (``None`` when absent).
+
+    Returns
+    -------
+    str or None
+        A short reason (``"missing"``, ``"sources changed"``, ``"corrupt archive: ..."``, ...).
+    """
+    path = unit.fmu_path
+    if not path.is_file():
+        return "missing"
+    if not isinstance(stamp, dict) or stamp.get("source") != digest:
+        return "sources changed" if isinstance(stamp, dict) else "no build stamp"
+    package, module = bundle_names(unit, digest)
+    try:
+        with zipfile.ZipFile(path) as z:
+            bad = z.testzip()
+            names = set(z.namelist())
+            slave = z.read("resources/slavemodule.txt").decode() \
+                if "resources/slavemodule.txt" in names else ""
+    except (zipfile.BadZipFile, OSError, EOFError, ValueError) as exc:
+        return f"corrupt archive: {exc}"
+    if bad is not None:
+        return f"corrupt archive: member {bad} fails its CRC check"
+    wanted = ("modelDescription.xml", f"binaries/linux64/{unit.model}.so",
+              f"resources/{module}.py", f"resources/{package}/__init__.py")
+    missing = [n for n in wanted if n not in names]
+    if missing:
+        return f"incomplete archive: no {', '.join(missing)}"
+    if (slave.split() or [""])[0] != module:
+        return f"slave module is {(slave.split() or ['missing'])[0]}, expected {module}"
+    if file_sha256(path) != stamp.get("fmu_sha256"):
+        return "archive differs from the one built"
+    return None
 
 
 # -- checking ------------------------------------------------------------------------------------
@@ -527,21 +681,24 @@ def main(argv: Sequence[str] | None = None) -> int:
     problems: list[str] = []
     for unit in units:
         digest = source_hash(unit)
-        if not args.force and stamps.get(unit.model) == digest and unit.fmu_path.exists():
-            print(f"skipped  {unit.model:<20} (sources unchanged)")
+        reason = "--force" if args.force else stale_reason(unit, digest, stamps.get(unit.model))
+        if reason is None:
+            print(f"skipped  {unit.model:<20} (up to date, archive verified)")
         else:
             t0 = time.perf_counter()
             try:
-                build_unit(unit)
+                build_unit(unit, digest)
             except RuntimeError as exc:
                 print(str(exc), file=sys.stderr)
                 stamps.pop(unit.model, None)
                 _save_stamps(stamps)
                 return 1
-            stamps[unit.model] = digest
+            package, module = bundle_names(unit, digest)
+            stamps[unit.model] = {"source": digest, "fmu_sha256": file_sha256(unit.fmu_path),
+                                  "package": package, "module": module}
             _save_stamps(stamps)
             print(f"built    {unit.model:<20} -> {unit.fmu_path.relative_to(ROOT)} "
-                  f"({time.perf_counter() - t0:.1f} s)")
+                  f"({reason}; {time.perf_counter() - t0:.1f} s)")
         found = check_model_description(unit, read_model_description_xml(unit.fmu_path))
         found += [f"{unit.model}: {p}" for p in validate(unit.fmu_path)]
         print(f"{'valid   ' if not found else 'INVALID '} {unit.model:<20} "

@@ -30,12 +30,12 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 from scipy.signal import place_poles
 
-from hsvl1 import design
-from hsvl1.block import Block, BlockInputError, Variable
-from hsvl1.linearization import appendix_matrices, finite_difference_matrices, full_jacobian
-from hsvl1.model import IGAMMA, IQ, ITHETA, IV
-from hsvl1.parameters import CruiseCondition, VehicleParameters
-from hsvl1.trim import TrimPoint, solve_trim
+from . import design
+from .block import Block, BlockInputError, Variable
+from .linearization import appendix_matrices, finite_difference_matrices, full_jacobian
+from .model import IGAMMA, IQ, ITHETA, IV
+from .parameters import CruiseCondition, VehicleParameters
+from .trim import TrimPoint, solve_trim
 
 #: Columns of the 12-state vector that form ``chi = [theta, q, gamma, V]`` (see hsvl1.model).
 CHI_INDEX = (ITHETA, IQ, IGAMMA, IV)

@@ -67,9 +67,9 @@ def write_design_report(path: str = "results/design.md") -> str:
 
     import numpy as np
 
-    from hsvl1.baseline import design_baseline
-    from hsvl1.l1_blocks import b_flight_path, b_pitch, b_velocity
-    from hsvl1.l1_norm import evaluate_design
+    from .baseline import design_baseline
+    from .l1_blocks import b_flight_path, b_pitch, b_velocity
+    from .l1_norm import evaluate_design
 
     d = design_baseline(BASELINE_POLES)
     tp = d.trim

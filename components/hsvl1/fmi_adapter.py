@@ -79,7 +79,8 @@ from pythonfmu.default_experiment import DefaultExperiment
 from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Status, Fmi2Variability
 from pythonfmu.variables import Boolean, Integer, Real, ScalarVariable
 
-from hsvl1.block import Block, BlockInputError, BlockParameterError, Variable
+from .block import Block, BlockInputError, BlockParameterError, Variable
+from .fmi_exit import register_clean_exit
 
 __all__ = ["BlockSlave", "DEFAULT_EXPERIMENT", "VariableLayout", "layout_of", "pin_script_globals"]
 
@@ -244,6 +245,11 @@ class BlockSlave(Fmi2Slave):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
+        # Issue 11 point 1: PythonFMU 0.7.0's binary corrupts the heap at process exit unless its
+        # finalizer runs before the C++ static destructors; once per binary (fmi_exit docstring).
+        reason = register_clean_exit(self.resources, type(self).__name__)
+        if reason is not None:
+            self.log(reason, Fmi2Status.warning)
         block_cls = type(self).BLOCK
         lay = layout_of(block_cls)
         self._layout = lay

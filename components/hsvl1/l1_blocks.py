@@ -49,10 +49,10 @@ from __future__ import annotations
 import math
 from typing import Any, ClassVar, Mapping, Sequence
 
-from hsvl1 import design
-from hsvl1.block import Block, BlockInputError, BlockParameterError, Variable
-from hsvl1.l1_law import FilterRealization, ScalarL1Loop, integrator_filter, second_order_filter
-from hsvl1.parameters import PARAMETER_ENTRIES, VehicleParameters
+from . import design
+from .block import Block, BlockInputError, BlockParameterError, Variable
+from .l1_law import FilterRealization, ScalarL1Loop, integrator_filter, second_order_filter
+from .parameters import PARAMETER_ENTRIES, VehicleParameters
 
 _NOM = VehicleParameters.nominal()
 _STEP_TOL = 1e-9

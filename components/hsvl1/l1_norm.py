@@ -30,11 +30,11 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.signal import impulse
 
-from hsvl1 import design
-from hsvl1.l1_law import ScalarL1Loop, integrator_filter, second_order_filter
-from hsvl1.linearization import dimensional_derivatives
-from hsvl1.parameters import CruiseCondition, VehicleParameters
-from hsvl1.trim import solve_trim
+from . import design
+from .l1_law import ScalarL1Loop, integrator_filter, second_order_filter
+from .linearization import dimensional_derivatives
+from .parameters import CruiseCondition, VehicleParameters
+from .trim import solve_trim
 
 #: Ratio of the fastest commanded to the initial speed (SPEC 5): 8502/7702.
 _V_RATIO = (7702.0808 + 800.0) / 7702.0808

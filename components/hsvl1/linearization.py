@@ -18,9 +18,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hsvl1.model import (Coefficients, N_STATES, derivatives, density, thrust, IV, IGAMMA,
+from .model import (Coefficients, N_STATES, derivatives, density, thrust, IV, IGAMMA,
                          ITHETA, IQ, IPHI, IDE)
-from hsvl1.parameters import VehicleParameters
+from .parameters import VehicleParameters
 
 Params = Coefficients | VehicleParameters
 

@@ -23,10 +23,11 @@ from __future__ import annotations
 
 import math
 import os
+import sys
 from dataclasses import fields
 from typing import Callable
 
-from hsvl1.parameters import VehicleParameters
+from .parameters import VehicleParameters
 
 STATE_NAMES: tuple[str, ...] = (
     "V", "gamma", "theta", "q", "h", "eta1", "eta1_dot", "eta2", "eta2_dot",
@@ -329,9 +330,16 @@ def rk4_hold_python(x: list[float], Phi_in: float, delta_e_in: float, c: Coeffic
 
 
 try:  # the compiled twin of rk4_hold_python, built by the editable install (pyproject.toml)
-    from hsvl1._rk4_kernel import rk4_hold as _compiled_rk4_hold
+    from . import _rk4_kernel as _kernel_module
+    from ._rk4_kernel import rk4_hold as _compiled_rk4_hold
 except ImportError:  # not built, or built for another Python: the reference runs instead
     _compiled_rk4_hold = None
+else:
+    # Inside an FMU this package has a per-build name (hsvl1_<hash>, build_fmus.py), but Cython also
+    # files the module under the name it was compiled with, ``hsvl1._rk4_kernel``, when that entry is
+    # free; it would then shadow the host's own kernel (issue 11 point 3). Take that alias back.
+    if __package__ != "hsvl1" and sys.modules.get("hsvl1._rk4_kernel") is _kernel_module:
+        del sys.modules["hsvl1._rk4_kernel"]
 
 #: Set ``HSVL1_PURE_PYTHON=1`` to run the pure-Python reference even where the kernel is built.
 _FORCE_PYTHON = os.environ.get("HSVL1_PURE_PYTHON", "") not in ("", "0")

@@ -24,8 +24,8 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 from scipy.signal import cont2discrete
 
-from hsvl1.block import Block, BlockInputError, BlockParameterError, Variable
-from hsvl1.parameters import PARAMETER_ENTRIES
+from .block import Block, BlockInputError, BlockParameterError, Variable
+from .parameters import PARAMETER_ENTRIES
 
 _DEG = math.pi / 180.0
 #: Relative tolerance on step times: a step at ``t_s`` is active from the grid point ``t_k >= t_s``.

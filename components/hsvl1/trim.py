@@ -8,8 +8,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import root
 
-from hsvl1.model import Coefficients, derivatives, forces, N_STATES, IV, IGAMMA, IQ
-from hsvl1.parameters import VehicleParameters
+from .model import Coefficients, derivatives, forces, N_STATES, IV, IGAMMA, IQ
+from .parameters import VehicleParameters
 
 #: Initial guess (alpha [rad], Phi [-], delta_e [rad]) near the nominal trim.
 _GUESS = (math.radians(1.6), 0.27, math.radians(12.5))

@@ -21,12 +21,12 @@ import math
 from dataclasses import fields
 from typing import Any, Mapping, Sequence
 
-from hsvl1.block import Block, BlockInputError, BlockParameterError, Variable
-from hsvl1.model import (IDE, IETA1, IETA1D, IETA2, IETA2D, IGAMMA, IH, IPHI, IQ, ITHETA, IV,
+from .block import Block, BlockInputError, BlockParameterError, Variable
+from .model import (IDE, IETA1, IETA1D, IETA2, IETA2D, IGAMMA, IH, IPHI, IQ, ITHETA, IV,
                          Coefficients, rk4_hold)
-from hsvl1.parameters import PARAMETER_ENTRIES, VEHICLE_PARAMETER_NAMES, VehicleParameters
-from hsvl1.scenario_processes import ScenarioProcesses, ScenarioSettings
-from hsvl1.trim import TrimError, TrimPoint, solve_trim
+from .parameters import PARAMETER_ENTRIES, VEHICLE_PARAMETER_NAMES, VehicleParameters
+from .scenario_processes import ScenarioProcesses, ScenarioSettings
+from .trim import TrimError, TrimPoint, solve_trim
 
 #: Default RK4 substeps per communication step (converged: see tests/core/test_integrator.py).
 DEFAULT_SUBSTEPS = 2
