@@ -401,8 +401,7 @@ def _floor_code(variant: str, n_steps: int) -> str:
 
 def _campaign_code(n_seeds: int, t_end: float, part: int, parts: int) -> str:
     return ("import json, sys; sys.path[:0] = [%r, %r]; import run_benchmarks as b; "
-            "print(json.dumps({'wall': b.campaign_part(%d, %r, %d, %d)})); "
-            "from hsvl1.fmi_host import exit_without_teardown; exit_without_teardown(0)"
+            "print(json.dumps({'wall': b.campaign_part(%d, %r, %d, %d)}))"
             % (str(ROOT / "benchmarks"), str(ROOT), n_seeds, t_end, part, parts))
 
 
@@ -659,7 +658,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    from hsvl1.fmi_host import exit_without_teardown
-
-    # PythonFMU 0.7.0 can abort at process exit (hsvl1/fmi_host.py); leave without C teardown.
-    exit_without_teardown(main())
+    sys.exit(main())

@@ -1,25 +1,8 @@
 """Session-wide test configuration.
 
-The test process loads PythonFMU units through fmpy; PythonFMU 0.7.0 can abort such a process at
-exit, after everything has run (a use-after-free in its static destructors, see
-``hsvl1/fmi_host.py``). The session therefore ends with :func:`hsvl1.fmi_host.exit_without_teardown`
-carrying pytest's own exit status, so that the status CI sees is the tests' verdict.
+The test process loads PythonFMU units through fmpy and exits normally (no fast exit): the units
+register their native finalizer to run before the C++ static destructors
+(``hsvl1/fmi_exit.py``), so a regression of PythonFMU 0.7.0's exit-time use-after-free shows as an
+abnormal exit status of pytest itself, besides the dedicated checks in
+``tests/interop/test_exit_isolation.py``.
 """
-
-from __future__ import annotations
-
-import pytest
-
-_STATUS: dict[str, int] = {}
-
-
-def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
-    _STATUS["exit"] = int(exitstatus)
-
-
-@pytest.hookimpl(trylast=True)
-def pytest_unconfigure(config: pytest.Config) -> None:
-    if "exit" in _STATUS and not hasattr(config, "workerinput"):
-        from hsvl1.fmi_host import exit_without_teardown
-
-        exit_without_teardown(_STATUS["exit"])

@@ -160,7 +160,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    from hsvl1.fmi_host import exit_without_teardown
-
-    # PythonFMU 0.7.0 can abort at process exit (hsvl1/fmi_host.py); leave without C teardown.
-    exit_without_teardown(main())
+    sys.exit(main())

@@ -11,7 +11,6 @@ import csv
 import math
 import subprocess
 import sys
-import warnings
 from pathlib import Path
 
 import pytest
@@ -27,14 +26,7 @@ def test_fmpy_simulate_command_line(built, model, tmp_path):
     cmd = [str(FMPY) if FMPY.exists() else "fmpy", "simulate", str(FMU_DIR / f"{model}.fmu"),
            "--stop-time", "1.0", "--output-interval", "0.01", "--output-file", str(out)]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
-    if proc.returncode == -6 and out.exists():
-        # fmpy's own process cannot avoid PythonFMU 0.7.0's abort at exit (a use-after-free in its
-        # static destructors after all work is done, hsvl1/fmi_host.py): accept it only with the
-        # complete result file checked below, and say so.
-        warnings.warn(f"fmpy simulate {model}: SIGABRT at process exit after writing the result "
-                      f"({proc.stderr.strip()[-80:]!r}); PythonFMU exit defect")
-    else:
-        assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert proc.returncode == 0, proc.stdout + proc.stderr
     with out.open() as f:
         rows = list(csv.reader(f))
     header, body = rows[0], rows[1:]

@@ -12,6 +12,7 @@ from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Intege
 from pythonfmu.enums import Fmi2Initial, Fmi2Status
 
 from hsvl1.block import BlockInputError
+from hsvl1.fmi_exit import register_clean_exit
 
 
 class BlockSlave(Fmi2Slave):
@@ -21,6 +22,7 @@ class BlockSlave(Fmi2Slave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
+        register_clean_exit(self.resources, type(self).__name__)  # as the real units do
         B = self.BLOCK
         self._in = [float(v.start) for v in B.INPUTS]
         self._out = [float(v.start) for v in B.OUTPUTS]
