@@ -1,0 +1,206 @@
+"""Clean exits in every Python host and isolated code per FMU (issue 11 points 1 and 3).
+
+* Exit status of fresh ``fmpy simulate`` processes, :data:`RUNS` per unit, two at a time, each with
+  another heap layout (``PYTHONHASHSEED`` and the length of a padding variable: PythonFMU 0.7.0's
+  exit-time use-after-free aborts or not depending on it). No retries; only status 0 passes.
+* One Python process loading all six units (two instances of one) with ``FMU2Slave``, freeing them
+  (fmpy also ``dlclose``\\ s the libraries) or keeping them loaded, then exiting normally; the
+  bundled ``fmi_exit`` must have registered each unit's *own* unpacked binary, once.
+* The six units simulated one after another with ``fmpy.simulate_fmu`` in one process, each equal
+  to its cross-check reference, the vehicle on the compiled kernel of its own bundled core; then
+  the host's ``import hsvl1`` is still the installed package with its own kernel.
+* Two builds of one unit with different behaviour in one process, each keeping its own code.
+* ``fmi_exit`` failure paths (no resources, not Linux, binary not loaded, no finalizer export).
+
+C hosts (fmusim, fmuCheck) are checked by hand, see README "Using the FMUs in other tools".
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import ctypes
+import csv
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from interop_common import FMU_DIR, HERE, MODELS, ROOT
+
+FMPY = Path(sys.executable).with_name("fmpy")
+HOST = HERE / "exit_isolation_host.py"
+#: Fresh ``fmpy simulate`` processes per unit (issue 11: at least 20).
+RUNS = 20
+
+
+def _env(i: int) -> dict[str, str]:
+    """Environment of run ``i``: another hash seed and environment size, i.e. heap layout."""
+    return dict(os.environ, PYTHONHASHSEED=str(i), HSVL1_HEAP_PAD="x" * (17 * i))
+
+
+def _fmpy_run(model: str, i: int, tmp: Path) -> tuple[int, str, Path]:
+    out = tmp / f"{model}_{i}.csv"
+    cmd = [str(FMPY), "simulate", str(FMU_DIR / f"{model}.fmu"), "--stop-time", "0.2",
+           "--output-interval", "0.01", "--output-file", str(out)]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120, env=_env(i))
+    return proc.returncode, proc.stderr, out
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_fmpy_cli_exits_cleanly_every_time(built, model, tmp_path):
+    """RUNS fresh fmpy CLI processes per unit: every one exits 0 with its complete result."""
+    with cf.ThreadPoolExecutor(2) as pool:
+        runs = list(pool.map(lambda i: _fmpy_run(model, i, tmp_path), range(RUNS)))
+    bad = [(i, rc, err.strip()[-200:]) for i, (rc, err, _) in enumerate(runs) if rc != 0]
+    assert not bad, f"{model}: {len(bad)} of {RUNS} fmpy processes exited abnormally: {bad[:3]}"
+    for _, _, out in runs:
+        with out.open() as f:
+            rows = list(csv.reader(f))
+        assert len(rows) == 1 + 21 and all(math.isfinite(float(x)) for r in rows[1:] for x in r)
+
+
+def _host(*args: str, i: int = 0) -> dict:
+    proc = subprocess.run([sys.executable, str(HOST), *args], capture_output=True, text=True,
+                          timeout=300, env=_env(i), cwd=ROOT)
+    assert proc.returncode == 0, (f"{args[0]}: exit {proc.returncode}\n{proc.stdout[-2000:]}\n"
+                                  f"{proc.stderr[-3000:]}")
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+@pytest.mark.parametrize("mode", ["free", "keep"])
+def test_python_host_with_all_six_units_exits_normally(built, mode):
+    """All six (two instances of L1Pitch) in one process, freed or still loaded at exit: exit 0,
+    and each unit pinned its own unpacked binary exactly once (not the first unit's)."""
+    with cf.ThreadPoolExecutor(2) as pool:
+        results = list(pool.map(lambda i: _host("all-six", str(FMU_DIR), mode, i=i), range(4)))
+    for res in results:
+        assert res["instances"] == 7
+        regs = res["registered"]
+        assert sorted(Path(r).name for r in regs) == sorted(f"{m}.so" for m in MODELS)
+        assert all(Path(r).parent.parent.parent.name == Path(r).stem for r in regs), regs
+
+
+def test_six_units_one_after_another_keep_their_own_code(built):
+    """simulate_fmu of the six in one process: each equals its reference, the vehicle runs the
+    compiled kernel of its own bundled core, and the host's hsvl1 stays the installed one."""
+    res = _host("sequence", str(FMU_DIR))
+    assert res["deviation"] == {m: 0.0 for m in MODELS}, res["deviation"]
+    stamps = json.loads((ROOT / "build" / "fmu_stamps.json").read_text())
+    vehicle_pkg = stamps["HypersonicVehicle"]["package"]
+    assert res["kernels"][f"{vehicle_pkg}.model"] == "compiled", res["kernels"]
+    assert f"{vehicle_pkg}._rk4_kernel" in res["kernel_modules"]
+    installed = ROOT / "components" / "hsvl1"
+    assert Path(res["hsvl1_file"]).parent == installed
+    assert res["hsvl1_kernel"] == "compiled"
+    assert Path(res["hsvl1_kernel_file"]).parent == installed, res["hsvl1_kernel_file"]
+    packages = {s["package"] for s in stamps.values()}
+    assert len(packages) == len(MODELS) and not any(p == "hsvl1" for p in packages)
+
+
+def _project_copy(dst: Path) -> Path:
+    """A copy of the build inputs (``build_fmus.py`` and ``components/``) to build variants in."""
+    import shutil
+
+    shutil.copy2(ROOT / "build_fmus.py", dst / "build_fmus.py")
+    shutil.copytree(ROOT / "components", dst / "components",
+                    ignore=shutil.ignore_patterns("__pycache__", "*.csv"))
+    (dst / "results").mkdir()
+    return dst
+
+
+def _build(root: Path, *args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, str(root / "build_fmus.py"), "--no-ssp", *args],
+                          cwd=root, capture_output=True, text=True, timeout=300)
+
+
+def test_two_builds_of_one_unit_in_one_process(built, tmp_path):
+    """A second ReferenceGenerator built from a modified core (+1 on every output) runs its own
+    code next to the shipped one in one process: before, after and side by side."""
+    root = _project_copy(tmp_path)
+    ref = root / "components" / "hsvl1" / "reference.py"
+    ref.write_text(ref.read_text() + "\n\n_outputs = ReferenceGenerator.outputs\n"
+                   "ReferenceGenerator.outputs = lambda self: [y + 1.0 for y in _outputs(self)]\n")
+    proc = _build(root, "--only", "ReferenceGenerator")
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    res = _host("two-builds", str(FMU_DIR / "ReferenceGenerator.fmu"),
+                str(root / "build" / "fmus" / "ReferenceGenerator.fmu"))
+    a, b, a2 = res["first"]["A"], res["first"]["B"], res["first"]["A2"]
+    assert a == a2 and [y + 1.0 for y in a] == b, res
+    assert res["side_by_side"]["A"] == a and res["side_by_side"]["B"] == b, res
+
+
+def test_make_fmus_rebuilds_missing_truncated_or_stale_fmu(tmp_path):
+    """build_fmus.py reuses a verified FMU and rebuilds a truncated, altered or missing one."""
+    root = _project_copy(tmp_path)
+    fmu = root / "build" / "fmus" / "ReferenceGenerator.fmu"
+    assert _build(root, "--only", "ReferenceGenerator").returncode == 0
+    again = _build(root, "--only", "ReferenceGenerator")
+    assert again.returncode == 0 and "skipped  ReferenceGenerator" in again.stdout, again.stdout
+    for damage, reason in ((lambda: fmu.write_bytes(fmu.read_bytes()[: fmu.stat().st_size // 2]),
+                            "corrupt archive"),
+                           (lambda: fmu.write_bytes(fmu.read_bytes() + b"\0"),
+                            "archive differs from the one built"),
+                           (fmu.unlink, "missing")):
+        damage()
+        proc = _build(root, "--only", "ReferenceGenerator")
+        assert proc.returncode == 0, proc.stdout + proc.stderr
+        assert "built    ReferenceGenerator" in proc.stdout and reason in proc.stdout, proc.stdout
+        stamp = json.loads((root / "build" / "fmu_stamps.json").read_text())["ReferenceGenerator"]
+        assert _sha256(fmu) == stamp["fmu_sha256"]
+
+
+def test_build_refuses_an_absolute_core_import(tmp_path):
+    """A core module importing ``hsvl1`` absolutely would reach the host's package: refused."""
+    root = _project_copy(tmp_path)
+    block = root / "components" / "hsvl1" / "block.py"
+    block.write_text(block.read_text() + "\nfrom hsvl1 import parameters  # leak\n")
+    proc = _build(root, "--only", "ReferenceGenerator")
+    assert proc.returncode == 1
+    assert "imports hsvl1 absolutely at hsvl1/block.py:" in proc.stderr, proc.stderr
+    assert not (root / "build" / "fmus" / "ReferenceGenerator.fmu").exists()
+
+
+def _sha256(path: Path) -> str:
+    import hashlib
+
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+# -- fmi_exit failure paths (nothing is registered in the test process) ---------------------------
+def test_fmi_exit_does_nothing_without_resources_or_off_linux(monkeypatch, tmp_path):
+    from hsvl1 import fmi_exit
+
+    assert fmi_exit.register_clean_exit(None, "L1Pitch") is None
+    monkeypatch.setattr(fmi_exit.sys, "platform", "win32")
+    assert fmi_exit.register_clean_exit(str(tmp_path), "L1Pitch") is None
+    assert fmi_exit.registered_binaries() == ()
+
+
+def test_fmi_exit_refuses_a_binary_the_host_has_not_loaded(tmp_path):
+    from hsvl1 import fmi_exit
+
+    (tmp_path / "resources").mkdir()
+    reason = fmi_exit.register_clean_exit(str(tmp_path / "resources"), "L1Pitch")
+    assert reason is not None and "L1Pitch.so is not loaded from" in reason
+    assert fmi_exit.registered_binaries() == ()
+
+
+def test_fmi_exit_refuses_a_loaded_library_without_the_finalizer(tmp_path):
+    """A loaded library that is not a PythonFMU binary (here: ctypes' own extension, linked as
+    ``<Model>.so``) has no ``finalizePythonInterpreter``: nothing is registered."""
+    import _ctypes
+
+    from hsvl1 import fmi_exit
+
+    (tmp_path / "resources").mkdir()
+    binaries = tmp_path / "binaries" / "linux64"
+    binaries.mkdir(parents=True)
+    (binaries / "Fake.so").symlink_to(_ctypes.__file__)
+    ctypes.CDLL(_ctypes.__file__)  # loaded already; make sure
+    reason = fmi_exit.register_clean_exit(str(tmp_path / "resources"), "Fake")
+    assert reason is not None and "exports no finalizePythonInterpreter" in reason, reason
+    assert fmi_exit.registered_binaries() == ()
