@@ -117,9 +117,9 @@ UNITS: tuple[Unit, ...] = (
          "uncertainty, input disturbances, parametric variation, reduced control functionality). "
          "It trims itself at initialization (calculated parameters `*_trim`) and integrates with "
          "fixed-step RK4, `substeps` substeps per communication step. The RK4 runs in a compiled "
-         "kernel (`resources/hsvl1/_rk4_kernel.*.so`, built for CPython 3.11 on x86_64 Linux) "
-         "when the importing Python can load it, and in pure Python otherwise; both give the "
-         "same results bit for bit.",
+         "kernel (`resources/hsvl1_<hash>/_rk4_kernel.*.so`, built for CPython 3.11 on x86_64 "
+         "Linux) when the importing Python can load it, and in pure Python otherwise; both give "
+         "the same results bit for bit.",
          ("Rigid-body and flexible-mode equations of motion: seed eq. 1 (with `h_dot = V sin(gamma)`"
           ", SPEC 2; `q_dot`, `eta1_ddot`, `eta2_ddot` solved together, `k_i = 1 + psi_i^2/Iyy`).",
           "Forces, moment, thrust fit and modal forcing: seed eq. 2. Aerodynamic and thrust "

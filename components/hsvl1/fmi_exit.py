@@ -42,6 +42,7 @@ from __future__ import annotations
 import ctypes
 import os
 import sys
+import threading
 from pathlib import Path
 from typing import Dict, Optional
 
@@ -53,6 +54,8 @@ FINALIZER = "finalizePythonInterpreter"
 #: Binary path (resolved) -> ctypes handle of every library pinned by this copy of the package. Keeping
 #: the handle is not needed for the pin (``RTLD_NODELETE``) but documents what was done.
 _REGISTERED: Dict[str, ctypes.CDLL] = {}
+#: ctypes releases the GIL around foreign calls: serialize check-and-register across threads.
+_LOCK = threading.Lock()
 
 
 def binary_path(resources: str | os.PathLike[str], model_identifier: str) -> Path:
@@ -101,6 +104,12 @@ def register_clean_exit(resources: Optional[str], model_identifier: str) -> Opti
     if not sys.platform.startswith("linux") or not resources:
         return None
     path = binary_path(resources, model_identifier)
+    with _LOCK:
+        return _register(path)
+
+
+def _register(path: Path) -> Optional[str]:
+    """Pin ``path`` and register its finalizer (see :func:`register_clean_exit`); lock held."""
     key = str(path)
     if key in _REGISTERED:
         return None
