@@ -174,19 +174,21 @@ def _sha256(path: Path) -> str:
 def test_fmi_exit_does_nothing_without_resources_or_off_linux(monkeypatch, tmp_path):
     from hsvl1 import fmi_exit
 
+    before = fmi_exit.registered_binaries()  # the session's test FMUs may have registered some
     assert fmi_exit.register_clean_exit(None, "L1Pitch") is None
     monkeypatch.setattr(fmi_exit.sys, "platform", "win32")
     assert fmi_exit.register_clean_exit(str(tmp_path), "L1Pitch") is None
-    assert fmi_exit.registered_binaries() == ()
+    assert fmi_exit.registered_binaries() == before
 
 
 def test_fmi_exit_refuses_a_binary_the_host_has_not_loaded(tmp_path):
     from hsvl1 import fmi_exit
 
+    before = fmi_exit.registered_binaries()
     (tmp_path / "resources").mkdir()
     reason = fmi_exit.register_clean_exit(str(tmp_path / "resources"), "L1Pitch")
     assert reason is not None and "L1Pitch.so is not loaded from" in reason
-    assert fmi_exit.registered_binaries() == ()
+    assert fmi_exit.registered_binaries() == before
 
 
 def test_fmi_exit_refuses_a_loaded_library_without_the_finalizer(tmp_path):
@@ -201,6 +203,7 @@ def test_fmi_exit_refuses_a_loaded_library_without_the_finalizer(tmp_path):
     binaries.mkdir(parents=True)
     (binaries / "Fake.so").symlink_to(_ctypes.__file__)
     ctypes.CDLL(_ctypes.__file__)  # loaded already; make sure
+    before = fmi_exit.registered_binaries()
     reason = fmi_exit.register_clean_exit(str(tmp_path / "resources"), "Fake")
     assert reason is not None and "exports no finalizePythonInterpreter" in reason, reason
-    assert fmi_exit.registered_binaries() == ()
+    assert fmi_exit.registered_binaries() == before
