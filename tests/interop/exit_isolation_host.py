@@ -10,7 +10,8 @@ Usage::
     Loads all six units with ``fmpy.fmi2.FMU2Slave`` into one process (two instances of
     ``L1Pitch``), initializes and steps them, then either frees every instance (``free``: fmpy then
     also ``dlclose``\\ s each library) or leaves them loaded (``keep``), and exits normally. Prints a
-    JSON line with the binaries each unit's bundled ``fmi_exit`` registered.
+    JSON line with the binaries each unit's bundled ``fmi_exit`` registered and, after ``free``,
+    those of them still mapped (all, if the ``RTLD_NODELETE`` pin works).
 ``sequence``
     ``fmpy.simulate_fmu`` of the six units one after another (inputs from the cross-check files,
     1 s); prints, per unit, the largest relative deviation from its cross-check reference and the
@@ -71,12 +72,17 @@ def all_six(fmu_dir: Path, mode: str) -> int:
         if model == "L1Pitch":
             slaves.append(_instance(fmu_dir / f"{model}.fmu", model + "_2", unzip))
     registered = sorted(b for m in _bundled("fmi_exit").values() for b in m.registered_binaries())
+    mapped = None
     if mode == "free":
         for s in slaves:
             s.terminate()
-            s.freeInstance()
+            s.freeInstance()  # fmpy also dlclose()s the library here
+        mapped = sorted({line.split(None, 5)[5].strip() for line in open("/proc/self/maps")
+                         if line.rstrip().endswith(".so") and len(line.split(None, 5)) == 6}
+                        & set(registered))
         shutil.rmtree(tmp)
-    print(json.dumps({"registered": registered, "instances": len(slaves)}))
+    print(json.dumps({"registered": registered, "instances": len(slaves),
+                      "mapped_after_free": mapped}))
     return 0
 
 

@@ -5,7 +5,9 @@
   exit-time use-after-free aborts or not depending on it). No retries; only status 0 passes.
 * One Python process loading all six units (two instances of one) with ``FMU2Slave``, freeing them
   (fmpy also ``dlclose``\\ s the libraries) or keeping them loaded, then exiting normally; the
-  bundled ``fmi_exit`` must have registered each unit's *own* unpacked binary, once.
+  bundled ``fmi_exit`` must have registered each unit's *own* unpacked binary, once, and the freed
+  libraries must still be mapped (the ``RTLD_NODELETE`` pin: deterministic, unlike the abort,
+  which Python hosts show rarely, about 1 in 120 ``fmpy simulate`` runs before the fix).
 * The six units simulated one after another with ``fmpy.simulate_fmu`` in one process, each equal
   to its cross-check reference, the vehicle on the compiled kernel of its own bundled core; then
   the host's ``import hsvl1`` is still the installed package with its own kernel.
@@ -82,6 +84,8 @@ def test_python_host_with_all_six_units_exits_normally(built, mode):
         regs = res["registered"]
         assert sorted(Path(r).name for r in regs) == sorted(f"{m}.so" for m in MODELS)
         assert all(Path(r).parent.parent.parent.name == Path(r).stem for r in regs), regs
+        if mode == "free":  # pinned: fmpy's dlclose after fmi2FreeInstance did not unmap them
+            assert res["mapped_after_free"] == regs, res
 
 
 def test_six_units_one_after_another_keep_their_own_code(built):
