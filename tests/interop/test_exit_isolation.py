@@ -211,3 +211,46 @@ def test_fmi_exit_refuses_a_loaded_library_without_the_finalizer(tmp_path):
     reason = fmi_exit.register_clean_exit(str(tmp_path / "resources"), "Fake")
     assert reason is not None and "exports no finalizePythonInterpreter" in reason, reason
     assert fmi_exit.registered_binaries() == before
+
+
+def test_stale_reason_names_what_is_wrong(monkeypatch, tmp_path):
+    """Every reason of build_fmus.stale_reason, on hand-made archives (no build needed)."""
+    import zipfile
+
+    sys.path.insert(0, str(ROOT))
+    import build_fmus
+
+    monkeypatch.setattr(build_fmus, "FMU_DIR", tmp_path)
+    unit = build_fmus.UNIT_BY_NAME["ReferenceGenerator"]
+    digest = "ab" * 32
+    package, module = build_fmus.bundle_names(unit, digest)
+    assert (package, module) == ("hsvl1_" + "ab" * 6, "hsvl1_slave_reference_generator_" + "ab" * 6)
+    members = {"modelDescription.xml": "<x/>", "binaries/linux64/ReferenceGenerator.so": "",
+               f"resources/{module}.py": "", f"resources/{package}/__init__.py": "",
+               "resources/slavemodule.txt": module + "\nReferenceGenerator\n"}
+
+    def write(**changes):
+        with zipfile.ZipFile(unit.fmu_path, "w") as z:
+            for name, text in {**members, **changes}.items():
+                if text is not None:
+                    z.writestr(name, text)
+        return {"source": digest, "fmu_sha256": _sha256(unit.fmu_path)}
+
+    assert build_fmus.stale_reason(unit, digest, None) == "missing"
+    stamp = write()
+    assert build_fmus.stale_reason(unit, digest, stamp) is None
+    assert build_fmus.stale_reason(unit, digest, "old-format hash") == "no build stamp"
+    assert build_fmus.stale_reason(unit, "cd" * 32, stamp) == "sources changed"
+    stamp = write(**{f"resources/{package}/__init__.py": None})
+    assert build_fmus.stale_reason(unit, digest, stamp) == \
+        f"incomplete archive: no resources/{package}/__init__.py"
+    stamp = write(**{"resources/slavemodule.txt": "hsvl1_slave_reference_generator\n"})
+    assert build_fmus.stale_reason(unit, digest, stamp) == \
+        f"slave module is hsvl1_slave_reference_generator, expected {module}"
+    stamp = write(**{"modelDescription.xml": "<fmiModelDescription/>"})
+    data = unit.fmu_path.read_bytes()  # flip one byte of a stored member: its CRC no longer matches
+    unit.fmu_path.write_bytes(data.replace(b"<fmiModelDescription/>", b"<fmiModelDescriptioN/>"))
+    assert build_fmus.stale_reason(unit, digest, stamp) == \
+        "corrupt archive: member modelDescription.xml fails its CRC check"
+    unit.fmu_path.write_bytes(b"PK\x03\x04 not a zip")
+    assert build_fmus.stale_reason(unit, digest, stamp).startswith("corrupt archive: ")
