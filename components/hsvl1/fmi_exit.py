@@ -113,15 +113,21 @@ def _register(path: Path) -> Optional[str]:
     key = str(path)
     if key in _REGISTERED:
         return None
+    mode = getattr(os, "RTLD_NODELETE", None), getattr(os, "RTLD_NOLOAD", None)
+    if None in mode:
+        return "clean-exit handler not registered: this C library has no RTLD_NODELETE/RTLD_NOLOAD"
     try:
-        lib = ctypes.CDLL(key, mode=os.RTLD_NOW | os.RTLD_NOLOAD | os.RTLD_NODELETE)
+        lib = ctypes.CDLL(key, mode=os.RTLD_NOW | mode[0] | mode[1])
     except OSError as exc:  # not loaded from this file by the host (or missing)
         return f"clean-exit handler not registered: {path.name} is not loaded from {path} ({exc})"
     try:
         finalizer = getattr(lib, FINALIZER)
-    except AttributeError:
+    except AttributeError:  # the library stays pinned, which is harmless
         return f"clean-exit handler not registered: {path.name} exports no {FINALIZER}"
-    cxa_atexit = ctypes.CDLL(None).__cxa_atexit
+    try:
+        cxa_atexit = ctypes.CDLL(None).__cxa_atexit
+    except AttributeError:
+        return "clean-exit handler not registered: the C library has no __cxa_atexit"
     cxa_atexit.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
     cxa_atexit.restype = ctypes.c_int
     if cxa_atexit(ctypes.cast(finalizer, ctypes.c_void_p), None, None) != 0:

@@ -27,6 +27,7 @@ import math
 import os
 import subprocess
 import sys
+import types
 from pathlib import Path
 
 import pytest
@@ -254,3 +255,34 @@ def test_stale_reason_names_what_is_wrong(monkeypatch, tmp_path):
         "corrupt archive: member modelDescription.xml fails its CRC check"
     unit.fmu_path.write_bytes(b"PK\x03\x04 not a zip")
     assert build_fmus.stale_reason(unit, digest, stamp).startswith("corrupt archive: ")
+
+
+def test_fmi_exit_refuses_without_dlopen_flags_or_cxa_atexit(monkeypatch, tmp_path):
+    """A C library without RTLD_NODELETE, or (checked after pinning) without ``__cxa_atexit``."""
+    import _ctypes
+
+    from hsvl1 import fmi_exit
+
+    before = fmi_exit.registered_binaries()
+    monkeypatch.delattr(fmi_exit.os, "RTLD_NODELETE")
+    reason = fmi_exit.register_clean_exit(str(tmp_path / "resources"), "L1Pitch")
+    assert reason is not None and "no RTLD_NODELETE" in reason
+    monkeypatch.undo()
+
+    real_cdll = ctypes.CDLL
+
+    def no_atexit(name, mode=0):
+        """The pinned library gets a fake finalizer; the C library (name None) lacks __cxa_atexit."""
+        if name is None:
+            return types.SimpleNamespace()
+        real_cdll(name, mode=mode)
+        return types.SimpleNamespace(finalizePythonInterpreter=object())
+
+    (tmp_path / "resources").mkdir()
+    binaries = tmp_path / "binaries" / "linux64"
+    binaries.mkdir(parents=True)
+    (binaries / "Fake.so").symlink_to(_ctypes.__file__)
+    monkeypatch.setattr(fmi_exit.ctypes, "CDLL", no_atexit)
+    reason = fmi_exit.register_clean_exit(str(tmp_path / "resources"), "Fake")
+    assert reason is not None and "no __cxa_atexit" in reason, reason
+    assert fmi_exit.registered_binaries() == before
