@@ -24,9 +24,9 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 from scipy.signal import cont2discrete
 
-from hsvl1.block import POSITIVE, Block, BlockInputError, BlockParameterError, Variable
-from hsvl1.design import T_S
-from hsvl1.parameters import PARAMETER_ENTRIES
+from .block import POSITIVE, Block, BlockInputError, BlockParameterError, Variable
+from .design import T_S
+from .parameters import PARAMETER_ENTRIES
 
 _DEG = math.pi / 180.0
 #: Relative tolerance on step times: a step at ``t_s`` is active from the grid point ``t_k >= t_s``.
