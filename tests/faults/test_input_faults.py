@@ -167,10 +167,18 @@ def test_damaged_member_of_an_fmu(tmp_path: Path):
 
 # -- failing and crashing units: exit 1, the unit's own reason, the batch goes on -------------------
 
-_SLAVE = "resources/hsvl1_slave_l1_pitch.py"
-_CRASHING_SLAVE = b'''import os, signal
-from hsvl1 import l1_blocks as core
-from hsvl1.fmi_adapter import BlockSlave, pin_script_globals
+def _slave_module() -> str:
+    """The L1Pitch slave module's per-build name (``resources/slavemodule.txt``)."""
+    with zipfile.ZipFile(SSP) as z, zipfile.ZipFile(io.BytesIO(z.read("resources/L1Pitch.fmu"))) as f:
+        return f.read("resources/slavemodule.txt").decode().strip()
+
+
+_MODULE = _slave_module()                       # hsvl1_slave_l1_pitch_<hash>
+_SLAVE = f"resources/{_MODULE}.py"
+_CORE = "hsvl1_" + _MODULE.rsplit("_", 1)[1]    # the bundled core of the same build
+_CRASHING_SLAVE = f'''import os, signal
+from {_CORE} import l1_blocks as core
+from {_CORE}.fmi_adapter import BlockSlave, pin_script_globals
 
 pin_script_globals(globals())
 
@@ -182,7 +190,7 @@ class L1Pitch(BlockSlave):
         if current_time >= 0.025:  # the step at t = 0.03 s
             os.kill(os.getpid(), signal.SIGSEGV)
         return super().do_step(current_time, step_size)
-'''
+'''.encode()
 
 
 @pytest.fixture(scope="module")
