@@ -1,7 +1,9 @@
 """Small helpers for the input-fault tests: run the CLI in a subprocess, make corrupted copies of
 the project's SSP and of the FMUs inside it, check the outcome.
 
-(H3 writes a shared ``tests/faults/harness.py`` in parallel; the two are to be unified.)
+Every outcome is also checked against the output model: :func:`assert_clean` runs
+:func:`harness.check_output_dir` (the consistency check shared with the output-fault tests) on the
+``--out`` of a run that wrote results, and asserts that a refused batch (exit 2) left none.
 """
 
 from __future__ import annotations
@@ -34,9 +36,14 @@ def run_cli(*args: str, timeout: float = 240, env: Mapping[str, str] | None = No
 
 
 def short_run(out: Path, *args: str, t_end: str = "0.05", **kw) -> subprocess.CompletedProcess:
-    """One short run of scenario I, augmented, no plots, into ``out``, plus ``args``."""
-    return run_cli("--scenarios", "I", "--controllers", "augmented", "--no-plots",
+    """One short run of scenario I, augmented, no plots, into ``out``, plus ``args``.
+
+    The returned process carries ``out_dir`` (checked by :func:`assert_clean`).
+    """
+    proc = run_cli("--scenarios", "I", "--controllers", "augmented", "--no-plots",
                    "--t-end", t_end, "--out", str(out), *args, **kw)
+    proc.out_dir = Path(out)  # type: ignore[attr-defined]
+    return proc
 
 
 def rezip(data: bytes, edits: Mapping[str, Edit]) -> bytes:
@@ -92,4 +99,16 @@ def assert_clean(proc: subprocess.CompletedProcess, code: int, *words: str) -> s
     assert "Traceback" not in proc.stderr, detail
     hits = [ln for ln in message_lines(proc) if all(w in ln for w in words)]
     assert hits, f"no line naming {words}" + detail
+    out = getattr(proc, "out_dir", None)
+    if out is not None:
+        if proc.returncode == 2:        # refused up front: nothing written, nothing staged
+            if out.is_dir():
+                assert not any(out.iterdir()), f"{out} written by a refused batch"
+            if out.parent.is_dir():
+                assert not [p for p in out.parent.iterdir()
+                            if p.name.startswith(f".{out.name}.")], "lock or staging left"
+        elif proc.returncode in (0, 1):
+            from harness import check_output_dir
+
+            check_output_dir(out)
     return hits[0]
