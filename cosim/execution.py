@@ -190,8 +190,11 @@ def execute(specs: Sequence[RunSpec], *, workers: int | None = None,
     if scheduler is None:
         worker_environment()
         n = max(1, min(workers or os.cpu_count() or 1, len(specs)))
+        # Workers log at CRITICAL only: under load, a worker closing with the cluster can log
+        # "Failed to communicate with scheduler during heartbeat" with a traceback after the
+        # batch's results are in; a real failure reaches the master through its future.
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                               dashboard_address=None, silence_logs=logging.ERROR)
+                               dashboard_address=None, silence_logs=logging.CRITICAL)
         client = Client(cluster)
     else:
         client = Client(scheduler, timeout="10s")
@@ -218,13 +221,23 @@ def execute(specs: Sequence[RunSpec], *, workers: int | None = None,
                 bar.update(1)
                 _check_interrupted()
     finally:
-        try:
-            client.close(timeout=10)
-        except Exception:
-            pass
-        if cluster is not None:
-            try:
-                cluster.close(timeout=10)
-            except Exception:
-                pass
+        _close_quietly(client, cluster)
     return [r for r in results if r is not None]
+
+
+def _close_quietly(client: object, cluster: object | None) -> None:
+    """Close the client, then the local cluster, whatever happens on the way.
+
+    A second Ctrl-C while closing must not skip the cluster's shutdown (its workers would print
+    dask's noise after the batch's last line): it is remembered in :data:`INTERRUPTED` and the
+    closing goes on; the batch is already ending with 130.
+    """
+    for thing in (client, cluster):
+        if thing is None:
+            continue
+        try:
+            thing.close(timeout=10)  # type: ignore[attr-defined]
+        except KeyboardInterrupt:
+            INTERRUPTED.set()
+        except Exception:  # a lost scheduler or a dying worker: nothing left to save
+            pass
