@@ -1,0 +1,348 @@
+"""The design report ``design.md`` of a results directory (report layer, issue 12).
+
+:func:`write_design_report` writes ``<out_dir>/design.md``: trim and linearization, the baseline pole
+placement, the three L1 augmenters and the L1-norm condition, all computed from
+:mod:`hsvl1.design` and the core functions (:func:`hsvl1.baseline.design_baseline`,
+:func:`hsvl1.l1_norm.evaluate_design`); and the closed-loop results read from the batch's own
+``metrics.csv`` and ``montecarlo/runs.csv`` in ``out_dir`` (never pasted numbers: a section whose
+file is absent says so). The text is byte-stable for the same inputs: eigenvalues are printed with
+4 significant digits, and a real or imaginary part below :data:`ZERO_REL` times the largest
+magnitude of its set prints as 0 (a numerically zero eigenvalue would otherwise print as noise,
+``9.682e-16`` on one run and ``1.145e-15`` on the next).
+
+The FMU build does not write it (``build_fmus.py`` writes no tracked file but a changed unit README).
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+from collections import defaultdict
+from pathlib import Path
+from typing import Iterable, Sequence
+
+import numpy as np
+
+from hsvl1 import design
+from hsvl1.baseline import design_baseline
+from hsvl1.l1_blocks import b_flight_path, b_pitch, b_velocity
+from hsvl1.l1_norm import evaluate_design
+from hsvl1.parameters import VehicleParameters
+
+__all__ = ["ZERO_REL", "design_report_text", "format_eigenvalues", "write_design_report"]
+
+#: Relative threshold below which a real or imaginary part prints as 0.
+ZERO_REL = 1e-9
+#: File name of the report inside the output directory.
+REPORT_NAME = "design.md"
+
+
+def _g(x: float) -> str:
+    """4 significant digits, without a negative zero."""
+    s = f"{x:.4g}"
+    return "0" if s in ("-0", "0", "-0.0") else s
+
+
+def format_eigenvalues(values: Iterable[complex]) -> list[str]:
+    """Eigenvalues as text, sorted by decreasing real part (then decreasing imaginary part).
+
+    A real or imaginary part whose magnitude is below :data:`ZERO_REL` times the largest magnitude
+    of the set is set to 0 before sorting and printing.
+
+    Parameters
+    ----------
+    values : iterable of complex
+
+    Returns
+    -------
+    list of str
+        ``"-0.231 + 20.14j"``, ``"-1.517"``, ``"0"``, ...
+    """
+    zs = [complex(z) for z in values]
+    tol = ZERO_REL * max((abs(z) for z in zs), default=0.0)
+    clean = [complex(0.0 if abs(z.real) <= tol else z.real, 0.0 if abs(z.imag) <= tol else z.imag)
+             for z in zs]
+    out = []
+    for z in sorted(clean, key=lambda z: (-z.real, -z.imag)):
+        if z.imag == 0.0:
+            out.append(_g(z.real))
+        else:
+            out.append(f"{_g(z.real)} {'+' if z.imag > 0 else '-'} {_g(abs(z.imag))}j")
+    return out
+
+
+# -- closed-loop results from the batch's files ---------------------------------------------------
+def _metrics_table(path: Path) -> list[str]:
+    """Markdown table of ``metrics.csv``: one row per (scenario, controller)."""
+    runs: dict[tuple[str, str], dict[str, str]] = defaultdict(dict)
+    with path.open(newline="") as f:
+        for row in csv.DictReader(f):
+            key = (row["scenario"], row["controller"])
+            runs[key][f"{row['variable']} {row['metric']}"] = row["value"]
+            runs[key]["status"] = row["status"]
+            runs[key]["t_unstable"] = row.get("t_unstable") or ""
+    lines = ["| scenario | controller | status | t_unstable [s] | V Linf [ft/s] | "
+             "gamma Linf [deg] | V L2 | gamma L2 |", "|---|---|---|---|---|---|---|---|"]
+    for (sc, ctl), r in runs.items():
+        vals = [r.get(k, "") for k in ("V Linf", "gamma Linf", "V L2", "gamma L2")]
+        lines.append(f"| {sc} | {ctl} | {r['status']} | {r['t_unstable']} | "
+                     + " | ".join(_g(float(v)) if v else "" for v in vals) + " |")
+    return lines
+
+
+def _campaign_lines(path: Path) -> list[str]:
+    """Per (scenario, controller) of ``montecarlo/runs.csv``: seeds, stable count, the others."""
+    groups: dict[tuple[str, str], list[dict[str, str]]] = defaultdict(list)
+    with path.open(newline="") as f:
+        for row in csv.DictReader(f):
+            groups[(row["scenario"], row["controller"])].append(row)
+    lines = ["| scenario | controller | seeds | ok | not ok (seed: status at t [s]) |",
+             "|---|---|---|---|---|"]
+    for (sc, ctl), rows in groups.items():
+        bad = [r for r in rows if r["status"] != "ok"]
+        listed = ", ".join(f"{r['seed']}: {r['status']}"
+                           + (f" at {r['t_unstable']}" if r.get("t_unstable") else "")
+                           for r in sorted(bad, key=lambda r: int(r["seed"])))
+        lines.append(f"| {sc} | {ctl} | {len(rows)} | {len(rows) - len(bad)} | {listed} |")
+    return lines
+
+
+# -- the report -----------------------------------------------------------------------------------
+def design_report_text(out_dir: str | os.PathLike[str]) -> str:
+    """The Markdown text of ``design.md`` for the results directory ``out_dir``.
+
+    Parameters
+    ----------
+    out_dir : path-like
+        Results directory; its ``metrics.csv`` and ``montecarlo/runs.csv`` (when present) give the
+        closed-loop section.
+
+    Returns
+    -------
+    str
+    """
+    out = Path(out_dir)
+    d = design_baseline(design.BASELINE_POLES)
+    tp = d.trim
+    x = tp.state
+    lines: list[str] = []
+    w = lines.append
+    w("# Design report: baseline pole placement and L1 augmentation")
+    w("")
+    w("Generated by `cosim.design_report.write_design_report`: sections 1-4 are computed from "
+      "`components/hsvl1/design.py` and the core functions it feeds; section 5 is read from "
+      "`metrics.csv` and `montecarlo/runs.csv` of this directory.")
+    w("")
+    w("## 1. Trim and linearization (seed eqs. 6-8, Appendix)")
+    w("")
+    w(f"Nominal trim at V = {x[0]:.4f} ft/s, h = {x[4]:.0f} ft, gamma = 0: "
+      f"alpha = {np.degrees(tp.alpha):.4f} deg, Phi = {tp.Phi:.4f}, "
+      f"delta_e = {np.degrees(tp.delta_e):.4f} deg (residual below "
+      f"{10.0 ** math.ceil(math.log10(max(tp.residual, 1e-300))):.0e}).")
+    w("")
+    w("Appendix matrices (chi = [dtheta, q, dgamma, dV], u = [dPhi, ddelta_e]), default "
+      "sign-consistent reading of the gamma row:")
+    w("")
+    w("```")
+    w("A_hv (Appendix) =\n" + np.array2string(d.A, precision=5))
+    w("B_hv (Appendix) =\n" + np.array2string(d.B, precision=5))
+    w("A (finite differences, modes frozen) =\n" + np.array2string(d.A_fd, precision=5))
+    w("B (finite differences) =\n" + np.array2string(d.B_fd, precision=5))
+    w("```")
+    w("")
+    modal = d.B_fd[1, 1] / d.B[1, 1]
+    w("Findings:")
+    w("")
+    w(f"- The Appendix q-row ignores the modal inertia coupling of eq. 1: finite differences give "
+      f"M_alpha = {d.A_fd[1, 0]:.3f} 1/s^2 against the Appendix {d.A[1, 0]:.3f}; M_V, M_Phi and "
+      f"M_delta_e differ by the factor Iyy/(Iyy + psi1^2 + psi2^2) = {modal:.4f} (the seed's "
+      "residual F, eq. 9).")
+    w("- The Appendix defines N_x = -d(gamma')/dx; eq. 7 compensates the sign for N_alpha only. "
+      "Placed as printed, N_V, N_Phi and N_delta_e enter the gamma row with the wrong sign; the "
+      "design uses the sign-consistent reading (-N_x throughout), which matches finite "
+      "differences (the gamma and V rows above).")
+    w("- The L1 input gains use the Appendix values as the SPEC asks (b_q = M_delta_e without the "
+      f"modal factor): the pitch loop's actual input gain is {modal:.3f} of the nominal one.")
+    w("")
+    w("## 2. Baseline (seed 3.1, eqs. 10-11)")
+    w("")
+    w("Requested poles of A_hv - B_hv K: " + ", ".join(format_eigenvalues(d.poles))
+      + "; placed (scipy.signal.place_poles): " + ", ".join(format_eigenvalues(d.placed)) + ".")
+    w("")
+    w("```")
+    w("K (rows Phi, delta_e; columns theta, q, gamma, V) =\n"
+      + np.array2string(d.K, precision=6))
+    w("```")
+    w("")
+    w("Eigenvalues of the full 12-state vehicle (actuators, flexible modes and altitude) "
+      "closed with u = -K chi (linearization.full_jacobian):")
+    w("")
+    for z in format_eigenvalues(d.full_closed):
+        w(f"- {z}")
+    w("")
+    w("Open-loop: " + ", ".join(format_eigenvalues(d.full_open)) + ".")
+    w("")
+    short_period = max(np.linalg.eigvals(d.A).real)
+    # lightly damped oscillatory open-loop pairs (zeta < 0.1): the flexible modes
+    flex = sorted((complex(z) for z in d.full_open
+                   if complex(z).imag > 0.0 and -complex(z).real / abs(z) < 0.1
+                   and abs(z) > 1.0), key=lambda z: z.imag)
+    bend = flex[0] if flex else complex(0.0, 0.0)
+    bend_zeta = -bend.real / abs(bend) if abs(bend) > 0 else 0.0
+    slowest = max(np.asarray(d.full_closed).real)
+    w(f"Reasoning: the 4-state model has the unstable short-period root {short_period:+.3g} 1/s. "
+      "The poles were chosen by scanning candidate sets against the *full* loop: the slowest mode "
+      "is the altitude/density mode, which the 4-state model does not contain; fast short-period "
+      f"poles push the lightly damped first bending mode ({abs(bend):.3g} rad/s, zeta "
+      f"{bend_zeta:.2g}) toward instability; the set above keeps every full-loop eigenvalue in "
+      f"the left half plane (largest real part {_g(slowest)} 1/s). The law has no integral "
+      "action, so the baseline keeps steady-state errors after the speed change (trim alpha, Phi "
+      "change).")
+    w("")
+    w("## 3. L1 augmenters (seed 3.2, eqs. 16-21)")
+    w("")
+    b_V = b_velocity(tp.alpha)
+    b_g = b_flight_path(x[0], tp.alpha, x[4], tp.Phi)
+    b_q = b_pitch(x[0], x[4])
+    w("| loop | state | control | b at trim | A_m [1/s] | k | omega_0 | D(s) | C(s) |")
+    w("|---|---|---|---|---|---|---|---|---|")
+    v, f, p = design.VELOCITY, design.FLIGHT_PATH, design.PITCH
+    w(f"| velocity | V | Phi_a | R_Phi = {b_V:.4g} | {v['A_m']} | {v['k']} | {v['omega_0']} "
+      f"| 1/s | {v['omega_0'] * v['k']:g}/(s + {v['omega_0'] * v['k']:g}) |")
+    wn = math.sqrt(f["omega_0"] * f["k"] * f["omega_f"])
+    w(f"| flight path | gamma | theta_c | -N_alpha = {b_g:.4g} | {f['A_m']} | {f['k']} | "
+      f"{f['omega_0']} | {f['omega_f']:g}/(s (s + {f['omega_f']:g})) | second order, "
+      f"omega_n = {wn:.3f} rad/s, zeta = {f['omega_f'] / (2 * wn):.3f} |")
+    wq = math.sqrt(p["omega_0"] * p["k"] * p["omega_f"])
+    w(f"| pitch rate | q | delta_e_a | M_delta_e = {b_q:.4g} | {p['A_m']} | {p['k']} | "
+      f"{p['omega_0']} | {p['omega_f']:g}/(s (s + {p['omega_f']:g})) | second order, "
+      f"omega_n = {wq:.3f} rad/s, zeta = {p['omega_f'] / (2 * wq):.3f} |")
+    w("")
+    w(f"T_s = {design.T_S} s for all loops; modified piecewise-constant law with accumulator "
+      "(eqs. 18-19); predictor and filters discretized exactly (matrix exponential, zero-order "
+      "hold). Each loop works in deviation coordinates from the values latched at its first step, "
+      "so that the trimmed vehicle sees no start-up transient. theta_c is consumed only through "
+      "q_c = dtheta_c/dt (second filter state), which the pitch loop tracks.")
+    w("")
+    w("Reasoning. At low frequency the loop with estimate sigma^ and filter C(s) acts like "
+      "u = -(C/(1-C)) [(s - A_m) x + A_m r]/(omega_0 b) with C/(1-C) = omega_0 k D(s): for D = 1/s "
+      "a PI law with proportional gain k/b on x and integral gain k|A_m|/b on the error; for "
+      "D = omega_f/(s (s + omega_f)) the same PI law below omega_f, rolled off as "
+      "k omega_f/(s b) above it. Hence (i) A_m sets the ideal (reference-system) tracking: a ramp "
+      "of rate rho lags by rho/|A_m|; (ii) k sets the proportional gain, i.e. the loop crossover. "
+      "The binding constraints (found with a numerical linearization of the complete sampled "
+      "loop, vehicle + baseline + three augmenters, over the scenario corners):")
+    w("")
+    w(f"- Pitch: the first bending mode ({abs(bend):.3g} rad/s) is destabilized by the pitch "
+      "loop's proportional gain at high frequency. With D_q = 1/s the gain is flat up to the "
+      f"bending mode; D_q = {p['omega_f']:g}/(s (s + {p['omega_f']:g})) keeps the PI action below "
+      f"{p['omega_f']:g} rad/s and attenuates the gain at the bending mode by a factor "
+      f"{abs(complex(0, abs(bend)) + p['omega_f']) / p['omega_f']:.2g}, which allows "
+      f"k_q = {p['k']:g}.")
+    w("- Velocity: R_Phi grows with 1/m, so the velocity loop's gain drives the engine mode "
+      f"unstable when the mass drops (scenario IV); k_V = {v['k']:g} keeps it stable there. "
+      f"A_m,V = {v['A_m']:g} sets the ramp lag on the filtered velocity step.")
+    w("- Flight path: the virtual command theta_c reaches gamma through the pitch loop; with the "
+      "elevator at 50 % combined with 3-sigma aerodynamics the gamma/pitch cascade mode is "
+      f"destabilized by larger gains; k_gamma = {f['k']:g}, omega_f = {f['omega_f']:g} "
+      f"(omega_n {wn:.3g} rad/s), and A_m,gamma = {f['A_m']:g} (the larger |A_m| recovers the "
+      "tracking lost by the lower k).")
+    w("")
+    w("## 4. L1-norm condition (seed 3.2.3)")
+    w("")
+    w("lambda = ||G||_L1 L with G(s) = H(s)(1 - C(s)), H(s) = b/(s - A_m), evaluated for every "
+      "input gain omega in the stated range (worst case reported) and at omega_0. "
+      "L = max |a - A_m| / |b| over the range of the loop's own state coefficient a "
+      "(R_V, N_alpha, M_q); couplings to the other states are the bounded disturbance sigma(t). "
+      "Bounds: aerodynamic factors in [0.7, 1.3] (3 sigma), m and Iyy down to 75 %, S, cbar, zT "
+      "in [0.8, 1.2], engine effectiveness 0.8, elevator 0.5, speed 7702-8502 ft/s.")
+    w("")
+    w("| loop | a range [1/s] | omega range | L | worst ||G||_L1 (at omega) | lambda worst | "
+      "lambda at omega_0 | satisfied |")
+    w("|---|---|---|---|---|---|---|---|")
+    checks = evaluate_design()
+    for r in checks:
+        w(f"| {r.name} | [{r.a_range[0]:.4g}, {r.a_range[1]:.4g}] | "
+          f"[{r.omega_range[0]:.3g}, {r.omega_range[1]:.3g}] | {r.L:.4g} | "
+          f"{r.G_norm_worst:.4g} ({r.omega_worst:.3g}) | {r.lam:.3g} | {r.lam_nominal:.3g} | "
+          f"{'yes' if r.satisfied else 'no (worst case)'} |")
+    w("")
+    failed = [r for r in checks if not r.satisfied]
+    if failed:
+        at_low = [r.name for r in failed if r.omega_worst == r.omega_range[0]]
+        nominal = [r.name for r in failed if r.lam_nominal >= 1.0]
+        w("The condition is sufficient, not necessary. It fails in the worst case for "
+          + ", ".join(r.name for r in failed)
+          + (f"; at the smallest input gain for {', '.join(at_low)} (where C(s) is slowest)"
+             if at_low else "")
+          + (f"; also at omega_0 for {', '.join(nominal)}" if nominal else "")
+          + ". Raising the filter bandwidth would satisfy it but is barred by the bending mode "
+          "(pitch) and by the gamma/pitch cascade (flight path).")
+    else:
+        w("The condition holds for every loop over the stated ranges.")
+    w("")
+    w("## 5. Closed-loop results (read from this directory)")
+    w("")
+    metrics = out / "metrics.csv"
+    if metrics.is_file():
+        w("From `metrics.csv` (eq. 28; for an unstable run the values cover the time up to the "
+          "stop):")
+        w("")
+        lines += _metrics_table(metrics)
+    else:
+        w("No `metrics.csv` in this directory.")
+    w("")
+    runs = out / "montecarlo" / "runs.csv"
+    if runs.is_file():
+        w("Monte-Carlo campaign, from `montecarlo/runs.csv`:")
+        w("")
+        lines += _campaign_lines(runs)
+    else:
+        w("No Monte-Carlo campaign (`montecarlo/runs.csv`) in this directory.")
+    w("")
+    de_max = math.degrees(VehicleParameters.nominal().de_max)
+    w("Reading of the scenarios with an elevator fault (V, VI: the elevator receives 50 % of the "
+      "saturated command from 200 s): the baseline has no integral action and its loop gain is "
+      "halved against the unstable short period; the augmentation's roll-off pitch loop has to "
+      "find the new trim deflection while at most half of the "
+      f"{de_max:.3g} deg saturation acts. In scenario VI the random aerodynamic factors (a new "
+      "sample every second) move that trim deflection; where it approaches the available "
+      "deflection the run is at the controllability limit of the faulty vehicle, which the "
+      "seeds reported unstable above are candidates for (not shown here per seed).")
+    return "\n".join(lines) + "\n"
+
+
+def write_design_report(out_dir: str | os.PathLike[str]) -> Path:
+    """Write ``<out_dir>/design.md`` (:func:`design_report_text`); return its path.
+
+    Parameters
+    ----------
+    out_dir : path-like
+        The results directory (created if missing).
+
+    Returns
+    -------
+    pathlib.Path
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / REPORT_NAME
+    path.write_bytes(design_report_text(out).encode("utf-8"))
+    return path
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m cosim.design_report [OUT_DIR]`` (default ``results``)."""
+    import sys
+
+    args = list(sys.argv[1:] if argv is None else argv)
+    if len(args) > 1 or (args and args[0].startswith("-")):
+        print("usage: python -m cosim.design_report [OUT_DIR]", file=sys.stderr)
+        return 2
+    print(write_design_report(args[0] if args else "results"))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
