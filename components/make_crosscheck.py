@@ -1,9 +1,12 @@
 #!/usr/bin/env python3
-"""Write the FMI cross-check artefacts of the six FMUs from the built ``build/fmus/<Model>.fmu``.
+"""Write the FMI cross-check artefacts of the units from the built ``build/fmus/<Model>.fmu``.
+
+The units are discovered (every ``components/<Model>/unit.toml``, :func:`unitdecl.discover_units`);
+each declares its horizon and excitation amplitude in its ``[crosscheck]`` table.
 
 Usage (from the repository root, after ``make fmus``)::
 
-    python components/make_crosscheck.py                 # all six units
+    python components/make_crosscheck.py                 # every unit
     python components/make_crosscheck.py --only L1Pitch  # some
 
 For every unit it writes, beside the unit's sources, in the layout of the FMI cross-check rules
@@ -12,8 +15,8 @@ For every unit it writes, beside the unit's sources, in the layout of the FMI cr
 ``components/<Model>/<Model>_in.csv``
     ``time`` and every input, one row per 0.01 s: a trim-consistent operating point (the nominal
     trim of the core vehicle) with a small deterministic excitation (sines of relative amplitude
-    1e-3, a step at 1 s), so that each unit's dynamics and adaptation are exercised. Not written
-    for ``ReferenceGenerator``, which has no inputs.
+    ``[crosscheck] amplitude``, default 1e-3; a step at 1 s), so that each unit's dynamics and
+    adaptation are exercised. Not written for a unit without inputs (``ReferenceGenerator``).
 ``components/<Model>/<Model>_ref.csv``
     ``time`` and every output, as computed by ``fmpy.simulate_fmu`` (co-simulation, fixed step
     0.01 s, inputs from ``_in.csv``, start values otherwise), 17 significant digits.
@@ -35,20 +38,20 @@ import sys
 from pathlib import Path
 from typing import Sequence
 
+from unitdecl import UnitDecl, UnitDeclError, unit_by_name
+
 COMPONENTS = Path(__file__).resolve().parent
 ROOT = COMPONENTS.parent
 FMU_DIR = ROOT / "build" / "fmus"
-MODELS = ("HypersonicVehicle", "BaselineController", "L1Velocity", "L1FlightPath", "L1Pitch",
-          "ReferenceGenerator")
-
 START_TIME = 0.0
 STEP_SIZE = 0.01
-#: Horizon per unit [s]; the open-loop vehicle is statically unstable in pitch, so it is kept short;
-#: the reference generator runs past its steps at 70 s and 110 s.
-STOP_TIME = {"HypersonicVehicle": 2.0, "ReferenceGenerator": 120.0}
-DEFAULT_STOP_TIME = 5.0
 #: Relative tolerance the replay test applies (the unit is deterministic; see tests/interop).
 REL_TOL = 1e-9
+
+
+def units() -> dict[str, UnitDecl]:
+    """Model name -> declaration of every unit under ``components/`` (discovered)."""
+    return unit_by_name(COMPONENTS)
 
 
 def paths(model: str) -> tuple[Path, Path, Path]:
@@ -58,13 +61,19 @@ def paths(model: str) -> tuple[Path, Path, Path]:
 
 
 def stop_time(model: str) -> float:
-    """Simulated horizon of ``model`` [s]."""
-    return STOP_TIME.get(model, DEFAULT_STOP_TIME)
+    """Simulated horizon of ``model`` [s]: ``[crosscheck] stop_time`` of its ``unit.toml`` (the
+    open-loop vehicle is statically unstable in pitch, so it is kept short; the reference generator
+    runs past its steps at 70 s and 110 s)."""
+    return units()[model].crosscheck_stop_time
+
+
+def amplitude(model: str) -> float:
+    """Relative excitation amplitude of ``model``: ``[crosscheck] amplitude`` of its ``unit.toml``."""
+    return units()[model].crosscheck_amplitude
 
 
 def _trim_point() -> dict[str, float]:
     """Nominal trim of the core vehicle: outputs and calculated trim inputs by name."""
-    sys.path.insert(0, str(COMPONENTS))
     from hsvl1.vehicle import Vehicle
 
     v = Vehicle()
@@ -81,13 +90,14 @@ def input_table(model: str, input_names: Sequence[str], trim: dict[str, float]
     zero = {"q_c", "Phi_a", "delta_e_a"}
     base = [0.0 if n in zero else trim[alias.get(n, n)] for n in input_names]
     n_rows = int(round((stop_time(model) - START_TIME) / STEP_SIZE)) + 1
+    rel_amp = amplitude(model)
     rows = []
     for k in range(n_rows):
         t = START_TIME + k * STEP_SIZE
         row = [t]
         for j, (name, b) in enumerate(zip(input_names, base)):
             scale = max(abs(b), 1e-2 if name not in ("V", "V_ref", "h") else 1.0)
-            amp = (1e-4 if model == "HypersonicVehicle" else 1e-3) * scale
+            amp = rel_amp * scale
             u = b + amp * math.sin(1.3 * t + 0.7 * j)
             if t >= 1.0 and name in ("V_ref", "gamma_ref", "q_c", "Phi_c"):
                 u += 2 * amp
@@ -178,8 +188,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         model, fmu, in_csv, out_json = args.simulate
         simulate(model, Path(fmu), None if in_csv == "-" else Path(in_csv), Path(out_json))
         return 0
-    models = [m for m in args.only.split(",") if m] or list(MODELS)
-    unknown = sorted(set(models) - set(MODELS))
+    try:
+        declared = units()
+    except UnitDeclError as exc:
+        print(f"make_crosscheck: {exc}", file=sys.stderr)
+        return 2
+    models = [m for m in args.only.split(",") if m] or list(declared)
+    unknown = sorted(set(models) - set(declared))
     if unknown:
         print(f"unknown model(s): {', '.join(unknown)}", file=sys.stderr)
         return 2

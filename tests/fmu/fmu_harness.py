@@ -23,8 +23,10 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 import build_fmus  # noqa: E402  (needs ROOT on sys.path)
+from unitdecl import discover_units  # noqa: E402
 
-MODELS = tuple(u.model for u in build_fmus.UNITS)
+#: Every declared unit (``components/<Model>/unit.toml``), discovered, never listed by hand.
+MODELS = tuple(u.model for u in discover_units(ROOT / "components"))
 H = 0.01
 
 #: Parameter values each core block must refuse, with the name the message must contain.

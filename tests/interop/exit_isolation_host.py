@@ -38,9 +38,10 @@ from fmpy import extract, read_model_description, simulate_fmu
 from fmpy.fmi2 import FMU2Slave
 from fmpy.util import read_csv
 
+from unitdecl import discover_units
+
 ROOT = Path(__file__).resolve().parents[2]
-MODELS = ("ReferenceGenerator", "HypersonicVehicle", "BaselineController", "L1Velocity",
-          "L1FlightPath", "L1Pitch")
+MODELS = tuple(u.model for u in discover_units(ROOT / "components"))
 
 
 def _bundled(prefix_module: str) -> dict[str, object]:

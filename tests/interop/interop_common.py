@@ -6,12 +6,14 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from unitdecl import discover_units
+
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
 SSP = ROOT / "build" / "HypersonicL1.ssp"
 FMU_DIR = ROOT / "build" / "fmus"
-MODELS = ("HypersonicVehicle", "BaselineController", "L1Velocity", "L1FlightPath", "L1Pitch",
-          "ReferenceGenerator")
+#: Every declared unit (``components/<Model>/unit.toml``), discovered, never listed by hand.
+MODELS = tuple(u.model for u in discover_units(ROOT / "components"))
 
 if str(HERE) not in sys.path:
     sys.path.insert(0, str(HERE))
