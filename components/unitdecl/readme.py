@@ -32,7 +32,7 @@ def standalone_command(unit: UnitDecl, has_inputs: bool) -> list[str]:
            "--stop-time", repr(unit.crosscheck_stop_time), "--output-interval", "0.01"]
     if has_inputs:
         cmd += ["--input-file", f"{rel}/{unit.model}_in.csv"]
-    return cmd + ["--output-file", f"{unit.model}_out.csv"]
+    return cmd + ["--output-file", f"build/{unit.model}_out.csv"]
 
 
 def usage_lines(unit: UnitDecl, has_inputs: bool) -> list[str]:
@@ -43,8 +43,8 @@ def usage_lines(unit: UnitDecl, has_inputs: bool) -> list[str]:
             "```sh", " ".join(standalone_command(unit, has_inputs)), "```", "",
             f"The files beside this README, {files}`{unit.model}_ref.csv` / "
             f"`{unit.model}_ref.opt` (the expected outputs and the experiment), follow the FMI "
-            "cross-check layout; the command above writes the same outputs as "
-            f"`{unit.model}_ref.csv` (`components/make_crosscheck.py` regenerates them, "
+            "cross-check layout; the command above writes to `build/` (ignored by git) the same "
+            f"outputs as `{unit.model}_ref.csv` (`components/make_crosscheck.py` regenerates them, "
             "`tests/interop` replays them). "
             + ("Inputs not in the file keep their start values; " if has_inputs
                else "The unit has no inputs; ")
