@@ -27,6 +27,8 @@ from unitdecl import discover_units  # noqa: E402
 
 #: Every declared unit (``components/<Model>/unit.toml``), discovered, never listed by hand.
 MODELS = tuple(u.model for u in discover_units(ROOT / "components"))
+#: The units that have inputs (from their core block's declarations).
+WITH_INPUTS = tuple(u.model for u in discover_units(ROOT / "components") if u.block_class().INPUTS)
 H = 0.01
 
 #: Parameter values each core block must refuse, with the name the message must contain.

@@ -7,8 +7,11 @@ import zipfile
 
 import build_fmus
 from fmu_harness import MODELS
+from unitdecl.checks import ssd_models
 
 NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription"}
+#: The units of the shipped system (read from its SSD; every one is a declared unit).
+SYSTEM = tuple(ssd_models(build_fmus.SSD_SOURCE))
 
 #: SPEC section 1 wiring, (start component, connector) -> set of (end component, connector)
 EXPECTED = {
@@ -56,9 +59,13 @@ def test_ssd_wiring_is_the_specified_one():
     assert _connections() == EXPECTED
 
 
+def test_the_system_is_made_of_declared_units():
+    assert set(SYSTEM) <= set(MODELS) and len(SYSTEM) == 6
+
+
 def test_every_input_of_the_system_is_driven(built_fmus):
     driven = {end for ends in _connections().values() for end in ends}
-    for model, path in built_fmus.items():
+    for model, path in ((m, built_fmus[m]) for m in SYSTEM):
         for name, causality in build_fmus.fmu_variables(path).items():
             if causality == "input":
                 assert (model, name) in driven, f"{model}.{name} is not connected"
@@ -67,9 +74,9 @@ def test_every_input_of_the_system_is_driven(built_fmus):
 def test_ssp_archive_layout(built_fmus):
     with zipfile.ZipFile(build_fmus.SSP_FILE) as z:
         names = set(z.namelist())
-        assert names == {"SystemStructure.ssd"} | {f"resources/{m}.fmu" for m in MODELS}
+        assert names == {"SystemStructure.ssd"} | {f"resources/{m}.fmu" for m in SYSTEM}
         assert z.read("SystemStructure.ssd") == build_fmus.SSD_SOURCE.read_bytes()
-        for m in MODELS:
+        for m in SYSTEM:
             assert z.read(f"resources/{m}.fmu") == built_fmus[m].read_bytes()
 
 
@@ -77,7 +84,7 @@ def test_ssd_reads_with_fmpy(built_fmus):
     from fmpy.ssp.ssd import read_ssd
 
     ssd = read_ssd(str(build_fmus.SSP_FILE))
-    assert {c.name for c in ssd.system.elements} == set(MODELS)
+    assert {c.name for c in ssd.system.elements} == set(SYSTEM)
     assert len(ssd.system.connections) == sum(len(v) for v in EXPECTED.values())
 
 
@@ -92,7 +99,7 @@ def test_libcosim_runs_the_ssp(built_fmus, tmp_path):
         z.extractall(tmp_path)
     ex = CosimExecution.from_ssp_file(ssp_path=str(tmp_path), step_size=int(1e7))
     index = {s.name.decode(): s.index for s in ex.slave_infos()}
-    assert set(index) == set(MODELS)
+    assert set(index) == set(SYSTEM)
     obs = CosimObserver.create_last_value()
     ex.add_observer(observer=obs)
     assert ex.simulate_until(target_time=int(1e9))

@@ -9,7 +9,7 @@ from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
 
 import build_fmus
-from fmu_harness import BAD_PARAMETERS, MODELS, base_inputs, input_sequence
+from fmu_harness import BAD_PARAMETERS, MODELS, WITH_INPUTS, base_inputs, input_sequence
 
 FMI_DISCARD, FMI_ERROR = 2, 3
 
@@ -109,7 +109,7 @@ def test_reset_reproduces_the_run(make_instance, extracted, trim_point, model):
     assert _run(fresh, seq) == first
 
 
-@pytest.mark.parametrize("model", [m for m in MODELS if m != "ReferenceGenerator"])
+@pytest.mark.parametrize("model", WITH_INPUTS)
 def test_non_finite_input_is_discarded_and_state_kept(make_instance, extracted, trim_point,
                                                       model):
     inst, base = _setup(make_instance, extracted, trim_point, model)
@@ -130,8 +130,13 @@ def test_non_finite_input_is_discarded_and_state_kept(make_instance, extracted, 
     assert _run(inst, seq[5:], 5) == _run(ref, seq[5:], 5)
 
 
+def test_every_unit_has_parameters_it_must_refuse():
+    """A new unit is not exempt from the refusal test below: it needs a BAD_PARAMETERS entry."""
+    assert sorted(BAD_PARAMETERS) == sorted(MODELS), "add the unit to fmu_harness.BAD_PARAMETERS"
+
+
 @pytest.mark.parametrize("model, name, value",
-                         [(m, n, v) for m in MODELS for n, v in BAD_PARAMETERS[m]])
+                         [(m, n, v) for m in MODELS for n, v in BAD_PARAMETERS.get(m, ())])
 def test_bad_parameter_fails_initialization_and_process_survives(
         make_instance, extracted, trim_point, model, name, value):
     inst = make_instance(model, "bad")
