@@ -19,6 +19,7 @@ import csv
 import math
 import os
 from collections import defaultdict
+from functools import lru_cache
 from pathlib import Path
 from typing import Iterable, Sequence
 
@@ -122,7 +123,14 @@ def design_report_text(out_dir: str | os.PathLike[str]) -> str:
     -------
     str
     """
-    out = Path(out_dir)
+    lines = list(_design_lines())
+    lines += _closed_loop_lines(Path(out_dir))
+    return "\n".join(lines) + "\n"
+
+
+@lru_cache(maxsize=1)
+def _design_lines() -> tuple[str, ...]:
+    """Sections 1-4 (computed from the design module and the core; cached per process)."""
     d = design_baseline(design.BASELINE_POLES)
     tp = d.trim
     x = tp.state
@@ -138,8 +146,8 @@ def design_report_text(out_dir: str | os.PathLike[str]) -> str:
     w("")
     w(f"Nominal trim at V = {x[0]:.4f} ft/s, h = {x[4]:.0f} ft, gamma = 0: "
       f"alpha = {np.degrees(tp.alpha):.4f} deg, Phi = {tp.Phi:.4f}, "
-      f"delta_e = {np.degrees(tp.delta_e):.4f} deg (residual below "
-      f"{10.0 ** math.ceil(math.log10(max(tp.residual, 1e-300))):.0e}).")
+      f"delta_e = {np.degrees(tp.delta_e):.4f} deg (residual "
+      f"{'< 1e-12' if tp.residual < 1e-12 else f'{tp.residual:.1e}'}).")
     w("")
     w("Appendix matrices (chi = [dtheta, q, dgamma, dV], u = [dPhi, ddelta_e]), default "
       "sign-consistent reading of the gamma row:")
@@ -282,6 +290,13 @@ def design_report_text(out_dir: str | os.PathLike[str]) -> str:
     else:
         w("The condition holds for every loop over the stated ranges.")
     w("")
+    return tuple(lines)
+
+
+def _closed_loop_lines(out: Path) -> list[str]:
+    """Section 5, from ``metrics.csv`` and ``montecarlo/runs.csv`` of ``out``."""
+    lines: list[str] = []
+    w = lines.append
     w("## 5. Closed-loop results (read from this directory)")
     w("")
     metrics = out / "metrics.csv"
@@ -310,7 +325,7 @@ def design_report_text(out_dir: str | os.PathLike[str]) -> str:
       "sample every second) move that trim deflection; where it approaches the available "
       "deflection the run is at the controllability limit of the faulty vehicle, which the "
       "seeds reported unstable above are candidates for (not shown here per seed).")
-    return "\n".join(lines) + "\n"
+    return lines
 
 
 def write_design_report(out_dir: str | os.PathLike[str]) -> Path:
