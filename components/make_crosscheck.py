@@ -23,9 +23,10 @@ For every unit it writes, beside the unit's sources, in the layout of the FMI cr
 ``components/<Model>/<Model>_ref.opt``
     ``StartTime``, ``StopTime``, ``StepSize``, ``RelTol`` of that simulation.
 
-Each FMU is simulated in a fresh subprocess (PythonFMU keeps a slave module's code for the life of a
-process). The references change whenever a unit's design (e.g. controller gains in
-``hsvl1/design.py``) changes: rerun this script and commit the files; ``tests/interop`` replays them.
+Each FMU is simulated in a fresh subprocess (PythonFMU keeps a slave module's code for the life of
+a process). The references change whenever a unit's design (e.g. controller gains in
+``hsvl1/design.py``) changes: rerun this script and commit the files; ``tests/interop`` replays
+them.
 """
 
 from __future__ import annotations
@@ -68,7 +69,7 @@ def stop_time(model: str) -> float:
 
 
 def amplitude(model: str) -> float:
-    """Relative excitation amplitude of ``model``: ``[crosscheck] amplitude`` of its ``unit.toml``."""
+    """Relative excitation amplitude of ``model`` (``[crosscheck] amplitude`` of its unit.toml)."""
     return units()[model].crosscheck_amplitude
 
 

@@ -1,7 +1,7 @@
 """The design report ``design.md`` of a results directory (report layer, issue 12).
 
-:func:`write_design_report` writes ``<out_dir>/design.md``: trim and linearization, the baseline pole
-placement, the three L1 augmenters and the L1-norm condition, all computed from
+:func:`write_design_report` writes ``<out_dir>/design.md``: trim and linearization, the baseline
+pole placement, the three L1 augmenters and the L1-norm condition, all computed from
 :mod:`hsvl1.design` and the core functions (:func:`hsvl1.baseline.design_baseline`,
 :func:`hsvl1.l1_norm.evaluate_design`); and the closed-loop results read from the batch's own
 ``metrics.csv`` and ``montecarlo/runs.csv`` in ``out_dir`` (never pasted numbers: a section whose
@@ -10,7 +10,8 @@ file is absent says so). The text is byte-stable for the same inputs: eigenvalue
 magnitude of its set prints as 0 (a numerically zero eigenvalue would otherwise print as noise,
 ``9.682e-16`` on one run and ``1.145e-15`` on the next).
 
-The FMU build does not write it (``build_fmus.py`` writes no tracked file but a changed unit README).
+The FMU build does not write it (``build_fmus.py`` writes no tracked file but a changed unit
+README).
 """
 
 from __future__ import annotations

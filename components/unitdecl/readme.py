@@ -6,7 +6,6 @@ Not part of the FMU hash: editing README prose in ``unit.toml`` rewrites the REA
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Sequence
 
 from .declaration import UnitDecl
@@ -93,15 +92,15 @@ def readme_text(unit: UnitDecl) -> str:
              unit.summary, "", "## Equations (numbers of the seed paper)", ""]
     lines += [f"- {e}" for e in unit.equations]
     lines += ["", "## FMI behaviour", "",
-              "- Outputs are `initial=\"calculated\"`: valid after `fmi2ExitInitializationMode` (and "
-              "computed on demand when read during initialization mode).",
+              "- Outputs are `initial=\"calculated\"`: valid after `fmi2ExitInitializationMode` "
+              "(and computed on demand when read during initialization mode).",
               "- Parameters are `variability=\"fixed\"`: the core block is built from them when "
               "initialization ends; a refused value makes `fmi2ExitInitializationMode` fail "
               "(PythonFMU reports fmi2Fatal) after an fmi2Error log message naming the parameter.",
               "- A non-finite input or a refused step size makes `fmi2DoStep` return fmi2Discard "
               "with an error message naming the input; the state is unchanged.",
-              "- `canGetAndSetFMUstate` and `canSerializeFMUstate` are true; the state includes the "
-              "core block's internal state (bit-identical resumption).",
+              "- `canGetAndSetFMUstate` and `canSerializeFMUstate` are true; the state includes "
+              "the core block's internal state (bit-identical resumption).",
               f"- `canHandleVariableCommunicationStepSize` is "
               f"{'true' if unit.variable_step else 'false (the step must equal `T_s`)'}.",
               f"- Timing: {TIMING_TEXT[unit.timing]} (declared in `unit.toml`, written into "

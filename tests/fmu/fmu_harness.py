@@ -22,7 +22,7 @@ ROOT = Path(__file__).resolve().parents[2]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-import build_fmus  # noqa: E402  (needs ROOT on sys.path)
+import build_fmus  # noqa: E402, F401  (needs ROOT on sys.path; used by conftest)
 from unitdecl import discover_units  # noqa: E402
 
 #: Every declared unit (``components/<Model>/unit.toml``), discovered, never listed by hand.

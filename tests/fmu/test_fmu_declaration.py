@@ -1,5 +1,6 @@
 """Each built FMU carries its unit's declaration (timing as a vendor annotation, step policy), and
-the unit READMEs are what the declarations generate (byte-stable) and say how to run the unit alone."""
+the unit READMEs are what the declarations generate (byte-stable) and say how to run the unit
+alone."""
 
 from __future__ import annotations
 
@@ -53,7 +54,8 @@ def test_model_description_check_finds_a_wrong_or_missing_annotation(built_fmus)
 
 @pytest.mark.parametrize("model", MODELS)
 def test_unit_readme_is_the_generated_one(built_fmus, model):
-    """The committed README is byte for byte what the build generates (the build changes nothing)."""
+    """The committed README is byte for byte what the build generates (so the build changes
+    nothing)."""
     assert UNITS[model].readme_path.read_bytes() == readme_text(UNITS[model]).encode("utf-8")
 
 
@@ -102,7 +104,8 @@ def test_editing_readme_prose_rebuilds_the_readme_only(tmp_path):
     assert second.returncode == 0, second.stdout + second.stderr
     assert "skipped  L1Pitch" in second.stdout
     assert "updated  components/L1Pitch/README.md" in second.stdout
-    assert "Inner-loop (edited) L1" in (tmp_path / "components" / "L1Pitch" / "README.md").read_text()
+    readme = tmp_path / "components" / "L1Pitch" / "README.md"
+    assert "Inner-loop (edited) L1" in readme.read_text()
     toml.write_text(toml.read_text().replace('timing = "sampled"', 'timing = "continuous"'))
     third = build()
     assert third.returncode == 0 and "built    L1Pitch" in third.stdout, third.stdout

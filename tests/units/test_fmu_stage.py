@@ -90,6 +90,7 @@ def test_annotate_fmu_rewrites_only_the_model_description(tmp_path):
     assert read_unit_timing(fmu) == "sampled"
     with zipfile.ZipFile(fmu) as z:
         assert z.namelist() == ["modelDescription.xml", "binaries/linux64/X.so", "resources/a.txt"]
-        assert z.read("binaries/linux64/X.so") == b"\x7fELF..." and z.read("resources/a.txt") == b"a"
+        assert z.read("binaries/linux64/X.so") == b"\x7fELF..."
+        assert z.read("resources/a.txt") == b"a"
         assert z.getinfo("resources/a.txt").compress_type == zipfile.ZIP_DEFLATED
     assert not list(tmp_path.glob("*.annotating"))
