@@ -76,6 +76,8 @@ class Unit:
     decl: UnitDecl
 
     def __getattr__(self, name: str) -> Any:  # model, script, timing, block_class(), ...
+        if name == "decl" or name.startswith("__"):  # not yet set (copy, pickle): no recursion
+            raise AttributeError(name)
         return getattr(self.decl, name)
 
     @property

@@ -35,13 +35,14 @@ def _unit(tmp_path: Path, text: str = GOOD, name: str = "Thing", script: bool = 
 
 
 def test_discovery_finds_every_unit_folder_and_nothing_else():
-    """Every folder with a slave script is a declared unit; the packages are not units."""
+    """Every folder of components/ that is not a Python package is a declared unit."""
     units = discover_units()
     assert COMPONENTS_DIR == ROOT / "components"
-    with_scripts = sorted(d.name for d in COMPONENTS_DIR.iterdir()
-                          if d.is_dir() and any(d.glob("*slave*.py")))
-    assert [u.model for u in units] == with_scripts
-    assert "hsvl1" not in with_scripts and "unitdecl" not in with_scripts
+    folders = sorted(d.name for d in COMPONENTS_DIR.iterdir()
+                     if d.is_dir() and not (d / "__init__.py").exists()
+                     and d.name != "__pycache__")
+    assert [u.model for u in units] == folders
+    assert "hsvl1" not in folders and "unitdecl" not in folders and len(folders) >= 6
     assert all(u.timing in TIMINGS for u in units)
 
 
@@ -56,9 +57,14 @@ def test_declaration_matches_core_and_slave_script(unit):
     assert unit.summary and unit.equations
 
 
-def test_the_vehicle_is_the_only_continuous_unit_of_the_shipped_set():
-    """Timing as declared: the vehicle integrates, the controllers and the reference sample."""
-    timing = {u.model: u.timing for u in discover_units()}
+def test_the_vehicle_is_the_only_continuous_unit_of_the_system():
+    """Timing as declared: in HypersonicL1 the vehicle integrates, the controllers and the
+    reference generator sample."""
+    from unitdecl.checks import ssd_models
+
+    system = ssd_models(ROOT / "components" / "HypersonicL1.ssd")
+    timing = {u.model: u.timing for u in discover_units() if u.model in system}
+    assert sorted(timing) == system and len(system) == 6
     assert timing.pop("HypersonicVehicle") == "continuous"
     assert set(timing.values()) == {"sampled"}
 
