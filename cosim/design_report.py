@@ -19,6 +19,7 @@ from __future__ import annotations
 import csv
 import math
 import os
+import tempfile
 from collections import defaultdict
 from functools import lru_cache
 from pathlib import Path
@@ -332,6 +333,9 @@ def _closed_loop_lines(out: Path) -> list[str]:
 def write_design_report(out_dir: str | os.PathLike[str]) -> Path:
     """Write ``<out_dir>/design.md`` (:func:`design_report_text`); return its path.
 
+    The file is written under a temporary name and renamed into place, so that a ``design.md``
+    hard-linked from an earlier batch (``cosim.output_dir`` carry-over) is replaced, not modified.
+
     Parameters
     ----------
     out_dir : path-like
@@ -344,7 +348,18 @@ def write_design_report(out_dir: str | os.PathLike[str]) -> Path:
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     path = out / REPORT_NAME
-    path.write_bytes(design_report_text(out).encode("utf-8"))
+    data = design_report_text(out).encode("utf-8")
+    # a new file renamed into place: a design.md hard-linked from the previous batch (the output
+    # model's carry-over) is replaced, never written through
+    fd, tmp = tempfile.mkstemp(prefix=".design-", suffix=".md.tmp", dir=out)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
     return path
 
 

@@ -84,6 +84,20 @@ def test_report_computes_the_design_numbers(empty_report):
     assert "e-16" not in empty_report and "e-15" not in empty_report
 
 
+def test_a_hard_linked_previous_report_is_replaced_not_written_through(tmp_path):
+    old = tmp_path / "old"
+    old.mkdir()
+    (old / "design.md").write_text("previous batch\n")
+    new = tmp_path / "stage"
+    new.mkdir()
+    (new / "design.md").hardlink_to(old / "design.md")
+    write_design_report(new)
+    assert (old / "design.md").read_text() == "previous batch\n"
+    assert (new / "design.md").read_text().startswith("# Design report")
+    assert sorted(p.name for p in new.iterdir()) == ["design.md"]  # no temporary file left
+    assert (new / "design.md").stat().st_mode & 0o777 == 0o644
+
+
 def test_command_line_writes_into_the_given_directory(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "cosim.design_report", str(tmp_path)],
                           capture_output=True, text=True, timeout=120)
