@@ -39,6 +39,10 @@ import sys
 from pathlib import Path
 from typing import Sequence
 
+import fmpy
+from fmpy.util import read_csv
+
+from hsvl1.vehicle import Vehicle
 from unitdecl import UnitDecl, UnitDeclError, unit_by_name
 
 COMPONENTS = Path(__file__).resolve().parent
@@ -75,8 +79,6 @@ def amplitude(model: str) -> float:
 
 def _trim_point() -> dict[str, float]:
     """Nominal trim of the core vehicle: outputs and calculated trim inputs by name."""
-    from hsvl1.vehicle import Vehicle
-
     v = Vehicle()
     v.initialize([0.0, 0.0])
     point = dict(zip(Vehicle.output_names(), v.outputs()))
@@ -128,9 +130,6 @@ def write_opt(path: Path, model: str) -> None:
 # -- the part that runs in the subprocess -------------------------------------------------------
 def simulate(model: str, fmu: Path, in_csv: Path | None, out_json: Path) -> None:
     """Simulate ``fmu`` with fmpy as the cross-check rules describe; write outputs as JSON."""
-    import fmpy
-    from fmpy.util import read_csv
-
     md = fmpy.read_model_description(str(fmu))
     outputs = [v.name for v in md.modelVariables if v.causality == "output"]
     kw = {}
@@ -155,8 +154,6 @@ def run_simulation(model: str, fmu: Path, in_csv: Path | None, out_json: Path) -
 
 def make(model: str, trim: dict[str, float]) -> None:
     """Write the three files of ``model``."""
-    import fmpy
-
     fmu = FMU_DIR / f"{model}.fmu"
     if not fmu.exists():
         raise FileNotFoundError(f"{fmu} is missing: run `make fmus` first")

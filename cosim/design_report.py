@@ -19,6 +19,7 @@ from __future__ import annotations
 import csv
 import math
 import os
+import sys
 import tempfile
 from collections import defaultdict
 from functools import lru_cache
@@ -365,8 +366,6 @@ def write_design_report(out_dir: str | os.PathLike[str]) -> Path:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """``python -m cosim.design_report [OUT_DIR]`` (default ``results``)."""
-    import sys
-
     args = list(sys.argv[1:] if argv is None else argv)
     if len(args) > 1 or (args and args[0].startswith("-")):
         print("usage: python -m cosim.design_report [OUT_DIR]", file=sys.stderr)

@@ -12,6 +12,12 @@ import zipfile
 from pathlib import Path
 from typing import Any
 
+from fmpy.ssp.ssd import validate_tree
+from fmpy.validation import validate_fmu
+from lxml import etree
+
+from cosim.ssp import SSD_NS, SSPError, load_system
+
 from .declaration import UnitDecl
 from .fmu_stage import TOOL_NAME
 
@@ -105,8 +111,6 @@ def _check_bounds(model: str, sv: ET.Element, var: Any) -> list[str]:
 
 def validate(fmu: Path) -> list[str]:
     """``fmpy.validation.validate_fmu`` problems of one FMU."""
-    from fmpy.validation import validate_fmu
-
     return list(validate_fmu(str(fmu)))
 
 
@@ -160,10 +164,6 @@ def check_ssd(ssd: Path, fmus: dict[str, Path]) -> list[str]:
     list of str
         Problems found.
     """
-    from cosim.ssp import SSD_NS, SSPError, load_system
-    from fmpy.ssp.ssd import validate_tree
-    from lxml import etree
-
     problems: list[str] = []
     try:
         tree = etree.parse(str(ssd)).getroot()
@@ -219,6 +219,4 @@ def ssd_models(ssd: Path) -> list[str]:
     cosim.ssp.SSPError
         When the SSD cannot be read.
     """
-    from cosim.ssp import load_system
-
     return sorted({c.model_name for c in load_system(ssd, require_fmus=False).components})

@@ -27,6 +27,8 @@ import zipfile
 from pathlib import Path
 from typing import Iterable
 
+import pythonfmu
+
 from .declaration import TIMINGS, UnitDecl
 
 #: ``name`` of the ``VendorAnnotations/Tool`` element the build writes.
@@ -67,8 +69,6 @@ def source_hash(unit: UnitDecl, core_dir: Path) -> str:
         files (each with its path relative to the components folder). README prose is not covered:
         editing a unit's summary rebuilds its README only.
     """
-    import pythonfmu
-
     h = hashlib.sha256()
     h.update(f"pythonfmu {pythonfmu.__version__}\n".encode())
     h.update(Path(__file__).read_bytes() + b"\0")
