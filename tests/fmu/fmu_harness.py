@@ -22,9 +22,13 @@ ROOT = Path(__file__).resolve().parents[2]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-import build_fmus  # noqa: E402  (needs ROOT on sys.path)
+import build_fmus  # noqa: E402, F401  (needs ROOT on sys.path; used by conftest)
+from unitdecl import discover_units  # noqa: E402
 
-MODELS = tuple(u.model for u in build_fmus.UNITS)
+#: Every declared unit (``components/<Model>/unit.toml``), discovered, never listed by hand.
+MODELS = tuple(u.model for u in discover_units(ROOT / "components"))
+#: The units that have inputs (from their core block's declarations).
+WITH_INPUTS = tuple(u.model for u in discover_units(ROOT / "components") if u.block_class().INPUTS)
 H = 0.01
 
 #: Parameter values each core block must refuse, with the name the message must contain.
