@@ -63,9 +63,6 @@ STAMP_FILE = BUILD_DIR / "fmu_stamps.json"
 SSD_SOURCE = COMPONENTS / "HypersonicL1.ssd"
 SSP_FILE = BUILD_DIR / "HypersonicL1.ssp"
 
-if str(COMPONENTS) not in sys.path:  # work from a plain checkout too (no editable install)
-    sys.path.insert(0, str(COMPONENTS))
-
 
 @dataclass(frozen=True)
 class Unit:
@@ -171,6 +168,17 @@ UNITS: tuple[Unit, ...] = (
          ("Velocity filter `F_V(s)`: seed eq. 22 with eq. 24.",
           "Flight-path filter `F_gamma(s)`: seed eq. 23 with eq. 25.",
           "Schedule: seed section 4.1 as read by SPEC section 5.")),
+    # TEMPORARY (issue 12, branch wt/opencosim): converted to components/TransportDelay/unit.toml
+    # by the coordinator at merge; summary and equations are those of that file.
+    Unit("TransportDelay", "hsvl1_slave_transport_delay.py", "delay:TransportDelay", False,
+         "Pure transport delay of the actuator commands `Phi_c` and `delta_e_c` by the parameter "
+         "`delay` (a multiple of `T_s` = 0.01 s, default 0: pass-through). Inserted between the "
+         "baseline controller and the vehicle by `components/HypersonicL1Delay.ssd`, it measures "
+         "time-delay margins. Sampled at `T_s` = 0.01 s, which must equal the communication step "
+         "(any other step is refused with fmi2Discard); before `t = delay` it holds the commands "
+         "at `t_0` (the trim).",
+         ("`y(t_k) = u(t_k - delay)`, `delay = n T_s`: a pure delay of `n` samples (SPEC section "
+          "6, sample period); not in the seed paper.",)),
 )
 
 UNIT_BY_NAME = {u.model: u for u in UNITS}
@@ -360,7 +368,30 @@ def build_unit(unit: Unit, digest: str) -> None:
         if proc.returncode != 0 or not built.exists():
             raise RuntimeError(f"pythonfmu build of {unit.model} failed (exit {proc.returncode}):\n"
                                f"{proc.stdout}\n{proc.stderr}")
+        annotate_timing(built, unit.model)
         os.replace(built, unit.fmu_path)
+
+
+def annotate_timing(fmu: Path, model: str) -> None:
+    """Write ``<VendorAnnotations><Tool name="hypersonic-l1-cosim"><Unit timing=".."/>`` (the
+    ``timing`` of ``components/<model>/unit.toml``, default sampled) into the FMU's model
+    description, before ``ModelVariables`` as the FMI 2.0 schema orders it (issue 12)."""
+    import tomllib
+
+    decl = COMPONENTS / model / "unit.toml"
+    timing = tomllib.loads(decl.read_text()).get("timing", "sampled") if decl.exists() else "sampled"
+    tmp = fmu.with_suffix(".annotated")
+    with zipfile.ZipFile(fmu) as src, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as dst:
+        for info in src.infolist():
+            data = src.read(info)
+            if info.filename == "modelDescription.xml":
+                text = data.decode("utf-8")
+                tag = (f'<VendorAnnotations><Tool name="hypersonic-l1-cosim"><Unit timing='
+                       f'"{timing}"/></Tool></VendorAnnotations>\n  ')
+                text = text.replace("<ModelVariables>", tag + "<ModelVariables>", 1)
+                data = text.encode("utf-8")
+            dst.writestr(info, data)
+    os.replace(tmp, fmu)
 
 
 def stale_reason(unit: Unit, digest: str, stamp: object) -> str | None:
@@ -586,14 +617,17 @@ def check_ssd(ssd: Path, fmus: dict[str, Path]) -> list[str]:
     return problems
 
 
-def write_ssp(fmus: dict[str, Path]) -> None:
-    """Write ``build/HypersonicL1.ssp`` (SSD plus the FMUs) atomically."""
-    tmp = SSP_FILE.with_suffix(".ssp.tmp")
+def write_ssp(fmus: dict[str, Path], ssd: Path = SSD_SOURCE, ssp: Path = SSP_FILE) -> None:
+    """Write ``ssp`` (``ssd`` as SystemStructure.ssd plus the FMUs it uses) atomically."""
+    used = {Path(c.get("source", "")).stem for c in ET.parse(ssd).getroot().iterfind(
+        "ssd:System/ssd:Elements/ssd:Component", _SSD_NS)}
+    tmp = ssp.with_suffix(".ssp.tmp")
     with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
-        z.write(SSD_SOURCE, "SystemStructure.ssd")
+        z.write(ssd, "SystemStructure.ssd")
         for model, path in sorted(fmus.items()):
-            z.write(path, f"resources/{model}.fmu", compress_type=zipfile.ZIP_STORED)
-    os.replace(tmp, SSP_FILE)
+            if model in used:
+                z.write(path, f"resources/{model}.fmu", compress_type=zipfile.ZIP_STORED)
+    os.replace(tmp, ssp)
 
 
 # -- README generation ---------------------------------------------------------------------------
@@ -740,11 +774,13 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"updated  components/{unit.model}/README.md")
     if not args.no_ssp and len(units) == len(UNITS):
         fmus = {u.model: u.fmu_path for u in UNITS}
-        ssd_problems = check_ssd(SSD_SOURCE, fmus)
-        problems += ssd_problems
-        if not ssd_problems:
-            write_ssp(fmus)
-            print(f"packed   {SSP_FILE.relative_to(ROOT)}")
+        for ssd in sorted(COMPONENTS.glob("*.ssd")):  # every components/<stem>.ssd -> build/<stem>.ssp
+            ssp = BUILD_DIR / f"{ssd.stem}.ssp"
+            ssd_problems = check_ssd(ssd, fmus)
+            problems += ssd_problems
+            if not ssd_problems:
+                write_ssp(fmus, ssd, ssp)
+                print(f"packed   {ssp.relative_to(ROOT)}")
     if len(units) == len(UNITS) and update_design_report():
         print(f"updated  {DESIGN_REPORT.relative_to(ROOT)}")
     for p in problems:

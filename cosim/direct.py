@@ -1,7 +1,8 @@
 """``--engine direct``: the same core blocks in one process, without FMI.
 
 The wiring comes from the same SSD as the FMI engine; each component's source FMU name (its model
-name) is mapped to a core :class:`hsvl1.block.Block` class through :data:`BLOCK_REGISTRY`. The
+name) is mapped to a core :class:`hsvl1.block.Block` class through the unit's ``unit.toml``
+(``components/<ModelName>/``, see :mod:`cosim.units`), so no model is named here. The
 schedule, the initialization sweeps and the loop are those of :mod:`cosim.schedule`, so in
 Gauss-Seidel mode the two engines hand the same doubles to the same arithmetic in the same order and
 agree bit for bit (provided the FMU adapters forward values unchanged).
@@ -9,55 +10,37 @@ agree bit for bit (provided the FMU adapters forward values unchanged).
 
 from __future__ import annotations
 
-import importlib
 import time as _time
 from typing import Any, Callable, Mapping
 
 import numpy as np
 from hsvl1.block import BlockDivergedError
 
-from cosim import breadcrumb
+from cosim import breadcrumb, units
 from cosim.runtypes import ConfigError, RunResult, RunSpec, StartValue
 from cosim.schedule import (StepError, UnitInfo, UnitSlots, apply_free_inputs, build_schedule,
                             initialize, resolve_start_values, run_loop)
 from cosim.ssp import Component, SystemDescription, load_system
 
-#: Model name -> ``"module:Class"`` of the core block. Tests may add entries.
-BLOCK_REGISTRY: dict[str, str] = {
-    "HypersonicVehicle": "hsvl1.vehicle:Vehicle",
-    "BaselineController": "hsvl1.baseline:BaselineController",
-    "L1Velocity": "hsvl1.l1_blocks:L1Velocity",
-    "L1FlightPath": "hsvl1.l1_blocks:L1FlightPath",
-    "L1Pitch": "hsvl1.l1_blocks:L1Pitch",
-    "ReferenceGenerator": "hsvl1.reference:ReferenceGenerator",
-}
-
-
 def block_class(model_name: str, overrides: Mapping[str, str] | None = None) -> type:
-    """Import the core block class registered for ``model_name``.
+    """Import the core block class of ``model_name`` (``overrides``, else its ``unit.toml``;
+    see :mod:`cosim.units`).
 
     Raises
     ------
     ConfigError
-        If no class is registered or it cannot be imported.
+        If none is declared or it cannot be imported.
     """
-    target = (overrides or {}).get(model_name) or BLOCK_REGISTRY.get(model_name)
-    if target is None:
-        raise ConfigError(f"direct engine: no core block registered for model {model_name!r}")
-    module, _, cls = target.partition(":")
-    try:
-        obj = getattr(importlib.import_module(module), cls)
-    except (ImportError, AttributeError) as exc:
-        raise ConfigError(f"direct engine: cannot load {target} for {model_name} ({exc})") from None
-    if getattr(obj, "MODEL_NAME", model_name) != model_name:
-        raise ConfigError(f"direct engine: {target} has MODEL_NAME {obj.MODEL_NAME!r}, "
-                          f"expected {model_name!r}")
-    return obj
+    return units.import_core(units.core_target(model_name, overrides), model_name)
 
 
 def unit_info(component: Component, overrides: Mapping[str, str] | None = None) -> UnitInfo:
-    """:class:`UnitInfo` of a component from its core block's declarations."""
+    """:class:`UnitInfo` of a component from its core block's declarations and its timing
+    (``unit.toml``, else the SSD annotation, else sampled; :mod:`cosim.units`)."""
     cls = block_class(component.model_name, overrides)
+    decl = units.find_declaration(component.model_name)
+    timing = units.resolve_timing(component, decl.timing if decl is not None else "",
+                                  f"unit.toml of {component.model_name}")
     params = {p.name: p.kind for p in cls.PARAMETERS}
     params.update({v.name: "real" for v in cls.INPUTS})
     bounds = {v.name: (getattr(v, "min", None), getattr(v, "max", None))
@@ -66,7 +49,8 @@ def unit_info(component: Component, overrides: Mapping[str, str] | None = None) 
     return UnitInfo(component.name, component.model_name,
                     tuple(v.name for v in cls.INPUTS), tuple(float(v.start) for v in cls.INPUTS),
                     tuple(v.name for v in cls.OUTPUTS),
-                    tuple(v.name for v in getattr(cls, "CALCULATED", ())), params, bounds)
+                    tuple(v.name for v in getattr(cls, "CALCULATED", ())), params, bounds,
+                    timing)
 
 
 def describe(ssp: str, overrides: Mapping[str, str] | None = None
@@ -165,8 +149,7 @@ def run(spec: RunSpec, progress: Callable[[int], None] | None = None) -> RunResu
     apply_free_inputs(sched, starts, sig)
     info: dict[str, Any] = {"engine": "direct", "scheme": spec.scheme, "seed": spec.seed,
                             "start_values": {c: dict(v) for c, v in starts.items() if v},
-                            "blocks": {c: spec.blocks.get(infos[c].model_name)
-                                       or BLOCK_REGISTRY.get(infos[c].model_name, "")
+                            "blocks": {c: units.core_target(infos[c].model_name, spec.blocks)
                                        for c in infos}}
     try:
         drivers = []

@@ -23,7 +23,7 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
-from cosim import breadcrumb
+from cosim import breadcrumb, units
 from cosim.runtypes import ConfigError, RunResult, RunSpec, StartValue
 from cosim.schedule import (DIVERGED_LOG_CATEGORY, Schedule, StepError, UnitInfo, UnitSlots,
                             apply_free_inputs, build_schedule, initialize, resolve_start_values,
@@ -102,8 +102,11 @@ def _label(component: Component, origin: Path | None) -> str:
 
 def unit_info(component: Component, origin: Path | None = None) -> UnitInfo:
     """:class:`UnitInfo` of a component from its FMU's model description (``origin``: the SSP,
-    for messages)."""
-    _, md = extract_fmu(component.path, _label(component, origin))
+    for messages); the timing from its vendor annotation, else the SSD (:mod:`cosim.units`)."""
+    label = _label(component, origin)
+    unzip, md = extract_fmu(component.path, label)
+    timing = units.resolve_timing(component, units.fmu_timing(unzip / "modelDescription.xml"),
+                                  label)
     inputs, starts, outputs, calc = [], [], [], []
     params: dict[str, str] = {}
     bounds: dict[str, tuple[float | None, float | None]] = {}
@@ -121,7 +124,7 @@ def unit_info(component: Component, origin: Path | None = None) -> UnitInfo:
             if v.min is not None or v.max is not None:
                 bounds[v.name] = (_bound(v.min), _bound(v.max))
     return UnitInfo(component.name, md.modelName or component.model_name, tuple(inputs),
-                    tuple(starts), tuple(outputs), tuple(calc), params, bounds)
+                    tuple(starts), tuple(outputs), tuple(calc), params, bounds, timing)
 
 
 def _bound(raw: Any) -> float | None:

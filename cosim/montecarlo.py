@@ -45,10 +45,8 @@ import numpy as np
 
 from cosim.metrics import SCENARIO_ORDER, run_metrics
 from cosim.runtypes import RunResult, RunSpec
+from cosim.scenarios import load_scenarios
 
-#: Vehicle switches that make a scenario random (a seeded process is on).
-RANDOM_SWITCHES: tuple[str, ...] = ("aero_uncertainty", "input_disturbance",
-                                    "parametric_variation")
 #: Metric columns of ``runs.csv`` (variable, metric) in order.
 METRIC_COLUMNS: tuple[tuple[str, str], ...] = (("V", "Linf"), ("V", "L2"), ("gamma", "Linf"),
                                                ("gamma", "L2"))
@@ -60,13 +58,14 @@ CONTROLLER_ORDER = ("baseline", "augmented")
 PERCENTILES = (5.0, 50.0, 95.0)
 
 
-def is_random(start_values: Mapping[str, Any]) -> bool:
-    """True if the start values switch on a seeded scenario process of the vehicle."""
-    for target, value in start_values.items():
-        comp, _, var = target.partition(".")
-        if var in RANDOM_SWITCHES and comp in ("HypersonicVehicle",) and bool(value):
-            return True
-    return False
+def is_random(start_values: Mapping[str, Any], switches: Sequence[str] | None = None) -> bool:
+    """True if the start values switch on a seeded scenario process.
+
+    ``switches``: the ``"Component.variable"`` switches that do; default: ``random_switches`` of
+    ``scenarios.toml``.
+    """
+    on = load_scenarios().random_switches if switches is None else switches
+    return any(bool(value) for target, value in start_values.items() if target in on)
 
 
 def seeds(n: int, base: int) -> list[int]:

@@ -7,15 +7,10 @@ from typing import Any, Mapping
 
 import numpy as np
 
-#: Default Gauss-Seidel execution order (SPEC section 6), by model name.
-DEFAULT_ORDER: tuple[str, ...] = (
-    "ReferenceGenerator", "L1Velocity", "L1FlightPath", "L1Pitch", "BaselineController",
-    "HypersonicVehicle",
-)
+from cosim.scenarios import Envelope, EnvelopeCheck, default_envelope
 
-#: Model names of units whose outputs after a step are valid at the *end* of the step (continuous
-#: units, see ``hsvl1.block``); all other units are sampled and hold their outputs over the step.
-CONTINUOUS_MODELS: frozenset[str] = frozenset({"HypersonicVehicle"})
+__all__ = ["ConfigError", "Envelope", "EnvelopeCheck", "RunResult", "RunSpec", "StartValue",
+           "ENGINES", "SCHEMES"]
 
 SCHEMES = ("gauss-seidel", "jacobi")
 ENGINES = ("fmi", "direct")
@@ -25,14 +20,6 @@ StartValue = bool | int | float
 
 class ConfigError(ValueError):
     """A run cannot be set up (unknown ``--set`` target, bad connection, bad step); one line."""
-
-
-@dataclass(frozen=True)
-class Envelope:
-    """Divergence limits of SPEC section 6: the run stops as *unstable* outside them."""
-
-    alpha_max_deg: float = 20.0
-    dV_max: float = 2000.0
 
 
 @dataclass(frozen=True)
@@ -59,13 +46,15 @@ class RunSpec:
     engine : str
         ``"fmi"`` or ``"direct"``.
     order : tuple of str
-        Execution order by model (or component) name; others follow in SSD order.
+        Explicit execution order by component (or model) name; empty (default): derived from the
+        SSD's connections and the units' timing (:func:`cosim.schedule.execution_order`).
     envelope : Envelope
+        Divergence checks; default: those of ``scenarios.toml``.
     label : str
         File stem for outputs, ``"<scenario>_<controller>"`` by default.
     blocks : mapping
-        Direct engine only: ``{model name: "module:Class"}`` overriding
-        :data:`cosim.direct.BLOCK_REGISTRY` (used by tests).
+        Direct engine only: ``{model name: "module:Class"}`` overriding the core block declared
+        in the unit's ``unit.toml`` (used by tests; see :mod:`cosim.units`).
     keep_data : bool
         ``False``: the worker reduces the result to its metrics (``info["metrics"]``) and drops the
         time series (Monte-Carlo campaigns, :mod:`cosim.montecarlo`).
@@ -81,8 +70,8 @@ class RunSpec:
     step: float = 0.01
     scheme: str = "gauss-seidel"
     engine: str = "fmi"
-    order: tuple[str, ...] = DEFAULT_ORDER
-    envelope: Envelope = Envelope()
+    order: tuple[str, ...] = ()
+    envelope: Envelope = field(default_factory=default_envelope)
     label: str = ""
     blocks: Mapping[str, str] = field(default_factory=dict)
     keep_data: bool = True

@@ -1,7 +1,9 @@
-"""Loader of ``scenarios.toml``: the six scenarios and the two controller configurations."""
+"""Loader of ``scenarios.toml``: the scenarios, the controller configurations, the divergence
+envelope and the Monte-Carlo switches; the master itself names no model (issue 12)."""
 
 from __future__ import annotations
 
+import math
 import tomllib
 from dataclasses import dataclass
 from functools import lru_cache
@@ -37,6 +39,62 @@ class ControllerConfig:
 
 
 @dataclass(frozen=True)
+class EnvelopeCheck:
+    """One divergence limit of SPEC section 6: the run stops as *unstable* once
+    ``|signal - minus| > limit`` (``|signal| > limit`` without ``minus``).
+
+    Attributes
+    ----------
+    signal : str
+        ``"Component.variable"`` (output or calculated parameter); the check is skipped when the
+        component is not part of the run (dropped), refused when it lacks the variable.
+    limit : float
+        In the signal's unit, or in degrees when ``unit == "deg"`` (the signal then is in rad).
+    minus : str
+        Optional second ``"Component.variable"`` subtracted from ``signal``.
+    unit : str
+        Unit shown in the message.
+    digits : int
+        Minimum significant digits of the message (:func:`cosim.schedule.exceeds`).
+    """
+
+    signal: str
+    limit: float
+    minus: str = ""
+    unit: str = ""
+    digits: int = 4
+
+    @property
+    def label(self) -> str:
+        """``"|alpha|"`` or ``"|V - V_ref|"``: how the message names the checked quantity."""
+        a = self.signal.partition(".")[2]
+        return f"|{a} - {self.minus.partition('.')[2]}|" if self.minus else f"|{a}|"
+
+    @property
+    def threshold(self) -> float:
+        """The limit in the signal's unit."""
+        return math.radians(self.limit) if self.unit == "deg" else self.limit
+
+    def shown(self, value: float) -> float:
+        """``value`` (signal unit) in the unit of the message."""
+        return math.degrees(value) if self.unit == "deg" else value
+
+
+@dataclass(frozen=True)
+class Envelope:
+    """The divergence envelope of SPEC section 6: a tuple of :class:`EnvelopeCheck` (empty: none)."""
+
+    checks: tuple[EnvelopeCheck, ...] = ()
+
+    def limit(self, signal: str) -> float:
+        """The limit of the check on ``signal`` (``KeyError`` if none)."""
+        for c in self.checks:
+            if c.signal == signal:
+                return c.limit
+        raise KeyError(signal)
+
+
+@dataclass(frozen=True)
 class ScenarioBook:
     """Everything ``scenarios.toml`` defines."""
 
@@ -45,6 +103,9 @@ class ScenarioBook:
     seed: int
     step: float
     t_end: float
+    envelope: Envelope = Envelope()
+    #: ``"Component.variable"`` switches that make a scenario random (a seeded process is on).
+    random_switches: tuple[str, ...] = ()
 
     def scenario(self, key: str) -> Scenario:
         """Scenario by roman numeral (``"I"`` .. ``"VI"``)."""
@@ -95,7 +156,39 @@ def load_scenarios(path: Path = SCENARIO_FILE) -> ScenarioBook:
         ctrl = {k: ControllerConfig(k, str(v.get("description", "")), tuple(v.get("drop", ())))
                 for k, v in raw["controllers"].items()}
         d = raw.get("defaults", {})
+        envelope = Envelope(tuple(_check(path, item) for item in raw.get("envelope", ())))
+        switches = tuple(str(x) for x in raw.get("montecarlo", {}).get("random_switches", ()))
+        for x in switches:
+            if "." not in x:
+                raise ScenarioError(f"{path.name}: montecarlo.random_switches entry {x!r} is not "
+                                    "Component.variable")
         return ScenarioBook(MappingProxyType(scen), MappingProxyType(ctrl), int(d.get("seed", 1)),
-                            float(d.get("step", 0.01)), float(d.get("t_end", 300.0)))
-    except (KeyError, TypeError, AttributeError) as exc:
+                            float(d.get("step", 0.01)), float(d.get("t_end", 300.0)), envelope,
+                            switches)
+    except (KeyError, TypeError, AttributeError, ValueError) as exc:
         raise ScenarioError(f"{path}: malformed scenario file ({exc!r})") from None
+
+
+_CHECK_KEYS = {"signal", "limit", "minus", "unit", "digits"}
+
+
+def _check(path: Path, item: Mapping[str, object]) -> EnvelopeCheck:
+    """One ``[[envelope]]`` entry, checked (one-line :class:`ScenarioError` otherwise)."""
+    extra = set(item) - _CHECK_KEYS
+    if extra:
+        raise ScenarioError(f"{path.name}: envelope entry has unknown key(s) {', '.join(sorted(extra))}")
+    signal, minus = str(item["signal"]), str(item.get("minus", ""))
+    for target in (signal, minus) if minus else (signal,):
+        if "." not in target:
+            raise ScenarioError(f"{path.name}: envelope signal {target!r} is not Component.variable")
+    limit = item["limit"]
+    if isinstance(limit, bool) or not isinstance(limit, (int, float)) or not limit > 0:
+        raise ScenarioError(f"{path.name}: envelope limit of {signal} must be a number > 0, "
+                            f"got {limit!r}")
+    return EnvelopeCheck(signal, float(limit), minus, str(item.get("unit", "")),
+                         int(item.get("digits", 4)))  # type: ignore[call-overload]
+
+
+def default_envelope() -> Envelope:
+    """The envelope of ``scenarios.toml`` (the default of :attr:`cosim.runtypes.RunSpec.envelope`)."""
+    return load_scenarios().envelope

@@ -38,8 +38,13 @@ from typing import Callable, Mapping, Protocol, Sequence
 import numpy as np
 
 from cosim import breadcrumb
-from cosim.runtypes import CONTINUOUS_MODELS, ConfigError, RunSpec, StartValue
+from cosim.runtypes import ConfigError, Envelope, EnvelopeCheck, RunSpec, StartValue
 from cosim.ssp import SystemDescription
+
+#: Unit timings (``hsvl1.block`` convention): a *sampled* unit holds over ``[t_k, t_{k+1})`` the
+#: outputs it computed from the inputs at ``t_k``; a *continuous* unit's outputs after the step are
+#: valid at ``t_{k+1}``.
+TIMINGS = ("sampled", "continuous")
 
 
 @dataclass(frozen=True)
@@ -62,6 +67,9 @@ class UnitInfo:
     bounds : dict of str to (float or None, float or None)
         Declared inclusive ``(min, max)`` of settable variables that have one (FMI ``min``/``max``
         of the model description, or ``hsvl1.block.Variable.min/max`` for the direct engine).
+    timing : str
+        ``"sampled"`` or ``"continuous"`` (see :data:`TIMINGS`); the FMI engine reads it from the
+        FMU's vendor annotation or the SSD, the direct engine from the unit's ``unit.toml``.
     """
 
     name: str
@@ -72,11 +80,17 @@ class UnitInfo:
     calculated: tuple[str, ...] = ()
     parameters: dict[str, str] = field(default_factory=dict)
     bounds: dict[str, tuple[float | None, float | None]] = field(default_factory=dict)
+    timing: str = "sampled"
+
+    def __post_init__(self) -> None:
+        if self.timing not in TIMINGS:
+            raise ConfigError(f"{self.name}: timing {self.timing!r} is not one of "
+                              f"{', '.join(TIMINGS)}")
 
     @property
     def continuous(self) -> bool:
         """True for a unit whose outputs after a step are valid at the end of the step."""
-        return self.model_name in CONTINUOUS_MODELS
+        return self.timing == "continuous"
 
 
 @dataclass
@@ -130,22 +144,60 @@ class Schedule:
         return None
 
 
-def execution_order(system: SystemDescription, order: Sequence[str]) -> list[str]:
-    """Component names in execution order: those named (or whose model is named) in ``order``
-    first, in that order, then the rest in SSD order."""
+def execution_order(system: SystemDescription, timing: Mapping[str, str],
+                    order: Sequence[str] = ()) -> list[str]:
+    """Component names in Gauss-Seidel execution order.
+
+    Without an explicit ``order`` (SPEC section 6: every unit reads the newest outputs of the
+    units before it), the order is derived from the system alone:
+
+    1. the sampled units, in topological order of the connections among them (a unit runs after
+       every sampled unit that feeds it, so that the commands computed from the measurements at
+       ``t_k`` reach the units they drive within the same step); ties, and the remainder of a
+       cycle of sampled units (an algebraic loop, cut at the first unit in SSD order), by SSD
+       listing order;
+    2. then the continuous units, in SSD listing order (their outputs are valid at ``t_{k+1}``
+       and reach the others at the next step, whatever the order).
+
+    Parameters
+    ----------
+    system : SystemDescription
+    timing : mapping
+        Component name -> ``"sampled"`` | ``"continuous"``.
+    order : sequence of str, optional
+        Explicit order by component (or model) name; those named come first, in that order, the
+        rest follows in the derived order.
+    """
+    listed = [c.name for c in system.components]
+    sampled = [n for n in listed if timing[n] != "continuous"]
+    feeders: dict[str, set[str]] = {n: set() for n in sampled}
+    for k in system.connections:
+        if (k.end_element in feeders and k.start_element in feeders
+                and k.start_element != k.end_element):
+            feeders[k.end_element].add(k.start_element)
+    derived: list[str] = []
+    left = list(sampled)
+    while left:
+        ready = next((n for n in left if not feeders[n] & set(left)), left[0])
+        derived.append(ready)
+        left.remove(ready)
+    derived += [n for n in listed if timing[n] == "continuous"]
+    if not order:
+        return derived
     rank: dict[str, int] = {}
     for c in system.components:
         for i, key in enumerate(order):
             if key in (c.name, c.model_name):
                 rank[c.name] = i
                 break
-    named = sorted((c.name for c in system.components if c.name in rank), key=rank.__getitem__)
-    return named + [c.name for c in system.components if c.name not in rank]
+    named = sorted((n for n in listed if n in rank), key=rank.__getitem__)
+    return named + [n for n in derived if n not in rank]
 
 
 def build_schedule(system: SystemDescription, infos: Mapping[str, UnitInfo],
-                   order: Sequence[str]) -> Schedule:
-    """Lay out the signal vector and resolve every connection to an index.
+                   order: Sequence[str] = ()) -> Schedule:
+    """Lay out the signal vector and resolve every connection to an index (units in
+    :func:`execution_order`).
 
     Raises
     ------
@@ -153,7 +205,7 @@ def build_schedule(system: SystemDescription, infos: Mapping[str, UnitInfo],
         If a connection names a variable that is not an output/calculated parameter of its start
         or not an input/parameter of its end.
     """
-    names_in_order = execution_order(system, order)
+    names_in_order = execution_order(system, {n: u.timing for n, u in infos.items()}, order)
     units = [infos[n] for n in names_in_order]
     index: dict[tuple[str, str], int] = {}
     out_start: dict[str, int] = {}
@@ -395,16 +447,7 @@ def run_loop(schedule: Schedule, steppers: Sequence[Callable[[float], None]], si
     h = spec.step
     S, L = schedule.n_sampled, schedule.n_logged
     data[0, :L] = sig[:L]
-    ia = schedule.find("HypersonicVehicle", "alpha")
-    iv = schedule.find("HypersonicVehicle", "V")
-    ir = schedule.find("ReferenceGenerator", "V_ref")
-    amax = math.radians(spec.envelope.alpha_max_deg)
-    vmax = spec.envelope.dV_max
-    check_a = ia is not None
-    check_v = iv is not None and ir is not None
-    ia = ia or 0
-    iv = iv or 0
-    ir = ir or 0
+    checks = envelope_indices(schedule, spec.envelope)
     logged = sig[:L]
     add = np.add.reduce
     copyto = np.copyto
@@ -425,12 +468,11 @@ def run_loop(schedule: Schedule, steppers: Sequence[Callable[[float], None]], si
             if s - s != 0.0:
                 bad = [schedule.names[i] for i in range(L) if not math.isfinite(sig[i])]
                 return _stop(data, k, S, "unstable", f"non-finite {', '.join(bad[:4])}", h)
-            if check_a and not abs(sig[ia]) <= amax:
-                return _stop(data, k, S, "unstable", "|alpha| = " + exceeds(
-                    math.degrees(abs(sig[ia])), spec.envelope.alpha_max_deg, "deg", 3), h)
-            if check_v and not abs(sig[iv] - sig[ir]) <= vmax:
-                return _stop(data, k, S, "unstable", "|V - V_ref| = " + exceeds(
-                    abs(sig[iv] - sig[ir]), vmax, "ft/s"), h)
+            for check, i, j, limit in checks:
+                x = abs(sig[i] - sig[j]) if j >= 0 else abs(sig[i])
+                if not x <= limit:
+                    return _stop(data, k, S, "unstable", f"{check.label} = " + exceeds(
+                        check.shown(x), check.limit, check.unit, check.digits), h)
             if progress is not None and k % every == 0:
                 progress(k)
     except StepError as exc:
@@ -443,6 +485,35 @@ def run_loop(schedule: Schedule, steppers: Sequence[Callable[[float], None]], si
     if progress is not None:
         progress(n)
     return LoopOutcome(n + 1, "ok")
+
+
+def envelope_indices(schedule: Schedule, envelope: Envelope
+                     ) -> list[tuple[EnvelopeCheck, int, int, float]]:
+    """``(check, signal index, minus index or -1, threshold)`` of every check of ``envelope``
+    whose components take part in the run (a check on a dropped component is skipped).
+
+    Raises
+    ------
+    ConfigError
+        If a component of the run lacks the checked variable.
+    """
+    out = []
+    for check in envelope.checks:
+        idx = []
+        for target in (check.signal, check.minus) if check.minus else (check.signal,):
+            comp, var = split_target(target)
+            try:
+                unit = schedule.unit(comp)
+            except KeyError:
+                break
+            i = schedule.index.get((unit.info.name, var))
+            if i is None:
+                raise ConfigError(f"envelope check on {target}: {unit.info.name} has no output "
+                                  f"or calculated parameter {var!r}")
+            idx.append(i)
+        else:
+            out.append((check, idx[0], idx[1] if len(idx) > 1 else -1, check.threshold))
+    return out
 
 
 def exceeds(value: float, limit: float, unit: str, digits: int = 4) -> str:

@@ -28,6 +28,10 @@ SSD_NS = "http://ssp-standard.org/SSP1/SystemStructureDescription"
 SSC_NS = "http://ssp-standard.org/SSP1/SystemStructureCommon"
 SSV_NS = "http://ssp-standard.org/SSP1/SystemStructureParameterValues"
 SSD_FILE = "SystemStructure.ssd"
+#: Name of the project's tool: the ``Tool`` of the FMUs' ``VendorAnnotations`` and the ``type`` of
+#: the SSD's component annotations (``<Unit timing="sampled|continuous"/>``).
+TOOL_ANNOTATION = "hypersonic-l1-cosim"
+_SSC = f"{{{SSC_NS}}}"
 
 _SSD = f"{{{SSD_NS}}}"
 _SSV = f"{{{SSV_NS}}}"
@@ -60,6 +64,10 @@ class Component:
         declared in the SSD (may be empty when the SSD declares none).
     start_values : dict of str to bool, int or float
         Values from inline parameter bindings.
+    timing : str
+        ``"sampled"`` | ``"continuous"`` from the component's annotation of type
+        :data:`TOOL_ANNOTATION` (``<Unit timing="..."/>``), empty when the SSD declares none (see
+        :mod:`cosim.units` for how the engines resolve a unit's timing).
     """
 
     name: str
@@ -68,6 +76,7 @@ class Component:
     model_name: str
     connectors: dict[str, str] = field(default_factory=dict)
     start_values: dict[str, bool | int | float] = field(default_factory=dict)
+    timing: str = ""
 
 
 @dataclass(frozen=True)
@@ -364,7 +373,22 @@ def _parse_component(el: ET.Element, root: Path, where: str, require_fmu: bool) 
     bindings = el.find(f"{_SSD}ParameterBindings")
     for b in (list(bindings) if bindings is not None else []):
         starts.update(_parse_binding(b, root, name, where))
-    return Component(name, source, path, rel.stem, connectors, starts)
+    return Component(name, source, path, rel.stem, connectors, starts,
+                     _annotated_timing(el, name, where))
+
+
+def _annotated_timing(el: ET.Element, name: str, where: str) -> str:
+    """The timing of the component's :data:`TOOL_ANNOTATION` annotation, ``""`` if none."""
+    for ann in el.findall(f"{_SSD}Annotations/{_SSC}Annotation"):
+        if ann.get("type") != TOOL_ANNOTATION:
+            continue
+        unit = ann.find("Unit")
+        timing = unit.get("timing", "") if unit is not None else ""
+        if timing not in ("sampled", "continuous"):
+            raise SSPError(f"{where}: component {name!r}: annotation {TOOL_ANNOTATION} has no "
+                           f"Unit timing=\"sampled\" or \"continuous\" (got {timing!r})")
+        return timing
+    return ""
 
 
 def _parse_binding(b: ET.Element, root: Path, comp: str, where: str) -> dict[str, bool | int | float]:
@@ -436,6 +460,10 @@ def write_ssd(system: SystemDescription, path: str | os.PathLike[str]) -> None:
             cons = ET.SubElement(ce, f"{_SSD}Connectors")
             for n, kind in c.connectors.items():
                 ET.SubElement(cons, f"{_SSD}Connector", {"name": n, "kind": kind})
+        if c.timing:
+            anns = ET.SubElement(ce, f"{_SSD}Annotations")
+            ann = ET.SubElement(anns, f"{_SSC}Annotation", {"type": TOOL_ANNOTATION})
+            ET.SubElement(ann, "Unit", {"timing": c.timing})
     conns = ET.SubElement(sysel, f"{_SSD}Connections")
     for k in system.connections:
         ET.SubElement(conns, f"{_SSD}Connection",

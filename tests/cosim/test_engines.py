@@ -187,7 +187,7 @@ def test_a_diverged_vehicle_state_is_unstable_not_error(real_ssp, engine):
     assert MASTER_CATEGORY == DIVERGED_LOG_CATEGORY            # one convention on both sides
     spec = RunSpec(ssp=str(real_ssp), scenario="I", controller="baseline",
                    drop=L1 + ("BaselineController",), t_end=20.0, engine=engine,
-                   envelope=Envelope(alpha_max_deg=math.inf, dV_max=math.inf))
+                   envelope=Envelope(()))
     r = (master if engine == "fmi" else direct).run(spec)
     assert r.status == "unstable", r.message
     assert "non-finite state" in r.message and "HypersonicVehicle" in r.message

@@ -57,8 +57,9 @@ def test_project_ssd_reads_with_six_components_and_baseline_drops_l1():
                                     for k in base.connections)
     fed = {(k.end_element, k.end_connector) for k in base.connections}
     assert ("BaselineController", "Phi_a") not in fed           # keeps its start value 0
-    assert execution_order(system, ("ReferenceGenerator", *L1, "BaselineController",
-                                    "HypersonicVehicle"))[-1] == "HypersonicVehicle"
+    timing = {c.name: "continuous" if c.name == "HypersonicVehicle" else "sampled"
+              for c in system.components}
+    assert execution_order(system, timing)[-1] == "HypersonicVehicle"
 
 
 def test_parses_connections_bindings_and_default_experiment(fmu_dir: Path):
