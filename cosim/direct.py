@@ -50,7 +50,7 @@ def unit_info(component: Component, overrides: Mapping[str, str] | None = None) 
                     tuple(v.name for v in cls.INPUTS), tuple(float(v.start) for v in cls.INPUTS),
                     tuple(v.name for v in cls.OUTPUTS),
                     tuple(v.name for v in getattr(cls, "CALCULATED", ())), params, bounds,
-                    timing)
+                    timing, component.link)
 
 
 def describe(ssp: str, overrides: Mapping[str, str] | None = None

@@ -124,7 +124,8 @@ def unit_info(component: Component, origin: Path | None = None) -> UnitInfo:
             if v.min is not None or v.max is not None:
                 bounds[v.name] = (_bound(v.min), _bound(v.max))
     return UnitInfo(component.name, md.modelName or component.model_name, tuple(inputs),
-                    tuple(starts), tuple(outputs), tuple(calc), params, bounds, timing)
+                    tuple(starts), tuple(outputs), tuple(calc), params, bounds, timing,
+                    component.link)
 
 
 def _bound(raw: Any) -> float | None:

@@ -70,6 +70,9 @@ class UnitInfo:
     timing : str
         ``"sampled"`` or ``"continuous"`` (see :data:`TIMINGS`); the FMI engine reads it from the
         FMU's vendor annotation or the SSD, the direct engine from the unit's ``unit.toml``.
+    link : bool
+        The SSD declares the component a *link* (``cosim.ssp.Component.link``): in the Jacobi
+        scheme its consumers read its outputs of the same step.
     """
 
     name: str
@@ -81,11 +84,14 @@ class UnitInfo:
     parameters: dict[str, str] = field(default_factory=dict)
     bounds: dict[str, tuple[float | None, float | None]] = field(default_factory=dict)
     timing: str = "sampled"
+    link: bool = False
 
     def __post_init__(self) -> None:
         if self.timing not in TIMINGS:
             raise ConfigError(f"{self.name}: timing {self.timing!r} is not one of "
                               f"{', '.join(TIMINGS)}")
+        if self.link and self.timing != "sampled":
+            raise ConfigError(f"{self.name}: a link component must be sampled, not {self.timing}")
 
     @property
     def continuous(self) -> bool:
@@ -207,6 +213,13 @@ def build_schedule(system: SystemDescription, infos: Mapping[str, UnitInfo],
     """
     names_in_order = execution_order(system, {n: u.timing for n, u in infos.items()}, order)
     units = [infos[n] for n in names_in_order]
+    rank = {n: i for i, n in enumerate(names_in_order)}
+    for k in system.connections:
+        if (k.start_element in infos and infos[k.start_element].link
+                and k.end_element in rank and rank[k.end_element] <= rank[k.start_element]):
+            raise ConfigError(f"connection {k}: the link component {k.start_element} must run "
+                              f"before {k.end_element} (execution order "
+                              f"{', '.join(names_in_order)})")
     index: dict[tuple[str, str], int] = {}
     out_start: dict[str, int] = {}
     pos = 0
@@ -441,8 +454,15 @@ def run_loop(schedule: Schedule, steppers: Sequence[Callable[[float], None]], si
     """Fixed-step loop ``t_k = k h``; fills ``data`` (``n_steps + 1`` rows) as described above.
 
     ``prev`` is the snapshot buffer of the Jacobi scheme (``None`` for Gauss-Seidel: every unit
-    then reads ``sig`` as updated by the units before it).
+    then reads ``sig`` as updated by the units before it). In the Jacobi scheme a *link* unit
+    (:attr:`UnitInfo.link`) reads the snapshot like the others, but its outputs of the step are
+    copied into the snapshot at once, so the units after it read them: a link adds no step of
+    delay of its own (a transport delay of ``n`` steps then shifts by exactly ``n`` steps in both
+    schemes).
     """
+    if prev is not None:
+        steppers = [_linked(step, prev, sig, s.out_start, s.out_stop) if s.info.link else step
+                    for step, s in zip(steppers, schedule.units)]
     n = spec.n_steps()
     h = spec.step
     S, L = schedule.n_sampled, schedule.n_logged
@@ -485,6 +505,15 @@ def run_loop(schedule: Schedule, steppers: Sequence[Callable[[float], None]], si
     if progress is not None:
         progress(n)
     return LoopOutcome(n + 1, "ok")
+
+
+def _linked(step: Callable[[float], None], prev: np.ndarray, sig: np.ndarray, a: int, z: int
+            ) -> Callable[[float], None]:
+    """``step``, then the unit's outputs ``sig[a:z]`` copied into the Jacobi snapshot ``prev``."""
+    def linked_step(t: float) -> None:
+        step(t)
+        prev[a:z] = sig[a:z]
+    return linked_step
 
 
 def envelope_indices(schedule: Schedule, envelope: Envelope

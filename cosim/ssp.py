@@ -68,6 +68,10 @@ class Component:
         ``"sampled"`` | ``"continuous"`` from the component's annotation of type
         :data:`TOOL_ANNOTATION` (``<Unit timing="..."/>``), empty when the SSD declares none (see
         :mod:`cosim.units` for how the engines resolve a unit's timing).
+    link : bool
+        ``<Unit ... role="link"/>`` in that annotation: the component models a property of a
+        connection (a delay), not a simulator running beside the others; in the Jacobi scheme its
+        consumers read its outputs of the same step (:func:`cosim.schedule.run_loop`).
     """
 
     name: str
@@ -77,6 +81,7 @@ class Component:
     connectors: dict[str, str] = field(default_factory=dict)
     start_values: dict[str, bool | int | float] = field(default_factory=dict)
     timing: str = ""
+    link: bool = False
 
 
 @dataclass(frozen=True)
@@ -373,22 +378,30 @@ def _parse_component(el: ET.Element, root: Path, where: str, require_fmu: bool) 
     bindings = el.find(f"{_SSD}ParameterBindings")
     for b in (list(bindings) if bindings is not None else []):
         starts.update(_parse_binding(b, root, name, where))
-    return Component(name, source, path, rel.stem, connectors, starts,
-                     _annotated_timing(el, name, where))
+    timing, link = _annotation(el, name, where)
+    return Component(name, source, path, rel.stem, connectors, starts, timing, link)
 
 
-def _annotated_timing(el: ET.Element, name: str, where: str) -> str:
-    """The timing of the component's :data:`TOOL_ANNOTATION` annotation, ``""`` if none."""
+def _annotation(el: ET.Element, name: str, where: str) -> tuple[str, bool]:
+    """``(timing, link)`` of the component's :data:`TOOL_ANNOTATION` annotation
+    (``<Unit timing="sampled|continuous" role="link"/>``, both attributes optional);
+    ``("", False)`` without one."""
     for ann in el.findall(f"{_SSD}Annotations/{_SSC}Annotation"):
         if ann.get("type") != TOOL_ANNOTATION:
             continue
         unit = ann.find("Unit")
-        timing = unit.get("timing", "") if unit is not None else ""
-        if timing not in ("sampled", "continuous"):
+        if unit is None:
             raise SSPError(f"{where}: component {name!r}: annotation {TOOL_ANNOTATION} has no "
-                           f"Unit timing=\"sampled\" or \"continuous\" (got {timing!r})")
-        return timing
-    return ""
+                           "Unit element")
+        timing, role = unit.get("timing", ""), unit.get("role", "")
+        if timing not in ("", "sampled", "continuous"):
+            raise SSPError(f"{where}: component {name!r}: annotation {TOOL_ANNOTATION}: timing "
+                           f"must be sampled or continuous, got {timing!r}")
+        if role not in ("", "link"):
+            raise SSPError(f"{where}: component {name!r}: annotation {TOOL_ANNOTATION}: role "
+                           f"must be link, got {role!r}")
+        return timing, role == "link"
+    return "", False
 
 
 def _parse_binding(b: ET.Element, root: Path, comp: str, where: str) -> dict[str, bool | int | float]:
@@ -460,10 +473,11 @@ def write_ssd(system: SystemDescription, path: str | os.PathLike[str]) -> None:
             cons = ET.SubElement(ce, f"{_SSD}Connectors")
             for n, kind in c.connectors.items():
                 ET.SubElement(cons, f"{_SSD}Connector", {"name": n, "kind": kind})
-        if c.timing:
+        if c.timing or c.link:
             anns = ET.SubElement(ce, f"{_SSD}Annotations")
             ann = ET.SubElement(anns, f"{_SSC}Annotation", {"type": TOOL_ANNOTATION})
-            ET.SubElement(ann, "Unit", {"timing": c.timing})
+            attrs = {"timing": c.timing} if c.timing else {}
+            ET.SubElement(ann, "Unit", {**attrs, **({"role": "link"} if c.link else {})})
     conns = ET.SubElement(sysel, f"{_SSD}Connections")
     for k in system.connections:
         ET.SubElement(conns, f"{_SSD}Connection",
