@@ -38,7 +38,9 @@ def unit_info(component: Component, overrides: Mapping[str, str] | None = None) 
     """:class:`UnitInfo` of a component from its core block's declarations and its timing
     (``unit.toml``, else the SSD annotation, else sampled; :mod:`cosim.units`)."""
     cls = block_class(component.model_name, overrides)
-    decl = units.find_declaration(component.model_name)
+    # the unit.toml's timing belongs to its core block: an override brings none (SSD or sampled)
+    decl = (None if (overrides or {}).get(component.model_name)
+            else units.find_declaration(component.model_name))
     timing = units.resolve_timing(component, decl.timing if decl is not None else "",
                                   f"unit.toml of {component.model_name}")
     params = {p.name: p.kind for p in cls.PARAMETERS}

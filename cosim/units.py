@@ -10,7 +10,8 @@ Timing (``"sampled"`` | ``"continuous"``, see :data:`cosim.schedule.TIMINGS`)
       neither, ``"sampled"`` (the FMI reading of a unit whose outputs are computed from the inputs
       at the start of the step). Both given and different: refused.
     * direct engine: the ``timing`` of the unit's ``unit.toml``, else the SSD annotation, else
-      ``"sampled"``; the same conflict rule.
+      ``"sampled"``; the same conflict rule. A core block given by ``RunSpec.blocks`` replaces
+      the unit, so its timing comes from the SSD (else ``"sampled"``).
 
 Core block (direct engine only)
     ``core = "module:Class"`` of ``<dir>/<ModelName>/unit.toml`` for the first ``dir`` of

@@ -20,6 +20,8 @@ DUMMY_BLOCKS = {
     "L1FlightPath": "hsvl1_cosimtest_dummies:DummyL1FlightPath",
     "L1Pitch": "hsvl1_cosimtest_dummies:DummyL1Pitch",
 }
+#: The dummy FMUs carry no vendor annotation: the SSD declares the vehicle continuous.
+TIMING = {"HypersonicVehicle": "continuous"}
 
 _WIRES = {
     "HypersonicVehicle": {
@@ -48,7 +50,8 @@ def connections() -> list[Connection]:
 
 def system_description(root: Path, name: str = "DummyL1") -> SystemDescription:
     """Description with components named by model name, sources ``resources/<Model>.fmu``."""
-    comps = tuple(Component(m, f"resources/{m}.fmu", root / "resources" / f"{m}.fmu", m)
+    comps = tuple(Component(m, f"resources/{m}.fmu", root / "resources" / f"{m}.fmu", m,
+                            timing=TIMING.get(m, ""))
                   for m in MODELS)
     return SystemDescription(name, root, comps, tuple(connections()),
                              DefaultExperiment(0.0, 300.0))

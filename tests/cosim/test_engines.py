@@ -11,7 +11,7 @@ import pytest
 
 from cosim import direct, master
 from cosim.execution import execute
-from cosim.runtypes import RunSpec
+from cosim.runtypes import Envelope, RunSpec
 from cosim.ssp import Component, Connection, SystemDescription, write_ssd
 from dummy_system import DUMMY_BLOCKS
 
@@ -90,7 +90,8 @@ def test_failing_and_diverging_runs_do_not_lose_the_others(dummy_ssp):
 
 def test_jacobi_adds_one_step_of_delay_exactly(tmp_path: Path):
     root = tmp_path
-    comps = tuple(Component(m, f"resources/{m}.fmu", root / "resources" / f"{m}.fmu", m)
+    comps = tuple(Component(m, f"resources/{m}.fmu", root / "resources" / f"{m}.fmu", m,
+                            timing="continuous" if m == "HypersonicVehicle" else "")
                   for m in ("ReferenceGenerator", "BaselineController", "HypersonicVehicle"))
     conns = (Connection("ReferenceGenerator", "u", "BaselineController", "u"),
              Connection("BaselineController", "y", "HypersonicVehicle", "y"))
@@ -98,7 +99,8 @@ def test_jacobi_adds_one_step_of_delay_exactly(tmp_path: Path):
     write_ssd(SystemDescription("mini", ssd, comps, conns), ssd)
     from mini_blocks import BLOCKS
 
-    common = dict(ssp=str(ssd), scenario="I", controller="x", t_end=1.0, blocks=BLOCKS)
+    common = dict(ssp=str(ssd), scenario="I", controller="x", t_end=1.0, blocks=BLOCKS,
+                  envelope=Envelope(()))  # the mini system has none of the envelope's signals
     gs = direct.run(RunSpec(**common, scheme="gauss-seidel"))
     ja = direct.run(RunSpec(**common, scheme="jacobi"))
     t = gs.time
@@ -181,7 +183,6 @@ def test_a_diverged_vehicle_state_is_unstable_not_error(real_ssp, engine):
     ``error``."""
     from hsvl1.block import DIVERGED_LOG_CATEGORY
 
-    from cosim.runtypes import Envelope
     from cosim.schedule import DIVERGED_LOG_CATEGORY as MASTER_CATEGORY
 
     assert MASTER_CATEGORY == DIVERGED_LOG_CATEGORY            # one convention on both sides
