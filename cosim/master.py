@@ -61,7 +61,7 @@ def extract_fmu(path: Path, label: str | None = None) -> tuple[Path, Any]:
     path : Path
         The FMU file (for an SSP: inside the SSP's temporary extraction directory).
     label : str, optional
-        How messages name the FMU (e.g. ``"x.ssp: resources/L1Pitch.fmu (component L1Pitch)"``);
+        How messages name the FMU (e.g. ``"x.ssp: resources/Foo.fmu (component Foo)"``);
         default: ``path``.
 
     Raises

@@ -219,8 +219,10 @@ def write_report(out: str | os.PathLike[str]) -> Path:
             continue
         sv = ", ".join(f"`{k} = {v}`" for k, v in s.start_values.items()) or "nothing switched on"
         L.append(f"| {scen} | {s.name} | {sv} |")
+    switched = sorted({t.partition(".")[0] for s in book.scenarios.values() for t in s.start_values})
     L += ["", "Magnitudes (sigmas, fault times, effectiveness) are the vehicle's parameter "
-          "defaults, listed in `components/HypersonicVehicle/README.md`.", "",
+          "defaults, listed in " + ", ".join(f"`components/{c}/README.md`" for c in switched)
+          + ".", "",
           "## Readings adopted where the paper is ambiguous", ""]
     L += [f"{i}. {text}" for i, text in enumerate(READINGS, 1)]
     L += ["", "## Stability against the paper's pattern", ""]

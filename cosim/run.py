@@ -4,7 +4,8 @@ Usage (from the repository root)::
 
     python cosim/run.py                                  # all six scenarios, both controllers
     python cosim/run.py --scenarios I,V --t-end 60 --no-plots
-    python cosim/run.py --engine direct --scheme jacobi --set HypersonicVehicle.substeps=8
+    python cosim/run.py --engine direct --scheme jacobi --set Component.variable=8
+    python cosim/run.py --ssp build/HypersonicL1Delay.ssp --set Component.variable=0.05
     python cosim/run.py --monte-carlo 50 --seed 1000 --out results   # OUT/montecarlo/
 
 Exit status: 0 when every run finished (``ok`` or ``unstable``), 1 when a run failed with an error

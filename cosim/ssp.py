@@ -57,8 +57,8 @@ class Component:
     path : pathlib.Path
         Resolved path of the FMU file.
     model_name : str
-        Model name, taken from the FMU file name (``resources/HypersonicVehicle.fmu`` gives
-        ``HypersonicVehicle``); the FMI engine checks it against the model description.
+        Model name, taken from the FMU file name (``resources/Foo.fmu`` gives ``Foo``); the FMI
+        engine checks it against the model description.
     connectors : dict of str to str
         Connector name to kind (``input``, ``output``, ``parameter``, ``calculatedParameter``) as
         declared in the SSD (may be empty when the SSD declares none).

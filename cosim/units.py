@@ -17,18 +17,23 @@ Core block (direct engine only)
     ``core = "module:Class"`` of ``<dir>/<ModelName>/unit.toml`` for the first ``dir`` of
     :func:`unit_dirs` that has one (the project's ``components/`` folder, after the folders listed
     in the environment variable :data:`UNIT_PATH_ENV`); a module that is not importable as written
-    is looked up inside the core package ``hsvl1``. ``RunSpec.blocks`` overrides it.
+    is looked up inside the core package ``hsvl1``. ``RunSpec.blocks`` overrides it, with a module
+    name or a file (``"/path/blocks.py:Class"``, imported without touching ``sys.path``).
 """
 
 from __future__ import annotations
 
+import hashlib
 import importlib
+import importlib.util
 import os
+import sys
 import tomllib
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
+from types import ModuleType
 from typing import Mapping
 
 from cosim.runtypes import ConfigError
@@ -99,19 +104,40 @@ def find_declaration(model_name: str) -> UnitDeclaration | None:
     return None
 
 
+def _module_from_file(path: Path) -> ModuleType:
+    """Import a core module given as a file (``"/path/to/blocks.py:Class"``), once per path;
+    no ``sys.path`` change, so it works the same in a worker process."""
+    path = path.resolve()
+    name = f"_hsvl1_unit_{hashlib.sha256(str(path).encode()).hexdigest()[:12]}_{path.stem}"
+    if name in sys.modules:
+        return sys.modules[name]
+    spec = importlib.util.spec_from_file_location(name, path)
+    if spec is None or spec.loader is None or not path.is_file():
+        raise ImportError(f"no such file {path}")
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[name] = mod
+    try:
+        spec.loader.exec_module(mod)
+    except BaseException:
+        del sys.modules[name]
+        raise
+    return mod
+
+
 def import_core(target: str, model_name: str) -> type:
     """Import the class ``"module:Class"`` (a module not importable as written is looked up in
-    :data:`CORE_PACKAGE`) and check its ``MODEL_NAME``.
+    :data:`CORE_PACKAGE`; a module ending in ``.py`` is a file) and check its ``MODEL_NAME``.
 
     Raises
     ------
     ConfigError
         If it cannot be imported or declares another model name.
     """
-    module, _, cls = target.partition(":")
+    module, _, cls = target.rpartition(":")
     try:
         try:
-            mod = importlib.import_module(module)
+            mod = _module_from_file(Path(module)) if module.endswith(".py") else \
+                importlib.import_module(module)
         except ModuleNotFoundError as first:
             if first.name != module.split(".")[0] or module.startswith(CORE_PACKAGE + "."):
                 raise
