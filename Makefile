@@ -20,9 +20,12 @@ fmus: venv
 	$(PY) build_fmus.py
 
 run: fmus
-	$(PY) cosim/run.py
+	$(VENV)/bin/hsvl1-cosim
 
+# The lint gate (ruff, F rules: [tool.ruff] in pyproject.toml) first, then the whole suite
+# (slow tests included; they are marked `slow` for `pytest -m "not slow"` by hand).
 test: fmus
+	$(PY) -m ruff check .
 	$(PY) -m pytest
 
 bench: fmus

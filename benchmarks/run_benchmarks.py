@@ -48,14 +48,13 @@ import sys
 import tempfile
 import time
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 ROOT = Path(__file__).resolve().parent.parent
 for p in (str(ROOT), str(ROOT / "components")):
     if p not in sys.path:
         sys.path.insert(0, p)
 
-import numpy as np  # noqa: E402
 
 from cosim.runtypes import RunSpec  # noqa: E402
 from cosim.scenarios import load_scenarios  # noqa: E402

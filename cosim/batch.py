@@ -30,15 +30,20 @@ import uuid
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
-from cosim.output_dir import MATRIX_OWNED, BatchOutput
+from tqdm import tqdm
+
+from cosim import execution
+from cosim.montecarlo import run_campaign
+from cosim.output_dir import CAMPAIGN_OWNED, MATRIX_OWNED, BatchOutput
+from cosim.plots import PlotsInterrupted, plot_all
+from cosim.report import write_report
+from cosim.results_io import has_timeseries, write_metadata, write_metrics, write_timeseries
 from cosim.runtypes import RunResult, RunSpec
 from cosim.sigdefer import DeferredSigint, deferred_sigint
 
 
 def _say(line: str) -> None:
     try:
-        from tqdm import tqdm
-
         tqdm.write(line, file=sys.stderr)
     except Exception:  # progress output must never fail a batch
         print(line, file=sys.stderr)
@@ -57,8 +62,6 @@ def run_line(res: RunResult) -> str:
 
 def reconcile_timeseries(stage: Path, done: Sequence[RunResult], full: bool) -> None:
     """Make ``stage/timeseries`` hold exactly one file per finished run that has data."""
-    from cosim.results_io import has_timeseries, write_timeseries
-
     wanted = {f"{r.spec.name}.csv": r for r in done if has_timeseries(r)}
     ts = stage / "timeseries"
     if ts.is_dir():
@@ -72,8 +75,6 @@ def reconcile_timeseries(stage: Path, done: Sequence[RunResult], full: bool) -> 
 
 def _figures(stage: Path, done: Sequence[RunResult], options: dict[str, Any],
              sig: DeferredSigint) -> str:
-    from cosim.plots import PlotsInterrupted, plot_all
-
     try:
         paths = plot_all(done, stage, options.get("scenario_names"), stop=lambda: sig.received)
     except PlotsInterrupted:
@@ -93,9 +94,6 @@ def write_batch(bo: BatchOutput, done: Sequence[RunResult], options: dict[str, A
     ``skip_figures`` is the reason not to draw figures (``""``: draw them). ``batch``
     (``run_metadata.json["batch"]``) gets its ``figures`` entry here.
     """
-    from cosim.report import write_report
-    from cosim.results_io import write_metadata, write_metrics
-
     stage = bo.staging
     reconcile_timeseries(stage, done, full)
     if skip_figures:
@@ -142,10 +140,8 @@ def run_matrix(specs: Sequence[RunSpec], options: dict[str, Any], out: str | Pat
     cosim.output_dir.OutputError
         ``out`` cannot be used (checked before any simulation).
     """
-    from cosim.results_io import write_timeseries
-
     if execute is None:
-        from cosim.execution import execute
+        execute = execution.execute
     batch: dict[str, Any] = {"id": uuid.uuid4().hex[:12], "runs_planned": len(specs),
                              "state": "complete", "error": ""}
     with BatchOutput(out, MATRIX_OWNED, protect=protect) as bo:
@@ -217,10 +213,6 @@ def run_campaign_batch(specs: Sequence[RunSpec], n: int, base_seed: int,
     cosim.output_dir.OutputError
         ``out`` cannot be used (checked before any simulation).
     """
-    from cosim.montecarlo import run_campaign
-    from cosim.output_dir import CAMPAIGN_OWNED
-    from cosim.report import write_report
-
     with BatchOutput(out, CAMPAIGN_OWNED, protect=protect) as bo:
         status, campaign = run_campaign(specs, n, base_seed, bo.staging, options,
                                         workers=workers, scheduler=scheduler, plots=plots)

@@ -17,7 +17,7 @@ import numpy as np
 from hsvl1.block import BlockDivergedError
 
 from cosim import breadcrumb, units
-from cosim.runtypes import ConfigError, RunResult, RunSpec, StartValue
+from cosim.runtypes import RunResult, RunSpec, StartValue
 from cosim.schedule import (StepError, UnitInfo, UnitSlots, apply_free_inputs, build_schedule,
                             initialize, resolve_start_values, run_loop)
 from cosim.ssp import Component, SystemDescription, load_system

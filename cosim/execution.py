@@ -17,7 +17,9 @@ dask; the workers need an install of this project.
 
 from __future__ import annotations
 
+import hashlib
 import logging
+import operator
 import os
 import pickle
 import signal
@@ -27,15 +29,17 @@ import uuid
 from pathlib import Path
 from typing import Callable, Sequence
 
-from cosim.isolation import RemoteRun
+from cosim import direct, master
+from cosim.isolation import ClusterRunner, RemoteRun, run_isolated
+from cosim.metrics import reduce_result
 from cosim.runtypes import RunResult, RunSpec
+from cosim.sigdefer import INTERRUPTED
 
 log = logging.getLogger("cosim.execution")
 
 #: Set by :func:`install_interrupt_flag`'s SIGINT handler. A KeyboardInterrupt raised while the main
 #: thread is inside dask's client machinery can be swallowed there; the loops below also stop
 #: when this flag is set, so one Ctrl-C always ends the batch after at most the run in hand.
-INTERRUPTED = threading.Event()
 
 
 def install_interrupt_flag() -> None:
@@ -61,30 +65,22 @@ def run_one(spec: RunSpec, progress: Callable[[int], None] | None = None) -> Run
     (:func:`cosim.montecarlo.reduce_result`), so no time series travels back.
     """
     try:
-        if spec.engine == "direct":
-            from cosim import direct as engine
-        else:
-            from cosim import master as engine  # type: ignore[no-redef]
-        res = engine.run(spec, progress)
+        res = (direct if spec.engine == "direct" else master).run(spec, progress)
     except Exception as exc:  # a failing run must not lose the others
         res = RunResult(spec, "error", message=f"{type(exc).__name__}: {exc}")
     if not spec.keep_data:
-        from cosim.montecarlo import reduce_result
-
         res = reduce_result(res)
     return res
 
 
 def _progress_bar(enabled: bool, **kw):
-    from tqdm import tqdm
+    from tqdm import tqdm  # lazy: only a run with a progress bar pays for tqdm's import
 
     return tqdm(disable=not enabled, file=sys.stderr, dynamic_ncols=True, **kw)
 
 
 def _run_in_process(specs: Sequence[RunSpec], progress: bool,
                     on_result: Callable[[RunResult], None] | None) -> list[RunResult]:
-    from cosim.isolation import run_isolated
-
     results = []
     for spec in specs:
         res = run_isolated(spec, progress)
@@ -124,11 +120,6 @@ def worker_failure(exc: BaseException) -> str:
 def _submit_shipped(client, specs: Sequence[RunSpec], tag: str) -> list:
     """Submit ``specs`` to an external cluster with each SSP scattered once as bytes
     (:class:`cosim.isolation.ClusterRunner`); returns one future per spec."""
-    import hashlib
-    import operator
-
-    from cosim.isolation import ClusterRunner
-
     runner = client.submit(pickle.loads, ClusterRunner().payload(), pure=False,
                            key=f"hsvl1-runner-{tag}")
     shipped: dict[str, tuple[object, str]] = {}
@@ -183,7 +174,7 @@ def execute(specs: Sequence[RunSpec], *, workers: int | None = None,
         return []
     if scheduler is None and (len(specs) == 1 or workers == 0):
         return _run_in_process(specs, progress, on_result)
-    from dask.distributed import Client, LocalCluster, as_completed
+    from dask.distributed import Client, LocalCluster, as_completed  # lazy: ~1 s of start-up
 
     _quiet_dask()
     cluster = None

@@ -15,14 +15,19 @@ process itself; later children inherit those fresh instances instead of instanti
 
 from __future__ import annotations
 
+import hashlib
 import os
 import pickle
 import signal
 import sys
+import tempfile
+from dataclasses import replace
+from pathlib import Path
 from typing import Any
 
-from cosim import breadcrumb
+from cosim import breadcrumb, master
 from cosim.runtypes import RunResult, RunSpec
+from cosim.ssp import load_system
 
 _WARM: set[tuple[str, str, tuple[str, ...]]] = set()
 
@@ -50,7 +55,7 @@ def _child(spec: RunSpec, progress: bool, wfd: int) -> None:  # pragma: no cover
     code = 0
     try:
         signal.signal(signal.SIGTERM, signal.SIG_DFL)
-        from cosim.execution import run_one
+        from cosim.execution import run_one  # at call time: tests replace it in the parent
 
         if progress:
             from cosim.execution import _progress_bar
@@ -153,13 +158,9 @@ def _prepare(spec: RunSpec) -> None:
     children share one copy and create no temporary directories of their own."""
     try:
         if spec.engine == "direct":
-            from cosim.ssp import load_system
-
             load_system(spec.ssp, require_fmus=False)
         else:
-            from cosim.master import describe
-
-            describe(spec.ssp)
+            master.describe(spec.ssp)
     except Exception:  # the child reports it as the run's error
         pass
 
@@ -172,11 +173,9 @@ def _warm(spec: RunSpec) -> None:
         return
     _WARM.add(key)
     try:
-        from cosim.master import acquire_unit, get_engine
-
-        engine = get_engine(spec.ssp, tuple(spec.drop))
+        engine = master.get_engine(spec.ssp, tuple(spec.drop))
         for c in engine.system.components:
-            acquire_unit(c)
+            master.acquire_unit(c)
     except Exception:  # children instantiate on their own
         pass
 
@@ -191,10 +190,6 @@ def run_in_worker(spec: RunSpec) -> bytes:
 
 def _materialize(data: bytes, digest: str, name: str) -> str:
     """The shipped SSP as a file on this worker (content-addressed, written once per worker)."""
-    import hashlib
-    import tempfile
-    from pathlib import Path
-
     folder = Path(tempfile.gettempdir()) / f"hsvl1-shipped-{os.getuid()}"
     folder.mkdir(mode=0o700, exist_ok=True)
     target = folder / f"{digest[:16]}-{Path(name).name}"
@@ -219,8 +214,6 @@ class ClusterRunner:
 
     def __call__(self, spec_payload: bytes, ssp: bytes, digest: str) -> bytes:
         """Run one spec (pickled :class:`RunSpec`) against the shipped SSP; pickled result."""
-        from dataclasses import replace
-
         spec = pickle.loads(spec_payload)
         if isinstance(spec, bytes):  # RemoteRun payloads unpickle to the worker's answer
             raise TypeError("ClusterRunner takes a pickled RunSpec")

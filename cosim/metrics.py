@@ -54,6 +54,11 @@ class MetricRow:
     t_unstable: float | None
 
 
+#: Metric columns of a Monte-Carlo ``runs.csv`` and of :func:`reduce_result` (variable, metric).
+METRIC_COLUMNS: tuple[tuple[str, str], ...] = (("V", "Linf"), ("V", "L2"), ("gamma", "Linf"),
+                                               ("gamma", "L2"))
+
+
 def run_metrics(result: RunResult) -> list[MetricRow]:
     """The four metric rows of one run (none for a run that failed with an error)."""
     if result.status not in ("ok", "unstable") or result.data.shape[0] == 0:
@@ -65,6 +70,22 @@ def run_metrics(result: RunResult) -> list[MetricRow]:
             rows.append(MetricRow(result.spec.scenario, result.spec.controller, var, metric,
                                   value, result.status, result.t_unstable))
     return rows
+
+
+def reduce_result(result: RunResult) -> RunResult:
+    """The result without time series, its metrics in ``info["metrics"]`` (run in the worker).
+
+    ``info["metrics"]`` maps ``"V_Linf"``, ``"V_L2"``, ``"gamma_Linf"``, ``"gamma_L2"`` to the
+    values (NaN for a failed run).
+    """
+    values = {f"{v}_{m}": math.nan for v, m in METRIC_COLUMNS}
+    for row in run_metrics(result):
+        values[f"{row.variable}_{row.metric}"] = row.value
+    info = dict(result.info)
+    info["metrics"] = values
+    return RunResult(result.spec, result.status, result.t_unstable, result.message,
+                     calculated=result.calculated, info=info,
+                     fmu_messages=result.fmu_messages[:20])
 
 
 def _sort_key(row: MetricRow) -> tuple[Any, ...]:

@@ -43,13 +43,14 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
-from cosim.metrics import SCENARIO_ORDER, run_metrics
+from cosim.execution import execute
+from cosim.plots import _pyplot, _save
+from cosim.metrics import METRIC_COLUMNS, SCENARIO_ORDER, reduce_result
 from cosim.runtypes import RunResult, RunSpec
+from cosim.results_io import _jsonable, atomic_write, tool_versions
 from cosim.scenarios import load_scenarios
+from cosim.sigdefer import deferred_sigint
 
-#: Metric columns of ``runs.csv`` (variable, metric) in order.
-METRIC_COLUMNS: tuple[tuple[str, str], ...] = (("V", "Linf"), ("V", "L2"), ("gamma", "Linf"),
-                                               ("gamma", "L2"))
 RUN_COLUMNS: tuple[str, ...] = (("seed", "scenario", "controller")
                                 + tuple(f"{v}_{m}" for v, m in METRIC_COLUMNS)
                                 + ("status", "t_unstable", "wall_time_s", "message"))
@@ -85,21 +86,6 @@ def expand(specs: Sequence[RunSpec], n: int, base: int) -> list[RunSpec]:
                                label=f"{spec.scenario}_{spec.controller}_seed{s}"))
     return out
 
-
-def reduce_result(result: RunResult) -> RunResult:
-    """The result without time series, its metrics in ``info["metrics"]`` (run in the worker).
-
-    ``info["metrics"]`` maps ``"V_Linf"``, ``"V_L2"``, ``"gamma_Linf"``, ``"gamma_L2"`` to the
-    values (NaN for a failed run).
-    """
-    values = {f"{v}_{m}": math.nan for v, m in METRIC_COLUMNS}
-    for row in run_metrics(result):
-        values[f"{row.variable}_{row.metric}"] = row.value
-    info = dict(result.info)
-    info["metrics"] = values
-    return RunResult(result.spec, result.status, result.t_unstable, result.message,
-                     calculated=result.calculated, info=info,
-                     fmu_messages=result.fmu_messages[:20])
 
 
 @dataclass(frozen=True)
@@ -260,8 +246,6 @@ def seed_coverage(rows: Sequence[RunRow], groups: int) -> dict[str, str]:
 
 def plot_boxes(rows: Sequence[RunRow], out: Path) -> list[Path]:
     """``box_<scenario>.png``: baseline vs augmented, one panel per metric (ok runs)."""
-    from cosim.plots import _pyplot, _save
-
     plt = _pyplot()
     paths = []
     groups = _groups(rows)
@@ -307,8 +291,6 @@ class Campaign:
 
     def add(self, result: RunResult) -> RunRow:
         """Record one result and rewrite ``runs.csv`` atomically."""
-        from cosim.results_io import atomic_write
-
         row = RunRow.of(result)
         self.rows.append(row)
         atomic_write(self.out / "runs.csv", runs_csv(self.rows))
@@ -316,7 +298,6 @@ class Campaign:
 
     def finish(self, options: Mapping[str, Any], plots: bool) -> None:
         """Write ``runs.csv``, ``summary.md``, ``campaign.json`` and (optionally) the box plots."""
-        from cosim.results_io import _jsonable, atomic_write, tool_versions
 
         atomic_write(self.out / "runs.csv", runs_csv(self.rows))
         atomic_write(self.out / "summary.md", summary_markdown(self.rows, options))
@@ -357,14 +338,12 @@ def run_campaign(specs: Sequence[RunSpec], n: int, base_seed: int, out: Path,
     (int, Campaign)
         Exit status (0 all finished ok/unstable, 1 some failed, 130 interrupted) and the campaign.
     """
-    from cosim.execution import execute
 
     mc_specs = expand(specs, n, base_seed)
     campaign = Campaign(Path(out) / "montecarlo")
     sd = seeds(n, base_seed)
     opts = {**dict(options), "n_seeds": n, "seed_first": sd[0], "seed_last": sd[-1],
             "runs_planned": len(mc_specs), "workers": workers, "scheduler": scheduler}
-    from cosim.sigdefer import deferred_sigint
 
     t0 = time.perf_counter()
     status = 0

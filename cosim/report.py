@@ -209,7 +209,7 @@ def write_report(out: str | os.PathLike[str]) -> Path:
           f"- Engine `{opts.get('engine')}`, scheme `{opts.get('scheme')}`, step "
           f"{opts.get('step')} s, horizon {opts.get('t_end')} s, seed {opts.get('seed')}; "
           f"overrides: {opts.get('overrides') or 'none'}.",
-          f"- Tools: " + ", ".join(f"{k} {v}" for k, v in meta.get("tools", {}).items()) + ".",
+          "- Tools: " + ", ".join(f"{k} {v}" for k, v in meta.get("tools", {}).items()) + ".",
           ""]
     L += batch_lines(meta)
     L += ["", "| Scenario | Name | Start values (besides `seed`) |", "|---|---|---|"]

@@ -23,7 +23,10 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
-from cosim.metrics import METRICS, VARIABLES, MetricRow
+from hsvl1.parameters import load_paper_results
+
+from cosim.metrics import (METRICS, VARIABLES, MetricRow, metrics_csv, metrics_markdown,
+                           run_metrics)
 from cosim.runtypes import RunResult
 
 #: Columns every time series has (SPEC section 6), after ``time``.
@@ -164,15 +167,11 @@ def error_rows(result: RunResult) -> list[MetricRow]:
 def write_metrics(out: str | os.PathLike[str], results: Sequence[RunResult],
                   paper: Mapping[str, Any] | None = None) -> tuple[Path, Path]:
     """Write ``OUT/metrics.csv`` and ``OUT/metrics.md`` for the given runs."""
-    from cosim.metrics import metrics_csv, metrics_markdown, run_metrics
-
     rows = [row for r in results for row in run_metrics(r)]
     failed = [row for r in results for row in error_rows(r)]
     failures = {r.spec.name: r.message for r in results if r.status == "error"}
     if paper is None:
         try:
-            from hsvl1.parameters import load_paper_results
-
             paper = load_paper_results()
         except Exception:  # the tables are a comparison aid, not required
             paper = {}

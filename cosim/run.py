@@ -1,6 +1,7 @@
 """Command line of the co-simulation master (SPEC section 6).
 
-Usage (from the repository root)::
+Usage (from the repository root; ``hsvl1-cosim`` is the same command, installed by the
+package)::
 
     python cosim/run.py                                  # all six scenarios, both controllers
     python cosim/run.py --scenarios I,V --t-end 60 --no-plots
@@ -31,16 +32,19 @@ if __name__ == "__main__":  # Ctrl-C before main() installs its handler: quiet e
 
     signal.signal(signal.SIGINT, _early_sigint)
 
-if __package__ in (None, ""):  # run as a script: make the repository root importable
-    sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-
+from cosim import api  # noqa: E402
+from cosim import validation as check  # noqa: E402
+from cosim.batch import run_campaign_batch, run_matrix  # noqa: E402
+from cosim.execution import install_interrupt_flag  # noqa: E402
+from cosim.output_dir import OutputError  # noqa: E402
 from cosim.runtypes import ENGINES, SCHEMES, ConfigError, RunSpec  # noqa: E402
-from cosim.scenarios import ScenarioError, load_scenarios  # noqa: E402
-from cosim.schedule import parse_value, resolve_start_values, split_target  # noqa: E402
+from cosim.scenarios import ScenarioError  # noqa: E402
+from cosim.schedule import parse_value, split_target  # noqa: E402
+from cosim.scratch import ScratchRoot  # noqa: E402
 from cosim.ssp import SSPError  # noqa: E402
 
-REPO_ROOT = Path(__file__).resolve().parent.parent
-DEFAULT_SSP = Path("build") / "HypersonicL1.ssp"
+REPO_ROOT = api.REPO_ROOT
+DEFAULT_SSP = api.DEFAULT_SSP
 
 
 class UsageError(Exception):
@@ -90,31 +94,19 @@ def _split(raw: str, what: str) -> list[str]:
 def plan(args: argparse.Namespace) -> tuple[list[RunSpec], dict[str, Any]]:
     """Turn parsed options into run specs, checking everything that can be checked up front
     (:mod:`cosim.validation`: values, ranges, ``--out``, ``--scheduler``) before anything runs.
+    The run matrix itself is planned by the API (:func:`cosim.api.plan`).
 
     Raises
     ------
     UsageError, ConfigError, SSPError, ScenarioError
     """
-    from cosim import validation as check
-
-    book = load_scenarios()
     mc = args.monte_carlo is not None
     if mc and args.monte_carlo < 1:
         raise UsageError(f"--monte-carlo must be >= 1, got {args.monte_carlo}")
-    scen = _split(args.scenarios, "scenarios") if args.scenarios else list(book.scenarios)
-    scen = [s.upper() for s in scen]
-    check.check_unique(scen, "--scenarios")
-    for s in scen:
-        book.scenario(s)
-    ctrls = [c.lower() for c in _split(args.controllers, "controllers")]
-    check.check_unique(ctrls, "--controllers")
-    for c in ctrls:
-        book.controller(c)
+    scen = _split(args.scenarios, "scenarios") if args.scenarios else None
+    ctrls = _split(args.controllers, "controllers")
     if args.workers is not None and args.workers < 1:
         raise UsageError(f"--workers must be >= 1, got {args.workers}")
-    t_end = book.t_end if args.t_end is None else args.t_end
-    check.check_t_end(t_end, book.step)
-    seed = book.seed if args.seed is None else args.seed
     overrides: dict[str, Any] = {}
     origins: dict[str, str] = {}
     for item in args.overrides:
@@ -131,55 +123,9 @@ def plan(args: argparse.Namespace) -> tuple[list[RunSpec], dict[str, Any]]:
     check.check_output_dir(Path(args.out))
     if args.scheduler:
         check.check_scheduler(args.scheduler)
-    ssp = Path(args.ssp) if args.ssp else (DEFAULT_SSP if DEFAULT_SSP.exists()
-                                           else REPO_ROOT / DEFAULT_SSP)
-    if not ssp.exists():
-        hint = "" if args.ssp else " (build it with `make fmus`)"
-        raise SSPError(f"{ssp}: no such SSP file{hint}")
-    if args.engine == "direct":
-        from cosim.direct import describe
-    else:
-        from cosim.master import describe  # type: ignore[no-redef]
-    full, infos = describe(str(ssp))
-    seeded = [n for n, i in infos.items() if i.parameters.get("seed") == "integer"]
-    for target in overrides:
-        comp = split_target(target)[0]
-        if split_target(target)[1] == "seed" and full.has_component(comp):
-            # the run's seed is recorded as --seed: a per-component seed would be misreported
-            given = f"--seed {args.seed}" if args.seed is not None else f"--seed (default {seed})"
-            raise ConfigError(f"{origins[target]} conflicts with {given}; give the seed with "
-                              "--seed only (it goes to every component with a seed)")
-    if seeded:
-        check.check_seed(seed, infos, args.monte_carlo or 1)
-    if mc:  # only scenarios with a seeded process (II, III, IV, VI unless --set changes that)
-        from cosim.montecarlo import is_random
-
-        random = [s for s in scen if is_random({**book.scenario(s).start_values, **overrides})]
-        if args.scenarios and random != scen:
-            fixed = ", ".join(s for s in scen if s not in random)
-            raise UsageError(f"--monte-carlo: scenario(s) {fixed} have no random process")
-        scen = random
-        if not scen:
-            raise UsageError("--monte-carlo: no random scenario selected")
-    configurations = [(c, book.controller(c).drop) for c in ctrls]
-    specs = []
-    for s in scen:
-        starts = {**book.scenario(s).start_values, **overrides}
-        check.check_start_values(full, infos, starts,
-                                 {t: origins.get(t, f"scenario {s}: {t}") for t in starts},
-                                 configurations)
-        resolve_start_values(full, infos, starts, seed)  # raises for unknown targets
-        for c in ctrls:
-            spec = RunSpec(ssp=str(ssp), scenario=s, controller=c, drop=book.controller(c).drop,
-                           start_values=starts, seed=seed, t_end=t_end, step=book.step,
-                           scheme=args.scheme, engine=args.engine)
-            spec.n_steps()
-            specs.append(spec)
-    options = {"ssp": str(ssp), "engine": args.engine, "scheme": args.scheme, "seed": seed,
-               "t_end": t_end, "step": book.step, "overrides": overrides,
-               "scenarios": scen, "controllers": ctrls,
-               "scenario_names": {s: book.scenario(s).name for s in scen}}
-    return specs, options
+    return api.plan(scen, ctrls, t_end=args.t_end, seed=args.seed, overrides=overrides,
+                    ssp=args.ssp, engine=args.engine, scheme=args.scheme,
+                    monte_carlo=args.monte_carlo, origins=origins)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -188,9 +134,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     The batch runs inside a private temporary root (:class:`cosim.scratch.ScratchRoot`, removed on
     every exit path) and writes through the output model of :mod:`cosim.output_dir`.
     """
-    from cosim.execution import install_interrupt_flag
-    from cosim.scratch import ScratchRoot
-
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     install_interrupt_flag()
     try:
@@ -203,7 +146,6 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 def _main(argv: Sequence[str] | None) -> int:
     prog = "cosim/run.py"
-    from cosim.output_dir import OutputError
 
     try:
         args = build_parser().parse_args(argv)
@@ -214,8 +156,6 @@ def _main(argv: Sequence[str] | None) -> int:
     except KeyboardInterrupt:
         print(f"{prog}: interrupted", file=sys.stderr)
         return 130
-    from cosim.batch import run_campaign_batch, run_matrix
-
     try:
         if args.monte_carlo is not None:  # runs.csv, summary.md, box plots under OUT/montecarlo
             return run_campaign_batch(specs, args.monte_carlo, options["seed"], options,
@@ -229,7 +169,12 @@ def _main(argv: Sequence[str] | None) -> int:
         return 2
 
 
-if __name__ == "__main__":
-    _status = main()
+def console() -> NoReturn:
+    """The ``hsvl1-cosim`` console script (``[project.scripts]``): :func:`main`, then exit."""
+    status = main()
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the batch has ended: a late Ctrl-C is moot
-    sys.exit(_status)
+    sys.exit(status)
+
+
+if __name__ == "__main__":
+    console()

@@ -20,6 +20,8 @@ import shutil
 import tempfile
 from pathlib import Path
 
+from cosim.sigdefer import deferred_sigint
+
 PREFIX = "hsvl1-batch-"
 _NAME = re.compile(re.escape(PREFIX) + r"(\d+)-")
 
@@ -85,8 +87,6 @@ class ScratchRoot:
         """Restore ``TMPDIR`` and remove the root (idempotent)."""
         if self.path is None:
             return
-        from cosim.sigdefer import deferred_sigint
-
         with deferred_sigint():  # a Ctrl-C now must not leave half of the root behind
             if self._env is None:
                 os.environ.pop("TMPDIR", None)

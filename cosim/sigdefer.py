@@ -1,7 +1,7 @@
 """Hold Ctrl-C back while a batch writes and commits its output (see :mod:`cosim.output_dir`).
 
 Inside ``with deferred_sigint() as sig:`` a SIGINT does not raise :class:`KeyboardInterrupt`; it
-sets ``sig.received`` (and :data:`cosim.execution.INTERRUPTED`), so that the writing in hand is
+sets ``sig.received`` (and :data:`INTERRUPTED`), so that the writing in hand is
 finished and the output directory is never left half replaced. Callers that do long work inside
 (figures) poll ``sig.received`` and stop early. The previous handler is restored on exit.
 """
@@ -12,6 +12,10 @@ import signal
 import threading
 from types import FrameType
 from typing import Any
+
+#: Set by SIGINT (:func:`cosim.execution.install_interrupt_flag` and :class:`DeferredSigint`);
+#: polled by the batch loops.
+INTERRUPTED = threading.Event()
 
 
 class DeferredSigint:
@@ -24,12 +28,7 @@ class DeferredSigint:
 
     def _handler(self, signum: int, frame: FrameType | None) -> None:
         self.received = True
-        try:
-            from cosim.execution import INTERRUPTED
-
-            INTERRUPTED.set()
-        except Exception:  # the flag is a courtesy to loops that poll it
-            pass
+        INTERRUPTED.set()  # a courtesy to loops that poll it
 
     def __enter__(self) -> "DeferredSigint":
         if threading.current_thread() is threading.main_thread():

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from hsvl1.linearization import appendix_matrices, finite_difference_matrices, full_jacobian
-from hsvl1.model import IQ, Coefficients, derivatives, forces, pitch_and_modal_accelerations
+from hsvl1.model import Coefficients, derivatives, forces, pitch_and_modal_accelerations
 from hsvl1.parameters import CruiseCondition, VehicleParameters
 from hsvl1.trim import TRIM_TOLERANCE, TrimError, solve_trim
 from hsvl1.vehicle import Vehicle

@@ -3,7 +3,6 @@ timing convention, divergence and FMU errors."""
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np

@@ -12,7 +12,6 @@ from __future__ import annotations
 import hashlib
 import os
 import time
-from pathlib import Path
 
 import psutil
 import pytest
