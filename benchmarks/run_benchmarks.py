@@ -4,7 +4,8 @@
 Usage (from the repository root, after ``make fmus``)::
 
     python benchmarks/run_benchmarks.py                 # full: 300 s horizon, MC 1 vs 2 workers
-    python benchmarks/run_benchmarks.py --quick         # 30 s horizon, small MC (smoke test)
+    python benchmarks/run_benchmarks.py --quick         # 30 s horizon, small MC
+    python benchmarks/run_benchmarks.py --smoke         # 2 s, sections 1-2 only, seconds
 
 Everything is measured in ONE run on this machine, side by side:
 
@@ -14,8 +15,9 @@ Everything is measured in ONE run on this machine, side by side:
    separately as cold start). Wall time, macro steps per second, ratio FMI/direct, real-time factor.
 2. **Where the time goes**: per unit, the core block's ``do_step`` time in the direct engine
    (instrumented run), and per FMU the wall time of its ``fmi2SetReal``, ``fmi2DoStep`` and
-   ``fmi2GetReal`` calls in an instrumented copy of the master's step loop. FMI overhead of a unit =
-   its three calls minus the block's compute.
+   ``fmi2GetReal`` calls and of its whole step, in an FMI run of the master's real loop with timers
+   around its real step functions (:func:`fmi_call_times`; no copy of the loop). FMI overhead of a
+   unit = its whole step minus the block's compute.
 3. **The floor**: six do-nothing PythonFMU FMUs with exactly the variables of ours (names,
    causalities, kinds generated from the Block declarations into ``build/bench/``, built with
    pythonfmu in a subprocess, unique module names, globals pinned as in our slave scripts), driven
@@ -41,6 +43,7 @@ import argparse
 import ctypes
 import hashlib
 import json
+import logging
 import os
 import platform
 import subprocess
@@ -50,14 +53,16 @@ import time
 from pathlib import Path
 from typing import Any
 
+import hsvl1
+from hsvl1.model import KERNEL as vehicle_kernel
+
+from cosim import direct, master
+from cosim.execution import _quiet_dask, execute, run_one
+from cosim.runtypes import RunSpec
+from cosim.scenarios import load_scenarios
+from cosim.schedule import execution_order
+
 ROOT = Path(__file__).resolve().parent.parent
-for p in (str(ROOT), str(ROOT / "components")):
-    if p not in sys.path:
-        sys.path.insert(0, p)
-
-
-from cosim.runtypes import RunSpec  # noqa: E402
-from cosim.scenarios import load_scenarios  # noqa: E402
 
 SSP = ROOT / "build" / "HypersonicL1.ssp"
 BENCH_DIR = ROOT / "build" / "bench"
@@ -94,11 +99,7 @@ def cold_run(engine: str) -> float:
 
 
 def _engine(engine: str) -> Any:
-    if engine == "direct":
-        from cosim import direct as mod
-    else:
-        from cosim import master as mod  # type: ignore[no-redef]
-    return mod
+    return direct if engine == "direct" else master
 
 
 def timed_run(engine: str, t_end: float) -> tuple[float, Any]:
@@ -115,9 +116,8 @@ def timed_run(engine: str, t_end: float) -> tuple[float, Any]:
 
 # -- 2. where the time goes --------------------------------------------------------------------
 def direct_block_times(t_end: float) -> dict[str, float]:
-    """Seconds spent in each core block's ``do_step`` during a direct run."""
-    from cosim import direct
-
+    """Seconds spent in each core block's ``do_step`` during a direct run (the real
+    :meth:`cosim.direct.BlockDriver.stepper`, with the block's ``do_step`` timed)."""
     acc: dict[str, list[float]] = {}
     orig = direct.BlockDriver.stepper
     pc = time.perf_counter
@@ -144,43 +144,59 @@ def direct_block_times(t_end: float) -> dict[str, float]:
 
 
 def fmi_call_times(t_end: float) -> dict[str, dict[str, float]]:
-    """Seconds per FMU in ``fmi2SetReal``, ``fmi2DoStep``, ``fmi2GetReal`` (instrumented loop)."""
-    from cosim import master
+    """Seconds per FMU in ``fmi2SetReal``, ``fmi2DoStep``, ``fmi2GetReal`` and in its whole step
+    (``total``: the master's real step closure, input gather and checks included), and of the
+    master's real loop (``{"loop": {"total": s}}``), in one instrumented FMI run.
 
+    Instrumented, not copied: the real :meth:`cosim.master.FmuUnit.stepper` builds its step from
+    the unit's raw FMI functions, which are swapped for timed wrappers while it does; the step
+    it returns is wrapped in a timer; :func:`cosim.schedule.run_loop`, as the engine calls it, is
+    wrapped too. The timers add about 0.3 us per call.
+    """
     acc: dict[str, dict[str, float]] = {}
     pc = time.perf_counter
 
-    def stepper(self, src, sig, h):  # type: ignore[no-untyped-def]
-        comp = self.fmu.component
-        set_real, get_real, do_step = (self._raw["fmi2SetReal"], self._raw["fmi2GetReal"],
-                                       self._raw["fmi2DoStep"])
-        n_in, in_vr, in_c, in_np, idx = self.n_in, self.in_vr, self.in_c, self.in_np, \
-            self.slots.in_idx
-        n_out, out_vr, out_c = self.n_out, self.out_vr, self.out_c
-        a = acc.setdefault(self.name, {"set": 0.0, "doStep": 0.0, "get": 0.0})
-        take = src.take  # as cosim.master.FmuUnit.stepper
-
-        def step(t: float) -> None:
+    def timed(fn: Any, a: dict[str, float], key: str) -> Any:
+        def call(*args: Any) -> int:
             t0 = pc()
-            if n_in:
-                take(idx, None, in_np, "clip")
-                set_real(comp, in_vr, n_in, in_c)
-            t1 = pc()
-            do_step(comp, t, h, 1)
-            t2 = pc()
-            get_real(comp, out_vr, n_out, out_c)
-            t3 = pc()
-            a["set"] += t1 - t0
-            a["doStep"] += t2 - t1
-            a["get"] += t3 - t2
-        return step
+            status = fn(*args)
+            a[key] += pc() - t0
+            return status
+        return call
 
-    orig = master.FmuUnit.stepper
+    orig_stepper, orig_loop = master.FmuUnit.stepper, master.run_loop
+
+    def stepper(self, src, sig, h):  # type: ignore[no-untyped-def]
+        a = acc.setdefault(self.name, {"set": 0.0, "doStep": 0.0, "get": 0.0, "total": 0.0})
+        raw = self._raw
+        self._raw = {**raw, "fmi2SetReal": timed(raw["fmi2SetReal"], a, "set"),
+                     "fmi2DoStep": timed(raw["fmi2DoStep"], a, "doStep"),
+                     "fmi2GetReal": timed(raw["fmi2GetReal"], a, "get")}
+        try:
+            step = orig_stepper(self, src, sig, h)
+        finally:
+            self._raw = raw
+
+        def timed_step(t: float) -> None:
+            t0 = pc()
+            step(t)
+            a["total"] += pc() - t0
+        return timed_step
+
+    def loop(*args: Any, **kw: Any) -> Any:
+        t0 = pc()
+        try:
+            return orig_loop(*args, **kw)
+        finally:
+            acc["loop"] = {"total": pc() - t0}
+
     master.FmuUnit.stepper = stepper  # type: ignore[method-assign]
+    master.run_loop = loop  # type: ignore[assignment]
     try:
         res = master.run(spec_for("I", "augmented", t_end, "fmi"))
     finally:
-        master.FmuUnit.stepper = orig  # type: ignore[method-assign]
+        master.FmuUnit.stepper = orig_stepper  # type: ignore[method-assign]
+        master.run_loop = orig_loop  # type: ignore[assignment]
     if res.status != "ok":
         raise RuntimeError(f"instrumented FMI run: {res.status}")
     return acc
@@ -271,12 +287,18 @@ class {cls}(BlockSlave):
 
 
 def floor_units() -> list[tuple[str, Any]]:
-    """``(model name, Block class)`` of the six units, in the default execution order."""
-    import build_fmus
-    from cosim.runtypes import DEFAULT_ORDER
+    """``(model name, Block class)`` of the system's units, in the master's execution order
+    (derived from the SSD and the units' timing, :func:`cosim.schedule.execution_order`)."""
+    system, infos = direct.describe(str(SSP))
+    order = execution_order(system, {n: i.timing for n, i in infos.items()})
+    return [(infos[n].model_name, direct.block_class(infos[n].model_name)) for n in order]
 
-    by = {u.model: u for u in build_fmus.UNITS}
-    return [(m, by[m].block_class()) for m in DEFAULT_ORDER]
+
+def _core_files() -> list[Path]:
+    """The core package's sources (the adapter floor bundles them)."""
+    return sorted(p for p in Path(hsvl1.__file__).parent.rglob("*")
+                  if p.is_file() and p.suffix in (".py", ".pyx", ".toml")
+                  and "__pycache__" not in p.parts)
 
 
 def build_floor(variant: str) -> list[Path]:
@@ -305,8 +327,7 @@ def build_floor(variant: str) -> list[Path]:
         fmu = BENCH_DIR / f"{name}.fmu"
         stamp = hashlib.sha256((text + pythonfmu.__version__).encode()).hexdigest()
         if variant == "adapter":  # the adapter variant bundles hsvl1
-            import build_fmus
-            for f in build_fmus._iter_core_files():
+            for f in _core_files():
                 stamp = hashlib.sha256(stamp.encode() + f.read_bytes()).hexdigest()
         stamp_file = BENCH_DIR / f"{name}.stamp"
         if fmu.exists() and stamp_file.exists() and stamp_file.read_text() == stamp:
@@ -318,8 +339,6 @@ def build_floor(variant: str) -> list[Path]:
             if variant == "adapter":
                 cmd.append(str(ROOT / "components" / "hsvl1"))
             env = dict(os.environ, PYTHONDONTWRITEBYTECODE="1")
-            env["PYTHONPATH"] = os.pathsep.join([str(ROOT / "components"), str(BENCH_DIR)]
-                                                + [p for p in [env.get("PYTHONPATH")] if p])
             proc = subprocess.run(cmd, cwd=BENCH_DIR, env=env, capture_output=True, text=True)
             built = Path(tmp) / f"{name}.fmu"
             if proc.returncode != 0 or not built.exists():
@@ -333,7 +352,7 @@ def build_floor(variant: str) -> list[Path]:
 def floor_loop(fmus: list[Path], n_steps: int) -> tuple[float, dict[str, float]]:
     """Bare fmpy loop (set inputs, doStep, get outputs per FMU per step); returns the loop's wall
     time and the per-FMU call time."""
-    from fmpy import extract, read_model_description
+    from fmpy import extract, read_model_description  # lazy: the report's other parts need none
     from fmpy.fmi2 import FMU2Slave
 
     units = []
@@ -390,18 +409,21 @@ def floor_loop(fmus: list[Path], n_steps: int) -> tuple[float, dict[str, float]]
     return wall, per
 
 
+#: Code that loads this file as module ``b`` in a fresh ``python -c`` (no ``sys.path`` change).
+_LOAD_SELF = ("import json, importlib.util as u; s = u.spec_from_file_location('run_benchmarks', "
+              f"{str(Path(__file__).resolve())!r}); b = u.module_from_spec(s); "
+              "s.loader.exec_module(b); ")
+
+
 def _floor_code(variant: str, n_steps: int) -> str:
     fmus = build_floor(variant)
-    return ("import json, sys; sys.path[:0] = [%r, %r]; import run_benchmarks as b; "
-            "w, per = b.floor_loop([__import__('pathlib').Path(p) for p in %r], %d); "
-            "print(json.dumps({'wall': w, 'per': per}))"
-            % (str(ROOT / "benchmarks"), str(ROOT), [str(f) for f in fmus], n_steps))
+    return (_LOAD_SELF + "w, per = b.floor_loop([__import__('pathlib').Path(p) for p in %r], %d); "
+            "print(json.dumps({'wall': w, 'per': per}))" % ([str(f) for f in fmus], n_steps))
 
 
 def _campaign_code(n_seeds: int, t_end: float, part: int, parts: int) -> str:
-    return ("import json, sys; sys.path[:0] = [%r, %r]; import run_benchmarks as b; "
-            "print(json.dumps({'wall': b.campaign_part(%d, %r, %d, %d)}))"
-            % (str(ROOT / "benchmarks"), str(ROOT), n_seeds, t_end, part, parts))
+    return (_LOAD_SELF + "print(json.dumps({'wall': b.campaign_part(%d, %r, %d, %d)}))"
+            % (n_seeds, t_end, part, parts))
 
 
 def _run_concurrently(codes: list[str], what: str) -> list[dict[str, Any]]:
@@ -453,8 +475,6 @@ def mc_specs(n_seeds: int, t_end: float) -> list[RunSpec]:
 def campaign_part(n_seeds: int, t_end: float, part: int, parts: int) -> float:
     """Wall time of runs ``part::parts`` of :func:`mc_specs`, one after the other in this
     process without dask (after one warm-up run)."""
-    from cosim.execution import run_one
-
     run_one(spec_for("VI", "augmented", 0.1, "fmi", keep_data=False))
     t0 = time.perf_counter()
     for spec in mc_specs(n_seeds, t_end)[part::parts]:
@@ -464,15 +484,10 @@ def campaign_part(n_seeds: int, t_end: float, part: int, parts: int) -> float:
 
 def mc_throughput(workers: int, n_seeds: int, t_end: float) -> float:
     """Wall time of a campaign on a fresh LocalCluster of ``workers`` processes (start excluded)."""
-    import logging
-
-    from dask.distributed import Client, LocalCluster
-
-    from cosim.execution import _quiet_dask, execute, run_one, worker_environment
+    from dask.distributed import Client, LocalCluster  # lazy: only this measurement needs dask
 
     specs = mc_specs(n_seeds, t_end)
     _quiet_dask()
-    worker_environment()
     with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                       dashboard_address=":0", silence_logs=logging.ERROR) as cluster:
         with Client(cluster) as client:
@@ -489,6 +504,55 @@ def mc_throughput(workers: int, n_seeds: int, t_end: float) -> float:
 
 
 # -- report ------------------------------------------------------------------------------------
+def unit_rows(blocks: dict[str, float], calls: dict[str, dict[str, float]], n: int,
+              floors: dict[str, dict[str, Any]] | None = None) -> tuple[list[str], dict[str, float]]:
+    """Rows of the per-unit table (us per macro step) and their totals."""
+    rows, tot = [], {"c": 0.0, "s": 0.0, "d": 0.0, "g": 0.0, "t": 0.0}
+    for model, _cls in floor_units():
+        name = model  # component names equal model names in the SSD
+        c = blocks.get(name, 0.0) / n * 1e6
+        k = calls.get(name, {"set": 0.0, "doStep": 0.0, "get": 0.0, "total": 0.0})
+        s, dd, g, st = (k[x] / n * 1e6 for x in ("set", "doStep", "get", "total"))
+        for key, v in (("c", c), ("s", s), ("d", dd), ("g", g), ("t", st)):
+            tot[key] += v
+        row = f"| {model} | {c:.1f} | {s:.1f} | {dd:.1f} | {g:.1f} | {st:.1f} | {st - c:.1f} |"
+        if floors is not None:
+            fp = floors["plain"]["per"].get(f"Null{model}", float("nan")) * 1e6
+            fa = floors["adapter"]["per"].get(f"NullA{model}", float("nan")) * 1e6
+            row += f" {fp:.1f} | {fa:.1f} |"
+        rows.append(row)
+    return rows, tot
+
+
+def smoke(out: Path, t_end: float = 2.0) -> int:
+    """Sections 1-2 on a short horizon: the instrumented real loop still runs and its numbers add
+    up (every unit timed, each call inside its step, the steps inside the loop); report to
+    ``out``. Returns 0, or 1 when the numbers do not add up."""
+    n = int(round(t_end / STEP))
+    cold_run("direct")
+    cold_run("fmi")
+    d_wall, _ = timed_run("direct", t_end)
+    f_wall, _ = timed_run("fmi", t_end)
+    blocks, calls = direct_block_times(t_end), fmi_call_times(t_end)
+    rows, tot = unit_rows(blocks, calls, n)
+    units = [m for m, _ in floor_units()]
+    problems = [f"{m}: not timed" for m in units if m not in calls or m not in blocks]
+    problems += [f"{m}: calls exceed the step" for m in units if m in calls
+                 and calls[m]["set"] + calls[m]["doStep"] + calls[m]["get"] > calls[m]["total"]]
+    if sum(calls[m]["total"] for m in units if m in calls) > calls["loop"]["total"]:
+        problems.append("the steps exceed the loop")
+    L = ["# Performance (smoke)", "", f"{t_end:g} s of scenario I, augmented: direct "
+         f"{d_wall:.3f} s, FMI {f_wall:.3f} s; master loop {calls['loop']['total']:.3f} s.", "",
+         "| unit | block compute [us] | set [us] | doStep [us] | get [us] | step [us] "
+         "| FMI overhead [us] |", "|---|---|---|---|---|---|---|", *rows, "",
+         *(f"problem: {p}" for p in problems)]
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text("\n".join(L) + "\n")
+    log(f"wrote {out}")
+    print("\n".join(L))
+    return 1 if problems else 0
+
+
 def _ok(flag: bool) -> str:
     return "**PASS**" if flag else "**FAIL**"
 
@@ -501,14 +565,20 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--mc-t-end", type=float, default=60.0, help="MC run horizon [s]")
     ap.add_argument("--repeat", type=int, default=3,
                     help="repetitions of the direct/FMI/floor timings (minimum reported)")
-    ap.add_argument("--quick", action="store_true", help="30-s horizon, tiny MC (smoke test)")
-    ap.add_argument("--out", default=str(OUT_FILE))
+    ap.add_argument("--quick", action="store_true", help="30-s horizon, tiny MC")
+    ap.add_argument("--smoke", action="store_true",
+                    help="2-s horizon, sections 1-2 only, into build/bench/ (seconds; a check "
+                         "that the instrumentation still fits the master)")
+    ap.add_argument("--out", default=None, help=f"report file (default {OUT_FILE})")
     args = ap.parse_args(argv)
     if args.quick:
         args.t_end, args.mc_seeds, args.mc_t_end, args.repeat = 30.0, 1, 10.0, 1
     if not SSP.exists():
         print(f"{SSP} missing: run `make fmus`", file=sys.stderr)
         return 2
+    if args.smoke:
+        return smoke(Path(args.out) if args.out else BENCH_DIR / "performance-smoke.md")
+    args.out = args.out or str(OUT_FILE)
     n = int(round(args.t_end / STEP))
     load0 = os.getloadavg()
 
@@ -557,8 +627,6 @@ def main(argv: list[str] | None = None) -> int:
     pass_rtf = rtf >= TARGET_RTF
     pass_eff = eff >= TARGET_EFFICIENCY
 
-    from hsvl1.model import KERNEL as vehicle_kernel
-
     L: list[str] = []
     L += ["# Performance", "",
           f"Measured by `benchmarks/run_benchmarks.py` ({'quick' if args.quick else 'full'}) on "
@@ -597,31 +665,22 @@ def main(argv: list[str] | None = None) -> int:
           "unpacking, instantiation, trim and L1 design of that first run).", "",
           "## Where the co-simulation's time goes (per macro step)", "",
           "Block compute: the core block's `do_step` in an instrumented direct run. FMI calls: "
-          "wall time of the unit's `fmi2SetReal` (incl. the input gather), `fmi2DoStep` and "
-          "`fmi2GetReal` in an instrumented copy of the master's loop (the timers add about "
-          "0.3 us per call). FMI overhead = calls - compute. Floor: the same three calls on the "
-          "do-nothing FMU with the same variables (bare fmpy loop).", "",
-          "| unit | block compute [us] | set [us] | doStep [us] | get [us] | FMI overhead [us] "
-          "| floor plain [us] | floor adapter [us] |",
-          "|---|---|---|---|---|---|---|---|"]
-    tot = {"c": 0.0, "s": 0.0, "d": 0.0, "g": 0.0}
-    for model, _cls in floor_units():
-        name = model  # component names equal model names in the SSD
-        c = blocks.get(name, 0.0) / n * 1e6
-        k = calls.get(name, {"set": 0.0, "doStep": 0.0, "get": 0.0})
-        s, dd, g = (k["set"] / n * 1e6, k["doStep"] / n * 1e6, k["get"] / n * 1e6)
-        tot["c"] += c
-        tot["s"] += s
-        tot["d"] += dd
-        tot["g"] += g
-        fp = floors["plain"]["per"].get(f"Null{model}", float("nan")) * 1e6
-        fa = floors["adapter"]["per"].get(f"NullA{model}", float("nan")) * 1e6
-        L.append(f"| {model} | {c:.1f} | {s:.1f} | {dd:.1f} | {g:.1f} | {s + dd + g - c:.1f} | "
-                 f"{fp:.1f} | {fa:.1f} |")
+          "wall time of the unit's `fmi2SetReal`, `fmi2DoStep` and `fmi2GetReal` and of its "
+          "whole step (`step`: the calls plus the input gather and status checks) in an FMI run "
+          "of the master's real loop, timed around its real step functions (the timers add "
+          "about 0.3 us per call). FMI overhead = step - compute. Floor: the same three calls "
+          "on the do-nothing FMU with the same variables (bare fmpy loop).", "",
+          "| unit | block compute [us] | set [us] | doStep [us] | get [us] | step [us] "
+          "| FMI overhead [us] | floor plain [us] | floor adapter [us] |",
+          "|---|---|---|---|---|---|---|---|---|"]
+    rows, tot = unit_rows(blocks, calls, n, floors)
+    L += rows
     L += [f"| **all six** | {tot['c']:.1f} | {tot['s']:.1f} | {tot['d']:.1f} | {tot['g']:.1f} "
-          f"| {tot['s'] + tot['d'] + tot['g'] - tot['c']:.1f} | "
+          f"| {tot['t']:.1f} | {tot['t'] - tot['c']:.1f} | "
           f"{floors['plain']['wall'] / n * 1e6:.1f} (loop) | "
           f"{floors['adapter']['wall'] / n * 1e6:.1f} (loop) |", "",
+          f"The master's `run_loop` took {calls['loop']['total'] / n * 1e6:.1f} us per macro step "
+          "in the instrumented run (timers included).", "",
           f"Per macro step: FMI run {f_wall / n * 1e6:.1f} us, direct run {d_wall / n * 1e6:.1f} "
           f"us, of which block compute {tot['c']:.1f} us; the rest of the direct run "
           f"({d_wall / n * 1e6 - tot['c']:.1f} us) is the loop itself (input gather, output "

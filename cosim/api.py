@@ -8,7 +8,7 @@ In the style of FMPy's ``simulate_fmu``: one call, arrays back::
     sim.status, sim.time[-1], sim["V"][-1]                    # 'ok', 20.0, ...
     sim.metrics[("V", "Linf")]                                # eq. 28 of the paper
     sim = run("I", "baseline", t_end=5.0, ssp="build/HypersonicL1Delay.ssp",
-              overrides={"TransportDelay.delay": 0.05}, engine="direct", scheme="jacobi")
+              overrides={"Component.variable": 0.05}, engine="direct", scheme="jacobi")
 
 The command line (:mod:`cosim.run`) plans its runs with :func:`plan` and differs only in running
 many specs in parallel and writing files (:mod:`cosim.batch`).

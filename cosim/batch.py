@@ -32,12 +32,9 @@ from typing import Any, Callable, Mapping, Sequence
 
 from tqdm import tqdm
 
-from cosim import execution
-from cosim.montecarlo import run_campaign
+# modules, not names: the tests replace single functions of them (monkeypatch)
+from cosim import execution, montecarlo, plots, report, results_io
 from cosim.output_dir import CAMPAIGN_OWNED, MATRIX_OWNED, BatchOutput
-from cosim.plots import PlotsInterrupted, plot_all
-from cosim.report import write_report
-from cosim.results_io import has_timeseries, write_metadata, write_metrics, write_timeseries
 from cosim.runtypes import RunResult, RunSpec
 from cosim.sigdefer import DeferredSigint, deferred_sigint
 
@@ -62,7 +59,7 @@ def run_line(res: RunResult) -> str:
 
 def reconcile_timeseries(stage: Path, done: Sequence[RunResult], full: bool) -> None:
     """Make ``stage/timeseries`` hold exactly one file per finished run that has data."""
-    wanted = {f"{r.spec.name}.csv": r for r in done if has_timeseries(r)}
+    wanted = {f"{r.spec.name}.csv": r for r in done if results_io.has_timeseries(r)}
     ts = stage / "timeseries"
     if ts.is_dir():
         for p in ts.iterdir():
@@ -70,14 +67,14 @@ def reconcile_timeseries(stage: Path, done: Sequence[RunResult], full: bool) -> 
                 p.unlink()
     for name, r in wanted.items():
         if not (ts / name).is_file():
-            write_timeseries(stage, r, full=full)
+            results_io.write_timeseries(stage, r, full=full)
 
 
 def _figures(stage: Path, done: Sequence[RunResult], options: dict[str, Any],
              sig: DeferredSigint) -> str:
     try:
-        paths = plot_all(done, stage, options.get("scenario_names"), stop=lambda: sig.received)
-    except PlotsInterrupted:
+        paths = plots.plot_all(done, stage, options.get("scenario_names"), stop=lambda: sig.received)
+    except plots.PlotsInterrupted:
         shutil.rmtree(stage / "figures", ignore_errors=True)
         return "not written (interrupted while plotting)"
     except Exception as exc:  # a figure must not cost the tables
@@ -100,11 +97,11 @@ def write_batch(bo: BatchOutput, done: Sequence[RunResult], options: dict[str, A
         batch["figures"] = f"not written ({skip_figures})"
     else:
         batch["figures"] = _figures(stage, done, options, sig)
-    write_metrics(stage, done)
-    write_metadata(stage, done, {"options": options, "batch": batch,
+    results_io.write_metrics(stage, done)
+    results_io.write_metadata(stage, done, {"options": options, "batch": batch,
                                  "interrupted": batch["state"] == "interrupted"})
     bo.carry_over()
-    write_report(stage)
+    report.write_report(stage)
     bo.commit()
 
 
@@ -149,7 +146,7 @@ def run_matrix(specs: Sequence[RunSpec], options: dict[str, Any], out: str | Pat
 
         def on_result(res: RunResult) -> None:
             if res.data.size:
-                write_timeseries(bo.staging, res, full=full_timeseries)
+                results_io.write_timeseries(bo.staging, res, full=full_timeseries)
             done.append(res)
             _say(run_line(res))
 
@@ -214,7 +211,7 @@ def run_campaign_batch(specs: Sequence[RunSpec], n: int, base_seed: int,
         ``out`` cannot be used (checked before any simulation).
     """
     with BatchOutput(out, CAMPAIGN_OWNED, protect=protect) as bo:
-        status, campaign = run_campaign(specs, n, base_seed, bo.staging, options,
+        status, campaign = montecarlo.run_campaign(specs, n, base_seed, bo.staging, options,
                                         workers=workers, scheduler=scheduler, plots=plots)
         where = Path(out) / "montecarlo"
         with deferred_sigint() as sig:
@@ -232,7 +229,7 @@ def run_campaign_batch(specs: Sequence[RunSpec], n: int, base_seed: int,
                 stage = bo.staging
                 if (stage / "metrics.csv").is_file() and (stage / "run_metadata.json").is_file():
                     try:
-                        write_report(stage)
+                        report.write_report(stage)
                     except Exception as exc:  # an old matrix batch we cannot read: keep its README
                         _say(f"{prog}: warning: README.md not re-rendered: "
                              f"{type(exc).__name__}: {exc}")

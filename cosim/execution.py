@@ -55,7 +55,6 @@ def install_interrupt_flag() -> None:
 def _check_interrupted() -> None:
     if INTERRUPTED.is_set():
         raise KeyboardInterrupt
-REPO_ROOT = Path(__file__).resolve().parent.parent
 
 
 def run_one(spec: RunSpec, progress: Callable[[int], None] | None = None) -> RunResult:
@@ -95,15 +94,6 @@ def _quiet_dask() -> None:
     for name in list(logging.root.manager.loggerDict):
         if name == "distributed" or name.startswith("distributed."):
             logging.getLogger(name).setLevel(logging.ERROR)
-
-
-def worker_environment() -> None:
-    """Make ``cosim`` importable in spawned worker processes (``PYTHONPATH`` += repo root)."""
-    parts = [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p]
-    for extra in (str(REPO_ROOT),):
-        if extra not in parts:
-            parts.insert(0, extra)
-    os.environ["PYTHONPATH"] = os.pathsep.join(parts)
 
 
 def worker_failure(exc: BaseException) -> str:
@@ -179,7 +169,6 @@ def execute(specs: Sequence[RunSpec], *, workers: int | None = None,
     _quiet_dask()
     cluster = None
     if scheduler is None:
-        worker_environment()
         n = max(1, min(workers or os.cpu_count() or 1, len(specs)))
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                                dashboard_address=None, silence_logs=logging.ERROR)

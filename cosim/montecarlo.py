@@ -43,7 +43,7 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
-from cosim.execution import execute
+from cosim import execution
 from cosim.plots import _pyplot, _save
 from cosim.metrics import METRIC_COLUMNS, SCENARIO_ORDER, reduce_result
 from cosim.runtypes import RunResult, RunSpec
@@ -348,7 +348,7 @@ def run_campaign(specs: Sequence[RunSpec], n: int, base_seed: int, out: Path,
     t0 = time.perf_counter()
     status = 0
     try:
-        execute(mc_specs, workers=workers, scheduler=scheduler, progress=progress,
+        execution.execute(mc_specs, workers=workers, scheduler=scheduler, progress=progress,
                 on_result=campaign.add)
     except KeyboardInterrupt:
         status = 130

@@ -9,22 +9,19 @@
 
 from __future__ import annotations
 
-import os
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
+from dummy_system import build_dummy_ssp
 
+# No sys.path or PYTHONPATH edits (issue 12): cosim and hsvl1 are installed (make venv), pytest puts
+# this folder on sys.path for the test modules' helpers (dummy_system, mini_blocks), and the dummy
+# core blocks are given to the direct engine as files (dummy_system.DUMMY_BLOCKS), which dask
+# workers import the same way.
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent.parent
-FMU_SRC = HERE / "fmu_src"
-for p in (str(ROOT), str(HERE), str(FMU_SRC)):
-    if p not in sys.path:
-        sys.path.insert(0, p)
-# dask workers are spawned processes: let them import cosim and the dummy blocks too
-os.environ["PYTHONPATH"] = os.pathsep.join(
-    [str(ROOT), str(FMU_SRC)] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p])
 
 REAL_SSP = ROOT / "build" / "HypersonicL1.ssp"
 
@@ -32,8 +29,6 @@ REAL_SSP = ROOT / "build" / "HypersonicL1.ssp"
 @pytest.fixture(scope="session")
 def dummy_ssp(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """Path of the dummy system's ``.ssp``."""
-    from dummy_system import build_dummy_ssp
-
     return build_dummy_ssp(tmp_path_factory.mktemp("dummy_system"))
 
 

@@ -12,13 +12,16 @@ from cosim.ssp import Component, Connection, DefaultExperiment, SystemDescriptio
 SRC = Path(__file__).resolve().parent / "fmu_src"
 MODELS = ("ReferenceGenerator", "L1Velocity", "L1FlightPath", "L1Pitch", "BaselineController",
           "HypersonicVehicle")
+#: The dummy core blocks for the direct engine, as files (imported without ``sys.path`` changes,
+#: in this process and in dask workers alike).
+_DUMMIES = SRC / "hsvl1_cosimtest_dummies.py"
 DUMMY_BLOCKS = {
-    "HypersonicVehicle": "hsvl1_cosimtest_dummies:DummyVehicle",
-    "ReferenceGenerator": "hsvl1_cosimtest_dummies:DummyReference",
-    "BaselineController": "hsvl1_cosimtest_dummies:DummyBaseline",
-    "L1Velocity": "hsvl1_cosimtest_dummies:DummyL1Velocity",
-    "L1FlightPath": "hsvl1_cosimtest_dummies:DummyL1FlightPath",
-    "L1Pitch": "hsvl1_cosimtest_dummies:DummyL1Pitch",
+    "HypersonicVehicle": f"{_DUMMIES}:DummyVehicle",
+    "ReferenceGenerator": f"{_DUMMIES}:DummyReference",
+    "BaselineController": f"{_DUMMIES}:DummyBaseline",
+    "L1Velocity": f"{_DUMMIES}:DummyL1Velocity",
+    "L1FlightPath": f"{_DUMMIES}:DummyL1FlightPath",
+    "L1Pitch": f"{_DUMMIES}:DummyL1Pitch",
 }
 #: The dummy FMUs carry no vendor annotation: the SSD declares the vehicle continuous.
 TIMING = {"HypersonicVehicle": "continuous"}

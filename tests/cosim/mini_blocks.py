@@ -56,5 +56,5 @@ class Integrator(Block):
         return [self.x]
 
 
-BLOCKS = {"ReferenceGenerator": "mini_blocks:Source", "BaselineController": "mini_blocks:PassThrough",
-          "HypersonicVehicle": "mini_blocks:Integrator"}
+BLOCKS = {"ReferenceGenerator": f"{__file__}:Source", "BaselineController": f"{__file__}:PassThrough",
+          "HypersonicVehicle": f"{__file__}:Integrator"}

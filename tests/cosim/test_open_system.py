@@ -329,3 +329,74 @@ def test_cli_runs_a_bring_your_own_system(real_ssp, relay_fmu, run_cli, tmp_path
     assert proc.returncode == 0, proc.stderr[-2000:]
     rows = list(csv.DictReader((tmp_path / "o" / "metrics.csv").open()))
     assert rows and all(r["status"] == "ok" for r in rows)
+
+
+# -- the Python API and the console script ---------------------------------------------------------
+
+def test_api_run_returns_the_engines_arrays_and_metrics(real_ssp):
+    from cosim import api
+    from cosim.metrics import run_metrics
+
+    sim = api.run("V", "augmented", t_end=2.0, ssp=real_ssp, engine="direct")
+    spec = api.plan(["V"], ["augmented"], t_end=2.0, ssp=real_ssp, engine="direct")[0][0]
+    ref = direct.run(spec)
+    assert sim.status == "ok" and sim.time[-1] == pytest.approx(2.0)
+    assert np.array_equal(sim["time"], ref.time)
+    for n in ref.names:
+        assert np.array_equal(sim[n], ref.signal(n)), n
+    assert sim.metrics == {(r.variable, r.metric): r.value for r in run_metrics(ref)}
+    table = sim.as_structured()
+    assert table.dtype.names[0] == "time" and np.array_equal(table["V"], sim["V"])
+
+
+@pytest.mark.parametrize("kwargs, msg", [
+    ({"scenario": "IX"}, "unknown scenario 'IX'"),
+    ({"controller": "fancy"}, "unknown controller 'fancy'"),
+    ({"engine": "gpu"}, "engine 'gpu' is not one of fmi, direct"),
+    ({"scheme": "newton"}, "scheme 'newton' is not one of"),
+    ({"t_end": 0.015}, "not a multiple of the step"),
+    ({"ssp": "nowhere.ssp"}, "nowhere.ssp: no such SSP file"),
+    ({"overrides": {"HypersonicVehicle.nope": 1.0}}, "has no settable variable 'nope'"),
+])
+def test_api_refuses_bad_input_in_one_line(real_ssp, kwargs, msg):
+    from cosim import api
+
+    kwargs = {"ssp": real_ssp, "t_end": 1.0, **kwargs}
+    with pytest.raises(ValueError) as info:
+        api.run(**kwargs)
+    assert msg in str(info.value) and "\n" not in str(info.value)
+
+
+def test_console_script_is_the_cli(real_ssp, tmp_path: Path):
+    exe = Path(sys.executable).parent / "hsvl1-cosim"
+    assert exe.is_file(), "reinstall the project (make venv): [project.scripts] hsvl1-cosim"
+    bad = subprocess.run([str(exe), "--scenarios", "IX", "--out", str(tmp_path / "o")],
+                         capture_output=True, text=True, cwd=ROOT)
+    assert bad.returncode == 2 and "unknown scenario 'IX'" in bad.stderr
+    ok = subprocess.run([str(exe), "--scenarios", "I", "--controllers", "baseline", "--t-end",
+                         "0.5", "--no-plots", "--engine", "direct", "--out", str(tmp_path / "o")],
+                        capture_output=True, text=True, cwd=ROOT)
+    assert ok.returncode == 0, ok.stderr[-2000:]
+    assert (tmp_path / "o" / "metrics.csv").is_file()
+
+
+def test_no_sys_path_edits_in_the_master_benchmarks_and_test_setup():
+    files = [*sorted((ROOT / "cosim").glob("*.py")), ROOT / "benchmarks" / "run_benchmarks.py",
+             ROOT / "tests" / "conftest.py", *sorted((ROOT / "tests" / "cosim").glob("*.py"))]
+    pattern = re.compile(r"sys\.path\s*(\.|\[|=|\+)|PYTHONPATH\"\]\s*=")
+    hits = [f"{p.relative_to(ROOT)}:{i}" for p in files
+            for i, line in enumerate(p.read_text().splitlines(), 1)
+            if pattern.search(line) and "pattern" not in line]
+    assert hits == []
+
+
+def test_benchmark_smoke_times_the_real_master_loop(real_ssp, tmp_path: Path):
+    out = tmp_path / "perf.md"
+    proc = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "run_benchmarks.py"),
+                           "--smoke", "--out", str(out)], capture_output=True, text=True, cwd=ROOT,
+                          timeout=300)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    text = out.read_text()
+    system, infos = direct.describe(str(real_ssp))
+    assert all(f"| {i.model_name} |" in text for i in infos.values())
+    assert "problem" not in text and "master loop" in text

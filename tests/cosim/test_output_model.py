@@ -91,8 +91,7 @@ def test_lock_held_by_a_live_process_is_refused(tmp_path):
     out = tmp_path / "res"
     holder = subprocess.Popen(
         [sys.executable, "-c", textwrap.dedent(f"""
-            import sys, time
-            sys.path.insert(0, {str(ROOT)!r})
+            import time
             from cosim.output_dir import BatchOutput
             with BatchOutput({str(out)!r}, ["metrics.csv"]):
                 print("locked", flush=True)
