@@ -25,6 +25,10 @@ if str(ROOT) not in sys.path:
 import build_fmus  # noqa: E402  (needs ROOT on sys.path)
 
 MODELS = tuple(u.model for u in build_fmus.UNITS)
+#: The units of the plain system (components/HypersonicL1.ssd); a unit may be built without being
+#: in it (TransportDelay is in components/HypersonicL1Delay.ssd only).
+SSP_MODELS = tuple(m for m in MODELS if f'source="resources/{m}.fmu"'
+                   in build_fmus.SSD_SOURCE.read_text())
 H = 0.01
 
 #: Parameter values each core block must refuse, with the name the message must contain.
@@ -35,6 +39,7 @@ BAD_PARAMETERS: dict[str, list[tuple[str, Any]]] = {
     "L1FlightPath": [("A_m", 1.0)],
     "L1Pitch": [("A_m", 1.0)],
     "ReferenceGenerator": [("omega_c1", -1.0)],
+    "TransportDelay": [("delay", -0.01), ("delay", 0.015)],
 }
 
 

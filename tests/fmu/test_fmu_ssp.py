@@ -6,7 +6,7 @@ import xml.etree.ElementTree as ET
 import zipfile
 
 import build_fmus
-from fmu_harness import MODELS
+from fmu_harness import SSP_MODELS as MODELS  # the plain system's units
 
 NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription"}
 
@@ -58,8 +58,8 @@ def test_ssd_wiring_is_the_specified_one():
 
 def test_every_input_of_the_system_is_driven(built_fmus):
     driven = {end for ends in _connections().values() for end in ends}
-    for model, path in built_fmus.items():
-        for name, causality in build_fmus.fmu_variables(path).items():
+    for model in MODELS:
+        for name, causality in build_fmus.fmu_variables(built_fmus[model]).items():
             if causality == "input":
                 assert (model, name) in driven, f"{model}.{name} is not connected"
 
