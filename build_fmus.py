@@ -48,6 +48,7 @@ import subprocess
 import sys
 import tempfile
 import time
+import tomllib
 import xml.etree.ElementTree as ET
 import zipfile
 from dataclasses import dataclass
@@ -376,8 +377,6 @@ def annotate_timing(fmu: Path, model: str) -> None:
     """Write ``<VendorAnnotations><Tool name="hypersonic-l1-cosim"><Unit timing=".."/>`` (the
     ``timing`` of ``components/<model>/unit.toml``, default sampled) into the FMU's model
     description, before ``ModelVariables`` as the FMI 2.0 schema orders it (issue 12)."""
-    import tomllib
-
     decl = COMPONENTS / model / "unit.toml"
     timing = tomllib.loads(decl.read_text()).get("timing", "sampled") if decl.exists() else "sampled"
     tmp = fmu.with_suffix(".annotated")

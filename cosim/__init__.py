@@ -5,9 +5,12 @@ Modules
 ssp
     Read an SSP archive (or a bare SSD) into a :class:`~cosim.ssp.SystemDescription`.
 scenarios
-    The six scenarios of SPEC section 4 and the two controller configurations (``scenarios.toml``).
+    The six scenarios of SPEC section 4, the controller configurations, the divergence envelope
+    and the Monte-Carlo switches (``scenarios.toml``).
+units
+    What the master learns about a unit without naming it: timing, core block (``unit.toml``).
 schedule
-    Signal layout and execution order shared by both engines.
+    Signal layout and the execution order (derived from the SSD and the units' timing).
 master
     The FMI engine (fmpy ``FMU2Slave``), fixed step, Gauss-Seidel or Jacobi.
 direct
@@ -16,6 +19,8 @@ metrics, results_io, plots
     Eq. 28 of the paper, the output files of SPEC section 6 and the figures.
 execution
     Runs executed in parallel worker processes through dask.distributed.
+api
+    The Python API: :func:`cosim.api.run` (arrays and metrics back), :func:`cosim.api.plan`.
 run
-    The command line (``python cosim/run.py``).
+    The command line (``python cosim/run.py``, console script ``hsvl1-cosim``).
 """

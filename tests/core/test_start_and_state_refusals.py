@@ -120,17 +120,18 @@ def test_envelope_is_left_long_before_the_state_is_refused():
     """The master's envelope (SPEC 6: |alpha| > 20 deg, |V - V_ref| > 2000 ft/s) stops a diverging
     run as *unstable* long before the vehicle refuses a step: open loop, alpha passes 20 deg at
     1.25 s, the refusal comes at 6.06 s."""
-    from cosim.runtypes import Envelope
+    from cosim.scenarios import load_scenarios
 
-    env = Envelope()
+    env = load_scenarios().envelope  # SPEC 6 limits, data in cosim/scenarios.toml
+    alpha_max_deg, dV_max = env.limit("HypersonicVehicle.alpha"), env.limit("HypersonicVehicle.V")
     v = Vehicle()
     v.initialize([])
     V0 = v.outputs()[0]
     left = None
     for k in range(1000):
         V, alpha = v.outputs()[0], v.outputs()[5]
-        if left is None and (abs(math.degrees(alpha)) > env.alpha_max_deg
-                             or abs(V - V0) > env.dV_max):
+        if left is None and (abs(math.degrees(alpha)) > alpha_max_deg
+                             or abs(V - V0) > dV_max):
             left = k * H
         try:
             v.do_step(k * H, H, [0.0, 0.0])

@@ -61,6 +61,7 @@ def test_missing_and_malformed_ssp(run_cli, tmp_path: Path):
     assert "not found" in _one_line_exit_2(run_cli("--ssp", str(nofmu)))
 
 
+@pytest.mark.slow
 def test_short_run_through_the_ssp_writes_results(run_cli, real_ssp, tmp_path: Path):
     out = tmp_path / "res"
     proc = run_cli("--ssp", str(real_ssp), "--scenarios", "I,V", "--t-end", "2", "--out",
@@ -100,6 +101,7 @@ def test_atomic_write_replaces_and_leaves_no_temp(tmp_path: Path):
     assert p.stat().st_mode & 0o044          # readable by others, not mkstemp's 0600
 
 
+@pytest.mark.slow
 def test_ctrl_c_saves_what_finished(real_ssp, tmp_path: Path):
     import signal
     import subprocess

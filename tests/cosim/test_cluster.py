@@ -20,6 +20,8 @@ from typing import Iterator
 
 import pytest
 
+pytestmark = pytest.mark.slow  # a dask scheduler and stock workers per test
+
 ROOT = Path(__file__).resolve().parents[2]
 #: Runs ``dask <command>`` with the project unimportable (``import cosim`` raises ImportError).
 _BLOCKED = ("import sys; sys.modules.update(cosim=None, hsvl1=None); "

@@ -44,6 +44,7 @@ def test_metrics_recomputed_from_committed_timeseries():
     assert checked == len(committed) and set(METRICS) == {"Linf", "L2"}
 
 
+@pytest.mark.slow
 def test_fresh_scenario_I_reproduces_committed_metrics(real_ssp, run_cli, tmp_path):
     """A fresh full-length run of scenario I gives the committed metrics to 1e-9 relative."""
     proc = run_cli("--scenarios", "I", "--out", str(tmp_path), "--no-plots", "--workers", "2",

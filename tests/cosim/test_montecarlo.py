@@ -38,6 +38,7 @@ def campaign_2_workers(tmp_path_factory, real_ssp):
     return proc, out
 
 
+@pytest.mark.slow
 def test_campaign_writes_rows_summary_and_box_plots(campaign_2_workers):
     proc, out = campaign_2_workers
     _ok(proc)
@@ -62,6 +63,7 @@ def test_campaign_writes_rows_summary_and_box_plots(campaign_2_workers):
     assert "runs" in proc.stderr  # tqdm bar over all runs
 
 
+@pytest.mark.slow
 def test_same_seed_same_result_on_one_process_or_many(campaign_2_workers, run_cli, real_ssp,
                                                       tmp_path):
     _, out2 = campaign_2_workers
@@ -86,6 +88,7 @@ def test_same_seed_same_result_on_one_process_or_many(campaign_2_workers, run_cl
         assert float(many[("VI", "augmented", "12")][m]) == pytest.approx(single[m], rel=1e-5)
 
 
+@pytest.mark.slow
 def test_direct_engine_campaign_matches_fmi(campaign_2_workers, run_cli, real_ssp, tmp_path):
     _, out2 = campaign_2_workers
     proc = run_cli("--ssp", str(real_ssp), "--monte-carlo", "1", "--seed", "12", "--t-end", "2",

@@ -203,6 +203,7 @@ def test_envelope_check_on_a_missing_variable_is_refused(real_ssp):
 
 # -- TransportDelay: the second system ------------------------------------------------------------
 
+@pytest.mark.slow
 @pytest.mark.parametrize("scheme", ["gauss-seidel", "jacobi"])
 @pytest.mark.parametrize("engine", ["fmi", "direct"])
 def test_delay_zero_reproduces_the_plain_system_bit_for_bit(real_ssp, engine, scheme):
@@ -239,6 +240,7 @@ def test_delay_shifts_the_commands_by_exactly_n_steps(real_ssp, scheme):
     assert not np.array_equal(zero.signal("q"), r.signal("q"))
 
 
+@pytest.mark.slow
 def test_delay_system_runs_through_the_cli(real_ssp, run_cli, tmp_path: Path):
     args = ("--scenarios", "V", "--controllers", "augmented", "--t-end", "2", "--no-plots",
             "--workers", "1")
@@ -321,6 +323,7 @@ def test_bring_your_own_fmu_runs_unchanged(real_ssp, relay_fmu, tmp_path: Path):
         direct.run(replace(half, blocks={}, engine="direct"))
 
 
+@pytest.mark.slow
 def test_cli_runs_a_bring_your_own_system(real_ssp, relay_fmu, run_cli, tmp_path: Path):
     ssd = _byo_system(real_ssp, relay_fmu, tmp_path / "sys")
     proc = run_cli("--ssp", str(ssd), "--scenarios", "I", "--controllers", "augmented",
@@ -390,6 +393,7 @@ def test_no_sys_path_edits_in_the_master_benchmarks_and_test_setup():
     assert hits == []
 
 
+@pytest.mark.slow
 def test_benchmark_smoke_times_the_real_master_loop(real_ssp, tmp_path: Path):
     out = tmp_path / "perf.md"
     proc = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "run_benchmarks.py"),

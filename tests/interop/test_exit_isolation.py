@@ -102,7 +102,7 @@ def test_six_units_one_after_another_keep_their_own_code(built):
     assert Path(res["hsvl1_file"]).parent == installed
     assert res["hsvl1_kernel"] == "compiled"
     assert Path(res["hsvl1_kernel_file"]).parent == installed, res["hsvl1_kernel_file"]
-    packages = {s["package"] for s in stamps.values()}
+    packages = {stamps[m]["package"] for m in MODELS}  # (the build may hold more units)
     assert len(packages) == len(MODELS) and not any(p == "hsvl1" for p in packages)
 
 
