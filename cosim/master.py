@@ -69,6 +69,8 @@ def extract_fmu(path: Path, label: str | None = None) -> tuple[Path, Any]:
     ConfigError
         If the FMU cannot be read or is not an FMI 2.0 co-simulation FMU.
     """
+    # fmpy is imported where an FMU is first opened (here, FmuUnit): a process of the direct
+    # engine never loads it, and the CLI's option checks start without it
     from fmpy import extract, read_model_description
 
     where = label or str(path)
