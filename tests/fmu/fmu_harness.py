@@ -29,6 +29,10 @@ from unitdecl import discover_units  # noqa: E402
 MODELS = tuple(u.model for u in discover_units(ROOT / "components"))
 #: The units that have inputs (from their core block's declarations).
 WITH_INPUTS = tuple(u.model for u in discover_units(ROOT / "components") if u.block_class().INPUTS)
+#: The units of the plain system (components/HypersonicL1.ssd); a unit may be built without being
+#: in it (TransportDelay is in components/HypersonicL1Delay.ssd only).
+SSP_MODELS = tuple(m for m in MODELS if f'source="resources/{m}.fmu"'
+                   in (ROOT / "components" / "HypersonicL1.ssd").read_text())
 H = 0.01
 
 #: Parameter values each core block must refuse, with the name the message must contain.
@@ -39,6 +43,7 @@ BAD_PARAMETERS: dict[str, list[tuple[str, Any]]] = {
     "L1FlightPath": [("A_m", 1.0)],
     "L1Pitch": [("A_m", 1.0)],
     "ReferenceGenerator": [("omega_c1", -1.0)],
+    "TransportDelay": [("delay", -0.01), ("delay", 0.015)],
 }
 
 
