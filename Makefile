@@ -19,8 +19,11 @@ $(VENV_STAMP): pyproject.toml components/hsvl1/_rk4_kernel.pyx
 fmus: venv
 	$(PY) build_fmus.py
 
+# The six scenarios x two controllers into results/, then the design report (results/design.md,
+# computed from the design and from the metrics just written: cosim/design_report.py).
 run: fmus
 	$(VENV)/bin/hsvl1-cosim
+	$(PY) -m cosim.design_report results
 
 # The lint gate (ruff, F rules: [tool.ruff] in pyproject.toml) first, then the whole suite
 # (slow tests included; they are marked `slow` for `pytest -m "not slow"` by hand).

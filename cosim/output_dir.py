@@ -11,7 +11,7 @@ A *batch* is one invocation of ``cosim/run.py``. It never writes into ``OUT`` it
 3. :meth:`BatchOutput.carry_over` hard-links (or copies) into the staging directory every entry of
    the old ``OUT`` the batch does *not* own: a matrix batch owns :data:`MATRIX_OWNED`, a
    Monte-Carlo campaign :data:`CAMPAIGN_OWNED`; files of other commands (``performance.md``,
-   ``design.md``) and of the other kind of batch are kept.
+   ``design.md`` of ``python -m cosim.design_report``) and of the other kind of batch are kept.
 4. :meth:`BatchOutput.commit` swaps the staging directory and ``OUT`` in one ``renameat2``
    ``RENAME_EXCHANGE`` call (fallback where the kernel or file system lacks it: two renames) and
    removes the old content. A batch that is abandoned (:meth:`BatchOutput.discard`, e.g. no run
