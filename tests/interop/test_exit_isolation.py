@@ -76,12 +76,12 @@ def _host(*args: str, i: int = 0) -> dict:
 
 @pytest.mark.parametrize("mode", ["free", "keep"])
 def test_python_host_with_all_six_units_exits_normally(built, mode):
-    """All six (two instances of L1Pitch) in one process, freed or still loaded at exit: exit 0,
-    and each unit pinned its own unpacked binary exactly once (not the first unit's)."""
+    """Every unit (two instances of L1Pitch) in one process, freed or still loaded at exit: exit
+    0, and each unit pinned its own unpacked binary exactly once (not the first unit's)."""
     with cf.ThreadPoolExecutor(2) as pool:
         results = list(pool.map(lambda i: _host("all-six", str(FMU_DIR), mode, i=i), range(4)))
     for res in results:
-        assert res["instances"] == 7
+        assert res["instances"] == len(MODELS) + 1
         regs = res["registered"]
         assert sorted(Path(r).name for r in regs) == sorted(f"{m}.so" for m in MODELS)
         assert all(Path(r).parent.parent.parent.name == Path(r).stem for r in regs), regs

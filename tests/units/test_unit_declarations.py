@@ -40,7 +40,7 @@ def test_discovery_finds_every_unit_folder_and_nothing_else():
     assert COMPONENTS_DIR == ROOT / "components"
     folders = sorted(d.name for d in COMPONENTS_DIR.iterdir()
                      if d.is_dir() and not (d / "__init__.py").exists()
-                     and d.name != "__pycache__")
+                     and d.name != "__pycache__" and not d.name.endswith(".egg-info"))
     assert [u.model for u in units] == folders
     assert "hsvl1" not in folders and "unitdecl" not in folders and len(folders) >= 6
     assert all(u.timing in TIMINGS for u in units)
