@@ -37,6 +37,8 @@ import shutil
 from pathlib import Path
 from typing import Iterable
 
+from cosim.scratch import pid_alive
+
 log = logging.getLogger("cosim.output_dir")
 
 #: Entries of ``OUT`` a scenario-matrix batch owns (replaced as a whole; SPEC section 6).
@@ -88,16 +90,6 @@ def _link_tree(src: Path, dst: Path) -> None:
             os.link(src, dst)
         except OSError:
             shutil.copy2(src, dst)
-
-
-def _pid_alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
 
 
 def _describe(exc: OSError) -> str:
@@ -188,7 +180,7 @@ class BatchOutput:
                 old = os.pread(fd, 64, 0).decode("ascii", "replace").strip()
                 if old and old != str(os.getpid()):
                     log.info("took over the lock of pid %s (%s)", old,
-                             "alive" if old.isdigit() and _pid_alive(int(old)) else "dead")
+                             "alive" if old.isdigit() and pid_alive(int(old)) else "dead")
                 os.ftruncate(fd, 0)
                 os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
                 self._fd = fd

@@ -26,7 +26,8 @@ PREFIX = "hsvl1-batch-"
 _NAME = re.compile(re.escape(PREFIX) + r"(\d+)-")
 
 
-def _alive(pid: int) -> bool:
+def pid_alive(pid: int) -> bool:
+    """Whether a process ``pid`` exists (one this user may not signal counts as alive)."""
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
@@ -47,7 +48,7 @@ def remove_stale_roots(base: str | os.PathLike[str]) -> list[Path]:
     for p in entries:
         m = _NAME.match(p.name)
         try:
-            if not m or not p.is_dir() or p.stat().st_uid != uid or _alive(int(m.group(1))):
+            if not m or not p.is_dir() or p.stat().st_uid != uid or pid_alive(int(m.group(1))):
                 continue
         except OSError:
             continue
