@@ -58,3 +58,11 @@ def test_fresh_scenario_I_reproduces_committed_metrics(real_ssp, run_cli, tmp_pa
         assert fresh[k]["status"] == committed[k]["status"], k
         a, b = fresh[k]["value"], committed[k]["value"]
         assert math.isclose(a, b, rel_tol=1e-9, abs_tol=1e-12), (k, a, b)
+
+
+def test_committed_design_report_is_what_the_code_computes():
+    """results/design.md is regenerated from the design and results/ (``make run``), not pasted."""
+    from cosim.design_report import design_report_text
+
+    assert (RESULTS / "design.md").read_text() == design_report_text(RESULTS), \
+        "results/design.md is stale: run `make run`"
