@@ -383,14 +383,19 @@ def test_console_script_is_the_cli(real_ssp, tmp_path: Path):
     assert (tmp_path / "o" / "metrics.csv").is_file()
 
 
-def test_no_sys_path_edits_in_the_master_benchmarks_and_test_setup():
-    files = [*sorted((ROOT / "cosim").glob("*.py")), ROOT / "benchmarks" / "run_benchmarks.py",
-             ROOT / "tests" / "conftest.py", *sorted((ROOT / "tests" / "cosim").glob("*.py"))]
+def test_no_sys_path_edits_anywhere_in_the_project():
+    """Packages are installed (make venv); the tests' two top-level scripts come from pytest's
+    ``pythonpath`` setting, never from code."""
+    files = [ROOT / "build_fmus.py",
+             *(p for d in ("cosim", "components", "benchmarks", "tests")
+               for p in sorted((ROOT / d).rglob("*.py")) if "egg-info" not in str(p))]
     pattern = re.compile(r"sys\.path\s*(\.|\[|=|\+)|PYTHONPATH\"\]\s*=")
     hits = [f"{p.relative_to(ROOT)}:{i}" for p in files
             for i, line in enumerate(p.read_text().splitlines(), 1)
             if pattern.search(line) and "pattern" not in line]
-    assert hits == []
+    # the one exception: `pythonfmu build` must import the *staged* per-build copy of a unit
+    # (hsvl1_<hash>), which exists only in the build's temporary stage, never installed
+    assert [h.split(":")[0] for h in hits] == ["components/unitdecl/fmu_stage.py"], hits
 
 
 @pytest.mark.slow

@@ -16,8 +16,6 @@ from pathlib import Path
 import pytest
 
 HERE = Path(__file__).resolve().parent
-if str(HERE) not in sys.path:
-    sys.path.insert(0, str(HERE))
 
 from harness import (KEPT, ROOT, assert_clean_exit, check_output_dir, faulty_ssp,  # noqa: E402
                      run_cli)

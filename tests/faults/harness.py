@@ -37,8 +37,6 @@ EXIT_CODES = (0, 1, 2, 130)
 #: Relative tolerance of metrics recomputed from a time series (written with 12 digits).
 RTOL = 1e-7
 
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
 
 
 # -- running the CLI ----------------------------------------------------------------------------

@@ -18,7 +18,6 @@ from pathlib import Path
 
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _input_helpers import (SSP, assert_clean, fmu_members, run_cli, short_run,  # noqa: E402
                             ssp_with_fmu)
 
@@ -291,8 +290,6 @@ def test_model_descriptions_declare_the_bounds():
 def test_build_check_flags_a_bound_that_differs_from_the_declaration():
     import xml.etree.ElementTree as ET
 
-    root_dir = Path(__file__).resolve().parents[2]
-    sys.path.insert(0, str(root_dir))
     import build_fmus
     from hsvl1.block import POSITIVE, Variable
 

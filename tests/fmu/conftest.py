@@ -15,9 +15,7 @@ from typing import Any
 import pytest
 from fmpy import extract, read_model_description
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-from fmu_harness import MODELS, ROOT, Instance, build_fmus  # noqa: E402
+from fmu_harness import MODELS, ROOT, Instance, build_fmus
 
 
 @pytest.fixture(scope="session")

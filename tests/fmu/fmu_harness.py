@@ -7,7 +7,6 @@ up another directory's conftest.)
 from __future__ import annotations
 
 import math
-import sys
 from ctypes import byref
 from pathlib import Path
 from typing import Any, Iterable, Sequence
@@ -19,10 +18,8 @@ from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFr
 from fmpy.logging import addLoggerProxy
 
 ROOT = Path(__file__).resolve().parents[2]
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
 
-import build_fmus  # noqa: E402, F401  (needs ROOT on sys.path; used by conftest)
+import build_fmus  # noqa: E402, F401  (the repository root is on pytest's pythonpath)
 from unitdecl import discover_units  # noqa: E402
 
 #: Every declared unit (``components/<Model>/unit.toml``), discovered, never listed by hand.

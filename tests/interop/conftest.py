@@ -13,9 +13,7 @@ from pathlib import Path
 
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-from interop_common import ROOT, SSP  # noqa: E402
+from interop_common import ROOT, SSP
 
 
 @pytest.fixture(scope="session")

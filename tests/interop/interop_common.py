@@ -3,7 +3,6 @@ so that ``from interop_common import ...`` cannot pick up another test directory
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 from unitdecl import discover_units
@@ -15,6 +14,4 @@ FMU_DIR = ROOT / "build" / "fmus"
 #: Every declared unit (``components/<Model>/unit.toml``), discovered, never listed by hand.
 MODELS = tuple(u.model for u in discover_units(ROOT / "components"))
 
-if str(HERE) not in sys.path:
-    sys.path.insert(0, str(HERE))
 

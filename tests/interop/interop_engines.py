@@ -34,9 +34,6 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[2]
-for p in (ROOT, ROOT / "components"):
-    if str(p) not in sys.path:
-        sys.path.insert(0, str(p))
 
 H = 0.01
 

@@ -12,15 +12,13 @@ from __future__ import annotations
 
 import csv
 import json
-import sys
 
 import numpy as np
 import pytest
 
-from interop_common import FMU_DIR, MODELS, ROOT
+from interop_common import FMU_DIR, MODELS
 
-sys.path.insert(0, str(ROOT / "components"))
-import make_crosscheck as mc  # noqa: E402
+import make_crosscheck as mc  # noqa: E402  (components/ is on pytest's pythonpath)
 
 
 def _read(path):

@@ -218,7 +218,6 @@ def test_stale_reason_names_what_is_wrong(monkeypatch, tmp_path):
     """Every reason of build_fmus.stale_reason, on hand-made archives (no build needed)."""
     import zipfile
 
-    sys.path.insert(0, str(ROOT))
     import build_fmus
 
     monkeypatch.setattr(build_fmus, "FMU_DIR", tmp_path)
