@@ -1,0 +1,306 @@
+"""Linear gain, phase and delay margins of the complete sampled loop (issue 13, part 2).
+
+The loop is the one the master runs (:mod:`cosim.direct`: same SSD, same core blocks, same
+Gauss-Seidel execution order, communication step ``T_s = 0.01 s``), with the reference generator
+held at its initial outputs. Its state ``x_k`` is every float of the blocks' ``get_state`` (vehicle
+with actuators and flexible modes, baseline, the three L1 augmenters) plus the signal vector. One
+plant input (``Phi_c`` or ``delta_e_c`` of the vehicle) is broken: the vehicle receives ``u_k``
+instead of the baseline's command ``y_k``. Central finite differences of the one-step map
+``x_{k+1} = F(x_k, u_k)``, ``y_k = G(x_k)`` around the closed-loop equilibrium give the discrete
+model ``(A, B, C)``; the loop transfer in the negative-feedback convention of python-control is
+``L(z) = -C (zI - A)^{-1} B`` (closing ``u = y`` is ``1 + L = 0``).
+
+Margins (``control.stability_margins``, dt = 0.01 s): gain margin [dB], phase margin [deg] at the
+gain crossover ``w_c`` [rad/s]; delay margin ``PM [rad] / w_c`` [s] and in communication steps
+(``/ T_s``). Redundant copies in ``x`` (signals that are overwritten before they are read) add
+eigenvalues at ``z = 0`` only.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, Mapping, Sequence
+
+import control
+import numpy as np
+
+from cosim.direct import BlockDriver, block_class, unit_info
+from cosim.schedule import apply_free_inputs, build_schedule, initialize, resolve_start_values
+from cosim.ssp import load_system
+
+#: Communication step = L1 sample period (seed 3.2.2) [s].
+T_S = 0.01
+#: The full system (augmented); the baseline drops the three L1 components.
+SSD = Path(__file__).resolve().parents[2] / "components" / "HypersonicL1.ssd"
+L1_COMPONENTS = ("L1Velocity", "L1FlightPath", "L1Pitch")
+VEHICLE = "HypersonicVehicle"
+REFERENCE = "ReferenceGenerator"
+#: Loops broken at the plant input: label -> vehicle input name.
+LOOPS = {"Phi": "Phi_c", "delta_e": "delta_e_c"}
+#: get_state keys that are not dynamic states (clock, counters, random processes, trim record,
+#: latched offsets, outputs recomputed from the state).
+_SKIP = frozenset({"time", "next_k", "k_next", "processes", "trim", "latch"})
+CSV_FIELDS = ("condition", "controller", "loop", "gain_margin_dB", "phase_margin_deg",
+              "crossover_rad_s", "delay_margin_s", "delay_margin_steps", "closed_loop_stable",
+              "max_abs_eig")
+
+
+class LinearMarginError(ValueError):
+    """A condition, controller or loop that cannot be linearized (message names it)."""
+
+
+#: Conditions: the nominal point and the design corners of ``results/design.md`` sections 3-4
+#: (vehicle start values, ``Component.variable``). Scenario IV box: m and Iyy down 25 %;
+#: 3-sigma aerodynamics on the pitch moment (CM_a +30 %, c_e -30 %).
+CONDITIONS: dict[str, dict[str, float]] = {
+    "nominal": {},
+    "mass_-25%": {"HypersonicVehicle.m": 0.75, "HypersonicVehicle.Iyy": 0.75},
+    "CM_a+30%_ce-30%": {"HypersonicVehicle.CM_a": 1.3, "HypersonicVehicle.ce": 0.7},
+}
+
+
+@dataclass
+class SampledLoop:
+    """The sampled loop with one plant input broken, as a numerical one-step map."""
+
+    drivers: list[BlockDriver]
+    sig: np.ndarray
+    skip: set[str]
+    veh_index: int
+    cmd_index: int
+
+    def _leaves(self) -> list[tuple[int, list[str | int]]]:
+        out: list[tuple[int, list[str | int]]] = []
+
+        def walk(i: int, node: Any, path: list[str | int]) -> None:
+            if isinstance(node, dict):
+                for k in sorted(node):
+                    if k in _SKIP or (i == self.veh_index and k == "outputs"):
+                        continue
+                    walk(i, node[k], path + [k])
+            elif isinstance(node, list):
+                for j, v in enumerate(node):
+                    walk(i, v, path + [j])
+            elif isinstance(node, float):
+                out.append((i, path))
+        for i, d in enumerate(self.drivers):
+            walk(i, d.block.get_state(), [])
+        return out
+
+    def snapshot(self) -> tuple[list[dict[str, Any]], np.ndarray]:
+        """Block states and signal vector."""
+        return [d.block.get_state() for d in self.drivers], self.sig.copy()
+
+    def vector(self, snap: tuple[list[dict[str, Any]], np.ndarray]) -> np.ndarray:
+        """State vector ``x`` of a snapshot."""
+        states, sig = snap
+        vals = []
+        for i, path in self.leaves:
+            node: Any = states[i]
+            for p in path:
+                node = node[p]
+            vals.append(node)
+        return np.concatenate([np.asarray(vals, dtype=float), sig])
+
+    def load(self, base: tuple[list[dict[str, Any]], np.ndarray], x: np.ndarray) -> None:
+        """Set the blocks and signals to ``x`` (non-state entries from ``base``)."""
+        import copy
+        states = copy.deepcopy(base[0])
+        for (i, path), v in zip(self.leaves, x):
+            node: Any = states[i]
+            for p in path[:-1]:
+                node = node[p]
+            node[path[-1]] = float(v)
+        for d, s in zip(self.drivers, states):
+            d.block.set_state(s)
+        self.sig[:] = x[len(self.leaves):]
+
+    def step(self, u: float | None) -> float:
+        """One communication step with ``u`` at the broken input (``None``: loop closed);
+        returns the command ``y`` the vehicle would have received."""
+        y = math.nan
+        for i, (d, st) in enumerate(zip(self.drivers, self.steppers)):
+            if d.name in self.skip:
+                continue
+            if i == self.veh_index:
+                y = float(self.sig[self.cmd_index])
+                if u is not None:
+                    self.sig[self.cmd_index] = u
+            st(0.0)
+        return y
+
+    def prepare(self) -> None:
+        self.leaves = self._leaves()
+        self.steppers = [d.stepper(self.sig, self.sig, T_S) for d in self.drivers]
+
+
+def build_loop(condition: str, controller: str, loop: str,
+               start_values: Mapping[str, float] | None = None) -> SampledLoop:
+    """Assemble the loop of ``controller`` at ``condition`` broken at ``loop``.
+
+    Raises
+    ------
+    LinearMarginError
+        Unknown controller, loop or condition.
+    """
+    if controller not in ("baseline", "augmented"):
+        raise LinearMarginError(f"unknown controller {controller!r} (baseline or augmented)")
+    if loop not in LOOPS:
+        raise LinearMarginError(f"unknown loop {loop!r} (one of {', '.join(LOOPS)})")
+    if start_values is None:
+        if condition not in CONDITIONS:
+            raise LinearMarginError(f"unknown condition {condition!r} "
+                                    f"(one of {', '.join(CONDITIONS)})")
+        start_values = {}
+        factors = CONDITIONS[condition]
+    else:
+        factors = {}
+    full = load_system(str(SSD), require_fmus=False)
+    drop = L1_COMPONENTS if controller == "baseline" else ()
+    system = full.without(drop)
+    infos = {c.name: unit_info(c) for c in system.components}
+    sched = build_schedule(system, infos)
+    values = dict(start_values)
+    if factors:
+        veh = infos[VEHICLE]
+        cls = block_class(veh.model_name)
+        nominal = {p.name: float(p.start) for p in cls.PARAMETERS}
+        for key, f in factors.items():
+            values[key] = f * nominal[key.split(".", 1)[1]]
+    dropped = tuple(x for c in full.components if c.name in drop for x in (c.name, c.model_name))
+    starts = resolve_start_values(system, infos, values, 1, ignore=dropped)
+    sig = np.zeros(sched.n_signals)
+    apply_free_inputs(sched, starts, sig)
+    drivers = []
+    for slots in sched.units:
+        ui = slots.info
+        params = {k: v for k, v in starts[ui.name].items() if k not in ui.inputs}
+        drivers.append(BlockDriver(slots, block_class(ui.model_name), params))
+    initialize(drivers, sig, sched.n_signals)
+    names = [d.name for d in drivers]
+    veh_slots = sched.units[names.index(VEHICLE)]
+    cmd = veh_slots.in_idx[list(veh_slots.info.inputs).index(LOOPS[loop])]
+    sl = SampledLoop(drivers, sig, {REFERENCE}, names.index(VEHICLE), int(cmd))
+    sl.prepare()
+    return sl
+
+
+def one_step_map(sl: SampledLoop) -> Callable[[np.ndarray, float], tuple[np.ndarray, float]]:
+    """``(x, u) -> (x_next, y)`` around the loop's current snapshot."""
+    base = sl.snapshot()
+
+    def f(x: np.ndarray, u: float) -> tuple[np.ndarray, float]:
+        sl.load(base, x)
+        y = sl.step(u)
+        return sl.vector(sl.snapshot()), y
+    return f
+
+
+def equilibrium(sl: SampledLoop, settle_steps: int = 2, newton: int = 4
+                ) -> tuple[np.ndarray, float, Callable[[np.ndarray, float], tuple[np.ndarray, float]]]:
+    """Closed-loop equilibrium ``x* = F(x*, G(x*))``: a few closed steps (latches set), then
+    Newton on the fixed point (least squares where ``A - I`` is singular, e.g. integrators)."""
+    for _ in range(settle_steps):
+        sl.step(None)
+    f = one_step_map(sl)
+    x = sl.vector(sl.snapshot())
+    for _ in range(newton):
+        _, y = f(x, 0.0)
+        xn, _ = f(x, y)
+        r = xn - x
+        if np.max(np.abs(r) / np.maximum(1.0, np.abs(x))) < 1e-13:
+            break
+        A, B, C = jacobians(f, x, y)
+        Acl = A + np.outer(B, C)
+        x = x - np.linalg.lstsq(Acl - np.eye(len(x)), r, rcond=None)[0]
+    _, y = f(x, 0.0)
+    return x, y, f
+
+
+def jacobians(f: Callable[[np.ndarray, float], tuple[np.ndarray, float]], x0: np.ndarray,
+              u0: float, rel_step: float = 1e-6) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Central differences ``A = dF/dx``, ``B = dF/du``, ``C = dG/dx``."""
+    n = len(x0)
+    A = np.empty((n, n))
+    C = np.empty(n)
+    for j in range(n):
+        h = rel_step * max(1.0, abs(x0[j]))
+        e = np.zeros(n)
+        e[j] = h
+        xp, yp = f(x0 + e, u0)
+        xm, ym = f(x0 - e, u0)
+        A[:, j] = (xp - xm) / (2 * h)
+        C[j] = (yp - ym) / (2 * h)
+    h = rel_step * max(1.0, abs(u0))
+    xp, _ = f(x0, u0 + h)
+    xm, _ = f(x0, u0 - h)
+    return A, (xp - xm) / (2 * h), C
+
+
+def margins_of(L: control.StateSpace | control.TransferFunction) -> dict[str, float]:
+    """Gain [dB], phase [deg], crossover [rad/s] and delay margins [s, steps] of a loop ``L``
+    (negative feedback). Delay margin = PM [rad] / w_c; infinite where there is no crossover."""
+    gm, pm, _, _, wpc, wgc = control.stability_margins(L, returnall=False)[:6]
+    gm_db = 20.0 * math.log10(gm) if gm is not None and np.isfinite(gm) and gm > 0 else math.inf
+    if wgc is None or not np.isfinite(wgc) or not np.isfinite(pm):
+        dm = math.inf
+        wgc = math.nan
+    else:
+        dm = math.radians(pm) / wgc if wgc > 0 else math.inf
+    dt = L.dt if isinstance(L.dt, float) and L.dt > 0 else None
+    return {"gain_margin_dB": gm_db, "phase_margin_deg": float(pm), "crossover_rad_s": float(wgc),
+            "delay_margin_s": dm, "delay_margin_steps": dm / dt if dt else math.nan}
+
+
+def drop_constant_states(A: np.ndarray, B: np.ndarray, C: np.ndarray
+                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Remove entries of ``x`` that the step never changes (row ``j`` of ``[A, B]`` is ``e_j``:
+    parameters and held signals, e.g. the reference outputs); they are not states of the loop
+    and would add uncontrollable eigenvalues at ``z = 1``."""
+    n = len(B)
+    eye = np.eye(n)
+    const = [j for j in range(n)
+             if np.allclose(A[j], eye[j], rtol=0.0, atol=1e-12) and abs(B[j]) <= 1e-12]
+    keep = [j for j in range(n) if j not in set(const)]
+    return A[np.ix_(keep, keep)], B[keep], C[keep]
+
+
+def loop_model(condition: str, controller: str, loop: str
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(A, B, C)`` of the sampled loop broken at ``loop`` around its equilibrium."""
+    sl = build_loop(condition, controller, loop)
+    x, y, f = equilibrium(sl)
+    return drop_constant_states(*jacobians(f, x, y))
+
+
+def linear_margins(conditions: Sequence[str] = tuple(CONDITIONS),
+                   controllers: Sequence[str] = ("baseline", "augmented"),
+                   loops: Sequence[str] = tuple(LOOPS)) -> list[dict[str, Any]]:
+    """One row per (condition, controller, loop); see :data:`CSV_FIELDS`."""
+    rows = []
+    for cond in conditions:
+        for ctrl in controllers:
+            for lp in loops:
+                A, B, C = loop_model(cond, ctrl, lp)
+                L = control.ss(A, B.reshape(-1, 1), -C.reshape(1, -1), 0.0, T_S)
+                eig = np.abs(np.linalg.eigvals(A + np.outer(B, C)))
+                row = {"condition": cond, "controller": ctrl, "loop": lp, **margins_of(L),
+                       "closed_loop_stable": bool(eig.max() < 1.0), "max_abs_eig": float(eig.max())}
+                rows.append(row)
+    return rows
+
+
+def write_linear_margins(out_dir: str | Path, rows: list[dict[str, Any]] | None = None) -> Path:
+    """Write ``OUT/envelope/linear_margins.csv``; returns its path."""
+    rows = linear_margins() if rows is None else rows
+    path = Path(out_dir) / "envelope" / "linear_margins.csv"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=CSV_FIELDS)
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
+    return path
