@@ -48,6 +48,11 @@ CSV_FIELDS = ("condition", "controller", "loop", "gain_margin_dB", "phase_margin
               "max_abs_eig")
 
 
+#: |z| up to 1 + NEUTRAL_TOL counts as not unstable: neutral modes at z = 1 within finite-difference
+#: error (the augmented loop leaves altitude unregulated and theta_c is consumed only through q_c).
+NEUTRAL_TOL = 1e-7
+
+
 class LinearMarginError(ValueError):
     """A condition, controller or loop that cannot be linearized (message names it)."""
 
@@ -243,7 +248,7 @@ def jacobians(f: Callable[[np.ndarray, float], tuple[np.ndarray, float]], x0: np
 def margins_of(L: control.StateSpace | control.TransferFunction) -> dict[str, float]:
     """Gain [dB], phase [deg], crossover [rad/s] and delay margins [s, steps] of a loop ``L``
     (negative feedback). Delay margin = PM [rad] / w_c; infinite where there is no crossover."""
-    gm, pm, _, _, wpc, wgc = control.stability_margins(L, returnall=False)[:6]
+    gm, pm, _, _wpc, wgc, _ = control.stability_margins(L, returnall=False)
     gm_db = 20.0 * math.log10(gm) if gm is not None and np.isfinite(gm) and gm > 0 else math.inf
     if wgc is None or not np.isfinite(wgc) or not np.isfinite(pm):
         dm = math.inf
@@ -263,7 +268,7 @@ def drop_constant_states(A: np.ndarray, B: np.ndarray, C: np.ndarray
     n = len(B)
     eye = np.eye(n)
     const = [j for j in range(n)
-             if np.allclose(A[j], eye[j], rtol=0.0, atol=1e-12) and abs(B[j]) <= 1e-12]
+             if np.allclose(A[j], eye[j], rtol=0.0, atol=1e-9) and abs(B[j]) <= 1e-9]
     keep = [j for j in range(n) if j not in set(const)]
     return A[np.ix_(keep, keep)], B[keep], C[keep]
 
@@ -288,7 +293,7 @@ def linear_margins(conditions: Sequence[str] = tuple(CONDITIONS),
                 L = control.ss(A, B.reshape(-1, 1), -C.reshape(1, -1), 0.0, T_S)
                 eig = np.abs(np.linalg.eigvals(A + np.outer(B, C)))
                 row = {"condition": cond, "controller": ctrl, "loop": lp, **margins_of(L),
-                       "closed_loop_stable": bool(eig.max() < 1.0), "max_abs_eig": float(eig.max())}
+                       "closed_loop_stable": bool(eig.max() <= 1.0 + NEUTRAL_TOL), "max_abs_eig": float(eig.max())}
                 rows.append(row)
     return rows
 

@@ -1,0 +1,68 @@
+"""Linear margins of the sampled loop (cosim/envelope/linear.py, issue 13 part 2)."""
+
+from __future__ import annotations
+
+import math
+
+import control
+import numpy as np
+import pytest
+
+from cosim.envelope import linear
+
+
+def test_integrator_loop_known_margins() -> None:
+    """ZOH integrator k/s -> L(z) = kT/(z - 1): |L| = kT/(2 sin(wT/2)), phase -(pi/2 + wT/2)."""
+    k, T = 2.0, 0.01
+    L = control.tf([k * T], [1.0, -1.0], T)
+    m = linear.margins_of(L)
+    wc = 2.0 / T * math.asin(k * T / 2.0)
+    pm = math.pi / 2.0 - wc * T / 2.0
+    assert m["crossover_rad_s"] == pytest.approx(wc, rel=1e-4)
+    assert m["phase_margin_deg"] == pytest.approx(math.degrees(pm), rel=1e-4)
+    assert m["delay_margin_s"] == pytest.approx(pm / wc, rel=1e-4)
+    assert m["delay_margin_steps"] == pytest.approx(pm / wc / T, rel=1e-4)
+    # continuous-time limit pi/(2 k) within the ZOH half-step
+    assert abs(m["delay_margin_s"] - math.pi / (2 * k)) < T
+
+
+def test_first_order_loop_infinite_gain_margin() -> None:
+    """k/(s + a), k > a: w_c = sqrt(k^2 - a^2), PM = pi - atan(w_c / a), no phase crossover."""
+    k, a = 3.0, 1.0
+    L = control.sample_system(control.tf([k], [1.0, a]), 0.001, method="zoh")
+    m = linear.margins_of(L)
+    wc = math.sqrt(k * k - a * a)
+    assert m["crossover_rad_s"] == pytest.approx(wc, rel=1e-3)
+    # ZOH adds about wT/2 of phase lag
+    assert m["phase_margin_deg"] == pytest.approx(
+        math.degrees(math.pi - math.atan(wc / a) - wc * 0.001 / 2), rel=1e-3)
+
+
+def test_baseline_nominal_loop_matches_design_eigenvalues() -> None:
+    A, B, C = linear.loop_model("nominal", "baseline", "delta_e")
+    z = np.linalg.eigvals(A + np.outer(B, C))
+    assert np.abs(z).max() < 1.0
+    assert np.abs(z).max() == pytest.approx(math.exp(-0.0155 * 0.01), abs=2e-7)
+    s = np.log(z[np.abs(z) > 1e-6].astype(complex)) / 0.01
+    # design.md section 2: first bending mode -0.231 +- 20.14j (sampled loop, ZOH: close)
+    bend = s[np.argmin(np.abs(s - (-0.231 + 20.14j)))]
+    assert abs(bend - (-0.231 + 20.14j)) < 0.1
+
+
+def test_rows_and_csv(tmp_path) -> None:
+    rows = linear.linear_margins(conditions=("nominal",), controllers=("baseline",),
+                                 loops=("Phi",))
+    assert len(rows) == 1 and rows[0]["closed_loop_stable"] is True
+    path = linear.write_linear_margins(tmp_path, rows)
+    text = path.read_text().splitlines()
+    assert text[0].split(",") == list(linear.CSV_FIELDS)
+    assert text[1].startswith("nominal,baseline,Phi,")
+
+
+@pytest.mark.parametrize("kw, word", [({"condition": "nowhere"}, "condition"),
+                                      ({"controller": "pid"}, "controller"),
+                                      ({"loop": "q"}, "loop")])
+def test_bad_input_names_it(kw, word) -> None:
+    args = {"condition": "nominal", "controller": "baseline", "loop": "Phi", **kw}
+    with pytest.raises(linear.LinearMarginError, match=word):
+        linear.build_loop(**args)
