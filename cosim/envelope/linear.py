@@ -43,7 +43,8 @@ LOOPS = {"Phi": "Phi_c", "delta_e": "delta_e_c"}
 #: get_state keys that are not dynamic states (clock, counters, random processes, trim record,
 #: latched offsets, outputs recomputed from the state).
 _SKIP = frozenset({"time", "next_k", "k_next", "processes", "trim", "latch"})
-CSV_FIELDS = ("condition", "controller", "loop", "gain_margin_dB", "phase_margin_deg",
+CSV_FIELDS = ("condition", "controller", "loop", "gain_margin_dB", "gain_margin_upper_dB",
+              "gain_margin_lower_dB", "phase_margin_deg",
               "crossover_rad_s", "delay_margin_s", "delay_margin_steps", "closed_loop_stable",
               "max_abs_eig")
 
@@ -245,19 +246,53 @@ def jacobians(f: Callable[[np.ndarray, float], tuple[np.ndarray, float]], x0: np
     return A, (xp - xm) / (2 * h), C
 
 
-def margins_of(L: control.StateSpace | control.TransferFunction) -> dict[str, float]:
-    """Gain [dB], phase [deg], crossover [rad/s] and delay margins [s, steps] of a loop ``L``
-    (negative feedback). Delay margin = PM [rad] / w_c; infinite where there is no crossover."""
-    gm, pm, _, _wpc, wgc, _ = control.stability_margins(L, returnall=False)
-    gm_db = 20.0 * math.log10(gm) if gm is not None and np.isfinite(gm) and gm > 0 else math.inf
-    if wgc is None or not np.isfinite(wgc) or not np.isfinite(pm):
-        dm = math.inf
-        wgc = math.nan
+#: Frequency grid of the loop's frequency response: log-spaced from 1e-4 rad/s to just below the
+#: Nyquist frequency pi/T_s (the ``poly`` method of python-control forms a polynomial of the
+#: 40-100-state loop, which is numerically meaningless at this order).
+N_FREQ = 20000
+
+
+def margins_of(L: control.StateSpace | control.TransferFunction,
+               n_freq: int = N_FREQ) -> dict[str, float]:
+    """Margins of a discrete loop ``L`` (negative feedback, ``L.dt > 0``).
+
+    ``control.stability_margins`` on ``control.frd(L, omega)``. Returns the gain margin [dB] that
+    python-control reports (the crossing nearest 0 dB; negative: a gain *reduction* margin, as for
+    an open-loop unstable loop), the upper and lower gain margins [dB] (``inf`` / ``-inf`` where
+    there is none), the smallest phase margin [deg] and its crossover [rad/s], and the delay
+    margin ``min_i PM_i [rad] / w_i`` over every gain crossover ``w_i`` [s] and in steps
+    (``/ L.dt``). No gain crossover: phase and delay margins are ``inf``.
+
+    Raises
+    ------
+    LinearMarginError
+        If ``L`` is not discrete-time with a positive sample time.
+    """
+    dt = L.dt
+    if isinstance(dt, bool) or not isinstance(dt, (int, float)) or not dt > 0:
+        raise LinearMarginError(f"loop must be discrete-time with dt > 0, got dt={dt!r}")
+    omega = np.logspace(-4.0, math.log10(math.pi / dt), n_freq + 1)[:-1]
+    F = control.frd(L, omega)
+    gm_all, pm_all, _, wpc_all, wgc_all, _ = control.stability_margins(F, returnall=True)
+    gm, pm, _, _, wgc, _ = control.stability_margins(F)
+    gm_all = np.atleast_1d(np.asarray(gm_all, dtype=float))
+    up = gm_all[gm_all > 1.0]
+    lo = gm_all[(gm_all > 0.0) & (gm_all < 1.0)]
+    pm_all = np.atleast_1d(np.asarray(pm_all, dtype=float))
+    wgc_all = np.atleast_1d(np.asarray(wgc_all, dtype=float))
+    ok = np.isfinite(pm_all) & np.isfinite(wgc_all) & (wgc_all > 0)
+    if ok.any():
+        dms = np.radians(np.mod(pm_all[ok], 360.0)) / wgc_all[ok]   # PM in [0, 360) deg
+        dm = float(dms.min())
     else:
-        dm = math.radians(pm) / wgc if wgc > 0 else math.inf
-    dt = L.dt if isinstance(L.dt, float) and L.dt > 0 else None
-    return {"gain_margin_dB": gm_db, "phase_margin_deg": float(pm), "crossover_rad_s": float(wgc),
-            "delay_margin_s": dm, "delay_margin_steps": dm / dt if dt else math.nan}
+        dm = math.inf
+    db = (lambda g: 20.0 * math.log10(g))
+    return {"gain_margin_dB": db(gm) if np.isfinite(gm) and gm > 0 else math.inf,
+            "gain_margin_upper_dB": db(up.min()) if up.size else math.inf,
+            "gain_margin_lower_dB": db(lo.max()) if lo.size else -math.inf,
+            "phase_margin_deg": float(pm) if ok.any() else math.inf,
+            "crossover_rad_s": float(wgc) if ok.any() else math.nan,
+            "delay_margin_s": dm, "delay_margin_steps": dm / dt}
 
 
 def drop_constant_states(A: np.ndarray, B: np.ndarray, C: np.ndarray
