@@ -76,7 +76,7 @@ class SampledLoop:
     sig: np.ndarray
     skip: set[str]
     veh_index: int
-    cmd_index: int
+    cmd_index: tuple[int, ...]
 
     def _leaves(self) -> list[tuple[int, list[str | int]]]:
         out: list[tuple[int, list[str | int]]] = []
@@ -124,17 +124,18 @@ class SampledLoop:
             d.block.set_state(s)
         self.sig[:] = x[len(self.leaves):]
 
-    def step(self, u: float | None) -> float:
-        """One communication step with ``u`` at the broken input (``None``: loop closed);
-        returns the command ``y`` the vehicle would have received."""
-        y = math.nan
+    def step(self, u: np.ndarray | None) -> np.ndarray:
+        """One communication step with ``u`` at the broken inputs (``None``: loop closed);
+        returns the commands ``y`` the vehicle would have received."""
+        idx = list(self.cmd_index)
+        y = np.full(len(idx), math.nan)
         for i, (d, st) in enumerate(zip(self.drivers, self.steppers)):
             if d.name in self.skip:
                 continue
             if i == self.veh_index:
-                y = float(self.sig[self.cmd_index])
+                y = self.sig[idx].copy()
                 if u is not None:
-                    self.sig[self.cmd_index] = u
+                    self.sig[idx] = u
             st(0.0)
         return y
 
@@ -143,7 +144,7 @@ class SampledLoop:
         self.steppers = [d.stepper(self.sig, self.sig, T_S) for d in self.drivers]
 
 
-def build_loop(condition: str, controller: str, loop: str,
+def build_loop(condition: str, controller: str, loop: str | Sequence[str],
                start_values: Mapping[str, float] | None = None) -> SampledLoop:
     """Assemble the loop of ``controller`` at ``condition`` broken at ``loop``.
 
@@ -154,8 +155,10 @@ def build_loop(condition: str, controller: str, loop: str,
     """
     if controller not in ("baseline", "augmented"):
         raise LinearMarginError(f"unknown controller {controller!r} (baseline or augmented)")
-    if loop not in LOOPS:
-        raise LinearMarginError(f"unknown loop {loop!r} (one of {', '.join(LOOPS)})")
+    loops = (loop,) if isinstance(loop, str) else tuple(loop)
+    for lp in loops:
+        if lp not in LOOPS:
+            raise LinearMarginError(f"unknown loop {lp!r} (one of {', '.join(LOOPS)})")
     if start_values is None:
         if condition not in CONDITIONS:
             raise LinearMarginError(f"unknown condition {condition!r} "
@@ -188,13 +191,18 @@ def build_loop(condition: str, controller: str, loop: str,
     initialize(drivers, sig, sched.n_signals)
     names = [d.name for d in drivers]
     veh_slots = sched.units[names.index(VEHICLE)]
-    cmd = veh_slots.in_idx[list(veh_slots.info.inputs).index(LOOPS[loop])]
-    sl = SampledLoop(drivers, sig, {REFERENCE}, names.index(VEHICLE), int(cmd))
+    cmd = tuple(int(veh_slots.in_idx[list(veh_slots.info.inputs).index(LOOPS[lp])])
+                for lp in loops)
+    sl = SampledLoop(drivers, sig, {REFERENCE}, names.index(VEHICLE), cmd)
     sl.prepare()
     return sl
 
 
-def one_step_map(sl: SampledLoop) -> Callable[[np.ndarray, float], tuple[np.ndarray, float]]:
+#: ``(x, u) -> (x_next, y)``; ``u = None`` closes the loop.
+StepMap = Callable[[np.ndarray, "np.ndarray | None"], tuple[np.ndarray, np.ndarray]]
+
+
+def one_step_map(sl: SampledLoop) -> StepMap:
     """``(x, u) -> (x_next, y)`` around the loop's current snapshot."""
     base = sl.snapshot()
 
@@ -206,7 +214,7 @@ def one_step_map(sl: SampledLoop) -> Callable[[np.ndarray, float], tuple[np.ndar
 
 
 def equilibrium(sl: SampledLoop, settle_steps: int = 2, newton: int = 4
-                ) -> tuple[np.ndarray, float, Callable[[np.ndarray, float], tuple[np.ndarray, float]]]:
+                ) -> tuple[np.ndarray, np.ndarray, StepMap]:
     """Closed-loop equilibrium ``x* = F(x*, G(x*))``: a few closed steps (latches set), then
     Newton on the fixed point (least squares where ``A - I`` is singular, e.g. integrators)."""
     for _ in range(settle_steps):
@@ -214,24 +222,27 @@ def equilibrium(sl: SampledLoop, settle_steps: int = 2, newton: int = 4
     f = one_step_map(sl)
     x = sl.vector(sl.snapshot())
     for _ in range(newton):
-        _, y = f(x, 0.0)
+        _, y = f(x, None)
         xn, _ = f(x, y)
         r = xn - x
         if np.max(np.abs(r) / np.maximum(1.0, np.abs(x))) < 1e-13:
             break
         A, B, C = jacobians(f, x, y)
-        Acl = A + np.outer(B, C)
+        Acl = A + B @ C
         x = x - np.linalg.lstsq(Acl - np.eye(len(x)), r, rcond=None)[0]
-    _, y = f(x, 0.0)
+    _, y = f(x, None)
     return x, y, f
 
 
-def jacobians(f: Callable[[np.ndarray, float], tuple[np.ndarray, float]], x0: np.ndarray,
+def jacobians(f: StepMap, x0: np.ndarray,
               u0: float, rel_step: float = 1e-6) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Central differences ``A = dF/dx``, ``B = dF/du``, ``C = dG/dx``."""
     n = len(x0)
+    u0 = np.asarray(u0, dtype=float)
+    m = len(u0)
     A = np.empty((n, n))
-    C = np.empty(n)
+    B = np.empty((n, m))
+    C = np.empty((m, n))
     for j in range(n):
         h = rel_step * max(1.0, abs(x0[j]))
         e = np.zeros(n)
@@ -239,17 +250,21 @@ def jacobians(f: Callable[[np.ndarray, float], tuple[np.ndarray, float]], x0: np
         xp, yp = f(x0 + e, u0)
         xm, ym = f(x0 - e, u0)
         A[:, j] = (xp - xm) / (2 * h)
-        C[j] = (yp - ym) / (2 * h)
-    h = rel_step * max(1.0, abs(u0))
-    xp, _ = f(x0, u0 + h)
-    xm, _ = f(x0, u0 - h)
-    return A, (xp - xm) / (2 * h), C
+        C[:, j] = (yp - ym) / (2 * h)
+    for j in range(m):
+        h = rel_step * max(1.0, abs(u0[j]))
+        e = np.zeros(m)
+        e[j] = h
+        xp, _ = f(x0, u0 + e)
+        xm, _ = f(x0, u0 - e)
+        B[:, j] = (xp - xm) / (2 * h)
+    return A, B, C
 
 
 #: Frequency grid of the loop's frequency response: log-spaced from 1e-4 rad/s to just below the
 #: Nyquist frequency pi/T_s (the ``poly`` method of python-control forms a polynomial of the
 #: 40-100-state loop, which is numerically meaningless at this order).
-N_FREQ = 20000
+N_FREQ = 4000
 
 
 def margins_of(L: control.StateSpace | control.TransferFunction,
@@ -303,17 +318,47 @@ def drop_constant_states(A: np.ndarray, B: np.ndarray, C: np.ndarray
     n = len(B)
     eye = np.eye(n)
     const = [j for j in range(n)
-             if np.allclose(A[j], eye[j], rtol=0.0, atol=1e-9) and abs(B[j]) <= 1e-9]
+             if np.allclose(A[j], eye[j], rtol=0.0, atol=1e-9) and np.all(np.abs(B[j]) <= 1e-9)]
     keep = [j for j in range(n) if j not in set(const)]
-    return A[np.ix_(keep, keep)], B[keep], C[keep]
+    return A[np.ix_(keep, keep)], B[keep], C[:, keep]
 
 
-def loop_model(condition: str, controller: str, loop: str
+def loop_model(condition: str, controller: str, loop: str | Sequence[str]
                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``(A, B, C)`` of the sampled loop broken at ``loop`` around its equilibrium."""
+    """``(A, B, C)`` of the sampled loop broken at ``loop`` (one name or several) around its
+    equilibrium; ``B`` is ``(n, m)``, ``C`` is ``(m, n)``."""
     sl = build_loop(condition, controller, loop)
     x, y, f = equilibrium(sl)
     return drop_constant_states(*jacobians(f, x, y))
+
+
+def delayed_closed_loop(A: np.ndarray, B: np.ndarray, C: np.ndarray, d: int) -> np.ndarray:
+    """Closed-loop matrix with ``d`` whole steps of transport delay on every broken input:
+    ``u_k = y_{k-d}`` (a shift register of ``d m`` states; ``d = 0``: ``A + B C``)."""
+    if d < 0:
+        raise LinearMarginError(f"delay must be >= 0 steps, got {d!r}")
+    if d == 0:
+        return A + B @ C
+    n, m = B.shape
+    N = n + d * m
+    M = np.zeros((N, N))
+    M[:n, :n] = A
+    M[:n, n + (d - 1) * m:] = B                 # oldest register entry drives the plant
+    M[n:n + m, :n] = C                          # newest entry: y_k
+    for i in range(1, d):
+        M[n + i * m:n + (i + 1) * m, n + (i - 1) * m:n + i * m] = np.eye(m)
+    return M
+
+
+def linear_delay_steps(A: np.ndarray, B: np.ndarray, C: np.ndarray, max_steps: int = 60) -> int:
+    """Smallest whole-step delay ``d`` on all broken inputs at once at which the linear loop has
+    an eigenvalue outside the unit circle (``max_steps + 1``: none up to ``max_steps``; ``0``:
+    unstable without delay). Comparable with the simulated ``TransportDelay`` margin, which
+    delays both commands."""
+    for d in range(max_steps + 1):
+        if np.abs(np.linalg.eigvals(delayed_closed_loop(A, B, C, d))).max() > 1.0 + NEUTRAL_TOL:
+            return d
+    return max_steps + 1
 
 
 def linear_margins(conditions: Sequence[str] = tuple(CONDITIONS),
@@ -325,8 +370,8 @@ def linear_margins(conditions: Sequence[str] = tuple(CONDITIONS),
         for ctrl in controllers:
             for lp in loops:
                 A, B, C = loop_model(cond, ctrl, lp)
-                L = control.ss(A, B.reshape(-1, 1), -C.reshape(1, -1), 0.0, T_S)
-                eig = np.abs(np.linalg.eigvals(A + np.outer(B, C)))
+                L = control.ss(A, B, -C, 0.0, T_S)
+                eig = np.abs(np.linalg.eigvals(A + B @ C))
                 row = {"condition": cond, "controller": ctrl, "loop": lp, **margins_of(L),
                        "closed_loop_stable": bool(eig.max() <= 1.0 + NEUTRAL_TOL), "max_abs_eig": float(eig.max())}
                 rows.append(row)

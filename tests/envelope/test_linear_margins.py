@@ -66,3 +66,30 @@ def test_bad_input_names_it(kw, word) -> None:
     args = {"condition": "nominal", "controller": "baseline", "loop": "Phi", **kw}
     with pytest.raises(linear.LinearMarginError, match=word):
         linear.build_loop(**args)
+
+
+def test_delay_margin_agrees_with_delayed_linear_loop() -> None:
+    """The loop with floor(DM) whole steps of delay is stable, with ceil(DM) + 1 it is not."""
+    A, B, C = linear.loop_model("nominal", "baseline", "delta_e")
+    m = linear.margins_of(control.ss(A, B, -C, 0.0, linear.T_S))
+    d = m["delay_margin_steps"]
+    assert 1.0 < d < 100.0
+    rad = lambda k: np.abs(np.linalg.eigvals(linear.delayed_closed_loop(A, B, C, k))).max()
+    assert rad(math.floor(d)) < 1.0
+    assert rad(math.ceil(d) + 1) > 1.0
+    assert linear.linear_delay_steps(A, B, C) in (math.ceil(d), math.ceil(d) + 1)
+
+
+def test_delayed_closed_loop_register_and_bad_delay() -> None:
+    """Scalar plant x+ = a x + b u, y = c x with u = y delayed by 2: z^3 - a z^2 - b c = 0."""
+    A, B, C = np.array([[0.5]]), np.array([[1.0]]), np.array([[0.3]])
+    M = linear.delayed_closed_loop(A, B, C, 2)
+    assert np.allclose(np.sort_complex(np.linalg.eigvals(M)),
+                       np.sort_complex(np.roots([1.0, -0.5, 0.0, -0.3])))
+    with pytest.raises(linear.LinearMarginError, match="delay"):
+        linear.delayed_closed_loop(A, B, C, -1)
+
+
+def test_margins_need_discrete_loop() -> None:
+    with pytest.raises(linear.LinearMarginError, match="dt"):
+        linear.margins_of(control.tf([1.0], [1.0, 1.0]))
