@@ -10,10 +10,25 @@ instead of the baseline's command ``y_k``. Central finite differences of the one
 model ``(A, B, C)``; the loop transfer in the negative-feedback convention of python-control is
 ``L(z) = -C (zI - A)^{-1} B`` (closing ``u = y`` is ``1 + L = 0``).
 
-Margins (``control.stability_margins``, dt = 0.01 s): gain margin [dB], phase margin [deg] at the
-gain crossover ``w_c`` [rad/s]; delay margin ``PM [rad] / w_c`` [s] and in communication steps
-(``/ T_s``). Redundant copies in ``x`` (signals that are overwritten before they are read) add
-eigenvalues at ``z = 0`` only.
+Margins: ``control.stability_margins`` on the loop's frequency response
+(``control.frd``, 4000 log-spaced points from 1e-4 rad/s to the Nyquist frequency pi/T_s; the
+polynomial method is meaningless at 40-100 states). Gain margins [dB] above and below (an
+open-loop unstable loop, e.g. ``delta_e`` with the unstable short period, has a lower one); the
+smallest phase margin [deg] at its gain crossover ``w_c`` [rad/s]; the delay margin
+``min_i PM_i [rad] / w_i`` over every gain crossover [s] and in communication steps (``/ T_s``).
+``delay_both_steps``: the smallest whole-step transport delay on *both* plant inputs at once that
+puts an eigenvalue of the linear loop outside the unit circle (:func:`linear_delay_steps`), the
+quantity comparable with the simulated ``TransportDelay`` margin. Redundant copies in ``x``
+(signals overwritten before they are read) add eigenvalues at ``z = 0`` only; entries the step
+never changes (parameters, the held reference) are removed (:func:`drop_constant_states`).
+Closed-loop stability: no eigenvalue of ``A + B C`` with ``|z| > 1 + NEUTRAL_TOL``; the augmented
+loop has neutral modes at ``z = 1`` (altitude is not regulated once the L1 loops integrate the
+gamma and V errors; the absolute ``theta_c`` is consumed only through ``q_c``).
+
+Conditions (:data:`CONDITIONS`): nominal, and the corners ``results/design.md`` sections 3-4 name
+(m and Iyy -25 %, scenario IV's box; CM_a +30 % with c_e -30 %, 3-sigma pitch aerodynamics).
+Equations: the vehicle eqs. 1-5 with actuators (SPEC 2), baseline eqs. 10-11, L1 eqs. 16-21, as
+implemented by the core blocks; nothing here re-implements them.
 """
 
 from __future__ import annotations
@@ -46,7 +61,7 @@ _SKIP = frozenset({"time", "next_k", "k_next", "processes", "trim", "latch"})
 CSV_FIELDS = ("condition", "controller", "loop", "gain_margin_dB", "gain_margin_upper_dB",
               "gain_margin_lower_dB", "phase_margin_deg",
               "crossover_rad_s", "delay_margin_s", "delay_margin_steps", "closed_loop_stable",
-              "max_abs_eig")
+              "max_abs_eig", "delay_both_steps", "delay_both_s")
 
 
 #: |z| up to 1 + NEUTRAL_TOL counts as not unstable: neutral modes at z = 1 within finite-difference
@@ -368,12 +383,14 @@ def linear_margins(conditions: Sequence[str] = tuple(CONDITIONS),
     rows = []
     for cond in conditions:
         for ctrl in controllers:
+            both = linear_delay_steps(*loop_model(cond, ctrl, tuple(LOOPS)))
             for lp in loops:
                 A, B, C = loop_model(cond, ctrl, lp)
                 L = control.ss(A, B, -C, 0.0, T_S)
                 eig = np.abs(np.linalg.eigvals(A + B @ C))
                 row = {"condition": cond, "controller": ctrl, "loop": lp, **margins_of(L),
-                       "closed_loop_stable": bool(eig.max() <= 1.0 + NEUTRAL_TOL), "max_abs_eig": float(eig.max())}
+                       "closed_loop_stable": bool(eig.max() <= 1.0 + NEUTRAL_TOL), "max_abs_eig": float(eig.max()),
+                       "delay_both_steps": both, "delay_both_s": both * T_S}
                 rows.append(row)
     return rows
 

@@ -93,3 +93,24 @@ def test_delayed_closed_loop_register_and_bad_delay() -> None:
 def test_margins_need_discrete_loop() -> None:
     with pytest.raises(linear.LinearMarginError, match="dt"):
         linear.margins_of(control.tf([1.0], [1.0, 1.0]))
+
+
+@pytest.mark.parametrize("controller, loop", [("augmented", "delta_e"), ("baseline", "Phi")])
+def test_linear_model_predicts_the_sampled_loop(controller, loop) -> None:
+    """A small pulse at the broken input: the nonlinear sampled loop (closed after the pulse)
+    and the linear model give the same command deviations over 2 s."""
+    sl = linear.build_loop("nominal", controller, loop)
+    x, y, f = linear.equilibrium(sl)
+    A, B, C = linear.jacobians(f, x, y)
+    eps = 1e-4 * max(1.0, abs(y[0]))
+    xn, _ = f(x, y + eps)
+    xl = B[:, 0] * eps
+    dev_nl, dev_l = [], []
+    for _ in range(200):
+        xn, yn = f(xn, None)
+        dev_nl.append(yn[0] - y[0])
+        dev_l.append(C[0] @ xl)
+        xl = (A + B @ C) @ xl
+    dev_nl, dev_l = np.array(dev_nl), np.array(dev_l)
+    assert np.abs(dev_nl).max() > 1e-3 * eps            # the pulse does reach the command
+    assert np.abs(dev_nl - dev_l).max() < 1e-3 * np.abs(dev_nl).max()
