@@ -114,3 +114,31 @@ def test_linear_model_predicts_the_sampled_loop(controller, loop) -> None:
     dev_nl, dev_l = np.array(dev_nl), np.array(dev_l)
     assert np.abs(dev_nl).max() > 1e-3 * eps            # the pulse does reach the command
     assert np.abs(dev_nl - dev_l).max() < 1e-3 * np.abs(dev_nl).max()
+
+
+def test_delayed_linear_loop_predicts_delayed_sampled_loop() -> None:
+    """Both inputs delayed by d = 3 steps (u_k = y_{k-d}): the shift-register model and the
+    nonlinear sampled loop with the same delay agree on the command deviations over 1.5 s."""
+    d = 3
+    sl = linear.build_loop("nominal", "augmented", tuple(linear.LOOPS))
+    x, y, f = linear.equilibrium(sl)
+    A, B, C = linear.jacobians(f, x, y)
+    n, m = B.shape
+    eps = np.array([1e-6, 1e-6])
+    M = linear.delayed_closed_loop(A, B, C, d)
+    z = np.zeros(n + d * m)
+    z[:n] = B @ eps                              # the pulse u_0 = y* + eps
+    xn, y0 = f(x, y + eps)
+    ys = [y0]
+    dev_nl, dev_l = [], []
+    for k in range(1, 150):
+        u = ys[k - d] if k >= d else y
+        xn, yk = f(xn, u)
+        ys.append(yk)
+        dev_nl.append(yk - y)
+        dev_l.append(C @ z[:n])
+        z = M @ z
+    dev_nl, dev_l = np.array(dev_nl), np.array(dev_l)
+    scale = np.abs(dev_nl).max()
+    assert scale > 1e-9
+    assert np.abs(dev_nl - dev_l).max() < 1e-3 * scale
