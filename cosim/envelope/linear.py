@@ -43,7 +43,7 @@ import control
 import numpy as np
 
 from cosim.direct import BlockDriver, block_class, unit_info
-from cosim.schedule import apply_free_inputs, build_schedule, initialize, resolve_start_values
+from cosim.schedule import StepError, apply_free_inputs, build_schedule, initialize, resolve_start_values
 from cosim.ssp import load_system
 
 #: Communication step = L1 sample period (seed 3.2.2) [s].
@@ -67,6 +67,10 @@ CSV_FIELDS = ("condition", "controller", "loop", "gain_margin_dB", "gain_margin_
 #: |z| up to 1 + NEUTRAL_TOL counts as not unstable: neutral modes at z = 1 within finite-difference
 #: error (the augmented loop leaves altitude unregulated and theta_c is consumed only through q_c).
 NEUTRAL_TOL = 1e-7
+
+
+#: Largest relative one-step residual ``|F(x*) - x*| / max(1, |x*|)`` accepted as equilibrium.
+EQUILIBRIUM_TOL = 1e-10
 
 
 class LinearMarginError(ValueError):
@@ -163,10 +167,20 @@ def build_loop(condition: str, controller: str, loop: str | Sequence[str],
                start_values: Mapping[str, float] | None = None) -> SampledLoop:
     """Assemble the loop of ``controller`` at ``condition`` broken at ``loop``.
 
+    Parameters
+    ----------
+    condition : str
+        A key of :data:`CONDITIONS`; only a label when ``start_values`` is given.
+    controller : {"baseline", "augmented"}
+    loop : str or sequence of str
+        Keys of :data:`LOOPS`: the plant inputs broken (several: a multi-input model).
+    start_values : mapping, optional
+        ``{"Component.variable": value}`` used instead of the condition's factors.
+
     Raises
     ------
     LinearMarginError
-        Unknown controller, loop or condition.
+        Unknown controller, loop or condition, or a block that cannot be built or initialized.
     """
     if controller not in ("baseline", "augmented"):
         raise LinearMarginError(f"unknown controller {controller!r} (baseline or augmented)")
@@ -199,11 +213,15 @@ def build_loop(condition: str, controller: str, loop: str | Sequence[str],
     sig = np.zeros(sched.n_signals)
     apply_free_inputs(sched, starts, sig)
     drivers = []
-    for slots in sched.units:
-        ui = slots.info
-        params = {k: v for k, v in starts[ui.name].items() if k not in ui.inputs}
-        drivers.append(BlockDriver(slots, block_class(ui.model_name), params))
-    initialize(drivers, sig, sched.n_signals)
+    try:
+        for slots in sched.units:
+            ui = slots.info
+            params = {k: v for k, v in starts[ui.name].items() if k not in ui.inputs}
+            drivers.append(BlockDriver(slots, block_class(ui.model_name), params))
+        initialize(drivers, sig, sched.n_signals)
+    except StepError as exc:
+        raise LinearMarginError(f"{condition}, {controller}: the loop cannot be set up "
+                                f"({exc})") from None
     names = [d.name for d in drivers]
     veh_slots = sched.units[names.index(VEHICLE)]
     cmd = tuple(int(veh_slots.in_idx[list(veh_slots.info.inputs).index(LOOPS[lp])])
@@ -231,7 +249,13 @@ def one_step_map(sl: SampledLoop) -> StepMap:
 def equilibrium(sl: SampledLoop, settle_steps: int = 2, newton: int = 4
                 ) -> tuple[np.ndarray, np.ndarray, StepMap]:
     """Closed-loop equilibrium ``x* = F(x*, G(x*))``: a few closed steps (latches set), then
-    Newton on the fixed point (least squares where ``A - I`` is singular, e.g. integrators)."""
+    Newton on the fixed point (least squares where ``A - I`` is singular, e.g. integrators).
+
+    Raises
+    ------
+    LinearMarginError
+        If the relative one-step residual stays above :data:`EQUILIBRIUM_TOL`.
+    """
     for _ in range(settle_steps):
         sl.step(None)
     f = one_step_map(sl)
@@ -246,6 +270,12 @@ def equilibrium(sl: SampledLoop, settle_steps: int = 2, newton: int = 4
         Acl = A + B @ C
         x = x - np.linalg.lstsq(Acl - np.eye(len(x)), r, rcond=None)[0]
     _, y = f(x, None)
+    xn, _ = f(x, y)
+    if not np.max(np.abs(xn - x) / np.maximum(1.0, np.abs(x))) < EQUILIBRIUM_TOL:
+        raise LinearMarginError(
+            f"no closed-loop equilibrium found (relative one-step residual "
+            f"{np.max(np.abs(xn - x) / np.maximum(1.0, np.abs(x))):.3g} after {newton} Newton "
+            f"steps; tolerance {EQUILIBRIUM_TOL})")
     return x, y, f
 
 

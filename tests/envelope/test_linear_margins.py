@@ -142,3 +142,16 @@ def test_delayed_linear_loop_predicts_delayed_sampled_loop() -> None:
     scale = np.abs(dev_nl).max()
     assert scale > 1e-9
     assert np.abs(dev_nl - dev_l).max() < 1e-3 * scale
+
+
+def test_unbuildable_loop_is_one_clear_error() -> None:
+    with pytest.raises(linear.LinearMarginError, match="cannot be set up.*V_init"):
+        linear.build_loop("custom", "baseline", "Phi", {"HypersonicVehicle.V_init": -1.0})
+
+
+def test_no_equilibrium_is_reported() -> None:
+    """With no Newton step from the loop's start, a corner that is not at the design trim (the
+    baseline's trim feed-forward is the nominal one) is refused, not linearized off-equilibrium."""
+    sl = linear.build_loop("CM_a+30%_ce-30%", "baseline", "Phi")
+    with pytest.raises(linear.LinearMarginError, match="no closed-loop equilibrium"):
+        linear.equilibrium(sl, newton=0)
