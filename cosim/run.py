@@ -8,6 +8,7 @@ package)::
     python cosim/run.py --engine direct --scheme jacobi --set Component.variable=8
     python cosim/run.py --ssp build/HypersonicL1Delay.ssp --set Component.variable=0.05
     python cosim/run.py --monte-carlo 50 --seed 1000 --out results   # OUT/montecarlo/
+    python cosim/run.py --envelope --workers 2           # delay margins, OUT/envelope/
 
 Exit status: 0 when every run finished (``ok`` or ``unstable``), 1 when a run failed with an error
 or the batch stopped on an error (cluster, writing), 2 for bad options, an unusable system or an
@@ -79,6 +80,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--set", action="append", default=[], metavar="C.V=X", dest="overrides",
                    help="start value override Component.variable=value (repeatable)")
     p.add_argument("--ssp", default=None, help=f"system archive (default: {DEFAULT_SSP})")
+    p.add_argument("--envelope", action="store_true",
+                   help="time-delay margins into OUT/envelope/ (cosim/envelope/command.py; "
+                        "options: --scenarios --controllers --t-end --seed --out --workers "
+                        "--scheduler --engine --ssp --delay-limit --arity --no-progress)")
     p.add_argument("--full-timeseries", action="store_true",
                    help="write every logged signal to the time series, not just the SPEC set")
     return p
@@ -146,7 +151,11 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 def _main(argv: Sequence[str] | None) -> int:
     prog = "cosim/run.py"
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if "--envelope" in argv:  # its own options (cosim/envelope/command.py)
+        from cosim.envelope import command
 
+        return command.main(argv, prog=f"{prog} --envelope")
     try:
         args = build_parser().parse_args(argv)
         specs, options = plan(args)

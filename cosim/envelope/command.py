@@ -1,0 +1,263 @@
+"""``python cosim/run.py --envelope``: the robustness-envelope batch (issue 13, part 5).
+
+Runs the time-delay margin search (:mod:`cosim.envelope.delay_margin`) for every
+(scenario, controller) cell of the selected matrix (seed 1 by default) on a system with a
+transport delay (``--ssp``, default ``build/HypersonicL1Delay.ssp``), the runs of each search
+level through :func:`cosim.execution.execute` on ``--workers`` local workers or an existing
+``--scheduler``. The delay is the start value of the one component of that system with a real
+parameter ``delay`` (found in the system, not named here). Writes, through the project's output
+model (:class:`cosim.output_dir.BatchOutput`; the batch owns ``OUT/envelope/``):
+
+* ``OUT/envelope/delay_margin.csv``: ``scenario, controller, margin_s, searched_up_to_s, runs,
+  engine`` (``margin_s`` is ``>L`` when no delay up to the limit ``L`` loses the run, ``0.00``
+  when the run is lost without delay);
+* ``OUT/envelope/README.md``: the findings in words, the table, the wall time.
+
+Exit status: 0 done, 1 a run failed (nothing written), 2 bad options (one line), 130 Ctrl-C.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import io
+import math
+import os
+import sys
+import time
+from pathlib import Path
+from typing import NoReturn, Sequence
+
+from cosim import api
+from cosim import validation as check
+from cosim.envelope.delay_margin import Bracket, SearchError, run_predicate, search
+from cosim.output_dir import BatchOutput, OutputError
+from cosim.runtypes import ENGINES, ConfigError, RunResult
+from cosim.scenarios import ScenarioError
+from cosim.ssp import SSPError
+
+#: Entries of ``OUT`` an envelope batch owns.
+ENVELOPE_OWNED = frozenset({"envelope"})
+DEFAULT_DELAY_SSP = Path("build") / "HypersonicL1Delay.ssp"
+CSV_COLUMNS = ("scenario", "controller", "margin_s", "searched_up_to_s", "runs", "engine")
+
+
+class UsageError(Exception):
+    """Bad command line (exit status 2, one line)."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> NoReturn:
+        raise UsageError(message)
+
+
+def build_parser(prog: str = "cosim/run.py --envelope") -> argparse.ArgumentParser:
+    """Options of the envelope batch."""
+    p = _Parser(prog=prog, description="Time-delay margins by simulation (issue 13).")
+    p.add_argument("--envelope", action="store_true", help="(selects this command)")
+    p.add_argument("--scenarios", default=None, help="comma-separated roman numerals (default: all)")
+    p.add_argument("--controllers", default="baseline,augmented")
+    p.add_argument("--t-end", type=float, default=None, help="horizon [s] (default 300)")
+    p.add_argument("--seed", type=int, default=1, help="random seed (default 1)")
+    p.add_argument("--out", default="results", help="output directory (default: results)")
+    p.add_argument("--workers", type=int, default=None)
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS")
+    p.add_argument("--engine", choices=ENGINES, default="direct")
+    p.add_argument("--ssp", default=None, help=f"system with a delay (default {DEFAULT_DELAY_SSP})")
+    p.add_argument("--delay-limit", type=float, default=0.5,
+                   help="largest delay searched [s] (default 0.5)")
+    p.add_argument("--arity", type=int, default=1,
+                   help="delays per cell and search level (default 1: bisection)")
+    p.add_argument("--no-progress", action="store_true")
+    return p
+
+
+def _split(raw: str, what: str) -> list[str]:
+    items = [x.strip() for x in raw.split(",") if x.strip()]
+    if not items:
+        raise UsageError(f"--{what} is empty")
+    return items
+
+
+def delay_target(ssp: str) -> str:
+    """``Component.delay`` of the one component of ``ssp`` with a real parameter ``delay``.
+
+    Raises
+    ------
+    ConfigError
+        None or several such components.
+    """
+    from cosim import direct
+
+    _, infos = direct.describe(ssp)
+    found = [n for n, i in infos.items() if i.parameters.get("delay") == "real"]
+    if len(found) != 1:
+        what = "no component" if not found else f"{len(found)} components ({', '.join(found)})"
+        raise ConfigError(f"{ssp}: {what} with a real parameter 'delay'; the envelope needs one")
+    return f"{found[0]}.delay"
+
+
+def margin_text(b: Bracket, step: float) -> str:
+    """``margin_s`` of the table (module docstring)."""
+    return f">{b.limit * step:.2f}" if b.margin is None else f"{b.margin * step:.2f}"
+
+
+def table_csv(rows: Sequence[dict[str, object]]) -> str:
+    """``delay_margin.csv`` text."""
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=CSV_COLUMNS, lineterminator="\n")
+    w.writeheader()
+    w.writerows(rows)
+    return buf.getvalue()
+
+
+def findings(rows: Sequence[dict[str, object]], limit_s: float) -> list[str]:
+    """Sentences comparing the two controllers cell by cell (computed from the table)."""
+    def value(r: dict[str, object]) -> float:
+        m = str(r["margin_s"])
+        return math.inf if m.startswith(">") else float(m)
+
+    by = {(r["scenario"], r["controller"]): r for r in rows}
+    out = []
+    lower = higher = equal = 0
+    for s in dict.fromkeys(r["scenario"] for r in rows):
+        b, a = by.get((s, "baseline")), by.get((s, "augmented"))
+        if b is None or a is None:
+            continue
+        vb, va = value(b), value(a)
+        if vb == 0.0 and va == 0.0:
+            out.append(f"- Scenario {s}: both controllers are lost without any delay.")
+            equal += 1
+            continue
+        if vb == 0.0:
+            out.append(f"- Scenario {s}: the baseline is lost without delay; the augmented "
+                       f"loop tolerates up to {va - 0.01 if va < math.inf else limit_s:.2f} s "
+                       f"(margin {a['margin_s']} s).")
+            higher += 1
+            continue
+        word = ("smaller than" if va < vb else "larger than" if va > vb else "equal to")
+        lower += va < vb
+        higher += va > vb
+        equal += va == vb
+        out.append(f"- Scenario {s}: augmented margin {a['margin_s']} s, {word} the "
+                   f"baseline's {b['margin_s']} s.")
+    head = (f"In {lower} scenario(s) the L1 augmentation reduces the time-delay margin, in "
+            f"{higher} it increases it, in {equal} they are equal. The paper's ref. [37] reports "
+            "a reduced delay margin for its L1 augmentation; "
+            + ("this is what happens here in most scenarios." if lower > higher + equal else
+               "here that is not the general picture." if lower < higher else
+               "here the picture is mixed."))
+    return [head, "", *out]
+
+
+def readme(rows: Sequence[dict[str, object]], options: dict[str, object], wall_s: float,
+           notes: Sequence[str]) -> str:
+    """``envelope/README.md`` text."""
+    md = ["# Robustness envelope: time-delay margin by simulation", "",
+          "Smallest transport delay of the baseline's commands (`Phi_c`, `delta_e_c`, between the "
+          "baseline and the vehicle) at which the run leaves the envelope within "
+          f"{options['t_end']:g} s, seed {options['seed']}, resolution {options['step']:g} s, "
+          f"searched up to {options['limit_s']:.2f} s by bisection on the number of steps "
+          "(`cosim/envelope/delay_margin.py`). For every cell with a margin, the run at the "
+          "margin minus one step stays and the run at the margin leaves (both were run). "
+          "`0.00`: lost without delay; `>L`: no delay up to L loses the run.", "",
+          "## Findings", "", *findings(rows, float(options["limit_s"])), "",
+          "## Table", "", "| scenario | controller | margin [s] | searched up to [s] | runs | "
+          "engine |", "|---|---|---|---|---|---|"]
+    md += [f"| {r['scenario']} | {r['controller']} | {r['margin_s']} | "
+           f"{r['searched_up_to_s']} | {r['runs']} | {r['engine']} |" for r in rows]
+    md += ["", f"Produced by `python cosim/run.py --envelope` with the {options['engine']} engine "
+           f"(bit-identical to the FMI engine), system `{options['ssp']}`, "
+           f"{options['total_runs']} runs on {options['workers']} worker(s) in {wall_s:.0f} s "
+           f"wall time ({os.cpu_count()} cores)."]
+    md += [f"- {n}" for n in notes]
+    return "\n".join(md) + "\n"
+
+
+def plan(args: argparse.Namespace) -> tuple[dict, str, dict[str, object]]:
+    """Base specs by cell, the delay target and the options; everything checked up front."""
+    scen = _split(args.scenarios, "scenarios") if args.scenarios else None
+    ctrls = _split(args.controllers, "controllers")
+    if args.workers is not None and args.workers < 1:
+        raise UsageError(f"--workers must be >= 1, got {args.workers}")
+    if args.arity < 1:
+        raise UsageError(f"--arity must be >= 1, got {args.arity}")
+    if not (math.isfinite(args.delay_limit) and args.delay_limit >= 0):
+        raise UsageError(f"--delay-limit must be a finite delay >= 0 s, got {args.delay_limit}")
+    check.check_output_dir(Path(args.out))
+    if args.scheduler:
+        check.check_scheduler(args.scheduler)
+    ssp = args.ssp or str(DEFAULT_DELAY_SSP if DEFAULT_DELAY_SSP.exists()
+                          else api.REPO_ROOT / DEFAULT_DELAY_SSP)
+    if not Path(ssp).exists():
+        raise SSPError(f"{ssp}: no such SSP file" + ("" if args.ssp else " (build it with "
+                                                     "`make fmus`)"))
+    target = delay_target(ssp)
+    specs, options = api.plan(scen, ctrls, t_end=args.t_end, seed=args.seed,
+                              overrides={target: 0.0}, ssp=ssp, engine=args.engine)
+    step = float(options["step"])
+    limit = int(round(args.delay_limit / step))
+    if abs(limit * step - args.delay_limit) > 1e-9:
+        raise UsageError(f"--delay-limit {args.delay_limit} s is not a multiple of the step "
+                         f"{step} s")
+    options.update(limit=limit, limit_s=limit * step, target=target, arity=args.arity,
+                   workers=args.workers or os.cpu_count() or 1)
+    return {(s.scenario, s.controller): s for s in specs}, target, options
+
+
+def main(argv: Sequence[str] | None = None, prog: str = "cosim/run.py --envelope") -> int:
+    """Entry point (module docstring); returns the exit status."""
+    try:
+        args = build_parser().parse_args(argv)
+        bases, target, options = plan(args)
+    except (UsageError, ConfigError, SSPError, ScenarioError, OutputError) as exc:
+        print(f"{prog}: error: {exc}", file=sys.stderr)
+        return 2
+    try:
+        with BatchOutput(args.out, ENVELOPE_OWNED, protect=[api.REPO_ROOT]) as bo:
+            rows, notes, wall, n_runs = _search(bases, target, options, args)
+            options["total_runs"] = n_runs
+            where = bo.staging / "envelope"
+            where.mkdir(parents=True, exist_ok=True)
+            (where / "delay_margin.csv").write_text(table_csv(rows))
+            (where / "README.md").write_text(readme(rows, options, wall, notes))
+            bo.carry_over()
+            bo.commit()
+    except SearchError as exc:
+        print(f"{prog}: error: {exc}; nothing written", file=sys.stderr)
+        return 1
+    except OutputError as exc:
+        print(f"{prog}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"{prog}: interrupted; nothing written", file=sys.stderr)
+        return 130
+    print(f"{prog}: {n_runs} runs; results in {Path(args.out) / 'envelope'}", file=sys.stderr)
+    return 0
+
+
+def _search(bases: dict, target: str, options: dict[str, object], args: argparse.Namespace
+            ) -> tuple[list[dict[str, object]], list[str], float, int]:
+    from tqdm import tqdm
+
+    limit, arity = int(options["limit"]), int(options["arity"])
+    levels = max(1, math.ceil(math.log(limit + 2, arity + 1)))
+    record: list[RunResult] = []
+    t0 = time.perf_counter()
+    with tqdm(total=len(bases) * levels * arity, desc="delay margin", unit="run",
+              file=sys.stderr, disable=args.no_progress, dynamic_ncols=True) as bar:
+        lost = run_predicate(bases, target, workers=args.workers, scheduler=args.scheduler,
+                             progress=False, on_result=lambda r: bar.update(1), record=record)
+        brackets = search(list(bases), limit, lost, arity=arity)
+    wall = time.perf_counter() - t0
+    step = float(options["step"])
+    rows, notes = [], []
+    for (s, c), b in brackets.items():
+        rows.append({"scenario": s, "controller": c, "margin_s": margin_text(b, step),
+                     "searched_up_to_s": f"{limit * step:.2f}", "runs": b.runs,
+                     "engine": options["engine"]})
+        if not b.monotone:
+            notes.append(f"{s} {c}: not monotone in the delay (runs stayed above a lost delay: "
+                         f"{sorted(n for n, x in b.seen.items() if not x and n > b.hi)} steps); "
+                         "the smallest lost delay is reported.")
+    return rows, notes, wall, len(record)
