@@ -20,3 +20,12 @@ def build_dir() -> Path:
     if proc.returncode != 0 or not (build / "HypersonicL1Delay.ssp").exists():
         pytest.fail(f"build_fmus.py failed:\n{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}")
     return build
+
+
+@pytest.fixture
+def run_envelope_cli():
+    """Run ``python cosim/run.py ARGS`` from the repository root; returns the CompletedProcess."""
+    def _run(*args: str, timeout: float = 120) -> subprocess.CompletedProcess:
+        return subprocess.run([sys.executable, str(ROOT / "cosim" / "run.py"), *args], cwd=ROOT,
+                              capture_output=True, text=True, timeout=timeout)
+    return _run
