@@ -30,6 +30,8 @@ from typing import NoReturn, Sequence
 
 from cosim import api
 from cosim import validation as check
+from cosim.envelope.campaign_authority import (authority_csv, lost_rows, rerun_and_classify,
+                                               summary)
 from cosim.envelope.delay_margin import Bracket, SearchError, run_predicate, search
 from cosim.output_dir import BatchOutput, OutputError
 from cosim.runtypes import ENGINES, ConfigError, RunResult
@@ -68,6 +70,9 @@ def build_parser(prog: str = "cosim/run.py --envelope") -> argparse.ArgumentPars
                    help="largest delay searched [s] (default 0.5)")
     p.add_argument("--arity", type=int, default=1,
                    help="delays per cell and search level (default 1: bisection)")
+    p.add_argument("--campaign", default=None, metavar="RUNS_CSV",
+                   help="also run the authority test on the lost runs of this Monte-Carlo "
+                        "runs.csv (its campaign.json gives the system and horizon)")
     p.add_argument("--no-progress", action="store_true")
     return p
 
@@ -112,41 +117,40 @@ def table_csv(rows: Sequence[dict[str, object]]) -> str:
 
 
 def findings(rows: Sequence[dict[str, object]], limit_s: float) -> list[str]:
-    """Sentences comparing the two controllers cell by cell (computed from the table)."""
+    """Sentences comparing the two controllers cell by cell (computed from the table).
+
+    Only scenarios where both controllers hold without delay enter the reduced/increased count;
+    a controller lost without delay is stated on its own.
+    """
     def value(r: dict[str, object]) -> float:
         m = str(r["margin_s"])
         return math.inf if m.startswith(">") else float(m)
 
     by = {(r["scenario"], r["controller"]): r for r in rows}
-    out = []
-    lower = higher = equal = 0
+    out, lower, higher, equal = [], [], [], []
     for s in dict.fromkeys(r["scenario"] for r in rows):
         b, a = by.get((s, "baseline")), by.get((s, "augmented"))
         if b is None or a is None:
             continue
         vb, va = value(b), value(a)
-        if vb == 0.0 and va == 0.0:
-            out.append(f"- Scenario {s}: both controllers are lost without any delay.")
-            equal += 1
+        if vb == 0.0 or va == 0.0:
+            lost = " and ".join(n for n, v in (("baseline", vb), ("augmented", va)) if v == 0.0)
+            other = [(n, r) for n, v, r in (("baseline", vb, b), ("augmented", va, a)) if v > 0]
+            tail = "".join(f"; the {n} margin is {r['margin_s']} s" for n, r in other)
+            out.append(f"- Scenario {s}: the {lost} run is lost already without delay{tail}.")
             continue
-        if vb == 0.0:
-            out.append(f"- Scenario {s}: the baseline is lost without delay; the augmented "
-                       f"loop tolerates up to {va - 0.01 if va < math.inf else limit_s:.2f} s "
-                       f"(margin {a['margin_s']} s).")
-            higher += 1
-            continue
-        word = ("smaller than" if va < vb else "larger than" if va > vb else "equal to")
-        lower += va < vb
-        higher += va > vb
-        equal += va == vb
+        (lower if va < vb else higher if va > vb else equal).append(s)
+        word = "smaller than" if va < vb else "larger than" if va > vb else "equal to"
         out.append(f"- Scenario {s}: augmented margin {a['margin_s']} s, {word} the "
                    f"baseline's {b['margin_s']} s.")
-    head = (f"In {lower} scenario(s) the L1 augmentation reduces the time-delay margin, in "
-            f"{higher} it increases it, in {equal} they are equal. The paper's ref. [37] reports "
-            "a reduced delay margin for its L1 augmentation; "
-            + ("this is what happens here in most scenarios." if lower > higher + equal else
-               "here that is not the general picture." if lower < higher else
-               "here the picture is mixed."))
+    n = len(lower) + len(higher) + len(equal)
+    verdict = ("the same direction as here" if lower and not higher and not equal else
+               "not what happens here" if higher and not lower else "here the picture is mixed")
+    head = (f"Of the {n} scenario(s) where both controllers hold without delay, the L1 "
+            f"augmentation reduces the time-delay margin in {len(lower)}"
+            + (f" ({', '.join(lower)})" if lower else "")
+            + f", increases it in {len(higher)}, leaves it equal in {len(equal)}. The paper's "
+            f"ref. [37] reports a reduced delay margin for its L1 augmentation: {verdict}.")
     return [head, "", *out]
 
 
@@ -200,9 +204,27 @@ def plan(args: argparse.Namespace) -> tuple[dict, str, dict[str, object]]:
     if abs(limit * step - args.delay_limit) > 1e-9:
         raise UsageError(f"--delay-limit {args.delay_limit} s is not a multiple of the step "
                          f"{step} s")
+    if args.campaign:
+        options["campaign"] = _campaign_setup(args.campaign)
     options.update(limit=limit, limit_s=limit * step, target=target, arity=args.arity,
                    workers=args.workers or os.cpu_count() or 1)
     return {(s.scenario, s.controller): s for s in specs}, target, options
+
+
+def _campaign_setup(runs_csv: str) -> dict[str, object]:
+    """Lost rows, system and horizon of a campaign (``campaign.json`` beside ``runs.csv``)."""
+    import json
+
+    rows = lost_rows(runs_csv)
+    meta = Path(runs_csv).with_name("campaign.json")
+    opts = json.loads(meta.read_text()).get("options", {}) if meta.is_file() else {}
+    ssp = Path(str(opts.get("ssp", api.DEFAULT_SSP)))
+    if not ssp.is_absolute() and not ssp.exists():
+        ssp = api.REPO_ROOT / ssp
+    if not ssp.exists():
+        raise SSPError(f"{ssp}: no such SSP file (the system of --campaign {runs_csv})")
+    return {"rows": rows, "ssp": str(ssp), "t_end": float(opts.get("t_end", 300.0)),
+            "path": runs_csv}
 
 
 def main(argv: Sequence[str] | None = None, prog: str = "cosim/run.py --envelope") -> int:
@@ -220,9 +242,21 @@ def main(argv: Sequence[str] | None = None, prog: str = "cosim/run.py --envelope
             where = bo.staging / "envelope"
             where.mkdir(parents=True, exist_ok=True)
             (where / "delay_margin.csv").write_text(table_csv(rows))
+            if "campaign" in options:
+                camp = options["campaign"]
+                t1 = time.perf_counter()
+                auth = rerun_and_classify(camp["rows"], t_end=camp["t_end"], ssp=camp["ssp"],
+                                          engine=args.engine, workers=args.workers,
+                                          scheduler=args.scheduler)
+                (where / "authority.csv").write_text(authority_csv(auth))
+                notes = [*notes, *_authority_notes(auth, camp, time.perf_counter() - t1,
+                                                   args.engine)]
             (where / "README.md").write_text(readme(rows, options, wall, notes))
             bo.carry_over()
             bo.commit()
+    except ConfigError as exc:  # a campaign re-run that does not reproduce
+        print(f"{prog}: error: {exc}; nothing written", file=sys.stderr)
+        return 1
     except SearchError as exc:
         print(f"{prog}: error: {exc}; nothing written", file=sys.stderr)
         return 1
@@ -234,6 +268,16 @@ def main(argv: Sequence[str] | None = None, prog: str = "cosim/run.py --envelope
         return 130
     print(f"{prog}: {n_runs} runs; results in {Path(args.out) / 'envelope'}", file=sys.stderr)
     return 0
+
+
+def _authority_notes(auth: Sequence[dict[str, object]], camp: dict[str, object], wall: float,
+                     engine: str) -> list[str]:
+    """README lines of the authority test of a campaign's lost runs."""
+    return [f"Authority test (`authority.csv`, `cosim/envelope/authority.py`) of the "
+            f"{len(auth)} lost run(s) of `{camp['path']}`, re-run with data ({engine} engine, "
+            f"{wall:.0f} s): a loss is authority-limited when no trim exists within the "
+            "effective actuator limits at any sample of the second before the loss, "
+            "controller-lost otherwise.", *[x[2:] for x in summary(auth)]]
 
 
 def _search(bases: dict, target: str, options: dict[str, object], args: argparse.Namespace
