@@ -1,0 +1,68 @@
+"""The envelope's table text, findings and campaign authority input (pure, no runs but one)."""
+
+from __future__ import annotations
+
+import pytest
+
+from cosim.envelope.campaign_authority import lost_rows, rerun_and_classify, summary
+from cosim.envelope.command import findings, margin_text, table_csv
+from cosim.envelope.delay_margin import Bracket
+from cosim.runtypes import ConfigError
+
+
+def _row(s, c, m):
+    return {"scenario": s, "controller": c, "margin_s": m, "searched_up_to_s": "0.50",
+            "runs": 6, "engine": "direct"}
+
+
+def test_margin_text_and_csv():
+    b = Bracket(50)
+    b.update({50: False})
+    assert margin_text(b, 0.01) == ">0.50"
+    b = Bracket(50)
+    b.update({3: True, 2: False})
+    assert margin_text(b, 0.01) == "0.03"
+    assert table_csv([_row("I", "baseline", "0.23")]).splitlines() == [
+        "scenario,controller,margin_s,searched_up_to_s,runs,engine",
+        "I,baseline,0.23,0.50,6,direct"]
+
+
+def test_findings_count_only_scenarios_both_controllers_hold():
+    rows = [_row("I", "baseline", "0.23"), _row("I", "augmented", "0.04"),
+            _row("II", "baseline", "0.10"), _row("II", "augmented", ">0.50"),
+            _row("V", "baseline", "0.00"), _row("V", "augmented", "0.03")]
+    text = "\n".join(findings(rows, 0.5))
+    assert "Of the 2 scenario(s)" in text and "reduces the time-delay margin in 1 (I)" in text
+    assert "increases it in 1" in text and "mixed" in text
+    assert "Scenario V: the baseline run is lost already without delay; the augmented margin " \
+           "is 0.03 s." in text
+    only_lower = "\n".join(findings(rows[:2], 0.5))
+    assert "the same direction as here" in only_lower
+
+
+def test_campaign_input_errors(tmp_path):
+    with pytest.raises(ConfigError, match="no such file"):
+        lost_rows(tmp_path / "runs.csv")
+    bad = tmp_path / "bad.csv"
+    bad.write_text("seed,scenario\n1,VI\n")
+    with pytest.raises(ConfigError, match="missing column.*controller"):
+        lost_rows(bad)
+
+
+def test_a_rerun_that_does_not_reproduce_the_loss_is_refused(build_dir, tmp_path):
+    runs = tmp_path / "runs.csv"
+    runs.write_text("seed,scenario,controller,status,t_unstable\n1,I,baseline,ok,\n"
+                    "1,I,baseline,unstable,1.50\n")
+    rows = lost_rows(runs)
+    assert len(rows) == 1
+    with pytest.raises(ConfigError, match="gave ok .* campaign says unstable at 1.5"):
+        rerun_and_classify(rows, t_end=2.0, ssp=build_dir / "HypersonicL1.ssp")
+
+
+def test_summary_counts_verdicts():
+    rows = [{"scenario": "VI", "controller": "augmented", "verdict": v,
+             "elevator_margin_at_loss_deg": m} for v, m in
+            (("authority-limited", "-1.0"), ("controller-lost", "2.5"), ("controller-lost", "3"))]
+    assert summary(rows) == ["- scenario VI augmented: 3 lost, of which 1 authority-limited and "
+                             "2 controller-lost; elevator static margin at the loss -1.00 .. "
+                             "3.00 deg."]
