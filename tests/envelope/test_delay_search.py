@@ -40,6 +40,7 @@ def test_levels_run_all_open_cells_together_and_bisection_is_logarithmic():
     assert all(b.runs <= 6 for b in out.values())  # ceil(log2(52))
     calls.clear()
     out2 = search(list(truth), 50, _threshold(truth, calls), arity=3)
+    assert {c: b.margin for c, b in out2.items()} == truth
     assert calls[0] == 6 and len(calls) <= 3  # log4(52) levels
 
 
