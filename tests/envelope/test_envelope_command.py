@@ -34,3 +34,16 @@ def test_a_system_without_a_delay_component_is_refused(build_dir, tmp_path, caps
 def test_run_py_dispatches_envelope(run_envelope_cli, tmp_path):
     proc = run_envelope_cli("--envelope", "--arity", "0", "--out", str(tmp_path / "o"))
     assert proc.returncode == 2 and "cosim/run.py --envelope: error: --arity" in proc.stderr
+
+
+def test_envelope_sources_name_no_model():
+    """As tests/cosim/test_open_system.py for cosim/*.py: model names come from data."""
+    import re
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parent.parent.parent
+    models = sorted(p.parent.name for p in (root / "components").glob("*/unit.toml"))
+    pattern = re.compile(r"\b(" + "|".join(models) + r")\b")
+    hits = [f"{p.name}:{i}" for p in sorted((root / "cosim" / "envelope").glob("*.py"))
+            for i, line in enumerate(p.read_text().splitlines(), 1) if pattern.search(line)]
+    assert len(models) >= 7 and hits == []
