@@ -37,7 +37,7 @@ from hsvl1.parameters import VEHICLE_PARAMETER_NAMES, VehicleParameters
 from hsvl1.scenario_processes import ScenarioSettings
 from hsvl1.trim import TrimError, solve_trim
 
-#: The vehicle's diagnostic outputs read here (the OUTPUTS of the core block in :mod:`hsvl1.vehicle`).
+#: The vehicle's diagnostic outputs read here (OUTPUTS of the core block, :mod:`hsvl1.vehicle`).
 STATE_SIGNALS = ("V", "h", "gamma")
 FACTOR_SIGNALS = ("eps_CL_a", "eps_CL_de", "eps_CD_a", "eps_CM_a", "eps_ce", "eps_S",
                   "eps_cbar", "eps_zT", "m_t", "Iyy_t")
