@@ -68,6 +68,10 @@ class Authority:
         The two margins at the sample that gives ``margin_at_loss`` [rad], [-].
     elevator_margin_min_10s, engine_margin_min_10s : float
         Their smallest values over the last :data:`HISTORY_WINDOW`.
+    margin_min_1s : float
+        Smallest static margin over the last :data:`DECISION_WINDOW` (negative: the trim left
+        the limits at some time of the last second, while ``margin_at_loss`` says whether it
+        was inside them at any time).
     samples : int
         Trims solved.
     """
@@ -80,6 +84,7 @@ class Authority:
     engine_margin_at_loss: float
     elevator_margin_min_10s: float
     engine_margin_min_10s: float
+    margin_min_1s: float
     samples: int
 
 
@@ -192,4 +197,5 @@ def classify(result: RunResult, *, stride: int = 10) -> Authority:
         margin_at_loss=m_loss, margin_min_10s=min(min(m) for m in margins.values()),
         elevator_margin_at_loss=margins[best][0], engine_margin_at_loss=margins[best][1],
         elevator_margin_min_10s=min(m[0] for m in margins.values()),
-        engine_margin_min_10s=min(m[1] for m in margins.values()), samples=len(rows))
+        engine_margin_min_10s=min(m[1] for m in margins.values()),
+        margin_min_1s=min(min(margins[k]) for k in decision), samples=len(rows))

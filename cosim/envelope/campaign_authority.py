@@ -21,7 +21,8 @@ from cosim.runtypes import ConfigError, RunResult
 
 AUTHORITY_COLUMNS = ("seed", "scenario", "controller", "t_unstable", "verdict",
                      "elevator_margin_at_loss_deg", "engine_margin_at_loss",
-                     "elevator_margin_min_10s_deg", "engine_margin_min_10s", "engine")
+                     "elevator_margin_min_10s_deg", "engine_margin_min_10s",
+                     "margin_min_1s_is_negative", "engine")
 
 
 def lost_rows(runs_csv: str | Path) -> list[dict[str, str]]:
@@ -79,7 +80,9 @@ def rerun_and_classify(rows: Sequence[dict[str, str]], *, t_end: float, ssp: str
                     "elevator_margin_at_loss_deg": f"{math.degrees(a.elevator_margin_at_loss):.3f}",
                     "engine_margin_at_loss": f"{a.engine_margin_at_loss:.4f}",
                     "elevator_margin_min_10s_deg": f"{math.degrees(a.elevator_margin_min_10s):.3f}",
-                    "engine_margin_min_10s": f"{a.engine_margin_min_10s:.4f}", "engine": engine})
+                    "engine_margin_min_10s": f"{a.engine_margin_min_10s:.4f}",
+                    "margin_min_1s_is_negative": str(a.margin_min_1s < 0).lower(),
+                    "engine": engine})
     return out
 
 
@@ -101,7 +104,14 @@ def summary(rows: Sequence[dict[str, object]]) -> list[str]:
     for (s, c), rs in groups.items():
         n_auth = sum(r["verdict"] == AUTHORITY_LIMITED for r in rs)
         el = [float(str(r["elevator_margin_at_loss_deg"])) for r in rs]
+        short10 = [str(r["seed"]) for r in rs
+                   if float(str(r.get("elevator_margin_min_10s_deg", "0"))) < 0
+                   or float(str(r.get("engine_margin_min_10s", "0"))) < 0]
+        short1 = sum(str(r.get("margin_min_1s_is_negative", "false")) == "true" for r in rs)
         lines.append(f"- scenario {s} {c}: {len(rs)} lost, of which {n_auth} authority-limited "
                      f"and {len(rs) - n_auth} controller-lost; elevator static margin at the "
-                     f"loss {min(el):.2f} .. {max(el):.2f} deg.")
+                     f"loss {min(el):.2f} .. {max(el):.2f} deg; the trim need exceeded the "
+                     f"effective limits at some time of the last 10 s in {len(short10)} run(s)"
+                     + (f" (seeds {', '.join(short10)})" if short10 else "")
+                     + f", of the last second in {short1}.")
     return lines

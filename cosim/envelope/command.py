@@ -277,7 +277,9 @@ def _authority_notes(auth: Sequence[dict[str, object]], camp: dict[str, object],
             f"{len(auth)} lost run(s) of `{camp['path']}`, re-run with data ({engine} engine, "
             f"{wall:.0f} s): a loss is authority-limited when no trim exists within the "
             "effective actuator limits at any sample of the second before the loss, "
-            "controller-lost otherwise.", *[x[2:] for x in summary(auth)]]
+            "controller-lost otherwise. The vehicle's own diverging state in that second can "
+            "pass through trimmable conditions; the 10-s and last-second minima say whether the "
+            "trim need left the limits on the way.", *[x[2:] for x in summary(auth)]]
 
 
 def _search(bases: dict, target: str, options: dict[str, object], args: argparse.Namespace

@@ -42,7 +42,7 @@ def test_no_trim_within_the_effective_elevator_limit_is_authority_limited():
     a = classify(_constructed({**FAULT, "HypersonicVehicle.delta_e_effectiveness": eff}))
     assert a.verdict == AUTHORITY_LIMITED
     assert a.elevator_margin_at_loss == pytest.approx(-0.2 * need, rel=1e-6)
-    assert a.margin_at_loss < 0 and a.margin_min_10s <= a.margin_at_loss
+    assert a.margin_at_loss < 0 and a.margin_min_10s <= a.margin_min_1s <= a.margin_at_loss
     assert a.samples == 101 + 90  # every sample of the last second, every 10th before
 
 
@@ -50,7 +50,7 @@ def test_the_same_condition_with_full_effectiveness_is_controller_lost():
     a = classify(_constructed({}))
     need = abs(solve_trim(PARAMETER_ENTRIES["V_init"].value, PARAMETER_ENTRIES["h_init"].value,
                           0.0, NOMINAL).delta_e)
-    assert a.verdict == CONTROLLER_LOST
+    assert a.verdict == CONTROLLER_LOST and a.margin_min_1s == pytest.approx(a.margin_at_loss)
     assert a.elevator_margin_at_loss == pytest.approx(NOMINAL.de_max - need, rel=1e-6)
 
 

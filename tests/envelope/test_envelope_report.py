@@ -60,9 +60,14 @@ def test_a_rerun_that_does_not_reproduce_the_loss_is_refused(build_dir, tmp_path
 
 
 def test_summary_counts_verdicts():
-    rows = [{"scenario": "VI", "controller": "augmented", "verdict": v,
-             "elevator_margin_at_loss_deg": m} for v, m in
-            (("authority-limited", "-1.0"), ("controller-lost", "2.5"), ("controller-lost", "3"))]
+    rows = [{"seed": seed, "scenario": "VI", "controller": "augmented", "verdict": v,
+             "elevator_margin_at_loss_deg": m, "elevator_margin_min_10s_deg": m10,
+             "engine_margin_min_10s": "0.2", "margin_min_1s_is_negative": n1}
+            for seed, v, m, m10, n1 in (("1", "authority-limited", "-1.0", "-2", "true"),
+                                         ("2", "controller-lost", "2.5", "-0.5", "true"),
+                                         ("3", "controller-lost", "3", "1", "false"))]
     assert summary(rows) == ["- scenario VI augmented: 3 lost, of which 1 authority-limited and "
                              "2 controller-lost; elevator static margin at the loss -1.00 .. "
-                             "3.00 deg."]
+                             "3.00 deg; the trim need exceeded the effective limits at some "
+                             "time of the last 10 s in 2 run(s) (seeds 1, 2), of the last "
+                             "second in 2."]
