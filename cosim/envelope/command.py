@@ -33,6 +33,7 @@ from cosim import validation as check
 from cosim.envelope.campaign_authority import (authority_csv, lost_rows, rerun_and_classify,
                                                summary)
 from cosim.envelope.delay_margin import Bracket, SearchError, run_predicate, search
+from cosim.envelope.linear import linear_margins, write_linear_margins
 from cosim.output_dir import BatchOutput, OutputError
 from cosim.runtypes import ENGINES, ConfigError, RunResult
 from cosim.scenarios import ScenarioError
@@ -74,6 +75,8 @@ def build_parser(prog: str = "cosim/run.py --envelope") -> argparse.ArgumentPars
                    help="also run the authority test on the lost runs of this Monte-Carlo "
                         "runs.csv (its campaign.json gives the system and horizon)")
     p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--no-linear", action="store_true",
+                   help="skip the linear margins of the sampled loop (linear_margins.csv)")
     return p
 
 
@@ -100,6 +103,21 @@ def delay_target(ssp: str) -> str:
         what = "no component" if not found else f"{len(found)} components ({', '.join(found)})"
         raise ConfigError(f"{ssp}: {what} with a real parameter 'delay'; the envelope needs one")
     return f"{found[0]}.delay"
+
+
+def linear_notes(lin: Sequence[dict[str, object]]) -> list[str]:
+    """README notes comparing the linear loop's delay onset of both controllers per condition
+    (``linear_margins.csv``, :mod:`cosim.envelope.linear`)."""
+    by = {(str(r["condition"]), str(r["controller"])): r for r in lin}
+    parts = [f"{cond}: baseline {float(by[cond, 'baseline']['delay_both_s']):.2f} s, augmented "
+             f"{float(by[cond, 'augmented']['delay_both_s']):.2f} s"
+             for cond in dict.fromkeys(c for c, _ in by)
+             if (cond, "baseline") in by and (cond, "augmented") in by]
+    return ["Linear margins (`linear_margins.csv`: the complete sampled loop linearized about "
+            "trim, one loop broken at a time at the plant input, python-control). Smallest delay "
+            "on both commands that makes the linear loop unstable: " + "; ".join(parts) + ". A "
+            "linear onset first shows in simulation as a growing oscillation, which can stay "
+            "inside the envelope for a step or more of delay beyond it."]
 
 
 def margin_text(b: Bracket, step: float) -> str:
@@ -242,6 +260,10 @@ def main(argv: Sequence[str] | None = None, prog: str = "cosim/run.py --envelope
             where = bo.staging / "envelope"
             where.mkdir(parents=True, exist_ok=True)
             (where / "delay_margin.csv").write_text(table_csv(rows))
+            if not args.no_linear:  # issue 13 part 2, beside the simulated margins
+                lin = linear_margins()
+                write_linear_margins(bo.staging, lin)
+                notes = [*notes, *linear_notes(lin)]
             if "campaign" in options:
                 camp = options["campaign"]
                 t1 = time.perf_counter()

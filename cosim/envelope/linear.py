@@ -18,7 +18,7 @@ smallest phase margin [deg] at its gain crossover ``w_c`` [rad/s]; the delay mar
 ``min_i PM_i [rad] / w_i`` over every gain crossover [s] and in communication steps (``/ T_s``).
 ``delay_both_steps``: the smallest whole-step transport delay on *both* plant inputs at once that
 puts an eigenvalue of the linear loop outside the unit circle (:func:`linear_delay_steps`), the
-quantity comparable with the simulated ``TransportDelay`` margin. Redundant copies in ``x``
+quantity comparable with the simulated transport-delay margin. Redundant copies in ``x``
 (signals overwritten before they are read) add eigenvalues at ``z = 0`` only; entries the step
 never changes (parameters, the held reference) are removed (:func:`drop_constant_states`).
 Closed-loop stability: no eigenvalue of ``A + B C`` with ``|z| > 1 + NEUTRAL_TOL``; the augmented
@@ -39,20 +39,36 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
+import tomllib
+
 import control
 import numpy as np
 
 from cosim.direct import BlockDriver, block_class, unit_info
 from cosim.schedule import StepError, apply_free_inputs, build_schedule, initialize, resolve_start_values
+from cosim.scenarios import SCENARIO_FILE, load_scenarios
 from cosim.ssp import load_system
 
 #: Communication step = L1 sample period (seed 3.2.2) [s].
 T_S = 0.01
 #: The full system (augmented); the baseline drops the three L1 components.
 SSD = Path(__file__).resolve().parents[2] / "components" / "HypersonicL1.ssd"
-L1_COMPONENTS = ("L1Velocity", "L1FlightPath", "L1Pitch")
-VEHICLE = "HypersonicVehicle"
-REFERENCE = "ReferenceGenerator"
+
+
+def _setup() -> tuple[str, frozenset[str], dict[str, dict[str, float]]]:
+    """``[linear_margins]`` of ``cosim/scenarios.toml`` (the model names are data, issue 12):
+    the plant whose inputs are broken, the held units, and the conditions."""
+    with open(SCENARIO_FILE, "rb") as fh:
+        sec = tomllib.load(fh).get("linear_margins", {})
+    try:
+        conds = {str(k): {str(n): float(f) for n, f in v.items()}
+                 for k, v in sec["conditions"].items()}
+        return str(sec["plant"]), frozenset(str(x) for x in sec.get("held", ())), conds
+    except (KeyError, TypeError, ValueError, AttributeError) as exc:
+        raise LinearMarginError(f"{SCENARIO_FILE.name}: malformed [linear_margins] "
+                                f"({exc!r})") from None
+
+
 #: Loops broken at the plant input: label -> vehicle input name.
 LOOPS = {"Phi": "Phi_c", "delta_e": "delta_e_c"}
 #: get_state keys that are not dynamic states (clock, counters, random processes, trim record,
@@ -77,14 +93,13 @@ class LinearMarginError(ValueError):
     """A condition, controller or loop that cannot be linearized (message names it)."""
 
 
+#: The plant, the held units and the conditions (``[linear_margins]`` of scenarios.toml).
+PLANT, HELD, CONDITIONS = _setup()
+
+
 #: Conditions: the nominal point and the design corners of ``results/design.md`` sections 3-4
 #: (vehicle start values, ``Component.variable``). Scenario IV box: m and Iyy down 25 %;
 #: 3-sigma aerodynamics on the pitch moment (CM_a +30 %, c_e -30 %).
-CONDITIONS: dict[str, dict[str, float]] = {
-    "nominal": {},
-    "mass_-25%": {"HypersonicVehicle.m": 0.75, "HypersonicVehicle.Iyy": 0.75},
-    "CM_a+30%_ce-30%": {"HypersonicVehicle.CM_a": 1.3, "HypersonicVehicle.ce": 0.7},
-}
 
 
 @dataclass
@@ -197,13 +212,13 @@ def build_loop(condition: str, controller: str, loop: str | Sequence[str],
     else:
         factors = {}
     full = load_system(str(SSD), require_fmus=False)
-    drop = L1_COMPONENTS if controller == "baseline" else ()
+    drop = load_scenarios().controller(controller).drop
     system = full.without(drop)
     infos = {c.name: unit_info(c) for c in system.components}
     sched = build_schedule(system, infos)
     values = dict(start_values)
     if factors:
-        veh = infos[VEHICLE]
+        veh = infos[PLANT]
         cls = block_class(veh.model_name)
         nominal = {p.name: float(p.start) for p in cls.PARAMETERS}
         for key, f in factors.items():
@@ -223,10 +238,10 @@ def build_loop(condition: str, controller: str, loop: str | Sequence[str],
         raise LinearMarginError(f"{condition}, {controller}: the loop cannot be set up "
                                 f"({exc})") from None
     names = [d.name for d in drivers]
-    veh_slots = sched.units[names.index(VEHICLE)]
+    veh_slots = sched.units[names.index(PLANT)]
     cmd = tuple(int(veh_slots.in_idx[list(veh_slots.info.inputs).index(LOOPS[lp])])
                 for lp in loops)
-    sl = SampledLoop(drivers, sig, {REFERENCE}, names.index(VEHICLE), cmd)
+    sl = SampledLoop(drivers, sig, set(HELD), names.index(PLANT), cmd)
     sl.prepare()
     return sl
 
@@ -398,7 +413,7 @@ def delayed_closed_loop(A: np.ndarray, B: np.ndarray, C: np.ndarray, d: int) -> 
 def linear_delay_steps(A: np.ndarray, B: np.ndarray, C: np.ndarray, max_steps: int = 60) -> int:
     """Smallest whole-step delay ``d`` on all broken inputs at once at which the linear loop has
     an eigenvalue outside the unit circle (``max_steps + 1``: none up to ``max_steps``; ``0``:
-    unstable without delay). Comparable with the simulated ``TransportDelay`` margin, which
+    unstable without delay). Comparable with the simulated transport-delay margin, which
     delays both commands."""
     for d in range(max_steps + 1):
         if np.abs(np.linalg.eigvals(delayed_closed_loop(A, B, C, d))).max() > 1.0 + NEUTRAL_TOL:

@@ -19,7 +19,8 @@ LIMIT = 0.12
 
 def test_margin_minus_one_step_stays_and_margin_leaves(build_dir, tmp_path, capsys):
     out = tmp_path / "out"
-    status = command.main(["--envelope", "--scenarios", "I,III", "--controllers", "augmented",
+    status = command.main(["--envelope", "--no-linear", "--scenarios", "I,III", "--controllers",
+                           "augmented",
                            "--t-end", str(T_END), "--delay-limit", str(LIMIT), "--workers", "2",
                            "--no-progress", "--out", str(out),
                            "--ssp", str(build_dir / "HypersonicL1Delay.ssp")])

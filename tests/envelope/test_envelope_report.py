@@ -71,3 +71,13 @@ def test_summary_counts_verdicts():
                              "3.00 deg; the trim need exceeded the effective limits at some "
                              "time of the last 10 s in 2 run(s) (seeds 1, 2), of the last "
                              "second in 2."]
+
+
+def test_linear_notes_name_both_controllers_per_condition():
+    from cosim.envelope.command import linear_notes
+
+    rows = [{"condition": "nominal", "controller": "baseline", "delay_both_s": 0.21},
+            {"condition": "nominal", "controller": "augmented", "delay_both_s": 0.03},
+            {"condition": "only-one", "controller": "baseline", "delay_both_s": 0.1}]
+    (note,) = linear_notes(rows)
+    assert "nominal: baseline 0.21 s, augmented 0.03 s" in note and "only-one" not in note
