@@ -245,6 +245,11 @@ def write_report(out: str | os.PathLike[str]) -> Path:
               "See `montecarlo/` (one row per run in `runs.csv`, box plots); its summary:", ""]
         body = mc.read_text().strip().splitlines()
         L += ["#" + ln if ln.startswith("## ") else ln for ln in body if not ln.startswith("# ")]
+    if (out / "envelope" / "README.md").exists():
+        L += ["", "## Robustness envelope (beyond the paper)", "",
+              "Time-delay margins by simulation and of the linearized sampled loop, and the "
+              "authority test of the campaign's lost runs (`cosim/run.py --envelope`): see "
+              "`envelope/README.md`."]
     if (out / "performance.md").exists():
         L += ["", "## Performance", "", "Measured by `make bench`: see `performance.md`."]
     L += ["", "## Files", "",
