@@ -33,6 +33,7 @@ if __name__ == "__main__":  # Ctrl-C before main() installs its handler: quiet e
 
     signal.signal(signal.SIGINT, _early_sigint)
 
+from cosim.cli_args import OneLineParser, UsageError, split_list
 from cosim import api  # noqa: E402
 from cosim import validation as check  # noqa: E402
 from cosim.batch import run_campaign_batch, run_matrix  # noqa: E402
@@ -48,13 +49,7 @@ REPO_ROOT = api.REPO_ROOT
 DEFAULT_SSP = api.DEFAULT_SSP
 
 
-class UsageError(Exception):
-    """Bad command line; reported in one line with exit status 2."""
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> NoReturn:  # one line, exit 2, no usage dump
-        raise UsageError(message)
+_Parser = OneLineParser
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -89,11 +84,6 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def _split(raw: str, what: str) -> list[str]:
-    items = [x.strip() for x in raw.split(",") if x.strip()]
-    if not items:
-        raise UsageError(f"--{what} is empty")
-    return items
 
 
 def plan(args: argparse.Namespace) -> tuple[list[RunSpec], dict[str, Any]]:
@@ -108,8 +98,8 @@ def plan(args: argparse.Namespace) -> tuple[list[RunSpec], dict[str, Any]]:
     mc = args.monte_carlo is not None
     if mc and args.monte_carlo < 1:
         raise UsageError(f"--monte-carlo must be >= 1, got {args.monte_carlo}")
-    scen = _split(args.scenarios, "scenarios") if args.scenarios else None
-    ctrls = _split(args.controllers, "controllers")
+    scen = split_list(args.scenarios, "scenarios") if args.scenarios else None
+    ctrls = split_list(args.controllers, "controllers")
     if args.workers is not None and args.workers < 1:
         raise UsageError(f"--workers must be >= 1, got {args.workers}")
     overrides: dict[str, Any] = {}

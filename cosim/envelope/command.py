@@ -26,8 +26,9 @@ import os
 import sys
 import time
 from pathlib import Path
-from typing import NoReturn, Sequence
+from typing import Sequence
 
+from cosim.cli_args import OneLineParser, UsageError, split_list
 from cosim import api
 from cosim import validation as check
 from cosim.envelope.campaign_authority import (authority_csv, lost_rows, rerun_and_classify,
@@ -45,13 +46,7 @@ DEFAULT_DELAY_SSP = Path("build") / "HypersonicL1Delay.ssp"
 CSV_COLUMNS = ("scenario", "controller", "margin_s", "searched_up_to_s", "runs", "engine")
 
 
-class UsageError(Exception):
-    """Bad command line (exit status 2, one line)."""
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> NoReturn:
-        raise UsageError(message)
+_Parser = OneLineParser
 
 
 def build_parser(prog: str = "cosim/run.py --envelope") -> argparse.ArgumentParser:
@@ -80,11 +75,6 @@ def build_parser(prog: str = "cosim/run.py --envelope") -> argparse.ArgumentPars
     return p
 
 
-def _split(raw: str, what: str) -> list[str]:
-    items = [x.strip() for x in raw.split(",") if x.strip()]
-    if not items:
-        raise UsageError(f"--{what} is empty")
-    return items
 
 
 def delay_target(ssp: str) -> str:
@@ -198,8 +188,8 @@ def readme(rows: Sequence[dict[str, object]], options: dict[str, object], wall_s
 
 def plan(args: argparse.Namespace) -> tuple[dict, str, dict[str, object]]:
     """Base specs by cell, the delay target and the options; everything checked up front."""
-    scen = _split(args.scenarios, "scenarios") if args.scenarios else None
-    ctrls = _split(args.controllers, "controllers")
+    scen = split_list(args.scenarios, "scenarios") if args.scenarios else None
+    ctrls = split_list(args.controllers, "controllers")
     if args.workers is not None and args.workers < 1:
         raise UsageError(f"--workers must be >= 1, got {args.workers}")
     if args.arity < 1:
