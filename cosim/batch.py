@@ -163,14 +163,8 @@ def run_matrix(specs: Sequence[RunSpec], options: dict[str, Any], out: str | Pat
             batch["error"] = f"{type(exc).__name__}: {exc}".splitlines()[0]
         with deferred_sigint() as sig:
             if not done:
-                bo.discard()
-                if batch["state"] == "failed":
-                    print(f"{prog}: error: {batch['error']}; no run finished, {out} left "
-                          "unchanged", file=sys.stderr)
-                    return 1
-                print(f"{prog}: interrupted before any run finished; {out} left unchanged",
-                      file=sys.stderr)
-                return 130
+                return _nothing_finished(bo, prog, out, batch.get("error") if
+                                         batch["state"] == "failed" else None)
             if ctrl_c and len(done) == len(specs):  # the interrupt came after the last run
                 batch["state"] = "complete"
             order = {s.name: i for i, s in enumerate(specs)}
@@ -216,14 +210,7 @@ def run_campaign_batch(specs: Sequence[RunSpec], n: int, base_seed: int,
         where = Path(out) / "montecarlo"
         with deferred_sigint() as sig:
             if not campaign.rows:
-                bo.discard()
-                if campaign.error:
-                    print(f"{prog}: error: {campaign.error}; no run finished, {where} left "
-                          "unchanged", file=sys.stderr)
-                    return 1
-                print(f"{prog}: interrupted before any run finished; {where} left unchanged",
-                      file=sys.stderr)
-                return 130
+                return _nothing_finished(bo, prog, where, campaign.error)
             try:
                 bo.carry_over()
                 stage = bo.staging
@@ -248,3 +235,14 @@ def run_campaign_batch(specs: Sequence[RunSpec], n: int, base_seed: int,
             print(f"{head}{len(campaign.rows)} of {planned} Monte-Carlo run(s); results in {where}"
                   + (f"; {n_err} failed" if n_err else ""), file=sys.stderr)
             return status
+
+
+def _nothing_finished(bo: BatchOutput, prog: str, where: str | Path, error: str | None) -> int:
+    """No run finished: discard the staging, leave ``where`` unchanged and say why (exit 1 for an
+    error, 130 for an interrupt)."""
+    bo.discard()
+    if error:
+        print(f"{prog}: error: {error}; no run finished, {where} left unchanged", file=sys.stderr)
+        return 1
+    print(f"{prog}: interrupted before any run finished; {where} left unchanged", file=sys.stderr)
+    return 130

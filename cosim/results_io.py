@@ -10,6 +10,7 @@
 
 from __future__ import annotations
 
+import csv
 import io
 import json
 import math
@@ -62,6 +63,15 @@ def atomic_write(path: str | os.PathLike[str], data: str | bytes) -> Path:
             pass
         raise
     return path
+
+
+def csv_text(rows: Iterable[Mapping[str, Any]], columns: Sequence[str]) -> str:
+    """A table as CSV text: header ``columns``, one line per row (``\n`` line ends)."""
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=list(columns), lineterminator="\n")
+    w.writeheader()
+    w.writerows(rows)
+    return buf.getvalue()
 
 
 def timeseries_columns(result: RunResult, full: bool = False) -> list[str]:

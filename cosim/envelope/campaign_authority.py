@@ -9,7 +9,6 @@ envelope at the recorded time, and classified by :func:`cosim.envelope.authority
 from __future__ import annotations
 
 import csv
-import io
 import math
 from pathlib import Path
 from typing import Callable, Sequence
@@ -17,6 +16,7 @@ from typing import Callable, Sequence
 from cosim import api
 from cosim.envelope.authority import AUTHORITY_LIMITED, Authority, classify
 from cosim.execution import execute
+from cosim.results_io import csv_text
 from cosim.runtypes import ConfigError, RunResult
 
 AUTHORITY_COLUMNS = ("seed", "scenario", "controller", "t_unstable", "verdict",
@@ -88,11 +88,7 @@ def rerun_and_classify(rows: Sequence[dict[str, str]], *, t_end: float, ssp: str
 
 def authority_csv(rows: Sequence[dict[str, object]]) -> str:
     """``authority.csv`` text."""
-    buf = io.StringIO()
-    w = csv.DictWriter(buf, fieldnames=AUTHORITY_COLUMNS, lineterminator="\n")
-    w.writeheader()
-    w.writerows(rows)
-    return buf.getvalue()
+    return csv_text(rows, AUTHORITY_COLUMNS)
 
 
 def summary(rows: Sequence[dict[str, object]]) -> list[str]:

@@ -19,8 +19,6 @@ Exit status: 0 done, 1 a run failed (nothing written), 2 bad options (one line),
 from __future__ import annotations
 
 import argparse
-import csv
-import io
 import math
 import os
 import sys
@@ -36,6 +34,7 @@ from cosim.envelope.campaign_authority import (authority_csv, lost_rows, rerun_a
 from cosim.envelope.delay_margin import Bracket, SearchError, run_predicate, search
 from cosim.envelope.linear import linear_margins, write_linear_margins
 from cosim.output_dir import BatchOutput, OutputError
+from cosim.results_io import csv_text
 from cosim.runtypes import ENGINES, ConfigError, RunResult
 from cosim.scenarios import ScenarioError
 from cosim.ssp import SSPError
@@ -117,11 +116,7 @@ def margin_text(b: Bracket, step: float) -> str:
 
 def table_csv(rows: Sequence[dict[str, object]]) -> str:
     """``delay_margin.csv`` text."""
-    buf = io.StringIO()
-    w = csv.DictWriter(buf, fieldnames=CSV_COLUMNS, lineterminator="\n")
-    w.writeheader()
-    w.writerows(rows)
-    return buf.getvalue()
+    return csv_text(rows, CSV_COLUMNS)
 
 
 def findings(rows: Sequence[dict[str, object]], limit_s: float) -> list[str]:
