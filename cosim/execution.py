@@ -61,12 +61,18 @@ def run_one(spec: RunSpec, progress: Callable[[int], None] | None = None) -> Run
     """Run one spec with its engine; never raises (failures become ``status="error"``).
 
     With ``spec.keep_data`` false the result is reduced to its metrics here, in the worker
-    (:func:`cosim.montecarlo.reduce_result`), so no time series travels back.
+    (:func:`cosim.montecarlo.reduce_result`), so no time series travels back. With
+    ``spec.authority_test`` a lost run is first classified along its own trajectory
+    (``info["authority"]``, :func:`cosim.envelope.authority.authority_record`).
     """
     try:
         res = (direct if spec.engine == "direct" else master).run(spec, progress)
     except Exception as exc:  # a failing run must not lose the others
         res = RunResult(spec, "error", message=f"{type(exc).__name__}: {exc}")
+    if spec.authority_test and res.status == "unstable":
+        from cosim.envelope.authority import authority_record  # lazy: only lost runs pay
+
+        res.info["authority"] = authority_record(res)
     if not spec.keep_data:
         res = reduce_result(res)
     return res

@@ -18,11 +18,17 @@ end like every batch (:mod:`cosim.output_dir`, :func:`cosim.batch.run_campaign_b
 
 ``runs.csv``
     One row per finished run: ``seed,scenario,controller,V_Linf,V_L2,gamma_Linf,gamma_L2,status,
-    t_unstable,wall_time_s,message``; rewritten atomically after every result, so an interrupted
-    campaign keeps every finished row.
+    t_unstable,authority,elevator_margin_at_loss_deg,engine_margin_at_loss,
+    elevator_margin_min_10s_deg,engine_margin_min_10s,wall_time_s,message``; rewritten atomically
+    after every result, so an interrupted campaign keeps every finished row. For a lost run
+    (``unstable``) ``authority`` is the verdict of the authority test along the run's own
+    trajectory, made in the worker (:mod:`cosim.envelope.authority`: ``authority-limited``,
+    ``controller-lost``, or ``untested`` with the reason in ``message``), with the static margins
+    at the loss and their smallest values in the preceding 10 s.
 ``summary.md``
-    Per scenario and controller: runs, fraction unstable, errors, and mean, std, p5, p50, p95 of
-    each metric over the runs that stayed in the envelope. A campaign that did not finish (Ctrl-C,
+    Per scenario and controller: runs, fraction unstable, errors, how many of the lost runs are
+    authority-limited, and mean, std, p5, p50, p95 of each metric over the runs that stayed in
+    the envelope. A campaign that did not finish (Ctrl-C,
     cluster error) says so and names the seeds that ran (:func:`seed_coverage`).
 ``box_<scenario>.png``
     Box plots baseline vs augmented of the four metrics (runs that stayed in the envelope).
@@ -37,7 +43,7 @@ import io
 import json
 import math
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 
@@ -46,6 +52,7 @@ import numpy as np
 from cosim import execution
 from cosim.plots import _pyplot, _save
 from cosim.metrics import METRIC_COLUMNS, SCENARIO_ORDER, reduce_result
+from cosim.envelope.verdicts import AUTHORITY_LIMITED, RECORD_KEYS, UNTESTED
 from cosim.runtypes import RunResult, RunSpec
 from cosim.results_io import _jsonable, atomic_write, tool_versions
 from cosim.scenarios import load_scenarios
@@ -53,7 +60,8 @@ from cosim.sigdefer import deferred_sigint
 
 RUN_COLUMNS: tuple[str, ...] = (("seed", "scenario", "controller")
                                 + tuple(f"{v}_{m}" for v, m in METRIC_COLUMNS)
-                                + ("status", "t_unstable", "wall_time_s", "message"))
+                                + ("status", "t_unstable") + RECORD_KEYS
+                                + ("wall_time_s", "message"))
 UNITS = {"V": "ft/s", "gamma": "deg"}
 CONTROLLER_ORDER = ("baseline", "augmented")
 PERCENTILES = (5.0, 50.0, 95.0)
@@ -75,14 +83,15 @@ def seeds(n: int, base: int) -> list[int]:
 
 
 def expand(specs: Sequence[RunSpec], n: int, base: int) -> list[RunSpec]:
-    """Repeat every spec for the ``n`` seeds, without time series (``keep_data=False``).
+    """Repeat every spec for the ``n`` seeds, without time series (``keep_data=False``), with the
+    authority test of every lost run in the worker (``authority_test=True``).
 
     Runs are ordered seed-major, so an interrupted campaign has whole seeds of every scenario.
     """
     out = []
     for s in seeds(n, base):
         for spec in specs:
-            out.append(replace(spec, seed=s, keep_data=False,
+            out.append(replace(spec, seed=s, keep_data=False, authority_test=True,
                                label=f"{spec.scenario}_{spec.controller}_seed{s}"))
     return out
 
@@ -100,14 +109,20 @@ class RunRow:
     t_unstable: float | None
     wall_time_s: float | None
     message: str
+    #: Authority test of a lost run (:data:`cosim.envelope.verdicts.RECORD_KEYS`); empty otherwise.
+    authority: Mapping[str, str] = field(default_factory=dict)
 
     @classmethod
     def of(cls, result: RunResult) -> "RunRow":
         """Row of a (reduced or full) result."""
         m = result.info.get("metrics") or reduce_result(result).info["metrics"]
+        auth = dict(result.info.get("authority") or {})
+        message = result.message
+        if auth.get("authority") == UNTESTED:
+            message = f"{message}; authority test not made: {auth.get('authority_error', '')}"
         return cls(result.spec.seed, result.spec.scenario, result.spec.controller, dict(m),
                    result.status, result.t_unstable, result.info.get("wall_time_s"),
-                   result.message)
+                   message, auth)
 
     def key(self) -> tuple[Any, ...]:
         """Sort key: scenario, controller (baseline first), seed."""
@@ -128,8 +143,9 @@ def runs_csv(rows: Iterable[RunRow]) -> str:
     for r in sorted(rows, key=RunRow.key):
         w.writerow([r.seed, r.scenario, r.controller]
                    + [_num(r.metrics.get(f"{v}_{m}")) for v, m in METRIC_COLUMNS]
-                   + [r.status, _num(r.t_unstable, ".2f"), _num(r.wall_time_s, ".3f"),
-                      r.message])
+                   + [r.status, _num(r.t_unstable, ".2f")]
+                   + [r.authority.get(k, "") for k in RECORD_KEYS]
+                   + [_num(r.wall_time_s, ".3f"), r.message])
     return buf.getvalue()
 
 
@@ -196,7 +212,10 @@ def summary_markdown(rows: Sequence[RunRow], options: Mapping[str, Any] | None =
         frac = unst / done if done else math.nan
         out += [f"## Scenario {scen}, {ctrl}", "",
                 f"{len(group)} runs: {len(ok)} ok, {unst} unstable (fraction unstable "
-                f"{_g(frac)}), {err} errors.", "",
+                f"{_g(frac)}), {err} errors.", ""]
+        if unst:
+            out += [f"{scen} {ctrl}: {authority_sentence(group)}", ""]
+        out += [
                 "| metric | n | mean | std | p5 | p50 | p95 |", "|---|---|---|---|---|---|---|"]
         for v, m in METRIC_COLUMNS:
             st = statistics([r.metrics.get(f"{v}_{m}", math.nan) for r in ok])
@@ -205,19 +224,39 @@ def summary_markdown(rows: Sequence[RunRow], options: Mapping[str, Any] | None =
         out.append("")
     # compact overview table
     out += ["## Overview (mean over ok runs; fraction unstable)", "",
-            "| scenario | controller | runs | unstable | "
+            "| scenario | controller | runs | unstable | lost (authority-limited) | "
             + " | ".join(f"mean E_{m}({v})" for v, m in METRIC_COLUMNS) + " |",
-            "|---|---|---|---|" + "---|" * len(METRIC_COLUMNS)]
+            "|---|---|---|---|---|" + "---|" * len(METRIC_COLUMNS)]
     for (scen, ctrl), group in _groups(rows).items():
         ok = [r for r in group if r.status == "ok"]
         done = [r for r in group if r.status != "error"]
         frac = sum(r.status == "unstable" for r in done) / len(done) if done else math.nan
         means = [statistics([r.metrics.get(f"{v}_{m}", math.nan) for r in ok])["mean"]
                  for v, m in METRIC_COLUMNS]
-        out.append(f"| {scen} | {ctrl} | {len(group)} | {_g(frac)} | "
+        lost = [r for r in group if r.status == "unstable"]
+        n_auth = sum(r.authority.get("authority") == AUTHORITY_LIMITED for r in lost)
+        out.append(f"| {scen} | {ctrl} | {len(group)} | {_g(frac)} | {len(lost)} ({n_auth}) | "
                    + " | ".join(_g(x) for x in means) + " |")
     out.append("")
     return "\n".join(out)
+
+
+def authority_sentence(group: Sequence[RunRow]) -> str:
+    """"16 lost, of which N authority-limited, M controller-lost ..." for one group's lost runs,
+    with the range of the elevator's static margin at the loss (:mod:`cosim.envelope.authority`).
+    """
+    lost = [r for r in group if r.status == "unstable"]
+    counts: dict[str, int] = {}
+    for r in lost:
+        v = r.authority.get("authority") or "not tested"
+        counts[v] = counts.get(v, 0) + 1
+    n_auth = counts.pop(AUTHORITY_LIMITED, 0)
+    rest = "".join(f", {n} {v}" for v, n in sorted(counts.items()))
+    margins = [float(r.authority["elevator_margin_at_loss_deg"]) for r in lost
+               if r.authority.get("elevator_margin_at_loss_deg")]
+    tail = (f"; elevator static margin at the loss {min(margins):.2f} .. {max(margins):.2f} deg"
+            if margins else "")
+    return f"{len(lost)} lost, of which {n_auth} authority-limited{rest}{tail}."
 
 
 def seed_ranges(values: Iterable[int]) -> str:

@@ -58,6 +58,10 @@ class RunSpec:
     keep_data : bool
         ``False``: the worker reduces the result to its metrics (``info["metrics"]``) and drops the
         time series (Monte-Carlo campaigns, :mod:`cosim.montecarlo`).
+    authority_test : bool
+        ``True``: a run that leaves the envelope gets the authority test of its own trajectory in
+        the worker, before its time series is dropped (``info["authority"]``,
+        :func:`cosim.envelope.authority.authority_record`; campaigns and severity maps).
     """
 
     ssp: str
@@ -75,6 +79,7 @@ class RunSpec:
     label: str = ""
     blocks: Mapping[str, str] = field(default_factory=dict)
     keep_data: bool = True
+    authority_test: bool = False
 
     @property
     def name(self) -> str:

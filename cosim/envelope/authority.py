@@ -31,6 +31,7 @@ from typing import Mapping
 
 import numpy as np
 
+from cosim.envelope.verdicts import AUTHORITY_LIMITED, CONTROLLER_LOST, UNTESTED
 from cosim.runtypes import ConfigError, RunResult, StartValue
 from hsvl1.model import Coefficients
 from hsvl1.parameters import VEHICLE_PARAMETER_NAMES, VehicleParameters
@@ -41,8 +42,6 @@ from hsvl1.trim import TrimError, solve_trim
 STATE_SIGNALS = ("V", "h", "gamma")
 FACTOR_SIGNALS = ("eps_CL_a", "eps_CL_de", "eps_CD_a", "eps_CM_a", "eps_ce", "eps_S",
                   "eps_cbar", "eps_zT", "m_t", "Iyy_t")
-AUTHORITY_LIMITED = "authority-limited"
-CONTROLLER_LOST = "controller-lost"
 #: Window of the classification and of the margin history [s].
 DECISION_WINDOW = 1.0
 HISTORY_WINDOW = 10.0
@@ -199,3 +198,26 @@ def classify(result: RunResult, *, stride: int = 10) -> Authority:
         elevator_margin_min_10s=min(m[0] for m in margins.values()),
         engine_margin_min_10s=min(m[1] for m in margins.values()),
         margin_min_1s=min(min(margins[k]) for k in decision), samples=len(rows))
+
+
+def _fmt(x: float, digits: int) -> str:
+    return f"{x:.{digits}f}" if math.isfinite(x) else ("-inf" if x < 0 else "inf")
+
+
+def authority_record(result: RunResult) -> dict[str, str]:
+    """:func:`classify` of a lost run as plain strings
+    (:data:`cosim.envelope.verdicts.RECORD_KEYS`).
+
+    Never raises: a run the test cannot be made on (a signal not logged, no time series) gets
+    the verdict :data:`UNTESTED` and the reason under ``authority_error``, so that one bad run
+    does not lose a campaign.
+    """
+    try:
+        a = classify(result)
+    except (ConfigError, ValueError, ArithmeticError) as exc:
+        return {"authority": UNTESTED, "authority_error": " ".join(str(exc).split())}
+    return {"authority": a.verdict,
+            "elevator_margin_at_loss_deg": _fmt(math.degrees(a.elevator_margin_at_loss), 3),
+            "engine_margin_at_loss": _fmt(a.engine_margin_at_loss, 4),
+            "elevator_margin_min_10s_deg": _fmt(math.degrees(a.elevator_margin_min_10s), 3),
+            "engine_margin_min_10s": _fmt(a.engine_margin_min_10s, 4)}

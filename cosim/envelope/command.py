@@ -11,7 +11,14 @@ model (:class:`cosim.output_dir.BatchOutput`; the batch owns ``OUT/envelope/``):
 * ``OUT/envelope/delay_margin.csv``: ``scenario, controller, margin_s, searched_up_to_s, runs,
   engine`` (``margin_s`` is ``>L`` when no delay up to the limit ``L`` loses the run, ``0.00``
   when the run is lost without delay);
-* ``OUT/envelope/README.md``: the findings in words, the table, the wall time.
+* ``OUT/envelope/linear_margins.csv``: the linear margins of the sampled loop
+  (:mod:`cosim.envelope.linear`; ``--no-linear`` skips them);
+* ``OUT/envelope/severity_map.csv``, ``severity_losses.csv``, ``severity_<setting>.png``: the
+  fault-severity maps (:mod:`cosim.envelope.severity`; ``--no-maps`` skips them,
+  ``--map-seeds N`` sets the seeds per random cell);
+* ``OUT/envelope/authority.csv``: with ``--campaign RUNS_CSV``, the authority test of that
+  campaign's lost runs, re-run with data (:mod:`cosim.envelope.campaign_authority`);
+* ``OUT/envelope/README.md``: the findings in words, the tables, the wall times.
 
 Exit status: 0 done, 1 a run failed (nothing written), 2 bad options (one line), 130 Ctrl-C.
 """
@@ -31,6 +38,7 @@ from cosim import api
 from cosim import validation as check
 from cosim.envelope.campaign_authority import (authority_csv, lost_rows, rerun_and_classify,
                                                summary)
+from cosim.envelope import severity
 from cosim.envelope.delay_margin import Bracket, SearchError, run_predicate, search
 from cosim.envelope.linear import linear_margins, write_linear_margins
 from cosim.output_dir import BatchOutput, OutputError
@@ -71,6 +79,12 @@ def build_parser(prog: str = "cosim/run.py --envelope") -> argparse.ArgumentPars
     p.add_argument("--no-progress", action="store_true")
     p.add_argument("--no-linear", action="store_true",
                    help="skip the linear margins of the sampled loop (linear_margins.csv)")
+    p.add_argument("--no-maps", action="store_true",
+                   help="skip the fault-severity maps (severity_map.csv)")
+    p.add_argument("--map-seeds", type=int, default=None, metavar="N",
+                   help="seeds per cell of a random map setting (default: scenarios.toml)")
+    p.add_argument("--map-t-end", type=float, default=None, metavar="T",
+                   help="horizon of the map runs [s] (default: --t-end)")
     return p
 
 
@@ -158,9 +172,15 @@ def findings(rows: Sequence[dict[str, object]], limit_s: float) -> list[str]:
 
 
 def readme(rows: Sequence[dict[str, object]], options: dict[str, object], wall_s: float,
-           notes: Sequence[str]) -> str:
-    """``envelope/README.md`` text."""
-    md = ["# Robustness envelope: time-delay margin by simulation", "",
+           notes: Sequence[str], sections: Sequence[tuple[str, Sequence[str]]] = (),
+           total_wall_s: float | None = None) -> str:
+    """``envelope/README.md`` text: the delay margins (with ``notes`` on their search), then each
+    ``(title, [paragraph, *bullets])`` of ``sections``, then the total wall time."""
+    md = ["# Robustness envelope", "",
+          "Produced by one command, `python cosim/run.py --envelope` (`cosim/envelope/`). "
+          "Sections: time-delay margin by simulation, then "
+          + (", ".join(t.lower() for t, _ in sections) or "nothing else") + ".", "",
+          "## Time-delay margin by simulation", "",
           "Smallest transport delay of the baseline's commands (`Phi_c`, `delta_e_c`, between the "
           "baseline and the vehicle) at which the run leaves the envelope within "
           f"{options['t_end']:g} s, seed {options['seed']}, resolution {options['step']:g} s, "
@@ -168,8 +188,8 @@ def readme(rows: Sequence[dict[str, object]], options: dict[str, object], wall_s
           "(`cosim/envelope/delay_margin.py`). For every cell with a margin, the run at the "
           "margin minus one step stays and the run at the margin leaves (both were run). "
           "`0.00`: lost without delay; `>L`: no delay up to L loses the run.", "",
-          "## Findings", "", *findings(rows, float(options["limit_s"])), "",
-          "## Table", "", "| scenario | controller | margin [s] | searched up to [s] | runs | "
+          "### Findings", "", *findings(rows, float(options["limit_s"])), "",
+          "### Table", "", "| scenario | controller | margin [s] | searched up to [s] | runs | "
           "engine |", "|---|---|---|---|---|---|"]
     md += [f"| {r['scenario']} | {r['controller']} | {r['margin_s']} | "
            f"{r['searched_up_to_s']} | {r['runs']} | {r['engine']} |" for r in rows]
@@ -178,6 +198,13 @@ def readme(rows: Sequence[dict[str, object]], options: dict[str, object], wall_s
            f"{options['total_runs']} runs on {options['workers']} worker(s) in {wall_s:.0f} s "
            f"wall time ({os.cpu_count()} cores)."]
     md += [f"- {n}" for n in notes]
+    for title, (para, *bullets) in sections:
+        md += ["", f"## {title}", "", para]
+        if bullets:
+            md += ["", *[f"- {b}" for b in bullets]]
+    if total_wall_s is not None:
+        md += ["", f"Whole regeneration: {total_wall_s:.0f} s wall time on {os.cpu_count()} "
+               f"core(s), {options['workers']} worker(s)."]
     return "\n".join(md) + "\n"
 
 
@@ -209,6 +236,12 @@ def plan(args: argparse.Namespace) -> tuple[dict, str, dict[str, object]]:
                          f"{step} s")
     if args.campaign:
         options["campaign"] = _campaign_setup(args.campaign)
+    if not args.no_maps:
+        map_ssp = api.default_ssp() if args.ssp is None else Path(ssp)
+        defn = severity.with_seeds(severity.load_definition(), args.map_seeds)
+        cells = severity.plan_map(defn, ctrls, t_end=args.map_t_end or args.t_end,
+                                  seed=args.seed, ssp=map_ssp, engine=args.engine)
+        options["maps"] = {"definition": defn, "plan": cells, "ssp": str(map_ssp)}
     options.update(limit=limit, limit_s=limit * step, target=target, arity=args.arity,
                    workers=args.workers or os.cpu_count() or 1)
     return {(s.scenario, s.controller): s for s in specs}, target, options
@@ -240,7 +273,9 @@ def main(argv: Sequence[str] | None = None, prog: str = "cosim/run.py --envelope
         return 2
     try:
         with BatchOutput(args.out, ENVELOPE_OWNED, protect=[api.REPO_ROOT]) as bo:
+            t_all = time.perf_counter()
             rows, notes, wall, n_runs = _search(bases, target, options, args)
+            sections: list[tuple[str, list[str]]] = []
             options["total_runs"] = n_runs
             where = bo.staging / "envelope"
             where.mkdir(parents=True, exist_ok=True)
@@ -248,7 +283,7 @@ def main(argv: Sequence[str] | None = None, prog: str = "cosim/run.py --envelope
             if not args.no_linear:  # issue 13 part 2, beside the simulated margins
                 lin = linear_margins()
                 write_linear_margins(bo.staging, lin)
-                notes = [*notes, *linear_notes(lin)]
+                sections.append(("Linear margins", linear_notes(lin)))
             if "campaign" in options:
                 camp = options["campaign"]
                 t1 = time.perf_counter()
@@ -256,9 +291,15 @@ def main(argv: Sequence[str] | None = None, prog: str = "cosim/run.py --envelope
                                           engine=args.engine, workers=args.workers,
                                           scheduler=args.scheduler)
                 (where / "authority.csv").write_text(authority_csv(auth))
-                notes = [*notes, *_authority_notes(auth, camp, time.perf_counter() - t1,
-                                                   args.engine)]
-            (where / "README.md").write_text(readme(rows, options, wall, notes))
+                sections.append(("Authority test of a campaign's lost runs",
+                                 _authority_notes(auth, camp, time.perf_counter() - t1,
+                                                  args.engine)))
+            map_errors = 0
+            if "maps" in options:
+                map_notes, map_errors = _maps(options["maps"], where, args)
+                sections.append(("Fault-severity maps", map_notes))
+            (where / "README.md").write_text(readme(rows, options, wall, notes, sections,
+                                                    time.perf_counter() - t_all))
             bo.carry_over()
             bo.commit()
     except ConfigError as exc:  # a campaign re-run that does not reproduce
@@ -274,7 +315,42 @@ def main(argv: Sequence[str] | None = None, prog: str = "cosim/run.py --envelope
         print(f"{prog}: interrupted; nothing written", file=sys.stderr)
         return 130
     print(f"{prog}: {n_runs} runs; results in {Path(args.out) / 'envelope'}", file=sys.stderr)
+    if map_errors:
+        print(f"{prog}: error: {map_errors} severity-map run(s) failed (listed in "
+              f"{Path(args.out) / 'envelope' / 'README.md'})", file=sys.stderr)
+        return 1
     return 0
+
+
+def _maps(maps: dict[str, object], where: Path, args: argparse.Namespace
+          ) -> tuple[list[str], int]:
+    """Run the severity maps; write their tables and figures into ``where``; README notes and
+    the number of failed runs (written too: nothing computed is lost)."""
+    from cosim.execution import execute
+
+    defn = maps["definition"]
+    plan_ = maps["plan"]
+    t0 = time.perf_counter()
+    results = execute([s for _, s in plan_], workers=args.workers, scheduler=args.scheduler,
+                      progress=not args.no_progress)
+    wall = time.perf_counter() - t0
+    rows, losses = severity.aggregate(defn, [c for c, _ in plan_], results)
+    (where / "severity_map.csv").write_text(severity.map_csv(defn, rows))
+    (where / "severity_losses.csv").write_text(severity.losses_csv(defn, losses))
+    figures = severity.plot_maps(defn, rows, where)
+    failed = [r for r in results if r.status == "error"]
+    t_end = plan_[0][1].t_end if plan_ else 0.0
+    notes = [f"Fault-severity maps (`severity_map.csv`, one line per lost run in "
+             f"`severity_losses.csv`, figures {', '.join(f'`{p.name}`' for p in figures)}; "
+             f"`cosim/envelope/severity.py`, grid in `[severity_map]` of `cosim/scenarios.toml`): "
+             f"{len(results)} runs of {t_end:g} s ({args.engine} engine, system "
+             f"`{maps['ssp']}`) in {wall:.0f} s on {args.workers or os.cpu_count()} worker(s); "
+             f"{defn.seeds} seeds per cell of a random setting. Fraction in the envelope of the "
+             "runs that finished; medians of E_Linf over the runs that stayed; every lost run got "
+             "the authority test along its own trajectory.",
+             *[x[2:] for x in severity.findings(defn, rows, losses)]]
+    notes += [f"FAILED map run {r.spec.name}: {r.message}" for r in failed]
+    return notes, len(failed)
 
 
 def _authority_notes(auth: Sequence[dict[str, object]], camp: dict[str, object], wall: float,

@@ -19,7 +19,8 @@ LIMIT = 0.12
 
 def test_margin_minus_one_step_stays_and_margin_leaves(build_dir, tmp_path, capsys):
     out = tmp_path / "out"
-    status = command.main(["--envelope", "--no-linear", "--scenarios", "I,III", "--controllers",
+    status = command.main(["--envelope", "--no-linear", "--no-maps", "--scenarios", "I,III",
+                           "--controllers",
                            "augmented",
                            "--t-end", str(T_END), "--delay-limit", str(LIMIT), "--workers", "2",
                            "--no-progress", "--out", str(out),
@@ -41,4 +42,4 @@ def test_margin_minus_one_step_stays_and_margin_leaves(build_dir, tmp_path, caps
     results = execute(checks, workers=2, progress=False)
     assert [r.status for r in results] == ["ok", "unstable"] * len(margins)
     readme = (out / "envelope" / "README.md").read_text()
-    assert "## Findings" in readme and "ref. [37]" in readme and "wall time" in readme
+    assert "### Findings" in readme and "ref. [37]" in readme and "wall time" in readme

@@ -1,0 +1,44 @@
+"""The authority test inside a Monte-Carlo campaign (issue 13, part 4): every lost run of
+``runs.csv`` carries its verdict and margins, made in the worker along the run's own trajectory;
+the summary counts them; a run the test cannot be made on says why instead of failing."""
+
+from __future__ import annotations
+
+from cosim import api
+from cosim import montecarlo as mc
+from cosim.envelope.authority import authority_record
+from cosim.envelope.campaign_authority import rerun_and_classify
+from cosim.envelope.verdicts import RECORD_KEYS, UNTESTED
+from cosim.runtypes import RunResult, RunSpec
+
+
+def test_campaign_rows_carry_the_verdict_of_the_rerun(build_dir, tmp_path):
+    ssp = build_dir / "HypersonicL1.ssp"
+    specs, options = api.plan(["VI"], ["baseline"], t_end=205.0, seed=1, ssp=ssp,
+                              engine="direct", monte_carlo=2)
+    status, camp = mc.run_campaign(specs, 2, 1, tmp_path, options, workers=2, plots=False,
+                                   progress=False)
+    assert status == 0
+    rows = mc.read_runs_csv(tmp_path / "montecarlo" / "runs.csv")
+    assert [r["status"] for r in rows] == ["unstable", "unstable"]  # VI baseline: lost at ~202 s
+    assert all(r[k] for r in rows for k in RECORD_KEYS)
+    again = rerun_and_classify(rows, t_end=205.0, ssp=ssp, engine="direct", workers=2)
+    assert [r["authority"] for r in rows] == [a["verdict"] for a in again]
+    assert [r["elevator_margin_at_loss_deg"] for r in rows] == \
+        [a["elevator_margin_at_loss_deg"] for a in again]
+    text = (tmp_path / "montecarlo" / "summary.md").read_text()
+    n_auth = sum(r["authority"] == "authority-limited" for r in rows)
+    assert f"VI baseline: 2 lost, of which {n_auth} authority-limited" in text
+    assert "lost (authority-limited)" in text
+
+
+def test_a_run_without_the_signals_is_untested_with_the_reason():
+    spec = RunSpec(ssp="x.ssp", scenario="VI", controller="augmented")
+    res = RunResult(spec, "unstable", t_unstable=1.0)  # no time series
+    rec = authority_record(res)
+    assert rec["authority"] == UNTESTED and "no time series" in rec["authority_error"]
+    res.info["authority"] = rec
+    res.info["metrics"] = {}
+    row = mc.RunRow.of(res)
+    assert "authority test not made: " in row.message and "no time series" in row.message
+    assert mc.authority_sentence([row]) == "1 lost, of which 0 authority-limited, 1 untested."
