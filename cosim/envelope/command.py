@@ -108,19 +108,47 @@ def delay_target(ssp: str) -> str:
     return f"{found[0]}.delay"
 
 
-def linear_notes(lin: Sequence[dict[str, object]]) -> list[str]:
+def linear_notes(lin: Sequence[dict[str, object]],
+                 gain_factor: tuple[str, float, str] | None = None) -> list[str]:
     """README notes comparing the linear loop's delay onset of both controllers per condition
-    (``linear_margins.csv``, :mod:`cosim.envelope.linear`)."""
+    (``linear_margins.csv``, :mod:`cosim.envelope.linear`).
+
+    ``gain_factor = (loop, factor, what)``: also say, per condition and controller, whether a
+    gain reduction of that broken loop to ``factor`` (e.g. the elevator effectiveness of scenario
+    V) lies inside its lower gain margin (``gain_margin_lower_dB < 20 log10 factor``).
+    """
     by = {(str(r["condition"]), str(r["controller"])): r for r in lin}
-    parts = [f"{cond}: baseline {float(by[cond, 'baseline']['delay_both_s']):.2f} s, augmented "
-             f"{float(by[cond, 'augmented']['delay_both_s']):.2f} s"
-             for cond in dict.fromkeys(c for c, _ in by)
-             if (cond, "baseline") in by and (cond, "augmented") in by]
-    return ["Linear margins (`linear_margins.csv`: the complete sampled loop linearized about "
-            "trim, one loop broken at a time at the plant input, python-control). Smallest delay "
-            "on both commands that makes the linear loop unstable: " + "; ".join(parts) + ". A "
-            "linear onset first shows in simulation as a growing oscillation, which can stay "
-            "inside the envelope for a step or more of delay beyond it."]
+    conds = list(dict.fromkeys(c for c, _ in by))
+    ctrls = list(dict.fromkeys(k for _, k in by))
+    parts = [f"{cond}: " + ", ".join(f"{ctrl} {float(by[cond, ctrl]['delay_both_s']):.2f} s"
+                                     for ctrl in ctrls if (cond, ctrl) in by)
+             for cond in conds]
+    out = ["Linear margins (`linear_margins.csv`: the complete sampled loop linearized about "
+           "trim, one loop broken at a time at the plant input, python-control). Smallest delay "
+           "on both commands that makes the linear loop unstable: " + "; ".join(parts) + ". A "
+           "linear onset first shows in simulation as a growing oscillation, which can stay "
+           "inside the envelope for a step or more of delay beyond it."]
+    if gain_factor is not None:
+        loop, factor, what = gain_factor
+        db = 20.0 * math.log10(factor)
+        rows = {(str(r["condition"]), str(r["controller"])): r for r in lin
+                if str(r["loop"]) == loop}
+        for cond in conds:
+            verdicts = []
+            for ctrl in ctrls:
+                r = rows.get((cond, ctrl))
+                if r is None:
+                    continue
+                low = float(str(r["gain_margin_lower_dB"]))
+                ok = not (low > db)  # -inf: no lower limit
+                verdicts.append(f"{ctrl} lower gain margin {low:.1f} dB: "
+                                + ("inside" if ok else "OUTSIDE"))
+            out.append(f"{cond}: a gain factor {factor:g} ({db:.1f} dB) on the {loop} loop "
+                       f"({what}) is " + "; ".join(verdicts) + ".")
+        out.append("The linearization is about the full-effectiveness trim: it says whether "
+                   "the loop tolerates the lost gain, not whether the actuator's remaining "
+                   "range can hold the trim (the authority test and the maps answer that).")
+    return out
 
 
 def margin_text(b: Bracket, step: float) -> str:
@@ -283,7 +311,10 @@ def main(argv: Sequence[str] | None = None, prog: str = "cosim/run.py --envelope
             if not args.no_linear:  # issue 13 part 2, beside the simulated margins
                 lin = linear_margins()
                 write_linear_margins(bo.staging, lin)
-                sections.append(("Linear margins", linear_notes(lin)))
+                row_value, _ = severity.mark_cell(severity.load_definition())
+                sections.append(("Linear margins", linear_notes(
+                    lin, ("delta_e", row_value, "elevator effectiveness of scenario "
+                                                f"{severity.load_definition().mark}"))))
             if "campaign" in options:
                 camp = options["campaign"]
                 t1 = time.perf_counter()

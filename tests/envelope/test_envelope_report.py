@@ -80,4 +80,21 @@ def test_linear_notes_name_both_controllers_per_condition():
             {"condition": "nominal", "controller": "augmented", "delay_both_s": 0.03},
             {"condition": "only-one", "controller": "baseline", "delay_both_s": 0.1}]
     (note,) = linear_notes(rows)
-    assert "nominal: baseline 0.21 s, augmented 0.03 s" in note and "only-one" not in note
+    assert "nominal: baseline 0.21 s, augmented 0.03 s" in note
+    assert "only-one: baseline 0.10 s" in note
+
+
+def test_linear_notes_gain_factor_against_the_lower_gain_margin():
+    from cosim.envelope.command import linear_notes
+
+    rows = [{"condition": "c", "controller": "baseline", "loop": "delta_e", "delay_both_s": 0.2,
+             "gain_margin_lower_dB": -3.2},
+            {"condition": "c", "controller": "augmented", "loop": "delta_e",
+             "delay_both_s": 0.03, "gain_margin_lower_dB": -9.3},
+            {"condition": "c", "controller": "augmented", "loop": "Phi", "delay_both_s": 0.03,
+             "gain_margin_lower_dB": float("-inf")}]
+    _, line, caveat = linear_notes(rows, ("delta_e", 0.5, "elevator"))
+    assert "gain factor 0.5 (-6.0 dB) on the delta_e loop" in line
+    assert "baseline lower gain margin -3.2 dB: OUTSIDE" in line
+    assert "augmented lower gain margin -9.3 dB: inside" in line
+    assert "full-effectiveness trim" in caveat
