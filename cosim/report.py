@@ -247,9 +247,9 @@ def write_report(out: str | os.PathLike[str]) -> Path:
         L += ["#" + ln if ln.startswith("## ") else ln for ln in body if not ln.startswith("# ")]
     if (out / "envelope" / "README.md").exists():
         L += ["", "## Robustness envelope (beyond the paper)", "",
-              "Time-delay margins by simulation and of the linearized sampled loop, and the "
-              "authority test of the campaign's lost runs (`cosim/run.py --envelope`): see "
-              "`envelope/README.md`."]
+              "Time-delay margins by simulation and of the linearized sampled loop, "
+              "fault-severity maps, and the authority test of every lost run "
+              "(`cosim/run.py --envelope`): see `envelope/README.md`."]
     if (out / "performance.md").exists():
         L += ["", "## Performance", "", "Measured by `make bench`: see `performance.md`."]
     L += ["", "## Files", "",
