@@ -26,6 +26,7 @@ import signal
 import sys
 import threading
 import uuid
+import warnings
 from pathlib import Path
 from typing import Callable, Sequence
 
@@ -179,8 +180,12 @@ def execute(specs: Sequence[RunSpec], *, workers: int | None = None,
         # Workers log at CRITICAL only: under load, a worker closing with the cluster can log
         # "Failed to communicate with scheduler during heartbeat" with a traceback after the
         # batch's results are in; a real failure reaches the master through its future.
-        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                               dashboard_address=None, silence_logs=logging.CRITICAL)
+        # The scheduler always opens an HTTP server (8787 by default, even without a dashboard)
+        # and warns when another cluster holds that port; it then takes a free one, harmlessly.
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message=r"Port \d+ is already in use")
+            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                   dashboard_address=None, silence_logs=logging.CRITICAL)
         client = Client(cluster)
     else:
         client = Client(scheduler, timeout="10s")

@@ -145,3 +145,30 @@ def test_workers_without_the_project_give_a_clean_error_per_run(tmp_path: Path):
     for run in ("I_baseline", "I_augmented"):
         hits = [ln for ln in lines if ln.startswith(f"{run}: error")]
         assert hits and "cannot import 'cosim'" in hits[0], proc.stderr[-3000:]
+
+
+def test_a_local_cluster_beside_another_one_starts_without_warning(real_ssp):
+    """Two batches at once (or any program on port 8787): the second cluster's scheduler takes
+    another port; the user sees no 'Perhaps you already have a cluster running?' warning."""
+    import socket
+    import warnings
+
+    from cosim import api
+    from cosim.execution import execute
+
+    holder = socket.socket()
+    try:
+        holder.bind(("", 8787))
+        holder.listen()
+    except OSError:  # someone else holds it: the condition under test holds anyway
+        pass
+    specs, _ = api.plan(["I"], ["baseline", "augmented"], t_end=0.02, ssp=real_ssp,
+                        engine="direct")
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            results = execute(specs, workers=2, progress=False)
+    finally:
+        holder.close()
+    assert [r.status for r in results] == ["ok", "ok"]
+    assert not [w for w in caught if "already in use" in str(w.message)]
