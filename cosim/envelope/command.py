@@ -36,6 +36,7 @@ from typing import Sequence
 from cosim.cli_args import OneLineParser, UsageError, split_list
 from cosim import api
 from cosim import validation as check
+from cosim.envelope.verdicts import AUTHORITY_LIMITED
 from cosim.envelope.campaign_authority import (authority_csv, lost_rows, rerun_and_classify,
                                                summary)
 from cosim.envelope import severity
@@ -393,7 +394,33 @@ def _authority_notes(auth: Sequence[dict[str, object]], camp: dict[str, object],
             "effective actuator limits at any sample of the second before the loss, "
             "controller-lost otherwise. The vehicle's own diverging state in that second can "
             "pass through trimmable conditions; the 10-s and last-second minima say whether the "
-            "trim need left the limits on the way.", *[x[2:] for x in summary(auth)]]
+            "trim need left the limits on the way.", *[x[2:] for x in summary(auth)],
+            *_campaign_agreement(auth, camp)]
+
+
+def _campaign_agreement(auth: Sequence[dict[str, object]], camp: dict[str, object]
+                        ) -> list[str]:
+    """Whether the campaign's own verdicts (made in its workers, ``runs.csv``) agree with the
+    re-runs', and what the counts say against ``design.md`` section 5."""
+    own = {(r["seed"], r["scenario"], r["controller"]): r.get("authority", "")
+           for r in camp["rows"]}
+    out = []
+    if any(own.values()):
+        differ = [k for k in own for a in auth
+                  if (a["seed"], a["scenario"], a["controller"]) == k
+                  and own[k] != a["verdict"]]
+        out.append(f"The campaign's own verdicts (`authority` of `runs.csv`, made in its "
+                   f"workers) agree with the re-runs' in {len(auth) - len(differ)} of "
+                   f"{len(auth)} lost run(s)"
+                   + (f"; they differ for {differ}." if differ else "."))
+    n_auth = sum(a["verdict"] == AUTHORITY_LIMITED for a in auth)
+    out.append(f"`design.md` section 5 reads the losses after the elevator fault as candidates "
+               f"for the controllability limit of the faulty vehicle; the test finds "
+               f"{n_auth} of {len(auth)} authority-limited"
+               + (": for the others a trim within the remaining actuator range existed in the "
+                  "second before the loss, so the loss is the controller's." if n_auth < len(auth)
+                  else "."))
+    return out
 
 
 def _search(bases: dict, target: str, options: dict[str, object], args: argparse.Namespace

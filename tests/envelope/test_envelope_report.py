@@ -98,3 +98,22 @@ def test_linear_notes_gain_factor_against_the_lower_gain_margin():
     assert "baseline lower gain margin -3.2 dB: OUTSIDE" in line
     assert "augmented lower gain margin -9.3 dB: inside" in line
     assert "full-effectiveness trim" in caveat
+
+
+def test_campaign_agreement_counts_differences_and_answers_design_md():
+    from cosim.envelope.command import _campaign_agreement
+
+    camp = {"rows": [{"seed": "1", "scenario": "VI", "controller": "augmented",
+                      "authority": "controller-lost"},
+                     {"seed": "2", "scenario": "VI", "controller": "augmented",
+                      "authority": "controller-lost"}]}
+    auth = [{"seed": "1", "scenario": "VI", "controller": "augmented",
+             "verdict": "controller-lost"},
+            {"seed": "2", "scenario": "VI", "controller": "augmented",
+             "verdict": "authority-limited"}]
+    agree, design = _campaign_agreement(auth, camp)
+    assert "agree with the re-runs' in 1 of 2" in agree and "('2', 'VI', 'augmented')" in agree
+    assert "finds 1 of 2 authority-limited" in design and "controller's" in design
+    (design_only,) = _campaign_agreement(auth, {"rows": [{"seed": "1", "scenario": "VI",
+                                                          "controller": "augmented"}]})
+    assert design_only.startswith("`design.md` section 5")
