@@ -83,18 +83,52 @@ def timeseries_columns(result: RunResult, full: bool = False) -> list[str]:
     return cols
 
 
+def format_rows(table: np.ndarray, formats: Sequence[str], delimiter: str = ",") -> str:
+    """The rows of a 2-D float table as text, one line per row (``\n`` line ends).
+
+    Byte for byte what ``numpy.savetxt(buf, table, fmt=formats, delimiter=delimiter)`` writes,
+    made in one ``%`` operation on one format string for the whole table (``printf``-style
+    formatting of every value, as ``savetxt`` does row by row; ``tests/cosim/test_results_io.py``
+    checks the identity on negative zero, tiny, huge, non-finite and integral values).
+
+    Parameters
+    ----------
+    table : numpy.ndarray
+        Shape ``(rows, len(formats))``.
+    formats : sequence of str
+        One ``%``-format per column, e.g. ``"%.12g"``.
+    delimiter : str
+        Between the values of a row.
+
+    Raises
+    ------
+    ValueError
+        If ``table`` is not 2-D with one column per format.
+    """
+    table = np.asarray(table, dtype=float)
+    if table.ndim != 2 or table.shape[1] != len(formats):
+        raise ValueError(f"format_rows: a table of {len(formats)} column(s) expected, got shape "
+                         f"{table.shape}")
+    if table.shape[0] == 0:
+        return ""
+    line = delimiter.join(formats) + "\n"
+    return (line * table.shape[0]) % tuple(table.ravel().tolist())
+
+
 def timeseries_csv(result: RunResult, full: bool = False) -> str:
-    """Time-series CSV text of a run (quoted header; values with 12 significant digits)."""
+    """Time-series CSV text of a run (quoted header; values with 12 significant digits, the time
+    with 10), written by :func:`format_rows` straight from the run's logged array."""
     cols = timeseries_columns(result, full)
     idx = [result.names.index(c) for c in cols]
-    table = np.column_stack([result.time] + [result.data[:, i] for i in idx]) \
-        if result.data.size else np.zeros((0, len(cols) + 1))
-    table = table + 0.0  # no "-0" in the file
-    buf = io.StringIO()
-    buf.write(",".join(f'"{c}"' for c in ["time"] + cols) + "\n")
-    fmt = ["%.10g"] + ["%.12g"] * len(cols)
-    np.savetxt(buf, table, fmt=fmt, delimiter=",")
-    return buf.getvalue()
+    if result.data.size:
+        table = np.empty((result.data.shape[0], len(cols) + 1))
+        table[:, 0] = result.time
+        table[:, 1:] = result.data[:, idx]
+        table += 0.0  # no "-0" in the file
+    else:
+        table = np.zeros((0, len(cols) + 1))
+    header = ",".join(f'"{c}"' for c in ["time"] + cols) + "\n"
+    return header + format_rows(table, ["%.10g"] + ["%.12g"] * len(cols))
 
 
 def has_timeseries(result: RunResult) -> bool:

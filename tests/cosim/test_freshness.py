@@ -46,7 +46,8 @@ def test_metrics_recomputed_from_committed_timeseries():
 
 @pytest.mark.slow
 def test_fresh_scenario_I_reproduces_committed_metrics(real_ssp, run_cli, tmp_path):
-    """A fresh full-length run of scenario I gives the committed metrics to 1e-9 relative."""
+    """A fresh full-length run of scenario I gives the committed metrics to 1e-9 relative and
+    the committed time-series files byte for byte."""
     proc = run_cli("--scenarios", "I", "--out", str(tmp_path), "--no-plots", "--workers", "2",
                    timeout=600)
     assert proc.returncode == 0, proc.stderr[-2000:]
@@ -58,6 +59,11 @@ def test_fresh_scenario_I_reproduces_committed_metrics(real_ssp, run_cli, tmp_pa
         assert fresh[k]["status"] == committed[k]["status"], k
         a, b = fresh[k]["value"], committed[k]["value"]
         assert math.isclose(a, b, rel_tol=1e-9, abs_tol=1e-12), (k, a, b)
+    # the time series are written from the logged arrays by results_io.format_rows: the files
+    # are the committed ones byte for byte (issue 14)
+    for name in ("I_baseline.csv", "I_augmented.csv"):
+        assert (tmp_path / "timeseries" / name).read_bytes() == \
+            (RESULTS / "timeseries" / name).read_bytes(), f"timeseries/{name} differs"
 
 
 def test_committed_design_report_is_what_the_code_computes():
