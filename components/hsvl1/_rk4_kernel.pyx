@@ -14,8 +14,15 @@ changes a result:
   same exceptions (``OverflowError`` on overflow, ``ValueError`` for ``sin(inf)``), as does
   division by zero (``ZeroDivisionError``, Cython's ``cdivision=False``).
 
+The time-varying scenario processes (issue 14) have a compiled twin as well: :class:`Processes`
+evaluates :meth:`hsvl1.scenario_processes.ScenarioProcesses.apply` followed by
+:func:`hsvl1.model._scaled_terms` at each stage time, in the same operations and order, on the
+same samples (read from the process's own lazily drawn sequence, which it extends through the same
+Python call when a stage needs a sample not drawn yet), so :func:`rk4_hold_processes` needs no
+Python callback per stage and gives the result of :func:`rk4_hold` with ``apply`` bit for bit.
+
 ``tests/core/test_rk4_kernel.py`` checks the identity on random states, with and without
-time-varying coefficients, and the exceptions.
+time-varying coefficients (callback and compiled processes), and the exceptions.
 """
 
 from libc.math cimport exp, sin, cos, pow, fabs, floor, isinf, isfinite, isnan
@@ -140,10 +147,126 @@ cdef inline int _stage(const Constants* k, const double* xs, const double* slope
     return _f(k, st, out)
 
 
+cdef class Processes:
+    """Compiled twin of ``ScenarioProcesses.apply`` + ``model._scaled_terms`` (issue 14).
+
+    Parameters
+    ----------
+    processes : hsvl1.scenario_processes.ScenarioProcesses
+        The vehicle's processes (settings, geometry factors, the aerodynamic sample sequence).
+    nominal : hsvl1.parameters.VehicleParameters
+        The nominal coefficients the factors multiply (``Coefficients.scale``).
+    """
+
+    cdef bint aero, param
+    cdef double corr, frac, T_sim, g_S, g_cbar, g_zT
+    cdef double n_CL_a, n_CL_de, n_CD_a, n_CM_a, n_ce, n_m, n_Iyy, n_S, n_cbar, n_zT
+    cdef object seq
+    cdef double[:, ::1] samples
+    cdef Py_ssize_t n_samples
+
+    def __init__(self, object processes, object nominal):
+        s = processes.settings
+        self.aero = bool(s.aero_uncertainty)
+        self.param = bool(s.parametric_variation)
+        self.corr = s.aero_corr_time
+        self.frac = s.mass_loss_fraction
+        self.T_sim = s.T_sim
+        self.g_S, self.g_cbar, self.g_zT = processes.geometry_factors
+        self.n_CL_a, self.n_CL_de, self.n_CD_a = nominal.CL_a, nominal.CL_de, nominal.CD_a
+        self.n_CM_a, self.n_ce, self.n_m, self.n_Iyy = (nominal.CM_a, nominal.ce, nominal.m,
+                                                        nominal.Iyy)
+        self.n_S, self.n_cbar, self.n_zT = nominal.S, nominal.cbar, nominal.zT
+        self.seq = processes.aero_sequence
+        self.n_samples = 0
+
+    cdef int _fetch(self) except -1:
+        """(Re-)read the drawn samples of the sequence (a ``(n, 5)`` float64 array)."""
+        self.samples = self.seq.array
+        self.n_samples = self.samples.shape[0]
+        return 0
+
+    cdef int _sample(self, Py_ssize_t j) except -1:
+        """Make sure samples ``j`` and ``j + 1`` are drawn (the reference reads both)."""
+        if j + 1 >= self.n_samples:
+            self.seq[j]          # the reference's reads, in its order: draws as it would
+            self.seq[j + 1]
+            self._fetch()
+        return 0
+
+    cdef int _factors(self, double tau, double* e) except -1:
+        """``e[0:5]`` = ``ScenarioProcesses.aero_factors(tau)`` (aerodynamic uncertainty on)."""
+        cdef double u, w
+        cdef Py_ssize_t j, i
+        u = (0.0 if 0.0 > tau else tau) / self.corr     # max(t, 0.0) / aero_corr_time
+        if isnan(u):
+            raise ValueError("cannot convert float NaN to integer")
+        if isinf(u):
+            raise OverflowError("cannot convert float infinity to integer")
+        j = <Py_ssize_t>floor(u)
+        w = u - <double>j
+        self._sample(j)
+        for i in range(5):
+            e[i] = self.samples[j, i] + w * (self.samples[j + 1, i] - self.samples[j, i])
+        return 0
+
+    def aero_factors(self, double t):
+        """:meth:`hsvl1.scenario_processes.ScenarioProcesses.aero_factors` (same tuple)."""
+        cdef double e[5]
+        if not self.aero:
+            return (1.0, 1.0, 1.0, 1.0, 1.0)
+        self._fetch()
+        self._factors(t, e)
+        return (e[0], e[1], e[2], e[3], e[4])
+
+    cdef int load(self, Constants* k, double tau, double p11, double p22, double p12) except -1:
+        """``k``'s rescaled coefficients at stage time ``tau`` (``apply`` + ``_scaled_terms``)."""
+        cdef double mi, Iyy, k1, k2, k12
+        cdef double e[5]
+        if self.aero:                                       # ScenarioProcesses.aero_factors
+            self._factors(tau, e)
+        else:
+            e[0] = e[1] = e[2] = e[3] = e[4] = 1.0
+        mi = (1.0 - self.frac * tau / self.T_sim) if self.param else 1.0  # mass_inertia_factor
+        k.CL_a = e[0] * self.n_CL_a                         # Coefficients.scale
+        k.CL_de = e[1] * self.n_CL_de
+        k.CD_a = e[2] * self.n_CD_a
+        k.CM_a = e[3] * self.n_CM_a
+        k.ce = e[4] * self.n_ce
+        k.m = mi * self.n_m
+        Iyy = mi * self.n_Iyy
+        k.Iyy = Iyy
+        k.S = self.g_S * self.n_S
+        k.cbar = self.g_cbar * self.n_cbar
+        k.zT = self.g_zT * self.n_zT
+        k1 = 1.0 + p11 / Iyy                                # model._scaled_terms, eq. 1
+        k2 = 1.0 + p22 / Iyy
+        k12 = p12 / Iyy
+        k.k1, k.k2, k.k12 = k1, k2, k12
+        k.det = k1 * k2 - k12 * k12
+        return 0
+
+
 def rk4_hold(list x, double Phi_in, double delta_e_in, object c, double t, double h,
              int substeps, object apply, object scaled_terms):
     """Compiled :func:`hsvl1.model.rk4_hold_python` (same arguments, plus ``scaled_terms``,
     which is :func:`hsvl1.model._scaled_terms`, passed in so that it has one definition)."""
+    return _integrate(x, Phi_in, delta_e_in, c, t, h, substeps, apply, scaled_terms, None)
+
+
+def rk4_hold_processes(list x, double Phi_in, double delta_e_in, object c, double t, double h,
+                       int substeps, Processes processes, object scaled_terms):
+    """:func:`rk4_hold` with ``apply = processes'`` Python twin, the coefficients of every stage
+    computed by ``processes`` in C (no callback; ``c`` is only read, not rescaled)."""
+    if processes is None:
+        raise TypeError("rk4_hold_processes needs a Processes instance")
+    return _integrate(x, Phi_in, delta_e_in, c, t, h, substeps, None, scaled_terms, processes)
+
+
+cdef list _integrate(list x, double Phi_in, double delta_e_in, object c, double t, double h,
+                     int substeps, object apply, object scaled_terms, Processes proc):
+    """The RK4 of :func:`hsvl1.model.rk4_hold_python`; the stage coefficients from ``apply``
+    (callback), ``proc`` (compiled processes) or neither (constant)."""
     cdef Constants k
     cdef double xs[12]
     cdef double st[12]
@@ -154,6 +277,7 @@ def rk4_hold(list x, double Phi_in, double delta_e_in, object c, double t, doubl
     cdef double dt, half, sixth, ts, p11, p22, p12, we
     cdef int i, j
     cdef bint varying = apply is not None
+    cdef bint compiled = proc is not None
     k.rho0, k.h0, k.hs, k.g = c.rho0, c.h0, c.hs, c.g
     k.CL_0, k.CD_a2, k.CD_de2, k.CD_de, k.CD_0 = c.CL_0, c.CD_a2, c.CD_de2, c.CD_de, c.CD_0
     k.CM_a2, k.CM_0 = c.CM_a2, c.CM_0
@@ -175,7 +299,10 @@ def rk4_hold(list x, double Phi_in, double delta_e_in, object c, double t, doubl
     k.we2_in = we * we * Phi_in
     k.tau_e = c.tau_e
     k.delta_e_in = delta_e_in
-    _load_scaled(&k, scaled_terms(c, p11, p22, p12))
+    if compiled:
+        proc._fetch()
+    else:
+        _load_scaled(&k, scaled_terms(c, p11, p22, p12))
     if len(x) != 12:
         raise ValueError(f"state must have 12 entries, got {len(x)}")
     for j in range(12):
@@ -185,16 +312,24 @@ def rk4_hold(list x, double Phi_in, double delta_e_in, object c, double t, doubl
     sixth = dt / 6.0
     for i in range(substeps):
         ts = t + i * dt
-        if varying:
+        if compiled:
+            proc.load(&k, ts, p11, p22, p12)
+        elif varying:
             _rescale(&k, c, apply, scaled_terms, ts, p11, p22, p12)
         _f(&k, xs, a)
-        if varying:
+        if compiled:
+            proc.load(&k, ts + half, p11, p22, p12)
+        elif varying:
             _rescale(&k, c, apply, scaled_terms, ts + half, p11, p22, p12)
         _stage(&k, xs, a, half, st, b)
-        if varying:
+        if compiled:
+            proc.load(&k, ts + half, p11, p22, p12)
+        elif varying:
             _rescale(&k, c, apply, scaled_terms, ts + half, p11, p22, p12)
         _stage(&k, xs, b, half, st, cc)
-        if varying:
+        if compiled:
+            proc.load(&k, ts + dt, p11, p22, p12)
+        elif varying:
             _rescale(&k, c, apply, scaled_terms, ts + dt, p11, p22, p12)
         _stage(&k, xs, cc, dt, st, d)
         for j in range(12):

@@ -25,7 +25,7 @@ import math
 import os
 import sys
 from dataclasses import fields
-from typing import Callable
+from typing import Any, Callable
 
 from .parameters import VehicleParameters
 
@@ -332,8 +332,10 @@ def rk4_hold_python(x: list[float], Phi_in: float, delta_e_in: float, c: Coeffic
 try:  # the compiled twin of rk4_hold_python, built by the editable install (pyproject.toml)
     from . import _rk4_kernel as _kernel_module
     from ._rk4_kernel import rk4_hold as _compiled_rk4_hold
+    from ._rk4_kernel import rk4_hold_processes as _compiled_rk4_hold_processes
 except ImportError:  # not built, or built for another Python: the reference runs instead
     _compiled_rk4_hold = None
+    _compiled_rk4_hold_processes = None
 else:
     # Inside an FMU this package has a per-build name (hsvl1_<hash>, build_fmus.py), but Cython also
     # files the module under the name it was compiled with, ``hsvl1._rk4_kernel``, when that entry is
@@ -359,3 +361,36 @@ def rk4_hold(x: list[float], Phi_in: float, delta_e_in: float, c: Coefficients, 
         return _compiled_rk4_hold(x, Phi_in, delta_e_in, c, t, h, substeps, apply,
                                   _scaled_terms)
     return rk4_hold_python(x, Phi_in, delta_e_in, c, t, h, substeps, apply)
+
+
+def compiled_processes(processes: Any, nominal: VehicleParameters) -> Any:
+    """The compiled twin of ``processes.apply`` (:class:`hsvl1._rk4_kernel.Processes`) for
+    :func:`rk4_hold_processes`, or ``None`` when the reference runs (:data:`KERNEL` is
+    ``"python"``) or the processes are constant (issue 14).
+
+    Parameters
+    ----------
+    processes : hsvl1.scenario_processes.ScenarioProcesses
+    nominal : VehicleParameters
+        The nominal coefficients the processes scale (``Coefficients.nominal``).
+    """
+    if KERNEL != "compiled" or _compiled_rk4_hold_processes is None or \
+            not processes.time_varying:
+        return None
+    return _kernel_module.Processes(processes, nominal)
+
+
+def rk4_hold_processes(x: list[float], Phi_in: float, delta_e_in: float, c: Coefficients,
+                       t: float, h: float, substeps: int, kernel_processes: Any) -> list[float]:
+    """:func:`rk4_hold` with ``apply = processes.apply``, the stage coefficients computed in the
+    compiled kernel by ``kernel_processes`` (from :func:`compiled_processes`): the same result bit
+    for bit (``tests/core/test_rk4_kernel.py``), without eight Python calls per step. ``c`` is
+    read (its constant coefficients), not rescaled.
+
+    Raises
+    ------
+    ArithmeticError, ValueError
+        As :func:`rk4_hold_python`.
+    """
+    return _compiled_rk4_hold_processes(x, Phi_in, delta_e_in, c, t, h, substeps,
+                                        kernel_processes, _scaled_terms)

@@ -107,6 +107,15 @@ class _LazyNormalSequence:
         self._low = low
         self._high = high
         self._samples: list[tuple[float, ...]] = []
+        self._array = np.zeros((0, width))
+
+    @property
+    def array(self) -> np.ndarray:
+        """The samples drawn so far as a ``(n, width)`` float64 array (row ``j`` is ``self[j]``;
+        read by the compiled kernel, :class:`hsvl1._rk4_kernel.Processes`)."""
+        if self._array.shape[0] != len(self._samples):
+            self._array = np.array(self._samples, dtype=float).reshape(-1, self._width)
+        return self._array
 
     def __getitem__(self, j: int) -> tuple[float, ...]:
         while j >= len(self._samples):
@@ -121,6 +130,7 @@ class _LazyNormalSequence:
     def set_state(self, state: Mapping[str, Any]) -> None:
         self._rng.bit_generator.state = state["rng"]
         self._samples = [tuple(float(v) for v in s) for s in state["samples"]]
+        self._array = np.zeros((0, self._width))
 
 
 class ScenarioProcesses:
@@ -156,6 +166,12 @@ class ScenarioProcesses:
                 float(v) for v in np.clip(draw, *GEOMETRY_CLIP))  # type: ignore[assignment]
         else:
             self.geometry_factors = (1.0, 1.0, 1.0)
+
+    @property
+    def aero_sequence(self) -> _LazyNormalSequence:
+        """The aerodynamic factor samples (``aero_factors`` interpolates them); the compiled
+        kernel reads and extends the same sequence."""
+        return self._aero
 
     @property
     def time_varying(self) -> bool:

@@ -24,7 +24,8 @@ from typing import Any, Mapping, Sequence
 from .block import (BELOW_ONE, INT32_MAX, POSITIVE, Block, BlockDivergedError, BlockInputError,
                     BlockParameterError, Variable)
 from .model import (IDE, IETA1, IETA1D, IETA2, IETA2D, IGAMMA, IH, IPHI, IQ, ITHETA, IV,
-                    STATE_NAMES, Coefficients, rk4_hold)
+                    STATE_NAMES, Coefficients, compiled_processes, rk4_hold,
+                    rk4_hold_processes)
 from .parameters import PARAMETER_ENTRIES, VEHICLE_PARAMETER_NAMES, VehicleParameters
 from .scenario_processes import ScenarioProcesses, ScenarioSettings
 from .trim import TrimError, TrimPoint, solve_trim
@@ -166,6 +167,8 @@ class Vehicle(Block):
                 f"{self.MODEL_NAME}: parameter V_init must be > 0, got {p['V_init']!r}")
         self.substeps: int = p["substeps"]
         self.processes = ScenarioProcesses(self.settings)
+        #: compiled twin of processes.apply (None: constant processes or the Python kernel)
+        self._kernel_processes = compiled_processes(self.processes, self.nominal)
         self.coefficients = Coefficients(self.nominal)
         self.state: list[float] = [math.nan] * 12
         self.trim: TrimPoint | None = None
@@ -227,8 +230,12 @@ class Vehicle(Block):
         de_in = eff_de * min(max(de_c + d_de, -n.de_max), n.de_max)            # SPEC 2, 4
         # RK4 on model.derivatives, written out (bit-identical to integrator.rk4_step)
         try:
-            x = rk4_hold(self.state, Phi_in, de_in, c, t, h, self.substeps,
-                         proc.apply if proc.time_varying else None)
+            if self._kernel_processes is not None:  # time-varying, evaluated in the kernel
+                x = rk4_hold_processes(self.state, Phi_in, de_in, c, t, h, self.substeps,
+                                       self._kernel_processes)
+            else:
+                x = rk4_hold(self.state, Phi_in, de_in, c, t, h, self.substeps,
+                             proc.apply if proc.time_varying else None)
         except (ArithmeticError, ValueError) as exc:
             raise self._refused(t, h, None, exc) from None
         if not _isfinite(sum(x)):                  # a NaN or an infinity propagates to the sum
@@ -279,7 +286,7 @@ class Vehicle(Block):
         ``exc``) is not finite; ``None`` if every component of ``x`` is finite after all.
 
         (The coefficients the RK4 rescaled at its stage times need no restoring: every step
-        rescales them at its own start.)
+        rescales them at its own start; the compiled processes do not touch them at all.)
         """
         span = f"in the step from t={t!r} s to t={t + h!r} s"
         if x is not None:
@@ -298,7 +305,8 @@ class Vehicle(Block):
     def _update_outputs(self, t: float, k: int) -> None:
         x = self.state
         proc = self.processes
-        a = proc.aero_factors(t)
+        kp = self._kernel_processes
+        a = kp.aero_factors(t) if kp is not None else proc.aero_factors(t)
         g = proc.geometry_factors
         mi = proc.mass_inertia_factor(t)
         d = proc.disturbances(k)

@@ -108,3 +108,100 @@ def test_compiled_rejects_a_state_of_the_wrong_length(trim):
     with pytest.raises(ValueError):
         rk4_hold_python(list(trim.state)[:11], trim.Phi, trim.delta_e, Coefficients(P), 0.0,
                         0.01, 2)
+
+
+# -- the scenario processes evaluated in the kernel (issue 14) ------------------------------------
+
+SETTINGS = {
+    "II": dict(aero_uncertainty=True),
+    "IV": dict(parametric_variation=True),
+    "VI": dict(aero_uncertainty=True, parametric_variation=True, reduced_control=True,
+               input_disturbance=True),
+    "short-correlation": dict(aero_uncertainty=True, aero_corr_time=0.0037,
+                              parametric_variation=True, mass_loss_fraction=0.9, T_sim=7.0),
+}
+
+
+def run_processes(x, Phi_in, de_in, c, t, h, substeps, kp):
+    return compiled.rk4_hold_processes(x, Phi_in, de_in, c, t, h, substeps, kp,
+                                       model._scaled_terms)
+
+
+@pytest.mark.parametrize("case", sorted(SETTINGS))
+@pytest.mark.parametrize("substeps", [1, 2, 3])
+def test_compiled_processes_equal_the_python_callback(trim, case, substeps):
+    """rk4_hold_processes (factors, mass, inertia, geometry in C) is rk4_hold_python with
+    ``apply = ScenarioProcesses.apply``, bit for bit, and draws the same samples."""
+    rng = np.random.default_rng(100 + substeps)
+    settings = ScenarioSettings(seed=int(rng.integers(0, 1000)), **SETTINGS[case])
+    ref_proc, new_proc = ScenarioProcesses(settings), ScenarioProcesses(settings)
+    kp = model.compiled_processes(new_proc, P)
+    assert kp is not None
+    for trial in range(150):
+        spread = 10.0 ** rng.uniform(-4, -1)
+        x = [v * (1.0 + spread * rng.standard_normal()) for v in trim.state]
+        # times from 0 (sample boundaries) to late in the run; steps shorter and longer than
+        # the correlation time, so stage times fall on both sides of sample boundaries
+        t = float(rng.choice([0.0, rng.uniform(0.0, 5.0), rng.uniform(0.0, 700.0),
+                              float(rng.integers(0, 600))]))
+        h = float(rng.choice([0.01, 10.0 ** rng.uniform(-3, 0.3)]))
+        c_ref, c_new = Coefficients(P), Coefficients(P)
+        ref_proc.apply(c_ref, t)
+        ref = outcome(rk4_hold_python, x, trim.Phi, trim.delta_e, c_ref, t, h, substeps,
+                      ref_proc.apply)
+        new = outcome(run_processes, x, trim.Phi, trim.delta_e, c_new, t, h, substeps, kp)
+        assert new == ref, (case, trial, t, h)
+    assert new_proc.get_state() == ref_proc.get_state()  # the same draws, in the same chunks
+
+
+def test_compiled_processes_raise_like_the_reference(trim):
+    """A non-finite stage time fails as ``aero_factors`` does (ValueError / OverflowError)."""
+    settings = ScenarioSettings(aero_uncertainty=True, seed=3)
+    kp = model.compiled_processes(ScenarioProcesses(settings), P)
+    ref_proc = ScenarioProcesses(settings)
+    for t, h in ((math.nan, 0.01), (math.inf, 0.01), (0.0, math.inf)):
+        ref = outcome(rk4_hold_python, list(trim.state), trim.Phi, trim.delta_e, Coefficients(P),
+                      t, h, 2, ref_proc.apply)
+        new = outcome(run_processes, list(trim.state), trim.Phi, trim.delta_e, Coefficients(P),
+                      t, h, 2, kp)
+        assert new == ref and new[0] == "raises", (t, h, new)
+    with pytest.raises(TypeError, match="Processes instance"):
+        run_processes(list(trim.state), trim.Phi, trim.delta_e, Coefficients(P), 0.0, 0.01, 2,
+                      None)
+
+
+def test_compiled_processes_only_when_time_varying_and_compiled(monkeypatch):
+    assert model.compiled_processes(ScenarioProcesses(ScenarioSettings()), P) is None
+    assert model.compiled_processes(ScenarioProcesses(ScenarioSettings(
+        input_disturbance=True, reduced_control=True)), P) is None
+    monkeypatch.setattr(model, "KERNEL", "python")
+    assert model.compiled_processes(ScenarioProcesses(ScenarioSettings(
+        aero_uncertainty=True)), P) is None
+
+
+@pytest.mark.parametrize("case", ["II", "IV", "VI"])
+def test_vehicle_block_with_compiled_processes_is_the_callback_path(case):
+    """The vehicle block over 1500 steps (15 s): outputs identical bit for bit whether its
+    processes run in the kernel or through ``apply`` callbacks; a get/set state in between
+    (which re-reads the samples) keeps them identical."""
+    from hsvl1.vehicle import Vehicle
+
+    params = {k: (1.0 if v is True else v) for k, v in SETTINGS[case].items()}
+    params["seed"] = 5
+    fast, slow = Vehicle(params), Vehicle(params)
+    assert fast._kernel_processes is not None
+    slow._kernel_processes = None
+    for v in (fast, slow):
+        v.initialize([0.0, 0.0])
+    rng = np.random.default_rng(1)
+    trim_in = [fast.trim.Phi, fast.trim.delta_e]
+    for k in range(1500):
+        u = [trim_in[0] * (1 + 0.05 * rng.standard_normal()),
+             trim_in[1] * (1 + 0.05 * rng.standard_normal())]
+        for v in (fast, slow):
+            v.do_step(k * 0.01, 0.01, u)
+        assert np.array(fast.outputs()).tobytes() == np.array(slow.outputs()).tobytes(), k
+        if k == 700:
+            state = fast.get_state()
+            fast.set_state(state)
+            assert state == slow.get_state()
