@@ -22,7 +22,7 @@ import math
 from typing import Any, Mapping, Sequence
 
 import numpy as np
-from scipy.signal import cont2discrete
+from scipy.linalg import expm
 
 from .block import POSITIVE, Block, BlockInputError, BlockParameterError, Variable
 from .design import T_S
@@ -56,13 +56,36 @@ def filter_transfer_function(w1: float, w2: float, eps: float) -> tuple[list[flo
     return num, den
 
 
+def zoh_discretize(A: np.ndarray, B: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
+    """Exact zero-order-hold discretization ``(Ad, Bd)`` of ``x' = A x + B u`` over ``h``.
+
+    The block-matrix exponential ``expm(h [[A, B], [0, 0]]) = [[Ad, Bd], [0, I]]`` (Van Loan
+    1978), the construction ``scipy.signal.cont2discrete(..., method="zoh")`` uses, computed
+    with :func:`scipy.linalg.expm` directly so that a run need not import :mod:`scipy.signal`
+    (about 0.4 s of start-up, issue 14); ``tests/core/test_reference.py`` checks that the two
+    agree bit for bit.
+
+    Parameters
+    ----------
+    A : ndarray, shape (n, n)
+    B : ndarray, shape (n, m)
+    h : float
+        Sample period [s].
+    """
+    n, m = A.shape[0], B.shape[1]
+    M = np.zeros((n + m, n + m))
+    M[:n, :n] = A
+    M[:n, n:] = B
+    E = expm(h * M)
+    return E[:n, :n], E[:n, n:]
+
+
 class _DiscreteFilter:
     """Exact ZOH discretization of one 3-state command filter, plain floats on the hot path."""
 
     def __init__(self, w1: float, w2: float, eps: float, h: float) -> None:
-        A, B, C = filter_state_space(w1, w2, eps)
-        Ad, Bd, _, _, _ = cont2discrete((A, B.reshape(3, 1), C.reshape(1, 3), np.zeros((1, 1))),
-                                        h, method="zoh")
+        A, B, _ = filter_state_space(w1, w2, eps)
+        Ad, Bd = zoh_discretize(A, B.reshape(3, 1), h)
         self.Ad = tuple(tuple(float(v) for v in row) for row in Ad)
         self.Bd = tuple(float(v) for v in Bd[:, 0])
 

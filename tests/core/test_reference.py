@@ -78,3 +78,28 @@ def test_state_roundtrip():
     a.do_step(71.0, T, [])
     b.do_step(71.0, T, [])
     assert a.outputs() == b.outputs()
+
+
+def test_zoh_discretize_is_cont2discrete_bit_for_bit():
+    """The command filters' ZOH (scipy.linalg.expm directly, no scipy.signal import at run time,
+    issue 14) equals scipy.signal.cont2discrete(..., "zoh") bit for bit."""
+    from scipy.signal import cont2discrete
+
+    from hsvl1.reference import filter_state_space, zoh_discretize
+
+    rng = np.random.default_rng(22)
+    cases = [(0.1, 0.4, 0.9, 0.01), (0.5, 1.2, 0.7, 0.01)]
+    cases += [tuple(float(v) for v in rng.uniform(0.01, 5.0, 3)) + (float(rng.choice(
+        [0.001, 0.01, 0.02, 0.1])),) for _ in range(40)]
+    for w1, w2, eps, h in cases:
+        A, B, C = filter_state_space(w1, w2, eps)
+        ref = cont2discrete((A, B.reshape(3, 1), C.reshape(1, 3), np.zeros((1, 1))), h,
+                            method="zoh")
+        Ad, Bd = zoh_discretize(A, B.reshape(3, 1), h)
+        assert Ad.tobytes() == np.ascontiguousarray(ref[0]).tobytes(), (w1, w2, eps, h)
+        assert Bd.tobytes() == np.ascontiguousarray(ref[1]).tobytes(), (w1, w2, eps, h)
+    A2, B2 = rng.standard_normal((4, 4)), rng.standard_normal((4, 2))
+    ref = cont2discrete((A2, B2, np.eye(4), np.zeros((4, 2))), 0.05, method="zoh")
+    Ad, Bd = zoh_discretize(A2, B2, 0.05)
+    assert Ad.tobytes() == np.ascontiguousarray(ref[0]).tobytes()
+    assert Bd.tobytes() == np.ascontiguousarray(ref[1]).tobytes()
