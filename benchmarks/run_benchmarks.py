@@ -5,7 +5,8 @@ Usage (from the repository root, after ``make fmus``)::
 
     python benchmarks/run_benchmarks.py                 # full: 300 s horizon, MC 1 vs 2 workers
     python benchmarks/run_benchmarks.py --quick         # 30 s horizon, small MC
-    python benchmarks/run_benchmarks.py --smoke         # 2 s, sections 1-2 only, seconds
+    python benchmarks/run_benchmarks.py --smoke         # 2 s, sections 1-2 + 5-6 short, < 1 min
+    python benchmarks/run_benchmarks.py --no-campaign   # full, without the 400-run campaign
 
 Everything is measured in ONE run on this machine, side by side:
 
@@ -32,9 +33,19 @@ Everything is measured in ONE run on this machine, side by side:
    second process without dask: the floor loop and a pure-Python arithmetic loop, each run alone
    and as two concurrent copies.
 
+5. **Whole processes** (issue 14, :mod:`whole_process`): ``cosim/run.py --scenarios I --controllers
+   augmented --no-plots`` as fresh processes, FMI and ``--engine direct`` interleaved (``--repeat``
+   each, median and spread), and the table of where such a process's time goes (start-up,
+   initialization, stepping, logging, writing).
+6. **The 400-run campaign** (issue 14): ``cosim/run.py --monte-carlo 50 --scenarios II,III,IV,VI
+   --controllers baseline,augmented --workers 2`` as one process, FMI then direct (about 5-11
+   minutes each; ``--no-campaign`` skips it, ``--campaign-seeds`` sizes it).
+
 Targets (issue 6): FMI overhead per FMU per macro step (FMI time minus direct time, / 6 / steps)
-within 1.2x the floor's per-FMU-per-step cost; the 300-s scenario in co-simulation >= 100x real time;
-2-worker Monte-Carlo efficiency >= 0.8.
+within 1.2x the floor's per-FMU-per-step cost, as the median of the interleaved repetitions with
+their spread (issue 14); the 300-s scenario in co-simulation >= 100x real time (the loop in a warm
+process); 2-worker Monte-Carlo efficiency >= 0.8. Issue 14: the whole process of the scenario-I
+command >= 150x real time; the 400-run campaign <= 300 s on 2 workers (FMI).
 """
 
 from __future__ import annotations
@@ -62,6 +73,8 @@ from cosim.runtypes import RunSpec
 from cosim.scenarios import load_scenarios
 from cosim.schedule import execution_order
 
+import whole_process as wp  # benchmarks/whole_process.py (this script's directory is on sys.path)
+
 ROOT = Path(__file__).resolve().parent.parent
 
 SSP = ROOT / "build" / "HypersonicL1.ssp"
@@ -71,6 +84,11 @@ STEP = 0.01
 TARGET_OVERHEAD_RATIO = 1.2
 TARGET_RTF = 100.0
 TARGET_EFFICIENCY = 0.8
+#: issue 14: whole-process real-time factor of the single scenario-I run (time series written)
+TARGET_CLI_RTF = 150.0
+#: issue 14: wall time of the 400-run, 50-seed campaign on 2 workers (FMI engine) [s]
+TARGET_CAMPAIGN_S = 300.0
+CAMPAIGN_SEEDS = 50
 
 
 def log(msg: str) -> None:
@@ -541,10 +559,21 @@ def smoke(out: Path, t_end: float = 2.0) -> int:
                  and calls[m]["set"] + calls[m]["doStep"] + calls[m]["get"] > calls[m]["total"]]
     if sum(calls[m]["total"] for m in units if m in calls) > calls["loop"]["total"]:
         problems.append("the steps exceed the loop")
+    # the whole-process measurements of issue 14 on the same short horizon, and a 1-seed campaign
+    cli = wp.cli_runs(1, t_end)
+    phases = {e: wp.phases(e, t_end) for e in ("fmi", "direct")}
+    campaign = wp.campaign_runs(1, t_end)
+    problems += [f"phase {k} of {e}: {v[k]!r} s" for e, v in phases.items()
+                 for k, _ in wp.PHASE_ROWS if not -0.05 <= v[k] < 600.0]  # timer noise
     L = ["# Performance (smoke)", "", f"{t_end:g} s of scenario I, augmented: direct "
          f"{d_wall:.3f} s, FMI {f_wall:.3f} s; master loop {calls['loop']['total']:.3f} s.", "",
          "| unit | block compute [us] | set [us] | doStep [us] | get [us] | step [us] "
          "| FMI overhead [us] |", "|---|---|---|---|---|---|---|", *rows, "",
+         f"Whole process `cosim/run.py --scenarios I --controllers augmented --no-plots "
+         f"--t-end {t_end:g}`: FMI {cli['fmi'][0]:.3f} s, direct {cli['direct'][0]:.3f} s. "
+         f"Campaign of 8 runs (1 seed, {wp.CAMPAIGN_SCENARIOS}, 2 workers, {t_end:g} s): FMI "
+         f"{campaign['fmi']:.1f} s, direct {campaign['direct']:.1f} s.", "",
+         *wp.phase_table(phases, {"fmi": cli["fmi"][0], "direct": cli["direct"][0]}), "",
          *(f"problem: {p}" for p in problems)]
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text("\n".join(L) + "\n")
@@ -563,18 +592,30 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--t-end", type=float, default=300.0, help="horizon of scenario I [s]")
     ap.add_argument("--mc-seeds", type=int, default=3, help="seeds per scenario/controller")
     ap.add_argument("--mc-t-end", type=float, default=60.0, help="MC run horizon [s]")
-    ap.add_argument("--repeat", type=int, default=3,
-                    help="repetitions of the direct/FMI/floor timings (minimum reported)")
+    ap.add_argument("--repeat", type=int, default=5,
+                    help="interleaved repetitions of the direct/FMI/floor timings and of the "
+                         "whole-process runs (median and spread reported; at least 5 for the "
+                         "overhead target)")
+    ap.add_argument("--campaign-seeds", type=int, default=CAMPAIGN_SEEDS,
+                    help="seeds of the whole-process Monte-Carlo campaign (50: the 400-run "
+                         "campaign of issue 14, about 5-11 minutes per engine)")
+    ap.add_argument("--no-campaign", action="store_true",
+                    help="skip the whole-process Monte-Carlo campaign")
     ap.add_argument("--quick", action="store_true", help="30-s horizon, tiny MC")
     ap.add_argument("--smoke", action="store_true",
-                    help="2-s horizon, sections 1-2 only, into build/bench/ (seconds; a check "
-                         "that the instrumentation still fits the master)")
+                    help="2-s horizon, sections 1-2 and the whole-process runs (one each, a "
+                         "1-seed campaign) only, into build/bench/ (under a minute; a check that "
+                         "the instrumentation still fits the master)")
     ap.add_argument("--out", default=None, help=f"report file (default {OUT_FILE})")
     args = ap.parse_args(argv)
     if args.quick:
         args.t_end, args.mc_seeds, args.mc_t_end, args.repeat = 30.0, 1, 10.0, 1
+        args.campaign_seeds = 1
     if not SSP.exists():
         print(f"{SSP} missing: run `make fmus`", file=sys.stderr)
+        return 2
+    if args.repeat < 1 or args.campaign_seeds < 1:
+        print("run_benchmarks.py: --repeat and --campaign-seeds must be >= 1", file=sys.stderr)
         return 2
     if args.smoke:
         return smoke(Path(args.out) if args.out else BENCH_DIR / "performance-smoke.md")
@@ -612,6 +653,16 @@ def main(argv: list[str] | None = None) -> int:
     t1, t2 = min(mc_walls[1]), min(mc_walls[2])
     log("machine scaling (1 vs 2 concurrent processes, no dask) ...")
     scaling = machine_scaling(min(n, 30000), args.mc_seeds, args.mc_t_end)
+    cli_t_end = None if args.t_end == 300.0 else args.t_end
+    log(f"whole processes: cosim/run.py scenario I, FMI and direct ({args.repeat} each) ...")
+    cli = wp.cli_runs(args.repeat, cli_t_end)
+    log("whole process taken apart (phases) ...")
+    phases = {e: wp.phases(e, cli_t_end) for e in ("fmi", "direct")}
+    campaign: dict[str, float] = {}
+    if not args.no_campaign:
+        log(f"whole-process campaign: {args.campaign_seeds} seeds x {wp.CAMPAIGN_SCENARIOS} x 2 "
+            "controllers, 2 workers, FMI then direct (minutes) ...")
+        campaign = wp.campaign_runs(args.campaign_seeds)
     load1 = os.getloadavg()
 
     n_units = 6
@@ -623,7 +674,17 @@ def main(argv: list[str] | None = None) -> int:
     rtf = args.t_end / f_wall
     eff = t1 / (2.0 * t2)
     n_mc = args.mc_seeds * 4
-    pass_overhead = overhead_us <= TARGET_OVERHEAD_RATIO * floor
+    ratios = []  # per interleaved repetition: (FMI - direct) per FMU per step / floor
+    for r in range(args.repeat):
+        fl = min(floor_runs[v][r]["wall"] for v in floor_runs) / n_units / n * 1e6
+        ratios.append((f_walls[r] - d_walls[r]) / n_units / n * 1e6 / fl)
+    ratio_med, ratio_lo, ratio_hi = wp.median_spread(ratios)
+    pass_overhead = ratio_med <= TARGET_OVERHEAD_RATIO
+    cli_fmi, cli_fmi_lo, cli_fmi_hi = wp.median_spread(cli["fmi"])
+    cli_dir, cli_dir_lo, cli_dir_hi = wp.median_spread(cli["direct"])
+    cli_rtf = args.t_end / cli_fmi
+    pass_cli = cli_rtf >= TARGET_CLI_RTF
+    n_campaign = args.campaign_seeds * 8
     pass_rtf = rtf >= TARGET_RTF
     pass_eff = eff >= TARGET_EFFICIENCY
 
@@ -638,9 +699,17 @@ def main(argv: list[str] | None = None) -> int:
           ".", "",
           "## Targets", "",
           "| target | measured | required | result |", "|---|---|---|---|",
-          f"| FMI overhead per FMU per macro step vs floor | {overhead_us:.2f} us = "
-          f"{overhead_us / floor:.2f} x floor ({floor:.2f} us, {floor_variant}) | <= "
-          f"{TARGET_OVERHEAD_RATIO} x floor | {_ok(pass_overhead)} |",
+          f"| FMI overhead per FMU per macro step vs floor (median of {args.repeat} "
+          f"interleaved repetitions) | {ratio_med:.2f} x floor (spread {ratio_lo:.2f}-"
+          f"{ratio_hi:.2f}) | <= {TARGET_OVERHEAD_RATIO} x floor | {_ok(pass_overhead)} |",
+          f"| whole process `cosim/run.py --scenarios I --controllers augmented --no-plots` "
+          f"({args.t_end:g} s, FMI, median of {args.repeat}) | {cli_rtf:.1f} x real time "
+          f"({cli_fmi:.2f} s) | >= {TARGET_CLI_RTF:g} x | {_ok(pass_cli)} |",
+          *([f"| whole-process campaign, {n_campaign} runs of 300 s, 2 workers, FMI | "
+             f"{campaign['fmi']:.1f} s ({n_campaign * 300.0 / campaign['fmi']:.0f} simulated s "
+             f"per wall s) | <= {TARGET_CAMPAIGN_S:g} s (400 runs) | "
+             f"{_ok(campaign['fmi'] <= TARGET_CAMPAIGN_S and n_campaign == 400)} |"]
+            if campaign else []),
           f"| scenario I, {args.t_end:g} s, co-simulation | {rtf:.1f} x real time "
           f"({f_wall:.2f} s) | >= {TARGET_RTF:g} x | {_ok(pass_rtf)} |",
           f"| 2-worker Monte-Carlo efficiency t1/(2 t2) | {eff:.2f} | >= {TARGET_EFFICIENCY} | "
@@ -654,7 +723,8 @@ def main(argv: list[str] | None = None) -> int:
           f"| FMI (fmpy, six PythonFMU FMUs) | {f_wall:.3f} | {n / f_wall:,.0f} | {rtf:.1f} | "
           f"{f_cold:.2f} |", "",
           f"Ratio FMI / direct: **{f_wall / d_wall:.2f}**. FMI minus direct: {overhead_total:.3f} s"
-          f" = {overhead_us:.2f} us per FMU per macro step. The two engines' logged outputs are "
+          f" = {overhead_us:.2f} us per FMU per macro step ({overhead_us / floor:.2f} x the "
+          f"fastest floor run, {floor:.2f} us, {floor_variant}). The two engines' logged outputs are "
           f"{'identical bit for bit' if identical else 'NOT identical'}. Wall times are of the "
           f"fastest of {args.repeat} interleaved runs (all: direct "
           + ", ".join(f"{w:.2f}" for w in d_walls) + "; FMI " + ", ".join(f"{w:.2f}" for w in f_walls)
@@ -687,6 +757,29 @@ def main(argv: list[str] | None = None) -> int:
           "copy, logging row, envelope checks). Floor loops (six FMUs, per macro step): plain "
           f"{floors['plain']['wall'] / n * 1e6:.1f} us, adapter "
           f"{floors['adapter']['wall'] / n * 1e6:.1f} us.", "",
+          "## Whole processes, as a user runs them (issue 14)", "",
+          "Fresh processes of `cosim/run.py`, timed from outside (interpreter start, imports, "
+          "FMU unpacking, the run in its forked child, time series and tables written), "
+          f"FMI and `--engine direct` interleaved, {args.repeat} of each.", "",
+          "| command | engine | wall, median [s] | spread [s] | real-time factor |",
+          "|---|---|---|---|---|",
+          f"| `cosim/run.py --scenarios I --controllers augmented --no-plots` | FMI | "
+          f"{cli_fmi:.3f} | {cli_fmi_lo:.3f}-{cli_fmi_hi:.3f} | {args.t_end / cli_fmi:.1f} |",
+          f"| same, `--engine direct` | direct | {cli_dir:.3f} | {cli_dir_lo:.3f}-"
+          f"{cli_dir_hi:.3f} | {args.t_end / cli_dir:.1f} |", "",
+          *([f"Campaign `cosim/run.py --monte-carlo {args.campaign_seeds} --scenarios "
+             f"{wp.CAMPAIGN_SCENARIOS} --controllers baseline,augmented --workers 2` "
+             f"({n_campaign} runs of 300 s, box plots included), one process each:", "",
+             "| engine | wall [s] | runs/min | simulated s per wall s |", "|---|---|---|---|",
+             *(f"| {e} | {w:.1f} | {n_campaign / w * 60:.1f} | {n_campaign * 300.0 / w:.0f} |"
+               for e, w in campaign.items()), ""] if campaign else
+            ["Campaign: not measured (`--no-campaign`).", ""]),
+          "### Where the whole process's time goes (scenario I, one fresh process per engine)",
+          "",
+          "The single run taken apart in a fresh process, each phase through the functions the "
+          "command calls (`benchmarks/whole_process.py`); for the direct engine the units' "
+          "imports (scipy) fall in planning, where the core blocks are loaded.", "",
+          *wp.phase_table(phases, {"fmi": cli_fmi, "direct": cli_dir}), "",
           "## Monte-Carlo throughput", "",
           f"Campaign: scenarios IV and VI x baseline/augmented x {args.mc_seeds} seeds = "
           f"{n_mc} runs of {args.mc_t_end:g} s (metrics only), FMI engine, fresh LocalCluster "

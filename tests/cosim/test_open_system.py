@@ -409,3 +409,6 @@ def test_benchmark_smoke_times_the_real_master_loop(real_ssp, tmp_path: Path):
     system, infos = direct.describe(str(real_ssp))
     assert all(f"| {i.model_name} |" in text for i in infos.values())
     assert "problem" not in text and "master loop" in text
+    # issue 14: the whole-process runs (CLI, 1-seed campaign) and the phase table
+    assert "Whole process `cosim/run.py --scenarios I" in text and "Campaign of 8 runs" in text
+    assert "| **sum of the phases** |" in text and "| writing the time series" in text
