@@ -3,7 +3,8 @@
 Design: the 4-state model ``chi = [d theta, q, d gamma, d V]``, ``u = [d Phi, d delta_e]`` of eqs. 6-8
 from :func:`hsvl1.linearization.appendix_matrices` (default, sign-consistent gamma row) at the nominal
 trim (:func:`hsvl1.trim.solve_trim` at :class:`~hsvl1.parameters.CruiseCondition`), poles from
-:mod:`hsvl1.design`, gains from :func:`scipy.signal.place_poles` (eq. 10). The closed-loop eigenvalues
+:mod:`hsvl1.design`, gains from :func:`scipy.signal.place_poles` (eq. 10; its result kept by
+:mod:`hsvl1.gain_cache`, so a run need not import :mod:`scipy.signal`). The closed-loop eigenvalues
 of the full 12-state vehicle (actuators, flexible modes and altitude included) under ``u = -K chi``
 are computed from :func:`hsvl1.linearization.full_jacobian` for the design report.
 
@@ -28,9 +29,8 @@ from dataclasses import dataclass
 from typing import Any, Mapping, Sequence
 
 import numpy as np
-from scipy.signal import place_poles
 
-from . import design
+from . import design, gain_cache
 from .block import Block, BlockInputError, Variable
 from .linearization import appendix_matrices, finite_difference_matrices, full_jacobian
 from .model import IGAMMA, IQ, ITHETA, IV
@@ -86,6 +86,24 @@ def full_loop_matrix(K: np.ndarray, x_trim: tuple[float, ...], u_trim: tuple[flo
     return A12, A12 - B12 @ K12
 
 
+def _nominal_problem() -> tuple[VehicleParameters, TrimPoint, np.ndarray, np.ndarray]:
+    """Parameters, trim and appendix ``A_hv``, ``B_hv`` (eqs. 7-8) of the nominal design point."""
+    c = VehicleParameters.nominal()
+    cc = CruiseCondition()
+    tp = solve_trim(cc.V_init, cc.h_init, cc.gamma_init, c)
+    x = tp.state
+    A, B = appendix_matrices(x[IV], x[IGAMMA], tp.alpha, x[4], tp.Phi, tp.delta_e, c)
+    return c, tp, A, B
+
+
+def design_problem(poles: tuple[complex, ...] = design.BASELINE_POLES
+                   ) -> tuple[np.ndarray, np.ndarray, tuple[complex, ...]]:
+    """``(A_hv, B_hv, poles)``: the pole-placement problem of eq. 10 at the nominal trim (what
+    :mod:`hsvl1.gain_cache` keeps the solution of)."""
+    _, _, A, B = _nominal_problem()
+    return A, B, tuple(poles)
+
+
 @functools.lru_cache(maxsize=8)
 def design_baseline(poles: tuple[complex, ...] = design.BASELINE_POLES) -> BaselineDesign:
     """Pole placement of eq. 10 at the nominal trim (cached).
@@ -95,13 +113,10 @@ def design_baseline(poles: tuple[complex, ...] = design.BASELINE_POLES) -> Basel
     poles : tuple of complex
         Desired poles of ``A_hv - B_hv K``.
     """
-    c = VehicleParameters.nominal()
-    cc = CruiseCondition()
-    tp = solve_trim(cc.V_init, cc.h_init, cc.gamma_init, c)
+    c, tp, A, B = _nominal_problem()
     x = tp.state
-    A, B = appendix_matrices(x[IV], x[IGAMMA], tp.alpha, x[4], tp.Phi, tp.delta_e, c)
     A_fd, B_fd = finite_difference_matrices(x, c)
-    K = place_poles(A, B, np.asarray(poles)).gain_matrix                  # eq. 10
+    K = gain_cache.place(A, B, poles)                                       # eq. 10
     placed = np.linalg.eigvals(A - B @ K)
     A12, A12cl = full_loop_matrix(K, x, (tp.Phi, tp.delta_e), c)
     return BaselineDesign(poles=tuple(poles), K=K, trim=tp, A=A, B=B, A_fd=A_fd, B_fd=B_fd,

@@ -61,3 +61,43 @@ def test_trim_inputs_give_trim_commands_and_refusal():
     with pytest.raises(BlockInputError, match="Phi_a"):
         blk.do_step(0.0, 0.01, inp[:6] + [float("inf"), 0.0])
     assert BaselineController.MODEL_NAME == "BaselineController"
+
+
+# -- the place_poles cache (hsvl1.gain_cache, issue 14) -----------------------------------------
+
+def test_nominal_design_is_in_the_committed_gain_cache_and_equals_place_poles():
+    """The committed cache holds the nominal placement for the installed scipy/numpy (else
+    regenerate: ``python -m hsvl1.gain_cache``), and what it returns is place_poles bit for bit."""
+    from hsvl1 import gain_cache
+    from hsvl1.baseline import design_problem
+
+    A, B, poles = design_problem()
+    cached = gain_cache._read(gain_cache.CACHE_FILE)
+    key = gain_cache.problem_key(A, B, poles)
+    assert key in cached, "hsvl1/data/place_poles_cache.toml is stale: python -m hsvl1.gain_cache"
+    fresh = gain_cache.compute(A, B, poles)
+    assert cached[key].tobytes() == fresh.tobytes()
+    assert gain_cache.place(A, B, poles).tobytes() == fresh.tobytes()
+    assert design_baseline().K.tobytes() == fresh.tobytes()
+
+
+def test_gain_cache_misses_fall_back_to_place_poles(tmp_path):
+    from hsvl1 import gain_cache
+    from hsvl1.baseline import design_problem
+
+    A, B, poles = design_problem()
+    other = tuple(p * 1.5 for p in poles)
+    # another problem than the one cached: computed
+    assert gain_cache.place(A, B, other).tobytes() == gain_cache.compute(A, B, other).tobytes()
+    # a missing, an unreadable and a wrongly shaped cache file: computed
+    bad = tmp_path / "cache.toml"
+    assert gain_cache.place(A, B, poles, bad).tobytes() == gain_cache.compute(A, B, poles).tobytes()
+    bad.write_text("this is [ not toml")
+    assert gain_cache.place(A, B, poles, bad).tobytes() == gain_cache.compute(A, B, poles).tobytes()
+    bad.write_text(f'[gain.{gain_cache.problem_key(A, B, poles)}]\nK = [["0x1p+0"]]\n')
+    assert gain_cache.place(A, B, poles, bad).tobytes() == gain_cache.compute(A, B, poles).tobytes()
+    # a written file is read back bit for bit, the versions are part of the key
+    written = gain_cache.write([(A, B, other)], tmp_path / "new.toml")
+    assert gain_cache._read(written)[gain_cache.problem_key(A, B, other)].tobytes() == \
+        gain_cache.compute(A, B, other).tobytes()
+    assert gain_cache.problem_key(A, B, poles) != gain_cache.problem_key(A, B, other)
