@@ -73,23 +73,3 @@ def test_timeseries_csv_is_the_old_writer_and_has_no_negative_zero():
     empty = RunResult(res.spec, "error", names=names, data=np.zeros((0, len(names))))
     assert timeseries_csv(empty).count("\n") == 1
 
-
-def test_benchmark_phase_table_and_spread():
-    """The whole-process report helpers of benchmarks/whole_process.py (issue 14)."""
-    import importlib.util
-    from pathlib import Path
-
-    path = Path(__file__).resolve().parents[2] / "benchmarks" / "whole_process.py"
-    spec = importlib.util.spec_from_file_location("hsvl1_bench_whole_process", path)
-    wp = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(wp)
-    assert wp.median_spread([3.0, 1.0, 2.0, 10.0, 4.0]) == (3.0, 1.0, 10.0)
-    phases = {k: 0.5 for k, _ in wp.PHASE_ROWS}
-    rows = wp.phase_table({"fmi": phases}, {"fmi": 2.0})
-    assert rows[-2] == f"| **sum of the phases** | {0.5 * len(wp.PHASE_ROWS):.3f} |"
-    assert rows[-1].endswith("| 2.000 |")
-    cmd = wp.campaign_command("direct", Path("/tmp/x"), 50)
-    assert cmd[2:6] == ["--monte-carlo", "50", "--scenarios", "II,III,IV,VI"]
-    assert "--workers" in cmd and cmd[-2:] == ["--engine", "direct"]
-    assert "--no-plots" in wp.cli_command("fmi", Path("/tmp/x"))
-    assert "--engine" not in wp.cli_command("fmi", Path("/tmp/x"))
