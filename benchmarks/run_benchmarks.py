@@ -73,7 +73,20 @@ from cosim.runtypes import RunSpec
 from cosim.scenarios import load_scenarios
 from cosim.schedule import execution_order
 
-import whole_process as wp  # benchmarks/whole_process.py (this script's directory is on sys.path)
+
+def _sibling(name: str) -> Any:
+    """``benchmarks/<name>.py`` as a module (this script also runs loaded by path, in the
+    floor's subprocesses, where its directory is not on ``sys.path``)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(f"hsvl1_bench_{name}",
+                                                  Path(__file__).resolve().parent / f"{name}.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)  # type: ignore[union-attr]
+    return mod
+
+
+wp = _sibling("whole_process")  # benchmarks/whole_process.py (issue 14)
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -42,10 +42,6 @@ def test_a_failing_timed_process_is_reported_with_its_stderr():
 
 
 def test_benchmark_refuses_a_bad_repeat(real_ssp, capsys):
-    sys.path.insert(0, str(ROOT / "benchmarks"))
-    try:
-        bench = _load("run_benchmarks")
-    finally:
-        sys.path.remove(str(ROOT / "benchmarks"))
+    bench = _load("run_benchmarks")
     assert bench.main(["--repeat", "0"]) == 2
     assert "--repeat and --campaign-seeds must be >= 1" in capsys.readouterr().err
