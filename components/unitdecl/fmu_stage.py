@@ -10,7 +10,9 @@
 * :func:`vendor_annotation` / :func:`annotate_fmu`: the unit's declared timing in the model
   description, ``<VendorAnnotations><Tool name="hypersonic-l1-cosim"><Unit timing="..."/></Tool>
   </VendorAnnotations>``, placed where the FMI 2.0 schema orders it (after ``DefaultExperiment``,
-  before ``ModelVariables``).
+  before ``ModelVariables``); :func:`annotate_fmu` also adds the hash-checked bytecode of the
+  bundled Python sources (:func:`bytecode_member`), so a host does not compile them in every
+  process.
 """
 
 from __future__ import annotations
@@ -18,10 +20,13 @@ from __future__ import annotations
 import ast
 import fnmatch
 import hashlib
+import importlib.util
 import json
 import os
+import py_compile
 import shutil
 import sys
+import tempfile
 import xml.etree.ElementTree as ET
 import zipfile
 from pathlib import Path
@@ -197,16 +202,54 @@ def annotate_model_description(xml: bytes, timing: str) -> bytes:
     return out.encode("utf-8")
 
 
+def bytecode_member(name: str, source: bytes, work: Path) -> tuple[str, bytes] | None:
+    """The ``__pycache__`` member of a Python source member of an FMU's ``resources/``, or
+    ``None`` for any other member.
+
+    A host unpacks an FMU into a fresh directory, so without these every process compiled the
+    bundled core again for each FMU (issue 14: about 0.05 s per FMU). The bytecode is
+    hash-checked (``PycInvalidationMode.CHECKED_HASH``): the host's import system uses it only if
+    the source beside it hashes to the recorded value (unpacking does not keep file dates), and
+    only a host of the same Python version (cache tag) reads it at all; any other host compiles
+    the source as before.
+
+    Parameters
+    ----------
+    name : str
+        The member's name in the archive (``resources/.../x.py``).
+    source : bytes
+        Its content.
+    work : Path
+        A scratch directory.
+    """
+    if not (name.startswith("resources/") and name.endswith(".py")):
+        return None
+    src = work / "member.py"
+    src.write_bytes(source)
+    out = work / "member.pyc"
+    py_compile.compile(str(src), cfile=str(out), dfile=name, doraise=True,
+                       invalidation_mode=py_compile.PycInvalidationMode.CHECKED_HASH)
+    return importlib.util.cache_from_source(name), out.read_bytes()
+
+
 def annotate_fmu(fmu: Path, timing: str) -> None:
-    """Rewrite ``fmu`` in place with :func:`annotate_model_description` applied; every other
-    member is copied unchanged (same name, date, compression and order)."""
+    """Rewrite ``fmu`` in place with :func:`annotate_model_description` applied and the bytecode
+    of every Python source in ``resources/`` added (:func:`bytecode_member`); every other member
+    is copied unchanged (same name, date, compression and order)."""
     tmp = fmu.with_suffix(".annotating")
-    with zipfile.ZipFile(fmu) as src, zipfile.ZipFile(tmp, "w") as dst:
+    with zipfile.ZipFile(fmu) as src, zipfile.ZipFile(tmp, "w") as dst, \
+            tempfile.TemporaryDirectory(prefix="hsvl1-pyc-") as work:
+        names = set(src.namelist())
         for info in src.infolist():
             data = src.read(info)
             if info.filename == "modelDescription.xml":
                 data = annotate_model_description(data, timing)
             dst.writestr(info, data, compress_type=info.compress_type)
+            pyc = bytecode_member(info.filename, data, Path(work))
+            if pyc is not None and pyc[0] not in names:
+                member = zipfile.ZipInfo(pyc[0], date_time=info.date_time)
+                member.external_attr = info.external_attr
+                dst.writestr(member, pyc[1], compress_type=zipfile.ZIP_DEFLATED)
     os.replace(tmp, fmu)
 
 

@@ -94,3 +94,40 @@ def test_annotate_fmu_rewrites_only_the_model_description(tmp_path):
         assert z.read("resources/a.txt") == b"a"
         assert z.getinfo("resources/a.txt").compress_type == zipfile.ZIP_DEFLATED
     assert not list(tmp_path.glob("*.annotating"))
+
+
+def test_annotate_fmu_adds_hash_checked_bytecode_the_import_system_uses(tmp_path):
+    """Issue 14: each Python source in resources/ gets its __pycache__ bytecode (hash-checked),
+    which an unpacked copy imports without compiling; an edited source is compiled instead."""
+    import importlib.util
+    import subprocess
+    import sys
+
+    source = b"VALUE = 6 * 7\n"
+    fmu = tmp_path / "X.fmu"
+    with zipfile.ZipFile(fmu, "w") as z:
+        z.writestr("modelDescription.xml", MD)
+        z.writestr("resources/pkg_h9/__init__.py", b"")
+        z.writestr("resources/pkg_h9/mod.py", source)
+        z.writestr("binaries/x.py", b"not a resource")
+    annotate_fmu(fmu, "sampled")
+    pyc = importlib.util.cache_from_source("resources/pkg_h9/mod.py")
+    with zipfile.ZipFile(fmu) as z:
+        names = z.namelist()
+        data = z.read(pyc)
+    assert names == ["modelDescription.xml", "resources/pkg_h9/__init__.py",
+                     importlib.util.cache_from_source("resources/pkg_h9/__init__.py"),
+                     "resources/pkg_h9/mod.py", pyc, "binaries/x.py"]
+    assert int.from_bytes(data[4:8], "little") == 0b11          # hash-based, checked
+    assert data[8:16] == importlib.util.source_hash(source)
+    unpacked = tmp_path / "unpacked"
+    with zipfile.ZipFile(fmu) as z:
+        z.extractall(unpacked)
+    probe = ("import sys, importlib.machinery as m; sys.path.insert(0, sys.argv[1]); "
+             "calls = []; orig = m.SourceFileLoader.source_to_code; "
+             "m.SourceFileLoader.source_to_code = lambda *a, **k: calls.append(a[1]) or "
+             "orig(*a, **k); import pkg_h9.mod as x; print(x.VALUE, len(calls))")
+    run = [sys.executable, "-B", "-c", probe, str(unpacked / "resources")]
+    assert subprocess.run(run, capture_output=True, text=True).stdout.split() == ["42", "0"]
+    (unpacked / "resources" / "pkg_h9" / "mod.py").write_bytes(b"VALUE = 1\n")
+    assert subprocess.run(run, capture_output=True, text=True).stdout.split() == ["1", "1"]
