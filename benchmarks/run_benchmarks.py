@@ -5,7 +5,7 @@ Usage (from the repository root, after ``make fmus``)::
 
     python benchmarks/run_benchmarks.py                 # full: 300 s horizon, MC 1 vs 2 workers
     python benchmarks/run_benchmarks.py --quick         # 30 s horizon, small MC
-    python benchmarks/run_benchmarks.py --smoke         # 2 s, sections 1-2 + 5-6 short, < 1 min
+    python benchmarks/run_benchmarks.py --smoke         # 2 s, sections 1-2, 5, 6 (FMI), < 1 min
     python benchmarks/run_benchmarks.py --no-campaign   # full, without the 400-run campaign
 
 Everything is measured in ONE run on this machine, side by side:
@@ -575,7 +575,7 @@ def smoke(out: Path, t_end: float = 2.0) -> int:
     # the whole-process measurements of issue 14 on the same short horizon, and a 1-seed campaign
     cli = wp.cli_runs(1, t_end)
     phases = {e: wp.phases(e, t_end) for e in ("fmi", "direct")}
-    campaign = wp.campaign_runs(1, t_end)
+    campaign = wp.campaign_runs(1, t_end, engines=("fmi",))  # the machinery; direct: full run
     problems += [f"phase {k} of {e}: {v[k]!r} s" for e, v in phases.items()
                  for k, _ in wp.PHASE_ROWS if not -0.05 <= v[k] < 600.0]  # timer noise
     L = ["# Performance (smoke)", "", f"{t_end:g} s of scenario I, augmented: direct "
@@ -585,7 +585,7 @@ def smoke(out: Path, t_end: float = 2.0) -> int:
          f"Whole process `cosim/run.py --scenarios I --controllers augmented --no-plots "
          f"--t-end {t_end:g}`: FMI {cli['fmi'][0]:.3f} s, direct {cli['direct'][0]:.3f} s. "
          f"Campaign of 8 runs (1 seed, {wp.CAMPAIGN_SCENARIOS}, 2 workers, {t_end:g} s): FMI "
-         f"{campaign['fmi']:.1f} s, direct {campaign['direct']:.1f} s.", "",
+         f"{campaign['fmi']:.1f} s.", "",
          *wp.phase_table(phases, {"fmi": cli["fmi"][0], "direct": cli["direct"][0]}), "",
          *(f"problem: {p}" for p in problems)]
     out.parent.mkdir(parents=True, exist_ok=True)

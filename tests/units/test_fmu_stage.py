@@ -123,11 +123,16 @@ def test_annotate_fmu_adds_hash_checked_bytecode_the_import_system_uses(tmp_path
     unpacked = tmp_path / "unpacked"
     with zipfile.ZipFile(fmu) as z:
         z.extractall(unpacked)
-    probe = ("import sys, importlib.machinery as m; sys.path.insert(0, sys.argv[1]); "
+    # run from the unpacked resources/ (`-c` imports from the working directory), with every
+    # compilation from source counted
+    probe = ("import importlib.machinery as m; "
              "calls = []; orig = m.SourceFileLoader.source_to_code; "
              "m.SourceFileLoader.source_to_code = lambda *a, **k: calls.append(a[1]) or "
              "orig(*a, **k); import pkg_h9.mod as x; print(x.VALUE, len(calls))")
-    run = [sys.executable, "-B", "-c", probe, str(unpacked / "resources")]
-    assert subprocess.run(run, capture_output=True, text=True).stdout.split() == ["42", "0"]
-    (unpacked / "resources" / "pkg_h9" / "mod.py").write_bytes(b"VALUE = 1\n")
-    assert subprocess.run(run, capture_output=True, text=True).stdout.split() == ["1", "1"]
+    run = [sys.executable, "-B", "-c", probe]
+    where = unpacked / "resources"
+    assert subprocess.run(run, capture_output=True, text=True, cwd=where).stdout.split() == \
+        ["42", "0"]
+    (where / "pkg_h9" / "mod.py").write_bytes(b"VALUE = 1\n")
+    assert subprocess.run(run, capture_output=True, text=True, cwd=where).stdout.split() == \
+        ["1", "1"]
