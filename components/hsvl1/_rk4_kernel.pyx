@@ -256,8 +256,9 @@ def rk4_hold(list x, double Phi_in, double delta_e_in, object c, double t, doubl
 
 def rk4_hold_processes(list x, double Phi_in, double delta_e_in, object c, double t, double h,
                        int substeps, Processes processes, object scaled_terms):
-    """:func:`rk4_hold` with ``apply = processes'`` Python twin, the coefficients of every stage
-    computed by ``processes`` in C (no callback; ``c`` is only read, not rescaled)."""
+    """:func:`rk4_hold` with ``apply`` the ``ScenarioProcesses.apply`` that ``processes`` was made
+    from, the coefficients of every stage computed by ``processes`` in C (no callback; ``c`` is
+    only read, not rescaled)."""
     if processes is None:
         raise TypeError("rk4_hold_processes needs a Processes instance")
     return _integrate(x, Phi_in, delta_e_in, c, t, h, substeps, None, scaled_terms, processes)
