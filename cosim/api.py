@@ -164,16 +164,19 @@ def plan(scenarios: Sequence[str] | None = None, controllers: Sequence[str] = ("
         scen = random
         if not scen:
             raise ConfigError("--monte-carlo: no random scenario selected")
-    configurations = [(c, book.controller(c).drop) for c in ctrls]
     specs = []
     for s in scen:
-        starts = {**book.scenario(s).start_values, **overrides}
-        check.check_start_values(full, infos, starts,
-                                 {t: origins.get(t, f"scenario {s}: {t}") for t in starts},
-                                 configurations)
-        resolve_start_values(full, infos, starts, run_seed)  # raises for unknown targets
         for c in ctrls:
-            spec = RunSpec(ssp=str(path), scenario=s, controller=c, drop=book.controller(c).drop,
+            cfg = book.controller(c)
+            # scenario, then the configuration's start values, then the overrides
+            starts = {**book.scenario(s).start_values, **cfg.start_values, **overrides}
+            check.check_start_values(
+                full, infos, starts,
+                {t: origins.get(t, f"scenario {s}: {t}" if t in book.scenario(s).start_values
+                                else f"controller {c}: {t}") for t in starts},
+                [(c, cfg.drop)])
+            resolve_start_values(full, infos, starts, run_seed)  # raises for unknown targets
+            spec = RunSpec(ssp=str(path), scenario=s, controller=c, drop=cfg.drop,
                            start_values=starts, seed=run_seed, t_end=t_end, step=book.step,
                            scheme=scheme, engine=engine)
             spec.n_steps()

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import math
 import tomllib
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
 from types import MappingProxyType
@@ -31,11 +31,18 @@ class Scenario:
 
 @dataclass(frozen=True)
 class ControllerConfig:
-    """A controller configuration: the components dropped from the full system."""
+    """A controller configuration: the components dropped from the full system and the start
+    values ``{"Component.variable": value}`` it sets on the others (applied after the scenario's,
+    before ``--set`` overrides; checked against the system by :func:`cosim.api.plan`).
+
+    ``beyond_paper`` marks a configuration that is not one of the paper's (reports label it).
+    """
 
     key: str
     description: str
     drop: tuple[str, ...]
+    start_values: Mapping[str, StartValue] = field(default_factory=lambda: MappingProxyType({}))
+    beyond_paper: bool = False
 
 
 @dataclass(frozen=True)
@@ -116,7 +123,7 @@ class ScenarioBook:
                                 f"{', '.join(self.scenarios)})") from None
 
     def controller(self, key: str) -> ControllerConfig:
-        """Controller configuration by key (``baseline`` or ``augmented``)."""
+        """Controller configuration by key (``baseline``, ``augmented``, ``augmented-sat``)."""
         try:
             return self.controllers[key]
         except KeyError:
@@ -153,8 +160,7 @@ def load_scenarios(path: Path = SCENARIO_FILE) -> ScenarioBook:
                     raise ScenarioError(f"{path.name}: scenario {key}: start value {k!r} is not "
                                         "Component.variable")
             scen[key] = Scenario(key, str(item["name"]), MappingProxyType(starts))
-        ctrl = {k: ControllerConfig(k, str(v.get("description", "")), tuple(v.get("drop", ())))
-                for k, v in raw["controllers"].items()}
+        ctrl = {k: _controller(path, k, v) for k, v in raw["controllers"].items()}
         d = raw.get("defaults", {})
         envelope = Envelope(tuple(_check(path, item) for item in raw.get("envelope", ())))
         switches = tuple(str(x) for x in raw.get("montecarlo", {}).get("random_switches", ()))
@@ -167,6 +173,39 @@ def load_scenarios(path: Path = SCENARIO_FILE) -> ScenarioBook:
                             switches)
     except (KeyError, TypeError, AttributeError, ValueError) as exc:
         raise ScenarioError(f"{path}: malformed scenario file ({exc!r})") from None
+
+
+_CONTROLLER_KEYS = {"description", "drop", "start_values", "beyond_paper"}
+
+
+def _controller(path: Path, key: str, item: Mapping[str, object]) -> ControllerConfig:
+    """One ``[controllers.X]`` table, checked (one-line :class:`ScenarioError` otherwise)."""
+    where = f"{path.name}: controller {key}"
+    extra = set(item) - _CONTROLLER_KEYS
+    if extra:
+        raise ScenarioError(f"{where}: unknown key(s) {', '.join(sorted(extra))} (allowed: "
+                            f"{', '.join(sorted(_CONTROLLER_KEYS))})")
+    drop = item.get("drop", ())
+    if not isinstance(drop, list) or not all(isinstance(d, str) for d in drop):
+        raise ScenarioError(f"{where}: drop must be a list of component names")
+    raw_starts = item.get("start_values", {})
+    if not isinstance(raw_starts, dict):
+        raise ScenarioError(f"{where}: start_values must be a table of "
+                            "\"Component.variable\" = value")
+    starts = {}
+    for target, value in raw_starts.items():
+        comp, dot, var = target.partition(".")
+        if not (comp and dot and var):
+            raise ScenarioError(f"{where}: start value {target!r} is not Component.variable")
+        if comp in drop:
+            raise ScenarioError(f"{where}: start value {target!r} sets a component the "
+                                "configuration drops")
+        starts[target] = _value(target, value)
+    flag = item.get("beyond_paper", False)
+    if not isinstance(flag, bool):
+        raise ScenarioError(f"{where}: beyond_paper must be true or false")
+    return ControllerConfig(key, str(item.get("description", "")), tuple(drop),
+                            MappingProxyType(starts), flag)
 
 
 _CHECK_KEYS = {"signal", "limit", "minus", "unit", "digits"}

@@ -51,6 +51,7 @@ from typing import Any, ClassVar, Mapping, Sequence
 
 from . import design
 from .block import POSITIVE, Block, BlockInputError, BlockParameterError, Variable
+from .l1_hedge import SaturationHedge, clip_deficit
 from .l1_law import FilterRealization, ScalarL1Loop, integrator_filter, second_order_filter
 from .parameters import PARAMETER_ENTRIES, VehicleParameters
 
@@ -144,6 +145,11 @@ def _common_parameters(loop: Mapping[str, float], unit_k: str, unit_b: str) -> t
                  design.T_S, min=POSITIVE),
         Variable("accumulator", "-", "modified piecewise-constant law with accumulator h "
                  "(eq. 18); false holds h at 0 (standard law)", 1.0, "boolean"),
+        Variable("saturation_aware", "-", "beyond the paper: predictor driven by the applied "
+                 "control u + Delta (design.md S1-S2); false: the paper's law (inputs of the "
+                 "deficit unused)", 0.0, "boolean"),
+        Variable("hedge_reference", "-", "with saturation_aware: pseudo-control hedge of the "
+                 "reference r + x_h (design.md S3-S4)", 1.0, "boolean"),
     )
 
 
@@ -168,6 +174,9 @@ class _L1Block(Block):
             raise BlockParameterError(f"{self.MODEL_NAME}: {exc}") from None
         self.T_s = p["T_s"]
         self._iv = self.input_names().index("V")   # every augmenter measures the airspeed
+        #: Beyond the paper (issue 15): deficit-driven predictor and hedge, None = the paper's law.
+        self.hedge: SaturationHedge | None = (
+            SaturationHedge(self.loop, p["hedge_reference"]) if p["saturation_aware"] else None)
         self._h_tol = _STEP_TOL * self.T_s
         self.y0: float | None = None
         self.k_next = 0
@@ -192,6 +201,11 @@ class _L1Block(Block):
     def _make_outputs(self, u: float, x_hat: float, sigma_hat: float) -> list[float]:
         raise NotImplementedError
 
+    def _deficit(self, inputs: Sequence[float]) -> float:
+        """Deficit ``Delta_{k-1}`` of the control over ``[t_{k-1}, t_k)`` (design.md S1), read from
+        ``inputs`` at ``t_k``; used only with ``saturation_aware``."""
+        raise NotImplementedError
+
     def unphysical_start(self, inputs: Sequence[float]) -> bool:
         """Whether the measured airspeed is finite but not physical (``V <= 0``).
 
@@ -207,6 +221,8 @@ class _L1Block(Block):
         """Reset the loop; provisional outputs (zero control, hats = inputs); latch at first step."""
         self.check_inputs(inputs)
         self.loop.reset()
+        if self.hedge is not None:
+            self.hedge.reset()
         self.y0 = None
         self.k_next = 0
         self._out = self._provisional(inputs)
@@ -242,6 +258,15 @@ class _L1Block(Block):
             self._latch(inputs)
             y0 = self.y0
         loop = self.loop
+        hedge = self.hedge
+        if hedge is not None:                      # beyond the paper: design.md S1-S4
+            hedge.before_step(self._deficit(inputs))
+            x_hat_k = loop.x_hat
+            u = loop.step(inputs[self._X] - y0, hedge.hedged_reference(inputs[self._R] - y0), b)
+            hedge.after_step(b)
+            self._out = self._make_outputs(u, x_hat_k, loop.sigma_hat)
+            self.k_next += 1
+            return
         x_hat_k = loop.x_hat
         # deviation coordinates x = y - y0, r = y_ref - y0; eqs. 17-20
         u = loop.step(inputs[self._X] - y0, inputs[self._R] - y0, b)
@@ -254,12 +279,17 @@ class _L1Block(Block):
 
     def get_state(self) -> dict[str, Any]:
         """Loop state, latched offsets, step counter and held outputs (JSON-serializable)."""
-        return {"loop": self.loop.get_state(), "latch": self._latch_state(),
-                "k_next": self.k_next, "outputs": list(self._out)}
+        state = {"loop": self.loop.get_state(), "latch": self._latch_state(),
+                 "k_next": self.k_next, "outputs": list(self._out)}
+        if self.hedge is not None:
+            state["hedge"] = self.hedge.get_state()
+        return state
 
     def set_state(self, state: Mapping[str, Any]) -> None:
         """Restore :meth:`get_state`."""
         self.loop.set_state(state["loop"])
+        if self.hedge is not None:
+            self.hedge.set_state(state["hedge"])
         self._set_latch_state(state["latch"])
         self.k_next = int(state["k_next"])
         self._out = [float(v) for v in state["outputs"]]
@@ -283,15 +313,30 @@ class L1Velocity(_L1Block):
         Variable("h", "ft", "measured altitude (not used by R_Phi; kept for the interface)",
                  PARAMETER_ENTRIES["h_init"].value),
         Variable("Phi", "-", "actual fuel-to-air ratio (not used by R_Phi; interface)", 0.0),
+        Variable("Phi_c", "-", "total fuel-to-air ratio command of the baseline, held over the "
+                 "previous step (saturation_aware only: deficit S1)", 0.0),
+        Variable("delta_e_c", "rad", "total elevator command of the baseline, held over the "
+                 "previous step (saturation_aware only: pitch-moment allocation S6)", 0.0),
     )
     OUTPUTS = (
-        Variable("Phi_a", "-", "fuel-to-air ratio augmentation (eq. 20)", 0.0, depends_on=()),
+        Variable("Phi_a", "-", "fuel-to-air ratio augmentation (eq. 20; with saturation_aware "
+                 "plus the allocation S6)", 0.0, depends_on=("alpha", "V", "h", "delta_e_c")),
         Variable("V_hat", "ft/s", "state predictor V0 + V^ (eq. 17)",
                  PARAMETER_ENTRIES["V_init"].value, depends_on=("V",)),
         Variable("sigma_hat", "-", "adaptive estimate (eq. 18), in Phi units", 0.0,
                  depends_on=("V", "alpha")),
     )
-    PARAMETERS = _common_parameters(design.VELOCITY, "1/s", "ft/s^2")
+    PARAMETERS = _common_parameters(design.VELOCITY, "1/s", "ft/s^2") + (
+        Variable("Phi_min", "-", "lower limit of the fuel-to-air ratio command (SPEC 2), for the "
+                 "deficit S1", PARAMETER_ENTRIES["Phi_min"].value),
+        Variable("Phi_max", "-", "upper limit of the fuel-to-air ratio command (SPEC 2), for the "
+                 "deficit S1", PARAMETER_ENTRIES["Phi_max"].value),
+        Variable("delta_e_max", "rad", "elevator command limit +-delta_e_max (SPEC 2), for the "
+                 "allocation S6", PARAMETER_ENTRIES["de_max"].value, min=POSITIVE),
+        Variable("allocation_gain", "-", "with saturation_aware: fraction of the pitch moment "
+                 "the elevator could not give that the thrust moment is asked for (S6); 0: off",
+                 1.0, min=0.0),
+    )
 
     #: ``b_V = R_Phi`` = ``b_velocity(inputs[2])`` at nominal parameters (a plain function)
     _b = staticmethod(_B_V_NOM)
@@ -300,7 +345,63 @@ class L1Velocity(_L1Block):
         return [0.0, inputs[0], 0.0]
 
     def _make_outputs(self, u: float, x_hat: float, sigma_hat: float) -> list[float]:
+        if self.hedge is not None:
+            return [u + self.allocation, self.y0 + x_hat, sigma_hat]               # S6
         return [u, self.y0 + x_hat, sigma_hat]
+
+    def __init__(self, parameters: Mapping[str, float] | None = None) -> None:
+        super().__init__(parameters)
+        p = self.parameters
+        if not p["Phi_min"] < p["Phi_max"]:
+            raise BlockParameterError(
+                f"{self.MODEL_NAME}: parameter Phi_min={p['Phi_min']!r} must be < "
+                f"Phi_max={p['Phi_max']!r}")
+        names = self.input_names()
+        self._i_cmd = names.index("Phi_c")
+        self._i_de = names.index("delta_e_c")
+        #: Thrust increment of S6 held over the current sample (part of ``Phi_a``).
+        self.allocation = 0.0
+
+    def initialize(self, inputs: Sequence[float]) -> None:
+        super().initialize(inputs)
+        self.allocation = 0.0
+
+    def _deficit(self, inputs: Sequence[float]) -> float:
+        p = self.parameters
+        # applied - own control over [t_{k-1}, t_k): the allocation then held plus the clip (S1)
+        deficit = self.allocation + clip_deficit(inputs[self._i_cmd], p["Phi_min"], p["Phi_max"])
+        self.allocation = self._allocation(inputs)
+        return deficit
+
+    def _allocation(self, inputs: Sequence[float]) -> float:
+        """S6: ``Phi_alloc = g (M_delta_e / M_Phi) (delta_e_c - sat(delta_e_c))``, nominal moment
+        derivatives at the measured state (eq. 2: ``M_Phi = zT T_Phi / Iyy``, Appendix
+        ``M_delta_e = qbar S cbar ce / Iyy``); 0 while the elevator command is within its limits."""
+        gain = self.parameters["allocation_gain"]
+        de_max = self.parameters["delta_e_max"]
+        excess = -clip_deficit(inputs[self._i_de], -de_max, de_max)
+        if excess == 0.0 or gain == 0.0:
+            return 0.0
+        c = _NOM
+        alpha = inputs[2]
+        T_Phi = ((c.beta1 * alpha + c.beta3) * alpha + c.beta5) * alpha + c.beta7     # eq. 2
+        qbar = 0.5 * c.rho0 * math.exp(-(inputs[3] - c.h0) / c.hs) * inputs[0] ** 2  # eq. 4
+        M_de = qbar * c.S * c.cbar * c.ce                                            # Appendix
+        M_Phi = c.zT * T_Phi
+        if not (math.isfinite(M_Phi) and M_Phi != 0.0):
+            return 0.0
+        return gain * (M_de / M_Phi) * excess
+
+    def get_state(self) -> dict[str, Any]:
+        state = super().get_state()
+        if self.hedge is not None:
+            state["allocation"] = self.allocation
+        return state
+
+    def set_state(self, state: Mapping[str, Any]) -> None:
+        super().set_state(state)
+        if self.hedge is not None:
+            self.allocation = float(state["allocation"])
 
 
 class L1FlightPath(_L1Block):
@@ -316,6 +417,8 @@ class L1FlightPath(_L1Block):
         Variable("alpha", "rad", "measured angle of attack", 0.0),
         Variable("h", "ft", "measured altitude", PARAMETER_ENTRIES["h_init"].value),
         Variable("Phi", "-", "actual fuel-to-air ratio", 0.0),
+        Variable("q_h", "rad/s", "pitch-rate hedge x_h of L1Pitch (saturation_aware only: "
+                 "integrated to the pitch shortfall theta_h, design.md S5)", 0.0),
     )
     OUTPUTS = (
         Variable("theta_c", "rad", "virtual pitch command theta0 + u (eq. 20), absolute", 0.0,
@@ -334,6 +437,17 @@ class L1FlightPath(_L1Block):
     def __init__(self, parameters: Mapping[str, float] | None = None) -> None:
         self.theta0: float | None = None
         super().__init__(parameters)
+        self._i_qh = self.input_names().index("q_h")
+        self.theta_h = 0.0
+
+    def _deficit(self, inputs: Sequence[float]) -> float:
+        # S5: pitch shortfall theta_h' = A_m theta_h + q_h (exact with q_h held), the virtual
+        # control's deficit; forgotten with the flight-path predictor pole A_m.
+        loop = self.loop
+        q_h = inputs[self._i_qh]
+        if q_h != 0.0 or self.theta_h != 0.0:
+            self.theta_h = loop.e_AT * self.theta_h + loop.gamma_T * q_h
+        return self.theta_h
 
     def _filter(self) -> FilterRealization:
         return second_order_filter(self.parameters["omega_f"])
@@ -351,12 +465,24 @@ class L1FlightPath(_L1Block):
     def initialize(self, inputs: Sequence[float]) -> None:
         super().initialize(inputs)
         self.theta0 = None
+        self.theta_h = 0.0
 
     def _provisional(self, inputs: Sequence[float]) -> list[float]:
         return [inputs[0] + inputs[3], 0.0, inputs[0], 0.0]
 
     def _make_outputs(self, u: float, x_hat: float, sigma_hat: float) -> list[float]:
         return [self.theta0 + u, self.loop.u_rate, self.y0 + x_hat, sigma_hat]
+
+    def get_state(self) -> dict[str, Any]:
+        state = super().get_state()
+        if self.hedge is not None:
+            state["theta_h"] = self.theta_h
+        return state
+
+    def set_state(self, state: Mapping[str, Any]) -> None:
+        super().set_state(state)
+        if self.hedge is not None:
+            self.theta_h = float(state["theta_h"])
 
     def _latch_state(self) -> list[float] | None:
         return None if self.y0 is None else [self.y0, self.theta0]
@@ -383,18 +509,33 @@ class L1Pitch(_L1Block):
         Variable("q_c", "rad/s", "pitch-rate command from L1FlightPath", 0.0),
         Variable("V", "ft/s", "measured airspeed", PARAMETER_ENTRIES["V_init"].value),
         Variable("h", "ft", "measured altitude", PARAMETER_ENTRIES["h_init"].value),
+        Variable("delta_e_c", "rad", "total elevator command of the baseline, held over the "
+                 "previous step (saturation_aware only: deficit S1)", 0.0),
     )
     OUTPUTS = (
         Variable("delta_e_a", "rad", "elevator augmentation (eq. 20)", 0.0, depends_on=()),
         Variable("q_hat", "rad/s", "state predictor q0 + q^ (eq. 17)", 0.0, depends_on=("q",)),
         Variable("sigma_hat", "rad", "adaptive estimate (eq. 18), in elevator units", 0.0,
-                 depends_on=("q", "V", "h")),
+                 depends_on=("q", "V", "h", "delta_e_c")),
+        Variable("q_h", "rad/s", "pitch-rate hedge x_h: predicted response to the elevator "
+                 "deficit (design.md S3); 0 unless saturation_aware", 0.0,
+                 depends_on=("delta_e_c",)),
     )
     PARAMETERS = _common_parameters(design.PITCH, "1/s", "1/s^2") + (
         Variable("omega_f", "rad/s", "roll-off pole of D(s) = omega_f/(s (s + omega_f)) (eq. 20); "
                  "attenuates the loop gain at the first bending mode", design.PITCH["omega_f"],
                  min=POSITIVE),
+        Variable("delta_e_max", "rad", "elevator command limit +-delta_e_max (SPEC 2), for the "
+                 "deficit S1", PARAMETER_ENTRIES["de_max"].value, min=POSITIVE),
     )
+
+    def __init__(self, parameters: Mapping[str, float] | None = None) -> None:
+        super().__init__(parameters)
+        self._i_cmd = self.input_names().index("delta_e_c")
+
+    def _deficit(self, inputs: Sequence[float]) -> float:
+        de_max = self.parameters["delta_e_max"]
+        return clip_deficit(inputs[self._i_cmd], -de_max, de_max)                # S1
 
     def _filter(self) -> FilterRealization:
         return second_order_filter(self.parameters["omega_f"])
@@ -406,7 +547,7 @@ class L1Pitch(_L1Block):
     _b = staticmethod(_B_Q_NOM)
 
     def _provisional(self, inputs: Sequence[float]) -> list[float]:
-        return [0.0, inputs[0], 0.0]
+        return [0.0, inputs[0], 0.0, 0.0]
 
     def _make_outputs(self, u: float, x_hat: float, sigma_hat: float) -> list[float]:
-        return [u, self.y0 + x_hat, sigma_hat]
+        return [u, self.y0 + x_hat, sigma_hat, 0.0 if self.hedge is None else self.hedge.x_h]
