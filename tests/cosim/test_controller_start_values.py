@@ -1,0 +1,99 @@
+"""Controller configurations with start values (``[controllers.X.start_values]``, issue 15)."""
+
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cosim import api
+from cosim.runtypes import ConfigError
+from cosim.scenarios import ScenarioError, load_scenarios
+
+ROOT = Path(__file__).resolve().parents[2]
+TEXT = (ROOT / "cosim" / "scenarios.toml").read_text()
+SAT_KEY = '"L1Pitch.saturation_aware" = true'
+
+
+def test_the_saturation_aware_configuration_is_data():
+    book = load_scenarios()
+    sat = book.controller("augmented-sat")
+    assert sat.beyond_paper and sat.drop == ()
+    assert {k: bool(v) for k, v in sat.start_values.items()} == {
+        "L1Velocity.saturation_aware": True, "L1FlightPath.saturation_aware": True,
+        "L1Pitch.saturation_aware": True}
+    for key in ("baseline", "augmented"):
+        assert not book.controller(key).beyond_paper
+        assert dict(book.controller(key).start_values) == {}
+
+
+@pytest.mark.parametrize("old, new, msg", [
+    ("\nbeyond_paper = true", "\nbeyond_papr = true", "unknown key(s) beyond_papr"),
+    ("\nbeyond_paper = true", '\nbeyond_paper = "yes"', "beyond_paper must be true or false"),
+    (SAT_KEY, '"L1Pitch_saturation_aware" = true', "is not Component.variable"),
+    (SAT_KEY, '"L1Pitch.saturation_aware" = "on"', "must be a number or boolean"),
+    ('drop = ["L1Velocity", "L1FlightPath", "L1Pitch"]',
+     'drop = ["L1Velocity", "L1FlightPath", "L1Pitch"]\nstart_values = { "L1Pitch.k" = 1.0 }',
+     "sets a component the configuration drops"),
+])
+def test_malformed_controller_tables_are_refused(tmp_path, old, new, msg):
+    assert old in TEXT
+    bad = tmp_path / "s.toml"
+    bad.write_text(TEXT.replace(old, new, 1))
+    with pytest.raises(ScenarioError, match=re.escape(msg)) as info:
+        load_scenarios(bad)
+    assert "\n" not in str(info.value)
+
+
+@pytest.mark.parametrize("target, msg", [
+    ('"L1Pich.saturation_aware" = true', "no component 'L1Pich'"),
+    ('"L1Pitch.saturation_awar" = true', "L1Pitch has no settable variable 'saturation_awar'"),
+    ('"L1Pitch.q_c" = 0.1', "is connected"),
+    ('"L1Pitch.k" = -1.0', "out of range"),
+])
+def test_unknown_component_or_variable_in_controller_start_values(tmp_path, monkeypatch,
+                                                                  real_ssp, target, msg):
+    bad = tmp_path / "s.toml"
+    bad.write_text(TEXT.replace(SAT_KEY, target, 1))
+    book = load_scenarios(bad)
+    monkeypatch.setattr(api, "load_scenarios", lambda: book)
+    with pytest.raises(ConfigError, match=re.escape(msg)) as info:
+        api.plan(["I"], ["augmented-sat"], t_end=1.0, ssp=real_ssp, engine="direct")
+    text = str(info.value)
+    assert "\n" not in text and text.startswith("controller augmented-sat: ")
+
+
+def test_overrides_win_over_controller_start_values(real_ssp):
+    specs, _ = api.plan(["I"], ["augmented", "augmented-sat"], t_end=1.0, ssp=real_ssp,
+                        engine="direct", overrides={"L1Pitch.saturation_aware": False})
+    assert [s.start_values.get("L1Pitch.saturation_aware") for s in specs] == [False, False]
+    assert specs[1].start_values["L1Velocity.saturation_aware"] is True
+    specs, _ = api.plan(["I"], ["augmented-sat"], t_end=1.0, ssp=real_ssp, engine="direct")
+    assert specs[0].start_values["L1Pitch.saturation_aware"] is True
+
+
+def test_unsaturated_run_of_augmented_sat_equals_augmented(real_ssp):
+    """Scenario I never reaches an actuator limit: the saturation-aware law is the paper's."""
+    paper = api.run("I", "augmented", t_end=5.0, ssp=real_ssp, engine="direct")
+    sat = api.run("I", "augmented-sat", t_end=5.0, ssp=real_ssp, engine="direct")
+    assert paper.status == sat.status == "ok"
+    assert set(paper.signals) == set(sat.signals)
+    for name, values in paper.signals.items():
+        assert np.array_equal(values, sat.signals[name]), name
+    assert not np.any(sat["q_h"])
+
+
+def test_saturated_run_of_augmented_sat_engages_the_hedge(real_ssp):
+    """An early elevator fault that drives the command into the limit: the hedge and the
+    allocation engage (the paper's law differs from then on) and the run stays in the envelope."""
+    faults = {"HypersonicVehicle.reduced_control": True,
+              "HypersonicVehicle.delta_e_fault_time": 1.0,
+              "HypersonicVehicle.delta_e_effectiveness": 0.5,
+              "HypersonicVehicle.Phi_fault_time": 1000.0}
+    sat = api.run("I", "augmented-sat", t_end=8.0, ssp=real_ssp, engine="direct",
+                  overrides=faults)
+    paper = api.run("I", "augmented", t_end=8.0, ssp=real_ssp, engine="direct",
+                    overrides=faults)
+    assert sat.status == "ok", sat.message
+    assert np.any(sat["q_h"] != 0.0)
+    assert not np.array_equal(sat["delta_e_c"], paper["delta_e_c"])
