@@ -128,6 +128,7 @@ def design_report_text(out_dir: str | os.PathLike[str]) -> str:
     """
     lines = list(_design_lines())
     lines += _closed_loop_lines(Path(out_dir))
+    lines += ["", *_saturation_lines()]
     return "\n".join(lines) + "\n"
 
 
@@ -329,6 +330,82 @@ def _closed_loop_lines(out: Path) -> list[str]:
       "deflection the run is at the controllability limit of the faulty vehicle, which the "
       "seeds reported unstable above are candidates for (not shown here per seed).")
     return lines
+
+
+@lru_cache(maxsize=1)
+def _saturation_lines() -> tuple[str, ...]:
+    """Section 6: the saturation-aware augmentation ``augmented-sat`` (beyond the paper, issue
+    15), its equations and the linear analysis behind it, computed from the core."""
+    d = design_baseline(design.BASELINE_POLES)
+    tp = d.trim
+    c = VehicleParameters.nominal()
+    M_Phi, M_de = float(d.B[1, 0]), float(d.B[1, 1])      # q row of B_hv (eq. 8): q' per input
+    kappa = M_de / M_Phi
+    de_max = math.degrees(c.de_max)
+    # thrust moment freed by cutting Phi from trim to Phi_min, in degrees of elevator (eq. 2)
+    cut_deg = math.degrees((tp.Phi - c.Phi_min) * M_Phi / abs(M_de))
+    K = d.K
+    lines: list[str] = []
+    w = lines.append
+    w("## 6. Saturation-aware augmentation (beyond the paper, issue 15)")
+    w("")
+    w("The configuration `augmented-sat` of `cosim/scenarios.toml` runs the same three "
+      "augmenters with `saturation_aware = true` (`components/hsvl1/l1_hedge.py`; the units' "
+      "READMEs list the inputs and parameters). The paper's law (`augmented`) is unchanged. "
+      "With `c` the total command the baseline sent (trim + baseline + augmentation, eq. 11) "
+      "and `sat` the known command limits (SPEC 2):")
+    w("")
+    w("- S1, deficit: `Delta = sat(c) - c` (0 inside the limits).")
+    w("- S2, predictor on the applied control (anti-windup of the adaptation): eq. 17 with "
+      "`u + Delta` in place of `u`. The deficit of `[t_k-1, t_k)` is known at `t_k`; eq. 17 is "
+      "linear in its input, so adding `Phi_k-1 omega_0 Delta_k-1` to `x^_k` gives exactly that "
+      "predictor.")
+    w("- S3, hedge state: `x_h,k = e^(A_m T_s) x_h,k-1 + Phi_k-1 omega_0 Delta_k-1`, the "
+      "response of the desired dynamics to the deficit alone.")
+    w("- S4, pseudo-control hedging (Johnson & Calise): the control law (eq. 20) sees the "
+      "reference `r + x_h`; it stops demanding what the actuator did not give. Used by the "
+      "velocity and flight-path loops; the pitch loop keeps its command at the limit "
+      "(`L1Pitch.hedge_reference = false`, see the design log in `README.md`).")
+    w("- S5, cascade: the flight-path loop's virtual control `theta` falls short by "
+      "`theta_h' = A_m,gamma theta_h + q_h` (`q_h` the pitch loop's hedge state S3); "
+      "`theta_h` is the flight-path loop's deficit in S2-S4.")
+    w(f"- S6, pitch-moment allocation: while the elevator command exceeds its limit, the "
+      f"velocity loop adds `Phi_alloc = g (M_delta_e / M_Phi) (c_de - sat(c_de))` to `Phi_a` "
+      f"(nominal moment derivatives at the measured state: `M_Phi = zT T_Phi / Iyy` from eq. 2, "
+      f"`M_delta_e` of the Appendix; `g = allocation_gain` = 1); the velocity predictor counts "
+      f"`Phi_alloc` as part of its deficit S1, so it neither adapts to it nor fights it (S4).")
+    w("")
+    w("Linear analysis.")
+    w("")
+    w("- Unsaturated (every command inside its limits): `Delta = 0` at every sample, so "
+      "`x_h = theta_h = Phi_alloc = 0` and S2-S6 add nothing: the loop is the paper's law, bit "
+      "for bit (tested: `tests/core/test_l1_saturation.py`, and scenario I of `augmented-sat` "
+      "equals `augmented` in `tests/cosim/test_controller_start_values.py`). Its linearization "
+      "is therefore that of sections 3-4: the same closed-loop eigenvalues, the same linear "
+      "gain, phase and delay margins and the same L1-norm condition; the modification exists "
+      "only on the saturated set.")
+    w("- Saturated: with S2 the prediction error obeys `x~' = A_m x~ + b (sigma^ - sigma)` "
+      "whatever the deficit (the predictor and the plant see the same applied input), so the "
+      "error dynamics and the bound of the adaptation law of eqs. 18-19 are those of the "
+      "unsaturated loop and `sigma^` tracks the true uncertainty; the paper's predictor instead "
+      "sees `b omega_0 Delta` as a disturbance, and `sigma^` integrates it (wind-up). The "
+      "hedge S3 is a stable first-order filter (`A_m < 0`) of the bounded deficit, so `x_h` is "
+      "bounded and returns to 0 with the time constant `1/|A_m|` once the limit is left.")
+    w(f"- Why S6: the airframe is statically unstable (CM_alpha > 0), so at the elevator "
+      f"limit alpha diverges unless another pitch moment helps. The thrust line lies "
+      f"zT = {c.zT:g} ft below the centre of gravity (eq. 2). At the nominal trim, "
+      f"q' per unit Phi is M_Phi = {M_Phi:.4g} 1/s^2 and per rad of elevator "
+      f"M_delta_e = {M_de:.4g} 1/s^2: kappa = M_delta_e / M_Phi = {kappa:.4g} 1/rad, i.e. 1 deg "
+      f"of elevator corresponds to {abs(kappa) * math.pi / 180:.3g} of Phi. Cutting Phi from "
+      f"the trim value {tp.Phi:.3g} to Phi_min = {c.Phi_min:g} frees a nose-down moment worth "
+      f"{cut_deg:.3g} deg of elevator, comparable to the smallest static margins before the "
+      f"losses in results/envelope/authority.csv (at most {de_max / 2:.3g} deg act after the elevator "
+      "fault). The baseline works the other way at the limit: its thrust row "
+      f"(K[1,:] = [{', '.join(f'{k:.3g}' for k in K[0])}], `Phi_b = -K[1,:] chi`) raises "
+      "Phi when theta and q rise, i.e. adds a nose-up moment exactly when the elevator can do "
+      "no more; S6 counters it.")
+    w("")
+    return tuple(lines)
 
 
 def write_design_report(out_dir: str | os.PathLike[str]) -> Path:

@@ -21,6 +21,8 @@ VARIABLES = (("V", "V_ref", 1.0, "ft/s"), ("gamma", "gamma_ref", 180.0 / math.pi
 METRICS = ("Linf", "L2")
 CSV_COLUMNS = ("scenario", "controller", "variable", "metric", "value", "status", "t_unstable")
 SCENARIO_ORDER = ("I", "II", "III", "IV", "V", "VI")
+#: The paper's two controller configurations (Tables 4-5 have their values).
+PAPER_CONTROLLERS = ("baseline", "augmented")
 
 
 def e_linf(error: np.ndarray) -> float:
@@ -140,15 +142,21 @@ def metrics_markdown(rows: Sequence[MetricRow], paper: Mapping[str, Any] | None 
            "seed's Tables 4 and 5 ('unstable' where the paper records '/'). For a run that went "
            "unstable the value covers the time up to the stop.", ""]
     titles = {"Linf": "Table 4 - E_Linf", "L2": "Table 5 - E_L2"}
+    # configurations beyond the paper's two (e.g. augmented-sat, issue 15): one more column each
+    extra = sorted({r.controller for r in rows} - set(PAPER_CONTROLLERS))
+    if extra:
+        out += ["Columns marked *beyond the paper* are configurations the paper does not have "
+                "(`cosim/scenarios.toml`); the paper's values stand beside its two.", ""]
     for metric in METRICS:
         out += [f"## {titles[metric]}", "",
                 "| Scenario | Variable | Baseline (ours) | Baseline (paper) | Augmented (ours) "
-                "| Augmented (paper) |",
-                "|---|---|---|---|---|---|"]
+                "| Augmented (paper) |" + "".join(f" {c} (ours, *beyond the paper*) |"
+                                                 for c in extra),
+                "|---|---|---|---|---|---|" + "---|" * len(extra)]
         for scen in scenarios:
             for var, _ref, _scale, _u in VARIABLES:
                 cells = []
-                for ctrl in ("baseline", "augmented"):
+                for ctrl in PAPER_CONTROLLERS + tuple(extra):
                     r = by.get((scen, ctrl, var, metric))
                     if r is None:
                         fail = (failures or {}).get(f"{scen}_{ctrl}")
@@ -157,7 +165,8 @@ def metrics_markdown(rows: Sequence[MetricRow], paper: Mapping[str, Any] | None 
                         ours = f"unstable at t = {r.t_unstable:.2f} s ({_fmt(r.value)} up to then)"
                     else:
                         ours = _fmt(r.value)
-                    cells += [ours, _paper(paper, metric, ctrl, scen, var)]
+                    cells += [ours] + ([_paper(paper, metric, ctrl, scen, var)]
+                                       if ctrl in PAPER_CONTROLLERS else [])
                 out.append(f"| {scen} | {var} [{units[var]}] | " + " | ".join(cells) + " |")
         out.append("")
     return "\n".join(out)

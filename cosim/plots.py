@@ -5,6 +5,10 @@
   baseline above, augmented below (Figures 5, 7, ..., 15).
 - ``figNN_<scenario>_controls.png``: ``Phi`` [-] and ``delta_e`` [deg], baseline above, augmented
   below (Figures 6, 8, ..., 16).
+
+Configurations beyond the paper's two (``beyond_paper`` in ``scenarios.toml``, e.g. the
+saturation-aware ``augmented-sat`` of issue 15) get one more row each, below the paper's two and
+titled "beyond the paper".
 """
 
 from __future__ import annotations
@@ -17,6 +21,7 @@ from typing import Callable, Mapping, Sequence
 
 from cosim.results_io import atomic_write
 from cosim.runtypes import RunResult
+from cosim.scenarios import load_scenarios
 
 SCENARIO_FIGURES = {"I": 5, "II": 7, "III": 9, "IV": 11, "V": 13, "VI": 15}
 DEG = 180.0 / math.pi
@@ -64,7 +69,11 @@ def _mark(ax, r: RunResult) -> None:
 def _pair_figure(runs: Mapping[str, RunResult], scenario: str, name: str, kind: str,
                  out: Path) -> Path:
     plt = _pyplot()
-    ctrls = [c for c in ("baseline", "augmented") if c in runs]
+    book = load_scenarios()
+    known = list(book.controllers)
+    ctrls = sorted(runs, key=lambda c: (known.index(c) if c in known else len(known), c))
+    beyond = {c for c in ctrls if c in book.controllers and book.controllers[c].beyond_paper}
+    colors = {"baseline": "C0", "augmented": "C2"}
     fig, axes = plt.subplots(len(ctrls), 2, figsize=(11, 3.2 * len(ctrls) + 0.6), squeeze=False,
                              sharex=True)
     for row, ctrl in enumerate(ctrls):
@@ -77,9 +86,10 @@ def _pair_figure(runs: Mapping[str, RunResult], scenario: str, name: str, kind: 
             series = [(r.signal("Phi"), "Phi [-]"), (r.signal("delta_e") * DEG, "delta_e [deg]")]
         for col, (y, label) in enumerate(series):
             ax = axes[row][col]
-            ax.plot(r.time, y, lw=0.8, color="C0" if ctrl == "baseline" else "C2")
+            ax.plot(r.time, y, lw=0.8, color=colors.get(ctrl, "C3"))
             ax.set_ylabel(label)
-            ax.set_title(f"{ctrl}", fontsize=9)
+            ax.set_title(f"{ctrl} (beyond the paper)" if ctrl in beyond else f"{ctrl}",
+                         fontsize=9)
             ax.grid(True, alpha=0.3)
             ax.set_xlim(0.0, max(rr.spec.t_end for rr in runs.values()))
             _mark(ax, r)
@@ -88,8 +98,10 @@ def _pair_figure(runs: Mapping[str, RunResult], scenario: str, name: str, kind: 
     num = SCENARIO_FIGURES.get(scenario)
     what = "Tracking errors" if kind == "tracking" else "Control inputs"
     fignum = f"Figure {num + (kind != 'tracking')} - " if num else ""
+    extra = [c for c in ctrls if c in beyond]
+    tail = (f"; then {', '.join(extra)} (beyond the paper)" if extra else "")
     fig.suptitle(f"{fignum}{what}: scenario {scenario} ({name}). Above: baseline, below: "
-                 "L1 augmented")
+                 f"L1 augmented{tail}")
     fig.tight_layout()
     return _save(fig, out / "figures" / figure_name(scenario, kind))
 

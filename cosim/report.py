@@ -150,6 +150,42 @@ def magnitude_lines(rows: Mapping, paper: Mapping) -> list[str]:
              "Tables 4-5):", ""] + out) if out else []
 
 
+def beyond_paper_lines(rows: Mapping, book: Any) -> list[str]:
+    """Section on the configurations beyond the paper (``beyond_paper`` in ``scenarios.toml``):
+    per scenario each one's stability and its metrics relative to the paper's ``augmented``
+    (ratio < 1: smaller error). Empty when none of them was run."""
+    present = {c for (_s, c, _v, _m) in rows}
+    extra = [k for k, c in book.controllers.items() if c.beyond_paper and k in present]
+    if not extra:
+        return []
+    L = ["", "## Beyond the paper: " + ", ".join(f"`{c}`" for c in extra), ""]
+    for c in extra:
+        cfg = book.controllers[c]
+        sv = ", ".join(f"`{k} = {v}`" for k, v in cfg.start_values.items()) or "none"
+        L += [f"`{c}`: {cfg.description} (start values: {sv}; not in the paper; see "
+              "`design.md`, section \"Saturation-aware augmentation\").", ""]
+        L += [f"| Scenario | augmented | {c} | " + " | ".join(
+                  f"{m} {v} ratio" for v in UNITS for m in ("Linf", "L2")) + " |",
+              "|---|---|---|" + "---|" * 4]
+        for scen in SCENARIOS:
+            sa, sx = _status(rows, scen, "augmented"), _status(rows, scen, c)
+            if sx is None:
+                continue
+            cells = []
+            for var in UNITS:
+                for metric in ("Linf", "L2"):
+                    a = rows.get((scen, "augmented", var, metric))
+                    x = rows.get((scen, c, var, metric))
+                    ok = (a is not None and x is not None and a["status"] == x["status"] == "ok"
+                          and a["value"] > 0)
+                    cells.append(_fmt(x["value"] / a["value"]) if ok else "-")
+            L.append(f"| {scen} | {_describe(sa) if sa else 'not run'} | {_describe(sx)} | "
+                     + " | ".join(cells) + " |")
+        L += ["", f"Ratio = {c} / augmented for the runs where both stayed stable (below 1: "
+              "smaller error)."]
+    return L
+
+
 def _describe(status: tuple[str, float | None]) -> str:
     if status[0] == "ok":
         return "stable"
@@ -236,6 +272,7 @@ def write_report(out: str | os.PathLike[str]) -> Path:
           f"{tally['augmented_better']} of {tally['compared']} comparisons"
           + (f"; it is worse in: {', '.join(tally['worse'])}." if tally["worse"] else ".")]
     L += [""] + magnitude_lines(rows, paper)
+    L += beyond_paper_lines(rows, book)
     discussion = Path(__file__).with_name("report_discussion.md")
     if discussion.exists():
         L += ["", discussion.read_text().strip()]
@@ -257,7 +294,7 @@ def write_report(out: str | os.PathLike[str]) -> Path:
           "- `timeseries/<scenario>_<controller>.csv`: one row per 0.01 s.",
           "- `figures/` (when written: see \"This batch\"): `fig04_reference.png` (Figure 4) and "
           "per scenario the tracking errors and control inputs, baseline above, augmented below "
-          "(Figures 5-16).",
+          "(Figures 5-16); configurations beyond the paper in further rows, so titled.",
           "- `design.md`: the controller design (poles, gains, L1 loops, L1-norm condition).",
           "- `run_metadata.json`: tool versions, FMU GUIDs, seeds, scheme, wall time per run.", ""]
     return atomic_write(out / "README.md", "\n".join(L))

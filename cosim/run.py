@@ -3,7 +3,7 @@
 Usage (from the repository root; ``hsvl1-cosim`` is the same command, installed by the
 package)::
 
-    python cosim/run.py                                  # all six scenarios, both controllers
+    python cosim/run.py                                  # all six scenarios, all controllers
     python cosim/run.py --scenarios I,V --t-end 60 --no-plots
     python cosim/run.py --engine direct --scheme jacobi --set Component.variable=8
     python cosim/run.py --ssp build/HypersonicL1Delay.ssp --set Component.variable=0.05
@@ -40,7 +40,7 @@ from cosim.batch import run_campaign_batch, run_matrix  # noqa: E402
 from cosim.execution import install_interrupt_flag  # noqa: E402
 from cosim.output_dir import OutputError  # noqa: E402
 from cosim.runtypes import ENGINES, SCHEMES, ConfigError, RunSpec  # noqa: E402
-from cosim.scenarios import ScenarioError  # noqa: E402
+from cosim.scenarios import ScenarioError, load_scenarios  # noqa: E402
 from cosim.schedule import parse_value, split_target  # noqa: E402
 from cosim.scratch import ScratchRoot  # noqa: E402
 from cosim.ssp import SSPError  # noqa: E402
@@ -57,8 +57,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="cosim/run.py", description="Co-simulate the hypersonic L1 system.")
     p.add_argument("--scenarios", default=None,
                    help="comma-separated roman numerals, e.g. I,V (default: all)")
-    p.add_argument("--controllers", default="baseline,augmented",
-                   help="comma-separated: baseline, augmented (default: both)")
+    p.add_argument("--controllers", default=None,
+                   help="comma-separated configurations of scenarios.toml: baseline, augmented, "
+                        "augmented-sat (beyond the paper) (default: all)")
     p.add_argument("--t-end", type=float, default=None, help="horizon [s] (default 300)")
     p.add_argument("--out", default="results", help="output directory (default: results)")
     p.add_argument("--scheme", choices=SCHEMES, default="gauss-seidel")
@@ -99,7 +100,8 @@ def plan(args: argparse.Namespace) -> tuple[list[RunSpec], dict[str, Any]]:
     if mc and args.monte_carlo < 1:
         raise UsageError(f"--monte-carlo must be >= 1, got {args.monte_carlo}")
     scen = split_list(args.scenarios, "scenarios") if args.scenarios else None
-    ctrls = split_list(args.controllers, "controllers")
+    ctrls = (split_list(args.controllers, "controllers") if args.controllers
+             else list(load_scenarios().controllers))
     if args.workers is not None and args.workers < 1:
         raise UsageError(f"--workers must be >= 1, got {args.workers}")
     overrides: dict[str, Any] = {}

@@ -10,6 +10,10 @@ Format (all keys required unless marked optional; unknown keys are refused)::
     summary = "..."                        # README paragraph
     equations = ["...", "..."]             # README bullets (seed equations / SPEC sections)
 
+    [[sections]]                           # optional, repeatable: a further README section
+    title = "..."                          # its heading
+    text = "..."                           # its Markdown body
+
     [crosscheck]                           # optional: the FMI cross-check files of the unit
     stop_time = 5.0                        # simulated horizon [s] (default 5.0)
     amplitude = 1e-3                       # relative amplitude of the input excitation
@@ -90,6 +94,8 @@ class UnitDecl:
     folder: Path
     crosscheck_stop_time: float = 5.0
     crosscheck_amplitude: float = 1e-3
+    #: Further README sections ``(title, text)`` after the equations (optional ``[[sections]]``).
+    sections: tuple[tuple[str, str], ...] = ()
 
     @property
     def script_path(self) -> Path:
@@ -175,10 +181,17 @@ def load_unit(folder: str | Path) -> UnitDecl:
         raise UnitDeclError(f"{where}: cannot read: {exc}") from None
     except tomllib.TOMLDecodeError as exc:
         raise UnitDeclError(f"{where}: not valid TOML: {exc}") from None
-    unknown = sorted(set(raw) - set(_REQUIRED) - {"crosscheck"})
+    unknown = sorted(set(raw) - set(_REQUIRED) - {"crosscheck", "sections"})
     if unknown:
         raise UnitDeclError(f"{where}: unknown key(s) {', '.join(map(repr, unknown))} (allowed: "
-                            f"{', '.join(list(_REQUIRED) + ['crosscheck'])})")
+                            f"{', '.join(list(_REQUIRED) + ['crosscheck', 'sections'])})")
+    sections = []
+    for i, sec in enumerate(raw.get("sections", [])):
+        if (not isinstance(sec, dict) or set(sec) != {"title", "text"}
+                or not all(isinstance(sec[k], str) and sec[k].strip() for k in sec)):
+            raise UnitDeclError(f"{where}: sections[{i}] must be a table with the non-empty "
+                                "strings 'title' and 'text' only")
+        sections.append((sec["title"].strip(), sec["text"].strip()))
     for key, typ in _REQUIRED.items():
         if key not in raw:
             raise UnitDeclError(f"{where}: missing key {key!r}")
@@ -216,7 +229,8 @@ def load_unit(folder: str | Path) -> UnitDecl:
                     variable_step=raw["variable_step"], summary=raw["summary"].strip(),
                     equations=tuple(e.strip() for e in raw["equations"]), folder=folder,
                     crosscheck_stop_time=float(cross.get("stop_time", 5.0)),
-                    crosscheck_amplitude=float(cross.get("amplitude", 1e-3)))
+                    crosscheck_amplitude=float(cross.get("amplitude", 1e-3)),
+                    sections=tuple(sections))
 
 
 def discover_units(components: str | Path | None = None) -> tuple[UnitDecl, ...]:

@@ -91,6 +91,8 @@ def readme_text(unit: UnitDecl) -> str:
              "(generic adapter: `hsvl1.fmi_adapter.BlockSlave`).", "",
              unit.summary, "", "## Equations (numbers of the seed paper)", ""]
     lines += [f"- {e}" for e in unit.equations]
+    for title, text in unit.sections:
+        lines += ["", f"## {title}", "", text]
     lines += ["", "## FMI behaviour", "",
               "- Outputs are `initial=\"calculated\"`: valid after `fmi2ExitInitializationMode` "
               "(and computed on demand when read during initialization mode).",
