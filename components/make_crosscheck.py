@@ -90,7 +90,7 @@ def input_table(model: str, input_names: Sequence[str], trim: dict[str, float]
                 ) -> list[list[float]]:
     """Rows ``[t, u_1, ...]`` of the excitation of ``model`` (see the module docstring)."""
     alias = {"Phi_c": "Phi_trim", "delta_e_c": "delta_e_trim", "V_ref": "V", "gamma_ref": "gamma"}
-    zero = {"q_c", "Phi_a", "delta_e_a"}
+    zero = {"q_c", "Phi_a", "delta_e_a", "q_h"}
     base = [0.0 if n in zero else trim[alias.get(n, n)] for n in input_names]
     n_rows = int(round((stop_time(model) - START_TIME) / STEP_SIZE)) + 1
     rel_amp = amplitude(model)

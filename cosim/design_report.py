@@ -349,9 +349,13 @@ def _saturation_lines() -> tuple[str, ...]:
     w = lines.append
     w("## 6. Saturation-aware augmentation (beyond the paper, issue 15)")
     w("")
-    w("The configuration `augmented-sat` of `cosim/scenarios.toml` runs the same three "
-      "augmenters with `saturation_aware = true` (`components/hsvl1/l1_hedge.py`; the units' "
-      "READMEs list the inputs and parameters). The paper's law (`augmented`) is unchanged. "
+    w("Each L1 unit has a parameter `saturation_aware` (default false: the paper's law, "
+      "`augmented`, unchanged) that switches on the equations below "
+      "(`components/hsvl1/l1_hedge.py`; the units' READMEs list the inputs and parameters). "
+      "The configuration `augmented-sat` of `cosim/scenarios.toml` switches it on in "
+      "`L1Velocity` (S1-S4, S6); the pitch and flight-path versions (S2-S5 there) are "
+      "implemented and tested but left off in `augmented-sat` (design log in `README.md`: "
+      "they lost as many scenario-VI seeds and cost E_Linf(gamma) in scenario V). "
       "With `c` the total command the baseline sent (trim + baseline + augmentation, eq. 11) "
       "and `sat` the known command limits (SPEC 2):")
     w("")
@@ -363,9 +367,8 @@ def _saturation_lines() -> tuple[str, ...]:
     w("- S3, hedge state: `x_h,k = e^(A_m T_s) x_h,k-1 + Phi_k-1 omega_0 Delta_k-1`, the "
       "response of the desired dynamics to the deficit alone.")
     w("- S4, pseudo-control hedging (Johnson & Calise): the control law (eq. 20) sees the "
-      "reference `r + x_h`; it stops demanding what the actuator did not give. Used by the "
-      "velocity and flight-path loops; the pitch loop keeps its command at the limit "
-      "(`L1Pitch.hedge_reference = false`, see the design log in `README.md`).")
+      "reference `r + x_h`; it stops demanding what the actuator did not give "
+      "(`hedge_reference`, default true with `saturation_aware`).")
     w("- S5, cascade: the flight-path loop's virtual control `theta` falls short by "
       "`theta_h' = A_m,gamma theta_h + q_h` (`q_h` the pitch loop's hedge state S3); "
       "`theta_h` is the flight-path loop's deficit in S2-S4.")

@@ -130,7 +130,7 @@ def test_pitch_filter_is_second_order_with_roll_off():
 def test_interface_names_and_dependencies():
     assert L1Velocity.MODEL_NAME == "L1Velocity"
     assert L1FlightPath.output_names() == ("theta_c", "q_c", "gamma_hat", "sigma_hat")
-    assert L1Pitch.input_names() == ("q", "q_c", "V", "h")
+    assert L1Pitch.input_names() == ("q", "q_c", "V", "h", "delta_e_c")   # delta_e_c: issue 15
     for cls in (L1Velocity, L1FlightPath, L1Pitch):
         names = set(cls.input_names())
         for v in cls.OUTPUTS:

@@ -12,7 +12,7 @@ from cosim.scenarios import ScenarioError, load_scenarios
 
 ROOT = Path(__file__).resolve().parents[2]
 TEXT = (ROOT / "cosim" / "scenarios.toml").read_text()
-SAT_KEY = '"L1Pitch.saturation_aware" = true'
+SAT_KEY = '"L1Velocity.saturation_aware" = true'
 
 
 def test_the_saturation_aware_configuration_is_data():
@@ -20,8 +20,7 @@ def test_the_saturation_aware_configuration_is_data():
     sat = book.controller("augmented-sat")
     assert sat.beyond_paper and sat.drop == ()
     assert {k: bool(v) for k, v in sat.start_values.items()} == {
-        "L1Velocity.saturation_aware": True, "L1FlightPath.saturation_aware": True,
-        "L1Pitch.saturation_aware": True}
+        "L1Velocity.saturation_aware": True}
     for key in ("baseline", "augmented"):
         assert not book.controller(key).beyond_paper
         assert dict(book.controller(key).start_values) == {}
@@ -30,8 +29,8 @@ def test_the_saturation_aware_configuration_is_data():
 @pytest.mark.parametrize("old, new, msg", [
     ("\nbeyond_paper = true", "\nbeyond_papr = true", "unknown key(s) beyond_papr"),
     ("\nbeyond_paper = true", '\nbeyond_paper = "yes"', "beyond_paper must be true or false"),
-    (SAT_KEY, '"L1Pitch_saturation_aware" = true', "is not Component.variable"),
-    (SAT_KEY, '"L1Pitch.saturation_aware" = "on"', "must be a number or boolean"),
+    (SAT_KEY, '"L1Velocity_saturation_aware" = true', "is not Component.variable"),
+    (SAT_KEY, '"L1Velocity.saturation_aware" = "on"', "must be a number or boolean"),
     ('drop = ["L1Velocity", "L1FlightPath", "L1Pitch"]',
      'drop = ["L1Velocity", "L1FlightPath", "L1Pitch"]\nstart_values = { "L1Pitch.k" = 1.0 }',
      "sets a component the configuration drops"),
@@ -65,11 +64,14 @@ def test_unknown_component_or_variable_in_controller_start_values(tmp_path, monk
 
 def test_overrides_win_over_controller_start_values(real_ssp):
     specs, _ = api.plan(["I"], ["augmented", "augmented-sat"], t_end=1.0, ssp=real_ssp,
-                        engine="direct", overrides={"L1Pitch.saturation_aware": False})
-    assert [s.start_values.get("L1Pitch.saturation_aware") for s in specs] == [False, False]
+                        engine="direct", overrides={"L1Velocity.saturation_aware": False,
+                                                    "L1Pitch.k": 7.0})
+    assert [s.start_values.get("L1Velocity.saturation_aware") for s in specs] == [False, False]
+    assert [s.start_values.get("L1Pitch.k") for s in specs] == [7.0, 7.0]
+    specs, _ = api.plan(["I"], ["augmented", "augmented-sat"], t_end=1.0, ssp=real_ssp,
+                        engine="direct")
+    assert "L1Velocity.saturation_aware" not in specs[0].start_values
     assert specs[1].start_values["L1Velocity.saturation_aware"] is True
-    specs, _ = api.plan(["I"], ["augmented-sat"], t_end=1.0, ssp=real_ssp, engine="direct")
-    assert specs[0].start_values["L1Pitch.saturation_aware"] is True
 
 
 def test_unsaturated_run_of_augmented_sat_equals_augmented(real_ssp):
@@ -83,9 +85,10 @@ def test_unsaturated_run_of_augmented_sat_equals_augmented(real_ssp):
     assert not np.any(sat["q_h"])
 
 
-def test_saturated_run_of_augmented_sat_engages_the_hedge(real_ssp):
-    """An early elevator fault that drives the command into the limit: the hedge and the
-    allocation engage (the paper's law differs from then on) and the run stays in the envelope."""
+def test_saturated_run_of_augmented_sat_engages_the_allocation(real_ssp):
+    """An early elevator fault (50 % at 1 s) that drives the command into the limit: the
+    thrust allocation engages (the commands differ from the paper's law from then on) and the
+    run stays in the envelope, where the paper's law leaves it."""
     faults = {"HypersonicVehicle.reduced_control": True,
               "HypersonicVehicle.delta_e_fault_time": 1.0,
               "HypersonicVehicle.delta_e_effectiveness": 0.5,
@@ -95,5 +98,8 @@ def test_saturated_run_of_augmented_sat_engages_the_hedge(real_ssp):
     paper = api.run("I", "augmented", t_end=8.0, ssp=real_ssp, engine="direct",
                     overrides=faults)
     assert sat.status == "ok", sat.message
-    assert np.any(sat["q_h"] != 0.0)
-    assert not np.array_equal(sat["delta_e_c"], paper["delta_e_c"])
+    assert paper.status == "unstable"                             # the paper's law loses it
+    assert np.max(np.abs(sat["delta_e_c"])) > 0.5236              # the limit was reached
+    n = len(paper.time)
+    differ = sat["Phi_c"][:n] != paper["Phi_c"]
+    assert differ.any() and sat.time[int(np.argmax(differ))] > 1.0  # identical until the fault

@@ -30,7 +30,8 @@ def _row(inst, values: dict[str, float]) -> list[float]:
 
 def test_l1_velocity_fmu_tracks_despite_large_disturbance(make_instance):
     inst = make_instance("L1Velocity", "l1v_plant")
-    sig = {"V": V0, "V_ref": V0, "alpha": A0, "h": H0, "Phi": PHI0}
+    sig = {"V": V0, "V_ref": V0, "alpha": A0, "h": H0, "Phi": PHI0, "Phi_c": PHI0,
+           "delta_e_c": 0.2}
     inst.initialize(inputs=sig)
     b, V = b_velocity(A0), V0
     for k in range(3000):
@@ -41,7 +42,7 @@ def test_l1_velocity_fmu_tracks_despite_large_disturbance(make_instance):
 
 def test_l1_pitch_fmu_tracks_despite_large_disturbance(make_instance):
     inst = make_instance("L1Pitch", "l1p_plant")
-    sig = {"q": 0.0, "q_c": 0.0, "V": V0, "h": H0}
+    sig = {"q": 0.0, "q_c": 0.0, "V": V0, "h": H0, "delta_e_c": 0.2}
     inst.initialize(inputs=sig)
     b, q = b_pitch(V0, H0), 0.0
     for k in range(1500):
@@ -52,7 +53,8 @@ def test_l1_pitch_fmu_tracks_despite_large_disturbance(make_instance):
 
 def test_l1_flight_path_fmu_tracks_despite_large_disturbance(make_instance):
     inst = make_instance("L1FlightPath", "l1g_plant")
-    sig = {"gamma": 0.0, "gamma_ref": 0.0, "V": V0, "alpha": A0, "h": H0, "Phi": PHI0}
+    sig = {"gamma": 0.0, "gamma_ref": 0.0, "V": V0, "alpha": A0, "h": H0, "Phi": PHI0,
+           "q_h": 0.0}
     inst.initialize(inputs=sig)
     b, g = b_flight_path(V0, A0, H0, PHI0), 0.0
     for k in range(6000):
@@ -60,6 +62,29 @@ def test_l1_flight_path_fmu_tracks_despite_large_disturbance(make_instance):
                                                                 "gamma_ref": 0.005}))))
         g = _zoh(g, out["theta_c"] - A0, 0.05, -0.07, b)       # 0.05 rad pitch-equivalent
     assert g == pytest.approx(0.005, abs=1e-6)
+
+
+@pytest.mark.parametrize("aware", [False, True])
+def test_l1_pitch_fmu_saturation_inputs(make_instance, aware):
+    """Issue 15: the FMU's input delta_e_c (the baseline's total command) and output q_h. Around
+    a plant whose elevator saturates at +-de_max and that needs 0.7 rad > de_max, the paper's law
+    (saturation_aware false: delta_e_c unused, q_h = 0) winds sigma_hat up; the saturation-aware
+    law keeps sigma_hat at the true uncertainty and reports the hedge q_h."""
+    inst = make_instance("L1Pitch", f"l1p_sat_{aware}")
+    sig = {"q": 0.0, "q_c": 0.0, "V": V0, "h": H0, "delta_e_c": 0.0}
+    inst.initialize(inputs=sig, parameters={"saturation_aware": aware,
+                                            "hedge_reference": False})
+    b, q, de_c, A_m = b_pitch(V0, H0), 0.0, 0.0, -8.0
+    de_max = 0.5236                                  # the unit's delta_e_max (SPEC 2: 30 deg)
+    for k in range(1500):
+        out = dict(zip(inst.outputs, inst.step(k, _row(inst, {**sig, "q": q, "delta_e_c": de_c}))))
+        de_c = out["delta_e_a"]                                  # the baseline adds nothing here
+        q = _zoh(q, min(max(de_c, -de_max), de_max), -0.7, A_m, b)
+    if aware:
+        assert out["sigma_hat"] == pytest.approx(-0.7, abs=1e-6)
+        assert out["q_h"] > 0.0
+    else:
+        assert abs(out["sigma_hat"]) > 5.0 and out["q_h"] == 0.0
 
 
 def test_baseline_fmu_outputs_are_minus_K_chi_plus_trim_plus_augmentation(make_instance):

@@ -29,8 +29,12 @@ EXPECTED = {
     ("L1FlightPath", "q_c"): {("L1Pitch", "q_c")},
     ("L1Velocity", "Phi_a"): {("BaselineController", "Phi_a")},
     ("L1Pitch", "delta_e_a"): {("BaselineController", "delta_e_a")},
-    ("BaselineController", "Phi_c"): {("HypersonicVehicle", "Phi_c")},
-    ("BaselineController", "delta_e_c"): {("HypersonicVehicle", "delta_e_c")},
+    # the commands also go back to the L1 units and the pitch hedge to the flight-path unit
+    # (issue 15, read only with saturation_aware = true)
+    ("BaselineController", "Phi_c"): {("HypersonicVehicle", "Phi_c"), ("L1Velocity", "Phi_c")},
+    ("BaselineController", "delta_e_c"): {("HypersonicVehicle", "delta_e_c"),
+                                          ("L1Pitch", "delta_e_c"), ("L1Velocity", "delta_e_c")},
+    ("L1Pitch", "q_h"): {("L1FlightPath", "q_h")},
 }
 
 
