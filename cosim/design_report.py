@@ -28,6 +28,7 @@ from typing import Iterable, Sequence
 
 import numpy as np
 
+from cosim.scenarios import load_scenarios
 from hsvl1 import design
 from hsvl1.baseline import design_baseline
 from hsvl1.l1_blocks import b_flight_path, b_pitch, b_velocity
@@ -352,10 +353,12 @@ def _saturation_lines() -> tuple[str, ...]:
     w("Each L1 unit has a parameter `saturation_aware` (default false: the paper's law, "
       "`augmented`, unchanged) that switches on the equations below "
       "(`components/hsvl1/l1_hedge.py`; the units' READMEs list the inputs and parameters). "
-      "The configuration `augmented-sat` of `cosim/scenarios.toml` switches it on in "
-      "`L1Velocity` (S1-S4, S6); the pitch and flight-path versions (S2-S5 there) are "
-      "implemented and tested but left off in `augmented-sat` (design log in `README.md`: "
-      "they lost as many scenario-VI seeds and cost E_Linf(gamma) in scenario V). "
+      + "".join(f"The configuration `{k}` of `cosim/scenarios.toml` sets "
+                + ", ".join(f"`{t} = {str(v).lower()}`" for t, v in cfg.start_values.items())
+                + ". " for k, cfg in load_scenarios().controllers.items() if cfg.beyond_paper)
+      + "The velocity loop uses S1-S4 and S6; the pitch and flight-path versions (S2-S5 "
+      "there) are implemented and tested but left off (design log in `README.md`: they lost "
+      "as many scenario-VI seeds and cost E_Linf(gamma) in scenario V). "
       "With `c` the total command the baseline sent (trim + baseline + augmentation, eq. 11) "
       "and `sat` the known command limits (SPEC 2):")
     w("")
