@@ -1,6 +1,7 @@
 """The committed ``results/`` is what the code produces (not stale) and is self-consistent.
 
-This is the suite's one full-length regression run: scenario I, both controllers, 300 s.
+This is the suite's one full-length regression run: scenario I, every controller configuration
+of the committed results (the paper's two, and ``augmented-sat`` once regenerated), 300 s.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ import pytest
 from cosim.metrics import METRICS, VARIABLES, e_l2, e_linf
 from cosim.report import read_metrics
 from cosim.results_io import read_timeseries
+from cosim.scenarios import load_scenarios
 
 ROOT = Path(__file__).resolve().parent.parent.parent
 RESULTS = ROOT / "results"
@@ -21,7 +23,9 @@ RESULTS = ROOT / "results"
 def test_committed_results_exist():
     for name in ("metrics.csv", "metrics.md", "README.md", "design.md", "run_metadata.json"):
         assert (RESULTS / name).is_file(), f"results/{name} missing: run `make run`"
-    assert len(list((RESULTS / "timeseries").glob("*.csv"))) == 12
+    ctrls = {k[1] for k in read_metrics(RESULTS / "metrics.csv")}
+    assert {"baseline", "augmented"} <= ctrls <= set(load_scenarios().controllers)
+    assert len(list((RESULTS / "timeseries").glob("*.csv"))) == 6 * len(ctrls)
     assert (RESULTS / "figures" / "fig04_reference.png").is_file()
 
 
@@ -53,7 +57,7 @@ def test_fresh_scenario_I_reproduces_committed_metrics(real_ssp, run_cli, tmp_pa
     fresh = read_metrics(tmp_path / "metrics.csv")
     committed = read_metrics(RESULTS / "metrics.csv")
     keys = [k for k in committed if k[0] == "I"]
-    assert len(keys) == 8
+    assert len(keys) == 4 * len({k[1] for k in committed})
     for k in keys:
         assert fresh[k]["status"] == committed[k]["status"], k
         a, b = fresh[k]["value"], committed[k]["value"]

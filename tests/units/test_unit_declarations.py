@@ -117,7 +117,21 @@ BAD = [
      r"key 'crosscheck.stop_time' must be > 0"),
     ("crosscheck type", GOOD + "[crosscheck]\namplitude = true\n",
      r"key 'crosscheck.amplitude' must be a number"),
+    ("section key", GOOD + '[[sections]]\ntitle = "T"\nbody = "x"\n',
+     r"sections\[0\] must be a table with the non-empty strings 'title' and 'text' only"),
+    ("section empty", GOOD + '[[sections]]\ntitle = "T"\ntext = " "\n',
+     r"sections\[0\] must be a table"),
+    ("sections not tables", GOOD + 'sections = ["x"]\n', r"sections\[0\] must be a table"),
 ]
+
+
+def test_readme_sections_are_read_and_rendered(tmp_path):
+    from unitdecl.readme import readme_text
+    u = load_unit(_unit(tmp_path, GOOD + '[[sections]]\ntitle = "Extra"\ntext = "Body S1."\n'))
+    assert u.sections == (("Extra", "Body S1."),)
+    text = readme_text(u)
+    assert "\n## Extra\n\nBody S1.\n" in text
+    assert text.index("## Extra") < text.index("## FMI behaviour")
 
 
 @pytest.mark.parametrize("case,text,message", BAD, ids=[b[0] for b in BAD])
