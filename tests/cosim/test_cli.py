@@ -67,7 +67,9 @@ def test_short_run_through_the_ssp_writes_results(run_cli, real_ssp, tmp_path: P
     proc = run_cli("--ssp", str(real_ssp), "--scenarios", "I,V", "--t-end", "2", "--out",
                    str(out), "--workers", "2", "--seed", "7")
     assert proc.returncode == 0, proc.stderr
-    for name in ("I_baseline", "I_augmented", "V_baseline", "V_augmented"):
+    # the default matrix: the paper's two configurations and augmented-sat (issue 15)
+    for name in ("I_baseline", "I_augmented", "I_augmented-sat", "V_baseline", "V_augmented",
+                 "V_augmented-sat"):
         path = out / "timeseries" / f"{name}.csv"
         header = path.read_text().splitlines()[0]
         assert header.startswith('"time","V","V_ref","gamma","gamma_ref"')
@@ -78,12 +80,14 @@ def test_short_run_through_the_ssp_writes_results(run_cli, real_ssp, tmp_path: P
         assert len(ts["time"]) == 201 and ts["time"][-1] == 2.0
         assert np.allclose(np.diff(ts["time"]), 0.01)
     rows = list(csv.DictReader((out / "metrics.csv").open()))
-    assert len(rows) == 16 and {r["status"] for r in rows} == {"ok"}
-    assert {r["controller"] for r in rows} == {"baseline", "augmented"}
+    assert len(rows) == 24 and {r["status"] for r in rows} == {"ok"}
+    assert {r["controller"] for r in rows} == {"baseline", "augmented", "augmented-sat"}
     md = (out / "metrics.md").read_text()
     assert "Table 4" in md and "0.773" in md                    # paper value beside ours
+    assert "augmented-sat (ours, *beyond the paper*)" in md
+    assert "## Beyond the paper: `augmented-sat`" in (out / "README.md").read_text()
     meta = json.loads((out / "run_metadata.json").read_text())
-    assert meta["tools"]["fmpy"] == "0.3.32" and len(meta["runs"]) == 4
+    assert meta["tools"]["fmpy"] == "0.3.32" and len(meta["runs"]) == 6
     aug = next(r for r in meta["runs"] if r["name"] == "I_augmented")
     assert aug["seed"] == 7 and aug["scheme"] == "gauss-seidel" and aug["engine"] == "fmi"
     assert len(aug["fmu_guids"]) == 6 and aug["wall_time_s"] > 0

@@ -45,10 +45,10 @@ def test_campaign_writes_rows_summary_and_box_plots(campaign_2_workers):
     d = out / "montecarlo"
     rows = read_runs_csv(d / "runs.csv")
     assert list(rows[0]) == list(mc.RUN_COLUMNS)
-    assert len(rows) == 4 * 2 * 2  # II, III, IV, VI x controllers x seeds
+    assert len(rows) == 4 * 3 * 2  # II, III, IV, VI x controllers x seeds
     assert {r["scenario"] for r in rows} == {"II", "III", "IV", "VI"}
     assert {r["seed"] for r in rows} == {"11", "12"}
-    assert {r["controller"] for r in rows} == {"baseline", "augmented"}
+    assert {r["controller"] for r in rows} == {"baseline", "augmented", "augmented-sat"}
     for r in rows:
         assert r["status"] == "ok"
         assert all(math.isfinite(float(r[m])) and float(r[m]) >= 0.0 for m in METRICS)
@@ -73,7 +73,7 @@ def test_same_seed_same_result_on_one_process_or_many(campaign_2_workers, run_cl
     _ok(proc)
     one = _by_key(read_runs_csv(tmp_path / "one" / "montecarlo" / "runs.csv"))
     many = _by_key(read_runs_csv(out2 / "montecarlo" / "runs.csv"))
-    assert len(one) == 8
+    assert len(one) == 12
     for key, row in one.items():
         assert [row[m] for m in METRICS] == [many[key][m] for m in METRICS], key
     # ... and a plain single run with that seed in a fresh process gives the same metrics
