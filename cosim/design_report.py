@@ -28,6 +28,7 @@ from typing import Iterable, Sequence
 
 import numpy as np
 
+from cosim.envelope.verdicts import AUTHORITY_LIMITED, CONTROLLER_LOST
 from cosim.scenarios import load_scenarios
 from hsvl1 import design
 from hsvl1.baseline import design_baseline
@@ -102,15 +103,42 @@ def _campaign_lines(path: Path) -> list[str]:
     with path.open(newline="") as f:
         for row in csv.DictReader(f):
             groups[(row["scenario"], row["controller"])].append(row)
-    lines = ["| scenario | controller | seeds | ok | not ok (seed: status at t [s]) |",
-             "|---|---|---|---|---|"]
+    lines = ["| scenario | controller | seeds | ok | lost: authority-limited / controller-lost | "
+             "not ok (seed: status at t [s], A = authority-limited) |",
+             "|---|---|---|---|---|---|"]
     for (sc, ctl), rows in groups.items():
         bad = [r for r in rows if r["status"] != "ok"]
+        lost = [r for r in bad if r["status"] == "unstable"]
+        n_auth = sum(r.get("authority") == AUTHORITY_LIMITED for r in lost)
+        n_ctrl = sum(r.get("authority") == CONTROLLER_LOST for r in lost)
         listed = ", ".join(f"{r['seed']}: {r['status']}"
                            + (f" at {r['t_unstable']}" if r.get("t_unstable") else "")
+                           + (" A" if r.get("authority") == AUTHORITY_LIMITED else "")
                            for r in sorted(bad, key=lambda r: int(r["seed"])))
-        lines.append(f"| {sc} | {ctl} | {len(rows)} | {len(rows) - len(bad)} | {listed} |")
+        verdicts = f"{n_auth} / {n_ctrl}" if lost else ""
+        lines.append(f"| {sc} | {ctl} | {len(rows)} | {len(rows) - len(bad)} | {verdicts} | "
+                     f"{listed} |")
     return lines
+
+
+def _authority_reading(path: Path) -> str:
+    """What the authority test (``authority`` of ``runs.csv``, cosim/envelope/authority.py) says
+    of the campaign's losses, against the controllability-limit reading of this section."""
+    with path.open(newline="") as f:
+        lost = [r for r in csv.DictReader(f) if r["status"] == "unstable"]
+    if not lost:
+        return "The campaign lost no run."
+    if "authority" not in lost[0]:
+        return ("This campaign's `runs.csv` has no authority test (made by campaigns since "
+                "issue 13); re-run it to classify its losses.")
+    n_auth = sum(r["authority"] == AUTHORITY_LIMITED for r in lost)
+    return (f"The authority test of every lost run (`authority` of `montecarlo/runs.csv`, a trim "
+            f"within the effective actuator limits along the run's own trajectory in the second "
+            f"before the loss; `envelope/README.md`) finds {n_auth} of the {len(lost)} losses "
+            "authority-limited"
+            + (": the other losses happened with a trim within reach, so they are the "
+               "controller's, not the faulty vehicle's controllability limit." if n_auth < len(lost)
+               else ": every loss is at the controllability limit."))
 
 
 # -- the report -----------------------------------------------------------------------------------
@@ -329,7 +357,10 @@ def _closed_loop_lines(out: Path) -> list[str]:
       f"{de_max:.3g} deg saturation acts. In scenario VI the random aerodynamic factors (a new "
       "sample every second) move that trim deflection; where it approaches the available "
       "deflection the run is at the controllability limit of the faulty vehicle, which the "
-      "seeds reported unstable above are candidates for (not shown here per seed).")
+      "seeds reported unstable above are candidates for.")
+    if runs.is_file():
+        w("")
+        w(_authority_reading(runs))
     return lines
 
 
@@ -375,11 +406,11 @@ def _saturation_lines() -> tuple[str, ...]:
     w("- S5, cascade: the flight-path loop's virtual control `theta` falls short by "
       "`theta_h' = A_m,gamma theta_h + q_h` (`q_h` the pitch loop's hedge state S3); "
       "`theta_h` is the flight-path loop's deficit in S2-S4.")
-    w(f"- S6, pitch-moment allocation: while the elevator command exceeds its limit, the "
-      f"velocity loop adds `Phi_alloc = g (M_delta_e / M_Phi) (c_de - sat(c_de))` to `Phi_a` "
-      f"(nominal moment derivatives at the measured state: `M_Phi = zT T_Phi / Iyy` from eq. 2, "
-      f"`M_delta_e` of the Appendix; `g = allocation_gain` = 1); the velocity predictor counts "
-      f"`Phi_alloc` as part of its deficit S1, so it neither adapts to it nor fights it (S4).")
+    w("- S6, pitch-moment allocation: while the elevator command exceeds its limit, the "
+      "velocity loop adds `Phi_alloc = g (M_delta_e / M_Phi) (c_de - sat(c_de))` to `Phi_a` "
+      "(nominal moment derivatives at the measured state: `M_Phi = zT T_Phi / Iyy` from eq. 2, "
+      "`M_delta_e` of the Appendix; `g = allocation_gain` = 1); the velocity predictor counts "
+      "`Phi_alloc` as part of its deficit S1, so it neither adapts to it nor fights it (S4).")
     w("")
     w("Linear analysis.")
     w("")

@@ -31,7 +31,7 @@ end like every batch (:mod:`cosim.output_dir`, :func:`cosim.batch.run_campaign_b
     the envelope. A campaign that did not finish (Ctrl-C,
     cluster error) says so and names the seeds that ran (:func:`seed_coverage`).
 ``box_<scenario>.png``
-    Box plots baseline vs augmented of the four metrics (runs that stayed in the envelope).
+    Box plots of the controllers side by side, the four metrics (runs that stayed in the envelope).
 ``campaign.json``
     Options, seeds, tool versions, wall time.
 """
@@ -63,7 +63,8 @@ RUN_COLUMNS: tuple[str, ...] = (("seed", "scenario", "controller")
                                 + ("status", "t_unstable") + RECORD_KEYS
                                 + ("wall_time_s", "message"))
 UNITS = {"V": "ft/s", "gamma": "deg"}
-CONTROLLER_ORDER = ("baseline", "augmented")
+#: Controllers in the order of ``[controllers]`` of ``scenarios.toml`` (the paper's two first).
+CONTROLLER_ORDER = tuple(load_scenarios().controllers)
 PERCENTILES = (5.0, 50.0, 95.0)
 
 
@@ -284,7 +285,7 @@ def seed_coverage(rows: Sequence[RunRow], groups: int) -> dict[str, str]:
 
 
 def plot_boxes(rows: Sequence[RunRow], out: Path) -> list[Path]:
-    """``box_<scenario>.png``: baseline vs augmented, one panel per metric (ok runs)."""
+    """``box_<scenario>.png``: the controllers side by side, one panel per metric (ok runs)."""
     plt = _pyplot()
     paths = []
     groups = _groups(rows)
@@ -306,7 +307,7 @@ def plot_boxes(rows: Sequence[RunRow], out: Path) -> list[Path]:
             ax.set_xticks(range(1, len(labels) + 1), labels)
             ax.set_title(f"E_{m}({v}) [{UNITS[v]}]", fontsize=10)
             ax.grid(True, axis="y", alpha=0.3)
-        fig.suptitle(f"Scenario {scen}: baseline vs augmented ({len(groups[(scen, ctrls[0])])} "
+        fig.suptitle(f"Scenario {scen}: {' vs '.join(ctrls)} ({len(groups[(scen, ctrls[0])])} "
                      "seeds; whiskers p5-p95)", fontsize=11)
         fig.tight_layout()
         paths.append(_save(fig, out / f"box_{scen}.png"))

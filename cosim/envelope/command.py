@@ -310,7 +310,7 @@ def main(argv: Sequence[str] | None = None, prog: str = "cosim/run.py --envelope
             where.mkdir(parents=True, exist_ok=True)
             (where / "delay_margin.csv").write_text(table_csv(rows))
             if not args.no_linear:  # issue 13 part 2, beside the simulated margins
-                lin = linear_margins()
+                lin = linear_margins(controllers=options["controllers"])
                 write_linear_margins(bo.staging, lin)
                 row_value, _ = severity.mark_cell(severity.load_definition())
                 sections.append(("Linear margins", linear_notes(

@@ -197,8 +197,11 @@ def build_loop(condition: str, controller: str, loop: str | Sequence[str],
     LinearMarginError
         Unknown controller, loop or condition, or a block that cannot be built or initialized.
     """
-    if controller not in ("baseline", "augmented"):
-        raise LinearMarginError(f"unknown controller {controller!r} (baseline or augmented)")
+    book = load_scenarios()
+    if controller not in book.controllers:
+        raise LinearMarginError(f"unknown controller {controller!r} (one of "
+                                f"{', '.join(book.controllers)})")
+    config = book.controller(controller)
     loops = (loop,) if isinstance(loop, str) else tuple(loop)
     for lp in loops:
         if lp not in LOOPS:
@@ -212,11 +215,11 @@ def build_loop(condition: str, controller: str, loop: str | Sequence[str],
     else:
         factors = {}
     full = load_system(str(SSD), require_fmus=False)
-    drop = load_scenarios().controller(controller).drop
+    drop = config.drop
     system = full.without(drop)
     infos = {c.name: unit_info(c) for c in system.components}
     sched = build_schedule(system, infos)
-    values = dict(start_values)
+    values = {**config.start_values, **start_values}  # the configuration's, then the caller's
     if factors:
         veh = infos[PLANT]
         cls = block_class(veh.model_name)
@@ -422,9 +425,12 @@ def linear_delay_steps(A: np.ndarray, B: np.ndarray, C: np.ndarray, max_steps: i
 
 
 def linear_margins(conditions: Sequence[str] = tuple(CONDITIONS),
-                   controllers: Sequence[str] = ("baseline", "augmented"),
+                   controllers: Sequence[str] | None = None,
                    loops: Sequence[str] = tuple(LOOPS)) -> list[dict[str, Any]]:
-    """One row per (condition, controller, loop); see :data:`CSV_FIELDS`."""
+    """One row per (condition, controller, loop); see :data:`CSV_FIELDS`. ``controllers``:
+    default every configuration of ``scenarios.toml`` (its drops and start values applied)."""
+    if controllers is None:
+        controllers = tuple(load_scenarios().controllers)
     rows = []
     for cond in conditions:
         for ctrl in controllers:
