@@ -45,7 +45,7 @@ from cosim.envelope.linear import linear_margins, write_linear_margins
 from cosim.output_dir import BatchOutput, OutputError
 from cosim.results_io import csv_text
 from cosim.runtypes import ENGINES, ConfigError, RunResult
-from cosim.scenarios import ScenarioError
+from cosim.scenarios import ScenarioError, load_scenarios
 from cosim.ssp import SSPError
 
 #: Entries of ``OUT`` an envelope batch owns.
@@ -62,7 +62,8 @@ def build_parser(prog: str = "cosim/run.py --envelope") -> argparse.ArgumentPars
     p = _Parser(prog=prog, description="Time-delay margins by simulation (issue 13).")
     p.add_argument("--envelope", action="store_true", help="(selects this command)")
     p.add_argument("--scenarios", default=None, help="comma-separated roman numerals (default: all)")
-    p.add_argument("--controllers", default="baseline,augmented")
+    p.add_argument("--controllers", default=None,
+                   help="comma-separated configurations (default: all of scenarios.toml)")
     p.add_argument("--t-end", type=float, default=None, help="horizon [s] (default 300)")
     p.add_argument("--seed", type=int, default=1, help="random seed (default 1)")
     p.add_argument("--out", default="results", help="output directory (default: results)")
@@ -240,7 +241,8 @@ def readme(rows: Sequence[dict[str, object]], options: dict[str, object], wall_s
 def plan(args: argparse.Namespace) -> tuple[dict, str, dict[str, object]]:
     """Base specs by cell, the delay target and the options; everything checked up front."""
     scen = split_list(args.scenarios, "scenarios") if args.scenarios else None
-    ctrls = split_list(args.controllers, "controllers")
+    ctrls = (split_list(args.controllers, "controllers") if args.controllers is not None
+             else list(load_scenarios().controllers))
     if args.workers is not None and args.workers < 1:
         raise UsageError(f"--workers must be >= 1, got {args.workers}")
     if args.arity < 1:
