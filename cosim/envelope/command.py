@@ -190,6 +190,16 @@ def findings(rows: Sequence[dict[str, object]], limit_s: float) -> list[str]:
         word = "smaller than" if va < vb else "larger than" if va > vb else "equal to"
         out.append(f"- Scenario {s}: augmented margin {a['margin_s']} s, {word} the "
                    f"baseline's {b['margin_s']} s.")
+    others = [c for c in dict.fromkeys(r["controller"] for r in rows)
+              if c not in ("baseline", "augmented")]
+    for c in others:  # configurations beyond the paper's two, against the paper's augmentation
+        for s in dict.fromkeys(r["scenario"] for r in rows):
+            x, a = by.get((s, c)), by.get((s, "augmented"))
+            if x is None:
+                continue
+            vs = f" (augmented {a['margin_s']} s)" if a is not None else ""
+            lost = " (lost already without delay)" if value(x) == 0.0 else ""
+            out.append(f"- Scenario {s}: {c} margin {x['margin_s']} s{lost}{vs}.")
     n = len(lower) + len(higher) + len(equal)
     verdict = ("the same direction as here" if lower and not higher and not equal else
                "not what happens here" if higher and not lower else "here the picture is mixed")

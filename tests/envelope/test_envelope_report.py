@@ -40,6 +40,15 @@ def test_findings_count_only_scenarios_both_controllers_hold():
     assert "the same direction as here" in only_lower
 
 
+def test_findings_state_a_third_configuration_against_augmented():
+    rows = [_row("I", "baseline", "0.23"), _row("I", "augmented", "0.04"),
+            _row("I", "augmented-sat", "0.05"), _row("V", "augmented-sat", "0.00")]
+    text = "\n".join(findings(rows, 0.5))
+    assert "Of the 1 scenario(s)" in text  # the paper's comparison is unchanged
+    assert "- Scenario I: augmented-sat margin 0.05 s (augmented 0.04 s)." in text
+    assert "- Scenario V: augmented-sat margin 0.00 s (lost already without delay)." in text
+
+
 def test_campaign_input_errors(tmp_path):
     with pytest.raises(ConfigError, match="no such file"):
         lost_rows(tmp_path / "runs.csv")
