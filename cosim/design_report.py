@@ -136,9 +136,11 @@ def _authority_reading(path: Path) -> str:
             f"within the effective actuator limits along the run's own trajectory in the second "
             f"before the loss; `envelope/README.md`) finds {n_auth} of the {len(lost)} losses "
             "authority-limited"
-            + (": the other losses happened with a trim within reach, so they are the "
-               "controller's, not the faulty vehicle's controllability limit." if n_auth < len(lost)
-               else ": every loss is at the controllability limit."))
+            + (": every loss happened with a trim within reach, so the losses are the "
+               "controller's, not the faulty vehicle's controllability limit." if n_auth == 0
+               else ": the other losses happened with a trim within reach, so they are the "
+               "controller's, not the faulty vehicle's controllability limit."
+               if n_auth < len(lost) else ": every loss is at the controllability limit."))
 
 
 # -- the report -----------------------------------------------------------------------------------
