@@ -9,11 +9,14 @@ ending                           ``--out`` afterwards                           
 ===============================  ==========================================================  ====
 all runs finished ok/unstable    this batch, ``state = complete``                            0
 some runs ended in ``error``     this batch, their rows ``status = error`` with the reason   1
-Ctrl-C after N of M runs         this batch's N runs, ``interrupted`` (N = M: ``complete``)  130
+stop signal after N of M runs    this batch's N runs, ``interrupted`` (N = M: ``complete``)  130*
 batch error (cluster lost, ...)  this batch's N runs, ``state = failed`` with the reason     1
-no run finished (Ctrl-C, error)  unchanged: the previous batch stays whole                   130/1
+no run finished (signal, error)  unchanged: the previous batch stays whole                   130*/1
 writing failed (disk full, ...)  unchanged                                                   1
 ===============================  ==========================================================  ====
+
+\* A stop signal (:mod:`cosim.sigdefer`) ends the batch with ``128 + signum``: 130 for SIGINT
+(Ctrl-C), 143 for SIGTERM, 129 for SIGHUP; ``run_metadata.json["batch"]["signal"]`` names it.
 
 ``run_metadata.json["batch"]`` and the README's section "This batch" say which it was. A run is
 listed (``metrics.csv``, metadata, README) exactly when its time series, if it has data, is in the
@@ -24,6 +27,7 @@ Ctrl-C between writing a time series and recording its run cannot make them disa
 from __future__ import annotations
 
 import shutil
+import signal
 import sys
 import time
 import uuid
@@ -33,7 +37,7 @@ from typing import Any, Callable, Mapping, Sequence
 from tqdm import tqdm
 
 # modules, not names: the tests replace single functions of them (monkeypatch)
-from cosim import execution, montecarlo, plots, report, results_io
+from cosim import execution, montecarlo, plots, report, results_io, sigdefer
 from cosim.output_dir import CAMPAIGN_OWNED, MATRIX_OWNED, BatchOutput
 from cosim.runtypes import RunResult, RunSpec
 from cosim.sigdefer import DeferredSigint, deferred_sigint
@@ -106,13 +110,14 @@ def write_batch(bo: BatchOutput, done: Sequence[RunResult], options: dict[str, A
 
 
 def outcome(batch: Mapping[str, Any], done: Sequence[RunResult], planned: int, out: str,
-            prog: str, interrupted: bool) -> tuple[int, str]:
+            prog: str, interrupted: bool, signum: int = signal.SIGINT) -> tuple[int, str]:
     """Exit status and the one-line outcome message of a committed batch (``cosim/README.md``,
-    "Exit codes")."""
+    "Exit codes"); ``interrupted``: stopped by the signal ``signum``."""
     n_failed = sum(r.status == "error" for r in done)
     if interrupted:
-        return 130, (f"{prog}: interrupted; saved {len(done)} of {planned} run(s) in {out}"
-                     + (f"; {n_failed} failed" if n_failed else ""))
+        return sigdefer.exit_status(signum), (
+            f"{prog}: {sigdefer.cause(signum)}; saved {len(done)} of {planned} run(s) in {out}"
+            + (f"; {n_failed} failed" if n_failed else ""))
     if batch.get("state") == "failed":
         return 1, (f"{prog}: error: {batch.get('error')}; saved {len(done)} of {planned} run(s) "
                    f"in {out}")
@@ -151,20 +156,23 @@ def run_matrix(specs: Sequence[RunSpec], options: dict[str, Any], out: str | Pat
             _say(run_line(res))
 
         t0 = time.perf_counter()
-        ctrl_c = False
+        ctrl_c = False  # stopped by a signal (Ctrl-C, SIGTERM, SIGHUP): which one is ``stop``
+        stop: int = signal.SIGINT
         try:
             execute(specs, workers=workers, scheduler=scheduler, progress=True,
                     on_result=on_result)
-        except KeyboardInterrupt:
+        except KeyboardInterrupt as exc:
             ctrl_c = True
+            stop = sigdefer.signum_of(exc)
             batch["state"] = "interrupted"
+            batch["signal"] = sigdefer.signal_name(stop)
         except Exception as exc:  # cluster could not start, scheduler unreachable or lost, ...
             batch["state"] = "failed"
             batch["error"] = f"{type(exc).__name__}: {exc}".splitlines()[0]
         with deferred_sigint() as sig:
             if not done:
                 return _nothing_finished(bo, prog, out, batch.get("error") if
-                                         batch["state"] == "failed" else None)
+                                         batch["state"] == "failed" else None, stop)
             if ctrl_c and len(done) == len(specs):  # the interrupt came after the last run
                 batch["state"] = "complete"
             order = {s.name: i for i, s in enumerate(specs)}
@@ -183,8 +191,10 @@ def run_matrix(specs: Sequence[RunSpec], options: dict[str, Any], out: str | Pat
                 print(f"{prog}: error: cannot write the results: {type(exc).__name__}: {exc}; "
                       f"{out} left unchanged", file=sys.stderr)
                 return 1
+            if not ctrl_c and sig.signum is not None:
+                stop = sig.signum
             status, line = outcome(batch, done, len(specs), str(out), prog,
-                                   ctrl_c or sig.received)
+                                   ctrl_c or sig.received, stop)
             print(line, file=sys.stderr)
             return status
 
@@ -210,7 +220,9 @@ def run_campaign_batch(specs: Sequence[RunSpec], n: int, base_seed: int,
         where = Path(out) / "montecarlo"
         with deferred_sigint() as sig:
             if not campaign.rows:
-                return _nothing_finished(bo, prog, where, campaign.error)
+                return _nothing_finished(bo, prog, where, campaign.error,
+                                         status - 128 if sigdefer.is_stop_status(status)
+                                         else signal.SIGINT)
             try:
                 bo.carry_over()
                 stage = bo.staging
@@ -226,23 +238,26 @@ def run_campaign_batch(specs: Sequence[RunSpec], n: int, base_seed: int,
                 print(f"{prog}: error: cannot write the results: {type(exc).__name__}: {exc}; "
                       f"{where} left unchanged", file=sys.stderr)
                 return 1
-            if sig.received:
-                status = 130
+            if sig.received and not sigdefer.is_stop_status(status):
+                status = sigdefer.exit_status(sig.signum or signal.SIGINT)
             n_err = sum(r.status == "error" for r in campaign.rows)
             planned = len(specs) * n
-            head = (f"{prog}: interrupted; " if status == 130 else
+            head = (f"{prog}: {sigdefer.cause(status - 128)}; " if sigdefer.is_stop_status(status)
+                    else
                     f"{prog}: error: {campaign.error}; " if campaign.error else "")
             print(f"{head}{len(campaign.rows)} of {planned} Monte-Carlo run(s); results in {where}"
                   + (f"; {n_err} failed" if n_err else ""), file=sys.stderr)
             return status
 
 
-def _nothing_finished(bo: BatchOutput, prog: str, where: str | Path, error: str | None) -> int:
+def _nothing_finished(bo: BatchOutput, prog: str, where: str | Path, error: str | None,
+                      signum: int = signal.SIGINT) -> int:
     """No run finished: discard the staging, leave ``where`` unchanged and say why (exit 1 for an
-    error, 130 for an interrupt)."""
+    error, ``128 + signum`` for a stop signal)."""
     bo.discard()
     if error:
         print(f"{prog}: error: {error}; no run finished, {where} left unchanged", file=sys.stderr)
         return 1
-    print(f"{prog}: interrupted before any run finished; {where} left unchanged", file=sys.stderr)
-    return 130
+    print(f"{prog}: {sigdefer.cause(signum)} before any run finished; {where} left unchanged",
+          file=sys.stderr)
+    return sigdefer.exit_status(signum)

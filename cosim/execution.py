@@ -24,7 +24,6 @@ import os
 import pickle
 import signal
 import sys
-import threading
 import uuid
 import warnings
 from pathlib import Path
@@ -34,28 +33,25 @@ from cosim import direct, master
 from cosim.isolation import ClusterRunner, RemoteRun, run_isolated
 from cosim.metrics import reduce_result
 from cosim.runtypes import RunResult, RunSpec
-from cosim.sigdefer import INTERRUPTED
+from cosim import sigdefer
+from cosim.sigdefer import INTERRUPTED, BatchInterrupt
 
 log = logging.getLogger("cosim.execution")
 
-#: Set by :func:`install_interrupt_flag`'s SIGINT handler. A KeyboardInterrupt raised while the main
-#: thread is inside dask's client machinery can be swallowed there; the loops below also stop
-#: when this flag is set, so one Ctrl-C always ends the batch after at most the run in hand.
-
-
 def install_interrupt_flag() -> None:
-    """Make SIGINT set :data:`INTERRUPTED` and raise KeyboardInterrupt (main thread only)."""
-    def _handler(signum: int, frame: object) -> None:
-        INTERRUPTED.set()
-        raise KeyboardInterrupt
+    """Make every stop signal (SIGINT, SIGTERM, SIGHUP) set :data:`INTERRUPTED` and raise
+    :class:`~cosim.sigdefer.BatchInterrupt` (:func:`cosim.sigdefer.install_stop_handlers`).
 
-    if threading.current_thread() is threading.main_thread():
-        signal.signal(signal.SIGINT, _handler)
+    A KeyboardInterrupt raised while the main thread is inside dask's client machinery can be
+    swallowed there; the loops below also stop when :data:`INTERRUPTED` is set, so one signal
+    always ends the batch after at most the run in hand.
+    """
+    sigdefer.install_stop_handlers()
 
 
 def _check_interrupted() -> None:
     if INTERRUPTED.is_set():
-        raise KeyboardInterrupt
+        raise BatchInterrupt(sigdefer.received() or signal.SIGINT)
 
 
 def run_one(spec: RunSpec, progress: Callable[[int], None] | None = None) -> RunResult:
@@ -164,7 +160,8 @@ def execute(specs: Sequence[RunSpec], *, workers: int | None = None,
     Raises
     ------
     KeyboardInterrupt
-        Passed on after the cluster is shut down; results delivered so far went to ``on_result``.
+        (:class:`~cosim.sigdefer.BatchInterrupt` for SIGTERM/SIGHUP) Passed on after the cluster
+        is shut down; results delivered so far went to ``on_result``.
     """
     specs = list(specs)
     if not specs:
@@ -219,16 +216,16 @@ def execute(specs: Sequence[RunSpec], *, workers: int | None = None,
 def _close_quietly(client: object, cluster: object | None) -> None:
     """Close the client, then the local cluster, whatever happens on the way.
 
-    A second Ctrl-C while closing must not skip the cluster's shutdown (its workers would print
-    dask's noise after the batch's last line): it is remembered in :data:`INTERRUPTED` and the
-    closing goes on; the batch is already ending with 130.
+    A second stop signal (Ctrl-C, SIGTERM, SIGHUP) while closing must not skip the cluster's
+    shutdown (its workers would print dask's noise after the batch's last line, or outlive it): it
+    is remembered in :data:`INTERRUPTED` and the closing goes on; the batch is already ending.
     """
     for thing in (client, cluster):
         if thing is None:
             continue
         try:
             thing.close(timeout=10)  # type: ignore[attr-defined]
-        except KeyboardInterrupt:
-            INTERRUPTED.set()
+        except KeyboardInterrupt as exc:
+            sigdefer.note(sigdefer.signum_of(exc))
         except Exception:  # a lost scheduler or a dying worker: nothing left to save
             pass

@@ -15,6 +15,7 @@ process itself; later children inherit those fresh instances instead of instanti
 
 from __future__ import annotations
 
+import ctypes
 import hashlib
 import os
 import pickle
@@ -27,6 +28,7 @@ from typing import Any
 
 from cosim import breadcrumb, master
 from cosim.runtypes import RunResult, RunSpec
+from cosim.sigdefer import STOP_SIGNALS, BatchInterrupt
 from cosim.ssp import load_system
 
 _WARM: set[tuple[str, str, tuple[str, ...]]] = set()
@@ -51,10 +53,31 @@ def crash_message(spec: RunSpec, crumb: breadcrumb.Breadcrumb, how: str) -> str:
     return f"{who}: the run's process {how}{where}{when}"
 
 
-def _child(spec: RunSpec, progress: bool, wfd: int) -> None:  # pragma: no cover - in the child
+_PR_SET_PDEATHSIG = 1
+
+
+def _die_with_parent(parent: int) -> None:  # pragma: no cover - in the child
+    """Have the kernel SIGKILL this child when the thread that forked it ends (Linux
+    ``prctl(PR_SET_PDEATHSIG)``): a batch or dask worker that is killed, or shut down with its
+    cluster, leaves no run child behind. That thread waits for the child in
+    :func:`run_isolated`, so it cannot end earlier. Elsewhere a no-op."""
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+    except (OSError, AttributeError):
+        return
+    if os.getppid() != parent:  # the parent ended before the prctl: nobody waits for us
+        os._exit(70)
+
+
+def _child(spec: RunSpec, progress: bool, wfd: int, parent: int
+           ) -> None:  # pragma: no cover - in the child
     code = 0
     try:
-        signal.signal(signal.SIGTERM, signal.SIG_DFL)
+        _die_with_parent(parent)
+        for s in STOP_SIGNALS:  # SIGINT raises (exit 130); SIGTERM/SIGHUP end the child at once
+            if s != signal.SIGINT:
+                signal.signal(s, signal.SIG_DFL)
         from cosim.execution import run_one  # at call time: tests replace it in the parent
 
         if progress:
@@ -103,10 +126,11 @@ def run_isolated(spec: RunSpec, progress: bool = False) -> RunResult:
     rfd, wfd = os.pipe()
     sys.stderr.flush()
     sys.stdout.flush()
+    parent = os.getpid()
     pid = os.fork()
     if pid == 0:  # pragma: no cover - the child
         os.close(rfd)
-        _child(spec, progress, wfd)
+        _child(spec, progress, wfd, parent)
     os.close(wfd)
     chunks: list[bytes] = []
     try:
@@ -125,8 +149,8 @@ def run_isolated(spec: RunSpec, progress: bool = False) -> RunResult:
         sys.stderr.write("\n")
     if os.WIFSIGNALED(status):
         sig = os.WTERMSIG(status)
-        if sig == signal.SIGINT:
-            raise KeyboardInterrupt
+        if sig in STOP_SIGNALS:  # a stop signal to the process group: the batch stops too
+            raise BatchInterrupt(sig)
         return RunResult(spec, "error", message=crash_message(
             spec, crumb, f"was killed by {_signal_name(sig)}"))
     code = os.WEXITSTATUS(status)

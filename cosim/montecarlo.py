@@ -43,6 +43,7 @@ import io
 import json
 import math
 import time
+import signal
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
@@ -56,6 +57,7 @@ from cosim.envelope.verdicts import AUTHORITY_LIMITED, RECORD_KEYS, UNTESTED
 from cosim.runtypes import RunResult, RunSpec
 from cosim.results_io import _jsonable, atomic_write, tool_versions
 from cosim.scenarios import load_scenarios
+from cosim import sigdefer
 from cosim.sigdefer import deferred_sigint
 
 RUN_COLUMNS: tuple[str, ...] = (("seed", "scenario", "controller")
@@ -191,7 +193,7 @@ def summary_markdown(rows: Sequence[RunRow], options: Mapping[str, Any] | None =
                 f"{options.get('t_end')} s, step {options.get('step')} s, scheme "
                 f"{options.get('scheme')}, engine {options.get('engine')}.", ""]
         if not complete:
-            why = ("interrupted (Ctrl-C)" if options.get("interrupted")
+            why = (sigdefer.phrase(options.get("signal")) if options.get("interrupted")
                    else f"stopped by an error ({options.get('error')})" if options.get("error")
                    else "incomplete")
             ran = seed_coverage(rows, options.get("groups", 0))
@@ -375,7 +377,8 @@ def run_campaign(specs: Sequence[RunSpec], n: int, base_seed: int, out: Path,
     Returns
     -------
     (int, Campaign)
-        Exit status (0 all finished ok/unstable, 1 some failed, 130 interrupted) and the campaign.
+        Exit status (0 all finished ok/unstable, 1 some failed, ``128 + signum`` stopped by
+        a signal: 130 Ctrl-C, 143 SIGTERM, 129 SIGHUP) and the campaign.
     """
 
     mc_specs = expand(specs, n, base_seed)
@@ -389,22 +392,24 @@ def run_campaign(specs: Sequence[RunSpec], n: int, base_seed: int, out: Path,
     try:
         execution.execute(mc_specs, workers=workers, scheduler=scheduler, progress=progress,
                 on_result=campaign.add)
-    except KeyboardInterrupt:
-        status = 130
+    except KeyboardInterrupt as exc:  # Ctrl-C, SIGTERM, SIGHUP (cosim.sigdefer)
+        status = sigdefer.exit_status(sigdefer.signum_of(exc))
     except Exception as exc:  # cluster could not start, scheduler unreachable, ...
         campaign.error = f"{type(exc).__name__}: {exc}".splitlines()[0]
         status = 1
     with deferred_sigint() as sig:
         opts["wall_time_total_s"] = time.perf_counter() - t0
-        opts["interrupted"] = status == 130
+        opts["interrupted"] = sigdefer.is_stop_status(status)
+        if opts["interrupted"]:
+            opts["signal"] = sigdefer.signal_name(status - 128)
         opts["error"] = campaign.error
         opts["groups"] = len(specs)
         opts["runs_finished"] = len(campaign.rows)
         opts["seeds_run"] = seed_coverage(campaign.rows, len(specs))["ran"]
         if campaign.rows:
             campaign.finish(opts, plots=plots and status == 0)
-    if sig.received:
-        status = 130
+    if sig.received and not sigdefer.is_stop_status(status):
+        status = sigdefer.exit_status(sig.signum or signal.SIGINT)
     if status == 0 and any(r.status == "error" for r in campaign.rows):
         status = 1
     return status, campaign

@@ -15,6 +15,7 @@ import os
 from pathlib import Path
 from typing import Any, Mapping
 
+from cosim import sigdefer
 from cosim.results_io import atomic_write
 from cosim.scenarios import load_scenarios
 from hsvl1.parameters import load_paper_results
@@ -173,7 +174,8 @@ def batch_lines(meta: Mapping[str, Any]) -> list[str]:
     if state == "complete":
         head = f"Complete: all {planned} planned run(s) finished"
     elif state == "interrupted":
-        head = f"Interrupted (Ctrl-C) after {len(runs)} of {planned} planned run(s)"
+        head = (f"{sigdefer.title(batch.get('signal'))} after {len(runs)} of {planned} planned "
+                "run(s)")
     else:
         head = f"Stopped by an error after {len(runs)} of {planned} planned run(s)"
     head += f"; {len(failed)} failed with an error." if failed else "."

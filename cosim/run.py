@@ -12,29 +12,27 @@ package)::
 
 Exit status: 0 when every run finished (``ok`` or ``unstable``), 1 when a run failed with an error
 or the batch stopped on an error (cluster, writing), 2 for bad options, an unusable system or an
-unusable ``--out`` (one-line message on stderr, nothing simulated), 130 on Ctrl-C (what finished is
-saved). The output directory is replaced as a whole at the end of a batch (:mod:`cosim.output_dir`,
-:mod:`cosim.batch`).
+unusable ``--out`` (one-line message on stderr, nothing simulated), ``128 + signum`` on a stop
+signal: 130 Ctrl-C (SIGINT), 143 SIGTERM, 129 SIGHUP (what finished is saved;
+:mod:`cosim.sigdefer`). The output directory is replaced as a whole at the end of a batch
+(:mod:`cosim.output_dir`, :mod:`cosim.batch`).
 """
 
 from __future__ import annotations
 
 import argparse
 import logging
-import signal
 import sys
 from pathlib import Path
 from typing import Any, NoReturn, Sequence
 
-if __name__ == "__main__":  # Ctrl-C before main() installs its handler: quiet exit 130
-    def _early_sigint(signum: int, frame: object) -> None:
-        sys.stderr.write("cosim/run.py: interrupted during start-up; nothing written\n")
-        raise SystemExit(130)
+if __name__ == "__main__":  # a stop signal before main() installs its handlers: quiet exit
+    from cosim.sigdefer import install_early  # tiny: signal and threading only
 
-    signal.signal(signal.SIGINT, _early_sigint)
+    install_early("cosim/run.py")  # 130 Ctrl-C, 143 SIGTERM, 129 SIGHUP
 
 from cosim.cli_args import OneLineParser, UsageError, split_list
-from cosim import api  # noqa: E402
+from cosim import api, sigdefer  # noqa: E402
 from cosim import validation as check  # noqa: E402
 from cosim.batch import run_campaign_batch, run_matrix  # noqa: E402
 from cosim.execution import install_interrupt_flag  # noqa: E402
@@ -134,9 +132,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         with ScratchRoot():
             return _main(argv)
-    except KeyboardInterrupt:  # in a gap between the batch's own handlers
-        print("cosim/run.py: interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as exc:  # in a gap between the batch's own handlers
+        signum = sigdefer.signum_of(exc)
+        print(f"cosim/run.py: {sigdefer.cause(signum)}", file=sys.stderr)
+        return sigdefer.exit_status(signum)
 
 
 def _main(argv: Sequence[str] | None) -> int:
@@ -152,9 +151,10 @@ def _main(argv: Sequence[str] | None) -> int:
     except (UsageError, ConfigError, SSPError, ScenarioError) as exc:
         print(f"{prog}: error: {exc}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print(f"{prog}: interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as exc:
+        signum = sigdefer.signum_of(exc)
+        print(f"{prog}: {sigdefer.cause(signum)}", file=sys.stderr)
+        return sigdefer.exit_status(signum)
     try:
         if args.monte_carlo is not None:  # runs.csv, summary.md, box plots under OUT/montecarlo
             return run_campaign_batch(specs, args.monte_carlo, options["seed"], options,
@@ -171,7 +171,7 @@ def _main(argv: Sequence[str] | None) -> int:
 def console() -> NoReturn:
     """The ``hsvl1-cosim`` console script (``[project.scripts]``): :func:`main`, then exit."""
     status = main()
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the batch has ended: a late Ctrl-C is moot
+    sigdefer.ignore_stop_signals()  # the batch has ended: a late Ctrl-C or SIGTERM is moot
     sys.exit(status)
 
 

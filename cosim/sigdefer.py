@@ -1,47 +1,182 @@
-"""Hold Ctrl-C back while a batch writes and commits its output (see :mod:`cosim.output_dir`).
+"""The stop signals of a batch: SIGINT (Ctrl-C), SIGTERM (``kill``, systemd, CI runners, job
+schedulers, ``timeout``) and SIGHUP (terminal closed), handled by one mechanism.
 
-Inside ``with deferred_sigint() as sig:`` a SIGINT does not raise :class:`KeyboardInterrupt`; it
-sets ``sig.received`` (and :data:`INTERRUPTED`), so that the writing in hand is
-finished and the output directory is never left half replaced. Callers that do long work inside
-(figures) poll ``sig.received`` and stop early. The previous handler is restored on exit.
+Each of them ends a batch the same way (``cosim/README.md``, "Exit codes"): what finished is
+saved, the output directory is committed or left whole, temporary roots are removed, the lock is
+released, the exit status is ``128 + signum`` (130, 143, 129) and one line names the signal.
+
+- :func:`install_stop_handlers` (the batch, :func:`cosim.run.main`): a stop signal sets
+  :data:`INTERRUPTED`, records the signal and raises :class:`BatchInterrupt`, a
+  :class:`KeyboardInterrupt` that carries the signal number, so that every ``except
+  KeyboardInterrupt`` path of the batch serves all three signals.
+- :func:`early_exit_handler` (``cosim/run.py`` before its imports): a quiet exit ``128 + signum``.
+- Inside ``with deferred_sigint() as sig:`` a stop signal does not raise; it sets
+  ``sig.received`` and ``sig.signum`` (and :data:`INTERRUPTED`), so that the writing in hand is
+  finished and the output directory is never left half replaced. Callers that do long work inside
+  (figures) poll ``sig.received`` and stop early. The previous handlers are restored on exit.
 """
 
 from __future__ import annotations
 
 import signal
+import sys
 import threading
 from types import FrameType
-from typing import Any
+from typing import Any, Callable
 
-#: Set by SIGINT (:func:`cosim.execution.install_interrupt_flag` and :class:`DeferredSigint`);
-#: polled by the batch loops.
+#: The signals that stop a batch gracefully.
+STOP_SIGNALS: tuple[signal.Signals, ...] = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+
+#: Set by a stop signal (:func:`install_stop_handlers` and :class:`DeferredSigint`); polled by the
+#: batch loops (a KeyboardInterrupt raised inside dask's client machinery can be swallowed there).
 INTERRUPTED = threading.Event()
+_FIRST: list[int] = []  # the first stop signal since the last :func:`reset`
+
+
+class BatchInterrupt(KeyboardInterrupt):
+    """A stop signal raised in the batch; ``signum`` says which (SIGINT for Ctrl-C).
+
+    Parameters
+    ----------
+    signum : int
+    """
+
+    def __init__(self, signum: int = signal.SIGINT) -> None:
+        super().__init__(signal_name(signum))
+        self.signum = int(signum)
+
+
+def signal_name(signum: int) -> str:
+    """``"SIGTERM"`` for 15 (``"signal N"`` for a number without a name)."""
+    try:
+        return signal.Signals(signum).name
+    except ValueError:
+        return f"signal {signum}"
+
+
+def note(signum: int) -> None:
+    """Record a stop signal (the first one wins) and set :data:`INTERRUPTED`."""
+    if not _FIRST:
+        _FIRST.append(int(signum))
+    INTERRUPTED.set()
+
+
+def received() -> int | None:
+    """The first stop signal since :func:`reset`, or None."""
+    return _FIRST[0] if _FIRST else None
+
+
+def reset() -> None:
+    """Forget the stop signals received so far (a new batch starts)."""
+    _FIRST.clear()
+    INTERRUPTED.clear()
+
+
+def signum_of(exc: BaseException | None) -> int:
+    """The stop signal a KeyboardInterrupt stands for (a plain one is SIGINT)."""
+    return exc.signum if isinstance(exc, BatchInterrupt) else int(signal.SIGINT)
+
+
+def exit_status(signum: int) -> int:
+    """Exit status of a batch stopped by ``signum``: ``128 + signum`` (the shell convention)."""
+    return 128 + int(signum)
+
+
+def is_stop_status(status: int) -> bool:
+    """Whether ``status`` is the exit status of a stop signal (130, 143, 129)."""
+    return status in {exit_status(s) for s in STOP_SIGNALS}
+
+
+def cause(signum: int) -> str:
+    """The word of the outcome line: ``interrupted`` (SIGINT), ``terminated (SIGTERM)``, ..."""
+    return "interrupted" if signum == signal.SIGINT else f"terminated ({signal_name(signum)})"
+
+
+def phrase(name: str | None) -> str:
+    """Wording of a stop by the signal ``name`` in a summary: ``interrupted (Ctrl-C)``,
+    ``terminated (SIGTERM)``, ... (None: a record older than the signal's name, Ctrl-C)."""
+    if not name or name == "SIGINT":
+        return "interrupted (Ctrl-C)"
+    return f"terminated ({name})"
+
+
+def title(name: str | None) -> str:
+    """:func:`phrase` at the start of a sentence (README: ``Terminated (SIGTERM) after ...``)."""
+    text = phrase(name)
+    return text[0].upper() + text[1:]
+
+
+def _on_main_thread() -> bool:
+    return threading.current_thread() is threading.main_thread()
+
+
+def _install(handler: Callable[[int, FrameType | None], Any]) -> None:
+    for s in STOP_SIGNALS:
+        signal.signal(s, handler)
+
+
+def install_stop_handlers() -> None:
+    """Make every stop signal record itself and raise :class:`BatchInterrupt` (main thread only);
+    forgets earlier signals (:func:`reset`)."""
+    def _handler(signum: int, frame: FrameType | None) -> None:
+        note(signum)
+        raise BatchInterrupt(signum)
+
+    if _on_main_thread():
+        reset()
+        _install(_handler)
+
+
+def early_exit_handler(prog: str) -> Callable[[int, FrameType | None], None]:
+    """A handler for the start-up of ``prog``, before the batch exists: one line, exit
+    ``128 + signum``. Install it with :func:`install_early`."""
+    def _handler(signum: int, frame: FrameType | None) -> None:
+        sys.stderr.write(f"{prog}: {cause(signum)} during start-up; nothing written\n")
+        raise SystemExit(exit_status(signum))
+
+    return _handler
+
+
+def install_early(prog: str) -> None:
+    """Install :func:`early_exit_handler` for every stop signal (main thread only)."""
+    if _on_main_thread():
+        _install(early_exit_handler(prog))
+
+
+def ignore_stop_signals() -> None:
+    """Ignore the stop signals (the batch has ended: a late one is moot)."""
+    if _on_main_thread():
+        _install(signal.SIG_IGN)  # type: ignore[arg-type]
 
 
 class DeferredSigint:
-    """State of one :func:`deferred_sigint` block."""
+    """State of one :func:`deferred_sigint` block: ``received`` and ``signum`` (the first stop
+    signal inside it)."""
 
     def __init__(self) -> None:
         self.received = False
-        self._previous: Any = None
-        self._active = False
+        self.signum: int | None = None
+        self._previous: dict[int, Any] = {}
 
     def _handler(self, signum: int, frame: FrameType | None) -> None:
+        if not self.received:
+            self.signum = signum
         self.received = True
-        INTERRUPTED.set()  # a courtesy to loops that poll it
+        note(signum)  # a courtesy to loops that poll it
 
     def __enter__(self) -> "DeferredSigint":
-        if threading.current_thread() is threading.main_thread():
-            self._previous = signal.signal(signal.SIGINT, self._handler)
-            self._active = True
+        if _on_main_thread():
+            for s in STOP_SIGNALS:
+                self._previous[s] = signal.signal(s, self._handler)
         return self
 
     def __exit__(self, *exc: object) -> None:
-        if self._active:
-            signal.signal(signal.SIGINT, self._previous)
-            self._active = False
+        for s, prev in self._previous.items():
+            signal.signal(s, prev)
+        self._previous = {}
 
 
 def deferred_sigint() -> DeferredSigint:
-    """Context manager: SIGINT is recorded, not raised (main thread only)."""
+    """Context manager: a stop signal (SIGINT, SIGTERM, SIGHUP) is recorded, not raised (main
+    thread only)."""
     return DeferredSigint()

@@ -20,7 +20,8 @@ model (:class:`cosim.output_dir.BatchOutput`; the batch owns ``OUT/envelope/``):
   campaign's lost runs, re-run with data (:mod:`cosim.envelope.campaign_authority`);
 * ``OUT/envelope/README.md``: the findings in words, the tables, the wall times.
 
-Exit status: 0 done, 1 a run failed (nothing written), 2 bad options (one line), 130 Ctrl-C.
+Exit status: 0 done, 1 a run failed (nothing written), 2 bad options (one line), 130 Ctrl-C
+(143 SIGTERM, 129 SIGHUP: ``128 + signum``, :mod:`cosim.sigdefer`).
 """
 
 from __future__ import annotations
@@ -34,7 +35,7 @@ from pathlib import Path
 from typing import Sequence
 
 from cosim.cli_args import OneLineParser, UsageError, split_list
-from cosim import api
+from cosim import api, sigdefer
 from cosim import validation as check
 from cosim.envelope.verdicts import AUTHORITY_LIMITED
 from cosim.envelope.campaign_authority import (authority_csv, lost_rows, rerun_and_classify,
@@ -343,9 +344,10 @@ def main(argv: Sequence[str] | None = None, prog: str = "cosim/run.py --envelope
     except OutputError as exc:
         print(f"{prog}: error: {exc}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print(f"{prog}: interrupted; nothing written", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as exc:  # Ctrl-C, SIGTERM, SIGHUP (cosim.sigdefer)
+        signum = sigdefer.signum_of(exc)
+        print(f"{prog}: {sigdefer.cause(signum)}; nothing written", file=sys.stderr)
+        return sigdefer.exit_status(signum)
     print(f"{prog}: {n_runs} runs; results in {Path(args.out) / 'envelope'}", file=sys.stderr)
     if map_errors:
         print(f"{prog}: error: {map_errors} severity-map run(s) failed (listed in "
