@@ -143,6 +143,8 @@ def run_isolated(spec: RunSpec, progress: bool = False) -> RunResult:
         _, status = os.waitpid(pid, 0)
     except BaseException:
         _kill(pid)
+        if progress:  # the killed child's progress bar was left mid-line
+            sys.stderr.write("\n")
         raise
     blob = b"".join(chunks)
     if progress and not blob:  # the child's progress bar was left mid-line

@@ -151,9 +151,9 @@ def _main(argv: Sequence[str] | None) -> int:
     except (UsageError, ConfigError, SSPError, ScenarioError) as exc:
         print(f"{prog}: error: {exc}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt as exc:
+    except KeyboardInterrupt as exc:  # while planning: nothing simulated, nothing written
         signum = sigdefer.signum_of(exc)
-        print(f"{prog}: {sigdefer.cause(signum)}", file=sys.stderr)
+        print(f"{prog}: {sigdefer.cause(signum)}; nothing written", file=sys.stderr)
         return sigdefer.exit_status(signum)
     try:
         if args.monte_carlo is not None:  # runs.csv, summary.md, box plots under OUT/montecarlo

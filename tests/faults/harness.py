@@ -3,8 +3,10 @@ check that the output directory tells the truth (issue 10).
 
 - :func:`run_cli` / :func:`start_cli`: ``python cosim/run.py ARGS`` from the repository root, with
   a private ``TMPDIR`` (so that :func:`assert_clean_exit` can check that no temporary file leaked).
-- :func:`assert_clean_exit`: the documented exit code (0, 1, 2, 130; never a signal), no Python
-  traceback, a one-line outcome message (the last line of stderr) that names the cause.
+- :func:`assert_clean_exit`: the documented exit code (0, 1, 2, 130, 143, 129; never a signal), no
+  Python traceback, a one-line outcome message (the last line of stderr) that names the cause.
+- :func:`descendants` / :func:`survivors`: the processes a CLI started (psutil, else ``/proc``),
+  and which of them are still alive after it ended.
 - :func:`check_output_dir`: the consistency check of an output directory.
 - :func:`faulty_ssp`: a copy of the project's SSP whose ``L1Pitch`` fails at a given time (the block
   raises inside ``fmi2DoStep``), a fault that no up-front validation can catch.
@@ -33,7 +35,8 @@ from typing import Iterable, Sequence
 ROOT = Path(__file__).resolve().parents[2]
 RUN = ROOT / "cosim" / "run.py"
 PROG = "cosim/run.py"
-EXIT_CODES = (0, 1, 2, 130)
+#: Documented exit codes: 130, 143 and 129 are ``128 + signum`` of SIGINT, SIGTERM, SIGHUP.
+EXIT_CODES = (0, 1, 2, 130, 143, 129)
 #: Relative tolerance of metrics recomputed from a time series (written with 12 digits).
 RTOL = 1e-7
 
@@ -96,6 +99,14 @@ class Cli:
         """Send SIGINT (what Ctrl-C sends) to the CLI process."""
         self.proc.send_signal(signal.SIGINT)
 
+    def send(self, signum: int, group: bool = False) -> None:
+        """Send ``signum`` to the CLI process, or (``group``; needs ``start_cli(new_session=True)``)
+        to its whole process group, as systemd or a closing terminal do."""
+        if group:
+            os.killpg(self.proc.pid, signum)
+        else:
+            self.proc.send_signal(signum)
+
     def finish(self, timeout: float = 180.0) -> subprocess.CompletedProcess:
         """Wait for the end; the CompletedProcess has the whole stderr (progress fragments as
         lines)."""
@@ -114,11 +125,12 @@ class Cli:
                                            "\n".join(self.seen) + "\n")
 
 
-def start_cli(args: Sequence[str], tmpdir: Path) -> Cli:
-    """Start ``cosim/run.py ARGS`` (stdout discarded) with ``TMPDIR=tmpdir``."""
+def start_cli(args: Sequence[str], tmpdir: Path, new_session: bool = False) -> Cli:
+    """Start ``cosim/run.py ARGS`` (stdout discarded) with ``TMPDIR=tmpdir`` (``new_session``: in
+    a process group of its own, for :meth:`Cli.send` to the group)."""
     proc = subprocess.Popen([sys.executable, str(RUN), *map(str, args)], cwd=ROOT,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
-                            env=_env(tmpdir))
+                            env=_env(tmpdir), start_new_session=new_session)
     cli = Cli(proc, tmpdir)
     threading.Thread(target=cli._pump, daemon=True).start()
     return cli
@@ -135,6 +147,79 @@ def run_cli(args: Sequence[str], tmpdir: Path,
                              ) from exc
 
 
+# -- processes a CLI started ------------------------------------------------------------------
+
+def _proc_children() -> dict[int, list[int]]:
+    """``{ppid: [pid, ...]}`` of every process, from ``/proc`` (no psutil)."""
+    tree: dict[int, list[int]] = {}
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            stat = (entry / "stat").read_text()
+        except OSError:
+            continue
+        fields = stat[stat.rindex(")") + 2:].split()
+        tree.setdefault(int(fields[1]), []).append(int(entry.name))
+    return tree
+
+
+def _proc_start(pid: int) -> str | None:
+    """Start time and state of ``pid`` from ``/proc`` (None: gone)."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return None
+    fields = stat[stat.rindex(")") + 2:].split()
+    return None if fields[0] in ("Z", "X") else fields[19]
+
+
+def descendants(pid: int) -> list[tuple[int, str]]:
+    """Every process below ``pid`` now (children, their children, ...) as ``(pid, start)``, with
+    psutil when it is installed, else from ``/proc`` (the start time guards against pid reuse)."""
+    try:
+        import psutil
+    except ImportError:
+        psutil = None
+    if psutil is not None:
+        try:
+            kids = psutil.Process(pid).children(recursive=True)
+        except psutil.NoSuchProcess:
+            return []
+        return [(k.pid, str(k.create_time())) for k in kids]
+    tree, found, todo = _proc_children(), [], [pid]
+    while todo:
+        for kid in tree.get(todo.pop(), []):
+            start = _proc_start(kid)
+            if start is not None:
+                found.append((kid, start))
+                todo.append(kid)
+    return found
+
+
+def _alive(pid: int, start: str) -> bool:
+    try:
+        import psutil
+    except ImportError:
+        return _proc_start(pid) == start
+    try:
+        p = psutil.Process(pid)
+        return str(p.create_time()) == start and p.status() != psutil.STATUS_ZOMBIE
+    except psutil.NoSuchProcess:
+        return False
+
+
+def survivors(procs: Iterable[tuple[int, str]], timeout: float = 15.0) -> list[int]:
+    """The pids of ``procs`` (from :func:`descendants`) still alive after up to ``timeout`` s."""
+    end = time.monotonic() + timeout
+    alive = list(procs)
+    while alive and time.monotonic() < end:
+        alive = [p for p in alive if _alive(*p)]
+        if alive:
+            time.sleep(0.2)
+    return [pid for pid, _start in alive]
+
+
 def outcome_line(stderr: str) -> str:
     """The last non-empty line of stderr (progress fragments split at carriage returns)."""
     lines = [ln.strip() for ln in re.split(r"[\r\n]", stderr) if ln.strip()]
@@ -145,7 +230,7 @@ def assert_clean_exit(proc: subprocess.CompletedProcess, code: int,
                       words: Iterable[str] = (), tmpdir: Path | None = None) -> str:
     """Check the documented ending; return the outcome line.
 
-    - exit status ``code`` (one of 0, 1, 2, 130), in particular not killed by a signal;
+    - exit status ``code`` (one of :data:`EXIT_CODES`), in particular not killed by a signal;
     - no ``Traceback`` on stderr;
     - the last stderr line is one line naming the cause: it contains every one of ``words``
       and, for a non-zero status, starts with ``cosim/run.py:``;

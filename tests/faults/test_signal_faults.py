@@ -1,0 +1,117 @@
+"""Fault injection, stop signals: SIGTERM (``kill``, systemd, CI runners, ``timeout``) and SIGHUP
+(terminal closed) end a batch as gracefully as Ctrl-C (:mod:`cosim.sigdefer`).
+
+Each case runs ``cosim/run.py`` in a subprocess (``harness.start_cli``) with a private ``TMPDIR``
+that must be empty afterwards, sends the signal at a chosen moment and checks: the documented exit
+status ``128 + signum`` (143, 129), no traceback, one outcome line naming the signal, the output
+directory consistent (``harness.check_output_dir``, which also rejects a left-over staging
+directory or lock) and no process the batch started (dask workers, forked run children) alive
+after it ended (``harness.descendants`` / ``harness.survivors``).
+"""
+
+from __future__ import annotations
+
+import signal
+import time
+
+import pytest
+
+from harness import (assert_clean_exit, check_campaign_dir, check_output_dir, descendants,
+                     kept_digests, start_cli, survivors, tree_digest)
+
+PREVIOUS = {"II_baseline", "II_augmented", "III_baseline", "III_augmented"}
+STATUS = {signal.SIGTERM: 143, signal.SIGHUP: 129}
+
+
+def _word(signum: int) -> str:
+    return f"terminated ({signal.Signals(signum).name})"
+
+
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGHUP], ids=["SIGTERM", "SIGHUP"])
+def test_stop_signal_mid_matrix_saves_what_finished(real_ssp, seeded, tmp_path, signum):
+    tmp = tmp_path / "tmp"
+    cli = start_cli(["--ssp", real_ssp, "--engine", "direct", "--scenarios", "I,II,III",
+                     "--t-end", "60", "--out", seeded, "--no-plots", "--workers", "2"], tmp)
+    cli.wait_for(r"^[IV]+_\w+: (ok|unstable|error)")
+    started = descendants(cli.proc.pid)
+    assert started, "no worker process seen"
+    cli.send(signum)
+    proc = cli.finish()
+    line = assert_clean_exit(proc, STATUS[signum], [f"{_word(signum)}; saved"], tmp)
+    st = check_output_dir(seeded, kept=kept_digests())
+    assert st.state == "interrupted" and 1 <= len(st.runs) < 6 and st.t_end == 60.0
+    assert f"saved {len(st.runs)} of 6 run(s)" in line
+    assert st.meta["batch"]["signal"] == signal.Signals(signum).name
+    readme = (seeded / "README.md").read_text()
+    assert f"Terminated ({signal.Signals(signum).name}) after {len(st.runs)} of 6" in readme
+    assert not survivors(started), "worker or run processes outlived the batch"
+
+
+@pytest.mark.parametrize("group", [False, True], ids=["to the batch", "to its process group"])
+def test_sigterm_during_an_isolated_run_leaves_no_child(real_ssp, seeded, tmp_path, group):
+    """One run, forked from the batch itself: SIGTERM to the batch alone (``kill PID``) or to the
+    whole group (systemd): exit 143, the old directory unchanged, the run's child gone."""
+    before = tree_digest(seeded)
+    tmp = tmp_path / "tmp"
+    cli = start_cli(["--ssp", real_ssp, "--engine", "direct", "--scenarios", "I",
+                     "--controllers", "augmented", "--t-end", "300", "--out", seeded,
+                     "--no-plots"], tmp, new_session=group)
+    cli.wait_for(r"step/s")                           # the run's child is stepping
+    started = descendants(cli.proc.pid)
+    assert started, "no run child seen"
+    cli.send(signal.SIGTERM, group=group)
+    proc = cli.finish()
+    assert_clean_exit(proc, 143, ["terminated (SIGTERM) before any run finished",
+                                  "left unchanged"], tmp)
+    assert "error" not in proc.stderr                # the killed child is not a failed run
+    assert tree_digest(seeded) == before
+    assert check_output_dir(seeded).runs.keys() == PREVIOUS
+    assert not survivors(started), "the run's child outlived the batch"
+
+
+@pytest.mark.parametrize("moment", ["imports", "cluster start"])
+def test_sigterm_before_the_batch_starts_leaves_the_old_directory(real_ssp, seeded, tmp_path,
+                                                                  moment):
+    before = tree_digest(seeded)
+    tmp = tmp_path / "tmp"
+    cli = start_cli(["--ssp", real_ssp, "--engine", "direct", "--scenarios", "I,II",
+                     "--t-end", "120", "--out", seeded, "--no-plots", "--workers", "2"], tmp)
+    if moment == "imports":
+        time.sleep(0.3)
+    else:
+        cli.wait_for(r"^runs:")                     # cluster up, no run finished
+    started = descendants(cli.proc.pid)
+    cli.send(signal.SIGTERM)
+    proc = cli.finish()
+    line = assert_clean_exit(proc, 143, ["terminated (SIGTERM)"], tmp)
+    if moment == "imports" or "saved" not in line:
+        assert "nothing written" in line or "left unchanged" in line, line
+        assert tree_digest(seeded) == before          # nothing finished: nothing replaced
+        assert check_output_dir(seeded).runs.keys() == PREVIOUS
+    else:  # as with Ctrl-C, dask can deliver the signal with the run in hand: that run is saved
+        st = check_output_dir(seeded, kept=kept_digests())
+        assert st.state == "interrupted" and set(st.runs) < {"I_baseline", "I_augmented",
+                                                             "II_baseline", "II_augmented"}
+        assert st.meta["batch"]["signal"] == "SIGTERM"
+    assert not [p.name for p in seeded.parent.iterdir() if p.name.startswith(".res.")]
+    assert not survivors(started), "processes outlived the batch"
+
+
+def test_sigterm_during_a_campaign_keeps_the_finished_rows(real_ssp, seeded, tmp_path):
+    before = check_output_dir(seeded)
+    tmp = tmp_path / "tmp"
+    cli = start_cli(["--ssp", real_ssp, "--engine", "direct", "--monte-carlo", "8", "--seed",
+                     "100", "--scenarios", "II", "--t-end", "30", "--out", seeded, "--no-plots",
+                     "--workers", "2"], tmp)
+    cli.wait_for(r"^runs: .*\| *[1-9]\d*/16 ")
+    started = descendants(cli.proc.pid)
+    cli.send(signal.SIGTERM)
+    proc = cli.finish()
+    assert_clean_exit(proc, 143, ["terminated (SIGTERM);", "of 16 Monte-Carlo run(s)"], tmp)
+    rows, summary = check_campaign_dir(seeded)
+    assert 1 <= len(rows) < 16
+    assert f"terminated (SIGTERM) after {len(rows)} of 16 planned runs" in summary
+    after = check_output_dir(seeded, kept=kept_digests())   # the matrix batch is kept whole
+    assert after.batch_id == before.batch_id and after.runs == before.runs
+    assert not [p.name for p in seeded.parent.iterdir() if p.name.startswith(".res.")]
+    assert not survivors(started), "worker or run processes outlived the campaign"
