@@ -15,7 +15,7 @@ no run finished (signal, error)  unchanged: the previous batch stays whole      
 writing failed (disk full, ...)  unchanged                                                   1
 ===============================  ==========================================================  ====
 
-\* A stop signal (:mod:`cosim.sigdefer`) ends the batch with ``128 + signum``: 130 for SIGINT
+(*) A stop signal (:mod:`cosim.sigdefer`) ends the batch with ``128 + signum``: 130 for SIGINT
 (Ctrl-C), 143 for SIGTERM, 129 for SIGHUP; ``run_metadata.json["batch"]["signal"]`` names it.
 
 ``run_metadata.json["batch"]`` and the README's section "This batch" say which it was. A run is

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 import subprocess
 import sys
 import tempfile
@@ -191,6 +192,37 @@ def test_interrupted_batch_is_committed_with_what_finished(tmp_path):
     assert meta["batch"]["figures"] == "not written (batch interrupted)"
     assert sorted(p.name for p in (out / "timeseries").iterdir()) == ["I_baseline.csv"]
     assert "Interrupted (Ctrl-C) after 1 of 3 planned run(s)" in (out / "README.md").read_text()
+
+
+@pytest.mark.parametrize("signum, status, word", [(signal.SIGTERM, 143, "Terminated (SIGTERM)"),
+                                                  (signal.SIGHUP, 129, "Terminated (SIGHUP)")])
+def test_batch_stopped_by_sigterm_or_sighup_names_the_signal(tmp_path, capsys, signum, status,
+                                                             word):
+    from cosim.sigdefer import BatchInterrupt
+
+    out = tmp_path / "res"
+    got = run_matrix(_specs("I_baseline", "I_augmented"), OPTIONS, out, workers=None,
+                     scheduler=None, plots=True, full_timeseries=False,
+                     execute=_fake_execute([_result("I", "baseline")], BatchInterrupt(signum)))
+    assert got == status
+    assert capsys.readouterr().err.strip().endswith(
+        f"cosim/run.py: {word[0].lower()}{word[1:]}; saved 1 of 2 run(s) in {out}")
+    meta = json.loads((out / "run_metadata.json").read_text())
+    assert meta["batch"]["state"] == "interrupted"
+    assert meta["batch"]["signal"] == signal.Signals(signum).name
+    assert f"{word} after 1 of 2 planned run(s)" in (out / "README.md").read_text()
+
+
+def test_sigterm_before_any_run_finished_leaves_out_unchanged(tmp_path, capsys):
+    from cosim.sigdefer import BatchInterrupt
+
+    out = _dir(tmp_path / "res", {"metrics.csv": "old"})
+    got = run_matrix(_specs("I_baseline"), OPTIONS, out, workers=None, scheduler=None,
+                     plots=False, full_timeseries=False,
+                     execute=_fake_execute([], BatchInterrupt(signal.SIGTERM)))
+    assert got == 143
+    assert "terminated (SIGTERM) before any run finished" in capsys.readouterr().err
+    assert [p.name for p in out.iterdir()] == ["metrics.csv"]
 
 
 @pytest.mark.parametrize("ending, status", [(KeyboardInterrupt(), 130),

@@ -11,6 +11,7 @@ after it ended (``harness.descendants`` / ``harness.survivors``).
 
 from __future__ import annotations
 
+import os
 import signal
 import time
 
@@ -31,7 +32,7 @@ def _word(signum: int) -> str:
 def test_stop_signal_mid_matrix_saves_what_finished(real_ssp, seeded, tmp_path, signum):
     tmp = tmp_path / "tmp"
     cli = start_cli(["--ssp", real_ssp, "--engine", "direct", "--scenarios", "I,II,III",
-                     "--t-end", "60", "--out", seeded, "--no-plots", "--workers", "2"], tmp)
+                     "--t-end", "120", "--out", seeded, "--no-plots", "--workers", "2"], tmp)
     cli.wait_for(r"^[IV]+_\w+: (ok|unstable|error)")
     started = descendants(cli.proc.pid)
     assert started, "no worker process seen"
@@ -39,7 +40,7 @@ def test_stop_signal_mid_matrix_saves_what_finished(real_ssp, seeded, tmp_path, 
     proc = cli.finish()
     line = assert_clean_exit(proc, STATUS[signum], [f"{_word(signum)}; saved"], tmp)
     st = check_output_dir(seeded, kept=kept_digests())
-    assert st.state == "interrupted" and 1 <= len(st.runs) < 6 and st.t_end == 60.0
+    assert st.state == "interrupted" and 1 <= len(st.runs) < 6 and st.t_end == 120.0
     assert f"saved {len(st.runs)} of 6 run(s)" in line
     assert st.meta["batch"]["signal"] == signal.Signals(signum).name
     readme = (seeded / "README.md").read_text()
@@ -115,3 +116,46 @@ def test_sigterm_during_a_campaign_keeps_the_finished_rows(real_ssp, seeded, tmp
     assert after.batch_id == before.batch_id and after.runs == before.runs
     assert not [p.name for p in seeded.parent.iterdir() if p.name.startswith(".res.")]
     assert not survivors(started), "worker or run processes outlived the campaign"
+
+
+_ORPHAN = '''
+import os, sys, time
+import cosim.execution
+from cosim.isolation import run_isolated
+from cosim.runtypes import RunSpec
+
+def slow(spec, progress=None):
+    with open(sys.argv[1] + ".tmp", "w") as f:
+        f.write(str(os.getpid()))
+    os.replace(sys.argv[1] + ".tmp", sys.argv[1])
+    time.sleep(120)
+
+cosim.execution.run_one = slow
+run_isolated(RunSpec(ssp="absent.ssp", scenario="I", controller="augmented", engine="direct"))
+'''
+
+
+def test_run_child_dies_with_a_killed_parent(tmp_path):
+    """A process that forked a run and is then killed outright (SIGKILL: a dask worker killed by
+    its nanny while the cluster shuts down) takes the run's child with it (PR_SET_PDEATHSIG)."""
+    import subprocess
+    import sys
+
+    from harness import ROOT
+
+    pid_file = tmp_path / "child.pid"
+    parent = subprocess.Popen([sys.executable, "-c", _ORPHAN, str(pid_file)], cwd=ROOT)
+    try:
+        end = time.monotonic() + 60
+        while not pid_file.exists():
+            assert time.monotonic() < end and parent.poll() is None, "the run child never started"
+            time.sleep(0.05)
+        child = [p for p in descendants(parent.pid) if p[0] == int(pid_file.read_text())]
+        assert child, "the run child is not below its parent"
+    finally:
+        parent.kill()
+        parent.wait()
+    left = survivors(child, timeout=10)
+    for pid in left:  # do not leave it to sleep on
+        os.kill(pid, signal.SIGKILL)
+    assert not left, "the run child outlived its killed parent"

@@ -1,0 +1,96 @@
+"""The stop-signal mechanism (:mod:`cosim.sigdefer`): SIGINT, SIGTERM and SIGHUP raise, defer and
+report alike; the exit status is ``128 + signum``."""
+
+from __future__ import annotations
+
+import os
+import signal
+
+import pytest
+
+from cosim import sigdefer
+from cosim.sigdefer import BatchInterrupt, deferred_sigint
+
+
+@pytest.fixture
+def handlers():
+    """Restore the handlers of the stop signals and forget received signals after the test."""
+    saved = {s: signal.getsignal(s) for s in sigdefer.STOP_SIGNALS}
+    yield
+    for s, h in saved.items():
+        signal.signal(s, h)
+    sigdefer.reset()
+
+
+@pytest.mark.parametrize("signum, status, cause, title", [
+    (signal.SIGINT, 130, "interrupted", "Interrupted (Ctrl-C)"),
+    (signal.SIGTERM, 143, "terminated (SIGTERM)", "Terminated (SIGTERM)"),
+    (signal.SIGHUP, 129, "terminated (SIGHUP)", "Terminated (SIGHUP)")])
+def test_wording_and_status(signum, status, cause, title):
+    assert sigdefer.exit_status(signum) == status and sigdefer.is_stop_status(status)
+    assert sigdefer.cause(signum) == cause
+    assert sigdefer.title(signal.Signals(signum).name) == title
+    assert sigdefer.signum_of(BatchInterrupt(signum)) == signum
+
+
+def test_plain_keyboard_interrupt_and_old_records_mean_ctrl_c():
+    assert sigdefer.signum_of(KeyboardInterrupt()) == signal.SIGINT
+    assert sigdefer.title(None) == "Interrupted (Ctrl-C)"
+    assert not sigdefer.is_stop_status(1) and not sigdefer.is_stop_status(2)
+    assert isinstance(BatchInterrupt(signal.SIGTERM), KeyboardInterrupt)
+
+
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGHUP, signal.SIGINT])
+def test_installed_handler_raises_and_records(handlers, signum):
+    sigdefer.install_stop_handlers()
+    with pytest.raises(BatchInterrupt) as info:
+        os.kill(os.getpid(), signum)
+        signal.sigtimedwait([], 0)  # let the handler run (it runs between bytecodes)
+    assert info.value.signum == signum
+    assert sigdefer.received() == signum and sigdefer.INTERRUPTED.is_set()
+
+
+def test_first_signal_wins_until_reset(handlers):
+    sigdefer.note(signal.SIGTERM)
+    sigdefer.note(signal.SIGINT)
+    assert sigdefer.received() == signal.SIGTERM
+    sigdefer.reset()
+    assert sigdefer.received() is None and not sigdefer.INTERRUPTED.is_set()
+
+
+def test_deferred_block_records_sigterm_and_restores_the_handler(handlers):
+    sigdefer.install_stop_handlers()
+    before = signal.getsignal(signal.SIGTERM)
+    with deferred_sigint() as sig:
+        os.kill(os.getpid(), signal.SIGHUP)
+        os.kill(os.getpid(), signal.SIGTERM)
+        signal.sigtimedwait([], 0)
+        assert sig.received and sig.signum == signal.SIGHUP   # the first one
+    assert signal.getsignal(signal.SIGTERM) is before
+    assert sigdefer.received() == signal.SIGHUP
+
+
+def test_early_handler_exits_with_the_signal_status(capsys):
+    handler = sigdefer.early_exit_handler("prog")
+    with pytest.raises(SystemExit) as info:
+        handler(signal.SIGTERM, None)
+    assert info.value.code == 143
+    assert capsys.readouterr().err == "prog: terminated (SIGTERM) during start-up; nothing written\n"
+
+
+def test_run_child_killed_by_sigterm_stops_the_batch(monkeypatch):
+    """A SIGTERM to the process group kills the run's child (default action): that is the batch
+    being stopped, not a failed run."""
+    import cosim.execution
+    from cosim.isolation import run_isolated
+    from cosim.runtypes import RunSpec
+
+    def killed(spec, progress=None):
+        os.kill(os.getpid(), signal.SIGTERM)
+
+    monkeypatch.setattr(cosim.execution, "run_one", killed)  # inherited by the forked child
+    spec = RunSpec(ssp="absent.ssp", scenario="I", controller="augmented", t_end=0.05,
+                   engine="direct")
+    with pytest.raises(BatchInterrupt) as info:
+        run_isolated(spec)
+    assert info.value.signum == signal.SIGTERM
