@@ -34,7 +34,7 @@ from cosim.isolation import ClusterRunner, RemoteRun, run_isolated
 from cosim.metrics import reduce_result
 from cosim.runtypes import RunResult, RunSpec
 from cosim import sigdefer
-from cosim.sigdefer import INTERRUPTED, BatchInterrupt
+from cosim.sigdefer import INTERRUPTED, BatchInterrupt, deferred_sigint
 
 log = logging.getLogger("cosim.execution")
 
@@ -179,11 +179,17 @@ def execute(specs: Sequence[RunSpec], *, workers: int | None = None,
         # batch's results are in; a real failure reaches the master through its future.
         # The scheduler always opens an HTTP server (8787 by default, even without a dashboard)
         # and warns when another cluster holds that port; it then takes a free one, harmlessly.
-        with warnings.catch_warnings():
+        # A stop signal while the cluster starts is held back until it is up (a half-built
+        # cluster cannot be closed; dask's atexit hook would then fail with a traceback after
+        # the batch's last line), then the cluster is shut down and the signal passed on.
+        with warnings.catch_warnings(), deferred_sigint() as sig:
             warnings.filterwarnings("ignore", message=r"Port \d+ is already in use")
             cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                                    dashboard_address=None, silence_logs=logging.CRITICAL)
-        client = Client(cluster)
+            client = Client(cluster)
+        if sig.received:
+            _close_quietly(client, cluster)
+            raise BatchInterrupt(sig.signum or signal.SIGINT)
     else:
         client = Client(scheduler, timeout="10s")
     results: list[RunResult | None] = [None] * len(specs)
@@ -208,24 +214,30 @@ def execute(specs: Sequence[RunSpec], *, workers: int | None = None,
                 bar.set_postfix_str(f"{res.spec.name}: {res.status}", refresh=False)
                 bar.update(1)
                 _check_interrupted()
-    finally:
+    except BaseException:
         _close_quietly(client, cluster)
+        raise
+    stopped = _close_quietly(client, cluster)
+    if stopped is not None:  # the signal came while the cluster closed: the batch stops here
+        raise BatchInterrupt(stopped)
     return [r for r in results if r is not None]
 
 
-def _close_quietly(client: object, cluster: object | None) -> None:
-    """Close the client, then the local cluster, whatever happens on the way.
+def _close_quietly(client: object, cluster: object | None) -> int | None:
+    """Close the client, then the local cluster, whatever happens on the way; returns the stop
+    signal received meanwhile (None: none).
 
-    A second stop signal (Ctrl-C, SIGTERM, SIGHUP) while closing must not skip the cluster's
-    shutdown (its workers would print dask's noise after the batch's last line, or outlive it): it
-    is remembered in :data:`INTERRUPTED` and the closing goes on; the batch is already ending.
+    A stop signal (Ctrl-C, SIGTERM, SIGHUP) while closing must not cut the cluster's shutdown
+    short (a half-closed cluster's workers outlive the batch, and dask's atexit hook prints a
+    traceback after the batch's last line): it is held back (:func:`cosim.sigdefer.deferred_sigint`)
+    until both are closed, and recorded in :data:`INTERRUPTED`.
     """
-    for thing in (client, cluster):
-        if thing is None:
-            continue
-        try:
-            thing.close(timeout=10)  # type: ignore[attr-defined]
-        except KeyboardInterrupt as exc:
-            sigdefer.note(sigdefer.signum_of(exc))
-        except Exception:  # a lost scheduler or a dying worker: nothing left to save
-            pass
+    with deferred_sigint() as sig:
+        for thing in (client, cluster):
+            if thing is None:
+                continue
+            try:
+                thing.close(timeout=10)  # type: ignore[attr-defined]
+            except Exception:  # a lost scheduler or a dying worker: nothing left to save
+                pass
+    return sig.signum

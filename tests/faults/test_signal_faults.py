@@ -18,7 +18,7 @@ import time
 import pytest
 
 from harness import (assert_clean_exit, check_campaign_dir, check_output_dir, descendants,
-                     kept_digests, start_cli, survivors, tree_digest)
+                     kept_digests, outcome_line, start_cli, survivors, tree_digest)
 
 PREVIOUS = {"II_baseline", "II_augmented", "III_baseline", "III_augmented"}
 STATUS = {signal.SIGTERM: 143, signal.SIGHUP: 129}
@@ -159,3 +159,25 @@ def test_run_child_dies_with_a_killed_parent(tmp_path):
     for pid in left:  # do not leave it to sleep on
         os.kill(pid, signal.SIGKILL)
     assert not left, "the run child outlived its killed parent"
+
+
+def test_sigterm_during_an_envelope_batch(real_ssp, seeded, tmp_path):
+    """``--envelope`` starts a cluster per search level; SIGTERM after the first level (a cluster
+    is closing or starting): exit 143, nothing written, no dask traceback after the last line."""
+    before = tree_digest(seeded)
+    tmp = tmp_path / "tmp"
+    delay_ssp = real_ssp.with_name("HypersonicL1Delay.ssp")  # built with it (build_fmus.py)
+    cli = start_cli(["--envelope", "--ssp", delay_ssp, "--engine", "direct", "--scenarios", "I",
+                     "--t-end", "5", "--out", seeded, "--workers", "2"], tmp)
+    cli.wait_for(r"delay margin: .*\| *[1-9]\d*/\d+ ")
+    started = descendants(cli.proc.pid)
+    cli.send(signal.SIGTERM)
+    proc = cli.finish()
+    assert proc.returncode == 143, proc.stderr[-3000:]     # its prefix is "cosim/run.py --envelope"
+    assert "Traceback" not in proc.stderr, proc.stderr[-5000:]
+    assert outcome_line(proc.stderr) == \
+        "cosim/run.py --envelope: terminated (SIGTERM); nothing written"
+    assert not list(tmp.iterdir()), "temporary files left in TMPDIR"
+    assert tree_digest(seeded) == before and not (seeded / "envelope").exists()
+    assert not [p.name for p in seeded.parent.iterdir() if p.name.startswith(".res.")]
+    assert not survivors(started), "worker or run processes outlived the batch"
