@@ -94,3 +94,26 @@ def test_run_child_killed_by_sigterm_stops_the_batch(monkeypatch):
     with pytest.raises(BatchInterrupt) as info:
         run_isolated(spec)
     assert info.value.signum == signal.SIGTERM
+
+
+def test_stop_signal_while_the_cluster_closes_does_not_cut_the_close_short(handlers):
+    """SIGTERM while the client closes: the cluster is still closed, the signal is returned (and
+    :func:`cosim.execution.execute` then raises it)."""
+    from cosim.execution import _close_quietly
+
+    closed = []
+
+    class Thing:
+        def __init__(self, name, signum=None):
+            self.name, self.signum = name, signum
+
+        def close(self, timeout=None):
+            if self.signum:
+                os.kill(os.getpid(), self.signum)
+                signal.sigtimedwait([], 0)
+            closed.append(self.name)
+
+    sigdefer.install_stop_handlers()
+    assert _close_quietly(Thing("client", signal.SIGTERM), Thing("cluster")) == signal.SIGTERM
+    assert closed == ["client", "cluster"] and sigdefer.received() == signal.SIGTERM
+    assert _close_quietly(Thing("client"), None) is None
