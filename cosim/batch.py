@@ -242,9 +242,10 @@ def run_campaign_batch(specs: Sequence[RunSpec], n: int, base_seed: int,
                 status = sigdefer.exit_status(sig.signum or signal.SIGINT)
             n_err = sum(r.status == "error" for r in campaign.rows)
             planned = len(specs) * n
-            head = (f"{prog}: {sigdefer.cause(status - 128)}; " if sigdefer.is_stop_status(status)
-                    else
-                    f"{prog}: error: {campaign.error}; " if campaign.error else "")
+            if sigdefer.is_stop_status(status):
+                head = f"{prog}: {sigdefer.cause(status - 128)}; "
+            else:
+                head = f"{prog}: error: {campaign.error}; " if campaign.error else ""
             print(f"{head}{len(campaign.rows)} of {planned} Monte-Carlo run(s); results in {where}"
                   + (f"; {n_err} failed" if n_err else ""), file=sys.stderr)
             return status

@@ -38,6 +38,7 @@ from cosim.sigdefer import INTERRUPTED, BatchInterrupt, deferred_sigint
 
 log = logging.getLogger("cosim.execution")
 
+
 def install_interrupt_flag() -> None:
     """Make every stop signal (SIGINT, SIGTERM, SIGHUP) set :data:`INTERRUPTED` and raise
     :class:`~cosim.sigdefer.BatchInterrupt` (:func:`cosim.sigdefer.install_stop_handlers`).
