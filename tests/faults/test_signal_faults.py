@@ -28,15 +28,20 @@ def _word(signum: int) -> str:
     return f"terminated ({signal.Signals(signum).name})"
 
 
-@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGHUP], ids=["SIGTERM", "SIGHUP"])
-def test_stop_signal_mid_matrix_saves_what_finished(real_ssp, seeded, tmp_path, signum):
+@pytest.mark.parametrize("signum, group", [(signal.SIGTERM, False), (signal.SIGHUP, False),
+                                           (signal.SIGTERM, True)],
+                         ids=["SIGTERM", "SIGHUP", "SIGTERM to the process group"])
+def test_stop_signal_mid_matrix_saves_what_finished(real_ssp, seeded, tmp_path, signum, group):
+    """To the batch alone (``kill PID``, ``timeout``) or to its whole process group (systemd, a
+    closing terminal: the dask workers and run children get it too)."""
     tmp = tmp_path / "tmp"
     cli = start_cli(["--ssp", real_ssp, "--engine", "direct", "--scenarios", "I,II,III",
-                     "--t-end", "120", "--out", seeded, "--no-plots", "--workers", "2"], tmp)
+                     "--t-end", "120", "--out", seeded, "--no-plots", "--workers", "2"], tmp,
+                    new_session=group)
     cli.wait_for(r"^[IV]+_\w+: (ok|unstable|error)")
     started = descendants(cli.proc.pid)
     assert started, "no worker process seen"
-    cli.send(signum)
+    cli.send(signum, group=group)
     proc = cli.finish()
     line = assert_clean_exit(proc, STATUS[signum], [f"{_word(signum)}; saved"], tmp)
     st = check_output_dir(seeded, kept=kept_digests())
