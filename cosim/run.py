@@ -20,16 +20,16 @@ signal: 130 Ctrl-C (SIGINT), 143 SIGTERM, 129 SIGHUP (what finished is saved;
 
 from __future__ import annotations
 
-import argparse
-import logging
-import sys
-from pathlib import Path
-from typing import Any, NoReturn, Sequence
-
 if __name__ == "__main__":  # a stop signal before main() installs its handlers: quiet exit
     from cosim.sigdefer import install_early  # tiny: signal and threading only
 
     install_early("cosim/run.py")  # 130 Ctrl-C, 143 SIGTERM, 129 SIGHUP
+
+import argparse  # noqa: E402
+import logging  # noqa: E402
+import sys  # noqa: E402
+from pathlib import Path  # noqa: E402
+from typing import Any, NoReturn, Sequence  # noqa: E402
 
 from cosim.cli_args import OneLineParser, UsageError, split_list
 from cosim import api, sigdefer  # noqa: E402
