@@ -24,7 +24,6 @@ import os
 import pickle
 import signal
 import sys
-import threading
 import uuid
 import warnings
 from pathlib import Path
@@ -34,28 +33,26 @@ from cosim import direct, master
 from cosim.isolation import ClusterRunner, RemoteRun, run_isolated
 from cosim.metrics import reduce_result
 from cosim.runtypes import RunResult, RunSpec
-from cosim.sigdefer import INTERRUPTED
+from cosim import sigdefer
+from cosim.sigdefer import INTERRUPTED, BatchInterrupt, deferred_sigint
 
 log = logging.getLogger("cosim.execution")
 
-#: Set by :func:`install_interrupt_flag`'s SIGINT handler. A KeyboardInterrupt raised while the main
-#: thread is inside dask's client machinery can be swallowed there; the loops below also stop
-#: when this flag is set, so one Ctrl-C always ends the batch after at most the run in hand.
-
 
 def install_interrupt_flag() -> None:
-    """Make SIGINT set :data:`INTERRUPTED` and raise KeyboardInterrupt (main thread only)."""
-    def _handler(signum: int, frame: object) -> None:
-        INTERRUPTED.set()
-        raise KeyboardInterrupt
+    """Make every stop signal (SIGINT, SIGTERM, SIGHUP) set :data:`INTERRUPTED` and raise
+    :class:`~cosim.sigdefer.BatchInterrupt` (:func:`cosim.sigdefer.install_stop_handlers`).
 
-    if threading.current_thread() is threading.main_thread():
-        signal.signal(signal.SIGINT, _handler)
+    A KeyboardInterrupt raised while the main thread is inside dask's client machinery can be
+    swallowed there; the loops below also stop when :data:`INTERRUPTED` is set, so one signal
+    always ends the batch after at most the run in hand.
+    """
+    sigdefer.install_stop_handlers()
 
 
 def _check_interrupted() -> None:
     if INTERRUPTED.is_set():
-        raise KeyboardInterrupt
+        raise BatchInterrupt(sigdefer.received() or signal.SIGINT)
 
 
 def run_one(spec: RunSpec, progress: Callable[[int], None] | None = None) -> RunResult:
@@ -164,7 +161,8 @@ def execute(specs: Sequence[RunSpec], *, workers: int | None = None,
     Raises
     ------
     KeyboardInterrupt
-        Passed on after the cluster is shut down; results delivered so far went to ``on_result``.
+        (:class:`~cosim.sigdefer.BatchInterrupt` for SIGTERM/SIGHUP) Passed on after the cluster
+        is shut down; results delivered so far went to ``on_result``.
     """
     specs = list(specs)
     if not specs:
@@ -182,11 +180,17 @@ def execute(specs: Sequence[RunSpec], *, workers: int | None = None,
         # batch's results are in; a real failure reaches the master through its future.
         # The scheduler always opens an HTTP server (8787 by default, even without a dashboard)
         # and warns when another cluster holds that port; it then takes a free one, harmlessly.
-        with warnings.catch_warnings():
+        # A stop signal while the cluster starts is held back until it is up (a half-built
+        # cluster cannot be closed; dask's atexit hook would then fail with a traceback after
+        # the batch's last line), then the cluster is shut down and the signal passed on.
+        with warnings.catch_warnings(), deferred_sigint() as sig:
             warnings.filterwarnings("ignore", message=r"Port \d+ is already in use")
             cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                                    dashboard_address=None, silence_logs=logging.CRITICAL)
-        client = Client(cluster)
+            client = Client(cluster)
+        if sig.received:
+            _close_quietly(client, cluster)
+            raise BatchInterrupt(sig.signum or signal.SIGINT)
     else:
         client = Client(scheduler, timeout="10s")
     results: list[RunResult | None] = [None] * len(specs)
@@ -211,24 +215,30 @@ def execute(specs: Sequence[RunSpec], *, workers: int | None = None,
                 bar.set_postfix_str(f"{res.spec.name}: {res.status}", refresh=False)
                 bar.update(1)
                 _check_interrupted()
-    finally:
+    except BaseException:
         _close_quietly(client, cluster)
+        raise
+    stopped = _close_quietly(client, cluster)
+    if stopped is not None:  # the signal came while the cluster closed: the batch stops here
+        raise BatchInterrupt(stopped)
     return [r for r in results if r is not None]
 
 
-def _close_quietly(client: object, cluster: object | None) -> None:
-    """Close the client, then the local cluster, whatever happens on the way.
+def _close_quietly(client: object, cluster: object | None) -> int | None:
+    """Close the client, then the local cluster, whatever happens on the way; returns the stop
+    signal received meanwhile (None: none).
 
-    A second Ctrl-C while closing must not skip the cluster's shutdown (its workers would print
-    dask's noise after the batch's last line): it is remembered in :data:`INTERRUPTED` and the
-    closing goes on; the batch is already ending with 130.
+    A stop signal (Ctrl-C, SIGTERM, SIGHUP) while closing must not cut the cluster's shutdown
+    short (a half-closed cluster's workers outlive the batch, and dask's atexit hook prints a
+    traceback after the batch's last line): it is held back (:func:`cosim.sigdefer.deferred_sigint`)
+    until both are closed, and recorded in :data:`INTERRUPTED`.
     """
-    for thing in (client, cluster):
-        if thing is None:
-            continue
-        try:
-            thing.close(timeout=10)  # type: ignore[attr-defined]
-        except KeyboardInterrupt:
-            INTERRUPTED.set()
-        except Exception:  # a lost scheduler or a dying worker: nothing left to save
-            pass
+    with deferred_sigint() as sig:
+        for thing in (client, cluster):
+            if thing is None:
+                continue
+            try:
+                thing.close(timeout=10)  # type: ignore[attr-defined]
+            except Exception:  # a lost scheduler or a dying worker: nothing left to save
+                pass
+    return sig.signum
