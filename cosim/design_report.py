@@ -115,7 +115,8 @@ def _campaign_lines(path: Path) -> list[str]:
                            + (f" at {r['t_unstable']}" if r.get("t_unstable") else "")
                            + (" A" if r.get("authority") == AUTHORITY_LIMITED else "")
                            for r in sorted(bad, key=lambda r: int(r["seed"])))
-        verdicts = f"{n_auth} / {n_ctrl}" if lost else ""
+        tested = all(r.get("authority") for r in lost)
+        verdicts = "" if not lost else f"{n_auth} / {n_ctrl}" if tested else "not tested"
         lines.append(f"| {sc} | {ctl} | {len(rows)} | {len(rows) - len(bad)} | {verdicts} | "
                      f"{listed} |")
     return lines
