@@ -325,10 +325,11 @@ def main(argv: Sequence[str] | None = None, prog: str = "cosim/run.py --envelope
             if not args.no_linear:  # issue 13 part 2, beside the simulated margins
                 lin = linear_margins(controllers=options["controllers"])
                 write_linear_margins(bo.staging, lin)
-                row_value, _ = severity.mark_cell(severity.load_definition())
+                defn = severity.load_definition()
+                row_value, _ = severity.mark_cell(defn)
                 sections.append(("Linear margins", linear_notes(
-                    lin, ("delta_e", row_value, "elevator effectiveness of scenario "
-                                                f"{severity.load_definition().mark}"))))
+                    lin, ("delta_e", row_value,
+                          f"elevator effectiveness of scenario {defn.mark}"))))
             if "campaign" in options:
                 camp = options["campaign"]
                 t1 = time.perf_counter()
@@ -420,9 +421,9 @@ def _campaign_agreement(auth: Sequence[dict[str, object]], camp: dict[str, objec
            for r in camp["rows"]}
     out = []
     if any(own.values()):
-        differ = [k for k in own for a in auth
-                  if (a["seed"], a["scenario"], a["controller"]) == k
-                  and own[k] != a["verdict"]]
+        differ = [k for a in auth
+                  if own.get(k := (a["seed"], a["scenario"], a["controller"]), a["verdict"])
+                  != a["verdict"]]
         out.append(f"The campaign's own verdicts (`authority` of `runs.csv`, made in its "
                    f"workers) agree with the re-runs' in {len(auth) - len(differ)} of "
                    f"{len(auth)} lost run(s)"

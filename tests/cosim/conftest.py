@@ -9,8 +9,6 @@
 
 from __future__ import annotations
 
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -33,21 +31,7 @@ def dummy_ssp(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 @pytest.fixture(scope="session")
-def real_ssp() -> Path:
-    """Path of the project's ``build/HypersonicL1.ssp``, (re)built by ``build_fmus.py`` in a
-    subprocess (incremental, about a second when nothing changed), so that the FMUs never lag
-    behind the core code the direct engine runs."""
-    proc = subprocess.run([sys.executable, str(ROOT / "build_fmus.py")], cwd=ROOT,
-                          capture_output=True, text=True)
-    if proc.returncode != 0 or not REAL_SSP.exists():
-        pytest.fail(f"build_fmus.py failed:\n{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}")
+def real_ssp(build_dir: Path) -> Path:
+    """Path of the project's ``build/HypersonicL1.ssp`` (built by the session's ``build_dir``,
+    ``tests/conftest.py``)."""
     return REAL_SSP
-
-
-@pytest.fixture
-def run_cli():
-    """Run ``python cosim/run.py ARGS`` from the repository root; returns the CompletedProcess."""
-    def _run(*args: str, timeout: float = 300) -> subprocess.CompletedProcess:
-        return subprocess.run([sys.executable, str(ROOT / "cosim" / "run.py"), *args], cwd=ROOT,
-                              capture_output=True, text=True, timeout=timeout)
-    return _run

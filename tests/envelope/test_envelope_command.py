@@ -31,8 +31,8 @@ def test_a_system_without_a_delay_component_is_refused(build_dir, tmp_path, caps
     assert status == 2 and "no component with a real parameter 'delay'" in err
 
 
-def test_run_py_dispatches_envelope(run_envelope_cli, tmp_path):
-    proc = run_envelope_cli("--envelope", "--arity", "0", "--out", str(tmp_path / "o"))
+def test_run_py_dispatches_envelope(run_cli, tmp_path):
+    proc = run_cli("--envelope", "--arity", "0", "--out", str(tmp_path / "o"))
     assert proc.returncode == 2 and "cosim/run.py --envelope: error: --arity" in proc.stderr
 
 
