@@ -4,7 +4,7 @@ Design: the 4-state model ``chi = [d theta, q, d gamma, d V]``, ``u = [d Phi, d 
 from :func:`hsvl1.linearization.appendix_matrices` (default, sign-consistent gamma row) at the nominal
 trim (:func:`hsvl1.trim.solve_trim` at :class:`~hsvl1.parameters.CruiseCondition`), poles from
 :mod:`hsvl1.design`, gains from :func:`scipy.signal.place_poles` (eq. 10; its result kept by
-:mod:`hsvl1.gain_cache`, so a run need not import :mod:`scipy.signal`). The closed-loop eigenvalues
+:mod:`hsvl1.solver_cache`, so a run need not import :mod:`scipy.signal`). The closed-loop eigenvalues
 of the full 12-state vehicle (actuators, flexible modes and altitude included) under ``u = -K chi``
 are computed from :func:`hsvl1.linearization.full_jacobian` for the design report.
 
@@ -30,7 +30,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from . import design, gain_cache
+from . import design, solver_cache
 from .block import Block, BlockInputError, Variable
 from .linearization import appendix_matrices, finite_difference_matrices, full_jacobian
 from .model import IGAMMA, IQ, ITHETA, IV
@@ -99,7 +99,7 @@ def _nominal_problem() -> tuple[VehicleParameters, TrimPoint, np.ndarray, np.nda
 def design_problem(poles: tuple[complex, ...] = design.BASELINE_POLES
                    ) -> tuple[np.ndarray, np.ndarray, tuple[complex, ...]]:
     """``(A_hv, B_hv, poles)``: the pole-placement problem of eq. 10 at the nominal trim (what
-    :mod:`hsvl1.gain_cache` keeps the solution of)."""
+    :mod:`hsvl1.solver_cache` keeps the solution of)."""
     _, _, A, B = _nominal_problem()
     return A, B, tuple(poles)
 
@@ -116,7 +116,7 @@ def design_baseline(poles: tuple[complex, ...] = design.BASELINE_POLES) -> Basel
     c, tp, A, B = _nominal_problem()
     x = tp.state
     A_fd, B_fd = finite_difference_matrices(x, c)
-    K = gain_cache.place(A, B, poles)                                       # eq. 10
+    K = solver_cache.place(A, B, poles)                                       # eq. 10
     placed = np.linalg.eigvals(A - B @ K)
     A12, A12cl = full_loop_matrix(K, x, (tp.Phi, tp.delta_e), c)
     return BaselineDesign(poles=tuple(poles), K=K, trim=tp, A=A, B=B, A_fd=A_fd, B_fd=B_fd,

@@ -41,7 +41,8 @@ from dataclasses import dataclass
 from typing import Any, Mapping, Sequence
 
 import numpy as np
-from scipy.linalg import expm
+
+from .solver_cache import expm  # scipy.linalg.expm, its results stored (issue 14)
 
 
 @dataclass(frozen=True)

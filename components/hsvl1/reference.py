@@ -22,11 +22,11 @@ import math
 from typing import Any, Mapping, Sequence
 
 import numpy as np
-from scipy.linalg import expm
 
 from .block import POSITIVE, Block, BlockInputError, BlockParameterError, Variable
 from .design import T_S
 from .parameters import PARAMETER_ENTRIES
+from .solver_cache import expm  # scipy.linalg.expm, its results stored (issue 14)
 
 _DEG = math.pi / 180.0
 #: Relative tolerance on step times: a step at ``t_s`` is active from the grid point ``t_k >= t_s``.
@@ -61,9 +61,9 @@ def zoh_discretize(A: np.ndarray, B: np.ndarray, h: float) -> tuple[np.ndarray, 
 
     The block-matrix exponential ``expm(h [[A, B], [0, 0]]) = [[Ad, Bd], [0, I]]`` (Van Loan
     1978), the construction ``scipy.signal.cont2discrete(..., method="zoh")`` uses, computed
-    with :func:`scipy.linalg.expm` directly so that a run need not import :mod:`scipy.signal`
-    (about 0.4 s of start-up, issue 14); ``tests/core/test_reference.py`` checks that the two
-    agree bit for bit.
+    with :func:`scipy.linalg.expm` directly (through :mod:`hsvl1.solver_cache`) so that a run
+    need not import :mod:`scipy.signal` (about 0.4 s of start-up, issue 14);
+    ``tests/core/test_reference.py`` checks that the two agree bit for bit.
 
     Parameters
     ----------

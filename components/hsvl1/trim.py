@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
+from typing import Callable
 
 import numpy as np
-from scipy.optimize import root
 
+from . import solver_cache
 from .model import Coefficients, derivatives, forces, N_STATES, IV, IGAMMA, IQ
 from .parameters import VehicleParameters
 
@@ -57,6 +58,40 @@ def trim_state(V: float, h: float, gamma: float, alpha: float, Phi: float, delta
     return x
 
 
+def _coefficient_values(c: Coefficients | VehicleParameters) -> np.ndarray:
+    """Every coefficient in force, in :class:`VehicleParameters` field order."""
+    return np.array([getattr(c, f.name) for f in fields(VehicleParameters)], dtype=float)
+
+
+def _root(residual: Callable[[np.ndarray], np.ndarray],
+          guess: tuple[float, float, float]) -> np.ndarray:
+    """``(alpha, Phi, delta_e)`` with ``residual = 0``: :func:`scipy.optimize.root` (``hybr``),
+    then up to three Newton polish steps."""
+    from scipy.optimize import root
+
+    solution = root(residual, np.asarray(guess, dtype=float), method="hybr",
+                    options={"xtol": 1e-14})
+    z = solution.x
+    # One Newton polish with a finite-difference Jacobian gets the last digits reliably.
+    for _ in range(3):
+        r = residual(z)
+        if np.max(np.abs(r)) < TRIM_TOLERANCE * 1e-2:
+            break
+        J = np.empty((3, 3))
+        for j in range(3):
+            dz = np.zeros(3)
+            dz[j] = 1e-7 * max(1.0, abs(z[j]))
+            J[:, j] = (residual(z + dz) - residual(z - dz)) / (2.0 * dz[j])
+        z = z - np.linalg.solve(J, r)
+    return np.asarray(z, dtype=float)
+
+
+def _converged(r: np.ndarray) -> bool:
+    """Whether a trim residual is finite and within :data:`TRIM_TOLERANCE`."""
+    worst = float(np.max(np.abs(r)))
+    return math.isfinite(worst) and worst <= TRIM_TOLERANCE
+
+
 def solve_trim(V: float, h: float, gamma: float, c: Coefficients | VehicleParameters,
                guess: tuple[float, float, float] = _GUESS) -> TrimPoint:
     """Solve ``V' = gamma' = q' = 0`` for ``(alpha, Phi, delta_e)``, modes at static equilibrium.
@@ -78,6 +113,13 @@ def solve_trim(V: float, h: float, gamma: float, c: Coefficients | VehicleParame
     ------
     TrimError
         If the solver does not converge to a residual below :data:`TRIM_TOLERANCE`.
+
+    Notes
+    -----
+    The solution of a problem met before is read from :mod:`hsvl1.solver_cache` (keyed by the
+    inputs, the coefficients, the guess and the residual at the guess), bit for bit what the
+    solver returned, and used only if it meets :data:`TRIM_TOLERANCE` on the current model
+    (else solved afresh).
     """
 
     def residual(z: np.ndarray) -> np.ndarray:
@@ -86,20 +128,11 @@ def solve_trim(V: float, h: float, gamma: float, c: Coefficients | VehicleParame
         dx = derivatives(x, Phi, de, c)
         return np.array([dx[IV], dx[IGAMMA], dx[IQ]])
 
-    solution = root(residual, np.asarray(guess, dtype=float), method="hybr",
-                    options={"xtol": 1e-14})
-    z = solution.x
-    # One Newton polish with a finite-difference Jacobian gets the last digits reliably.
-    for _ in range(3):
-        r = residual(z)
-        if np.max(np.abs(r)) < TRIM_TOLERANCE * 1e-2:
-            break
-        J = np.empty((3, 3))
-        for j in range(3):
-            dz = np.zeros(3)
-            dz[j] = 1e-7 * max(1.0, abs(z[j]))
-            J[:, j] = (residual(z + dz) - residual(z - dz)) / (2.0 * dz[j])
-        z = z - np.linalg.solve(J, r)
+    key = solver_cache.problem_key(
+        "trim", [np.array([V, h, gamma], dtype=float), _coefficient_values(c),
+                 np.asarray(guess, dtype=float)], tuple(float(r) for r in residual(guess)))
+    z = solver_cache.cached("trim", key, (1, 3), lambda: _root(residual, guess).reshape(1, 3),
+                            accept=lambda hit: _converged(residual(hit[0])))[0]
     worst = float(np.max(np.abs(residual(z))))
     if not math.isfinite(worst) or worst > TRIM_TOLERANCE:
         raise TrimError(

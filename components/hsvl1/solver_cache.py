@@ -1,0 +1,185 @@
+"""Stored results of the solvers a unit calls at initialization (issue 14: start-up time).
+
+A unit's initialization solves the same problems on the same data in every run: the baseline's
+pole placement (:func:`scipy.signal.place_poles`, eq. 10), the exact zero-order holds of the
+command filters and of the L1 loops (:func:`scipy.linalg.expm`, eqs. 17-21 and 22-25) and the
+vehicle's trim (:func:`scipy.optimize.root`, SPEC section 2). Importing :mod:`scipy.signal`,
+:mod:`scipy.linalg` and :mod:`scipy.optimize` costs about 0.6 s, a quarter of a whole
+``cosim/run.py`` run, for answers that do not change. This module keeps those answers in
+``data/solver_cache.toml``, each keyed by the SHA-256 of the exact problem *and* of the software
+that solved it:
+
+* ``place_poles``: the bytes of ``A``, ``B`` and the requested poles;
+* ``expm``: the bytes of the matrix;
+* ``trim``: ``V, h, gamma``, every coefficient in force, the start guess and the trim residual at
+  the start guess (a fingerprint of the model equations, so an edited model misses the cache);
+
+each with the scipy and numpy versions. A hit returns the stored floats (``float.hex``), bit for
+bit what the solver returned; anything else (another problem, other versions, a missing,
+unreadable or malformed file) calls the solver itself, importing scipy only then. So the cache can
+make a run faster, never different; a trim read from it is still checked against the trim
+tolerance on the current model (:func:`hsvl1.trim.solve_trim`).
+
+Regenerate after a change of the design data, of the model, of a solver call, or of scipy or
+numpy (``tests/core/test_solver_cache.py`` fails when a committed run's initialization misses
+the cache)::
+
+    python -m cosim.solver_cache_update
+"""
+
+from __future__ import annotations
+
+import hashlib
+import struct
+import tomllib
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Callable, Iterator, Sequence
+
+import numpy as np
+
+CACHE_FILE = Path(__file__).resolve().parent / "data" / "solver_cache.toml"
+#: The problem kinds, each a table of the file.
+KINDS = ("place_poles", "expm", "trim")
+
+_loaded: dict[Path, dict[str, dict[str, np.ndarray]]] = {}
+_recording: list[dict[str, dict[str, np.ndarray]]] = []
+_fresh: list[bool] = []
+_versions_text: list[bytes] = []
+
+
+def _versions() -> bytes:
+    if not _versions_text:
+        import scipy
+
+        _versions_text.append(f"scipy {scipy.__version__} numpy {np.__version__}".encode())
+    return _versions_text[0]
+
+
+def problem_key(kind: str, arrays: Sequence[np.ndarray], extra: Sequence[float] = ()) -> str:
+    """SHA-256 (hex) of one problem: its kind, the shapes and bytes of ``arrays``, the floats
+    ``extra`` and the scipy/numpy versions."""
+    h = hashlib.sha256(kind.encode())
+    for arr in arrays:
+        a = np.ascontiguousarray(arr)
+        h.update(f"{a.dtype.str}{a.shape}".encode())
+        h.update(a.tobytes())
+    h.update(struct.pack(f"<{len(extra)}d", *extra))
+    h.update(_versions())
+    return h.hexdigest()
+
+
+def _parse(raw: dict) -> dict[str, dict[str, np.ndarray]]:
+    out: dict[str, dict[str, np.ndarray]] = {}
+    for kind in KINDS:
+        table = raw.get(kind, {})
+        if not isinstance(table, dict):
+            raise ValueError(kind)
+        out[kind] = {key: np.array([[float.fromhex(x) for x in row] for row in entry["value"]])
+                     for key, entry in table.items()}
+    return out
+
+
+def read(path: Path | None = None) -> dict[str, dict[str, np.ndarray]]:
+    """``{kind: {key: value}}`` of a cache file (values 2-D float arrays); empty tables if the
+    file is missing, unreadable or malformed (``path``: default :data:`CACHE_FILE`). Read once
+    per path and process."""
+    path = CACHE_FILE if path is None else Path(path)
+    if path not in _loaded:
+        try:
+            with open(path, "rb") as f:
+                _loaded[path] = _parse(tomllib.load(f))
+        except (OSError, tomllib.TOMLDecodeError, KeyError, TypeError, ValueError,
+                AttributeError):
+            _loaded[path] = {kind: {} for kind in KINDS}
+    return _loaded[path]
+
+
+def forget() -> None:
+    """Drop what :func:`read` has read (after the file was rewritten)."""
+    _loaded.clear()
+
+
+def cached(kind: str, key: str, shape: tuple[int, int], solve: Callable[[], np.ndarray],
+           path: Path | None = None,
+           accept: Callable[[np.ndarray], bool] | None = None) -> np.ndarray:
+    """The stored value of ``(kind, key)`` if it has ``shape`` (and ``accept(value)`` holds,
+    when given), else ``solve()``.
+
+    While :func:`recording` is active the value returned is also recorded under its key; while
+    a ``fresh`` recording is active, stored values are not used (every value is solved).
+    """
+    hit = None if any(_fresh) else read(path)[kind].get(key)
+    if hit is not None and hit.shape == shape and (accept is None or accept(hit)):
+        value = hit.copy()
+    else:
+        value = np.asarray(solve())
+    for record in _recording:
+        record[kind][key] = np.array(value, dtype=float).reshape(shape)
+    return value
+
+
+def expm(M: np.ndarray, path: Path | None = None) -> np.ndarray:
+    """``scipy.linalg.expm(M)`` of a square float matrix, from the cache when stored."""
+    M = np.asarray(M, dtype=float)
+
+    def solve() -> np.ndarray:
+        from scipy.linalg import expm as scipy_expm
+
+        return scipy_expm(M)
+
+    return cached("expm", problem_key("expm", [M]), M.shape, solve, path)
+
+
+def place(A: np.ndarray, B: np.ndarray, poles: Sequence[complex],
+          path: Path | None = None) -> np.ndarray:
+    """``scipy.signal.place_poles(A, B, poles).gain_matrix`` (eq. 10), from the cache when
+    stored."""
+    A = np.asarray(A, dtype=float)
+    B = np.asarray(B, dtype=float)
+    P = np.asarray(poles)  # as given: real poles take another path in place_poles than complex
+
+    def solve() -> np.ndarray:
+        from scipy.signal import place_poles
+
+        return place_poles(A, B, P).gain_matrix
+
+    return cached("place_poles", problem_key("place_poles", [A, B, P]),
+                  (B.shape[1], A.shape[0]), solve, path)
+
+
+@contextmanager
+def recording(fresh: bool = False) -> Iterator[dict[str, dict[str, np.ndarray]]]:
+    """Record every value the solvers return while the block runs; yields the
+    ``{kind: {key: value}}`` collected, for :func:`write`.
+
+    Parameters
+    ----------
+    fresh : bool
+        Solve every problem, ignoring stored values (what a rewrite of the file needs).
+    """
+    record: dict[str, dict[str, np.ndarray]] = {kind: {} for kind in KINDS}
+    _recording.append(record)
+    _fresh.append(bool(fresh))
+    try:
+        yield record
+    finally:
+        _recording.remove(record)
+        _fresh.pop()
+
+
+def write(entries: dict[str, dict[str, np.ndarray]], path: Path | None = None) -> Path:
+    """Write ``entries`` (``{kind: {key: 2-D array}}``) as the whole cache file ``path``
+    (default :data:`CACHE_FILE`)."""
+    lines = ["# Solver results (float.hex) keyed by SHA-256 of the problem and the scipy/numpy",
+             "# versions; written by `python -m cosim.solver_cache_update` (hsvl1/solver_cache.py).",
+             "# A key that does not match is simply not used.", ""]
+    for kind in KINDS:
+        for key in sorted(entries.get(kind, {})):
+            rows = ", ".join("[" + ", ".join(f'"{float(x).hex()}"' for x in row) + "]"
+                             for row in np.atleast_2d(entries[kind][key]))
+            lines += [f"[{kind}.{key}]", f"value = [{rows}]", ""]
+    path = CACHE_FILE if path is None else Path(path)
+    path.write_text("\n".join(lines))
+    _loaded.pop(path, None)
+    return path
