@@ -6,7 +6,6 @@ from __future__ import annotations
 from dataclasses import replace
 
 import numpy as np
-import pytest
 
 from hsvl1 import solver_cache
 from hsvl1.baseline import design_baseline, design_problem
