@@ -18,6 +18,7 @@ import os
 import platform
 import sys
 import tempfile
+from functools import partial
 from importlib import metadata as _md
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
@@ -29,6 +30,7 @@ from hsvl1.parameters import load_paper_results
 from cosim.metrics import (METRICS, VARIABLES, MetricRow, metrics_csv, metrics_markdown,
                            run_metrics)
 from cosim.runtypes import RunResult
+from cosim.split_format import format_rows_split
 
 #: Columns every time series has (SPEC section 6), after ``time``.
 TIMESERIES_COLUMNS: tuple[str, ...] = (
@@ -117,7 +119,8 @@ def format_rows(table: np.ndarray, formats: Sequence[str], delimiter: str = ",")
 
 def timeseries_csv(result: RunResult, full: bool = False) -> str:
     """Time-series CSV text of a run (quoted header; values with 12 significant digits, the time
-    with 10), written by :func:`format_rows` straight from the run's logged array."""
+    with 10), written by :func:`format_rows` straight from the run's logged array (a long one on
+    two cores: :func:`cosim.split_format.format_rows_split`, the same text)."""
     cols = timeseries_columns(result, full)
     idx = [result.names.index(c) for c in cols]
     if result.data.size:
@@ -128,7 +131,8 @@ def timeseries_csv(result: RunResult, full: bool = False) -> str:
     else:
         table = np.zeros((0, len(cols) + 1))
     header = ",".join(f'"{c}"' for c in ["time"] + cols) + "\n"
-    return header + format_rows(table, ["%.10g"] + ["%.12g"] * len(cols))
+    formats = ["%.10g"] + ["%.12g"] * len(cols)
+    return header + format_rows_split(partial(format_rows, formats=formats), table)
 
 
 def has_timeseries(result: RunResult) -> bool:
