@@ -29,6 +29,7 @@ from cosim.schedule import (DIVERGED_LOG_CATEGORY, Schedule, StepError, UnitInfo
                             apply_free_inputs, build_schedule, initialize, resolve_start_values,
                             run_loop)
 from cosim.ssp import Component, SSPError, SystemDescription, load_system, process_temp_dir
+from cosim.unpack_cache import unpacked
 
 log = logging.getLogger("cosim.master")
 fmu_log = logging.getLogger("cosim.fmu")
@@ -54,7 +55,8 @@ _UNITS: dict[str, "FmuUnit"] = {}
 
 
 def extract_fmu(path: Path, label: str | None = None) -> tuple[Path, Any]:
-    """Extract ``path`` once per process; return ``(unzip directory, model description)``.
+    """Extract ``path`` once per process (and once per user for the same archive contents,
+    :mod:`cosim.unpack_cache`); return ``(unzip directory, model description)``.
 
     Parameters
     ----------
@@ -87,7 +89,8 @@ def extract_fmu(path: Path, label: str | None = None) -> tuple[Path, Any]:
             if md.fmiVersion != "2.0" or md.coSimulation is None:
                 raise ConfigError(f"{where}: not an FMI 2.0 co-simulation FMU")
             try:
-                unzip = Path(extract(str(path), process_temp_dir(f"hsvl1-{path.stem}-")))
+                unzip = unpacked(path, f"{path.stem}-", lambda d: extract(str(path), str(d)),
+                                 lambda: process_temp_dir(f"hsvl1-{path.stem}-"))
             except Exception as exc:  # a damaged member (CRC, truncated data)
                 why = " ".join(str(exc).split())
                 raise ConfigError(f"{where}: the FMU archive is corrupt ({type(exc).__name__}: "

@@ -24,6 +24,8 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path, PurePosixPath
 from typing import Iterable
 
+from cosim.unpack_cache import unpacked
+
 SSD_NS = "http://ssp-standard.org/SSP1/SystemStructureDescription"
 SSC_NS = "http://ssp-standard.org/SSP1/SystemStructureCommon"
 SSV_NS = "http://ssp-standard.org/SSP1/SystemStructureParameterValues"
@@ -196,20 +198,27 @@ def process_temp_dir(prefix: str) -> Path:
 
 
 def _extract_ssp(path: Path) -> Path:
+    """The SSP unpacked, once per process and, through :mod:`cosim.unpack_cache`, once per user
+    for the same archive contents."""
     st = path.stat()
     key = (str(path.resolve()), st.st_mtime_ns, st.st_size)
+
+    def unpack(target: Path) -> None:
+        with zipfile.ZipFile(path) as archive:
+            for member in archive.namelist():
+                p = PurePosixPath(member)
+                if p.is_absolute() or ".." in p.parts:
+                    raise SSPError(f"{path}: unsafe member name {member!r} in archive")
+            archive.extractall(target)
+
     with _EXTRACT_LOCK:
         if key not in _EXTRACTED:
-            target = process_temp_dir("hsvl1-ssp-")
             try:
-                with zipfile.ZipFile(path) as archive:
-                    for member in archive.namelist():
-                        p = PurePosixPath(member)
-                        if p.is_absolute() or ".." in p.parts:
-                            raise SSPError(f"{path}: unsafe member name {member!r} in archive")
-                    archive.extractall(target)
+                target = unpacked(path, f"ssp-{path.stem}-", unpack,
+                                  lambda: process_temp_dir("hsvl1-ssp-"))
+            except SSPError:
+                raise
             except (zipfile.BadZipFile, OSError, EOFError, ValueError) as exc:
-                shutil.rmtree(target, ignore_errors=True)
                 raise SSPError(f"{path}: the SSP archive is corrupt ({type(exc).__name__}: "
                                f"{exc})") from None
             _EXTRACTED[key] = target
