@@ -26,9 +26,8 @@ from cosim import direct, master
 from cosim import validation as check
 from cosim.execution import execute
 from cosim.metrics import run_metrics
-from cosim.montecarlo import is_random
 from cosim.runtypes import ENGINES, SCHEMES, ConfigError, RunResult, RunSpec, StartValue
-from cosim.scenarios import load_scenarios
+from cosim.scenarios import is_random, load_scenarios
 from cosim.schedule import resolve_start_values, split_target
 from cosim.ssp import SSPError
 

@@ -34,10 +34,10 @@ import uuid
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
-from tqdm import tqdm
-
-# modules, not names: the tests replace single functions of them (monkeypatch)
-from cosim import execution, montecarlo, plots, report, results_io, sigdefer
+# modules, not names: the tests replace single functions of them (monkeypatch). cosim.plots,
+# cosim.montecarlo and tqdm are imported where used: a run without figures, a matrix, a batch
+# without a progress bar do not pay for them (issue 14).
+from cosim import execution, report, results_io, sigdefer
 from cosim.output_dir import CAMPAIGN_OWNED, MATRIX_OWNED, BatchOutput
 from cosim.runtypes import RunResult, RunSpec
 from cosim.sigdefer import DeferredSigint, deferred_sigint
@@ -45,6 +45,11 @@ from cosim.sigdefer import DeferredSigint, deferred_sigint
 
 def _say(line: str) -> None:
     try:
+        if "tqdm" not in sys.modules:  # no bar can be on the screen: nothing to write around
+            print(line, file=sys.stderr)
+            return
+        from tqdm import tqdm
+
         tqdm.write(line, file=sys.stderr)
     except Exception:  # progress output must never fail a batch
         print(line, file=sys.stderr)
@@ -76,6 +81,8 @@ def reconcile_timeseries(stage: Path, done: Sequence[RunResult], full: bool) -> 
 
 def _figures(stage: Path, done: Sequence[RunResult], options: dict[str, Any],
              sig: DeferredSigint) -> str:
+    from cosim import plots
+
     try:
         paths = plots.plot_all(done, stage, options.get("scenario_names"), stop=lambda: sig.received)
     except plots.PlotsInterrupted:
@@ -214,6 +221,8 @@ def run_campaign_batch(specs: Sequence[RunSpec], n: int, base_seed: int,
     cosim.output_dir.OutputError
         ``out`` cannot be used (checked before any simulation).
     """
+    from cosim import montecarlo
+
     with BatchOutput(out, CAMPAIGN_OWNED, protect=protect) as bo:
         status, campaign = montecarlo.run_campaign(specs, n, base_seed, bo.staging, options,
                                         workers=workers, scheduler=scheduler, plots=plots)

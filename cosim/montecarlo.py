@@ -56,7 +56,7 @@ from cosim.metrics import METRIC_COLUMNS, SCENARIO_ORDER, reduce_result
 from cosim.envelope.verdicts import AUTHORITY_LIMITED, RECORD_KEYS, UNTESTED
 from cosim.runtypes import RunResult, RunSpec
 from cosim.results_io import _jsonable, atomic_write, tool_versions
-from cosim.scenarios import load_scenarios
+from cosim.scenarios import is_random, load_scenarios  # noqa: F401 - is_random: re-exported
 from cosim import sigdefer
 from cosim.sigdefer import deferred_sigint
 
@@ -68,16 +68,6 @@ UNITS = {"V": "ft/s", "gamma": "deg"}
 #: Controllers in the order of ``[controllers]`` of ``scenarios.toml`` (the paper's two first).
 CONTROLLER_ORDER = tuple(load_scenarios().controllers)
 PERCENTILES = (5.0, 50.0, 95.0)
-
-
-def is_random(start_values: Mapping[str, Any], switches: Sequence[str] | None = None) -> bool:
-    """True if the start values switch on a seeded scenario process.
-
-    ``switches``: the ``"Component.variable"`` switches that do; default: ``random_switches`` of
-    ``scenarios.toml``.
-    """
-    on = load_scenarios().random_switches if switches is None else switches
-    return any(bool(value) for target, value in start_values.items() if target in on)
 
 
 def seeds(n: int, base: int) -> list[int]:

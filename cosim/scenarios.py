@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
 from types import MappingProxyType
-from typing import Mapping
+from typing import Any, Mapping, Sequence
 
 SCENARIO_FILE = Path(__file__).resolve().parent / "scenarios.toml"
 
@@ -231,3 +231,13 @@ def _check(path: Path, item: Mapping[str, object]) -> EnvelopeCheck:
 def default_envelope() -> Envelope:
     """The envelope of ``scenarios.toml`` (the default of :attr:`cosim.runtypes.RunSpec.envelope`)."""
     return load_scenarios().envelope
+
+
+def is_random(start_values: Mapping[str, Any], switches: Sequence[str] | None = None) -> bool:
+    """True if the start values switch on a seeded scenario process.
+
+    ``switches``: the ``"Component.variable"`` switches that do; default: ``random_switches`` of
+    ``scenarios.toml``.
+    """
+    on = load_scenarios().random_switches if switches is None else switches
+    return any(bool(value) for target, value in start_values.items() if target in on)

@@ -11,11 +11,12 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent.parent
 
-#: Modules a single run of the FMI engine has no use for: plots, the cluster, and scipy.signal,
+#: Modules a single run of the FMI engine has no use for: plots (and the campaign code), the
+#: cluster, and scipy.signal,
 #: .linalg and .optimize, whose results (pole placement, ZOH discretizations, trim) the units read
 #: from hsvl1/data/solver_cache.toml.
 NOT_NEEDED = ("matplotlib", "distributed", "dask", "scipy.signal", "scipy.stats", "scipy.linalg",
-              "scipy.optimize")
+              "scipy.optimize", "cosim.montecarlo", "cosim.plots")
 
 _CLI = r"""
 import json, sys
