@@ -8,9 +8,9 @@ VENV_STAMP  := $(VENV)/.installed-stamp
 
 venv: $(VENV_STAMP)
 
-# Re-installed only when pyproject.toml or the compiled vehicle kernel's source changes (or the
-# venv is missing); the editable install builds the kernel in place.
-$(VENV_STAMP): pyproject.toml components/hsvl1/_rk4_kernel.pyx
+# Re-installed only when pyproject.toml or a compiled module's source changes (the vehicle kernel,
+# the master's macro step; or the venv is missing); the editable install builds them in place.
+$(VENV_STAMP): pyproject.toml components/hsvl1/_rk4_kernel.pyx cosim/_fmi_step.pyx
 	test -x $(PY) || $(PYTHON_BOOT) -m venv $(VENV)
 	$(PY) -m pip install -e ".[test]"
 	touch $@

@@ -18,12 +18,16 @@ Everything is measured in ONE run on this machine, side by side:
    (instrumented run), and per FMU the wall time of its ``fmi2SetReal``, ``fmi2DoStep`` and
    ``fmi2GetReal`` calls and of its whole step, in an FMI run of the master's real loop with timers
    around its real step functions (:func:`fmi_call_times`; no copy of the loop). FMI overhead of a
-   unit = its whole step minus the block's compute.
+   unit = its whole step minus the block's compute. The timers need the master's Python step of
+   each unit (``cosim.master.COMPILED_STEP`` off for that run); every other run here uses the
+   compiled macro step (:mod:`cosim._fmi_step`) as a user's run does.
 3. **The floor**: six do-nothing PythonFMU FMUs with exactly the variables of ours (names,
    causalities, kinds generated from the Block declarations into ``build/bench/``, built with
    pythonfmu in a subprocess, unique module names, globals pinned as in our slave scripts), driven
-   by a bare fmpy loop (preallocated ctypes buffers, raw ``fmi2SetReal``/``fmi2DoStep``/
-   ``fmi2GetReal``) for the same number of steps. Two variants are measured: ``plain`` (a bare
+   by a bare fmpy loop (preallocated buffers, raw ``fmi2SetReal``/``fmi2DoStep``/
+   ``fmi2GetReal``, called through the master's compiled macro step :class:`cosim._fmi_step.MacroStep`
+   where it is built, so that floor and master pay the same per call; otherwise through ctypes)
+   for the same number of steps. Two variants are measured: ``plain`` (a bare
    ``pythonfmu.Fmi2Slave`` registering the variables, ``do_step`` returns True) and ``adapter``
    (our :class:`hsvl1.fmi_adapter.BlockSlave` around a block that does nothing). The floor used for
    the target is the cheaper of the two (the stricter target).
@@ -223,11 +227,13 @@ def fmi_call_times(t_end: float) -> dict[str, dict[str, float]]:
 
     master.FmuUnit.stepper = stepper  # type: ignore[method-assign]
     master.run_loop = loop  # type: ignore[assignment]
+    compiled, master.COMPILED_STEP = master.COMPILED_STEP, False  # the per-unit Python steps
     try:
         res = master.run(spec_for("I", "augmented", t_end, "fmi"))
     finally:
         master.FmuUnit.stepper = orig_stepper  # type: ignore[method-assign]
         master.run_loop = orig_loop  # type: ignore[assignment]
+        master.COMPILED_STEP = compiled
     if res.status != "ok":
         raise RuntimeError(f"instrumented FMI run: {res.status}")
     return acc
@@ -408,15 +414,21 @@ def floor_loop(fmus: list[Path], n_steps: int) -> tuple[float, dict[str, float]]
                       (ctypes.c_uint * max(1, len(outs)))(*outs),
                       (ctypes.c_double * max(1, len(outs)))(), fmu))
     h = STEP
+    kernel = _floor_macro_step(units, h)
     t0 = time.perf_counter()
-    for k in range(n_steps):
-        t = k * h
-        for (_n, comp, set_real, do_step, get_real, n_in, in_vr, in_c, n_out, out_vr, out_c,
-             _f) in units:
-            if n_in:
-                set_real(comp, in_vr, n_in, in_c)
-            do_step(comp, t, h, 1)
-            get_real(comp, out_vr, n_out, out_c)
+    if kernel is not None:
+        step = kernel.step
+        for k in range(n_steps):
+            step(k * h)
+    else:
+        for k in range(n_steps):
+            t = k * h
+            for (_n, comp, set_real, do_step, get_real, n_in, in_vr, in_c, n_out, out_vr, out_c,
+                 _f) in units:
+                if n_in:
+                    set_real(comp, in_vr, n_in, in_c)
+                do_step(comp, t, h, 1)
+                get_real(comp, out_vr, n_out, out_c)
     wall = time.perf_counter() - t0
     # per-FMU split (separate, shorter instrumented pass)
     per: dict[str, float] = {}
@@ -438,6 +450,28 @@ def floor_loop(fmus: list[Path], n_steps: int) -> tuple[float, dict[str, float]]
         except Exception:
             pass
     return wall, per
+
+
+def _floor_macro_step(units: list[tuple[Any, ...]], h: float) -> Any:
+    """The floor's units in one :class:`cosim._fmi_step.MacroStep` (inputs all read from one
+    zero vector), or ``None`` where it is not built."""
+    try:
+        from cosim._fmi_step import MacroStep
+    except ImportError:
+        return None
+    import numpy as np
+
+    address = lambda f: ctypes.cast(f, ctypes.c_void_p).value  # noqa: E731
+    width = max([u[5] for u in units] + [1])
+    src = np.zeros(width)
+    idx = [np.arange(max(1, u[5]), dtype=np.intp) for u in units]
+    crumb = (ctypes.c_int64 * 8)()
+    specs = [(comp, address(set_real), address(do_step), address(get_real), n_in,
+              ix.ctypes.data, ctypes.addressof(in_vr), ctypes.addressof(in_c), n_out,
+              ctypes.addressof(out_vr), ctypes.addressof(out_c), 0, 0, 0)
+             for (_n, comp, set_real, do_step, get_real, n_in, in_vr, in_c, n_out, out_vr, out_c,
+                  _f), ix in zip(units, idx)]
+    return MacroStep(specs, src.ctypes.data, ctypes.addressof(crumb), h, (units, src, idx, crumb))
 
 
 #: Code that loads this file as module ``b`` in a fresh ``python -c`` (no ``sys.path`` change).
@@ -751,8 +785,11 @@ def main(argv: list[str] | None = None) -> int:
           "wall time of the unit's `fmi2SetReal`, `fmi2DoStep` and `fmi2GetReal` and of its "
           "whole step (`step`: the calls plus the input gather and status checks) in an FMI run "
           "of the master's real loop, timed around its real step functions (the timers add "
-          "about 0.3 us per call). FMI overhead = step - compute. Floor: the same three calls "
-          "on the do-nothing FMU with the same variables (bare fmpy loop).", "",
+          "about 0.3 us per call; this one run uses the master's Python step of each unit, "
+          "which the timers need, every other run the compiled macro step `cosim._fmi_step`). "
+          "FMI overhead = step - compute. Floor: the same three calls on the do-nothing FMU "
+          "with the same variables (bare fmpy loop; its whole-loop time through the same "
+          "compiled macro step as the master, its per-unit split through ctypes).", "",
           "| unit | block compute [us] | set [us] | doStep [us] | get [us] | step [us] "
           "| FMI overhead [us] | floor plain [us] | floor adapter [us] |",
           "|---|---|---|---|---|---|---|---|---|"]

@@ -48,10 +48,22 @@ _LOCK = threading.RLock()
 #: Instance name -> unit, for the FMI logger. fmpy's native logger proxy (``addLoggerProxy``)
 #: keeps one Python logger for the whole process (the last registered), so every unit's callback
 #: dispatches on the ``instanceName`` the FMU passes instead of on the closure it was made in.
+#: Instance names are therefore unique in the process (:func:`_unique_instance_name`): two FMUs
+#: whose components share a name (two systems run by one script) must not swap messages.
 _BY_INSTANCE: dict[str, "FmuUnit"] = {}
 _EXTRACTED: dict[tuple[str, int, int], tuple[Path, Any]] = {}
 _ENGINES: dict[tuple[Any, ...], "FmiEngine"] = {}
 _UNITS: dict[str, "FmuUnit"] = {}
+
+
+def _unique_instance_name(name: str) -> str:
+    """``name``, or ``name#2``, ``name#3``, ... if an instance of this process has it already."""
+    with _LOCK:
+        candidate, k = name, 1
+        while candidate in _BY_INSTANCE:
+            k += 1
+            candidate = f"{name}#{k}"
+        return candidate
 
 
 def extract_fmu(path: Path, label: str | None = None) -> tuple[Path, Any]:
@@ -172,13 +184,13 @@ class FmuUnit:
         self.diverged = False
         self.broken = False
         self.fresh = True
-        self.instance_name = component.name
-        _BY_INSTANCE[component.name] = self
+        self.instance_name = _unique_instance_name(component.name)
+        _BY_INSTANCE[self.instance_name] = self
         breadcrumb.current().mark(self.name, "loading the FMU binary")
         try:
             self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=str(unzip),
                                  modelIdentifier=md.coSimulation.modelIdentifier,
-                                 instanceName=component.name)
+                                 instanceName=self.instance_name)
         except Exception as exc:  # missing or truncated shared library, missing symbol, ...
             text = " ".join(str(exc).split())
             raise StepError(f"{self.name}: cannot load the FMU binary of {component.source} "
@@ -388,6 +400,23 @@ class FmuUnit:
                     fail("fmi2GetReal", st, t)
         return step
 
+    def macro_step_spec(self) -> tuple[Any, ...] | None:
+        """This unit's entry of :class:`cosim._fmi_step.MacroStep` (inputs read from the bound
+        signal vector; ``None`` if fmpy did not give the raw FMI functions)."""
+        raw = self._raw
+        if any(raw[n] is None for n in ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal")):
+            return None
+        address = lambda f: ctypes.cast(f, ctypes.c_void_p).value  # noqa: E731
+        self._in_idx = np.ascontiguousarray(self.slots.in_idx, dtype=np.intp)
+        crumb = breadcrumb.current()
+        uid = crumb.unit_id(self.name)
+        c_set, c_step, c_get = (breadcrumb.where(uid, c)
+                                for c in ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal"))
+        return (self.fmu.component, address(raw["fmi2SetReal"]), address(raw["fmi2DoStep"]),
+                address(raw["fmi2GetReal"]), self.n_in, self._in_idx.ctypes.data,
+                ctypes.addressof(self.in_vr), ctypes.addressof(self.in_c), self.n_out,
+                ctypes.addressof(self.out_vr), ctypes.addressof(self.out_c), c_set, c_step, c_get)
+
     def _slow_stepper(self, src: np.ndarray, h: float) -> Callable[[float], None]:
         fmu = self.fmu
         idx = self.slots.in_idx
@@ -485,7 +514,9 @@ class FmiEngine:
         data = np.zeros((n + 1, sched.n_logged))
         prev = sig.copy() if spec.scheme == "jacobi" else None
         src = prev if prev is not None else sig
-        steppers = [u.stepper(src, sig, spec.step) for u in units]
+        steppers = macro_stepper(units, sig, spec.step) if prev is None else None
+        if steppers is None:
+            steppers = [u.stepper(src, sig, spec.step) for u in units]
         outcome = run_loop(sched, steppers, sig, prev, data, spec, progress)
         for u in units:
             u.finish()
@@ -497,6 +528,38 @@ class FmiEngine:
                          data[:rows], calculated, info,
                          [m for u in units for m in u.warnings()])
 
+
+
+#: Use the compiled macro step (:mod:`cosim._fmi_step`) where it is built and the scheme is
+#: Gauss-Seidel; ``False``: the Python step of each unit (the same calls; tests compare the two).
+COMPILED_STEP = True
+
+
+def macro_stepper(units: list[FmuUnit], sig: np.ndarray, h: float
+                  ) -> list[Callable[[float], None]] | None:
+    """One step function for all ``units`` in order (Gauss-Seidel: inputs read from ``sig`` as
+    updated by the units before), the calls made by :class:`cosim._fmi_step.MacroStep`; ``None``
+    where that is not built, switched off (:data:`COMPILED_STEP`) or a unit lacks the raw FMI
+    functions. A failed call raises :class:`StepError` as the unit's Python step does."""
+    if not COMPILED_STEP:
+        return None
+    try:
+        from cosim._fmi_step import CALLS, MacroStep
+    except ImportError:
+        return None
+    specs = [u.macro_step_spec() for u in units]
+    if any(s is None for s in specs):
+        return None
+    crumb = breadcrumb.current()
+    kernel = MacroStep(specs, sig.ctypes.data, ctypes.addressof(crumb.ints), h,
+                       (units, sig, crumb))
+    kernel_step = kernel.step
+
+    def step_all(t: float) -> None:
+        i = kernel_step(t)
+        if i >= 0:
+            units[i]._fail(CALLS[kernel.failed_call], kernel.failed_status, t)
+    return [step_all]
 
 
 def _calculated(sched: Schedule, sig: np.ndarray) -> dict[str, dict[str, float]]:

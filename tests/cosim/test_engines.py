@@ -174,6 +174,24 @@ def test_existing_scheduler_is_used(dummy_ssp):
     assert results[0].data.shape == results[1].data.shape
 
 
+def test_two_systems_with_the_same_component_names_keep_their_units_messages(real_ssp,
+                                                                              dummy_ssp):
+    """A process that instantiates the project's vehicle, then the dummy system's (the same
+    component name ``HypersonicVehicle``, another FMU), still attributes the project vehicle's
+    own log messages to it: its refusal of a diverging step is ``unstable``, with its reason."""
+    real = RunSpec(ssp=str(real_ssp), scenario="I", controller="baseline",
+                   drop=L1 + ("BaselineController",), t_end=0.05, envelope=Envelope(()))
+    assert master.run(real).status == "ok"
+    dummy = RunSpec(ssp=str(dummy_ssp), scenario="III", controller="x", t_end=0.05,
+                    blocks=DUMMY_BLOCKS)
+    assert master.run(dummy).status == "ok"
+    names = {u.instance_name for u in master._UNITS.values() if u.name == "HypersonicVehicle"}
+    assert len(names) >= 2                                     # unique in the process
+    r = master.run(RunSpec(**{**real.__dict__, "t_end": 20.0}))
+    assert r.status == "unstable", r.message
+    assert "state left the floating-point range" in r.message
+
+
 @pytest.mark.parametrize("engine", ["fmi", "direct"])
 def test_a_diverged_vehicle_state_is_unstable_not_error(real_ssp, engine):
     """The vehicle alone, open loop with zero commands and the alpha and speed limits switched
