@@ -5,11 +5,14 @@ instances (:func:`get_engine`), and later runs reuse them through ``fmi2Reset``,
 Monte-Carlo worker needs. Instances are created with logging on; FMU messages go to the Python
 logger ``cosim.fmu`` and warnings/errors are kept with the run's result.
 
-The per-step loop is lean: every unit makes one ``fmi2SetReal`` (inputs gathered by one
-``ndarray.take`` into a preallocated ctypes buffer), one ``fmi2DoStep`` and one ``fmi2GetReal`` that
-writes the outputs straight into the signal vector; nothing is allocated per step except Python
-floats. A status other than OK/warning (including ``fmi2Discard`` from ``doStep``) stops the run
-as an error naming the component, the time and the call.
+The per-step loop is lean: every unit makes one ``fmi2SetReal`` (inputs gathered into a
+preallocated buffer), one ``fmi2DoStep`` and one ``fmi2GetReal`` that writes the outputs straight
+into the signal vector. In the Gauss-Seidel scheme the calls of all units are made by one compiled
+macro step (:func:`macro_stepper`, :mod:`cosim._fmi_step`) on the function pointers fmpy resolved;
+in the Jacobi scheme, or where that module is not built, by each unit's Python step
+(:meth:`FmuUnit.stepper`, ctypes): the same calls with the same arguments. A status other than
+OK/warning (including ``fmi2Discard`` from ``doStep``) stops the run as an error naming the
+component, the time and the call.
 """
 
 from __future__ import annotations
