@@ -1,8 +1,9 @@
 """One temporary root per batch, removed on every exit path (issue 10, item 7).
 
-The master unpacks the SSP and every FMU into temporary directories (``cosim.ssp.process_temp_dir``,
-removed by ``atexit``, which a fast ``os._exit`` or a killed worker skips), and dask's local cluster
-keeps its scratch space in the temporary directory too. :class:`ScratchRoot` points ``TMPDIR`` (and
+With the unpack cache off (``HSVL1_UNPACK_CACHE=off``, :mod:`cosim.unpack_cache`) the master
+unpacks the SSP and every FMU into temporary directories (``cosim.ssp.process_temp_dir``, removed by
+``atexit``, which a fast ``os._exit`` or a killed worker skips), and dask's local cluster keeps its
+scratch space in the temporary directory in any case. :class:`ScratchRoot` points ``TMPDIR`` (and
 :data:`tempfile.tempdir`) of this process, and therefore of every worker process it starts, at a
 fresh directory ``<system temp>/hsvl1-batch-<pid>-XXXX`` and removes that whole directory when the
 batch ends, however it ends (normal end, error, Ctrl-C). Roots left by processes that were killed
