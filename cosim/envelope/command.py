@@ -432,10 +432,16 @@ def _campaign_agreement(auth: Sequence[dict[str, object]], camp: dict[str, objec
     out.append(f"`design.md` section 5 reads the losses after the elevator fault as candidates "
                f"for the controllability limit of the faulty vehicle; the test finds "
                f"{n_auth} of {len(auth)} authority-limited"
-               + (": for the others a trim within the remaining actuator range existed in the "
-                  "second before the loss, so the loss is the controller's." if n_auth < len(auth)
-                  else "."))
+               + (_controller_lost_reading(n_auth, len(auth)) if n_auth < len(auth) else "."))
     return out
+
+
+def _controller_lost_reading(n_auth: int, n_lost: int) -> str:
+    """The clause after "the test finds n_auth of n_lost authority-limited" when some loss is
+    the controller's: "for the others" only when there are authority-limited ones."""
+    whom = "for the others" if n_auth else "for every one of them"
+    return (f": {whom} a trim within the remaining actuator range existed in the second before "
+            "the loss, so the loss is the controller's.")
 
 
 def _search(bases: dict, target: str, options: dict[str, object], args: argparse.Namespace

@@ -42,3 +42,10 @@ def test_a_run_without_the_signals_is_untested_with_the_reason():
     row = mc.RunRow.of(res)
     assert "authority test not made: " in row.message and "no time series" in row.message
     assert mc.authority_sentence([row]) == "1 lost, of which 0 authority-limited, 1 untested."
+
+
+def test_the_reading_of_controller_lost_losses_names_them_right():
+    from cosim.envelope.command import _controller_lost_reading
+
+    assert "for every one of them" in _controller_lost_reading(0, 68)
+    assert "for the others" in _controller_lost_reading(2, 68)
