@@ -171,7 +171,8 @@ def _main(argv: Sequence[str] | None) -> int:
 
 
 def console() -> NoReturn:
-    """The ``hsvl1-cosim`` console script (``[project.scripts]``): :func:`main`, then exit."""
+    """:func:`main`, then exit: what ``hsvl1-cosim`` runs (through :mod:`cosim.console`, which
+    installs the start-up signal handler before importing this module)."""
     status = main()
     sigdefer.ignore_stop_signals()  # the batch has ended: a late Ctrl-C or SIGTERM is moot
     sys.exit(status)

@@ -187,3 +187,28 @@ def test_sigterm_during_an_envelope_batch(real_ssp, seeded, tmp_path):
     assert tree_digest(seeded) == before and not (seeded / "envelope").exists()
     assert not [p.name for p in seeded.parent.iterdir() if p.name.startswith(".res.")]
     assert not survivors(started), "worker or run processes outlived the batch"
+
+
+@pytest.mark.parametrize("delay", [0.05, 0.15, 0.3])
+def test_sigterm_while_the_console_script_starts_is_quiet(real_ssp, tmp_path, delay):
+    """``hsvl1-cosim`` (the installed console script) stopped during its imports or start-up:
+    exit 143, one line naming the signal, no traceback (its handler is installed before the
+    master is imported, :mod:`cosim.console`)."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    script = Path(sys.executable).parent / "hsvl1-cosim"
+    assert script.exists(), "hsvl1-cosim not installed (make venv)"
+    out = tmp_path / "out"
+    proc = subprocess.Popen([str(script), "--ssp", str(real_ssp), "--scenarios", "I",
+                             "--controllers", "baseline", "--t-end", "60", "--no-plots",
+                             "--out", str(out)], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True)
+    time.sleep(delay)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 143, err
+    assert "Traceback" not in err, err
+    assert "SIGTERM" in err, err
+    assert not out.exists() or not (out / "timeseries").exists()
