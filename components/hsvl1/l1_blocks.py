@@ -320,7 +320,7 @@ class L1Velocity(_L1Block):
     )
     OUTPUTS = (
         Variable("Phi_a", "-", "fuel-to-air ratio augmentation (eq. 20; with saturation_aware "
-                 "plus the allocation S6)", 0.0, depends_on=("alpha", "V", "h", "delta_e_c")),
+                 "plus the allocation S6-S7)", 0.0, depends_on=("alpha", "V", "h", "delta_e_c")),
         Variable("V_hat", "ft/s", "state predictor V0 + V^ (eq. 17)",
                  PARAMETER_ENTRIES["V_init"].value, depends_on=("V",)),
         Variable("sigma_hat", "-", "adaptive estimate (eq. 18), in Phi units", 0.0,
@@ -336,6 +336,13 @@ class L1Velocity(_L1Block):
         Variable("allocation_gain", "-", "with saturation_aware: fraction of the pitch moment "
                  "the elevator could not give that the thrust moment is asked for (S6); 0: off",
                  1.0, min=0.0),
+        Variable("allocation_onset", "-", "with saturation_aware and preemptive_gain > 0: "
+                 "fraction of delta_e_max above which the pre-emptive allocation S7 starts, "
+                 "in (0, 1]", 1.0, min=POSITIVE, max=1.0),
+        Variable("preemptive_gain", "-", "with saturation_aware: fraction of the pitch moment "
+                 "of the elevator command between allocation_onset delta_e_max and delta_e_max "
+                 "that the thrust moment is asked for before the limit (S7); 0: off", 0.0,
+                 min=0.0),
     )
 
     #: ``b_V = R_Phi`` = ``b_velocity(inputs[2])`` at nominal parameters (a plain function)
@@ -356,6 +363,14 @@ class L1Velocity(_L1Block):
             raise BlockParameterError(
                 f"{self.MODEL_NAME}: parameter Phi_min={p['Phi_min']!r} must be < "
                 f"Phi_max={p['Phi_max']!r}")
+        for name in ("allocation_gain", "preemptive_gain"):
+            if not p[name] >= 0.0:
+                raise BlockParameterError(
+                    f"{self.MODEL_NAME}: parameter {name} must be >= 0, got {p[name]!r}")
+        if not 0.0 < p["allocation_onset"] <= 1.0:
+            raise BlockParameterError(
+                f"{self.MODEL_NAME}: parameter allocation_onset must be in (0, 1], got "
+                f"{p['allocation_onset']!r}")
         names = self.input_names()
         self._i_cmd = names.index("Phi_c")
         self._i_de = names.index("delta_e_c")
@@ -374,13 +389,29 @@ class L1Velocity(_L1Block):
         return deficit
 
     def _allocation(self, inputs: Sequence[float]) -> float:
-        """S6: ``Phi_alloc = g (M_delta_e / M_Phi) (delta_e_c - sat(delta_e_c))``, nominal moment
+        """Thrust increment for the pitch moment the elevator cannot give (S6) or is about to run
+        out of (S7).
+
+        S6: ``Phi_alloc = g (M_delta_e / M_Phi) (delta_e_c - sat(delta_e_c))``, nominal moment
         derivatives at the measured state (eq. 2: ``M_Phi = zT T_Phi / Iyy``, Appendix
-        ``M_delta_e = qbar S cbar ce / Iyy``); 0 while the elevator command is within its limits."""
-        gain = self.parameters["allocation_gain"]
-        de_max = self.parameters["delta_e_max"]
-        excess = -clip_deficit(inputs[self._i_de], -de_max, de_max)
-        if excess == 0.0 or gain == 0.0:
+        ``M_delta_e = qbar S cbar ce / Iyy``); 0 while the elevator command is within its limits.
+        S7 (pre-emptive, ``preemptive_gain`` ``g_p > 0``): plus
+        ``g_p (M_delta_e / M_Phi) (sat_on(delta_e_c) - sat(delta_e_c))`` for the part of the
+        command between ``delta_e_on = allocation_onset delta_e_max`` and the limit
+        (``sat_on`` clips to ``+-delta_e_max`` and removes ``+-delta_e_on``); 0 while
+        ``|delta_e_c| <= delta_e_on``.
+        """
+        p = self.parameters
+        gain = p["allocation_gain"]
+        de_max = p["delta_e_max"]
+        de_c = inputs[self._i_de]
+        excess = -clip_deficit(de_c, -de_max, de_max)                               # S6
+        g_pre = p["preemptive_gain"]
+        band = 0.0
+        if g_pre != 0.0:                                                            # S7
+            de_on = de_max * p["allocation_onset"]
+            band = -clip_deficit(de_c, -de_on, de_on) - excess
+        if (excess == 0.0 or gain == 0.0) and band == 0.0:
             return 0.0
         c = _NOM
         alpha = inputs[2]
@@ -390,7 +421,10 @@ class L1Velocity(_L1Block):
         M_Phi = c.zT * T_Phi
         if not (math.isfinite(M_Phi) and M_Phi != 0.0):
             return 0.0
-        return gain * (M_de / M_Phi) * excess
+        alloc = gain * (M_de / M_Phi) * excess                                       # S6
+        if band != 0.0:
+            alloc += g_pre * (M_de / M_Phi) * band                                   # S7
+        return alloc
 
     def get_state(self) -> dict[str, Any]:
         state = super().get_state()
