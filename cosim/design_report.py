@@ -390,7 +390,9 @@ def _saturation_lines() -> tuple[str, ...]:
       + "".join(f"The configuration `{k}` of `cosim/scenarios.toml` sets "
                 + ", ".join(f"`{t} = {str(v).lower()}`" for t, v in cfg.start_values.items())
                 + ". " for k, cfg in load_scenarios().controllers.items() if cfg.beyond_paper)
-      + "The velocity loop uses S1-S4 and S6; the pitch and flight-path versions (S2-S5 "
+      + "The velocity loop uses S1-S3, S6 and S7 (its reference hedge S4 off, "
+      "`hedge_reference = false`: without it the speed recovers sooner after a thrust cut); "
+      "the pitch and flight-path versions (S2-S5 "
       "there) are implemented and tested but left off (design log in `README.md`: they lost "
       "as many scenario-VI seeds and cost E_Linf(gamma) in scenario V). "
       "With `c` the total command the baseline sent (trim + baseline + augmentation, eq. 11) "
@@ -413,13 +415,47 @@ def _saturation_lines() -> tuple[str, ...]:
       "velocity loop adds `Phi_alloc = g (M_delta_e / M_Phi) (c_de - sat(c_de))` to `Phi_a` "
       "(nominal moment derivatives at the measured state: `M_Phi = zT T_Phi / Iyy` from eq. 2, "
       "`M_delta_e` of the Appendix; `g = allocation_gain` = 1); the velocity predictor counts "
-      "`Phi_alloc` as part of its deficit S1, so it neither adapts to it nor fights it (S4).")
+      "`Phi_alloc` as part of its deficit S1, so its estimate does not adapt to it (S2; with S4 "
+      "its control law would also lower its own demand by the hedge).")
+    w("- S7, pre-emptive allocation (`preemptive_gain` `g_p`, default 0: off): from "
+      "`delta_e_on = allocation_onset delta_e_max` on, `Phi_alloc` also contains "
+      "`g_p (M_delta_e / M_Phi) (sat(c_de) - sat_on(c_de))` (`sat_on` clips to "
+      "`+-delta_e_on`), the moment of the part of the command between the onset and the limit; "
+      "S6 + S7 is continuous in `c_de`. " + "".join(
+          f"`{k}` sets `g_p = {cfg.start_values.get('L1Velocity.preemptive_gain', 0)}`, "
+          f"`allocation_onset = {cfg.start_values.get('L1Velocity.allocation_onset', 1)}`. "
+          for k, cfg in load_scenarios().controllers.items() if cfg.beyond_paper))
+    w("")
+    w("Diagnosis of the two losses S1-S6 left (scenario VI seeds 9 and 12, lost at 293.27 s and "
+      "235.14 s, classified controller-lost; direct engine, time series of `cosim/run.py "
+      "--scenarios VI --seed 9 --controllers augmented-sat,augmented --engine direct`). The "
+      "baseline is a static state feedback (eq. 11): it has no integrator that could wind up. "
+      "In both runs the random aerodynamic processes make the static trim need (module "
+      "`cosim/envelope/authority.py`) jump within 1 s from about 10 to beyond the 15 deg of "
+      "effective elevator (seed 9: 9.5 -> 15.9 deg at 283.5-284.0 s; seed 12: 10 -> 17.7 deg "
+      "at 232.0-233.0 s) and fall back as fast. Before the elevator command reaches its "
+      "limit the pitch rate has built up (0.8 and 1.5 deg/s nose-up) and the baseline's thrust "
+      "row has raised Phi (0.20 -> 0.41 and 0.19 -> 0.29, a nose-up moment); S6 engages only "
+      "at the limit, when the pitch-up is already under way. Then seed 12 diverges in 2 s "
+      "(alpha 1.5 -> 15 deg with elevator and engine both at their limits); in seed 9 the "
+      "paper's pitch predictor winds up (`sigma_hat` of `L1Pitch` to -160 deg, `delta_e_a` to "
+      "+180 deg), which holds the elevator at +15 deg for 2.5 s after the trim need has "
+      "returned, and S6, reading that wound-up command, holds Phi at its lower limit: the "
+      "vehicle overshoots nose-down (q = -9 deg/s), loses 50-100 ft/s and is lost 9 s later in "
+      "a limit cycle with both actuators at their limits. `sigma_hat` of the outer loops and "
+      "the velocity hedge stay small. Both runs are saved by acting before the limit: S7 "
+      "cuts the thrust while the elevator still has authority left (onset 0.8: 24 deg of "
+      "command, 12 deg of effective elevator after the fault), which stops the pitch-up early "
+      "enough. The anti-windup of the pitch predictor (S2 in `L1Pitch`) alone saves seed 9 but "
+      "not 12, and costs E_Linf(gamma) in scenario V (design log in `README.md`).")
     w("")
     w("Linear analysis.")
     w("")
-    w("- Unsaturated (every command inside its limits): `Delta = 0` at every sample, so "
-      "`x_h = theta_h = Phi_alloc = 0` and S2-S6 add nothing: the loop is the paper's law, bit "
-      "for bit (tested: `tests/core/test_l1_saturation.py`, and scenario I of `augmented-sat` "
+    w("- Unsaturated (every command inside its limits, the elevator command inside the S7 "
+      "onset): `Delta = 0` at every sample, so "
+      "`x_h = theta_h = Phi_alloc = 0` and S2-S7 add nothing: the loop is the paper's law, bit "
+      "for bit (tested: `tests/core/test_l1_saturation.py`, "
+      "`tests/core/test_l1_preemptive_allocation.py`, and scenario I of `augmented-sat` "
       "equals `augmented` in `tests/cosim/test_controller_start_values.py`). Its linearization "
       "is therefore that of sections 3-4: the same closed-loop eigenvalues, the same linear "
       "gain, phase and delay margins and the same L1-norm condition; the modification exists "
@@ -444,6 +480,27 @@ def _saturation_lines() -> tuple[str, ...]:
       f"(K[1,:] = [{', '.join(f'{k:.3g}' for k in K[0])}], `Phi_b = -K[1,:] chi`) raises "
       "Phi when theta and q rise, i.e. adds a nose-up moment exactly when the elevator can do "
       "no more; S6 counters it.")
+    for k, cfg in load_scenarios().controllers.items():
+        g_p = float(cfg.start_values.get("L1Velocity.preemptive_gain", 0.0))
+        onset = float(cfg.start_values.get("L1Velocity.allocation_onset", 1.0))
+        if not cfg.beyond_paper or g_p == 0.0:
+            continue
+        band = (1.0 - onset) * c.de_max
+        full_cut = onset * c.de_max + (tp.Phi - c.Phi_min) / (g_p * abs(kappa))
+        w(f"- Why S7 (`{k}`): S6 acts only once the command is clipped, and the losses of S1-S6 "
+          f"(diagnosis above) began with a pitch-up that was under way before the limit. S7 "
+          f"lets the thrust help over the last {math.degrees(band):.3g} deg of the "
+          f"{de_max:.3g} deg command range (from {math.degrees(onset * c.de_max):.3g} deg; "
+          f"{math.degrees(onset * c.de_max) / 2:.3g} deg of effective elevator after the 50 % "
+          f"fault); with kappa above it asks, at the nominal trim, for the whole thrust cut "
+          f"from {tp.Phi:.3g} to Phi_min from a command of "
+          f"{math.degrees(full_cut):.3g} deg on, i.e. in practice it cuts the thrust "
+          f"{math.degrees(c.de_max - full_cut):.3g} deg of command before the limit. Linear "
+          f"view: while active, the pitch moment per unit of command beyond the onset is "
+          f"(1 + g_p) = {1.0 + g_p:.3g} times the elevator's, until the engine limit; below "
+          f"the onset nothing changes (previous item). Its price is thrust: after the "
+          f"elevator fault of scenario V the command passes the onset during the adaptation "
+          f"transient and the thrust cut costs E_Linf(V) (design log in `README.md`).")
     w("")
     return tuple(lines)
 

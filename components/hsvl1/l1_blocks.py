@@ -396,10 +396,10 @@ class L1Velocity(_L1Block):
         derivatives at the measured state (eq. 2: ``M_Phi = zT T_Phi / Iyy``, Appendix
         ``M_delta_e = qbar S cbar ce / Iyy``); 0 while the elevator command is within its limits.
         S7 (pre-emptive, ``preemptive_gain`` ``g_p > 0``): plus
-        ``g_p (M_delta_e / M_Phi) (sat_on(delta_e_c) - sat(delta_e_c))`` for the part of the
-        command between ``delta_e_on = allocation_onset delta_e_max`` and the limit
-        (``sat_on`` clips to ``+-delta_e_max`` and removes ``+-delta_e_on``); 0 while
-        ``|delta_e_c| <= delta_e_on``.
+        ``g_p (M_delta_e / M_Phi) (sat(delta_e_c) - sat_on(delta_e_c))`` (``sat_on`` clips to
+        ``+-delta_e_on``, ``delta_e_on = allocation_onset delta_e_max``): the moment of the part
+        of the command between the onset and the limit; 0 while ``|delta_e_c| <= delta_e_on``.
+        S6 and S7 together are continuous in ``delta_e_c``.
         """
         p = self.parameters
         gain = p["allocation_gain"]

@@ -19,8 +19,10 @@ def test_the_saturation_aware_configuration_is_data():
     book = load_scenarios()
     sat = book.controller("augmented-sat")
     assert sat.beyond_paper and sat.drop == ()
-    assert {k: bool(v) for k, v in sat.start_values.items()} == {
-        "L1Velocity.saturation_aware": True}
+    assert dict(sat.start_values) == {"L1Velocity.saturation_aware": True,
+                                      "L1Velocity.hedge_reference": False,
+                                      "L1Velocity.allocation_onset": 0.8,
+                                      "L1Velocity.preemptive_gain": 0.3}
     for key in ("baseline", "augmented"):
         assert not book.controller(key).beyond_paper
         assert dict(book.controller(key).start_values) == {}
@@ -49,6 +51,8 @@ def test_malformed_controller_tables_are_refused(tmp_path, old, new, msg):
     ('"L1Pitch.saturation_awar" = true', "L1Pitch has no settable variable 'saturation_awar'"),
     ('"L1Pitch.q_c" = 0.1', "is connected"),
     ('"L1Pitch.k" = -1.0', "out of range"),
+    ('"L1Velocity.allocation_onset" = 1.5', "out of range"),
+    ('"L1Velocity.preemptive_gain" = -0.3', "out of range"),
 ])
 def test_unknown_component_or_variable_in_controller_start_values(tmp_path, monkeypatch,
                                                                   real_ssp, target, msg):
@@ -103,3 +107,29 @@ def test_saturated_run_of_augmented_sat_engages_the_allocation(real_ssp):
     n = len(paper.time)
     differ = sat["Phi_c"][:n] != paper["Phi_c"]
     assert differ.any() and sat.time[int(np.argmax(differ))] > 1.0  # identical until the fault
+
+
+def test_preemptive_allocation_engages_before_the_elevator_limit(real_ssp):
+    """S7 (design.md section 6): with the early elevator fault of the test above, the run of
+    `augmented-sat` departs from the same configuration without S7 (``preemptive_gain = 0``)
+    at a sample where the elevator command is in the band between the onset and the limit,
+    i.e. before S6 could act; identical until then."""
+    faults = {"HypersonicVehicle.reduced_control": True,
+              "HypersonicVehicle.delta_e_fault_time": 1.0,
+              "HypersonicVehicle.delta_e_effectiveness": 0.5,
+              "HypersonicVehicle.Phi_fault_time": 1000.0}
+    s7 = api.run("I", "augmented-sat", t_end=3.0, ssp=real_ssp, engine="direct",
+                 overrides=faults)
+    s6 = api.run("I", "augmented-sat", t_end=3.0, ssp=real_ssp, engine="direct",
+                 overrides={**faults, "L1Velocity.preemptive_gain": 0.0})
+    assert s7.status == s6.status == "ok"
+    differ = s7["Phi_a"] != s6["Phi_a"]
+    assert differ.any()
+    k = int(np.argmax(differ))
+    de_max = 0.5236
+    de_c = np.abs(s6["delta_e_c"][:k + 1])
+    assert de_c.max() > 0.8 * de_max                 # the band was entered
+    assert de_c.max() <= de_max                      # but the limit not yet reached: S7, not S6
+    assert s7.time[k] > 1.0
+    for name in ("Phi_c", "delta_e_c", "V", "alpha"):
+        assert np.array_equal(s7[name][:k], s6[name][:k]), name
