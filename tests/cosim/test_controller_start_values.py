@@ -51,8 +51,6 @@ def test_malformed_controller_tables_are_refused(tmp_path, old, new, msg):
     ('"L1Pitch.saturation_awar" = true', "L1Pitch has no settable variable 'saturation_awar'"),
     ('"L1Pitch.q_c" = 0.1', "is connected"),
     ('"L1Pitch.k" = -1.0', "out of range"),
-    ('"L1Velocity.allocation_onset" = 1.5', "out of range"),
-    ('"L1Velocity.preemptive_gain" = -0.3', "out of range"),
 ])
 def test_unknown_component_or_variable_in_controller_start_values(tmp_path, monkeypatch,
                                                                   real_ssp, target, msg):
@@ -64,6 +62,26 @@ def test_unknown_component_or_variable_in_controller_start_values(tmp_path, monk
         api.plan(["I"], ["augmented-sat"], t_end=1.0, ssp=real_ssp, engine="direct")
     text = str(info.value)
     assert "\n" not in text and text.startswith("controller augmented-sat: ")
+
+
+@pytest.mark.parametrize("old, new", [
+    ('"L1Velocity.allocation_onset" = 0.8', '"L1Velocity.allocation_onset" = 1.5'),
+    ('"L1Velocity.allocation_onset" = 0.8', '"L1Velocity.allocation_onset" = 0.0'),
+    ('"L1Velocity.preemptive_gain" = 0.3', '"L1Velocity.preemptive_gain" = -0.3'),
+])
+def test_out_of_range_allocation_settings_are_refused(tmp_path, monkeypatch, real_ssp, old, new):
+    """The S7 parameters' bounds are declared in the FMU: a bad value in the configuration is
+    refused in one line before anything runs."""
+    assert old in TEXT
+    bad = tmp_path / "s.toml"
+    bad.write_text(TEXT.replace(old, new, 1))
+    book = load_scenarios(bad)
+    monkeypatch.setattr(api, "load_scenarios", lambda: book)
+    with pytest.raises(ConfigError, match="out of range") as info:
+        api.plan(["I"], ["augmented-sat"], t_end=1.0, ssp=real_ssp, engine="direct")
+    text = str(info.value)
+    assert "\n" not in text and text.startswith("controller augmented-sat: ")
+    assert new.split('"')[1] in text
 
 
 def test_overrides_win_over_controller_start_values(real_ssp):
