@@ -24,7 +24,7 @@ import tempfile
 from collections import defaultdict
 from functools import lru_cache
 from pathlib import Path
-from typing import Iterable, Sequence
+from typing import Any, Iterable, Sequence
 
 import numpy as np
 
@@ -367,6 +367,13 @@ def _closed_loop_lines(out: Path) -> list[str]:
     return lines
 
 
+def _start_value(cfg: Any, variable: str, default: float) -> float:
+    """The start value a controller configuration gives ``variable`` (of whichever component
+    declares it; the report names no model), else ``default``."""
+    return next((float(v) for k, v in cfg.start_values.items()
+                 if k.rpartition(".")[2] == variable), default)
+
+
 @lru_cache(maxsize=1)
 def _saturation_lines() -> tuple[str, ...]:
     """Section 6: the saturation-aware augmentation ``augmented-sat`` (beyond the paper, issue
@@ -422,13 +429,15 @@ def _saturation_lines() -> tuple[str, ...]:
       "`g_p (M_delta_e / M_Phi) (sat(c_de) - sat_on(c_de))` (`sat_on` clips to "
       "`+-delta_e_on`), the moment of the part of the command between the onset and the limit; "
       "S6 + S7 is continuous in `c_de`. " + "".join(
-          f"`{k}` sets `g_p = {cfg.start_values.get('L1Velocity.preemptive_gain', 0)}`, "
-          f"`allocation_onset = {cfg.start_values.get('L1Velocity.allocation_onset', 1)}`. "
+          f"`{k}` sets `g_p = {_start_value(cfg, 'preemptive_gain', 0.0):g}`, "
+          f"`allocation_onset = {_start_value(cfg, 'allocation_onset', 1.0):g}`. "
           for k, cfg in load_scenarios().controllers.items() if cfg.beyond_paper))
     w("")
     w("Diagnosis of the two losses S1-S6 left (scenario VI seeds 9 and 12, lost at 293.27 s and "
       "235.14 s, classified controller-lost; direct engine, time series of `cosim/run.py "
-      "--scenarios VI --seed 9 --controllers augmented-sat,augmented --engine direct`). The "
+      "--scenarios VI --seed 9 --controllers augmented-sat,augmented --engine direct` with the "
+      "previous configuration: S7 off, `preemptive_gain = 0`, and the velocity reference "
+      "hedge on, `hedge_reference = true`; the README's design log gives the `--set`). The "
       "baseline is a static state feedback (eq. 11): it has no integrator that could wind up. "
       "In both runs the random aerodynamic processes make the static trim need (module "
       "`cosim/envelope/authority.py`) jump within 1 s from about 10 to beyond the 15 deg of "
@@ -438,7 +447,7 @@ def _saturation_lines() -> tuple[str, ...]:
       "row has raised Phi (0.20 -> 0.41 and 0.19 -> 0.29, a nose-up moment); S6 engages only "
       "at the limit, when the pitch-up is already under way. Then seed 12 diverges in 2 s "
       "(alpha 1.5 -> 15 deg with elevator and engine both at their limits); in seed 9 the "
-      "paper's pitch predictor winds up (`sigma_hat` of `L1Pitch` to -160 deg, `delta_e_a` to "
+      "paper's pitch predictor winds up (`sigma_hat` of the pitch augmenter to -160 deg, `delta_e_a` to "
       "+180 deg), which holds the elevator at +15 deg for 2.5 s after the trim need has "
       "returned, and S6, reading that wound-up command, holds Phi at its lower limit: the "
       "vehicle overshoots nose-down (q = -9 deg/s), loses 50-100 ft/s and is lost 9 s later in "
@@ -446,7 +455,7 @@ def _saturation_lines() -> tuple[str, ...]:
       "the velocity hedge stay small. Both runs are saved by acting before the limit: S7 "
       "cuts the thrust while the elevator still has authority left (onset 0.8: 24 deg of "
       "command, 12 deg of effective elevator after the fault), which stops the pitch-up early "
-      "enough. The anti-windup of the pitch predictor (S2 in `L1Pitch`) alone saves seed 9 but "
+      "enough. The anti-windup of the pitch predictor (S2 in the pitch augmenter) alone saves seed 9 but "
       "not 12, and costs E_Linf(gamma) in scenario V (design log in `README.md`).")
     w("")
     w("Linear analysis.")
@@ -481,8 +490,8 @@ def _saturation_lines() -> tuple[str, ...]:
       "Phi when theta and q rise, i.e. adds a nose-up moment exactly when the elevator can do "
       "no more; S6 counters it.")
     for k, cfg in load_scenarios().controllers.items():
-        g_p = float(cfg.start_values.get("L1Velocity.preemptive_gain", 0.0))
-        onset = float(cfg.start_values.get("L1Velocity.allocation_onset", 1.0))
+        g_p = _start_value(cfg, "preemptive_gain", 0.0)
+        onset = _start_value(cfg, "allocation_onset", 1.0)
         if not cfg.beyond_paper or g_p == 0.0:
             continue
         band = (1.0 - onset) * c.de_max
