@@ -332,7 +332,7 @@ class L1Velocity(_L1Block):
         Variable("Phi_max", "-", "upper limit of the fuel-to-air ratio command (SPEC 2), for the "
                  "deficit S1", PARAMETER_ENTRIES["Phi_max"].value),
         Variable("delta_e_max", "rad", "elevator command limit +-delta_e_max (SPEC 2), for the "
-                 "allocation S6", PARAMETER_ENTRIES["de_max"].value, min=POSITIVE),
+                 "allocation S6-S7", PARAMETER_ENTRIES["de_max"].value, min=POSITIVE),
         Variable("allocation_gain", "-", "with saturation_aware: fraction of the pitch moment "
                  "the elevator could not give that the thrust moment is asked for (S6); 0: off",
                  1.0, min=0.0),
