@@ -828,7 +828,11 @@ def main(argv: list[str] | None = None) -> int:
           "",
           "The single run taken apart in a fresh process, each phase through the functions the "
           "command calls (`benchmarks/whole_process.py`); for the direct engine the units' "
-          "imports (scipy) fall in planning, where the core blocks are loaded.", "",
+          "imports fall in planning, where the core blocks are loaded. Stepping of the FMI "
+          "engine is the compiled macro step (`cosim._fmi_step`). The FMI overhead target "
+          "compares FMI minus direct with the floor: the direct engine's own Python step "
+          "(input gather, output copy per block) is in the subtracted term, which is why the "
+          "ratio can fall below 1.", "",
           *wp.phase_table(phases, {"fmi": cli_fmi, "direct": cli_dir}), "",
           "## Monte-Carlo throughput", "",
           f"Campaign: scenarios IV and VI x baseline/augmented x {args.mc_seeds} seeds = "

@@ -162,7 +162,7 @@ def phases(engine: str, t_end: float | None = None) -> dict[str, float]:
     dict
         ``interpreter`` (``python -c pass``), ``imports`` (``import cosim.run`` and the writers),
         ``plan`` (options, scenario file, SSP and model descriptions), ``first_init`` (first run of
-        one step: FMU binaries loaded, scipy imported by the units, instantiation, trim, designs),
+        one step: FMU binaries loaded, the units' own imports, instantiation, trim, designs),
         ``stepping`` (the run less its per-run set-up, the fastest of three one-step runs,
         and less logging; noisy on short horizons), ``logging`` (the per-step copies into the
         preallocated array), ``transfer`` (pickling the result, what the fork's pipe carries),
@@ -191,8 +191,8 @@ PHASE_ROWS = (
     ("interpreter", "interpreter start (`python -c pass`)"),
     ("imports", "imports (`cosim.run`, numpy, fmpy, writers)"),
     ("plan", "planning (options, scenarios.toml, SSP, model descriptions)"),
-    ("first_init", "initialization (FMU binaries, scipy in the units, instantiation, trim, "
-                   "designs)"),
+    ("first_init", "initialization (FMU binaries, the units' imports, instantiation, trim and "
+                   "designs, their solver results from `hsvl1/data/solver_cache.toml`)"),
     ("stepping", "stepping (the loop, less logging)"),
     ("logging", "logging (per-step copies into the preallocated array)"),
     ("transfer", "result transfer (pickle, as the fork's pipe carries it)"),
