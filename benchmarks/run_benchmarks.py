@@ -771,7 +771,9 @@ def main(argv: list[str] | None = None) -> int:
           f"{f_cold:.2f} |", "",
           f"Ratio FMI / direct: **{f_wall / d_wall:.2f}**. FMI minus direct: {overhead_total:.3f} s"
           f" = {overhead_us:.2f} us per FMU per macro step ({overhead_us / floor:.2f} x the "
-          f"fastest floor run, {floor:.2f} us, {floor_variant}). The two engines' logged outputs are "
+          f"fastest floor run, {floor:.2f} us, {floor_variant}; the direct engine's own Python "
+          "step per block, input gather and output copy, is in the subtracted term, so the "
+          "ratio can fall below 1). The two engines' logged outputs are "
           f"{'identical bit for bit' if identical else 'NOT identical'}. Wall times are of the "
           f"fastest of {args.repeat} interleaved runs (all: direct "
           + ", ".join(f"{w:.2f}" for w in d_walls) + "; FMI " + ", ".join(f"{w:.2f}" for w in f_walls)
@@ -829,10 +831,7 @@ def main(argv: list[str] | None = None) -> int:
           "The single run taken apart in a fresh process, each phase through the functions the "
           "command calls (`benchmarks/whole_process.py`); for the direct engine the units' "
           "imports fall in planning, where the core blocks are loaded. Stepping of the FMI "
-          "engine is the compiled macro step (`cosim._fmi_step`). The FMI overhead target "
-          "compares FMI minus direct with the floor: the direct engine's own Python step "
-          "(input gather, output copy per block) is in the subtracted term, which is why the "
-          "ratio can fall below 1.", "",
+          "engine is the compiled macro step (`cosim._fmi_step`).", "",
           *wp.phase_table(phases, {"fmi": cli_fmi, "direct": cli_dir}), "",
           "## Monte-Carlo throughput", "",
           f"Campaign: scenarios IV and VI x baseline/augmented x {args.mc_seeds} seeds = "
