@@ -107,14 +107,18 @@ def test_unsaturated_run_of_augmented_sat_equals_augmented(real_ssp):
     assert not np.any(sat["q_h"])
 
 
+#: An elevator fault (50 % at 1 s) that drives the command into its limit within seconds.
+EARLY_ELEVATOR_FAULT = {"HypersonicVehicle.reduced_control": True,
+                        "HypersonicVehicle.delta_e_fault_time": 1.0,
+                        "HypersonicVehicle.delta_e_effectiveness": 0.5,
+                        "HypersonicVehicle.Phi_fault_time": 1000.0}
+
+
 def test_saturated_run_of_augmented_sat_engages_the_allocation(real_ssp):
     """An early elevator fault (50 % at 1 s) that drives the command into the limit: the
     thrust allocation engages (the commands differ from the paper's law from then on) and the
     run stays in the envelope, where the paper's law leaves it."""
-    faults = {"HypersonicVehicle.reduced_control": True,
-              "HypersonicVehicle.delta_e_fault_time": 1.0,
-              "HypersonicVehicle.delta_e_effectiveness": 0.5,
-              "HypersonicVehicle.Phi_fault_time": 1000.0}
+    faults = EARLY_ELEVATOR_FAULT
     sat = api.run("I", "augmented-sat", t_end=8.0, ssp=real_ssp, engine="direct",
                   overrides=faults)
     paper = api.run("I", "augmented", t_end=8.0, ssp=real_ssp, engine="direct",
@@ -132,10 +136,7 @@ def test_preemptive_allocation_engages_before_the_elevator_limit(real_ssp):
     `augmented-sat` departs from the same configuration without S7 (``preemptive_gain = 0``)
     at a sample where the elevator command is in the band between the onset and the limit,
     i.e. before S6 could act; identical until then."""
-    faults = {"HypersonicVehicle.reduced_control": True,
-              "HypersonicVehicle.delta_e_fault_time": 1.0,
-              "HypersonicVehicle.delta_e_effectiveness": 0.5,
-              "HypersonicVehicle.Phi_fault_time": 1000.0}
+    faults = EARLY_ELEVATOR_FAULT
     s7 = api.run("I", "augmented-sat", t_end=3.0, ssp=real_ssp, engine="direct",
                  overrides=faults)
     s6 = api.run("I", "augmented-sat", t_end=3.0, ssp=real_ssp, engine="direct",
