@@ -94,10 +94,40 @@ def _run_in_process(specs: Sequence[RunSpec], progress: bool,
     return results
 
 
+class DaskSyncCancelFilter(logging.Filter):
+    """Drop tornado's report of one known dask bug, keep every other record.
+
+    ``distributed.utils.sync`` (distributed 2026.11.0) schedules its inner ``cancel()`` on the
+    event loop when the waiting thread is interrupted; if the interrupt (our stop signal, raised
+    as ``KeyboardInterrupt``) comes before the coroutine assigned its ``future``, ``cancel()``
+    raises ``NameError: cannot access free variable 'future'`` and tornado logs it with a
+    traceback under ``tornado.application``, while the batch is already stopping as it should.
+    Only that record is dropped: a ``NameError`` about ``future`` whose innermost frame is a
+    function ``cancel`` of ``distributed/utils.py``.
+    """
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        exc = record.exc_info[1] if record.exc_info else None
+        if not (isinstance(exc, NameError) and "future" in str(exc)):
+            return True
+        tb = exc.__traceback__
+        while tb is not None and tb.tb_next is not None:
+            tb = tb.tb_next
+        code = tb.tb_frame.f_code if tb is not None else None
+        return not (code is not None and code.co_name == "cancel"
+                    and Path(code.co_filename).parts[-2:] == ("distributed", "utils.py"))
+
+
+_SYNC_CANCEL_FILTER = DaskSyncCancelFilter()
+
+
 def _quiet_dask() -> None:
     for name in list(logging.root.manager.loggerDict):
         if name == "distributed" or name.startswith("distributed."):
             logging.getLogger(name).setLevel(logging.ERROR)
+    tornado_app = logging.getLogger("tornado.application")
+    if _SYNC_CANCEL_FILTER not in tornado_app.filters:
+        tornado_app.addFilter(_SYNC_CANCEL_FILTER)
 
 
 def worker_failure(exc: BaseException) -> str:

@@ -212,3 +212,33 @@ def test_sigterm_while_the_console_script_starts_is_quiet(real_ssp, tmp_path, de
     assert "Traceback" not in err, err
     assert "SIGTERM" in err, err
     assert not out.exists() or not (out / "timeseries").exists()
+
+
+def test_only_dasks_sync_cancel_bug_is_dropped_from_tornados_log():
+    """The filter of :mod:`cosim.execution` drops tornado's record of the NameError that
+    ``distributed.utils.sync``'s ``cancel()`` raises when interrupted early (seen in a SIGTERM
+    test of an envelope batch), and nothing else."""
+    import logging
+    import sys
+
+    from cosim.execution import DaskSyncCancelFilter
+
+    def record_of(filename: str, func: str, body: str) -> logging.LogRecord:
+        namespace: dict = {}
+        exec(compile(f"def {func}():\n    {body}\n", filename, "exec"), namespace)
+        try:
+            namespace[func]()
+        except Exception:
+            info = sys.exc_info()
+        return logging.LogRecord("tornado.application", logging.ERROR, filename, 1,
+                                 "Exception in callback", None, info)
+
+    f = DaskSyncCancelFilter()
+    dask_utils = "/site-packages/distributed/utils.py"
+    assert not f.filter(record_of(dask_utils, "cancel", "future"))            # the dask bug
+    assert f.filter(record_of(dask_utils, "cancel", "other_name"))            # another name
+    assert f.filter(record_of(dask_utils, "wait", "future"))                  # another function
+    assert f.filter(record_of("/work/cosim/x.py", "cancel", "future"))        # our code
+    assert f.filter(record_of(dask_utils, "cancel", "1 / 0"))                 # another error
+    assert f.filter(logging.LogRecord("tornado.application", logging.ERROR, "", 1, "plain",
+                                      None, None))
