@@ -18,10 +18,11 @@ from __future__ import annotations
 import os
 import re
 import shutil
+import signal
 import tempfile
 from pathlib import Path
 
-from cosim.sigdefer import deferred_sigint
+from cosim.sigdefer import BatchInterrupt, deferred_sigint
 
 PREFIX = "hsvl1-batch-"
 _NAME = re.compile(re.escape(PREFIX) + r"(\d+)-")
@@ -73,13 +74,25 @@ class ScratchRoot:
         self._tempdir: str | None = None
 
     def __enter__(self) -> "ScratchRoot":
-        base = tempfile.gettempdir()
-        remove_stale_roots(base)
-        self.path = Path(tempfile.mkdtemp(prefix=f"{PREFIX}{os.getpid()}-", dir=base))
-        self._env = os.environ.get("TMPDIR")
-        self._tempdir = tempfile.tempdir
-        os.environ["TMPDIR"] = str(self.path)
-        tempfile.tempdir = str(self.path)
+        """Make the root; a stop signal meanwhile is held until it is whole, then the root is
+        removed again and :class:`~cosim.sigdefer.BatchInterrupt` raised.
+
+        Held, because a signal raised in between leaks files into the system temporary
+        directory: the first :func:`tempfile.gettempdir` of a process probes the directory by
+        creating and removing a file with a bare random name (a signal right after that file's
+        ``os.open`` leaves it behind), and ``mkdtemp`` can return a directory nobody holds.
+        """
+        with deferred_sigint() as sig:
+            base = tempfile.gettempdir()
+            remove_stale_roots(base)
+            self.path = Path(tempfile.mkdtemp(prefix=f"{PREFIX}{os.getpid()}-", dir=base))
+            self._env = os.environ.get("TMPDIR")
+            self._tempdir = tempfile.tempdir
+            os.environ["TMPDIR"] = str(self.path)
+            tempfile.tempdir = str(self.path)
+        if sig.received:
+            self.close()
+            raise BatchInterrupt(sig.signum if sig.signum is not None else signal.SIGINT)
         return self
 
     def __exit__(self, *exc: object) -> None:

@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 from cosim import output_dir as od
+from cosim import sigdefer
 from cosim.batch import reconcile_timeseries, run_matrix
 from cosim.montecarlo import RunRow, seed_coverage, seed_ranges, summary_markdown
 from cosim.output_dir import MATRIX_OWNED, BatchOutput, OutputBusy, OutputError
@@ -466,3 +467,39 @@ def test_mount_point_out_is_committed_entry_by_entry(tmp_path, monkeypatch, exch
     assert files == ["metrics.csv", "performance.md", "timeseries", "timeseries/I_baseline.csv"]
     assert (out / "metrics.csv").read_text() == "new"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["vol"]
+
+
+@pytest.mark.parametrize("where", ["probe", "mkdtemp"])
+def test_a_stop_signal_while_the_scratch_root_is_made_leaks_nothing(tmp_path, monkeypatch, where):
+    """The race of a CI run: SIGTERM just after the first ``gettempdir`` of the process created
+    its probe file (or just after ``mkdtemp`` made the root) left that file in TMPDIR. The signal
+    is sent from inside ``os.open`` / ``os.mkdir``, after the real call, so the handler runs
+    before the caller can hold what was created."""
+    monkeypatch.setenv("TMPDIR", str(tmp_path))
+    monkeypatch.setattr(tempfile, "tempdir", None)
+    name = "open" if where == "probe" else "mkdir"
+    real = getattr(os, name)
+    sent = []
+
+    def call_then_signal(path, *args, **kwargs):
+        out = real(path, *args, **kwargs)
+        if not sent and Path(path).parent == tmp_path:
+            sent.append(path)
+            os.kill(os.getpid(), signal.SIGTERM)
+        return out
+
+    previous = {s: signal.getsignal(s) for s in sigdefer.STOP_SIGNALS}
+    sigdefer.install_stop_handlers()
+    try:
+        monkeypatch.setattr(os, name, call_then_signal)
+        with pytest.raises(sigdefer.BatchInterrupt) as caught:
+            with ScratchRoot():
+                raise AssertionError("the batch must not start after the signal")
+        monkeypatch.setattr(os, name, real)
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+        sigdefer.reset()
+    assert sent, f"os.{name} was not called in TMPDIR"
+    assert caught.value.signum == signal.SIGTERM
+    assert os.environ["TMPDIR"] == str(tmp_path) and list(tmp_path.iterdir()) == []
