@@ -38,6 +38,7 @@ from pathlib import Path
 from typing import Iterable
 
 from cosim.scratch import pid_alive
+from cosim.sigdefer import deferred_sigint
 
 log = logging.getLogger("cosim.output_dir")
 
@@ -212,7 +213,15 @@ class BatchOutput:
         return self
 
     def __enter__(self) -> "BatchOutput":
-        return self.open()
+        """:meth:`open` with the stop signals held: a signal in the middle of it would leave the
+        lock file and the staging directory beside ``out``; it is raised once they are removed
+        again (:class:`~cosim.sigdefer.BatchInterrupt`)."""
+        with deferred_sigint() as sig:
+            self.open()
+        if sig.received:
+            self.close()
+            sig.raise_received()
+        return self
 
     def __exit__(self, *exc: object) -> None:
         self.close()

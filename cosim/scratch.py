@@ -18,11 +18,10 @@ from __future__ import annotations
 import os
 import re
 import shutil
-import signal
 import tempfile
 from pathlib import Path
 
-from cosim.sigdefer import BatchInterrupt, deferred_sigint
+from cosim.sigdefer import deferred_sigint
 
 PREFIX = "hsvl1-batch-"
 _NAME = re.compile(re.escape(PREFIX) + r"(\d+)-")
@@ -92,7 +91,7 @@ class ScratchRoot:
             tempfile.tempdir = str(self.path)
         if sig.received:
             self.close()
-            raise BatchInterrupt(sig.signum if sig.signum is not None else signal.SIGINT)
+            sig.raise_received()
         return self
 
     def __exit__(self, *exc: object) -> None:

@@ -158,6 +158,13 @@ class DeferredSigint:
         self.signum: int | None = None
         self._previous: dict[int, Any] = {}
 
+    def raise_received(self) -> None:
+        """Raise :class:`BatchInterrupt` for the signal held by the block, if one came (for a
+        block that makes something whole before the batch may stop: the caller undoes it first).
+        """
+        if self.received:
+            raise BatchInterrupt(self.signum if self.signum is not None else signal.SIGINT)
+
     def _handler(self, signum: int, frame: FrameType | None) -> None:
         if not self.received:
             self.signum = signum

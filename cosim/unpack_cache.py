@@ -15,7 +15,9 @@ directory, named by a fingerprint of the archive's contents, and reuses it:
 * before a tree is reused, every member is checked to exist with its size (a tree damaged by hand
   is unpacked again);
 * when a new tree is made, trees not used for :data:`MAX_AGE_DAYS` days, and all but the
-  :data:`MAX_TREES` most recently used, are removed (a rebuild leaves its predecessors behind).
+  :data:`MAX_TREES` most recently used, are removed (a rebuild leaves its predecessors behind),
+  and so are unpacking directories (``.unpacking-<pid>-*``) whose process is gone or that are
+  older than a day.
 
 The cache directory is ``$HSVL1_UNPACK_CACHE`` if set, else ``$XDG_CACHE_HOME/hsvl1-cosim/unpacked``
 (default ``~/.cache/hsvl1-cosim/unpacked``). ``HSVL1_UNPACK_CACHE=off`` (or a directory that cannot
@@ -27,6 +29,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import re
 import shutil
 import tempfile
 import time
@@ -34,8 +37,13 @@ import zipfile
 from pathlib import Path
 from typing import Callable
 
+from cosim.scratch import pid_alive
+
 #: Environment variable naming the cache directory (``off``: no cache).
 ENV = "HSVL1_UNPACK_CACHE"
+#: Start of the name of a tree being unpacked (then the pid and a dash), beside the trees.
+WORK_PREFIX = ".unpacking-"
+_WORK_NAME = re.compile(re.escape(WORK_PREFIX) + r"(\d+)-")
 #: Marker written into a complete tree: the members and their sizes.
 STAMP = ".hsvl1-unpacked.json"
 #: Trees unused for longer are removed.
@@ -85,14 +93,38 @@ def _complete(tree: Path) -> bool:
         return False
 
 
+def _work_prefix() -> str:
+    """Name prefix of this process's unpacking directories: ``.unpacking-<pid>-``."""
+    return f"{WORK_PREFIX}{os.getpid()}-"
+
+
+def _remove_abandoned_work(entries: list[Path]) -> None:
+    """Remove unpacking directories whose process is gone (killed while unpacking, or stopped
+    by a signal before it held the directory) or that are older than a day."""
+    stale = time.time() - 86400.0
+    for p in entries:
+        m = _WORK_NAME.match(p.name)
+        if not m:
+            continue
+        try:
+            if pid_alive(int(m.group(1))) and p.stat().st_mtime > stale:
+                continue
+        except OSError:
+            continue
+        shutil.rmtree(p, ignore_errors=True)
+
+
 def _prune(root: Path, keep: Path) -> None:
     """Remove the trees of ``root`` unused for :data:`MAX_AGE_DAYS` days and all but the
-    :data:`MAX_TREES` most recently used (``keep`` always stays)."""
+    :data:`MAX_TREES` most recently used (``keep`` always stays), and abandoned unpacking
+    directories."""
     limit = time.time() - MAX_AGE_DAYS * 86400.0
     try:
-        entries = [p for p in root.iterdir() if p != keep and not p.name.startswith(".")]
+        listed = list(root.iterdir())
     except OSError:
         return
+    _remove_abandoned_work(listed)
+    entries = [p for p in listed if p != keep and not p.name.startswith(".")]
     used = []
     for tree in entries:
         try:
@@ -136,7 +168,7 @@ def unpacked(archive: Path, prefix: str, unpack: Callable[[Path], None],
         if _complete(tree):
             os.utime(tree / STAMP)
             return tree
-        work = Path(tempfile.mkdtemp(prefix=".unpacking-", dir=root))
+        work = Path(tempfile.mkdtemp(prefix=_work_prefix(), dir=root))
     except (OSError, zipfile.BadZipFile, ValueError, EOFError):
         return _unpack_into(fallback(), unpack)
     try:

@@ -24,6 +24,7 @@ from typing import Any, Mapping, Sequence
 from urllib.parse import urlsplit
 
 from cosim.runtypes import ConfigError, StartValue
+from cosim.sigdefer import deferred_sigint
 from cosim.ssp import SystemDescription
 
 #: Range of an FMI 2 Integer (a C ``int``).
@@ -216,12 +217,14 @@ def check_output_dir(out: Path) -> None:
     if not probe.is_dir():
         raise ConfigError(f"--out {out}: {probe} is a file, not a directory")
     for d in dict.fromkeys((probe, out.parent if out.is_dir() and out.parent.exists() else probe)):
-        try:
-            tmp = tempfile.mkdtemp(prefix=".hsvl1-probe-", dir=d)
-        except OSError as exc:
-            raise ConfigError(f"--out {out}: cannot write in {d} "
-                              f"({exc.strerror or type(exc).__name__})") from None
-        shutil.rmtree(tmp, ignore_errors=True)
+        with deferred_sigint() as sig:  # a stop signal in between would leave the probe behind
+            try:
+                tmp = tempfile.mkdtemp(prefix=".hsvl1-probe-", dir=d)
+            except OSError as exc:
+                raise ConfigError(f"--out {out}: cannot write in {d} "
+                                  f"({exc.strerror or type(exc).__name__})") from None
+            shutil.rmtree(tmp, ignore_errors=True)
+        sig.raise_received()
 
 
 def check_scheduler(address: str, timeout: float = SCHEDULER_CONNECT_TIMEOUT) -> None:

@@ -10,7 +10,9 @@ import subprocess
 import sys
 import tempfile
 import textwrap
+from contextlib import contextmanager
 from pathlib import Path
+from typing import Iterator
 
 import numpy as np
 import pytest
@@ -469,37 +471,68 @@ def test_mount_point_out_is_committed_entry_by_entry(tmp_path, monkeypatch, exch
     assert sorted(p.name for p in tmp_path.iterdir()) == ["vol"]
 
 
-@pytest.mark.parametrize("where", ["probe", "mkdtemp"])
-def test_a_stop_signal_while_the_scratch_root_is_made_leaks_nothing(tmp_path, monkeypatch, where):
-    """The race of a CI run: SIGTERM just after the first ``gettempdir`` of the process created
-    its probe file (or just after ``mkdtemp`` made the root) left that file in TMPDIR. The signal
-    is sent from inside ``os.open`` / ``os.mkdir``, after the real call, so the handler runs
-    before the caller can hold what was created."""
-    monkeypatch.setenv("TMPDIR", str(tmp_path))
-    monkeypatch.setattr(tempfile, "tempdir", None)
-    name = "open" if where == "probe" else "mkdir"
+@contextmanager
+def _sigterm_inside(monkeypatch, name: str, directory: Path) -> Iterator[list]:
+    """SIGTERM to this process from inside ``os.<name>`` (``open``, ``mkdir``) of a path in
+    ``directory``, right after the real call: the handler of the batch (installed here) runs
+    before the caller can hold what was created, the worst moment for a leak. Yields the list
+    of calls that sent it (one)."""
     real = getattr(os, name)
-    sent = []
+    sent: list = []
 
     def call_then_signal(path, *args, **kwargs):
         out = real(path, *args, **kwargs)
-        if not sent and Path(path).parent == tmp_path:
+        if not sent and Path(path).parent == directory:
             sent.append(path)
             os.kill(os.getpid(), signal.SIGTERM)
         return out
 
     previous = {s: signal.getsignal(s) for s in sigdefer.STOP_SIGNALS}
     sigdefer.install_stop_handlers()
+    monkeypatch.setattr(os, name, call_then_signal)
     try:
-        monkeypatch.setattr(os, name, call_then_signal)
-        with pytest.raises(sigdefer.BatchInterrupt) as caught:
-            with ScratchRoot():
-                raise AssertionError("the batch must not start after the signal")
-        monkeypatch.setattr(os, name, real)
+        yield sent
     finally:
+        monkeypatch.setattr(os, name, real)
         for s, handler in previous.items():
             signal.signal(s, handler)
         sigdefer.reset()
-    assert sent, f"os.{name} was not called in TMPDIR"
+    assert sent, f"os.{name} was not called in {directory}"
+
+
+@pytest.mark.parametrize("where", ["open", "mkdir"])
+def test_a_stop_signal_while_the_scratch_root_is_made_leaks_nothing(tmp_path, monkeypatch, where):
+    """The race of a CI run: SIGTERM just after the first ``gettempdir`` of the process created
+    its probe file (``os.open``) left that file in TMPDIR; just after ``mkdtemp`` made the root
+    (``os.mkdir``) it would leave the root."""
+    monkeypatch.setenv("TMPDIR", str(tmp_path))
+    monkeypatch.setattr(tempfile, "tempdir", None)
+    with _sigterm_inside(monkeypatch, where, tmp_path):
+        with pytest.raises(sigdefer.BatchInterrupt) as caught:
+            with ScratchRoot():
+                raise AssertionError("the batch must not start after the signal")
     assert caught.value.signum == signal.SIGTERM
     assert os.environ["TMPDIR"] == str(tmp_path) and list(tmp_path.iterdir()) == []
+
+
+def test_a_stop_signal_while_the_output_is_opened_leaks_nothing(tmp_path, monkeypatch):
+    """SIGTERM just after the staging directory was made: no lock file, no staging directory
+    left beside ``out``, and ``out`` untouched."""
+    out = _dir(tmp_path / "res", {"metrics.csv": "old"})
+    with _sigterm_inside(monkeypatch, "mkdir", tmp_path):
+        with pytest.raises(sigdefer.BatchInterrupt):
+            with BatchOutput(out, MATRIX_OWNED):
+                raise AssertionError("the batch must not start after the signal")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["res"]
+    assert (out / "metrics.csv").read_text() == "old"
+
+
+def test_a_stop_signal_while_out_is_probed_leaks_nothing(tmp_path, monkeypatch):
+    """SIGTERM just after the writability probe of ``--out`` was made (planning): no
+    ``.hsvl1-probe-*`` is left in the user's directory."""
+    from cosim.validation import check_output_dir
+
+    with _sigterm_inside(monkeypatch, "mkdir", tmp_path):
+        with pytest.raises(sigdefer.BatchInterrupt):
+            check_output_dir(tmp_path / "res")
+    assert list(tmp_path.iterdir()) == []

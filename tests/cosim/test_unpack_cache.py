@@ -155,6 +155,28 @@ def test_unused_trees_are_pruned_when_a_new_one_is_made(tmp_path, cache):
     assert not t_old.exists() and t_kept.exists()
 
 
+def test_abandoned_unpacking_directories_are_removed_when_a_new_tree_is_made(tmp_path, cache):
+    """A process killed while unpacking (or stopped by a signal before it held its directory)
+    leaves ``.unpacking-<pid>-*`` behind; the next new tree removes it once that pid is gone, or
+    after a day. A live process's fresh one stays."""
+    import subprocess
+
+    dead = subprocess.Popen(["true"])
+    dead.wait()
+    cache.mkdir()
+    gone = cache / f"{unpack_cache.WORK_PREFIX}{dead.pid}-abc"
+    old = cache / f"{unpack_cache.WORK_PREFIX}{os.getpid()}-old"
+    busy = cache / f"{unpack_cache.WORK_PREFIX}{os.getpid()}-busy"
+    for d in (gone, old, busy):
+        (d / "half").mkdir(parents=True)
+    two_days = time.time() - 2 * 86400.0
+    os.utime(old, (two_days, two_days))
+    fallback, _ = _temp(tmp_path)
+    a = _archive(tmp_path / "a.fmu", {"f": "x"})
+    tree = unpacked(a, "A-", Unpacker(a), fallback)
+    assert sorted(p.name for p in cache.iterdir()) == sorted([busy.name, tree.name])
+
+
 def test_only_the_most_recently_used_trees_are_kept(tmp_path, cache, monkeypatch):
     monkeypatch.setattr(unpack_cache, "MAX_TREES", 3)
     fallback, _ = _temp(tmp_path)
