@@ -24,8 +24,10 @@ import os
 import pickle
 import signal
 import sys
+import threading
 import uuid
 import warnings
+from multiprocessing import resource_tracker
 from pathlib import Path
 from typing import Callable, Sequence
 
@@ -213,11 +215,15 @@ def execute(specs: Sequence[RunSpec], *, workers: int | None = None,
         # A stop signal while the cluster starts is held back until it is up (a half-built
         # cluster cannot be closed; dask's atexit hook would then fail with a traceback after
         # the batch's last line), then the cluster is shut down and the signal passed on.
+        # The worker processes (and the cluster's threads) start with Ctrl-C and SIGHUP blocked:
+        # a terminal sends them to the whole process group, and the batch stops the workers.
         with warnings.catch_warnings(), deferred_sigint() as sig:
             warnings.filterwarnings("ignore", message=r"Port \d+ is already in use")
-            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                   dashboard_address=None, silence_logs=logging.CRITICAL)
-            client = Client(cluster)
+            with sigdefer.terminal_signals_kept_from_children(sig):
+                _start_resource_tracker()
+                cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                       dashboard_address=None, silence_logs=logging.CRITICAL)
+                client = Client(cluster)
         if sig.received:
             _close_quietly(client, cluster)
             raise BatchInterrupt(sig.signum or signal.SIGINT)
@@ -252,6 +258,21 @@ def execute(specs: Sequence[RunSpec], *, workers: int | None = None,
     if stopped is not None:  # the signal came while the cluster closed: the batch stops here
         raise BatchInterrupt(stopped)
     return [r for r in results if r is not None]
+
+
+def _start_resource_tracker() -> None:
+    """Start multiprocessing's resource tracker, which dask's spawned workers use, inside
+    :func:`cosim.sigdefer.terminal_signals_kept_from_children`, and renew the block.
+
+    Started there it inherits SIGHUP blocked: a hang-up sent to the process group killed it, and
+    the tracker started in its place printed ``KeyError`` tracebacks for the names it had never
+    seen. Its start unblocks SIGINT and SIGTERM in the calling thread
+    (``resource_tracker.ensure_running``), hence the renewed block. A signal in that instant
+    reaches the deferred handler of the caller.
+    """
+    resource_tracker.ensure_running()
+    if threading.current_thread() is threading.main_thread():
+        signal.pthread_sigmask(signal.SIG_BLOCK, sigdefer.TERMINAL_SIGNALS)
 
 
 def _close_quietly(client: object, cluster: object | None) -> int | None:

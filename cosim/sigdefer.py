@@ -10,6 +10,9 @@ released, the exit status is ``128 + signum`` (130, 143, 129) and one line names
   :class:`KeyboardInterrupt` that carries the signal number, so that every ``except
   KeyboardInterrupt`` path of the batch serves all three signals.
 - :func:`early_exit_handler` (``cosim/run.py`` before its imports): a quiet exit ``128 + signum``.
+- :func:`terminal_signals_kept_from_children` (the local dask cluster): the processes started
+  inside never receive the signals a terminal sends to its whole foreground process group
+  (Ctrl-C, hang-up); the batch receives them and shuts its workers down itself.
 - Inside ``with deferred_sigint() as sig:`` a stop signal does not raise; it sets
   ``sig.received`` and ``sig.signum`` (and :data:`INTERRUPTED`), so that the writing in hand is
   finished and the output directory is never left half replaced. Callers that do long work inside
@@ -22,10 +25,16 @@ import signal
 import sys
 import threading
 from types import FrameType
-from typing import Any, Callable
+from contextlib import contextmanager
+from typing import Any, Callable, Iterator
 
 #: The signals that stop a batch gracefully.
 STOP_SIGNALS: tuple[signal.Signals, ...] = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+
+#: The stop signals a terminal sends to its whole foreground process group: Ctrl-C (SIGINT) and
+#: hang-up (SIGHUP). SIGTERM is not among them (``kill`` and ``timeout`` send it to one process;
+#: systemd to every process, and dask stops its worker processes with it).
+TERMINAL_SIGNALS: tuple[signal.Signals, ...] = (signal.SIGINT, signal.SIGHUP)
 
 #: Set by a stop signal (:func:`install_stop_handlers` and :class:`DeferredSigint`); polled by the
 #: batch loops (a KeyboardInterrupt raised inside dask's client machinery can be swallowed there).
@@ -187,3 +196,30 @@ def deferred_sigint() -> DeferredSigint:
     """Context manager: a stop signal (SIGINT, SIGTERM, SIGHUP) is recorded, not raised (main
     thread only)."""
     return DeferredSigint()
+
+
+@contextmanager
+def terminal_signals_kept_from_children(held: DeferredSigint) -> Iterator[None]:
+    """Context manager, inside ``with deferred_sigint() as held:`` on the main thread: block
+    :data:`TERMINAL_SIGNALS` in this thread while the body starts processes and threads.
+
+    Both inherit the blocked mask (``fork``, ``exec`` and ``pthread_create`` keep it), so a
+    Ctrl-C in the terminal, which the kernel sends to every process of the foreground group,
+    reaches the batch only: dask's worker processes otherwise each print a ``KeyboardInterrupt``
+    traceback from their event loop. A signal that arrives meanwhile stays pending in this
+    process; on exit it is taken (``sigtimedwait``) and recorded in ``held`` (as if the
+    deferred handler had caught it), then the mask is restored. Elsewhere than on the main
+    thread it does nothing.
+    """
+    if not _on_main_thread():
+        yield
+        return
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, TERMINAL_SIGNALS)
+    try:
+        yield
+    finally:
+        for s in TERMINAL_SIGNALS:
+            if s not in old and s in signal.sigpending():
+                signal.sigtimedwait([s], 0)
+                held._handler(int(s), None)
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)

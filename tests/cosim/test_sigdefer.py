@@ -117,3 +117,33 @@ def test_stop_signal_while_the_cluster_closes_does_not_cut_the_close_short(handl
     assert _close_quietly(Thing("client", signal.SIGTERM), Thing("cluster")) == signal.SIGTERM
     assert closed == ["client", "cluster"] and sigdefer.received() == signal.SIGTERM
     assert _close_quietly(Thing("client"), None) is None
+
+
+def test_terminal_signals_are_kept_from_threads_and_processes_started_inside():
+    """What a child inherits (the blocked mask, read from /proc), what a signal meanwhile
+    becomes (recorded, not raised) and that the mask is restored on exit."""
+    import subprocess
+    import threading
+
+    def blocked(status: str) -> set[int]:
+        mask = int(next(l.split()[1] for l in status.splitlines() if l.startswith("SigBlk")), 16)
+        return {n for n in range(1, 64) if mask >> (n - 1) & 1}
+
+    before = signal.pthread_sigmask(signal.SIG_BLOCK, [])
+    seen: dict[str, set[int]] = {}
+    with sigdefer.deferred_sigint() as held:
+        with sigdefer.terminal_signals_kept_from_children(held):
+            t = threading.Thread(target=lambda: seen.update(
+                thread=set(signal.pthread_sigmask(signal.SIG_BLOCK, []))))
+            t.start()
+            t.join()
+            child = subprocess.run(["cat", "/proc/self/status"], capture_output=True, text=True,
+                                   check=True).stdout
+            signal.pthread_kill(threading.main_thread().ident, signal.SIGINT)  # stays pending
+            assert not held.received
+        assert held.received and held.signum == signal.SIGINT
+    assert {signal.SIGINT, signal.SIGHUP} <= seen["thread"]
+    assert {int(signal.SIGINT), int(signal.SIGHUP)} <= blocked(child)
+    assert int(signal.SIGTERM) not in blocked(child)
+    assert signal.pthread_sigmask(signal.SIG_BLOCK, []) == before
+    sigdefer.reset()

@@ -17,24 +17,31 @@ import time
 
 import pytest
 
+from cosim import sigdefer
+
 from harness import (assert_clean_exit, check_campaign_dir, check_output_dir, descendants,
                      kept_digests, outcome_line, start_cli, survivors, tree_digest)
 
 PREVIOUS = {"II_baseline", "II_augmented", "III_baseline", "III_augmented"}
-STATUS = {signal.SIGTERM: 143, signal.SIGHUP: 129}
+STATUS = {signal.SIGINT: 130, signal.SIGTERM: 143, signal.SIGHUP: 129}
 
 
 def _word(signum: int) -> str:
-    return f"terminated ({signal.Signals(signum).name})"
+    return "interrupted" if signum == signal.SIGINT else f"terminated ({signal.Signals(signum).name})"
 
 
-# SIGTERM to the whole group of a clustered batch ends it the same way, but a dask worker hit by the
-# signal itself can (rarely) print a traceback of its own: not a case to assert on.
-@pytest.mark.parametrize("signum, group", [(signal.SIGTERM, False), (signal.SIGHUP, False)],
-                         ids=["SIGTERM", "SIGHUP"])
+@pytest.mark.parametrize("signum, group", [(signal.SIGTERM, False), (signal.SIGHUP, False),
+                                           (signal.SIGINT, True), (signal.SIGHUP, True),
+                                           (signal.SIGTERM, True)],
+                         ids=["SIGTERM", "SIGHUP", "Ctrl-C in the terminal", "terminal closed",
+                              "SIGTERM to the group"])
 def test_stop_signal_mid_matrix_saves_what_finished(real_ssp, seeded, tmp_path, signum, group):
-    """To the batch alone (``kill PID``, ``timeout``) or to its whole process group (systemd, a
-    closing terminal: the dask workers and run children get it too)."""
+    """To the batch alone (``kill PID``, ``timeout``) or to its whole process group (Ctrl-C in a
+    terminal, a closing terminal, systemd: the dask workers, multiprocessing's resource tracker
+    and the run children get it too). Before the workers started with Ctrl-C and SIGHUP blocked
+    (``cosim.sigdefer.terminal_signals_kept_from_children``), a Ctrl-C printed each worker's
+    ``KeyboardInterrupt`` traceback, and a hang-up killed the resource tracker, whose
+    replacement printed ``KeyError`` tracebacks."""
     tmp = tmp_path / "tmp"
     cli = start_cli(["--ssp", real_ssp, "--engine", "direct", "--scenarios", "I,II,III",
                      "--t-end", "120", "--out", seeded, "--no-plots", "--workers", "2"], tmp,
@@ -50,7 +57,7 @@ def test_stop_signal_mid_matrix_saves_what_finished(real_ssp, seeded, tmp_path, 
     assert f"saved {len(st.runs)} of 6 run(s)" in line
     assert st.meta["batch"]["signal"] == signal.Signals(signum).name
     readme = (seeded / "README.md").read_text()
-    assert f"Terminated ({signal.Signals(signum).name}) after {len(st.runs)} of 6" in readme
+    assert f"{sigdefer.title(signal.Signals(signum).name)} after {len(st.runs)} of 6" in readme
     assert not survivors(started), "worker or run processes outlived the batch"
 
 
