@@ -24,8 +24,8 @@ from __future__ import annotations
 import signal
 import sys
 import threading
-from types import FrameType
 from contextlib import contextmanager
+from types import FrameType
 from typing import Any, Callable, Iterator
 
 #: The signals that stop a batch gracefully.
