@@ -387,6 +387,9 @@ def _saturation_lines() -> tuple[str, ...]:
     # thrust moment freed by cutting Phi from trim to Phi_min, in degrees of elevator (eq. 2)
     cut_deg = math.degrees((tp.Phi - c.Phi_min) * M_Phi / abs(M_de))
     K = d.K
+    sat_onsets = [(k, _start_value(cfg, "allocation_onset", 1.0))
+                  for k, cfg in load_scenarios().controllers.items()
+                  if cfg.beyond_paper and _start_value(cfg, "preemptive_gain", 0.0) > 0.0]
     lines: list[str] = []
     w = lines.append
     w("## 6. Saturation-aware augmentation (beyond the paper, issue 15)")
@@ -421,9 +424,11 @@ def _saturation_lines() -> tuple[str, ...]:
     w("- S6, pitch-moment allocation: while the elevator command exceeds its limit, the "
       "velocity loop adds `Phi_alloc = g (M_delta_e / M_Phi) (c_de - sat(c_de))` to `Phi_a` "
       "(nominal moment derivatives at the measured state: `M_Phi = zT T_Phi / Iyy` from eq. 2, "
-      "`M_delta_e` of the Appendix; `g = allocation_gain` = 1); the velocity predictor counts "
-      "`Phi_alloc` as part of its deficit S1, so its estimate does not adapt to it (S2; with S4 "
-      "its control law would also lower its own demand by the hedge).")
+      "`M_delta_e` of the Appendix; `g = allocation_gain`, default 1); the velocity predictor "
+      "counts `Phi_alloc` as part of its deficit S1, so its estimate does not adapt to it (S2; "
+      "with S4 its control law would also lower its own demand by the hedge). " + "".join(
+          f"`{k}` sets `g = {_start_value(cfg, 'allocation_gain', 1.0):g}`. "
+          for k, cfg in load_scenarios().controllers.items() if cfg.beyond_paper))
     w("- S7, pre-emptive allocation (`preemptive_gain` `g_p`, default 0: off): from "
       "`delta_e_on = allocation_onset delta_e_max` on, `Phi_alloc` also contains "
       "`g_p (M_delta_e / M_Phi) (sat(c_de) - sat_on(c_de))` (`sat_on` clips to "
@@ -436,7 +441,8 @@ def _saturation_lines() -> tuple[str, ...]:
     w("Diagnosis of the two losses S1-S6 left (scenario VI seeds 9 and 12, lost at 293.27 s and "
       "235.14 s, classified controller-lost; direct engine, time series of `cosim/run.py "
       "--scenarios VI --seed 9 --controllers augmented-sat,augmented --engine direct` with the "
-      "previous configuration: S7 off, `preemptive_gain = 0`, and the velocity reference "
+      "previous configuration: S7 off, `preemptive_gain = 0`, S6 at `allocation_gain = 1`, and "
+      "the velocity reference "
       "hedge on, `hedge_reference = true`; the README's design log gives the `--set`). The "
       "baseline is a static state feedback (eq. 11): it has no integrator that could wind up. "
       "In both runs the random aerodynamic processes make the static trim need (module "
@@ -453,8 +459,10 @@ def _saturation_lines() -> tuple[str, ...]:
       "vehicle overshoots nose-down (q = -9 deg/s), loses 50-100 ft/s and is lost 9 s later in "
       "a limit cycle with both actuators at their limits. `sigma_hat` of the outer loops and "
       "the velocity hedge stay small. Both runs are saved by acting before the limit: S7 "
-      "cuts the thrust while the elevator still has authority left (onset 0.8: 24 deg of "
-      "command, 12 deg of effective elevator after the fault), which stops the pitch-up early "
+      "cuts the thrust while the elevator still has authority left" + "".join(
+          f" (`{k}`: onset {onset:g}, {math.degrees(onset * c.de_max):.3g} deg of command, "
+          f"{math.degrees(onset * c.de_max) / 2:.3g} deg of effective elevator after the fault)"
+          for k, onset in sat_onsets) + ", which stops the pitch-up early "
       "enough. The anti-windup of the pitch predictor (S2 in the pitch augmenter) alone saves seed 9 but "
       "not 12, and costs E_Linf(gamma) in scenario V (design log in `README.md`).")
     w("")
@@ -492,6 +500,7 @@ def _saturation_lines() -> tuple[str, ...]:
     for k, cfg in load_scenarios().controllers.items():
         g_p = _start_value(cfg, "preemptive_gain", 0.0)
         onset = _start_value(cfg, "allocation_onset", 1.0)
+        g = _start_value(cfg, "allocation_gain", 1.0)
         if not cfg.beyond_paper or g_p == 0.0:
             continue
         band = (1.0 - onset) * c.de_max
@@ -506,10 +515,24 @@ def _saturation_lines() -> tuple[str, ...]:
           f"{math.degrees(full_cut):.3g} deg on, i.e. in practice it cuts the thrust "
           f"{math.degrees(c.de_max - full_cut):.3g} deg of command before the limit. Linear "
           f"view: while active, the pitch moment per unit of command beyond the onset is "
-          f"(1 + g_p) = {1.0 + g_p:.3g} times the elevator's, until the engine limit; below "
-          f"the onset nothing changes (previous item). Its price is thrust: after the "
-          f"elevator fault of scenario V the command passes the onset during the adaptation "
-          f"transient and the thrust cut costs E_Linf(V) (design log in `README.md`).")
+          f"(1 + g_p) = {1.0 + g_p:.3g} times the elevator's, beyond the limit g = {g:g} "
+          f"times (S6; the elevator is clipped), each until the engine limit; below the "
+          f"onset nothing changes (previous item). Its price is thrust: after the elevator "
+          f"fault of scenario V the command passes the onset during the adaptation transient "
+          f"(it reaches 1.08-1.11 times the limit for 0.3 s), and every moment asked of the "
+          f"thrust there becomes time at zero thrust and speed error (design log in "
+          f"`README.md`).")
+        w(f"- Why S6 at g = {g:g} (`{k}`), not the full moment (g = 1): what saves scenario-VI "
+          f"seed 12 is the moment S7 gives before the limit, not the depth of the cut beyond "
+          f"it (S6 alone at g = 2 or 4 still loses it), while scenario V's transient, which "
+          f"passes the limit by at most 11 %, pays for every unit of g in zero-thrust time. "
+          f"With g = 1 (and S7 at g_p = 0.3, onset 0.8) the fuel ratio was at Phi_min for "
+          f"0.26 s and E_Linf(V) 1.17 times `augmented`'s; the full moment through the "
+          f"engine's second-order lag (eq. 5: omega = {c.omega_e:g} rad/s, zeta = "
+          f"{c.zeta_e:g}) also made the thrust ring (Phi 0 -> 0.97 -> 0 within 0.8 s). The "
+          f"settings were chosen in the middle of the region of the sweep that saves seeds 9 "
+          f"and 12 with scenario V within 10 % (README design log), and checked on the "
+          f"hold-out seeds 51-100.")
     w("")
     return tuple(lines)
 

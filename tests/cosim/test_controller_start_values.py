@@ -21,8 +21,9 @@ def test_the_saturation_aware_configuration_is_data():
     assert sat.beyond_paper and sat.drop == ()
     assert dict(sat.start_values) == {"L1Velocity.saturation_aware": True,
                                       "L1Velocity.hedge_reference": False,
-                                      "L1Velocity.allocation_onset": 0.8,
-                                      "L1Velocity.preemptive_gain": 0.3}
+                                      "L1Velocity.allocation_gain": 0.5,
+                                      "L1Velocity.allocation_onset": 0.81,
+                                      "L1Velocity.preemptive_gain": 0.25}
     for key in ("baseline", "augmented"):
         assert not book.controller(key).beyond_paper
         assert dict(book.controller(key).start_values) == {}
@@ -65,9 +66,10 @@ def test_unknown_component_or_variable_in_controller_start_values(tmp_path, monk
 
 
 @pytest.mark.parametrize("old, new", [
-    ('"L1Velocity.allocation_onset" = 0.8', '"L1Velocity.allocation_onset" = 1.5'),
-    ('"L1Velocity.allocation_onset" = 0.8', '"L1Velocity.allocation_onset" = 0.0'),
-    ('"L1Velocity.preemptive_gain" = 0.3', '"L1Velocity.preemptive_gain" = -0.3'),
+    ('"L1Velocity.allocation_onset" = 0.81', '"L1Velocity.allocation_onset" = 1.5'),
+    ('"L1Velocity.allocation_onset" = 0.81', '"L1Velocity.allocation_onset" = 0.0'),
+    ('"L1Velocity.preemptive_gain" = 0.25', '"L1Velocity.preemptive_gain" = -0.3'),
+    ('"L1Velocity.allocation_gain" = 0.5', '"L1Velocity.allocation_gain" = -0.5'),
 ])
 def test_out_of_range_allocation_settings_are_refused(tmp_path, monkeypatch, real_ssp, old, new):
     """The S7 parameters' bounds are declared in the FMU: a bad value in the configuration is
