@@ -27,7 +27,7 @@ STATUS = {signal.SIGINT: 130, signal.SIGTERM: 143, signal.SIGHUP: 129}
 
 
 def _word(signum: int) -> str:
-    return "interrupted" if signum == signal.SIGINT else f"terminated ({signal.Signals(signum).name})"
+    return sigdefer.cause(signum)
 
 
 @pytest.mark.parametrize("signum, group", [(signal.SIGTERM, False), (signal.SIGHUP, False),
