@@ -461,14 +461,12 @@ def _floor_macro_step(units: list[tuple[Any, ...]], h: float) -> Any:
         return None
     import numpy as np
 
-    address = lambda f: ctypes.cast(f, ctypes.c_void_p).value  # noqa: E731
     width = max([u[5] for u in units] + [1])
     src = np.zeros(width)
     idx = [np.arange(max(1, u[5]), dtype=np.intp) for u in units]
     crumb = (ctypes.c_int64 * 8)()
-    specs = [(comp, address(set_real), address(do_step), address(get_real), n_in,
-              ix.ctypes.data, ctypes.addressof(in_vr), ctypes.addressof(in_c), n_out,
-              ctypes.addressof(out_vr), ctypes.addressof(out_c), 0, 0, 0)
+    specs = [master.macro_step_entry(comp, set_real, do_step, get_real, n_in, ix, in_vr, in_c,
+                                     n_out, out_vr, out_c)
              for (_n, comp, set_real, do_step, get_real, n_in, in_vr, in_c, n_out, out_vr, out_c,
                   _f), ix in zip(units, idx)]
     return MacroStep(specs, src.ctypes.data, ctypes.addressof(crumb), h, (units, src, idx, crumb))

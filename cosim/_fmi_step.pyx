@@ -12,7 +12,7 @@ from the signal vector by index, ``fmi2SetReal(c, vr, n_in, inputs)``,
 ``fmi2DoStep(c, t, h, fmi2True)``, ``fmi2GetReal(c, vr, n_out, outputs)`` straight into the
 signal vector, the breadcrumb word (:mod:`cosim.breadcrumb`) stored before each call. So the
 values every unit sees, and the run's results, are the same bit for bit
-(``tests/cosim/test_fmi_step.py``). The first status above ``fmi2Warning`` stops the step and is
+(``tests/faults/test_compiled_step.py``). The first status above ``fmi2Warning`` stops the step and is
 reported to the caller, which raises exactly as the Python step does.
 
 The GIL stays held: PythonFMU units run Python code in every call, and a signal handler (Ctrl-C)
@@ -53,7 +53,8 @@ cdef class MacroStep:
     Parameters
     ----------
     units : sequence of tuple
-        Per unit, in execution order: ``(component, fmi2SetReal, fmi2DoStep, fmi2GetReal,
+        Per unit, in execution order (:func:`cosim.master.macro_step_entry` builds one):
+        ``(component, fmi2SetReal, fmi2DoStep, fmi2GetReal,
         n_in, in_idx, in_vr, in_buf, n_out, out_vr, out, c_set, c_step, c_get)``; the first
         four and the five buffers as addresses (int), ``in_idx`` the address of ``n_in``
         ``Py_ssize_t`` indices into ``src``, ``out`` the address in the signal vector where the

@@ -387,9 +387,9 @@ def _saturation_lines() -> tuple[str, ...]:
     # thrust moment freed by cutting Phi from trim to Phi_min, in degrees of elevator (eq. 2)
     cut_deg = math.degrees((tp.Phi - c.Phi_min) * M_Phi / abs(M_de))
     K = d.K
-    sat_onsets = [(k, _start_value(cfg, "allocation_onset", 1.0))
-                  for k, cfg in load_scenarios().controllers.items()
-                  if cfg.beyond_paper and _start_value(cfg, "preemptive_gain", 0.0) > 0.0]
+    beyond = [(k, cfg) for k, cfg in load_scenarios().controllers.items() if cfg.beyond_paper]
+    sat_onsets = [(k, _start_value(cfg, "allocation_onset", 1.0)) for k, cfg in beyond
+                  if _start_value(cfg, "preemptive_gain", 0.0) > 0.0]
     lines: list[str] = []
     w = lines.append
     w("## 6. Saturation-aware augmentation (beyond the paper, issue 15)")
@@ -399,7 +399,7 @@ def _saturation_lines() -> tuple[str, ...]:
       "(`components/hsvl1/l1_hedge.py`; the units' READMEs list the inputs and parameters). "
       + "".join(f"The configuration `{k}` of `cosim/scenarios.toml` sets "
                 + ", ".join(f"`{t} = {str(v).lower()}`" for t, v in cfg.start_values.items())
-                + ". " for k, cfg in load_scenarios().controllers.items() if cfg.beyond_paper)
+                + ". " for k, cfg in beyond)
       + "The velocity loop uses S1-S3, S6 and S7 (its reference hedge S4 off, "
       "`hedge_reference = false`: without it the speed recovers sooner after a thrust cut); "
       "the pitch and flight-path versions (S2-S5 "
@@ -428,7 +428,7 @@ def _saturation_lines() -> tuple[str, ...]:
       "counts `Phi_alloc` as part of its deficit S1, so its estimate does not adapt to it (S2; "
       "with S4 its control law would also lower its own demand by the hedge). " + "".join(
           f"`{k}` sets `g = {_start_value(cfg, 'allocation_gain', 1.0):g}`. "
-          for k, cfg in load_scenarios().controllers.items() if cfg.beyond_paper))
+          for k, cfg in beyond))
     w("- S7, pre-emptive allocation (`preemptive_gain` `g_p`, default 0: off): from "
       "`delta_e_on = allocation_onset delta_e_max` on, `Phi_alloc` also contains "
       "`g_p (M_delta_e / M_Phi) (sat(c_de) - sat_on(c_de))` (`sat_on` clips to "
@@ -436,7 +436,7 @@ def _saturation_lines() -> tuple[str, ...]:
       "S6 + S7 is continuous in `c_de`. " + "".join(
           f"`{k}` sets `g_p = {_start_value(cfg, 'preemptive_gain', 0.0):g}`, "
           f"`allocation_onset = {_start_value(cfg, 'allocation_onset', 1.0):g}`. "
-          for k, cfg in load_scenarios().controllers.items() if cfg.beyond_paper))
+          for k, cfg in beyond))
     w("")
     w("Diagnosis of the two losses S1-S6 left (scenario VI seeds 9 and 12, lost at 293.27 s and "
       "235.14 s, classified controller-lost; direct engine, time series of `cosim/run.py "
@@ -497,11 +497,11 @@ def _saturation_lines() -> tuple[str, ...]:
       f"(K[1,:] = [{', '.join(f'{k:.3g}' for k in K[0])}], `Phi_b = -K[1,:] chi`) raises "
       "Phi when theta and q rise, i.e. adds a nose-up moment exactly when the elevator can do "
       "no more; S6 counters it.")
-    for k, cfg in load_scenarios().controllers.items():
+    for k, cfg in beyond:
         g_p = _start_value(cfg, "preemptive_gain", 0.0)
         onset = _start_value(cfg, "allocation_onset", 1.0)
         g = _start_value(cfg, "allocation_gain", 1.0)
-        if not cfg.beyond_paper or g_p == 0.0:
+        if g_p == 0.0:
             continue
         band = (1.0 - onset) * c.de_max
         full_cut = onset * c.de_max + (tp.Phi - c.Phi_min) / (g_p * abs(kappa))

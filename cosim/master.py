@@ -406,19 +406,15 @@ class FmuUnit:
     def macro_step_spec(self) -> tuple[Any, ...] | None:
         """This unit's entry of :class:`cosim._fmi_step.MacroStep` (inputs read from the bound
         signal vector; ``None`` if fmpy did not give the raw FMI functions)."""
+        calls = ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal")
         raw = self._raw
-        if any(raw[n] is None for n in ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal")):
+        if any(raw[n] is None for n in calls):
             return None
-        address = lambda f: ctypes.cast(f, ctypes.c_void_p).value  # noqa: E731
         self._in_idx = np.ascontiguousarray(self.slots.in_idx, dtype=np.intp)
-        crumb = breadcrumb.current()
-        uid = crumb.unit_id(self.name)
-        c_set, c_step, c_get = (breadcrumb.where(uid, c)
-                                for c in ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal"))
-        return (self.fmu.component, address(raw["fmi2SetReal"]), address(raw["fmi2DoStep"]),
-                address(raw["fmi2GetReal"]), self.n_in, self._in_idx.ctypes.data,
-                ctypes.addressof(self.in_vr), ctypes.addressof(self.in_c), self.n_out,
-                ctypes.addressof(self.out_vr), ctypes.addressof(self.out_c), c_set, c_step, c_get)
+        uid = breadcrumb.current().unit_id(self.name)
+        return macro_step_entry(self.fmu.component, *(raw[n] for n in calls), self.n_in,
+                                self._in_idx, self.in_vr, self.in_c, self.n_out, self.out_vr,
+                                self.out_c, tuple(breadcrumb.where(uid, c) for c in calls))
 
     def _slow_stepper(self, src: np.ndarray, h: float) -> Callable[[float], None]:
         fmu = self.fmu
@@ -531,6 +527,35 @@ class FmiEngine:
                          data[:rows], calculated, info,
                          [m for u in units for m in u.warnings()])
 
+
+
+def macro_step_entry(component: Any, set_real: Any, do_step: Any, get_real: Any, n_in: int,
+                     in_idx: np.ndarray, in_vr: Any, in_buf: Any, n_out: int, out_vr: Any,
+                     out: Any, crumbs: tuple[int, int, int] = (0, 0, 0)) -> tuple[Any, ...]:
+    """One unit's entry of :class:`cosim._fmi_step.MacroStep`, from fmpy's raw FMI functions
+    and the unit's ctypes buffers (the master's units and the benchmark's floor alike).
+
+    Parameters
+    ----------
+    component : int
+        The FMU instance (``fmi2Component``).
+    set_real, do_step, get_real : ctypes function
+        ``fmi2SetReal``, ``fmi2DoStep``, ``fmi2GetReal`` as fmpy resolved them.
+    n_in, n_out : int
+        Number of inputs and outputs.
+    in_idx : numpy.ndarray
+        ``intp`` indices of the inputs in the signal vector (the caller keeps it alive).
+    in_vr, in_buf, out_vr, out : ctypes arrays
+        Input value references and buffer, output value references and destination.
+    crumbs : tuple of int
+        Breadcrumb words of the three calls (:func:`cosim.breadcrumb.where`).
+    """
+    def address(f: Any) -> int:
+        return ctypes.cast(f, ctypes.c_void_p).value
+
+    return (component, address(set_real), address(do_step), address(get_real), n_in,
+            in_idx.ctypes.data, ctypes.addressof(in_vr), ctypes.addressof(in_buf), n_out,
+            ctypes.addressof(out_vr), ctypes.addressof(out), *crumbs)
 
 
 #: Use the compiled macro step (:mod:`cosim._fmi_step`) where it is built and the scheme is

@@ -22,6 +22,8 @@ from typing import Callable
 
 import numpy as np
 
+from cosim.sigdefer import STOP_SIGNALS
+
 #: Below this many rows one core is faster than a fork.
 MIN_ROWS = 5000
 
@@ -37,7 +39,7 @@ def usable_cpus() -> int:
 def _child(fd: int, work: Callable[[], str]) -> None:  # pragma: no cover - in the child
     code = 0
     try:
-        for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+        for s in STOP_SIGNALS:
             signal.signal(s, signal.SIG_DFL)  # a stop signal ends the child, the parent decides
         data = work().encode("utf-8")
         with os.fdopen(fd, "wb", closefd=True) as w:

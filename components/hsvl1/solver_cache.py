@@ -21,8 +21,8 @@ make a run faster, never different; a trim read from it is still checked against
 tolerance on the current model (:func:`hsvl1.trim.solve_trim`).
 
 Regenerate after a change of the design data, of the model, of a solver call, or of scipy or
-numpy (``tests/core/test_solver_cache.py`` fails when a committed run's initialization misses
-the cache)::
+numpy (``tests/cosim/test_solver_cache_update.py`` fails when a committed run's initialization
+misses the cache)::
 
     python -m cosim.solver_cache_update
 """
