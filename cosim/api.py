@@ -29,7 +29,7 @@ from cosim.metrics import run_metrics
 from cosim.runtypes import ENGINES, SCHEMES, ConfigError, RunResult, RunSpec, StartValue
 from cosim.scenarios import is_random, load_scenarios
 from cosim.schedule import resolve_start_values, split_target
-from cosim.ssp import SSPError
+from cosim.ssp import SSPError, SystemDescription
 
 #: The repository root (where ``build/`` lives for an editable install).
 REPO_ROOT = Path(__file__).resolve().parent.parent
@@ -145,6 +145,7 @@ def plan(scenarios: Sequence[str] | None = None, controllers: Sequence[str] = ("
         hint = "" if ssp is not None else " (build it with `make fmus`)"
         raise SSPError(f"{path}: no such SSP file{hint}")
     full, infos = (direct if engine == "direct" else master).describe(str(path))
+    check.check_system(full, unit_ports(full, engine))
     seeded = [n for n, i in infos.items() if i.parameters.get("seed") == "integer"]
     for target in overrides:
         comp, var = split_target(target)
@@ -185,6 +186,16 @@ def plan(scenarios: Sequence[str] | None = None, controllers: Sequence[str] = ("
                "scenarios": scen, "controllers": ctrls,
                "scenario_names": {s: book.scenario(s).name for s in scen}}
     return specs, options
+
+
+def unit_ports(system: SystemDescription, engine: str) -> dict[str, dict[str, check.Port]]:
+    """Every component's variables as connections see them: from its FMU's model description
+    (``"fmi"``; already extracted by ``describe``) or its core block's declarations
+    (``"direct"``)."""
+    if engine == "direct":
+        return {c.name: check.block_ports(direct.block_class(c.model_name))
+                for c in system.components}
+    return {c.name: check.fmu_ports(master.extract_fmu(c.path)[1]) for c in system.components}
 
 
 def simulation(result: RunResult) -> Simulation:

@@ -74,6 +74,10 @@ class Component:
         ``<Unit ... role="link"/>`` in that annotation: the component models a property of a
         connection (a delay), not a simulator running beside the others; in the Jacobi scheme its
         consumers read its outputs of the same step (:func:`cosim.schedule.run_loop`).
+    connector_types : dict of str to str
+        Connector name to its type element as declared in the SSD (``Real``, ``Integer``,
+        ``Boolean``, ...; absent where the connector declares none), checked against the unit by
+        :func:`cosim.validation.check_connectors`.
     """
 
     name: str
@@ -84,6 +88,7 @@ class Component:
     start_values: dict[str, bool | int | float] = field(default_factory=dict)
     timing: str = ""
     link: bool = False
+    connector_types: dict[str, str] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -377,18 +382,23 @@ def _parse_component(el: ET.Element, root: Path, where: str, require_fmu: bool) 
     if require_fmu and not path.is_file():
         raise SSPError(f"{where}: FMU of component {name!r} not found: {source}")
     connectors: dict[str, str] = {}
+    connector_types: dict[str, str] = {}
     cons = el.find(f"{_SSD}Connectors")
     for c in (list(cons) if cons is not None else []):
         cname, kind = c.get("name"), c.get("kind")
         if not cname or not kind:
             raise SSPError(f"{where}: component {name!r} has a connector without name or kind")
         connectors[cname] = kind
+        types = [t.tag.removeprefix(_SSC) for t in c if t.tag.startswith(_SSC)]
+        if types:
+            connector_types[cname] = types[0]
     starts: dict[str, bool | int | float] = {}
     bindings = el.find(f"{_SSD}ParameterBindings")
     for b in (list(bindings) if bindings is not None else []):
         starts.update(_parse_binding(b, root, name, where))
     timing, link = _annotation(el, name, where)
-    return Component(name, source, path, rel.stem, connectors, starts, timing, link)
+    return Component(name, source, path, rel.stem, connectors, starts, timing, link,
+                     connector_types)
 
 
 def _annotation(el: ET.Element, name: str, where: str) -> tuple[str, bool]:

@@ -3,7 +3,8 @@
 Every command-line value and every start value (``--set`` and the scenarios' own) is checked up
 front, against the model descriptions of the FMUs in the SSP (``min``/``max``, type, settable or
 connected) or, for ``--engine direct``, against the same declarations of the core blocks
-(``hsvl1.block.Variable``). A refused value raises :class:`~cosim.runtypes.ConfigError` with one
+(``hsvl1.block.Variable``). The system itself is checked against the same declarations: every
+connection and every connector the SSD declares (:func:`check_system`). A refused value raises :class:`~cosim.runtypes.ConfigError` with one
 line naming the component, the variable, the value and the allowed range; ``cosim/run.py`` turns
 it into exit status 2.
 
@@ -19,13 +20,14 @@ import shutil
 import socket
 import sys
 import tempfile
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 from urllib.parse import urlsplit
 
 from cosim.runtypes import ConfigError, StartValue
 from cosim.sigdefer import deferred_sigint
-from cosim.ssp import SystemDescription
+from cosim.ssp import SSPError, SystemDescription
 
 #: Range of an FMI 2 Integer (a C ``int``).
 INT32_MIN, INT32_MAX = -2**31, 2**31 - 1
@@ -252,3 +254,138 @@ def check_scheduler(address: str, timeout: float = SCHEDULER_CONNECT_TIMEOUT) ->
         raise ConfigError(f"--scheduler {address}: cannot connect to {host}:{port} ({why})") \
             from None
 
+
+
+# -- the system: connections and connector declarations against the units ----------------------
+
+#: FMI 2 causality -> how messages name a variable of it.
+_CAUSALITY = {"input": "an input", "output": "an output", "parameter": "a parameter",
+              "calculatedParameter": "a calculated parameter", "local": "a local variable",
+              "independent": "the independent variable"}
+#: Causalities a connection may start at (the master exchanges outputs; a calculated parameter is
+#: read once, after initialization, like the vehicle's trim).
+_SOURCES = ("output", "calculatedParameter")
+_FMI_TYPE = {"real": "Real", "integer": "Integer", "boolean": "Boolean"}
+
+
+@dataclass(frozen=True)
+class Port:
+    """A variable of a unit as a connection sees it.
+
+    Attributes
+    ----------
+    causality : str
+        FMI 2 causality (``input``, ``output``, ``parameter``, ``calculatedParameter``, ``local``,
+        ``independent``).
+    type : str
+        FMI 2 type (``Real``, ``Integer``, ``Boolean``, ``String``, ``Enumeration``).
+    """
+
+    causality: str
+    type: str
+
+
+def fmu_ports(model_description: Any) -> dict[str, Port]:
+    """The :class:`Port` of every variable of an FMU (an fmpy ``ModelDescription``)."""
+    return {v.name: Port(v.causality, v.type) for v in model_description.modelVariables}
+
+
+def block_ports(block: type) -> dict[str, Port]:
+    """The :class:`Port` of every variable a core block declares (``hsvl1.block.Variable``: its
+    ``INPUTS``, ``OUTPUTS``, ``PARAMETERS`` and ``CALCULATED``), as its FMU would have them."""
+    ports: dict[str, Port] = {}
+    for attr, causality in (("INPUTS", "input"), ("OUTPUTS", "output"),
+                            ("PARAMETERS", "parameter"), ("CALCULATED", "calculatedParameter")):
+        for v in getattr(block, attr, ()):
+            ports[v.name] = Port(causality, _FMI_TYPE.get(getattr(v, "kind", "real"), "Real"))
+    return ports
+
+
+def _connection_problem(start: str, a: Port | None, end: str, b: Port | None) -> str | None:
+    """Why a connection ``start -> end`` between ports ``a`` and ``b`` cannot be made (``None``:
+    it can). ``start``/``end`` are ``Component.variable``."""
+    for name, port in ((start, a), (end, b)):
+        if port is None:
+            comp, _, var = name.partition(".")
+            return f"{comp} has no variable {var}"
+    assert a is not None and b is not None
+    if a.causality not in _SOURCES:
+        return (f"{start} is {_CAUSALITY.get(a.causality, a.causality)}; a connection starts at "
+                "an output or a calculated parameter")
+    if b.causality == "parameter" and a.causality != "calculatedParameter":
+        return (f"{end} is a parameter, set once at initialization: it can be fed by a calculated "
+                f"parameter, not by the output {start}")
+    if b.causality not in ("input", "parameter"):
+        return (f"{end} is {_CAUSALITY.get(b.causality, b.causality)}; a connection ends at an "
+                "input, or (from a calculated parameter) at a parameter")
+    if a.type != b.type:
+        return f"{start} is {a.type} but {end} is {b.type}"
+    if a.type != "Real":
+        return f"{start} and {end} are {a.type}: the master exchanges Real values only"
+    return None
+
+
+def check_connections(system: SystemDescription,
+                      ports: Mapping[str, Mapping[str, Port]]) -> None:
+    """Check every connection of ``system`` against its units' variables.
+
+    A connection starts at an output or a calculated parameter and ends at an input; a parameter
+    may be fed by a calculated parameter (both are fixed after initialization, the master sets it
+    in initialization mode). Both ends are Real (the signal vector of :mod:`cosim.schedule`).
+
+    Parameters
+    ----------
+    system : SystemDescription
+        The full system (every configuration runs a part of it).
+    ports : mapping
+        Component name to its :class:`Port` by variable name (:func:`fmu_ports` for the FMI
+        engine, :func:`block_ports` for the direct engine).
+
+    Raises
+    ------
+    SSPError
+        One line: the SSP, the connection and what is wrong with it.
+    """
+    for k in system.connections:
+        for comp in (k.start_element, k.end_element):
+            if comp not in ports:
+                raise SSPError(f"{system.origin}: connection {k}: no component {comp!r}")
+        start = f"{k.start_element}.{k.start_connector}"
+        end = f"{k.end_element}.{k.end_connector}"
+        why = _connection_problem(start, ports[k.start_element].get(k.start_connector),
+                                  end, ports[k.end_element].get(k.end_connector))
+        if why:
+            raise SSPError(f"{system.origin}: connection {k}: {why}")
+
+
+def check_connectors(system: SystemDescription,
+                     ports: Mapping[str, Mapping[str, Port]]) -> None:
+    """Check the SSD's connector declarations against the units: every declared connector exists,
+    its ``kind`` is the variable's causality (or ``unspecified``), its type element (``ssc:Real``,
+    ...) the variable's type.
+
+    Raises
+    ------
+    SSPError
+        One line: the SSP, the component, the connector and what disagrees.
+    """
+    for c in system.components:
+        unit = ports.get(c.name, {})
+        for name, kind in c.connectors.items():
+            where = f"{system.origin}: component {c.name}: connector {name}"
+            port = unit.get(name)
+            if port is None:
+                raise SSPError(f"{where} is declared but {c.name} has no variable {name}")
+            if kind not in (port.causality, "unspecified"):
+                raise SSPError(f"{where} is declared {kind} but {c.name}.{name} is "
+                               f"{_CAUSALITY.get(port.causality, port.causality)}")
+            declared = c.connector_types.get(name)
+            if declared is not None and declared != port.type:
+                raise SSPError(f"{where} is declared {declared} but {c.name}.{name} is "
+                               f"{port.type}")
+
+
+def check_system(system: SystemDescription, ports: Mapping[str, Mapping[str, Port]]) -> None:
+    """:func:`check_connections`, then :func:`check_connectors` (the first problem is raised)."""
+    check_connections(system, ports)
+    check_connectors(system, ports)
