@@ -28,7 +28,7 @@ from cosim.execution import execute
 from cosim.metrics import run_metrics
 from cosim.runtypes import ENGINES, SCHEMES, ConfigError, RunResult, RunSpec, StartValue
 from cosim.scenarios import is_random, load_scenarios
-from cosim.schedule import resolve_start_values, split_target
+from cosim.schedule import parse_value, resolve_start_values, split_target
 from cosim.ssp import SSPError, SystemDescription
 
 #: The repository root (where ``build/`` lives for an editable install).
@@ -83,29 +83,40 @@ class Simulation:
         return out
 
 
-def plan(scenarios: Sequence[str] | None = None, controllers: Sequence[str] = ("baseline",
-         "augmented"), *, t_end: float | None = None, seed: int | None = None,
-         overrides: Mapping[str, StartValue] | None = None, ssp: str | Path | None = None,
-         engine: str = "fmi", scheme: str = "gauss-seidel", monte_carlo: int | None = None,
+def plan(scenarios: str | Sequence[str] | None = None,
+         controllers: str | Sequence[str] | None = ("baseline", "augmented"), *, t_end: float | None = None, seed: int | None = None,
+         overrides: Mapping[str, StartValue | str] | None = None,
+         ssp: str | Path | None = None, engine: str = "fmi", scheme: str = "gauss-seidel",
+         monte_carlo: int | None = None,
          origins: Mapping[str, str] | None = None) -> tuple[list[RunSpec], dict[str, Any]]:
     """Run specs of the scenario x controller matrix, every value checked before anything runs.
 
+    Arguments are Python values: a wrong type or value raises a ``ValueError`` subclass whose
+    one-line message names the argument by its command-line option (``t_end`` as ``--t-end``, an
+    override as ``--set C.v=X``) and is the command line's message where it has the same case
+    (cosim/README.md, "Python API").
+
     Parameters
     ----------
-    scenarios : sequence of str, optional
-        Roman numerals of ``scenarios.toml`` (default: all).
-    controllers : sequence of str
-        Controller configurations of ``scenarios.toml``.
-    t_end, seed : optional
-        Horizon [s] and random seed (default: ``scenarios.toml``).
+    scenarios : str or sequence of str, optional
+        Roman numerals of ``scenarios.toml`` (a ``str`` is one name; default: all).
+    controllers : str or sequence of str, optional
+        Controller configurations of ``scenarios.toml`` (``None``: all, as the command line).
+    t_end : int or float, optional
+        Horizon [s] (default: ``scenarios.toml``); not a ``bool`` or a ``str``.
+    seed : int, optional
+        Random seed (default: ``scenarios.toml``); an integer, not a ``bool``, ``float`` or ``str``.
     overrides : mapping, optional
-        ``{"Component.variable": value}`` start values applied after the scenario's.
+        ``{"Component.variable": value}`` start values applied after the scenario's; a value is a
+        ``bool``, an integer or a real number, or a ``str`` read as the text of ``--set C.v=TEXT``
+        (:func:`cosim.schedule.parse_value`). An override of a component that every selected
+        configuration drops is refused.
     ssp : str or Path, optional
         The system (default: :func:`default_ssp`).
     engine, scheme : str
         ``"fmi"`` | ``"direct"``; ``"gauss-seidel"`` | ``"jacobi"``.
     monte_carlo : int, optional
-        Keep only the scenarios with a seeded process (all given ones must have one).
+        Keep only the scenarios with a seeded process (all given ones must have one); >= 1.
     origins : mapping, optional
         How messages name each override (the CLI passes ``"--set C.v=x"``).
 
@@ -120,26 +131,28 @@ def plan(scenarios: Sequence[str] | None = None, controllers: Sequence[str] = ("
         With a one-line message naming what was wrong.
     """
     book = load_scenarios()
-    if engine not in ENGINES:
-        raise ConfigError(f"engine {engine!r} is not one of {', '.join(ENGINES)}")
-    if scheme not in SCHEMES:
-        raise ConfigError(f"scheme {scheme!r} is not one of {', '.join(SCHEMES)}")
-    scen = [s.upper() for s in scenarios] if scenarios else list(book.scenarios)
+    engine = check.as_choice(engine, ENGINES, "--engine")
+    scheme = check.as_choice(scheme, SCHEMES, "--scheme")
+    scen = [s.upper() for s in check.as_names(scenarios, "--scenarios") or book.scenarios]
     check.check_unique(scen, "--scenarios")
     for s in scen:
         book.scenario(s)
-    ctrls = [c.lower() for c in controllers]
+    ctrls = [c.lower() for c in check.as_names(controllers, "--controllers") or book.controllers]
     check.check_unique(ctrls, "--controllers")
     for c in ctrls:
         book.controller(c)
-    t_end = book.t_end if t_end is None else float(t_end)
+    t_end = book.t_end if t_end is None else check.as_real(t_end, "--t-end", "the horizon")
     check.check_t_end(t_end, book.step)
+    if seed is not None:
+        seed = check.as_integer(seed, "--seed", "the seed")
     run_seed = book.seed if seed is None else seed
-    overrides = dict(overrides or {})
-    origins = dict(origins or {})
-    for target in overrides:
-        split_target(target)
-        origins.setdefault(target, f"override {target}")
+    if monte_carlo is not None:
+        monte_carlo = check.as_integer(monte_carlo, "--monte-carlo", "the number of seeds")
+        check.check_count(monte_carlo, "--monte-carlo")
+    overrides, named = check.as_start_values(overrides, parse_value)
+    origins = {**named, **(origins or {})}
+    if ssp is not None:
+        ssp = check.as_path(ssp, "--ssp")
     path = Path(ssp) if ssp is not None else default_ssp()
     if not path.exists():
         hint = "" if ssp is not None else " (build it with `make fmus`)"
@@ -164,6 +177,8 @@ def plan(scenarios: Sequence[str] | None = None, controllers: Sequence[str] = ("
         scen = random
         if not scen:
             raise ConfigError("--monte-carlo: no random scenario selected")
+    check.check_not_dropped(full, overrides, origins,
+                            [(c, book.controller(c).drop) for c in ctrls])
     specs = []
     for s in scen:
         for c in ctrls:
@@ -214,7 +229,8 @@ def run(scenario: str = "I", controller: str = "augmented", *, t_end: float | No
 
     The run is checked like the command line's (:func:`plan`) and executed in a child process
     (:func:`cosim.isolation.run_isolated`), so a unit that crashes cannot take the caller down.
-    See the module docstring for an example; parameters as in :func:`plan`.
+    See the module docstring for an example; parameters as in :func:`plan` (``scenario`` and
+    ``controller`` are one name each).
 
     Raises
     ------

@@ -39,7 +39,6 @@ from cosim.execution import install_interrupt_flag  # noqa: E402
 from cosim.output_dir import OutputError  # noqa: E402
 from cosim.runtypes import ENGINES, SCHEMES, ConfigError, RunSpec  # noqa: E402
 from cosim.scenarios import ScenarioError, load_scenarios  # noqa: E402
-from cosim.schedule import parse_value, split_target  # noqa: E402
 from cosim.scratch import ScratchRoot  # noqa: E402
 from cosim.ssp import SSPError  # noqa: E402
 
@@ -60,12 +59,13 @@ def build_parser() -> argparse.ArgumentParser:
                         "augmented-sat (beyond the paper) (default: all)")
     p.add_argument("--t-end", type=float, default=None, help="horizon [s] (default 300)")
     p.add_argument("--out", default="results", help="output directory (default: results)")
-    p.add_argument("--scheme", choices=SCHEMES, default="gauss-seidel")
+    # --scheme and --engine are checked by api.plan, in the words of the Python API
+    p.add_argument("--scheme", default="gauss-seidel", metavar="{" + ",".join(SCHEMES) + "}")
     p.add_argument("--seed", type=int, default=None, help="random seed of the scenario processes")
     p.add_argument("--workers", type=int, default=None,
                    help="worker processes (default: number of cores)")
     p.add_argument("--no-plots", action="store_true", help="skip the figures")
-    p.add_argument("--engine", choices=ENGINES, default="fmi")
+    p.add_argument("--engine", default="fmi", metavar="{" + ",".join(ENGINES) + "}")
     p.add_argument("--monte-carlo", type=int, default=None, metavar="N",
                    help="N seeds (--seed, --seed+1, ...) of each random scenario, metrics only, "
                         "into OUT/montecarlo/")
@@ -94,33 +94,23 @@ def plan(args: argparse.Namespace) -> tuple[list[RunSpec], dict[str, Any]]:
     ------
     UsageError, ConfigError, SSPError, ScenarioError
     """
-    mc = args.monte_carlo is not None
-    if mc and args.monte_carlo < 1:
-        raise UsageError(f"--monte-carlo must be >= 1, got {args.monte_carlo}")
     scen = split_list(args.scenarios, "scenarios") if args.scenarios else None
     ctrls = (split_list(args.controllers, "controllers") if args.controllers
              else list(load_scenarios().controllers))
     if args.workers is not None and args.workers < 1:
         raise UsageError(f"--workers must be >= 1, got {args.workers}")
-    overrides: dict[str, Any] = {}
-    origins: dict[str, str] = {}
+    overrides: dict[str, str] = {}
     for item in args.overrides:
         target, eq, raw = item.partition("=")
         if not eq:
             raise UsageError(f"--set {item!r}: expected Component.variable=value")
-        target = target.strip()
-        split_target(target)
-        try:
-            overrides[target] = parse_value(raw)
-        except ConfigError as exc:
-            raise ConfigError(f"--set {item}: {exc}") from None
-        origins[target] = f"--set {target}={raw.strip()}"
+        overrides[target.strip()] = raw  # read (parse_value) and checked by api.plan
     check.check_output_dir(Path(args.out))
     if args.scheduler:
         check.check_scheduler(args.scheduler)
     return api.plan(scen, ctrls, t_end=args.t_end, seed=args.seed, overrides=overrides,
                     ssp=args.ssp, engine=args.engine, scheme=args.scheme,
-                    monte_carlo=args.monte_carlo, origins=origins)
+                    monte_carlo=args.monte_carlo)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

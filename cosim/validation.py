@@ -16,14 +16,18 @@ below 1 (``hsvl1.block.BELOW_ONE``); messages print them as ``> 0``, ``< 0``, ``
 from __future__ import annotations
 
 import math
+import numbers
+import os
 import shutil
 import socket
 import sys
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any, Callable, Mapping, Sequence
 from urllib.parse import urlsplit
+
+import numpy as np
 
 from cosim.runtypes import ConfigError, StartValue
 from cosim.sigdefer import deferred_sigint
@@ -389,3 +393,192 @@ def check_system(system: SystemDescription, ports: Mapping[str, Mapping[str, Por
     """:func:`check_connections`, then :func:`check_connectors` (the first problem is raised)."""
     check_connections(system, ports)
     check_connectors(system, ports)
+
+
+# -- the arguments of cosim.api.plan (what the command line passes, and Python callers) ----------
+#
+# Messages name an argument by its command-line spelling (``t_end`` as ``--t-end``, an override as
+# ``--set C.v=X``), so that a refused value reads the same from the API and from cosim/run.py.
+
+def _type_name(value: object) -> str:
+    return type(value).__name__
+
+
+def _is_bool(value: object) -> bool:
+    return isinstance(value, (bool, np.bool_))
+
+
+def as_names(value: object, option: str) -> list[str] | None:
+    """``None`` (all), one name (a ``str``) or a sequence of names, as a list.
+
+    Raises
+    ------
+    ConfigError
+        If ``value`` is not a name or a sequence of names.
+    """
+    if value is None:
+        return None
+    items = [value] if isinstance(value, str) else value
+    if not isinstance(items, Sequence) or isinstance(items, (bytes, bytearray)):
+        raise ConfigError(f"{option} {value!r}: expected a name or a list of names, not "
+                          f"{_type_name(value)}")
+    for x in items:
+        if not isinstance(x, str) or not x.strip():
+            raise ConfigError(f"{option}: {x!r} is not a name (a non-empty str)")
+    if not items:
+        raise ConfigError(f"{option} is empty")
+    return [x.strip() for x in items]
+
+
+def as_real(value: object, option: str, what: str) -> float:
+    """A Python real number (``int``/``float``, not ``bool``) as a float; finiteness and range are
+    the caller's checks.
+
+    Raises
+    ------
+    ConfigError
+        For a ``bool``, a ``str``, a complex number or anything else that is not a real number.
+    """
+    if _is_bool(value) or not isinstance(value, numbers.Real):
+        raise ConfigError(f"{option} {value!r}: {what} must be a number, not "
+                          f"{_type_name(value)}")
+    return float(value)
+
+
+def as_integer(value: object, option: str, what: str) -> int:
+    """A Python integer (``int``, not ``bool`` or ``float``).
+
+    Raises
+    ------
+    ConfigError
+        For anything that is not an integer.
+    """
+    if _is_bool(value) or not isinstance(value, numbers.Integral):
+        raise ConfigError(f"{option} {value!r}: {what} must be an integer, not "
+                          f"{_type_name(value)}")
+    return int(value)
+
+
+def check_count(value: int, option: str) -> None:
+    """Refuse a count below 1 (``--monte-carlo 0``)."""
+    if value < 1:
+        raise ConfigError(f"{option} must be >= 1, got {value}")
+
+
+def as_choice(value: object, choices: Sequence[str], option: str) -> str:
+    """``value`` if it is one of ``choices``.
+
+    Raises
+    ------
+    ConfigError
+        Otherwise, listing the choices.
+    """
+    if not isinstance(value, str) or value not in choices:
+        raise ConfigError(f"{option} {value!r} is not one of {', '.join(choices)}")
+    return value
+
+
+def as_path(value: object, option: str) -> Path:
+    """A ``str`` or ``os.PathLike`` as a :class:`~pathlib.Path`.
+
+    Raises
+    ------
+    ConfigError
+        For anything else (or an empty string).
+    """
+    if isinstance(value, os.PathLike) or (isinstance(value, str) and value.strip()):
+        return Path(value)
+    raise ConfigError(f"{option} {value!r}: expected a path (str or os.PathLike), not "
+                      f"{_type_name(value)}")
+
+
+def value_text(value: StartValue) -> str:
+    """A start value as it is written after ``--set C.v=`` (``true``, ``5``, ``0.05``, ``nan``)."""
+    if _is_bool(value):
+        return "true" if value else "false"
+    return repr(int(value)) if isinstance(value, numbers.Integral) else repr(float(value))
+
+
+def as_start_value(target: str, value: object,
+                   parse: Callable[[str], StartValue]) -> tuple[StartValue, str]:
+    """One override: ``(value, origin)``, where ``origin`` (``--set C.v=X``) names it in messages.
+
+    A ``bool``, an integer or a real number is taken as it is (numpy scalars as the Python
+    value); a ``str`` is read as the text of ``--set C.v=TEXT`` (``parse``, i.e.
+    :func:`cosim.schedule.parse_value`: ``"6"``, ``"0.05"``, ``"true"``). Whether the value
+    fits the variable is :func:`check_start_values`'s.
+
+    Raises
+    ------
+    ConfigError
+        For a target that is not ``Component.variable`` or a value of another type (``None``,
+        a complex number, a list, ...).
+    """
+    if not isinstance(target, str):
+        raise ConfigError(f"--set {target!r}: the target must be a str 'Component.variable', "
+                          f"not {_type_name(target)}")
+    if isinstance(value, str):
+        origin = f"--set {target}={value.strip()}"
+        try:
+            parsed = parse(value)
+        except ConfigError as exc:
+            raise ConfigError(f"{origin}: {exc}") from None
+    elif _is_bool(value):
+        parsed = bool(value)
+    elif isinstance(value, numbers.Integral):
+        parsed = int(value)
+    elif isinstance(value, numbers.Real):
+        parsed = float(value)
+    else:
+        raise ConfigError(f"--set {target}={value!r}: value {value!r} is not a number or "
+                          f"true/false ({_type_name(value)})")
+    origin = f"--set {target}={value.strip() if isinstance(value, str) else value_text(parsed)}"
+    comp, dot, var = target.partition(".")
+    if not dot or not comp or not var:
+        raise ConfigError(f"{origin}: target {target!r} is not Component.variable")
+    return parsed, origin
+
+
+def as_start_values(overrides: object, parse: Callable[[str], StartValue]
+                    ) -> tuple[dict[str, StartValue], dict[str, str]]:
+    """Every override through :func:`as_start_value`: ``(values, origins)`` by target.
+
+    Raises
+    ------
+    ConfigError
+        If ``overrides`` is not a mapping, or for its first bad entry.
+    """
+    if overrides is None:
+        return {}, {}
+    if not isinstance(overrides, Mapping):
+        raise ConfigError(f"--set: overrides must be a mapping {{'Component.variable': value}}, "
+                          f"not {_type_name(overrides)}")
+    values, origins = {}, {}
+    for target, value in overrides.items():
+        values[target], origins[target] = as_start_value(target, value, parse)
+    return values, origins
+
+
+def check_not_dropped(system: SystemDescription, overrides: Mapping[str, StartValue],
+                      origins: Mapping[str, str],
+                      configurations: Sequence[tuple[str, Sequence[str]]]) -> None:
+    """Refuse an override of a component that every selected configuration drops: it would
+    change nothing (the baseline configuration has no L1 units). With a matrix, an override of a
+    component that some configurations keep applies to those.
+
+    Raises
+    ------
+    ConfigError
+        Naming the override, the component and the configurations.
+    """
+    for target in overrides:
+        comp = target.partition(".")[0]
+        if not system.has_component(comp):
+            continue  # check_start_values names it
+        if any(system.without(drop).has_component(comp) for _label, drop in configurations):
+            continue
+        labels = [label for label, _drop in configurations]
+        which = (f"the {labels[0]} configuration" if len(labels) == 1 else
+                 f"any of the configurations {', '.join(labels)}")
+        raise ConfigError(f"{origins.get(target, target)}: {system.component(comp).name} is not "
+                          f"part of {which} (dropped), so the value would change nothing")
