@@ -6,6 +6,7 @@ edited (a connection or a connector declaration changed), run through the CLI wi
 (the FMI engine checks against the FMUs' model descriptions, ``--engine direct`` against the core
 blocks' declarations): exit 2, no traceback, one line naming the SSP and the connection or the
 connector, nothing simulated, the ``--out`` path never created, the private ``TMPDIR`` empty.
+A ``--set`` of a component that the selected configuration drops is refused the same way.
 """
 
 from __future__ import annotations
@@ -151,3 +152,18 @@ def test_the_shipped_systems_pass_the_checks(real_ssp: Path):
         for engine in ("fmi", "direct"):
             specs, _ = api.plan(["I"], ["augmented"], t_end=0.05, ssp=ssp, engine=engine)
             assert len(specs) == 1
+
+
+@pytest.mark.parametrize("engine", ["fmi", "direct"])
+def test_set_of_a_component_the_configuration_drops(real_ssp: Path, tmp_path: Path,
+                                                    engine: str):
+    """``--controllers baseline --set L1Pitch.k=5``: the baseline has no L1 units, so the value
+    would change nothing; refused, not ignored."""
+    out, tmp = tmp_path / "out", tmp_path / "tmp"
+    proc = run_cli(["--ssp", real_ssp, "--engine", engine, "--scenarios", "I", "--controllers",
+                    "baseline", "--set", "L1Pitch.k=5", "--t-end", "0.05", "--no-plots",
+                    "--out", out], tmp)
+    assert_clean_exit(proc, 2, ["cosim/run.py: error: --set L1Pitch.k=5: L1Pitch is not part "
+                                "of the baseline configuration (dropped)"], tmpdir=tmp)
+    assert len([ln for ln in proc.stderr.splitlines() if ln.strip()]) == 1, proc.stderr
+    assert not out.exists()
