@@ -90,7 +90,8 @@ def _figures(stage: Path, done: Sequence[RunResult], options: dict[str, Any],
         return "not written (interrupted while plotting)"
     except Exception as exc:  # a figure must not cost the tables
         shutil.rmtree(stage / "figures", ignore_errors=True)
-        return f"not written (plotting failed: {type(exc).__name__}: {exc})"
+        why = f"{type(exc).__name__}: {exc}".strip().splitlines()[0]
+        return f"not written (plotting failed: {why})"
     return f"{len(paths)} written" if paths else "none (no run with data)"
 
 
@@ -132,10 +133,19 @@ def outcome(batch: Mapping[str, Any], done: Sequence[RunResult], planned: int, o
         first = next(r for r in done if r.status == "error")
         why = first.message.splitlines()[0] if first.message else "no message"
         return 1, (f"{prog}: error: {n_failed} of {len(done)} run(s) failed, first "
-                   f"{first.spec.name}: {why}; results in {out}")
+                   f"{first.spec.name}: {why}; results in {out}{figures_note(batch)}")
     wall = batch.get("wall_time_total_s")
     took = f" in {wall:.1f} s" if isinstance(wall, (int, float)) else ""
-    return 0, f"{len(done)} run(s){took}; results in {out}"
+    return 0, f"{len(done)} run(s){took}; results in {out}{figures_note(batch)}"
+
+
+def figures_note(batch: Mapping[str, Any]) -> str:
+    """`` (figures not written: <reason>)`` when the figures were asked for and could not be
+    written (``run_metadata.json["batch"]["figures"]``); empty otherwise."""
+    figures = str(batch.get("figures", ""))
+    if not figures.startswith("not written (") or figures == "not written (--no-plots)":
+        return ""
+    return f" (figures not written: {figures[len('not written ('):].removesuffix(')')})"
 
 
 def run_matrix(specs: Sequence[RunSpec], options: dict[str, Any], out: str | Path, *,

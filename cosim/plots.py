@@ -13,9 +13,13 @@ titled "beyond the paper".
 
 from __future__ import annotations
 
+import atexit
 import io
 import math
 import os
+import shutil
+import sys
+import tempfile
 from pathlib import Path
 from typing import Callable, Mapping, Sequence
 
@@ -27,7 +31,44 @@ SCENARIO_FIGURES = {"I": 5, "II": 7, "III": 9, "IV": 11, "V": 13, "VI": 15}
 DEG = 180.0 / math.pi
 
 
+def _usable(base_var: str, default: str) -> bool:
+    """Whether matplotlib's default directory ``$base_var/matplotlib`` (else
+    ``~/<default>/matplotlib``) exists or can be made, and is writable."""
+    try:
+        d = (Path(os.environ.get(base_var) or Path.home() / default) / "matplotlib").resolve()
+        d.mkdir(parents=True, exist_ok=True)
+    except (OSError, RuntimeError):  # RuntimeError: no home directory
+        return False
+    return d.is_dir() and os.access(d, os.W_OK)
+
+
+def matplotlib_dirs() -> None:
+    """Give matplotlib a private configuration directory when its default one is unusable.
+
+    Call before matplotlib is imported (:func:`_pyplot`; the envelope command before importing
+    python-control). With ``MPLCONFIGDIR`` unset and ``~/.config/matplotlib`` or
+    ``~/.cache/matplotlib`` not writable (a read-only or missing ``HOME``), matplotlib makes a
+    temporary directory itself and registers a plain ``shutil.rmtree`` of it with ``atexit``,
+    which prints a traceback at exit when the batch's scratch root
+    (:class:`cosim.scratch.ScratchRoot`) holding it is already gone. Here the directory is made
+    in the same place, ``MPLCONFIGDIR`` names it (for the worker processes too) and its removal
+    at exit ignores a directory that is gone already.
+    """
+    if os.environ.get("MPLCONFIGDIR") or "matplotlib" in sys.modules \
+            or not sys.platform.startswith(("linux", "freebsd")):
+        return
+    if _usable("XDG_CONFIG_HOME", ".config") and _usable("XDG_CACHE_HOME", ".cache"):
+        return
+    try:
+        d = tempfile.mkdtemp(prefix="matplotlib-")
+    except OSError:  # matplotlib then says why, when a figure is drawn
+        return
+    atexit.register(shutil.rmtree, d, ignore_errors=True)
+    os.environ["MPLCONFIGDIR"] = d
+
+
 def _pyplot():
+    matplotlib_dirs()
     import matplotlib
 
     matplotlib.use("Agg", force=True)

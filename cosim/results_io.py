@@ -16,8 +16,8 @@ import json
 import math
 import os
 import platform
+import secrets
 import sys
-import tempfile
 from functools import partial
 from importlib import metadata as _md
 from pathlib import Path
@@ -42,17 +42,26 @@ EXTRA_COLUMNS: tuple[str, ...] = (
     "d_Phi", "d_delta_e")
 
 
-_UMASK = os.umask(0)
-os.umask(_UMASK)
+def _create_temp(path: Path) -> tuple[int, str]:
+    """Create ``.<name>.<8 random characters>.tmp`` beside ``path`` with the usual file mode
+    (``0666`` less the process umask, applied by the kernel: ``mkstemp`` would make it ``0600``,
+    and reading the umask means setting it, for every thread of the process)."""
+    flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_CLOEXEC", 0)
+    for _attempt in range(100):
+        tmp = str(path.parent / f".{path.name}.{secrets.token_hex(4)}.tmp")
+        try:
+            return os.open(tmp, flags, 0o666), tmp
+        except FileExistsError:
+            continue
+    raise FileExistsError(f"no free temporary name beside {path}")
 
 
 def atomic_write(path: str | os.PathLike[str], data: str | bytes) -> Path:
     """Write ``data`` to ``path`` atomically (parent directories are created)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    fd, tmp = _create_temp(path)
     try:
-        os.fchmod(fd, 0o666 & ~_UMASK)  # mkstemp makes 0600; give the usual file mode
         with os.fdopen(fd, "wb") as f:
             f.write(data.encode("utf-8") if isinstance(data, str) else data)
             f.flush()

@@ -15,16 +15,13 @@ below 1 (``hsvl1.block.BELOW_ONE``); messages print them as ``> 0``, ``< 0``, ``
 from __future__ import annotations
 
 import math
-import shutil
 import socket
 import sys
-import tempfile
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 from urllib.parse import urlsplit
 
 from cosim.runtypes import ConfigError, StartValue
-from cosim.sigdefer import deferred_sigint
 from cosim.ssp import SystemDescription
 
 #: Range of an FMI 2 Integer (a C ``int``).
@@ -198,33 +195,22 @@ def check_unique(items: Sequence[str], option: str) -> None:
 
 
 def check_output_dir(out: Path) -> None:
-    """Check that ``--out`` is (or can become) a writable directory, before simulating.
-
-    The directory itself and the one that holds it (where a batch may stage its files) are probed
-    by creating and removing a temporary directory, which also catches read-only file systems.
+    """Check ``--out`` before simulating: :func:`cosim.output_dir.check_out`, the one check of
+    the output directory (a directory or absent, not protected, one a batch may replace, writable;
+    ``cosim/README.md``, "Output directory"), as a :class:`ConfigError`.
 
     Raises
     ------
     ConfigError
-        If ``out`` is a file, lies below a file, or the place is not writable.
+        If ``out`` is a file, lies below a file, is not a directory a batch owns, or the place is
+        not writable.
     """
-    out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise ConfigError(f"--out {out}: is a file, not a directory")
-    probe = out if out.is_dir() else out.parent
-    while not probe.exists():
-        probe = probe.parent
-    if not probe.is_dir():
-        raise ConfigError(f"--out {out}: {probe} is a file, not a directory")
-    for d in dict.fromkeys((probe, out.parent if out.is_dir() and out.parent.exists() else probe)):
-        with deferred_sigint() as sig:  # a stop signal in between would leave the probe behind
-            try:
-                tmp = tempfile.mkdtemp(prefix=".hsvl1-probe-", dir=d)
-            except OSError as exc:
-                raise ConfigError(f"--out {out}: cannot write in {d} "
-                                  f"({exc.strerror or type(exc).__name__})") from None
-            shutil.rmtree(tmp, ignore_errors=True)
-        sig.raise_received()
+    from cosim.output_dir import OutputError, check_out
+
+    try:
+        check_out(out)
+    except OutputError as exc:
+        raise ConfigError(str(exc)) from None
 
 
 def check_scheduler(address: str, timeout: float = SCHEDULER_CONNECT_TIMEOUT) -> None:

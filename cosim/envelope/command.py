@@ -42,7 +42,10 @@ from cosim.envelope.campaign_authority import (authority_csv, lost_rows, rerun_a
                                                summary)
 from cosim.envelope import severity
 from cosim.envelope.delay_margin import Bracket, SearchError, run_predicate, search
-from cosim.envelope.linear import linear_margins, write_linear_margins
+from cosim.plots import matplotlib_dirs
+
+matplotlib_dirs()  # before python-control imports matplotlib (cosim.plots.matplotlib_dirs)
+from cosim.envelope.linear import linear_margins, write_linear_margins  # noqa: E402
 from cosim.output_dir import BatchOutput, OutputError
 from cosim.results_io import csv_text
 from cosim.runtypes import ENGINES, ConfigError, RunResult
@@ -101,6 +104,18 @@ def delay_target(ssp: str) -> str:
     ConfigError
         None or several such components.
     """
+    return delay_unit(ssp)[0]
+
+
+def delay_unit(ssp: str) -> tuple[str, tuple[float | None, float | None]]:
+    """:func:`delay_target` and the declared ``(min, max)`` of that ``delay`` (its model
+    description; ``None`` where unbounded).
+
+    Raises
+    ------
+    ConfigError
+        None or several components with a real parameter ``delay``.
+    """
     from cosim import direct
 
     _, infos = direct.describe(ssp)
@@ -108,7 +123,7 @@ def delay_target(ssp: str) -> str:
     if len(found) != 1:
         what = "no component" if not found else f"{len(found)} components ({', '.join(found)})"
         raise ConfigError(f"{ssp}: {what} with a real parameter 'delay'; the envelope needs one")
-    return f"{found[0]}.delay"
+    return f"{found[0]}.delay", infos[found[0]].bounds.get("delay", (None, None))
 
 
 def linear_notes(lin: Sequence[dict[str, object]],
@@ -268,7 +283,10 @@ def plan(args: argparse.Namespace) -> tuple[dict, str, dict[str, object]]:
     if not Path(ssp).exists():
         raise SSPError(f"{ssp}: no such SSP file" + ("" if args.ssp else " (build it with "
                                                      "`make fmus`)"))
-    target = delay_target(ssp)
+    target, bounds = delay_unit(ssp)
+    # every delay up to the limit is a start value of that parameter: within its declared range
+    check.check_value("real", bounds, args.delay_limit, f"--delay-limit {args.delay_limit:g} s: "
+                      f"{target}")
     specs, options = api.plan(scen, ctrls, t_end=args.t_end, seed=args.seed,
                               overrides={target: 0.0}, ssp=ssp, engine=args.engine)
     step = float(options["step"])
