@@ -53,19 +53,24 @@ def _dir(path: Path, files: dict[str, str]) -> Path:
     return path
 
 
+def _owned(path: Path, files: dict[str, str]) -> Path:
+    """:func:`_dir` with the marker of a batch: an output directory a batch may replace."""
+    return _dir(path, {**files, od.MARKER: od.MARKER_TEXT})
+
+
 # -- BatchOutput ------------------------------------------------------------------------------
 
 def test_commit_replaces_owned_entries_and_keeps_the_others(tmp_path):
-    out = _dir(tmp_path / "res", {"metrics.csv": "old", "timeseries/VI_baseline.csv": "old",
+    out = _owned(tmp_path / "res", {"metrics.csv": "old", "timeseries/VI_baseline.csv": "old",
                                   "performance.md": "perf", "montecarlo/runs.csv": "mc",
-                                  ".metrics.csv.x.tmp": "junk"})
+                                  ".metrics.csv.a1b2c3d4.tmp": "junk"})
     with BatchOutput(out, MATRIX_OWNED) as bo:
         assert bo.staging.parent == tmp_path and bo.lock_path.read_text() == f"{os.getpid()}\n"
         _dir(bo.staging, {"metrics.csv": "new", "timeseries/I_baseline.csv": "new"})
         assert sorted(bo.carry_over()) == ["montecarlo", "performance.md"]
         bo.commit()
     files = sorted(str(p.relative_to(out)) for p in out.rglob("*") if p.is_file())
-    assert files == ["metrics.csv", "montecarlo/runs.csv", "performance.md",
+    assert files == [od.MARKER, "metrics.csv", "montecarlo/runs.csv", "performance.md",
                      "timeseries/I_baseline.csv"]
     assert (out / "metrics.csv").read_text() == "new"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["res"]   # no lock, no staging left
@@ -73,7 +78,7 @@ def test_commit_replaces_owned_entries_and_keeps_the_others(tmp_path):
 
 def test_commit_without_rename_exchange(tmp_path, monkeypatch):
     monkeypatch.setattr(od, "_exchange", lambda a, b: False)
-    out = _dir(tmp_path / "res", {"metrics.csv": "old"})
+    out = _owned(tmp_path / "res", {"metrics.csv": "old"})
     with BatchOutput(out, MATRIX_OWNED) as bo:
         _dir(bo.staging, {"metrics.csv": "new"})
         bo.commit()
@@ -82,7 +87,7 @@ def test_commit_without_rename_exchange(tmp_path, monkeypatch):
 
 
 def test_abandoned_batch_leaves_the_target_untouched(tmp_path):
-    out = _dir(tmp_path / "res", {"metrics.csv": "old"})
+    out = _owned(tmp_path / "res", {"metrics.csv": "old"})
     with pytest.raises(KeyboardInterrupt):
         with BatchOutput(out, MATRIX_OWNED) as bo:
             _dir(bo.staging, {"metrics.csv": "new"})
@@ -185,7 +190,7 @@ def test_batch_with_an_error_run_writes_report_and_rows(tmp_path, capsys):
 
 
 def test_interrupted_batch_is_committed_with_what_finished(tmp_path):
-    out = _dir(tmp_path / "res", {"timeseries/VI_baseline.csv": "old", "metrics.csv": "old"})
+    out = _owned(tmp_path / "res", {"timeseries/VI_baseline.csv": "old", "metrics.csv": "old"})
     status = run_matrix(_specs("I_baseline", "I_augmented", "V_baseline"), OPTIONS, out,
                         workers=None, scheduler=None, plots=True, full_timeseries=False,
                         execute=_fake_execute([_result("I", "baseline")], KeyboardInterrupt()))
@@ -219,23 +224,23 @@ def test_batch_stopped_by_sigterm_or_sighup_names_the_signal(tmp_path, capsys, s
 def test_sigterm_before_any_run_finished_leaves_out_unchanged(tmp_path, capsys):
     from cosim.sigdefer import BatchInterrupt
 
-    out = _dir(tmp_path / "res", {"metrics.csv": "old"})
+    out = _owned(tmp_path / "res", {"metrics.csv": "old"})
     got = run_matrix(_specs("I_baseline"), OPTIONS, out, workers=None, scheduler=None,
                      plots=False, full_timeseries=False,
                      execute=_fake_execute([], BatchInterrupt(signal.SIGTERM)))
     assert got == 143
     assert "terminated (SIGTERM) before any run finished" in capsys.readouterr().err
-    assert [p.name for p in out.iterdir()] == ["metrics.csv"]
+    assert sorted(p.name for p in out.iterdir()) == [od.MARKER, "metrics.csv"]
 
 
 @pytest.mark.parametrize("ending, status", [(KeyboardInterrupt(), 130),
                                             (OSError("Timed out trying to connect"), 1)])
 def test_batch_without_a_finished_run_leaves_out_unchanged(tmp_path, capsys, ending, status):
-    out = _dir(tmp_path / "res", {"metrics.csv": "old"})
+    out = _owned(tmp_path / "res", {"metrics.csv": "old"})
     got = run_matrix(_specs("I_baseline"), OPTIONS, out, workers=None, scheduler="tcp://x:1",
                      plots=False, full_timeseries=False, execute=_fake_execute([], ending))
     assert got == status and "left unchanged" in capsys.readouterr().err
-    assert [p.name for p in out.iterdir()] == ["metrics.csv"]
+    assert sorted(p.name for p in out.iterdir()) == [od.MARKER, "metrics.csv"]
     assert (out / "metrics.csv").read_text() == "old"
 
 
@@ -347,14 +352,14 @@ def test_failure_while_writing_leaves_out_unchanged(tmp_path, monkeypatch, capsy
         raise OSError(28, "No space left on device")
 
     monkeypatch.setattr(report, "write_report", disk_full)
-    out = _dir(tmp_path / "res", {"metrics.csv": "old"})
+    out = _owned(tmp_path / "res", {"metrics.csv": "old"})
     status = run_matrix(_specs("I_baseline"), OPTIONS, out, workers=None, scheduler=None,
                         plots=False, full_timeseries=False,
                         execute=_fake_execute([_result("I", "baseline")]))
     assert status == 1
     assert "cannot write the results: OSError: [Errno 28] No space left on device" in \
         capsys.readouterr().err
-    assert [p.name for p in out.iterdir()] == ["metrics.csv"]
+    assert sorted(p.name for p in out.iterdir()) == [od.MARKER, "metrics.csv"]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["res"]
 
 
@@ -368,7 +373,7 @@ def test_campaign_without_a_finished_run_leaves_montecarlo_unchanged(tmp_path, m
     from cosim.batch import run_campaign_batch
 
     monkeypatch.setattr(cosim.execution, "execute", _fake_execute([], ending))
-    out = _dir(tmp_path / "res", {"montecarlo/runs.csv": "old", "metrics.csv": "old"})
+    out = _owned(tmp_path / "res", {"montecarlo/runs.csv": "old", "metrics.csv": "old"})
     spec = RunSpec(ssp="x.ssp", scenario="II", controller="baseline", t_end=0.1)
     got = run_campaign_batch([spec], 3, 1, OPTIONS, out, workers=None, scheduler="tcp://x:1",
                              plots=False)
@@ -387,7 +392,7 @@ def test_interrupted_campaign_is_committed_and_keeps_the_matrix_files(tmp_path, 
     first.spec = RunSpec(ssp="x.ssp", scenario="II", controller="baseline", t_end=0.1, seed=4)
     monkeypatch.setattr(cosim.execution, "execute",
                         _fake_execute([first], KeyboardInterrupt()))
-    out = _dir(tmp_path / "res", {"montecarlo/box_II.png": "old campaign", "performance.md": "p"})
+    out = _owned(tmp_path / "res", {"montecarlo/box_II.png": "old campaign", "performance.md": "p"})
     assert run_campaign_batch([spec], 3, 4, OPTIONS, out, workers=None, scheduler=None,
                               plots=True) == 130
     mc = out / "montecarlo"
@@ -426,7 +431,7 @@ def test_failed_fallback_swap_puts_the_previous_batch_back(tmp_path, monkeypatch
         return real(a, b)
 
     monkeypatch.setattr(od.os, "rename", rename)
-    out = _dir(tmp_path / "res", {"metrics.csv": "old"})
+    out = _owned(tmp_path / "res", {"metrics.csv": "old"})
     with pytest.raises(OSError, match="Input/output error"):
         with BatchOutput(out, MATRIX_OWNED) as bo:
             _dir(bo.staging, {"metrics.csv": "new"})
@@ -454,7 +459,7 @@ def test_batch_stopped_by_a_cluster_error_is_committed_as_failed(tmp_path, capsy
 
 @pytest.mark.parametrize("exchange", [True, False])
 def test_mount_point_out_is_committed_entry_by_entry(tmp_path, monkeypatch, exchange):
-    out = _dir(tmp_path / "vol", {"metrics.csv": "old", "figures/fig05_I_tracking.png": "old",
+    out = _owned(tmp_path / "vol", {"metrics.csv": "old", "figures/fig05_I_tracking.png": "old",
                                   "timeseries/VI_baseline.csv": "old", "performance.md": "p"})
     real_ismount = os.path.ismount
     monkeypatch.setattr(od.os.path, "ismount", lambda p: Path(p) == out or real_ismount(p))
@@ -466,7 +471,8 @@ def test_mount_point_out_is_committed_entry_by_entry(tmp_path, monkeypatch, exch
         assert bo.carry_over() == ["performance.md"]
         bo.commit()
     files = sorted(str(p.relative_to(out)) for p in out.rglob("*"))
-    assert files == ["metrics.csv", "performance.md", "timeseries", "timeseries/I_baseline.csv"]
+    assert files == [od.MARKER, "metrics.csv", "performance.md", "timeseries",
+                     "timeseries/I_baseline.csv"]
     assert (out / "metrics.csv").read_text() == "new"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["vol"]
 
@@ -518,7 +524,7 @@ def test_a_stop_signal_while_the_scratch_root_is_made_leaks_nothing(tmp_path, mo
 def test_a_stop_signal_while_the_output_is_opened_leaks_nothing(tmp_path, monkeypatch):
     """SIGTERM just after the staging directory was made: no lock file, no staging directory
     left beside ``out``, and ``out`` untouched."""
-    out = _dir(tmp_path / "res", {"metrics.csv": "old"})
+    out = _owned(tmp_path / "res", {"metrics.csv": "old"})
     with _sigterm_inside(monkeypatch, "mkdir", tmp_path):
         with pytest.raises(sigdefer.BatchInterrupt):
             with BatchOutput(out, MATRIX_OWNED):

@@ -267,3 +267,209 @@ def test_seed_given_by_set_is_refused(real_ssp, tmp_path):
     assert_clean_exit(proc, 2, ["HypersonicVehicle.seed=7", "conflicts", "--seed (default 1)"],
                       tmp_path / "tmp")
     assert not (tmp_path / "res").exists()
+
+
+# -- ownership of --out: a batch replaces only a directory a batch wrote ---------------------------
+
+#: Fast options of each kind of batch (the matrix, a Monte-Carlo campaign, the envelope).
+BATCHES = {
+    "matrix": ["--scenarios", "I", "--controllers", "baseline", "--t-end", "1", "--no-plots"],
+    "campaign": ["--monte-carlo", "1", "--scenarios", "II", "--controllers", "baseline",
+                 "--t-end", "1", "--no-plots"],
+    "envelope": ["--envelope", "--scenarios", "I", "--controllers", "baseline", "--t-end", "1",
+                 "--delay-limit", "0.02", "--no-linear", "--no-maps", "--no-progress"],
+}
+
+
+def _clean_exit(proc, code, words, tmpdir, kind):
+    """:func:`harness.assert_clean_exit`; the envelope command's lines start with its own name
+    (``cosim/run.py --envelope:``), checked here the same way."""
+    if kind != "envelope":
+        return assert_clean_exit(proc, code, words, tmpdir)
+    from harness import outcome_line
+
+    assert proc.returncode == code, f"exit {proc.returncode}, expected {code}:\n{proc.stderr}"
+    assert "Traceback" not in proc.stderr, proc.stderr[-5000:]
+    line = outcome_line(proc.stderr)
+    assert line.startswith("cosim/run.py --envelope: ") or not code, line
+    for w in words:
+        assert w in line, f"{w!r} not in the outcome line {line!r}"
+    assert not list(tmpdir.iterdir()), f"temporary files left in TMPDIR: {list(tmpdir.iterdir())}"
+    return line
+
+
+def _marker_text() -> str:
+    from cosim.output_dir import MARKER_TEXT
+
+    return MARKER_TEXT
+
+
+def _user_folder(path):
+    path.mkdir()
+    (path / "notes.txt").write_text("my notes\n")
+    (path / "diagram.png").write_bytes(b"\x89PNG\r\n\x1a\n not a batch's figure")
+    return path
+
+
+def _listing(path):
+    return sorted(p.name for p in path.iterdir())
+
+
+@pytest.mark.parametrize("kind", sorted(BATCHES))
+def test_a_users_folder_is_refused_and_left_byte_identical(real_ssp, tmp_path, kind):
+    folder = _user_folder(tmp_path / "mine")
+    before, beside = tree_digest(folder), _listing(tmp_path)
+    ssp = [] if kind == "envelope" else ["--ssp", real_ssp]
+    proc = run_cli([*ssp, *BATCHES[kind], "--out", folder], tmp_path / "tmp")
+    _clean_exit(proc, 2, [f"--out {folder}", "not a directory a batch wrote", "notes.txt"],
+                tmp_path / "tmp", kind)
+    assert tree_digest(folder) == before and _listing(folder) == ["diagram.png", "notes.txt"]
+    assert _listing(tmp_path) == beside + ["tmp"]     # no lock, no staging beside it
+    assert ": ok" not in proc.stderr                  # refused before anything ran
+
+
+def test_the_package_directory_is_refused(real_ssp, tmp_path):
+    from harness import ROOT
+
+    pkg = ROOT / "cosim"
+    readme, names = (pkg / "README.md").read_bytes(), _listing(pkg)
+    proc = run_cli(["--ssp", real_ssp, *BATCHES["matrix"], "--out", "cosim"], tmp_path / "tmp")
+    assert_clean_exit(proc, 2, ["--out cosim", "not a directory a batch wrote"],
+                      tmp_path / "tmp")
+    assert (pkg / "README.md").read_bytes() == readme
+    assert [n for n in _listing(pkg) if n != "__pycache__"] == \
+        [n for n in names if n != "__pycache__"]
+
+
+@pytest.mark.parametrize("where", ["empty", "new"])
+def test_an_empty_or_new_directory_is_accepted_and_marked(real_ssp, tmp_path, where):
+    out = tmp_path / "res" if where == "empty" else tmp_path / "new" / "deeper" / "res"
+    if where == "empty":
+        out.mkdir()
+    proc = run_cli(["--ssp", real_ssp, *BATCHES["matrix"], "--out", out], tmp_path / "tmp")
+    assert_clean_exit(proc, 0, ["1 run(s)", f"results in {out}"], tmp_path / "tmp")
+    assert check_output_dir(out).runs == {"I_baseline": "ok"}
+    assert (out / ".hsvl1-batch.json").read_text() == _marker_text()
+
+
+@pytest.mark.parametrize("kind", sorted(BATCHES))
+def test_an_owned_directory_is_reused_and_a_foreign_file_in_it_kept(real_ssp, seeded, tmp_path,
+                                                                    kind):
+    assert (seeded / ".hsvl1-batch.json").read_text() == _marker_text()  # the earlier batch's
+    (seeded / "notes.txt").write_text("my notes\n")
+    (seeded / "mine").mkdir()
+    (seeded / "mine" / "diagram.png").write_bytes(b"not a batch's figure")
+    ssp = [] if kind == "envelope" else ["--ssp", real_ssp]
+    proc = run_cli([*ssp, *BATCHES[kind], "--out", seeded], tmp_path / "tmp")
+    _clean_exit(proc, 0, [f"{seeded}"], tmp_path / "tmp", kind)
+    assert (seeded / "notes.txt").read_text() == "my notes\n"
+    assert (seeded / "mine" / "diagram.png").read_bytes() == b"not a batch's figure"
+    assert (seeded / ".hsvl1-batch.json").read_text() == _marker_text()
+    st = check_output_dir(seeded, kept=kept_digests())
+    if kind == "matrix":
+        assert st.runs == {"I_baseline": "ok"}
+    else:  # the matrix batch is kept whole beside the campaign's or the envelope's files
+        assert st.runs.keys() == PREVIOUS and (seeded / kind.replace("campaign",
+                                                                    "montecarlo")).is_dir()
+
+
+@pytest.mark.parametrize("entry", ["figures", "timeseries"])
+def test_a_foreign_file_inside_an_owned_entry_is_refused(real_ssp, seeded, tmp_path, entry):
+    (seeded / entry / "notes.txt").write_text("my notes\n")
+    before = tree_digest(seeded)
+    proc = run_cli(["--ssp", real_ssp, *BATCHES["matrix"], "--out", seeded], tmp_path / "tmp")
+    assert_clean_exit(proc, 2, [f"{entry}/notes.txt is not a file a batch writes"],
+                      tmp_path / "tmp")
+    assert tree_digest(seeded) == before
+
+
+def test_a_directory_with_a_foreign_marker_is_refused(real_ssp, tmp_path):
+    folder = _user_folder(tmp_path / "mine")
+    (folder / ".hsvl1-batch.json").write_text('{"written_by": "someone else"}\n')
+    before = tree_digest(folder)
+    proc = run_cli(["--ssp", real_ssp, *BATCHES["matrix"], "--out", folder], tmp_path / "tmp")
+    assert_clean_exit(proc, 2, ["is not the marker of a batch of this project"], tmp_path / "tmp")
+    assert tree_digest(folder) == before
+
+
+def test_the_committed_results_directory_has_the_marker():
+    from harness import ROOT
+
+    assert (ROOT / "results" / ".hsvl1-batch.json").read_text() == _marker_text()
+
+
+# -- small things around a batch ------------------------------------------------------------------
+
+def test_an_unusable_home_leaves_no_atexit_traceback(real_ssp, tmp_path, monkeypatch):
+    """A read-only or missing ``HOME``: matplotlib cannot make its configuration directory. Below
+    a regular file even root cannot create it (file permissions would not stop root)."""
+    (tmp_path / "plain").write_text("a file, not a directory\n")
+    monkeypatch.setenv("HOME", str(tmp_path / "plain" / "home"))
+    for var in ("MPLCONFIGDIR", "XDG_CONFIG_HOME", "XDG_CACHE_HOME"):
+        monkeypatch.delenv(var, raising=False)
+    out = tmp_path / "res"
+    proc = run_cli(["--ssp", real_ssp, "--scenarios", "I", "--controllers", "baseline",
+                    "--t-end", "1", "--out", out], tmp_path / "tmp")
+    assert_clean_exit(proc, 0, ["1 run(s)"], tmp_path / "tmp")
+    assert "Exception ignored" not in proc.stderr and "matplotlib" not in proc.stderr
+    assert check_output_dir(out).meta["batch"]["figures"] == "3 written"
+
+
+def test_figures_that_could_not_be_written_are_named_in_the_success_line(real_ssp, tmp_path,
+                                                                         monkeypatch):
+    """A user's matplotlibrc asks for LaTeX text, and there is no LaTeX: the tables are written,
+    the figures are not, and the last line says so."""
+    import shutil
+
+    if shutil.which("latex"):
+        pytest.skip("LaTeX is installed: text.usetex would work")
+    conf = tmp_path / "mplconfig"
+    conf.mkdir()
+    (conf / "matplotlibrc").write_text("text.usetex: True\n")
+    monkeypatch.setenv("MPLCONFIGDIR", str(conf))
+    out = tmp_path / "res"
+    proc = run_cli(["--ssp", real_ssp, "--scenarios", "I", "--controllers", "baseline",
+                    "--t-end", "1", "--out", out], tmp_path / "tmp")
+    line = assert_clean_exit(proc, 0, [f"results in {out} (figures not written: plotting "
+                                       "failed: RuntimeError"], tmp_path / "tmp")
+    st = check_output_dir(out)
+    assert st.meta["batch"]["figures"].startswith("not written (plotting failed")
+    assert line.endswith(")") and not (out / "figures").exists()
+
+
+def test_no_module_changes_the_process_umask_and_files_get_the_usual_mode(real_ssp, tmp_path):
+    """Importing the master must not set the umask (``os.umask(0)`` at import, even restored
+    at once, gives files made meanwhile by other threads mode 0666); written files still get
+    ``0666`` less the umask."""
+    import subprocess
+    import sys
+
+    from harness import ROOT
+
+    probe = ("import os, sys\n"
+             "calls = []\n"
+             "real = os.umask\n"
+             "os.umask = lambda m: (calls.append(m), real(m))[1]\n"
+             "import cosim.run, cosim.batch, cosim.montecarlo, cosim.envelope.command\n"
+             "sys.exit(f'os.umask called with {calls}' if calls else 0)\n")
+    proc = subprocess.run([sys.executable, "-c", probe], cwd=ROOT, capture_output=True,
+                          text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    out = tmp_path / "res"
+    old = os.umask(0o027)
+    try:
+        proc = run_cli(["--ssp", real_ssp, *BATCHES["matrix"], "--out", out], tmp_path / "tmp")
+    finally:
+        os.umask(old)
+    assert_clean_exit(proc, 0, ["1 run(s)"], tmp_path / "tmp")
+    modes = {p.name: p.stat().st_mode & 0o777 for p in out.rglob("*") if p.is_file()}
+    assert modes and set(modes.values()) == {0o640}, modes
+
+
+def test_envelope_delay_limit_beyond_the_declared_range_is_refused(tmp_path):
+    out = tmp_path / "o"
+    args = [a if a != "0.02" else "150" for a in BATCHES["envelope"]]
+    proc = run_cli([*args, "--out", out], tmp_path / "tmp")
+    _clean_exit(proc, 2, ["--delay-limit 150 s", ".delay = 150", "out of range", "[0, 100]"],
+                tmp_path / "tmp", "envelope")
+    assert not out.exists() and "delay margin" not in proc.stderr
