@@ -251,7 +251,7 @@ def check_out(out: str | os.PathLike[str], owned: Iterable[str] = (),
     while not probe.exists():
         probe = probe.parent
     if not probe.is_dir():
-        raise OutputError(f"--out {given}: cannot create it below {probe}, which is a file")
+        raise OutputError(f"--out {given}: {probe} is a file, not a directory")
     for d in dict.fromkeys((probe, t.parent if probe == t else probe)):
         _probe_writable(given, d)
     return t

@@ -131,7 +131,7 @@ def test_stale_lock_and_staging_of_a_dead_pid_are_taken_over(tmp_path):
 
 @pytest.mark.parametrize("case, words", [
     ("file", "is a file, not a directory"),
-    ("below-file", "which is a file"),
+    ("below-file", "f is a file, not a directory"),
     ("cwd", "directory of its own"),
     ("protected", "directory of its own"),
 ])
