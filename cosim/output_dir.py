@@ -244,7 +244,11 @@ def check_out(out: str | os.PathLike[str], owned: Iterable[str] = (),
         if p == t or t in p.parents:
             raise OutputError(f"--out {given}: contains {p}, which a batch must not replace; "
                               "give a directory of its own")
-    why = ownership(t, owned)
+    try:
+        why = ownership(t, owned)
+    except OSError as exc:  # a directory that cannot be listed
+        raise OutputError(f"--out {given}: cannot read {exc.filename or t} "
+                          f"({_describe(exc)})") from None
     if why:
         raise OutputError(f"--out {given}: {why}")
     probe = t if t.is_dir() else t.parent
