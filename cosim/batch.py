@@ -175,7 +175,7 @@ def run_matrix(specs: Sequence[RunSpec], options: dict[str, Any], out: str | Pat
             batch["signal"] = sigdefer.signal_name(stop)
         except Exception as exc:  # cluster could not start, scheduler unreachable or lost, ...
             batch["state"] = "failed"
-            batch["error"] = f"{type(exc).__name__}: {exc}".splitlines()[0]
+            batch["error"] = execution.batch_error(exc)
         with deferred_sigint() as sig:
             if not done:
                 return _nothing_finished(bo, prog, out, batch.get("error") if
@@ -255,8 +255,9 @@ def run_campaign_batch(specs: Sequence[RunSpec], n: int, base_seed: int,
                 head = f"{prog}: {sigdefer.cause(status - 128)}; "
             else:
                 head = f"{prog}: error: {campaign.error}; " if campaign.error else ""
-            print(f"{head}{len(campaign.rows)} of {planned} Monte-Carlo run(s); results in {where}"
-                  + (f"; {n_err} failed" if n_err else ""), file=sys.stderr)
+            kept = f"{len(campaign.rows)} of {planned} Monte-Carlo run(s)"
+            kept = f"saved {kept} in {where}" if head else f"{kept}; results in {where}"
+            print(head + kept + (f"; {n_err} failed" if n_err else ""), file=sys.stderr)
             return status
 
 

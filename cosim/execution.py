@@ -13,6 +13,11 @@ core by default) or use an existing cluster given by its scheduler address, with
 over runs; each dask task forks its run from its worker. What goes through the scheduler is plain
 data (``pickle.loads`` and bytes, :class:`cosim.isolation.RemoteRun`), so the scheduler needs only
 dask; the workers need an install of this project.
+
+A cluster lost mid-batch (the scheduler dies or the connection to it breaks) is one batch-level
+error, :class:`ClusterLost`, raised after the cluster is shut down: the results delivered before
+went to ``on_result``; the runs that were in flight or never started get no result (they are not
+failed runs). Every run has a wall-clock limit (:func:`cosim.isolation.run_time_limit`).
 """
 
 from __future__ import annotations
@@ -50,6 +55,18 @@ def install_interrupt_flag() -> None:
     always ends the batch after at most the run in hand.
     """
     sigdefer.install_stop_handlers()
+
+
+class ClusterLost(RuntimeError):
+    """The dask cluster went away mid-batch (scheduler dead, connection broken); the message names
+    it. The batch stops with the results it has (``state = failed``, :mod:`cosim.batch`)."""
+
+
+def batch_error(exc: BaseException) -> str:
+    """The one-line reason of a batch-level error for ``run_metadata.json`` / ``campaign.json``
+    and the last line: :class:`ClusterLost` as its own message, others with their type."""
+    text = str(exc) if isinstance(exc, ClusterLost) else f"{type(exc).__name__}: {exc}"
+    return text.splitlines()[0] if text else type(exc).__name__
 
 
 def _check_interrupted() -> None:
@@ -161,6 +178,23 @@ def _submit_shipped(client, specs: Sequence[RunSpec], tag: str) -> list:
     return futures
 
 
+#: ``Client.status`` values of a client that lost its scheduler (it reconnects, or gave up).
+_LOST_STATES = ("connecting", "closing", "closed", "failed")
+
+
+def _lost_cluster(exc: BaseException, client: object, where: str) -> ClusterLost | None:
+    """:class:`ClusterLost` if the failure ``exc`` of a future means the scheduler is gone (dask
+    cancels every future with reason ``scheduler-connection-lost``), else None."""
+    from asyncio import CancelledError
+
+    reason = getattr(exc, "reason", None)
+    status = str(getattr(client, "status", "running"))
+    if reason == "scheduler-connection-lost" or (
+            isinstance(exc, (CancelledError, OSError)) and status in _LOST_STATES):
+        return ClusterLost(f"lost the connection to the dask scheduler {where}")
+    return None
+
+
 def _unpack(blob: object, spec: RunSpec) -> RunResult:
     """A worker's answer (pickled :class:`RunResult`) as a result."""
     if not isinstance(blob, (bytes, bytearray)):
@@ -195,6 +229,8 @@ def execute(specs: Sequence[RunSpec], *, workers: int | None = None,
     KeyboardInterrupt
         (:class:`~cosim.sigdefer.BatchInterrupt` for SIGTERM/SIGHUP) Passed on after the cluster
         is shut down; results delivered so far went to ``on_result``.
+    ClusterLost
+        The scheduler went away mid-batch; results delivered so far went to ``on_result``.
     """
     specs = list(specs)
     if not specs:
@@ -238,12 +274,16 @@ def execute(specs: Sequence[RunSpec], *, workers: int | None = None,
         else:  # an external cluster: ship the SSP(s) once, as data
             futures = _submit_shipped(client, specs, tag)
         where = {f.key: i for i, f in enumerate(futures)}
+        address = scheduler if scheduler is not None else "of the local cluster"
         with _progress_bar(progress, total=len(specs), desc="runs", unit="run") as bar:
             for fut in as_completed(futures):
                 i = where[fut.key]
                 try:
                     res = _unpack(fut.result(), specs[i])
                 except Exception as exc:  # worker died, task lost, project not installed ...
+                    lost = _lost_cluster(exc, client, address)
+                    if lost is not None:  # not this run's failure: the batch's
+                        raise lost from None
                     res = RunResult(specs[i], "error", message=worker_failure(exc))
                 results[i] = res
                 if on_result:

@@ -8,6 +8,12 @@ unit's native code, SIGBUS from a truncated FMU binary, ...; or an ``exit`` insi
 a result with status ``error`` whose message names the unit, the FMI call and the time read from
 the child's :mod:`cosim.breadcrumb`, and the signal.
 
+Every run has a wall-clock limit (:func:`run_time_limit`: ``RunSpec.run_timeout`` or, by default,
+``max(60 s, 20 x`` the run's expected time at a conservative 1 ms per communication step``)``).
+A child still running at the limit (an endless ``doStep``, a deadlock in a host library) is
+killed, and the run ends in ``error`` with "timed out in <call> of <unit> at t = ..." read from
+the breadcrumb; the batch goes on.
+
 In a dask worker (:func:`run_in_worker`) the parent extracts the system before forking and, after
 a first run of a configuration succeeded in a child, instantiates its FMUs once in the worker
 process itself; later children inherit those fresh instances instead of instantiating their own.
@@ -18,10 +24,13 @@ from __future__ import annotations
 import ctypes
 import hashlib
 import os
+import math
 import pickle
+import select
 import signal
 import sys
 import tempfile
+import time
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -51,6 +60,43 @@ def crash_message(spec: RunSpec, crumb: breadcrumb.Breadcrumb, how: str) -> str:
     when = (f" at t = {step * spec.step:.2f} s" if step >= 0 else " during set-up or "
             "initialization")
     return f"{who}: the run's process {how}{where}{when}"
+
+
+#: Smallest default wall-clock limit of a run [s]: covers loading and instantiating the FMUs of
+#: a first run on a loaded machine, whatever the horizon.
+RUN_TIMEOUT_FLOOR = 60.0
+#: The default limit is this multiple of the run's expected wall time.
+RUN_TIMEOUT_FACTOR = 20.0
+#: Expected wall time per communication step [s] used for the default limit: conservative
+#: (a 300-s run of the six-unit system takes about 2.5 s, 0.08 ms per step, on one core of the
+#: development machine; 1 ms is a dozen times that, before the factor of 20).
+RUN_TIMEOUT_STEP_COST = 1e-3
+
+
+def run_time_limit(spec: RunSpec) -> float:
+    """The wall-clock limit of ``spec``'s run [s]: ``spec.run_timeout`` if given, else
+    ``max(RUN_TIMEOUT_FLOOR, RUN_TIMEOUT_FACTOR * n_steps * RUN_TIMEOUT_STEP_COST)`` (600 s for
+    the 30 000 steps of a 300-s run)."""
+    if spec.run_timeout is not None:
+        return float(spec.run_timeout)
+    try:
+        steps = spec.n_steps()
+    except Exception:  # a bad spec fails in the child, quickly
+        steps = 0
+    return max(RUN_TIMEOUT_FLOOR, RUN_TIMEOUT_FACTOR * steps * RUN_TIMEOUT_STEP_COST)
+
+
+def timeout_message(spec: RunSpec, crumb: breadcrumb.Breadcrumb, limit: float) -> str:
+    """One line: the run passed its wall-clock ``limit`` in which call of which unit, when."""
+    unit, call, step = crumb.read()
+    if call and unit:
+        where = f" in {call} of {unit}"
+    elif call or unit:
+        where = f" in {call or unit}"
+    else:
+        where = ""
+    when = f" at t = {step * spec.step:.2f} s" if step >= 0 else " during set-up or initialization"
+    return f"timed out{where}{when} (wall-clock limit {limit:g} s, --run-timeout)"
 
 
 _PR_SET_PDEATHSIG = 1
@@ -119,9 +165,11 @@ def run_isolated(spec: RunSpec, progress: bool = False) -> RunResult:
     -------
     RunResult
         The child's result, or status ``error`` naming unit, call, time and signal if the child
-        died without one.
+        died without one, or naming call, unit and time if it passed its wall-clock limit
+        (:func:`run_time_limit`; the child is then killed).
     """
     _prepare(spec)  # temporary directories belong to this process, which removes them at exit
+    limit = run_time_limit(spec)
     crumb = breadcrumb.fresh()
     rfd, wfd = os.pipe()
     sys.stderr.flush()
@@ -132,21 +180,23 @@ def run_isolated(spec: RunSpec, progress: bool = False) -> RunResult:
         os.close(rfd)
         _child(spec, progress, wfd, parent)
     os.close(wfd)
-    chunks: list[bytes] = []
     try:
-        with os.fdopen(rfd, "rb", closefd=True) as r:
-            while True:
-                chunk = r.read(1 << 20)
-                if not chunk:
-                    break
-                chunks.append(chunk)
+        try:
+            blob, finished = _receive(rfd, time.monotonic() + limit)
+        finally:
+            os.close(rfd)
+        if not finished:  # past the limit: the breadcrumb says where it hangs
+            message = timeout_message(spec, crumb, limit)
+            _kill(pid)
+            if progress:
+                sys.stderr.write("\n")
+            return RunResult(spec, "error", message=message)
         _, status = os.waitpid(pid, 0)
     except BaseException:
         _kill(pid)
         if progress:  # the killed child's progress bar was left mid-line
             sys.stderr.write("\n")
         raise
-    blob = b"".join(chunks)
     if progress and not blob:  # the child's progress bar was left mid-line
         sys.stderr.write("\n")
     if os.WIFSIGNALED(status):
@@ -166,6 +216,24 @@ def run_isolated(spec: RunSpec, progress: bool = False) -> RunResult:
     except Exception as exc:
         return RunResult(spec, "error", message=f"the run's result could not be read "
                                                 f"({type(exc).__name__}: {exc})")
+
+
+def _receive(rfd: int, deadline: float) -> tuple[bytes, bool]:
+    """Read the pipe ``rfd`` until end of file or ``deadline`` (``time.monotonic``); returns the
+    bytes read and whether the end of file was reached in time."""
+    chunks: list[bytes] = []
+    poller = select.poll()
+    poller.register(rfd, select.POLLIN | select.POLLHUP | select.POLLERR)
+    while True:
+        left = deadline - time.monotonic()
+        if left <= 0:
+            return b"".join(chunks), False
+        if not poller.poll(math.ceil(min(left, 1.0) * 1000)):
+            continue
+        chunk = os.read(rfd, 1 << 20)
+        if not chunk:
+            return b"".join(chunks), True
+        chunks.append(chunk)
 
 
 def _kill(pid: int) -> None:

@@ -386,7 +386,7 @@ def run_campaign(specs: Sequence[RunSpec], n: int, base_seed: int, out: Path,
     except KeyboardInterrupt as exc:  # Ctrl-C, SIGTERM, SIGHUP (cosim.sigdefer)
         status = sigdefer.exit_status(sigdefer.signum_of(exc))
     except Exception as exc:  # cluster could not start, scheduler unreachable, ...
-        campaign.error = f"{type(exc).__name__}: {exc}".splitlines()[0]
+        campaign.error = execution.batch_error(exc)
         status = 1
     with deferred_sigint() as sig:
         opts["wall_time_total_s"] = time.perf_counter() - t0
@@ -394,6 +394,8 @@ def run_campaign(specs: Sequence[RunSpec], n: int, base_seed: int, out: Path,
         if opts["interrupted"]:
             opts["signal"] = sigdefer.signal_name(status - 128)
         opts["error"] = campaign.error
+        opts["state"] = ("interrupted" if opts["interrupted"] else "failed" if campaign.error
+                         else "complete")
         opts["groups"] = len(specs)
         opts["runs_finished"] = len(campaign.rows)
         opts["seeds_run"] = seed_coverage(campaign.rows, len(specs))["ran"]

@@ -27,7 +27,9 @@ if __name__ == "__main__":  # a stop signal before main() installs its handlers:
 
 import argparse  # noqa: E402
 import logging  # noqa: E402
+import math  # noqa: E402
 import sys  # noqa: E402
+from dataclasses import replace  # noqa: E402
 from pathlib import Path  # noqa: E402
 from typing import Any, NoReturn, Sequence  # noqa: E402
 
@@ -80,6 +82,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "--scheduler --engine --ssp --delay-limit --arity --no-progress)")
     p.add_argument("--full-timeseries", action="store_true",
                    help="write every logged signal to the time series, not just the SPEC set")
+    p.add_argument("--run-timeout", type=float, default=None, metavar="S",
+                   help="wall-clock limit of each run [s]; a run past it is killed and recorded "
+                        "as error (default: max(60, 20 x the expected time), cosim/README.md)")
     return p
 
 
@@ -116,11 +121,18 @@ def plan(args: argparse.Namespace) -> tuple[list[RunSpec], dict[str, Any]]:
             raise ConfigError(f"--set {item}: {exc}") from None
         origins[target] = f"--set {target}={raw.strip()}"
     check.check_output_dir(Path(args.out))
-    if args.scheduler:
+    if args.scheduler is not None:
         check.check_scheduler(args.scheduler)
-    return api.plan(scen, ctrls, t_end=args.t_end, seed=args.seed, overrides=overrides,
-                    ssp=args.ssp, engine=args.engine, scheme=args.scheme,
-                    monte_carlo=args.monte_carlo, origins=origins)
+    timeout = args.run_timeout
+    if timeout is not None and not (math.isfinite(timeout) and timeout > 0):
+        raise UsageError(f"--run-timeout must be a finite number of seconds > 0, got {timeout!r}")
+    specs, options = api.plan(scen, ctrls, t_end=args.t_end, seed=args.seed, overrides=overrides,
+                              ssp=args.ssp, engine=args.engine, scheme=args.scheme,
+                              monte_carlo=args.monte_carlo, origins=origins)
+    if timeout is not None:  # recorded only when given: the default follows the horizon
+        specs = [replace(s, run_timeout=timeout) for s in specs]
+        options["run_timeout"] = timeout
+    return specs, options
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -62,6 +62,10 @@ class RunSpec:
         ``True``: a run that leaves the envelope gets the authority test of its own trajectory in
         the worker, before its time series is dropped (``info["authority"]``,
         :func:`cosim.envelope.authority.authority_record`; campaigns and severity maps).
+    run_timeout : float or None
+        Wall-clock limit of the run [s] (``--run-timeout``); ``None`` (default): derived from the
+        horizon (:func:`cosim.isolation.run_time_limit`). A run past it is killed and ends in
+        ``error`` naming the call, the unit and the time it was in.
     """
 
     ssp: str
@@ -80,6 +84,7 @@ class RunSpec:
     blocks: Mapping[str, str] = field(default_factory=dict)
     keep_data: bool = True
     authority_test: bool = False
+    run_timeout: float | None = None
 
     @property
     def name(self) -> str:

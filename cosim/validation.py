@@ -227,22 +227,46 @@ def check_output_dir(out: Path) -> None:
         sig.raise_received()
 
 
-def check_scheduler(address: str, timeout: float = SCHEDULER_CONNECT_TIMEOUT) -> None:
-    """Check that ``--scheduler`` names a reachable TCP endpoint (one connect, short timeout).
+def scheduler_endpoint(address: str) -> tuple[str, int]:
+    """``(host, port)`` of a ``--scheduler`` address: ``tcp://HOST:PORT``, ``tls://HOST:PORT`` or
+    ``HOST:PORT`` (an IPv6 host in brackets: ``tcp://[::1]:8786``).
 
     Raises
     ------
     ConfigError
-        If the address cannot be parsed or nothing accepts a connection there.
+        If the address cannot be parsed (empty, unbalanced brackets, no host, a port that is not
+        a number in 1..65535, another scheme, a path or query after the port).
     """
-    text = address if "://" in address else f"tcp://{address}"
+    expected = f"--scheduler {address!r}: expected tcp://HOST:PORT (or HOST:PORT)"
+    text = address.strip()
+    if not text or text != address:
+        raise ConfigError(expected)
+    text = text if "://" in text else f"tcp://{text}"
     try:
         parts = urlsplit(text)
         host, port = parts.hostname, parts.port
-    except ValueError:
-        host, port = None, None
-    if parts.scheme not in ("tcp", "tls") or not host or port is None:
-        raise ConfigError(f"--scheduler {address!r}: expected tcp://HOST:PORT (or HOST:PORT)")
+    except ValueError:  # "tcp://[::1" (unbalanced bracket), "tcp://host:notaport", port > 65535
+        raise ConfigError(expected) from None
+    if (parts.scheme not in ("tcp", "tls") or not host or port is None or not 0 < port < 65536
+            or parts.path not in ("", "/") or parts.query or parts.fragment
+            or parts.username is not None):
+        raise ConfigError(expected)
+    return host, port
+
+
+def check_scheduler(address: str, timeout: float = SCHEDULER_CONNECT_TIMEOUT) -> None:
+    """Check that ``--scheduler`` names a dask scheduler: the address parses
+    (:func:`scheduler_endpoint`), a TCP connection succeeds, and what answers there speaks dask's
+    protocol and says it is a scheduler (dask's handshake and its ``identity`` call), each step
+    within ``timeout`` seconds.
+
+    Raises
+    ------
+    ConfigError
+        If the address cannot be parsed, nothing accepts a connection there, or the endpoint is
+        not a dask scheduler (silent, another protocol, a dask worker).
+    """
+    host, port = scheduler_endpoint(address)
     try:
         with socket.create_connection((host, port), timeout=timeout):
             pass
@@ -251,4 +275,42 @@ def check_scheduler(address: str, timeout: float = SCHEDULER_CONNECT_TIMEOUT) ->
                                else type(exc).__name__)
         raise ConfigError(f"--scheduler {address}: cannot connect to {host}:{port} ({why})") \
             from None
+    kind, why = _dask_identity(address if "://" in address else f"tcp://{address}", timeout)
+    if kind is None:
+        raise ConfigError(f"--scheduler {address}: {host}:{port} is not a dask scheduler ({why})")
+    if "Scheduler" not in kind:
+        raise ConfigError(f"--scheduler {address}: {host}:{port} is a dask {kind}, not a "
+                          "scheduler")
 
+
+def _dask_identity(url: str, timeout: float) -> tuple[str | None, str]:
+    """``(kind, "")`` with what the dask server at ``url`` says it is (``"Scheduler"``,
+    ``"Worker"``, ...), or ``(None, why)`` when it gave no dask answer within ``timeout`` s."""
+    import asyncio
+
+    from distributed.comm import connect  # lazy: only a run with --scheduler pays for it
+
+    async def ask() -> object:
+        comm = await connect(url, timeout=timeout)
+        try:
+            await comm.write({"op": "identity", "reply": True})
+            return await comm.read()
+        finally:
+            comm.abort()
+
+    async def bounded() -> object:
+        return await asyncio.wait_for(ask(), timeout)
+
+    try:
+        answer = asyncio.run(bounded())
+    except (asyncio.TimeoutError, TimeoutError):
+        return None, f"no dask answer within {timeout:g} s"
+    except Exception as exc:  # another protocol: garbage, a closed connection, an HTTP reply ...
+        text = " ".join(str(exc).split())
+        if "Timed out" in text or isinstance(exc.__cause__, (asyncio.TimeoutError, TimeoutError)):
+            return None, f"no dask handshake within {timeout:g} s"
+        return None, ("no dask answer: another protocol or a closed connection "
+                      f"({type(exc).__name__})")
+    if isinstance(answer, dict) and isinstance(answer.get("type"), str):
+        return str(answer["type"]), ""
+    return None, "an unexpected answer to dask's identity call"
