@@ -140,10 +140,13 @@ class DaskSyncCancelFilter(logging.Filter):
 _SYNC_CANCEL_FILTER = DaskSyncCancelFilter()
 
 
-def _quiet_dask() -> None:
-    for name in list(logging.root.manager.loggerDict):
+def _quiet_dask(level: int = logging.ERROR) -> None:
+    """dask's loggers at ``level``: ERROR for a batch; CRITICAL once the scheduler is lost (the
+    client logs its cancelled reconnection with a traceback while it is closed, and the batch
+    reports the loss in its own last line)."""
+    for name in ["distributed", *logging.root.manager.loggerDict]:
         if name == "distributed" or name.startswith("distributed."):
-            logging.getLogger(name).setLevel(logging.ERROR)
+            logging.getLogger(name).setLevel(level)
     tornado_app = logging.getLogger("tornado.application")
     if _SYNC_CANCEL_FILTER not in tornado_app.filters:
         tornado_app.addFilter(_SYNC_CANCEL_FILTER)
@@ -291,6 +294,10 @@ def execute(specs: Sequence[RunSpec], *, workers: int | None = None,
                 bar.set_postfix_str(f"{res.spec.name}: {res.status}", refresh=False)
                 bar.update(1)
                 _check_interrupted()
+    except ClusterLost:
+        _quiet_dask(logging.CRITICAL)  # its reconnection attempts, cancelled by the close
+        _close_quietly(client, cluster)
+        raise
     except BaseException:
         _close_quietly(client, cluster)
         raise
