@@ -113,5 +113,7 @@ def test_run_timeout_must_be_a_positive_number(value, tmp_path):
     out = tmp_path / "res"
     proc = run_cli(["--scenarios", "I", "--t-end", "0.5", f"--run-timeout={value}", "--out", out],
                    tmp_path / "tmp")
-    assert_clean_exit(proc, 2, ["--run-timeout"], tmp_path / "tmp")
+    why = ("invalid float value" if value in ("soon", "")
+           else "must be a finite number of seconds > 0")
+    assert_clean_exit(proc, 2, ["--run-timeout", why], tmp_path / "tmp")
     assert not out.exists()
