@@ -188,12 +188,14 @@ _LOST_STATES = ("connecting", "closing", "closed", "failed")
 def _lost_cluster(exc: BaseException, client: object, where: str) -> ClusterLost | None:
     """:class:`ClusterLost` if the failure ``exc`` of a future means the scheduler is gone (dask
     cancels every future with reason ``scheduler-connection-lost``), else None."""
-    from asyncio import CancelledError
+    import asyncio
+    import concurrent.futures
 
+    cancelled = (asyncio.CancelledError, concurrent.futures.CancelledError, OSError)
     reason = getattr(exc, "reason", None)
     status = str(getattr(client, "status", "running"))
     if reason == "scheduler-connection-lost" or (
-            isinstance(exc, (CancelledError, OSError)) and status in _LOST_STATES):
+            isinstance(exc, cancelled) and status in _LOST_STATES):
         return ClusterLost(f"lost the connection to the dask scheduler {where}")
     return None
 
