@@ -43,6 +43,7 @@ from cosim.envelope.campaign_authority import (authority_csv, lost_rows, rerun_a
 from cosim.envelope import severity
 from cosim.envelope.delay_margin import Bracket, SearchError, run_predicate, search
 from cosim.envelope.linear import linear_margins, write_linear_margins
+from cosim.execution import ClusterLost
 from cosim.output_dir import BatchOutput, OutputError
 from cosim.results_io import csv_text
 from cosim.runtypes import ENGINES, ConfigError, RunResult
@@ -261,7 +262,7 @@ def plan(args: argparse.Namespace) -> tuple[dict, str, dict[str, object]]:
     if not (math.isfinite(args.delay_limit) and args.delay_limit >= 0):
         raise UsageError(f"--delay-limit must be a finite delay >= 0 s, got {args.delay_limit}")
     check.check_output_dir(Path(args.out))
-    if args.scheduler:
+    if args.scheduler is not None:
         check.check_scheduler(args.scheduler)
     ssp = args.ssp or str(DEFAULT_DELAY_SSP if DEFAULT_DELAY_SSP.exists()
                           else api.REPO_ROOT / DEFAULT_DELAY_SSP)
@@ -352,6 +353,9 @@ def main(argv: Sequence[str] | None = None, prog: str = "cosim/run.py --envelope
         print(f"{prog}: error: {exc}; nothing written", file=sys.stderr)
         return 1
     except SearchError as exc:
+        print(f"{prog}: error: {exc}; nothing written", file=sys.stderr)
+        return 1
+    except ClusterLost as exc:  # the --scheduler went away mid-search (cosim.execution)
         print(f"{prog}: error: {exc}; nothing written", file=sys.stderr)
         return 1
     except OutputError as exc:

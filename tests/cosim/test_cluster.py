@@ -172,3 +172,20 @@ def test_a_local_cluster_beside_another_one_starts_without_warning(real_ssp):
         holder.close()
     assert [r.status for r in results] == ["ok", "ok"]
     assert not [w for w in caught if "already in use" in str(w.message)]
+
+
+def test_a_worker_address_is_not_taken_for_the_scheduler(cluster: str, tmp_path: Path):
+    """``--scheduler`` given a dask worker's address: refused up front (exit 2, one line) by
+    dask's ``identity`` call (cosim/README.md, "Validation")."""
+    from distributed import Client
+
+    with Client(cluster, timeout="30s") as c:
+        worker = next(iter(c.scheduler_info()["workers"]))
+    proc = _cli("--scenarios", "I", "--t-end", "0.05", "--scheduler", worker,
+                "--out", str(tmp_path / "o"))
+    assert proc.returncode == 2, proc.stderr[-3000:]
+    assert "Traceback" not in proc.stderr
+    assert proc.stderr.strip().splitlines()[-1] == (
+        f"cosim/run.py: error: --scheduler {worker}: {worker.split('://')[1]} is a dask "
+        "Worker, not a scheduler")
+    assert not (tmp_path / "o").exists()
