@@ -23,8 +23,8 @@ from __future__ import annotations
 
 import ctypes
 import hashlib
-import os
 import math
+import os
 import pickle
 import select
 import signal

@@ -132,6 +132,7 @@ def test_a_scheduler_lost_mid_campaign_fails_the_campaign(cluster, tmp_path):
     assert options["state"] == "failed", options
     assert "lost the connection to the dask scheduler" in options["error"]
     assert "Not the full campaign" in summary
+    assert "cancelled" not in proc.stderr and "distributed." not in proc.stderr, proc.stderr
 
 
 class _FakeServer:
