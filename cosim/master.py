@@ -32,6 +32,7 @@ from cosim.schedule import (DIVERGED_LOG_CATEGORY, Schedule, StepError, UnitInfo
                             apply_free_inputs, build_schedule, initialize, resolve_start_values,
                             run_loop)
 from cosim.ssp import Component, SSPError, SystemDescription, load_system, process_temp_dir
+from cosim.archives import Archive, InputError
 from cosim.unpack_cache import unpacked
 
 log = logging.getLogger("cosim.master")
@@ -88,13 +89,19 @@ def extract_fmu(path: Path, label: str | None = None) -> tuple[Path, Any]:
     """
     # fmpy is imported where an FMU is first opened (here, FmuUnit): a process of the direct
     # engine never loads it, and the CLI's option checks start without it
-    from fmpy import extract, read_model_description
+    from fmpy import read_model_description
 
     where = label or str(path)
     st = path.stat()
     key = (str(path.resolve()), st.st_mtime_ns, st.st_size)
     with _LOCK:
         if key not in _EXTRACTED:
+            try:  # regular file, limits (cosim.archives): before fmpy reads any member
+                Archive(path, where).close()
+            except InputError as exc:
+                raise ConfigError(str(exc)) from None
+            except Exception:  # a damaged archive: fmpy's message below names it
+                pass
             try:
                 md = read_model_description(str(path))
             except Exception as exc:  # fmpy raises plain Exceptions for bad archives
@@ -104,8 +111,10 @@ def extract_fmu(path: Path, label: str | None = None) -> tuple[Path, Any]:
             if md.fmiVersion != "2.0" or md.coSimulation is None:
                 raise ConfigError(f"{where}: not an FMI 2.0 co-simulation FMU")
             try:
-                unzip = unpacked(path, f"{path.stem}-", lambda d: extract(str(path), str(d)),
-                                 lambda: process_temp_dir(f"hsvl1-{path.stem}-"))
+                unzip = unpacked(path, f"{path.stem}-",
+                                 lambda: process_temp_dir(f"hsvl1-{path.stem}-"), label=where)
+            except InputError as exc:  # beyond a limit, or a write failed (a full disk)
+                raise ConfigError(str(exc)) from None
             except Exception as exc:  # a damaged member (CRC, truncated data)
                 why = " ".join(str(exc).split())
                 raise ConfigError(f"{where}: the FMU archive is corrupt ({type(exc).__name__}: "

@@ -6,9 +6,14 @@ optional inline parameter bindings (``ssv:ParameterSet``) and ``ssd:DefaultExper
 else that would change the meaning of the system (nested systems, system-level connectors used by a
 connection, external parameter files that are missing) is refused with :class:`SSPError`.
 
-An ``.ssp`` archive is extracted once per process into a private temporary directory that lives
-until the process exits (PythonFMU modules keep pointing at the directory they were first loaded
-from, see ``pythonfmu-notes.md``).
+An ``.ssp`` archive is extracted once per process (through the per-user cache of
+:mod:`cosim.unpack_cache`, or into a private temporary directory that lives until the process
+exits: PythonFMU modules keep pointing at the directory they were first loaded from, see
+``pythonfmu-notes.md``). Before anything is read, the file must be a regular file (a FIFO, a
+device such as ``/dev/zero`` or a directory is refused), and an archive must stay within the
+limits of :mod:`cosim.archives` (members, each member's and the total uncompressed size, the
+FMUs it holds included); a bare SSD, and a parameter file it names, is read only up to the
+member limit.
 """
 
 from __future__ import annotations
@@ -20,10 +25,12 @@ import tempfile
 import threading
 import xml.etree.ElementTree as ET
 import zipfile
+import zlib
 from dataclasses import dataclass, field, replace
 from pathlib import Path, PurePosixPath
 from typing import Iterable
 
+from cosim import archives
 from cosim.unpack_cache import unpacked
 
 SSD_NS = "http://ssp-standard.org/SSP1/SystemStructureDescription"
@@ -197,42 +204,49 @@ def process_temp_dir(prefix: str) -> Path:
     return d
 
 
-def _extract_ssp(path: Path) -> Path:
+def _extract_ssp(path: Path, st: os.stat_result) -> Path:
     """The SSP unpacked, once per process and, through :mod:`cosim.unpack_cache`, once per user
-    for the same archive contents."""
-    st = path.stat()
+    for the same archive contents (the SSP's FMUs checked with it before anything is written)."""
     key = (str(path.resolve()), st.st_mtime_ns, st.st_size)
-
-    def unpack(target: Path) -> None:
-        with zipfile.ZipFile(path) as archive:
-            for member in archive.namelist():
-                p = PurePosixPath(member)
-                if p.is_absolute() or ".." in p.parts:
-                    raise SSPError(f"{path}: unsafe member name {member!r} in archive")
-            archive.extractall(target)
-
     with _EXTRACT_LOCK:
         if key not in _EXTRACTED:
             try:
-                target = unpacked(path, f"ssp-{path.stem}-", unpack,
-                                  lambda: process_temp_dir("hsvl1-ssp-"))
-            except SSPError:
-                raise
-            except (zipfile.BadZipFile, OSError, EOFError, ValueError) as exc:
+                target = unpacked(path, f"ssp-{path.stem}-",
+                                  lambda: process_temp_dir("hsvl1-ssp-"),
+                                  check=archives.Archive.check_nested)
+            except archives.InputError as exc:
+                raise SSPError(str(exc)) from None
+            except (zipfile.BadZipFile, OSError, EOFError, ValueError, zlib.error) as exc:
                 raise SSPError(f"{path}: the SSP archive is corrupt ({type(exc).__name__}: "
                                f"{exc})") from None
             _EXTRACTED[key] = target
         return _EXTRACTED[key]
 
 
-def _looks_like_zip(path: Path) -> bool:
-    """True for a file starting with a zip signature (``PK``): an archive, damaged if
-    :func:`zipfile.is_zipfile` refuses it (a text file is read as a bare SSD instead)."""
+def _kind(origin: Path) -> tuple[str, os.stat_result]:
+    """``("zip" | "damaged-zip" | "text", stat)`` of the regular file ``origin``: an archive,
+    a file starting with the zip signature ``PK`` whose directory cannot be read (a text file is
+    read as a bare SSD instead), or anything else.
+
+    Raises
+    ------
+    SSPError
+        If the file is missing, not a regular file or unreadable.
+    """
     try:
-        with open(path, "rb") as f:
-            return f.read(2) == b"PK"
-    except OSError:
-        return False
+        with archives.open_regular(origin) as f:
+            st = os.fstat(f.fileno())
+            head = f.read(2)
+            f.seek(0)
+            if zipfile.is_zipfile(f):
+                return "zip", st
+    except FileNotFoundError:
+        raise SSPError(f"{origin}: no such SSP/SSD file") from None
+    except archives.InputError as exc:
+        raise SSPError(str(exc)) from None
+    except OSError as exc:
+        raise SSPError(f"{origin}: cannot read it: {exc.strerror or exc}") from None
+    return ("damaged-zip" if head == b"PK" else "text"), st
 
 
 def load_system(path: str | os.PathLike[str], *, require_fmus: bool = True) -> SystemDescription:
@@ -242,7 +256,7 @@ def load_system(path: str | os.PathLike[str], *, require_fmus: bool = True) -> S
     ----------
     path : path-like
         ``.ssp`` (zip with ``SystemStructure.ssd`` and the FMUs under ``resources/``) or an ``.ssd``
-        whose component sources are relative to the SSD's directory.
+        whose component sources are relative to the SSD's directory; a regular file either way.
     require_fmus : bool
         Check that every component's FMU file exists (the direct engine does not need them).
 
@@ -253,17 +267,15 @@ def load_system(path: str | os.PathLike[str], *, require_fmus: bool = True) -> S
     Raises
     ------
     SSPError
-        If the file is missing, unreadable, malformed or refers to FMUs that do not exist.
+        If the file is missing, not a regular file, beyond a limit of :mod:`cosim.archives`,
+        unreadable, malformed or refers to FMUs that do not exist.
     """
     origin = Path(path)
-    if not origin.exists():
-        raise SSPError(f"{origin}: no such SSP/SSD file")
-    if origin.is_dir():
-        root, ssd = origin, origin / SSD_FILE
-    elif zipfile.is_zipfile(origin):
-        root = _extract_ssp(origin)
+    kind, st = _kind(origin)
+    if kind == "zip":
+        root = _extract_ssp(origin, st)
         ssd = root / SSD_FILE
-    elif _looks_like_zip(origin):
+    elif kind == "damaged-zip":
         raise SSPError(f"{origin}: the SSP archive is corrupt or truncated (a zip file whose "
                        "directory cannot be read)")
     else:
@@ -271,7 +283,10 @@ def load_system(path: str | os.PathLike[str], *, require_fmus: bool = True) -> S
     if not ssd.is_file():
         raise SSPError(f"{origin}: contains no {SSD_FILE}")
     try:
-        text = ssd.read_bytes()
+        text = archives.read_bounded(ssd, label=str(origin) if ssd == origin else
+                                     f"{origin}: {SSD_FILE}")
+    except archives.InputError as exc:
+        raise SSPError(str(exc)) from None
     except OSError as exc:
         raise SSPError(f"{origin}: cannot read {ssd.name}: {exc.strerror}") from None
     return parse_ssd(text, root=root, origin=origin, require_fmus=require_fmus)
@@ -419,9 +434,12 @@ def _parse_binding(b: ET.Element, root: Path, comp: str, where: str) -> dict[str
         if not ref.is_file():
             raise SSPError(f"{where}: component {comp!r}: parameter file {b.get('source')} not found")
         try:
-            pset = ET.fromstring(ref.read_bytes())
+            pset = ET.fromstring(archives.read_bounded(ref))
         except ET.ParseError as exc:
             raise SSPError(f"{ref}: malformed XML: {exc}") from None
+        except (archives.InputError, OSError) as exc:
+            raise SSPError(str(exc) if isinstance(exc, archives.InputError) else
+                           f"{ref}: cannot read it: {exc.strerror}") from None
     else:
         values = b.find(f"{_SSD}ParameterValues")
         pset = values.find(f"{_SSV}ParameterSet") if values is not None else None

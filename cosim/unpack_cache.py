@@ -1,10 +1,13 @@
-"""Unpack an archive (SSP, FMU) once per user instead of once per process (issue 14).
+"""Unpack an archive (SSP, FMU) once per user instead of once per process.
 
 Every ``cosim/run.py`` process used to unpack the SSP and its FMUs (about 460 files) into
-temporary directories and remove them at exit: about 0.1 s of a 2-s run, for files that do not
-change between runs. :func:`unpacked` keeps each archive's unpacked tree in a per-user cache
-directory, named by a fingerprint of the archive's contents, and reuses it:
+temporary directories and remove them at exit. :func:`unpacked` keeps each archive's unpacked tree
+in a per-user cache directory, named by a fingerprint of the archive's contents, and reuses it
+only while its content still matches the archive:
 
+* the archive is checked before anything is written (a regular file, within the limits of
+  :mod:`cosim.archives`) and unpacked by :meth:`cosim.archives.Archive.extract`, which counts the
+  bytes it writes; a refused archive leaves nothing in the cache;
 * the fingerprint is the SHA-256 of the archive file's identity (resolved path, device, inode,
   size, modification time in ns) and of every member's name, CRC-32, sizes and date (the zip's
   central directory; no member is read), so a rebuilt or replaced archive gets a new tree, and a
@@ -12,8 +15,16 @@ directory, named by a fingerprint of the archive's contents, and reuses it:
 * a tree is unpacked into a temporary sibling and renamed into place when complete, so a
   concurrent or interrupted process never sees half a tree (two processes unpacking the same
   archive at once both succeed; one of the two trees is kept);
-* before a tree is reused, every member is checked to exist with its size (a tree damaged by hand
-  is unpacked again);
+* before a tree is reused, every member is checked against the archive (:func:`verified`): the
+  stamp written at unpack records each member's CRC-32 (from the zip directory, which the
+  extraction checked) and the file's inode, size, modification and status-change times (ns); a
+  file whose times are unchanged and older than the stamp is the file that was written (any write,
+  ``chmod`` or ``utime`` sets its status-change time to the current time, which no process can
+  set back), any other file is read and its CRC-32 compared. A same-size edit of a cached file
+  (a constant in a bundled ``.py``, a rewired SSD) therefore makes the tree stale and the archive
+  is unpacked afresh;
+* writing the tree fails with a one-line report naming the path (a full disk says "the disk is
+  full"), not as a damaged archive;
 * when a new tree is made, trees not used for :data:`MAX_AGE_DAYS` days, and all but the
   :data:`MAX_TREES` most recently used, are removed (a rebuild leaves its predecessors behind),
   and so are unpacking directories (``.unpacking-<pid>-*``) whose process is gone or that are
@@ -26,17 +37,20 @@ be created or written) gives the old behaviour: a temporary directory removed at
 
 from __future__ import annotations
 
+import errno
 import hashlib
 import json
 import os
 import re
 import shutil
+import stat
 import tempfile
 import time
-import zipfile
+import zlib
 from pathlib import Path
 from typing import Callable
 
+from cosim.archives import CHUNK, Archive, write_error
 from cosim.scratch import pid_alive
 
 #: Environment variable naming the cache directory (``off``: no cache).
@@ -61,35 +75,72 @@ def cache_root() -> Path | None:
     return Path(base) / "hsvl1-cosim" / "unpacked"
 
 
-def fingerprint(archive: Path) -> tuple[str, list[tuple[str, int]]]:
-    """``(hex digest, [(member, size), ...])`` of a zip archive: its file's identity and its
-    central directory.
-
-    Raises
-    ------
-    zipfile.BadZipFile, OSError
-        If the archive cannot be read.
-    """
-    st = archive.stat()
-    h = hashlib.sha256(repr((str(archive.resolve()), st.st_dev, st.st_ino, st.st_size,
+def fingerprint(archive: Archive) -> str:
+    """Hex digest of an open archive: its file's identity and its central directory."""
+    st = archive.stat
+    h = hashlib.sha256(repr((str(archive.path.resolve()), st.st_dev, st.st_ino, st.st_size,
                              st.st_mtime_ns)).encode())
-    members = []
-    with zipfile.ZipFile(archive) as z:
-        for info in z.infolist():
-            h.update(repr((info.filename, info.CRC, info.file_size, info.compress_size,
-                           info.date_time)).encode())
-            if not info.is_dir():
-                members.append((info.filename, info.file_size))
-    return h.hexdigest(), members
+    for m in archive.members:
+        h.update(repr((m.name, m.crc, m.size, m.compressed, m.date_time)).encode())
+    return h.hexdigest()
 
 
-def _complete(tree: Path) -> bool:
-    """Whether ``tree`` is a complete unpacked tree (stamp present, every member there with its
-    size)."""
+def _crc32(path: Path) -> int:
+    """CRC-32 of a file's content."""
+    crc = 0
+    with open(path, "rb", buffering=0) as f:
+        while chunk := f.read(CHUNK):
+            crc = zlib.crc32(chunk, crc)
+    return crc
+
+
+def _signature(st: os.stat_result) -> list[int]:
+    """What a write, ``chmod`` or ``utime`` of a file changes: inode, size, modification and
+    status-change times (ns)."""
+    return [st.st_ino, st.st_size, st.st_mtime_ns, st.st_ctime_ns]
+
+
+def _write_stamp(tree: Path, archive: Archive) -> None:
+    """Record every member of the just unpacked ``tree``: name, size, CRC-32 and the file's
+    :func:`_signature`, and the stamp's own creation times (the "seal"), taken after the last
+    member was written: a file whose recorded times are not older than the seal may have been
+    changed in the same clock tick, and is checked by its content (:func:`verified`)."""
+    rows = []
+    for m in archive.files:
+        rows.append([m.name, m.size, m.crc, *_signature(os.lstat(tree.joinpath(*m.parts)))])
+    fd = os.open(tree / STAMP, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_CLOEXEC, 0o644)
+    with os.fdopen(fd, "w") as f:
+        sealed = os.fstat(fd)
+        json.dump({"format": 2, "seal": [sealed.st_mtime_ns, sealed.st_ctime_ns],
+                   "members": rows}, f)
+
+
+def verified(tree: Path, archive: Archive) -> bool:
+    """Whether ``tree`` holds exactly what ``archive`` unpacks to: its stamp lists the archive's
+    members with their sizes and CRC-32s, and every file is unchanged since it was written
+    (:func:`_signature`, older than the seal) or has that CRC-32."""
     try:
-        members = json.loads((tree / STAMP).read_text())
-        return all(os.stat(tree / name).st_size == size for name, size in members)
-    except (OSError, ValueError, TypeError):
+        path = tree / STAMP
+        if os.lstat(path).st_size > 4096 + 512 * len(archive.members):
+            return False
+        stamp = json.loads(path.read_text())
+        seal_m, seal_c = stamp["seal"]
+        rows = stamp["members"]
+        files = archive.files
+        if [r[:3] for r in rows] != [[m.name, m.size, m.crc] for m in files]:
+            return False
+        for m, row in zip(files, rows):
+            file = tree.joinpath(*m.parts)
+            st = os.lstat(file)
+            if not stat.S_ISREG(st.st_mode) or st.st_size != m.size:
+                return False
+            sig = row[3:]
+            if _signature(st) == sig and sig[2] < seal_m and sig[3] < seal_c:
+                continue
+            if _crc32(file) != m.crc:
+                return False
+        return True
+    except (OSError, ValueError, TypeError, KeyError):
         return False
 
 
@@ -137,9 +188,9 @@ def _prune(root: Path, keep: Path) -> None:
             shutil.rmtree(tree, ignore_errors=True)
 
 
-def unpacked(archive: Path, prefix: str, unpack: Callable[[Path], None],
-             fallback: Callable[[], Path]) -> Path:
-    """The directory holding ``archive`` unpacked by ``unpack(directory)``, from the cache.
+def unpacked(archive: Path, prefix: str, fallback: Callable[[], Path],
+             label: str | None = None, check: Callable[[Archive], None] | None = None) -> Path:
+    """The directory holding ``archive`` unpacked, from the cache.
 
     Parameters
     ----------
@@ -147,51 +198,78 @@ def unpacked(archive: Path, prefix: str, unpack: Callable[[Path], None],
         The zip archive.
     prefix : str
         Start of the tree's name (the archive's stem and a dash).
-    unpack : callable
-        Unpacks the archive into the (empty, existing) directory it is given; its exceptions
-        propagate (the caller turns them into messages).
     fallback : callable
         Returns a fresh temporary directory of this process; used when caching is off, the
         cache directory cannot be written or the archive's directory cannot be read.
+    label : str, optional
+        How messages name the archive (default: its path).
+    check : callable, optional
+        Further checks of the open archive before anything is written (e.g.
+        :meth:`cosim.archives.Archive.check_nested`).
 
     Returns
     -------
     Path
+
+    Raises
+    ------
+    cosim.archives.InputError
+        Not a regular file, beyond a limit (nothing written), or unpacking failed to write
+        (:class:`cosim.archives.UnpackWriteError`, a full disk named as such).
+    FileNotFoundError, zipfile.BadZipFile, EOFError, zlib.error, OSError
+        The archive is missing or damaged.
     """
-    root = cache_root()
-    if root is None:
-        return _unpack_into(fallback(), unpack)
-    try:
-        digest, members = fingerprint(archive)
-        root.mkdir(parents=True, exist_ok=True)
-        tree = root / f"{prefix}{digest[:32]}"
-        if _complete(tree):
-            os.utime(tree / STAMP)
-            return tree
-        work = Path(tempfile.mkdtemp(prefix=_work_prefix(), dir=root))
-    except (OSError, zipfile.BadZipFile, ValueError, EOFError):
-        return _unpack_into(fallback(), unpack)
-    try:
-        unpack(work)
-        (work / STAMP).write_text(json.dumps(members))
-        if tree.exists():  # a damaged tree, or one another process just finished
-            if _complete(tree):
-                shutil.rmtree(work, ignore_errors=True)
-                return tree
-            shutil.rmtree(tree, ignore_errors=True)
+    with Archive(archive, label) as arc:
+        if check is not None:
+            check(arc)
+        root = cache_root()
+        if root is None:
+            return _unpack_into(fallback(), arc)
         try:
-            os.rename(work, tree)
+            root.mkdir(parents=True, exist_ok=True)
+            tree = root / f"{prefix}{fingerprint(arc)[:32]}"
+            if verified(tree, arc):
+                os.utime(tree / STAMP)
+                return tree
+            work = Path(tempfile.mkdtemp(prefix=_work_prefix(), dir=root))
         except OSError:
-            if not _complete(tree):
-                raise
+            return _unpack_into(fallback(), arc)
+        try:
+            arc.extract(work)
+            _stamp(work, arc)
+            _install(work, tree, arc)
+        except BaseException:
             shutil.rmtree(work, ignore_errors=True)
-    except BaseException:
-        shutil.rmtree(work, ignore_errors=True)
-        raise
+            raise
     _prune(root, tree)
     return tree
 
 
-def _unpack_into(directory: Path, unpack: Callable[[Path], None]) -> Path:
-    unpack(directory)
+def _stamp(work: Path, arc: Archive) -> None:
+    try:
+        _write_stamp(work, arc)
+    except OSError as exc:
+        raise write_error(exc, arc.where, work / STAMP) from None
+
+
+def _install(work: Path, tree: Path, arc: Archive) -> None:
+    """Rename the complete ``work`` to ``tree``, unless another process installed a verified
+    ``tree`` meanwhile (then ``work`` goes); a stale ``tree`` is replaced."""
+    if tree.exists():  # a stale tree, or one another process just finished
+        if verified(tree, arc):
+            shutil.rmtree(work, ignore_errors=True)
+            return
+        shutil.rmtree(tree, ignore_errors=True)
+    try:
+        os.rename(work, tree)
+    except OSError as exc:
+        if not verified(tree, arc):
+            if exc.errno in (errno.ENOSPC, errno.EDQUOT):
+                raise write_error(exc, arc.where, tree) from None
+            raise
+        shutil.rmtree(work, ignore_errors=True)
+
+
+def _unpack_into(directory: Path, arc: Archive) -> Path:
+    arc.extract(directory)
     return directory

@@ -1,9 +1,12 @@
-"""The per-user unpack cache (:mod:`cosim.unpack_cache`, issue 14): reused when the archive is
-the same, a new tree when it changed, a damaged tree unpacked again, never half a tree, and the
+"""The per-user unpack cache (:mod:`cosim.unpack_cache`): reused when the archive is the same and
+the tree still matches it (a same-size edit of a cached file is found), a new tree when it
+changed, a damaged tree unpacked again, never half a tree, a full disk reported as such, and the
 old temporary behaviour when the cache is off or cannot be written."""
 
 from __future__ import annotations
 
+import errno
+import json
 import os
 import time
 import zipfile
@@ -12,6 +15,7 @@ from pathlib import Path
 import pytest
 
 from cosim import unpack_cache
+from cosim.archives import Archive, UnpackWriteError
 from cosim.unpack_cache import STAMP, unpacked
 
 
@@ -22,17 +26,18 @@ def _archive(path: Path, files: dict[str, str]) -> Path:
     return path
 
 
-class Unpacker:
-    """Counts its calls; unpacks with zipfile."""
+@pytest.fixture
+def extractions(monkeypatch) -> list[Path]:
+    """The directories :meth:`cosim.archives.Archive.extract` unpacked into, in order."""
+    calls: list[Path] = []
+    real = Archive.extract
 
-    def __init__(self, archive: Path) -> None:
-        self.archive = archive
-        self.calls = 0
+    def counting(self, target: Path) -> None:
+        calls.append(Path(target))
+        real(self, target)
 
-    def __call__(self, target: Path) -> None:
-        self.calls += 1
-        with zipfile.ZipFile(self.archive) as z:
-            z.extractall(target)
+    monkeypatch.setattr(Archive, "extract", counting)
+    return calls
 
 
 @pytest.fixture
@@ -53,14 +58,13 @@ def _temp(tmp_path: Path):
     return fallback, made
 
 
-def test_the_same_archive_is_unpacked_once(tmp_path, cache):
+def test_the_same_archive_is_unpacked_once(tmp_path, cache, extractions):
     a = _archive(tmp_path / "a.fmu", {"modelDescription.xml": "<x/>", "resources/r.txt": "r"})
-    unpack = Unpacker(a)
     fallback, made = _temp(tmp_path)
-    first = unpacked(a, "A-", unpack, fallback)
-    second = unpacked(a, "A-", unpack, fallback)
+    first = unpacked(a, "A-", fallback)
+    second = unpacked(a, "A-", fallback)
     assert first == second and first.parent == cache and first.name.startswith("A-")
-    assert unpack.calls == 1 and made == []
+    assert len(extractions) == 1 and made == []
     assert (first / "resources" / "r.txt").read_text() == "r"
     assert [p.name for p in cache.iterdir()] == [first.name]   # no work directory left
 
@@ -68,28 +72,92 @@ def test_the_same_archive_is_unpacked_once(tmp_path, cache):
 def test_a_changed_archive_gets_its_own_tree(tmp_path, cache):
     fallback, _ = _temp(tmp_path)
     a = _archive(tmp_path / "a.fmu", {"f": "one"})
-    t1 = unpacked(a, "A-", Unpacker(a), fallback)
+    t1 = unpacked(a, "A-", fallback)
     time.sleep(0.01)
     _archive(a, {"f": "two"})
-    t2 = unpacked(a, "A-", Unpacker(a), fallback)
+    t2 = unpacked(a, "A-", fallback)
     assert t1 != t2 and (t2 / "f").read_text() == "two" and (t1 / "f").read_text() == "one"
 
 
 @pytest.mark.parametrize("damage", ["delete", "truncate", "stamp"])
-def test_a_damaged_tree_is_unpacked_again(tmp_path, cache, damage):
+def test_a_damaged_tree_is_unpacked_again(tmp_path, cache, damage, extractions):
     a = _archive(tmp_path / "a.fmu", {"f": "content", "g": "more"})
     fallback, _ = _temp(tmp_path)
-    tree = unpacked(a, "A-", Unpacker(a), fallback)
+    tree = unpacked(a, "A-", fallback)
     if damage == "delete":
         (tree / "f").unlink()
     elif damage == "truncate":
         (tree / "g").write_text("m")
     else:
         (tree / STAMP).write_text("not json")
-    unpack = Unpacker(a)
-    again = unpacked(a, "A-", unpack, fallback)
-    assert again == tree and unpack.calls == 1
+    again = unpacked(a, "A-", fallback)
+    assert again == tree and len(extractions) == 2
     assert (again / "f").read_text() == "content" and (again / "g").read_text() == "more"
+
+
+def _tick_after(tree: Path) -> None:
+    """Wait until a new file gets a status-change time later than the stamp of ``tree`` (the
+    file system's clock has moved on), so an edit made now is not in the tick of the
+    unpacking."""
+    probe = tree.parent / ".probe"
+    deadline = time.monotonic() + 10.0
+    while time.monotonic() < deadline:
+        probe.write_text("")
+        later = probe.stat().st_ctime_ns > (tree / STAMP).stat().st_ctime_ns
+        probe.unlink()
+        if later:
+            return
+    raise AssertionError("the file system's clock did not move on within 10 s")
+
+
+@pytest.mark.parametrize("when", ["at once", "a tick later"])
+@pytest.mark.parametrize("restore_mtime", [False, True])
+def test_a_same_size_edit_of_a_cached_file_is_found(tmp_path, cache, extractions, when,
+                                                    restore_mtime):
+    """A changed constant in a bundled module, of the same size, with or without its
+    modification time put back: the tree is stale and the archive is unpacked afresh, whether
+    the edit falls in the clock tick of the unpacking (then the file is read) or later (then its
+    status-change time has moved)."""
+    a = _archive(tmp_path / "a.fmu", {"resources/slave.py": "GAIN = 1.5\n", "other": "x"})
+    fallback, _ = _temp(tmp_path)
+    tree = unpacked(a, "A-", fallback)
+    module = tree / "resources" / "slave.py"
+    if when == "a tick later":
+        _tick_after(tree)
+    before = module.stat()
+    module.write_text("GAIN = 9.5\n")
+    if restore_mtime:
+        os.utime(module, ns=(before.st_atime_ns, before.st_mtime_ns))
+    assert module.stat().st_size == before.st_size
+    again = unpacked(a, "A-", fallback)
+    assert len(extractions) == 2
+    assert (again / "resources" / "slave.py").read_text() == "GAIN = 1.5\n"
+
+
+def test_a_touched_but_unchanged_file_is_read_and_kept(tmp_path, cache, extractions):
+    """Times that moved with the content unchanged (``touch``): the CRC-32 decides, the tree
+    is reused."""
+    a = _archive(tmp_path / "a.fmu", {"f": "content"})
+    fallback, _ = _temp(tmp_path)
+    tree = unpacked(a, "A-", fallback)
+    _tick_after(tree)
+    os.utime(tree / "f")
+    assert unpacked(a, "A-", fallback) == tree and len(extractions) == 1
+
+
+def test_an_unchanged_tree_is_reused_without_reading_old_files(tmp_path, cache, extractions,
+                                                                monkeypatch):
+    """Files older than the stamp and with their recorded times are not read again (what
+    makes the check cheaper than unpacking)."""
+    a = _archive(tmp_path / "a.fmu", {"f": "content"})
+    fallback, _ = _temp(tmp_path)
+    tree = unpacked(a, "A-", fallback)
+    stamp = json.loads((tree / STAMP).read_text())
+    stamp["seal"] = [t + 10**9 for t in stamp["seal"]]   # as if sealed a second later
+    (tree / STAMP).write_text(json.dumps(stamp))
+    read = []
+    monkeypatch.setattr(unpack_cache, "_crc32", lambda p: read.append(p) or 0)
+    assert unpacked(a, "A-", fallback) == tree and read == [] and len(extractions) == 1
 
 
 @pytest.mark.parametrize("setting", ["off", "unwritable"])
@@ -102,42 +170,88 @@ def test_no_cache_unpacks_into_the_temporary_directory(tmp_path, monkeypatch, se
         monkeypatch.setenv(unpack_cache.ENV, str(blocker / "cache"))
     a = _archive(tmp_path / "a.fmu", {"f": "x"})
     fallback, made = _temp(tmp_path)
-    got = unpacked(a, "A-", Unpacker(a), fallback)
+    got = unpacked(a, "A-", fallback)
     assert made == [got] and (got / "f").read_text() == "x"
 
 
-def test_a_failed_unpack_leaves_nothing(tmp_path, cache):
-    a = _archive(tmp_path / "a.fmu", {"f": "x"})
+def _full_disk_below(monkeypatch, below: Path) -> None:
+    """Make every ``os.write`` to a file below ``below`` fail with ENOSPC."""
+    real = os.write
 
-    def failing(target: Path) -> None:
+    def write(fd, data):
+        if os.readlink(f"/proc/self/fd/{fd}").startswith(str(below)):
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        return real(fd, data)
+
+    monkeypatch.setattr(os, "write", write)
+
+
+@pytest.mark.parametrize("setting", ["cache", "off"])
+def test_a_full_disk_is_reported_as_a_full_disk(tmp_path, cache, monkeypatch, setting):
+    """ENOSPC while unpacking: one line saying the disk is full and naming the path, not
+    "corrupt"; nothing is left in the cache."""
+    if setting == "off":
+        monkeypatch.setenv(unpack_cache.ENV, "off")
+    a = _archive(tmp_path / "a.fmu", {"resources/f.txt": "x" * 5000})
+    fallback, _ = _temp(tmp_path)
+    _full_disk_below(monkeypatch, tmp_path)
+    with pytest.raises(UnpackWriteError) as info:
+        unpacked(a, "A-", fallback, label="x.ssp: resources/A.fmu")
+    msg = str(info.value)
+    assert "the disk is full" in msg and "f.txt" in msg and "x.ssp: resources/A.fmu" in msg
+    assert "corrupt" not in msg and "\n" not in msg
+    if setting == "cache":
+        assert list(cache.iterdir()) == []
+
+
+def test_a_full_disk_in_the_ssp_is_reported_by_load_system(tmp_path, cache, monkeypatch):
+    from cosim.ssp import SSPError, load_system
+
+    ssp = _archive(tmp_path / "sys.ssp", {"SystemStructure.ssd": "<x/>" * 100})
+    _full_disk_below(monkeypatch, cache)
+    with pytest.raises(SSPError, match=r"sys\.ssp: cannot unpack it: the disk is full .*"
+                                       r"SystemStructure\.ssd"):
+        load_system(ssp)
+
+
+def test_a_failed_unpack_leaves_nothing(tmp_path, cache, monkeypatch):
+    a = _archive(tmp_path / "a.fmu", {"f": "x", "g": "y"})
+
+    def failing(self, target: Path) -> None:
         (target / "half").write_text("written before the failure")
         raise OSError("disk full")
 
+    monkeypatch.setattr(Archive, "extract", failing)
     fallback, _ = _temp(tmp_path)
     with pytest.raises(OSError, match="disk full"):
-        unpacked(a, "A-", failing, fallback)
+        unpacked(a, "A-", fallback)
     assert list(cache.iterdir()) == []
 
 
-def test_an_unreadable_archive_takes_the_temporary_path_and_its_error(tmp_path, cache):
+def test_an_unreadable_archive_is_refused_before_anything_is_made(tmp_path, cache):
     bad = tmp_path / "bad.fmu"
     bad.write_bytes(b"PK\x03\x04 not really a zip")
     fallback, made = _temp(tmp_path)
     with pytest.raises(zipfile.BadZipFile):
-        unpacked(bad, "B-", Unpacker(bad), fallback)
-    assert len(made) == 1
+        unpacked(bad, "B-", fallback)
+    assert made == [] and not cache.exists()
 
 
-def test_a_tree_finished_meanwhile_by_another_process_is_used(tmp_path, cache):
+def test_a_tree_finished_meanwhile_by_another_process_is_used(tmp_path, cache, monkeypatch):
     """The race: while this process unpacks, another one completes the same tree first."""
     a = _archive(tmp_path / "a.fmu", {"f": "x"})
     fallback, _ = _temp(tmp_path)
+    real = Archive.extract
+    state = {"raced": False}
 
-    def racing(target: Path) -> None:
-        unpacked(a, "A-", Unpacker(a), fallback)       # "the other process" finishes first
-        Unpacker(a)(target)
+    def racing(self, target: Path) -> None:
+        if not state["raced"]:
+            state["raced"] = True
+            unpacked(a, "A-", fallback)       # "the other process" finishes first
+        real(self, target)
 
-    tree = unpacked(a, "A-", racing, fallback)
+    monkeypatch.setattr(Archive, "extract", racing)
+    tree = unpacked(a, "A-", fallback)
     assert (tree / "f").read_text() == "x"
     assert [p.name for p in cache.iterdir()] == [tree.name]
 
@@ -146,12 +260,12 @@ def test_unused_trees_are_pruned_when_a_new_one_is_made(tmp_path, cache):
     fallback, _ = _temp(tmp_path)
     old = _archive(tmp_path / "old.fmu", {"f": "old"})
     kept = _archive(tmp_path / "kept.fmu", {"f": "kept"})
-    t_old = unpacked(old, "O-", Unpacker(old), fallback)
-    t_kept = unpacked(kept, "K-", Unpacker(kept), fallback)
+    t_old = unpacked(old, "O-", fallback)
+    t_kept = unpacked(kept, "K-", fallback)
     stale = time.time() - (unpack_cache.MAX_AGE_DAYS + 1) * 86400.0
     os.utime(t_old / STAMP, (stale, stale))
     new = _archive(tmp_path / "new.fmu", {"f": "new"})
-    unpacked(new, "N-", Unpacker(new), fallback)
+    unpacked(new, "N-", fallback)
     assert not t_old.exists() and t_kept.exists()
 
 
@@ -173,7 +287,7 @@ def test_abandoned_unpacking_directories_are_removed_when_a_new_tree_is_made(tmp
     os.utime(old, (two_days, two_days))
     fallback, _ = _temp(tmp_path)
     a = _archive(tmp_path / "a.fmu", {"f": "x"})
-    tree = unpacked(a, "A-", Unpacker(a), fallback)
+    tree = unpacked(a, "A-", fallback)
     assert sorted(p.name for p in cache.iterdir()) == sorted([busy.name, tree.name])
 
 
@@ -183,7 +297,7 @@ def test_only_the_most_recently_used_trees_are_kept(tmp_path, cache, monkeypatch
     trees = []
     for i in range(5):
         a = _archive(tmp_path / f"a{i}.fmu", {"f": str(i)})
-        trees.append(unpacked(a, f"T{i}-", Unpacker(a), fallback))
+        trees.append(unpacked(a, f"T{i}-", fallback))
         t = time.time() - 100.0 + i
         os.utime(trees[-1] / STAMP, (t, t))
     assert [t.exists() for t in trees] == [False, False, True, True, True]
@@ -192,13 +306,13 @@ def test_only_the_most_recently_used_trees_are_kept(tmp_path, cache, monkeypatch
 def test_a_damaged_copy_of_a_cached_archive_is_not_served_the_good_tree(tmp_path, cache):
     good = _archive(tmp_path / "good.fmu", {"f": "x" * 1000})
     fallback, _ = _temp(tmp_path)
-    unpacked(good, "A-", Unpacker(good), fallback)
+    unpacked(good, "A-", fallback)
     data = bytearray(good.read_bytes())
     data[40:60] = bytes(20)                      # member data, the central directory intact
     bad = tmp_path / "bad.fmu"
     bad.write_bytes(bytes(data))
     with pytest.raises(zipfile.BadZipFile):
-        unpacked(bad, "A-", Unpacker(bad), fallback)
+        unpacked(bad, "A-", fallback)
 
 
 @pytest.mark.usefixtures("real_ssp")
