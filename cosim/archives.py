@@ -391,6 +391,8 @@ class Archive:
                 continue
             try:
                 inner = self._open_member(m)
+            except InputError:
+                raise
             except (zipfile.BadZipFile, EOFError, ValueError, OSError):
                 continue  # not a zip: reported as corrupt where it is opened
             with inner:

@@ -31,7 +31,8 @@ import sys  # noqa: E402
 from pathlib import Path  # noqa: E402
 from typing import Any, NoReturn, Sequence  # noqa: E402
 
-from cosim.cli_args import OneLineParser, UsageError, split_list
+from cosim.cli_args import (MAX_MONTE_CARLO, MAX_WORKERS, OneLineParser, UsageError,  # noqa: E402
+                            check_count, split_list)
 from cosim import api, sigdefer  # noqa: E402
 from cosim import validation as check  # noqa: E402
 from cosim.batch import run_campaign_batch, run_matrix  # noqa: E402
@@ -94,14 +95,11 @@ def plan(args: argparse.Namespace) -> tuple[list[RunSpec], dict[str, Any]]:
     ------
     UsageError, ConfigError, SSPError, ScenarioError
     """
-    mc = args.monte_carlo is not None
-    if mc and args.monte_carlo < 1:
-        raise UsageError(f"--monte-carlo must be >= 1, got {args.monte_carlo}")
+    check_count(args.monte_carlo, "--monte-carlo", MAX_MONTE_CARLO)
+    check_count(args.workers, "--workers", MAX_WORKERS)
     scen = split_list(args.scenarios, "scenarios") if args.scenarios else None
     ctrls = (split_list(args.controllers, "controllers") if args.controllers
              else list(load_scenarios().controllers))
-    if args.workers is not None and args.workers < 1:
-        raise UsageError(f"--workers must be >= 1, got {args.workers}")
     overrides: dict[str, Any] = {}
     origins: dict[str, str] = {}
     for item in args.overrides:

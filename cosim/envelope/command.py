@@ -34,7 +34,8 @@ import time
 from pathlib import Path
 from typing import Sequence
 
-from cosim.cli_args import OneLineParser, UsageError, split_list
+from cosim.cli_args import (MAX_ARITY, MAX_MAP_SEEDS, MAX_WORKERS, OneLineParser, UsageError,
+                             check_count, split_list)
 from cosim import api, sigdefer
 from cosim import validation as check
 from cosim.envelope.verdicts import AUTHORITY_LIMITED
@@ -254,10 +255,9 @@ def plan(args: argparse.Namespace) -> tuple[dict, str, dict[str, object]]:
     scen = split_list(args.scenarios, "scenarios") if args.scenarios else None
     ctrls = (split_list(args.controllers, "controllers") if args.controllers is not None
              else list(load_scenarios().controllers))
-    if args.workers is not None and args.workers < 1:
-        raise UsageError(f"--workers must be >= 1, got {args.workers}")
-    if args.arity < 1:
-        raise UsageError(f"--arity must be >= 1, got {args.arity}")
+    check_count(args.workers, "--workers", MAX_WORKERS)
+    check_count(args.arity, "--arity", MAX_ARITY)
+    check_count(args.map_seeds, "--map-seeds", MAX_MAP_SEEDS)
     if not (math.isfinite(args.delay_limit) and args.delay_limit >= 0):
         raise UsageError(f"--delay-limit must be a finite delay >= 0 s, got {args.delay_limit}")
     check.check_output_dir(Path(args.out))
