@@ -20,6 +20,7 @@ import hashlib
 import os
 import pickle
 import signal
+import stat
 import sys
 import tempfile
 from dataclasses import replace
@@ -215,17 +216,30 @@ def run_in_worker(spec: RunSpec) -> bytes:
 
 
 def _materialize(data: bytes, digest: str, name: str) -> str:
-    """The shipped SSP as a file on this worker (content-addressed, written once per worker)."""
+    """The shipped SSP as a file on this worker (content-addressed, written once per worker;
+    a file there is reused only if it holds exactly ``data``)."""
     folder = Path(tempfile.gettempdir()) / f"hsvl1-shipped-{os.getuid()}"
     folder.mkdir(mode=0o700, exist_ok=True)
     target = folder / f"{digest[:16]}-{Path(name).name}"
-    if not target.is_file() or target.stat().st_size != len(data):
+    if not _holds(target, data):
         if hashlib.sha256(data).hexdigest() != digest:
             raise ValueError(f"the SSP {name} arrived damaged (checksum mismatch)")
         tmp = folder / f".{target.name}.{os.getpid()}.tmp"
         tmp.write_bytes(data)
         os.replace(tmp, target)
     return str(target)
+
+
+def _holds(path: Path, data: bytes) -> bool:
+    """Whether the regular file ``path`` holds exactly ``data`` (size first, then content)."""
+    try:
+        st = os.lstat(path)
+        if not stat.S_ISREG(st.st_mode) or st.st_size != len(data):
+            return False
+        with open(path, "rb") as f:
+            return f.read(len(data) + 1) == data
+    except OSError:
+        return False
 
 
 class ClusterRunner:

@@ -8,6 +8,7 @@ from __future__ import annotations
 import errno
 import json
 import os
+import tempfile
 import time
 import zipfile
 from pathlib import Path
@@ -330,3 +331,74 @@ def test_a_second_process_reuses_the_unpacked_system(tmp_path, run_cli, monkeypa
     assert stamps == first            # the same trees, not unpacked again
     assert any(t.startswith("ssp-HypersonicL1-") for t in trees)
     assert any(t.startswith("HypersonicVehicle-") for t in trees)
+
+
+# -- the bytes written are bounded by the zip directory, not by what the data inflates to --------
+
+def test_a_member_inflating_beyond_its_declared_size_is_stopped_there(tmp_path, cache):
+    """The extraction counts the bytes it gets: a member that yields more than its directory
+    entry declares is refused before the excess is written (:mod:`zipfile` stops at the declared
+    size as well; this is the bound that does not depend on it)."""
+    import dataclasses
+
+    from cosim.archives import LimitError
+
+    a = _archive(tmp_path / "a.fmu", {"big": "z" * 100_000})
+    target = tmp_path / "out"
+    target.mkdir()
+    with Archive(a) as arc:
+        arc.members = tuple(dataclasses.replace(m, size=100) for m in arc.members)
+        with pytest.raises(LimitError, match=r"'big' inflates to more than the 100 bytes"):
+            arc.extract(target)
+    assert (target / "big").stat().st_size <= 100
+
+
+def _lying(path: Path, name: str, real: int, declared: int) -> Path:
+    """A zip whose only member inflates to ``real`` zero bytes while its local header and its
+    central directory declare ``declared``."""
+    import struct
+
+    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as z:
+        z.writestr(name, bytes(real))
+    data = bytearray(path.read_bytes())
+    data[22:26] = struct.pack("<I", declared)            # local header: uncompressed size
+    cd = data.rindex(b"PK\x01\x02")
+    data[cd + 24:cd + 28] = struct.pack("<I", declared)  # central directory entry
+    path.write_bytes(bytes(data))
+    return path
+
+
+def test_a_zip_that_lies_about_its_sizes_writes_no_more_than_it_declares(tmp_path, cache):
+    """An SSD that claims 1000 bytes but inflates to 64 MiB: refused as damaged after 1000
+    bytes, nothing left in the cache, no 64 MiB in memory."""
+    import tracemalloc
+
+    from cosim.ssp import SSPError, load_system
+
+    ssp = _lying(tmp_path / "liar.ssp", "SystemStructure.ssd", 64 << 20, 1000)
+    tracemalloc.start()
+    try:
+        with pytest.raises(SSPError, match=r"liar\.ssp: the SSP archive is corrupt .*CRC"):
+            load_system(ssp)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak < 8 << 20
+    assert not cache.exists() or not [p for p in cache.rglob("*") if p.is_file()]
+
+
+# -- the SSP shipped to a cluster's workers is a cache too -------------------------------------
+
+def test_a_same_size_edit_of_a_shipped_ssp_is_replaced(tmp_path, monkeypatch):
+    """A worker reuses ``$TMPDIR/hsvl1-shipped-<uid>/<digest>-x.ssp`` only if it holds the
+    shipped bytes, not merely as many."""
+    import hashlib
+
+    from cosim.isolation import _materialize
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    data = b"the shipped system"
+    digest = hashlib.sha256(data).hexdigest()
+    path = Path(_materialize(data, digest, "x.ssp"))
+    path.write_bytes(b"the shipped systEm")
+    assert Path(_materialize(data, digest, "x.ssp")).read_bytes() == data
