@@ -20,7 +20,7 @@ environment variable                 default                     bounds
 ===================================  ==========================  ===================================
 
 Values are whole numbers of bytes, optionally with a binary suffix (``512M``, ``2G``, ``64KiB``).
-The project's largest archive holds 75 members and unpacks to 17 MB.
+The project's SSP holds 7 members (16 MB) and each of its FMUs 75; all unpacked, 33 MB.
 """
 
 from __future__ import annotations

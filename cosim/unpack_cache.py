@@ -121,12 +121,12 @@ def verified(tree: Path, archive: Archive) -> bool:
     (:func:`_signature`, older than the seal) or has that CRC-32."""
     try:
         path = tree / STAMP
-        if os.lstat(path).st_size > 4096 + 512 * len(archive.members):
-            return False
+        files = archive.files
+        if os.lstat(path).st_size > 4096 + sum(6 * len(m.name) + 256 for m in files):
+            return False  # not a stamp this module wrote for this archive
         stamp = json.loads(path.read_text())
         seal_m, seal_c = stamp["seal"]
         rows = stamp["members"]
-        files = archive.files
         if [r[:3] for r in rows] != [[m.name, m.size, m.crc] for m in files]:
             return False
         for m, row in zip(files, rows):

@@ -56,6 +56,12 @@ class Measured:
     wall_s: float
 
 
+@pytest.fixture(scope="module", autouse=True)
+def _built(real_ssp: Path) -> Path:
+    """The project's SSP, (re)built once (``conftest.real_ssp``)."""
+    return real_ssp
+
+
 def _limit_memory() -> None:
     resource.setrlimit(resource.RLIMIT_AS, (ADDRESS_SPACE, ADDRESS_SPACE))
 
@@ -185,8 +191,6 @@ def copy_with(src: Path | bytes, dst: Path, bombs: dict[str, Stream],
 def bomb_ssps(zeros: Stream, tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     """The project's SSP with a 2 GiB zero member: ``extra`` (beside the system), ``fmu``
     (inside ``resources/L1Pitch.fmu``), ``ssd`` (as ``SystemStructure.ssd``)."""
-    if not SSP.exists():
-        pytest.skip("build/HypersonicL1.ssp is missing (make fmus)")
     base = tmp_path_factory.mktemp("bombs")
     with zipfile.ZipFile(SSP) as z:
         fmu = z.read("resources/L1Pitch.fmu")
