@@ -148,7 +148,7 @@ def plan(scenarios: str | Sequence[str] | None = None,
     run_seed = book.seed if seed is None else seed
     if monte_carlo is not None:
         monte_carlo = check.as_integer(monte_carlo, "--monte-carlo", "the number of seeds")
-        check.check_count(monte_carlo, "--monte-carlo")
+        check.check_count(monte_carlo, "--monte-carlo", check.MAX_MONTE_CARLO)
     overrides, named = check.as_start_values(overrides, parse_value)
     origins = {**named, **(origins or {})}
     if ssp is not None:

@@ -33,7 +33,7 @@ from dataclasses import replace  # noqa: E402
 from pathlib import Path  # noqa: E402
 from typing import Any, NoReturn, Sequence  # noqa: E402
 
-from cosim.cli_args import OneLineParser, UsageError, split_list
+from cosim.cli_args import OneLineParser, UsageError, split_list  # noqa: E402
 from cosim import api, sigdefer  # noqa: E402
 from cosim import validation as check  # noqa: E402
 from cosim.batch import run_campaign_batch, run_matrix  # noqa: E402
@@ -99,11 +99,11 @@ def plan(args: argparse.Namespace) -> tuple[list[RunSpec], dict[str, Any]]:
     ------
     UsageError, ConfigError, SSPError, ScenarioError
     """
+    check.check_count(args.monte_carlo, "--monte-carlo", check.MAX_MONTE_CARLO)
+    check.check_count(args.workers, "--workers", check.MAX_WORKERS)
     scen = split_list(args.scenarios, "scenarios") if args.scenarios else None
     ctrls = (split_list(args.controllers, "controllers") if args.controllers
              else list(load_scenarios().controllers))
-    if args.workers is not None and args.workers < 1:
-        raise UsageError(f"--workers must be >= 1, got {args.workers}")
     overrides: dict[str, str] = {}
     for item in args.overrides:
         target, eq, raw = item.partition("=")

@@ -270,10 +270,9 @@ def plan(args: argparse.Namespace) -> tuple[dict, str, dict[str, object]]:
     scen = split_list(args.scenarios, "scenarios") if args.scenarios else None
     ctrls = (split_list(args.controllers, "controllers") if args.controllers is not None
              else list(load_scenarios().controllers))
-    if args.workers is not None and args.workers < 1:
-        raise UsageError(f"--workers must be >= 1, got {args.workers}")
-    if args.arity < 1:
-        raise UsageError(f"--arity must be >= 1, got {args.arity}")
+    check.check_count(args.workers, "--workers", check.MAX_WORKERS)
+    check.check_count(args.arity, "--arity", check.MAX_ARITY)
+    check.check_count(args.map_seeds, "--map-seeds", check.MAX_MAP_SEEDS)
     if not (math.isfinite(args.delay_limit) and args.delay_limit >= 0):
         raise UsageError(f"--delay-limit must be a finite delay >= 0 s, got {args.delay_limit}")
     check.check_output_dir(Path(args.out))
