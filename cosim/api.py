@@ -16,6 +16,7 @@ many specs in parallel and writing files (:mod:`cosim.batch`).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping, Sequence
@@ -87,7 +88,7 @@ def plan(scenarios: str | Sequence[str] | None = None,
          controllers: str | Sequence[str] | None = ("baseline", "augmented"), *, t_end: float | None = None, seed: int | None = None,
          overrides: Mapping[str, StartValue | str] | None = None,
          ssp: str | Path | None = None, engine: str = "fmi", scheme: str = "gauss-seidel",
-         monte_carlo: int | None = None,
+         monte_carlo: int | None = None, run_timeout: float | None = None,
          origins: Mapping[str, str] | None = None) -> tuple[list[RunSpec], dict[str, Any]]:
     """Run specs of the scenario x controller matrix, every value checked before anything runs.
 
@@ -117,6 +118,9 @@ def plan(scenarios: str | Sequence[str] | None = None,
         ``"fmi"`` | ``"direct"``; ``"gauss-seidel"`` | ``"jacobi"``.
     monte_carlo : int, optional
         Keep only the scenarios with a seeded process (all given ones must have one); >= 1.
+    run_timeout : int or float, optional
+        Wall-clock limit of each run [s] (``--run-timeout``; default: derived from the horizon,
+        :func:`cosim.isolation.run_time_limit`); finite and > 0.
     origins : mapping, optional
         How messages name each override (the CLI passes ``"--set C.v=x"``).
 
@@ -149,6 +153,11 @@ def plan(scenarios: str | Sequence[str] | None = None,
     if monte_carlo is not None:
         monte_carlo = check.as_integer(monte_carlo, "--monte-carlo", "the number of seeds")
         check.check_count(monte_carlo, "--monte-carlo", check.MAX_MONTE_CARLO)
+    if run_timeout is not None:
+        run_timeout = check.as_real(run_timeout, "--run-timeout", "the time limit of a run")
+        if not (math.isfinite(run_timeout) and run_timeout > 0):
+            raise ConfigError("--run-timeout must be a finite number of seconds > 0, "
+                              f"got {run_timeout!r}")
     overrides, named = check.as_start_values(overrides, parse_value)
     origins = {**named, **(origins or {})}
     if ssp is not None:
@@ -193,13 +202,15 @@ def plan(scenarios: str | Sequence[str] | None = None,
             resolve_start_values(full, infos, starts, run_seed)  # raises for unknown targets
             spec = RunSpec(ssp=str(path), scenario=s, controller=c, drop=cfg.drop,
                            start_values=starts, seed=run_seed, t_end=t_end, step=book.step,
-                           scheme=scheme, engine=engine)
+                           scheme=scheme, engine=engine, run_timeout=run_timeout)
             spec.n_steps()
             specs.append(spec)
     options = {"ssp": str(path), "engine": engine, "scheme": scheme, "seed": run_seed,
                "t_end": t_end, "step": book.step, "overrides": overrides,
                "scenarios": scen, "controllers": ctrls,
                "scenario_names": {s: book.scenario(s).name for s in scen}}
+    if run_timeout is not None:  # recorded only when given: the default follows the horizon
+        options["run_timeout"] = run_timeout
     return specs, options
 
 
@@ -224,7 +235,7 @@ def simulation(result: RunResult) -> Simulation:
 def run(scenario: str = "I", controller: str = "augmented", *, t_end: float | None = None,
         seed: int | None = None, overrides: Mapping[str, StartValue] | None = None,
         ssp: str | Path | None = None, engine: str = "fmi",
-        scheme: str = "gauss-seidel") -> Simulation:
+        scheme: str = "gauss-seidel", run_timeout: float | None = None) -> Simulation:
     """Run one scenario with one controller configuration and return its arrays and metrics.
 
     The run is checked like the command line's (:func:`plan`) and executed in a child process
@@ -239,5 +250,5 @@ def run(scenario: str = "I", controller: str = "augmented", *, t_end: float | No
         returns with ``status == "error"`` and the reason in ``message``.
     """
     specs, _ = plan([scenario], [controller], t_end=t_end, seed=seed, overrides=overrides,
-                    ssp=ssp, engine=engine, scheme=scheme)
+                    ssp=ssp, engine=engine, scheme=scheme, run_timeout=run_timeout)
     return simulation(execute(specs, progress=False)[0])

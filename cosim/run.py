@@ -27,9 +27,7 @@ if __name__ == "__main__":  # a stop signal before main() installs its handlers:
 
 import argparse  # noqa: E402
 import logging  # noqa: E402
-import math  # noqa: E402
 import sys  # noqa: E402
-from dataclasses import replace  # noqa: E402
 from pathlib import Path  # noqa: E402
 from typing import Any, NoReturn, Sequence  # noqa: E402
 
@@ -113,16 +111,9 @@ def plan(args: argparse.Namespace) -> tuple[list[RunSpec], dict[str, Any]]:
     check.check_output_dir(Path(args.out))
     if args.scheduler is not None:
         check.check_scheduler(args.scheduler)
-    timeout = args.run_timeout
-    if timeout is not None and not (math.isfinite(timeout) and timeout > 0):
-        raise UsageError(f"--run-timeout must be a finite number of seconds > 0, got {timeout!r}")
-    specs, options = api.plan(scen, ctrls, t_end=args.t_end, seed=args.seed, overrides=overrides,
-                              ssp=args.ssp, engine=args.engine, scheme=args.scheme,
-                              monte_carlo=args.monte_carlo)
-    if timeout is not None:  # recorded only when given: the default follows the horizon
-        specs = [replace(s, run_timeout=timeout) for s in specs]
-        options["run_timeout"] = timeout
-    return specs, options
+    return api.plan(scen, ctrls, t_end=args.t_end, seed=args.seed, overrides=overrides,
+                    ssp=args.ssp, engine=args.engine, scheme=args.scheme,
+                    monte_carlo=args.monte_carlo, run_timeout=args.run_timeout)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

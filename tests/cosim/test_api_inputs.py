@@ -74,6 +74,15 @@ BAD = [
      ["--t-end", "inf"]),
     ("t_end not a multiple", "plan", {"t_end": 0.015}, ConfigError,
      ["0.015", "not a multiple of the step"], ["--t-end", "0.015"]),
+    # the wall-clock limit of a run
+    ("run_timeout zero", "plan", {"run_timeout": 0}, ConfigError,
+     ["--run-timeout", "finite number of seconds > 0", "0"], ["--run-timeout", "0"]),
+    ("run_timeout negative", "run", {"run_timeout": -5.0}, ConfigError,
+     ["--run-timeout", "finite number of seconds > 0", "-5.0"], ["--run-timeout", "-5.0"]),
+    ("run_timeout nan", "plan", {"run_timeout": NAN}, ConfigError,
+     ["--run-timeout", "finite number of seconds > 0", "nan"], ["--run-timeout", "nan"]),
+    ("run_timeout text", "plan", {"run_timeout": "60"}, ConfigError,
+     ["--run-timeout '60'", "must be a number", "str"], None),
     # the seed and the campaign size
     ("seed text", "plan", {"seed": "1"}, ConfigError, ["--seed '1'", "integer", "str"], None),
     ("seed bool", "plan", {"seed": True}, ConfigError, ["--seed True", "bool"], None),
@@ -218,3 +227,12 @@ def test_cli_refuses_a_set_of_a_dropped_component(run_cli, real_ssp: Path, tmp_p
                                    "L1FlightPath is not part of the baseline configuration "
                                    "(dropped), so the value would change nothing")
     assert not (tmp_path / "o").exists()
+
+
+def test_run_timeout_reaches_every_spec_and_the_options():
+    """``run_timeout`` is the API's ``--run-timeout``: on every planned run and in the options."""
+    specs, options = api.plan(["I"], ["baseline", "augmented"], t_end=1.0, run_timeout=12)
+    assert [s.run_timeout for s in specs] == [12.0, 12.0]
+    assert options["run_timeout"] == 12.0
+    specs, options = api.plan(["I"], ["baseline"], t_end=1.0)
+    assert specs[0].run_timeout is None and "run_timeout" not in options
