@@ -70,12 +70,58 @@ def test_deferred_block_records_sigterm_and_restores_the_handler(handlers):
     assert sigdefer.received() == signal.SIGHUP
 
 
-def test_early_handler_exits_with_the_signal_status(capsys):
-    handler = sigdefer.early_exit_handler("prog")
-    with pytest.raises(SystemExit) as info:
-        handler(signal.SIGTERM, None)
-    assert info.value.code == 143
-    assert capsys.readouterr().err == "prog: terminated (SIGTERM) during start-up; nothing written\n"
+_EARLY = r"""
+import os, signal, sys, weakref
+from cosim.sigdefer import install_early
+install_early("prog")
+how = sys.argv[1]
+if how == "plain":
+    os.kill(os.getpid(), signal.SIGTERM)
+elif how == "weakref callback":      # what Python reports as "Exception ignored"
+    class Obj:
+        pass
+    obj = Obj()
+    ref = weakref.ref(obj, lambda r: os.kill(os.getpid(), signal.SIGTERM))
+    del obj
+elif how == "except BaseException":
+    try:
+        os.kill(os.getpid(), signal.SIGTERM)
+    except BaseException:
+        pass
+elif how == "constant folding":      # the AST optimizer clears what a handler raises
+    signal.signal(signal.SIGVTALRM, lambda s, f: os.kill(os.getpid(), signal.SIGTERM))
+    src = "\n".join(f"v{i} = [{i}, ({i}, 'x')]" for i in range(5000)) + "\nM = 2**31 - 1\n"
+    signal.setitimer(signal.ITIMER_VIRTUAL, 0.001)   # CPU time: fires inside the parse
+    compile(src, "m", "exec")
+elif how == "two signals":           # SIGHUP, then SIGTERM while the exit unwinds
+    both = {signal.SIGHUP, signal.SIGTERM}
+    signal.pthread_sigmask(signal.SIG_BLOCK, both)
+    os.kill(os.getpid(), signal.SIGTERM)
+    os.kill(os.getpid(), signal.SIGHUP)
+    try:
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, both)   # SIGHUP's handler first
+    finally:                         # Python code on the way out (the imports' finally blocks)
+        sum(len(str(n)) for n in range(1000))
+print("went on", flush=True)
+"""
+
+
+@pytest.mark.parametrize("how, status, name", [
+    ("plain", 143, "SIGTERM"), ("weakref callback", 143, "SIGTERM"),
+    ("except BaseException", 143, "SIGTERM"), ("constant folding", 143, "SIGTERM"),
+    ("two signals", 129, "SIGHUP")])
+def test_early_handler_ends_the_process_wherever_the_signal_lands(how, status, name):
+    """The start-up handler (:func:`cosim.sigdefer.install_early`): one line, exit
+    ``128 + signum``, and nothing after it, even where Python drops an exception a handler
+    raises (a SystemExit was lost there and start-up went on) and when a second stop signal
+    comes while the first one is acted upon (it printed a second line and took its status)."""
+    import subprocess
+    import sys
+
+    proc = subprocess.run([sys.executable, "-c", _EARLY, how], capture_output=True, text=True,
+                          timeout=120)
+    assert (proc.returncode, proc.stdout) == (status, ""), proc.stderr
+    assert proc.stderr == f"prog: terminated ({name}) during start-up; nothing written\n"
 
 
 def test_run_child_killed_by_sigterm_stops_the_batch(monkeypatch):
@@ -147,3 +193,23 @@ def test_terminal_signals_are_kept_from_threads_and_processes_started_inside():
     assert int(signal.SIGTERM) not in blocked(child)
     assert signal.pthread_sigmask(signal.SIG_BLOCK, []) == before
     sigdefer.reset()
+
+
+def test_stop_signal_as_the_batch_handlers_take_over_is_the_batch_ending(handlers, monkeypatch,
+                                                                          capsys):
+    """A stop signal handled as soon as :func:`cosim.run.main` has installed the batch's handlers
+    (before anything exists): exit ``128 + signum`` and one line, not a KeyboardInterrupt
+    traceback out of ``main``."""
+    import cosim.run
+
+    def installed_then_signalled() -> None:
+        sigdefer.install_stop_handlers()
+        os.kill(os.getpid(), signal.SIGTERM)
+
+    monkeypatch.setattr(cosim.run, "install_interrupt_flag", installed_then_signalled)
+    try:
+        status = cosim.run.main(["--t-end", "1"])
+    except KeyboardInterrupt as exc:
+        pytest.fail(f"{exc!r} escaped cosim.run.main")
+    assert status == 143
+    assert capsys.readouterr().err == "cosim/run.py: terminated (SIGTERM)\n"

@@ -447,3 +447,54 @@ def faulty_ssp(src: Path, dst: Path, fault_time: float = 0.5) -> Path:
                 out.writestr(info, buf.getvalue() if info.filename == member
                              else ssp.read(info.filename))
     return dst
+
+
+# -- observable states of a starting CLI --------------------------------------------------------
+
+def caught_signals(pid: int) -> set[int] | None:
+    """The signals ``pid`` has a handler for (``SigCgt`` of ``/proc/<pid>/status``); None when
+    the process is gone."""
+    try:
+        status = Path(f"/proc/{pid}/status").read_text()
+    except OSError:
+        return None
+    mask = int(next(ln.split()[1] for ln in status.splitlines() if ln.startswith("SigCgt:")), 16)
+    return {n for n in range(1, 65) if mask >> (n - 1) & 1}
+
+
+def _wait_until(proc: subprocess.Popen, what: str, ready, timeout: float) -> None:
+    end = time.monotonic() + timeout
+    while not ready():
+        if proc.poll() is not None:
+            raise AssertionError(f"the process ended (exit {proc.returncode}) before {what}")
+        if time.monotonic() > end:
+            raise AssertionError(f"not {what} within {timeout} s")
+        time.sleep(0.002)
+
+
+def wait_for_handlers(proc: subprocess.Popen,
+                      signals: Iterable[int] = (signal.SIGTERM, signal.SIGHUP),
+                      timeout: float = 120.0) -> None:
+    """Block until ``proc`` catches every one of ``signals`` (``SigCgt``).
+
+    The interpreter catches SIGINT from its own start; SIGTERM and SIGHUP are caught only once
+    :func:`cosim.sigdefer.install_early` has run (SIGHUP last): the default waits for the
+    start-up handler of all three stop signals, the moment a "during start-up" signal can be
+    sent without killing the process outright."""
+    want = {int(s) for s in signals}
+    _wait_until(proc, f"it caught {sorted(want)}",
+                lambda: want <= (caught_signals(proc.pid) or set()), timeout)
+
+
+def wait_for_mapped(proc: subprocess.Popen, fragment: str, timeout: float = 120.0) -> None:
+    """Block until a file whose path contains ``fragment`` is mapped into ``proc``
+    (``/proc/<pid>/maps``: e.g. the shared library of an extension module being imported)."""
+    maps = Path(f"/proc/{proc.pid}/maps")
+
+    def mapped() -> bool:
+        try:
+            return fragment in maps.read_text()
+        except OSError:
+            return False
+
+    _wait_until(proc, f"{fragment!r} was mapped", mapped, timeout)

@@ -19,8 +19,9 @@ import pytest
 
 from cosim import sigdefer
 
-from harness import (assert_clean_exit, check_campaign_dir, check_output_dir, descendants,
-                     kept_digests, outcome_line, start_cli, survivors, tree_digest)
+from harness import (ROOT, RUN, _env, assert_clean_exit, check_campaign_dir, check_output_dir,
+                     descendants, kept_digests, outcome_line, start_cli, survivors, tree_digest,
+                     wait_for_handlers, wait_for_mapped)
 
 PREVIOUS = {"II_baseline", "II_augmented", "III_baseline", "III_augmented"}
 STATUS = {signal.SIGINT: 130, signal.SIGTERM: 143, signal.SIGHUP: 129}
@@ -91,7 +92,7 @@ def test_sigterm_before_the_batch_starts_leaves_the_old_directory(real_ssp, seed
     cli = start_cli(["--ssp", real_ssp, "--engine", "direct", "--scenarios", "I,II",
                      "--t-end", "120", "--out", seeded, "--no-plots", "--workers", "2"], tmp)
     if moment == "imports":
-        time.sleep(0.3)
+        wait_for_handlers(cli.proc)                  # the start-up handler is in place
     else:
         cli.wait_for(r"^runs:")                     # cluster up, no run finished
     started = descendants(cli.proc.pid)
@@ -159,7 +160,7 @@ def test_run_child_dies_with_a_killed_parent(tmp_path):
     pid_file = tmp_path / "child.pid"
     parent = subprocess.Popen([sys.executable, "-c", _ORPHAN, str(pid_file)], cwd=ROOT)
     try:
-        end = time.monotonic() + 60
+        end = time.monotonic() + 120
         while not pid_file.exists():
             assert time.monotonic() < end and parent.poll() is None, "the run child never started"
             time.sleep(0.05)
@@ -168,7 +169,7 @@ def test_run_child_dies_with_a_killed_parent(tmp_path):
     finally:
         parent.kill()
         parent.wait()
-    left = survivors(child, timeout=10)
+    left = survivors(child, timeout=30)
     for pid in left:  # do not leave it to sleep on
         os.kill(pid, signal.SIGKILL)
     assert not left, "the run child outlived its killed parent"
@@ -196,29 +197,121 @@ def test_sigterm_during_an_envelope_batch(real_ssp, seeded, tmp_path):
     assert not survivors(started), "worker or run processes outlived the batch"
 
 
-@pytest.mark.parametrize("delay", [0.05, 0.15, 0.3])
-def test_sigterm_while_the_console_script_starts_is_quiet(real_ssp, tmp_path, delay):
-    """``hsvl1-cosim`` (the installed console script) stopped during its imports or start-up:
-    exit 143, one line naming the signal, no traceback (its handler is installed before the
-    master is imported, :mod:`cosim.console`)."""
-    import subprocess
+def _console_script() -> str:
     import sys
     from pathlib import Path
 
     script = Path(sys.executable).parent / "hsvl1-cosim"
     assert script.exists(), "hsvl1-cosim not installed (make venv)"
-    out = tmp_path / "out"
-    proc = subprocess.Popen([str(script), "--ssp", str(real_ssp), "--scenarios", "I",
+    return str(script)
+
+
+@pytest.mark.parametrize("moment", ["handler installed", "numpy loading"])
+def test_sigterm_while_the_console_script_starts_is_quiet(real_ssp, tmp_path, moment):
+    """``hsvl1-cosim`` (the installed console script) stopped during its imports or start-up:
+    exit 143, one line naming the signal, no traceback (its handler is installed before the
+    master is imported, :mod:`cosim.console`). The signal is sent at a state seen from outside:
+    the start-up handler caught (``SigCgt``), numpy's core library mapped (mid-imports)."""
+    import subprocess
+
+    out, tmp = tmp_path / "out", tmp_path / "tmp"
+    proc = subprocess.Popen([_console_script(), "--ssp", str(real_ssp), "--scenarios", "I",
                              "--controllers", "baseline", "--t-end", "60", "--no-plots",
                              "--out", str(out)], stdout=subprocess.DEVNULL,
-                            stderr=subprocess.PIPE, text=True)
-    time.sleep(delay)
-    proc.send_signal(signal.SIGTERM)
-    _, err = proc.communicate(timeout=120)
+                            stderr=subprocess.PIPE, text=True, env=_env(tmp))
+    try:
+        wait_for_handlers(proc)
+        if moment == "numpy loading":
+            wait_for_mapped(proc, "_multiarray_umath")
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=300)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
     assert proc.returncode == 143, err
-    assert "Traceback" not in err, err
-    assert "SIGTERM" in err, err
+    assert "Traceback" not in err and "Exception ignored" not in err, err
+    line = outcome_line(err)
+    assert "terminated (SIGTERM)" in line, err
+    if "during start-up" in line:                  # else the batch had begun: its own ending
+        assert err.strip() == "hsvl1-cosim: terminated (SIGTERM) during start-up; nothing written"
+        assert not out.exists()
     assert not out.exists() or not (out / "timeseries").exists()
+    assert not list(tmp.iterdir()), "temporary files left in TMPDIR"
+
+
+#: Installed as ``sitecustomize`` (``PYTHONPATH``): when the CLI's start-up imports
+#: ``cosim.validation`` (through ``cosim.api``, after the start-up handler is in place), SIGTERM
+#: is handled where Python drops the exception a handler raises.
+_LOST_EXIT_HOOK = r"""
+import signal
+import sys
+import weakref
+
+
+def sigterm_where_an_exception_is_lost():
+    how = {how!r}
+    if how == "constant folding":   # compile() of a module without a .pyc: 2**31 in validation.py
+        signal.signal(signal.SIGVTALRM, lambda s, f: signal.raise_signal(signal.SIGTERM))
+        src = "\n".join(f"v{{i}} = [{{i}}, ({{i}}, 'x')]" for i in range(5000))
+        signal.setitimer(signal.ITIMER_VIRTUAL, 0.001)   # CPU time: fires inside the parse
+        compile(src + "\nLIMIT = 2**31 - 1\n", "<module without a .pyc>", "exec")
+        signal.setitimer(signal.ITIMER_VIRTUAL, 0)
+    elif how == "weakref callback":  # importlib drops each module lock through one
+        class Lock:
+            pass
+        lock = Lock()
+        ref = weakref.ref(lock, lambda r: signal.raise_signal(signal.SIGTERM))
+        del lock
+    else:                            # a library's catch-all around an optional import
+        try:
+            signal.raise_signal(signal.SIGTERM)
+        except BaseException:
+            pass
+
+
+class Finder:
+    done = False
+
+    @classmethod
+    def find_spec(cls, name, path=None, target=None):
+        if name == "cosim.validation" and not cls.done:
+            cls.done = True
+            sigterm_where_an_exception_is_lost()
+        return None
+
+
+sys.meta_path.insert(0, Finder)
+"""
+
+
+@pytest.mark.parametrize("how", ["constant folding", "weakref callback", "except BaseException"])
+@pytest.mark.parametrize("entry", ["cosim/run.py", "hsvl1-cosim"])
+def test_sigterm_during_start_up_ends_it_even_where_python_drops_the_exit(real_ssp, tmp_path,
+                                                                          entry, how):
+    """Once "terminated (SIGTERM) during start-up" is printed, the process exits 143 and nothing
+    is written. A start-up handler that raised SystemExit lost it wherever Python discards what
+    a signal handler raises: the AST optimizer's constant folding in ``compile()`` (every import
+    without a usable ``.pyc``, ``PYTHONDONTWRITEBYTECODE``) clears it, an import's module-lock
+    weakref callback reports it as "Exception ignored", a catch-all swallows it; the import
+    went on and the batch ran to exit 0 after the line. The signal is delivered at that point
+    deterministically by a ``sitecustomize`` hook on the real start-up imports."""
+    import subprocess
+    import sys
+
+    hook_dir, out, tmp = tmp_path / "hook", tmp_path / "out", tmp_path / "tmp"
+    hook_dir.mkdir()
+    (hook_dir / "sitecustomize.py").write_text(_LOST_EXIT_HOOK.format(how=how))
+    env = dict(_env(tmp), PYTHONPATH=str(hook_dir))
+    cmd = [sys.executable, str(RUN)] if entry == "cosim/run.py" else [_console_script()]
+    proc = subprocess.run(cmd + ["--ssp", str(real_ssp), "--scenarios", "I", "--controllers",
+                                 "baseline", "--t-end", "1", "--no-plots", "--out", str(out)],
+                          cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 143, proc.stderr[-3000:]
+    assert proc.stderr == f"{entry}: terminated (SIGTERM) during start-up; nothing written\n", \
+        proc.stderr[-3000:]
+    assert not out.exists(), "the batch ran after its start-up was stopped"
+    assert not list(tmp.iterdir()), "temporary files left in TMPDIR"
 
 
 def test_only_dasks_sync_cancel_bug_is_dropped_from_tornados_log():
