@@ -1,9 +1,10 @@
 """The ``hsvl1-cosim`` console script (``[project.scripts]`` of ``pyproject.toml``).
 
 Like ``python cosim/run.py``, it installs the start-up handler of the stop signals
-(:func:`cosim.sigdefer.install_early`: one line, exit ``128 + signum``, nothing written) *before*
-it imports the master, so that Ctrl-C, SIGTERM or SIGHUP during the imports ends it quietly instead
-of with a traceback; then it runs :func:`cosim.run.console`.
+(:func:`cosim.sigdefer.install_early`: one line, then the process ends at once with
+``128 + signum``, nothing written) *before* it imports the master, so that Ctrl-C, SIGTERM or
+SIGHUP during the imports ends it quietly instead of with a traceback; then it runs
+:func:`cosim.run.console`, whose :func:`cosim.run.main` replaces that handler with the batch's.
 """
 
 from __future__ import annotations

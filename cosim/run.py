@@ -130,8 +130,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     every exit path) and writes through the output model of :mod:`cosim.output_dir`.
     """
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
-    install_interrupt_flag()
     try:
+        install_interrupt_flag()  # replaces the start-up handler: a signal from here on is caught
         with ScratchRoot():
             return _main(argv)
     except KeyboardInterrupt as exc:  # in a gap between the batch's own handlers

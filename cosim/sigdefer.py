@@ -9,7 +9,9 @@ released, the exit status is ``128 + signum`` (130, 143, 129) and one line names
   :data:`INTERRUPTED`, records the signal and raises :class:`BatchInterrupt`, a
   :class:`KeyboardInterrupt` that carries the signal number, so that every ``except
   KeyboardInterrupt`` path of the batch serves all three signals.
-- :func:`early_exit_handler` (``cosim/run.py`` before its imports): a quiet exit ``128 + signum``.
+- :func:`early_exit_handler` (``cosim/run.py`` and ``cosim/console.py`` before their imports):
+  one line, then the process ends at once with ``128 + signum`` (``os._exit``: an exception
+  raised from a signal handler can be lost during imports, see there).
 - :func:`terminal_signals_kept_from_children` (the local dask cluster): the processes started
   inside never receive the signals a terminal sends to its whole foreground process group
   (Ctrl-C, hang-up); the batch receives them and shuts its workers down itself.
@@ -21,6 +23,7 @@ released, the exit status is ``128 + signum`` (130, 143, 129) and one line names
 
 from __future__ import annotations
 
+import os
 import signal
 import sys
 import threading
@@ -136,12 +139,45 @@ def install_stop_handlers() -> None:
         _install(_handler)
 
 
+_EARLY_EXIT: list[int] = []  # the stop signal that ended the start-up, once it is acted upon
+
+
+def _write_stderr(text: str) -> None:
+    """``text`` straight to file descriptor 2 (a signal handler may have interrupted a write to
+    ``sys.stderr``, whose buffer does not allow a reentrant call)."""
+    try:
+        sys.stderr.flush()
+    except Exception:  # noqa: BLE001 - a closed or busy stream: the line below still goes out
+        pass
+    data = text.encode("utf-8", "replace")
+    try:
+        while data:
+            data = data[os.write(2, data):]
+    except OSError:
+        pass
+
+
 def early_exit_handler(prog: str) -> Callable[[int, FrameType | None], None]:
-    """A handler for the start-up of ``prog``, before the batch exists: one line, exit
-    ``128 + signum``. Install it with :func:`install_early`."""
+    """A handler for the start-up of ``prog``, before the batch exists: one line on stderr, then
+    the process ends with ``128 + signum``.
+
+    It ends the process itself (``os._exit``) rather than raising SystemExit: during the imports
+    Python drops what a signal handler raises in several places, and start-up then went on to
+    run the batch after the line had said "nothing written" (the AST optimizer's constant
+    folding in ``compile()``, run for every module imported without a ``.pyc``, clears the
+    exception; importlib drops each module lock through a weakref callback, whose exceptions are
+    only reported; C extensions turn it into an ImportError with a traceback). Nothing exists to
+    clean up yet: the imports write no file, the batch creates its temporary root and takes its
+    lock only after :func:`install_stop_handlers` replaced this handler. The stop signals are
+    blocked first and only the first one is reported, so a second signal while it exits prints
+    no second line and does not change the status.
+    """
     def _handler(signum: int, frame: FrameType | None) -> None:
-        sys.stderr.write(f"{prog}: {cause(signum)} during start-up; nothing written\n")
-        raise SystemExit(exit_status(signum))
+        signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
+        if not _EARLY_EXIT:
+            _EARLY_EXIT.append(int(signum))
+            _write_stderr(f"{prog}: {cause(signum)} during start-up; nothing written\n")
+        os._exit(exit_status(_EARLY_EXIT[0]))
 
     return _handler
 

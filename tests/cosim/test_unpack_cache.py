@@ -69,8 +69,9 @@ def test_a_changed_archive_gets_its_own_tree(tmp_path, cache):
     fallback, _ = _temp(tmp_path)
     a = _archive(tmp_path / "a.fmu", {"f": "one"})
     t1 = unpacked(a, "A-", Unpacker(a), fallback)
-    time.sleep(0.01)
     _archive(a, {"f": "two"})
+    st = a.stat()  # same size; a stamp of its own whatever the clock's granularity
+    os.utime(a, ns=(st.st_atime_ns, st.st_mtime_ns + 10**9))
     t2 = unpacked(a, "A-", Unpacker(a), fallback)
     assert t1 != t2 and (t2 / "f").read_text() == "two" and (t1 / "f").read_text() == "one"
 

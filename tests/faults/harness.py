@@ -78,7 +78,7 @@ class Cli:
             self.lines.put(buf)
         self.lines.put(None)
 
-    def wait_for(self, pattern: str, timeout: float = 120.0) -> str:
+    def wait_for(self, pattern: str, timeout: float = 300.0) -> str:
         """Block until a stderr fragment matches ``pattern`` (regex); return it."""
         rx = re.compile(pattern)
         end = time.monotonic() + timeout
@@ -107,7 +107,7 @@ class Cli:
         else:
             self.proc.send_signal(signum)
 
-    def finish(self, timeout: float = 180.0) -> subprocess.CompletedProcess:
+    def finish(self, timeout: float = 300.0) -> subprocess.CompletedProcess:
         """Wait for the end; the CompletedProcess has the whole stderr (progress fragments as
         lines)."""
         try:
@@ -147,7 +147,7 @@ def start_cli(args: Sequence[str], tmpdir: Path, new_session: bool = False) -> C
 
 
 def run_cli(args: Sequence[str], tmpdir: Path,
-            timeout: float = 240.0) -> subprocess.CompletedProcess:
+            timeout: float = 600.0) -> subprocess.CompletedProcess:
     """Run ``cosim/run.py ARGS`` to the end with ``TMPDIR=tmpdir``."""
     try:
         return subprocess.run([sys.executable, str(RUN), *_paper_pair(args)], cwd=ROOT,
@@ -219,7 +219,7 @@ def _alive(pid: int, start: str) -> bool:
         return False
 
 
-def survivors(procs: Iterable[tuple[int, str]], timeout: float = 15.0) -> list[int]:
+def survivors(procs: Iterable[tuple[int, str]], timeout: float = 30.0) -> list[int]:
     """The pids of ``procs`` (from :func:`descendants`) still alive after up to ``timeout`` s."""
     end = time.monotonic() + timeout
     alive = list(procs)

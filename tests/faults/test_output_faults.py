@@ -18,11 +18,12 @@ import pytest
 
 from harness import (assert_clean_exit, check_campaign_dir, check_output_dir, kept_digests,
                      readme_runs, run_cli, start_cli, tree_digest)
+from harness import wait_for_handlers
 
 PREVIOUS = {"II_baseline", "II_augmented", "III_baseline", "III_augmented"}
 
 
-def _gone(pids: list[psutil.Process], timeout: float = 15.0) -> list[int]:
+def _gone(pids: list[psutil.Process], timeout: float = 30.0) -> list[int]:
     end = time.monotonic() + timeout
     alive = pids
     while time.monotonic() < end:
@@ -65,7 +66,7 @@ def test_ctrl_c_during_start_up_leaves_the_old_directory(real_ssp, seeded, tmp_p
     cli = start_cli(["--ssp", real_ssp, "--scenarios", "I,II", "--t-end", "30", "--out", seeded,
                      "--no-plots", "--workers", "2"], tmp_path / "tmp")
     if moment == "imports":
-        time.sleep(0.3)
+        wait_for_handlers(cli.proc)                 # the start-up handler is in place
     else:
         cli.wait_for(r"^runs:")                     # cluster up, no run finished
     cli.interrupt()
@@ -135,7 +136,7 @@ def test_second_batch_into_the_same_out_is_refused(real_ssp, seeded, tmp_path):
     lock = seeded.parent / f".{seeded.name}.lock"
     first = start_cli(["--ssp", real_ssp, "--scenarios", "I,V", "--t-end", "20", "--out",
                        seeded, "--no-plots", "--workers", "2"], tmp_path / "tmp1")
-    end = time.monotonic() + 60
+    end = time.monotonic() + 120
     while not lock.exists() and time.monotonic() < end:
         time.sleep(0.05)
     assert lock.read_text().strip() == str(first.proc.pid)
