@@ -137,7 +137,9 @@ def test_second_batch_into_the_same_out_is_refused(real_ssp, seeded, tmp_path):
     first = start_cli(["--ssp", real_ssp, "--scenarios", "I,V", "--t-end", "20", "--out",
                        seeded, "--no-plots", "--workers", "2"], tmp_path / "tmp1")
     end = time.monotonic() + 120
-    while not lock.exists() and time.monotonic() < end:
+    while time.monotonic() < end:  # created, locked, then its holder's pid written
+        if lock.exists() and lock.read_text().strip() == str(first.proc.pid):
+            break
         time.sleep(0.05)
     assert lock.read_text().strip() == str(first.proc.pid)
     second = run_cli(["--ssp", real_ssp, "--scenarios", "III", "--t-end", "1", "--out", seeded,
