@@ -9,11 +9,13 @@ envelope at the recorded time, and classified by :func:`cosim.envelope.authority
 from __future__ import annotations
 
 import csv
+import io
 import math
 from pathlib import Path
 from typing import Callable, Sequence
 
 from cosim import api
+from cosim.archives import InputError, read_bounded
 from cosim.envelope.authority import AUTHORITY_LIMITED, Authority, classify
 from cosim.execution import execute
 from cosim.results_io import csv_text
@@ -34,16 +36,21 @@ def lost_rows(runs_csv: str | Path) -> list[dict[str, str]]:
         The file is missing or lacks the columns seed, scenario, controller, status, t_unstable.
     """
     path = Path(runs_csv)
-    if not path.is_file():
+    if not path.exists():
         raise ConfigError(f"--campaign {path}: no such file")
-    with path.open(newline="") as fh:
-        reader = csv.DictReader(fh)
-        need = {"seed", "scenario", "controller", "status", "t_unstable"}
-        missing = need - set(reader.fieldnames or ())
-        if missing:
-            raise ConfigError(f"--campaign {path}: not a runs.csv (missing column(s) "
-                              f"{', '.join(sorted(missing))})")
-        return [r for r in reader if r["status"] == "unstable"]
+    try:  # a regular file within the member limit (cosim/README.md, "Input limits")
+        text = read_bounded(path, label=f"--campaign {path}").decode("utf-8")
+    except InputError as exc:
+        raise ConfigError(str(exc)) from None
+    except UnicodeDecodeError:
+        raise ConfigError(f"--campaign {path}: not a runs.csv (not UTF-8 text)") from None
+    reader = csv.DictReader(io.StringIO(text, newline=""))
+    need = {"seed", "scenario", "controller", "status", "t_unstable"}
+    missing = need - set(reader.fieldnames or ())
+    if missing:
+        raise ConfigError(f"--campaign {path}: not a runs.csv (missing column(s) "
+                          f"{', '.join(sorted(missing))})")
+    return [r for r in reader if r["status"] == "unstable"]
 
 
 def rerun_and_classify(rows: Sequence[dict[str, str]], *, t_end: float, ssp: str | Path,

@@ -36,6 +36,7 @@ from typing import Sequence
 
 from cosim.cli_args import OneLineParser, UsageError, split_list
 from cosim import api, sigdefer
+from cosim.archives import InputError, read_bounded
 from cosim import validation as check
 from cosim.envelope.verdicts import AUTHORITY_LIMITED
 from cosim.envelope.campaign_authority import (authority_csv, lost_rows, rerun_and_classify,
@@ -313,7 +314,17 @@ def _campaign_setup(runs_csv: str) -> dict[str, object]:
 
     rows = lost_rows(runs_csv)
     meta = Path(runs_csv).with_name("campaign.json")
-    opts = json.loads(meta.read_text()).get("options", {}) if meta.is_file() else {}
+    opts: dict[str, object] = {}
+    if meta.exists():
+        try:  # bounded like every input (cosim/README.md, "Input limits")
+            opts = json.loads(read_bounded(meta, label=str(meta))).get("options", {})
+        except InputError as exc:
+            raise ConfigError(str(exc)) from None
+        except (ValueError, AttributeError):  # not JSON, or not an object
+            raise ConfigError(f"{meta}: not a campaign.json (no JSON object with 'options'; "
+                              f"the metadata of --campaign {runs_csv})") from None
+        if not isinstance(opts, dict):
+            raise ConfigError(f"{meta}: not a campaign.json ('options' is not an object)")
     ssp = Path(str(opts.get("ssp", api.DEFAULT_SSP)))
     if not ssp.is_absolute() and not ssp.exists():
         ssp = api.REPO_ROOT / ssp

@@ -358,3 +358,34 @@ def test_a_full_disk_while_unpacking_is_reported_as_a_full_disk(tmp_path: Path):
                              tmpdir=tmpdir)
     assert "corrupt" not in line
     assert list(cache.iterdir()) == []            # the tmpfs is gone with its namespace
+
+
+# -- a campaign given to --envelope is an input too ------------------------------------------------
+
+def test_the_envelope_refuses_a_fifo_as_its_campaign(tmp_path: Path):
+    """``--campaign runs.csv`` is read like every input: a FIFO is refused unread (it would
+    block the open forever)."""
+    m = run_measured(["--envelope", "--campaign", _fifo(tmp_path), "--out", tmp_path / "o"],
+                     tmp_path, timeout=60)
+    assert_refused(m, ["--campaign", "is a FIFO", "not a regular file"], tmp_path)
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("meta, words", [
+    ("{not json", ["campaign.json", "not a campaign.json"]),
+    ('["a list"]', ["campaign.json", "not a campaign.json"]),
+    ('{"options": 3}', ["campaign.json", "'options' is not an object"]),
+], ids=["not-json", "not-an-object", "options-not-an-object"])
+def test_the_envelope_refuses_a_damaged_campaign_json(tmp_path: Path, meta: str,
+                                                      words: list[str]):
+    """The metadata beside ``runs.csv`` names the system and horizon of the re-runs: a damaged
+    one is one line (exit 2), not a traceback."""
+    camp = tmp_path / "camp"
+    camp.mkdir()
+    (camp / "runs.csv").write_text("seed,scenario,controller,status,t_unstable\n"
+                                   "1,VI,augmented,unstable,250.0\n")
+    (camp / "campaign.json").write_text(meta)
+    m = run_measured(["--envelope", "--campaign", camp / "runs.csv", "--out", tmp_path / "o"],
+                     tmp_path, timeout=120)
+    assert_refused(m, words, tmp_path)
+    assert not (tmp_path / "o").exists()
