@@ -28,7 +28,13 @@ only while its content still matches the archive:
 * when a new tree is made, trees not used for :data:`MAX_AGE_DAYS` days, and all but the
   :data:`MAX_TREES` most recently used, are removed (a rebuild leaves its predecessors behind),
   and so are unpacking directories (``.unpacking-<pid>-*``) whose process is gone or that are
-  older than a day.
+  older than a day;
+* a tree in use is never removed: a process that uses a tree holds a shared ``flock`` on its
+  stamp for as long as it lives (its forked children inherit it), and a tree is removed (pruned,
+  or replaced when stale) only under an exclusive ``flock`` taken without waiting, by renaming it
+  aside first; a process that finds the stamp renamed away after its lock was granted unpacks
+  afresh. (Without this, a batch that made many new trees, e.g. a test suite building SSP
+  variants, removed the tree another process was reading: ``contains no SystemStructure.ssd``.)
 
 The cache directory is ``$HSVL1_UNPACK_CACHE`` if set, else ``$XDG_CACHE_HOME/hsvl1-cosim/unpacked``
 (default ``~/.cache/hsvl1-cosim/unpacked``). ``HSVL1_UNPACK_CACHE=off`` (or a directory that cannot
@@ -38,6 +44,7 @@ be created or written) gives the old behaviour: a temporary directory removed at
 from __future__ import annotations
 
 import errno
+import fcntl
 import hashlib
 import json
 import os
@@ -165,6 +172,66 @@ def _remove_abandoned_work(entries: list[Path]) -> None:
         shutil.rmtree(p, ignore_errors=True)
 
 
+#: The shared locks this process holds on the trees it uses, by tree (kept open until exit).
+_HELD: dict[Path, int] = {}
+
+
+def _hold(tree: Path) -> bool:
+    """Take (once per process) a shared ``flock`` on ``tree``'s stamp, which keeps the tree from
+    being removed while this process and its children live; ``False`` if the tree has no stamp or
+    was renamed away (removed) before the lock was granted."""
+    if tree in _HELD:
+        return True
+    try:
+        fd = os.open(tree / STAMP, os.O_RDONLY | os.O_CLOEXEC)
+    except OSError:
+        return False
+    try:
+        fcntl.flock(fd, fcntl.LOCK_SH)  # waits only while a remover renames the tree aside
+        if os.stat(tree / STAMP).st_ino != os.fstat(fd).st_ino:
+            raise FileNotFoundError(tree)
+    except OSError:
+        os.close(fd)
+        return False
+    _HELD[tree] = fd
+    return True
+
+
+def _release(tree: Path) -> None:
+    """Drop this process's shared lock on ``tree`` (:func:`_hold`)."""
+    fd = _HELD.pop(tree, None)
+    if fd is not None:
+        os.close(fd)
+
+
+def _evict(tree: Path) -> bool:
+    """Remove ``tree`` unless a process uses it (holds its shared lock, :func:`_hold`): rename
+    it aside under an exclusive lock taken without waiting, then delete it. ``False`` if in use.
+    A tree without a stamp (half made by hand, or damaged) is removed as it is."""
+    aside = tree.with_name(f"{_work_prefix()}removing-{tree.name}")
+    try:
+        fd = os.open(tree / STAMP, os.O_RDONLY | os.O_CLOEXEC)
+    except FileNotFoundError:
+        fd = None
+    except OSError:
+        return False
+    try:
+        if fd is not None:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                return False
+        try:
+            os.rename(tree, aside)
+        except OSError:
+            return False
+    finally:
+        if fd is not None:
+            os.close(fd)
+    shutil.rmtree(aside, ignore_errors=True)
+    return True
+
+
 def _prune(root: Path, keep: Path) -> None:
     """Remove the trees of ``root`` unused for :data:`MAX_AGE_DAYS` days and all but the
     :data:`MAX_TREES` most recently used (``keep`` always stays), and abandoned unpacking
@@ -184,8 +251,8 @@ def _prune(root: Path, keep: Path) -> None:
             continue  # being made by another process, or not ours
     used.sort(reverse=True)
     for rank, (mtime, tree) in enumerate(used, start=1):
-        if mtime < limit or rank >= MAX_TREES:
-            shutil.rmtree(tree, ignore_errors=True)
+        if (mtime < limit or rank >= MAX_TREES) and tree not in _HELD:
+            _evict(tree)
 
 
 def unpacked(archive: Path, prefix: str, fallback: Callable[[], Path],
@@ -228,19 +295,23 @@ def unpacked(archive: Path, prefix: str, fallback: Callable[[], Path],
         try:
             root.mkdir(parents=True, exist_ok=True)
             tree = root / f"{prefix}{fingerprint(arc)[:32]}"
-            if verified(tree, arc):
-                os.utime(tree / STAMP)
-                return tree
+            if _hold(tree):
+                if verified(tree, arc):
+                    os.utime(tree / STAMP)
+                    return tree
+                _release(tree)  # stale: replaced below
             work = Path(tempfile.mkdtemp(prefix=_work_prefix(), dir=root))
         except OSError:
             return _unpack_into(fallback(), arc)
         try:
             arc.extract(work)
             _stamp(work, arc)
-            _install(work, tree, arc)
+            tree = _install(work, tree, arc)
         except BaseException:
             shutil.rmtree(work, ignore_errors=True)
             raise
+        if not _hold(tree):  # removed by another process in the instant since it was installed
+            return _unpack_into(fallback(), arc)
     _prune(root, tree)
     return tree
 
@@ -252,14 +323,16 @@ def _stamp(work: Path, arc: Archive) -> None:
         raise write_error(exc, arc.where, work / STAMP) from None
 
 
-def _install(work: Path, tree: Path, arc: Archive) -> None:
+def _install(work: Path, tree: Path, arc: Archive) -> Path:
     """Rename the complete ``work`` to ``tree``, unless another process installed a verified
-    ``tree`` meanwhile (then ``work`` goes); a stale ``tree`` is replaced."""
+    ``tree`` meanwhile (then ``work`` goes); a stale ``tree`` is replaced, or, while another
+    process still uses it, kept and ``work`` installed beside it. Returns the installed tree."""
     if tree.exists():  # a stale tree, or one another process just finished
         if verified(tree, arc):
             shutil.rmtree(work, ignore_errors=True)
-            return
-        shutil.rmtree(tree, ignore_errors=True)
+            return tree
+        if not _evict(tree):  # stale but in use by another process: ours goes beside it
+            tree = tree.with_name(f"{tree.name}-{os.getpid()}")
     try:
         os.rename(work, tree)
     except OSError as exc:
@@ -268,6 +341,7 @@ def _install(work: Path, tree: Path, arc: Archive) -> None:
                 raise write_error(exc, arc.where, tree) from None
             raise
         shutil.rmtree(work, ignore_errors=True)
+    return tree
 
 
 def _unpack_into(directory: Path, arc: Archive) -> Path:

@@ -6,6 +6,7 @@ old temporary behaviour when the cache is off or cannot be written."""
 from __future__ import annotations
 
 import errno
+import fcntl
 import json
 import os
 import tempfile
@@ -45,7 +46,23 @@ def extractions(monkeypatch) -> list[Path]:
 def cache(tmp_path, monkeypatch) -> Path:
     root = tmp_path / "cache"
     monkeypatch.setenv(unpack_cache.ENV, str(root))
-    return root
+    yield root
+    for tree in list(unpack_cache._HELD):  # this test's trees: as if its process had ended
+        unpack_cache._release(tree)
+
+
+def _ended(tree: Path) -> Path:
+    """``tree`` as a process that used it and has ended leaves it: no lock held on it."""
+    unpack_cache._release(tree)
+    return tree
+
+
+def _held_elsewhere(tree: Path) -> int:
+    """A shared lock on ``tree`` as another process using it holds one (another open file
+    description: ``flock`` locks conflict between descriptions, even within one process)."""
+    fd = os.open(tree / STAMP, os.O_RDONLY)
+    fcntl.flock(fd, fcntl.LOCK_SH)
+    return fd
 
 
 def _temp(tmp_path: Path):
@@ -262,8 +279,8 @@ def test_unused_trees_are_pruned_when_a_new_one_is_made(tmp_path, cache):
     fallback, _ = _temp(tmp_path)
     old = _archive(tmp_path / "old.fmu", {"f": "old"})
     kept = _archive(tmp_path / "kept.fmu", {"f": "kept"})
-    t_old = unpacked(old, "O-", fallback)
-    t_kept = unpacked(kept, "K-", fallback)
+    t_old = _ended(unpacked(old, "O-", fallback))
+    t_kept = _ended(unpacked(kept, "K-", fallback))
     stale = time.time() - (unpack_cache.MAX_AGE_DAYS + 1) * 86400.0
     os.utime(t_old / STAMP, (stale, stale))
     new = _archive(tmp_path / "new.fmu", {"f": "new"})
@@ -299,10 +316,65 @@ def test_only_the_most_recently_used_trees_are_kept(tmp_path, cache, monkeypatch
     trees = []
     for i in range(5):
         a = _archive(tmp_path / f"a{i}.fmu", {"f": str(i)})
-        trees.append(unpacked(a, f"T{i}-", fallback))
+        trees.append(_ended(unpacked(a, f"T{i}-", fallback)))
         t = time.time() - 100.0 + i
         os.utime(trees[-1] / STAMP, (t, t))
     assert [t.exists() for t in trees] == [False, False, True, True, True]
+
+
+def test_a_tree_in_use_is_never_pruned(tmp_path, cache, monkeypatch):
+    """Many new trees (a test suite building SSP variants) used to prune the tree another
+    process was reading (``contains no SystemStructure.ssd``): a tree whose lock is held, by
+    another process or by this one, stays; once released it is pruned like any other."""
+    monkeypatch.setattr(unpack_cache, "MAX_TREES", 2)
+    fallback, _ = _temp(tmp_path)
+    mine = unpacked(_archive(tmp_path / "mine.fmu", {"f": "m"}), "M-", fallback)
+    theirs = _ended(unpacked(_archive(tmp_path / "theirs.fmu", {"f": "t"}), "T-", fallback))
+    fd = _held_elsewhere(theirs)
+    old = time.time() - (unpack_cache.MAX_AGE_DAYS + 1) * 86400.0
+    for tree in (mine, theirs):
+        os.utime(tree / STAMP, (old, old))
+    for i in range(4):
+        _ended(unpacked(_archive(tmp_path / f"n{i}.fmu", {"f": str(i)}), f"N{i}-", fallback))
+    assert mine.exists() and (mine / "f").read_text() == "m"
+    assert theirs.exists() and (theirs / "f").read_text() == "t"
+    os.close(fd)
+    _ended(mine)
+    unpacked(_archive(tmp_path / "last.fmu", {"f": "l"}), "L-", fallback)
+    assert not mine.exists() and not theirs.exists()
+
+
+def test_a_stale_tree_in_use_elsewhere_is_kept_and_a_fresh_one_made_beside_it(tmp_path, cache):
+    a = _archive(tmp_path / "a.fmu", {"f": "one"})
+    fallback, _ = _temp(tmp_path)
+    tree = _ended(unpacked(a, "A-", fallback))
+    fd = _held_elsewhere(tree)
+    (tree / "f").write_text("two")  # same size: stale
+    fresh = unpacked(a, "A-", fallback)
+    assert fresh != tree and (fresh / "f").read_text() == "one"
+    assert (tree / "f").read_text() == "two"  # the other process's files are untouched
+    os.close(fd)
+
+
+def test_a_tree_removed_while_its_lock_was_awaited_is_unpacked_afresh(tmp_path, cache,
+                                                                     monkeypatch, extractions):
+    """A remover renames the tree aside under its exclusive lock: a process granted its shared
+    lock afterwards finds the stamp gone from the tree's name and unpacks again."""
+    a = _archive(tmp_path / "a.fmu", {"f": "one"})
+    fallback, _ = _temp(tmp_path)
+    tree = _ended(unpacked(a, "A-", fallback))
+    real_flock = fcntl.flock
+    removals = []
+
+    def removed_meanwhile(fd: int, op: int) -> None:
+        if op == fcntl.LOCK_SH and not removals:  # the first wait only
+            removals.append(unpack_cache._evict(tree))
+        real_flock(fd, op)
+
+    monkeypatch.setattr(unpack_cache.fcntl, "flock", removed_meanwhile)
+    again = unpacked(a, "A-", fallback)
+    assert removals == [True]
+    assert (again / "f").read_text() == "one" and len(extractions) == 2
 
 
 def test_a_damaged_copy_of_a_cached_archive_is_not_served_the_good_tree(tmp_path, cache):
