@@ -82,3 +82,77 @@ def test_markdown_tables_beside_the_paper():
     assert "unstable at t = 212.34 s" in md
     assert "| V | V [ft/s] |" in md and "gamma [deg]" in md
     assert "0.126" in md and "0.0844" in md
+
+
+@pytest.mark.parametrize("where", [0, 1, 500, -2, -1])
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_linf_finds_the_largest_error_wherever_it_is(where, sign):
+    """The largest |e| on the first, an interior or the last sample (an unstable run's largest
+    error is usually its last logged sample), of either sign."""
+    t = np.arange(0, 1001) * 0.01
+    e = 0.1 * np.sin(t)
+    e[where] = sign * 7.25
+    assert e_linf(e) == 7.25
+
+
+@pytest.mark.parametrize("where,weight", [(0, 0.5), (-1, 0.5), (1, 1.0), (-2, 1.0), (400, 1.0)])
+def test_l2_of_a_single_spike_is_its_trapezoid_share(where, weight):
+    """A lone error sample A: the trapezoidal rule gives A^2 h/2 at either end of the run, A^2 h
+    inside, so the first and the last interval both count, each once."""
+    h = 0.01
+    t = np.arange(0, 1001) * h
+    e = np.zeros_like(t)
+    e[where] = 3.0
+    assert e_l2(t, e) == pytest.approx(3.0 * math.sqrt(weight * h), rel=1e-12)
+
+
+def test_l2_uses_the_actual_sample_spacing():
+    """Uneven samples (a run cut short): each interval weighs its own length."""
+    t = np.array([0.0, 0.01, 0.03, 0.06, 0.1])
+    e = np.array([1.0, 2.0, -1.0, 3.0, -2.0])
+    expected = sum(0.5 * (e[i] ** 2 + e[i + 1] ** 2) * (t[i + 1] - t[i]) for i in range(4))
+    assert e_l2(t, e) == pytest.approx(math.sqrt(expected), rel=1e-14)
+
+
+def test_degenerate_series():
+    assert math.isnan(e_linf(np.array([])))
+    assert math.isnan(e_linf(np.array([np.nan, np.nan])))
+    assert e_l2(np.array([0.0]), np.array([5.0])) == 0.0
+    assert math.isnan(e_l2(np.array([0.0, 1.0]), np.array([np.nan, np.nan])))
+    # NaN samples are dropped, the finite ones on either side still span their interval
+    assert e_l2(np.array([0.0, 1.0, 2.0]), np.array([2.0, np.nan, 2.0])) == \
+        pytest.approx(2.0 * math.sqrt(2.0), rel=1e-14)
+
+
+def test_run_metrics_of_an_unstable_run_count_its_last_sample():
+    """The error grows to its largest at the last logged sample (the stop): E_Linf is that
+    sample's error, in both variables, with the units of eq. 28 (ft/s, deg)."""
+    t = np.arange(0, 501) * 0.01
+    dV = 0.5 * np.sin(t)
+    dV[-1] = 40.0
+    dg = np.radians(0.01) * np.cos(t)
+    dg[-1] = -np.radians(3.0)
+    names = ("V", "V_ref", "gamma", "gamma_ref")
+    data = np.column_stack([7700.0 + dV, np.full_like(t, 7700.0), dg, np.zeros_like(t)])
+    res = RunResult(RunSpec(ssp="x.ssp", scenario="V", controller="baseline"), "unstable", 5.0,
+                    "", t, names, data)
+    rows = {(r.variable, r.metric): r for r in run_metrics(res)}
+    assert rows[("V", "Linf")].value == pytest.approx(40.0, rel=1e-12)
+    assert rows[("gamma", "Linf")].value == pytest.approx(3.0, rel=1e-12)
+    l2 = e_l2(t, dV)
+    assert rows[("V", "L2")].value == pytest.approx(l2, rel=1e-9)
+    assert l2 > 40.0 * math.sqrt(0.005)
+    assert all(r.status == "unstable" and r.t_unstable == 5.0 for r in rows.values())
+
+
+def test_reduce_result_keeps_the_metrics_and_drops_the_series():
+    from cosim.metrics import reduce_result
+
+    r = _result()
+    reduced = reduce_result(r)
+    assert reduced.info["metrics"] == {f"{row.variable}_{row.metric}": row.value
+                                       for row in run_metrics(r)}
+    assert reduced.data.shape[0] == 0
+    failed = _result()
+    failed.status = "error"
+    assert all(math.isnan(v) for v in reduce_result(failed).info["metrics"].values())
