@@ -1,4 +1,8 @@
-"""The compiled vehicle kernel is the pure-Python reference, bit for bit (issue 6)."""
+"""The compiled vehicle kernel is the pure-Python reference, bit for bit (issue 6).
+
+Under ``HSVL1_PURE_PYTHON=1`` (the reference selected for the whole process) the kernel is still
+compared with the reference: the tests call it directly rather than through :func:`rk4_hold`.
+"""
 
 from __future__ import annotations
 
@@ -18,6 +22,14 @@ P = VehicleParameters.nominal()
 CC = CruiseCondition()
 
 compiled = pytest.importorskip("hsvl1._rk4_kernel", reason="compiled kernel not built")
+#: ``HSVL1_PURE_PYTHON=1``: the process runs the reference (hsvl1.model._FORCE_PYTHON).
+PURE = model._FORCE_PYTHON
+
+
+def kernel_processes(processes: ScenarioProcesses):
+    """The compiled twin of ``processes.apply``, built directly (``model.compiled_processes``
+    gives None when the process runs the reference)."""
+    return compiled.Processes(processes, P)
 
 
 @pytest.fixture(scope="module")
@@ -43,14 +55,16 @@ def outcome(fn, *args):
 
 def test_the_build_compiles_the_kernel_and_rk4_hold_uses_it(monkeypatch):
     """``make`` builds the extension in place; a build that silently lost it would run ~8x
-    slower (results/performance.md), so its absence is a failure here, not a skip."""
-    assert model.KERNEL == "compiled"
+    slower (results/performance.md), so its absence is a failure here, not a skip. With
+    ``HSVL1_PURE_PYTHON=1`` the built kernel is left unused: :func:`rk4_hold` runs the
+    reference."""
+    assert model.KERNEL == ("python" if PURE else "compiled")
     calls = []
     monkeypatch.setattr(model, "_compiled_rk4_hold",
                         lambda *a: calls.append(a) or compiled.rk4_hold(*a))
     model.rk4_hold(list(solve_trim(CC.V_init, CC.h_init, CC.gamma_init, P).state), 0.3, 0.2,
                    Coefficients(P), 0.0, 0.01, 2)
-    assert len(calls) == 1
+    assert len(calls) == (0 if PURE else 1)
 
 
 @pytest.mark.parametrize("time_varying", [False, True])
@@ -135,8 +149,7 @@ def test_compiled_processes_equal_the_python_callback(trim, case, substeps):
     rng = np.random.default_rng(100 + substeps)
     settings = ScenarioSettings(seed=int(rng.integers(0, 1000)), **SETTINGS[case])
     ref_proc, new_proc = ScenarioProcesses(settings), ScenarioProcesses(settings)
-    kp = model.compiled_processes(new_proc, P)
-    assert kp is not None
+    kp = kernel_processes(new_proc)
     for trial in range(150):
         spread = 10.0 ** rng.uniform(-4, -1)
         x = [v * (1.0 + spread * rng.standard_normal()) for v in trim.state]
@@ -157,7 +170,7 @@ def test_compiled_processes_equal_the_python_callback(trim, case, substeps):
 def test_compiled_processes_raise_like_the_reference(trim):
     """A non-finite stage time fails as ``aero_factors`` does (ValueError / OverflowError)."""
     settings = ScenarioSettings(aero_uncertainty=True, seed=3)
-    kp = model.compiled_processes(ScenarioProcesses(settings), P)
+    kp = kernel_processes(ScenarioProcesses(settings))
     ref_proc = ScenarioProcesses(settings)
     for t, h in ((math.nan, 0.01), (math.inf, 0.01), (0.0, math.inf)):
         ref = outcome(rk4_hold_python, list(trim.state), trim.Phi, trim.delta_e, Coefficients(P),
@@ -171,6 +184,8 @@ def test_compiled_processes_raise_like_the_reference(trim):
 
 
 def test_compiled_processes_only_when_time_varying_and_compiled(monkeypatch):
+    timed = ScenarioProcesses(ScenarioSettings(aero_uncertainty=True))
+    assert (model.compiled_processes(timed, P) is None) == PURE
     assert model.compiled_processes(ScenarioProcesses(ScenarioSettings()), P) is None
     assert model.compiled_processes(ScenarioProcesses(ScenarioSettings(
         input_disturbance=True, reduced_control=True)), P) is None
@@ -189,6 +204,9 @@ def test_vehicle_block_with_compiled_processes_is_the_callback_path(case):
     params = {k: (1.0 if v is True else v) for k, v in SETTINGS[case].items()}
     params["seed"] = 5
     fast, slow = Vehicle(params), Vehicle(params)
+    if PURE:                       # the vehicle runs the reference: give it the kernel's twin
+        assert fast._kernel_processes is None
+        fast._kernel_processes = kernel_processes(fast.processes)
     assert fast._kernel_processes is not None
     slow._kernel_processes = None
     for v in (fast, slow):

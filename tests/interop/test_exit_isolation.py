@@ -96,11 +96,13 @@ def test_six_units_one_after_another_keep_their_own_code(built):
     assert res["deviation"] == {m: 0.0 for m in MODELS}, res["deviation"]
     stamps = json.loads((ROOT / "build" / "fmu_stamps.json").read_text())
     vehicle_pkg = stamps["HypersonicVehicle"]["package"]
-    assert res["kernels"][f"{vehicle_pkg}.model"] == "compiled", res["kernels"]
+    # HSVL1_PURE_PYTHON=1 (inherited by the host) selects the reference in every copy of the core
+    kernel = "python" if os.environ.get("HSVL1_PURE_PYTHON", "") not in ("", "0") else "compiled"
+    assert res["kernels"][f"{vehicle_pkg}.model"] == kernel, res["kernels"]
     assert f"{vehicle_pkg}._rk4_kernel" in res["kernel_modules"]
     installed = ROOT / "components" / "hsvl1"
     assert Path(res["hsvl1_file"]).parent == installed
-    assert res["hsvl1_kernel"] == "compiled"
+    assert res["hsvl1_kernel"] == kernel
     assert Path(res["hsvl1_kernel_file"]).parent == installed, res["hsvl1_kernel_file"]
     packages = {stamps[m]["package"] for m in MODELS}  # (the build may hold more units)
     assert len(packages) == len(MODELS) and not any(p == "hsvl1" for p in packages)
