@@ -4,7 +4,7 @@ VENV        := .venv
 PY          := $(VENV)/bin/python
 VENV_STAMP  := $(VENV)/.installed-stamp
 
-.PHONY: venv fmus run test bench clean
+.PHONY: venv fmus run test bench mutation clean
 
 venv: $(VENV_STAMP)
 
@@ -33,6 +33,17 @@ test: fmus
 
 bench: fmus
 	$(PY) benchmarks/run_benchmarks.py
+
+# Mutation testing, slow and by hand (not part of `make test`): mutmut 2 (the `mutation` extra)
+# changes the vehicle, the scenario processes and the metrics IN PLACE, one mutant at a time (leave
+# the tree alone meanwhile), and runs the tests that cover each (tests/mutation/mutmut_config.py);
+# then lists the survivors (`.venv/bin/mutmut show ID` shows one). About an hour on 2 cores.
+mutation: fmus
+	$(PY) -m pip install -e ".[mutation]"
+	-PYTHONPATH=tests/mutation $(VENV)/bin/mutmut run --simple-output --tests-dir tests \
+	  --paths-to-mutate "$$($(PY) tests/mutation/mutmut_config.py modules)" \
+	  --runner "$$($(PY) tests/mutation/mutmut_config.py)"
+	PYTHONPATH=tests/mutation $(VENV)/bin/mutmut results
 
 clean:
 	rm -rf build .pytest_cache .hypothesis
