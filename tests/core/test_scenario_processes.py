@@ -114,3 +114,32 @@ def test_state_round_trip():
 def test_invalid_settings_named(name, value):
     with pytest.raises(ValueError, match=name):
         ScenarioProcesses(ScenarioSettings(**{name: value}))
+
+
+def test_seeded_draws_are_pinned():
+    """The random streams the scenario results depend on (II, III, IV, VI), pinned for seed 0:
+    a change of the generator, the stream split, the draw shapes or the scaling shows here
+    (the statistical tests above would not see a reordering or a re-drawing)."""
+    p = ScenarioProcesses(ScenarioSettings(aero_uncertainty=True, input_disturbance=True,
+                                           parametric_variation=True, seed=0))
+    expected_d = {0: (0.01610178944748471, -0.0022247819225542386),
+                  1: (-0.06, 0.001086502006714927),                  # clipped at 3 sigma
+                  2: (0.02587268613545812, -0.00040485898134698595),
+                  1000: (0.020049526344496044, -0.0011615241651072004)}
+    for k, d in expected_d.items():
+        assert p.disturbances(k) == pytest.approx(d, rel=1e-14, abs=1e-17), k
+    expected_a = {0.0: (1.1443690954698125, 0.9104054023614259, 1.0735955670177038,
+                        1.0005877040405093, 1.0853381789726193),
+                  2.5: (0.9596188765805617, 1.0554912823706857, 0.9587448963136328,
+                        1.0042348326994508, 1.0374508230301438)}
+    for t, a in expected_a.items():
+        assert p.aero_factors(t) == pytest.approx(a, rel=1e-14), t
+    assert p.geometry_factors == pytest.approx(
+        (1.0628066002518402, 0.9534338319694559, 1.1059003824014302), rel=1e-14)
+
+
+def test_disturbances_have_zero_mean_and_independent_channels():
+    p = ScenarioProcesses(ScenarioSettings(input_disturbance=True, seed=12))
+    d = np.array([p.disturbances(k) for k in range(30000)])
+    assert abs(d[:, 0].mean()) < 0.03 * 0.02 and abs(d[:, 1].mean()) < 0.03 * d[:, 1].std()
+    assert abs(float(np.corrcoef(d[:, 0], d[:, 1])[0, 1])) < 0.03

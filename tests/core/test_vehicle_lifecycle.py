@@ -137,3 +137,28 @@ def test_substeps_are_the_rk4_substeps(substeps):
     v.do_step(0.0, H, u)
     expected = model.rk4_hold(x0, u[0], u[1], Coefficients(v.nominal), 0.0, H, substeps)
     assert v.state == expected
+
+
+def test_state_restored_into_a_fresh_vehicle():
+    """get_state of a stepped vehicle into a new instance (an FMU restored in another process):
+    trim, outputs, time and counter come back, and the runs continue identically."""
+    import json
+
+    a = Vehicle(ALL_ON)
+    a.initialize([])
+    u = [a.trim.Phi, a.trim.delta_e]
+    for k in range(30):
+        a.do_step(k * H, H, u)
+    b = Vehicle(ALL_ON)
+    b.set_state(json.loads(json.dumps(a.get_state())))
+    assert b.trim == a.trim and b.calculated() == a.calculated()
+    assert b.outputs() == a.outputs() and b.time == a.time
+    assert b.get_state() == a.get_state()
+    for k in range(30, 60):
+        a.do_step(k * H, H, u)
+        b.do_step(k * H, H, u)
+    assert b.outputs() == a.outputs()
+    fresh = Vehicle()
+    untrimmed = Vehicle()
+    untrimmed.set_state(json.loads(json.dumps(fresh.get_state())))
+    assert untrimmed.trim is None and untrimmed.calculated() == fresh.calculated()

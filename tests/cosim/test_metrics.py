@@ -156,3 +156,43 @@ def test_reduce_result_keeps_the_metrics_and_drops_the_series():
     failed = _result()
     failed.status = "error"
     assert all(math.isnan(v) for v in reduce_result(failed).info["metrics"].values())
+
+
+def _short(n_rows: int, status: str = "ok") -> RunResult:
+    t = np.arange(n_rows) * 0.01
+    data = np.column_stack([7700.0 + 2.0 + 0.0 * t, np.full_like(t, 7700.0),
+                            np.full_like(t, np.radians(0.5)), np.zeros_like(t)])
+    return RunResult(RunSpec(ssp="x.ssp", scenario="I", controller="baseline"), status, None, "",
+                     t, ("V", "V_ref", "gamma", "gamma_ref"), data.reshape(n_rows, 4))
+
+
+def test_a_run_with_no_sample_has_no_metric_rows_and_one_sample_has_them():
+    assert run_metrics(_short(0)) == []
+    rows = {(r.variable, r.metric): r.value for r in run_metrics(_short(1))}
+    assert rows == {("V", "Linf"): 2.0, ("V", "L2"): 0.0,
+                    ("gamma", "Linf"): pytest.approx(0.5, rel=1e-12), ("gamma", "L2"): 0.0}
+
+
+def test_reduce_result_keeps_the_first_20_unit_messages():
+    from cosim.metrics import reduce_result
+
+    r = _short(3)
+    r.fmu_messages = [f"message {i}" for i in range(30)]
+    assert reduce_result(r).fmu_messages == r.fmu_messages[:20]
+
+
+def test_metrics_csv_rows_in_table_order():
+    """Scenarios in the paper's order (others after), baseline first, then the other controllers
+    by name; V before gamma; E_Linf before E_L2."""
+    rows = []
+    for scen, ctrl in (("VI", "augmented"), ("A", "baseline"), ("II", "augmented-sat"),
+                       ("II", "baseline"), ("II", "augmented")):
+        r = _result(scenario=scen, controller=ctrl)
+        rows += run_metrics(r)[::-1]
+    table = list(csv.DictReader(io.StringIO(metrics_csv(rows))))
+    order = [(r["scenario"], r["controller"], r["variable"], r["metric"]) for r in table]
+    runs = [(s, c) for s, c, _, _ in order[::4]]
+    assert runs == [("II", "baseline"), ("II", "augmented"), ("II", "augmented-sat"),
+                    ("VI", "augmented"), ("A", "baseline")]
+    assert [(v, m) for _, _, v, m in order[:4]] == [("V", "Linf"), ("V", "L2"),
+                                                    ("gamma", "Linf"), ("gamma", "L2")]

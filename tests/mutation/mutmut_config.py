@@ -36,7 +36,8 @@ NOT_MUTATED: dict[str, frozenset[str]] = {
     "cosim/metrics.py": frozenset({"metrics_markdown", "_fmt", "_paper"}),
 }
 
-_VEHICLE = ("tests/core/test_actuator_path.py", "tests/core/test_vehicle_block.py",
+_VEHICLE = ("tests/core/test_actuator_path.py", "tests/core/test_vehicle_lifecycle.py",
+            "tests/core/test_vehicle_block.py",
             "tests/core/test_trim_equilibrium.py", "tests/core/test_vehicle_model.py",
             "tests/core/test_start_and_state_refusals.py")
 #: Tests run against a mutant of each module, cheapest first (``-x`` stops at the first failure).
