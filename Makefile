@@ -37,7 +37,7 @@ bench: fmus
 # Mutation testing, slow and by hand (not part of `make test`): mutmut 2 (the `mutation` extra)
 # changes the vehicle, the scenario processes and the metrics IN PLACE, one mutant at a time (leave
 # the tree alone meanwhile), and runs the tests that cover each (tests/mutation/mutmut_config.py);
-# then lists the survivors (`.venv/bin/mutmut show ID` shows one). About an hour on 2 cores.
+# then lists the survivors (`.venv/bin/mutmut show ID` shows one). About 20-30 minutes.
 mutation: fmus
 	$(PY) -m pip install -e ".[mutation]"
 	-PYTHONPATH=tests/mutation $(VENV)/bin/mutmut run --simple-output --tests-dir tests \

@@ -13,6 +13,15 @@ this module (``PYTHONPATH=tests/mutation``) and calls :func:`pre_mutation` befor
 * the test command is the selection in :data:`SELECTIONS` for the mutated file (the files that
   exist: the same hooks serve an older checkout), stopped at the first failure, without the
   hypothesis plugin (about 1.5 s of start-up per mutant, no test here uses it).
+
+Last run (258 mutants run, 525 skipped; about 20 minutes on a loaded 2-core machine): 251 killed,
+7 survived, all equivalent: the sample-array cache of ``_LazyNormalSequence`` (4: its start
+shape, the staleness test, ``reshape(-2, ...)``), an annotation (``TrimPoint & None``, not
+evaluated), the diagnostic factors read from the Python processes instead of their compiled twin
+(the same values), and the sort rank of an unknown scenario (99 or 100). Before the tests of the
+actuator path, the fault instants, the sampled timing, the trim, scenario V and the metrics'
+end samples: 189 killed, 69 survived; with them, before the gaps found here were closed: 201
+killed, 57 survived.
 """
 
 from __future__ import annotations
