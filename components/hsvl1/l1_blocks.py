@@ -35,7 +35,10 @@ Sampled timing (see :mod:`hsvl1.block`): ``do_step(t_k, h, inputs(t_k))`` comput
 advances predictor and filter to ``t_{k+1}``. The control output therefore depends on the inputs of
 earlier samples only (the filter is strictly proper); ``sigma_hat`` depends on the current inputs;
 the absolute ``*_hat``/``theta_c`` outputs depend on the current state input through the latch at the
-first step. ``depends_on`` declares exactly that. ``initialize`` resets the loop and sets provisional
+first step; with ``saturation_aware`` the deficit inputs (``Phi_c``, ``delta_e_c``, ``q_h``) correct
+the predictor at ``t_k`` (design.md S2), so ``*_hat`` and ``sigma_hat`` also depend on them. ``depends_on``
+declares exactly that (the union over both laws: a model description cannot depend on a parameter).
+``initialize`` resets the loop and sets provisional
 outputs (zero controls, hats equal to the inputs given); the latch happens at the first ``do_step``,
 so inputs not yet valid during FMI initialization cannot corrupt it.
 
@@ -322,9 +325,9 @@ class L1Velocity(_L1Block):
         Variable("Phi_a", "-", "fuel-to-air ratio augmentation (eq. 20; with saturation_aware "
                  "plus the allocation S6-S7)", 0.0, depends_on=("alpha", "V", "h", "delta_e_c")),
         Variable("V_hat", "ft/s", "state predictor V0 + V^ (eq. 17)",
-                 PARAMETER_ENTRIES["V_init"].value, depends_on=("V",)),
+                 PARAMETER_ENTRIES["V_init"].value, depends_on=("V", "Phi_c")),
         Variable("sigma_hat", "-", "adaptive estimate (eq. 18), in Phi units", 0.0,
-                 depends_on=("V", "alpha")),
+                 depends_on=("V", "alpha", "Phi_c")),
     )
     PARAMETERS = _common_parameters(design.VELOCITY, "1/s", "ft/s^2") + (
         Variable("Phi_min", "-", "lower limit of the fuel-to-air ratio command (SPEC 2), for the "
@@ -459,9 +462,9 @@ class L1FlightPath(_L1Block):
                  depends_on=("gamma", "alpha")),
         Variable("q_c", "rad/s", "d theta_c/dt from the filter state", 0.0, depends_on=()),
         Variable("gamma_hat", "rad", "state predictor gamma0 + gamma^ (eq. 17)", 0.0,
-                 depends_on=("gamma",)),
+                 depends_on=("gamma", "q_h")),
         Variable("sigma_hat", "rad", "adaptive estimate (eq. 18), in theta units", 0.0,
-                 depends_on=("gamma", "V", "alpha", "h", "Phi")),
+                 depends_on=("gamma", "V", "alpha", "h", "Phi", "q_h")),
     )
     PARAMETERS = _common_parameters(design.FLIGHT_PATH, "1/s", "1/s") + (
         Variable("omega_f", "rad/s", "pole of D(s) = omega_f/(s (s + omega_f)) (eq. 20)",
@@ -548,7 +551,8 @@ class L1Pitch(_L1Block):
     )
     OUTPUTS = (
         Variable("delta_e_a", "rad", "elevator augmentation (eq. 20)", 0.0, depends_on=()),
-        Variable("q_hat", "rad/s", "state predictor q0 + q^ (eq. 17)", 0.0, depends_on=("q",)),
+        Variable("q_hat", "rad/s", "state predictor q0 + q^ (eq. 17)", 0.0,
+                 depends_on=("q", "delta_e_c")),
         Variable("sigma_hat", "rad", "adaptive estimate (eq. 18), in elevator units", 0.0,
                  depends_on=("q", "V", "h", "delta_e_c")),
         Variable("q_h", "rad/s", "pitch-rate hedge x_h: predicted response to the elevator "

@@ -72,17 +72,6 @@ CASES = {
 }
 
 
-#: Same-step reactions of the saturation-aware law (beyond the paper) that the outputs'
-#: ``depends_on`` do not declare: the deficit read at ``t_k`` corrects the predictor ``x^_k``
-#: (design.md S2) before the predictor and the estimate are output. Only diagnostic outputs are
-#: concerned (no unit reads them); listed here so that every other reaction stays checked, and
-#: pinned by :func:`test_saturation_aware_feedthrough_is_declared` (expected to fail until the
-#: declarations name these inputs).
-UNDECLARED_SAT = {("L1Velocity", "Phi_c"): {"V_hat", "sigma_hat"},
-                  ("L1Pitch", "delta_e_c"): {"q_hat"},
-                  ("L1FlightPath", "q_h"): {"gamma_hat", "sigma_hat"}}
-
-
 def _history(cls, base: dict[str, float] | None = None) -> list[list[float]]:
     """A slowly varying input history around ``base`` (default :data:`BASE`; the same for both
     twins)."""
@@ -133,8 +122,6 @@ def test_same_step_reaction_is_exactly_the_declared_feedthrough(case):
         must = {o for o, inputs in now.items() if name in inputs}
         assert must <= at_k, (case, name, "no same-step reaction", must - at_k)
         undeclared = {o for o in at_k if name not in declared[o]}
-        if params.get("saturation_aware"):
-            undeclared -= UNDECLARED_SAT.get((cls.MODEL_NAME, name), set())
         assert not undeclared, (case, name, "undeclared feedthrough", undeclared)
 
 
@@ -161,14 +148,3 @@ def test_baseline_each_step_is_the_law_of_that_steps_inputs():
         blk.do_step(k * H, H, inputs)
         ref.initialize(inputs)                      # the static law on these inputs alone
         assert blk.outputs() == ref.outputs(), k
-
-
-@pytest.mark.xfail(strict=True, reason="the saturation-aware law's predictor and estimate react "
-                   "to the deficit inputs at the same step, which their depends_on do not name")
-@pytest.mark.parametrize("cls", [L1Velocity, L1Pitch, L1FlightPath],
-                         ids=lambda c: c.MODEL_NAME)
-def test_saturation_aware_feedthrough_is_declared(cls):
-    declared = {v.name: set(v.depends_on) for v in cls.OUTPUTS}
-    for (model, name), outputs in UNDECLARED_SAT.items():
-        if model == cls.MODEL_NAME:
-            assert all(name in declared[o] for o in outputs), (model, name, outputs)
