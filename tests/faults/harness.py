@@ -430,17 +430,22 @@ class L1Pitch(BlockSlave):
 def faulty_ssp(src: Path, dst: Path, fault_time: float = 0.5) -> Path:
     """Copy the SSP ``src`` to ``dst`` with ``L1Pitch``'s slave script replaced by one whose block
     raises in ``do_step`` from ``fault_time`` on (so the augmented runs end in ``error``)."""
+    return ssp_with_l1pitch_slave(src, dst, _FAULTY_SLAVE.format(t=fault_time))
+
+
+def ssp_with_l1pitch_slave(src: Path, dst: Path, slave_text: str) -> Path:
+    """Copy the SSP ``src`` to ``dst`` with the slave script of its ``L1Pitch`` FMU replaced by
+    ``slave_text`` (a foreign unit built in the test: a fault no up-front check can see)."""
     member = "resources/L1Pitch.fmu"
     with zipfile.ZipFile(src) as ssp:
-        inner = ssp.read(member)
         buf = io.BytesIO()
-        with zipfile.ZipFile(io.BytesIO(inner)) as fmu, \
+        with zipfile.ZipFile(io.BytesIO(ssp.read(member))) as fmu, \
                 zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as new:
             script = "resources/" + fmu.read("resources/slavemodule.txt").decode().strip() + ".py"
             for info in fmu.infolist():
                 data = fmu.read(info.filename)
                 if info.filename == script:
-                    data = _FAULTY_SLAVE.format(t=fault_time).encode()
+                    data = slave_text.encode()
                 new.writestr(info, data)
         with zipfile.ZipFile(dst, "w", zipfile.ZIP_DEFLATED) as out:
             for info in ssp.infolist():

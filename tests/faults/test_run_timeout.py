@@ -9,14 +9,12 @@ exits 1 with its outcome line, the output directory is consistent and no run pro
 
 from __future__ import annotations
 
-import io
-import zipfile
 from pathlib import Path
 
 import pytest
 
 from harness import (assert_clean_exit, check_output_dir, descendants, readme_runs, run_cli,
-                     start_cli, survivors)
+                     ssp_with_l1pitch_slave, start_cli, survivors)
 
 #: The limit of the tests [s]: far above a 0.5-s run of the healthy configuration (well under a
 #: second on an idle core, a few seconds with the first run's FMU loading on a loaded machine),
@@ -49,22 +47,7 @@ class L1Pitch(BlockSlave):
 def hanging_ssp(src: Path, dst: Path, hang_time: float) -> Path:
     """Copy the SSP ``src`` to ``dst`` with ``L1Pitch``'s slave script replaced by one whose
     ``do_step`` never returns from ``hang_time`` on (the augmented runs hang there)."""
-    member = "resources/L1Pitch.fmu"
-    with zipfile.ZipFile(src) as ssp:
-        buf = io.BytesIO()
-        with zipfile.ZipFile(io.BytesIO(ssp.read(member))) as fmu, \
-                zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as new:
-            script = "resources/" + fmu.read("resources/slavemodule.txt").decode().strip() + ".py"
-            for info in fmu.infolist():
-                data = fmu.read(info.filename)
-                if info.filename == script:
-                    data = _HANGING_SLAVE.format(t=hang_time).encode()
-                new.writestr(info, data)
-        with zipfile.ZipFile(dst, "w", zipfile.ZIP_DEFLATED) as out:
-            for info in ssp.infolist():
-                out.writestr(info, buf.getvalue() if info.filename == member
-                             else ssp.read(info.filename))
-    return dst
+    return ssp_with_l1pitch_slave(src, dst, _HANGING_SLAVE.format(t=hang_time))
 
 
 @pytest.fixture(scope="module")
