@@ -28,7 +28,7 @@ Steps
    ``README.md`` is regenerated from the same declarations (:mod:`unitdecl.readme`; written only
    when its text changes).
 3. **Pack.** Every ``components/<System>.ssd`` is checked against the SSP 1.0 schema and the FMUs
-   (:func:`unitdecl.checks.check_ssd`, reading the SSD with :func:`cosim.ssp.load_system`) and
+   (:func:`check_ssd`, reading the SSD with :func:`cosim.ssp.load_system`) and
    written to ``build/<System>.ssp`` as ``SystemStructure.ssd`` plus ``resources/<Model>.fmu`` of
    its components.
 
@@ -51,10 +51,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
 
-from cosim.ssp import SSPError
+from fmpy.ssp.ssd import validate_tree
+from lxml import etree
+
+from cosim.ssp import SSD_NS, SSPError, load_system
 from unitdecl import UnitDecl, UnitDeclError, discover_units
-from unitdecl.checks import (_check_bounds, check_model_description, check_ssd,  # noqa: F401
-                             fmu_variables, read_model_description_xml, ssd_models, validate)
+from unitdecl.checks import (_check_bounds, check_model_description,  # noqa: F401
+                             fmu_variables, read_model_description_xml, validate)
 from unitdecl.fmu_stage import (annotate_fmu, build_env, bundle_names, iter_core_files,
                                 pythonfmu_command, source_hash, stage_sources)
 from unitdecl.readme import update_readme
@@ -231,6 +234,86 @@ def _build_and_validate(unit: Unit, stamps: dict[str, dict[str, str]], force: bo
 
 
 # -- pack ----------------------------------------------------------------------------------------
+def check_ssd(ssd: Path, fmus: dict[str, Path]) -> list[str]:
+    """Check an SSD against the SSP 1.0 schema and the FMUs it references.
+
+    The SSD is parsed by :func:`cosim.ssp.load_system` (which refuses duplicate names, unknown
+    elements in connections and inputs fed twice). Then every component's ``source`` must be
+    ``resources/<model>.fmu`` of a known FMU; every connector a variable of that FMU with the same
+    causality; every connection must run from an output (or calculated parameter) to an input (or
+    parameter); the system must have no system-level connectors (libcosim refuses them) and an
+    ``ssd:DefaultExperiment``.
+
+    Parameters
+    ----------
+    ssd : Path
+        The ``.ssd`` file to check.
+    fmus : dict
+        Model name -> FMU path.
+
+    Returns
+    -------
+    list of str
+        Problems found.
+    """
+    problems: list[str] = []
+    try:
+        tree = etree.parse(str(ssd)).getroot()
+    except (OSError, etree.XMLSyntaxError) as exc:
+        return [f"{ssd.name}: cannot parse: {exc}"]
+    try:
+        validate_tree(tree, "SystemStructureDescription.xsd")
+    except Exception as exc:  # fmpy raises a plain Exception with the schema errors
+        problems.append(f"{ssd.name}: {exc}")
+    ns = {"ssd": SSD_NS}
+    if tree.find("ssd:System/ssd:Connectors", ns) is not None:
+        problems.append(f"{ssd.name}: system-level connectors present (libcosim refuses them)")
+    if tree.find("ssd:DefaultExperiment", ns) is None:
+        problems.append(f"{ssd.name}: no ssd:DefaultExperiment")
+    try:
+        system = load_system(ssd, require_fmus=False)
+    except SSPError as exc:
+        return problems + [str(exc)]
+    kinds: dict[tuple[str, str], str] = {}
+    for comp in system.components:
+        model = comp.model_name
+        if comp.source != f"resources/{model}.fmu" or model not in fmus:
+            problems.append(f"{ssd.name}: component {comp.name} has source {comp.source!r}, not "
+                            "an FMU of the project")
+            continue
+        variables = fmu_variables(fmus[model])
+        for cname, kind in comp.connectors.items():
+            if cname not in variables:
+                problems.append(f"{ssd.name}: {comp.name}.{cname} is not a variable of "
+                                f"{model}.fmu")
+            elif variables[cname] != kind:
+                problems.append(f"{ssd.name}: {comp.name}.{cname} has kind {kind!r} but "
+                                f"causality {variables[cname]!r} in {model}.fmu")
+            kinds[(comp.name, cname)] = kind
+    for con in system.connections:
+        start = (con.start_element, con.start_connector)
+        end = (con.end_element, con.end_connector)
+        sk, ek = kinds.get(start), kinds.get(end)
+        if sk not in ("output", "calculatedParameter"):
+            problems.append(f"{ssd.name}: connection start {start[0]}.{start[1]} is "
+                            f"{sk or 'not a declared connector'}, not an output")
+        if ek not in ("input", "parameter"):
+            problems.append(f"{ssd.name}: connection end {end[0]}.{end[1]} is "
+                            f"{ek or 'not a declared connector'}, not an input")
+    return problems
+
+
+def ssd_models(ssd: Path) -> list[str]:
+    """Model names of the components of an SSD (from their ``source`` file names), sorted, unique.
+
+    Raises
+    ------
+    cosim.ssp.SSPError
+        When the SSD cannot be read.
+    """
+    return sorted({c.model_name for c in load_system(ssd, require_fmus=False).components})
+
+
 def write_ssp(ssd: Path, fmus: dict[str, Path], target: Path) -> None:
     """Write the SSP archive ``target`` (``SystemStructure.ssd`` plus the FMUs) atomically."""
     target.parent.mkdir(parents=True, exist_ok=True)

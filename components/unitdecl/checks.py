@@ -1,8 +1,8 @@
-"""Checks of a built FMU against its unit declaration and core block, and of an SSD against the
-FMUs (the build's "validate" step; none of this changes an FMU).
+"""Checks of a built FMU against its unit declaration and core block (the build's "validate"
+step; none of this changes an FMU).
 
-The SSD is read with the project's one SSD reader, :func:`cosim.ssp.load_system`; the schema check
-is fmpy's ``fmpy.ssp.ssd.validate_tree``.
+The checks of an SSD against the FMUs read the SSD with the master's SSD reader, so they live with
+the build (``build_fmus.check_ssd``): this package never imports the master.
 """
 
 from __future__ import annotations
@@ -12,17 +12,12 @@ import zipfile
 from pathlib import Path
 from typing import Any
 
-from fmpy.ssp.ssd import validate_tree
 from fmpy.validation import validate_fmu
-from lxml import etree
-
-from cosim.ssp import SSD_NS, SSPError, load_system
 
 from .declaration import UnitDecl
 from .fmu_stage import TOOL_NAME
 
-__all__ = ["check_model_description", "check_ssd", "fmu_variables", "read_model_description_xml",
-           "ssd_models", "validate"]
+__all__ = ["check_model_description", "fmu_variables", "read_model_description_xml", "validate"]
 
 
 def read_model_description_xml(fmu: Path) -> ET.Element:
@@ -121,10 +116,6 @@ def fmu_variables(fmu: Path) -> dict[str, str]:
             for sv in root.findall("ModelVariables/ScalarVariable")}
 
 
-_SSD_NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
-           "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon"}
-
-
 def _check_declaration(unit: UnitDecl, root: ET.Element) -> list[str]:
     """The declared timing (vendor annotation) and step policy of the unit in its description."""
     problems = []
@@ -140,83 +131,3 @@ def _check_declaration(unit: UnitDecl, root: ET.Element) -> list[str]:
         problems.append(f"{unit.model}: canHandleVariableCommunicationStepSize is {got!r}, "
                         f"declared variable_step = {declared} in unit.toml")
     return problems
-
-
-def check_ssd(ssd: Path, fmus: dict[str, Path]) -> list[str]:
-    """Check an SSD against the SSP 1.0 schema and the FMUs it references.
-
-    The SSD is parsed by :func:`cosim.ssp.load_system` (which refuses duplicate names, unknown
-    elements in connections and inputs fed twice). Then every component's ``source`` must be
-    ``resources/<model>.fmu`` of a known FMU; every connector a variable of that FMU with the same
-    causality; every connection must run from an output (or calculated parameter) to an input (or
-    parameter); the system must have no system-level connectors (libcosim refuses them) and an
-    ``ssd:DefaultExperiment``.
-
-    Parameters
-    ----------
-    ssd : Path
-        The ``.ssd`` file to check.
-    fmus : dict
-        Model name -> FMU path.
-
-    Returns
-    -------
-    list of str
-        Problems found.
-    """
-    problems: list[str] = []
-    try:
-        tree = etree.parse(str(ssd)).getroot()
-    except (OSError, etree.XMLSyntaxError) as exc:
-        return [f"{ssd.name}: cannot parse: {exc}"]
-    try:
-        validate_tree(tree, "SystemStructureDescription.xsd")
-    except Exception as exc:  # fmpy raises a plain Exception with the schema errors
-        problems.append(f"{ssd.name}: {exc}")
-    ns = {"ssd": SSD_NS}
-    if tree.find("ssd:System/ssd:Connectors", ns) is not None:
-        problems.append(f"{ssd.name}: system-level connectors present (libcosim refuses them)")
-    if tree.find("ssd:DefaultExperiment", ns) is None:
-        problems.append(f"{ssd.name}: no ssd:DefaultExperiment")
-    try:
-        system = load_system(ssd, require_fmus=False)
-    except SSPError as exc:
-        return problems + [str(exc)]
-    kinds: dict[tuple[str, str], str] = {}
-    for comp in system.components:
-        model = comp.model_name
-        if comp.source != f"resources/{model}.fmu" or model not in fmus:
-            problems.append(f"{ssd.name}: component {comp.name} has source {comp.source!r}, not "
-                            "an FMU of the project")
-            continue
-        variables = fmu_variables(fmus[model])
-        for cname, kind in comp.connectors.items():
-            if cname not in variables:
-                problems.append(f"{ssd.name}: {comp.name}.{cname} is not a variable of "
-                                f"{model}.fmu")
-            elif variables[cname] != kind:
-                problems.append(f"{ssd.name}: {comp.name}.{cname} has kind {kind!r} but "
-                                f"causality {variables[cname]!r} in {model}.fmu")
-            kinds[(comp.name, cname)] = kind
-    for con in system.connections:
-        start = (con.start_element, con.start_connector)
-        end = (con.end_element, con.end_connector)
-        sk, ek = kinds.get(start), kinds.get(end)
-        if sk not in ("output", "calculatedParameter"):
-            problems.append(f"{ssd.name}: connection start {start[0]}.{start[1]} is "
-                            f"{sk or 'not a declared connector'}, not an output")
-        if ek not in ("input", "parameter"):
-            problems.append(f"{ssd.name}: connection end {end[0]}.{end[1]} is "
-                            f"{ek or 'not a declared connector'}, not an input")
-    return problems
-
-
-def ssd_models(ssd: Path) -> list[str]:
-    """Model names of the components of an SSD (from their ``source`` file names), sorted, unique.
-
-    Raises
-    ------
-    cosim.ssp.SSPError
-        When the SSD cannot be read.
-    """
-    return sorted({c.model_name for c in load_system(ssd, require_fmus=False).components})

@@ -152,6 +152,20 @@ def _check_type(where: Path, key: str, value: Any, typ: type | tuple[type, ...])
                             f"{' (non-empty)' if typ is list else ''}, got {value!r}")
 
 
+def read_table(path: Path) -> dict[str, Any]:
+    """The TOML table of the unit declaration ``path``, not yet validated.
+
+    The one place a ``unit.toml`` is read: :func:`load_unit` validates the whole declaration, the
+    master's direct engine (``cosim.units``) the keys it uses.
+
+    Raises
+    ------
+    OSError, UnicodeDecodeError, tomllib.TOMLDecodeError
+        When the file cannot be read, is not UTF-8 or is not valid TOML.
+    """
+    return tomllib.loads(path.read_text(encoding="utf-8"))
+
+
 def load_unit(folder: str | Path) -> UnitDecl:
     """Read and validate ``<folder>/unit.toml``.
 
@@ -174,7 +188,7 @@ def load_unit(folder: str | Path) -> UnitDecl:
     folder = Path(folder)
     where = folder / DECL_FILE
     try:
-        raw = tomllib.loads(where.read_text(encoding="utf-8"))
+        raw = read_table(where)
     except FileNotFoundError:
         raise UnitDeclError(f"{where}: no such unit declaration") from None
     except (OSError, UnicodeDecodeError) as exc:

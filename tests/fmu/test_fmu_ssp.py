@@ -7,11 +7,10 @@ import zipfile
 
 import build_fmus
 from fmu_harness import MODELS
-from unitdecl.checks import ssd_models
 
 NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription"}
 #: The units of the shipped system (read from its SSD; every one is a declared unit).
-SYSTEM = tuple(ssd_models(build_fmus.SSD_SOURCE))
+SYSTEM = tuple(build_fmus.ssd_models(build_fmus.SSD_SOURCE))
 
 #: SPEC section 1 wiring, (start component, connector) -> set of (end component, connector)
 EXPECTED = {

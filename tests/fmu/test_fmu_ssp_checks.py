@@ -1,4 +1,4 @@
-"""The build's SSD checks and packing (``unitdecl.checks.check_ssd``, ``build_fmus.pack_systems``):
+"""The build's SSD checks and packing (``build_fmus.check_ssd``, ``build_fmus.pack_systems``):
 every SSD under ``components/`` is packed, and each kind of wrong SSD is reported, not packed."""
 
 from __future__ import annotations
@@ -11,7 +11,6 @@ from pathlib import Path
 import pytest
 
 import build_fmus
-from unitdecl.checks import check_ssd
 
 SSD = build_fmus.SSD_SOURCE.read_text()
 
@@ -46,7 +45,7 @@ BROKEN = [
 def test_check_ssd_reports_each_fault(built_fmus, tmp_path, case, edit, message):
     broken = edit(SSD)
     assert broken != SSD, "the edit did not apply"
-    problems = check_ssd(_write(tmp_path, "Broken.ssd", broken), built_fmus)
+    problems = build_fmus.check_ssd(_write(tmp_path, "Broken.ssd", broken), built_fmus)
     assert any(message in p for p in problems), problems
 
 

@@ -60,7 +60,7 @@ def test_declaration_matches_core_and_slave_script(unit):
 def test_the_vehicle_is_the_only_continuous_unit_of_the_system():
     """Timing as declared: in HypersonicL1 the vehicle integrates, the controllers and the
     reference generator sample."""
-    from unitdecl.checks import ssd_models
+    from build_fmus import ssd_models
 
     system = ssd_models(ROOT / "components" / "HypersonicL1.ssd")
     timing = {u.model: u.timing for u in discover_units() if u.model in system}
