@@ -44,7 +44,7 @@ from cosim.ssp import SystemDescription
 #: Unit timings (``hsvl1.block`` convention): a *sampled* unit holds over ``[t_k, t_{k+1})`` the
 #: outputs it computed from the inputs at ``t_k``; a *continuous* unit's outputs after the step are
 #: valid at ``t_{k+1}``.
-TIMINGS = ("sampled", "continuous")
+from unitdecl import TIMINGS  # noqa: E402
 
 
 @dataclass(frozen=True)

@@ -2,7 +2,7 @@
 
 The master names no model (issue 12). Everything it needs about a unit comes from data:
 
-Timing (``"sampled"`` | ``"continuous"``, see :data:`cosim.schedule.TIMINGS`)
+Timing (``"sampled"`` | ``"continuous"``, see :data:`unitdecl.TIMINGS`)
     * FMI engine: the FMU's ``modelDescription.xml``,
       ``<VendorAnnotations><Tool name="hypersonic-l1-cosim"><Unit timing="..."/></Tool>``, which the
       project's build writes into every FMU; for an FMU without it, the SSD component's annotation
@@ -38,6 +38,8 @@ from typing import Mapping
 
 from cosim.runtypes import ConfigError
 from cosim.ssp import TOOL_ANNOTATION, Component
+from unitdecl import TIMINGS
+from unitdecl.declaration import read_table
 
 #: Environment variable: extra folders (``os.pathsep``-separated) holding ``<ModelName>/unit.toml``.
 UNIT_PATH_ENV = "HSVL1_UNIT_PATH"
@@ -45,7 +47,6 @@ UNIT_PATH_ENV = "HSVL1_UNIT_PATH"
 PROJECT_UNITS = Path(__file__).resolve().parent.parent / "components"
 #: The package a bare core module name (``"vehicle:Vehicle"``) is looked up in.
 CORE_PACKAGE = "hsvl1"
-_TIMINGS = ("sampled", "continuous")
 
 
 @dataclass(frozen=True)
@@ -80,9 +81,8 @@ def unit_dirs() -> list[Path]:
 @lru_cache(maxsize=64)
 def _read_declaration(path: Path) -> UnitDeclaration:
     try:
-        with open(path, "rb") as stream:
-            raw = tomllib.load(stream)
-    except (OSError, tomllib.TOMLDecodeError) as exc:
+        raw = read_table(path)
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
         raise ConfigError(f"{path}: cannot read the unit declaration ({exc})") from None
     model, core, timing = raw.get("model"), raw.get("core"), raw.get("timing", "sampled")
     if model != path.parent.name:
@@ -90,7 +90,7 @@ def _read_declaration(path: Path) -> UnitDeclaration:
                           f"{path.parent.name!r}")
     if not isinstance(core, str) or core.count(":") != 1:
         raise ConfigError(f"{path}: core must be \"module:Class\", got {core!r}")
-    if timing not in _TIMINGS:
+    if timing not in TIMINGS:
         raise ConfigError(f"{path}: timing must be sampled or continuous, got {timing!r}")
     return UnitDeclaration(model, core, timing, path)
 
@@ -188,7 +188,7 @@ def fmu_timing(model_description: Path) -> str:
             continue
         unit = tool.find("Unit")
         timing = unit.get("timing", "") if unit is not None else ""
-        if timing not in _TIMINGS:
+        if timing not in TIMINGS:
             raise ConfigError(f"{model_description}: VendorAnnotations Tool {TOOL_ANNOTATION} has "
                               f"no Unit timing=\"sampled\" or \"continuous\" (got {timing!r})")
         return timing
