@@ -56,6 +56,7 @@ from . import design
 from .block import POSITIVE, Block, BlockInputError, BlockParameterError, Variable
 from .l1_hedge import SaturationHedge, clip_deficit
 from .l1_law import FilterRealization, ScalarL1Loop, integrator_filter, second_order_filter
+from .model import density, dynamic_pressure
 from .parameters import PARAMETER_ENTRIES, VehicleParameters
 
 _NOM = VehicleParameters.nominal()
@@ -80,58 +81,15 @@ def b_flight_path(V: float, alpha: float, h: float, Phi: float,
     C0 = c.beta7 * Phi + c.beta8
     T = C3 * a2 * alpha + C2 * a2 + C1 * alpha + C0                      # eq. 2
     T_a = 3.0 * C3 * a2 + 2.0 * C2 * alpha + C1
-    qbar = 0.5 * c.rho0 * math.exp(-(h - c.h0) / c.hs) * V * V           # eq. 4
+    qbar = dynamic_pressure(V, h, c)                                     # eq. 4
     return (T_a * math.sin(alpha) + T * math.cos(alpha) + qbar * c.S * c.CL_a) / (c.m * V)
 
 
 def b_pitch(V: float, h: float, c: VehicleParameters = _NOM) -> float:
     """``b_q = M_delta_e = qbar S cbar c_e / Iyy`` (Appendix)."""
-    qbar = 0.5 * c.rho0 * math.exp(-(h - c.h0) / c.hs) * V * V           # eq. 4
-    return qbar * c.S * c.cbar * c.ce / c.Iyy
+    return dynamic_pressure(V, h, c) * c.S * c.cbar * c.ce / c.Iyy       # eq. 4
 
 
-def _nominal_gain_functions(c: VehicleParameters = _NOM) -> tuple[Any, Any, Any]:
-    """Per-step versions of :func:`b_velocity`, :func:`b_flight_path`, :func:`b_pitch` for ``c``.
-
-    They take the block's input list and compute exactly the same floating-point operations in the
-    same order (bit-identical results); only the parameter look-ups are bound once as plain floats
-    (``0.5 rho0`` is the first product of eq. 4 either way).
-    """
-    beta1, beta2, beta3, beta4 = c.beta1, c.beta2, c.beta3, c.beta4
-    beta5, beta6, beta7, beta8 = c.beta5, c.beta6, c.beta7, c.beta8
-    m, S, CL_a, cbar, ce, Iyy = c.m, c.S, c.CL_a, c.cbar, c.ce, c.Iyy
-    half_rho0, h0, hs = 0.5 * c.rho0, c.h0, c.hs
-    exp, sin, cos = math.exp, math.sin, math.cos
-
-    def b_V(inputs: Sequence[float]) -> float:                  # L1Velocity: [V, V_ref, alpha, ..]
-        alpha = inputs[2]
-        a2 = alpha * alpha
-        T_Phi = beta1 * a2 * alpha + beta3 * a2 + beta5 * alpha + beta7
-        return T_Phi * cos(alpha) / m
-
-    def b_gamma(inputs: Sequence[float]) -> float:              # L1FlightPath: [.., V, alpha, h, Phi]
-        V = inputs[2]
-        alpha = inputs[3]
-        Phi = inputs[5]
-        a2 = alpha * alpha
-        C3 = beta1 * Phi + beta2
-        C2 = beta3 * Phi + beta4
-        C1 = beta5 * Phi + beta6
-        C0 = beta7 * Phi + beta8
-        T = C3 * a2 * alpha + C2 * a2 + C1 * alpha + C0                  # eq. 2
-        T_a = 3.0 * C3 * a2 + 2.0 * C2 * alpha + C1
-        qbar = half_rho0 * exp(-(inputs[4] - h0) / hs) * V * V           # eq. 4
-        return (T_a * sin(alpha) + T * cos(alpha) + qbar * S * CL_a) / (m * V)
-
-    def b_q(inputs: Sequence[float]) -> float:                  # L1Pitch: [q, q_c, V, h]
-        V = inputs[2]
-        qbar = half_rho0 * exp(-(inputs[3] - h0) / hs) * V * V           # eq. 4
-        return qbar * S * cbar * ce / Iyy
-
-    return b_V, b_gamma, b_q
-
-
-_B_V_NOM, _B_GAMMA_NOM, _B_Q_NOM = _nominal_gain_functions()
 _isfinite = math.isfinite
 
 
@@ -348,8 +306,8 @@ class L1Velocity(_L1Block):
                  min=0.0),
     )
 
-    #: ``b_V = R_Phi`` = ``b_velocity(inputs[2])`` at nominal parameters (a plain function)
-    _b = staticmethod(_B_V_NOM)
+    def _b(self, inputs: Sequence[float]) -> float:
+        return b_velocity(inputs[2])                                     # b_V = R_Phi, nominal
 
     def _provisional(self, inputs: Sequence[float]) -> list[float]:
         return [0.0, inputs[0], 0.0]
@@ -418,8 +376,10 @@ class L1Velocity(_L1Block):
             return 0.0
         c = _NOM
         alpha = inputs[2]
+        # Horner form and V ** 2 as in the committed results (b_velocity's order differs in the
+        # last bit)
         T_Phi = ((c.beta1 * alpha + c.beta3) * alpha + c.beta5) * alpha + c.beta7     # eq. 2
-        qbar = 0.5 * c.rho0 * math.exp(-(inputs[3] - c.h0) / c.hs) * inputs[0] ** 2  # eq. 4
+        qbar = 0.5 * density(inputs[3], c) * inputs[0] ** 2                      # eq. 4
         M_de = qbar * c.S * c.cbar * c.ce                                            # Appendix
         M_Phi = c.zT * T_Phi
         if not (math.isfinite(M_Phi) and M_Phi != 0.0):
@@ -492,8 +452,8 @@ class L1FlightPath(_L1Block):
     def _filter_parameter_names(self) -> tuple[str, ...]:
         return ("omega_f",)
 
-    #: ``b_gamma = -N_alpha`` = ``b_flight_path(*inputs[2:6])`` at nominal parameters
-    _b = staticmethod(_B_GAMMA_NOM)
+    def _b(self, inputs: Sequence[float]) -> float:
+        return b_flight_path(inputs[2], inputs[3], inputs[4], inputs[5])  # -N_alpha, nominal
 
     def _latch(self, inputs: Sequence[float]) -> None:
         self.y0 = inputs[0]
@@ -581,8 +541,8 @@ class L1Pitch(_L1Block):
     def _filter_parameter_names(self) -> tuple[str, ...]:
         return ("omega_f",)
 
-    #: ``b_q = M_delta_e`` = ``b_pitch(*inputs[2:4])`` at nominal parameters
-    _b = staticmethod(_B_Q_NOM)
+    def _b(self, inputs: Sequence[float]) -> float:
+        return b_pitch(inputs[2], inputs[3])                             # b_q = M_delta_e, nominal
 
     def _provisional(self, inputs: Sequence[float]) -> list[float]:
         return [0.0, inputs[0], 0.0, 0.0]

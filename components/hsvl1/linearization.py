@@ -18,8 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .model import (Coefficients, N_STATES, derivatives, density, thrust, IV, IGAMMA,
-                         ITHETA, IQ, IPHI, IDE)
+from .model import (Coefficients, N_STATES, derivatives, density, dynamic_pressure, thrust, IV,
+                    IGAMMA, ITHETA, IQ, IPHI, IDE)
 from .parameters import VehicleParameters
 
 Params = Coefficients | VehicleParameters
@@ -62,7 +62,7 @@ def dimensional_derivatives(V: float, gamma: float, alpha: float, h: float, Phi:
     ``M_q = 0`` as in the Appendix (the curve fit has no pitch damping).
     """
     rho = density(h, c)
-    qbar = 0.5 * rho * V * V
+    qbar = dynamic_pressure(V, h, c)
     m, Iyy, S, cbar = c.m, c.Iyy, c.S, c.cbar
     T = thrust(alpha, Phi, c)
     T_a = thrust_alpha_derivative(alpha, Phi, c)

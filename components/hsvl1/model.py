@@ -79,6 +79,12 @@ def density(h: float, c: Coefficients | VehicleParameters) -> float:
     return c.rho0 * math.exp(-(h - c.h0) / c.hs)
 
 
+def dynamic_pressure(V: float, h: float, c: Coefficients | VehicleParameters) -> float:
+    """Dynamic pressure ``qbar = rho(h) V^2 / 2`` [lbf/ft^2] at speed ``V`` [ft/s], altitude ``h``
+    [ft] (density of seed eq. 4)."""
+    return 0.5 * density(h, c) * V * V
+
+
 def thrust(alpha: float, Phi: float, c: Coefficients | VehicleParameters) -> float:
     """Thrust T [lbf/ft] (seed eq. 2, coefficients of seed eq. 3)."""
     return ((c.beta1 * Phi + c.beta2) * alpha ** 3 + (c.beta3 * Phi + c.beta4) * alpha ** 2
@@ -101,7 +107,7 @@ def forces(V: float, alpha: float, h: float, Phi: float, delta_e: float,
     tuple of float
         ``(T, L, D, M, N1, N2)`` in lbf/ft, lbf/ft, lbf/ft, lbf ft/ft, and modal units (seed eq. 2).
     """
-    qbar = 0.5 * density(h, c) * V * V
+    qbar = dynamic_pressure(V, h, c)                                                   # eq. 4
     a2 = alpha * alpha
     CL = c.CL_a * alpha + c.CL_de * delta_e + c.CL_0                                   # eq. 3
     CD = (c.CD_a2 * a2 + c.CD_a * alpha + c.CD_de2 * delta_e * delta_e
