@@ -100,7 +100,6 @@ __all__ = ["BlockSlave", "DEFAULT_EXPERIMENT", "VariableLayout", "layout_of", "p
 DEFAULT_EXPERIMENT = {"startTime": 0.0, "stopTime": 300.0, "stepSize": 0.01}
 
 _INSTANTIATED, _INITIALIZING, _STEPPING = 0, 1, 2
-_MODE_NAMES = {_INSTANTIATED: "instantiated", _INITIALIZING: "initialization", _STEPPING: "step"}
 
 _KIND_CLASS = {"real": Real, "integer": Integer, "boolean": Boolean}
 

@@ -37,7 +37,6 @@ GEOMETRY_CLIP = (0.8, 1.2)
 _CHUNK = 512
 
 AERO_FACTOR_NAMES: tuple[str, ...] = ("eps_CL_a", "eps_CL_de", "eps_CD_a", "eps_CM_a", "eps_ce")
-GEOMETRY_FACTOR_NAMES: tuple[str, ...] = ("eps_S", "eps_cbar", "eps_zT")
 
 
 @dataclass(frozen=True)

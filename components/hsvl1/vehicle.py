@@ -94,9 +94,6 @@ class VehicleStateError(BlockDivergedError):
     """
 
 
-_STATE_OUT = ("V", "gamma", "theta", "q", "h")
-
-
 class Vehicle(Block):
     """Curve-fitted flexible hypersonic vehicle (seed eqs. 1-5), actuators and scenario processes."""
 
