@@ -14,7 +14,8 @@ Modules
     Everything that shapes an FMU: source hash, staging under per-build names, the ``pythonfmu
     build`` command line and the vendor annotation written into ``modelDescription.xml``.
 :mod:`unitdecl.checks`
-    Checks of a built FMU against its core block, and of an SSD against the FMUs.
+    Checks of a built FMU against its core block (the SSD checks, which read the SSD with the
+    master's reader, are the build's: ``build_fmus.check_ssd``).
 :mod:`unitdecl.readme`
     The generated unit ``README.md``.
 """
