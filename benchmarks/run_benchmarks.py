@@ -72,7 +72,8 @@ import hsvl1
 from hsvl1.model import KERNEL as vehicle_kernel
 
 from cosim import direct, master
-from cosim.execution import _quiet_dask, execute, run_one
+from cosim.execution import _quiet_dask, execute
+from cosim.worker import run_one
 from cosim.runtypes import RunSpec
 from cosim.scenarios import load_scenarios
 from cosim.schedule import execution_order
@@ -121,7 +122,7 @@ def spec_for(scenario: str, controller: str, t_end: float, engine: str, seed: in
                    drop=book.controller(controller).drop,
                    start_values=dict(book.scenario(scenario).start_values), seed=seed,
                    t_end=t_end, step=book.step, engine=engine, keep_data=keep_data,
-                   label=f"{scenario}_{controller}_seed{seed}")
+                   envelope=book.envelope, label=f"{scenario}_{controller}_seed{seed}")
 
 
 # -- 1. direct vs FMI --------------------------------------------------------------------------

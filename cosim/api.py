@@ -202,7 +202,8 @@ def plan(scenarios: str | Sequence[str] | None = None,
             resolve_start_values(full, infos, starts, run_seed)  # raises for unknown targets
             spec = RunSpec(ssp=str(path), scenario=s, controller=c, drop=cfg.drop,
                            start_values=starts, seed=run_seed, t_end=t_end, step=book.step,
-                           scheme=scheme, engine=engine, run_timeout=run_timeout)
+                           scheme=scheme, engine=engine, envelope=book.envelope,
+                           run_timeout=run_timeout)
             spec.n_steps()
             specs.append(spec)
     options = {"ssp": str(path), "engine": engine, "scheme": scheme, "seed": run_seed,

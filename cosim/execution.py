@@ -28,7 +28,6 @@ import operator
 import os
 import pickle
 import signal
-import sys
 import threading
 import uuid
 import warnings
@@ -36,12 +35,11 @@ from multiprocessing import resource_tracker
 from pathlib import Path
 from typing import Callable, Sequence
 
-from cosim import direct, master
 from cosim.isolation import ClusterRunner, RemoteRun, run_isolated
-from cosim.metrics import reduce_result
 from cosim.runtypes import RunResult, RunSpec
 from cosim import sigdefer
 from cosim.sigdefer import INTERRUPTED, BatchInterrupt, deferred_sigint
+from cosim.worker import progress_bar
 
 log = logging.getLogger("cosim.execution")
 
@@ -72,33 +70,6 @@ def batch_error(exc: BaseException) -> str:
 def _check_interrupted() -> None:
     if INTERRUPTED.is_set():
         raise BatchInterrupt(sigdefer.received() or signal.SIGINT)
-
-
-def run_one(spec: RunSpec, progress: Callable[[int], None] | None = None) -> RunResult:
-    """Run one spec with its engine; never raises (failures become ``status="error"``).
-
-    With ``spec.keep_data`` false the result is reduced to its metrics here, in the worker
-    (:func:`cosim.montecarlo.reduce_result`), so no time series travels back. With
-    ``spec.authority_test`` a lost run is first classified along its own trajectory
-    (``info["authority"]``, :func:`cosim.envelope.authority.authority_record`).
-    """
-    try:
-        res = (direct if spec.engine == "direct" else master).run(spec, progress)
-    except Exception as exc:  # a failing run must not lose the others
-        res = RunResult(spec, "error", message=f"{type(exc).__name__}: {exc}")
-    if spec.authority_test and res.status == "unstable":
-        from cosim.envelope.authority import authority_record  # lazy: only lost runs pay
-
-        res.info["authority"] = authority_record(res)
-    if not spec.keep_data:
-        res = reduce_result(res)
-    return res
-
-
-def _progress_bar(enabled: bool, **kw):
-    from tqdm import tqdm  # lazy: only a run with a progress bar pays for tqdm's import
-
-    return tqdm(disable=not enabled, file=sys.stderr, dynamic_ncols=True, **kw)
 
 
 def _run_in_process(specs: Sequence[RunSpec], progress: bool,
@@ -280,7 +251,7 @@ def execute(specs: Sequence[RunSpec], *, workers: int | None = None,
             futures = _submit_shipped(client, specs, tag)
         where = {f.key: i for i, f in enumerate(futures)}
         address = scheduler if scheduler is not None else "of the local cluster"
-        with _progress_bar(progress, total=len(specs), desc="runs", unit="run") as bar:
+        with progress_bar(progress, total=len(specs), desc="runs", unit="run") as bar:
             for fut in as_completed(futures):
                 i = where[fut.key]
                 try:

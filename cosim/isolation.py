@@ -2,7 +2,7 @@
 
 :func:`run_isolated` forks (a few milliseconds: the child shares the parent's imported modules,
 extracted FMUs and, in a dask worker, its FMU instances copy-on-write), runs the spec in the child
-(:func:`cosim.execution.run_one`) and receives the pickled :class:`~cosim.runtypes.RunResult`
+(:func:`cosim.worker.run_one`) and receives the pickled :class:`~cosim.runtypes.RunResult`
 through a pipe. A child that dies without delivering a result (killed by a signal: SIGSEGV in a
 unit's native code, SIGBUS from a truncated FMU binary, ...; or an ``exit`` inside a unit) becomes
 a result with status ``error`` whose message names the unit, the FMI call and the time read from
@@ -36,7 +36,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from cosim import breadcrumb, master
+from cosim import breadcrumb, master, worker
 from cosim.runtypes import RunResult, RunSpec
 from cosim.sigdefer import STOP_SIGNALS, BatchInterrupt
 from cosim.ssp import load_system
@@ -125,18 +125,14 @@ def _child(spec: RunSpec, progress: bool, wfd: int, parent: int
         for s in STOP_SIGNALS:  # SIGINT raises (exit 130); SIGTERM/SIGHUP end the child at once
             if s != signal.SIGINT:
                 signal.signal(s, signal.SIG_DFL)
-        from cosim.execution import run_one  # at call time: tests replace it in the parent
-
-        if progress:
-            from cosim.execution import _progress_bar
-
-            with _progress_bar(True, total=spec.n_steps(), desc=spec.name, unit="step",
+        if progress:  # worker.run_one looked up at call time: tests replace it in the parent
+            with worker.progress_bar(True, total=spec.n_steps(), desc=spec.name, unit="step",
                                mininterval=0.5) as bar:
                 def tick(k: int) -> None:
                     bar.update(k - bar.n)
-                res = run_one(spec, tick)
+                res = worker.run_one(spec, tick)
         else:
-            res = run_one(spec)
+            res = worker.run_one(spec)
         blob = pickle.dumps(res, protocol=pickle.HIGHEST_PROTOCOL)
         with os.fdopen(wfd, "wb", closefd=True) as w:
             w.write(blob)

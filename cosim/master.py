@@ -27,8 +27,8 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from cosim import breadcrumb, units
-from cosim.runtypes import ConfigError, RunResult, RunSpec, StartValue
-from cosim.schedule import (DIVERGED_LOG_CATEGORY, Schedule, StepError, UnitInfo, UnitSlots,
+from cosim.runtypes import DIVERGED_LOG_CATEGORY, ConfigError, RunResult, RunSpec, StartValue
+from cosim.schedule import (Schedule, StepError, UnitInfo, UnitSlots,
                             apply_free_inputs, build_schedule, initialize, resolve_start_values,
                             run_loop)
 from cosim.ssp import Component, SSPError, SystemDescription, load_system, process_temp_dir
@@ -40,7 +40,7 @@ fmu_log = logging.getLogger("cosim.fmu")
 
 _STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
 #: log category of a unit whose state would become non-finite (bytes, as the logger receives it)
-_DIVERGED_CATEGORY = DIVERGED_LOG_CATEGORY.encode()  # cosim.schedule: the convention
+_DIVERGED_CATEGORY = DIVERGED_LOG_CATEGORY.encode()  # cosim.runtypes: the convention
 _LEVEL = (logging.DEBUG, logging.WARNING, logging.WARNING, logging.ERROR, logging.CRITICAL,
           logging.INFO)
 _KIND = {"Real": "real", "Integer": "integer", "Boolean": "boolean"}

@@ -2,24 +2,88 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any, Mapping
 
 import numpy as np
 
-from cosim.scenarios import Envelope, EnvelopeCheck, default_envelope
-
 __all__ = ["ConfigError", "Envelope", "EnvelopeCheck", "RunResult", "RunSpec", "StartValue",
-           "ENGINES", "SCHEMES"]
+           "ENGINES", "SCHEMES", "INT32_MIN", "INT32_MAX", "DIVERGED_LOG_CATEGORY"]
 
 SCHEMES = ("gauss-seidel", "jacobi")
 ENGINES = ("fmi", "direct")
 
 StartValue = bool | int | float
 
+#: Range of an FMI 2.0 Integer (a C ``int``, 32 bits).
+INT32_MIN, INT32_MAX = -2**31, 2**31 - 1
+
+#: FMI log category under which a unit reports that its state would become non-finite (the
+#: system diverged; ``hsvl1.block.DIVERGED_LOG_CATEGORY`` for the project's units, declared in
+#: their ``LogCategories``). A doStep Discard with such a message is the envelope's "non-finite
+#: state" (SPEC 5), i.e. ``unstable``, not an ``error``; any FMU may use the category.
+DIVERGED_LOG_CATEGORY = "logStateDiverged"
+
 
 class ConfigError(ValueError):
     """A run cannot be set up (unknown ``--set`` target, bad connection, bad step); one line."""
+
+
+@dataclass(frozen=True)
+class EnvelopeCheck:
+    """One divergence limit of SPEC section 6: the run stops as *unstable* once
+    ``|signal - minus| > limit`` (``|signal| > limit`` without ``minus``).
+
+    Attributes
+    ----------
+    signal : str
+        ``"Component.variable"`` (output or calculated parameter); the check is skipped when the
+        component is not part of the run (dropped), refused when it lacks the variable.
+    limit : float
+        In the signal's unit, or in degrees when ``unit == "deg"`` (the signal then is in rad).
+    minus : str
+        Optional second ``"Component.variable"`` subtracted from ``signal``.
+    unit : str
+        Unit shown in the message.
+    digits : int
+        Minimum significant digits of the message (:func:`cosim.schedule.exceeds`).
+    """
+
+    signal: str
+    limit: float
+    minus: str = ""
+    unit: str = ""
+    digits: int = 4
+
+    @property
+    def label(self) -> str:
+        """``"|alpha|"`` or ``"|V - V_ref|"``: how the message names the checked quantity."""
+        a = self.signal.partition(".")[2]
+        return f"|{a} - {self.minus.partition('.')[2]}|" if self.minus else f"|{a}|"
+
+    @property
+    def threshold(self) -> float:
+        """The limit in the signal's unit."""
+        return math.radians(self.limit) if self.unit == "deg" else self.limit
+
+    def shown(self, value: float) -> float:
+        """``value`` (signal unit) in the unit of the message."""
+        return math.degrees(value) if self.unit == "deg" else value
+
+
+@dataclass(frozen=True)
+class Envelope:
+    """The divergence envelope of SPEC section 6: a tuple of :class:`EnvelopeCheck` (empty: none)."""
+
+    checks: tuple[EnvelopeCheck, ...] = ()
+
+    def limit(self, signal: str) -> float:
+        """The limit of the check on ``signal`` (``KeyError`` if none)."""
+        for c in self.checks:
+            if c.signal == signal:
+                return c.limit
+        raise KeyError(signal)
 
 
 @dataclass(frozen=True)
@@ -49,7 +113,8 @@ class RunSpec:
         Explicit execution order by component (or model) name; empty (default): derived from the
         SSD's connections and the units' timing (:func:`cosim.schedule.execution_order`).
     envelope : Envelope
-        Divergence checks; default: those of ``scenarios.toml``.
+        Divergence checks; default: none (:func:`cosim.api.plan` gives those of the experiment
+        file, ``scenarios.toml``).
     label : str
         File stem for outputs, ``"<scenario>_<controller>"`` by default.
     blocks : mapping
@@ -79,7 +144,7 @@ class RunSpec:
     scheme: str = "gauss-seidel"
     engine: str = "fmi"
     order: tuple[str, ...] = ()
-    envelope: Envelope = field(default_factory=default_envelope)
+    envelope: Envelope = Envelope()
     label: str = ""
     blocks: Mapping[str, str] = field(default_factory=dict)
     keep_data: bool = True

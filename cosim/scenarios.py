@@ -3,7 +3,6 @@ envelope and the Monte-Carlo switches; the master itself names no model (issue 1
 
 from __future__ import annotations
 
-import math
 import tomllib
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -11,9 +10,9 @@ from pathlib import Path
 from types import MappingProxyType
 from typing import Any, Mapping, Sequence
 
-SCENARIO_FILE = Path(__file__).resolve().parent / "scenarios.toml"
+from cosim.runtypes import Envelope, EnvelopeCheck, StartValue
 
-StartValue = bool | int | float
+SCENARIO_FILE = Path(__file__).resolve().parent / "scenarios.toml"
 
 
 class ScenarioError(ValueError):
@@ -43,62 +42,6 @@ class ControllerConfig:
     drop: tuple[str, ...]
     start_values: Mapping[str, StartValue] = field(default_factory=lambda: MappingProxyType({}))
     beyond_paper: bool = False
-
-
-@dataclass(frozen=True)
-class EnvelopeCheck:
-    """One divergence limit of SPEC section 6: the run stops as *unstable* once
-    ``|signal - minus| > limit`` (``|signal| > limit`` without ``minus``).
-
-    Attributes
-    ----------
-    signal : str
-        ``"Component.variable"`` (output or calculated parameter); the check is skipped when the
-        component is not part of the run (dropped), refused when it lacks the variable.
-    limit : float
-        In the signal's unit, or in degrees when ``unit == "deg"`` (the signal then is in rad).
-    minus : str
-        Optional second ``"Component.variable"`` subtracted from ``signal``.
-    unit : str
-        Unit shown in the message.
-    digits : int
-        Minimum significant digits of the message (:func:`cosim.schedule.exceeds`).
-    """
-
-    signal: str
-    limit: float
-    minus: str = ""
-    unit: str = ""
-    digits: int = 4
-
-    @property
-    def label(self) -> str:
-        """``"|alpha|"`` or ``"|V - V_ref|"``: how the message names the checked quantity."""
-        a = self.signal.partition(".")[2]
-        return f"|{a} - {self.minus.partition('.')[2]}|" if self.minus else f"|{a}|"
-
-    @property
-    def threshold(self) -> float:
-        """The limit in the signal's unit."""
-        return math.radians(self.limit) if self.unit == "deg" else self.limit
-
-    def shown(self, value: float) -> float:
-        """``value`` (signal unit) in the unit of the message."""
-        return math.degrees(value) if self.unit == "deg" else value
-
-
-@dataclass(frozen=True)
-class Envelope:
-    """The divergence envelope of SPEC section 6: a tuple of :class:`EnvelopeCheck` (empty: none)."""
-
-    checks: tuple[EnvelopeCheck, ...] = ()
-
-    def limit(self, signal: str) -> float:
-        """The limit of the check on ``signal`` (``KeyError`` if none)."""
-        for c in self.checks:
-            if c.signal == signal:
-                return c.limit
-        raise KeyError(signal)
 
 
 @dataclass(frozen=True)
@@ -226,11 +169,6 @@ def _check(path: Path, item: Mapping[str, object]) -> EnvelopeCheck:
                             f"got {limit!r}")
     return EnvelopeCheck(signal, float(limit), minus, str(item.get("unit", "")),
                          int(item.get("digits", 4)))  # type: ignore[call-overload]
-
-
-def default_envelope() -> Envelope:
-    """The envelope of ``scenarios.toml`` (the default of :attr:`cosim.runtypes.RunSpec.envelope`)."""
-    return load_scenarios().envelope
 
 
 def is_random(start_values: Mapping[str, Any], switches: Sequence[str] | None = None) -> bool:

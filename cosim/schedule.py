@@ -400,13 +400,6 @@ class Driver(Protocol):
         """A function ``step(t)`` reading inputs from ``src`` and writing outputs into ``sig``."""
 
 
-#: FMI log category under which a unit reports that its state would become non-finite (the
-#: system diverged; ``hsvl1.block.DIVERGED_LOG_CATEGORY`` for the project's units, declared in
-#: their ``LogCategories``). A doStep Discard with such a message is the envelope's "non-finite
-#: state" (SPEC 5), i.e. ``unstable``, not an ``error``; any FMU may use the category.
-DIVERGED_LOG_CATEGORY = "logStateDiverged"
-
-
 class StepError(RuntimeError):
     """A unit failed; the message names component, time and call."""
 

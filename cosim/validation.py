@@ -27,11 +27,9 @@ from urllib.parse import urlsplit
 
 import numpy as np
 
-from cosim.runtypes import ConfigError, StartValue
+from cosim.runtypes import INT32_MAX, INT32_MIN, ConfigError, StartValue
 from cosim.ssp import SSPError, SystemDescription
 
-#: Range of an FMI 2 Integer (a C ``int``).
-INT32_MIN, INT32_MAX = -2**31, 2**31 - 1
 #: Longest horizon accepted [s]: 10^6 steps of 0.01 s (a 300-s run has 3*10^4); the time series
 #: of one run is then about 0.3 GB.
 T_END_MAX = 10_000.0

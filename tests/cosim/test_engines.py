@@ -11,6 +11,7 @@ import pytest
 from cosim import direct, master
 from cosim.execution import execute
 from cosim.runtypes import Envelope, RunSpec
+from cosim.scenarios import load_scenarios
 from cosim.ssp import Component, Connection, SystemDescription, write_ssd
 from dummy_system import DUMMY_BLOCKS
 
@@ -69,7 +70,8 @@ def test_dummy_discard_is_an_error_naming_component_and_time(dummy_ssp):
 
 
 def test_failing_and_diverging_runs_do_not_lose_the_others(dummy_ssp):
-    base = dict(ssp=str(dummy_ssp), scenario="I", controller="augmented", t_end=2.0)
+    base = dict(ssp=str(dummy_ssp), scenario="I", controller="augmented", t_end=2.0,
+                envelope=load_scenarios().envelope)
     specs = [RunSpec(**base, label="good"),
              RunSpec(**base, label="blowup",
                      start_values={"HypersonicVehicle.blowup_time": 0.5}),
@@ -155,7 +157,7 @@ def test_real_forced_divergence_is_unstable_with_time(real_ssp):
     flip = {f"BaselineController.{p.name}": -5.0 * p.start for p in BaselineController.PARAMETERS
             if p.name.startswith("K[")}
     spec = RunSpec(ssp=str(real_ssp), scenario="I", controller="baseline", drop=L1, t_end=6.0,
-                   start_values=flip)
+                   start_values=flip, envelope=load_scenarios().envelope)
     r = master.run(spec)
     assert r.status == "unstable" and 1.0 < r.t_unstable < 6.0
     assert r.data.shape[0] == round(r.t_unstable / 0.01) + 1
@@ -200,7 +202,7 @@ def test_a_diverged_vehicle_state_is_unstable_not_error(real_ssp, engine):
     ``error``."""
     from hsvl1.block import DIVERGED_LOG_CATEGORY
 
-    from cosim.schedule import DIVERGED_LOG_CATEGORY as MASTER_CATEGORY
+    from cosim.runtypes import DIVERGED_LOG_CATEGORY as MASTER_CATEGORY
 
     assert MASTER_CATEGORY == DIVERGED_LOG_CATEGORY            # one convention on both sides
     spec = RunSpec(ssp=str(real_ssp), scenario="I", controller="baseline",

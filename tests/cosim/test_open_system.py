@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim import direct, master, units
+from cosim import api, direct, master, units
 from cosim.runtypes import ConfigError, Envelope, RunSpec
 from cosim.scenarios import ScenarioError, load_scenarios
 from cosim.schedule import UnitInfo, build_schedule, execution_order
@@ -173,13 +173,15 @@ def test_unit_declarations_are_checked(tmp_path: Path, monkeypatch):
 
 # -- the envelope and the random switches are data -----------------------------------------------
 
-def test_envelope_and_switches_come_from_scenarios_toml(tmp_path: Path):
+def test_envelope_and_switches_come_from_scenarios_toml(tmp_path: Path, real_ssp):
     book = load_scenarios()
     assert [c.signal for c in book.envelope.checks] == ["HypersonicVehicle.alpha",
                                                         "HypersonicVehicle.V"]
     assert book.envelope.limit("HypersonicVehicle.alpha") == 20.0
     assert book.envelope.checks[1].label == "|V - V_ref|"
-    assert RunSpec(ssp="x", scenario="I", controller="c").envelope == book.envelope
+    assert RunSpec(ssp="x", scenario="I", controller="c").envelope == Envelope()  # types read no file
+    specs, _ = api.plan(["I"], ["baseline"], t_end=1.0, ssp=real_ssp)
+    assert specs[0].envelope == book.envelope                                    # plan gives it
     assert "HypersonicVehicle.aero_uncertainty" in book.random_switches
     text = (ROOT / "cosim" / "scenarios.toml").read_text()
     for old, new, msg in (("limit = 2000.0", "limit = -1", "must be a number > 0"),

@@ -127,14 +127,14 @@ def test_early_handler_ends_the_process_wherever_the_signal_lands(how, status, n
 def test_run_child_killed_by_sigterm_stops_the_batch(monkeypatch):
     """A SIGTERM to the process group kills the run's child (default action): that is the batch
     being stopped, not a failed run."""
-    import cosim.execution
+    import cosim.worker
     from cosim.isolation import run_isolated
     from cosim.runtypes import RunSpec
 
     def killed(spec, progress=None):
         os.kill(os.getpid(), signal.SIGTERM)
 
-    monkeypatch.setattr(cosim.execution, "run_one", killed)  # inherited by the forked child
+    monkeypatch.setattr(cosim.worker, "run_one", killed)  # inherited by the forked child
     spec = RunSpec(ssp="absent.ssp", scenario="I", controller="augmented", t_end=0.05,
                    engine="direct")
     with pytest.raises(BatchInterrupt) as info:

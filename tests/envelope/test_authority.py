@@ -11,7 +11,7 @@ import pytest
 from cosim import api
 from cosim.envelope.authority import (AUTHORITY_LIMITED, CONTROLLER_LOST, FACTOR_SIGNALS,
                                       STATE_SIGNALS, classify, static_margins)
-from cosim.execution import run_one
+from cosim.worker import run_one
 from cosim.runtypes import ConfigError, RunResult, RunSpec
 from hsvl1.parameters import PARAMETER_ENTRIES, VehicleParameters
 from hsvl1.trim import solve_trim

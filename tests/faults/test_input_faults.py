@@ -366,14 +366,14 @@ def test_ctrl_c_during_an_isolated_run_exits_130(tmp_path: Path):
 
 def test_child_ending_without_a_result_is_that_runs_error(monkeypatch: pytest.MonkeyPatch):
     """A child that leaves through SystemExit (no result written) becomes an error result."""
-    import cosim.execution
+    import cosim.worker
     from cosim.isolation import run_isolated
     from cosim.runtypes import RunSpec
 
     def leave(spec, progress=None):
         raise SystemExit(5)
 
-    monkeypatch.setattr(cosim.execution, "run_one", leave)  # inherited by the forked child
+    monkeypatch.setattr(cosim.worker, "run_one", leave)  # inherited by the forked child
     spec = RunSpec(ssp=str(SSP), scenario="I", controller="augmented", t_end=0.05,
                    engine="direct")
     res = run_isolated(spec)

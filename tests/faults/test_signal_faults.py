@@ -134,7 +134,7 @@ def test_sigterm_during_a_campaign_keeps_the_finished_rows(real_ssp, seeded, tmp
 
 _ORPHAN = '''
 import os, sys, time
-import cosim.execution
+import cosim.worker
 from cosim.isolation import run_isolated
 from cosim.runtypes import RunSpec
 
@@ -144,7 +144,7 @@ def slow(spec, progress=None):
     os.replace(sys.argv[1] + ".tmp", sys.argv[1])
     time.sleep(120)
 
-cosim.execution.run_one = slow
+cosim.worker.run_one = slow
 run_isolated(RunSpec(ssp="absent.ssp", scenario="I", controller="augmented", engine="direct"))
 '''
 

@@ -5,7 +5,7 @@ Usage::
     python tests/interop/interop_engines.py ENGINE --ssp build/HypersonicL1.ssp --t-end 20 \\
         --out result.npz [--set Component.variable=value ...]
 
-``ENGINE`` is ``master`` (the project's master, :func:`cosim.execution.run_one`, Jacobi scheme),
+``ENGINE`` is ``master`` (the project's master, :func:`cosim.worker.run_one`, Jacobi scheme),
 ``libcosim`` (``libcosimpy``'s ``CosimExecution.from_ssp_file`` on the unpacked archive) or
 ``fmpy-ssp`` (``fmpy.ssp.simulate_ssp`` on the archive itself). Every engine runs in a fresh process:
 PythonFMU runs the slave code inside the host interpreter and caches modules by name, and
@@ -65,11 +65,13 @@ def _parse_sets(items: list[str]) -> dict[str, float]:
 
 def run_master(ssp: str, t_end: float, sets: dict[str, float]) -> dict[str, np.ndarray]:
     """The project's master (FMI engine) in Jacobi mode."""
-    from cosim.execution import run_one
+    from cosim.worker import run_one
     from cosim.runtypes import RunSpec
+    from cosim.scenarios import load_scenarios
 
     spec = RunSpec(ssp=ssp, scenario="I", controller="augmented", t_end=t_end,
-                   scheme="jacobi", start_values=sets, label="interop")
+                   scheme="jacobi", start_values=sets, envelope=load_scenarios().envelope,
+                   label="interop")
     res = run_one(spec)
     if res.status != "ok":
         raise RuntimeError(f"master run {res.status}: {res.message}")
