@@ -142,13 +142,6 @@ class Schedule:
                 return u
         raise KeyError(name)
 
-    def find(self, model: str, var: str) -> int | None:
-        """Signal index of output/calculated ``var`` of the unit with that model name, if any."""
-        for u in self.units:
-            if u.info.model_name == model or u.info.name == model:
-                return self.index.get((u.info.name, var))
-        return None
-
 
 def execution_order(system: SystemDescription, timing: Mapping[str, str],
                     order: Sequence[str] = ()) -> list[str]:

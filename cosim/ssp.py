@@ -31,6 +31,7 @@ from pathlib import Path, PurePosixPath
 from typing import Iterable
 
 from cosim import archives
+from cosim.runtypes import StartValue
 from cosim.unpack_cache import unpacked
 
 SSD_NS = "http://ssp-standard.org/SSP1/SystemStructureDescription"
@@ -92,7 +93,7 @@ class Component:
     path: Path
     model_name: str
     connectors: dict[str, str] = field(default_factory=dict)
-    start_values: dict[str, bool | int | float] = field(default_factory=dict)
+    start_values: dict[str, StartValue] = field(default_factory=dict)
     timing: str = ""
     link: bool = False
     connector_types: dict[str, str] = field(default_factory=dict)
@@ -181,10 +182,6 @@ class SystemDescription:
             connections=tuple(k for k in self.connections
                               if k.start_element not in drop and k.end_element not in drop),
         )
-
-    def incoming(self, component: str) -> list[Connection]:
-        """Connections ending at ``component``, in SSD order."""
-        return [k for k in self.connections if k.end_element == component]
 
 
 # -- loading -------------------------------------------------------------------------------------
@@ -407,7 +404,7 @@ def _parse_component(el: ET.Element, root: Path, where: str, require_fmu: bool) 
         types = [t.tag.removeprefix(_SSC) for t in c if t.tag.startswith(_SSC)]
         if types:
             connector_types[cname] = types[0]
-    starts: dict[str, bool | int | float] = {}
+    starts: dict[str, StartValue] = {}
     bindings = el.find(f"{_SSD}ParameterBindings")
     for b in (list(bindings) if bindings is not None else []):
         starts.update(_parse_binding(b, root, name, where))
@@ -438,7 +435,7 @@ def _annotation(el: ET.Element, name: str, where: str) -> tuple[str, bool]:
     return "", False
 
 
-def _parse_binding(b: ET.Element, root: Path, comp: str, where: str) -> dict[str, bool | int | float]:
+def _parse_binding(b: ET.Element, root: Path, comp: str, where: str) -> dict[str, StartValue]:
     if b.get("source"):
         ref = root.joinpath(*PurePosixPath(b.get("source", "")).parts)
         if not ref.is_file():
@@ -456,7 +453,7 @@ def _parse_binding(b: ET.Element, root: Path, comp: str, where: str) -> dict[str
         if pset is None:
             return {}
     prefix = b.get("prefix", "")
-    out: dict[str, bool | int | float] = {}
+    out: dict[str, StartValue] = {}
     params = pset.find(f"{_SSV}Parameters")
     for p in (list(params) if params is not None else []):
         pname = p.get("name")
