@@ -181,7 +181,7 @@ def table_csv(rows: Sequence[dict[str, object]]) -> str:
     return csv_text(rows, CSV_COLUMNS)
 
 
-def findings(rows: Sequence[dict[str, object]]) -> list[str]:
+def findings(rows: Sequence[dict[str, object]], limit_s: float) -> list[str]:
     """Sentences comparing the two controllers cell by cell (computed from the table).
 
     Only scenarios where both controllers hold without delay enter the reduced/increased count;
@@ -246,7 +246,7 @@ def readme(rows: Sequence[dict[str, object]], options: dict[str, object], wall_s
           "(`cosim/envelope/delay_margin.py`). For every cell with a margin, the run at the "
           "margin minus one step stays and the run at the margin leaves (both were run). "
           "`0.00`: lost without delay; `>L`: no delay up to L loses the run.", "",
-          "### Findings", "", *findings(rows), "",
+          "### Findings", "", *findings(rows, float(options["limit_s"])), "",
           "### Table", "", "| scenario | controller | margin [s] | searched up to [s] | runs | "
           "engine |", "|---|---|---|---|---|---|"]
     md += [f"| {r['scenario']} | {r['controller']} | {r['margin_s']} | "
