@@ -142,13 +142,6 @@ class Schedule:
                 return u
         raise KeyError(name)
 
-    def find(self, model: str, var: str) -> int | None:
-        """Signal index of output/calculated ``var`` of the unit with that model name, if any."""
-        for u in self.units:
-            if u.info.model_name == model or u.info.name == model:
-                return self.index.get((u.info.name, var))
-        return None
-
 
 def execution_order(system: SystemDescription, timing: Mapping[str, str],
                     order: Sequence[str] = ()) -> list[str]:
@@ -398,13 +391,6 @@ class Driver(Protocol):
 
     def stepper(self, src: np.ndarray, sig: np.ndarray, h: float) -> Callable[[float], None]:
         """A function ``step(t)`` reading inputs from ``src`` and writing outputs into ``sig``."""
-
-
-#: FMI log category under which a unit reports that its state would become non-finite (the
-#: system diverged; ``hsvl1.block.DIVERGED_LOG_CATEGORY`` for the project's units, declared in
-#: their ``LogCategories``). A doStep Discard with such a message is the envelope's "non-finite
-#: state" (SPEC 5), i.e. ``unstable``, not an ``error``; any FMU may use the category.
-DIVERGED_LOG_CATEGORY = "logStateDiverged"
 
 
 class StepError(RuntimeError):
