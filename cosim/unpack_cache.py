@@ -36,8 +36,9 @@ only while its content still matches the archive:
   afresh. (Without this, a batch that made many new trees, e.g. a test suite building SSP
   variants, removed the tree another process was reading: ``contains no SystemStructure.ssd``.)
 
-The cache directory is ``$HSVL1_UNPACK_CACHE`` if set, else ``$XDG_CACHE_HOME/hsvl1-cosim/unpacked``
-(default ``~/.cache/hsvl1-cosim/unpacked``). ``HSVL1_UNPACK_CACHE=off`` (or a directory that cannot
+The cache directory is ``$HSVL1_UNPACK_CACHE`` if set, else ``hsvl1-cosim/unpacked`` in the user's
+cache directory (``platformdirs.user_cache_dir``: ``$XDG_CACHE_HOME``, default ``~/.cache``, on
+Linux). ``HSVL1_UNPACK_CACHE=off`` (or a directory that cannot
 be created or written) gives the old behaviour: a temporary directory removed at exit.
 """
 
@@ -56,6 +57,8 @@ import time
 import zlib
 from pathlib import Path
 from typing import Callable
+
+import platformdirs
 
 from cosim.archives import CHUNK, Archive, write_error
 from cosim.scratch import pid_alive
@@ -78,8 +81,7 @@ def cache_root() -> Path | None:
     value = os.environ.get(ENV)
     if value is not None:
         return None if value.strip().lower() in ("", "off", "0", "no", "false") else Path(value)
-    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    return Path(base) / "hsvl1-cosim" / "unpacked"
+    return Path(platformdirs.user_cache_dir("hsvl1-cosim", appauthor=False)) / "unpacked"
 
 
 def fingerprint(archive: Archive) -> str:

@@ -475,3 +475,15 @@ def test_a_same_size_edit_of_a_shipped_ssp_is_replaced(tmp_path, monkeypatch):
     path = Path(_materialize(data, digest, "x.ssp"))
     path.write_bytes(b"the shipped systEm")
     assert Path(_materialize(data, digest, "x.ssp")).read_bytes() == data
+
+
+def test_the_cache_is_in_the_users_cache_directory(monkeypatch, tmp_path):
+    """Default: ``hsvl1-cosim/unpacked`` under ``$XDG_CACHE_HOME`` (platformdirs on Linux);
+    ``HSVL1_UNPACK_CACHE`` names another directory, ``off`` none."""
+    monkeypatch.delenv(unpack_cache.ENV, raising=False)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    assert unpack_cache.cache_root() == tmp_path / "xdg" / "hsvl1-cosim" / "unpacked"
+    monkeypatch.setenv(unpack_cache.ENV, str(tmp_path / "mine"))
+    assert unpack_cache.cache_root() == tmp_path / "mine"
+    monkeypatch.setenv(unpack_cache.ENV, "off")
+    assert unpack_cache.cache_root() is None
