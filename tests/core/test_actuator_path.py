@@ -1,6 +1,6 @@
 """The vehicle's actuator path as it is stepped: limits, disturbance, effectiveness, fault instants.
 
-Signal path of each command (``hsvl1.vehicle``, SPEC sections 2 and 4)::
+Signal path of each command (``hsvl1.vehicle``; ``components/HypersonicVehicle/README.md``, "Equations")::
 
     Phi_c     -> + d_Phi     -> saturate [Phi_min, Phi_max] -> x Phi effectiveness     -> engine
     delta_e_c -> + d_delta_e -> saturate [-de_max, de_max]  -> x delta_e effectiveness -> elevator
@@ -136,7 +136,7 @@ def test_the_disturbance_is_added_before_the_limit(channel, limit, beyond, insid
 def test_the_effectiveness_multiplies_the_saturated_command(channel, limit, beyond, inside,
                                                            inputs_seen):
     """Scenario V from t = 0: the actuator receives the effectiveness times the *saturated*
-    command (SPEC 4), so a command beyond the limit gives effectiveness x limit."""
+    command (``components/HypersonicVehicle/README.md``), so a command beyond the limit gives effectiveness x limit."""
     v = _fresh(reduced_control=True, Phi_fault_time=0.0, delta_e_fault_time=0.0)
     eff = (v.settings.Phi_effectiveness, v.settings.delta_e_effectiveness)
     _states(v, [_command(v, channel, beyond)] * 5)
@@ -201,7 +201,7 @@ def test_each_fault_switches_at_its_step(fault, fault_time, inputs_seen):
 
 
 def test_the_default_fault_instants_are_the_scenario_V_ones():
-    """Scenario V's faults (SPEC 4) fall on the grid: the engine's at step 12000 (t = 120 s),
+    """Scenario V's faults (``cosim/scenarios.toml``) fall on the grid: the engine's at step 12000 (t = 120 s),
     the elevator's at step 20000 (t = 200 s)."""
     s = Vehicle({"reduced_control": True}).settings
     assert (s.Phi_fault_time, s.delta_e_fault_time) == (120.0, 200.0)

@@ -1,4 +1,4 @@
-"""The compiled vehicle kernel is the pure-Python reference, bit for bit (issue 6).
+"""The compiled vehicle kernel is the pure-Python reference, bit for bit.
 
 Under ``HSVL1_PURE_PYTHON=1`` (the reference selected for the whole process) the kernel is still
 compared with the reference: the tests call it directly rather than through :func:`rk4_hold`.

@@ -103,7 +103,7 @@ def test_each_force_term_of_the_trim_matters(trim):
 
 def test_trim_values_pinned(trim):
     """The nominal trim to 1e-9 relative (regression pin of the values the design is made at;
-    SPEC 2 only says 'near' alpha 1.6 deg, Phi 0.27, delta_e 12.5 deg)."""
+    the paper publishes no trim; ``results/design.md`` section 1 reports these values)."""
     expected = {"alpha": 0.028697717567476685, "Phi": 0.2680659383625667,
                 "delta_e": 0.21885109158195146, "eta1": 1.5658561893622547,
                 "eta2": 1.2292755228063217}

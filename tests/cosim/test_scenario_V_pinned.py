@@ -1,7 +1,7 @@
 """Scenario V (reduced control functionality) pinned to the committed results, like scenario I.
 
 ``tests/cosim/test_freshness.py`` reruns scenario I through the command line (slow); scenario V's
-two faults, the engine's at 120 s and the elevator's at 200 s (SPEC 4), are pinned here with the
+two faults, the engine's at 120 s and the elevator's at 200 s (``cosim/scenarios.toml``), are pinned here with the
 in-process direct engine (the same core arithmetic as the FMUs, bit for bit: about a second a
 run), over the whole 300 s: the baseline goes unstable after the elevator fault, so both
 switching instants are inside both runs. A fault applied one step early or late, or a wrong
@@ -54,7 +54,7 @@ def test_scenario_V_reproduces_the_committed_metrics(run_V, committed):
 
 def test_scenario_V_covers_both_faults(run_V):
     """Both switching instants lie inside the run (the baseline's instability comes after the
-    elevator fault at 200 s, SPEC 4)."""
+    elevator fault at 200 s, ``cosim/scenarios.toml``)."""
     ctrl, sim = run_V
     assert sim.time[-1] > 200.0 + 1.0, (ctrl, sim.time[-1])
     assert sim.time[12000] == 120.0 and sim.time[20000] == 200.0
