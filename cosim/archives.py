@@ -377,8 +377,10 @@ class Archive:
         """Check the member archives whose names end with ``suffix`` (the FMUs of an SSP) like
         this one, before anything is unpacked, and this archive's total with theirs.
 
-        A stored member (how the project packs its FMUs) is read in place; a compressed one
-        through :mod:`zipfile` (within this archive's limits). A member that is not a readable
+        A stored member (how the project packs its FMUs) is read in place (:class:`_Window`);
+        a compressed one through :mod:`zipfile` (within this archive's limits). Measured on the
+        project's SSP: 8 ms in place, 97 ms through ``ZipFile.open`` (whose seek to the inner
+        archive's end record reads each FMU through), per process start. A member that is not a readable
         zip is left to be reported when it is used.
 
         Raises

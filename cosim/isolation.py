@@ -58,9 +58,12 @@ def crash_message(spec: RunSpec, crumb: breadcrumb.Breadcrumb, how: str) -> str:
     unit, call, step = crumb.read()
     who = unit or "the run"
     where = f" in {call}" if call else ""
-    when = (f" at t = {step * spec.step:.2f} s" if step >= 0 else " during set-up or "
-            "initialization")
-    return f"{who}: the run's process {how}{where}{when}"
+    return f"{who}: the run's process {how}{where}{_when(spec, step)}"
+
+
+def _when(spec: RunSpec, step: int) -> str:
+    """`` at t = ...`` of a breadcrumb's step, or the phase before the first step."""
+    return f" at t = {step * spec.step:.2f} s" if step >= 0 else " during set-up or initialization"
 
 
 #: Smallest default wall-clock limit of a run [s]: covers loading and instantiating the FMUs of
@@ -96,8 +99,7 @@ def timeout_message(spec: RunSpec, crumb: breadcrumb.Breadcrumb, limit: float) -
         where = f" in {call or unit}"
     else:
         where = ""
-    when = f" at t = {step * spec.step:.2f} s" if step >= 0 else " during set-up or initialization"
-    return f"timed out{where}{when} (wall-clock limit {limit:g} s, --run-timeout)"
+    return f"timed out{where}{_when(spec, step)} (wall-clock limit {limit:g} s, --run-timeout)"
 
 
 _PR_SET_PDEATHSIG = 1

@@ -22,7 +22,8 @@ INT32_MIN, INT32_MAX = -2**31, 2**31 - 1
 #: FMI log category under which a unit reports that its state would become non-finite (the
 #: system diverged; ``hsvl1.block.DIVERGED_LOG_CATEGORY`` for the project's units, declared in
 #: their ``LogCategories``). A doStep Discard with such a message is the envelope's "non-finite
-#: state" (cosim/README.md, "How a run is executed"), i.e. ``unstable``, not an ``error``; any FMU may use the category.
+#: state" (cosim/README.md, "How a run is executed"), i.e. ``unstable``, not an ``error``; any
+#: FMU may use the category.
 DIVERGED_LOG_CATEGORY = "logStateDiverged"
 
 
@@ -32,8 +33,8 @@ class ConfigError(ValueError):
 
 @dataclass(frozen=True)
 class EnvelopeCheck:
-    """One divergence limit (``[[envelope]]`` of ``cosim/scenarios.toml``): the run stops as *unstable* once
-    ``|signal - minus| > limit`` (``|signal| > limit`` without ``minus``).
+    """One divergence limit (``[[envelope]]`` of ``cosim/scenarios.toml``): the run stops as
+    *unstable* once ``|signal - minus| > limit`` (``|signal| > limit`` without ``minus``).
 
     Attributes
     ----------
@@ -74,7 +75,8 @@ class EnvelopeCheck:
 
 @dataclass(frozen=True)
 class Envelope:
-    """The divergence envelope (``[[envelope]]`` of ``cosim/scenarios.toml``): a tuple of :class:`EnvelopeCheck` (empty: none)."""
+    """The divergence envelope (``[[envelope]]`` of ``cosim/scenarios.toml``): a tuple of
+    :class:`EnvelopeCheck` (empty: none)."""
 
     checks: tuple[EnvelopeCheck, ...] = ()
 

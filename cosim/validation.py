@@ -4,9 +4,9 @@ Every command-line value and every start value (``--set`` and the scenarios' own
 front, against the model descriptions of the FMUs in the SSP (``min``/``max``, type, settable or
 connected) or, for ``--engine direct``, against the same declarations of the core blocks
 (``hsvl1.block.Variable``). The system itself is checked against the same declarations: every
-connection and every connector the SSD declares (:func:`check_system`). A refused value raises :class:`~cosim.runtypes.ConfigError` with one
-line naming the component, the variable, the value and the allowed range; ``cosim/run.py`` turns
-it into exit status 2.
+connection and every connector the SSD declares (:func:`check_system`). A refused value raises
+:class:`~cosim.runtypes.ConfigError` with one line naming the component, the variable, the value
+and the allowed range; ``cosim/run.py`` turns it into exit status 2.
 
 FMI 2 ``min``/``max`` are inclusive. A bound "> 0" on a Real is declared as the smallest positive
 normal double (``hsvl1.block.POSITIVE``), "< 0" as its negative and "< 1" as the largest double
@@ -272,6 +272,38 @@ def check_scheduler(address: str, timeout: float = SCHEDULER_CONNECT_TIMEOUT) ->
         raise ConfigError(f"--scheduler {address}: {host}:{port} is a dask {kind}, not a "
                           "scheduler")
 
+
+def _dask_identity(url: str, timeout: float) -> tuple[str | None, str]:
+    """``(kind, "")`` with what the dask server at ``url`` says it is (``"Scheduler"``,
+    ``"Worker"``, ...), or ``(None, why)`` when it gave no dask answer within ``timeout`` s."""
+    import asyncio
+
+    from distributed.comm import connect  # lazy: only a run with --scheduler pays for it
+
+    async def ask() -> object:
+        comm = await connect(url, timeout=timeout)
+        try:
+            await comm.write({"op": "identity", "reply": True})
+            return await comm.read()
+        finally:
+            comm.abort()
+
+    async def bounded() -> object:
+        return await asyncio.wait_for(ask(), timeout)
+
+    try:
+        answer = asyncio.run(bounded())
+    except (asyncio.TimeoutError, TimeoutError):
+        return None, f"no dask answer within {timeout:g} s"
+    except Exception as exc:  # another protocol: garbage, a closed connection, an HTTP reply ...
+        text = " ".join(str(exc).split())
+        if "Timed out" in text or isinstance(exc.__cause__, (asyncio.TimeoutError, TimeoutError)):
+            return None, f"no dask handshake within {timeout:g} s"
+        return None, ("no dask answer: another protocol or a closed connection "
+                      f"({type(exc).__name__})")
+    if isinstance(answer, dict) and isinstance(answer.get("type"), str):
+        return str(answer["type"]), ""
+    return None, "an unexpected answer to dask's identity call"
 
 
 # -- the system: connections and connector declarations against the units ----------------------
@@ -618,36 +650,3 @@ def check_not_dropped(system: SystemDescription, overrides: Mapping[str, StartVa
                  f"any of the configurations {', '.join(labels)}")
         raise ConfigError(f"{origins.get(target, target)}: {system.component(comp).name} is not "
                           f"part of {which} (dropped), so the value would change nothing")
-
-
-def _dask_identity(url: str, timeout: float) -> tuple[str | None, str]:
-    """``(kind, "")`` with what the dask server at ``url`` says it is (``"Scheduler"``,
-    ``"Worker"``, ...), or ``(None, why)`` when it gave no dask answer within ``timeout`` s."""
-    import asyncio
-
-    from distributed.comm import connect  # lazy: only a run with --scheduler pays for it
-
-    async def ask() -> object:
-        comm = await connect(url, timeout=timeout)
-        try:
-            await comm.write({"op": "identity", "reply": True})
-            return await comm.read()
-        finally:
-            comm.abort()
-
-    async def bounded() -> object:
-        return await asyncio.wait_for(ask(), timeout)
-
-    try:
-        answer = asyncio.run(bounded())
-    except (asyncio.TimeoutError, TimeoutError):
-        return None, f"no dask answer within {timeout:g} s"
-    except Exception as exc:  # another protocol: garbage, a closed connection, an HTTP reply ...
-        text = " ".join(str(exc).split())
-        if "Timed out" in text or isinstance(exc.__cause__, (asyncio.TimeoutError, TimeoutError)):
-            return None, f"no dask handshake within {timeout:g} s"
-        return None, ("no dask answer: another protocol or a closed connection "
-                      f"({type(exc).__name__})")
-    if isinstance(answer, dict) and isinstance(answer.get("type"), str):
-        return str(answer["type"]), ""
-    return None, "an unexpected answer to dask's identity call"

@@ -35,9 +35,10 @@ Sampled timing (see :mod:`hsvl1.block`): ``do_step(t_k, h, inputs(t_k))`` comput
 advances predictor and filter to ``t_{k+1}``. The control output therefore depends on the inputs of
 earlier samples only (the filter is strictly proper); ``sigma_hat`` depends on the current inputs;
 the absolute ``*_hat``/``theta_c`` outputs depend on the current state input through the latch at the
-first step; with ``saturation_aware`` the deficit inputs (``Phi_c``, ``delta_e_c``, ``q_h``) correct
-the predictor at ``t_k`` (design.md S2), so ``*_hat`` and ``sigma_hat`` also depend on them. ``depends_on``
-declares exactly that (the union over both laws: a model description cannot depend on a parameter).
+first step; with ``saturation_aware`` the deficit inputs (``Phi_c``, ``delta_e_c``, ``q_h``)
+correct the predictor at ``t_k`` (design.md S2), so ``*_hat`` and ``sigma_hat`` also depend on them.
+``depends_on`` declares exactly that (the union over both laws: a model description cannot depend
+on a parameter).
 ``initialize`` resets the loop and sets provisional
 outputs (zero controls, hats equal to the inputs given); the latch happens at the first ``do_step``,
 so inputs not yet valid during FMI initialization cannot corrupt it.
