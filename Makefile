@@ -10,7 +10,7 @@ venv: $(VENV_STAMP)
 
 # Re-installed only when pyproject.toml or a compiled module's source changes (the vehicle kernel,
 # the master's macro step; or the venv is missing); the editable install builds them in place.
-$(VENV_STAMP): pyproject.toml components/hsvl1/_rk4_kernel.pyx cosim/_fmi_step.pyx
+$(VENV_STAMP): pyproject.toml components/hsvl1/_rk4_kernel.pyx cosim/engine/_fmi_step.pyx
 	test -x $(PY) || $(PYTHON_BOOT) -m venv $(VENV)
 	$(PY) -m pip install -e ".[test]"
 	touch $@
@@ -20,10 +20,10 @@ fmus: venv
 	$(PY) build_fmus.py
 
 # The six scenarios x two controllers into results/, then the design report (results/design.md,
-# computed from the design and from the metrics just written: cosim/design_report.py).
+# computed from the design and from the metrics just written: cosim/study/design_report.py).
 run: fmus
 	$(VENV)/bin/hsvl1-cosim
-	$(PY) -m cosim.design_report results
+	$(PY) -m cosim.study.design_report results
 
 # The lint gate (ruff, F rules: [tool.ruff] in pyproject.toml) first, then the whole suite
 # (slow tests included; they are marked `slow` for `pytest -m "not slow"` by hand).

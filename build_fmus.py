@@ -28,12 +28,12 @@ Steps
    ``README.md`` is regenerated from the same declarations (:mod:`unitdecl.readme`; written only
    when its text changes).
 3. **Pack.** Every ``components/<System>.ssd`` is checked against the SSP 1.0 schema and the FMUs
-   (:func:`check_ssd`, reading the SSD with :func:`cosim.ssp.load_system`) and
+   (:func:`check_ssd`, reading the SSD with :func:`cosim.system.ssp.load_system`) and
    written to ``build/<System>.ssp`` as ``SystemStructure.ssd`` plus ``resources/<Model>.fmu`` of
    its components.
 
 Nothing here writes a tracked file other than a unit README whose content changed; the design
-report is written by the report layer (:mod:`cosim.design_report`).
+report is written by the report layer (:mod:`cosim.study.design_report`).
 """
 
 from __future__ import annotations
@@ -54,7 +54,7 @@ from typing import Any, Sequence
 from fmpy.ssp.ssd import validate_tree
 from lxml import etree
 
-from cosim.ssp import SSD_NS, SSPError, load_system
+from cosim.system.ssp import SSD_NS, SSPError, load_system
 from unitdecl import UnitDecl, UnitDeclError, discover_units
 from unitdecl.checks import (_check_bounds, check_model_description,  # noqa: F401
                              fmu_variables, read_model_description_xml, validate)
@@ -237,7 +237,7 @@ def _build_and_validate(unit: Unit, stamps: dict[str, dict[str, str]], force: bo
 def check_ssd(ssd: Path, fmus: dict[str, Path]) -> list[str]:
     """Check an SSD against the SSP 1.0 schema and the FMUs it references.
 
-    The SSD is parsed by :func:`cosim.ssp.load_system` (which refuses duplicate names, unknown
+    The SSD is parsed by :func:`cosim.system.ssp.load_system` (which refuses duplicate names, unknown
     elements in connections and inputs fed twice). Then every component's ``source`` must be
     ``resources/<model>.fmu`` of a known FMU; every connector a variable of that FMU with the same
     causality; every connection must run from an output (or calculated parameter) to an input (or
@@ -308,7 +308,7 @@ def ssd_models(ssd: Path) -> list[str]:
 
     Raises
     ------
-    cosim.ssp.SSPError
+    cosim.system.ssp.SSPError
         When the SSD cannot be read.
     """
     return sorted({c.model_name for c in load_system(ssd, require_fmus=False).components})

@@ -11,7 +11,7 @@ Usage (from the repository root, after ``make fmus``)::
 Everything is measured in ONE run on this machine, side by side:
 
 1. **Direct vs FMI** on scenario I (augmented, Gauss-Seidel) over ``--t-end`` (300 s): the direct
-   in-process engine (``cosim.direct``) and the FMI co-simulation (``cosim.master``), each after a
+   in-process engine (``cosim.engine.direct``) and the FMI co-simulation (``cosim.engine.fmi``), each after a
    1-s warm-up run in the same process (imports, FMU unpacking and instantiation are reported
    separately as cold start). Wall time, macro steps per second, ratio FMI/direct, real-time factor.
 2. **Where the time goes**: per unit, the core block's ``do_step`` time in the direct engine
@@ -19,13 +19,13 @@ Everything is measured in ONE run on this machine, side by side:
    ``fmi2GetReal`` calls and of its whole step, in an FMI run of the master's real loop with timers
    around its real step functions (:func:`fmi_call_times`; no copy of the loop). FMI overhead of a
    unit = its whole step minus the block's compute. The timers need the master's Python step of
-   each unit (``cosim.master.COMPILED_STEP`` off for that run); every other run here uses the
-   compiled macro step (:mod:`cosim._fmi_step`) as a user's run does.
+   each unit (``cosim.engine.fmi.COMPILED_STEP`` off for that run); every other run here uses the
+   compiled macro step (:mod:`cosim.engine._fmi_step`) as a user's run does.
 3. **The floor**: six do-nothing PythonFMU FMUs with exactly the variables of ours (names,
    causalities, kinds generated from the Block declarations into ``build/bench/``, built with
    pythonfmu in a subprocess, unique module names, globals pinned as in our slave scripts), driven
    by a bare fmpy loop (preallocated buffers, raw ``fmi2SetReal``/``fmi2DoStep``/
-   ``fmi2GetReal``, called through the master's compiled macro step :class:`cosim._fmi_step.MacroStep`
+   ``fmi2GetReal``, called through the master's compiled macro step :class:`cosim.engine._fmi_step.MacroStep`
    where it is built, so that floor and master pay the same per call; otherwise through ctypes)
    for the same number of steps. Two variants are measured: ``plain`` (a bare
    ``pythonfmu.Fmi2Slave`` registering the variables, ``do_step`` returns True) and ``adapter``
@@ -71,12 +71,12 @@ from typing import Any
 import hsvl1
 from hsvl1.model import KERNEL as vehicle_kernel
 
-from cosim import direct, master
-from cosim.execution import _quiet_dask, execute
-from cosim.worker import run_one
-from cosim.runtypes import RunSpec
-from cosim.scenarios import load_scenarios
-from cosim.schedule import execution_order
+from cosim.engine import direct, fmi
+from cosim.runner.execution import _quiet_dask, execute
+from cosim.engine.dispatch import run_one
+from cosim.common.types import RunSpec
+from cosim.study.scenarios import load_scenarios
+from cosim.engine.schedule import execution_order
 
 
 def _sibling(name: str) -> Any:
@@ -135,7 +135,7 @@ def cold_run(engine: str) -> float:
 
 
 def _engine(engine: str) -> Any:
-    return direct if engine == "direct" else master
+    return direct if engine == "direct" else fmi
 
 
 def timed_run(engine: str, t_end: float) -> tuple[float, Any]:
@@ -153,7 +153,7 @@ def timed_run(engine: str, t_end: float) -> tuple[float, Any]:
 # -- 2. where the time goes --------------------------------------------------------------------
 def direct_block_times(t_end: float) -> dict[str, float]:
     """Seconds spent in each core block's ``do_step`` during a direct run (the real
-    :meth:`cosim.direct.BlockDriver.stepper`, with the block's ``do_step`` timed)."""
+    :meth:`cosim.engine.direct.BlockDriver.stepper`, with the block's ``do_step`` timed)."""
     acc: dict[str, list[float]] = {}
     orig = direct.BlockDriver.stepper
     pc = time.perf_counter
@@ -184,9 +184,9 @@ def fmi_call_times(t_end: float) -> dict[str, dict[str, float]]:
     (``total``: the master's real step closure, input gather and checks included), and of the
     master's real loop (``{"loop": {"total": s}}``), in one instrumented FMI run.
 
-    Instrumented, not copied: the real :meth:`cosim.master.FmuUnit.stepper` builds its step from
+    Instrumented, not copied: the real :meth:`cosim.engine.fmi.FmuUnit.stepper` builds its step from
     the unit's raw FMI functions, which are swapped for timed wrappers while it does; the step
-    it returns is wrapped in a timer; :func:`cosim.schedule.run_loop`, as the engine calls it, is
+    it returns is wrapped in a timer; :func:`cosim.engine.schedule.run_loop`, as the engine calls it, is
     wrapped too. The timers add about 0.3 us per call.
     """
     acc: dict[str, dict[str, float]] = {}
@@ -200,7 +200,7 @@ def fmi_call_times(t_end: float) -> dict[str, dict[str, float]]:
             return status
         return call
 
-    orig_stepper, orig_loop = master.FmuUnit.stepper, master.run_loop
+    orig_stepper, orig_loop = fmi.FmuUnit.stepper, fmi.run_loop
 
     def stepper(self, src, sig, h):  # type: ignore[no-untyped-def]
         a = acc.setdefault(self.name, {"set": 0.0, "doStep": 0.0, "get": 0.0, "total": 0.0})
@@ -226,15 +226,15 @@ def fmi_call_times(t_end: float) -> dict[str, dict[str, float]]:
         finally:
             acc["loop"] = {"total": pc() - t0}
 
-    master.FmuUnit.stepper = stepper  # type: ignore[method-assign]
-    master.run_loop = loop  # type: ignore[assignment]
-    compiled, master.COMPILED_STEP = master.COMPILED_STEP, False  # the per-unit Python steps
+    fmi.FmuUnit.stepper = stepper  # type: ignore[method-assign]
+    fmi.run_loop = loop  # type: ignore[assignment]
+    compiled, fmi.COMPILED_STEP = fmi.COMPILED_STEP, False  # the per-unit Python steps
     try:
-        res = master.run(spec_for("I", "augmented", t_end, "fmi"))
+        res = fmi.run(spec_for("I", "augmented", t_end, "fmi"))
     finally:
-        master.FmuUnit.stepper = orig_stepper  # type: ignore[method-assign]
-        master.run_loop = orig_loop  # type: ignore[assignment]
-        master.COMPILED_STEP = compiled
+        fmi.FmuUnit.stepper = orig_stepper  # type: ignore[method-assign]
+        fmi.run_loop = orig_loop  # type: ignore[assignment]
+        fmi.COMPILED_STEP = compiled
     if res.status != "ok":
         raise RuntimeError(f"instrumented FMI run: {res.status}")
     return acc
@@ -326,7 +326,7 @@ class {cls}(BlockSlave):
 
 def floor_units() -> list[tuple[str, Any]]:
     """``(model name, Block class)`` of the system's units, in the master's execution order
-    (derived from the SSD and the units' timing, :func:`cosim.schedule.execution_order`)."""
+    (derived from the SSD and the units' timing, :func:`cosim.engine.schedule.execution_order`)."""
     system, infos = direct.describe(str(SSP))
     order = execution_order(system, {n: i.timing for n, i in infos.items()})
     return [(infos[n].model_name, direct.block_class(infos[n].model_name)) for n in order]
@@ -454,10 +454,10 @@ def floor_loop(fmus: list[Path], n_steps: int) -> tuple[float, dict[str, float]]
 
 
 def _floor_macro_step(units: list[tuple[Any, ...]], h: float) -> Any:
-    """The floor's units in one :class:`cosim._fmi_step.MacroStep` (inputs all read from one
+    """The floor's units in one :class:`cosim.engine._fmi_step.MacroStep` (inputs all read from one
     zero vector), or ``None`` where it is not built."""
     try:
-        from cosim._fmi_step import MacroStep
+        from cosim.engine._fmi_step import MacroStep
     except ImportError:
         return None
     import numpy as np
@@ -466,7 +466,7 @@ def _floor_macro_step(units: list[tuple[Any, ...]], h: float) -> Any:
     src = np.zeros(width)
     idx = [np.arange(max(1, u[5]), dtype=np.intp) for u in units]
     crumb = (ctypes.c_int64 * 8)()
-    specs = [master.macro_step_entry(comp, set_real, do_step, get_real, n_in, ix, in_vr, in_c,
+    specs = [fmi.macro_step_entry(comp, set_real, do_step, get_real, n_in, ix, in_vr, in_c,
                                      n_out, out_vr, out_c)
              for (_n, comp, set_real, do_step, get_real, n_in, in_vr, in_c, n_out, out_vr, out_c,
                   _f), ix in zip(units, idx)]
@@ -787,7 +787,7 @@ def main(argv: list[str] | None = None) -> int:
           "whole step (`step`: the calls plus the input gather and status checks) in an FMI run "
           "of the master's real loop, timed around its real step functions (the timers add "
           "about 0.3 us per call; this one run uses the master's Python step of each unit, "
-          "which the timers need, every other run the compiled macro step `cosim._fmi_step`). "
+          "which the timers need, every other run the compiled macro step `cosim.engine._fmi_step`). "
           "FMI overhead = step - compute. Floor: the same three calls on the do-nothing FMU "
           "with the same variables (bare fmpy loop; its whole-loop time through the same "
           "compiled macro step as the master, its per-unit split through ctypes).", "",
@@ -830,7 +830,7 @@ def main(argv: list[str] | None = None) -> int:
           "The single run taken apart in a fresh process, each phase through the functions the "
           "command calls (`benchmarks/whole_process.py`); for the direct engine the units' "
           "imports fall in planning, where the core blocks are loaded. Stepping of the FMI "
-          "engine is the compiled macro step (`cosim._fmi_step`).", "",
+          "engine is the compiled macro step (`cosim.engine._fmi_step`).", "",
           *wp.phase_table(phases, {"fmi": cli_fmi, "direct": cli_dir}), "",
           "## Monte-Carlo throughput", "",
           f"Campaign: scenarios IV and VI x baseline/augmented x {args.mc_seeds} seeds = "

@@ -91,8 +91,8 @@ def campaign_runs(seeds: int, t_end: float | None = None,
 
 
 #: Run in a fresh interpreter by :func:`phases`: the single run of ``cosim/run.py`` taken apart.
-#: Each phase calls what the command calls (cosim.run.plan, cosim.isolation.run_isolated's fork is
-#: replaced by an in-process run plus the pickle round trip it costs, cosim.results_io writers).
+#: Each phase calls what the command calls (cosim.run.plan, cosim.runner.isolation.run_isolated's fork is
+#: replaced by an in-process run plus the pickle round trip it costs, cosim.study.results_io writers).
 _PHASES_CODE = r"""
 import time
 t_start = time.perf_counter()
@@ -101,14 +101,15 @@ from dataclasses import replace
 from pathlib import Path
 import numpy as np
 import cosim.run as cli
-from cosim import master, direct, results_io, report
+from cosim.engine import fmi, direct
+from cosim.study import results_io, report
 t_imports = time.perf_counter()
 args = cli.build_parser().parse_args(["--scenarios", "I", "--controllers", "augmented",
                                       "--no-plots", "--out", sys.argv[2], "--engine",
                                       sys.argv[1]] + sys.argv[3:])
 specs, options = cli.plan(args)
 spec = specs[0]
-eng = direct if spec.engine == "direct" else master
+eng = direct if spec.engine == "direct" else fmi
 t_plan = time.perf_counter()
 eng.run(replace(spec, t_end=spec.step))          # FMU loading, instantiation, trim, designs
 t_init = time.perf_counter()

@@ -3,7 +3,7 @@
 Modules
 -------
 ssp
-    Read an SSP archive (or a bare SSD) into a :class:`~cosim.ssp.SystemDescription`.
+    Read an SSP archive (or a bare SSD) into a :class:`~cosim.system.ssp.SystemDescription`.
 scenarios
     The six scenarios of SPEC section 4, the controller configurations, the divergence envelope
     and the Monte-Carlo switches (``scenarios.toml``).
@@ -20,7 +20,7 @@ metrics, results_io, plots
 execution
     Runs executed in parallel worker processes through dask.distributed.
 api
-    The Python API: :func:`cosim.api.run` (arrays and metrics back), :func:`cosim.api.plan`.
+    The Python API: :func:`cosim.study.api.run` (arrays and metrics back), :func:`cosim.study.api.plan`.
 run
     The command line (``python cosim/run.py``, console script ``hsvl1-cosim``).
 """

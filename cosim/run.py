@@ -14,14 +14,14 @@ Exit status: 0 when every run finished (``ok`` or ``unstable``), 1 when a run fa
 or the batch stopped on an error (cluster, writing), 2 for bad options, an unusable system or an
 unusable ``--out`` (one-line message on stderr, nothing simulated), ``128 + signum`` on a stop
 signal: 130 Ctrl-C (SIGINT), 143 SIGTERM, 129 SIGHUP (what finished is saved;
-:mod:`cosim.sigdefer`). The output directory is replaced as a whole at the end of a batch
-(:mod:`cosim.output_dir`, :mod:`cosim.batch`).
+:mod:`cosim.common.sigdefer`). The output directory is replaced as a whole at the end of a batch
+(:mod:`cosim.batch.output_dir`, :mod:`cosim.study.batches`).
 """
 
 from __future__ import annotations
 
 if __name__ == "__main__":  # a stop signal before main() installs its handlers: quiet exit
-    from cosim.sigdefer import install_early  # tiny: signal and threading only
+    from cosim.common.sigdefer import install_early  # tiny: signal and threading only
 
     install_early("cosim/run.py")  # 130 Ctrl-C, 143 SIGTERM, 129 SIGHUP
 
@@ -31,16 +31,17 @@ import sys  # noqa: E402
 from pathlib import Path  # noqa: E402
 from typing import Any, NoReturn, Sequence  # noqa: E402
 
-from cosim.cli_args import OneLineParser, UsageError, split_list  # noqa: E402
-from cosim import api, sigdefer  # noqa: E402
-from cosim import validation as check  # noqa: E402
-from cosim.batch import run_campaign_batch, run_matrix  # noqa: E402
-from cosim.execution import install_interrupt_flag  # noqa: E402
-from cosim.output_dir import OutputError  # noqa: E402
-from cosim.runtypes import ENGINES, SCHEMES, ConfigError, RunSpec  # noqa: E402
-from cosim.scenarios import ScenarioError, load_scenarios  # noqa: E402
-from cosim.scratch import ScratchRoot  # noqa: E402
-from cosim.ssp import SSPError  # noqa: E402
+from cosim.cli.parsing import OneLineParser, UsageError, split_list  # noqa: E402
+from cosim.study import api  # noqa: E402
+from cosim.common import sigdefer  # noqa: E402
+from cosim.cli import validation as check  # noqa: E402
+from cosim.study.batches import run_campaign_batch, run_matrix  # noqa: E402
+from cosim.runner.execution import install_interrupt_flag  # noqa: E402
+from cosim.batch.output_dir import OutputError  # noqa: E402
+from cosim.common.types import ENGINES, SCHEMES, ConfigError, RunSpec  # noqa: E402
+from cosim.study.scenarios import ScenarioError, load_scenarios  # noqa: E402
+from cosim.common.scratch import ScratchRoot  # noqa: E402
+from cosim.system.ssp import SSPError  # noqa: E402
 
 REPO_ROOT = api.REPO_ROOT
 DEFAULT_SSP = api.DEFAULT_SSP
@@ -75,7 +76,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="start value override Component.variable=value (repeatable)")
     p.add_argument("--ssp", default=None, help=f"system archive (default: {DEFAULT_SSP})")
     p.add_argument("--envelope", action="store_true",
-                   help="time-delay margins into OUT/envelope/ (cosim/envelope/command.py; "
+                   help="time-delay margins into OUT/envelope/ (cosim/study/envelope/command.py; "
                         "options: --scenarios --controllers --t-end --seed --out --workers "
                         "--scheduler --engine --ssp --delay-limit --arity --no-progress)")
     p.add_argument("--full-timeseries", action="store_true",
@@ -90,8 +91,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def plan(args: argparse.Namespace) -> tuple[list[RunSpec], dict[str, Any]]:
     """Turn parsed options into run specs, checking everything that can be checked up front
-    (:mod:`cosim.validation`: values, ranges, ``--out``, ``--scheduler``) before anything runs.
-    The run matrix itself is planned by the API (:func:`cosim.api.plan`).
+    (:mod:`cosim.cli.validation`: values, ranges, ``--out``, ``--scheduler``) before anything runs.
+    The run matrix itself is planned by the API (:func:`cosim.study.api.plan`).
 
     Raises
     ------
@@ -119,8 +120,8 @@ def plan(args: argparse.Namespace) -> tuple[list[RunSpec], dict[str, Any]]:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the exit status (module docstring, ``cosim/README.md``).
 
-    The batch runs inside a private temporary root (:class:`cosim.scratch.ScratchRoot`, removed on
-    every exit path) and writes through the output model of :mod:`cosim.output_dir`.
+    The batch runs inside a private temporary root (:class:`cosim.common.scratch.ScratchRoot`, removed on
+    every exit path) and writes through the output model of :mod:`cosim.batch.output_dir`.
     """
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     try:
@@ -136,8 +137,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 def _main(argv: Sequence[str] | None) -> int:
     prog = "cosim/run.py"
     argv = list(sys.argv[1:] if argv is None else argv)
-    if "--envelope" in argv:  # its own options (cosim/envelope/command.py)
-        from cosim.envelope import command
+    if "--envelope" in argv:  # its own options (cosim/study/envelope/command.py)
+        from cosim.study.envelope import command
 
         return command.main(argv, prog=f"{prog} --envelope")
     try:

@@ -7,7 +7,7 @@ abnormal exit status of pytest itself, besides the dedicated checks in
 ``tests/interop/test_exit_isolation.py``.
 
 The session unpacks SSPs and FMUs into its own cache directory (``HSVL1_UNPACK_CACHE``, inherited
-by every subprocess; :mod:`cosim.unpack_cache`), so the many damaged archives the fault tests make
+by every subprocess; :mod:`cosim.system.unpack_cache`), so the many damaged archives the fault tests make
 never land in the user's cache.
 """
 

@@ -51,12 +51,18 @@ class BlockDivergedError(BlockInputError):
     category :data:`DIVERGED_LOG_CATEGORY` and returns ``fmi2Discard``; masters that know the
     category (the project's) stop the run as ``unstable`` (non-finite state, SPEC 5 envelope)
     instead of ``error``. The block's state is left as it was before the call.
+
+    The class attribute ``log_category`` carries that category, so that a master driving the
+    block in-process without FMI (the project's direct engine) recognises the refusal by it,
+    without importing this package.
     """
+
+    log_category = "logStateDiverged"  # = DIVERGED_LOG_CATEGORY, defined below
 
 
 #: FMI log category of a :class:`BlockDivergedError` refusal (declared in every unit's
 #: ``LogCategories``): a host can tell a diverged system from a failed unit.
-DIVERGED_LOG_CATEGORY = "logStateDiverged"
+DIVERGED_LOG_CATEGORY = BlockDivergedError.log_category
 
 
 class BlockParameterError(ValueError):

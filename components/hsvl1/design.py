@@ -3,7 +3,7 @@
 The block parameters' start values (:mod:`hsvl1.baseline`, :mod:`hsvl1.l1_blocks`) come from here.
 This module imports nothing from the package (no import cycle with :mod:`hsvl1.baseline`,
 :mod:`hsvl1.l1_blocks`, :mod:`hsvl1.l1_norm`, which read it); the design report that evaluates
-these numbers is :mod:`cosim.design_report` (report layer).
+these numbers is :mod:`cosim.study.design_report` (report layer).
 """
 
 from __future__ import annotations

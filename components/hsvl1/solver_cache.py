@@ -24,7 +24,7 @@ Regenerate after a change of the design data, of the model, of a solver call, or
 numpy (``tests/cosim/test_solver_cache_update.py`` fails when a committed run's initialization
 misses the cache)::
 
-    python -m cosim.solver_cache_update
+    python -m cosim.study.solver_cache_update
 """
 
 from __future__ import annotations
@@ -172,7 +172,7 @@ def write(entries: dict[str, dict[str, np.ndarray]], path: Path | None = None) -
     """Write ``entries`` (``{kind: {key: 2-D array}}``) as the whole cache file ``path``
     (default :data:`CACHE_FILE`)."""
     lines = ["# Solver results (float.hex) keyed by SHA-256 of the problem and the scipy/numpy",
-             "# versions; written by `python -m cosim.solver_cache_update` (hsvl1/solver_cache.py).",
+             "# versions; written by `python -m cosim.study.solver_cache_update` (hsvl1/solver_cache.py).",
              "# A key that does not match is simply not used.", ""]
     for kind in KINDS:
         for key in sorted(entries.get(kind, {})):

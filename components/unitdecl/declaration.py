@@ -156,7 +156,7 @@ def read_table(path: Path) -> dict[str, Any]:
     """The TOML table of the unit declaration ``path``, not yet validated.
 
     The one place a ``unit.toml`` is read: :func:`load_unit` validates the whole declaration, the
-    master's direct engine (``cosim.units``) the keys it uses.
+    master's direct engine (``cosim.system.declarations``) the keys it uses.
 
     Raises
     ------

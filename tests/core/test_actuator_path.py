@@ -201,7 +201,7 @@ def test_each_fault_switches_at_its_step(fault, fault_time, inputs_seen):
 
 
 def test_the_default_fault_instants_are_the_scenario_V_ones():
-    """Scenario V's faults (``cosim/scenarios.toml``) fall on the grid: the engine's at step 12000 (t = 120 s),
+    """Scenario V's faults (``cosim/study/scenarios.toml``) fall on the grid: the engine's at step 12000 (t = 120 s),
     the elevator's at step 20000 (t = 200 s)."""
     s = Vehicle({"reduced_control": True}).settings
     assert (s.Phi_fault_time, s.delta_e_fault_time) == (120.0, 200.0)

@@ -120,9 +120,9 @@ def test_envelope_is_left_long_before_the_state_is_refused():
     """The master's envelope (SPEC 6: |alpha| > 20 deg, |V - V_ref| > 2000 ft/s) stops a diverging
     run as *unstable* long before the vehicle refuses a step: open loop, alpha passes 20 deg at
     1.25 s, the refusal comes at 6.06 s."""
-    from cosim.scenarios import load_scenarios
+    from cosim.study.scenarios import load_scenarios
 
-    env = load_scenarios().envelope  # SPEC 6 limits, data in cosim/scenarios.toml
+    env = load_scenarios().envelope  # SPEC 6 limits, data in cosim/study/scenarios.toml
     alpha_max_deg, dV_max = env.limit("HypersonicVehicle.alpha"), env.limit("HypersonicVehicle.V")
     v = Vehicle()
     v.initialize([])

@@ -7,7 +7,7 @@ import sys
 import zipfile
 from pathlib import Path
 
-from cosim.ssp import Component, Connection, DefaultExperiment, SystemDescription, write_ssd
+from cosim.system.ssp import Component, Connection, DefaultExperiment, SystemDescription, write_ssd
 
 SRC = Path(__file__).resolve().parent / "fmu_src"
 MODELS = ("ReferenceGenerator", "L1Velocity", "L1FlightPath", "L1Pitch", "BaselineController",

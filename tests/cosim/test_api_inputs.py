@@ -1,6 +1,6 @@
 """The Python API refuses wrong types and values in the CLI's words (cosim/README.md, "Python API").
 
-Every bad argument of :func:`cosim.api.plan` / :func:`cosim.api.run` raises a ``ValueError``
+Every bad argument of :func:`cosim.study.api.plan` / :func:`cosim.study.api.run` raises a ``ValueError``
 subclass (``ConfigError``, ``ScenarioError``) with one line naming the argument by its
 command-line spelling; where the command line can express the same mistake, the CLI's message
 (``cosim/run.py: error: ...``, exit 2) is the very same text.
@@ -15,9 +15,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim import api
-from cosim.runtypes import ConfigError
-from cosim.scenarios import ScenarioError
+from cosim.study import api
+from cosim.common.types import ConfigError
+from cosim.study.scenarios import ScenarioError
 
 ROOT = Path(__file__).resolve().parents[2]
 NAN, INF = float("nan"), float("inf")
@@ -187,7 +187,7 @@ def _starts(ssp: Path, overrides: dict, controllers=("augmented",)) -> list[dict
 
 
 def test_override_text_is_read_like_set(real_ssp: Path):
-    """A str value is the text of ``--set C.v=TEXT`` (cosim.schedule.parse_value)."""
+    """A str value is the text of ``--set C.v=TEXT`` (cosim.engine.schedule.parse_value)."""
     as_text = _starts(real_ssp, {"L1Pitch.k": "6", "L1Pitch.accumulator": "true",
                                  "L1Pitch.omega_f": " 12.5 "})
     as_values = _starts(real_ssp, {"L1Pitch.k": 6, "L1Pitch.accumulator": True,

@@ -11,7 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim.results_io import atomic_write, read_timeseries
+from cosim.common.files import atomic_write
+from cosim.study.results_io import read_timeseries
 
 
 def _one_line_exit_2(proc):

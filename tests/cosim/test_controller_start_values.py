@@ -6,12 +6,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim import api
-from cosim.runtypes import ConfigError
-from cosim.scenarios import ScenarioError, load_scenarios
+from cosim.study import api
+from cosim.common.types import ConfigError
+from cosim.study.scenarios import ScenarioError, load_scenarios
 
 ROOT = Path(__file__).resolve().parents[2]
-TEXT = (ROOT / "cosim" / "scenarios.toml").read_text()
+TEXT = (ROOT / "cosim" / "study" / "scenarios.toml").read_text()
 SAT_KEY = '"L1Velocity.saturation_aware" = true'
 
 

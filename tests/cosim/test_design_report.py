@@ -1,4 +1,4 @@
-"""The design report of the report layer (:mod:`cosim.design_report`): computed, byte-stable, and
+"""The design report of the report layer (:mod:`cosim.study.design_report`): computed, byte-stable, and
 its closed-loop section read from the output directory's files (never pasted)."""
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from cosim.design_report import design_report_text, format_eigenvalues, write_design_report
+from cosim.study.design_report import design_report_text, format_eigenvalues, write_design_report
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -100,10 +100,10 @@ def test_a_hard_linked_previous_report_is_replaced_not_written_through(tmp_path)
 
 
 def test_command_line_writes_into_the_given_directory(tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "cosim.design_report", str(tmp_path)],
+    proc = subprocess.run([sys.executable, "-m", "cosim.study.design_report", str(tmp_path)],
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0 and (tmp_path / "design.md").is_file(), proc.stderr
-    bad = subprocess.run([sys.executable, "-m", "cosim.design_report", "--nope"],
+    bad = subprocess.run([sys.executable, "-m", "cosim.study.design_report", "--nope"],
                          capture_output=True, text=True, timeout=120)
     assert bad.returncode == 2 and bad.stderr.strip().startswith("usage:")
 

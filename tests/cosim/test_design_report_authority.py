@@ -1,8 +1,8 @@
-"""design.md section 5 reads the campaign's authority verdicts (cosim/design_report.py)."""
+"""design.md section 5 reads the campaign's authority verdicts (cosim/study/design_report.py)."""
 
 from __future__ import annotations
 
-from cosim.design_report import _authority_reading, _campaign_lines
+from cosim.study.design_report import _authority_reading, _campaign_lines
 
 HEAD = "seed,scenario,controller,status,t_unstable,authority\n"
 

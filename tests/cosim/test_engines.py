@@ -8,11 +8,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim import direct, master
-from cosim.execution import execute
-from cosim.runtypes import Envelope, RunSpec
-from cosim.scenarios import load_scenarios
-from cosim.ssp import Component, Connection, SystemDescription, write_ssd
+from cosim.engine import direct, fmi
+from cosim.runner.execution import execute
+from cosim.common.types import Envelope, RunSpec
+from cosim.study.scenarios import load_scenarios
+from cosim.system.ssp import Component, Connection, SystemDescription, write_ssd
 from dummy_system import DUMMY_BLOCKS
 
 L1 = ("L1Velocity", "L1FlightPath", "L1Pitch")
@@ -38,7 +38,7 @@ def test_dummy_fmi_equals_direct_bit_for_bit(dummy_ssp, scheme, drop):
     spec = RunSpec(ssp=str(dummy_ssp), scenario="III", controller="x", drop=drop, t_end=3.0,
                    scheme=scheme, start_values={"HypersonicVehicle.input_disturbance": True},
                    blocks=DUMMY_BLOCKS)
-    a, b = master.run(spec), direct.run(spec)
+    a, b = fmi.run(spec), direct.run(spec)
     assert_agree(a, b, rtol=0.0)
     assert a.info["init_sweeps"] > 1 and a.calculated == b.calculated
     assert len(a.time) == 301 and a.time[-1] == 3.0 and a.time[7] == 7 * 0.01
@@ -47,26 +47,26 @@ def test_dummy_fmi_equals_direct_bit_for_bit(dummy_ssp, scheme, drop):
 def test_dummy_instances_are_reused_and_runs_repeat(dummy_ssp):
     spec = RunSpec(ssp=str(dummy_ssp), scenario="III", controller="augmented", t_end=1.0,
                    start_values={"HypersonicVehicle.input_disturbance": True})
-    first = master.run(spec)
-    unit = master.acquire_unit(master.get_engine(str(dummy_ssp), ()).system.component(
+    first = fmi.run(spec)
+    unit = fmi.acquire_unit(fmi.get_engine(str(dummy_ssp), ()).system.component(
         "HypersonicVehicle"))
-    second = master.run(spec)
-    assert master.acquire_unit(master.get_engine(str(dummy_ssp), ()).system.component(
+    second = fmi.run(spec)
+    assert fmi.acquire_unit(fmi.get_engine(str(dummy_ssp), ()).system.component(
         "HypersonicVehicle")) is unit
     assert np.array_equal(first.data, second.data)
-    other_seed = master.run(RunSpec(**{**spec.__dict__, "seed": 2}))
+    other_seed = fmi.run(RunSpec(**{**spec.__dict__, "seed": 2}))
     assert not np.array_equal(first.signal("V"), other_seed.signal("V"))
 
 
 def test_dummy_discard_is_an_error_naming_component_and_time(dummy_ssp):
     spec = RunSpec(ssp=str(dummy_ssp), scenario="I", controller="augmented", t_end=1.0,
                    start_values={"HypersonicVehicle.fail_time": 0.5})
-    r = master.run(spec)
+    r = fmi.run(spec)
     assert r.status == "error"
     assert "HypersonicVehicle" in r.message and "fmi2DoStep" in r.message
     assert "t = 0.50 s" in r.message and "discard" in r.message
     assert "refused the step" in r.message            # the FMU's own log message
-    assert master.run(RunSpec(**{**spec.__dict__, "start_values": {}})).status == "ok"
+    assert fmi.run(RunSpec(**{**spec.__dict__, "start_values": {}})).status == "ok"
 
 
 def test_failing_and_diverging_runs_do_not_lose_the_others(dummy_ssp):
@@ -124,7 +124,7 @@ def test_real_direct_agrees_with_fmi(real_ssp, scheme):
     for drop, starts in (((), ALL_ON), (L1, {})):
         spec = RunSpec(ssp=str(real_ssp), scenario="VI", controller="x", drop=drop, t_end=2.0,
                        start_values=starts, scheme=scheme)
-        assert_agree(master.run(spec), direct.run(spec), rtol=1e-9)
+        assert_agree(fmi.run(spec), direct.run(spec), rtol=1e-9)
 
 
 def test_real_timing_convention_replays_the_vehicle(real_ssp):
@@ -133,8 +133,8 @@ def test_real_timing_convention_replays_the_vehicle(real_ssp):
     from hsvl1.vehicle import Vehicle
 
     spec = RunSpec(ssp=str(real_ssp), scenario="I", controller="augmented", t_end=2.0)
-    gs = master.run(spec)
-    ja = master.run(RunSpec(**{**spec.__dict__, "scheme": "jacobi"}))
+    gs = fmi.run(spec)
+    ja = fmi.run(RunSpec(**{**spec.__dict__, "scheme": "jacobi"}))
     assert not np.array_equal(gs.signal("delta_e_c"), ja.signal("delta_e_c"))
     for res, lag in ((gs, 0), (ja, 1)):
         cmd = np.column_stack([res.signal("Phi_c"), res.signal("delta_e_c")])
@@ -158,10 +158,10 @@ def test_real_forced_divergence_is_unstable_with_time(real_ssp):
             if p.name.startswith("K[")}
     spec = RunSpec(ssp=str(real_ssp), scenario="I", controller="baseline", drop=L1, t_end=6.0,
                    start_values=flip, envelope=load_scenarios().envelope)
-    r = master.run(spec)
+    r = fmi.run(spec)
     assert r.status == "unstable" and 1.0 < r.t_unstable < 6.0
     assert r.data.shape[0] == round(r.t_unstable / 0.01) + 1
-    assert master.run(RunSpec(**{**spec.__dict__, "start_values": {}})).status == "ok"
+    assert fmi.run(RunSpec(**{**spec.__dict__, "start_values": {}})).status == "ok"
 
 
 def test_existing_scheduler_is_used(dummy_ssp):
@@ -183,13 +183,13 @@ def test_two_systems_with_the_same_component_names_keep_their_units_messages(rea
     own log messages to it: its refusal of a diverging step is ``unstable``, with its reason."""
     real = RunSpec(ssp=str(real_ssp), scenario="I", controller="baseline",
                    drop=L1 + ("BaselineController",), t_end=0.05, envelope=Envelope(()))
-    assert master.run(real).status == "ok"
+    assert fmi.run(real).status == "ok"
     dummy = RunSpec(ssp=str(dummy_ssp), scenario="III", controller="x", t_end=0.05,
                     blocks=DUMMY_BLOCKS)
-    assert master.run(dummy).status == "ok"
-    names = {u.instance_name for u in master._UNITS.values() if u.name == "HypersonicVehicle"}
+    assert fmi.run(dummy).status == "ok"
+    names = {u.instance_name for u in fmi._UNITS.values() if u.name == "HypersonicVehicle"}
     assert len(names) >= 2                                     # unique in the process
-    r = master.run(RunSpec(**{**real.__dict__, "t_end": 20.0}))
+    r = fmi.run(RunSpec(**{**real.__dict__, "t_end": 20.0}))
     assert r.status == "unstable", r.message
     assert "state left the floating-point range" in r.message
 
@@ -202,13 +202,13 @@ def test_a_diverged_vehicle_state_is_unstable_not_error(real_ssp, engine):
     ``error``."""
     from hsvl1.block import DIVERGED_LOG_CATEGORY
 
-    from cosim.runtypes import DIVERGED_LOG_CATEGORY as MASTER_CATEGORY
+    from cosim.common.types import DIVERGED_LOG_CATEGORY as MASTER_CATEGORY
 
     assert MASTER_CATEGORY == DIVERGED_LOG_CATEGORY            # one convention on both sides
     spec = RunSpec(ssp=str(real_ssp), scenario="I", controller="baseline",
                    drop=L1 + ("BaselineController",), t_end=20.0, engine=engine,
                    envelope=Envelope(()))
-    r = (master if engine == "fmi" else direct).run(spec)
+    r = (fmi if engine == "fmi" else direct).run(spec)
     assert r.status == "unstable", r.message
     assert "non-finite state" in r.message and "HypersonicVehicle" in r.message
     assert 5.0 < r.t_unstable < 8.0                            # open loop leaves at about 6.07 s

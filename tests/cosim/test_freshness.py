@@ -11,10 +11,10 @@ from pathlib import Path
 
 import pytest
 
-from cosim.metrics import METRICS, VARIABLES, e_l2, e_linf
-from cosim.report import read_metrics
-from cosim.results_io import read_timeseries
-from cosim.scenarios import load_scenarios
+from cosim.study.metrics import METRICS, VARIABLES, e_l2, e_linf
+from cosim.study.report import read_metrics
+from cosim.study.results_io import read_timeseries
+from cosim.study.scenarios import load_scenarios
 
 ROOT = Path(__file__).resolve().parent.parent.parent
 RESULTS = ROOT / "results"
@@ -72,7 +72,7 @@ def test_fresh_scenario_I_reproduces_committed_metrics(real_ssp, run_cli, tmp_pa
 
 def test_committed_design_report_is_what_the_code_computes():
     """results/design.md is regenerated from the design and results/ (``make run``), not pasted."""
-    from cosim.design_report import design_report_text
+    from cosim.study.design_report import design_report_text
 
     assert (RESULTS / "design.md").read_text() == design_report_text(RESULTS), \
         "results/design.md is stale: run `make run`"

@@ -9,8 +9,8 @@ import math
 import numpy as np
 import pytest
 
-from cosim.metrics import e_l2, e_linf, metrics_csv, metrics_markdown, run_metrics
-from cosim.runtypes import RunResult, RunSpec
+from cosim.study.metrics import e_l2, e_linf, metrics_csv, metrics_markdown, run_metrics
+from cosim.common.types import RunResult, RunSpec
 
 
 def test_sine_error_has_amplitude_and_rms_energy():
@@ -146,7 +146,7 @@ def test_run_metrics_of_an_unstable_run_count_its_last_sample():
 
 
 def test_reduce_result_keeps_the_metrics_and_drops_the_series():
-    from cosim.metrics import reduce_result
+    from cosim.study.metrics import reduce_result
 
     r = _result()
     reduced = reduce_result(r)
@@ -174,7 +174,7 @@ def test_a_run_with_no_sample_has_no_metric_rows_and_one_sample_has_them():
 
 
 def test_reduce_result_keeps_the_first_20_unit_messages():
-    from cosim.metrics import reduce_result
+    from cosim.study.metrics import reduce_result
 
     r = _short(3)
     r.fmu_messages = [f"message {i}" for i in range(30)]

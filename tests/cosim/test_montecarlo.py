@@ -7,9 +7,9 @@ from pathlib import Path
 
 import pytest
 
-from cosim import montecarlo as mc
-from cosim.montecarlo import read_runs_csv
-from cosim.runtypes import RunResult, RunSpec
+from cosim.study import montecarlo as mc
+from cosim.study.montecarlo import read_runs_csv
+from cosim.common.types import RunResult, RunSpec
 
 METRICS = [f"{v}_{m}" for v, m in mc.METRIC_COLUMNS]
 
@@ -127,14 +127,14 @@ def _fake(seed: int, status: str = "ok") -> RunResult:
 
 
 def test_interrupt_keeps_finished_rows(tmp_path, monkeypatch):
-    import cosim.execution
+    import cosim.runner.execution
 
     def fake_execute(specs, *, workers=None, scheduler=None, progress=True, on_result=None):
         on_result(_fake(1))
         on_result(_fake(2, "unstable"))
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(cosim.execution, "execute", fake_execute)
+    monkeypatch.setattr(cosim.runner.execution, "execute", fake_execute)
     spec = RunSpec(ssp="x.ssp", scenario="IV", controller="augmented")
     status, camp = mc.run_campaign([spec], 5, 1, tmp_path, {"t_end": 2.0})
     assert status == 130

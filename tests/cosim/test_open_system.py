@@ -14,11 +14,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim import api, direct, master, units
-from cosim.runtypes import ConfigError, Envelope, RunSpec
-from cosim.scenarios import ScenarioError, load_scenarios
-from cosim.schedule import UnitInfo, build_schedule, execution_order
-from cosim.ssp import (Component, Connection, SSPError, SystemDescription, load_system,
+from cosim.study import api
+from cosim.engine import direct, fmi
+from cosim.system import declarations
+from cosim.common.types import ConfigError, Envelope, RunSpec
+from cosim.study.scenarios import ScenarioError, load_scenarios
+from cosim.engine.schedule import UnitInfo, build_schedule, execution_order
+from cosim.system.ssp import (Component, Connection, SSPError, SystemDescription, load_system,
                        parse_ssd, write_ssd)
 
 ROOT = Path(__file__).resolve().parent.parent.parent
@@ -27,7 +29,7 @@ DELAY_SSP = ROOT / "build" / "HypersonicL1Delay.ssp"
 L1 = ("L1Velocity", "L1FlightPath", "L1Pitch")
 ALL_ON = {f"HypersonicVehicle.{k}": True for k in ("aero_uncertainty", "input_disturbance",
                                                      "parametric_variation", "reduced_control")}
-ENGINES = {"fmi": master, "direct": direct}
+ENGINES = {"fmi": fmi, "direct": direct}
 #: The execution order SPEC section 6 prescribes for the project's system (the order the master
 #: kept by hand before issue 12): the derived order must reproduce it.
 SPEC_ORDER = ("ReferenceGenerator", "L1Velocity", "L1FlightPath", "L1Pitch", "BaselineController",
@@ -53,7 +55,10 @@ def test_cosim_sources_name_no_model():
     models = project_models()
     assert len(models) >= 7 and "TransportDelay" in models
     pattern = re.compile(r"\b(" + "|".join(models) + r")\b")
-    hits = [f"{p.name}:{i}" for p in sorted((ROOT / "cosim").glob("*.py"))
+    generic = [p for d in ("", "common", "system", "engine", "runner", "batch", "cli")
+               for p in sorted((ROOT / "cosim" / d).glob("*.py"))]
+    assert len(generic) > 20
+    hits = [f"{p.name}:{i}" for p in generic
             for i, line in enumerate(p.read_text().splitlines(), 1) if pattern.search(line)]
     assert hits == []
 
@@ -66,7 +71,7 @@ def _system(names, timing, conns):
 
 
 def test_derived_order_is_spec_order_of_the_project(real_ssp):
-    system, infos = master.describe(str(real_ssp))
+    system, infos = fmi.describe(str(real_ssp))
     timing = {n: i.timing for n, i in infos.items()}
     assert [n for n, t in timing.items() if t == "continuous"] == ["HypersonicVehicle"]
     assert tuple(execution_order(system, timing)) == SPEC_ORDER
@@ -114,24 +119,24 @@ def _model_description(path: Path, vendor: str) -> Path:
 def test_fmu_timing_from_the_vendor_annotation(tmp_path: Path):
     tool = '<VendorAnnotations><Tool name="other"/><Tool name="hypersonic-l1-cosim">{}</Tool></VendorAnnotations>'
     md = _model_description(tmp_path / "a.xml", tool.format('<Unit timing="continuous"/>'))
-    assert units.fmu_timing(md) == "continuous"
-    assert units.fmu_timing(_model_description(tmp_path / "b.xml", "")) == ""
+    assert declarations.fmu_timing(md) == "continuous"
+    assert declarations.fmu_timing(_model_description(tmp_path / "b.xml", "")) == ""
     for bad in ('<Unit timing="fast"/>', ""):
         md = _model_description(tmp_path / "c.xml", tool.format(bad))
         with pytest.raises(ConfigError, match="no Unit timing"):
-            units.fmu_timing(md)
+            declarations.fmu_timing(md)
     (tmp_path / "d.xml").write_text("<not xml")
     with pytest.raises(ConfigError, match="cannot read"):
-        units.fmu_timing(tmp_path / "d.xml")
+        declarations.fmu_timing(tmp_path / "d.xml")
 
 
 def test_timing_resolution_and_conflict():
     c = Component("X", "resources/X.fmu", Path("/x"), "X")
-    assert units.resolve_timing(c, "", "w") == "sampled"            # neither: sampled
-    assert units.resolve_timing(replace(c, timing="continuous"), "", "w") == "continuous"
-    assert units.resolve_timing(c, "continuous", "w") == "continuous"
+    assert declarations.resolve_timing(c, "", "w") == "sampled"            # neither: sampled
+    assert declarations.resolve_timing(replace(c, timing="continuous"), "", "w") == "continuous"
+    assert declarations.resolve_timing(c, "continuous", "w") == "continuous"
     with pytest.raises(ConfigError, match="continuous by its unit but sampled by the SSD"):
-        units.resolve_timing(replace(c, timing="sampled"), "continuous", "w")
+        declarations.resolve_timing(replace(c, timing="sampled"), "continuous", "w")
 
 
 def test_ssd_annotation_is_parsed_written_and_checked(tmp_path: Path):
@@ -153,22 +158,22 @@ def test_ssd_annotation_is_parsed_written_and_checked(tmp_path: Path):
 def test_unit_declarations_are_checked(tmp_path: Path, monkeypatch):
     folder = tmp_path / "Foo"
     folder.mkdir()
-    monkeypatch.setenv(units.UNIT_PATH_ENV, str(tmp_path))
+    monkeypatch.setenv(declarations.UNIT_PATH_ENV, str(tmp_path))
     for text, msg in (('model = "Bar"\ncore = "m:C"\n', "differs from the folder name"),
                       ('model = "Foo"\ncore = "m"\n', 'core must be "module:Class"'),
                       ('model = "Foo"\ncore = "m:C"\ntiming = "x"\n', "timing must be"),
                       ('model = "Foo"\ncore = [\n', "cannot read the unit declaration")):
         (folder / "unit.toml").write_text(text)
-        units._read_declaration.cache_clear()
+        declarations._read_declaration.cache_clear()
         with pytest.raises(ConfigError, match=re.escape(msg)):
-            units.find_declaration("Foo")
-    units._read_declaration.cache_clear()
+            declarations.find_declaration("Foo")
+    declarations._read_declaration.cache_clear()
     with pytest.raises(ConfigError, match="no unit.toml for model 'Nobody'"):
-        units.core_target("Nobody")
+        declarations.core_target("Nobody")
     with pytest.raises(ConfigError, match="cannot load nowhere_module:C for Foo"):
-        units.import_core("nowhere_module:C", "Foo")
+        declarations.import_core("nowhere_module:C", "Foo")
     with pytest.raises(ConfigError, match="has MODEL_NAME 'CommandRelay', expected 'Foo'"):
-        units.import_core(f"{FMU_SRC / 'byo_relay.py'}:CommandRelay", "Foo")
+        declarations.import_core(f"{FMU_SRC / 'byo_relay.py'}:CommandRelay", "Foo")
 
 
 # -- the envelope and the random switches are data -----------------------------------------------
@@ -183,7 +188,7 @@ def test_envelope_and_switches_come_from_scenarios_toml(tmp_path: Path, real_ssp
     specs, _ = api.plan(["I"], ["baseline"], t_end=1.0, ssp=real_ssp)
     assert specs[0].envelope == book.envelope                                    # plan gives it
     assert "HypersonicVehicle.aero_uncertainty" in book.random_switches
-    text = (ROOT / "cosim" / "scenarios.toml").read_text()
+    text = (ROOT / "cosim" / "study" / "scenarios.toml").read_text()
     for old, new, msg in (("limit = 2000.0", "limit = -1", "must be a number > 0"),
                           ('unit = "ft/s"', 'unti = "ft/s"', "unknown key(s) unti"),
                           ('signal = "HypersonicVehicle.V"', 'signal = "V"',
@@ -238,7 +243,7 @@ def test_delay_shifts_the_commands_by_exactly_n_steps(real_ssp, scheme):
         assert scheme == "jacobi" or y[0] == u[0]
         assert not np.array_equal(u[:-1 - lag], u[lag:-1])  # the commands do move
     # the vehicle sees the delayed commands: the run differs from delay 0
-    zero = master.run(replace(spec, start_values={"TransportDelay.delay": 0.0}))
+    zero = fmi.run(replace(spec, start_values={"TransportDelay.delay": 0.0}))
     assert not np.array_equal(zero.signal("q"), r.signal("q"))
 
 
@@ -305,22 +310,22 @@ def _byo_system(real_ssp: Path, relay: Path, root: Path) -> Path:
 
 def test_bring_your_own_fmu_runs_unchanged(real_ssp, relay_fmu, tmp_path: Path):
     ssd = _byo_system(real_ssp, relay_fmu, tmp_path)
-    system, infos = master.describe(str(ssd))
+    system, infos = fmi.describe(str(ssd))
     assert infos["Relay"].timing == "sampled"            # no annotation: sampled
     assert execution_order(system, {n: i.timing for n, i in infos.items()})[-2:] == [
         "Relay", "HypersonicVehicle"]
     common = dict(scenario="III", controller="x", t_end=3.0,
                   start_values={"HypersonicVehicle.input_disturbance": True})
-    plain = master.run(RunSpec(ssp=str(real_ssp), **common))
-    byo = master.run(RunSpec(ssp=str(ssd), **common))
+    plain = fmi.run(RunSpec(ssp=str(real_ssp), **common))
+    byo = fmi.run(RunSpec(ssp=str(ssd), **common))
     assert_same(plain, byo)                              # gain 1: a pass-through, bit for bit
     blocks = {"CommandRelay": f"{FMU_SRC / 'byo_relay.py'}:CommandRelay"}
     half = RunSpec(ssp=str(ssd), **{**common, "start_values": {
         **common["start_values"], "Relay.gain": 0.5}}, blocks=blocks)
-    fmi, own = master.run(half), direct.run(replace(half, engine="direct"))
-    assert_same(fmi, own)                                # the direct engine runs it too
-    assert np.array_equal(fmi.signal("y_Phi")[:-1], 0.5 * fmi.signal("Phi_c")[:-1])
-    assert not np.array_equal(fmi.signal("V"), plain.signal("V"))
+    via_fmi, own = fmi.run(half), direct.run(replace(half, engine="direct"))
+    assert_same(via_fmi, own)                                # the direct engine runs it too
+    assert np.array_equal(via_fmi.signal("y_Phi")[:-1], 0.5 * via_fmi.signal("Phi_c")[:-1])
+    assert not np.array_equal(via_fmi.signal("V"), plain.signal("V"))
     with pytest.raises(ConfigError, match="no unit.toml for model 'CommandRelay'"):
         direct.run(replace(half, blocks={}, engine="direct"))
 
@@ -339,8 +344,8 @@ def test_cli_runs_a_bring_your_own_system(real_ssp, relay_fmu, run_cli, tmp_path
 # -- the Python API and the console script ---------------------------------------------------------
 
 def test_api_run_returns_the_engines_arrays_and_metrics(real_ssp):
-    from cosim import api
-    from cosim.metrics import run_metrics
+    from cosim.study import api
+    from cosim.study.metrics import run_metrics
 
     sim = api.run("V", "augmented", t_end=2.0, ssp=real_ssp, engine="direct")
     spec = api.plan(["V"], ["augmented"], t_end=2.0, ssp=real_ssp, engine="direct")[0][0]
@@ -364,7 +369,7 @@ def test_api_run_returns_the_engines_arrays_and_metrics(real_ssp):
     ({"overrides": {"HypersonicVehicle.nope": 1.0}}, "has no settable variable 'nope'"),
 ])
 def test_api_refuses_bad_input_in_one_line(real_ssp, kwargs, msg):
-    from cosim import api
+    from cosim.study import api
 
     kwargs = {"ssp": real_ssp, "t_end": 1.0, **kwargs}
     with pytest.raises(ValueError) as info:

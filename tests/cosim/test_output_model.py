@@ -17,14 +17,14 @@ from typing import Iterator
 import numpy as np
 import pytest
 
-from cosim import output_dir as od
-from cosim import sigdefer
-from cosim.batch import reconcile_timeseries, run_matrix
-from cosim.montecarlo import RunRow, seed_coverage, seed_ranges, summary_markdown
-from cosim.output_dir import MATRIX_OWNED, BatchOutput, OutputBusy, OutputError
-from cosim.runtypes import RunResult, RunSpec
-from cosim.schedule import exceeds
-from cosim.scratch import PREFIX, ScratchRoot, remove_stale_roots
+from cosim.batch import output_dir as od
+from cosim.common import sigdefer
+from cosim.study.batches import reconcile_timeseries, run_matrix
+from cosim.study.montecarlo import RunRow, seed_coverage, seed_ranges, summary_markdown
+from cosim.batch.output_dir import MATRIX_OWNED, BatchOutput, OutputBusy, OutputError
+from cosim.common.types import RunResult, RunSpec
+from cosim.engine.schedule import exceeds
+from cosim.common.scratch import PREFIX, ScratchRoot, remove_stale_roots
 
 ROOT = Path(__file__).resolve().parents[2]
 NAMES = ("V", "V_ref", "gamma", "gamma_ref", "theta", "q", "h", "alpha", "Phi", "delta_e",
@@ -101,7 +101,7 @@ def test_lock_held_by_a_live_process_is_refused(tmp_path):
     holder = subprocess.Popen(
         [sys.executable, "-c", textwrap.dedent(f"""
             import time
-            from cosim.output_dir import BatchOutput
+            from cosim.batch.output_dir import BatchOutput
             with BatchOutput({str(out)!r}, ["metrics.csv"]):
                 print("locked", flush=True)
                 time.sleep(60)
@@ -206,7 +206,7 @@ def test_interrupted_batch_is_committed_with_what_finished(tmp_path):
                                                   (signal.SIGHUP, 129, "Terminated (SIGHUP)")])
 def test_batch_stopped_by_sigterm_or_sighup_names_the_signal(tmp_path, capsys, signum, status,
                                                              word):
-    from cosim.sigdefer import BatchInterrupt
+    from cosim.common.sigdefer import BatchInterrupt
 
     out = tmp_path / "res"
     got = run_matrix(_specs("I_baseline", "I_augmented"), OPTIONS, out, workers=None,
@@ -222,7 +222,7 @@ def test_batch_stopped_by_sigterm_or_sighup_names_the_signal(tmp_path, capsys, s
 
 
 def test_sigterm_before_any_run_finished_leaves_out_unchanged(tmp_path, capsys):
-    from cosim.sigdefer import BatchInterrupt
+    from cosim.common.sigdefer import BatchInterrupt
 
     out = _owned(tmp_path / "res", {"metrics.csv": "old"})
     got = run_matrix(_specs("I_baseline"), OPTIONS, out, workers=None, scheduler=None,
@@ -248,7 +248,7 @@ def test_ctrl_c_between_time_series_and_record_cannot_list_a_run_without_data(tm
                                                                                monkeypatch):
     """The race of issue 10: the interrupt arrives after the file is written but before the run
     is recorded; the run is then not listed and its file is not kept."""
-    import cosim.results_io as rio
+    import cosim.study.results_io as rio
 
     real = rio.write_timeseries
     calls = []
@@ -332,8 +332,8 @@ def test_interrupted_campaign_summary_says_which_seeds_ran():
 
 
 def test_report_of_error_rows_and_missing_wall_time(tmp_path):
-    from cosim.report import write_report
-    from cosim.results_io import write_metadata, write_metrics
+    from cosim.study.report import write_report
+    from cosim.study.results_io import write_metadata, write_metrics
 
     res = [_result("V", "baseline", "unstable"), _result("V", "augmented", "error", n=0)]
     write_metrics(tmp_path, res)
@@ -346,7 +346,7 @@ def test_report_of_error_rows_and_missing_wall_time(tmp_path):
 
 
 def test_failure_while_writing_leaves_out_unchanged(tmp_path, monkeypatch, capsys):
-    import cosim.report as report
+    import cosim.study.report as report
 
     def disk_full(out):
         raise OSError(28, "No space left on device")
@@ -369,10 +369,10 @@ def test_failure_while_writing_leaves_out_unchanged(tmp_path, monkeypatch, capsy
 def test_campaign_without_a_finished_run_leaves_montecarlo_unchanged(tmp_path, monkeypatch,
                                                                       capsys, ending, status,
                                                                       words):
-    import cosim.execution
-    from cosim.batch import run_campaign_batch
+    import cosim.runner.execution
+    from cosim.study.batches import run_campaign_batch
 
-    monkeypatch.setattr(cosim.execution, "execute", _fake_execute([], ending))
+    monkeypatch.setattr(cosim.runner.execution, "execute", _fake_execute([], ending))
     out = _owned(tmp_path / "res", {"montecarlo/runs.csv": "old", "metrics.csv": "old"})
     spec = RunSpec(ssp="x.ssp", scenario="II", controller="baseline", t_end=0.1)
     got = run_campaign_batch([spec], 3, 1, OPTIONS, out, workers=None, scheduler="tcp://x:1",
@@ -384,13 +384,13 @@ def test_campaign_without_a_finished_run_leaves_montecarlo_unchanged(tmp_path, m
 
 
 def test_interrupted_campaign_is_committed_and_keeps_the_matrix_files(tmp_path, monkeypatch):
-    import cosim.execution
-    from cosim.batch import run_campaign_batch
+    import cosim.runner.execution
+    from cosim.study.batches import run_campaign_batch
 
     spec = RunSpec(ssp="x.ssp", scenario="II", controller="baseline", t_end=0.1)
     first = _result("II", "baseline")
     first.spec = RunSpec(ssp="x.ssp", scenario="II", controller="baseline", t_end=0.1, seed=4)
-    monkeypatch.setattr(cosim.execution, "execute",
+    monkeypatch.setattr(cosim.runner.execution, "execute",
                         _fake_execute([first], KeyboardInterrupt()))
     out = _owned(tmp_path / "res", {"montecarlo/box_II.png": "old campaign", "performance.md": "p"})
     assert run_campaign_batch([spec], 3, 4, OPTIONS, out, workers=None, scheduler=None,
@@ -414,7 +414,7 @@ def test_interrupted_campaign_is_committed_and_keeps_the_matrix_files(tmp_path, 
      "cosim/run.py: interrupted; saved 2 of 3 run(s) in OUT; 1 failed"),
 ])
 def test_outcome_line(batch, statuses, interrupted, code, line):
-    from cosim.batch import outcome
+    from cosim.study.batches import outcome
 
     done = [_result("I", c, st) for c, st in zip(("baseline", "augmented"), statuses)]
     assert outcome(batch, done, 3 if batch["state"] != "complete" else 2, "OUT",
@@ -536,7 +536,7 @@ def test_a_stop_signal_while_the_output_is_opened_leaks_nothing(tmp_path, monkey
 def test_a_stop_signal_while_out_is_probed_leaks_nothing(tmp_path, monkeypatch):
     """SIGTERM just after the writability probe of ``--out`` was made (planning): no
     ``.hsvl1-probe-*`` is left in the user's directory."""
-    from cosim.validation import check_output_dir
+    from cosim.cli.validation import check_output_dir
 
     with _sigterm_inside(monkeypatch, "mkdir", tmp_path):
         with pytest.raises(sigdefer.BatchInterrupt):

@@ -1,7 +1,7 @@
 """Scenario V (reduced control functionality) pinned to the committed results, like scenario I.
 
 ``tests/cosim/test_freshness.py`` reruns scenario I through the command line (slow); scenario V's
-two faults, the engine's at 120 s and the elevator's at 200 s (``cosim/scenarios.toml``), are pinned here with the
+two faults, the engine's at 120 s and the elevator's at 200 s (``cosim/study/scenarios.toml``), are pinned here with the
 in-process direct engine (the same core arithmetic as the FMUs, bit for bit: about a second a
 run), over the whole 300 s: the baseline goes unstable after the elevator fault, so both
 switching instants are inside both runs. A fault applied one step early or late, or a wrong
@@ -16,9 +16,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim import api
-from cosim.report import read_metrics
-from cosim.results_io import read_timeseries
+from cosim.study import api
+from cosim.study.report import read_metrics
+from cosim.study.results_io import read_timeseries
 
 RESULTS = Path(__file__).resolve().parent.parent.parent / "results"
 #: Rows around the switching instants t = 120 s and t = 200 s (row k is t_k = k h, h = 0.01 s).
@@ -54,7 +54,7 @@ def test_scenario_V_reproduces_the_committed_metrics(run_V, committed):
 
 def test_scenario_V_covers_both_faults(run_V):
     """Both switching instants lie inside the run (the baseline's instability comes after the
-    elevator fault at 200 s, ``cosim/scenarios.toml``)."""
+    elevator fault at 200 s, ``cosim/study/scenarios.toml``)."""
     ctrl, sim = run_V
     assert sim.time[-1] > 200.0 + 1.0, (ctrl, sim.time[-1])
     assert sim.time[12000] == 120.0 and sim.time[20000] == 200.0

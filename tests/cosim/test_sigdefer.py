@@ -1,4 +1,4 @@
-"""The stop-signal mechanism (:mod:`cosim.sigdefer`): SIGINT, SIGTERM and SIGHUP raise, defer and
+"""The stop-signal mechanism (:mod:`cosim.common.sigdefer`): SIGINT, SIGTERM and SIGHUP raise, defer and
 report alike; the exit status is ``128 + signum``."""
 
 from __future__ import annotations
@@ -8,8 +8,8 @@ import signal
 
 import pytest
 
-from cosim import sigdefer
-from cosim.sigdefer import BatchInterrupt, deferred_sigint
+from cosim.common import sigdefer
+from cosim.common.sigdefer import BatchInterrupt, deferred_sigint
 
 
 @pytest.fixture
@@ -72,7 +72,7 @@ def test_deferred_block_records_sigterm_and_restores_the_handler(handlers):
 
 _EARLY = r"""
 import os, signal, sys, weakref
-from cosim.sigdefer import install_early
+from cosim.common.sigdefer import install_early
 install_early("prog")
 how = sys.argv[1]
 if how == "plain":
@@ -111,7 +111,7 @@ print("went on", flush=True)
     ("except BaseException", 143, "SIGTERM"), ("constant folding", 143, "SIGTERM"),
     ("two signals", 129, "SIGHUP")])
 def test_early_handler_ends_the_process_wherever_the_signal_lands(how, status, name):
-    """The start-up handler (:func:`cosim.sigdefer.install_early`): one line, exit
+    """The start-up handler (:func:`cosim.common.sigdefer.install_early`): one line, exit
     ``128 + signum``, and nothing after it, even where Python drops an exception a handler
     raises (a SystemExit was lost there and start-up went on) and when a second stop signal
     comes while the first one is acted upon (it printed a second line and took its status)."""
@@ -127,14 +127,14 @@ def test_early_handler_ends_the_process_wherever_the_signal_lands(how, status, n
 def test_run_child_killed_by_sigterm_stops_the_batch(monkeypatch):
     """A SIGTERM to the process group kills the run's child (default action): that is the batch
     being stopped, not a failed run."""
-    import cosim.worker
-    from cosim.isolation import run_isolated
-    from cosim.runtypes import RunSpec
+    import cosim.engine.dispatch
+    from cosim.runner.isolation import run_isolated
+    from cosim.common.types import RunSpec
 
     def killed(spec, progress=None):
         os.kill(os.getpid(), signal.SIGTERM)
 
-    monkeypatch.setattr(cosim.worker, "run_one", killed)  # inherited by the forked child
+    monkeypatch.setattr(cosim.engine.dispatch, "run_one", killed)  # inherited by the forked child
     spec = RunSpec(ssp="absent.ssp", scenario="I", controller="augmented", t_end=0.05,
                    engine="direct")
     with pytest.raises(BatchInterrupt) as info:
@@ -144,8 +144,8 @@ def test_run_child_killed_by_sigterm_stops_the_batch(monkeypatch):
 
 def test_stop_signal_while_the_cluster_closes_does_not_cut_the_close_short(handlers):
     """SIGTERM while the client closes: the cluster is still closed, the signal is returned (and
-    :func:`cosim.execution.execute` then raises it)."""
-    from cosim.execution import _close_quietly
+    :func:`cosim.runner.execution.execute` then raises it)."""
+    from cosim.runner.execution import _close_quietly
 
     closed = []
 

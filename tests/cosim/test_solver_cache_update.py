@@ -1,4 +1,4 @@
-"""The committed ``hsvl1/data/solver_cache.toml`` is what :mod:`cosim.solver_cache_update` writes
+"""The committed ``hsvl1/data/solver_cache.toml`` is what :mod:`cosim.study.solver_cache_update` writes
 now (issue 14): a stale file fails here, not silently in the speed of a run."""
 
 from __future__ import annotations
@@ -15,11 +15,11 @@ def _bytes(record: dict) -> dict:
 @pytest.mark.usefixtures("real_ssp")
 def test_every_committed_initialization_hits_the_committed_cache_bit_for_bit():
     """Solved afresh now, every problem of the committed runs' initializations is in the file
-    with the very same bits (else: ``python -m cosim.solver_cache_update``)."""
-    from cosim.solver_cache_update import record_all
+    with the very same bits (else: ``python -m cosim.study.solver_cache_update``)."""
+    from cosim.study.solver_cache_update import record_all
 
     fresh = record_all()
     stored = solver_cache.read(solver_cache.CACHE_FILE)
-    stale = "hsvl1/data/solver_cache.toml is stale: python -m cosim.solver_cache_update"
+    stale = "hsvl1/data/solver_cache.toml is stale: python -m cosim.study.solver_cache_update"
     assert _bytes(fresh) == _bytes(stored), stale
     assert all(fresh[kind] for kind in solver_cache.KINDS)

@@ -1,4 +1,4 @@
-"""Formatting a long table on two cores (:mod:`cosim.split_format`, issue 14): the same text as
+"""Formatting a long table on two cores (:mod:`cosim.batch.split_format`, issue 14): the same text as
 one call, and every failure of the child falls back to formatting its half in this process."""
 
 from __future__ import annotations
@@ -10,9 +10,9 @@ from functools import partial
 import numpy as np
 import pytest
 
-from cosim import split_format
-from cosim.results_io import format_rows
-from cosim.split_format import format_rows_split
+from cosim.batch import split_format
+from cosim.study.results_io import format_rows
+from cosim.batch.split_format import format_rows_split
 
 FORMATS = ["%.10g", "%.12g", "%.12g"]
 ROWS = partial(format_rows, formats=FORMATS)

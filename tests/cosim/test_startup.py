@@ -16,7 +16,7 @@ ROOT = Path(__file__).resolve().parent.parent.parent
 #: .linalg and .optimize, whose results (pole placement, ZOH discretizations, trim) the units read
 #: from hsvl1/data/solver_cache.toml.
 NOT_NEEDED = ("matplotlib", "distributed", "dask", "scipy.signal", "scipy.stats", "scipy.linalg",
-              "scipy.optimize", "cosim.montecarlo", "cosim.plots")
+              "scipy.optimize", "cosim.study.montecarlo", "cosim.study.plots")
 
 _CLI = r"""
 import json, sys
@@ -27,9 +27,10 @@ print(json.dumps({"status": status, "loaded": sorted(m for m in %(mods)r if m in
 
 _RUN = r"""
 import json, sys
-from cosim import api, master
+from cosim.study import api
+from cosim.engine import fmi
 specs, _ = api.plan(["II"], ["augmented"], t_end=0.02)
-res = master.run(specs[0])      # the run itself, in this process: the FMUs' own imports too
+res = fmi.run(specs[0])      # the run itself, in this process: the FMUs' own imports too
 print(json.dumps({"status": res.status,
                   "loaded": sorted(m for m in %(mods)r if m in sys.modules)}))
 """

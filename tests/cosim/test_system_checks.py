@@ -1,4 +1,4 @@
-"""The system checks of :mod:`cosim.validation` in-process: the rules the shipped FMUs cannot
+"""The system checks of :mod:`cosim.cli.validation` in-process: the rules the shipped FMUs cannot
 provoke through an SSD edit (they have no Integer or Boolean outputs, no local variables), and
 that both engines see the same variables (tests/faults/test_system_faults.py runs the CLI)."""
 
@@ -10,10 +10,11 @@ from pathlib import Path
 
 import pytest
 
-from cosim import api, direct
-from cosim import validation as check
-from cosim.ssp import Component, Connection, SSPError, SystemDescription
-from cosim.validation import Port
+from cosim.study import api
+from cosim.engine import direct
+from cosim.cli import validation as check
+from cosim.system.ssp import Component, Connection, SSPError, SystemDescription
+from cosim.cli.validation import Port
 
 PORTS = {
     "A": {"y": Port("output", "Real"), "n": Port("output", "Integer"),

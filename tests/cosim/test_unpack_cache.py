@@ -1,4 +1,4 @@
-"""The per-user unpack cache (:mod:`cosim.unpack_cache`): reused when the archive is the same and
+"""The per-user unpack cache (:mod:`cosim.system.unpack_cache`): reused when the archive is the same and
 the tree still matches it (a same-size edit of a cached file is found), a new tree when it
 changed, a damaged tree unpacked again, never half a tree, a full disk reported as such, and the
 old temporary behaviour when the cache is off or cannot be written."""
@@ -16,9 +16,9 @@ from pathlib import Path
 
 import pytest
 
-from cosim import unpack_cache
-from cosim.archives import Archive, UnpackWriteError
-from cosim.unpack_cache import STAMP, unpacked
+from cosim.system import unpack_cache
+from cosim.system.archives import Archive, UnpackWriteError
+from cosim.system.unpack_cache import STAMP, unpacked
 
 
 def _archive(path: Path, files: dict[str, str]) -> Path:
@@ -30,7 +30,7 @@ def _archive(path: Path, files: dict[str, str]) -> Path:
 
 @pytest.fixture
 def extractions(monkeypatch) -> list[Path]:
-    """The directories :meth:`cosim.archives.Archive.extract` unpacked into, in order."""
+    """The directories :meth:`cosim.system.archives.Archive.extract` unpacked into, in order."""
     calls: list[Path] = []
     real = Archive.extract
 
@@ -224,7 +224,7 @@ def test_a_full_disk_is_reported_as_a_full_disk(tmp_path, cache, monkeypatch, se
 
 
 def test_a_full_disk_in_the_ssp_is_reported_by_load_system(tmp_path, cache, monkeypatch):
-    from cosim.ssp import SSPError, load_system
+    from cosim.system.ssp import SSPError, load_system
 
     ssp = _archive(tmp_path / "sys.ssp", {"SystemStructure.ssd": "<x/>" * 100})
     _full_disk_below(monkeypatch, cache)
@@ -414,7 +414,7 @@ def test_a_member_inflating_beyond_its_declared_size_is_stopped_there(tmp_path, 
     size as well; this is the bound that does not depend on it)."""
     import dataclasses
 
-    from cosim.archives import LimitError
+    from cosim.system.archives import LimitError
 
     a = _archive(tmp_path / "a.fmu", {"big": "z" * 100_000})
     target = tmp_path / "out"
@@ -446,7 +446,7 @@ def test_a_zip_that_lies_about_its_sizes_writes_no_more_than_it_declares(tmp_pat
     bytes, nothing left in the cache, no 64 MiB in memory."""
     import tracemalloc
 
-    from cosim.ssp import SSPError, load_system
+    from cosim.system.ssp import SSPError, load_system
 
     ssp = _lying(tmp_path / "liar.ssp", "SystemStructure.ssd", 64 << 20, 1000)
     tracemalloc.start()
@@ -467,7 +467,7 @@ def test_a_same_size_edit_of_a_shipped_ssp_is_replaced(tmp_path, monkeypatch):
     shipped bytes, not merely as many."""
     import hashlib
 
-    from cosim.isolation import _materialize
+    from cosim.runner.isolation import _materialize
 
     monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
     data = b"the shipped system"

@@ -1,4 +1,4 @@
-"""Authority test of lost runs (cosim.envelope.authority)."""
+"""Authority test of lost runs (cosim.study.authority)."""
 
 from __future__ import annotations
 
@@ -8,11 +8,11 @@ import math
 import numpy as np
 import pytest
 
-from cosim import api
-from cosim.envelope.authority import (AUTHORITY_LIMITED, CONTROLLER_LOST, FACTOR_SIGNALS,
+from cosim.study import api
+from cosim.study.authority import (AUTHORITY_LIMITED, CONTROLLER_LOST, FACTOR_SIGNALS,
                                       STATE_SIGNALS, classify, static_margins)
-from cosim.worker import run_one
-from cosim.runtypes import ConfigError, RunResult, RunSpec
+from cosim.engine.dispatch import run_one
+from cosim.common.types import ConfigError, RunResult, RunSpec
 from hsvl1.parameters import PARAMETER_ENTRIES, VehicleParameters
 from hsvl1.trim import solve_trim
 

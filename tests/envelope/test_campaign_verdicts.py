@@ -4,12 +4,12 @@ the summary counts them; a run the test cannot be made on says why instead of fa
 
 from __future__ import annotations
 
-from cosim import api
-from cosim import montecarlo as mc
-from cosim.envelope.authority import authority_record
-from cosim.envelope.campaign_authority import rerun_and_classify
-from cosim.envelope.verdicts import RECORD_KEYS, UNTESTED
-from cosim.runtypes import RunResult, RunSpec
+from cosim.study import api
+from cosim.study import montecarlo as mc
+from cosim.study.authority import authority_record
+from cosim.study.envelope.campaign_authority import rerun_and_classify
+from cosim.study.verdicts import RECORD_KEYS, UNTESTED
+from cosim.common.types import RunResult, RunSpec
 
 
 def test_campaign_rows_carry_the_verdict_of_the_rerun(build_dir, tmp_path):
@@ -45,7 +45,7 @@ def test_a_run_without_the_signals_is_untested_with_the_reason():
 
 
 def test_the_reading_of_controller_lost_losses_names_them_right():
-    from cosim.envelope.command import _controller_lost_reading
+    from cosim.study.envelope.command import _controller_lost_reading
 
     assert "for every one of them" in _controller_lost_reading(0, 68)
     assert "for the others" in _controller_lost_reading(2, 68)

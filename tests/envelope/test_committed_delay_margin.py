@@ -10,9 +10,9 @@ from pathlib import Path
 
 import pytest
 
-from cosim import api
-from cosim.envelope.command import delay_target
-from cosim.execution import execute
+from cosim.study import api
+from cosim.study.envelope.command import delay_target
+from cosim.runner.execution import execute
 
 TABLE = Path(__file__).resolve().parents[2] / "results" / "envelope" / "delay_margin.csv"
 CELLS = [("I", "augmented"), ("III", "baseline")]

@@ -1,11 +1,11 @@
-"""The pure delay-margin search (cosim.envelope.delay_margin.search) with fake predicates."""
+"""The pure delay-margin search (cosim.study.envelope.delay_margin.search) with fake predicates."""
 
 from __future__ import annotations
 
 import pytest
 
-from cosim.envelope.delay_margin import Bracket, search
-from cosim.runtypes import ConfigError
+from cosim.study.envelope.delay_margin import Bracket, search
+from cosim.common.types import ConfigError
 
 
 def _threshold(margins: dict[str, int | None], calls: list[int] | None = None):

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from cosim.envelope import command
+from cosim.study.envelope import command
 
 
 @pytest.mark.parametrize("args, message", [
@@ -44,6 +44,6 @@ def test_envelope_sources_name_no_model():
     root = Path(__file__).resolve().parent.parent.parent
     models = sorted(p.parent.name for p in (root / "components").glob("*/unit.toml"))
     pattern = re.compile(r"\b(" + "|".join(models) + r")\b")
-    hits = [f"{p.name}:{i}" for p in sorted((root / "cosim" / "envelope").glob("*.py"))
+    hits = [f"{p.name}:{i}" for p in sorted((root / "cosim" / "study" / "envelope").glob("*.py"))
             for i, line in enumerate(p.read_text().splitlines(), 1) if pattern.search(line)]
     assert len(models) >= 7 and hits == []

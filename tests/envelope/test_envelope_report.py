@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import pytest
 
-from cosim.envelope.campaign_authority import lost_rows, rerun_and_classify, summary
-from cosim.envelope.command import findings, margin_text, table_csv
-from cosim.envelope.delay_margin import Bracket
-from cosim.runtypes import ConfigError
+from cosim.study.envelope.campaign_authority import lost_rows, rerun_and_classify, summary
+from cosim.study.envelope.command import findings, margin_text, table_csv
+from cosim.study.envelope.delay_margin import Bracket
+from cosim.common.types import ConfigError
 
 
 def _row(s, c, m):
@@ -83,7 +83,7 @@ def test_summary_counts_verdicts():
 
 
 def test_linear_notes_name_both_controllers_per_condition():
-    from cosim.envelope.command import linear_notes
+    from cosim.study.envelope.command import linear_notes
 
     rows = [{"condition": "nominal", "controller": "baseline", "delay_both_s": 0.21},
             {"condition": "nominal", "controller": "augmented", "delay_both_s": 0.03},
@@ -94,7 +94,7 @@ def test_linear_notes_name_both_controllers_per_condition():
 
 
 def test_linear_notes_gain_factor_against_the_lower_gain_margin():
-    from cosim.envelope.command import linear_notes
+    from cosim.study.envelope.command import linear_notes
 
     rows = [{"condition": "c", "controller": "baseline", "loop": "delta_e", "delay_both_s": 0.2,
              "gain_margin_lower_dB": -3.2},
@@ -110,7 +110,7 @@ def test_linear_notes_gain_factor_against_the_lower_gain_margin():
 
 
 def test_campaign_agreement_counts_differences_and_answers_design_md():
-    from cosim.envelope.command import _campaign_agreement
+    from cosim.study.envelope.command import _campaign_agreement
 
     camp = {"rows": [{"seed": "1", "scenario": "VI", "controller": "augmented",
                       "authority": "controller-lost"},

@@ -1,4 +1,4 @@
-"""Linear margins of the sampled loop (cosim/envelope/linear.py, issue 13 part 2)."""
+"""Linear margins of the sampled loop (cosim/study/envelope/linear.py, issue 13 part 2)."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import control
 import numpy as np
 import pytest
 
-from cosim.envelope import linear
+from cosim.study.envelope import linear
 
 
 def test_integrator_loop_known_margins() -> None:

@@ -9,9 +9,9 @@ import math
 
 import pytest
 
-from cosim.envelope import command, severity
-from cosim.envelope.verdicts import AUTHORITY_LIMITED, CONTROLLER_LOST
-from cosim.runtypes import ConfigError, RunResult, RunSpec
+from cosim.study.envelope import command, severity
+from cosim.study.verdicts import AUTHORITY_LIMITED, CONTROLLER_LOST
+from cosim.common.types import ConfigError, RunResult, RunSpec
 
 
 def test_project_definition_is_the_issue_grid():
@@ -37,7 +37,7 @@ def test_project_definition_is_the_issue_grid():
      "values=[1.0]\n[severity_map.settings.a]\nscenario='I'\n", "seeds must be >= 1"),
 ])
 def test_malformed_definition_is_one_line(tmp_path, text, message):
-    from cosim.scenarios import SCENARIO_FILE
+    from cosim.study.scenarios import SCENARIO_FILE
 
     body = SCENARIO_FILE.read_text().split("[severity_map]")[0]
     p = tmp_path / "scenarios.toml"

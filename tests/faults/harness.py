@@ -312,7 +312,7 @@ def check_output_dir(out: Path, *, kept: dict[str, str] | None = None) -> Output
       runs with the same status; every run has its four metric rows;
     - ``timeseries/`` holds exactly the files the metadata names, every ok/unstable run has one,
       each spans the batch's horizon (ok) or ends at the stop (unstable);
-    - the metrics recomputed from each time series (:mod:`cosim.metrics`) agree with
+    - the metrics recomputed from each time series (:mod:`cosim.study.metrics`) agree with
       ``metrics.csv``; the rows of failed runs are NaN with status ``error`` and the README
       gives their reason;
     - ``figures/`` holds exactly the figures of the scenarios present (or is absent when the
@@ -320,9 +320,9 @@ def check_output_dir(out: Path, *, kept: dict[str, str] | None = None) -> Output
     - the README's batch id is the metadata's (README and data of one batch);
     - with ``kept``: files of other commands are still there, unchanged (``{name: sha256}``).
     """
-    from cosim.metrics import VARIABLES, e_l2, e_linf
-    from cosim.plots import expected_figures
-    from cosim.results_io import read_timeseries
+    from cosim.study.metrics import VARIABLES, e_l2, e_linf
+    from cosim.study.plots import expected_figures
+    from cosim.study.results_io import read_timeseries
 
     out = Path(out)
     parent = out.parent
@@ -483,7 +483,7 @@ def wait_for_handlers(proc: subprocess.Popen,
     """Block until ``proc`` catches every one of ``signals`` (``SigCgt``).
 
     The interpreter catches SIGINT from its own start; SIGTERM and SIGHUP are caught only once
-    :func:`cosim.sigdefer.install_early` has run (SIGHUP last): the default waits for the
+    :func:`cosim.common.sigdefer.install_early` has run (SIGHUP last): the default waits for the
     start-up handler of all three stop signals, the moment a "during start-up" signal can be
     sent without killing the process outright."""
     want = {int(s) for s in signals}

@@ -1,13 +1,13 @@
 """Bounded inputs, through the CLI in subprocesses (cosim/README.md, "Validation").
 
 An SSP, a bare SSD and the FMUs are checked before anything is read or unpacked
-(:mod:`cosim.archives`): only regular files (a FIFO, ``/dev/zero`` or a directory as ``--ssp`` is
+(:mod:`cosim.system.archives`): only regular files (a FIFO, ``/dev/zero`` or a directory as ``--ssp`` is
 refused, never read), and the zip directory within the limits (members, each member's and the
 total uncompressed size). A zip bomb (2 GiB of zero bytes in the SSP, in an FMU of the SSP, or as
 its SSD) is refused at once: exit 2, one line naming the archive, the member and the limit,
 nothing in the unpack cache, the peak memory of the process about that of a refused option, and
 a time far below the seconds that writing 2 GiB takes. Every count option has an upper bound
-(:mod:`cosim.cli_args`), checked before anything is planned. A full disk while unpacking is
+(:mod:`cosim.cli.parsing`), checked before anything is planned. A full disk while unpacking is
 reported as a full disk (a 4 MiB tmpfs in a private mount namespace, where the machine allows
 one).
 

@@ -31,7 +31,7 @@ import pytest
 from harness import (assert_clean_exit, check_campaign_dir, check_output_dir, run_cli,
                      start_cli)
 
-#: The connect timeout of ``--scheduler`` (``cosim.validation.SCHEDULER_CONNECT_TIMEOUT``) [s].
+#: The connect timeout of ``--scheduler`` (``cosim.cli.validation.SCHEDULER_CONNECT_TIMEOUT``) [s].
 CONNECT_TIMEOUT = 3.0
 
 

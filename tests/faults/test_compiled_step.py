@@ -1,4 +1,4 @@
-"""The master's compiled macro step (:mod:`cosim._fmi_step`, issue 14) against the Python step of
+"""The master's compiled macro step (:mod:`cosim.engine._fmi_step`, issue 14) against the Python step of
 each unit: the same run bit for bit, the same report of a failing call, and the Python step where
 the compiled one is not built or not used (Jacobi)."""
 
@@ -13,7 +13,8 @@ import pytest
 
 from _input_helpers import SSP, fmu_members, ssp_with_fmu  # noqa: E402
 
-from cosim import api, master
+from cosim.study import api
+from cosim.engine import fmi
 
 ROOT = Path(__file__).resolve().parent.parent.parent
 
@@ -21,19 +22,19 @@ ROOT = Path(__file__).resolve().parent.parent.parent
 def _run(compiled: bool, scenario: str = "VI", controller: str = "augmented-sat",
          t_end: float = 3.0, scheme: str = "gauss-seidel"):
     specs, _ = api.plan([scenario], [controller], t_end=t_end, ssp=SSP, scheme=scheme)
-    old = master.COMPILED_STEP
-    master.COMPILED_STEP = compiled
+    old = fmi.COMPILED_STEP
+    fmi.COMPILED_STEP = compiled
     try:
-        return master.run(specs[0])
+        return fmi.run(specs[0])
     finally:
-        master.COMPILED_STEP = old
+        fmi.COMPILED_STEP = old
 
 
 def test_the_compiled_step_is_used_and_gives_the_python_steps_run(monkeypatch):
     python = _run(False)
     calls = []
-    real = master.FmuUnit.stepper
-    monkeypatch.setattr(master.FmuUnit, "stepper",
+    real = fmi.FmuUnit.stepper
+    monkeypatch.setattr(fmi.FmuUnit, "stepper",
                         lambda self, *a: calls.append(self.name) or real(self, *a))
     compiled = _run(True)
     assert calls == []                           # no per-unit Python step was built
@@ -44,8 +45,8 @@ def test_the_compiled_step_is_used_and_gives_the_python_steps_run(monkeypatch):
 
 def test_jacobi_keeps_the_python_steps(monkeypatch):
     calls = []
-    real = master.FmuUnit.stepper
-    monkeypatch.setattr(master.FmuUnit, "stepper",
+    real = fmi.FmuUnit.stepper
+    monkeypatch.setattr(fmi.FmuUnit, "stepper",
                         lambda self, *a: calls.append(self.name) or real(self, *a))
     res = _run(True, "I", "augmented", 0.05, "jacobi")
     assert res.status == "ok" and len(calls) == 6
@@ -53,12 +54,13 @@ def test_jacobi_keeps_the_python_steps(monkeypatch):
 
 _SCRIPT = r"""
 import hashlib, json, sys
-from cosim import api, master
-master.COMPILED_STEP = sys.argv[2] == "compiled"
+from cosim.study import api
+from cosim.engine import fmi
+fmi.COMPILED_STEP = sys.argv[2] == "compiled"
 if sys.argv[3] == "unbuilt":
-    sys.modules["cosim._fmi_step"] = None        # import fails: as if not built
+    sys.modules["cosim.engine._fmi_step"] = None        # import fails: as if not built
 specs, _ = api.plan(["I"], ["augmented"], t_end=float(sys.argv[4]), ssp=sys.argv[1])
-r = master.run(specs[0])
+r = fmi.run(specs[0])
 print(json.dumps({"status": r.status, "message": r.message, "rows": int(r.data.shape[0]),
                   "digest": hashlib.sha256(r.data.tobytes()).hexdigest()}))
 """

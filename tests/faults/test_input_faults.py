@@ -251,8 +251,8 @@ def test_api_values_past_validation_give_the_units_first_error(target: str, valu
                                                                words: list[str]):
     """Through the API (no CLI validation), the run's message is the failing unit's own first
     error, attributed to it, with the FMI call; never PythonFMU's generic text alone."""
-    from cosim.execution import execute
-    from cosim.runtypes import RunSpec
+    from cosim.runner.execution import execute
+    from cosim.common.types import RunSpec
 
     spec = RunSpec(ssp=str(SSP), scenario="I", controller="augmented",
                    start_values={target: value}, t_end=0.05)
@@ -318,9 +318,9 @@ def test_breadcrumb_survives_in_the_parent():
     import os
     import signal
 
-    from cosim import breadcrumb
-    from cosim.isolation import crash_message
-    from cosim.runtypes import RunSpec
+    from cosim.engine import breadcrumb
+    from cosim.runner.isolation import crash_message
+    from cosim.common.types import RunSpec
 
     crumb = breadcrumb.fresh()
     assert crumb.read() == (None, None, -1)
@@ -366,14 +366,14 @@ def test_ctrl_c_during_an_isolated_run_exits_130(tmp_path: Path):
 
 def test_child_ending_without_a_result_is_that_runs_error(monkeypatch: pytest.MonkeyPatch):
     """A child that leaves through SystemExit (no result written) becomes an error result."""
-    import cosim.worker
-    from cosim.isolation import run_isolated
-    from cosim.runtypes import RunSpec
+    import cosim.engine.dispatch
+    from cosim.runner.isolation import run_isolated
+    from cosim.common.types import RunSpec
 
     def leave(spec, progress=None):
         raise SystemExit(5)
 
-    monkeypatch.setattr(cosim.worker, "run_one", leave)  # inherited by the forked child
+    monkeypatch.setattr(cosim.engine.dispatch, "run_one", leave)  # inherited by the forked child
     spec = RunSpec(ssp=str(SSP), scenario="I", controller="augmented", t_end=0.05,
                    engine="direct")
     res = run_isolated(spec)
@@ -386,7 +386,7 @@ def test_shipped_ssp_is_checked_against_its_digest(tmp_path: Path,
     import hashlib
     import tempfile
 
-    from cosim.isolation import _materialize
+    from cosim.runner.isolation import _materialize
 
     monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
     data = b"ssp bytes"

@@ -211,7 +211,7 @@ def test_unreachable_scheduler_leaves_the_old_directory(real_ssp, seeded, tmp_pa
     before = tree_digest(seeded)
     proc = run_cli(["--ssp", real_ssp, "--scenarios", "I", "--t-end", "1", "--out", seeded,
                     "--scheduler", "tcp://127.0.0.1:9"], tmp_path / "tmp", timeout=120)
-    # found up front (cosim/validation.py), before anything is simulated or staged
+    # found up front (cosim/cli/validation.py), before anything is simulated or staged
     assert_clean_exit(proc, 2, ["--scheduler tcp://127.0.0.1:9", "cannot connect"],
                       tmp_path / "tmp")
     assert tree_digest(seeded) == before
@@ -254,7 +254,7 @@ def test_interrupted_campaign_summary_names_the_seeds_that_ran(real_ssp, seeded,
     ran = sorted({int(r["seed"]) for r in rows})
     assert "Seeds planned 100..107" in summary
     assert f"after {len(rows)} of 16 planned runs" in summary
-    from cosim.montecarlo import seed_ranges
+    from cosim.study.montecarlo import seed_ranges
 
     assert f"Seeds that ran: {seed_ranges(ran)};" in summary
     after = check_output_dir(seeded, kept=kept_digests())   # the matrix batch is kept whole
@@ -302,7 +302,7 @@ def _clean_exit(proc, code, words, tmpdir, kind):
 
 
 def _marker_text() -> str:
-    from cosim.output_dir import MARKER_TEXT
+    from cosim.batch.output_dir import MARKER_TEXT
 
     return MARKER_TEXT
 
@@ -453,7 +453,7 @@ def test_no_module_changes_the_process_umask_and_files_get_the_usual_mode(real_s
              "calls = []\n"
              "real = os.umask\n"
              "os.umask = lambda m: (calls.append(m), real(m))[1]\n"
-             "import cosim.run, cosim.batch, cosim.montecarlo, cosim.envelope.command\n"
+             "import cosim.run, cosim.study.batches, cosim.study.montecarlo, cosim.study.envelope.command\n"
              "sys.exit(f'os.umask called with {calls}' if calls else 0)\n")
     proc = subprocess.run([sys.executable, "-c", probe], cwd=ROOT, capture_output=True,
                           text=True, timeout=120)

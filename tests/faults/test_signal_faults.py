@@ -1,5 +1,5 @@
 """Fault injection, stop signals: SIGTERM (``kill``, systemd, CI runners, ``timeout``) and SIGHUP
-(terminal closed) end a batch as gracefully as Ctrl-C (:mod:`cosim.sigdefer`).
+(terminal closed) end a batch as gracefully as Ctrl-C (:mod:`cosim.common.sigdefer`).
 
 Each case runs ``cosim/run.py`` in a subprocess (``harness.start_cli``) with a private ``TMPDIR``
 that must be empty afterwards, sends the signal at a chosen moment and checks: the documented exit
@@ -17,7 +17,7 @@ import time
 
 import pytest
 
-from cosim import sigdefer
+from cosim.common import sigdefer
 
 from harness import (ROOT, RUN, _env, assert_clean_exit, check_campaign_dir, check_output_dir,
                      descendants, kept_digests, outcome_line, start_cli, survivors, tree_digest,
@@ -40,7 +40,7 @@ def test_stop_signal_mid_matrix_saves_what_finished(real_ssp, seeded, tmp_path, 
     """To the batch alone (``kill PID``, ``timeout``) or to its whole process group (Ctrl-C in a
     terminal, a closing terminal, systemd: the dask workers, multiprocessing's resource tracker
     and the run children get it too). Before the workers started with Ctrl-C and SIGHUP blocked
-    (``cosim.sigdefer.terminal_signals_kept_from_children``), a Ctrl-C printed each worker's
+    (``cosim.common.sigdefer.terminal_signals_kept_from_children``), a Ctrl-C printed each worker's
     ``KeyboardInterrupt`` traceback, and a hang-up killed the resource tracker, whose
     replacement printed ``KeyError`` tracebacks."""
     tmp = tmp_path / "tmp"
@@ -134,9 +134,9 @@ def test_sigterm_during_a_campaign_keeps_the_finished_rows(real_ssp, seeded, tmp
 
 _ORPHAN = '''
 import os, sys, time
-import cosim.worker
-from cosim.isolation import run_isolated
-from cosim.runtypes import RunSpec
+import cosim.engine.dispatch
+from cosim.runner.isolation import run_isolated
+from cosim.common.types import RunSpec
 
 def slow(spec, progress=None):
     with open(sys.argv[1] + ".tmp", "w") as f:
@@ -144,7 +144,7 @@ def slow(spec, progress=None):
     os.replace(sys.argv[1] + ".tmp", sys.argv[1])
     time.sleep(120)
 
-cosim.worker.run_one = slow
+cosim.engine.dispatch.run_one = slow
 run_isolated(RunSpec(ssp="absent.ssp", scenario="I", controller="augmented", engine="direct"))
 '''
 
@@ -241,7 +241,7 @@ def test_sigterm_while_the_console_script_starts_is_quiet(real_ssp, tmp_path, mo
 
 
 #: Installed as ``sitecustomize`` (``PYTHONPATH``): when the CLI's start-up imports
-#: ``cosim.validation`` (through ``cosim.api``, after the start-up handler is in place), SIGTERM
+#: ``cosim.cli.validation`` (through ``cosim.study.api``, after the start-up handler is in place), SIGTERM
 #: is handled where Python drops the exception a handler raises.
 _LOST_EXIT_HOOK = r"""
 import signal
@@ -275,7 +275,7 @@ class Finder:
 
     @classmethod
     def find_spec(cls, name, path=None, target=None):
-        if name == "cosim.validation" and not cls.done:
+        if name == "cosim.cli.validation" and not cls.done:
             cls.done = True
             sigterm_where_an_exception_is_lost()
         return None
@@ -315,13 +315,13 @@ def test_sigterm_during_start_up_ends_it_even_where_python_drops_the_exit(real_s
 
 
 def test_only_dasks_sync_cancel_bug_is_dropped_from_tornados_log():
-    """The filter of :mod:`cosim.execution` drops tornado's record of the NameError that
+    """The filter of :mod:`cosim.runner.execution` drops tornado's record of the NameError that
     ``distributed.utils.sync``'s ``cancel()`` raises when interrupted early (seen in a SIGTERM
     test of an envelope batch), and nothing else."""
     import logging
     import sys
 
-    from cosim.execution import DaskSyncCancelFilter
+    from cosim.runner.execution import DaskSyncCancelFilter
 
     def record_of(filename: str, func: str, body: str) -> logging.LogRecord:
         namespace: dict = {}

@@ -146,7 +146,7 @@ def test_bad_system_is_refused_up_front(bad_ssps: dict[str, Path], tmp_path: Pat
 
 def test_the_shipped_systems_pass_the_checks(real_ssp: Path):
     """The checks accept both systems the project ships, with either engine."""
-    from cosim import api
+    from cosim.study import api
 
     for ssp in (real_ssp, real_ssp.with_name("HypersonicL1Delay.ssp")):
         for engine in ("fmi", "direct"):

@@ -5,7 +5,7 @@ Usage::
     python tests/interop/interop_engines.py ENGINE --ssp build/HypersonicL1.ssp --t-end 20 \\
         --out result.npz [--set Component.variable=value ...]
 
-``ENGINE`` is ``master`` (the project's master, :func:`cosim.worker.run_one`, Jacobi scheme),
+``ENGINE`` is ``master`` (the project's master, :func:`cosim.engine.dispatch.run_one`, Jacobi scheme),
 ``libcosim`` (``libcosimpy``'s ``CosimExecution.from_ssp_file`` on the unpacked archive) or
 ``fmpy-ssp`` (``fmpy.ssp.simulate_ssp`` on the archive itself). Every engine runs in a fresh process:
 PythonFMU runs the slave code inside the host interpreter and caches modules by name, and
@@ -18,7 +18,7 @@ The saved ``.npz`` holds ``time`` (``t_k = k h`` for ``k = 1 .. n``) and one arr
 * controller outputs (sampled units): what the unit holds over ``[t_{k-1}, t_k)``.
 
 The project's master logs row ``k`` with the vehicle at ``t_k`` and the commands held over
-``[t_k, t_{k+1})`` (see ``cosim/schedule.py``); libcosim's observer reports the values after each
+``[t_k, t_{k+1})`` (see ``cosim/engine/schedule.py``); libcosim's observer reports the values after each
 step; ``fmpy.ssp`` labels the values after the step from ``t`` with the step's *start* time ``t``.
 The conversions below undo those labels so the arrays can be compared element by element.
 """
@@ -65,9 +65,9 @@ def _parse_sets(items: list[str]) -> dict[str, float]:
 
 def run_master(ssp: str, t_end: float, sets: dict[str, float]) -> dict[str, np.ndarray]:
     """The project's master (FMI engine) in Jacobi mode."""
-    from cosim.worker import run_one
-    from cosim.runtypes import RunSpec
-    from cosim.scenarios import load_scenarios
+    from cosim.engine.dispatch import run_one
+    from cosim.common.types import RunSpec
+    from cosim.study.scenarios import load_scenarios
 
     spec = RunSpec(ssp=ssp, scenario="I", controller="augmented", t_end=t_end,
                    scheme="jacobi", start_values=sets, envelope=load_scenarios().envelope,

@@ -36,13 +36,13 @@ ROOT = Path(__file__).resolve().parents[2]
 
 #: Modules mutated by ``make mutation`` (``--paths-to-mutate``).
 MODULES = ("components/hsvl1/vehicle.py", "components/hsvl1/scenario_processes.py",
-           "cosim/metrics.py")
+           "cosim/study/metrics.py")
 
 #: Functions whose bodies are not mutated, per module (they decide no result).
 NOT_MUTATED: dict[str, frozenset[str]] = {
     "components/hsvl1/vehicle.py": frozenset({"_entry_variable", "_refused"}),
     "components/hsvl1/scenario_processes.py": frozenset({"validate"}),
-    "cosim/metrics.py": frozenset({"metrics_markdown", "_fmt", "_paper"}),
+    "cosim/study/metrics.py": frozenset({"metrics_markdown", "_fmt", "_paper"}),
 }
 
 _VEHICLE = ("tests/core/test_actuator_path.py", "tests/core/test_vehicle_lifecycle.py",
@@ -57,7 +57,7 @@ SELECTIONS: dict[str, tuple[str, ...]] = {
         "tests/core/test_rk4_kernel.py::test_compiled_processes_equal_the_python_callback",
         "tests/core/test_rk4_kernel.py::test_vehicle_block_with_compiled_processes_is_the_"
         "callback_path"),
-    "cosim/metrics.py": ("tests/cosim/test_metrics.py", "tests/cosim/test_freshness.py",
+    "cosim/study/metrics.py": ("tests/cosim/test_metrics.py", "tests/cosim/test_freshness.py",
                          "tests/cosim/test_scenario_V_pinned.py"),
 }
 

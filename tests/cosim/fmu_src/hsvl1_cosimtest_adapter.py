@@ -1,6 +1,6 @@
 """Generic PythonFMU adapter around a core block, for the master's tests only.
 
-Initialization-mode protocol expected by the master (:mod:`cosim.schedule`): while in
+Initialization-mode protocol expected by the master (:mod:`cosim.engine.schedule`): while in
 initialization mode, reading outputs gives ``block.initialize(current inputs)`` outputs; leaving
 initialization mode initializes once more with the final inputs. ``do_step`` refusing the step
 (``BlockInputError``) logs an error and returns False (fmi2Discard).

@@ -1,0 +1,111 @@
+"""One temporary root per batch, removed on every exit path (issue 10, item 7).
+
+With the unpack cache off (``HSVL1_UNPACK_CACHE=off``, :mod:`cosim.system.unpack_cache`) the master
+unpacks the SSP and every FMU into temporary directories (``cosim.system.ssp.process_temp_dir``, removed by
+``atexit``, which a fast ``os._exit`` or a killed worker skips), and dask's local cluster keeps its
+scratch space in the temporary directory in any case. :class:`ScratchRoot` points ``TMPDIR`` (and
+:data:`tempfile.tempdir`) of this process, and therefore of every worker process it starts, at a
+fresh directory ``<system temp>/hsvl1-batch-<pid>-XXXX`` and removes that whole directory when the
+batch ends, however it ends (normal end, error, Ctrl-C). Roots left by processes that were killed
+(``SIGKILL``) are removed by the next batch of the same user once their pid is gone.
+
+Workers of an external cluster (``--scheduler``) have their own environment; their unpacked files
+are theirs to clean (``atexit`` of the worker process).
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import tempfile
+from pathlib import Path
+
+from cosim.common.sigdefer import deferred_sigint
+
+PREFIX = "hsvl1-batch-"
+_NAME = re.compile(re.escape(PREFIX) + r"(\d+)-")
+
+
+def pid_alive(pid: int) -> bool:
+    """Whether a process ``pid`` exists (one this user may not signal counts as alive)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def remove_stale_roots(base: str | os.PathLike[str]) -> list[Path]:
+    """Remove ``hsvl1-batch-<pid>-*`` roots in ``base`` owned by this user whose pid is dead."""
+    removed = []
+    try:
+        entries = list(Path(base).iterdir())
+    except OSError:
+        return removed
+    uid = os.getuid()
+    for p in entries:
+        m = _NAME.match(p.name)
+        try:
+            if not m or not p.is_dir() or p.stat().st_uid != uid or pid_alive(int(m.group(1))):
+                continue
+        except OSError:
+            continue
+        shutil.rmtree(p, ignore_errors=True)
+        removed.append(p)
+    return removed
+
+
+class ScratchRoot:
+    """Context manager: a private temporary root for this process and its workers.
+
+    Attributes
+    ----------
+    path : Path or None
+        The root while active.
+    """
+
+    def __init__(self) -> None:
+        self.path: Path | None = None
+        self._env: str | None = None
+        self._tempdir: str | None = None
+
+    def __enter__(self) -> "ScratchRoot":
+        """Make the root; a stop signal meanwhile is held until it is whole, then the root is
+        removed again and :class:`~cosim.common.sigdefer.BatchInterrupt` raised.
+
+        Held, because a signal raised in between leaks files into the system temporary
+        directory: the first :func:`tempfile.gettempdir` of a process probes the directory by
+        creating and removing a file with a bare random name (a signal right after that file's
+        ``os.open`` leaves it behind), and ``mkdtemp`` can return a directory nobody holds.
+        """
+        with deferred_sigint() as sig:
+            base = tempfile.gettempdir()
+            remove_stale_roots(base)
+            self.path = Path(tempfile.mkdtemp(prefix=f"{PREFIX}{os.getpid()}-", dir=base))
+            self._env = os.environ.get("TMPDIR")
+            self._tempdir = tempfile.tempdir
+            os.environ["TMPDIR"] = str(self.path)
+            tempfile.tempdir = str(self.path)
+        if sig.received:
+            self.close()
+            sig.raise_received()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Restore ``TMPDIR`` and remove the root (idempotent)."""
+        if self.path is None:
+            return
+        with deferred_sigint():  # a Ctrl-C now must not leave half of the root behind
+            if self._env is None:
+                os.environ.pop("TMPDIR", None)
+            else:
+                os.environ["TMPDIR"] = self._env
+            tempfile.tempdir = self._tempdir
+            shutil.rmtree(self.path, ignore_errors=True)
+            self.path = None

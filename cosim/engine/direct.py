@@ -1,0 +1,179 @@
+"""``--engine direct``: the same core blocks in one process, without FMI.
+
+The wiring comes from the same SSD as the FMI engine; each component's source FMU name (its model
+name) is mapped to a core :class:`hsvl1.block.Block` class through the unit's ``unit.toml``
+(``components/<ModelName>/``, see :mod:`cosim.system.declarations`), so no model is named here. The
+schedule, the initialization sweeps and the loop are those of :mod:`cosim.engine.schedule`, so in
+Gauss-Seidel mode the two engines hand the same doubles to the same arithmetic in the same order and
+agree bit for bit (provided the FMU adapters forward values unchanged).
+"""
+
+from __future__ import annotations
+
+import time as _time
+from typing import Any, Callable, Mapping
+
+import numpy as np
+
+from cosim.engine import breadcrumb
+from cosim.system import declarations
+from cosim.common.types import DIVERGED_LOG_CATEGORY, RunResult, RunSpec, StartValue
+from cosim.engine.schedule import (StepError, UnitInfo, UnitSlots, apply_free_inputs, build_schedule,
+                            initialize, resolve_start_values, run_loop)
+from cosim.system.ssp import Component, SystemDescription, load_system
+
+def block_class(model_name: str, overrides: Mapping[str, str] | None = None) -> type:
+    """Import the core block class of ``model_name`` (``overrides``, else its ``unit.toml``;
+    see :mod:`cosim.system.declarations`).
+
+    Raises
+    ------
+    ConfigError
+        If none is declared or it cannot be imported.
+    """
+    return declarations.import_core(declarations.core_target(model_name, overrides), model_name)
+
+
+def unit_info(component: Component, overrides: Mapping[str, str] | None = None) -> UnitInfo:
+    """:class:`UnitInfo` of a component from its core block's declarations and its timing
+    (``unit.toml``, else the SSD annotation, else sampled; :mod:`cosim.system.declarations`)."""
+    cls = block_class(component.model_name, overrides)
+    # the unit.toml's timing belongs to its core block: an override brings none (SSD or sampled)
+    decl = (None if (overrides or {}).get(component.model_name)
+            else declarations.find_declaration(component.model_name))
+    timing = declarations.resolve_timing(component, decl.timing if decl is not None else "",
+                                  f"unit.toml of {component.model_name}")
+    params = {p.name: p.kind for p in cls.PARAMETERS}
+    params.update({v.name: "real" for v in cls.INPUTS})
+    bounds = {v.name: (getattr(v, "min", None), getattr(v, "max", None))
+              for v in (*cls.PARAMETERS, *cls.INPUTS)
+              if getattr(v, "min", None) is not None or getattr(v, "max", None) is not None}
+    return UnitInfo(component.name, component.model_name,
+                    tuple(v.name for v in cls.INPUTS), tuple(float(v.start) for v in cls.INPUTS),
+                    tuple(v.name for v in cls.OUTPUTS),
+                    tuple(v.name for v in getattr(cls, "CALCULATED", ())), params, bounds,
+                    timing, component.link)
+
+
+def describe(ssp: str, overrides: Mapping[str, str] | None = None
+             ) -> tuple[SystemDescription, dict[str, UnitInfo]]:
+    """The full system of ``ssp`` and each component's :class:`UnitInfo` (FMUs not needed)."""
+    system = load_system(ssp, require_fmus=False)
+    return system, {c.name: unit_info(c, overrides) for c in system.components}
+
+
+class BlockDriver:
+    """Drives one core block with the :mod:`cosim.engine.schedule` driver protocol.
+
+    Parameters
+    ----------
+    slots : UnitSlots
+    cls : type
+        The block class.
+    parameters : mapping
+        Parameter values (inputs excluded).
+    """
+
+    def __init__(self, slots: UnitSlots, cls: type, parameters: Mapping[str, StartValue]) -> None:
+        self.slots = slots
+        self.name = slots.info.name
+        self.cls = cls
+        self.parameters = dict(parameters)
+        self.block = self._build(self.parameters)
+        self._visited = False
+
+    def _build(self, parameters: Mapping[str, StartValue]) -> Any:
+        breadcrumb.current().mark(self.name, "building the block")
+        try:
+            return self.cls(parameters)
+        except Exception as exc:
+            raise StepError(f"{self.name}: building the block failed ({exc})", self.name, 0.0,
+                            "__init__") from None
+
+    def init_visit(self, sig: np.ndarray) -> None:
+        """Build a fresh block (with linked parameters) and initialize it from the current inputs.
+
+        This mirrors the FMU adapter, which re-creates and re-initializes its block whenever a
+        value is read in initialization mode after a set; the block's random generators, filters
+        and trim therefore start from the same place in both engines.
+        """
+        s = self.slots
+        if s.param_links:
+            self.parameters.update({p: float(sig[i]) for p, i in s.param_links})
+        if self._visited:
+            self.block = self._build(self.parameters)
+        self._visited = True
+        breadcrumb.current().mark(self.name, "initialize")
+        try:
+            self.block.initialize(sig[s.in_idx].tolist())
+            sig[s.out_start:s.out_stop] = self.block.outputs()
+            if s.info.calculated:
+                sig[s.calc_start:s.calc_stop] = self.block.calculated()
+        except Exception as exc:
+            raise StepError(f"{self.name}: initialize failed ({exc})", self.name, 0.0,
+                            "initialize") from None
+
+    def stepper(self, src: np.ndarray, sig: np.ndarray, h: float) -> Callable[[float], None]:
+        """``step(t)``: ``do_step(t, h, inputs from src)``, outputs into ``sig``."""
+        do_step, outputs = self.block.do_step, self.block.outputs
+        idx = self.slots.in_idx
+        a, z = self.slots.out_start, self.slots.out_stop
+        name = self.name
+        take = src.take
+        crumb = breadcrumb.current()
+        ci, c_step = crumb.ints, breadcrumb.where(crumb.unit_id(name), "do_step")
+
+        def step(t: float) -> None:
+            ci[0] = c_step
+            try:
+                do_step(t, h, take(idx).tolist())
+            except Exception as exc:
+                raise StepError(f"{name}: do_step at t = {t:.2f} s failed: {exc}", name, t,
+                                "do_step", getattr(exc, "log_category", None) == DIVERGED_LOG_CATEGORY) from None
+            sig[a:z] = outputs()
+        return step
+
+
+def run(spec: RunSpec, progress: Callable[[int], None] | None = None) -> RunResult:
+    """Run one simulation with the core blocks in this process (same contract as
+    :func:`cosim.engine.fmi.run`)."""
+    wall0 = _time.perf_counter()
+    n = spec.n_steps()
+    full = load_system(spec.ssp, require_fmus=False)
+    system = full.without(spec.drop)
+    kept = {c.name for c in system.components}
+    dropped = {x for c in full.components if c.name not in kept for x in (c.name, c.model_name)}
+    infos = {c.name: unit_info(c, spec.blocks) for c in system.components}
+    sched = build_schedule(system, infos, spec.order)
+    starts = resolve_start_values(system, infos, spec.start_values, spec.seed,
+                                  ignore=tuple(dropped))
+    sig = np.zeros(sched.n_signals)
+    apply_free_inputs(sched, starts, sig)
+    info: dict[str, Any] = {"engine": "direct", "scheme": spec.scheme, "seed": spec.seed,
+                            "start_values": {c: dict(v) for c, v in starts.items() if v},
+                            "blocks": {c: declarations.core_target(infos[c].model_name, spec.blocks)
+                                       for c in infos}}
+    try:
+        drivers = []
+        for slots in sched.units:
+            ui = slots.info
+            cls = block_class(ui.model_name, spec.blocks)
+            params = {k: v for k, v in starts[ui.name].items() if k not in ui.inputs}
+            drivers.append(BlockDriver(slots, cls, params))
+        info["init_sweeps"] = initialize(drivers, sig, sched.n_signals)
+    except StepError as exc:
+        return RunResult(spec, "error", 0.0, f"initialization: {exc}", info=info)
+    calculated = {s.info.name: {nm: float(sig[s.calc_start + i])
+                                for i, nm in enumerate(s.info.calculated)}
+                  for s in sched.units if s.info.calculated}
+    data = np.zeros((n + 1, sched.n_logged))
+    prev = sig.copy() if spec.scheme == "jacobi" else None
+    src = prev if prev is not None else sig
+    steppers = [d.stepper(src, sig, spec.step) for d in drivers]
+    outcome = run_loop(sched, steppers, sig, prev, data, spec, progress)
+    info["wall_time_s"] = _time.perf_counter() - wall0
+    info["steps"] = outcome.rows - 1
+    rows = outcome.rows
+    return RunResult(spec, outcome.status,
+                     outcome.t_stop if outcome.status == "unstable" else None, outcome.message,
+                     np.arange(rows) * spec.step, sched.names, data[:rows], calculated, info)

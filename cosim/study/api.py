@@ -1,0 +1,255 @@
+"""The Python API of the master: plan and run scenarios from a script or a notebook (issue 12).
+
+In the style of FMPy's ``simulate_fmu``: one call, arrays back::
+
+    from cosim.study.api import run
+
+    sim = run("V", "augmented", t_end=20.0)                  # build/HypersonicL1.ssp, FMI engine
+    sim.status, sim.time[-1], sim["V"][-1]                    # 'ok', 20.0, ...
+    sim.metrics[("V", "Linf")]                                # eq. 28 of the paper
+    sim = run("I", "baseline", t_end=5.0, ssp="build/HypersonicL1Delay.ssp",
+              overrides={"Component.variable": 0.05}, engine="direct", scheme="jacobi")
+
+The command line (:mod:`cosim.run`) plans its runs with :func:`plan` and differs only in running
+many specs in parallel and writing files (:mod:`cosim.study.batches`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from cosim.engine import direct, fmi
+from cosim.cli import validation as check
+from cosim.runner.execution import execute
+from cosim.study.metrics import run_metrics
+from cosim.common.types import ENGINES, SCHEMES, ConfigError, RunResult, RunSpec, StartValue
+from cosim.study.scenarios import is_random, load_scenarios
+from cosim.engine.schedule import parse_value, resolve_start_values, split_target
+from cosim.system.ssp import SSPError, SystemDescription
+
+#: The repository root (where ``build/`` lives for an editable install).
+REPO_ROOT = Path(__file__).resolve().parents[2]
+#: The system run when none is given: ``build/HypersonicL1.ssp`` of the working directory if it
+#: exists, else of the repository.
+DEFAULT_SSP = Path("build") / "HypersonicL1.ssp"
+
+
+def default_ssp() -> Path:
+    """:data:`DEFAULT_SSP` relative to the working directory, else to :data:`REPO_ROOT`."""
+    return DEFAULT_SSP if DEFAULT_SSP.exists() else REPO_ROOT / DEFAULT_SSP
+
+
+@dataclass
+class Simulation:
+    """What :func:`run` returns.
+
+    Attributes
+    ----------
+    status : str
+        ``"ok"``, ``"unstable"`` (left the envelope; data up to then) or ``"error"``.
+    message : str
+        Why, when not ok.
+    time : numpy.ndarray
+        ``t_k = k h`` [s].
+    signals : dict of str to numpy.ndarray
+        Every logged output by column name (plain name, ``Component.name`` where ambiguous).
+    metrics : dict of (str, str) to float
+        ``{(variable, metric): value}``, eq. 28 of the paper (``("V", "Linf")``, ...).
+    result : RunResult
+        The engine's full result (start values applied, calculated parameters, FMU messages).
+    """
+
+    status: str
+    message: str
+    time: np.ndarray
+    signals: dict[str, np.ndarray] = field(default_factory=dict)
+    metrics: dict[tuple[str, str], float] = field(default_factory=dict)
+    result: RunResult | None = None
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        """``sim["V"]``: one signal (``sim["time"]`` is the time)."""
+        return self.time if name == "time" else self.signals[name]
+
+    def as_structured(self) -> np.ndarray:
+        """The results as one structured array with a ``time`` field (FMPy's result format)."""
+        names = ["time", *self.signals]
+        out = np.zeros(len(self.time), dtype=[(n, np.float64) for n in names])
+        for n in names:
+            out[n] = self[n]
+        return out
+
+
+def plan(scenarios: str | Sequence[str] | None = None,
+         controllers: str | Sequence[str] | None = ("baseline", "augmented"), *, t_end: float | None = None, seed: int | None = None,
+         overrides: Mapping[str, StartValue | str] | None = None,
+         ssp: str | Path | None = None, engine: str = "fmi", scheme: str = "gauss-seidel",
+         monte_carlo: int | None = None, run_timeout: float | None = None,
+         origins: Mapping[str, str] | None = None) -> tuple[list[RunSpec], dict[str, Any]]:
+    """Run specs of the scenario x controller matrix, every value checked before anything runs.
+
+    Arguments are Python values: a wrong type or value raises a ``ValueError`` subclass whose
+    one-line message names the argument by its command-line option (``t_end`` as ``--t-end``, an
+    override as ``--set C.v=X``) and is the command line's message where it has the same case
+    (cosim/README.md, "Python API").
+
+    Parameters
+    ----------
+    scenarios : str or sequence of str, optional
+        Roman numerals of ``scenarios.toml`` (a ``str`` is one name; default: all).
+    controllers : str or sequence of str, optional
+        Controller configurations of ``scenarios.toml`` (``None``: all, as the command line).
+    t_end : int or float, optional
+        Horizon [s] (default: ``scenarios.toml``); not a ``bool`` or a ``str``.
+    seed : int, optional
+        Random seed (default: ``scenarios.toml``); an integer, not a ``bool``, ``float`` or ``str``.
+    overrides : mapping, optional
+        ``{"Component.variable": value}`` start values applied after the scenario's; a value is a
+        ``bool``, an integer or a real number, or a ``str`` read as the text of ``--set C.v=TEXT``
+        (:func:`cosim.engine.schedule.parse_value`). An override of a component that every selected
+        configuration drops is refused.
+    ssp : str or Path, optional
+        The system (default: :func:`default_ssp`).
+    engine, scheme : str
+        ``"fmi"`` | ``"direct"``; ``"gauss-seidel"`` | ``"jacobi"``.
+    monte_carlo : int, optional
+        Keep only the scenarios with a seeded process (all given ones must have one); >= 1.
+    run_timeout : int or float, optional
+        Wall-clock limit of each run [s] (``--run-timeout``; default: derived from the horizon,
+        :func:`cosim.runner.isolation.run_time_limit`); finite and > 0.
+    origins : mapping, optional
+        How messages name each override (the CLI passes ``"--set C.v=x"``).
+
+    Returns
+    -------
+    specs, options
+        The specs, and the batch's options (recorded in ``run_metadata.json``).
+
+    Raises
+    ------
+    ConfigError, SSPError, ScenarioError
+        With a one-line message naming what was wrong.
+    """
+    book = load_scenarios()
+    engine = check.as_choice(engine, ENGINES, "--engine")
+    scheme = check.as_choice(scheme, SCHEMES, "--scheme")
+    scen = [s.upper() for s in check.as_names(scenarios, "--scenarios") or book.scenarios]
+    check.check_unique(scen, "--scenarios")
+    for s in scen:
+        book.scenario(s)
+    ctrls = [c.lower() for c in check.as_names(controllers, "--controllers") or book.controllers]
+    check.check_unique(ctrls, "--controllers")
+    for c in ctrls:
+        book.controller(c)
+    t_end = book.t_end if t_end is None else check.as_real(t_end, "--t-end", "the horizon")
+    check.check_t_end(t_end, book.step)
+    if seed is not None:
+        seed = check.as_integer(seed, "--seed", "the seed")
+    run_seed = book.seed if seed is None else seed
+    if monte_carlo is not None:
+        monte_carlo = check.as_integer(monte_carlo, "--monte-carlo", "the number of seeds")
+        check.check_count(monte_carlo, "--monte-carlo", check.MAX_MONTE_CARLO)
+    if run_timeout is not None:
+        run_timeout = check.as_real(run_timeout, "--run-timeout", "the time limit of a run")
+        if not (math.isfinite(run_timeout) and run_timeout > 0):
+            raise ConfigError("--run-timeout must be a finite number of seconds > 0, "
+                              f"got {run_timeout!r}")
+    overrides, named = check.as_start_values(overrides, parse_value)
+    origins = {**named, **(origins or {})}
+    if ssp is not None:
+        ssp = check.as_path(ssp, "--ssp")
+    path = Path(ssp) if ssp is not None else default_ssp()
+    if not path.exists():
+        hint = "" if ssp is not None else " (build it with `make fmus`)"
+        raise SSPError(f"{path}: no such SSP file{hint}")
+    full, infos = (direct if engine == "direct" else fmi).describe(str(path))
+    check.check_system(full, unit_ports(full, engine))
+    seeded = [n for n, i in infos.items() if i.parameters.get("seed") == "integer"]
+    for target in overrides:
+        comp, var = split_target(target)
+        if var == "seed" and full.has_component(comp):
+            # the run's seed is recorded as --seed: a per-component seed would be misreported
+            given = f"--seed {seed}" if seed is not None else f"--seed (default {run_seed})"
+            raise ConfigError(f"{origins[target]} conflicts with {given}; give the seed with "
+                              "--seed only (it goes to every component with a seed)")
+    if seeded:
+        check.check_seed(run_seed, infos, monte_carlo or 1)
+    if monte_carlo is not None:  # only scenarios with a seeded process
+        random = [s for s in scen if is_random({**book.scenario(s).start_values, **overrides})]
+        if scenarios and random != scen:
+            fixed = ", ".join(s for s in scen if s not in random)
+            raise ConfigError(f"--monte-carlo: scenario(s) {fixed} have no random process")
+        scen = random
+        if not scen:
+            raise ConfigError("--monte-carlo: no random scenario selected")
+    check.check_not_dropped(full, overrides, origins,
+                            [(c, book.controller(c).drop) for c in ctrls])
+    specs = []
+    for s in scen:
+        for c in ctrls:
+            cfg = book.controller(c)
+            # scenario, then the configuration's start values, then the overrides
+            starts = {**book.scenario(s).start_values, **cfg.start_values, **overrides}
+            check.check_start_values(
+                full, infos, starts,
+                {t: origins.get(t, f"scenario {s}: {t}" if t in book.scenario(s).start_values
+                                else f"controller {c}: {t}") for t in starts},
+                [(c, cfg.drop)])
+            resolve_start_values(full, infos, starts, run_seed)  # raises for unknown targets
+            spec = RunSpec(ssp=str(path), scenario=s, controller=c, drop=cfg.drop,
+                           start_values=starts, seed=run_seed, t_end=t_end, step=book.step,
+                           scheme=scheme, engine=engine, envelope=book.envelope,
+                           run_timeout=run_timeout)
+            spec.n_steps()
+            specs.append(spec)
+    options = {"ssp": str(path), "engine": engine, "scheme": scheme, "seed": run_seed,
+               "t_end": t_end, "step": book.step, "overrides": overrides,
+               "scenarios": scen, "controllers": ctrls,
+               "scenario_names": {s: book.scenario(s).name for s in scen}}
+    if run_timeout is not None:  # recorded only when given: the default follows the horizon
+        options["run_timeout"] = run_timeout
+    return specs, options
+
+
+def unit_ports(system: SystemDescription, engine: str) -> dict[str, dict[str, check.Port]]:
+    """Every component's variables as connections see them: from its FMU's model description
+    (``"fmi"``; already extracted by ``describe``) or its core block's declarations
+    (``"direct"``)."""
+    if engine == "direct":
+        return {c.name: check.block_ports(direct.block_class(c.model_name))
+                for c in system.components}
+    return {c.name: check.fmu_ports(fmi.extract_fmu(c.path)[1]) for c in system.components}
+
+
+def simulation(result: RunResult) -> Simulation:
+    """A :class:`Simulation` of an engine's result (metrics computed here)."""
+    metrics = {(r.variable, r.metric): float(r.value) for r in run_metrics(result)}
+    signals = {n: result.data[:, i].copy() for i, n in enumerate(result.names)}
+    return Simulation(result.status, result.message, result.time.copy(), signals, metrics,
+                      result)
+
+
+def run(scenario: str = "I", controller: str = "augmented", *, t_end: float | None = None,
+        seed: int | None = None, overrides: Mapping[str, StartValue] | None = None,
+        ssp: str | Path | None = None, engine: str = "fmi",
+        scheme: str = "gauss-seidel", run_timeout: float | None = None) -> Simulation:
+    """Run one scenario with one controller configuration and return its arrays and metrics.
+
+    The run is checked like the command line's (:func:`plan`) and executed in a child process
+    (:func:`cosim.runner.isolation.run_isolated`), so a unit that crashes cannot take the caller down.
+    See the module docstring for an example; parameters as in :func:`plan` (``scenario`` and
+    ``controller`` are one name each).
+
+    Raises
+    ------
+    ConfigError, SSPError, ScenarioError
+        For a run that cannot be set up (nothing is simulated). A run that fails once started
+        returns with ``status == "error"`` and the reason in ``message``.
+    """
+    specs, _ = plan([scenario], [controller], t_end=t_end, seed=seed, overrides=overrides,
+                    ssp=ssp, engine=engine, scheme=scheme, run_timeout=run_timeout)
+    return simulation(execute(specs, progress=False)[0])

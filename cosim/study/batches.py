@@ -1,0 +1,286 @@
+"""One scenario-matrix batch: execute the runs, write their files, replace ``--out`` at the end.
+
+The output model is :mod:`cosim.batch.output_dir`. In short: every file goes to a private staging
+directory; time series as each run arrives, the rest when the batch ends; the staging directory then
+replaces the batch's own files in ``--out`` at once. How the batch ends decides what is committed:
+
+===============================  ==========================================================  ====
+ending                           ``--out`` afterwards                                        exit
+===============================  ==========================================================  ====
+all runs finished ok/unstable    this batch, ``state = complete``                            0
+some runs ended in ``error``     this batch, their rows ``status = error`` with the reason   1
+stop signal after N of M runs    this batch's N runs, ``interrupted`` (N = M: ``complete``)  130*
+batch error (cluster lost, ...)  this batch's N runs, ``state = failed`` with the reason     1
+no run finished (signal, error)  unchanged: the previous batch stays whole                   130*/1
+writing failed (disk full, ...)  unchanged                                                   1
+===============================  ==========================================================  ====
+
+(*) A stop signal (:mod:`cosim.common.sigdefer`) ends the batch with ``128 + signum``: 130 for SIGINT
+(Ctrl-C), 143 for SIGTERM, 129 for SIGHUP; ``run_metadata.json["batch"]["signal"]`` names it.
+
+``run_metadata.json["batch"]`` and the README's section "This batch" say which it was. A run is
+listed (``metrics.csv``, metadata, README) exactly when its time series, if it has data, is in the
+staging directory: files are reconciled with the list of finished runs just before the commit, so a
+Ctrl-C between writing a time series and recording its run cannot make them disagree.
+"""
+
+from __future__ import annotations
+
+import shutil
+import signal
+import sys
+import time
+import uuid
+from pathlib import Path
+from typing import Any, Callable, Mapping, Sequence
+
+# modules, not names: the tests replace single functions of them (monkeypatch). cosim.study.plots,
+# cosim.study.montecarlo and tqdm are imported where used: a run without figures, a matrix, a batch
+# without a progress bar do not pay for them (issue 14).
+from cosim.runner import execution
+from cosim.study import report, results_io
+from cosim.common import sigdefer
+from cosim.batch.output_dir import CAMPAIGN_OWNED, MATRIX_OWNED, BatchOutput
+from cosim.common.types import RunResult, RunSpec
+from cosim.common.sigdefer import DeferredSigint, deferred_sigint
+
+
+def _say(line: str) -> None:
+    try:
+        if "tqdm" not in sys.modules:  # no bar can be on the screen: nothing to write around
+            print(line, file=sys.stderr)
+            return
+        from tqdm import tqdm
+
+        tqdm.write(line, file=sys.stderr)
+    except Exception:  # progress output must never fail a batch
+        print(line, file=sys.stderr)
+
+
+def run_line(res: RunResult) -> str:
+    """The one-line progress report of a finished run."""
+    line = f"{res.spec.name}: {res.status}"
+    if res.message:
+        line += f" ({res.message})"
+    wall = res.info.get("wall_time_s")
+    if isinstance(wall, (int, float)):
+        line += f" [{wall:.1f} s]"
+    return line
+
+
+def reconcile_timeseries(stage: Path, done: Sequence[RunResult], full: bool) -> None:
+    """Make ``stage/timeseries`` hold exactly one file per finished run that has data."""
+    wanted = {f"{r.spec.name}.csv": r for r in done if results_io.has_timeseries(r)}
+    ts = stage / "timeseries"
+    if ts.is_dir():
+        for p in ts.iterdir():
+            if p.name not in wanted:
+                p.unlink()
+    for name, r in wanted.items():
+        if not (ts / name).is_file():
+            results_io.write_timeseries(stage, r, full=full)
+
+
+def _figures(stage: Path, done: Sequence[RunResult], options: dict[str, Any],
+             sig: DeferredSigint) -> str:
+    from cosim.study import plots
+
+    try:
+        paths = plots.plot_all(done, stage, options.get("scenario_names"), stop=lambda: sig.received)
+    except plots.PlotsInterrupted:
+        shutil.rmtree(stage / "figures", ignore_errors=True)
+        return "not written (interrupted while plotting)"
+    except Exception as exc:  # a figure must not cost the tables
+        shutil.rmtree(stage / "figures", ignore_errors=True)
+        why = f"{type(exc).__name__}: {exc}".strip().splitlines()[0]
+        return f"not written (plotting failed: {why})"
+    return f"{len(paths)} written" if paths else "none (no run with data)"
+
+
+def write_batch(bo: BatchOutput, done: Sequence[RunResult], options: dict[str, Any],
+                batch: dict[str, Any], *, skip_figures: str, full: bool,
+                sig: DeferredSigint) -> None:
+    """Write tables, metadata, figures and README into the staging directory and commit it.
+
+    ``skip_figures`` is the reason not to draw figures (``""``: draw them). ``batch``
+    (``run_metadata.json["batch"]``) gets its ``figures`` entry here.
+    """
+    stage = bo.staging
+    reconcile_timeseries(stage, done, full)
+    if skip_figures:
+        batch["figures"] = f"not written ({skip_figures})"
+    else:
+        batch["figures"] = _figures(stage, done, options, sig)
+    results_io.write_metrics(stage, done)
+    results_io.write_metadata(stage, done, {"options": options, "batch": batch,
+                                 "interrupted": batch["state"] == "interrupted"})
+    bo.carry_over()
+    report.write_report(stage)
+    bo.commit()
+
+
+def outcome(batch: Mapping[str, Any], done: Sequence[RunResult], planned: int, out: str,
+            prog: str, interrupted: bool, signum: int = signal.SIGINT) -> tuple[int, str]:
+    """Exit status and the one-line outcome message of a committed batch (``cosim/README.md``,
+    "Exit codes"); ``interrupted``: stopped by the signal ``signum``."""
+    n_failed = sum(r.status == "error" for r in done)
+    if interrupted:
+        return sigdefer.exit_status(signum), (
+            f"{prog}: {sigdefer.cause(signum)}; saved {len(done)} of {planned} run(s) in {out}"
+            + (f"; {n_failed} failed" if n_failed else ""))
+    if batch.get("state") == "failed":
+        return 1, (f"{prog}: error: {batch.get('error')}; saved {len(done)} of {planned} run(s) "
+                   f"in {out}")
+    if n_failed:
+        first = next(r for r in done if r.status == "error")
+        why = first.message.splitlines()[0] if first.message else "no message"
+        return 1, (f"{prog}: error: {n_failed} of {len(done)} run(s) failed, first "
+                   f"{first.spec.name}: {why}; results in {out}{figures_note(batch)}")
+    wall = batch.get("wall_time_total_s")
+    took = f" in {wall:.1f} s" if isinstance(wall, (int, float)) else ""
+    return 0, f"{len(done)} run(s){took}; results in {out}{figures_note(batch)}"
+
+
+def figures_note(batch: Mapping[str, Any]) -> str:
+    """`` (figures not written: <reason>)`` when the figures were asked for and could not be
+    written (``run_metadata.json["batch"]["figures"]``); empty otherwise."""
+    figures = str(batch.get("figures", ""))
+    if not figures.startswith("not written (") or figures == "not written (--no-plots)":
+        return ""
+    return f" (figures not written: {figures[len('not written ('):].removesuffix(')')})"
+
+
+def run_matrix(specs: Sequence[RunSpec], options: dict[str, Any], out: str | Path, *,
+               workers: int | None, scheduler: str | None, plots: bool, full_timeseries: bool,
+               prog: str = "cosim/run.py", protect: Sequence[str | Path] = (),
+               execute: Callable[..., Any] | None = None) -> int:
+    """Run the batch ``specs`` into ``out`` (see the module docstring); returns the exit status.
+
+    Raises
+    ------
+    cosim.batch.output_dir.OutputError
+        ``out`` cannot be used (checked before any simulation).
+    """
+    if execute is None:
+        execute = execution.execute
+    batch: dict[str, Any] = {"id": uuid.uuid4().hex[:12], "runs_planned": len(specs),
+                             "state": "complete", "error": ""}
+    with BatchOutput(out, MATRIX_OWNED, protect=protect) as bo:
+        done: list[RunResult] = []
+
+        def on_result(res: RunResult) -> None:
+            if res.data.size:
+                results_io.write_timeseries(bo.staging, res, full=full_timeseries)
+            done.append(res)
+            _say(run_line(res))
+
+        t0 = time.perf_counter()
+        ctrl_c = False  # stopped by a signal (Ctrl-C, SIGTERM, SIGHUP): which one is ``stop``
+        stop: int = signal.SIGINT
+        try:
+            execute(specs, workers=workers, scheduler=scheduler, progress=True,
+                    on_result=on_result)
+        except KeyboardInterrupt as exc:
+            ctrl_c = True
+            stop = sigdefer.signum_of(exc)
+            batch["state"] = "interrupted"
+            batch["signal"] = sigdefer.signal_name(stop)
+        except Exception as exc:  # cluster could not start, scheduler unreachable or lost, ...
+            batch["state"] = "failed"
+            batch["error"] = execution.batch_error(exc)
+        with deferred_sigint() as sig:
+            if not done:
+                return _nothing_finished(bo, prog, out, batch.get("error") if
+                                         batch["state"] == "failed" else None, stop)
+            if ctrl_c and len(done) == len(specs):  # the interrupt came after the last run
+                batch["state"] = "complete"
+            order = {s.name: i for i, s in enumerate(specs)}
+            done.sort(key=lambda r: order.get(r.spec.name, len(order)))
+            options = {**options, "wall_time_total_s": time.perf_counter() - t0}
+            batch["wall_time_total_s"] = options["wall_time_total_s"]
+            batch["runs_finished"] = len(done)
+            batch["runs_failed"] = sum(r.status == "error" for r in done)
+            try:
+                skip = ("--no-plots" if not plots else "batch interrupted" if ctrl_c
+                        else "" if batch["state"] == "complete" else f"batch {batch['state']}")
+                write_batch(bo, done, options, batch, skip_figures=skip, full=full_timeseries,
+                            sig=sig)
+            except Exception as exc:  # disk full, permissions changed under us, ...
+                bo.discard()
+                print(f"{prog}: error: cannot write the results: {type(exc).__name__}: {exc}; "
+                      f"{out} left unchanged", file=sys.stderr)
+                return 1
+            if not ctrl_c and sig.signum is not None:
+                stop = sig.signum
+            status, line = outcome(batch, done, len(specs), str(out), prog,
+                                   ctrl_c or sig.received, stop)
+            print(line, file=sys.stderr)
+            return status
+
+
+def run_campaign_batch(specs: Sequence[RunSpec], n: int, base_seed: int,
+                       options: dict[str, Any], out: str | Path, *, workers: int | None,
+                       scheduler: str | None, plots: bool, prog: str = "cosim/run.py",
+                       protect: Sequence[str | Path] = ()) -> int:
+    """A Monte-Carlo campaign (:func:`cosim.study.montecarlo.run_campaign`) as one batch that owns
+    ``out/montecarlo`` (:data:`cosim.batch.output_dir.CAMPAIGN_OWNED`); returns the exit status.
+
+    The campaign is staged like a matrix batch; when the kept matrix files are present the README
+    is re-rendered, so that its campaign section is this campaign's summary.
+
+    Raises
+    ------
+    cosim.batch.output_dir.OutputError
+        ``out`` cannot be used (checked before any simulation).
+    """
+    from cosim.study import montecarlo
+
+    with BatchOutput(out, CAMPAIGN_OWNED, protect=protect) as bo:
+        status, campaign = montecarlo.run_campaign(specs, n, base_seed, bo.staging, options,
+                                        workers=workers, scheduler=scheduler, plots=plots)
+        where = Path(out) / "montecarlo"
+        with deferred_sigint() as sig:
+            if not campaign.rows:
+                return _nothing_finished(bo, prog, where, campaign.error,
+                                         status - 128 if sigdefer.is_stop_status(status)
+                                         else signal.SIGINT)
+            try:
+                bo.carry_over()
+                stage = bo.staging
+                if (stage / "metrics.csv").is_file() and (stage / "run_metadata.json").is_file():
+                    try:
+                        report.write_report(stage)
+                    except Exception as exc:  # an old matrix batch we cannot read: keep its README
+                        _say(f"{prog}: warning: README.md not re-rendered: "
+                             f"{type(exc).__name__}: {exc}")
+                bo.commit()
+            except Exception as exc:
+                bo.discard()
+                print(f"{prog}: error: cannot write the results: {type(exc).__name__}: {exc}; "
+                      f"{where} left unchanged", file=sys.stderr)
+                return 1
+            if sig.received and not sigdefer.is_stop_status(status):
+                status = sigdefer.exit_status(sig.signum or signal.SIGINT)
+            n_err = sum(r.status == "error" for r in campaign.rows)
+            planned = len(specs) * n
+            if sigdefer.is_stop_status(status):
+                head = f"{prog}: {sigdefer.cause(status - 128)}; "
+            else:
+                head = f"{prog}: error: {campaign.error}; " if campaign.error else ""
+            kept = f"{len(campaign.rows)} of {planned} Monte-Carlo run(s)"
+            kept = f"saved {kept} in {where}" if head else f"{kept}; results in {where}"
+            print(head + kept + (f"; {n_err} failed" if n_err else ""), file=sys.stderr)
+            return status
+
+
+def _nothing_finished(bo: BatchOutput, prog: str, where: str | Path, error: str | None,
+                      signum: int = signal.SIGINT) -> int:
+    """No run finished: discard the staging, leave ``where`` unchanged and say why (exit 1 for an
+    error, ``128 + signum`` for a stop signal)."""
+    bo.discard()
+    if error:
+        print(f"{prog}: error: {error}; no run finished, {where} left unchanged", file=sys.stderr)
+        return 1
+    print(f"{prog}: {sigdefer.cause(signum)} before any run finished; {where} left unchanged",
+          file=sys.stderr)
+    return sigdefer.exit_status(signum)

@@ -1,0 +1,6 @@
+"""Robustness envelope of the two controllers (issue 13).
+
+One concern per module: :mod:`~cosim.study.envelope.delay_margin` (time-delay margin by simulation),
+:mod:`~cosim.study.authority` (is a lost run authority-limited or controller-lost),
+:mod:`~cosim.study.envelope.command` (``python cosim/run.py --envelope``).
+"""

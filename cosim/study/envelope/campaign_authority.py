@@ -1,0 +1,120 @@
+"""Authority test of every lost run of a Monte-Carlo campaign (issue 13, part 4).
+
+A campaign's ``runs.csv`` (:mod:`cosim.study.montecarlo`) keeps metrics only; the lost runs
+(status ``unstable``) are run again with their time series (same scenario, controller, seed,
+horizon and system; the direct engine is bit-identical to the FMI engine), checked to leave the
+envelope at the recorded time, and classified by :func:`cosim.study.authority.classify`.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+from pathlib import Path
+from typing import Callable, Sequence
+
+from cosim.study import api
+from cosim.system.archives import InputError, read_bounded
+from cosim.study.authority import AUTHORITY_LIMITED, Authority, classify
+from cosim.runner.execution import execute
+from cosim.common.files import csv_text
+from cosim.common.types import ConfigError, RunResult
+
+AUTHORITY_COLUMNS = ("seed", "scenario", "controller", "t_unstable", "verdict",
+                     "elevator_margin_at_loss_deg", "engine_margin_at_loss",
+                     "elevator_margin_min_10s_deg", "engine_margin_min_10s",
+                     "margin_min_1s_is_negative", "engine")
+
+
+def lost_rows(runs_csv: str | Path) -> list[dict[str, str]]:
+    """The ``unstable`` rows of a campaign's ``runs.csv``.
+
+    Raises
+    ------
+    ConfigError
+        The file is missing or lacks the columns seed, scenario, controller, status, t_unstable.
+    """
+    path = Path(runs_csv)
+    if not path.exists():
+        raise ConfigError(f"--campaign {path}: no such file")
+    try:  # a regular file within the member limit (cosim/README.md, "Input limits")
+        text = read_bounded(path, label=f"--campaign {path}").decode("utf-8")
+    except InputError as exc:
+        raise ConfigError(str(exc)) from None
+    except UnicodeDecodeError:
+        raise ConfigError(f"--campaign {path}: not a runs.csv (not UTF-8 text)") from None
+    reader = csv.DictReader(io.StringIO(text, newline=""))
+    need = {"seed", "scenario", "controller", "status", "t_unstable"}
+    missing = need - set(reader.fieldnames or ())
+    if missing:
+        raise ConfigError(f"--campaign {path}: not a runs.csv (missing column(s) "
+                          f"{', '.join(sorted(missing))})")
+    return [r for r in reader if r["status"] == "unstable"]
+
+
+def rerun_and_classify(rows: Sequence[dict[str, str]], *, t_end: float, ssp: str | Path,
+                       engine: str = "direct", workers: int | None = None,
+                       scheduler: str | None = None,
+                       on_result: Callable[[RunResult], None] | None = None
+                       ) -> list[dict[str, object]]:
+    """Re-run each lost row with data and classify it; one output row per input row.
+
+    Raises
+    ------
+    ConfigError
+        A re-run does not leave the envelope at the recorded time (the campaign is not
+        reproducible with this system), or failed.
+    """
+    specs = []
+    for r in rows:
+        (spec,), _ = api.plan([r["scenario"]], [r["controller"]], t_end=t_end,
+                              seed=int(r["seed"]), ssp=ssp, engine=engine)
+        specs.append(spec)
+    results = execute(specs, workers=workers, scheduler=scheduler, progress=False,
+                      on_result=on_result)
+    out = []
+    for r, res in zip(rows, results):
+        want = float(r["t_unstable"])
+        if res.status != "unstable" or not math.isclose(res.t_unstable or -1.0, want,
+                                                         abs_tol=1e-6):
+            raise ConfigError(f"re-run of seed {r['seed']} {r['scenario']} {r['controller']} "
+                              f"gave {res.status} at {res.t_unstable}, campaign says unstable at "
+                              f"{want}: {res.message}")
+        a: Authority = classify(res)
+        out.append({"seed": r["seed"], "scenario": r["scenario"], "controller": r["controller"],
+                    "t_unstable": f"{a.t_loss:.2f}", "verdict": a.verdict,
+                    "elevator_margin_at_loss_deg": f"{math.degrees(a.elevator_margin_at_loss):.3f}",
+                    "engine_margin_at_loss": f"{a.engine_margin_at_loss:.4f}",
+                    "elevator_margin_min_10s_deg": f"{math.degrees(a.elevator_margin_min_10s):.3f}",
+                    "engine_margin_min_10s": f"{a.engine_margin_min_10s:.4f}",
+                    "margin_min_1s_is_negative": str(a.margin_min_1s < 0).lower(),
+                    "engine": engine})
+    return out
+
+
+def authority_csv(rows: Sequence[dict[str, object]]) -> str:
+    """``authority.csv`` text."""
+    return csv_text(rows, AUTHORITY_COLUMNS)
+
+
+def summary(rows: Sequence[dict[str, object]]) -> list[str]:
+    """``"scenario VI augmented: 16 lost, of which N authority-limited"`` lines."""
+    groups: dict[tuple[str, str], list[dict[str, object]]] = {}
+    for r in rows:
+        groups.setdefault((str(r["scenario"]), str(r["controller"])), []).append(r)
+    lines = []
+    for (s, c), rs in groups.items():
+        n_auth = sum(r["verdict"] == AUTHORITY_LIMITED for r in rs)
+        el = [float(str(r["elevator_margin_at_loss_deg"])) for r in rs]
+        short10 = [str(r["seed"]) for r in rs
+                   if float(str(r.get("elevator_margin_min_10s_deg", "0"))) < 0
+                   or float(str(r.get("engine_margin_min_10s", "0"))) < 0]
+        short1 = sum(str(r.get("margin_min_1s_is_negative", "false")) == "true" for r in rs)
+        lines.append(f"- scenario {s} {c}: {len(rs)} lost, of which {n_auth} authority-limited "
+                     f"and {len(rs) - n_auth} controller-lost; elevator static margin at the "
+                     f"loss {min(el):.2f} .. {max(el):.2f} deg; the trim need exceeded the "
+                     f"effective limits at some time of the last 10 s in {len(short10)} run(s)"
+                     + (f" (seeds {', '.join(short10)})" if short10 else "")
+                     + f", of the last second in {short1}.")
+    return lines

@@ -1,0 +1,409 @@
+"""Monte-Carlo campaigns: N seeds of each random scenario, both controllers (issue 6, SPEC 6).
+
+``python cosim/run.py --monte-carlo N`` plans the usual scenario/controller matrix (restricted to the
+scenarios that have a random process: II, III, IV, VI unless ``--scenarios`` narrows it), repeats it
+for the seeds ``base, base + 1, ..., base + N - 1`` (``base`` = ``--seed``, default the scenario
+file's seed) and runs everything through :func:`cosim.runner.execution.execute`: a ``LocalCluster`` of
+worker processes (``--workers``) or an existing cluster (``--scheduler``). Each worker process keeps
+one instance per FMU and reuses it through ``fmi2Reset`` (:func:`cosim.engine.fmi.acquire_unit`), so a
+campaign unpacks and instantiates every FMU once per worker.
+
+A campaign run is marked ``keep_data=False``: the worker computes the four metrics
+(:mod:`cosim.study.metrics`) and sends back a result without time series, so neither memory nor disk grows
+with the number of runs. A run's outcome depends only on its spec (seed included), never on the
+worker or on the runs made before it in that process: same seed, same result on one process or many.
+
+Output under ``OUT/montecarlo/``, written into the batch's staging directory and swapped in at the
+end like every batch (:mod:`cosim.batch.output_dir`, :func:`cosim.study.batches.run_campaign_batch`):
+
+``runs.csv``
+    One row per finished run: ``seed,scenario,controller,V_Linf,V_L2,gamma_Linf,gamma_L2,status,
+    t_unstable,authority,elevator_margin_at_loss_deg,engine_margin_at_loss,
+    elevator_margin_min_10s_deg,engine_margin_min_10s,wall_time_s,message``; rewritten atomically
+    after every result, so an interrupted campaign keeps every finished row. For a lost run
+    (``unstable``) ``authority`` is the verdict of the authority test along the run's own
+    trajectory, made in the worker (:mod:`cosim.study.authority`: ``authority-limited``,
+    ``controller-lost``, or ``untested`` with the reason in ``message``), with the static margins
+    at the loss and their smallest values in the preceding 10 s.
+``summary.md``
+    Per scenario and controller: runs, fraction unstable, errors, how many of the lost runs are
+    authority-limited, and mean, std, p5, p50, p95 of each metric over the runs that stayed in
+    the envelope. A campaign that did not finish (Ctrl-C,
+    cluster error) says so and names the seeds that ran (:func:`seed_coverage`).
+``box_<scenario>.png``
+    Box plots of the controllers side by side, the four metrics (runs that stayed in the envelope).
+``campaign.json``
+    Options, seeds, tool versions, wall time.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import time
+import signal
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any, Iterable, Mapping, Sequence
+
+import numpy as np
+
+from cosim.runner import execution
+from cosim.study.plots import _pyplot, _save
+from cosim.study.metrics import METRIC_COLUMNS, SCENARIO_ORDER, reduce_result
+from cosim.study.reducers import AUTHORITY_AND_METRICS
+from cosim.study.verdicts import AUTHORITY_LIMITED, RECORD_KEYS, UNTESTED
+from cosim.common.types import RunResult, RunSpec
+from cosim.common.files import atomic_write, jsonable, tool_versions
+from cosim.study.scenarios import is_random, load_scenarios  # noqa: F401 - is_random: re-exported
+from cosim.common import sigdefer
+from cosim.common.sigdefer import deferred_sigint
+
+RUN_COLUMNS: tuple[str, ...] = (("seed", "scenario", "controller")
+                                + tuple(f"{v}_{m}" for v, m in METRIC_COLUMNS)
+                                + ("status", "t_unstable") + RECORD_KEYS
+                                + ("wall_time_s", "message"))
+UNITS = {"V": "ft/s", "gamma": "deg"}
+#: Controllers in the order of ``[controllers]`` of ``scenarios.toml`` (the paper's two first).
+CONTROLLER_ORDER = tuple(load_scenarios().controllers)
+PERCENTILES = (5.0, 50.0, 95.0)
+
+
+def seeds(n: int, base: int) -> list[int]:
+    """The campaign's seeds ``base .. base + n - 1``."""
+    return [base + i for i in range(n)]
+
+
+def expand(specs: Sequence[RunSpec], n: int, base: int) -> list[RunSpec]:
+    """Repeat every spec for the ``n`` seeds, without time series (``keep_data=False``), with the
+    authority test of every lost run in the worker (``authority_test=True``).
+
+    Runs are ordered seed-major, so an interrupted campaign has whole seeds of every scenario.
+    """
+    out = []
+    for s in seeds(n, base):
+        for spec in specs:
+            out.append(replace(spec, seed=s, reduce=AUTHORITY_AND_METRICS,
+                               label=f"{spec.scenario}_{spec.controller}_seed{s}"))
+    return out
+
+
+
+@dataclass(frozen=True)
+class RunRow:
+    """One line of ``runs.csv``."""
+
+    seed: int
+    scenario: str
+    controller: str
+    metrics: Mapping[str, float]
+    status: str
+    t_unstable: float | None
+    wall_time_s: float | None
+    message: str
+    #: Authority test of a lost run (:data:`cosim.study.verdicts.RECORD_KEYS`); empty otherwise.
+    authority: Mapping[str, str] = field(default_factory=dict)
+
+    @classmethod
+    def of(cls, result: RunResult) -> "RunRow":
+        """Row of a (reduced or full) result."""
+        m = result.info.get("metrics") or reduce_result(result).info["metrics"]
+        auth = dict(result.info.get("authority") or {})
+        message = result.message
+        if auth.get("authority") == UNTESTED:
+            message = f"{message}; authority test not made: {auth.get('authority_error', '')}"
+        return cls(result.spec.seed, result.spec.scenario, result.spec.controller, dict(m),
+                   result.status, result.t_unstable, result.info.get("wall_time_s"),
+                   message, auth)
+
+    def key(self) -> tuple[Any, ...]:
+        """Sort key: scenario, controller (baseline first), seed."""
+        s = SCENARIO_ORDER.index(self.scenario) if self.scenario in SCENARIO_ORDER else 99
+        c = CONTROLLER_ORDER.index(self.controller) if self.controller in CONTROLLER_ORDER else 9
+        return (s, self.scenario, c, self.controller, self.seed)
+
+
+def _num(x: float | None, fmt: str = ".9g") -> str:
+    return "" if x is None or (isinstance(x, float) and math.isnan(x)) else format(x, fmt)
+
+
+def runs_csv(rows: Iterable[RunRow]) -> str:
+    """Text of ``runs.csv`` (sorted by scenario, controller, seed)."""
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(RUN_COLUMNS)
+    for r in sorted(rows, key=RunRow.key):
+        w.writerow([r.seed, r.scenario, r.controller]
+                   + [_num(r.metrics.get(f"{v}_{m}")) for v, m in METRIC_COLUMNS]
+                   + [r.status, _num(r.t_unstable, ".2f")]
+                   + [r.authority.get(k, "") for k in RECORD_KEYS]
+                   + [_num(r.wall_time_s, ".3f"), r.message])
+    return buf.getvalue()
+
+
+def read_runs_csv(path: str | Path) -> list[dict[str, str]]:
+    """Rows of a ``runs.csv`` as dictionaries of strings."""
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def statistics(values: Sequence[float]) -> dict[str, float]:
+    """``mean, std`` (population), ``p5, p50, p95`` of the finite values (NaN if none)."""
+    a = np.asarray([v for v in values if v is not None and math.isfinite(v)], dtype=float)
+    if a.size == 0:
+        return {"n": 0, "mean": math.nan, "std": math.nan, "p5": math.nan, "p50": math.nan,
+                "p95": math.nan}
+    p5, p50, p95 = np.percentile(a, PERCENTILES)
+    return {"n": int(a.size), "mean": float(a.mean()), "std": float(a.std()), "p5": float(p5),
+            "p50": float(p50), "p95": float(p95)}
+
+
+def _groups(rows: Iterable[RunRow]) -> dict[tuple[str, str], list[RunRow]]:
+    out: dict[tuple[str, str], list[RunRow]] = {}
+    for r in sorted(rows, key=RunRow.key):
+        out.setdefault((r.scenario, r.controller), []).append(r)
+    return out
+
+
+def _g(x: float) -> str:
+    return "n/a" if not math.isfinite(x) else f"{x:.4g}"
+
+
+def summary_markdown(rows: Sequence[RunRow], options: Mapping[str, Any] | None = None) -> str:
+    """Text of ``summary.md``: per scenario and controller, statistics of every metric."""
+    options = options or {}
+    out = ["# Monte-Carlo campaign", ""]
+    if options:
+        planned = options.get("runs_planned", len(rows))
+        complete = len(rows) >= planned and not options.get("interrupted") \
+            and not options.get("error")
+        word = "" if complete else "planned "
+        out += [f"Seeds {word}{options.get('seed_first')}..{options.get('seed_last')} "
+                f"({options.get('n_seeds')} per scenario and controller), horizon "
+                f"{options.get('t_end')} s, step {options.get('step')} s, scheme "
+                f"{options.get('scheme')}, engine {options.get('engine')}.", ""]
+        if not complete:
+            why = (sigdefer.phrase(options.get("signal")) if options.get("interrupted")
+                   else f"stopped by an error ({options.get('error')})" if options.get("error")
+                   else "incomplete")
+            ran = seed_coverage(rows, options.get("groups", 0))
+            out += [f"**Not the full campaign**: {why} after {len(rows)} of {planned} planned "
+                    f"runs. Seeds that ran: {ran['ran'] or 'none'}; of these, complete (every "
+                    f"scenario and controller): {ran['complete'] or 'none'}. The statistics below "
+                    "cover only the runs listed in `runs.csv`.", ""]
+    out += ["Statistics over the runs that stayed in the envelope (status ok); `unstable` is the "
+            "fraction of runs that left it (their metrics, which cover only the time up to the "
+            "stop, are excluded), `errors` the runs that failed. std is the population standard "
+            "deviation; p5/p50/p95 are percentiles (linear interpolation). V in ft/s, gamma in "
+            "deg.", ""]
+    for (scen, ctrl), group in _groups(rows).items():
+        ok = [r for r in group if r.status == "ok"]
+        unst = sum(r.status == "unstable" for r in group)
+        err = sum(r.status == "error" for r in group)
+        done = len(group) - err
+        frac = unst / done if done else math.nan
+        out += [f"## Scenario {scen}, {ctrl}", "",
+                f"{len(group)} runs: {len(ok)} ok, {unst} unstable (fraction unstable "
+                f"{_g(frac)}), {err} errors.", ""]
+        if unst:
+            out += [f"{scen} {ctrl}: {authority_sentence(group)}", ""]
+        out += [
+                "| metric | n | mean | std | p5 | p50 | p95 |", "|---|---|---|---|---|---|---|"]
+        for v, m in METRIC_COLUMNS:
+            st = statistics([r.metrics.get(f"{v}_{m}", math.nan) for r in ok])
+            out.append(f"| E_{m}({v}) [{UNITS[v]}] | {st['n']} | {_g(st['mean'])} | "
+                       f"{_g(st['std'])} | {_g(st['p5'])} | {_g(st['p50'])} | {_g(st['p95'])} |")
+        out.append("")
+    # compact overview table
+    out += ["## Overview (mean over ok runs; fraction unstable)", "",
+            "| scenario | controller | runs | unstable | lost (authority-limited) | "
+            + " | ".join(f"mean E_{m}({v})" for v, m in METRIC_COLUMNS) + " |",
+            "|---|---|---|---|---|" + "---|" * len(METRIC_COLUMNS)]
+    for (scen, ctrl), group in _groups(rows).items():
+        ok = [r for r in group if r.status == "ok"]
+        done = [r for r in group if r.status != "error"]
+        frac = sum(r.status == "unstable" for r in done) / len(done) if done else math.nan
+        means = [statistics([r.metrics.get(f"{v}_{m}", math.nan) for r in ok])["mean"]
+                 for v, m in METRIC_COLUMNS]
+        lost = [r for r in group if r.status == "unstable"]
+        n_auth = sum(r.authority.get("authority") == AUTHORITY_LIMITED for r in lost)
+        out.append(f"| {scen} | {ctrl} | {len(group)} | {_g(frac)} | {len(lost)} ({n_auth}) | "
+                   + " | ".join(_g(x) for x in means) + " |")
+    out.append("")
+    return "\n".join(out)
+
+
+def authority_sentence(group: Sequence[RunRow]) -> str:
+    """"16 lost, of which N authority-limited, M controller-lost ..." for one group's lost runs,
+    with the range of the elevator's static margin at the loss (:mod:`cosim.study.authority`).
+    """
+    lost = [r for r in group if r.status == "unstable"]
+    counts: dict[str, int] = {}
+    for r in lost:
+        v = r.authority.get("authority") or "not tested"
+        counts[v] = counts.get(v, 0) + 1
+    n_auth = counts.pop(AUTHORITY_LIMITED, 0)
+    rest = "".join(f", {n} {v}" for v, n in sorted(counts.items()))
+    margins = [float(r.authority["elevator_margin_at_loss_deg"]) for r in lost
+               if r.authority.get("elevator_margin_at_loss_deg")]
+    tail = (f"; elevator static margin at the loss {min(margins):.2f} .. {max(margins):.2f} deg"
+            if margins else "")
+    return f"{len(lost)} lost, of which {n_auth} authority-limited{rest}{tail}."
+
+
+def seed_ranges(values: Iterable[int]) -> str:
+    """Compact text of a set of seeds: ``"1..4, 7, 9..10"``."""
+    vals = sorted(set(values))
+    parts: list[str] = []
+    i = 0
+    while i < len(vals):
+        j = i
+        while j + 1 < len(vals) and vals[j + 1] == vals[j] + 1:
+            j += 1
+        parts.append(str(vals[i]) if i == j else f"{vals[i]}..{vals[j]}")
+        i = j + 1
+    return ", ".join(parts)
+
+
+def seed_coverage(rows: Sequence[RunRow], groups: int) -> dict[str, str]:
+    """Which seeds have at least one row (``ran``) and which have ``groups`` rows, i.e. every
+    scenario and controller (``complete``), as :func:`seed_ranges` text."""
+    count: dict[int, int] = {}
+    for r in rows:
+        count[r.seed] = count.get(r.seed, 0) + 1
+    return {"ran": seed_ranges(count),
+            "complete": seed_ranges(s for s, c in count.items() if groups and c >= groups)}
+
+
+def plot_boxes(rows: Sequence[RunRow], out: Path) -> list[Path]:
+    """``box_<scenario>.png``: the controllers side by side, one panel per metric (ok runs)."""
+    plt = _pyplot()
+    paths = []
+    groups = _groups(rows)
+    for scen in sorted({s for s, _ in groups},
+                       key=lambda s: (SCENARIO_ORDER.index(s) if s in SCENARIO_ORDER else 99, s)):
+        ctrls = [c for c in CONTROLLER_ORDER if (scen, c) in groups]
+        ctrls += sorted(c for s, c in groups if s == scen and c not in ctrls)
+        fig, axes = plt.subplots(1, len(METRIC_COLUMNS), figsize=(13, 3.6))
+        for ax, (v, m) in zip(axes, METRIC_COLUMNS):
+            data, labels = [], []
+            for c in ctrls:
+                ok = [r for r in groups[(scen, c)] if r.status == "ok"]
+                vals = [r.metrics[f"{v}_{m}"] for r in ok
+                        if math.isfinite(r.metrics.get(f"{v}_{m}", math.nan))]
+                n_all = len([r for r in groups[(scen, c)] if r.status != "error"])
+                data.append(vals if vals else [math.nan])
+                labels.append(f"{c}\n{len(vals)}/{n_all} ok")
+            ax.boxplot(data, whis=(5, 95), showfliers=True)
+            ax.set_xticks(range(1, len(labels) + 1), labels)
+            ax.set_title(f"E_{m}({v}) [{UNITS[v]}]", fontsize=10)
+            ax.grid(True, axis="y", alpha=0.3)
+        fig.suptitle(f"Scenario {scen}: {' vs '.join(ctrls)} ({len(groups[(scen, ctrls[0])])} "
+                     "seeds; whiskers p5-p95)", fontsize=11)
+        fig.tight_layout()
+        paths.append(_save(fig, out / f"box_{scen}.png"))
+    return paths
+
+
+class Campaign:
+    """Collects results as they arrive and keeps ``runs.csv`` current.
+
+    Parameters
+    ----------
+    out : Path
+        The campaign directory (``OUT/montecarlo``).
+    """
+
+    def __init__(self, out: Path) -> None:
+        self.out = Path(out)
+        self.rows: list[RunRow] = []
+        #: The batch-level error that stopped the campaign ("" if none).
+        self.error = ""
+
+    def add(self, result: RunResult) -> RunRow:
+        """Record one result and rewrite ``runs.csv`` atomically."""
+        row = RunRow.of(result)
+        self.rows.append(row)
+        atomic_write(self.out / "runs.csv", runs_csv(self.rows))
+        return row
+
+    def finish(self, options: Mapping[str, Any], plots: bool) -> None:
+        """Write ``runs.csv``, ``summary.md``, ``campaign.json`` and (optionally) the box plots."""
+
+        atomic_write(self.out / "runs.csv", runs_csv(self.rows))
+        atomic_write(self.out / "summary.md", summary_markdown(self.rows, options))
+        doc = {"tools": tool_versions(), "options": jsonable(dict(options)),
+               "runs": len(self.rows),
+               "status": {s: sum(r.status == s for r in self.rows)
+                          for s in ("ok", "unstable", "error")}}
+        atomic_write(self.out / "campaign.json", json.dumps(doc, indent=2) + "\n")
+        if plots and self.rows:
+            plot_boxes(self.rows, self.out)
+
+
+def run_campaign(specs: Sequence[RunSpec], n: int, base_seed: int, out: Path,
+                 options: Mapping[str, Any], *, workers: int | None = None,
+                 scheduler: str | None = None, plots: bool = True,
+                 progress: bool = True) -> tuple[int, Campaign]:
+    """Run ``specs`` (one per scenario and controller) for ``n`` seeds; write ``out/montecarlo``.
+
+    Parameters
+    ----------
+    specs : sequence of RunSpec
+        The matrix for one seed (its seed is replaced).
+    n, base_seed : int
+        Seeds ``base_seed .. base_seed + n - 1``.
+    out : Path
+        Output root (``--out``); files go to ``out / "montecarlo"``.
+    options : mapping
+        Recorded in ``campaign.json`` and the summary.
+    workers, scheduler : optional
+        As :func:`cosim.runner.execution.execute`.
+    plots : bool
+        Write the box plots.
+    progress : bool
+        tqdm bar over all runs on stderr.
+
+    Returns
+    -------
+    (int, Campaign)
+        Exit status (0 all finished ok/unstable, 1 some failed, ``128 + signum`` stopped by
+        a signal: 130 Ctrl-C, 143 SIGTERM, 129 SIGHUP) and the campaign.
+    """
+
+    mc_specs = expand(specs, n, base_seed)
+    campaign = Campaign(Path(out) / "montecarlo")
+    sd = seeds(n, base_seed)
+    opts = {**dict(options), "n_seeds": n, "seed_first": sd[0], "seed_last": sd[-1],
+            "runs_planned": len(mc_specs), "workers": workers, "scheduler": scheduler}
+
+    t0 = time.perf_counter()
+    status = 0
+    try:
+        execution.execute(mc_specs, workers=workers, scheduler=scheduler, progress=progress,
+                on_result=campaign.add)
+    except KeyboardInterrupt as exc:  # Ctrl-C, SIGTERM, SIGHUP (cosim.common.sigdefer)
+        status = sigdefer.exit_status(sigdefer.signum_of(exc))
+    except Exception as exc:  # cluster could not start, scheduler unreachable, ...
+        campaign.error = execution.batch_error(exc)
+        status = 1
+    with deferred_sigint() as sig:
+        opts["wall_time_total_s"] = time.perf_counter() - t0
+        opts["interrupted"] = sigdefer.is_stop_status(status)
+        if opts["interrupted"]:
+            opts["signal"] = sigdefer.signal_name(status - 128)
+        opts["error"] = campaign.error
+        opts["state"] = ("interrupted" if opts["interrupted"] else "failed" if campaign.error
+                         else "complete")
+        opts["groups"] = len(specs)
+        opts["runs_finished"] = len(campaign.rows)
+        opts["seeds_run"] = seed_coverage(campaign.rows, len(specs))["ran"]
+        if campaign.rows:
+            campaign.finish(opts, plots=plots and status == 0)
+    if sig.received and not sigdefer.is_stop_status(status):
+        status = sigdefer.exit_status(sig.signum or signal.SIGINT)
+    if status == 0 and any(r.status == "error" for r in campaign.rows):
+        status = 1
+    return status, campaign

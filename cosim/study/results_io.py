@@ -1,0 +1,166 @@
+"""Output files of SPEC section 6, each written atomically (temp file in the same directory, then
+``os.replace``), so that an interrupted run never leaves a half-written file.
+
+- ``OUT/timeseries/<name>.csv``: quoted header, first column ``time``, then :data:`TIMESERIES_COLUMNS`
+  and the augmentation signals present, one row per logged step.
+- ``OUT/metrics.csv`` and ``OUT/metrics.md`` (see :mod:`cosim.study.metrics`); a run that ended in
+  ``error`` has its four rows with value ``nan`` and status ``error``.
+- ``OUT/run_metadata.json``: tool versions, FMU GUIDs, seeds, scheme, engine, wall time per run.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from functools import partial
+from pathlib import Path
+from typing import Any, Iterable, Mapping, Sequence
+
+import numpy as np
+
+from hsvl1.parameters import load_paper_results
+
+from cosim.study.metrics import (METRICS, VARIABLES, MetricRow, metrics_csv, metrics_markdown,
+                           run_metrics)
+from cosim.common.files import atomic_write, jsonable, tool_versions
+from cosim.common.types import RunResult
+from cosim.batch.split_format import format_rows_split
+
+#: Columns every time series has (SPEC section 6), after ``time``.
+TIMESERIES_COLUMNS: tuple[str, ...] = (
+    "V", "V_ref", "gamma", "gamma_ref", "theta", "q", "h", "alpha", "Phi", "delta_e", "Phi_c",
+    "delta_e_c")
+#: Further columns written when the run has them.
+EXTRA_COLUMNS: tuple[str, ...] = (
+    "Phi_b", "delta_e_b", "Phi_a", "delta_e_a", "theta_c", "q_c", "eta1", "eta2",
+    "d_Phi", "d_delta_e")
+
+
+def timeseries_columns(result: RunResult, full: bool = False) -> list[str]:
+    """Columns of the time series of ``result`` (all logged signals when ``full``)."""
+    if full:
+        return list(result.names)
+    cols = [c for c in TIMESERIES_COLUMNS if result.has(c)]
+    cols += [c for c in EXTRA_COLUMNS if result.has(c) and c not in cols]
+    return cols
+
+
+def format_rows(table: np.ndarray, formats: Sequence[str], delimiter: str = ",") -> str:
+    """The rows of a 2-D float table as text, one line per row (``\n`` line ends).
+
+    Byte for byte what ``numpy.savetxt(buf, table, fmt=formats, delimiter=delimiter)`` writes,
+    made in one ``%`` operation on one format string for the whole table (``printf``-style
+    formatting of every value, as ``savetxt`` does row by row; ``tests/cosim/test_results_io.py``
+    checks the identity on negative zero, tiny, huge, non-finite and integral values).
+
+    Parameters
+    ----------
+    table : numpy.ndarray
+        Shape ``(rows, len(formats))``.
+    formats : sequence of str
+        One ``%``-format per column, e.g. ``"%.12g"``.
+    delimiter : str
+        Between the values of a row.
+
+    Raises
+    ------
+    ValueError
+        If ``table`` is not 2-D with one column per format.
+    """
+    table = np.asarray(table, dtype=float)
+    if table.ndim != 2 or table.shape[1] != len(formats):
+        raise ValueError(f"format_rows: a table of {len(formats)} column(s) expected, got shape "
+                         f"{table.shape}")
+    if table.shape[0] == 0:
+        return ""
+    line = delimiter.join(formats) + "\n"
+    return (line * table.shape[0]) % tuple(table.ravel().tolist())
+
+
+def timeseries_csv(result: RunResult, full: bool = False) -> str:
+    """Time-series CSV text of a run (quoted header; values with 12 significant digits, the time
+    with 10), written by :func:`format_rows` straight from the run's logged array (a long one on
+    two cores: :func:`cosim.batch.split_format.format_rows_split`, the same text)."""
+    cols = timeseries_columns(result, full)
+    idx = [result.names.index(c) for c in cols]
+    if result.data.size:
+        table = np.empty((result.data.shape[0], len(cols) + 1))
+        table[:, 0] = result.time
+        table[:, 1:] = result.data[:, idx]
+        table += 0.0  # no "-0" in the file
+    else:
+        table = np.zeros((0, len(cols) + 1))
+    header = ",".join(f'"{c}"' for c in ["time"] + cols) + "\n"
+    formats = ["%.10g"] + ["%.12g"] * len(cols)
+    return header + format_rows_split(partial(format_rows, formats=formats), table)
+
+
+def has_timeseries(result: RunResult) -> bool:
+    """True if ``result`` gets a time-series file (it logged at least one row; a run that failed
+    part-way keeps its data up to the failure)."""
+    return result.data.ndim == 2 and result.data.shape[0] > 0 and result.data.size > 0
+
+
+def write_timeseries(out: str | os.PathLike[str], result: RunResult, full: bool = False) -> Path:
+    """Write ``OUT/timeseries/<name>.csv``."""
+    return atomic_write(Path(out) / "timeseries" / f"{result.spec.name}.csv",
+                        timeseries_csv(result, full))
+
+
+def read_timeseries(path: str | os.PathLike[str]) -> dict[str, np.ndarray]:
+    """Read a time-series CSV back into ``{column: array}``."""
+    with open(path, encoding="utf-8") as f:
+        header = [h.strip().strip('"') for h in f.readline().strip().split(",")]
+        data = np.loadtxt(f, delimiter=",", ndmin=2)
+    return {h: data[:, i] for i, h in enumerate(header)}
+
+
+def run_record(result: RunResult) -> dict[str, Any]:
+    """The metadata of one run as plain JSON values."""
+    s = result.spec
+    info = dict(result.info)
+    return {
+        "name": s.name, "scenario": s.scenario, "controller": s.controller,
+        "status": result.status, "t_unstable": result.t_unstable, "message": result.message,
+        "engine": s.engine, "scheme": s.scheme, "seed": s.seed, "t_end": s.t_end,
+        "step": s.step, "dropped_components": list(s.drop),
+        "wall_time_s": info.pop("wall_time_s", None), "steps": info.pop("steps", None),
+        "fmu_guids": info.pop("guids", {}), "calculated": result.calculated,
+        "timeseries": f"timeseries/{s.name}.csv" if has_timeseries(result) else None,
+        "fmu_messages": result.fmu_messages[:50], **jsonable(info),
+    }
+
+
+def write_metadata(out: str | os.PathLike[str], results: Iterable[RunResult],
+                   extra: Mapping[str, Any] | None = None) -> Path:
+    """Write ``OUT/run_metadata.json`` (tool versions, options, one record per run)."""
+    doc = {"tools": tool_versions(), **jsonable(dict(extra or {})),
+           "runs": [run_record(r) for r in results]}
+    return atomic_write(Path(out) / "run_metadata.json", json.dumps(doc, indent=2) + "\n")
+
+
+def error_rows(result: RunResult) -> list[MetricRow]:
+    """The four ``metrics.csv`` rows of a run that ended in ``error``: value NaN, status
+    ``error``, no ``t_unstable`` (the reason is in ``metrics.md``, ``run_metadata.json`` and the
+    README); none for any other status."""
+    if result.status != "error":
+        return []
+    s = result.spec
+    return [MetricRow(s.scenario, s.controller, var, metric, math.nan, "error", None)
+            for var, _ref, _scale, _unit in VARIABLES for metric in METRICS]
+
+
+def write_metrics(out: str | os.PathLike[str], results: Sequence[RunResult],
+                  paper: Mapping[str, Any] | None = None) -> tuple[Path, Path]:
+    """Write ``OUT/metrics.csv`` and ``OUT/metrics.md`` for the given runs."""
+    rows = [row for r in results for row in run_metrics(r)]
+    failed = [row for r in results for row in error_rows(r)]
+    failures = {r.spec.name: r.message for r in results if r.status == "error"}
+    if paper is None:
+        try:
+            paper = load_paper_results()
+        except Exception:  # the tables are a comparison aid, not required
+            paper = {}
+    return (atomic_write(Path(out) / "metrics.csv", metrics_csv(rows + failed)),
+            atomic_write(Path(out) / "metrics.md", metrics_markdown(rows, paper, failures)))
