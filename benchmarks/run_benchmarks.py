@@ -76,6 +76,7 @@ from cosim.runner.execution import _quiet_dask, execute
 from cosim.engine.dispatch import run_one
 from cosim.common.types import RunSpec
 from cosim.study.scenarios import load_scenarios
+from cosim.study.reducers import METRICS_ONLY
 from cosim.engine.schedule import execution_order
 
 
@@ -115,13 +116,13 @@ def log(msg: str) -> None:
 
 
 def spec_for(scenario: str, controller: str, t_end: float, engine: str, seed: int = 1,
-             keep_data: bool = True) -> RunSpec:
+             reduce: str = "") -> RunSpec:
     """A :class:`RunSpec` of the project's system."""
     book = load_scenarios()
     return RunSpec(ssp=str(SSP), scenario=scenario, controller=controller,
                    drop=book.controller(controller).drop,
                    start_values=dict(book.scenario(scenario).start_values), seed=seed,
-                   t_end=t_end, step=book.step, engine=engine, keep_data=keep_data,
+                   t_end=t_end, step=book.step, engine=engine, reduce=reduce,
                    envelope=book.envelope, label=f"{scenario}_{controller}_seed{seed}")
 
 
@@ -532,14 +533,14 @@ def machine_scaling(n_steps: int, n_seeds: int, t_end: float) -> dict[str, float
 # -- 4. Monte-Carlo throughput ----------------------------------------------------------------
 def mc_specs(n_seeds: int, t_end: float) -> list[RunSpec]:
     """The benchmark campaign: scenarios IV and VI, both controllers, ``n_seeds`` seeds."""
-    return [spec_for(s, c, t_end, "fmi", seed=1000 + i, keep_data=False)
+    return [spec_for(s, c, t_end, "fmi", seed=1000 + i, reduce=METRICS_ONLY)
             for i in range(n_seeds) for s in ("IV", "VI") for c in ("baseline", "augmented")]
 
 
 def campaign_part(n_seeds: int, t_end: float, part: int, parts: int) -> float:
     """Wall time of runs ``part::parts`` of :func:`mc_specs`, one after the other in this
     process without dask (after one warm-up run)."""
-    run_one(spec_for("VI", "augmented", 0.1, "fmi", keep_data=False))
+    run_one(spec_for("VI", "augmented", 0.1, "fmi", reduce=METRICS_ONLY))
     t0 = time.perf_counter()
     for spec in mc_specs(n_seeds, t_end)[part::parts]:
         run_one(spec)
@@ -557,7 +558,7 @@ def mc_throughput(workers: int, n_seeds: int, t_end: float) -> float:
         with Client(cluster) as client:
             client.wait_for_workers(workers)
             # warm every worker (imports, FMU unpacking, instantiation): steady-state throughput
-            client.run(run_one, spec_for("VI", "augmented", 0.1, "fmi", keep_data=False))
+            client.run(run_one, spec_for("VI", "augmented", 0.1, "fmi", reduce=METRICS_ONLY))
             t0 = time.perf_counter()
             res = execute(specs, scheduler=cluster.scheduler_address, progress=False)
             wall = time.perf_counter() - t0

@@ -10,6 +10,7 @@ import pytest
 from cosim.study import montecarlo as mc
 from cosim.study.montecarlo import read_runs_csv
 from cosim.common.types import RunResult, RunSpec
+from cosim.study.reducers import AUTHORITY_AND_METRICS, METRICS_ONLY
 
 METRICS = [f"{v}_{m}" for v, m in mc.METRIC_COLUMNS]
 
@@ -108,8 +109,9 @@ def test_is_random_and_seeds():
     assert mc.seeds(3, 5) == [5, 6, 7]
     spec = RunSpec(ssp="x.ssp", scenario="II", controller="baseline")
     out = mc.expand([spec], 2, 40)
-    assert [(s.seed, s.keep_data, s.name) for s in out] == [
-        (40, False, "II_baseline_seed40"), (41, False, "II_baseline_seed41")]
+    assert [(s.seed, s.reduce, s.name) for s in out] == [
+        (40, AUTHORITY_AND_METRICS, "II_baseline_seed40"),
+        (41, AUTHORITY_AND_METRICS, "II_baseline_seed41")]
 
 
 def test_statistics():
@@ -121,7 +123,8 @@ def test_statistics():
 
 
 def _fake(seed: int, status: str = "ok") -> RunResult:
-    spec = RunSpec(ssp="x.ssp", scenario="IV", controller="augmented", seed=seed, keep_data=False)
+    spec = RunSpec(ssp="x.ssp", scenario="IV", controller="augmented", seed=seed,
+                   reduce=METRICS_ONLY)
     return RunResult(spec, status, 1.5 if status == "unstable" else None,
                      info={"metrics": {m: float(seed) for m in METRICS}, "wall_time_s": 0.1})
 

@@ -13,6 +13,7 @@ import pytest
 from cosim.study import api
 from cosim.study.envelope.command import delay_target
 from cosim.runner.execution import execute
+from cosim.study.reducers import METRICS_ONLY
 
 TABLE = Path(__file__).resolve().parents[2] / "results" / "envelope" / "delay_margin.csv"
 CELLS = [("I", "augmented"), ("III", "baseline")]
@@ -33,7 +34,7 @@ def test_two_committed_cells_hold(build_dir):
                               overrides={target: 0.0})
         for delay in (round(margin - 0.01, 2), margin):
             checks.append(dataclasses.replace(
-                base, keep_data=False, label=f"{scen}_{ctrl}_{delay}",
+                base, reduce=METRICS_ONLY, label=f"{scen}_{ctrl}_{delay}",
                 start_values={**base.start_values, target: delay}))
     results = execute(checks, workers=2, progress=False)
     assert [r.status for r in results] == ["ok", "unstable"] * len(CELLS), \

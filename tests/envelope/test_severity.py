@@ -12,6 +12,7 @@ import pytest
 from cosim.study.envelope import command, severity
 from cosim.study.verdicts import AUTHORITY_LIMITED, CONTROLLER_LOST
 from cosim.common.types import ConfigError, RunResult, RunSpec
+from cosim.study.reducers import AUTHORITY_AND_METRICS
 
 
 def test_project_definition_is_the_issue_grid():
@@ -62,7 +63,7 @@ def test_plan_runs_one_per_nominal_cell_and_seeds_per_random_cell(build_dir):
         per.setdefault((cell.setting, cell.controller, cell.row), []).append(spec.seed)
         assert spec.start_values[d.rows.target] == cell.row
         assert spec.start_values[d.columns.target] == cell.column
-        assert spec.authority_test and not spec.keep_data and spec.t_end == 10.0
+        assert spec.reduce == AUTHORITY_AND_METRICS and spec.t_end == 10.0
     assert {k: v for k, v in per.items() if k[0] == "nominal"} == {
         ("nominal", c, r): [4] for c in ("baseline", "augmented") for r in (1.0, 0.2)}
     assert all(v == [4, 5, 6] for k, v in per.items() if k[0] == "combined")
