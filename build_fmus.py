@@ -56,10 +56,22 @@ from lxml import etree
 
 from cosim.system.ssp import SSD_NS, SSPError, load_system
 from unitdecl import UnitDecl, UnitDeclError, discover_units
-from unitdecl.checks import (_check_bounds, check_model_description,  # noqa: F401
-                             fmu_variables, read_model_description_xml, validate)
-from unitdecl.fmu_stage import (annotate_fmu, build_env, bundle_names, iter_core_files,
-                                pythonfmu_command, source_hash, stage_sources)
+from unitdecl.checks import (  # noqa: F401
+    _check_bounds,
+    check_model_description,
+    fmu_variables,
+    read_model_description_xml,
+    validate,
+)
+from unitdecl.fmu_stage import (
+    annotate_fmu,
+    build_env,
+    bundle_names,
+    iter_core_files,
+    pythonfmu_command,
+    source_hash,
+    stage_sources,
+)
 from unitdecl.readme import update_readme
 
 ROOT = Path(__file__).resolve().parent

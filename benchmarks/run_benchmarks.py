@@ -69,15 +69,14 @@ from pathlib import Path
 from typing import Any
 
 import hsvl1
-from hsvl1.model import KERNEL as vehicle_kernel
-
-from cosim.engine import direct, fmi
-from cosim.runner.execution import _quiet_dask, execute
-from cosim.engine.dispatch import run_one
 from cosim.common.types import RunSpec
-from cosim.study.scenarios import load_scenarios
-from cosim.study.reducers import METRICS_ONLY
+from cosim.engine import direct, fmi
+from cosim.engine.dispatch import run_one
 from cosim.engine.schedule import execution_order
+from cosim.runner.execution import _quiet_dask, execute
+from cosim.study.reducers import METRICS_ONLY
+from cosim.study.scenarios import load_scenarios
+from hsvl1.model import KERNEL as vehicle_kernel
 
 
 def _sibling(name: str) -> Any:

@@ -31,16 +31,16 @@ import sys  # noqa: E402
 from pathlib import Path  # noqa: E402
 from typing import Any, NoReturn, Sequence  # noqa: E402
 
-from cosim.cli.parsing import OneLineParser, UsageError, split_list  # noqa: E402
-from cosim.study import api  # noqa: E402
-from cosim.common import sigdefer  # noqa: E402
-from cosim.cli import validation as check  # noqa: E402
-from cosim.study.batches import run_campaign_batch, run_matrix  # noqa: E402
-from cosim.runner.execution import install_interrupt_flag  # noqa: E402
 from cosim.batch.output_dir import OutputError  # noqa: E402
-from cosim.common.types import ENGINES, SCHEMES, ConfigError, RunSpec  # noqa: E402
-from cosim.study.scenarios import ScenarioError, load_scenarios  # noqa: E402
+from cosim.cli import validation as check  # noqa: E402
+from cosim.cli.parsing import OneLineParser, UsageError, split_list  # noqa: E402
+from cosim.common import sigdefer  # noqa: E402
 from cosim.common.scratch import ScratchRoot  # noqa: E402
+from cosim.common.types import ENGINES, SCHEMES, ConfigError, RunSpec  # noqa: E402
+from cosim.runner.execution import install_interrupt_flag  # noqa: E402
+from cosim.study import api  # noqa: E402
+from cosim.study.batches import run_campaign_batch, run_matrix  # noqa: E402
+from cosim.study.scenarios import ScenarioError, load_scenarios  # noqa: E402
 from cosim.system.ssp import SSPError  # noqa: E402
 
 REPO_ROOT = api.REPO_ROOT

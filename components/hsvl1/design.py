@@ -8,7 +8,6 @@ these numbers is :mod:`cosim.study.design_report` (report layer).
 
 from __future__ import annotations
 
-
 #: Closed-loop poles of the 4-state baseline model A_hv - B_hv K (eq. 10) [1/s].
 BASELINE_POLES: tuple[complex, ...] = (-3.0, -3.6, -1.5, -0.1)
 

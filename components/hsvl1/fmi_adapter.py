@@ -81,8 +81,8 @@ import ctypes
 import json
 import math
 from abc import abstractmethod
-from functools import lru_cache
-from typing import Any, Dict, List, NoReturn, Optional, Sequence
+from functools import cache
+from typing import Any, NoReturn, Sequence
 from xml.etree.ElementTree import Element, SubElement
 
 from pythonfmu import Fmi2Slave
@@ -90,8 +90,14 @@ from pythonfmu.default_experiment import DefaultExperiment
 from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Status, Fmi2Variability
 from pythonfmu.variables import Boolean, Integer, Real, ScalarVariable
 
-from .block import (DIVERGED_LOG_CATEGORY, Block, BlockDivergedError, BlockInputError,
-                    BlockParameterError, Variable)
+from .block import (
+    DIVERGED_LOG_CATEGORY,
+    Block,
+    BlockDivergedError,
+    BlockInputError,
+    BlockParameterError,
+    Variable,
+)
 from .fmi_exit import register_clean_exit
 
 __all__ = ["BlockSlave", "DEFAULT_EXPERIMENT", "VariableLayout", "layout_of", "pin_script_globals"]
@@ -229,7 +235,7 @@ def _all_real(refs: slice, real: frozenset) -> list[int] | None:
     return out if out and real.issuperset(out) else None
 
 
-@lru_cache(maxsize=None)
+@cache
 def layout_of(block: type[Block]) -> VariableLayout:
     """The (cached) :class:`VariableLayout` of a Block class."""
     return VariableLayout(block)
@@ -271,8 +277,8 @@ class BlockSlave(Fmi2Slave):
         self.description = block_cls.DESCRIPTION or None
         self._v: list[Any] = list(lay.start_values)
         self._mode = _INSTANTIATED
-        self._block: Optional[Block] = None
-        self._built_from: Optional[tuple[Any, ...]] = None
+        self._block: Block | None = None
+        self._built_from: tuple[Any, ...] | None = None
         self._lazy_valid = False
         self._stepped = False  # a step has succeeded since initialization (start-up hold)
         self._in = lay.inputs
@@ -304,7 +310,7 @@ class BlockSlave(Fmi2Slave):
         return cls(var.name, description=desc, getter=getter, setter=setter, **kw)
 
     # -- model description -------------------------------------------------------------------------
-    def to_xml(self, model_options: Dict[str, str] = dict()) -> Element:  # noqa: B006 (upstream)
+    def to_xml(self, model_options: dict[str, str] = dict()) -> Element:  # noqa: B006 (upstream)
         """Model description with units, dependencies, InitialUnknowns and DefaultExperiment."""
         root = super().to_xml(model_options)
         lay = self._layout
@@ -424,7 +430,7 @@ class BlockSlave(Fmi2Slave):
 
     # -- failure path --------------------------------------------------------------------------
     def _fail(self, message: str, status: Fmi2Status = Fmi2Status.error,
-              exc: Optional[BaseException] = None) -> NoReturn:
+              exc: BaseException | None = None) -> NoReturn:
         """Log ``message`` and raise, so that the FMI call returns a non-OK status.
 
         PythonFMU 0.7.0 turns any exception into ``fmi2Fatal`` and then releases its references to
@@ -514,7 +520,7 @@ class BlockSlave(Fmi2Slave):
                 self._fail(msg)
             self._lazy_valid = False
 
-    def get_real(self, vrs: List[int]) -> List[float]:
+    def get_real(self, vrs: list[int]) -> list[float]:
         """Batched ``fmi2GetReal``."""
         if self._mode == _STEPPING and vrs == self._layout.real_output_refs:
             return self._v[self._out]  # every output, in order: nothing to check
@@ -522,19 +528,19 @@ class BlockSlave(Fmi2Slave):
         v = self._v
         return [v[vr] for vr in vrs]  # numbers; PythonFMU converts with PyFloat_AsDouble
 
-    def get_integer(self, vrs: List[int]) -> List[int]:
+    def get_integer(self, vrs: list[int]) -> list[int]:
         """Batched ``fmi2GetInteger``."""
         self._check_get(vrs, self._layout.integer, "Integer")
         v = self._v
         return [int(v[vr]) for vr in vrs]
 
-    def get_boolean(self, vrs: List[int]) -> List[bool]:
+    def get_boolean(self, vrs: list[int]) -> list[bool]:
         """Batched ``fmi2GetBoolean``."""
         self._check_get(vrs, self._layout.boolean, "Boolean")
         v = self._v
         return [bool(v[vr]) for vr in vrs]
 
-    def set_real(self, vrs: List[int], values: List[float]) -> None:
+    def set_real(self, vrs: list[int], values: list[float]) -> None:
         """Batched ``fmi2SetReal``."""
         if self._mode == _STEPPING and vrs == self._layout.real_input_refs:
             self._v[self._in] = values  # every input, in order: nothing to check
@@ -544,14 +550,14 @@ class BlockSlave(Fmi2Slave):
         for vr, x in zip(vrs, values):
             v[vr] = x
 
-    def set_integer(self, vrs: List[int], values: List[int]) -> None:
+    def set_integer(self, vrs: list[int], values: list[int]) -> None:
         """Batched ``fmi2SetInteger``."""
         self._check_set(vrs, self._layout.integer, "Integer")
         v = self._v
         for vr, x in zip(vrs, values):
             v[vr] = int(x)
 
-    def set_boolean(self, vrs: List[int], values: List[bool]) -> None:
+    def set_boolean(self, vrs: list[int], values: list[bool]) -> None:
         """Batched ``fmi2SetBoolean``."""
         self._check_set(vrs, self._layout.boolean, "Boolean")
         v = self._v
@@ -559,7 +565,7 @@ class BlockSlave(Fmi2Slave):
             v[vr] = bool(x)
 
     # -- FMU state -------------------------------------------------------------------------------
-    def _get_fmu_state(self) -> Dict[str, Any]:
+    def _get_fmu_state(self) -> dict[str, Any]:
         """Values, mode and core block state, as plain JSON-compatible data (a deep copy)."""
         state = {
             "model": self.modelName,
@@ -573,7 +579,7 @@ class BlockSlave(Fmi2Slave):
         # get/set behave exactly like serialize/deserialize (floats round-trip bit for bit).
         return json.loads(json.dumps(state, allow_nan=True))
 
-    def _set_fmu_state(self, state: Dict[str, Any]) -> None:
+    def _set_fmu_state(self, state: dict[str, Any]) -> None:
         """Restore :meth:`_get_fmu_state`, rebuilding the core block if needed."""
         if state.get("model") != self.modelName:
             self._fail(f"{self.modelName}: FMU state belongs to model {state.get('model')!r}")

@@ -44,7 +44,6 @@ import os
 import sys
 import threading
 from pathlib import Path
-from typing import Dict, Optional
 
 __all__ = ["binary_path", "register_clean_exit", "registered_binaries"]
 
@@ -53,7 +52,7 @@ FINALIZER = "finalizePythonInterpreter"
 
 #: Binary path (resolved) -> ctypes handle of every library pinned by this copy of the package. Keeping
 #: the handle is not needed for the pin (``RTLD_NODELETE``) but documents what was done.
-_REGISTERED: Dict[str, ctypes.CDLL] = {}
+_REGISTERED: dict[str, ctypes.CDLL] = {}
 #: ctypes releases the GIL around foreign calls: serialize check-and-register across threads.
 _LOCK = threading.Lock()
 
@@ -81,7 +80,7 @@ def registered_binaries() -> tuple[str, ...]:
     return tuple(_REGISTERED)
 
 
-def register_clean_exit(resources: Optional[str], model_identifier: str) -> Optional[str]:
+def register_clean_exit(resources: str | None, model_identifier: str) -> str | None:
     """Pin the unit's binary and run its interpreter finalizer before the C++ static destructors.
 
     Idempotent per binary: later instances of the same unpacked unit do nothing.
@@ -108,7 +107,7 @@ def register_clean_exit(resources: Optional[str], model_identifier: str) -> Opti
         return _register(path)
 
 
-def _register(path: Path) -> Optional[str]:
+def _register(path: Path) -> str | None:
     """Pin ``path`` and register its finalizer (see :func:`register_clean_exit`); lock held."""
     key = str(path)
     if key in _REGISTERED:

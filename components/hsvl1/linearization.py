@@ -18,8 +18,20 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .model import (Coefficients, N_STATES, derivatives, density, dynamic_pressure, thrust, IV,
-                    IGAMMA, ITHETA, IQ, IPHI, IDE)
+from .model import (
+    IDE,
+    IGAMMA,
+    IPHI,
+    IQ,
+    ITHETA,
+    IV,
+    N_STATES,
+    Coefficients,
+    density,
+    derivatives,
+    dynamic_pressure,
+    thrust,
+)
 from .parameters import VehicleParameters
 
 Params = Coefficients | VehicleParameters

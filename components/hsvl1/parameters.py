@@ -130,11 +130,11 @@ class VehicleParameters:
     de_max: float
 
     @classmethod
-    def nominal(cls) -> "VehicleParameters":
+    def nominal(cls) -> VehicleParameters:
         """Nominal parameter set from ``parameters.toml``."""
         return cls(**{f.name: PARAMETER_ENTRIES[f.name].value for f in fields(cls)})
 
-    def with_values(self, **changes: float) -> "VehicleParameters":
+    def with_values(self, **changes: float) -> VehicleParameters:
         """Return a copy with some values replaced (unknown names raise ``TypeError``)."""
         return replace(self, **changes)
 

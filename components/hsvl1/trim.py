@@ -9,7 +9,7 @@ from typing import Callable
 import numpy as np
 
 from . import solver_cache
-from .model import Coefficients, derivatives, forces, N_STATES, IV, IGAMMA, IQ
+from .model import IGAMMA, IQ, IV, N_STATES, Coefficients, derivatives, forces
 from .parameters import VehicleParameters
 
 #: Initial guess (alpha [rad], Phi [-], delta_e [rad]) near the nominal trim.

@@ -21,11 +21,34 @@ import math
 from dataclasses import fields
 from typing import Any, Mapping, Sequence
 
-from .block import (BELOW_ONE, INT32_MAX, POSITIVE, Block, BlockDivergedError, BlockInputError,
-                    BlockParameterError, Variable)
-from .model import (IDE, IETA1, IETA1D, IETA2, IETA2D, IGAMMA, IH, IPHI, IQ, ITHETA, IV,
-                    STATE_NAMES, Coefficients, compiled_processes, rk4_hold,
-                    rk4_hold_processes)
+from .block import (
+    BELOW_ONE,
+    INT32_MAX,
+    POSITIVE,
+    Block,
+    BlockDivergedError,
+    BlockInputError,
+    BlockParameterError,
+    Variable,
+)
+from .model import (
+    IDE,
+    IETA1,
+    IETA1D,
+    IETA2,
+    IETA2D,
+    IGAMMA,
+    IH,
+    IPHI,
+    IQ,
+    ITHETA,
+    IV,
+    STATE_NAMES,
+    Coefficients,
+    compiled_processes,
+    rk4_hold,
+    rk4_hold_processes,
+)
 from .parameters import PARAMETER_ENTRIES, VEHICLE_PARAMETER_NAMES, VehicleParameters
 from .scenario_processes import ScenarioProcesses, ScenarioSettings
 from .trim import TrimError, TrimPoint, solve_trim

@@ -20,8 +20,15 @@ Modules
     The generated unit ``README.md``.
 """
 
-from .declaration import (COMPONENTS_DIR, TIMINGS, UnitDecl, UnitDeclError, discover_units,
-                          load_unit, unit_by_name)
+from .declaration import (
+                          COMPONENTS_DIR,
+                          TIMINGS,
+                          UnitDecl,
+                          UnitDeclError,
+                          discover_units,
+                          load_unit,
+                          unit_by_name,
+)
 
 __all__ = ["COMPONENTS_DIR", "TIMINGS", "UnitDecl", "UnitDeclError", "discover_units", "load_unit",
            "unit_by_name"]

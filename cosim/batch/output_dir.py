@@ -344,7 +344,7 @@ class BatchOutput:
         for p in self._home.glob(f"{self._staging_prefix}*"):
             shutil.rmtree(p, ignore_errors=True)  # we hold the lock: nobody else stages now
 
-    def open(self) -> "BatchOutput":
+    def open(self) -> BatchOutput:
         """Check ``out``, take the lock, create an empty staging directory.
 
         Raises
@@ -364,7 +364,7 @@ class BatchOutput:
             raise self._fail(f"cannot create {self.staging}: {_describe(exc)}") from None
         return self
 
-    def __enter__(self) -> "BatchOutput":
+    def __enter__(self) -> BatchOutput:
         """:meth:`open` with the stop signals held: a signal in the middle of it would leave the
         lock file and the staging directory beside ``out``; it is raised once they are removed
         again (:class:`~cosim.common.sigdefer.BatchInterrupt`)."""

@@ -293,7 +293,7 @@ def _dask_identity(url: str, timeout: float) -> tuple[str | None, str]:
 
     try:
         answer = asyncio.run(bounded())
-    except (asyncio.TimeoutError, TimeoutError):
+    except TimeoutError:
         return None, f"no dask answer within {timeout:g} s"
     except Exception as exc:  # another protocol: garbage, a closed connection, an HTTP reply ...
         text = " ".join(str(exc).split())

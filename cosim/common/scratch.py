@@ -72,7 +72,7 @@ class ScratchRoot:
         self._env: str | None = None
         self._tempdir: str | None = None
 
-    def __enter__(self) -> "ScratchRoot":
+    def __enter__(self) -> ScratchRoot:
         """Make the root; a stop signal meanwhile is held until it is whole, then the root is
         removed again and :class:`~cosim.common.sigdefer.BatchInterrupt` raised.
 

@@ -216,7 +216,7 @@ class DeferredSigint:
         self.received = True
         note(signum)  # a courtesy to loops that poll it
 
-    def __enter__(self) -> "DeferredSigint":
+    def __enter__(self) -> DeferredSigint:
         if _on_main_thread():
             for s in STOP_SIGNALS:
                 self._previous[s] = signal.signal(s, self._handler)

@@ -15,12 +15,21 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
-from cosim.engine import breadcrumb
-from cosim.system import declarations
 from cosim.common.types import DIVERGED_LOG_CATEGORY, RunResult, RunSpec, StartValue
-from cosim.engine.schedule import (StepError, UnitInfo, UnitSlots, apply_free_inputs, build_schedule,
-                            initialize, resolve_start_values, run_loop)
+from cosim.engine import breadcrumb
+from cosim.engine.schedule import (
+    StepError,
+    UnitInfo,
+    UnitSlots,
+    apply_free_inputs,
+    build_schedule,
+    initialize,
+    resolve_start_values,
+    run_loop,
+)
+from cosim.system import declarations
 from cosim.system.ssp import Component, SystemDescription, load_system
+
 
 def block_class(model_name: str, overrides: Mapping[str, str] | None = None) -> type:
     """Import the core block class of ``model_name`` (``overrides``, else its ``unit.toml``;

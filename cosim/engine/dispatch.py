@@ -8,7 +8,7 @@ spec's reducer.
 from __future__ import annotations
 
 import importlib
-from functools import lru_cache
+from functools import cache
 from typing import Callable
 
 from cosim.common.types import ConfigError, RunResult, RunSpec
@@ -17,7 +17,7 @@ from cosim.engine import direct, fmi
 Reducer = Callable[[RunResult], RunResult]
 
 
-@lru_cache(maxsize=None)
+@cache
 def reducer(target: str) -> Reducer:
     """The function named ``"package.module:function"`` (``RunSpec.reduce``), imported once.
 

@@ -26,14 +26,22 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
-from cosim.engine import breadcrumb
-from cosim.system import declarations
 from cosim.common.types import DIVERGED_LOG_CATEGORY, ConfigError, RunResult, RunSpec, StartValue
-from cosim.engine.schedule import (Schedule, StepError, UnitInfo, UnitSlots,
-                            apply_free_inputs, build_schedule, initialize, resolve_start_values,
-                            run_loop)
-from cosim.system.ssp import Component, SSPError, SystemDescription, load_system, process_temp_dir
+from cosim.engine import breadcrumb
+from cosim.engine.schedule import (
+    Schedule,
+    StepError,
+    UnitInfo,
+    UnitSlots,
+    apply_free_inputs,
+    build_schedule,
+    initialize,
+    resolve_start_values,
+    run_loop,
+)
+from cosim.system import declarations
 from cosim.system.archives import Archive, InputError
+from cosim.system.ssp import Component, SSPError, SystemDescription, load_system, process_temp_dir
 from cosim.system.unpack_cache import unpacked
 
 log = logging.getLogger("cosim.engine.fmi")
@@ -55,10 +63,10 @@ _LOCK = threading.RLock()
 #: dispatches on the ``instanceName`` the FMU passes instead of on the closure it was made in.
 #: Instance names are therefore unique in the process (:func:`_unique_instance_name`): two FMUs
 #: whose components share a name (two systems run by one script) must not swap messages.
-_BY_INSTANCE: dict[str, "FmuUnit"] = {}
+_BY_INSTANCE: dict[str, FmuUnit] = {}
 _EXTRACTED: dict[tuple[str, int, int], tuple[Path, Any]] = {}
-_ENGINES: dict[tuple[Any, ...], "FmiEngine"] = {}
-_UNITS: dict[str, "FmuUnit"] = {}
+_ENGINES: dict[tuple[Any, ...], FmiEngine] = {}
+_UNITS: dict[str, FmuUnit] = {}
 
 
 def _unique_instance_name(name: str) -> str:
@@ -222,8 +230,12 @@ class FmuUnit:
     # -- logging ------------------------------------------------------------------------------
     def _make_callbacks(self) -> Any:
         from fmpy import calloc, free
-        from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                               fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+        from fmpy.fmi2 import (
+            fmi2CallbackAllocateMemoryTYPE,
+            fmi2CallbackFreeMemoryTYPE,
+            fmi2CallbackFunctions,
+            fmi2CallbackLoggerTYPE,
+        )
 
         def logger(env: Any, instance: bytes | None, status: int, category: bytes | None,
                    message: bytes | None) -> None:

@@ -37,8 +37,8 @@ from typing import Callable, Mapping, Protocol, Sequence
 
 import numpy as np
 
-from cosim.engine import breadcrumb
 from cosim.common.types import ConfigError, Envelope, EnvelopeCheck, RunSpec, StartValue
+from cosim.engine import breadcrumb
 from cosim.system.ssp import SystemDescription
 
 #: Unit timings (``hsvl1.block`` convention): a *sampled* unit holds over ``[t_k, t_{k+1})`` the

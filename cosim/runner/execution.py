@@ -35,10 +35,10 @@ from multiprocessing import resource_tracker
 from pathlib import Path
 from typing import Callable, Sequence
 
-from cosim.runner.isolation import ClusterRunner, RemoteRun, run_isolated
-from cosim.common.types import RunResult, RunSpec
 from cosim.common import sigdefer
 from cosim.common.sigdefer import INTERRUPTED, BatchInterrupt, deferred_sigint
+from cosim.common.types import RunResult, RunSpec
+from cosim.runner.isolation import ClusterRunner, RemoteRun, run_isolated
 from cosim.runner.progress import progress_bar
 
 log = logging.getLogger("cosim.runner.execution")

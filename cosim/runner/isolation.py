@@ -36,10 +36,10 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+from cosim.common.sigdefer import STOP_SIGNALS, BatchInterrupt
+from cosim.common.types import RunResult, RunSpec
 from cosim.engine import breadcrumb, dispatch, fmi
 from cosim.runner.progress import progress_bar
-from cosim.common.types import RunResult, RunSpec
-from cosim.common.sigdefer import STOP_SIGNALS, BatchInterrupt
 from cosim.system.ssp import load_system
 
 _WARM: set[tuple[str, str, tuple[str, ...]]] = set()

@@ -23,13 +23,13 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from cosim.engine import direct, fmi
 from cosim.cli import validation as check
+from cosim.common.types import ENGINES, SCHEMES, ConfigError, RunResult, RunSpec, StartValue
+from cosim.engine import direct, fmi
+from cosim.engine.schedule import parse_value, resolve_start_values, split_target
 from cosim.runner.execution import execute
 from cosim.study.metrics import run_metrics
-from cosim.common.types import ENGINES, SCHEMES, ConfigError, RunResult, RunSpec, StartValue
 from cosim.study.scenarios import is_random, load_scenarios
-from cosim.engine.schedule import parse_value, resolve_start_values, split_target
 from cosim.system.ssp import SSPError, SystemDescription
 
 #: The repository root (where ``build/`` lives for an editable install).

@@ -31,8 +31,8 @@ from typing import Mapping
 
 import numpy as np
 
-from cosim.study.verdicts import AUTHORITY_LIMITED, CONTROLLER_LOST, UNTESTED
 from cosim.common.types import ConfigError, RunResult, StartValue
+from cosim.study.verdicts import AUTHORITY_LIMITED, CONTROLLER_LOST, UNTESTED
 from hsvl1.model import Coefficients
 from hsvl1.parameters import VEHICLE_PARAMETER_NAMES, VehicleParameters
 from hsvl1.scenario_processes import ScenarioSettings

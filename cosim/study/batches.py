@@ -34,15 +34,16 @@ import uuid
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
+from cosim.batch.output_dir import CAMPAIGN_OWNED, MATRIX_OWNED, BatchOutput
+from cosim.common import sigdefer
+from cosim.common.sigdefer import DeferredSigint, deferred_sigint
+from cosim.common.types import RunResult, RunSpec
+
 # modules, not names: the tests replace single functions of them (monkeypatch). cosim.study.plots,
 # cosim.study.montecarlo and tqdm are imported where used: a run without figures, a matrix, a batch
 # without a progress bar do not pay for them (issue 14).
 from cosim.runner import execution
 from cosim.study import report, results_io
-from cosim.common import sigdefer
-from cosim.batch.output_dir import CAMPAIGN_OWNED, MATRIX_OWNED, BatchOutput
-from cosim.common.types import RunResult, RunSpec
-from cosim.common.sigdefer import DeferredSigint, deferred_sigint
 
 
 def _say(line: str) -> None:

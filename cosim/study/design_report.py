@@ -28,8 +28,8 @@ from typing import Any, Iterable, Sequence
 
 import numpy as np
 
-from cosim.study.verdicts import AUTHORITY_LIMITED, CONTROLLER_LOST
 from cosim.study.scenarios import load_scenarios
+from cosim.study.verdicts import AUTHORITY_LIMITED, CONTROLLER_LOST
 from hsvl1 import design
 from hsvl1.baseline import design_baseline
 from hsvl1.l1_blocks import b_flight_path, b_pitch, b_velocity

@@ -42,24 +42,24 @@ import csv
 import io
 import json
 import math
-import time
 import signal
+import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
-from cosim.runner import execution
-from cosim.study.plots import _pyplot, _save
-from cosim.study.metrics import METRIC_COLUMNS, SCENARIO_ORDER, reduce_result
-from cosim.study.reducers import AUTHORITY_AND_METRICS
-from cosim.study.verdicts import AUTHORITY_LIMITED, RECORD_KEYS, UNTESTED
-from cosim.common.types import RunResult, RunSpec
-from cosim.common.files import atomic_write, jsonable, tool_versions
-from cosim.study.scenarios import is_random, load_scenarios  # noqa: F401 - is_random: re-exported
 from cosim.common import sigdefer
+from cosim.common.files import atomic_write, jsonable, tool_versions
 from cosim.common.sigdefer import deferred_sigint
+from cosim.common.types import RunResult, RunSpec
+from cosim.runner import execution
+from cosim.study.metrics import METRIC_COLUMNS, SCENARIO_ORDER, reduce_result
+from cosim.study.plots import _pyplot, _save
+from cosim.study.reducers import AUTHORITY_AND_METRICS
+from cosim.study.scenarios import is_random, load_scenarios  # noqa: F401 - is_random: re-exported
+from cosim.study.verdicts import AUTHORITY_LIMITED, RECORD_KEYS, UNTESTED
 
 RUN_COLUMNS: tuple[str, ...] = (("seed", "scenario", "controller")
                                 + tuple(f"{v}_{m}" for v, m in METRIC_COLUMNS)
@@ -107,7 +107,7 @@ class RunRow:
     authority: Mapping[str, str] = field(default_factory=dict)
 
     @classmethod
-    def of(cls, result: RunResult) -> "RunRow":
+    def of(cls, result: RunResult) -> RunRow:
         """Row of a (reduced or full) result."""
         m = result.info.get("metrics") or reduce_result(result).info["metrics"]
         auth = dict(result.info.get("authority") or {})

@@ -19,13 +19,18 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
-from hsvl1.parameters import load_paper_results
-
-from cosim.study.metrics import (METRICS, VARIABLES, MetricRow, metrics_csv, metrics_markdown,
-                           run_metrics)
+from cosim.batch.split_format import format_rows_split
 from cosim.common.files import atomic_write, jsonable, tool_versions
 from cosim.common.types import RunResult
-from cosim.batch.split_format import format_rows_split
+from cosim.study.metrics import (
+    METRICS,
+    VARIABLES,
+    MetricRow,
+    metrics_csv,
+    metrics_markdown,
+    run_metrics,
+)
+from hsvl1.parameters import load_paper_results
 
 #: Columns every time series has (SPEC section 6), after ``time``.
 TIMESERIES_COLUMNS: tuple[str, ...] = (

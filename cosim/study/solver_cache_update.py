@@ -20,11 +20,11 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
-from hsvl1 import solver_cache
 
-from cosim.study import api
 from cosim.engine import direct
+from cosim.study import api
 from cosim.study.scenarios import load_scenarios
+from hsvl1 import solver_cache
 
 
 def systems() -> list[Path]:

@@ -88,7 +88,7 @@ class Limits:
     members: int = DEFAULT_MAX_MEMBERS
 
     @classmethod
-    def from_env(cls) -> "Limits":
+    def from_env(cls) -> Limits:
         """The limits set by the environment, defaults elsewhere.
 
         Raises
@@ -283,7 +283,7 @@ class Archive:
             raise
 
     @classmethod
-    def _inner(cls, file: BinaryIO, size: int, where: str, limits: Limits) -> "Archive":
+    def _inner(cls, file: BinaryIO, size: int, where: str, limits: Limits) -> Archive:
         """An archive held by another (read through ``file``, ``size`` bytes)."""
         self = cls.__new__(cls)
         self.path, self.where, self.limits, self._file = None, where, limits, file
@@ -295,7 +295,7 @@ class Archive:
         self._zip = zipfile.ZipFile(self._file)
         self.members = self._read_members()
 
-    def __enter__(self) -> "Archive":
+    def __enter__(self) -> Archive:
         return self
 
     def __exit__(self, *exc: object) -> None:
@@ -402,7 +402,7 @@ class Archive:
         if total > self.limits.total:
             raise self.total_error(total, ", with the FMUs it holds")
 
-    def _open_member(self, m: Member) -> "Archive":
+    def _open_member(self, m: Member) -> Archive:
         where = f"{self.where}: {m.name}"
         info = self._zip.getinfo(m.name)
         if info.compress_type == zipfile.ZIP_STORED and hasattr(self._file, "fileno"):

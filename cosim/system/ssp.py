@@ -30,8 +30,8 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path, PurePosixPath
 from typing import Iterable
 
-from cosim.system import archives
 from cosim.common.types import StartValue
+from cosim.system import archives
 from cosim.system.unpack_cache import unpacked
 
 SSD_NS = "http://ssp-standard.org/SSP1/SystemStructureDescription"
@@ -168,7 +168,7 @@ class SystemDescription:
             return False
         return True
 
-    def without(self, names: Iterable[str]) -> "SystemDescription":
+    def without(self, names: Iterable[str]) -> SystemDescription:
         """Return the system with the named components (names or model names) and their connections
         removed; the inputs they fed keep their start values.
 

@@ -60,8 +60,8 @@ from typing import Callable
 
 import platformdirs
 
-from cosim.system.archives import CHUNK, Archive, write_error
 from cosim.common.scratch import pid_alive
+from cosim.system.archives import CHUNK, Archive, write_error
 
 #: Environment variable naming the cache directory (``off``: no cache).
 ENV = "HSVL1_UNPACK_CACHE"

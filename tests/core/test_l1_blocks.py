@@ -7,8 +7,7 @@ import pytest
 
 from hsvl1 import design
 from hsvl1.block import BlockInputError, BlockParameterError
-from hsvl1.l1_blocks import (L1FlightPath, L1Pitch, L1Velocity, b_flight_path, b_pitch,
-                             b_velocity)
+from hsvl1.l1_blocks import L1FlightPath, L1Pitch, L1Velocity, b_flight_path, b_pitch, b_velocity
 from hsvl1.linearization import dimensional_derivatives
 from hsvl1.parameters import VehicleParameters
 
@@ -157,7 +156,8 @@ def test_out_of_envelope_inputs_refused_not_crashing():
     import pytest as _pytest
 
     from hsvl1.block import BlockInputError as _E
-    from hsvl1.l1_blocks import L1FlightPath as _FP, L1Pitch as _P
+    from hsvl1.l1_blocks import L1FlightPath as _FP
+    from hsvl1.l1_blocks import L1Pitch as _P
 
     fp = _FP()
     fp.initialize([0.0] * len(fp.INPUTS))

@@ -7,8 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from hsvl1.scenario_processes import (AERO_CLIP, GEOMETRY_CLIP, ScenarioProcesses,
-                                      ScenarioSettings)
+from hsvl1.scenario_processes import AERO_CLIP, GEOMETRY_CLIP, ScenarioProcesses, ScenarioSettings
 
 ALL_ON = dict(aero_uncertainty=True, input_disturbance=True, parametric_variation=True,
               reduced_control=True)

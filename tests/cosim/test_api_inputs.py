@@ -15,8 +15,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim.study import api
 from cosim.common.types import ConfigError
+from cosim.study import api
 from cosim.study.scenarios import ScenarioError
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -153,8 +153,8 @@ def test_a_local_cluster_beside_another_one_starts_without_warning(real_ssp):
     import socket
     import warnings
 
-    from cosim.study import api
     from cosim.runner.execution import execute
+    from cosim.study import api
 
     holder = socket.socket()
     try:

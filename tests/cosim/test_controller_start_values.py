@@ -6,8 +6,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim.study import api
 from cosim.common.types import ConfigError
+from cosim.study import api
 from cosim.study.scenarios import ScenarioError, load_scenarios
 
 ROOT = Path(__file__).resolve().parents[2]

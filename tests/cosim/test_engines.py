@@ -7,13 +7,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from dummy_system import DUMMY_BLOCKS
 
+from cosim.common.types import Envelope, RunSpec
 from cosim.engine import direct, fmi
 from cosim.runner.execution import execute
-from cosim.common.types import Envelope, RunSpec
 from cosim.study.scenarios import load_scenarios
 from cosim.system.ssp import Component, Connection, SystemDescription, write_ssd
-from dummy_system import DUMMY_BLOCKS
 
 L1 = ("L1Velocity", "L1FlightPath", "L1Pitch")
 ALL_ON = {f"HypersonicVehicle.{k}": True for k in ("aero_uncertainty", "input_disturbance",
@@ -200,9 +200,8 @@ def test_a_diverged_vehicle_state_is_unstable_not_error(real_ssp, engine):
     off, runs until it refuses a step whose state would become non-finite (fmi2Discard, log
     category ``logStateDiverged``): the run is ``unstable`` (SPEC 5, non-finite state), not
     ``error``."""
-    from hsvl1.block import DIVERGED_LOG_CATEGORY
-
     from cosim.common.types import DIVERGED_LOG_CATEGORY as MASTER_CATEGORY
+    from hsvl1.block import DIVERGED_LOG_CATEGORY
 
     assert MASTER_CATEGORY == DIVERGED_LOG_CATEGORY            # one convention on both sides
     spec = RunSpec(ssp=str(real_ssp), scenario="I", controller="baseline",

@@ -9,8 +9,8 @@ import math
 import numpy as np
 import pytest
 
-from cosim.study.metrics import e_l2, e_linf, metrics_csv, metrics_markdown, run_metrics
 from cosim.common.types import RunResult, RunSpec
+from cosim.study.metrics import e_l2, e_linf, metrics_csv, metrics_markdown, run_metrics
 
 
 def test_sine_error_has_amplitude_and_rms_energy():

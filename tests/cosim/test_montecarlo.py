@@ -7,9 +7,9 @@ from pathlib import Path
 
 import pytest
 
+from cosim.common.types import RunResult, RunSpec
 from cosim.study import montecarlo as mc
 from cosim.study.montecarlo import read_runs_csv
-from cosim.common.types import RunResult, RunSpec
 from cosim.study.reducers import AUTHORITY_AND_METRICS, METRICS_ONLY
 
 METRICS = [f"{v}_{m}" for v, m in mc.METRIC_COLUMNS]

@@ -14,14 +14,21 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim.study import api
-from cosim.engine import direct, fmi
-from cosim.system import declarations
 from cosim.common.types import ConfigError, Envelope, RunSpec
-from cosim.study.scenarios import ScenarioError, load_scenarios
+from cosim.engine import direct, fmi
 from cosim.engine.schedule import UnitInfo, build_schedule, execution_order
-from cosim.system.ssp import (Component, Connection, SSPError, SystemDescription, load_system,
-                       parse_ssd, write_ssd)
+from cosim.study import api
+from cosim.study.scenarios import ScenarioError, load_scenarios
+from cosim.system import declarations
+from cosim.system.ssp import (
+    Component,
+    Connection,
+    SSPError,
+    SystemDescription,
+    load_system,
+    parse_ssd,
+    write_ssd,
+)
 
 ROOT = Path(__file__).resolve().parent.parent.parent
 FMU_SRC = Path(__file__).resolve().parent / "fmu_src"

@@ -18,13 +18,13 @@ import numpy as np
 import pytest
 
 from cosim.batch import output_dir as od
-from cosim.common import sigdefer
-from cosim.study.batches import reconcile_timeseries, run_matrix
-from cosim.study.montecarlo import RunRow, seed_coverage, seed_ranges, summary_markdown
 from cosim.batch.output_dir import MATRIX_OWNED, BatchOutput, OutputBusy, OutputError
+from cosim.common import sigdefer
+from cosim.common.scratch import PREFIX, ScratchRoot, remove_stale_roots
 from cosim.common.types import RunResult, RunSpec
 from cosim.engine.schedule import exceeds
-from cosim.common.scratch import PREFIX, ScratchRoot, remove_stale_roots
+from cosim.study.batches import reconcile_timeseries, run_matrix
+from cosim.study.montecarlo import RunRow, seed_coverage, seed_ranges, summary_markdown
 
 ROOT = Path(__file__).resolve().parents[2]
 NAMES = ("V", "V_ref", "gamma", "gamma_ref", "theta", "q", "h", "alpha", "Phi", "delta_e",

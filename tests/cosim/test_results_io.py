@@ -7,8 +7,8 @@ import io
 import numpy as np
 import pytest
 
-from cosim.study.results_io import format_rows, timeseries_csv
 from cosim.common.types import RunResult, RunSpec
+from cosim.study.results_io import format_rows, timeseries_csv
 
 #: Values whose text is easy to get wrong: signed zeros, the %g switch to exponents (1e-5,
 #: 1e-4, 1e12, 1e16), rounding at the 12th digit, integers, subnormals, extremes, non-finite.

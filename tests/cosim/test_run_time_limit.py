@@ -9,9 +9,9 @@ from pathlib import Path
 
 import pytest
 
+from cosim.common.types import RunSpec
 from cosim.runner import isolation
 from cosim.runner.execution import ClusterLost, _lost_cluster, batch_error
-from cosim.common.types import RunSpec
 
 _HANGING_BLOCK = '''import time
 

@@ -128,8 +128,8 @@ def test_run_child_killed_by_sigterm_stops_the_batch(monkeypatch):
     """A SIGTERM to the process group kills the run's child (default action): that is the batch
     being stopped, not a failed run."""
     import cosim.engine.dispatch
-    from cosim.runner.isolation import run_isolated
     from cosim.common.types import RunSpec
+    from cosim.runner.isolation import run_isolated
 
     def killed(spec, progress=None):
         os.kill(os.getpid(), signal.SIGTERM)

@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from cosim.batch import split_format
-from cosim.study.results_io import format_rows
 from cosim.batch.split_format import format_rows_split
+from cosim.study.results_io import format_rows
 
 FORMATS = ["%.10g", "%.12g", "%.12g"]
 ROWS = partial(format_rows, formats=FORMATS)

@@ -7,9 +7,9 @@ from pathlib import Path
 
 import pytest
 
+from cosim.engine.schedule import execution_order
 from cosim.study.scenarios import ScenarioError, load_scenarios
 from cosim.system.ssp import SSPError, load_system, parse_ssd
-from cosim.engine.schedule import execution_order
 
 ROOT = Path(__file__).resolve().parents[2]
 PROJECT_SSD = ROOT / "components" / "HypersonicL1.ssd"

@@ -10,11 +10,11 @@ from pathlib import Path
 
 import pytest
 
-from cosim.study import api
-from cosim.engine import direct
 from cosim.cli import validation as check
-from cosim.system.ssp import Component, Connection, SSPError, SystemDescription
 from cosim.cli.validation import Port
+from cosim.engine import direct
+from cosim.study import api
+from cosim.system.ssp import Component, Connection, SSPError, SystemDescription
 
 PORTS = {
     "A": {"y": Port("output", "Real"), "n": Port("output", "Integer"),

@@ -8,11 +8,17 @@ import math
 import numpy as np
 import pytest
 
-from cosim.study import api
-from cosim.study.authority import (AUTHORITY_LIMITED, CONTROLLER_LOST, FACTOR_SIGNALS,
-                                      STATE_SIGNALS, classify, static_margins)
-from cosim.engine.dispatch import run_one
 from cosim.common.types import ConfigError, RunResult, RunSpec
+from cosim.engine.dispatch import run_one
+from cosim.study import api
+from cosim.study.authority import (
+    AUTHORITY_LIMITED,
+    CONTROLLER_LOST,
+    FACTOR_SIGNALS,
+    STATE_SIGNALS,
+    classify,
+    static_margins,
+)
 from hsvl1.parameters import PARAMETER_ENTRIES, VehicleParameters
 from hsvl1.trim import solve_trim
 

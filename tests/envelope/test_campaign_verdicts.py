@@ -4,12 +4,12 @@ the summary counts them; a run the test cannot be made on says why instead of fa
 
 from __future__ import annotations
 
+from cosim.common.types import RunResult, RunSpec
 from cosim.study import api
 from cosim.study import montecarlo as mc
 from cosim.study.authority import authority_record
 from cosim.study.envelope.campaign_authority import rerun_and_classify
 from cosim.study.verdicts import RECORD_KEYS, UNTESTED
-from cosim.common.types import RunResult, RunSpec
 
 
 def test_campaign_rows_carry_the_verdict_of_the_rerun(build_dir, tmp_path):

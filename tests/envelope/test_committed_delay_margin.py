@@ -10,9 +10,9 @@ from pathlib import Path
 
 import pytest
 
+from cosim.runner.execution import execute
 from cosim.study import api
 from cosim.study.envelope.command import delay_target
-from cosim.runner.execution import execute
 from cosim.study.reducers import METRICS_ONLY
 
 TABLE = Path(__file__).resolve().parents[2] / "results" / "envelope" / "delay_margin.csv"

@@ -9,9 +9,9 @@ from __future__ import annotations
 import csv
 import dataclasses
 
+from cosim.runner.execution import execute
 from cosim.study import api
 from cosim.study.envelope import command
-from cosim.runner.execution import execute
 
 T_END = 15.0
 LIMIT = 0.12

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from cosim.study.envelope.delay_margin import Bracket, search
 from cosim.common.types import ConfigError
+from cosim.study.envelope.delay_margin import Bracket, search
 
 
 def _threshold(margins: dict[str, int | None], calls: list[int] | None = None):

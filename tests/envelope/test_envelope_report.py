@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import pytest
 
+from cosim.common.types import ConfigError
 from cosim.study.envelope.campaign_authority import lost_rows, rerun_and_classify, summary
 from cosim.study.envelope.command import findings, margin_text, table_csv
 from cosim.study.envelope.delay_margin import Bracket
-from cosim.common.types import ConfigError
 
 
 def _row(s, c, m):

@@ -9,10 +9,10 @@ import math
 
 import pytest
 
-from cosim.study.envelope import command, severity
-from cosim.study.verdicts import AUTHORITY_LIMITED, CONTROLLER_LOST
 from cosim.common.types import ConfigError, RunResult, RunSpec
+from cosim.study.envelope import command, severity
 from cosim.study.reducers import AUTHORITY_AND_METRICS
+from cosim.study.verdicts import AUTHORITY_LIMITED, CONTROLLER_LOST
 
 
 def test_project_definition_is_the_issue_grid():

@@ -17,8 +17,14 @@ import pytest
 
 HERE = Path(__file__).resolve().parent
 
-from harness import (KEPT, ROOT, assert_clean_exit, check_output_dir, faulty_ssp,  # noqa: E402
-                     run_cli)
+from harness import (  # noqa: E402
+    KEPT,
+    ROOT,
+    assert_clean_exit,
+    check_output_dir,
+    faulty_ssp,
+    run_cli,
+)
 
 
 @pytest.fixture(scope="session")

@@ -58,7 +58,7 @@ class Cli:
 
     proc: subprocess.Popen
     tmpdir: Path
-    lines: "queue.Queue[str | None]" = field(default_factory=queue.Queue)
+    lines: queue.Queue[str | None] = field(default_factory=queue.Queue)
     seen: list[str] = field(default_factory=list)
 
     def _pump(self) -> None:

@@ -31,7 +31,6 @@ from pathlib import Path
 from typing import Sequence
 
 import pytest
-
 from harness import PROG, ROOT, RUN, assert_clean_exit
 
 SSP = ROOT / "build" / "HypersonicL1.ssp"

@@ -27,9 +27,7 @@ from pathlib import Path
 from typing import Iterator
 
 import pytest
-
-from harness import (assert_clean_exit, check_campaign_dir, check_output_dir, run_cli,
-                     start_cli)
+from harness import assert_clean_exit, check_campaign_dir, check_output_dir, run_cli, start_cli
 
 #: The connect timeout of ``--scheduler`` (``cosim.cli.validation.SCHEDULER_CONNECT_TIMEOUT``) [s].
 CONNECT_TIMEOUT = 3.0

@@ -10,11 +10,10 @@ import sys
 from pathlib import Path
 
 import pytest
-
 from _input_helpers import SSP, fmu_members, ssp_with_fmu  # noqa: E402
 
-from cosim.study import api
 from cosim.engine import fmi
+from cosim.study import api
 
 ROOT = Path(__file__).resolve().parent.parent.parent
 

@@ -17,9 +17,14 @@ import zipfile
 from pathlib import Path
 
 import pytest
-
-from _input_helpers import (SSP, assert_clean, fmu_members, run_cli, short_run,  # noqa: E402
-                            ssp_with_fmu)
+from _input_helpers import (  # noqa: E402
+    SSP,
+    assert_clean,
+    fmu_members,
+    run_cli,
+    short_run,
+    ssp_with_fmu,
+)
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -251,8 +256,8 @@ def test_api_values_past_validation_give_the_units_first_error(target: str, valu
                                                                words: list[str]):
     """Through the API (no CLI validation), the run's message is the failing unit's own first
     error, attributed to it, with the FMI call; never PythonFMU's generic text alone."""
-    from cosim.runner.execution import execute
     from cosim.common.types import RunSpec
+    from cosim.runner.execution import execute
 
     spec = RunSpec(ssp=str(SSP), scenario="I", controller="augmented",
                    start_values={target: value}, t_end=0.05)
@@ -318,9 +323,9 @@ def test_breadcrumb_survives_in_the_parent():
     import os
     import signal
 
+    from cosim.common.types import RunSpec
     from cosim.engine import breadcrumb
     from cosim.runner.isolation import crash_message
-    from cosim.common.types import RunSpec
 
     crumb = breadcrumb.fresh()
     assert crumb.read() == (None, None, -1)
@@ -344,7 +349,7 @@ def test_ctrl_c_during_an_isolated_run_exits_130(tmp_path: Path):
     import signal
     import subprocess
 
-    from _input_helpers import RUN, ROOT
+    from _input_helpers import ROOT, RUN
 
     proc = subprocess.Popen([sys.executable, str(RUN), "--scenarios", "I", "--controllers",
                              "augmented", "--no-plots", "--t-end", "300",
@@ -367,8 +372,8 @@ def test_ctrl_c_during_an_isolated_run_exits_130(tmp_path: Path):
 def test_child_ending_without_a_result_is_that_runs_error(monkeypatch: pytest.MonkeyPatch):
     """A child that leaves through SystemExit (no result written) becomes an error result."""
     import cosim.engine.dispatch
-    from cosim.runner.isolation import run_isolated
     from cosim.common.types import RunSpec
+    from cosim.runner.isolation import run_isolated
 
     def leave(spec, progress=None):
         raise SystemExit(5)

@@ -15,10 +15,17 @@ import time
 
 import psutil
 import pytest
-
-from harness import (assert_clean_exit, check_campaign_dir, check_output_dir, kept_digests,
-                     readme_runs, run_cli, start_cli, tree_digest)
-from harness import wait_for_handlers
+from harness import (
+    assert_clean_exit,
+    check_campaign_dir,
+    check_output_dir,
+    kept_digests,
+    readme_runs,
+    run_cli,
+    start_cli,
+    tree_digest,
+    wait_for_handlers,
+)
 
 PREVIOUS = {"II_baseline", "II_augmented", "III_baseline", "III_augmented"}
 

@@ -12,9 +12,16 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-
-from harness import (assert_clean_exit, check_output_dir, descendants, readme_runs, run_cli,
-                     ssp_with_l1pitch_slave, start_cli, survivors)
+from harness import (
+    assert_clean_exit,
+    check_output_dir,
+    descendants,
+    readme_runs,
+    run_cli,
+    ssp_with_l1pitch_slave,
+    start_cli,
+    survivors,
+)
 
 #: The limit of the tests [s]: far above a 0.5-s run of the healthy configuration (well under a
 #: second on an idle core, a few seconds with the first run's FMU loading on a loaded machine),

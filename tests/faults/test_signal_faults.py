@@ -16,12 +16,24 @@ import signal
 import time
 
 import pytest
+from harness import (
+    ROOT,
+    RUN,
+    _env,
+    assert_clean_exit,
+    check_campaign_dir,
+    check_output_dir,
+    descendants,
+    kept_digests,
+    outcome_line,
+    start_cli,
+    survivors,
+    tree_digest,
+    wait_for_handlers,
+    wait_for_mapped,
+)
 
 from cosim.common import sigdefer
-
-from harness import (ROOT, RUN, _env, assert_clean_exit, check_campaign_dir, check_output_dir,
-                     descendants, kept_digests, outcome_line, start_cli, survivors, tree_digest,
-                     wait_for_handlers, wait_for_mapped)
 
 PREVIOUS = {"II_baseline", "II_augmented", "III_baseline", "III_augmented"}
 STATUS = {signal.SIGINT: 130, signal.SIGTERM: 143, signal.SIGHUP: 129}

@@ -15,7 +15,6 @@ from pathlib import Path
 from typing import Callable
 
 import pytest
-
 from _input_helpers import rezip
 from harness import assert_clean_exit, run_cli
 

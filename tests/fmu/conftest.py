@@ -14,7 +14,6 @@ from typing import Any
 
 import pytest
 from fmpy import extract, read_model_description
-
 from fmu_harness import MODELS, ROOT, Instance, build_fmus
 
 

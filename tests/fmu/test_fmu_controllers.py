@@ -9,9 +9,9 @@ import math
 
 import numpy as np
 import pytest
+from fmu_harness import H
 from scipy import signal
 
-from fmu_harness import H
 from hsvl1.l1_blocks import b_flight_path, b_pitch, b_velocity
 from hsvl1.reference import filter_transfer_function
 

@@ -11,9 +11,9 @@ import sys
 from pathlib import Path
 
 import pytest
+from fmu_harness import MODELS, ROOT
 
 import build_fmus
-from fmu_harness import MODELS, ROOT
 from unitdecl import unit_by_name
 from unitdecl.checks import check_model_description, read_model_description_xml
 from unitdecl.fmu_stage import TOOL_NAME, read_unit_timing

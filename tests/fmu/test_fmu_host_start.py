@@ -13,7 +13,6 @@ import math
 
 import pytest
 from fmpy.fmi1 import FMICallException
-
 from fmu_harness import H
 
 FMI_WARNING, FMI_DISCARD, FMI_ERROR = 1, 2, 3

@@ -5,8 +5,9 @@ from __future__ import annotations
 import xml.etree.ElementTree as ET
 import zipfile
 
-import build_fmus
 from fmu_harness import MODELS
+
+import build_fmus
 
 NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription"}
 #: The units of the shipped system (read from its SSD; every one is a declared unit).

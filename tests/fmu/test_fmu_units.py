@@ -7,9 +7,9 @@ import math
 import pytest
 from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
+from fmu_harness import BAD_PARAMETERS, MODELS, WITH_INPUTS, base_inputs, input_sequence
 
 import build_fmus
-from fmu_harness import BAD_PARAMETERS, MODELS, WITH_INPUTS, base_inputs, input_sequence
 
 FMI_DISCARD, FMI_ERROR = 2, 3
 

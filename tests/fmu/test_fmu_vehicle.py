@@ -5,7 +5,6 @@ from __future__ import annotations
 import math
 
 import pytest
-
 from fmu_harness import base_inputs, input_sequence
 
 MODEL = "HypersonicVehicle"

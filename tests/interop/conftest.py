@@ -12,7 +12,6 @@ import sys
 from pathlib import Path
 
 import pytest
-
 from interop_common import ROOT, SSP
 
 

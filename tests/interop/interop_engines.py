@@ -65,8 +65,8 @@ def _parse_sets(items: list[str]) -> dict[str, float]:
 
 def run_master(ssp: str, t_end: float, sets: dict[str, float]) -> dict[str, np.ndarray]:
     """The project's master (FMI engine) in Jacobi mode."""
-    from cosim.engine.dispatch import run_one
     from cosim.common.types import RunSpec
+    from cosim.engine.dispatch import run_one
     from cosim.study.scenarios import load_scenarios
 
     spec = RunSpec(ssp=ssp, scenario="I", controller="augmented", t_end=t_end,

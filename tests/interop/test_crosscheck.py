@@ -13,12 +13,10 @@ from __future__ import annotations
 import csv
 import json
 
+import make_crosscheck as mc  # noqa: E402  (components/ is on pytest's pythonpath)
 import numpy as np
 import pytest
-
 from interop_common import FMU_DIR, MODELS
-
-import make_crosscheck as mc  # noqa: E402  (components/ is on pytest's pythonpath)
 
 
 def _read(path):

@@ -20,8 +20,8 @@ C hosts (fmusim, fmuCheck) are checked by hand, see README "Using the FMUs in ot
 from __future__ import annotations
 
 import concurrent.futures as cf
-import ctypes
 import csv
+import ctypes
 import json
 import math
 import os
@@ -31,7 +31,6 @@ import types
 from pathlib import Path
 
 import pytest
-
 from interop_common import FMU_DIR, HERE, MODELS, ROOT
 
 FMPY = Path(sys.executable).with_name("fmpy")

@@ -14,7 +14,6 @@ import sys
 from pathlib import Path
 
 import pytest
-
 from interop_common import FMU_DIR, MODELS
 
 FMPY = Path(sys.executable).with_name("fmpy")

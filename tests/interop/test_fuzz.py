@@ -15,7 +15,6 @@ import subprocess
 import sys
 
 import pytest
-
 from interop_common import HERE, MODELS, ROOT
 
 MAX_EXAMPLES = 40

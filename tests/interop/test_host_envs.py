@@ -6,9 +6,8 @@ cannot exist) never reach a package index.
 
 from __future__ import annotations
 
-import pytest
-
 import host_envs
+import pytest
 
 
 def test_reused_rebuilt_on_a_changed_pin_and_failures_reported(tmp_path, monkeypatch):

@@ -19,7 +19,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from interop_common import ROOT
 
 _SSD = "{http://ssp-standard.org/SSP1/SystemStructureDescription}"

@@ -46,7 +46,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from host_envs import HostEnvError, ensure_env, host_environment
 from interop_common import HERE
 

@@ -42,7 +42,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from interop_common import HERE
 
 T_END = 20.0

@@ -89,7 +89,7 @@ def _string_only(context) -> bool:
     return len(old) == len(new) and new[i] != old[i] and new[i].replace("XX", "") == old[i]
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _functions_by_line(module: str) -> dict[int, frozenset[str]]:
     """``{line number (1-based): names of the functions enclosing it}`` of ``module``."""
     tree = ast.parse((ROOT / module).read_text())

@@ -11,8 +11,14 @@ from pathlib import Path
 import pytest
 
 from unitdecl import discover_units
-from unitdecl.fmu_stage import (TOOL_NAME, annotate_fmu, annotate_model_description,
-                                read_unit_timing, source_hash, vendor_annotation)
+from unitdecl.fmu_stage import (
+    TOOL_NAME,
+    annotate_fmu,
+    annotate_model_description,
+    read_unit_timing,
+    source_hash,
+    vendor_annotation,
+)
 
 ROOT = Path(__file__).resolve().parents[2]
 CORE = ROOT / "components" / "hsvl1"

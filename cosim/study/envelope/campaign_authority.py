@@ -14,12 +14,12 @@ import math
 from pathlib import Path
 from typing import Callable, Sequence
 
-from cosim.study import api
-from cosim.system.archives import InputError, read_bounded
-from cosim.study.authority import AUTHORITY_LIMITED, Authority, classify
-from cosim.runner.execution import execute
 from cosim.common.files import csv_text
 from cosim.common.types import ConfigError, RunResult
+from cosim.runner.execution import execute
+from cosim.study import api
+from cosim.study.authority import AUTHORITY_LIMITED, Authority, classify
+from cosim.system.archives import InputError, read_bounded
 
 AUTHORITY_COLUMNS = ("seed", "scenario", "controller", "t_unstable", "verdict",
                      "elevator_margin_at_loss_deg", "engine_margin_at_loss",

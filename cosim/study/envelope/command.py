@@ -34,24 +34,28 @@ import time
 from pathlib import Path
 from typing import Sequence
 
-from cosim.cli.parsing import OneLineParser, UsageError, split_list
-from cosim.study import api
-from cosim.common import sigdefer
-from cosim.system.archives import InputError, read_bounded
 from cosim.cli import validation as check
-from cosim.study.verdicts import AUTHORITY_LIMITED
-from cosim.study.envelope.campaign_authority import (authority_csv, lost_rows, rerun_and_classify,
-                                               summary)
+from cosim.cli.parsing import OneLineParser, UsageError, split_list
+from cosim.common import sigdefer
+from cosim.study import api
 from cosim.study.envelope import severity
+from cosim.study.envelope.campaign_authority import (
+    authority_csv,
+    lost_rows,
+    rerun_and_classify,
+    summary,
+)
 from cosim.study.envelope.delay_margin import Bracket, SearchError, run_predicate, search
 from cosim.study.plots import matplotlib_dirs
+from cosim.study.verdicts import AUTHORITY_LIMITED
+from cosim.system.archives import InputError, read_bounded
 
 matplotlib_dirs()  # before python-control imports matplotlib (cosim.study.plots.matplotlib_dirs)
-from cosim.study.envelope.linear import linear_margins, write_linear_margins  # noqa: E402
-from cosim.runner.execution import ClusterLost  # noqa: E402
 from cosim.batch.output_dir import BatchOutput, OutputError
 from cosim.common.files import csv_text
 from cosim.common.types import ENGINES, ConfigError, RunResult
+from cosim.runner.execution import ClusterLost  # noqa: E402
+from cosim.study.envelope.linear import linear_margins, write_linear_margins  # noqa: E402
 from cosim.study.scenarios import ScenarioError, load_scenarios
 from cosim.system.ssp import SSPError
 

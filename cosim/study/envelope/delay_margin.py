@@ -28,9 +28,9 @@ import dataclasses
 from dataclasses import dataclass, field
 from typing import Callable, Hashable, Mapping, Sequence
 
+from cosim.common.types import ConfigError, RunResult, RunSpec
 from cosim.runner.execution import execute
 from cosim.study.reducers import METRICS_ONLY
-from cosim.common.types import ConfigError, RunResult, RunSpec
 
 #: A batch predicate: ``[(cell, n), ...] -> [lost?, ...]`` (one entry per pair, same order).
 BatchPredicate = Callable[[list[tuple[Hashable, int]]], list[bool]]

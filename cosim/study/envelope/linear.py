@@ -35,17 +35,22 @@ from __future__ import annotations
 
 import csv
 import math
+import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
-
-import tomllib
 
 import control
 import numpy as np
 
 from cosim.engine.direct import BlockDriver, block_class, unit_info
-from cosim.engine.schedule import StepError, apply_free_inputs, build_schedule, initialize, resolve_start_values
+from cosim.engine.schedule import (
+    StepError,
+    apply_free_inputs,
+    build_schedule,
+    initialize,
+    resolve_start_values,
+)
 from cosim.study.scenarios import SCENARIO_FILE, load_scenarios
 from cosim.system.ssp import load_system
 

@@ -26,13 +26,13 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from cosim.study import api
-from cosim.study.verdicts import AUTHORITY_LIMITED, RECORD_KEYS
-from cosim.study.montecarlo import is_random
-from cosim.study.reducers import AUTHORITY_AND_METRICS
 from cosim.common.files import csv_text
 from cosim.common.types import ConfigError, RunResult, RunSpec
+from cosim.study import api
+from cosim.study.montecarlo import is_random
+from cosim.study.reducers import AUTHORITY_AND_METRICS
 from cosim.study.scenarios import SCENARIO_FILE, load_scenarios
+from cosim.study.verdicts import AUTHORITY_LIMITED, RECORD_KEYS
 
 MAP_COLUMNS = ("setting", "controller", "{row}", "{column}", "runs", "in_envelope",
                "fraction_in_envelope", "lost", "authority_limited", "errors",
