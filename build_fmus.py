@@ -170,7 +170,8 @@ def build_unit(unit: Unit, digest: str) -> None:
 
 
 def stale_reason(unit: Unit, digest: str, stamp: object) -> str | None:
-    """Why the built FMU of ``unit`` cannot be reused, or ``None`` when it can (issue 10 point 5).
+    """Why the built FMU of ``unit`` cannot be reused, or ``None`` when it can (docs/running.md,
+    ``make fmus``).
 
     The FMU is reused only when it exists, its stamp records the current source hash, the archive
     opens and its members pass their CRC check, it holds the per-build slave module and package

@@ -1,4 +1,5 @@
-"""PythonFMU slave of the ``L1FlightPath`` FMU: L1 augmenter, flight-path channel (SPEC section 3).
+"""PythonFMU slave of the ``L1FlightPath`` FMU: L1 augmenter, flight-path channel
+(docs/spec.md, section 3).
 
 All arithmetic lives in :class:`hsvl1.l1_blocks.L1FlightPath`; :class:`hsvl1.fmi_adapter.BlockSlave` maps it to
 FMI. The module name is unique among the project's FMUs (PythonFMU caches slave modules by name).

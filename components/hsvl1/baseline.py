@@ -1,4 +1,4 @@
-"""Baseline pole-placement controller (seed section 3.1, eqs. 6-11; SPEC section 3).
+"""Baseline pole-placement controller (seed section 3.1, eqs. 6-11; docs/spec.md, section 3).
 
 Design: the 4-state model ``chi = [d theta, q, d gamma, d V]``, ``u = [d Phi, d delta_e]`` of eqs. 6-8
 from :func:`hsvl1.linearization.appendix_matrices` (default, sign-consistent gamma row) at the nominal
@@ -8,7 +8,7 @@ trim (:func:`hsvl1.trim.solve_trim` at :class:`~hsvl1.parameters.CruiseCondition
 of the full 12-state vehicle (actuators, flexible modes and altitude included) under ``u = -K chi``
 are computed from :func:`hsvl1.linearization.full_jacobian` for the design report.
 
-Block law (SPEC 3, eq. 11)::
+Block law (docs/spec.md, section 3; eq. 11)::
 
     chi       = [theta - (gamma_ref + alpha_trim), q, gamma - gamma_ref, V - V_ref]
     du_b      = -K chi                                 = [Phi_b, delta_e_b]
@@ -130,7 +130,8 @@ _isfinite = math.isfinite
 
 
 class BaselineController(Block):
-    """Pole-placement state feedback plus trim plus augmentation (eqs. 6-11, SPEC 3)."""
+    """Pole-placement state feedback plus trim plus augmentation (eqs. 6-11; docs/spec.md,
+    section 3)."""
 
     MODEL_NAME = "BaselineController"
     DESCRIPTION = ("Pole-placement state feedback on chi = [theta - (gamma_ref + alpha_trim), q, "
@@ -183,7 +184,7 @@ class BaselineController(Block):
     def _compute(self, inputs: Sequence[float]) -> list[float]:
         V, gamma, theta, q, V_ref, gamma_ref, Phi_a, de_a = inputs
         k10, k11, k12, k13, k20, k21, k22, k23, alpha_trim, Phi_trim, de_trim = self._law
-        chi0 = theta - (gamma_ref + alpha_trim)                            # SPEC 3
+        chi0 = theta - (gamma_ref + alpha_trim)                            # docs/spec.md, section 3
         chi2 = gamma - gamma_ref
         chi3 = V - V_ref
         Phi_b = -(k10 * chi0 + k11 * q + k12 * chi2 + k13 * chi3)          # eq. 11

@@ -5,7 +5,7 @@ Each of the six units of the system (vehicle, baseline, three L1 augmenters, ref
 (``cosim``) drive blocks only through this interface, so that a co-simulation through FMI and an
 in-process run execute the very same arithmetic.
 
-Timing convention (SPEC sections 1 and 6)
+Timing convention (docs/spec.md, sections 1 and 6)
 -----------------------------------------
 Time is ``t_k = k h``. :meth:`Block.initialize` is called once with the inputs at ``t_0`` and makes the
 outputs valid at ``t_0``. :meth:`Block.do_step` is called with the inputs at ``t_k`` and
@@ -49,7 +49,8 @@ class BlockDivergedError(BlockInputError):
 
     The simulated system has diverged (not a wrong input): the FMU adapter logs it under the log
     category :data:`DIVERGED_LOG_CATEGORY` and returns ``fmi2Discard``; masters that know the
-    category (the project's) stop the run as ``unstable`` (non-finite state, SPEC 5 envelope)
+    category (the project's) stop the run as ``unstable`` (non-finite state: the envelope of
+    docs/spec.md, section 6)
     instead of ``error``. The block's state is left as it was before the call.
 
     The class attribute ``log_category`` carries that category, so that a master driving the

@@ -1,7 +1,9 @@
-"""Pure transport delay of the actuator commands (issue 12; used for time-delay margins).
+"""Pure transport delay of the actuator commands (used for time-delay margins: cosim/README.md,
+"Robustness envelope").
 
 A sampled block (see :mod:`hsvl1.block`) at the system's sample period ``T_s`` = 0.01 s
-(:data:`hsvl1.design.T_S`, SPEC section 6) between the baseline controller and the vehicle::
+(:data:`hsvl1.design.T_S`; docs/spec.md, section 6) between the baseline controller and the
+vehicle::
 
     Phi_c_delayed(t_k)     = Phi_c(t_k - delay)
     delta_e_c_delayed(t_k) = delta_e_c(t_k - delay)          delay = n T_s, n = 0, 1, 2, ...

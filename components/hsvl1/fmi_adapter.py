@@ -102,7 +102,7 @@ from .fmi_exit import register_clean_exit
 
 __all__ = ["BlockSlave", "DEFAULT_EXPERIMENT", "VariableLayout", "layout_of", "pin_script_globals"]
 
-#: ``DefaultExperiment`` of every unit (SPEC section 4: T_sim 300 s, step 0.01 s).
+#: ``DefaultExperiment`` of every unit (docs/spec.md, section 4: T_sim 300 s, step 0.01 s).
 DEFAULT_EXPERIMENT = {"startTime": 0.0, "stopTime": 300.0, "stepSize": 0.01}
 
 _INSTANTIATED, _INITIALIZING, _STEPPING = 0, 1, 2
@@ -266,8 +266,9 @@ class BlockSlave(Fmi2Slave):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
-        # Issue 11 point 1: PythonFMU 0.7.0's binary corrupts the heap at process exit unless its
-        # finalizer runs before the C++ static destructors; once per binary (fmi_exit docstring).
+        # PythonFMU 0.7.0's binary corrupts the heap at process exit unless its finalizer runs
+        # before the C++ static destructors; once per binary (fmi_exit docstring; docs/hosts.md,
+        # "What a host needs").
         reason = register_clean_exit(self.resources, type(self).__name__)
         if reason is not None:
             self.log(reason, Fmi2Status.warning)

@@ -1,4 +1,4 @@
-"""Clean process exit for hosts of PythonFMU 0.7.0 units (issue 11 point 1), fixed inside the FMU.
+"""Clean process exit for hosts of PythonFMU 0.7.0 units, fixed inside the FMU (docs/hosts.md).
 
 The defect
 ----------

@@ -1,4 +1,4 @@
-"""Fixed-step classical Runge-Kutta integration (SPEC section 2: RK4 with substeps)."""
+"""Fixed-step classical Runge-Kutta integration (docs/spec.md, section 2: RK4 with substeps)."""
 
 from __future__ import annotations
 

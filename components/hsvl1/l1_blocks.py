@@ -1,4 +1,5 @@
-"""The three L1 augmenters ``L1Velocity``, ``L1FlightPath``, ``L1Pitch`` (seed 3.2, SPEC 3).
+"""The three L1 augmenters ``L1Velocity``, ``L1FlightPath``, ``L1Pitch`` (seed section 3.2;
+docs/spec.md, section 3).
 
 Each wraps one :class:`hsvl1.l1_law.ScalarL1Loop` and differs only in its state, reference, control
 and input gain ``b(t)`` (recomputed every sample with the *nominal* parameters at the measured state,
@@ -27,7 +28,8 @@ baseline to trim and baseline commands), ``q_c = d theta_c/dt`` is taken from th
 
 How ``theta_c`` is consumed: only through ``q_c``, which :class:`L1Pitch` tracks with ``delta_e_a``
 (seed 3.2.3, Figure 3). The baseline does not read ``theta_c``; its pitch error stays
-``theta - (gamma_ref + alpha_trim)`` (SPEC 3). ``theta_c`` is an output for plotting and diagnosis.
+``theta - (gamma_ref + alpha_trim)`` (docs/spec.md, section 3). ``theta_c`` is an output for
+plotting and diagnosis.
 
 Sampled timing (see :mod:`hsvl1.block`): ``do_step(t_k, h, inputs(t_k))`` computes ``x~_k``,
 ``sigma^_k`` from the inputs at ``t_k`` and holds over ``[t_k, t_{k+1})`` the outputs
@@ -136,7 +138,8 @@ class _L1Block(Block):
             raise BlockParameterError(f"{self.MODEL_NAME}: {exc}") from None
         self.T_s = p["T_s"]
         self._iv = self.input_names().index("V")   # every augmenter measures the airspeed
-        #: Beyond the paper (issue 15): deficit-driven predictor and hedge, None = the paper's law.
+        #: Beyond the paper (docs/design-log.md): deficit-driven predictor and hedge, None = the
+        #: paper's law.
         self.hedge: SaturationHedge | None = (
             SaturationHedge(self.loop, p["hedge_reference"]) if p["saturation_aware"] else None)
         self._h_tol = _STEP_TOL * self.T_s
@@ -289,12 +292,13 @@ class L1Velocity(_L1Block):
                  depends_on=("V", "alpha", "Phi_c")),
     )
     PARAMETERS = _common_parameters(design.VELOCITY, "1/s", "ft/s^2") + (
-        Variable("Phi_min", "-", "lower limit of the fuel-to-air ratio command (SPEC 2), for the "
-                 "deficit S1", PARAMETER_ENTRIES["Phi_min"].value),
-        Variable("Phi_max", "-", "upper limit of the fuel-to-air ratio command (SPEC 2), for the "
-                 "deficit S1", PARAMETER_ENTRIES["Phi_max"].value),
-        Variable("delta_e_max", "rad", "elevator command limit +-delta_e_max (SPEC 2), for the "
-                 "allocation S6-S7", PARAMETER_ENTRIES["de_max"].value, min=POSITIVE),
+        Variable("Phi_min", "-", "lower limit of the fuel-to-air ratio command (docs/spec.md, "
+                 "section 2), for the deficit S1", PARAMETER_ENTRIES["Phi_min"].value),
+        Variable("Phi_max", "-", "upper limit of the fuel-to-air ratio command (docs/spec.md, "
+                 "section 2), for the deficit S1", PARAMETER_ENTRIES["Phi_max"].value),
+        Variable("delta_e_max", "rad", "elevator command limit +-delta_e_max (docs/spec.md, "
+                 "section 2), for the allocation S6-S7", PARAMETER_ENTRIES["de_max"].value,
+                 min=POSITIVE),
         Variable("allocation_gain", "-", "with saturation_aware: fraction of the pitch moment "
                  "the elevator could not give that the thrust moment is asked for (S6); 0: off",
                  1.0, min=0.0),
@@ -524,8 +528,8 @@ class L1Pitch(_L1Block):
         Variable("omega_f", "rad/s", "roll-off pole of D(s) = omega_f/(s (s + omega_f)) (eq. 20); "
                  "attenuates the loop gain at the first bending mode", design.PITCH["omega_f"],
                  min=POSITIVE),
-        Variable("delta_e_max", "rad", "elevator command limit +-delta_e_max (SPEC 2), for the "
-                 "deficit S1", PARAMETER_ENTRIES["de_max"].value, min=POSITIVE),
+        Variable("delta_e_max", "rad", "elevator command limit +-delta_e_max (docs/spec.md, "
+                 "section 2), for the deficit S1", PARAMETER_ENTRIES["de_max"].value, min=POSITIVE),
     )
 
     def __init__(self, parameters: Mapping[str, float] | None = None) -> None:

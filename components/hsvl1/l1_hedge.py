@@ -1,9 +1,9 @@
 """Saturation awareness of one scalar L1 loop: known-deficit predictor and pseudo-control hedge.
 
-Beyond the paper (issue 15; ``results/design.md`` section "Saturation-aware augmentation"). The
-paper's predictor (eq. 17) assumes that its own control ``u`` reached the plant. When the total
-command that contains ``u`` is clipped by a known actuator limit, the part of ``u`` that was not
-applied is the *deficit*
+Beyond the paper (``docs/design-log.md``; ``results/design.md`` section "Saturation-aware
+augmentation"). The paper's predictor (eq. 17) assumes that its own control ``u`` reached the plant.
+When the total command that contains ``u`` is clipped by a known actuator limit, the part of ``u``
+that was not applied is the *deficit*
 
     ``Delta_k = sat(c_k) - c_k``                                          (design.md, eq. S1)
 

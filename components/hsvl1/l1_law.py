@@ -42,7 +42,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from .solver_cache import expm  # scipy.linalg.expm, its results stored (issue 14)
+from .solver_cache import expm  # scipy.linalg.expm, its results stored (docs/benchmarks.md)
 
 
 @dataclass(frozen=True)

@@ -13,11 +13,12 @@ time constants, with an analytic cross-check for the first-order ``C(s)`` (tests
 
 Reading of the uncertainty bounds (stated in ``results/design.md``): the scalar loops treat the
 coupling to the other states (e.g. ``M_alpha alpha`` in the pitch loop) as the bounded time-varying
-part ``sigma(t)``; ``L`` bounds only the gap between the loop's own state coefficient ``a`` (``R_V``,
-``N_alpha``, ``M_q``) over the scenario box and ``A_m``: ``L = max |a - A_m| / |b_nominal|``. The box:
-aerodynamic factors within their 3-sigma range [0.7, 1.3] (SPEC 4 clips at 0.3 only as a numerical
-guard, 7 sigma away), mass and inertia down to 75 %, ``S, cbar, zT`` within [0.8, 1.2], engine
-effectiveness 80 %, elevator 50 %, speed between the initial 7702 and the commanded 8502 ft/s.
+part ``sigma(t)``; ``L`` bounds only the gap between the loop's own state coefficient ``a``
+(``R_V``, ``N_alpha``, ``M_q``) over the scenario box and ``A_m``: ``L = max |a - A_m| /
+|b_nominal|``. The box: aerodynamic factors within their 3-sigma range [0.7, 1.3] (the clipping at
+0.3 of docs/spec.md, section 4, is only a numerical guard, 7 sigma away), mass and inertia down to
+75 %, ``S, cbar, zT`` within [0.8, 1.2], engine effectiveness 80 %, elevator 50 %, speed between the
+initial 7702 and the commanded 8502 ft/s.
 The input-gain range ``[omega_l, omega_u]`` (actual ``b`` over the nominal ``b`` the loop computes)
 follows from the same box, including the modal-inertia factor 0.889 of the pitch channel.
 """
@@ -36,7 +37,7 @@ from .linearization import dimensional_derivatives
 from .parameters import CruiseCondition, VehicleParameters
 from .trim import solve_trim
 
-#: Ratio of the fastest commanded to the initial speed (SPEC 5): 8502/7702.
+#: Ratio of the fastest commanded to the initial speed (docs/spec.md, section 5): 8502/7702.
 _V_RATIO = (7702.0808 + 800.0) / 7702.0808
 #: Pitch-channel modal inertia factor Iyy/(Iyy + psi1^2 + psi2^2) (design report).
 _MODAL = 5.0e5 / (5.0e5 + 200.0 ** 2 + 150.0 ** 2)

@@ -16,7 +16,7 @@ hot path of every simulation. The vehicle's integrator :func:`rk4_hold` runs a c
 Reading of seed eq. 1 adopted here: the seed prints the cross-coupling term of mode ``i`` as
 ``psi_i psi_j eta_i''/Iyy``; the derivation from ``q' = (M + psi_1 eta_1'' + psi_2 eta_2'')/Iyy`` and
 ``eta_i'' + 2 zeta_i omega_i eta_i' + omega_i^2 eta_i = N_i - psi_i q'`` (Parker et al. 2007) gives the
-*other* mode, ``psi_i psi_j eta_j''/Iyy``, which is what is implemented (SPEC section 2).
+*other* mode, ``psi_i psi_j eta_j''/Iyy``, which is what is implemented (docs/spec.md, section 2).
 """
 
 from __future__ import annotations
@@ -60,7 +60,8 @@ class Coefficients:
               eps_CM_a: float = 1.0, eps_ce: float = 1.0, mass_factor: float = 1.0,
               inertia_factor: float = 1.0, eps_S: float = 1.0, eps_cbar: float = 1.0,
               eps_zT: float = 1.0) -> None:
-        """Set the scaled entries to ``factor * nominal`` (SPEC section 4, seed eq. 26, Table 3)."""
+        """Set the scaled entries to ``factor * nominal`` (docs/spec.md, section 4; seed eq. 26,
+        Table 3)."""
         n = self.nominal
         self.CL_a = eps_CL_a * n.CL_a
         self.CL_de = eps_CL_de * n.CL_de
@@ -153,7 +154,7 @@ def pitch_and_modal_accelerations(M: float, eta1: float, eta1_dot: float, eta2: 
 
 def derivatives(x: list[float] | tuple[float, ...], Phi_in: float, delta_e_in: float,
                 c: Coefficients | VehicleParameters) -> list[float]:
-    """Time derivative of the 12-element state (seed eqs. 1-5, SPEC section 2).
+    """Time derivative of the 12-element state (seed eqs. 1-5; docs/spec.md, section 2).
 
     Parameters
     ----------
@@ -181,10 +182,10 @@ def derivatives(x: list[float] | tuple[float, ...], Phi_in: float, delta_e_in: f
     gamma_dot = (L + T * math.sin(alpha)) / (m * V) - c.g * cos_g / V                 # eq. 1
     q_dot, eta1_dd, eta2_dd = pitch_and_modal_accelerations(
         M, eta1, eta1_dot, eta2, eta2_dot, N1, N2, c)                                 # eq. 1
-    h_dot = V * sin_g                                                                 # SPEC 2
+    h_dot = V * sin_g                                                      # docs/spec.md, section 2
     we = c.omega_e
     Phi_dd = -2.0 * c.zeta_e * we * Phi_dot - we * we * Phi + we * we * Phi_in        # eq. 5
-    de_dot = (delta_e_in - de) / c.tau_e                                              # SPEC 2
+    de_dot = (delta_e_in - de) / c.tau_e                                   # docs/spec.md, section 2
     return [V_dot, gamma_dot, q, q_dot, h_dot, eta1_dot, eta1_dd, eta2_dot, eta2_dd,
             Phi_dot, Phi_dd, de_dot]
 
@@ -345,7 +346,8 @@ except ImportError:  # not built, or built for another Python: the reference run
 else:
     # Inside an FMU this package has a per-build name (hsvl1_<hash>, build_fmus.py), but Cython also
     # files the module under the name it was compiled with, ``hsvl1._rk4_kernel``, when that entry is
-    # free; it would then shadow the host's own kernel (issue 11 point 3). Take that alias back.
+    # free; it would then shadow the host's own kernel (docs/architecture.md, "Isolated code per
+    # FMU"). Take that alias back.
     if __package__ != "hsvl1" and sys.modules.get("hsvl1._rk4_kernel") is _kernel_module:
         del sys.modules["hsvl1._rk4_kernel"]
 
@@ -372,7 +374,7 @@ def rk4_hold(x: list[float], Phi_in: float, delta_e_in: float, c: Coefficients, 
 def compiled_processes(processes: Any, nominal: VehicleParameters) -> Any:
     """The compiled twin of ``processes.apply`` (:class:`hsvl1._rk4_kernel.Processes`) for
     :func:`rk4_hold_processes`, or ``None`` when the reference runs (:data:`KERNEL` is
-    ``"python"``) or the processes are constant (issue 14).
+    ``"python"``) or the processes are constant (docs/benchmarks.md).
 
     Parameters
     ----------

@@ -3,7 +3,7 @@
 The TOML file is the one place where a parameter value lives; every entry keeps its unit and
 provenance (``public``, ``representative`` or ``seed``). The file is read once, at import, so that an
 FMU whose unpacked resources are later deleted by its host keeps working (see
-``pythonfmu-notes.md``: module ``__file__`` points at the first unpack directory).
+``docs/pythonfmu-notes.md``: module ``__file__`` points at the first unpack directory).
 """
 
 from __future__ import annotations

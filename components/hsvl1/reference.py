@@ -1,4 +1,5 @@
-"""The ``ReferenceGenerator`` block: step schedule and command filters (seed eqs. 22-25, SPEC 5).
+"""The ``ReferenceGenerator`` block: step schedule and command filters (seed eqs. 22-25;
+docs/spec.md, section 5).
 
 ``V_ref = V0 + F_V(s) u_V``, ``gamma_ref = gamma0 + F_gamma(s) u_gamma`` where ``u_V, u_gamma`` are the
 step schedules (deviations from the trimmed cruise) and::
@@ -26,7 +27,7 @@ import numpy as np
 from .block import POSITIVE, Block, BlockInputError, BlockParameterError, Variable
 from .design import T_S
 from .parameters import PARAMETER_ENTRIES
-from .solver_cache import expm  # scipy.linalg.expm, its results stored (issue 14)
+from .solver_cache import expm  # scipy.linalg.expm, its results stored (docs/benchmarks.md)
 
 _DEG = math.pi / 180.0
 #: Relative tolerance on step times: a step at ``t_s`` is active from the grid point ``t_k >= t_s``.
@@ -62,7 +63,7 @@ def zoh_discretize(A: np.ndarray, B: np.ndarray, h: float) -> tuple[np.ndarray, 
     The block-matrix exponential ``expm(h [[A, B], [0, 0]]) = [[Ad, Bd], [0, I]]`` (Van Loan
     1978), the construction ``scipy.signal.cont2discrete(..., method="zoh")`` uses, computed
     with :func:`scipy.linalg.expm` directly (through :mod:`hsvl1.solver_cache`) so that a run
-    need not import :mod:`scipy.signal` (about 0.4 s of start-up, issue 14);
+    need not import :mod:`scipy.signal` (about 0.4 s of start-up, docs/benchmarks.md);
     ``tests/core/test_reference.py`` checks that the two agree bit for bit.
 
     Parameters
@@ -99,9 +100,10 @@ class _DiscreteFilter:
 
 
 class ReferenceGenerator(Block):
-    """Filtered step references ``V_ref``, ``gamma_ref`` (seed eqs. 22-25, SPEC section 5).
+    """Filtered step references ``V_ref``, ``gamma_ref`` (seed eqs. 22-25; docs/spec.md, section 5).
 
-    A sampled unit at the system's sample period ``T_s`` = :data:`T_S` (SPEC section 4): after the
+    A sampled unit at the system's sample period ``T_s`` = :data:`T_S` (docs/spec.md, section 4):
+    after the
     step from ``t_k`` it holds ``r(t_k)`` over ``[t_k, t_k + T_s)``. With a longer step ``H`` it
     would hold ``r(t_k)`` over ``[t_k, t_k + H)``, a different signal at the common times (the
     filter states agree, the held outputs lag by ``H`` instead of ``T_s``), so every step other
@@ -127,7 +129,7 @@ class ReferenceGenerator(Block):
         Variable("gamma_step1", "rad", "size of the first flight-path step (+0.35 deg)",
                  0.35 * _DEG),
         Variable("gamma_step2_time", "s", "time of the second flight-path step (seed: '70 s', "
-                 "read as 110 s, SPEC 5)", 110.0, min=0.0),
+                 "read as 110 s, docs/spec.md, section 5)", 110.0, min=0.0),
         Variable("gamma_step2", "rad", "size of the second flight-path step (-0.65 deg)",
                  -0.65 * _DEG),
         Variable("gamma_step3_time", "s", "time of the third flight-path step", 160.0, min=0.0),
@@ -180,7 +182,8 @@ class ReferenceGenerator(Block):
         return value
 
     def schedule(self, t: float) -> tuple[float, float]:
-        """Unfiltered step schedules ``(u_V, u_gamma)`` (deviations) at time ``t`` (SPEC 5)."""
+        """Unfiltered step schedules ``(u_V, u_gamma)`` (deviations) at time ``t``
+        (docs/spec.md, section 5)."""
         return self._schedule(self._V_steps, t), self._schedule(self._g_steps, t)
 
     def _discrete(self, h: float) -> tuple[_DiscreteFilter, _DiscreteFilter]:
@@ -232,7 +235,7 @@ class ReferenceGenerator(Block):
         x0, x1, x2 = xV
         g0, g1, g2 = xg
         self._out = [self._V0 + x1, self._gamma0 + g1]                   # y = C x (eqs. 22-23)
-        thV, sV, th1, s1, th2, s2, th3, s3 = self._thresholds              # schedule (SPEC 5)
+        thV, sV, th1, s1, th2, s2, th3, s3 = self._thresholds              # docs/spec.md, section 5
         uV = 0.0
         if t >= thV:
             uV += sV

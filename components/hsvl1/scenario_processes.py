@@ -1,10 +1,10 @@
-"""Random and scheduled processes of the test scenarios (seed section 4.1, SPEC section 4).
+"""Random and scheduled processes of the test scenarios (seed section 4.1; docs/spec.md, section 4).
 
 All randomness comes from one integer ``seed``: a :class:`numpy.random.SeedSequence` of it is spawned into
 independent child streams, one per process, so switching one process on or off never changes the draws
 of another, and the same seed gives the same sequence bit for bit.
 
-Readings adopted (SPEC section 4, each a parameter of :class:`ScenarioSettings`):
+Readings adopted (docs/spec.md, section 4; each a parameter of :class:`ScenarioSettings`):
 
 * II, aerodynamic uncertainty: the factors ``eps_CL_a, eps_CL_de, eps_CD_a, eps_CM_a, eps_ce`` are
   independent normal processes with mean 1 and standard deviation ``aero_sigma``; a new sample every
@@ -29,9 +29,10 @@ from typing import Any, Mapping
 
 import numpy as np
 
-#: Clipping range of the aerodynamic factors (SPEC section 4, Table 2 3-sigma upper limit 1.3).
+#: Clipping range of the aerodynamic factors (docs/spec.md, section 4; Table 2: 3-sigma upper
+#: limit 1.3).
 AERO_CLIP = (0.3, 1.3)
-#: Clipping range of the geometry factors (SPEC section 4).
+#: Clipping range of the geometry factors (docs/spec.md, section 4).
 GEOMETRY_CLIP = (0.8, 1.2)
 #: Number of samples drawn at a time by the lazily extended sequences.
 _CHUNK = 512
@@ -41,7 +42,8 @@ AERO_FACTOR_NAMES: tuple[str, ...] = ("eps_CL_a", "eps_CL_de", "eps_CD_a", "eps_
 
 @dataclass(frozen=True)
 class ScenarioSettings:
-    """Switches and sizes of the scenario processes (SPEC section 1, vehicle parameters)."""
+    """Switches and sizes of the scenario processes (docs/spec.md, section 1: vehicle
+    parameters)."""
 
     aero_uncertainty: bool = False
     aero_sigma: float = 0.1

@@ -1,9 +1,10 @@
-"""Stored results of the solvers a unit calls at initialization (issue 14: start-up time).
+"""Stored results of the solvers a unit calls at initialization (start-up time, docs/benchmarks.md).
 
 A unit's initialization solves the same problems on the same data in every run: the baseline's
 pole placement (:func:`scipy.signal.place_poles`, eq. 10), the exact zero-order holds of the
 command filters and of the L1 loops (:func:`scipy.linalg.expm`, eqs. 17-21 and 22-25) and the
-vehicle's trim (:func:`scipy.optimize.root`, SPEC section 2). Importing :mod:`scipy.signal`,
+vehicle's trim (:func:`scipy.optimize.root`; docs/spec.md, section 2). Importing
+:mod:`scipy.signal`,
 :mod:`scipy.linalg` and :mod:`scipy.optimize` costs about 0.6 s, a quarter of a whole
 ``cosim/run.py`` run, for answers that do not change. This module keeps those answers in
 ``data/solver_cache.toml``, each keyed by the SHA-256 of the exact problem *and* of the software

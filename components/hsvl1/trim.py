@@ -1,4 +1,5 @@
-"""Trim of the vehicle at a given speed, altitude and flight-path angle (SPEC section 2)."""
+"""Trim of the vehicle at a given speed, altitude and flight-path angle (docs/spec.md,
+section 2)."""
 
 from __future__ import annotations
 

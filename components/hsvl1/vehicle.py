@@ -1,6 +1,6 @@
 """The ``HypersonicVehicle`` block: flexible curve-fitted vehicle with actuators and scenario processes.
 
-Signal path of each command (SPEC sections 2 and 4)::
+Signal path of each command (docs/spec.md, sections 2 and 4)::
 
     Phi_c     -> + d_Phi     -> saturate [Phi_min, Phi_max] -> x Phi effectiveness     -> engine (eq. 5)
     delta_e_c -> + d_delta_e -> saturate [-de_max, de_max]  -> x delta_e effectiveness -> elevator lag
@@ -246,8 +246,8 @@ class Vehicle(Block):
         proc = self.processes
         d_Phi, d_de = proc.disturbances(k)
         eff_Phi, eff_de = proc.effectiveness(t)
-        Phi_in = eff_Phi * min(max(Phi_c + d_Phi, n.Phi_min), n.Phi_max)        # SPEC 2, 4
-        de_in = eff_de * min(max(de_c + d_de, -n.de_max), n.de_max)            # SPEC 2, 4
+        Phi_in = eff_Phi * min(max(Phi_c + d_Phi, n.Phi_min), n.Phi_max)  # docs/spec.md, 2 and 4
+        de_in = eff_de * min(max(de_c + d_de, -n.de_max), n.de_max)        # docs/spec.md, 2 and 4
         # RK4 on model.derivatives, written out (bit-identical to integrator.rk4_step)
         try:
             if self._kernel_processes is not None:  # time-varying, evaluated in the kernel

@@ -8,7 +8,7 @@ Format (all keys required unless marked optional; unknown keys are refused)::
     timing = "sampled"                     # or "continuous"
     variable_step = false                  # accepts communication steps other than its design step
     summary = "..."                        # README paragraph
-    equations = ["...", "..."]             # README bullets (seed equations / SPEC sections)
+    equations = ["...", "..."]             # README bullets (seed equations / docs pages)
 
     [[sections]]                           # optional, repeatable: a further README section
     title = "..."                          # its heading
@@ -75,7 +75,7 @@ class UnitDecl:
     summary : str
         README paragraph.
     equations : tuple of str
-        README bullets naming the seed equations / SPEC sections.
+        README bullets naming the seed equations / docs/spec.md sections.
     folder : pathlib.Path
         The unit's folder.
     crosscheck_stop_time : float

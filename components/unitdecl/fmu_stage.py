@@ -4,8 +4,9 @@
   (:meth:`~unitdecl.declaration.UnitDecl.fmu_fields`, not the README prose), its slave script, the
   core package files, this module's source and the pythonfmu version.
 * :func:`bundle_names` / :func:`stage_sources`: the per-build names of the bundled core package and
-  slave module (issue 11: no two different FMUs, and no FMU and the host's installed core, share a
-  module in one process; the core must import itself relatively, :func:`absolute_core_imports`).
+  slave module (docs/architecture.md, "Isolated code per FMU": no two different FMUs, and no FMU
+  and the host's installed core, share a module in one process; the core must import itself
+  relatively, :func:`absolute_core_imports`).
 * :func:`pythonfmu_command`: the ``pythonfmu build`` command line.
 * :func:`vendor_annotation` / :func:`annotate_fmu`: the unit's declared timing in the model
   description, ``<VendorAnnotations><Tool name="hypersonic-l1-cosim"><Unit timing="..."/></Tool>
@@ -207,7 +208,7 @@ def bytecode_member(name: str, source: bytes, work: Path) -> tuple[str, bytes] |
     ``None`` for any other member.
 
     A host unpacks an FMU into a fresh directory, so without these every process compiled the
-    bundled core again for each FMU (issue 14: about 0.05 s per FMU). The bytecode is
+    bundled core again for each FMU (about 0.05 s per FMU, docs/benchmarks.md). The bytecode is
     hash-checked (``PycInvalidationMode.CHECKED_HASH``): the host's import system uses it only if
     the source beside it hashes to the recorded value (unpacking does not keep file dates), and
     only a host of the same Python version (cache tag) reads it at all; any other host compiles

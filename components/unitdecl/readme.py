@@ -1,12 +1,13 @@
 """The generated ``README.md`` of a unit: its declaration (``unit.toml``) and the core Block's
-variable declarations, so that the documentation cannot drift from the FMU.
+variable declarations, so that the documentation cannot drift from the FMU. Its citations point
+at the repository's own pages (``docs/equations.md``, ``docs/hosts.md``, ``docs/units.md``).
 
 Not part of the FMU hash: editing README prose in ``unit.toml`` rewrites the README only.
 """
 
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 from .declaration import UnitDecl
 
@@ -44,7 +45,7 @@ def usage_lines(unit: UnitDecl, has_inputs: bool) -> list[str]:
             f"`{unit.model}_ref.opt` (the expected outputs and the experiment), follow the FMI "
             "cross-check layout; the command above writes to `build/` (ignored by git) the same "
             f"outputs as `{unit.model}_ref.csv` (`components/make_crosscheck.py` regenerates them, "
-            "`tests/interop` replays them). "
+            "`tests/interop` replays them; `docs/units.md`, \"Cross-check files\"). "
             + ("Inputs not in the file keep their start values; " if has_inputs
                else "The unit has no inputs; ")
             + "parameters can be set with `--start-values NAME VALUE ...`.", ""]
@@ -89,7 +90,7 @@ def readme_text(unit: UnitDecl) -> str:
              f"FMI 2.0 co-simulation unit `build/fmus/{unit.model}.fmu`, built with PythonFMU from "
              f"`{unit.script}` around the core block `{unit.core.replace(':', '.')}` "
              "(generic adapter: `hsvl1.fmi_adapter.BlockSlave`).", "",
-             unit.summary, "", "## Equations (numbers of the seed paper)", ""]
+             unit.summary, "", "## Equations (numbers of the seed paper, `docs/equations.md`)", ""]
     lines += [f"- {e}" for e in unit.equations]
     for title, text in unit.sections:
         lines += ["", f"## {title}", "", text]
@@ -108,7 +109,10 @@ def readme_text(unit: UnitDecl) -> str:
               f"- Timing: {TIMING_TEXT[unit.timing]} (declared in `unit.toml`, written into "
               "the model description as `VendorAnnotations/Tool[@name=\"hypersonic-l1-cosim\"]/"
               f"Unit[@timing=\"{unit.timing}\"]`).",
-              "- Default experiment: 0 to 300 s, step 0.01 s.", ""]
+              "- Default experiment: 0 to 300 s, step 0.01 s.",
+              "- The unit runs inside the host's own Python interpreter (CPython 3.11 or newer "
+              "with numpy and scipy): what a host needs, in `docs/hosts.md`; the PythonFMU facts "
+              "behind these rules, in `docs/pythonfmu-notes.md`.", ""]
     lines += usage_lines(unit, bool(block.INPUTS))
     lines += ["## Inputs", ""]
     lines += _table(block.INPUTS, "input", block)
