@@ -8,6 +8,7 @@ Not part of the FMU hash: editing README prose in ``unit.toml`` rewrites the REA
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 from .declaration import UnitDecl
 
@@ -85,7 +86,7 @@ def _table(rows: Sequence, role: str, block) -> list[str]:
 
 def readme_text(unit: UnitDecl) -> str:
     """The complete ``README.md`` of a unit, generated from its Block declarations."""
-    block = unit.block_class()
+    block: Any = unit.block_class()  # a core Block class: its declarations, read by name
     lines = [f"# {unit.model}", "", GENERATED_NOTE, "",
              f"FMI 2.0 co-simulation unit `build/fmus/{unit.model}.fmu`, built with PythonFMU from "
              f"`{unit.script}` around the core block `{unit.core.replace(':', '.')}` "

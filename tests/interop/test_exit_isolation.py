@@ -14,7 +14,7 @@
 * Two builds of one unit with different behaviour in one process, each keeping its own code.
 * ``fmi_exit`` failure paths (no resources, not Linux, binary not loaded, no finalizer export).
 
-C hosts (fmusim, fmuCheck) are checked by hand, see README "Using the FMUs in other tools".
+C hosts (fmusim, fmuCheck) are checked by hand, see docs/hosts.md, "C hosts".
 """
 
 from __future__ import annotations

@@ -8,7 +8,7 @@ Usage (from the project root, after ``make fmus``)::
     .venv/bin/python tests/interop/c_hosts/measure_exits.py --host fmucheck --runs 20 --bin-dir DIR
 
 ``DIR`` holds ``fmusim`` and ``fmuCheck.linux64`` as built by ``build_fmusim.sh`` and
-``build_fmucheck.sh`` of the team's shared ``tools/c-hosts/`` (README, "C hosts"); ``--host-env``
+``build_fmucheck.sh`` of ``docs/c-hosts/`` (docs/hosts.md, "C hosts"); ``--host-env``
 names that folder's ``host-env.sh``. A manual check, not part of ``make test`` (the C hosts are
 not installable from a registry).
 
@@ -38,7 +38,7 @@ from pathlib import Path
 
 ROOT = Path.cwd()
 BIN = Path("c-hosts-bin")                                         # set by --bin-dir
-HOST_ENV = ROOT.parent / "shared" / "tools" / "c-hosts" / "host-env.sh"  # set by --host-env
+HOST_ENV = ROOT / "docs" / "c-hosts" / "host-env.sh"              # set by --host-env
 
 
 def c_host_env(python: str) -> dict[str, str]:
