@@ -55,6 +55,6 @@ if __name__ == "__main__":
     code = main()
     sys.stdout.flush()
     sys.stderr.flush()
-    # PythonFMU 0.7.0 can abort at process exit (docs/hosts.md, "What a host needs"); the results are
-    # written, so leave without running the C teardown.
+    # PythonFMU 0.7.0 can abort at process exit (docs/hosts.md, "What a host needs"); the results
+    # are written, so leave without running the C teardown.
     os._exit(code)

@@ -54,7 +54,7 @@ H = 0.01
 N = int(round(T_END / H))
 EARLY_STEPS = {"V_step_time": 1.005, "gamma_step1_time": 1.005, "gamma_step2_time": 8.005,
                "gamma_step3_time": 14.005}
-#: start-up transient accepted for hosts that propagate nothing (docs/hosts.md, FMPy): max |difference|
+#: start-up transient accepted for hosts that propagate nothing (docs/hosts.md): max |difference|
 TRANSIENT_BOUND = {"HypersonicVehicle.V": 0.2, "HypersonicVehicle.gamma": 5e-5}
 NOT_DECAYING = {"HypersonicVehicle.h", "ReferenceGenerator.V_ref", "ReferenceGenerator.gamma_ref"}
 _SSD = "{http://ssp-standard.org/SSP1/SystemStructureDescription}"
