@@ -58,6 +58,7 @@ from cosim.runner import execution
 from cosim.study.metrics import METRIC_COLUMNS, SCENARIO_ORDER, reduce_result
 from cosim.study.plots import _pyplot, _save
 from cosim.study.reducers import AUTHORITY_AND_METRICS
+from cosim.study.rendering import macro, render
 from cosim.study.scenarios import is_random, load_scenarios  # noqa: F401 - is_random: re-exported
 from cosim.study.verdicts import AUTHORITY_LIMITED, RECORD_KEYS, UNTESTED
 
@@ -167,90 +168,87 @@ def _groups(rows: Iterable[RunRow]) -> dict[tuple[str, str], list[RunRow]]:
     return out
 
 
-def _g(x: float) -> str:
-    return "n/a" if not math.isfinite(x) else f"{x:.4g}"
+def summary_context(rows: Sequence[RunRow],
+                    options: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """The context of ``summary.md``: the campaign's header (``None`` without options), then per
+    scenario and controller the counts, the verdicts of the lost runs (:func:`loss_verdicts`) and
+    :func:`statistics` of every metric over the ok runs, and the overview's means.
+
+    Parameters
+    ----------
+    rows : sequence of RunRow
+        The runs finished.
+    options : mapping, optional
+        The campaign's options (``campaign.json``): seeds, horizon, step, scheme, engine, runs
+        planned, and how it stopped (``interrupted``, ``signal``, ``error``).
+
+    Returns
+    -------
+    dict
+    """
+    groups = []
+    for (scen, ctrl), group in _groups(rows).items():
+        ok = [r for r in group if r.status == "ok"]
+        unstable = sum(r.status == "unstable" for r in group)
+        errors = sum(r.status == "error" for r in group)
+        done = len(group) - errors
+        stats = [{"variable": v, "metric": m, "unit": UNITS[v],
+                  **statistics([r.metrics.get(f"{v}_{m}", math.nan) for r in ok])}
+                 for v, m in METRIC_COLUMNS]
+        groups.append({"scenario": scen, "controller": ctrl, "runs": len(group), "ok": len(ok),
+                       "unstable": unstable, "errors": errors,
+                       "fraction_unstable": unstable / done if done else math.nan,
+                       "losses": loss_verdicts(group) if unstable else None, "stats": stats})
+    return {"header": _header_context(rows, options) if options else None, "groups": groups,
+            "metrics": [{"variable": v, "metric": m} for v, m in METRIC_COLUMNS]}
+
+
+def _header_context(rows: Sequence[RunRow], options: Mapping[str, Any]) -> dict[str, Any]:
+    """The campaign's seeds, horizon, step, scheme and engine, and whether it is complete; if
+    not, why it stopped and which seeds ran (:func:`seed_coverage`)."""
+    planned = options.get("runs_planned", len(rows))
+    complete = (len(rows) >= planned and not options.get("interrupted")
+                and not options.get("error"))
+    head = {k: options.get(k) for k in ("seed_first", "seed_last", "n_seeds", "t_end", "step",
+                                        "scheme", "engine", "error")}
+    coverage = seed_coverage(rows, options.get("groups", 0))
+    head.update(complete=complete, planned=planned, finished=len(rows),
+                interrupted=bool(options.get("interrupted")),
+                stop=sigdefer.phrase(options.get("signal")), ran=coverage["ran"],
+                complete_seeds=coverage["complete"])
+    return head
 
 
 def summary_markdown(rows: Sequence[RunRow], options: Mapping[str, Any] | None = None) -> str:
-    """Text of ``summary.md``: per scenario and controller, statistics of every metric."""
-    options = options or {}
-    out = ["# Monte-Carlo campaign", ""]
-    if options:
-        planned = options.get("runs_planned", len(rows))
-        complete = len(rows) >= planned and not options.get("interrupted") \
-            and not options.get("error")
-        word = "" if complete else "planned "
-        out += [f"Seeds {word}{options.get('seed_first')}..{options.get('seed_last')} "
-                f"({options.get('n_seeds')} per scenario and controller), horizon "
-                f"{options.get('t_end')} s, step {options.get('step')} s, scheme "
-                f"{options.get('scheme')}, engine {options.get('engine')}.", ""]
-        if not complete:
-            why = (sigdefer.phrase(options.get("signal")) if options.get("interrupted")
-                   else f"stopped by an error ({options.get('error')})" if options.get("error")
-                   else "incomplete")
-            ran = seed_coverage(rows, options.get("groups", 0))
-            out += [f"**Not the full campaign**: {why} after {len(rows)} of {planned} planned "
-                    f"runs. Seeds that ran: {ran['ran'] or 'none'}; of these, complete (every "
-                    f"scenario and controller): {ran['complete'] or 'none'}. The statistics below "
-                    "cover only the runs listed in `runs.csv`.", ""]
-    out += ["Statistics over the runs that stayed in the envelope (status ok); `unstable` is the "
-            "fraction of runs that left it (their metrics, which cover only the time up to the "
-            "stop, are excluded), `errors` the runs that failed. std is the population standard "
-            "deviation; p5/p50/p95 are percentiles (linear interpolation). V in ft/s, gamma in "
-            "deg.", ""]
-    for (scen, ctrl), group in _groups(rows).items():
-        ok = [r for r in group if r.status == "ok"]
-        unst = sum(r.status == "unstable" for r in group)
-        err = sum(r.status == "error" for r in group)
-        done = len(group) - err
-        frac = unst / done if done else math.nan
-        out += [f"## Scenario {scen}, {ctrl}", "",
-                f"{len(group)} runs: {len(ok)} ok, {unst} unstable (fraction unstable "
-                f"{_g(frac)}), {err} errors.", ""]
-        if unst:
-            out += [f"{scen} {ctrl}: {authority_sentence(group)}", ""]
-        out += [
-                "| metric | n | mean | std | p5 | p50 | p95 |", "|---|---|---|---|---|---|---|"]
-        for v, m in METRIC_COLUMNS:
-            st = statistics([r.metrics.get(f"{v}_{m}", math.nan) for r in ok])
-            out.append(f"| E_{m}({v}) [{UNITS[v]}] | {st['n']} | {_g(st['mean'])} | "
-                       f"{_g(st['std'])} | {_g(st['p5'])} | {_g(st['p50'])} | {_g(st['p95'])} |")
-        out.append("")
-    # compact overview table
-    out += ["## Overview (mean over ok runs; fraction unstable)", "",
-            "| scenario | controller | runs | unstable | lost (authority-limited) | "
-            + " | ".join(f"mean E_{m}({v})" for v, m in METRIC_COLUMNS) + " |",
-            "|---|---|---|---|---|" + "---|" * len(METRIC_COLUMNS)]
-    for (scen, ctrl), group in _groups(rows).items():
-        ok = [r for r in group if r.status == "ok"]
-        done = [r for r in group if r.status != "error"]
-        frac = sum(r.status == "unstable" for r in done) / len(done) if done else math.nan
-        means = [statistics([r.metrics.get(f"{v}_{m}", math.nan) for r in ok])["mean"]
-                 for v, m in METRIC_COLUMNS]
-        lost = [r for r in group if r.status == "unstable"]
-        n_auth = sum(r.authority.get("authority") == AUTHORITY_LIMITED for r in lost)
-        out.append(f"| {scen} | {ctrl} | {len(group)} | {_g(frac)} | {len(lost)} ({n_auth}) | "
-                   + " | ".join(_g(x) for x in means) + " |")
-    out.append("")
-    return "\n".join(out)
+    """Text of ``summary.md``: per scenario and controller, statistics of every metric (the
+    template ``templates/summary.md.j2`` over :func:`summary_context`)."""
+    return render("summary.md.j2", summary_context(rows, options))
 
 
-def authority_sentence(group: Sequence[RunRow]) -> str:
-    """"16 lost, of which N authority-limited, M controller-lost ..." for one group's lost runs,
-    with the range of the elevator's static margin at the loss (:mod:`cosim.study.authority`).
-    """
+def loss_verdicts(group: Sequence[RunRow]) -> dict[str, Any]:
+    """The verdicts of one group's lost runs (:mod:`cosim.study.authority`): how many are lost,
+    how many authority-limited, the count of every other verdict (``not tested`` for a run
+    without one), by name, and the range of the elevator's static margin at the loss
+    (``None`` without margins)."""
     lost = [r for r in group if r.status == "unstable"]
     counts: dict[str, int] = {}
     for r in lost:
         v = r.authority.get("authority") or "not tested"
         counts[v] = counts.get(v, 0) + 1
     n_auth = counts.pop(AUTHORITY_LIMITED, 0)
-    rest = "".join(f", {n} {v}" for v, n in sorted(counts.items()))
     margins = [float(r.authority["elevator_margin_at_loss_deg"]) for r in lost
                if r.authority.get("elevator_margin_at_loss_deg")]
-    tail = (f"; elevator static margin at the loss {min(margins):.2f} .. {max(margins):.2f} deg"
-            if margins else "")
-    return f"{len(lost)} lost, of which {n_auth} authority-limited{rest}{tail}."
+    return {"lost": len(lost), "authority_limited": n_auth, "others": sorted(counts.items()),
+            "margin_min": min(margins) if margins else None,
+            "margin_max": max(margins) if margins else None}
+
+
+def authority_sentence(group: Sequence[RunRow]) -> str:
+    """"16 lost, of which N authority-limited, M controller-lost ..." for one group's lost runs,
+    with the range of the elevator's static margin at the loss (:func:`loss_verdicts`; the
+    sentence is the macro ``authority_sentence`` of ``templates/losses.j2``).
+    """
+    return macro("losses.j2", "authority_sentence")(loss_verdicts(group))
 
 
 def seed_ranges(values: Iterable[int]) -> str:

@@ -1,9 +1,13 @@
 """The results report ``OUT/README.md``: what was run, the readings adopted, and the comparison.
 
 Everything numerical in the report is read back from the files of the same output directory
-(``metrics.csv``, ``run_metadata.json``, ``montecarlo/summary.md``, ``performance.md``), so the report
-cannot disagree with the data beside it. The comparison with the paper is made by rules stated in the
-report (better = smaller metric; the paper's pattern of SPEC section 7), not by hand.
+(``metrics.csv``, ``run_metadata.json``, ``montecarlo/summary.md``, ``performance.md``), so the
+report cannot disagree with the data beside it. The comparison with the paper is made by rules
+stated in the report (better = smaller metric; the paper's stability pattern), not by hand.
+
+:func:`report_context` computes the numbers and rows; the template
+``cosim/study/templates/report.md.j2`` holds the wording, the readings adopted where the paper is
+ambiguous and, included, the hand-written discussion ``templates/report_discussion.md``.
 """
 
 from __future__ import annotations
@@ -12,45 +16,26 @@ import csv
 import json
 import math
 import os
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 from cosim.common import sigdefer
 from cosim.common.files import atomic_write
+from cosim.study.rendering import render
 from cosim.study.scenarios import load_scenarios
 from hsvl1.parameters import load_paper_results
 
+__all__ = ["SCENARIOS", "UNITS", "batch_context", "beyond_paper_context", "comparison_rows",
+           "magnitude_ratios", "pattern_rows", "read_metrics", "report_context", "write_report"]
+
 SCENARIOS = ("I", "II", "III", "IV", "V", "VI")
 UNITS = {"V": "ft/s", "gamma": "deg"}
+METRICS = ("Linf", "L2")
+#: Template of the report (``cosim/study/templates/``).
+TEMPLATE = "report.md.j2"
 
-#: Readings of the ambiguous parts of the seed that this project adopts (SPEC sections 2-5 and the
-#: project's own design decisions); each is a parameter or documented in the code named.
-READINGS: tuple[str, ...] = (
-    "Seed eq. 1 cross-coupling: the flexible-mode rows couple through the *other* mode's "
-    "acceleration (`psi_i psi_j eta_j''/Iyy`); the printed `eta_i''` is read as a typo "
-    "(`hsvl1/model.py`). `h_dot = V sin(gamma)` is added (the seed omits it, SPEC 2).",
-    "Appendix signs: every `N_x` is defined as `-d(gamma_dot)/dx`, but eq. 7 applies the minus to "
-    "`N_alpha` only; the design uses `-N_x` throughout the gamma row, which agrees with the "
-    "finite-difference linearization (`hsvl1/linearization.py`, `design.md`).",
-    "Scenario II: five independent factors, normal with mean 1 and sigma 0.1, a new sample every "
-    "1 s, linear interpolation, clipped to [0.3, 1.3] (`aero_sigma`, `aero_corr_time`).",
-    "Scenario III: white noise per 0.01 s step on both commands before saturation, 3-sigma 0.06 "
-    "on `Phi_c` and 0.2 deg (not rad) on `delta_e_c`, clipped at 3 sigma.",
-    "Scenario IV: `m` and `Iyy` decrease linearly by 25 % over `T_sim` = 300 s; `S`, `cbar`, `zT` "
-    "are scaled by constant factors drawn once (3-sigma 0.2, clipped to [0.8, 1.2]).",
-    "Scenario V: the effectiveness multiplies the *saturated* command (SPEC 2: commands saturate "
-    "before the actuators), so after 200 s at most 0.5 x 30 deg = 15 deg of elevator acts, "
-    "against a trim deflection of about 12.5 deg.",
-    "Reference: the second flight-path step, printed at 70 s a second time, is taken at 110 s.",
-    "The vehicle trims itself at t = 0 for the parameters in force then (scenario factors "
-    "included); the baseline uses the nominal design trim, so off-nominal scenarios start with "
-    "a trim offset the controllers must absorb.",
-    "Controllers sample at t_k and hold over [t_k, t_k+1) (Gauss-Seidel order reference, "
-    "L1 velocity, L1 flight path, L1 pitch, baseline, vehicle); the L1 loops work in deviations "
-    "from the values latched at the first step, so a trimmed vehicle sees no start-up transient.",
-    "Metrics (eq. 28): E_Linf = max |e|, E_L2 = sqrt(integral e^2 dt) over the whole run, "
-    "V in ft/s and gamma in deg.",
-)
+Rows = Mapping[tuple[str, str, str, str], Mapping[str, Any]]
 
 
 def read_metrics(path: Path) -> dict[tuple[str, str, str, str], dict[str, Any]]:
@@ -64,77 +49,72 @@ def read_metrics(path: Path) -> dict[tuple[str, str, str, str], dict[str, Any]]:
     return rows
 
 
-def _status(rows: Mapping, scen: str, ctrl: str) -> tuple[str, float | None] | None:
+def _outcome(rows: Rows, scen: str, ctrl: str) -> dict[str, Any] | None:
+    """``{"status", "t_unstable"}`` of one run (from its V Linf row), None if not run."""
     r = rows.get((scen, ctrl, "V", "Linf"))
-    return None if r is None else (r["status"], r["t_unstable"])
+    return None if r is None else {"status": r["status"], "t_unstable": r["t_unstable"]}
 
 
-def _fmt(x: float) -> str:
-    return f"{x:.3g}" if math.isfinite(x) else "n/a"
-
-
-def _paper_status(paper: Mapping, ctrl: str, scen: str) -> str:
+def _paper_status(paper: Mapping[str, Any], ctrl: str, scen: str) -> str:
     v = paper["Linf"][ctrl][scen]["V"]
     return "unstable" if isinstance(v, str) else "ok"
 
 
-def comparison_table(rows: Mapping, paper: Mapping) -> tuple[list[str], dict[str, Any]]:
-    """Markdown lines comparing the two controllers, ours and the paper's, and a tally."""
-    lines = ["| Scenario | Variable | Metric | Baseline | Augmented | Augmented / baseline "
-             "(ours) | Augmented / baseline (paper) |", "|---|---|---|---|---|---|---|"]
-    tally = {"compared": 0, "augmented_better": 0, "worse": []}
+def pattern_rows(rows: Rows, paper: Mapping[str, Any]) -> list[dict[str, Any]]:
+    """Per scenario run by both controllers: our outcomes, the paper's statuses, and whether the
+    stability pattern is the same (``None`` when a run failed)."""
+    out = []
     for scen in SCENARIOS:
-        for var in ("V", "gamma"):
-            for metric in ("Linf", "L2"):
+        sb, sa = _outcome(rows, scen, "baseline"), _outcome(rows, scen, "augmented")
+        if sb is None or sa is None:
+            continue
+        pb, pa = _paper_status(paper, "baseline", scen), _paper_status(paper, "augmented", scen)
+        failed = "error" in (sb["status"], sa["status"])
+        out.append({"scenario": scen, "baseline": sb, "augmented": sa, "paper_baseline": pb,
+                    "paper_augmented": pa,
+                    "same": None if failed else sb["status"] == pb and sa["status"] == pa})
+    return out
+
+
+def _cell(r: Mapping[str, Any]) -> dict[str, Any]:
+    return {"value": r["value"], "status": r["status"], "t_unstable": r["t_unstable"]}
+
+
+def comparison_rows(rows: Rows, paper: Mapping[str, Any]) -> tuple[list[dict[str, Any]],
+                                                                  dict[str, Any]]:
+    """Per scenario, variable and metric run by both controllers: both runs, our ratio
+    augmented / baseline where both stayed stable, the paper's ratio (``"baseline unstable"``,
+    ``None`` when the paper has no number); and a tally of the comparisons."""
+    out: list[dict[str, Any]] = []
+    tally: dict[str, Any] = {"compared": 0, "augmented_better": 0, "worse": []}
+    for scen in SCENARIOS:
+        for var in UNITS:
+            for metric in METRICS:
                 b = rows.get((scen, "baseline", var, metric))
                 a = rows.get((scen, "augmented", var, metric))
                 if a is None or b is None:
                     continue
                 pb, pa = paper[metric]["baseline"][scen][var], paper[metric]["augmented"][scen][var]
-                p_ratio = (f"{pa / pb:.3g}" if not isinstance(pa, str) and not isinstance(pb, str)
-                           else "baseline unstable" if isinstance(pb, str) else "n/a")
-                both_ok = a["status"] == "ok" and b["status"] == "ok"
-                if both_ok:
+                p_ratio: float | str | None = (
+                    pa / pb if not isinstance(pa, str) and not isinstance(pb, str)
+                    else "baseline unstable" if isinstance(pb, str) else None)
+                ratio = None
+                if a["status"] == "ok" and b["status"] == "ok":
                     ratio = a["value"] / b["value"] if b["value"] > 0 else math.inf
-                    ours = f"{ratio:.3g}"
                     tally["compared"] += 1
                     if a["value"] < b["value"]:
                         tally["augmented_better"] += 1
                     else:
                         tally["worse"].append(f"{scen} {var} {metric}")
-                else:
-                    ours = "; ".join(f"{c} {_describe((r['status'], r['t_unstable']))}"
-                                     for c, r in (("baseline", b), ("augmented", a))
-                                     if r["status"] != "ok")
-                cell = lambda r: ("failed" if r["status"] == "error" else _fmt(r["value"])
-                                  + ("" if r["status"] == "ok" else
-                                     f" ({_describe((r['status'], r['t_unstable']))})"))
-                lines.append(f"| {scen} | {var} [{UNITS[var]}] | {metric} | {cell(b)} | "
-                             f"{cell(a)} | {ours} | {p_ratio} |")
-    return lines, tally
+                out.append({"scenario": scen, "variable": var, "unit": UNITS[var],
+                            "metric": metric, "baseline": _cell(b), "augmented": _cell(a),
+                            "ratio": ratio, "paper_ratio": p_ratio})
+    return out, tally
 
 
-def pattern_lines(rows: Mapping, paper: Mapping) -> list[str]:
-    """Check the paper's pattern (SPEC section 7) scenario by scenario."""
-    out = []
-    for scen in SCENARIOS:
-        sb, sa = _status(rows, scen, "baseline"), _status(rows, scen, "augmented")
-        if sb is None or sa is None:
-            continue
-        ours = f"baseline {_describe(sb)}, augmented {_describe(sa)}"
-        word = {"ok": "stable", "unstable": "unstable"}
-        theirs = (f"baseline {word[_paper_status(paper, 'baseline', scen)]}, "
-                  f"augmented {word[_paper_status(paper, 'augmented', scen)]}")
-        same = (sb[0] == _paper_status(paper, "baseline", scen)
-                and sa[0] == _paper_status(paper, "augmented", scen))
-        verdict = ("n/a (a run failed)" if "error" in (sb[0], sa[0])
-                   else "yes" if same else "**no**")
-        out.append(f"| {scen} | {ours} | {theirs} | {verdict} |")
-    return ["| Scenario | This project | Paper | Same stability pattern |", "|---|---|---|---|"] + out
-
-
-def magnitude_lines(rows: Mapping, paper: Mapping) -> list[str]:
-    """One sentence per controller: range of our stable-run metrics relative to the paper's."""
+def magnitude_ratios(rows: Rows, paper: Mapping[str, Any]) -> list[dict[str, Any]]:
+    """Per controller with stable entries: min, max and median (upper) of ours / paper's over
+    the stable entries of Tables 4-5."""
     out = []
     for ctrl in ("baseline", "augmented"):
         ratios = []
@@ -144,159 +124,109 @@ def magnitude_lines(rows: Mapping, paper: Mapping) -> list[str]:
                 continue
             ratios.append(r["value"] / p)
         if ratios:
-            out.append(f"- {ctrl.capitalize()}: where stable, our metrics are "
-                       f"{min(ratios):.2g} to {max(ratios):.2g} times the paper's "
-                       f"(median {sorted(ratios)[len(ratios) // 2]:.2g}).")
-    return (["Absolute size against the paper (ours / paper, all stable entries of "
-             "Tables 4-5):", ""] + out) if out else []
+            out.append({"controller": ctrl, "min": min(ratios), "max": max(ratios),
+                        "median": sorted(ratios)[len(ratios) // 2]})
+    return out
 
 
-def beyond_paper_lines(rows: Mapping, book: Any) -> list[str]:
-    """Section on the configurations beyond the paper (``beyond_paper`` in ``scenarios.toml``):
-    per scenario each one's stability and its metrics relative to the paper's ``augmented``
-    (ratio < 1: smaller error). Empty when none of them was run."""
+def beyond_paper_context(rows: Rows, book: Any) -> list[dict[str, Any]]:
+    """The configurations beyond the paper (``beyond_paper`` in ``scenarios.toml``) that were run:
+    per scenario each one's outcome, the ``augmented`` outcome, and its metrics relative to the
+    paper's ``augmented`` (ratio < 1: smaller error; ``None`` unless both stayed stable)."""
     present = {c for (_s, c, _v, _m) in rows}
-    extra = [k for k, c in book.controllers.items() if c.beyond_paper and k in present]
-    if not extra:
-        return []
-    L = ["", "## Beyond the paper: " + ", ".join(f"`{c}`" for c in extra), ""]
-    for c in extra:
+    out = []
+    for c in (k for k, cfg in book.controllers.items() if cfg.beyond_paper and k in present):
         cfg = book.controllers[c]
-        sv = ", ".join(f"`{k} = {v}`" for k, v in cfg.start_values.items()) or "none"
-        L += [f"`{c}`: {cfg.description} (start values: {sv}; not in the paper; see "
-              "`design.md`, section \"Saturation-aware augmentation\").", ""]
-        L += [f"| Scenario | augmented | {c} | " + " | ".join(
-                  f"{m} {v} ratio" for v in UNITS for m in ("Linf", "L2")) + " |",
-              "|---|---|---|" + "---|" * 4]
+        table = []
         for scen in SCENARIOS:
-            sa, sx = _status(rows, scen, "augmented"), _status(rows, scen, c)
+            sx = _outcome(rows, scen, c)
             if sx is None:
                 continue
-            cells = []
+            ratios = []
             for var in UNITS:
-                for metric in ("Linf", "L2"):
+                for metric in METRICS:
                     a = rows.get((scen, "augmented", var, metric))
                     x = rows.get((scen, c, var, metric))
                     ok = (a is not None and x is not None and a["status"] == x["status"] == "ok"
                           and a["value"] > 0)
-                    cells.append(_fmt(x["value"] / a["value"]) if ok else "-")
-            L.append(f"| {scen} | {_describe(sa) if sa else 'not run'} | {_describe(sx)} | "
-                     + " | ".join(cells) + " |")
-        L += ["", f"Ratio = {c} / augmented for the runs where both stayed stable (below 1: "
-              "smaller error)."]
-    return L
+                    ratios.append(x["value"] / a["value"] if ok and a and x else None)
+            table.append({"scenario": scen, "augmented": _outcome(rows, scen, "augmented"),
+                          "outcome": sx, "ratios": ratios})
+        out.append({"name": c, "description": cfg.description,
+                    "start_values": dict(cfg.start_values), "rows": table})
+    return out
 
 
-def _describe(status: tuple[str, float | None]) -> str:
-    if status[0] == "ok":
-        return "stable"
-    if status[0] == "error":
-        return "failed (error)"
-    return "unstable" + ("" if status[1] is None else f" at {status[1]:.2f} s")
+def _finite(x: Any) -> float | None:
+    return float(x) if isinstance(x, int | float) and math.isfinite(x) else None
 
 
-def _wall(x: Any) -> str:
-    return f"{x:.1f} s" if isinstance(x, (int, float)) and math.isfinite(x) else "-"
-
-
-def batch_lines(meta: Mapping[str, Any]) -> list[str]:
-    """The section saying what this batch was: complete or interrupted after N of M runs, the
-    batch-level error if any, and one table row per run present (status, wall time, reason)."""
+def batch_context(meta: Mapping[str, Any]) -> dict[str, Any]:
+    """What this batch was: its state (complete, interrupted, failed), runs planned and present,
+    failures, the batch-level error and figures, and one row per run present."""
     batch = meta.get("batch", {})
     runs = meta.get("runs", [])
-    planned = batch.get("runs_planned", len(runs))
-    state = batch.get("state", "interrupted" if meta.get("interrupted") else "complete")
-    failed = [r for r in runs if r.get("status") == "error"]
-    if state == "complete":
-        head = f"Complete: all {planned} planned run(s) finished"
-    elif state == "interrupted":
-        head = (f"{sigdefer.title(batch.get('signal'))} after {len(runs)} of {planned} planned "
-                "run(s)")
-    else:
-        head = f"Stopped by an error after {len(runs)} of {planned} planned run(s)"
-    head += f"; {len(failed)} failed with an error." if failed else "."
-    L = ["## This batch", "", f"{head} Batch `{batch.get('id', '?')}`; every file of this "
-         "batch (metrics, time series, figures) is listed here, nothing of an earlier batch is "
-         "kept.", ""]
-    if batch.get("error"):
-        L += [f"Batch error: {batch['error']}", ""]
-    if batch.get("figures"):
-        L += [f"Figures: {batch['figures']}.", ""]
-    L += ["| Run | Status | Wall time | Time series | Reason |", "|---|---|---|---|---|"]
-    for r in runs:
-        why = (r.get("message") or "").replace("|", "/").replace("\n", " ")
-        ts = f"`{r['timeseries']}`" if r.get("timeseries") else "none"
-        L.append(f"| {r['name']} | {r['status']} | {_wall(r.get('wall_time_s'))} | {ts} | "
-                 f"{why} |")
-    return L
+    return {
+        "state": batch.get("state", "interrupted" if meta.get("interrupted") else "complete"),
+        "stop": sigdefer.title(batch.get("signal")),
+        "planned": batch.get("runs_planned", len(runs)),
+        "present": len(runs), "failed": sum(r.get("status") == "error" for r in runs),
+        "id": batch.get("id", "?"), "error": batch.get("error"), "figures": batch.get("figures"),
+        "runs": [{"name": r["name"], "status": r["status"],
+                  "wall_time_s": _finite(r.get("wall_time_s")),
+                  "timeseries": r.get("timeseries"),
+                  # a table cell: no column separator, one line
+                  "reason": (r.get("message") or "").replace("|", "/").replace("\n", " ")}
+                 for r in runs]}
 
 
-def write_report(out: str | os.PathLike[str]) -> Path:
-    """Write ``OUT/README.md`` from the files in ``OUT``; returns its path."""
+def _campaign_summary(path: Path) -> list[str] | None:
+    """The Monte-Carlo summary's lines below its title, headings one level down (None if
+    absent)."""
+    if not path.exists():
+        return None
+    body = path.read_text().strip().splitlines()
+    return ["#" + ln if ln.startswith("## ") else ln for ln in body if not ln.startswith("# ")]
+
+
+def report_context(out: str | os.PathLike[str]) -> dict[str, Any]:
+    """The report's context, from the files in ``out``.
+
+    Parameters
+    ----------
+    out : path-like
+        The results directory (``metrics.csv``, ``run_metadata.json`` and, when present,
+        ``montecarlo/summary.md``, ``envelope/README.md``, ``performance.md``).
+
+    Returns
+    -------
+    dict
+    """
     out = Path(out)
     rows = read_metrics(out / "metrics.csv")
     meta = json.loads((out / "run_metadata.json").read_text())
     paper = load_paper_results()
     book = load_scenarios()
     opts = meta.get("options", {})
-    L: list[str] = ["# Results: reproduction of the paper's scenarios I-VI", ""]
-    L += ["Produced by `make run` (`python cosim/run.py`); every number below is read from the "
-          "files in this directory. Regenerate with `make run`; `tests/cosim/test_freshness.py` "
-          "checks that a fresh run of scenario I reproduces `metrics.csv`.", ""]
-    L += ["## What was run", "",
-          f"- Engine `{opts.get('engine')}`, scheme `{opts.get('scheme')}`, step "
-          f"{opts.get('step')} s, horizon {opts.get('t_end')} s, seed {opts.get('seed')}; "
-          f"overrides: {opts.get('overrides') or 'none'}.",
-          "- Tools: " + ", ".join(f"{k} {v}" for k, v in meta.get("tools", {}).items()) + ".",
-          ""]
-    L += batch_lines(meta)
-    L += ["", "| Scenario | Name | Start values (besides `seed`) |", "|---|---|---|"]
-    for scen in SCENARIOS:
-        s = book.scenarios.get(scen)
-        if s is None:
-            continue
-        sv = ", ".join(f"`{k} = {v}`" for k, v in s.start_values.items()) or "nothing switched on"
-        L.append(f"| {scen} | {s.name} | {sv} |")
-    switched = sorted({t.partition(".")[0] for s in book.scenarios.values() for t in s.start_values})
-    L += ["", "Magnitudes (sigmas, fault times, effectiveness) are the vehicle's parameter "
-          "defaults, listed in " + ", ".join(f"`components/{c}/README.md`" for c in switched)
-          + ".", "",
-          "## Readings adopted where the paper is ambiguous", ""]
-    L += [f"{i}. {text}" for i, text in enumerate(READINGS, 1)]
-    L += ["", "## Stability against the paper's pattern", ""]
-    L += pattern_lines(rows, paper)
-    table, tally = comparison_table(rows, paper)
-    L += ["", "## Tracking: augmented against baseline", "",
-          "Ratios below 1 mean the L1 augmentation tracks better. Absolute values beside the "
-          "paper's are in `metrics.md` (Tables 4 and 5).", ""]
-    L += table
-    L += ["", f"Where both controllers stayed stable, the augmented scheme has the smaller error in "
-          f"{tally['augmented_better']} of {tally['compared']} comparisons"
-          + (f"; it is worse in: {', '.join(tally['worse'])}." if tally["worse"] else ".")]
-    L += [""] + magnitude_lines(rows, paper)
-    L += beyond_paper_lines(rows, book)
-    discussion = Path(__file__).with_name("report_discussion.md")
-    if discussion.exists():
-        L += ["", discussion.read_text().strip()]
-    mc = out / "montecarlo" / "summary.md"
-    if mc.exists():
-        L += ["", "## Monte-Carlo campaign", "",
-              "See `montecarlo/` (one row per run in `runs.csv`, box plots); its summary:", ""]
-        body = mc.read_text().strip().splitlines()
-        L += ["#" + ln if ln.startswith("## ") else ln for ln in body if not ln.startswith("# ")]
-    if (out / "envelope" / "README.md").exists():
-        L += ["", "## Robustness envelope (beyond the paper)", "",
-              "Time-delay margins by simulation and of the linearized sampled loop, "
-              "fault-severity maps, and the authority test of every lost run "
-              "(`cosim/run.py --envelope`): see `envelope/README.md`."]
-    if (out / "performance.md").exists():
-        L += ["", "## Performance", "", "Measured by `make bench`: see `performance.md`."]
-    L += ["", "## Files", "",
-          "- `metrics.csv`, `metrics.md`: eq. 28 metrics (Tables 4-5 beside the paper's).",
-          "- `timeseries/<scenario>_<controller>.csv`: one row per 0.01 s.",
-          "- `figures/` (when written: see \"This batch\"): `fig04_reference.png` (Figure 4) and "
-          "per scenario the tracking errors and control inputs, baseline above, augmented below "
-          "(Figures 5-16); configurations beyond the paper in further rows, so titled.",
-          "- `design.md`: the controller design (poles, gains, L1 loops, L1-norm condition).",
-          "- `run_metadata.json`: tool versions, FMU GUIDs, seeds, scheme, wall time per run.", ""]
-    return atomic_write(out / "README.md", "\n".join(L))
+    comparison, tally = comparison_rows(rows, paper)
+    return {
+        "options": {k: opts.get(k) for k in ("engine", "scheme", "step", "t_end", "seed",
+                                             "overrides")},
+        "tools": dict(meta.get("tools", {})), "batch": batch_context(meta),
+        "scenarios": [{"id": scen, "name": book.scenarios[scen].name,
+                       "start_values": dict(book.scenarios[scen].start_values)}
+                      for scen in SCENARIOS if scen in book.scenarios],
+        # the components whose parameters the scenarios switch on
+        "switched": sorted({t.partition(".")[0] for s in book.scenarios.values()
+                            for t in s.start_values}),
+        "pattern": pattern_rows(rows, paper), "comparison": comparison, "tally": tally,
+        "magnitudes": magnitude_ratios(rows, paper), "beyond": beyond_paper_context(rows, book),
+        "montecarlo": _campaign_summary(out / "montecarlo" / "summary.md"),
+        "envelope": (out / "envelope" / "README.md").exists(),
+        "performance": (out / "performance.md").exists()}
+
+
+def write_report(out: str | os.PathLike[str]) -> Path:
+    """Write ``OUT/README.md`` from the files in ``OUT``; returns its path."""
+    text = render(TEMPLATE, report_context(out))
+    return atomic_write(Path(out) / "README.md", text)
