@@ -31,7 +31,18 @@ import re
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
+
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    StringConstraints,
+    ValidationError,
+    ValidationInfo,
+    field_validator,
+)
+from pydantic_core import ErrorDetails, PydanticCustomError
 
 #: The folder whose sub-folders are the units (this package lives in it).
 COMPONENTS_DIR = Path(__file__).resolve().parents[1]
@@ -42,13 +53,6 @@ TIMINGS = ("sampled", "continuous")
 
 _CORE_RE = re.compile(r"^[A-Za-z_]\w*(\.[A-Za-z_]\w*)+:[A-Za-z_]\w*$")
 _MODEL_RE = re.compile(r"^[A-Za-z_]\w*$")
-_REQUIRED: dict[str, type | tuple[type, ...]] = {
-    "model": str, "core": str, "script": str, "timing": str, "variable_step": bool,
-    "summary": str, "equations": list}
-_CROSSCHECK: dict[str, type | tuple[type, ...]] = {"stop_time": (int, float),
-                                                   "amplitude": (int, float)}
-_TYPE_NAMES = {str: "a string", bool: "a boolean (true/false)", list: "an array of strings",
-               (int, float): "a number"}
 
 
 class UnitDeclError(ValueError):
@@ -143,13 +147,123 @@ class UnitDecl:
                                 f"{self.core_class}") from None
 
 
-def _check_type(where: Path, key: str, value: Any, typ: type | tuple[type, ...]) -> None:
-    ok = isinstance(value, typ) and not (typ != bool and isinstance(value, bool))
-    if typ is list and ok:
-        ok = all(isinstance(e, str) and e.strip() for e in value) and bool(value)
-    if not ok:
-        raise UnitDeclError(f"{where}: key {key!r} must be {_TYPE_NAMES[typ]}"
-                            f"{' (non-empty)' if typ is list else ''}, got {value!r}")
+# -- the schema ------------------------------------------------------------------------------------
+
+#: Error type of the schema's own checks: their message is the schema's wording.
+_OWN = "unit_declaration"
+#: A string with something else than blanks.
+_Text = Annotated[str, StringConstraints(pattern=r"\S")]
+
+
+def _folder(info: ValidationInfo) -> Path:
+    return Path((info.context or {})["folder"])
+
+
+class _Table(BaseModel):
+    """A TOML table of ``unit.toml``: strict types (TOML's own), unknown keys refused."""
+
+    model_config = ConfigDict(extra="forbid", strict=True, frozen=True)
+
+
+class CrosscheckTable(_Table):
+    """``[crosscheck]``: the FMI cross-check files of the unit."""
+
+    stop_time: float = Field(default=5.0, gt=0, description="a number")
+    amplitude: float = Field(default=1e-3, gt=0, description="a number")
+
+
+class SectionTable(_Table):
+    """One ``[[sections]]`` entry: a further README section."""
+
+    title: _Text
+    text: _Text
+
+
+class UnitTable(_Table):
+    """The whole ``unit.toml`` (format in the module docstring). Validated with the context
+    ``{"folder": <the unit folder>}``: ``model`` is its name, ``script`` a file in it."""
+
+    model: str = Field(description="a string")
+    core: str = Field(description="a string")
+    script: str = Field(description="a string")
+    timing: str = Field(description="a string")
+    variable_step: bool = Field(description="a boolean (true/false)")
+    summary: str = Field(description="a string")
+    equations: list[_Text] = Field(min_length=1, description="an array of strings (non-empty)")
+    crosscheck: CrosscheckTable = Field(default=CrosscheckTable(), description="a table")
+    sections: list[SectionTable] = Field(default=[], description="an array of tables")
+
+    @field_validator("model")
+    @classmethod
+    def _model_is_the_folder(cls, model: str, info: ValidationInfo) -> str:
+        folder = _folder(info)
+        if not _MODEL_RE.match(model) or model != folder.name:
+            raise PydanticCustomError(_OWN, "is {model} but the folder is {folder} (they must "
+                                      "be equal identifiers)",
+                                      {"model": repr(model), "folder": repr(folder.name)})
+        return model
+
+    @field_validator("core")
+    @classmethod
+    def _core_is_module_class(cls, core: str) -> str:
+        if not _CORE_RE.match(core):
+            raise PydanticCustomError(_OWN, "must be 'package.module:Class', got {core}",
+                                      {"core": repr(core)})
+        return core
+
+    @field_validator("timing")
+    @classmethod
+    def _timing_is_known(cls, timing: str) -> str:
+        if timing not in TIMINGS:
+            raise PydanticCustomError(_OWN, "must be one of {known}, got {timing}",
+                                      {"known": ", ".join(TIMINGS), "timing": repr(timing)})
+        return timing
+
+    @field_validator("script")
+    @classmethod
+    def _script_is_in_the_folder(cls, script: str, info: ValidationInfo) -> str:
+        if Path(script).name != script or not script.endswith(".py"):
+            raise PydanticCustomError(_OWN, "must be a .py file name in the unit folder, got "
+                                      "{script}", {"script": repr(script)})
+        path = _folder(info) / script
+        if not path.is_file():
+            raise PydanticCustomError(_OWN, ": {path} does not exist", {"path": str(path)})
+        return script
+
+
+def _key_message(table: type[_Table], loc: tuple[int | str, ...], error: ErrorDetails,
+                 raw: dict[str, Any]) -> str:
+    """The message of an error on the key ``loc`` (``table``: the table holding its last part)."""
+    key = ".".join(map(str, loc))
+    if error["type"] == _OWN:  # "must be ..." or ": <why>"
+        return f"key {key!r}{'' if error['msg'].startswith(':') else ' '}{error['msg']}"
+    if error["type"] == "greater_than":
+        return f"key {key!r} must be > {error['ctx']['gt']}, got {error['input']!r}"
+    value: Any = raw
+    for part in loc:
+        value = value.get(part) if isinstance(value, dict) else None
+    return f"key {key!r} must be {table.model_fields[str(loc[-1])].description}, got {value!r}"
+
+
+def schema_message(exc: ValidationError, raw: dict[str, Any]) -> str:
+    """One line for the first error of ``exc`` (``raw``: the file's table), naming the key."""
+    errors = exc.errors()
+    error = errors[0]
+    loc = tuple(error["loc"])
+    if loc[0] == "sections" and len(loc) > 1:
+        return (f"sections[{loc[1]}] must be a table with the non-empty strings 'title' and "
+                "'text' only")
+    table: type[_Table] = CrosscheckTable if loc[0] == "crosscheck" and len(loc) > 1 else UnitTable
+    if error["type"] == "extra_forbidden":
+        inside = tuple(loc[:-1])
+        unknown = [repr(e["loc"][-1]) for e in errors
+                   if e["type"] == "extra_forbidden" and tuple(e["loc"][:-1]) == inside]
+        where = f" in [{inside[0]}]" if inside else ""
+        return (f"unknown key(s) {', '.join(sorted(unknown))}{where} (allowed: "
+                f"{', '.join(table.model_fields)})")
+    if error["type"] == "missing":
+        return f"missing key {'.'.join(map(str, loc))!r}"
+    return _key_message(table, loc[:2] if table is CrosscheckTable else loc[:1], error, raw)
 
 
 def read_table(path: Path) -> dict[str, Any]:
@@ -167,7 +281,7 @@ def read_table(path: Path) -> dict[str, Any]:
 
 
 def load_unit(folder: str | Path) -> UnitDecl:
-    """Read and validate ``<folder>/unit.toml``.
+    """Read and validate ``<folder>/unit.toml`` against :class:`UnitTable`.
 
     Parameters
     ----------
@@ -183,7 +297,8 @@ def load_unit(folder: str | Path) -> UnitDecl:
     UnitDeclError
         Missing file, invalid TOML, missing/unknown key, wrong type, ``model`` differing from the
         folder name, a ``core`` not of the form ``package.module:Class``, an unknown ``timing``, a
-        missing slave script, a non-positive cross-check horizon or amplitude.
+        missing slave script, a non-positive cross-check horizon or amplitude; the one-line
+        message names the file and the key.
     """
     folder = Path(folder)
     where = folder / DECL_FILE
@@ -195,56 +310,18 @@ def load_unit(folder: str | Path) -> UnitDecl:
         raise UnitDeclError(f"{where}: cannot read: {exc}") from None
     except tomllib.TOMLDecodeError as exc:
         raise UnitDeclError(f"{where}: not valid TOML: {exc}") from None
-    unknown = sorted(set(raw) - set(_REQUIRED) - {"crosscheck", "sections"})
-    if unknown:
-        raise UnitDeclError(f"{where}: unknown key(s) {', '.join(map(repr, unknown))} (allowed: "
-                            f"{', '.join(list(_REQUIRED) + ['crosscheck', 'sections'])})")
-    sections = []
-    for i, sec in enumerate(raw.get("sections", [])):
-        if (not isinstance(sec, dict) or set(sec) != {"title", "text"}
-                or not all(isinstance(sec[k], str) and sec[k].strip() for k in sec)):
-            raise UnitDeclError(f"{where}: sections[{i}] must be a table with the non-empty "
-                                "strings 'title' and 'text' only")
-        sections.append((sec["title"].strip(), sec["text"].strip()))
-    for key, typ in _REQUIRED.items():
-        if key not in raw:
-            raise UnitDeclError(f"{where}: missing key {key!r}")
-        _check_type(where, key, raw[key], typ)
-    model = raw["model"]
-    if not _MODEL_RE.match(model) or model != folder.name:
-        raise UnitDeclError(f"{where}: key 'model' is {model!r} but the folder is "
-                            f"{folder.name!r} (they must be equal identifiers)")
-    if not _CORE_RE.match(raw["core"]):
-        raise UnitDeclError(f"{where}: key 'core' must be 'package.module:Class', got "
-                            f"{raw['core']!r}")
-    if raw["timing"] not in TIMINGS:
-        raise UnitDeclError(f"{where}: key 'timing' must be one of {', '.join(TIMINGS)}, got "
-                            f"{raw['timing']!r}")
-    script = raw["script"]
-    if Path(script).name != script or not script.endswith(".py"):
-        raise UnitDeclError(f"{where}: key 'script' must be a .py file name in the unit folder, "
-                            f"got {script!r}")
-    if not (folder / script).is_file():
-        raise UnitDeclError(f"{where}: key 'script': {folder / script} does not exist")
-    cross = raw.get("crosscheck", {})
-    if not isinstance(cross, dict):
-        raise UnitDeclError(f"{where}: 'crosscheck' must be a table, got {cross!r}")
-    bad = sorted(set(cross) - set(_CROSSCHECK))
-    if bad:
-        raise UnitDeclError(f"{where}: unknown key(s) {', '.join(map(repr, bad))} in "
-                            f"[crosscheck] (allowed: {', '.join(_CROSSCHECK)})")
-    for key, typ in _CROSSCHECK.items():
-        if key in cross:
-            _check_type(where, f"crosscheck.{key}", cross[key], typ)
-            if not cross[key] > 0:
-                raise UnitDeclError(f"{where}: key 'crosscheck.{key}' must be > 0, got "
-                                    f"{cross[key]!r}")
-    return UnitDecl(model=model, core=raw["core"], script=script, timing=raw["timing"],
-                    variable_step=raw["variable_step"], summary=raw["summary"].strip(),
-                    equations=tuple(e.strip() for e in raw["equations"]), folder=folder,
-                    crosscheck_stop_time=float(cross.get("stop_time", 5.0)),
-                    crosscheck_amplitude=float(cross.get("amplitude", 1e-3)),
-                    sections=tuple(sections))
+    try:
+        table = UnitTable.model_validate(raw, context={"folder": folder})
+    except ValidationError as exc:
+        raise UnitDeclError(f"{where}: {schema_message(exc, raw)}") from None
+    cross = table.crosscheck
+    return UnitDecl(model=table.model, core=table.core, script=table.script,
+                    timing=table.timing, variable_step=table.variable_step,
+                    summary=table.summary.strip(),
+                    equations=tuple(e.strip() for e in table.equations), folder=folder,
+                    crosscheck_stop_time=float(cross.stop_time),
+                    crosscheck_amplitude=float(cross.amplitude),
+                    sections=tuple((s.title.strip(), s.text.strip()) for s in table.sections))
 
 
 def discover_units(components: str | Path | None = None) -> tuple[UnitDecl, ...]:

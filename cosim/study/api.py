@@ -17,9 +17,11 @@ many specs in parallel and writing files (:mod:`cosim.study.batches`).
 from __future__ import annotations
 
 import math
+import os
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -29,7 +31,7 @@ from cosim.engine import direct, fmi
 from cosim.engine.schedule import parse_value, resolve_start_values, split_target
 from cosim.runner.execution import execute
 from cosim.study.metrics import run_metrics
-from cosim.study.scenarios import is_random, load_scenarios
+from cosim.study.scenarios import SCENARIO_FILE, ScenarioBook, is_random, load_scenarios
 from cosim.system.ssp import SSPError, SystemDescription
 
 #: The repository root (where ``build/`` lives for an editable install).
@@ -85,11 +87,14 @@ class Simulation:
 
 
 def plan(scenarios: str | Sequence[str] | None = None,
-         controllers: str | Sequence[str] | None = ("baseline", "augmented"), *, t_end: float | None = None, seed: int | None = None,
+         controllers: str | Sequence[str] | None = ("baseline", "augmented"), *,
+         t_end: float | None = None, seed: int | None = None,
          overrides: Mapping[str, StartValue | str] | None = None,
          ssp: str | Path | None = None, engine: str = "fmi", scheme: str = "gauss-seidel",
          monte_carlo: int | None = None, run_timeout: float | None = None,
-         origins: Mapping[str, str] | None = None) -> tuple[list[RunSpec], dict[str, Any]]:
+         origins: Mapping[str, str] | None = None,
+         experiment: str | os.PathLike[str] = SCENARIO_FILE
+         ) -> tuple[list[RunSpec], dict[str, Any]]:
     """Run specs of the scenario x controller matrix, every value checked before anything runs.
 
     Arguments are Python values: a wrong type or value raises a ``ValueError`` subclass whose
@@ -100,13 +105,14 @@ def plan(scenarios: str | Sequence[str] | None = None,
     Parameters
     ----------
     scenarios : str or sequence of str, optional
-        Roman numerals of ``scenarios.toml`` (a ``str`` is one name; default: all).
+        Roman numerals of the experiment file (a ``str`` is one name; default: all).
     controllers : str or sequence of str, optional
-        Controller configurations of ``scenarios.toml`` (``None``: all, as the command line).
+        Controller configurations of the experiment file (``None``: all, as the command line).
     t_end : int or float, optional
-        Horizon [s] (default: ``scenarios.toml``); not a ``bool`` or a ``str``.
+        Horizon [s] (default: the experiment file's); not a ``bool`` or a ``str``.
     seed : int, optional
-        Random seed (default: ``scenarios.toml``); an integer, not a ``bool``, ``float`` or ``str``.
+        Random seed (default: the experiment file's); an integer, not a ``bool``, ``float`` or
+        ``str``.
     overrides : mapping, optional
         ``{"Component.variable": value}`` start values applied after the scenario's; a value is a
         ``bool``, an integer or a real number, or a ``str`` read as the text of ``--set C.v=TEXT``
@@ -123,6 +129,10 @@ def plan(scenarios: str | Sequence[str] | None = None,
         :func:`cosim.runner.isolation.run_time_limit`); finite and > 0.
     origins : mapping, optional
         How messages name each override (the CLI passes ``"--set C.v=x"``).
+    experiment : path-like, optional
+        The experiment file whose scenarios, controller configurations, defaults, envelope and
+        random switches are planned (default: the packaged ``cosim/study/scenarios.toml``,
+        :data:`cosim.study.scenarios.SCENARIO_FILE`).
 
     Returns
     -------
@@ -134,7 +144,7 @@ def plan(scenarios: str | Sequence[str] | None = None,
     ConfigError, SSPError, ScenarioError
         With a one-line message naming what was wrong.
     """
-    book = load_scenarios()
+    book = load_scenarios(experiment)
     engine = check.as_choice(engine, ENGINES, "--engine")
     scheme = check.as_choice(scheme, SCHEMES, "--scheme")
     scen = [s.upper() for s in check.as_names(scenarios, "--scenarios") or book.scenarios]
@@ -169,23 +179,11 @@ def plan(scenarios: str | Sequence[str] | None = None,
     full, infos = (direct if engine == "direct" else fmi).describe(str(path))
     check.check_system(full, unit_ports(full, engine))
     seeded = [n for n, i in infos.items() if i.parameters.get("seed") == "integer"]
-    for target in overrides:
-        comp, var = split_target(target)
-        if var == "seed" and full.has_component(comp):
-            # the run's seed is recorded as --seed: a per-component seed would be misreported
-            given = f"--seed {seed}" if seed is not None else f"--seed (default {run_seed})"
-            raise ConfigError(f"{origins[target]} conflicts with {given}; give the seed with "
-                              "--seed only (it goes to every component with a seed)")
+    _check_no_seed_override(full, overrides, origins, seed, run_seed)
     if seeded:
         check.check_seed(run_seed, infos, monte_carlo or 1)
-    if monte_carlo is not None:  # only scenarios with a seeded process
-        random = [s for s in scen if is_random({**book.scenario(s).start_values, **overrides})]
-        if scenarios and random != scen:
-            fixed = ", ".join(s for s in scen if s not in random)
-            raise ConfigError(f"--monte-carlo: scenario(s) {fixed} have no random process")
-        scen = random
-        if not scen:
-            raise ConfigError("--monte-carlo: no random scenario selected")
+    if monte_carlo is not None:
+        scen = _random_scenarios(book, scen, overrides, given=bool(scenarios))
     check.check_not_dropped(full, overrides, origins,
                             [(c, book.controller(c).drop) for c in ctrls])
     specs = []
@@ -215,6 +213,32 @@ def plan(scenarios: str | Sequence[str] | None = None,
     return specs, options
 
 
+def _check_no_seed_override(full: SystemDescription, overrides: Mapping[str, StartValue],
+                            origins: Mapping[str, str], seed: int | None, run_seed: int) -> None:
+    """Refuse an override of a component's ``seed``: the run's seed is recorded as ``--seed``,
+    a per-component seed would be misreported."""
+    for target in overrides:
+        comp, var = split_target(target)
+        if var == "seed" and full.has_component(comp):
+            given = f"--seed {seed}" if seed is not None else f"--seed (default {run_seed})"
+            raise ConfigError(f"{origins[target]} conflicts with {given}; give the seed with "
+                              "--seed only (it goes to every component with a seed)")
+
+
+def _random_scenarios(book: ScenarioBook, scen: list[str], overrides: Mapping[str, StartValue],
+                      given: bool) -> list[str]:
+    """The scenarios of ``scen`` with a seeded process (``--monte-carlo``); all of them when the
+    scenarios were ``given``, at least one."""
+    random = [s for s in scen if is_random({**book.scenario(s).start_values, **overrides},
+                                           book.random_switches)]
+    if given and random != scen:
+        fixed = ", ".join(s for s in scen if s not in random)
+        raise ConfigError(f"--monte-carlo: scenario(s) {fixed} have no random process")
+    if not random:
+        raise ConfigError("--monte-carlo: no random scenario selected")
+    return random
+
+
 def unit_ports(system: SystemDescription, engine: str) -> dict[str, dict[str, check.Port]]:
     """Every component's variables as connections see them: from its FMU's model description
     (``"fmi"``; already extracted by ``describe``) or its core block's declarations
@@ -236,12 +260,13 @@ def simulation(result: RunResult) -> Simulation:
 def run(scenario: str = "I", controller: str = "augmented", *, t_end: float | None = None,
         seed: int | None = None, overrides: Mapping[str, StartValue] | None = None,
         ssp: str | Path | None = None, engine: str = "fmi",
-        scheme: str = "gauss-seidel", run_timeout: float | None = None) -> Simulation:
+        scheme: str = "gauss-seidel", run_timeout: float | None = None,
+        experiment: str | os.PathLike[str] = SCENARIO_FILE) -> Simulation:
     """Run one scenario with one controller configuration and return its arrays and metrics.
 
     The run is checked like the command line's (:func:`plan`) and executed in a child process
-    (:func:`cosim.runner.isolation.run_isolated`), so a unit that crashes cannot take the caller down.
-    See the module docstring for an example; parameters as in :func:`plan` (``scenario`` and
+    (:func:`cosim.runner.isolation.run_isolated`), so a unit that crashes cannot take the caller
+    down. See the module docstring for an example; parameters as in :func:`plan` (``scenario`` and
     ``controller`` are one name each).
 
     Raises
@@ -251,5 +276,6 @@ def run(scenario: str = "I", controller: str = "augmented", *, t_end: float | No
         returns with ``status == "error"`` and the reason in ``message``.
     """
     specs, _ = plan([scenario], [controller], t_end=t_end, seed=seed, overrides=overrides,
-                    ssp=ssp, engine=engine, scheme=scheme, run_timeout=run_timeout)
+                    ssp=ssp, engine=engine, scheme=scheme, run_timeout=run_timeout,
+                    experiment=experiment)
     return simulation(execute(specs, progress=False)[0])

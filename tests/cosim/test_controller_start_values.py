@@ -53,14 +53,13 @@ def test_malformed_controller_tables_are_refused(tmp_path, old, new, msg):
     ('"L1Pitch.q_c" = 0.1', "is connected"),
     ('"L1Pitch.k" = -1.0', "out of range"),
 ])
-def test_unknown_component_or_variable_in_controller_start_values(tmp_path, monkeypatch,
-                                                                  real_ssp, target, msg):
+def test_unknown_component_or_variable_in_controller_start_values(tmp_path, real_ssp, target,
+                                                                  msg):
     bad = tmp_path / "s.toml"
     bad.write_text(TEXT.replace(SAT_KEY, target, 1))
-    book = load_scenarios(bad)
-    monkeypatch.setattr(api, "load_scenarios", lambda: book)
     with pytest.raises(ConfigError, match=re.escape(msg)) as info:
-        api.plan(["I"], ["augmented-sat"], t_end=1.0, ssp=real_ssp, engine="direct")
+        api.plan(["I"], ["augmented-sat"], t_end=1.0, ssp=real_ssp, engine="direct",
+                 experiment=bad)
     text = str(info.value)
     assert "\n" not in text and text.startswith("controller augmented-sat: ")
 
@@ -71,16 +70,15 @@ def test_unknown_component_or_variable_in_controller_start_values(tmp_path, monk
     ('"L1Velocity.preemptive_gain" = 0.25', '"L1Velocity.preemptive_gain" = -0.3'),
     ('"L1Velocity.allocation_gain" = 0.5', '"L1Velocity.allocation_gain" = -0.5'),
 ])
-def test_out_of_range_allocation_settings_are_refused(tmp_path, monkeypatch, real_ssp, old, new):
+def test_out_of_range_allocation_settings_are_refused(tmp_path, real_ssp, old, new):
     """The S7 parameters' bounds are declared in the FMU: a bad value in the configuration is
     refused in one line before anything runs."""
     assert old in TEXT
     bad = tmp_path / "s.toml"
     bad.write_text(TEXT.replace(old, new, 1))
-    book = load_scenarios(bad)
-    monkeypatch.setattr(api, "load_scenarios", lambda: book)
     with pytest.raises(ConfigError, match="out of range") as info:
-        api.plan(["I"], ["augmented-sat"], t_end=1.0, ssp=real_ssp, engine="direct")
+        api.plan(["I"], ["augmented-sat"], t_end=1.0, ssp=real_ssp, engine="direct",
+                 experiment=bad)
     text = str(info.value)
     assert "\n" not in text and text.startswith("controller augmented-sat: ")
     assert new.split('"')[1] in text

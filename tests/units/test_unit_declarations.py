@@ -122,6 +122,22 @@ BAD = [
     ("section empty", GOOD + '[[sections]]\ntitle = "T"\ntext = " "\n',
      r"sections\[0\] must be a table"),
     ("sections not tables", GOOD + 'sections = ["x"]\n', r"sections\[0\] must be a table"),
+    # the schema's type checks, exact (strict TOML types: no bool for a number or vice versa)
+    ("number for core", GOOD.replace('"hsvl1.reference:ReferenceGenerator"', "3"),
+     r"^\S+: key 'core' must be a string, got 3$"),
+    ("integer for boolean", GOOD.replace("variable_step = false", "variable_step = 0"),
+     r"^\S+: key 'variable_step' must be a boolean \(true/false\), got 0$"),
+    ("string for number", GOOD + '[crosscheck]\nstop_time = "5"\n',
+     r"^\S+: key 'crosscheck.stop_time' must be a number, got '5'$"),
+    ("crosscheck not a table", GOOD + "crosscheck = 3\n",
+     r"^\S+: key 'crosscheck' must be a table, got 3$"),
+    ("blank equation", GOOD.replace('equations = ["eq. 1"]', 'equations = ["eq. 1", " "]'),
+     r"^\S+: key 'equations' must be an array of strings \(non-empty\), got \['eq. 1', ' '\]$"),
+    ("two unknown keys", GOOD + 'colour = "red"\nage = 3\n',
+     r"^\S+: unknown key\(s\) 'age', 'colour' \(allowed: model, core, script, timing, "
+     r"variable_step, summary, equations, crosscheck, sections\)$"),
+    ("missing summary", GOOD.replace('summary = "A thing."\n', ""),
+     r"^\S+: missing key 'summary'$"),
 ]
 
 
@@ -189,7 +205,7 @@ def test_no_hand_list_of_the_unit_names_in_the_build_and_tools():
         strings = {n.value for n in ast.walk(tree) if isinstance(n, ast.Constant)
                    and isinstance(n.value, str)}
         docs = {n.body[0].value.value for n in ast.walk(tree)
-                if isinstance(n, (ast.Module, ast.FunctionDef, ast.ClassDef)) and n.body
+                if isinstance(n, ast.Module | ast.FunctionDef | ast.ClassDef) and n.body
                 and isinstance(n.body[0], ast.Expr) and isinstance(n.body[0].value, ast.Constant)}
         hits = sorted(n for n in names for s in strings - docs if re.search(rf"\b{n}\b", s))
         assert not hits, f"{f.relative_to(ROOT)} names {hits}"
