@@ -22,6 +22,11 @@ Format (all keys required unless marked optional; unknown keys are refused)::
 their inputs at ``t_k`` and hold their outputs over ``[t_k, t_k+1)``; ``"continuous"`` units
 integrate over the step with the inputs held. The build writes it into the model description
 (:func:`unitdecl.fmu_stage.vendor_annotation`).
+
+The format is ONE declared schema, :class:`UnitTable` (pydantic models: TOML's own types, strictly;
+unknown keys refused; the folder-dependent checks of ``model`` and ``script`` read the folder from
+the validation context). :func:`load_unit` turns a validation failure into a one-line
+:class:`UnitDeclError` naming the file and the key.
 """
 
 from __future__ import annotations
