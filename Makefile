@@ -25,10 +25,13 @@ run: fmus
 	$(VENV)/bin/hsvl1-cosim
 	$(PY) -m cosim.study.design_report results
 
-# The lint gate (ruff, F rules: [tool.ruff] in pyproject.toml) first, then the whole suite
-# (slow tests included; they are marked `slow` for `pytest -m "not slow"` by hand).
+# The gates first: lint (ruff: [tool.ruff]), types (mypy: [tool.mypy]) and the layer contract of
+# cosim/ (import-linter: [tool.importlinter], all in pyproject.toml); then the whole suite (slow
+# tests included; they are marked `slow` for `pytest -m "not slow"` by hand).
 test: fmus
 	$(PY) -m ruff check .
+	$(PY) -m mypy
+	$(VENV)/bin/lint-imports
 	$(PY) -m pytest
 
 bench: fmus
