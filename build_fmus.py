@@ -47,9 +47,10 @@ import sys
 import tempfile
 import time
 import zipfile
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 from fmpy.ssp.ssd import validate_tree
 from lxml import etree
@@ -67,7 +68,6 @@ from unitdecl.fmu_stage import (
     annotate_fmu,
     build_env,
     bundle_names,
-    iter_core_files,
     pythonfmu_command,
     source_hash,
     stage_sources,
@@ -112,11 +112,6 @@ def __getattr__(name: str) -> Any:  # module attributes computed on use (PEP 562
     if name == "UNIT_BY_NAME":
         return {u.model: u for u in units()}
     raise AttributeError(name)
-
-
-def _iter_core_files():
-    """The bundled files of the core package (used by the benchmark's build-size report)."""
-    return iter_core_files(CORE_DIR)
 
 
 # -- stamps --------------------------------------------------------------------------------------
@@ -249,8 +244,8 @@ def _build_and_validate(unit: Unit, stamps: dict[str, dict[str, str]], force: bo
 def check_ssd(ssd: Path, fmus: dict[str, Path]) -> list[str]:
     """Check an SSD against the SSP 1.0 schema and the FMUs it references.
 
-    The SSD is parsed by :func:`cosim.system.ssp.load_system` (which refuses duplicate names, unknown
-    elements in connections and inputs fed twice). Then every component's ``source`` must be
+    The SSD is parsed by :func:`cosim.system.ssp.load_system` (which refuses duplicate names,
+    unknown elements in connections and inputs fed twice). Then every component's ``source`` must be
     ``resources/<model>.fmu`` of a known FMU; every connector a variable of that FMU with the same
     causality; every connection must run from an output (or calculated parameter) to an input (or
     parameter); the system must have no system-level connectors (libcosim refuses them) and an

@@ -36,8 +36,8 @@ import json
 import math
 import subprocess
 import sys
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 import fmpy
 from fmpy.util import read_csv
@@ -81,8 +81,8 @@ def _trim_point() -> dict[str, float]:
     """Nominal trim of the core vehicle: outputs and calculated trim inputs by name."""
     v = Vehicle()
     v.initialize([0.0, 0.0])
-    point = dict(zip(Vehicle.output_names(), v.outputs()))
-    point.update(dict(zip((c.name for c in Vehicle.CALCULATED), v.calculated())))
+    point = dict(zip(Vehicle.output_names(), v.outputs(), strict=True))
+    point.update(dict(zip((c.name for c in Vehicle.CALCULATED), v.calculated(), strict=True)))
     return point
 
 
@@ -98,7 +98,7 @@ def input_table(model: str, input_names: Sequence[str], trim: dict[str, float]
     for k in range(n_rows):
         t = START_TIME + k * STEP_SIZE
         row = [t]
-        for j, (name, b) in enumerate(zip(input_names, base)):
+        for j, (name, b) in enumerate(zip(input_names, base, strict=True)):
             scale = max(abs(b), 1e-2 if name not in ("V", "V_ref", "h") else 1.0)
             amp = rel_amp * scale
             u = b + amp * math.sin(1.3 * t + 0.7 * j)

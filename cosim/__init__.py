@@ -20,7 +20,8 @@ metrics, results_io, plots
 execution
     Runs executed in parallel worker processes through dask.distributed.
 api
-    The Python API: :func:`cosim.study.api.run` (arrays and metrics back), :func:`cosim.study.api.plan`.
+    The Python API: :func:`cosim.study.api.run` (arrays and metrics back),
+    :func:`cosim.study.api.plan`.
 run
     The command line (``python cosim/run.py``, console script ``hsvl1-cosim``).
 """

@@ -7,8 +7,8 @@ abnormal exit status of pytest itself, besides the dedicated checks in
 ``tests/interop/test_exit_isolation.py``.
 
 The session unpacks SSPs and FMUs into its own cache directory (``HSVL1_UNPACK_CACHE``, inherited
-by every subprocess; :mod:`cosim.system.unpack_cache`), so the many damaged archives the fault tests make
-never land in the user's cache.
+by every subprocess; :mod:`cosim.system.unpack_cache`), so the many damaged archives the fault tests
+make never land in the user's cache.
 """
 
 from __future__ import annotations

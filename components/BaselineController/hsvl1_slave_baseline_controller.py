@@ -1,7 +1,9 @@
-"""PythonFMU slave of the ``BaselineController`` FMU: pole-placement baseline controller (SPEC section 3).
+"""PythonFMU slave of the ``BaselineController`` FMU: pole-placement baseline controller (SPEC
+section 3).
 
-All arithmetic lives in :class:`hsvl1.baseline.BaselineController`; :class:`hsvl1.fmi_adapter.BlockSlave` maps it to
-FMI. The module name is unique among the project's FMUs (PythonFMU caches slave modules by name).
+All arithmetic lives in :class:`hsvl1.baseline.BaselineController`;
+:class:`hsvl1.fmi_adapter.BlockSlave` maps it to FMI. The module name is unique among the project's
+FMUs (PythonFMU caches slave modules by name).
 """
 
 from hsvl1 import baseline as core

@@ -1,7 +1,9 @@
-"""PythonFMU slave of the ``HypersonicVehicle`` FMU: curve-fitted flexible hypersonic vehicle with actuators and scenario processes (SPEC sections 2 and 4).
+"""PythonFMU slave of the ``HypersonicVehicle`` FMU: curve-fitted flexible hypersonic vehicle with
+actuators and scenario processes (SPEC sections 2 and 4).
 
-All arithmetic lives in :class:`hsvl1.vehicle.Vehicle`; :class:`hsvl1.fmi_adapter.BlockSlave` maps it to
-FMI. The module name is unique among the project's FMUs (PythonFMU caches slave modules by name).
+All arithmetic lives in :class:`hsvl1.vehicle.Vehicle`; :class:`hsvl1.fmi_adapter.BlockSlave` maps
+it to FMI. The module name is unique among the project's FMUs (PythonFMU caches slave modules by
+name).
 """
 
 from hsvl1 import vehicle as core

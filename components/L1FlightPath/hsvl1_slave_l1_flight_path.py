@@ -1,7 +1,8 @@
 """PythonFMU slave of the ``L1FlightPath`` FMU: L1 augmenter, flight-path channel (SPEC section 3).
 
-All arithmetic lives in :class:`hsvl1.l1_blocks.L1FlightPath`; :class:`hsvl1.fmi_adapter.BlockSlave` maps it to
-FMI. The module name is unique among the project's FMUs (PythonFMU caches slave modules by name).
+All arithmetic lives in :class:`hsvl1.l1_blocks.L1FlightPath`; :class:`hsvl1.fmi_adapter.BlockSlave`
+maps it to FMI. The module name is unique among the project's FMUs (PythonFMU caches slave modules
+by name).
 """
 
 from hsvl1 import l1_blocks as core

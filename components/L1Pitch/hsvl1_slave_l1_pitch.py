@@ -1,7 +1,8 @@
 """PythonFMU slave of the ``L1Pitch`` FMU: L1 augmenter, pitch-rate channel (SPEC section 3).
 
-All arithmetic lives in :class:`hsvl1.l1_blocks.L1Pitch`; :class:`hsvl1.fmi_adapter.BlockSlave` maps it to
-FMI. The module name is unique among the project's FMUs (PythonFMU caches slave modules by name).
+All arithmetic lives in :class:`hsvl1.l1_blocks.L1Pitch`; :class:`hsvl1.fmi_adapter.BlockSlave` maps
+it to FMI. The module name is unique among the project's FMUs (PythonFMU caches slave modules by
+name).
 """
 
 from hsvl1 import l1_blocks as core

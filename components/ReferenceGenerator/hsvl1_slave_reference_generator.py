@@ -1,7 +1,9 @@
-"""PythonFMU slave of the ``ReferenceGenerator`` FMU: reference step schedule and command filters (SPEC section 5).
+"""PythonFMU slave of the ``ReferenceGenerator`` FMU: reference step schedule and command filters
+(SPEC section 5).
 
-All arithmetic lives in :class:`hsvl1.reference.ReferenceGenerator`; :class:`hsvl1.fmi_adapter.BlockSlave` maps it to
-FMI. The module name is unique among the project's FMUs (PythonFMU caches slave modules by name).
+All arithmetic lives in :class:`hsvl1.reference.ReferenceGenerator`;
+:class:`hsvl1.fmi_adapter.BlockSlave` maps it to FMI. The module name is unique among the project's
+FMUs (PythonFMU caches slave modules by name).
 """
 
 from hsvl1 import reference as core

@@ -1,7 +1,9 @@
-"""PythonFMU slave of the ``TransportDelay`` FMU: pure transport delay of the actuator commands (issue 12).
+"""PythonFMU slave of the ``TransportDelay`` FMU: pure transport delay of the actuator commands
+(issue 12).
 
-All arithmetic lives in :class:`hsvl1.delay.TransportDelay`; :class:`hsvl1.fmi_adapter.BlockSlave` maps it to
-FMI. The module name is unique among the project's FMUs (PythonFMU caches slave modules by name).
+All arithmetic lives in :class:`hsvl1.delay.TransportDelay`; :class:`hsvl1.fmi_adapter.BlockSlave`
+maps it to FMI. The module name is unique among the project's FMUs (PythonFMU caches slave modules
+by name).
 """
 
 from hsvl1 import delay as core

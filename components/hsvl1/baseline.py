@@ -1,12 +1,12 @@
 """Baseline pole-placement controller (seed section 3.1, eqs. 6-11; SPEC section 3).
 
-Design: the 4-state model ``chi = [d theta, q, d gamma, d V]``, ``u = [d Phi, d delta_e]`` of eqs. 6-8
-from :func:`hsvl1.linearization.appendix_matrices` (default, sign-consistent gamma row) at the nominal
-trim (:func:`hsvl1.trim.solve_trim` at :class:`~hsvl1.parameters.CruiseCondition`), poles from
-:mod:`hsvl1.design`, gains from :func:`scipy.signal.place_poles` (eq. 10; its result kept by
-:mod:`hsvl1.solver_cache`, so a run need not import :mod:`scipy.signal`). The closed-loop eigenvalues
-of the full 12-state vehicle (actuators, flexible modes and altitude included) under ``u = -K chi``
-are computed from :func:`hsvl1.linearization.full_jacobian` for the design report.
+Design: the 4-state model ``chi = [d theta, q, d gamma, d V]``, ``u = [d Phi, d delta_e]`` of eqs.
+6-8 from :func:`hsvl1.linearization.appendix_matrices` (default, sign-consistent gamma row) at the
+nominal trim (:func:`hsvl1.trim.solve_trim` at :class:`~hsvl1.parameters.CruiseCondition`), poles
+from :mod:`hsvl1.design`, gains from :func:`scipy.signal.place_poles` (eq. 10; its result kept by
+:mod:`hsvl1.solver_cache`, so a run need not import :mod:`scipy.signal`). The closed-loop
+eigenvalues of the full 12-state vehicle (actuators, flexible modes and altitude included) under ``u
+= -K chi`` are computed from :func:`hsvl1.linearization.full_jacobian` for the design report.
 
 Block law (SPEC 3, eq. 11)::
 
@@ -17,16 +17,17 @@ Block law (SPEC 3, eq. 11)::
 
 No saturation here (the vehicle saturates its commands). The augmentation inputs ``Phi_a`` and
 ``delta_e_a`` come from :class:`~hsvl1.l1_blocks.L1Velocity` and :class:`~hsvl1.l1_blocks.L1Pitch`;
-the flight-path augmenter's virtual command ``theta_c`` is *not* an input of the baseline: it reaches
-the vehicle only through ``q_c`` tracked by the pitch augmenter (seed 3.2.3, Figure 3).
+the flight-path augmenter's virtual command ``theta_c`` is *not* an input of the baseline: it
+reaches the vehicle only through ``q_c`` tracked by the pitch augmenter (seed 3.2.3, Figure 3).
 """
 
 from __future__ import annotations
 
 import functools
 import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 

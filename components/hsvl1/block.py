@@ -1,30 +1,31 @@
 """The one interface every simulation block of the core offers.
 
-Each of the six units of the system (vehicle, baseline, three L1 augmenters, reference generator) is a
-:class:`Block` in the core. The FMU adapters (``components/<ModelName>/``) and the master's direct engine
-(``cosim``) drive blocks only through this interface, so that a co-simulation through FMI and an
-in-process run execute the very same arithmetic.
+Each of the six units of the system (vehicle, baseline, three L1 augmenters, reference generator) is
+a :class:`Block` in the core. The FMU adapters (``components/<ModelName>/``) and the master's direct
+engine (``cosim``) drive blocks only through this interface, so that a co-simulation through FMI and
+an in-process run execute the very same arithmetic.
 
 Timing convention (SPEC sections 1 and 6)
 -----------------------------------------
-Time is ``t_k = k h``. :meth:`Block.initialize` is called once with the inputs at ``t_0`` and makes the
-outputs valid at ``t_0``. :meth:`Block.do_step` is called with the inputs at ``t_k`` and
+Time is ``t_k = k h``. :meth:`Block.initialize` is called once with the inputs at ``t_0`` and makes
+the outputs valid at ``t_0``. :meth:`Block.do_step` is called with the inputs at ``t_k`` and
 
 * for a *continuous* block (the vehicle) integrates over ``[t_k, t_k + h]`` with the inputs held and
   leaves the outputs valid at ``t_{k+1}`` (ordinary FMI semantics);
-* for a *sampled* block (reference generator, controllers) samples its inputs at ``t_k`` and leaves the
-  outputs it holds over ``[t_k, t_{k+1})``, then advances its internal state to ``t_{k+1}``.
+* for a *sampled* block (reference generator, controllers) samples its inputs at ``t_k`` and leaves
+  the outputs it holds over ``[t_k, t_{k+1})``, then advances its internal state to ``t_{k+1}``.
 
-With the Gauss-Seidel order reference, augmenters, baseline, vehicle this gives the commands computed
-from the measurements at ``t_k`` applied over the same step; Jacobi adds one step of delay.
+With the Gauss-Seidel order reference, augmenters, baseline, vehicle this gives the commands
+computed from the measurements at ``t_k`` applied over the same step; Jacobi adds one step of delay.
 """
 
 from __future__ import annotations
 
 import math
 import sys
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any, ClassVar, Mapping, Sequence
+from typing import Any, ClassVar
 
 _isfinite = math.isfinite
 
@@ -153,7 +154,8 @@ class Block:
 
     # -- interface -------------------------------------------------------------------------------
     def initialize(self, inputs: Sequence[float]) -> None:
-        """Make the outputs valid at ``t_0`` given the inputs at ``t_0`` (in :attr:`INPUTS` order)."""
+        """Make the outputs valid at ``t_0`` given the inputs at ``t_0`` (in :attr:`INPUTS`
+        order)."""
         raise NotImplementedError
 
     def do_step(self, t: float, h: float, inputs: Sequence[float]) -> None:
@@ -207,7 +209,7 @@ class Block:
                 return
         except (TypeError, OverflowError):
             pass
-        for var, value in zip(self.INPUTS, inputs):
+        for var, value in zip(self.INPUTS, inputs, strict=False):
             if not math.isfinite(value):
                 raise BlockInputError(
                     f"{self.MODEL_NAME}: input {var.name} is not finite ({value!r}); step refused")
@@ -217,4 +219,5 @@ class Block:
         for name in names:
             if not self.parameters[name] > 0:
                 raise BlockParameterError(
-                    f"{self.MODEL_NAME}: parameter {name} must be > 0, got {self.parameters[name]!r}")
+                    f"{self.MODEL_NAME}: parameter {name} must be > 0, "
+                    f"got {self.parameters[name]!r}")

@@ -8,15 +8,17 @@ A sampled block (see :mod:`hsvl1.block`) at the system's sample period ``T_s`` =
 
 held over ``[t_k, t_{k+1})`` like every sampled output. Before ``t = delay`` the outputs hold the
 inputs at ``t_0`` (the system is taken to sit at its initial condition, the trim, for ``t < 0``).
-With ``delay = 0`` the block passes its inputs through unchanged, so a system with the block inserted
-reproduces the system without it bit for bit (Gauss-Seidel: the block runs after its source).
+With ``delay = 0`` the block passes its inputs through unchanged, so a system with the block
+inserted reproduces the system without it bit for bit (Gauss-Seidel: the block runs after its
+source).
 """
 
 from __future__ import annotations
 
 import math
 from collections import deque
-from typing import Any, Mapping, Sequence
+from collections.abc import Mapping, Sequence
+from typing import Any
 
 from .block import Block, BlockInputError, BlockParameterError, Variable
 from .design import T_S

@@ -21,7 +21,7 @@ VELOCITY = {"A_m": -5.0, "k": 8.0, "omega_0": 1.0}
 #: k = 0.3 keeps the gamma/pitch cascade stable with the elevator at 50 % and 3-sigma aero (CM_a
 #: +30 %, c_e -30 %); A_m = -1.2 restores the ideal tracking lost by the lower k.
 FLIGHT_PATH = {"A_m": -1.2, "k": 0.3, "omega_0": 1.0, "omega_f": 6.0}
-#: Pitch-rate loop (state q, control delta_e_a): D(s) = omega_f/(s (s + omega_f)) [omega_f in rad/s].
-#: The roll-off at 10 rad/s attenuates the proportional path at the first bending mode (21 rad/s),
-#: which allows k = 8 (with D = 1/s the off-nominal limit was k of about 1.5-2).
+#: Pitch-rate loop (state q, control delta_e_a): D(s) = omega_f/(s (s + omega_f)) [omega_f in
+#: rad/s]. The roll-off at 10 rad/s attenuates the proportional path at the first bending mode (21
+#: rad/s), which allows k = 8 (with D = 1/s the off-nominal limit was k of about 1.5-2).
 PITCH = {"A_m": -8.0, "k": 8.0, "omega_0": 1.0, "omega_f": 10.0}

@@ -15,8 +15,8 @@ namespace and takes the one with the longest MRO, always picks the concrete unit
 
 Variables
 ---------
-Value references are assigned in the order inputs, outputs, parameters, calculated parameters, each in
-the Block's declaration order, so that inputs and outputs are contiguous slices of one value list
+Value references are assigned in the order inputs, outputs, parameters, calculated parameters, each
+in the Block's declaration order, so that inputs and outputs are contiguous slices of one value list
 (:attr:`BlockSlave._v`) and a step costs two slice operations besides the core's own work.
 
 * inputs: ``causality="input"``, ``variability="continuous"`` (start from ``Variable.start``);
@@ -25,13 +25,14 @@ the Block's declaration order, so that inputs and outputs are contiguous slices 
   non-default parameter set; they are listed in ``ModelStructure/InitialUnknowns``);
 * parameters: ``causality="parameter"``, ``variability="fixed"`` (the core block is built from them
   once, when initialization ends; setting one afterwards is refused);
-* calculated: ``causality="calculatedParameter"``, ``variability="fixed"``, ``initial="calculated"``.
+* calculated: ``causality="calculatedParameter"``, ``variability="fixed"``,
+  ``initial="calculated"``.
 
 The model description written by :meth:`BlockSlave.to_xml` is complete: units
-(``UnitDefinitions``), the physical bounds ``Variable.min``/``Variable.max`` as FMI ``min``/``max``, output ``dependencies`` from ``Variable.depends_on`` (``""`` for outputs that
-depend on state only), ``InitialUnknowns`` (outputs and calculated parameters, with their
-dependencies on inputs and parameters) and a ``DefaultExperiment``; ``fmpy.validation.validate_fmu``
-finds no problem in it.
+(``UnitDefinitions``), the physical bounds ``Variable.min``/``Variable.max`` as FMI ``min``/``max``,
+output ``dependencies`` from ``Variable.depends_on`` (``""`` for outputs that depend on state only),
+``InitialUnknowns`` (outputs and calculated parameters, with their dependencies on inputs and
+parameters) and a ``DefaultExperiment``; ``fmpy.validation.validate_fmu`` finds no problem in it.
 
 Initialization
 --------------
@@ -61,18 +62,19 @@ one that feeds it (an fmucontainer whose SSD lists a controller before the vehic
 refuses (outside the model's envelope), and which would stop such a master at ``t = 0``. Therefore,
 when the first step after initialization is refused and the block says its measurements are not
 physical yet (its ``unphysical_start(inputs)``: the baseline and the L1 units, measured ``V``
-finite and ``<= 0``), all inputs are finite and the step size is valid, the step is skipped instead: state and
-outputs stay as initialization left them (trim commands, zero augmentation), a warning is logged
-and the call returns ``fmi2OK``. Only that first step is ever held; any other refusal, including
-every later one, every non-finite input and a wrong step size, still gives ``fmi2Discard``. A master
-that propagates initial values (the project's own, libcosim) never triggers the hold.
+finite and ``<= 0``), all inputs are finite and the step size is valid, the step is skipped instead:
+state and outputs stay as initialization left them (trim commands, zero augmentation), a warning is
+logged and the call returns ``fmi2OK``. Only that first step is ever held; any other refusal,
+including every later one, every non-finite input and a wrong step size, still gives
+``fmi2Discard``. A master that propagates initial values (the project's own, libcosim) never
+triggers the hold.
 
 State
 -----
 ``fmi2GetFMUstate``/``fmi2SetFMUstate`` and (de)serialization carry the value list, the mode and
 ``Block.get_state()``; restoring into an instance that has no block yet (or a block built from other
-parameters) rebuilds it first. ``fmi2Reset`` makes PythonFMU re-create the slave object: ``__init__``
-only registers variables.
+parameters) rebuilds it first. ``fmi2Reset`` makes PythonFMU re-create the slave object:
+``__init__`` only registers variables.
 """
 
 from __future__ import annotations
@@ -81,8 +83,9 @@ import ctypes
 import json
 import math
 from abc import abstractmethod
+from collections.abc import Sequence
 from functools import cache
-from typing import Any, NoReturn, Sequence
+from typing import Any, NoReturn
 from xml.etree.ElementTree import Element, SubElement
 
 from pythonfmu import Fmi2Slave
@@ -128,8 +131,8 @@ def _pin_for_fatal(slave: Fmi2Slave) -> None:
 def pin_script_globals(namespace: dict) -> None:
     """Compensate PythonFMU 0.7.0's release of a borrowed reference to the slave module's globals.
 
-    Every ``fmi2Instantiate`` of a PythonFMU FMU re-executes the slave script's source in the module's
-    globals and then releases one reference to that dictionary that it never took
+    Every ``fmi2Instantiate`` of a PythonFMU FMU re-executes the slave script's source in the
+    module's globals and then releases one reference to that dictionary that it never took
     (``Py_DECREF(PyModule_GetDict(...))``). A script without enough module-level functions then has
     its globals freed under it and the host crashes, typically at the next garbage collection. Each
     slave script calls this once at top level, so every execution of its body takes the one extra,
@@ -271,8 +274,9 @@ class BlockSlave(Fmi2Slave):
         reason = register_clean_exit(self.resources, type(self).__name__)
         if reason is not None:
             self.log(reason, Fmi2Status.warning)
-        block_cls = type(self).BLOCK
-        lay = layout_of(block_cls)
+        block_cls = self.BLOCK
+        # (ignore: a class object is hashable; mypy checks the Block instances' __hash__ instead)
+        lay = layout_of(block_cls)  # type: ignore[arg-type]
         self._layout = lay
         self.description = block_cls.DESCRIPTION or None
         self._v: list[Any] = list(lay.start_values)
@@ -305,8 +309,13 @@ class BlockSlave(Fmi2Slave):
             kw = dict(causality=Fmi2Causality.calculatedParameter,
                       variability=Fmi2Variability.fixed, initial=Fmi2Initial.calculated)
         desc = var.description or None
-        getter = (lambda: v[i])
-        setter = (lambda x: v.__setitem__(i, x))
+
+        def getter() -> Any:
+            return v[i]
+
+        def setter(x: Any) -> None:
+            v[i] = x
+
         return cls(var.name, description=desc, getter=getter, setter=setter, **kw)
 
     # -- model description -------------------------------------------------------------------------
@@ -316,21 +325,7 @@ class BlockSlave(Fmi2Slave):
         lay = self._layout
         variables = root.find("ModelVariables")
         assert variables is not None
-        units: list[str] = []
-        for elem, (var, _role) in zip(variables, lay.variables):
-            if var.unit and var.unit != "-" and var.kind == "real":
-                typ = elem.find("Real")
-                assert typ is not None
-                typ.set("unit", var.unit)
-                if var.unit not in units:
-                    units.append(var.unit)
-            if var.kind in ("real", "integer") and (var.min is not None or var.max is not None):
-                typ = elem.find("Real" if var.kind == "real" else "Integer")
-                assert typ is not None
-                for attr, bound in (("min", var.min), ("max", var.max)):
-                    if bound is not None:  # repr: exact round trip; FMI bounds are inclusive
-                        typ.set(attr, repr(float(bound)) if var.kind == "real"
-                                else str(int(bound)))
+        units = _annotate_variables(variables, lay)
         if units:
             unit_defs = Element("UnitDefinitions")
             for u in units:
@@ -346,27 +341,7 @@ class BlockSlave(Fmi2Slave):
             exp.set(key, repr(float(value)))
         for old in root.findall("ModelStructure"):
             root.remove(old)
-        structure = SubElement(root, "ModelStructure")
-        param_idx = [i + 1 for i in range(lay.parameters.start, lay.parameters.stop)]
-        if lay.outputs.stop > lay.outputs.start:
-            outs = SubElement(structure, "Outputs")
-            for i in range(lay.outputs.start, lay.outputs.stop):
-                name = lay.variables[i][0].name
-                deps = [j + 1 for j in lay.output_dependencies[name]]
-                SubElement(outs, "Unknown", index=str(i + 1),
-                           dependencies=" ".join(map(str, deps)))
-        lazy = sorted(lay.lazy)
-        if lazy:
-            init = SubElement(structure, "InitialUnknowns")
-            for i in lazy:
-                var, role = lay.variables[i]
-                if role == "output":
-                    deps = sorted(set(j + 1 for j in lay.output_dependencies[var.name])
-                                  | set(param_idx))
-                else:
-                    deps = param_idx
-                SubElement(init, "Unknown", index=str(i + 1),
-                           dependencies=" ".join(map(str, deps)))
+        _add_model_structure(SubElement(root, "ModelStructure"), lay)
         return root
 
     # -- FMI life cycle ----------------------------------------------------------------------------
@@ -454,7 +429,7 @@ class BlockSlave(Fmi2Slave):
         lay = self._layout
         values = self._parameter_values()
         try:
-            block = lay.block(dict(zip(lay.parameter_names, values)))
+            block = lay.block(dict(zip(lay.parameter_names, values, strict=True)))
         except BlockParameterError as exc:
             self._fail(str(exc), Fmi2Status.error, exc)
         except Exception as exc:
@@ -547,21 +522,21 @@ class BlockSlave(Fmi2Slave):
             return
         self._check_set(vrs, self._layout.real, "Real")
         v = self._v
-        for vr, x in zip(vrs, values):
+        for vr, x in zip(vrs, values, strict=True):
             v[vr] = x
 
     def set_integer(self, vrs: list[int], values: list[int]) -> None:
         """Batched ``fmi2SetInteger``."""
         self._check_set(vrs, self._layout.integer, "Integer")
         v = self._v
-        for vr, x in zip(vrs, values):
+        for vr, x in zip(vrs, values, strict=True):
             v[vr] = int(x)
 
     def set_boolean(self, vrs: list[int], values: list[bool]) -> None:
         """Batched ``fmi2SetBoolean``."""
         self._check_set(vrs, self._layout.boolean, "Boolean")
         v = self._v
-        for vr, x in zip(vrs, values):
+        for vr, x in zip(vrs, values, strict=True):
             v[vr] = bool(x)
 
     # -- FMU state -------------------------------------------------------------------------------
@@ -588,7 +563,8 @@ class BlockSlave(Fmi2Slave):
         if len(values) != len(self._v):
             self._fail(f"{self.modelName}: FMU state has {len(values)} values, "
                        f"expected {len(self._v)}")
-        self._v[:] = [_typed(var.kind, x) for x, (var, _) in zip(values, lay.variables)]
+        self._v[:] = [_typed(var.kind, x)
+                      for x, (var, _) in zip(values, lay.variables, strict=True)]
         block_state = state["block"]
         if block_state is None:
             self._block = None
@@ -606,3 +582,47 @@ class BlockSlave(Fmi2Slave):
         self._mode = int(state["mode"])
         self._lazy_valid = bool(state["lazy_valid"]) and self._block is not None
         self._stepped = bool(state.get("stepped", True))
+
+
+def _annotate_variables(variables: Element, lay: VariableLayout) -> list[str]:
+    """Set each ScalarVariable's ``unit`` and ``min``/``max``; the units used, in order."""
+    units: list[str] = []
+    for elem, (var, _role) in zip(variables, lay.variables, strict=True):
+        if var.unit and var.unit != "-" and var.kind == "real":
+            typ = elem.find("Real")
+            assert typ is not None
+            typ.set("unit", var.unit)
+            if var.unit not in units:
+                units.append(var.unit)
+        if var.kind in ("real", "integer") and (var.min is not None or var.max is not None):
+            typ = elem.find("Real" if var.kind == "real" else "Integer")
+            assert typ is not None
+            for attr, bound in (("min", var.min), ("max", var.max)):
+                if bound is not None:  # repr: exact round trip; FMI bounds are inclusive
+                    typ.set(attr, repr(float(bound)) if var.kind == "real"
+                            else str(int(bound)))
+    return units
+
+
+def _add_model_structure(structure: Element, lay: VariableLayout) -> None:
+    """``Outputs`` with their dependencies and the ``InitialUnknowns`` under ``structure``."""
+    param_idx = [i + 1 for i in range(lay.parameters.start, lay.parameters.stop)]
+    if lay.outputs.stop > lay.outputs.start:
+        outs = SubElement(structure, "Outputs")
+        for i in range(lay.outputs.start, lay.outputs.stop):
+            name = lay.variables[i][0].name
+            deps = [j + 1 for j in lay.output_dependencies[name]]
+            SubElement(outs, "Unknown", index=str(i + 1),
+                       dependencies=" ".join(map(str, deps)))
+    lazy = sorted(lay.lazy)
+    if lazy:
+        init = SubElement(structure, "InitialUnknowns")
+        for i in lazy:
+            var, role = lay.variables[i]
+            if role == "output":
+                deps = sorted(set(j + 1 for j in lay.output_dependencies[var.name])
+                              | set(param_idx))
+            else:
+                deps = param_idx
+            SubElement(init, "Unknown", index=str(i + 1),
+                       dependencies=" ".join(map(str, deps)))

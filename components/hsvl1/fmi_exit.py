@@ -9,8 +9,8 @@ handlers, among them the C++ static destructors registered when the library was 
 destroy that ``shared_ptr`` (freeing ``PyState`` and its control block), and only afterwards the ELF
 destructors (``_dl_fini``), so ``finalizePythonInterpreter`` assigns to the destroyed pointer: a
 use-after-free (valgrind: "Invalid read ... in finalizePythonInterpreter ... block free'd by
-__run_exit_handlers"). Depending on the heap layout it is harmless or aborts the host *after* all its
-work (``corrupted double-linked list``, SIGSEGV), in C hosts (fmusim, fmuCheck) as in fmpy.
+__run_exit_handlers"). Depending on the heap layout it is harmless or aborts the host *after* all
+its work (``corrupted double-linked list``, SIGSEGV), in C hosts (fmusim, fmuCheck) as in fmpy.
 
 The fix
 -------
@@ -20,8 +20,8 @@ The fix
    (``<resources>/../binaries/linux64/<Model>.so``; not from this package's ``__file__``, which in a
    process holding several units or several unpackings may belong to another copy), with
    ``dlopen(RTLD_NOW | RTLD_NOLOAD | RTLD_NODELETE)``: the library is never unmapped, even by a host
-   that ``dlclose``\\ s it after ``fmi2FreeInstance`` (fmpy does), so its code stays valid until exit.
-   ``RTLD_NOLOAD`` makes this a no-op on a library the host has not loaded from that file.
+   that ``dlclose``\\ s it after ``fmi2FreeInstance`` (fmpy does), so its code stays valid until
+   exit. ``RTLD_NOLOAD`` makes this a no-op on a library the host has not loaded from that file.
 2. It registers the library's exported ``finalizePythonInterpreter`` with ``__cxa_atexit`` (no DSO
    handle, i.e. a process exit handler). Exit handlers run in reverse order of registration and the
    static destructors were registered when the library was loaded, i.e. earlier, so this call runs
@@ -47,11 +47,12 @@ from pathlib import Path
 
 __all__ = ["binary_path", "register_clean_exit", "registered_binaries"]
 
-#: Name of the PythonFMU 0.7.0 function that releases the interpreter state (exported, ``extern "C"``).
+#: Name of the PythonFMU 0.7.0 function that releases the interpreter state (exported, ``extern
+#: "C"``).
 FINALIZER = "finalizePythonInterpreter"
 
-#: Binary path (resolved) -> ctypes handle of every library pinned by this copy of the package. Keeping
-#: the handle is not needed for the pin (``RTLD_NODELETE``) but documents what was done.
+#: Binary path (resolved) -> ctypes handle of every library pinned by this copy of the package.
+#: Keeping the handle is not needed for the pin (``RTLD_NODELETE``) but documents what was done.
 _REGISTERED: dict[str, ctypes.CDLL] = {}
 #: ctypes releases the GIL around foreign calls: serialize check-and-register across threads.
 _LOCK = threading.Lock()
@@ -76,7 +77,8 @@ def binary_path(resources: str | os.PathLike[str], model_identifier: str) -> Pat
 
 
 def registered_binaries() -> tuple[str, ...]:
-    """Resolved paths of the binaries this copy of the package pinned (for tests and diagnostics)."""
+    """Resolved paths of the binaries this copy of the package pinned (for tests and
+    diagnostics)."""
     return tuple(_REGISTERED)
 
 
@@ -112,11 +114,11 @@ def _register(path: Path) -> str | None:
     key = str(path)
     if key in _REGISTERED:
         return None
-    mode = getattr(os, "RTLD_NODELETE", None), getattr(os, "RTLD_NOLOAD", None)
-    if None in mode:
+    nodelete, noload = getattr(os, "RTLD_NODELETE", None), getattr(os, "RTLD_NOLOAD", None)
+    if nodelete is None or noload is None:
         return "clean-exit handler not registered: this C library has no RTLD_NODELETE/RTLD_NOLOAD"
     try:
-        lib = ctypes.CDLL(key, mode=os.RTLD_NOW | mode[0] | mode[1])
+        lib = ctypes.CDLL(key, mode=os.RTLD_NOW | nodelete | noload)
     except OSError as exc:  # not loaded from this file by the host (or missing)
         return f"clean-exit handler not registered: {path.name} is not loaded from {path} ({exc})"
     try:

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 Derivative = Callable[[float, list[float]], list[float]]
 
@@ -28,12 +28,12 @@ def rk4_step(f: Derivative, t: float, x: list[float], dt: float) -> list[float]:
     """
     half = 0.5 * dt
     k1 = f(t, x)
-    k2 = f(t + half, [xi + half * ki for xi, ki in zip(x, k1)])
-    k3 = f(t + half, [xi + half * ki for xi, ki in zip(x, k2)])
-    k4 = f(t + dt, [xi + dt * ki for xi, ki in zip(x, k3)])
+    k2 = f(t + half, [xi + half * ki for xi, ki in zip(x, k1, strict=True)])
+    k3 = f(t + half, [xi + half * ki for xi, ki in zip(x, k2, strict=True)])
+    k4 = f(t + dt, [xi + dt * ki for xi, ki in zip(x, k3, strict=True)])
     sixth = dt / 6.0
     return [xi + sixth * (a + 2.0 * b + 2.0 * c + d)
-            for xi, a, b, c, d in zip(x, k1, k2, k3, k4)]
+            for xi, a, b, c, d in zip(x, k1, k2, k3, k4, strict=True)]
 
 
 def rk4_integrate(f: Derivative, t: float, x: list[float], h: float, substeps: int) -> list[float]:

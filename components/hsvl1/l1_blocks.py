@@ -1,8 +1,8 @@
 """The three L1 augmenters ``L1Velocity``, ``L1FlightPath``, ``L1Pitch`` (seed 3.2, SPEC 3).
 
 Each wraps one :class:`hsvl1.l1_law.ScalarL1Loop` and differs only in its state, reference, control
-and input gain ``b(t)`` (recomputed every sample with the *nominal* parameters at the measured state,
-seed 3.2.2 and Appendix):
+and input gain ``b(t)`` (recomputed every sample with the *nominal* parameters at the measured
+state, seed 3.2.2 and Appendix):
 
 =================  ==========  ==============  =================  ===============================
 block              state x     reference r     control u          b(t)
@@ -16,14 +16,14 @@ Filters ``D(s)`` of eq. 20: ``1/s`` for ``L1Velocity``; ``omega_f/(s (s + omega_
 ``L1FlightPath`` (so that ``q_c`` is a filter state) and for ``L1Pitch`` (roll-off before the first
 bending mode). Design numbers in :mod:`hsvl1.design`.
 
-Deviation coordinates (design decision). At the first :meth:`do_step` each block latches the measured
-state ``y0`` (and the flight-path block also ``theta0 = gamma0 + alpha0``); the loop then works on
-``x = y - y0`` and ``r = r_ref - y0``, with predictor, accumulator, estimate and filter starting at zero,
-so that a trimmed vehicle with ``r_ref(t_0) = y0`` sees no start-up transient. Outputs are reported
-in absolute terms where that is meaningful: ``V_hat = V0 + x^``, ``gamma_hat = gamma0 + x^``,
-``q_hat = q0 + x^``, ``theta_c = theta0 + u``; ``Phi_a``, ``delta_e_a`` are increments (added by the
-baseline to trim and baseline commands), ``q_c = d theta_c/dt`` is taken from the second filter state
-(``D_gamma`` is second order), not by differencing.
+Deviation coordinates (design decision). At the first :meth:`do_step` each block latches the
+measured state ``y0`` (and the flight-path block also ``theta0 = gamma0 + alpha0``); the loop then
+works on ``x = y - y0`` and ``r = r_ref - y0``, with predictor, accumulator, estimate and filter
+starting at zero, so that a trimmed vehicle with ``r_ref(t_0) = y0`` sees no start-up transient.
+Outputs are reported in absolute terms where that is meaningful: ``V_hat = V0 + x^``, ``gamma_hat =
+gamma0 + x^``, ``q_hat = q0 + x^``, ``theta_c = theta0 + u``; ``Phi_a``, ``delta_e_a`` are
+increments (added by the baseline to trim and baseline commands), ``q_c = d theta_c/dt`` is taken
+from the second filter state (``D_gamma`` is second order), not by differencing.
 
 How ``theta_c`` is consumed: only through ``q_c``, which :class:`L1Pitch` tracks with ``delta_e_a``
 (seed 3.2.3, Figure 3). The baseline does not read ``theta_c``; its pitch error stays
@@ -31,17 +31,16 @@ How ``theta_c`` is consumed: only through ``q_c``, which :class:`L1Pitch` tracks
 
 Sampled timing (see :mod:`hsvl1.block`): ``do_step(t_k, h, inputs(t_k))`` computes ``x~_k``,
 ``sigma^_k`` from the inputs at ``t_k`` and holds over ``[t_k, t_{k+1})`` the outputs
-``u_k = C z_k`` (filter output at ``t_k``), ``x^_k`` (the prediction for ``t_k``) and ``sigma^_k``, then
-advances predictor and filter to ``t_{k+1}``. The control output therefore depends on the inputs of
-earlier samples only (the filter is strictly proper); ``sigma_hat`` depends on the current inputs;
-the absolute ``*_hat``/``theta_c`` outputs depend on the current state input through the latch at the
-first step; with ``saturation_aware`` the deficit inputs (``Phi_c``, ``delta_e_c``, ``q_h``)
-correct the predictor at ``t_k`` (design.md S2), so ``*_hat`` and ``sigma_hat`` also depend on them.
-``depends_on`` declares exactly that (the union over both laws: a model description cannot depend
-on a parameter).
-``initialize`` resets the loop and sets provisional
-outputs (zero controls, hats equal to the inputs given); the latch happens at the first ``do_step``,
-so inputs not yet valid during FMI initialization cannot corrupt it.
+``u_k = C z_k`` (filter output at ``t_k``), ``x^_k`` (the prediction for ``t_k``) and ``sigma^_k``,
+then advances predictor and filter to ``t_{k+1}``. The control output therefore depends on the
+inputs of earlier samples only (the filter is strictly proper); ``sigma_hat`` depends on the current
+inputs; the absolute ``*_hat``/``theta_c`` outputs depend on the current state input through the
+latch at the first step; with ``saturation_aware`` the deficit inputs (``Phi_c``, ``delta_e_c``,
+``q_h``) correct the predictor at ``t_k`` (design.md S2), so ``*_hat`` and ``sigma_hat`` also depend
+on them. ``depends_on`` declares exactly that (the union over both laws: a model description cannot
+depend on a parameter). ``initialize`` resets the loop and sets provisional outputs (zero controls,
+hats equal to the inputs given); the latch happens at the first ``do_step``, so inputs not yet valid
+during FMI initialization cannot corrupt it.
 
 Refusals: a step ``h`` different from ``T_s`` (relative tolerance 1e-9), a non-finite input or an
 input gain that is zero or non-finite raise :class:`~hsvl1.block.BlockInputError` with the state
@@ -51,7 +50,8 @@ unchanged; invalid parameters raise :class:`~hsvl1.block.BlockParameterError` in
 from __future__ import annotations
 
 import math
-from typing import Any, ClassVar, Mapping, Sequence
+from collections.abc import Mapping, Sequence
+from typing import Any, ClassVar
 
 from . import design
 from .block import POSITIVE, Block, BlockInputError, BlockParameterError, Variable
@@ -74,7 +74,8 @@ def b_velocity(alpha: float, c: VehicleParameters = _NOM) -> float:
 
 def b_flight_path(V: float, alpha: float, h: float, Phi: float,
                   c: VehicleParameters = _NOM) -> float:
-    """``b_gamma = -N_alpha = (T_alpha sin(alpha) + T cos(alpha) + qbar S CL_a) / (m V)`` (Appendix)."""
+    """``b_gamma = -N_alpha = (T_alpha sin(alpha) + T cos(alpha) + qbar S CL_a) / (m V)``
+    (Appendix)."""
     a2 = alpha * alpha
     C3 = c.beta1 * Phi + c.beta2
     C2 = c.beta3 * Phi + c.beta4
@@ -94,7 +95,7 @@ def b_pitch(V: float, h: float, c: VehicleParameters = _NOM) -> float:
 _isfinite = math.isfinite
 
 
-# -- shared machinery --------------------------------------------------------------------------------
+# -- shared machinery ------------------------------------------------------------------------------
 def _common_parameters(loop: Mapping[str, float], unit_k: str, unit_b: str) -> tuple[Variable, ...]:
     return (
         Variable("A_m", "1/s", "desired pole of the state predictor (eq. 17), < 0", loop["A_m"],
@@ -154,13 +155,15 @@ class _L1Block(Block):
     def _b(self, inputs: Sequence[float]) -> float:
         raise NotImplementedError
 
-    def _latch(self, inputs: Sequence[float]) -> None:
-        self.y0 = inputs[self._X]
+    def _latch(self, inputs: Sequence[float]) -> float:
+        """Latch the measured state ``y0`` (and what else the block needs); returns ``y0``."""
+        y0 = self.y0 = inputs[self._X]
+        return y0
 
     def _provisional(self, inputs: Sequence[float]) -> list[float]:
         raise NotImplementedError
 
-    def _make_outputs(self, u: float, x_hat: float, sigma_hat: float) -> list[float]:
+    def _make_outputs(self, y0: float, u: float, x_hat: float, sigma_hat: float) -> list[float]:
         raise NotImplementedError
 
     def _deficit(self, inputs: Sequence[float]) -> float:
@@ -180,7 +183,8 @@ class _L1Block(Block):
 
     # -- Block interface -------------------------------------------------------------------------
     def initialize(self, inputs: Sequence[float]) -> None:
-        """Reset the loop; provisional outputs (zero control, hats = inputs); latch at first step."""
+        """Reset the loop; provisional outputs (zero control, hats = inputs); latch at first
+        step."""
         self.check_inputs(inputs)
         self.loop.reset()
         if self.hedge is not None:
@@ -211,14 +215,13 @@ class _L1Block(Block):
         except ArithmeticError:                    # e.g. an overflowing density
             b = math.nan
         if not (_isfinite(b) and b != 0.0):
-            values = ", ".join(f"{v.name}={x!r}" for v, x in zip(self.INPUTS, inputs))
+            values = ", ".join(f"{v.name}={x!r}" for v, x in zip(self.INPUTS, inputs, strict=False))
             raise BlockInputError(
                 f"{self.MODEL_NAME}: input gain b(t)={b!r} (Appendix) is not usable for the "
                 f"inputs {values}; step refused")
         y0 = self.y0
         if y0 is None:
-            self._latch(inputs)
-            y0 = self.y0
+            y0 = self._latch(inputs)
         loop = self.loop
         hedge = self.hedge
         if hedge is not None:                      # beyond the paper: design.md S1-S4
@@ -226,13 +229,13 @@ class _L1Block(Block):
             x_hat_k = loop.x_hat
             u = loop.step(inputs[self._X] - y0, hedge.hedged_reference(inputs[self._R] - y0), b)
             hedge.after_step(b)
-            self._out = self._make_outputs(u, x_hat_k, loop.sigma_hat)
+            self._out = self._make_outputs(y0, u, x_hat_k, loop.sigma_hat)
             self.k_next += 1
             return
         x_hat_k = loop.x_hat
         # deviation coordinates x = y - y0, r = y_ref - y0; eqs. 17-20
         u = loop.step(inputs[self._X] - y0, inputs[self._R] - y0, b)
-        self._out = self._make_outputs(u, x_hat_k, loop.sigma_hat)
+        self._out = self._make_outputs(y0, u, x_hat_k, loop.sigma_hat)
         self.k_next += 1
 
     def outputs(self) -> list[float]:
@@ -313,10 +316,10 @@ class L1Velocity(_L1Block):
     def _provisional(self, inputs: Sequence[float]) -> list[float]:
         return [0.0, inputs[0], 0.0]
 
-    def _make_outputs(self, u: float, x_hat: float, sigma_hat: float) -> list[float]:
+    def _make_outputs(self, y0: float, u: float, x_hat: float, sigma_hat: float) -> list[float]:
         if self.hedge is not None:
-            return [u + self.allocation, self.y0 + x_hat, sigma_hat]               # S6
-        return [u, self.y0 + x_hat, sigma_hat]
+            return [u + self.allocation, y0 + x_hat, sigma_hat]                    # S6
+        return [u, y0 + x_hat, sigma_hat]
 
     def __init__(self, parameters: Mapping[str, float] | None = None) -> None:
         super().__init__(parameters)
@@ -456,9 +459,10 @@ class L1FlightPath(_L1Block):
     def _b(self, inputs: Sequence[float]) -> float:
         return b_flight_path(inputs[2], inputs[3], inputs[4], inputs[5])  # -N_alpha, nominal
 
-    def _latch(self, inputs: Sequence[float]) -> None:
-        self.y0 = inputs[0]
+    def _latch(self, inputs: Sequence[float]) -> float:
+        y0 = self.y0 = inputs[0]
         self.theta0 = inputs[0] + inputs[3]                                # theta = gamma + alpha
+        return y0
 
     def initialize(self, inputs: Sequence[float]) -> None:
         super().initialize(inputs)
@@ -468,8 +472,10 @@ class L1FlightPath(_L1Block):
     def _provisional(self, inputs: Sequence[float]) -> list[float]:
         return [inputs[0] + inputs[3], 0.0, inputs[0], 0.0]
 
-    def _make_outputs(self, u: float, x_hat: float, sigma_hat: float) -> list[float]:
-        return [self.theta0 + u, self.loop.u_rate, self.y0 + x_hat, sigma_hat]
+    def _make_outputs(self, y0: float, u: float, x_hat: float, sigma_hat: float) -> list[float]:
+        theta0 = self.theta0
+        assert theta0 is not None                  # latched together with y0
+        return [theta0 + u, self.loop.u_rate, y0 + x_hat, sigma_hat]
 
     def get_state(self) -> dict[str, Any]:
         state = super().get_state()
@@ -483,7 +489,9 @@ class L1FlightPath(_L1Block):
             self.theta_h = float(state["theta_h"])
 
     def _latch_state(self) -> list[float] | None:
-        return None if self.y0 is None else [self.y0, self.theta0]
+        if self.y0 is None or self.theta0 is None:             # latched together
+            return None
+        return [self.y0, self.theta0]
 
     def _set_latch_state(self, latch: list[float] | None) -> None:
         if latch is None:
@@ -501,7 +509,8 @@ class L1Pitch(_L1Block):
     """
 
     MODEL_NAME = "L1Pitch"
-    DESCRIPTION = "L1 adaptive augmentation of the pitch-rate channel (seed 3.2.3), output delta_e_a"
+    DESCRIPTION = ("L1 adaptive augmentation of the pitch-rate channel (seed 3.2.3), "
+                   "output delta_e_a")
     INPUTS = (
         Variable("q", "rad/s", "measured pitch rate", 0.0),
         Variable("q_c", "rad/s", "pitch-rate command from L1FlightPath", 0.0),
@@ -548,5 +557,5 @@ class L1Pitch(_L1Block):
     def _provisional(self, inputs: Sequence[float]) -> list[float]:
         return [0.0, inputs[0], 0.0, 0.0]
 
-    def _make_outputs(self, u: float, x_hat: float, sigma_hat: float) -> list[float]:
-        return [u, self.y0 + x_hat, sigma_hat, 0.0 if self.hedge is None else self.hedge.x_h]
+    def _make_outputs(self, y0: float, u: float, x_hat: float, sigma_hat: float) -> list[float]:
+        return [u, y0 + x_hat, sigma_hat, 0.0 if self.hedge is None else self.hedge.x_h]

@@ -13,7 +13,7 @@ unsaturated). Two corrections use it, both exactly zero when ``Delta = 0``:
 1. *Known-deficit predictor* (anti-windup of the adaptation): the predictor is driven by the
    control that was applied, ``u + Delta``, instead of ``u``:
 
-       ``x^_{k+1} = e^{A_m T_s} x^_k + Phi_k (omega_0 (u_k + Delta_k) + sigma^_k)``   (eq. 17 with S1)
+       ``x^_{k+1} = e^{A_m T_s} x^_k + Phi_k (omega_0 (u_k + Delta_k) + sigma^_k)`` (eq. 17 with S1)
 
    so the prediction error ``x~`` and hence ``sigma^`` (eqs. 18-19) no longer absorb the missing
    deflection. The deficit of the interval ``[t_{k-1}, t_k)`` is known only at ``t_k`` (the
@@ -33,7 +33,8 @@ unsaturated). Two corrections use it, both exactly zero when ``Delta = 0``:
 
 from __future__ import annotations
 
-from typing import Any, Mapping
+from collections.abc import Mapping
+from typing import Any
 
 from .l1_law import ScalarL1Loop
 

@@ -12,18 +12,18 @@ Every sample period ``T_s`` the loop
 1. forms the prediction error ``x~_k = x^_k - x_k`` (eq. 18, ``x~ = x^ - x``);
 2. updates the accumulator ``h_k = -x~_k + h_{k-1}`` and the estimate
    ``sigma^_k = -Phi_k^-1 e^{A_m T_s} x~_k + Phi_k^-1 h_k`` with
-   ``Phi_k = A_m^-1 (e^{A_m T_s} - 1) b_k`` (eqs. 18-19, modified piecewise-constant law of Li et al.);
-   holding the accumulator at zero gives the standard piecewise-constant law;
+   ``Phi_k = A_m^-1 (e^{A_m T_s} - 1) b_k`` (eqs. 18-19, modified piecewise-constant law of Li et
+   al.); holding the accumulator at zero gives the standard piecewise-constant law;
 3. outputs ``u_k = C_f z_k``, the output of the low-pass filter of the control law at ``t_k``
    (eq. 20; the filter is strictly proper, so ``u_k`` depends on the filter state only);
 4. propagates the state predictor exactly over ``[t_k, t_{k+1}]`` with the inputs held
    (eq. 17): ``x^_{k+1} = e^{A_m T_s} x^_k + Phi_k (omega_0 u_k + sigma^_k)``;
 5. propagates the filter state exactly (zero-order hold on its input) over the same interval.
 
-Control law (eq. 20) ``u = -k D(s) [omega_0 u + sigma^ - k_g r]``, ``k_g = -1/(c A_m^-1 b)``, ``c = 1``.
-With ``w = sigma^ - k_g r`` the loop closes inside the filter: for a strictly proper
-``D(s) = C_D (sI - A_D)^-1 B_D`` the map ``w -> u`` is ``u = -(C(s)/omega_0) w`` with
-``C(s) = omega_0 k D(s) / (1 + omega_0 k D(s))`` (eq. 21), realized as::
+Control law (eq. 20) ``u = -k D(s) [omega_0 u + sigma^ - k_g r]``, ``k_g = -1/(c A_m^-1 b)``, ``c =
+1``. With ``w = sigma^ - k_g r`` the loop closes inside the filter: for a strictly proper ``D(s) =
+C_D (sI - A_D)^-1 B_D`` the map ``w -> u`` is ``u = -(C(s)/omega_0) w`` with ``C(s) = omega_0 k D(s)
+/ (1 + omega_0 k D(s))`` (eq. 21), realized as::
 
     z' = (A_D - k omega_0 B_D C_D) z - k B_D w,     u = C_D z
 
@@ -37,8 +37,9 @@ Everything on the per-step path is plain-float arithmetic without allocation of 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -81,8 +82,8 @@ def second_order_filter(omega_f: float) -> FilterRealization:
     """``D(s) = omega_f / (s (s + omega_f))`` realized with states ``[u, u']``.
 
     Gives ``C(s) = omega_0 k omega_f / (s^2 + omega_f s + omega_0 k omega_f)`` (eq. 21): natural
-    frequency ``sqrt(omega_0 k omega_f)``, damping ``omega_f / (2 sqrt(omega_0 k omega_f))``, unit DC
-    gain, relative degree 2, so that the output rate is the second filter state.
+    frequency ``sqrt(omega_0 k omega_f)``, damping ``omega_f / (2 sqrt(omega_0 k omega_f))``, unit
+    DC gain, relative degree 2, so that the output rate is the second filter state.
 
     Raises
     ------
@@ -152,7 +153,7 @@ class ScalarL1Loop:
 
         # Predictor over one sample, exact for a scalar A_m (eqs. 17, 19).
         self.e_AT = float(expm(np.array([[A_m * T_s]]))[0, 0])              # e^{A_m T_s}
-        self.gamma_T = (self.e_AT - 1.0) / A_m                              # A_m^-1 (e^{A_m T_s} - 1)
+        self.gamma_T = (self.e_AT - 1.0) / A_m                    # A_m^-1 (e^{A_m T_s} - 1)
 
         # Closed filter of the control law (eqs. 20-21): z' = A_f z + B_f w, u = C z.
         A_D = np.asarray(filt.A, dtype=float)
@@ -187,7 +188,8 @@ class ScalarL1Loop:
         # -A_m (k_g = -A_m / b, eq. 20), omega_0, then C, C A_f, Ad row by row and Bd for n <= 2.
         self._neg_e = -self.e_AT
         self._neg_A_m = -self.A_m
-        self._fast = (self.e_AT, self.gamma_T, self._neg_e, self._neg_A_m, self.omega_0)
+        self._fast: tuple[float, ...] = (self.e_AT, self.gamma_T, self._neg_e, self._neg_A_m,
+                                         self.omega_0)
         if n <= 2:
             self._fast += self._C + self._CA + tuple(v for row in self._Ad for v in row) + self._Bd
         self.reset()

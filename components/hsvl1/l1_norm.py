@@ -1,25 +1,26 @@
 """Numerical check of the L1-norm condition of each L1 loop (seed 3.2.3; Hovakimyan & Cao).
 
-For the scalar loop ``x' = A_m x + b (omega u + theta(t) x + sigma(t))`` with ``|theta| <= L`` and an
-unknown ``omega`` in ``[omega_l, omega_u]``, the condition for the L1 reference system to be stable is
-(Hovakimyan & Cao, L1 Adaptive Control Theory, sec. 2.2/2.4)::
+For the scalar loop ``x' = A_m x + b (omega u + theta(t) x + sigma(t))`` with ``|theta| <= L`` and
+an unknown ``omega`` in ``[omega_l, omega_u]``, the condition for the L1 reference system to be
+stable is (Hovakimyan & Cao, L1 Adaptive Control Theory, sec. 2.2/2.4)::
 
     lambda = || G(s) ||_L1 * L < 1,    G(s) = H(s) (1 - C(s)),    H(s) = (s - A_m)^-1 b,
     C(s) = omega k D(s) / (1 + omega k D(s))     for every omega in [omega_l, omega_u].
 
 The L1 norm of a stable, strictly proper system is the integral of the absolute value of its impulse
-response, computed here on a dense grid (:func:`scipy.signal.impulse`) over a horizon of many slowest
-time constants, with an analytic cross-check for the first-order ``C(s)`` (tests).
+response, computed here on a dense grid (:func:`scipy.signal.impulse`) over a horizon of many
+slowest time constants, with an analytic cross-check for the first-order ``C(s)`` (tests).
 
 Reading of the uncertainty bounds (stated in ``results/design.md``): the scalar loops treat the
 coupling to the other states (e.g. ``M_alpha alpha`` in the pitch loop) as the bounded time-varying
-part ``sigma(t)``; ``L`` bounds only the gap between the loop's own state coefficient ``a`` (``R_V``,
-``N_alpha``, ``M_q``) over the scenario box and ``A_m``: ``L = max |a - A_m| / |b_nominal|``. The box:
-aerodynamic factors within their 3-sigma range [0.7, 1.3] (SPEC 4 clips at 0.3 only as a numerical
-guard, 7 sigma away), mass and inertia down to 75 %, ``S, cbar, zT`` within [0.8, 1.2], engine
-effectiveness 80 %, elevator 50 %, speed between the initial 7702 and the commanded 8502 ft/s.
-The input-gain range ``[omega_l, omega_u]`` (actual ``b`` over the nominal ``b`` the loop computes)
-follows from the same box, including the modal-inertia factor 0.889 of the pitch channel.
+part ``sigma(t)``; ``L`` bounds only the gap between the loop's own state coefficient ``a``
+(``R_V``, ``N_alpha``, ``M_q``) over the scenario box and ``A_m``: ``L = max |a - A_m| /
+|b_nominal|``. The box: aerodynamic factors within their 3-sigma range [0.7, 1.3] (SPEC 4 clips at
+0.3 only as a numerical guard, 7 sigma away), mass and inertia down to 75 %, ``S, cbar, zT`` within
+[0.8, 1.2], engine effectiveness 80 %, elevator 50 %, speed between the initial 7702 and the
+commanded 8502 ft/s. The input-gain range ``[omega_l, omega_u]`` (actual ``b`` over the nominal
+``b`` the loop computes) follows from the same box, including the modal-inertia factor 0.889 of the
+pitch channel.
 """
 
 from __future__ import annotations

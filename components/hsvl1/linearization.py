@@ -3,7 +3,8 @@
 Two independent routes, compared in the tests and in ``results/design.md``:
 
 * :func:`appendix_matrices` - the Appendix's dimensional derivatives, assembled into the 4-state
-  ``A_hv, B_hv`` of eqs. 7-8 with ``chi = [d theta, q, d gamma, d V]`` and ``u = [d Phi, d delta_e]``;
+  ``A_hv, B_hv`` of eqs. 7-8 with ``chi = [d theta, q, d gamma, d V]`` and
+  ``u = [d Phi, d delta_e]``;
 * :func:`finite_difference_matrices` - central differences of the rigid-body rows of the model
   (:func:`hsvl1.model.derivatives`) with the flexible modes frozen at their static values and the
   actuators bypassed, reordered to the same 4 states;
@@ -107,12 +108,13 @@ def appendix_matrices(V: float, gamma: float, alpha: float, h: float, Phi: float
                       c: Params, *, as_printed: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """``A_hv`` (eq. 7) and ``B_hv`` (eq. 8) from the Appendix.
 
-    The Appendix defines every ``N_x`` as ``-d(gamma')/dx`` (e.g. ``N_alpha`` carries the minus of the
-    lift slope), and eq. 7 accounts for that sign on ``N_alpha`` only (``-N_alpha`` in the theta
-    column). Placed as printed, ``N_V``, ``N_Phi`` and ``N_delta_e`` therefore enter the gamma row with
-    the wrong sign. With ``as_printed=False`` (default) the gamma row is ``-N_x`` throughout, which
-    agrees with the finite-difference linearization; ``as_printed=True`` gives eqs. 7-8 verbatim.
-    The pitch row neglects the modal inertia coupling either way (the seed's residual ``F``, eq. 9).
+    The Appendix defines every ``N_x`` as ``-d(gamma')/dx`` (e.g. ``N_alpha`` carries the minus of
+    the lift slope), and eq. 7 accounts for that sign on ``N_alpha`` only (``-N_alpha`` in the theta
+    column). Placed as printed, ``N_V``, ``N_Phi`` and ``N_delta_e`` therefore enter the gamma row
+    with the wrong sign. With ``as_printed=False`` (default) the gamma row is ``-N_x`` throughout,
+    which agrees with the finite-difference linearization; ``as_printed=True`` gives eqs. 7-8
+    verbatim. The pitch row neglects the modal inertia coupling either way (the seed's residual
+    ``F``, eq. 9).
     """
     d = dimensional_derivatives(V, gamma, alpha, h, Phi, delta_e, c)
     n_sign = 1.0 if as_printed else -1.0

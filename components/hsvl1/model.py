@@ -7,16 +7,17 @@ State vector (index: name, unit)::
     9 Phi [-]    10 Phi_dot [1/s]  11 delta_e [rad]
 
 The functions here take the *actuator inputs* (the commands after disturbance, saturation and
-effectiveness loss, see :mod:`hsvl1.vehicle`) and a :class:`Coefficients` object holding the values in
-force at that instant (nominal values times the scenario factors). Plain ``math`` on floats is used on
-purpose: for a 12-state model it is several times faster than numpy, and this right-hand side is the
-hot path of every simulation. The vehicle's integrator :func:`rk4_hold` runs a compiled twin of
-:func:`rk4_hold_python` (``hsvl1/_rk4_kernel.pyx``, Cython) where it is built, bit-identical to it.
+effectiveness loss, see :mod:`hsvl1.vehicle`) and a :class:`Coefficients` object holding the values
+in force at that instant (nominal values times the scenario factors). Plain ``math`` on floats is
+used on purpose: for a 12-state model it is several times faster than numpy, and this right-hand
+side is the hot path of every simulation. The vehicle's integrator :func:`rk4_hold` runs a compiled
+twin of :func:`rk4_hold_python` (``hsvl1/_rk4_kernel.pyx``, Cython) where it is built, bit-identical
+to it.
 
 Reading of seed eq. 1 adopted here: the seed prints the cross-coupling term of mode ``i`` as
-``psi_i psi_j eta_i''/Iyy``; the derivation from ``q' = (M + psi_1 eta_1'' + psi_2 eta_2'')/Iyy`` and
-``eta_i'' + 2 zeta_i omega_i eta_i' + omega_i^2 eta_i = N_i - psi_i q'`` (Parker et al. 2007) gives the
-*other* mode, ``psi_i psi_j eta_j''/Iyy``, which is what is implemented (SPEC section 2).
+``psi_i psi_j eta_i''/Iyy``; the derivation from ``q' = (M + psi_1 eta_1'' + psi_2 eta_2'')/Iyy``
+and ``eta_i'' + 2 zeta_i omega_i eta_i' + omega_i^2 eta_i = N_i - psi_i q'`` (Parker et al. 2007)
+gives the *other* mode, ``psi_i psi_j eta_j''/Iyy``, which is what is implemented (SPEC section 2).
 """
 
 from __future__ import annotations
@@ -24,8 +25,9 @@ from __future__ import annotations
 import math
 import os
 import sys
+from collections.abc import Callable
 from dataclasses import fields
-from typing import Any, Callable
+from typing import Any
 
 from .parameters import VehicleParameters
 
@@ -50,6 +52,57 @@ class Coefficients:
     """
 
     __slots__ = tuple(f.name for f in fields(VehicleParameters)) + ("nominal",)
+
+    # The fields of VehicleParameters, for the type checker (the slots above are what exists;
+    # tests/core/test_vehicle_model.py checks that the two lists agree).
+    nominal: VehicleParameters
+    m: float
+    Iyy: float
+    S: float
+    cbar: float
+    zT: float
+    g: float
+    rho0: float
+    h0: float
+    hs: float
+    CL_a: float
+    CL_de: float
+    CL_0: float
+    CD_a2: float
+    CD_a: float
+    CD_de2: float
+    CD_de: float
+    CD_0: float
+    CM_a2: float
+    CM_a: float
+    CM_0: float
+    ce: float
+    beta1: float
+    beta2: float
+    beta3: float
+    beta4: float
+    beta5: float
+    beta6: float
+    beta7: float
+    beta8: float
+    zeta1: float
+    zeta2: float
+    omega1: float
+    omega2: float
+    psi1: float
+    psi2: float
+    N1_a2: float
+    N1_a: float
+    N1_0: float
+    N2_a2: float
+    N2_a: float
+    N2_0: float
+    zeta_e: float
+    omega_e: float
+    Phi_min: float
+    Phi_max: float
+    tau_e: float
+    de_max: float
 
     def __init__(self, nominal: VehicleParameters) -> None:
         self.nominal = nominal
@@ -124,7 +177,8 @@ def forces(V: float, alpha: float, h: float, Phi: float, delta_e: float,
 
 def pitch_and_modal_accelerations(M: float, eta1: float, eta1_dot: float, eta2: float,
                                   eta2_dot: float, N1: float, N2: float,
-                                  c: Coefficients | VehicleParameters) -> tuple[float, float, float]:
+                                  c: Coefficients | VehicleParameters
+                                  ) -> tuple[float, float, float]:
     """Solve the coupled rows of seed eq. 1 for ``(q', eta1'', eta2'')``.
 
     The three rows are linear in the accelerations. With ``k_i = 1 + psi_i^2/Iyy`` and the modal
@@ -344,8 +398,8 @@ except ImportError:  # not built, or built for another Python: the reference run
     _compiled_rk4_hold_processes = None
 else:
     # Inside an FMU this package has a per-build name (hsvl1_<hash>, build_fmus.py), but Cython also
-    # files the module under the name it was compiled with, ``hsvl1._rk4_kernel``, when that entry is
-    # free; it would then shadow the host's own kernel (issue 11 point 3). Take that alias back.
+    # files the module under the name it was compiled with, ``hsvl1._rk4_kernel``, when that entry
+    # is free; it would then shadow the host's own kernel (issue 11 point 3). Take that alias back.
     if __package__ != "hsvl1" and sys.modules.get("hsvl1._rk4_kernel") is _kernel_module:
         del sys.modules["hsvl1._rk4_kernel"]
 

@@ -1,8 +1,8 @@
 """Nominal vehicle parameters (seed eqs. 1-5), read from the project's own ``data/parameters.toml``.
 
 The TOML file is the one place where a parameter value lives; every entry keeps its unit and
-provenance (``public``, ``representative`` or ``seed``). The file is read once, at import, so that an
-FMU whose unpacked resources are later deleted by its host keeps working (see
+provenance (``public``, ``representative`` or ``seed``). The file is read once, at import, so that
+an FMU whose unpacked resources are later deleted by its host keeps working (see
 ``pythonfmu-notes.md``: module ``__file__`` points at the first unpack directory).
 """
 
@@ -10,10 +10,11 @@ from __future__ import annotations
 
 import math
 import tomllib
+from collections.abc import Mapping
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
 from types import MappingProxyType
-from typing import Any, Mapping
+from typing import Any
 
 _DATA_DIR = Path(__file__).resolve().parent / "data"
 

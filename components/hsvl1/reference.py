@@ -1,7 +1,7 @@
 """The ``ReferenceGenerator`` block: step schedule and command filters (seed eqs. 22-25, SPEC 5).
 
-``V_ref = V0 + F_V(s) u_V``, ``gamma_ref = gamma0 + F_gamma(s) u_gamma`` where ``u_V, u_gamma`` are the
-step schedules (deviations from the trimmed cruise) and::
+``V_ref = V0 + F_V(s) u_V``, ``gamma_ref = gamma0 + F_gamma(s) u_gamma`` where ``u_V, u_gamma`` are
+the step schedules (deviations from the trimmed cruise) and::
 
     F_V(s)     = w_c1/(s + w_c1) * w_c2^2/(s^2 + 2 eps_c1 w_c2 s + w_c2^2)      (eq. 22)
     F_gamma(s) = w_c3/(s + w_c3) * w_c4^2/(s^2 + 2 eps_c2 w_c4 s + w_c4^2)      (eq. 23)
@@ -12,14 +12,15 @@ because the schedule is piecewise constant and its steps fall on the communicati
 
 Sampled timing (see :mod:`hsvl1.block`): after :meth:`ReferenceGenerator.initialize` the outputs are
 ``r(t_0)``; ``do_step(t_k, h)`` outputs ``r(t_k)`` (the filter output, which, the filters being
-strictly proper, depends on the state only) and then advances the filter state to ``t_{k+1}`` with the
-schedule value at ``t_k`` held.
+strictly proper, depends on the state only) and then advances the filter state to ``t_{k+1}`` with
+the schedule value at ``t_k`` held.
 """
 
 from __future__ import annotations
 
 import math
-from typing import Any, Mapping, Sequence
+from collections.abc import Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -89,13 +90,6 @@ class _DiscreteFilter:
         self.Ad = tuple(tuple(float(v) for v in row) for row in Ad)
         self.Bd = tuple(float(v) for v in Bd[:, 0])
 
-    def advance(self, x: list[float], u: float) -> None:
-        """``x <- Ad x + Bd u`` in place."""
-        a, b = self.Ad, self.Bd
-        x0, x1, x2 = x
-        x[0] = a[0][0] * x0 + a[0][1] * x1 + a[0][2] * x2 + b[0] * u
-        x[1] = a[1][0] * x0 + a[1][1] * x1 + a[1][2] * x2 + b[1] * u
-        x[2] = a[2][0] * x0 + a[2][1] * x1 + a[2][2] * x2 + b[2] * u
 
 
 class ReferenceGenerator(Block):
@@ -193,9 +187,11 @@ class ReferenceGenerator(Block):
         return f
 
     def _coefficients(self, h: float) -> tuple[float, ...]:
-        """``Ad``, ``Bd`` of both filters for step ``h``, flattened row by row (last ``h`` cached)."""
+        """``Ad``, ``Bd`` of both filters for step ``h``, flattened row by row (last ``h``
+        cached)."""
         fV, fg = self._discrete(h)
-        coef = tuple(v for f in (fV, fg) for row, b in zip(f.Ad, f.Bd) for v in row + (b,))
+        coef = tuple(v for f in (fV, fg)
+                     for row, b in zip(f.Ad, f.Bd, strict=True) for v in row + (b,))
         self._h_coef = h
         self._coef = coef
         return coef
@@ -223,7 +219,7 @@ class ReferenceGenerator(Block):
                 "step would change the signal, step refused")
         if not math.isfinite(t):
             raise BlockInputError(f"{self.MODEL_NAME}: time {t!r} is not finite")
-        # Same arithmetic as _DiscreteFilter.advance and schedule(t), unrolled on plain floats.
+        # x <- Ad x + Bd u per filter and schedule(t), unrolled on plain floats.
         coef = self._coef if h == self._h_coef else self._coefficients(h)
         (a00, a01, a02, b0, a10, a11, a12, b1, a20, a21, a22, b2,
          c00, c01, c02, d0, c10, c11, c12, d1, c20, c21, c22, d2) = coef

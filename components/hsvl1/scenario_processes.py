@@ -1,31 +1,32 @@
 """Random and scheduled processes of the test scenarios (seed section 4.1, SPEC section 4).
 
-All randomness comes from one integer ``seed``: a :class:`numpy.random.SeedSequence` of it is spawned into
-independent child streams, one per process, so switching one process on or off never changes the draws
-of another, and the same seed gives the same sequence bit for bit.
+All randomness comes from one integer ``seed``: a :class:`numpy.random.SeedSequence` of it is
+spawned into independent child streams, one per process, so switching one process on or off never
+changes the draws of another, and the same seed gives the same sequence bit for bit.
 
 Readings adopted (SPEC section 4, each a parameter of :class:`ScenarioSettings`):
 
 * II, aerodynamic uncertainty: the factors ``eps_CL_a, eps_CL_de, eps_CD_a, eps_CM_a, eps_ce`` are
   independent normal processes with mean 1 and standard deviation ``aero_sigma``; a new sample every
-  ``aero_corr_time`` seconds (sample ``j`` at ``t = j aero_corr_time``), linearly interpolated in between,
-  each sample clipped to [0.3, 1.3].
+  ``aero_corr_time`` seconds (sample ``j`` at ``t = j aero_corr_time``), linearly interpolated in
+  between, each sample clipped to [0.3, 1.3].
 * III, input disturbances: two normal sequences with 3-sigma values ``Phi_dist_3sigma`` [-] and
-  ``delta_e_dist_3sigma`` [rad], one sample per communication step ``k`` (held over the step), clipped
-  at 3 sigma.
+  ``delta_e_dist_3sigma`` [rad], one sample per communication step ``k`` (held over the step),
+  clipped at 3 sigma.
 * IV, parametric variation: ``m(t) = (1 - mass_loss_fraction t/T_sim) m0``, the same for ``Iyy``;
   ``S, cbar, zT`` scaled by constant factors drawn once from a normal with mean 1 and 3-sigma
   ``geometry_3sigma``, clipped to [0.8, 1.2].
-* V, reduced control functionality: from ``Phi_fault_time`` the engine receives ``Phi_effectiveness``
-  times the commanded (saturated) ``Phi``; from ``delta_e_fault_time`` the elevator actuator receives
-  ``delta_e_effectiveness`` times the commanded (saturated) deflection.
+* V, reduced control functionality: from ``Phi_fault_time`` the engine receives
+  ``Phi_effectiveness`` times the commanded (saturated) ``Phi``; from ``delta_e_fault_time`` the
+  elevator actuator receives ``delta_e_effectiveness`` times the commanded (saturated) deflection.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, fields
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 
@@ -66,8 +67,9 @@ class ScenarioSettings:
         Raises
         ------
         ValueError
-            Naming the parameter: non-finite values, negative sigmas, a non-positive correlation time
-            or ``T_sim``, a mass loss outside [0, 1), an effectiveness outside (0, 1], a negative seed.
+            Naming the parameter: non-finite values, negative sigmas, a non-positive correlation
+            time or ``T_sim``, a mass loss outside [0, 1), an effectiveness outside (0, 1], a
+            negative seed.
         """
         for f in fields(self):
             value = getattr(self, f.name)
@@ -178,7 +180,8 @@ class ScenarioProcesses:
         return self.settings.aero_uncertainty or self.settings.parametric_variation
 
     def aero_factors(self, t: float) -> tuple[float, ...]:
-        """``(eps_CL_a, eps_CL_de, eps_CD_a, eps_CM_a, eps_ce)`` at time ``t`` [s] (all 1 when off)."""
+        """``(eps_CL_a, eps_CL_de, eps_CD_a, eps_CM_a, eps_ce)`` at time ``t`` [s] (all 1 when
+        off)."""
         if not self.settings.aero_uncertainty:
             return (1.0, 1.0, 1.0, 1.0, 1.0)
         u = max(t, 0.0) / self.settings.aero_corr_time
@@ -186,7 +189,7 @@ class ScenarioProcesses:
         w = u - j
         a = self._aero[j]
         b = self._aero[j + 1]
-        return tuple(ai + w * (bi - ai) for ai, bi in zip(a, b))
+        return tuple(ai + w * (bi - ai) for ai, bi in zip(a, b, strict=True))
 
     def mass_inertia_factor(self, t: float) -> float:
         """``m(t)/m0 = Iyy(t)/Iyy0`` (1 when parametric variation is off)."""
@@ -210,7 +213,8 @@ class ScenarioProcesses:
                 s.delta_e_effectiveness if t >= s.delta_e_fault_time else 1.0)
 
     def apply(self, coefficients: Any, t: float) -> None:
-        """Scale ``coefficients`` (a :class:`hsvl1.model.Coefficients`) to the values in force at ``t``."""
+        """Scale ``coefficients`` (a :class:`hsvl1.model.Coefficients`) to the values in force at
+        ``t``."""
         a = self.aero_factors(t)
         mi = self.mass_inertia_factor(t)
         g = self.geometry_factors

@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, fields
-from typing import Callable
 
 import numpy as np
 
@@ -122,7 +122,7 @@ def solve_trim(V: float, h: float, gamma: float, c: Coefficients | VehicleParame
     (else solved afresh).
     """
 
-    def residual(z: np.ndarray) -> np.ndarray:
+    def residual(z: Sequence[float] | np.ndarray) -> np.ndarray:
         alpha, Phi, de = (float(v) for v in z)
         x = trim_state(V, h, gamma, alpha, Phi, de, c)
         dx = derivatives(x, Phi, de, c)

@@ -1,14 +1,16 @@
-"""The ``HypersonicVehicle`` block: flexible curve-fitted vehicle with actuators and scenario processes.
+"""The ``HypersonicVehicle`` block: flexible curve-fitted vehicle with actuators and scenario
+processes.
 
 Signal path of each command (SPEC sections 2 and 4)::
 
-    Phi_c     -> + d_Phi     -> saturate [Phi_min, Phi_max] -> x Phi effectiveness     -> engine (eq. 5)
-    delta_e_c -> + d_delta_e -> saturate [-de_max, de_max]  -> x delta_e effectiveness -> elevator lag
+    Phi_c     -> + d_Phi     -> clip [Phi_min, Phi_max] -> x Phi effectiveness     -> engine (eq. 5)
+    delta_e_c -> + d_delta_e -> clip [-de_max, de_max]  -> x delta_e effectiveness -> elevator lag
 
 The commands are held over the communication step ``[t_k, t_k + h]`` (so are the disturbance of step
-``k`` and the effectiveness at ``t_k``); the aerodynamic factors, mass and inertia are evaluated at every
-Runge-Kutta stage time. At :meth:`Vehicle.initialize` the vehicle trims itself (``V' = gamma' = q' = 0``,
-modes at rest) at ``V_init, h_init, gamma_init`` with the coefficients in force at ``t = 0``.
+``k`` and the effectiveness at ``t_k``); the aerodynamic factors, mass and inertia are evaluated at
+every Runge-Kutta stage time. At :meth:`Vehicle.initialize` the vehicle trims itself (``V' = gamma'
+= q' = 0``, modes at rest) at ``V_init, h_init, gamma_init`` with the coefficients in force at ``t =
+0``.
 
 Outputs after a step are valid at ``t_{k+1}``; the diagnostic outputs describe what the vehicle
 experiences from that instant (factors, mass and inertia at ``t_{k+1}``, the disturbance of step
@@ -18,8 +20,9 @@ experiences from that instant (factors, mass and inertia at ``t_{k+1}``, the dis
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping, Sequence
 from dataclasses import fields
-from typing import Any, Mapping, Sequence
+from typing import Any, overload
 
 from .block import (
     BELOW_ONE,
@@ -85,8 +88,8 @@ _SCENARIO_VARIABLES: tuple[Variable, ...] = (
              _SCENARIO_DEFAULTS.Phi_dist_3sigma, min=0.0),
     Variable("delta_e_dist_3sigma", "rad", "3-sigma of the elevator disturbance",
              _SCENARIO_DEFAULTS.delta_e_dist_3sigma, min=0.0),
-    Variable("parametric_variation", "-", "scenario IV: mass/inertia decrease, geometry off-nominal",
-             0.0, "boolean"),
+    Variable("parametric_variation", "-",
+             "scenario IV: mass/inertia decrease, geometry off-nominal", 0.0, "boolean"),
     Variable("mass_loss_fraction", "-", "fraction of m and Iyy lost linearly over T_sim",
              _SCENARIO_DEFAULTS.mass_loss_fraction, min=0.0, max=BELOW_ONE),
     Variable("T_sim", "s", "duration over which the mass loss accrues", _SCENARIO_DEFAULTS.T_sim,
@@ -118,7 +121,8 @@ class VehicleStateError(BlockDivergedError):
 
 
 class Vehicle(Block):
-    """Curve-fitted flexible hypersonic vehicle (seed eqs. 1-5), actuators and scenario processes."""
+    """Curve-fitted flexible hypersonic vehicle (seed eqs. 1-5), actuators and scenario
+    processes."""
 
     MODEL_NAME = "HypersonicVehicle"
     DESCRIPTION = ("Flexible curve-fitted air-breathing hypersonic vehicle (Parker et al.), "
@@ -300,6 +304,13 @@ class Vehicle(Block):
         self.processes.apply(self.coefficients, self.time)
 
     # -- internals -------------------------------------------------------------------------------
+    @overload
+    def _refused(self, t: float, h: float, x: None, exc: BaseException) -> VehicleStateError: ...
+
+    @overload
+    def _refused(self, t: float, h: float, x: list[float],
+                 exc: None) -> VehicleStateError | None: ...
+
     def _refused(self, t: float, h: float, x: list[float] | None,
                  exc: BaseException | None) -> VehicleStateError | None:
         """The refusal of a step from ``t`` whose new state ``x`` (``None``: the RK4 raised
@@ -310,13 +321,14 @@ class Vehicle(Block):
         """
         span = f"in the step from t={t!r} s to t={t + h!r} s"
         if x is not None:
-            bad = [f"{n}={v!r}" for n, v in zip(STATE_NAMES, x) if not math.isfinite(v)]
+            bad = [f"{n}={v!r}" for n, v in zip(STATE_NAMES, x, strict=True)
+                   if not math.isfinite(v)]
             if not bad:
                 return None
             return VehicleStateError(
                 f"{self.MODEL_NAME}: state left the floating-point range {span}: "
                 f"{', '.join(bad)}; step refused, state kept at t={t!r} s")
-        now = ", ".join(f"{n}={v:.6g}" for n, v in zip(STATE_NAMES, self.state))
+        now = ", ".join(f"{n}={v:.6g}" for n, v in zip(STATE_NAMES, self.state, strict=True))
         return VehicleStateError(
             f"{self.MODEL_NAME}: state left the floating-point range {span} (the RK4 of eqs. 1-5 "
             f"failed: {type(exc).__name__}: {exc}); state at t={t!r} s: {now}; step "

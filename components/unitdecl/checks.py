@@ -49,7 +49,7 @@ def check_model_description(unit: UnitDecl, root: ET.Element) -> list[str]:
                         f"{len(expected)} declared by the core block")
         return problems
     index = {sv.get("name"): i + 1 for i, sv in enumerate(svs)}
-    for i, (sv, (var, causality)) in enumerate(zip(svs, expected)):
+    for i, (sv, (var, causality)) in enumerate(zip(svs, expected, strict=True)):
         if sv.get("name") != var.name or sv.get("causality") != causality:
             problems.append(f"{unit.model}: variable {i + 1} is {sv.get('name')}/"
                             f"{sv.get('causality')}, declared {var.name}/{causality}")

@@ -6,7 +6,7 @@ Not part of the FMU hash: editing README prose in ``unit.toml`` rewrites the REA
 
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 from .declaration import UnitDecl
 

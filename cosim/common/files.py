@@ -8,9 +8,10 @@ import os
 import platform
 import secrets
 import sys
+from collections.abc import Iterable, Mapping, Sequence
 from importlib import metadata as _md
 from pathlib import Path
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -76,8 +77,8 @@ def jsonable(x: Any) -> Any:
     """``x`` with mappings, sequences and numpy scalars turned into plain JSON values."""
     if isinstance(x, Mapping):
         return {str(k): jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
+    if isinstance(x, list | tuple):
         return [jsonable(v) for v in x]
-    if isinstance(x, (np.floating, np.integer, np.bool_)):
+    if isinstance(x, np.floating | np.integer | np.bool_):
         return x.item()
     return x

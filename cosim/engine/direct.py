@@ -11,7 +11,8 @@ agree bit for bit (provided the FMU adapters forward values unchanged).
 from __future__ import annotations
 
 import time as _time
-from typing import Any, Callable, Mapping
+from collections.abc import Callable, Mapping
+from typing import Any
 
 import numpy as np
 
@@ -31,9 +32,10 @@ from cosim.system import declarations
 from cosim.system.ssp import Component, SystemDescription, load_system
 
 
-def block_class(model_name: str, overrides: Mapping[str, str] | None = None) -> type:
+def block_class(model_name: str, overrides: Mapping[str, str] | None = None) -> type[Any]:
     """Import the core block class of ``model_name`` (``overrides``, else its ``unit.toml``;
-    see :mod:`cosim.system.declarations`).
+    see :mod:`cosim.system.declarations`). The class is duck-typed (``INPUTS``, ``OUTPUTS``,
+    ``PARAMETERS``, ``do_step``, ...: :class:`BlockDriver`), as the master names no model.
 
     Raises
     ------
@@ -137,8 +139,9 @@ class BlockDriver:
             try:
                 do_step(t, h, take(idx).tolist())
             except Exception as exc:
+                diverged = getattr(exc, "log_category", None) == DIVERGED_LOG_CATEGORY
                 raise StepError(f"{name}: do_step at t = {t:.2f} s failed: {exc}", name, t,
-                                "do_step", getattr(exc, "log_category", None) == DIVERGED_LOG_CATEGORY) from None
+                                "do_step", diverged) from None
             sig[a:z] = outputs()
         return step
 

@@ -8,8 +8,8 @@ spec's reducer.
 from __future__ import annotations
 
 import importlib
+from collections.abc import Callable
 from functools import cache
-from typing import Callable
 
 from cosim.common.types import ConfigError, RunResult, RunSpec
 from cosim.engine import direct, fmi

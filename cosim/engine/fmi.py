@@ -8,8 +8,8 @@ logger ``cosim.fmu`` and warnings/errors are kept with the run's result.
 The per-step loop is lean: every unit makes one ``fmi2SetReal`` (inputs gathered into a
 preallocated buffer), one ``fmi2DoStep`` and one ``fmi2GetReal`` that writes the outputs straight
 into the signal vector. In the Gauss-Seidel scheme the calls of all units are made by one compiled
-macro step (:func:`macro_stepper`, :mod:`cosim.engine._fmi_step`) on the function pointers fmpy resolved;
-in the Jacobi scheme, or where that module is not built, by each unit's Python step
+macro step (:func:`macro_stepper`, :mod:`cosim.engine._fmi_step`) on the function pointers fmpy
+resolved; in the Jacobi scheme, or where that module is not built, by each unit's Python step
 (:meth:`FmuUnit.stepper`, ctypes): the same calls with the same arguments. A status other than
 OK/warning (including ``fmi2Discard`` from ``doStep``) stops the run as an error naming the
 component, the time and the call.
@@ -18,11 +18,13 @@ component, the time and the call.
 from __future__ import annotations
 
 import ctypes
+import functools
 import logging
 import threading
 import time as _time
+from collections.abc import Callable, Mapping
 from pathlib import Path
-from typing import Any, Callable, Mapping
+from typing import Any
 
 import numpy as np
 
@@ -140,11 +142,12 @@ def _label(component: Component, origin: Path | None) -> str:
 
 def unit_info(component: Component, origin: Path | None = None) -> UnitInfo:
     """:class:`UnitInfo` of a component from its FMU's model description (``origin``: the SSP,
-    for messages); the timing from its vendor annotation, else the SSD (:mod:`cosim.system.declarations`)."""
+    for messages); the timing from its vendor annotation, else the SSD
+    (:mod:`cosim.system.declarations`)."""
     label = _label(component, origin)
     unzip, md = extract_fmu(component.path, label)
-    timing = declarations.resolve_timing(component, declarations.fmu_timing(unzip / "modelDescription.xml"),
-                                  label)
+    timing = declarations.resolve_timing(
+        component, declarations.fmu_timing(unzip / "modelDescription.xml"), label)
     inputs, starts, outputs, calc = [], [], [], []
     params: dict[str, str] = {}
     bounds: dict[str, tuple[float | None, float | None]] = {}
@@ -325,7 +328,7 @@ class FmuUnit:
                              ("boolean", fmu.setBoolean)):
             vrs, vals = by_kind[kind]
             if vrs:
-                self._call(f"fmi2Set{kind.capitalize()}", lambda: setter(vrs, vals), 0.0)
+                self._call(f"fmi2Set{kind.capitalize()}", functools.partial(setter, vrs, vals), 0.0)
         self._call("fmi2EnterInitializationMode", fmu.enterInitializationMode, 0.0)
         self._bind(slots, sig)
 
@@ -426,17 +429,20 @@ class FmuUnit:
         return step
 
     def macro_step_spec(self) -> tuple[Any, ...] | None:
-        """This unit's entry of :class:`cosim.engine._fmi_step.MacroStep` (inputs read from the bound
-        signal vector; ``None`` if fmpy did not give the raw FMI functions)."""
+        """This unit's entry of :class:`cosim.engine._fmi_step.MacroStep` (inputs read from the
+        bound signal vector; ``None`` if fmpy did not give the raw FMI functions)."""
         calls = ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal")
         raw = self._raw
         if any(raw[n] is None for n in calls):
             return None
         self._in_idx = np.ascontiguousarray(self.slots.in_idx, dtype=np.intp)
         uid = breadcrumb.current().unit_id(self.name)
-        return macro_step_entry(self.fmu.component, *(raw[n] for n in calls), self.n_in,
+        crumbs = (breadcrumb.where(uid, calls[0]), breadcrumb.where(uid, calls[1]),
+                  breadcrumb.where(uid, calls[2]))
+        return macro_step_entry(self.fmu.component, raw["fmi2SetReal"], raw["fmi2DoStep"],
+                                raw["fmi2GetReal"], self.n_in,
                                 self._in_idx, self.in_vr, self.in_c, self.n_out, self.out_vr,
-                                self.out_c, tuple(breadcrumb.where(uid, c) for c in calls))
+                                self.out_c, crumbs)
 
     def _slow_stepper(self, src: np.ndarray, h: float) -> Callable[[float], None]:
         fmu = self.fmu
@@ -572,7 +578,7 @@ def macro_step_entry(component: Any, set_real: Any, do_step: Any, get_real: Any,
     crumbs : tuple of int
         Breadcrumb words of the three calls (:func:`cosim.engine.breadcrumb.where`).
     """
-    def address(f: Any) -> int:
+    def address(f: Any) -> int | None:              # None: a NULL pointer (callers check first)
         return ctypes.cast(f, ctypes.c_void_p).value
 
     return (component, address(set_real), address(do_step), address(get_real), n_in,
@@ -588,9 +594,9 @@ COMPILED_STEP = True
 def macro_stepper(units: list[FmuUnit], sig: np.ndarray, h: float
                   ) -> list[Callable[[float], None]] | None:
     """One step function for all ``units`` in order (Gauss-Seidel: inputs read from ``sig`` as
-    updated by the units before), the calls made by :class:`cosim.engine._fmi_step.MacroStep`; ``None``
-    where that is not built, switched off (:data:`COMPILED_STEP`) or a unit lacks the raw FMI
-    functions. A failed call raises :class:`StepError` as the unit's Python step does."""
+    updated by the units before), the calls made by :class:`cosim.engine._fmi_step.MacroStep`;
+    ``None`` where that is not built, switched off (:data:`COMPILED_STEP`) or a unit lacks the raw
+    FMI functions. A failed call raises :class:`StepError` as the unit's Python step does."""
     if not COMPILED_STEP:
         return None
     try:

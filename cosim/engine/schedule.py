@@ -1,9 +1,9 @@
 """Signal layout, execution order, start values and the fixed-step loop shared by both engines.
 
-Both engines (:mod:`cosim.engine.fmi` through FMI, :mod:`cosim.engine.direct` in-process) build the same
-:class:`Schedule` from the same system description and run the same :func:`run_loop`; they differ
-only in how one unit is initialized and stepped (a *driver*). That is what makes them agree bit for
-bit in Gauss-Seidel mode.
+Both engines (:mod:`cosim.engine.fmi` through FMI, :mod:`cosim.engine.direct` in-process) build the
+same :class:`Schedule` from the same system description and run the same :func:`run_loop`; they
+differ only in how one unit is initialized and stepped (a *driver*). That is what makes them agree
+bit for bit in Gauss-Seidel mode.
 
 Signal vector
 -------------
@@ -11,16 +11,16 @@ All values exchanged live in one float64 vector ``sig``:
 
 ``[ sampled units' outputs | continuous units' outputs | calculated parameters | free inputs ]``
 
-Each unit's outputs are contiguous, so an FMU writes them in place with one ``getReal``. An input that
-no connection feeds gets a slot in the *free inputs* region holding its start value, so every input
-is gathered by one index array.
+Each unit's outputs are contiguous, so an FMU writes them in place with one ``getReal``. An input
+that no connection feeds gets a slot in the *free inputs* region holding its start value, so every
+input is gathered by one index array.
 
 Timing of the logged rows (``hsvl1.block`` convention)
 ------------------------------------------------------
-Row ``k`` is time ``t_k = k h``. After the step at ``t_k`` a sampled unit's outputs are those it holds
-over ``[t_k, t_{k+1})`` and go to row ``k``; a continuous unit's outputs are valid at ``t_{k+1}`` and go
-to row ``k + 1``. Row 0 of the continuous units is the initialized state; the sampled units' last row
-repeats the values held over the last step.
+Row ``k`` is time ``t_k = k h``. After the step at ``t_k`` a sampled unit's outputs are those it
+holds over ``[t_k, t_{k+1})`` and go to row ``k``; a continuous unit's outputs are valid at
+``t_{k+1}`` and go to row ``k + 1``. Row 0 of the continuous units is the initialized state; the
+sampled units' last row repeats the values held over the last step.
 
 Initialization
 --------------
@@ -32,8 +32,9 @@ current signal values and read back; sweeps repeat until no signal changes (at m
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Callable, Mapping, Protocol, Sequence
+from typing import Protocol
 
 import numpy as np
 
@@ -206,13 +207,7 @@ def build_schedule(system: SystemDescription, infos: Mapping[str, UnitInfo],
     """
     names_in_order = execution_order(system, {n: u.timing for n, u in infos.items()}, order)
     units = [infos[n] for n in names_in_order]
-    rank = {n: i for i, n in enumerate(names_in_order)}
-    for k in system.connections:
-        if (k.start_element in infos and infos[k.start_element].link
-                and k.end_element in rank and rank[k.end_element] <= rank[k.start_element]):
-            raise ConfigError(f"connection {k}: the link component {k.start_element} must run "
-                              f"before {k.end_element} (execution order "
-                              f"{', '.join(names_in_order)})")
+    _check_link_order(system, infos, names_in_order)
     index: dict[tuple[str, str], int] = {}
     out_start: dict[str, int] = {}
     pos = 0
@@ -234,6 +229,41 @@ def build_schedule(system: SystemDescription, infos: Mapping[str, UnitInfo],
         for n in u.calculated:
             index[(u.name, n)] = pos
             pos += 1
+    feeds, param_links = _resolve_connections(system, infos, units, index)
+    free: dict[tuple[str, str], int] = {}
+    slots = []
+    for u in units:
+        idx = []
+        for n in u.inputs:
+            if (u.name, n) in feeds:
+                idx.append(feeds[(u.name, n)])
+            else:
+                free[(u.name, n)] = pos
+                idx.append(pos)
+                pos += 1
+        slots.append(UnitSlots(u, out_start[u.name], calc_start[u.name],
+                               np.asarray(idx, dtype=np.intp), param_links[u.name]))
+    col = _column_names(units, index, n_logged)
+    return Schedule(slots, pos, n_sampled, n_logged, col, free, index)
+
+
+def _check_link_order(system: SystemDescription, infos: Mapping[str, UnitInfo],
+                      names_in_order: Sequence[str]) -> None:
+    """Refuse a link component that does not run before the units it feeds."""
+    rank = {n: i for i, n in enumerate(names_in_order)}
+    for k in system.connections:
+        if (k.start_element in infos and infos[k.start_element].link
+                and k.end_element in rank and rank[k.end_element] <= rank[k.start_element]):
+            raise ConfigError(f"connection {k}: the link component {k.start_element} must run "
+                              f"before {k.end_element} (execution order "
+                              f"{', '.join(names_in_order)})")
+
+
+def _resolve_connections(system: SystemDescription, infos: Mapping[str, UnitInfo],
+                         units: Sequence[UnitInfo], index: Mapping[tuple[str, str], int]
+                         ) -> tuple[dict[tuple[str, str], int], dict[str, list[tuple[str, int]]]]:
+    """The signal index feeding each connected input, and each unit's parameter links
+    ``(parameter, signal index)``."""
     feeds: dict[tuple[str, str], int] = {}
     param_links: dict[str, list[tuple[str, int]]] = {u.name: [] for u in units}
     for k in system.connections:
@@ -249,20 +279,12 @@ def build_schedule(system: SystemDescription, infos: Mapping[str, UnitInfo],
         else:
             raise ConfigError(f"connection {k}: {k.end_element} has no real input or parameter "
                               f"{k.end_connector!r}")
-    free: dict[tuple[str, str], int] = {}
-    slots = []
-    for u in units:
-        idx = []
-        for n in u.inputs:
-            if (u.name, n) in feeds:
-                idx.append(feeds[(u.name, n)])
-            else:
-                free[(u.name, n)] = pos
-                idx.append(pos)
-                pos += 1
-        slots.append(UnitSlots(u, out_start[u.name], calc_start[u.name],
-                               np.asarray(idx, dtype=np.intp), param_links[u.name]))
-    # column names: plain where unique, Component.name otherwise
+    return feeds, param_links
+
+
+def _column_names(units: Sequence[UnitInfo], index: Mapping[tuple[str, str], int],
+                  n_logged: int) -> tuple[str, ...]:
+    """Column names of the logged outputs: plain where unique, ``Component.name`` otherwise."""
     counts: dict[str, int] = {}
     for u in units:
         for n in u.outputs:
@@ -271,7 +293,7 @@ def build_schedule(system: SystemDescription, infos: Mapping[str, UnitInfo],
     for u in units:
         for n in u.outputs:
             col[index[(u.name, n)]] = n if counts[n] == 1 else f"{u.name}.{n}"
-    return Schedule(slots, pos, n_sampled, n_logged, tuple(col), free, index)
+    return tuple(col)
 
 
 def parse_value(raw: str) -> StartValue:
@@ -380,10 +402,11 @@ def coerce(value: StartValue, kind: str, target: str) -> StartValue:
     raise ConfigError(f"{target} has unsupported type {kind}")
 
 
-# -- the loop ---------------------------------------------------------------------------------------
+# -- the loop --------------------------------------------------------------------------------------
 
 class Driver(Protocol):
-    """How an engine initializes and steps one unit (see :mod:`cosim.engine.fmi`, :mod:`cosim.engine.direct`)."""
+    """How an engine initializes and steps one unit (see :mod:`cosim.engine.fmi`,
+    :mod:`cosim.engine.direct`)."""
 
     def init_visit(self, sig: np.ndarray) -> None:
         """In initialization: push inputs (and linked parameters) from ``sig``, read back outputs
@@ -448,7 +471,7 @@ def run_loop(schedule: Schedule, steppers: Sequence[Callable[[float], None]], si
     """
     if prev is not None:
         steppers = [_linked(step, prev, sig, s.out_start, s.out_stop) if s.info.link else step
-                    for step, s in zip(steppers, schedule.units)]
+                    for step, s in zip(steppers, schedule.units, strict=True)]
     n = spec.n_steps()
     h = spec.step
     S, L = schedule.n_sampled, schedule.n_logged
@@ -535,8 +558,8 @@ def exceeds(value: float, limit: float, unit: str, digits: int = 4) -> str:
     """``"<value> <unit> > <limit> <unit>"`` with as many digits as it takes for the two numbers
     to read differently (``20.00004 deg > 20 deg``, never ``20 deg > 20 deg``; SPEC section 6,
     envelope)."""
-    for digits in range(digits, 18):
-        v, lim = f"{value:.{digits}g}", f"{limit:.{digits}g}"
+    for shown in range(digits, 18):
+        v, lim = f"{value:.{shown}g}", f"{limit:.{shown}g}"
         if v != lim:
             break
     return f"{v} {unit} > {lim} {unit}"

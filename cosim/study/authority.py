@@ -26,8 +26,9 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Mapping
+from typing import Any
 
 import numpy as np
 
@@ -101,7 +102,9 @@ def vehicle_setup(start_values: Mapping[str, StartValue]) -> tuple[VehicleParame
     if changes:
         nominal = nominal.with_values(**changes)
     names = {f.name for f in dataclasses.fields(ScenarioSettings)}
-    settings = ScenarioSettings(**{k: v for k, v in given.items() if k in names})
+    # the start values (bool, int or float, as their variables) become ScenarioSettings fields
+    chosen: dict[str, Any] = {k: v for k, v in given.items() if k in names}
+    settings = ScenarioSettings(**chosen)
     return nominal, settings
 
 

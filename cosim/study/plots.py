@@ -20,8 +20,8 @@ import os
 import shutil
 import sys
 import tempfile
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
-from typing import Callable, Mapping, Sequence
 
 from cosim.common.files import atomic_write
 from cosim.common.types import RunResult
@@ -50,8 +50,8 @@ def matplotlib_dirs() -> None:
     ``~/.cache/matplotlib`` not writable (a read-only or missing ``HOME``), matplotlib makes a
     temporary directory itself and registers a plain ``shutil.rmtree`` of it with ``atexit``,
     which prints a traceback at exit when the batch's scratch root
-    (:class:`cosim.common.scratch.ScratchRoot`) holding it is already gone. Here the directory is made
-    in the same place, ``MPLCONFIGDIR`` names it (for the worker processes too) and its removal
+    (:class:`cosim.common.scratch.ScratchRoot`) holding it is already gone. Here the directory is
+    made in the same place, ``MPLCONFIGDIR`` names it (for the worker processes too) and its removal
     at exit ignores a directory that is gone already.
     """
     if os.environ.get("MPLCONFIGDIR") or "matplotlib" in sys.modules \

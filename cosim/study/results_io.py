@@ -1,8 +1,8 @@
 """Output files of SPEC section 6, each written atomically (temp file in the same directory, then
 ``os.replace``), so that an interrupted run never leaves a half-written file.
 
-- ``OUT/timeseries/<name>.csv``: quoted header, first column ``time``, then :data:`TIMESERIES_COLUMNS`
-  and the augmentation signals present, one row per logged step.
+- ``OUT/timeseries/<name>.csv``: quoted header, first column ``time``, then
+  :data:`TIMESERIES_COLUMNS` and the augmentation signals present, one row per logged step.
 - ``OUT/metrics.csv`` and ``OUT/metrics.md`` (see :mod:`cosim.study.metrics`); a run that ended in
   ``error`` has its four rows with value ``nan`` and status ``error``.
 - ``OUT/run_metadata.json``: tool versions, FMU GUIDs, seeds, scheme, engine, wall time per run.
@@ -13,9 +13,10 @@ from __future__ import annotations
 import json
 import math
 import os
+from collections.abc import Iterable, Mapping, Sequence
 from functools import partial
 from pathlib import Path
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 

@@ -1,8 +1,8 @@
 """Names of the authority test's verdicts and of its record (:mod:`cosim.study.authority`).
 
 Kept apart from the test itself (which needs the vehicle core and scipy) so that writers of
-tables (:mod:`cosim.study.montecarlo`, :mod:`cosim.study.envelope.severity`) can name the columns without
-importing it.
+tables (:mod:`cosim.study.montecarlo`, :mod:`cosim.study.envelope.severity`) can name the columns
+without importing it.
 """
 
 from __future__ import annotations

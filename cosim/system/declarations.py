@@ -30,11 +30,12 @@ import os
 import sys
 import tomllib
 import xml.etree.ElementTree as ET
+from collections.abc import Mapping
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 from types import ModuleType
-from typing import Mapping
+from typing import Any
 
 from cosim.common.types import ConfigError
 from cosim.system.ssp import TOOL_ANNOTATION, Component
@@ -124,7 +125,7 @@ def _module_from_file(path: Path) -> ModuleType:
     return mod
 
 
-def import_core(target: str, model_name: str) -> type:
+def import_core(target: str, model_name: str) -> type[Any]:
     """Import the class ``"module:Class"`` (a module not importable as written is looked up in
     :data:`CORE_PACKAGE`; a module ending in ``.py`` is a file) and check its ``MODEL_NAME``.
 

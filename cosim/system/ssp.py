@@ -26,9 +26,9 @@ import threading
 import xml.etree.ElementTree as ET
 import zipfile
 import zlib
+from collections.abc import Iterable
 from dataclasses import dataclass, field, replace
 from pathlib import Path, PurePosixPath
-from typing import Iterable
 
 from cosim.common.types import StartValue
 from cosim.system import archives
@@ -207,8 +207,9 @@ def process_temp_dir(prefix: str) -> Path:
 
 
 def _extract_ssp(path: Path, st: os.stat_result) -> Path:
-    """The SSP unpacked, once per process and, through :mod:`cosim.system.unpack_cache`, once per user
-    for the same archive contents (the SSP's FMUs checked with it before anything is written)."""
+    """The SSP unpacked, once per process and, through :mod:`cosim.system.unpack_cache`, once per
+    user for the same archive contents (the SSP's FMUs checked with it before anything is
+    written)."""
     key = (str(path.resolve()), st.st_mtime_ns, st.st_size)
     with _EXTRACT_LOCK:
         if key not in _EXTRACTED:
@@ -319,6 +320,21 @@ def parse_ssd(text: bytes | str, *, root: Path, origin: Path | None = None,
     system = systems[0]
     sys_name = system.get("name") or top.get("name") or "system"
 
+    components = _parse_components(system, root, where, require_fmus)
+    connections = _parse_connections(system, {c.name: c for c in components}, where)
+
+    exp = top.find(f"{_SSD}DefaultExperiment")
+    default = DefaultExperiment()
+    if exp is not None:
+        default = DefaultExperiment(_float_attr(exp, "startTime", where),
+                                    _float_attr(exp, "stopTime", where))
+    return SystemDescription(sys_name, origin, tuple(components), tuple(connections), default)
+
+
+def _parse_components(system: ET.Element, root: Path, where: str,
+                      require_fmus: bool) -> list[Component]:
+    """The system's components (at least one, unique names); nested systems and signal
+    dictionaries are refused."""
     components: list[Component] = []
     elements = system.find(f"{_SSD}Elements")
     for el in (list(elements) if elements is not None else []):
@@ -335,8 +351,13 @@ def parse_ssd(text: bytes | str, *, root: Path, origin: Path | None = None,
     for n in names:
         if names.count(n) > 1:
             raise SSPError(f"{where}: duplicate component name {n!r}")
-    by_name = {c.name: c for c in components}
+    return components
 
+
+def _parse_connections(system: ET.Element, by_name: dict[str, Component],
+                       where: str) -> list[Connection]:
+    """The system's connections, each between declared components and connectors, no input fed
+    twice."""
     connections: list[Connection] = []
     fed: dict[tuple[str, str], Connection] = {}
     conns = system.find(f"{_SSD}Connections")
@@ -357,13 +378,7 @@ def parse_ssd(text: bytes | str, *, root: Path, origin: Path | None = None,
                            f"({fed[end]} and {k})")
         fed[end] = k
         connections.append(k)
-
-    exp = top.find(f"{_SSD}DefaultExperiment")
-    default = DefaultExperiment()
-    if exp is not None:
-        default = DefaultExperiment(_float_attr(exp, "startTime", where),
-                                    _float_attr(exp, "stopTime", where))
-    return SystemDescription(sys_name, origin, tuple(components), tuple(connections), default)
+    return connections
 
 
 def _float_attr(el: ET.Element, name: str, where: str) -> float | None:
@@ -436,10 +451,12 @@ def _annotation(el: ET.Element, name: str, where: str) -> tuple[str, bool]:
 
 
 def _parse_binding(b: ET.Element, root: Path, comp: str, where: str) -> dict[str, StartValue]:
+    pset: ET.Element | None
     if b.get("source"):
         ref = root.joinpath(*PurePosixPath(b.get("source", "")).parts)
         if not ref.is_file():
-            raise SSPError(f"{where}: component {comp!r}: parameter file {b.get('source')} not found")
+            raise SSPError(f"{where}: component {comp!r}: "
+                           f"parameter file {b.get('source')} not found")
         try:
             pset = ET.fromstring(archives.read_bounded(ref))
         except ET.ParseError as exc:

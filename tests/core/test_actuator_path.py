@@ -1,6 +1,7 @@
 """The vehicle's actuator path as it is stepped: limits, disturbance, effectiveness, fault instants.
 
-Signal path of each command (``hsvl1.vehicle``; ``components/HypersonicVehicle/README.md``, "Equations")::
+Signal path of each command (``hsvl1.vehicle``; ``components/HypersonicVehicle/README.md``,
+"Equations")::
 
     Phi_c     -> + d_Phi     -> saturate [Phi_min, Phi_max] -> x Phi effectiveness     -> engine
     delta_e_c -> + d_delta_e -> saturate [-de_max, de_max]  -> x delta_e effectiveness -> elevator
@@ -87,7 +88,7 @@ def test_a_command_beyond_a_limit_acts_as_the_limit(channel, limit, beyond, insi
         v = _fresh()
         runs[name] = _states(v, [_command(v, channel, value)] * 20)
     assert runs["beyond"] == runs["limit"]
-    assert all(a != b for a, b in zip(runs["inside"], runs["limit"]))
+    assert all(a != b for a, b in zip(runs["inside"], runs["limit"], strict=True))
     i = 1 if channel == "Phi" else 2
     applied = {round(s[i], 12) for s in inputs_seen}
     assert applied == {round(limit, 12), round(inside, 12)}
@@ -104,7 +105,7 @@ def test_the_integrator_receives_the_saturated_command(channel, limit, beyond, i
     _states(v, commands)
     lo, hi = (PHI_MIN, PHI_MAX) if channel == "Phi" else (-DE_MAX, DE_MAX)
     i = 1 if channel == "Phi" else 2
-    for (t, *applied), u, k in zip(inputs_seen, commands, range(len(commands))):
+    for (t, *applied), u, k in zip(inputs_seen, commands, range(len(commands)), strict=True):
         assert t == k * H
         c = u[0] if channel == "Phi" else u[1]
         assert applied[i - 1] == min(max(c, lo), hi)
@@ -126,7 +127,7 @@ def test_the_disturbance_is_added_before_the_limit(channel, limit, beyond, insid
     mid = 0.5 * (PHI_MIN + PHI_MAX) if channel == "Phi" else 0.0
     commands = [_command(v, channel, mid)] * 10
     _states(v, commands)
-    for k, (t, Phi_in, de_in) in enumerate(inputs_seen):
+    for k, (_t, Phi_in, de_in) in enumerate(inputs_seen):
         d_Phi, d_de = v.processes.disturbances(k)
         assert (d_Phi, d_de) != (0.0, 0.0)
         assert (Phi_in, de_in) == (commands[k][0] + d_Phi, commands[k][1] + d_de)
@@ -136,7 +137,8 @@ def test_the_disturbance_is_added_before_the_limit(channel, limit, beyond, insid
 def test_the_effectiveness_multiplies_the_saturated_command(channel, limit, beyond, inside,
                                                            inputs_seen):
     """Scenario V from t = 0: the actuator receives the effectiveness times the *saturated*
-    command (``components/HypersonicVehicle/README.md``), so a command beyond the limit gives effectiveness x limit."""
+    command (``components/HypersonicVehicle/README.md``), so a command beyond the limit gives
+    effectiveness x limit."""
     v = _fresh(reduced_control=True, Phi_fault_time=0.0, delta_e_fault_time=0.0)
     eff = (v.settings.Phi_effectiveness, v.settings.delta_e_effectiveness)
     _states(v, [_command(v, channel, beyond)] * 5)
@@ -197,12 +199,12 @@ def test_each_fault_switches_at_its_step(fault, fault_time, inputs_seen):
         assert inp[i] == (eff * trim[i] if k >= k_fault else trim[i]), (k, k_fault)
     split = k_fault - k_from
     assert faulted[:split] == healthy[:split]                 # bit for bit before the fault
-    assert all(a != b for a, b in zip(faulted[split:], healthy[split:]))
+    assert all(a != b for a, b in zip(faulted[split:], healthy[split:], strict=True))
 
 
 def test_the_default_fault_instants_are_the_scenario_V_ones():
-    """Scenario V's faults (``cosim/study/scenarios.toml``) fall on the grid: the engine's at step 12000 (t = 120 s),
-    the elevator's at step 20000 (t = 200 s)."""
+    """Scenario V's faults (``cosim/study/scenarios.toml``) fall on the grid: the engine's at step
+    12000 (t = 120 s), the elevator's at step 20000 (t = 200 s)."""
     s = Vehicle({"reduced_control": True}).settings
     assert (s.Phi_fault_time, s.delta_e_fault_time) == (120.0, 200.0)
     assert (s.Phi_effectiveness, s.delta_e_effectiveness) == (0.8, 0.5)
@@ -233,7 +235,8 @@ def test_every_process_on_the_inputs_follow_the_actuator_path(inputs_seen):
     _states(v, commands)
     s = v.settings
     clipped = 0
-    for k, ((t, Phi_in, de_in), (Phi_c, de_c)) in enumerate(zip(inputs_seen, commands)):
+    seen = zip(inputs_seen, commands, strict=True)
+    for k, ((t, Phi_in, de_in), (Phi_c, de_c)) in enumerate(seen):
         d_Phi, d_de = v.processes.disturbances(k)
         e_Phi = s.Phi_effectiveness if k >= 30 else 1.0
         e_de = s.delta_e_effectiveness if k >= 60 else 1.0

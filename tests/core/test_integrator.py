@@ -32,19 +32,22 @@ def _closed_loop(substeps: int, seconds: float = 10.0) -> np.ndarray:
     veh = Vehicle({"substeps": substeps})
     veh.initialize([])
     ref.initialize([])
-    yv = dict(zip(veh.output_names(), veh.outputs()))
-    yr = dict(zip(ref.output_names(), ref.outputs()))
-    feed = lambda: [{**yv, **yr, "Phi_a": 0.0, "delta_e_a": 0.0}[n] for n in base.input_names()]
+    yv = dict(zip(veh.output_names(), veh.outputs(), strict=True))
+    yr = dict(zip(ref.output_names(), ref.outputs(), strict=True))
+
+    def feed():
+        return [{**yv, **yr, "Phi_a": 0.0, "delta_e_a": 0.0}[n] for n in base.input_names()]
+
     base.initialize(feed())
     rows = []
     for k in range(int(round(seconds / H))):
         t = k * H
         ref.do_step(t, H, [])
-        yr = dict(zip(ref.output_names(), ref.outputs()))
+        yr = dict(zip(ref.output_names(), ref.outputs(), strict=True))
         base.do_step(t, H, feed())
-        u = dict(zip(base.output_names(), base.outputs()))
+        u = dict(zip(base.output_names(), base.outputs(), strict=True))
         veh.do_step(t, H, [u["Phi_c"], u["delta_e_c"]])
-        yv = dict(zip(veh.output_names(), veh.outputs()))
+        yv = dict(zip(veh.output_names(), veh.outputs(), strict=True))
         rows.append(veh.outputs()[:12])
     return np.array(rows)
 

@@ -69,7 +69,8 @@ def test_flight_path_tracks_and_qc_is_rate_of_theta_c():
     assert th[0] == pytest.approx(A0)                       # absolute theta_c = theta0 at start
     # q_c = d theta_c/dt: compare with central differences where the signal is smooth
     fd = [(th[i + 1] - th[i - 1]) / (2 * T) for i in range(200, 400)]
-    assert max(abs(a - c) for a, c in zip(fd, qc[200:400])) < 1e-3 * max(abs(c) for c in qc)
+    worst = max(abs(a - c) for a, c in zip(fd, qc[200:400], strict=True))
+    assert worst < 1e-3 * max(abs(c) for c in qc)
 
 
 def test_trimmed_start_has_no_transient():
@@ -120,7 +121,8 @@ def test_pitch_filter_is_second_order_with_roll_off():
     assert blk.loop.n == 2
     assert blk.parameters["omega_f"] == design.PITCH["omega_f"]
     assert abs(blk.loop.C0 - 1.0) < 1e-12
-    # proportional path C/(1-C) = omega k D(s): rolls off above omega_f (first bending mode 21 rad/s)
+    # proportional path C/(1-C) = omega k D(s): rolls off above omega_f (first bending mode 21
+    # rad/s)
     s = 21.0j
     C = blk.loop.C_of_s(s)[0]
     assert abs(C / (1.0 - C)) < 0.5 * blk.parameters["k"]

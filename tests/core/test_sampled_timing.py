@@ -24,7 +24,7 @@ N = K + 4       # steps run
 _TRIM = Vehicle()
 _TRIM.initialize([])
 _X = _TRIM.outputs()
-_Y = dict(zip(Vehicle.output_names(), _X))
+_Y = dict(zip(Vehicle.output_names(), _X, strict=True))
 #: Inputs near the trimmed cruise, by name (every block's inputs are vehicle signals or commands).
 BASE = {"V": _Y["V"], "gamma": _Y["gamma"], "theta": _Y["theta"], "q": _Y["q"], "h": _Y["h"],
         "alpha": _Y["alpha"], "Phi": _Y["Phi"], "V_ref": _Y["V"] + 5.0, "gamma_ref": 1e-3,
@@ -107,8 +107,8 @@ def _moved(cls, params, name: str, base=None) -> tuple[set[str], set[str]]:
     a, b = _run(cls, params, history), _run(cls, params, bumped)
     outs = cls.output_names()
     assert a[:K] == b[:K]
-    return ({o for o, x, y in zip(outs, a[K], b[K]) if x != y},
-            {o for o, x, y in zip(outs, a[K + 1], b[K + 1]) if x != y})
+    return ({o for o, x, y in zip(outs, a[K], b[K], strict=True) if x != y},
+            {o for o, x, y in zip(outs, a[K + 1], b[K + 1], strict=True) if x != y})
 
 
 @pytest.mark.parametrize("case", sorted(CASES))

@@ -1,4 +1,5 @@
-"""Seeded scenario processes (SPEC section 4): statistics, clipping, correlation, reproducibility."""
+"""Seeded scenario processes (SPEC section 4): statistics, clipping, correlation,
+reproducibility."""
 
 from __future__ import annotations
 

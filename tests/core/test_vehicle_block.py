@@ -64,7 +64,7 @@ def test_calculated_trim():
 
 def _changed(a: list[float], b: list[float]) -> set[str]:
     names = Vehicle.output_names()
-    return {n for n, x, y in zip(names, a, b) if x != y}
+    return {n for n, x, y in zip(names, a, b, strict=True) if x != y}
 
 
 DIAG_BY_SWITCH = {
@@ -84,7 +84,7 @@ def test_each_switch_changes_its_diagnostics_only(switch):
     u = [nominal.trim.Phi, nominal.trim.delta_e]
     a = _run(nominal, 100, u)
     b = _run(switched, 100, u)
-    changed = set().union(*(_changed(x, y) for x, y in zip(a, b)))
+    changed = set().union(*(_changed(x, y) for x, y in zip(a, b, strict=True)))
     assert changed & DIAGNOSTICS == DIAG_BY_SWITCH[switch]
     assert "V" in changed or "q" in changed            # and the motion responds
 

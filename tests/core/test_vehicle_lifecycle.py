@@ -26,7 +26,7 @@ ALL_ON = dict(aero_uncertainty=True, parametric_variation=True, input_disturbanc
 
 
 def _out(v: Vehicle) -> dict[str, float]:
-    return dict(zip(NAMES, v.outputs()))
+    return dict(zip(NAMES, v.outputs(), strict=True))
 
 
 def test_a_vehicle_not_yet_initialized():

@@ -45,7 +45,7 @@ def test_trimmed_vehicle_with_trim_inputs_stays_put():
     for k in range(100):
         v.do_step(k * 0.01, 0.01, u)
     assert abs(v.outputs()[0] - V0) < 1e-6                       # SPEC 2: drift < 1e-6 ft/s in 1 s
-    assert max(abs(a - b) for a, b in zip(v.state, v.trim.state)) < 1e-9
+    assert max(abs(a - b) for a, b in zip(v.state, v.trim.state, strict=True)) < 1e-9
 
 
 def test_appendix_matches_finite_differences_except_documented_pitch_row(trim):
@@ -87,7 +87,8 @@ def test_flexible_coupling_solves_all_three_rows(trim):
     assert q_dot == pytest.approx((M + c.psi1 * a1 + c.psi2 * a2) / c.Iyy, rel=1e-12)
     for a, e, ed, w, z, N, psi in ((a1, e1, e1d, c.omega1, c.zeta1, N1, c.psi1),
                                    (a2, e2, e2d, c.omega2, c.zeta2, N2, c.psi2)):
-        assert a == pytest.approx(-2 * z * w * ed - w * w * e + N - psi * q_dot, rel=1e-10, abs=1e-10)
+        assert a == pytest.approx(-2 * z * w * ed - w * w * e + N - psi * q_dot,
+                                  rel=1e-10, abs=1e-10)
 
 
 def test_modes_decoupled_when_psi_zero(trim):
@@ -104,6 +105,14 @@ def test_coefficients_scale_from_nominal():
     assert c.m == pytest.approx(0.75 * P.m)
     c.scale()
     assert c.CL_a == P.CL_a and c.m == P.m
+
+
+def test_coefficients_declare_the_parameter_fields():
+    """The annotations the type checker reads are the slots that exist, in the same order."""
+    from dataclasses import fields
+
+    assert list(Coefficients.__annotations__) == ["nominal"] + [f.name for f in fields(P)]
+    assert set(Coefficients.__slots__) == set(Coefficients.__annotations__)
 
 
 @pytest.mark.parametrize("substeps", [1, 2, 3])
@@ -127,7 +136,7 @@ def test_rk4_hold_is_bit_identical_to_rk4_step_on_derivatives(trim, substeps, ti
         proc.apply(c_ref, t)
         proc.apply(c_new, t)
 
-        def f(tau, xx):
+        def f(tau, xx, c_ref=c_ref, Phi_in=Phi_in, de_in=de_in):
             if time_varying:
                 proc.apply(c_ref, tau)
             return derivatives(xx, Phi_in, de_in, c_ref)

@@ -56,5 +56,6 @@ class Integrator(Block):
         return [self.x]
 
 
-BLOCKS = {"ReferenceGenerator": f"{__file__}:Source", "BaselineController": f"{__file__}:PassThrough",
+BLOCKS = {"ReferenceGenerator": f"{__file__}:Source",
+          "BaselineController": f"{__file__}:PassThrough",
           "HypersonicVehicle": f"{__file__}:Integrator"}

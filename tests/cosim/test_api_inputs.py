@@ -1,8 +1,8 @@
 """The Python API refuses wrong types and values in the CLI's words (cosim/README.md, "Python API").
 
-Every bad argument of :func:`cosim.study.api.plan` / :func:`cosim.study.api.run` raises a ``ValueError``
-subclass (``ConfigError``, ``ScenarioError``) with one line naming the argument by its
-command-line spelling; where the command line can express the same mistake, the CLI's message
+Every bad argument of :func:`cosim.study.api.plan` / :func:`cosim.study.api.run` raises a
+``ValueError`` subclass (``ConfigError``, ``ScenarioError``) with one line naming the argument by
+its command-line spelling; where the command line can express the same mistake, the CLI's message
 (``cosim/run.py: error: ...``, exit 2) is the very same text.
 """
 

@@ -15,8 +15,8 @@ import os
 import subprocess
 import sys
 import time
+from collections.abc import Iterator
 from pathlib import Path
-from typing import Iterator
 
 import pytest
 
@@ -109,7 +109,8 @@ def _files(out: Path) -> dict[str, bytes]:
 
 
 def test_scheduler_alone_cannot_import_the_project(tmp_path: Path):
-    """The blocker used for the scheduler really hides the project (else the test proves nothing)."""
+    """The blocker used for the scheduler really hides the project (else the test proves
+    nothing)."""
     proc = subprocess.run([sys.executable, "-I", "-c",
                            "import sys; sys.modules.update(cosim=None, hsvl1=None)\n"
                            "try:\n    import cosim\nexcept ImportError:\n    print('blocked')\n"

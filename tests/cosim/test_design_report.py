@@ -1,5 +1,5 @@
-"""The design report of the report layer (:mod:`cosim.study.design_report`): computed, byte-stable, and
-its closed-loop section read from the output directory's files (never pasted)."""
+"""The design report of the report layer (:mod:`cosim.study.design_report`): computed, byte-stable,
+and its closed-loop section read from the output directory's files (never pasted)."""
 
 from __future__ import annotations
 
@@ -111,7 +111,7 @@ def test_command_line_writes_into_the_given_directory(tmp_path):
 def test_design_module_has_no_import_cycle():
     """hsvl1/design.py holds numbers only: no imports of the package, none inside functions."""
     tree = ast.parse((ROOT / "components" / "hsvl1" / "design.py").read_text())
-    imports = [n for n in ast.walk(tree) if isinstance(n, (ast.Import, ast.ImportFrom))]
+    imports = [n for n in ast.walk(tree) if isinstance(n, ast.Import | ast.ImportFrom)]
     assert all(isinstance(n, ast.ImportFrom) and n.module == "__future__" for n in imports)
     proc = subprocess.run([sys.executable, "-c", "import sys, hsvl1.design; "
                            "print(sorted(m for m in sys.modules if m.startswith('hsvl1.')))"],

@@ -117,7 +117,7 @@ def test_jacobi_adds_one_step_of_delay_exactly(tmp_path: Path):
     assert np.allclose(np.diff(ja.signal("x"))[1:], h * ja.signal("y")[:-2], rtol=0, atol=1e-15)
 
 
-# -- the project's system ---------------------------------------------------------------------------
+# -- the project's system --------------------------------------------------------------------------
 
 @pytest.mark.parametrize("scheme", ["gauss-seidel", "jacobi"])
 def test_real_direct_agrees_with_fmi(real_ssp, scheme):

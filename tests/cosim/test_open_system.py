@@ -71,7 +71,8 @@ def test_cosim_sources_name_no_model():
 
 
 def _system(names, timing, conns):
-    comps = tuple(Component(n, f"resources/{n}.fmu", Path(f"/x/{n}.fmu"), n, timing=timing.get(n, ""))
+    comps = tuple(Component(n, f"resources/{n}.fmu", Path(f"/x/{n}.fmu"), n,
+                            timing=timing.get(n, ""))
                   for n in names)
     return SystemDescription("t", Path("/x/t.ssd"), comps,
                              tuple(Connection(a, "y", b, "u") for a, b in conns))
@@ -124,7 +125,8 @@ def _model_description(path: Path, vendor: str) -> Path:
 
 
 def test_fmu_timing_from_the_vendor_annotation(tmp_path: Path):
-    tool = '<VendorAnnotations><Tool name="other"/><Tool name="hypersonic-l1-cosim">{}</Tool></VendorAnnotations>'
+    tool = ('<VendorAnnotations><Tool name="other"/>'
+            '<Tool name="hypersonic-l1-cosim">{}</Tool></VendorAnnotations>')
     md = _model_description(tmp_path / "a.xml", tool.format('<Unit timing="continuous"/>'))
     assert declarations.fmu_timing(md) == "continuous"
     assert declarations.fmu_timing(_model_description(tmp_path / "b.xml", "")) == ""
@@ -191,7 +193,8 @@ def test_envelope_and_switches_come_from_scenarios_toml(tmp_path: Path, real_ssp
                                                         "HypersonicVehicle.V"]
     assert book.envelope.limit("HypersonicVehicle.alpha") == 20.0
     assert book.envelope.checks[1].label == "|V - V_ref|"
-    assert RunSpec(ssp="x", scenario="I", controller="c").envelope == Envelope()  # types read no file
+    # the types read no file
+    assert RunSpec(ssp="x", scenario="I", controller="c").envelope == Envelope()
     specs, _ = api.plan(["I"], ["baseline"], t_end=1.0, ssp=real_ssp)
     assert specs[0].envelope == book.envelope                                    # plan gives it
     assert "HypersonicVehicle.aero_uncertainty" in book.random_switches

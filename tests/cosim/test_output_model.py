@@ -10,9 +10,9 @@ import subprocess
 import sys
 import tempfile
 import textwrap
+from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Iterator
 
 import numpy as np
 import pytest
@@ -416,7 +416,7 @@ def test_interrupted_campaign_is_committed_and_keeps_the_matrix_files(tmp_path, 
 def test_outcome_line(batch, statuses, interrupted, code, line):
     from cosim.study.batches import outcome
 
-    done = [_result("I", c, st) for c, st in zip(("baseline", "augmented"), statuses)]
+    done = [_result("I", c, st) for c, st in zip(("baseline", "augmented"), statuses, strict=False)]
     assert outcome(batch, done, 3 if batch["state"] != "complete" else 2, "OUT",
                    "cosim/run.py", interrupted) == (code, line)
 

@@ -1,10 +1,10 @@
 """Scenario V (reduced control functionality) pinned to the committed results, like scenario I.
 
 ``tests/cosim/test_freshness.py`` reruns scenario I through the command line (slow); scenario V's
-two faults, the engine's at 120 s and the elevator's at 200 s (``cosim/study/scenarios.toml``), are pinned here with the
-in-process direct engine (the same core arithmetic as the FMUs, bit for bit: about a second a
-run), over the whole 300 s: the baseline goes unstable after the elevator fault, so both
-switching instants are inside both runs. A fault applied one step early or late, or a wrong
+two faults, the engine's at 120 s and the elevator's at 200 s (``cosim/study/scenarios.toml``), are
+pinned here with the in-process direct engine (the same core arithmetic as the FMUs, bit for bit:
+about a second a run), over the whole 300 s: the baseline goes unstable after the elevator fault, so
+both switching instants are inside both runs. A fault applied one step early or late, or a wrong
 effectiveness, moves the metrics and the logged signals at the switching rows.
 """
 

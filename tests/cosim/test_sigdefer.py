@@ -1,5 +1,5 @@
-"""The stop-signal mechanism (:mod:`cosim.common.sigdefer`): SIGINT, SIGTERM and SIGHUP raise, defer and
-report alike; the exit status is ``128 + signum``."""
+"""The stop-signal mechanism (:mod:`cosim.common.sigdefer`): SIGINT, SIGTERM and SIGHUP raise, defer
+and report alike; the exit status is ``128 + signum``."""
 
 from __future__ import annotations
 
@@ -172,7 +172,7 @@ def test_terminal_signals_are_kept_from_threads_and_processes_started_inside():
     import threading
 
     def blocked(status: str) -> set[int]:
-        mask = int(next(l.split()[1] for l in status.splitlines() if l.startswith("SigBlk")), 16)
+        mask = int(next(ln.split()[1] for ln in status.splitlines() if ln.startswith("SigBlk")), 16)
         return {n for n in range(1, 64) if mask >> (n - 1) & 1}
 
     before = signal.pthread_sigmask(signal.SIG_BLOCK, [])

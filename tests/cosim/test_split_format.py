@@ -1,5 +1,5 @@
-"""Formatting a long table on two cores (:mod:`cosim.batch.split_format`, issue 14): the same text as
-one call, and every failure of the child falls back to formatting its half in this process."""
+"""Formatting a long table on two cores (:mod:`cosim.batch.split_format`, issue 14): the same text
+as one call, and every failure of the child falls back to formatting its half in this process."""
 
 from __future__ import annotations
 

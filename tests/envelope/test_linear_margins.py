@@ -74,7 +74,10 @@ def test_delay_margin_agrees_with_delayed_linear_loop() -> None:
     m = linear.margins_of(control.ss(A, B, -C, 0.0, linear.T_S))
     d = m["delay_margin_steps"]
     assert 1.0 < d < 100.0
-    rad = lambda k: np.abs(np.linalg.eigvals(linear.delayed_closed_loop(A, B, C, k))).max()
+
+    def rad(k):
+        return np.abs(np.linalg.eigvals(linear.delayed_closed_loop(A, B, C, k))).max()
+
     assert rad(math.floor(d)) < 1.0
     assert rad(math.ceil(d) + 1) > 1.0
     assert linear.linear_delay_steps(A, B, C) in (math.ceil(d), math.ceil(d) + 1)

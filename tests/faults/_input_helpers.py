@@ -13,8 +13,8 @@ import os
 import subprocess
 import sys
 import zipfile
+from collections.abc import Callable, Mapping
 from pathlib import Path
-from typing import Callable, Mapping
 
 ROOT = Path(__file__).resolve().parents[2]
 RUN = ROOT / "cosim" / "run.py"

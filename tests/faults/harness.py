@@ -28,9 +28,9 @@ import sys
 import threading
 import time
 import zipfile
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterable, Sequence
 
 ROOT = Path(__file__).resolve().parents[2]
 RUN = ROOT / "cosim" / "run.py"
@@ -112,10 +112,10 @@ class Cli:
         lines)."""
         try:
             self.proc.wait(timeout=timeout)
-        except subprocess.TimeoutExpired:
+        except subprocess.TimeoutExpired as err:
             self.proc.kill()
             self.proc.wait()
-            raise AssertionError(f"{PROG} did not end within {timeout} s")
+            raise AssertionError(f"{PROG} did not end within {timeout} s") from err
         while True:
             line = self.lines.get(timeout=30)
             if line is None:
@@ -407,7 +407,8 @@ def check_campaign_dir(out: Path) -> tuple[list[dict[str, str]], str]:
 
 # -- fault injection ----------------------------------------------------------------------------
 
-_FAULTY_SLAVE = '''"""L1Pitch with an injected fault (tests/faults/harness.py): fails at t >= {t}."""
+_FAULTY_SLAVE = '''"""L1Pitch with an injected fault (tests/faults/harness.py): fails at
+t >= {t}."""
 
 from hsvl1 import l1_blocks as core
 from hsvl1.fmi_adapter import BlockSlave, pin_script_globals

@@ -1,15 +1,14 @@
 """Bounded inputs, through the CLI in subprocesses (cosim/README.md, "Validation").
 
 An SSP, a bare SSD and the FMUs are checked before anything is read or unpacked
-(:mod:`cosim.system.archives`): only regular files (a FIFO, ``/dev/zero`` or a directory as ``--ssp`` is
-refused, never read), and the zip directory within the limits (members, each member's and the
-total uncompressed size). A zip bomb (2 GiB of zero bytes in the SSP, in an FMU of the SSP, or as
-its SSD) is refused at once: exit 2, one line naming the archive, the member and the limit,
-nothing in the unpack cache, the peak memory of the process about that of a refused option, and
-a time far below the seconds that writing 2 GiB takes. Every count option has an upper bound
+(:mod:`cosim.system.archives`): only regular files (a FIFO, ``/dev/zero`` or a directory as
+``--ssp`` is refused, never read), and the zip directory within the limits (members, each member's
+and the total uncompressed size). A zip bomb (2 GiB of zero bytes in the SSP, in an FMU of the SSP,
+or as its SSD) is refused at once: exit 2, one line naming the archive, the member and the limit,
+nothing in the unpack cache, the peak memory of the process about that of a refused option, and a
+time far below the seconds that writing 2 GiB takes. Every count option has an upper bound
 (:mod:`cosim.cli.parsing`), checked before anything is planned. A full disk while unpacking is
-reported as a full disk (a 4 MiB tmpfs in a private mount namespace, where the machine allows
-one).
+reported as a full disk (a 4 MiB tmpfs in a private mount namespace, where the machine allows one).
 
 The bombs are real: one raw deflate stream of 2 GiB of zero bytes (about 2 MB) is made once per
 module and written into each archive as a member.
@@ -26,9 +25,9 @@ import threading
 import time
 import zipfile
 import zlib
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Sequence
 
 import pytest
 from harness import PROG, ROOT, RUN, assert_clean_exit
@@ -207,7 +206,7 @@ def _cache_files(tmp: Path) -> list[str]:
     return sorted(str(p.relative_to(cache)) for p in cache.rglob("*")) if cache.exists() else []
 
 
-# -- zip bombs ---------------------------------------------------------------------------------------
+# -- zip bombs -------------------------------------------------------------------------------------
 
 @pytest.mark.parametrize("where, words", [
     ("extra", ["extra.ssp", "'resources/zeros.bin'", "2.0 GiB", "HSVL1_MAX_MEMBER_BYTES"]),
@@ -306,7 +305,7 @@ def test_the_fmus_inside_an_ssp_count_towards_its_total(tmp_path: Path):
     assert _cache_files(tmp_path) == []
 
 
-# -- counts -----------------------------------------------------------------------------------------
+# -- counts ----------------------------------------------------------------------------------------
 
 @pytest.mark.parametrize("args, words", [
     (["--monte-carlo", "1000000000"], ["--monte-carlo must be <= 10000", "1000000000"]),
@@ -324,7 +323,7 @@ def test_every_count_has_an_upper_bound_checked_up_front(tmp_path: Path, args: l
     assert not (tmp_path / "o").exists()
 
 
-# -- a full disk ------------------------------------------------------------------------------------
+# -- a full disk -----------------------------------------------------------------------------------
 
 def _private_tmpfs_works() -> bool:
     if shutil.which("unshare") is None or not sys.platform.startswith("linux"):

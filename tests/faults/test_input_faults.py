@@ -169,11 +169,12 @@ def test_damaged_member_of_an_fmu(tmp_path: Path):
                  "corrupt")
 
 
-# -- failing and crashing units: exit 1, the unit's own reason, the batch goes on -------------------
+# -- failing and crashing units: exit 1, the unit's own reason, the batch goes on ------------------
 
 def _slave_module() -> str:
     """The L1Pitch slave module's per-build name (``resources/slavemodule.txt``)."""
-    with zipfile.ZipFile(SSP) as z, zipfile.ZipFile(io.BytesIO(z.read("resources/L1Pitch.fmu"))) as f:
+    with zipfile.ZipFile(SSP) as z, \
+            zipfile.ZipFile(io.BytesIO(z.read("resources/L1Pitch.fmu"))) as f:
         return f.read("resources/slavemodule.txt").decode().strip()
 
 

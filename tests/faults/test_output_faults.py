@@ -460,7 +460,8 @@ def test_no_module_changes_the_process_umask_and_files_get_the_usual_mode(real_s
              "calls = []\n"
              "real = os.umask\n"
              "os.umask = lambda m: (calls.append(m), real(m))[1]\n"
-             "import cosim.run, cosim.study.batches, cosim.study.montecarlo, cosim.study.envelope.command\n"
+             "import cosim.run, cosim.study.batches, cosim.study.montecarlo, "
+             "cosim.study.envelope.command\n"
              "sys.exit(f'os.umask called with {calls}' if calls else 0)\n")
     proc = subprocess.run([sys.executable, "-c", probe], cwd=ROOT, capture_output=True,
                           text=True, timeout=120)

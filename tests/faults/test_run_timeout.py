@@ -28,8 +28,8 @@ from harness import (
 #: far below the default.
 LIMIT = 20
 
-_HANGING_SLAVE = '''"""L1Pitch with an injected hang (tests/faults/test_run_timeout.py): never returns
-from do_step at t >= {t}."""
+_HANGING_SLAVE = '''"""L1Pitch with an injected hang (tests/faults/test_run_timeout.py):
+never returns from do_step at t >= {t}."""
 
 import time
 

@@ -253,8 +253,8 @@ def test_sigterm_while_the_console_script_starts_is_quiet(real_ssp, tmp_path, mo
 
 
 #: Installed as ``sitecustomize`` (``PYTHONPATH``): when the CLI's start-up imports
-#: ``cosim.cli.validation`` (through ``cosim.study.api``, after the start-up handler is in place), SIGTERM
-#: is handled where Python drops the exception a handler raises.
+#: ``cosim.cli.validation`` (through ``cosim.study.api``, after the start-up handler is in place),
+#: SIGTERM is handled where Python drops the exception a handler raises.
 _LOST_EXIT_HOOK = r"""
 import signal
 import sys

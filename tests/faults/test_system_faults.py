@@ -11,8 +11,8 @@ A ``--set`` of a component that the selected configuration drops is refused the 
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 import pytest
 from _input_helpers import rezip

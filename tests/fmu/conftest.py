@@ -49,8 +49,8 @@ def trim_point() -> dict[str, float]:
 
     v = Vehicle()
     v.initialize([0.0, 0.0])
-    point = dict(zip(Vehicle.output_names(), v.outputs()))
-    point.update(dict(zip((c.name for c in Vehicle.CALCULATED), v.calculated())))
+    point = dict(zip(Vehicle.output_names(), v.outputs(), strict=True))
+    point.update(dict(zip((c.name for c in Vehicle.CALCULATED), v.calculated(), strict=True)))
     return point
 
 

@@ -1,15 +1,16 @@
 """Harness of the FMU tests: an fmpy ``FMU2Slave`` wrapper with logging, and test data.
 
-(A uniquely named module rather than ``conftest`` so that ``from fmu_harness import ...`` cannot pick
-up another directory's conftest.)
+(A uniquely named module rather than ``conftest`` so that ``from fmu_harness import ...`` cannot
+pick up another directory's conftest.)
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable, Sequence
 from ctypes import byref
 from pathlib import Path
-from typing import Any, Iterable, Sequence
+from typing import Any
 
 from fmpy import calloc, free
 from fmpy.fmi1 import FMICallException

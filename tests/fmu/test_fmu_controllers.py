@@ -35,7 +35,8 @@ def test_l1_velocity_fmu_tracks_despite_large_disturbance(make_instance):
     inst.initialize(inputs=sig)
     b, V = b_velocity(A0), V0
     for k in range(3000):
-        out = dict(zip(inst.outputs, inst.step(k, _row(inst, {**sig, "V": V, "V_ref": V0 + 10.0}))))
+        y = inst.step(k, _row(inst, {**sig, "V": V, "V_ref": V0 + 10.0}))
+        out = dict(zip(inst.outputs, y, strict=True))
         V = V0 + _zoh(V - V0, out["Phi_a"], 0.2, -0.01, b)     # sigma = 0.2: ~75 % of trim Phi
     assert V == pytest.approx(V0 + 10.0, abs=1e-3)
 
@@ -46,7 +47,8 @@ def test_l1_pitch_fmu_tracks_despite_large_disturbance(make_instance):
     inst.initialize(inputs=sig)
     b, q = b_pitch(V0, H0), 0.0
     for k in range(1500):
-        out = dict(zip(inst.outputs, inst.step(k, _row(inst, {**sig, "q": q, "q_c": 0.01}))))
+        y = inst.step(k, _row(inst, {**sig, "q": q, "q_c": 0.01}))
+        out = dict(zip(inst.outputs, y, strict=True))
         q = _zoh(q, out["delta_e_a"], 0.1, -0.5, b)            # 0.1 rad elevator-equivalent
     assert q == pytest.approx(0.01, abs=1e-6)
 
@@ -59,7 +61,7 @@ def test_l1_flight_path_fmu_tracks_despite_large_disturbance(make_instance):
     b, g = b_flight_path(V0, A0, H0, PHI0), 0.0
     for k in range(6000):
         out = dict(zip(inst.outputs, inst.step(k, _row(inst, {**sig, "gamma": g,
-                                                                "gamma_ref": 0.005}))))
+                                                                "gamma_ref": 0.005})), strict=True))
         g = _zoh(g, out["theta_c"] - A0, 0.05, -0.07, b)       # 0.05 rad pitch-equivalent
     assert g == pytest.approx(0.005, abs=1e-6)
 
@@ -77,7 +79,8 @@ def test_l1_pitch_fmu_saturation_inputs(make_instance, aware):
     b, q, de_c, A_m = b_pitch(V0, H0), 0.0, 0.0, -8.0
     de_max = 0.5236                                  # the unit's delta_e_max (SPEC 2: 30 deg)
     for k in range(1500):
-        out = dict(zip(inst.outputs, inst.step(k, _row(inst, {**sig, "q": q, "delta_e_c": de_c}))))
+        y = inst.step(k, _row(inst, {**sig, "q": q, "delta_e_c": de_c}))
+        out = dict(zip(inst.outputs, y, strict=True))
         de_c = out["delta_e_a"]                                  # the baseline adds nothing here
         q = _zoh(q, min(max(de_c, -de_max), de_max), -0.7, A_m, b)
     if aware:
@@ -92,7 +95,7 @@ def test_baseline_fmu_outputs_are_minus_K_chi_plus_trim_plus_augmentation(make_i
     pnames = [f"K[{i},{j}]" for i in (1, 2) for j in (1, 2, 3, 4)] + [
         "Phi_trim", "delta_e_trim", "alpha_trim"]
     inst.initialize()
-    p = dict(zip(pnames, inst.get(pnames)))
+    p = dict(zip(pnames, inst.get(pnames), strict=True))
     K = np.array([[p[f"K[{i},{j}]"] for j in (1, 2, 3, 4)] for i in (1, 2)])
     rng = np.random.default_rng(0)
     for k in range(20):
@@ -100,7 +103,7 @@ def test_baseline_fmu_outputs_are_minus_K_chi_plus_trim_plus_augmentation(make_i
                "theta": A0 + rng.normal(0, 1e-3), "q": rng.normal(0, 1e-3),
                "V_ref": V0 + rng.normal(0, 5), "gamma_ref": rng.normal(0, 1e-3),
                "Phi_a": rng.normal(0, 0.01), "delta_e_a": rng.normal(0, 0.01)}
-        out = dict(zip(inst.outputs, inst.step(k, _row(inst, sig))))
+        out = dict(zip(inst.outputs, inst.step(k, _row(inst, sig)), strict=True))
         chi = np.array([sig["theta"] - (sig["gamma_ref"] + p["alpha_trim"]), sig["q"],
                         sig["gamma"] - sig["gamma_ref"], sig["V"] - sig["V_ref"]])
         du = -K @ chi                                                   # eq. 11
@@ -117,7 +120,7 @@ def test_reference_generator_fmu_matches_analytic_step_responses(make_instance):
                                 "gamma_step2_time": 400.0, "gamma_step3_time": 400.0})
     n = 6000
     rows = np.array([inst.step(k) for k in range(n)])
-    out = dict(zip(inst.outputs, rows.T))
+    out = dict(zip(inst.outputs, rows.T, strict=True))
     t = np.arange(n) * H
     for name, base, size, (w1, w2, eps) in (
             ("V_ref", V0, 800.0, (1.0, 0.04, 0.8)),

@@ -25,10 +25,10 @@ SCENARIOS = {
 
 def _vehicle_run(make_instance, name, parameters, inputs, n):
     inst = make_instance(MODEL, name)
-    inst.initialize(parameters, dict(zip(inst.inputs, inputs[0])))
-    rows = [dict(zip(inst.outputs, inst.output_values()))]
+    inst.initialize(parameters, dict(zip(inst.inputs, inputs[0], strict=True)))
+    rows = [dict(zip(inst.outputs, inst.output_values(), strict=True))]
     for k in range(n):
-        rows.append(dict(zip(inst.outputs, inst.step(k, inputs[k]))))
+        rows.append(dict(zip(inst.outputs, inst.step(k, inputs[k]), strict=True)))
     return rows
 
 
@@ -40,7 +40,7 @@ def test_fmu_equals_core_block(make_instance, extracted, trim_point):
     seq = input_sequence(base, names, 150)
     params = {"aero_uncertainty": True, "input_disturbance": True, "seed": 7}
     inst = make_instance(MODEL)
-    inst.initialize(params, dict(zip(names, seq[0])))
+    inst.initialize(params, dict(zip(names, seq[0], strict=True)))
     core = Vehicle(params)
     core.initialize(seq[0])
     assert inst.output_values() == list(core.outputs())
@@ -57,7 +57,8 @@ def test_trimmed_vehicle_stays_put(make_instance, extracted, trim_point):
     inst.initialize()
     phi, de = inst.get(["Phi_trim", "delta_e_trim"])
     v0, h0 = inst.get(["V", "h"])
-    assert math.isclose(phi, trim_point["Phi_trim"]) and math.isclose(de, trim_point["delta_e_trim"])
+    assert math.isclose(phi, trim_point["Phi_trim"])
+    assert math.isclose(de, trim_point["delta_e_trim"])
     for k in range(100):
         inst.step(k, [phi, de])
     v1, gamma1, q1 = inst.get(["V", "gamma", "q"])
@@ -76,10 +77,10 @@ def test_scenario_switch_changes_only_its_diagnostics(make_instance, extracted, 
     switched = _vehicle_run(make_instance, switch, {"seed": 3, switch: True, **extra}, seq,
                             len(seq))
     changed = {d for d in DIAGNOSTICS
-               if any(a[d] != b[d] for a, b in zip(nominal, switched))}
+               if any(a[d] != b[d] for a, b in zip(nominal, switched, strict=True))}
     assert changed == expected
     for d in set(DIAGNOSTICS) - expected:  # the others keep their nominal (neutral) values
-        assert all(a[d] == b[d] for a, b in zip(nominal, switched))
+        assert all(a[d] == b[d] for a, b in zip(nominal, switched, strict=True))
     if switch == "reduced_control":
         assert nominal[-1]["Phi"] != switched[-1]["Phi"]
         assert nominal[-1]["delta_e"] != switched[-1]["delta_e"]

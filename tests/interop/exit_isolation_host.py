@@ -9,8 +9,8 @@ Usage::
 ``all-six``
     Loads all six units with ``fmpy.fmi2.FMU2Slave`` into one process (two instances of
     ``L1Pitch``), initializes and steps them, then either frees every instance (``free``: fmpy then
-    also ``dlclose``\\ s each library) or leaves them loaded (``keep``), and exits normally. Prints a
-    JSON line with the binaries each unit's bundled ``fmi_exit`` registered and, after ``free``,
+    also ``dlclose``\\ s each library) or leaves them loaded (``keep``), and exits normally. Prints
+    a JSON line with the binaries each unit's bundled ``fmi_exit`` registered and, after ``free``,
     those of them still mapped (all, if the ``RTLD_NODELETE`` pin works).
 ``sequence``
     ``fmpy.simulate_fmu`` of the six units one after another (inputs from the cross-check files,

@@ -1,4 +1,5 @@
-"""Run the system in cofmupy (a script for cofmupy's own environment; imports nothing of the project).
+"""Run the system in cofmupy (a script for cofmupy's own environment; imports nothing of the
+project).
 
 Usage::
 

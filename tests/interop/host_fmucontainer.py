@@ -1,4 +1,5 @@
-"""Simulate an fmucontainer FMU with fmpy and save comparable arrays (a script, one run per process).
+"""Simulate an fmucontainer FMU with fmpy and save comparable arrays (a script, one run per
+process).
 
 Usage::
 

@@ -1,14 +1,15 @@
-"""Run the packed system in one engine and save comparable arrays (a script, one engine per process).
+"""Run the packed system in one engine and save comparable arrays (a script, one engine per
+process).
 
 Usage::
 
     python tests/interop/interop_engines.py ENGINE --ssp build/HypersonicL1.ssp --t-end 20 \\
         --out result.npz [--set Component.variable=value ...]
 
-``ENGINE`` is ``master`` (the project's master, :func:`cosim.engine.dispatch.run_one`, Jacobi scheme),
-``libcosim`` (``libcosimpy``'s ``CosimExecution.from_ssp_file`` on the unpacked archive) or
-``fmpy-ssp`` (``fmpy.ssp.simulate_ssp`` on the archive itself). Every engine runs in a fresh process:
-PythonFMU runs the slave code inside the host interpreter and caches modules by name, and
+``ENGINE`` is ``master`` (the project's master, :func:`cosim.engine.dispatch.run_one`, Jacobi
+scheme), ``libcosim`` (``libcosimpy``'s ``CosimExecution.from_ssp_file`` on the unpacked archive) or
+``fmpy-ssp`` (``fmpy.ssp.simulate_ssp`` on the archive itself). Every engine runs in a fresh
+process: PythonFMU runs the slave code inside the host interpreter and caches modules by name, and
 ``fmpy.ssp`` deletes its unzip directories when it is done.
 
 The saved ``.npz`` holds ``time`` (``t_k = k h`` for ``k = 1 .. n``) and one array per name of
@@ -18,9 +19,9 @@ The saved ``.npz`` holds ``time`` (``t_k = k h`` for ``k = 1 .. n``) and one arr
 * controller outputs (sampled units): what the unit holds over ``[t_{k-1}, t_k)``.
 
 The project's master logs row ``k`` with the vehicle at ``t_k`` and the commands held over
-``[t_k, t_{k+1})`` (see ``cosim/engine/schedule.py``); libcosim's observer reports the values after each
-step; ``fmpy.ssp`` labels the values after the step from ``t`` with the step's *start* time ``t``.
-The conversions below undo those labels so the arrays can be compared element by element.
+``[t_k, t_{k+1})`` (see ``cosim/engine/schedule.py``); libcosim's observer reports the values after
+each step; ``fmpy.ssp`` labels the values after the step from ``t`` with the step's *start* time
+``t``. The conversions below undo those labels so the arrays can be compared element by element.
 """
 
 from __future__ import annotations

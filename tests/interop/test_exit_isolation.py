@@ -272,7 +272,8 @@ def test_fmi_exit_refuses_without_dlopen_flags_or_cxa_atexit(monkeypatch, tmp_pa
     real_cdll = ctypes.CDLL
 
     def no_atexit(name, mode=0):
-        """The pinned library gets a fake finalizer; the C library (name None) lacks __cxa_atexit."""
+        """The pinned library gets a fake finalizer; the C library (name None) lacks
+        __cxa_atexit."""
         if name is None:
             return types.SimpleNamespace()
         real_cdll(name, mode=mode)

@@ -27,11 +27,12 @@ cofmupy 1.0.0, start-up transient
     and in Jacobi the vehicle flies ``[0, h)`` with ``Phi_c = delta_e_c = 0`` (no unit can give it
     its trim commands there: its inputs are the host's zeros). In Gauss-Seidel it depends on the
     order: a vehicle stepped after the baseline receives the held trim commands and starts exactly
-    (differences at round-off), one stepped before it flies the first step with zero commands. The resulting transient decays: at most 0.09 ft/s in
-    ``V`` and 2.8e-5 rad in ``gamma`` (measured), within the bound accepted for ``fmpy.ssp``
-    (:data:`TRANSIENT_BOUND`); every controlled signal decays to under 5 % of its peak difference
-    in the last 2 s (the altitude, which no loop controls, keeps an offset of a few hundredths of
-    a foot). The reference generator has no inputs and must agree exactly.
+    (differences at round-off), one stepped before it flies the first step with zero commands. The
+    resulting transient decays: at most 0.09 ft/s in ``V`` and 2.8e-5 rad in ``gamma`` (measured),
+    within the bound accepted for ``fmpy.ssp`` (:data:`TRANSIENT_BOUND`); every controlled signal
+    decays to under 5 % of its peak difference in the last 2 s (the altitude, which no loop
+    controls, keeps an offset of a few hundredths of a foot). The reference generator has no inputs
+    and must agree exactly.
 """
 
 from __future__ import annotations

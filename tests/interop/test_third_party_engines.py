@@ -111,7 +111,8 @@ def test_libcosim_matches_master_jacobi(runs, variant):
 
 @pytest.mark.parametrize("variant", sorted(VARIANTS))
 def test_fmpy_ssp_matches_master_jacobi(runs, variant):
-    """fmpy.ssp equals the master (Jacobi) up to its zero-start transient; see the module docstring."""
+    """fmpy.ssp equals the master (Jacobi) up to its zero-start transient; see the module
+    docstring."""
     ref, fp = _get(runs, variant, "master"), _get(runs, variant, "fmpy-ssp")
     assert len(fp["time"]) == len(ref["time"])
     late = fp["time"] > T_END - 2.0
@@ -122,7 +123,8 @@ def test_fmpy_ssp_matches_master_jacobi(runs, variant):
         assert d[late].max() <= tol_late, (
             f"{name}: |fmpy.ssp - master| in the last 2 s = {d[late].max():.3g} > {tol_late}")
         if name not in NOT_DECAYING and d.max() > 0:
-            assert d[late].max() <= 0.05 * d.max(), f"{name}: the start-up difference does not decay"
+            assert d[late].max() <= 0.05 * d.max(), \
+                f"{name}: the start-up difference does not decay"
 
 
 def test_trimmed_cruise_is_kept_by_libcosim(runs):

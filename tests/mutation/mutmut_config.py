@@ -95,7 +95,7 @@ def _functions_by_line(module: str) -> dict[int, frozenset[str]]:
     tree = ast.parse((ROOT / module).read_text())
     lines: dict[int, set[str]] = {}
     for node in ast.walk(tree):
-        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+        if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
             for n in range(node.lineno, node.end_lineno + 1):
                 lines.setdefault(n, set()).add(node.name)
     return {n: frozenset(names) for n, names in lines.items()}

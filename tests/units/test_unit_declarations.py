@@ -189,7 +189,7 @@ def test_no_hand_list_of_the_unit_names_in_the_build_and_tools():
         strings = {n.value for n in ast.walk(tree) if isinstance(n, ast.Constant)
                    and isinstance(n.value, str)}
         docs = {n.body[0].value.value for n in ast.walk(tree)
-                if isinstance(n, (ast.Module, ast.FunctionDef, ast.ClassDef)) and n.body
+                if isinstance(n, ast.Module | ast.FunctionDef | ast.ClassDef) and n.body
                 and isinstance(n.body[0], ast.Expr) and isinstance(n.body[0].value, ast.Constant)}
         hits = sorted(n for n in names for s in strings - docs if re.search(rf"\b{n}\b", s))
         assert not hits, f"{f.relative_to(ROOT)} names {hits}"

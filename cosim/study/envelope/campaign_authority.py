@@ -11,8 +11,8 @@ from __future__ import annotations
 import csv
 import io
 import math
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Callable, Sequence
 
 from cosim.common.files import csv_text
 from cosim.common.types import ConfigError, RunResult
@@ -73,8 +73,8 @@ def rerun_and_classify(rows: Sequence[dict[str, str]], *, t_end: float, ssp: str
         specs.append(spec)
     results = execute(specs, workers=workers, scheduler=scheduler, progress=False,
                       on_result=on_result)
-    out = []
-    for r, res in zip(rows, results):
+    out: list[dict[str, object]] = []
+    for r, res in zip(rows, results, strict=True):
         want = float(r["t_unstable"])
         if res.status != "unstable" or not math.isclose(res.t_unstable or -1.0, want,
                                                          abs_tol=1e-6):

@@ -25,8 +25,8 @@ runs the co-simulation through :func:`cosim.runner.execution.execute`.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable, Hashable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Callable, Hashable, Mapping, Sequence
 
 from cosim.common.types import ConfigError, RunResult, RunSpec
 from cosim.runner.execution import execute
@@ -140,7 +140,7 @@ def search(cells: Sequence[Hashable], limit: int, lost: BatchPredicate, *,
             raise ConfigError(f"delay search: predicate gave {len(answers)} answers for "
                               f"{len(batch)} runs")
         per_cell: dict[Hashable, dict[int, bool]] = {}
-        for (c, n), x in zip(batch, answers):
+        for (c, n), x in zip(batch, answers, strict=True):
             per_cell.setdefault(c, {})[n] = bool(x)
         for c, outcomes in per_cell.items():
             brackets[c].update(outcomes)

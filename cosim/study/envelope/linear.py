@@ -36,9 +36,10 @@ from __future__ import annotations
 import csv
 import math
 import tomllib
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Mapping, Sequence
+from typing import Any
 
 import control
 import numpy as np
@@ -154,12 +155,12 @@ class SampledLoop:
         """Set the blocks and signals to ``x`` (non-state entries from ``base``)."""
         import copy
         states = copy.deepcopy(base[0])
-        for (i, path), v in zip(self.leaves, x):
+        for (i, path), v in zip(self.leaves, x, strict=False):
             node: Any = states[i]
             for p in path[:-1]:
                 node = node[p]
             node[path[-1]] = float(v)
-        for d, s in zip(self.drivers, states):
+        for d, s in zip(self.drivers, states, strict=True):
             d.block.set_state(s)
         self.sig[:] = x[len(self.leaves):]
 
@@ -168,7 +169,7 @@ class SampledLoop:
         returns the commands ``y`` the vehicle would have received."""
         idx = list(self.cmd_index)
         y = np.full(len(idx), math.nan)
-        for i, (d, st) in enumerate(zip(self.drivers, self.steppers)):
+        for i, (d, st) in enumerate(zip(self.drivers, self.steppers, strict=True)):
             if d.name in self.skip:
                 continue
             if i == self.veh_index:
@@ -262,7 +263,7 @@ def one_step_map(sl: SampledLoop) -> StepMap:
     """``(x, u) -> (x_next, y)`` around the loop's current snapshot."""
     base = sl.snapshot()
 
-    def f(x: np.ndarray, u: float) -> tuple[np.ndarray, float]:
+    def f(x: np.ndarray, u: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
         sl.load(base, x)
         y = sl.step(u)
         return sl.vector(sl.snapshot()), y
@@ -303,7 +304,7 @@ def equilibrium(sl: SampledLoop, settle_steps: int = 2, newton: int = 4
 
 
 def jacobians(f: StepMap, x0: np.ndarray,
-              u0: float, rel_step: float = 1e-6) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+              u0: np.ndarray, rel_step: float = 1e-6) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Central differences ``A = dF/dx``, ``B = dF/du``, ``C = dG/dx``."""
     n = len(x0)
     u0 = np.asarray(u0, dtype=float)
@@ -352,11 +353,11 @@ def margins_of(L: control.StateSpace | control.TransferFunction,
         If ``L`` is not discrete-time with a positive sample time.
     """
     dt = L.dt
-    if isinstance(dt, bool) or not isinstance(dt, (int, float)) or not dt > 0:
+    if isinstance(dt, bool) or not isinstance(dt, int | float) or not dt > 0:
         raise LinearMarginError(f"loop must be discrete-time with dt > 0, got dt={dt!r}")
     omega = np.logspace(-4.0, math.log10(math.pi / dt), n_freq + 1)[:-1]
     F = control.frd(L, omega)
-    gm_all, pm_all, _, wpc_all, wgc_all, _ = control.stability_margins(F, returnall=True)
+    gm_all, pm_all, _, _, wgc_all, _ = control.stability_margins(F, returnall=True)
     gm, pm, _, _, wgc, _ = control.stability_margins(F)
     gm_all = np.atleast_1d(np.asarray(gm_all, dtype=float))
     up = gm_all[gm_all > 1.0]
@@ -369,7 +370,10 @@ def margins_of(L: control.StateSpace | control.TransferFunction,
         dm = float(dms.min())
     else:
         dm = math.inf
-    db = (lambda g: 20.0 * math.log10(g))
+
+    def db(g: float) -> float:
+        return 20.0 * math.log10(g)
+
     return {"gain_margin_dB": db(gm) if np.isfinite(gm) and gm > 0 else math.inf,
             "gain_margin_upper_dB": db(up.min()) if up.size else math.inf,
             "gain_margin_lower_dB": db(lo.max()) if lo.size else -math.inf,
@@ -445,7 +449,8 @@ def linear_margins(conditions: Sequence[str] = tuple(CONDITIONS),
                 L = control.ss(A, B, -C, 0.0, T_S)
                 eig = np.abs(np.linalg.eigvals(A + B @ C))
                 row = {"condition": cond, "controller": ctrl, "loop": lp, **margins_of(L),
-                       "closed_loop_stable": bool(eig.max() <= 1.0 + NEUTRAL_TOL), "max_abs_eig": float(eig.max()),
+                       "closed_loop_stable": bool(eig.max() <= 1.0 + NEUTRAL_TOL),
+                       "max_abs_eig": float(eig.max()),
                        "delay_both_steps": both, "delay_both_s": both * T_S}
                 rows.append(row)
     return rows

@@ -1,11 +1,11 @@
 """Fault-severity maps (issue 13, part 3): where on the actuator-fault grid each controller holds.
 
-The grid and its settings are data: ``[severity_map]`` of ``cosim/study/scenarios.toml`` gives two axes
-(a start value each, e.g. the elevator effectiveness after its fault time and the engine
-effectiveness after its own), the settings (a scenario of the same file each: one run per cell
-when the scenario has no random process, ``seeds`` seeds per cell when it has one) and the
-scenario whose cell is marked (the paper's scenario V). Every run is metrics-only, with the
-authority test of a lost run made in the worker (``RunSpec.authority_test``,
+The grid and its settings are data: ``[severity_map]`` of ``cosim/study/scenarios.toml`` gives two
+axes (a start value each, e.g. the elevator effectiveness after its fault time and the engine
+effectiveness after its own), the settings (a scenario of the same file each: one run per cell when
+the scenario has no random process, ``seeds`` seeds per cell when it has one) and the scenario whose
+cell is marked (the paper's scenario V). Every run is metrics-only, with the authority test of a
+lost run made in the worker (``RunSpec.authority_test``,
 :mod:`cosim.study.authority`).
 
 Per cell (setting, controller, row value, column value) the map reports: runs, runs that stayed
@@ -20,9 +20,10 @@ from __future__ import annotations
 import dataclasses
 import math
 import tomllib
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -191,7 +192,7 @@ def aggregate(defn: MapDefinition, cells: Sequence[Cell], results: Sequence[RunR
     ``cells[i]`` is the cell of ``results[i]``; cells come out in the order first seen.
     """
     groups: dict[Cell, list[RunResult]] = {}
-    for cell, res in zip(cells, results):
+    for cell, res in zip(cells, results, strict=True):
         groups.setdefault(cell, []).append(res)
     rn, cn = defn.rows.name, defn.columns.name
     rows, losses = [], []
@@ -265,7 +266,7 @@ def plot_maps(defn: MapDefinition, rows: Sequence[dict[str, object]], out: Path
             continue
         fig, axes = plt.subplots(1, len(ctrls), figsize=(3.6 * len(ctrls) + 1.2, 5.4),
                                  squeeze=False)
-        for ax, ctrl in zip(axes[0], ctrls):
+        for ax, ctrl in zip(axes[0], ctrls, strict=True):
             frac = _grid(defn, rows, st.name, ctrl, "fraction_in_envelope")
             gam = _grid(defn, rows, st.name, ctrl, "median_gamma_Linf_deg")
             lost = _grid(defn, rows, st.name, ctrl, "lost")

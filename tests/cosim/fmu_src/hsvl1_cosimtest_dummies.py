@@ -75,7 +75,7 @@ class DummyVehicle(Block):
         x = self.x
         for _ in range(n):
             d = self._f(x, u)
-            x = [a + dt * b for a, b in zip(x, d)]
+            x = [a + dt * b for a, b in zip(x, d, strict=True)]
         if t >= self.parameters["blowup_time"]:
             x[2] += 0.05
         self.x = x

@@ -3,14 +3,14 @@
 
 Usage (from the project root, after ``make fmus``)::
 
-    .venv/bin/python tests/interop/c_hosts/measure_exits.py --host fmpy --runs 20 [--fmu-dir build/fmus]
+    .venv/bin/python tests/interop/c_hosts/measure_exits.py --host fmpy --runs 20 [--fmu-dir D]
     .venv/bin/python tests/interop/c_hosts/measure_exits.py --host fmusim --runs 20 --bin-dir DIR
     .venv/bin/python tests/interop/c_hosts/measure_exits.py --host fmucheck --runs 20 --bin-dir DIR
 
-``DIR`` holds ``fmusim`` and ``fmuCheck.linux64`` as built by ``build_fmusim.sh`` and
-``build_fmucheck.sh`` of the team's shared ``tools/c-hosts/`` (README, "C hosts"); ``--host-env``
-names that folder's ``host-env.sh``. A manual check, not part of ``make test`` (the C hosts are
-not installable from a registry).
+``D`` holds the FMUs (default ``build/fmus``); ``DIR`` holds ``fmusim`` and ``fmuCheck.linux64`` as
+built by ``build_fmusim.sh`` and ``build_fmucheck.sh`` of the team's shared ``tools/c-hosts/``
+(README, "C hosts"); ``--host-env`` names that folder's ``host-env.sh``. A manual check, not part of
+``make test`` (the C hosts are not installable from a registry).
 
 Every run is a fresh host process simulating one unit with the inputs of its cross-check
 (``components/<M>/<M>_in.csv``) for ``--stop-time`` seconds at 0.01 s; the heap layout is varied
@@ -74,7 +74,7 @@ def read_csv(path: Path) -> dict[str, list[float]]:
     head = [h.strip().strip('"') for h in rows[0]]
     cols: dict[str, list[float]] = {h: [] for h in head}
     for r in rows[1:]:
-        for h, x in zip(head, r):
+        for h, x in zip(head, r, strict=True):
             cols[h].append(float(x))
     return cols
 
@@ -87,7 +87,7 @@ def deviation(out: Path, ref: Path) -> float:
         if name == "time" or name not in got:
             continue
         size = max(ys) - min(ys) + 1.0
-        for t, y in zip(got["time"], got[name]):
+        for t, y in zip(got["time"], got[name], strict=True):
             i = index.get(round(t, 9))
             if i is not None:
                 worst = max(worst, abs(y - ys[i]) / size)
@@ -131,8 +131,10 @@ def main() -> int:
     with tempfile.TemporaryDirectory(prefix="h1_exits_") as tmp, \
             cf.ThreadPoolExecutor(args.jobs) as pool:
         for model in models:
-            runs = list(pool.map(lambda i: one_run(args.host, model, args.fmu_dir.resolve(),
-                                                   args.stop_time, i, env, Path(tmp)),
+            runs = list(pool.map(lambda i, model=model: one_run(args.host, model,
+                                                                 args.fmu_dir.resolve(),
+                                                                 args.stop_time, i, env,
+                                                                 Path(tmp)),
                                  range(args.runs)))
             bad = [(rc, tail) for rc, _, tail in runs if rc != 0]
             devs = [d for _, d, _ in runs if d is not None]
