@@ -209,6 +209,8 @@ class Block:
                 return
         except (TypeError, OverflowError):
             pass
+        # not strict: a direct caller may leave out trailing inputs a law never reads (the L1
+        # units' deficit inputs without saturation_aware)
         for var, value in zip(self.INPUTS, inputs, strict=False):
             if not math.isfinite(value):
                 raise BlockInputError(

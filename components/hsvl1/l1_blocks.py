@@ -215,6 +215,7 @@ class _L1Block(Block):
         except ArithmeticError:                    # e.g. an overflowing density
             b = math.nan
         if not (_isfinite(b) and b != 0.0):
+            # not strict: the row may lack the deficit inputs (see Block.check_inputs)
             values = ", ".join(f"{v.name}={x!r}" for v, x in zip(self.INPUTS, inputs, strict=False))
             raise BlockInputError(
                 f"{self.MODEL_NAME}: input gain b(t)={b!r} (Appendix) is not usable for the "

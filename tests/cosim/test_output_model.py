@@ -416,6 +416,7 @@ def test_interrupted_campaign_is_committed_and_keeps_the_matrix_files(tmp_path, 
 def test_outcome_line(batch, statuses, interrupted, code, line):
     from cosim.study.batches import outcome
 
+    # one status per run done, fewer than the two controllers when the batch stopped early
     done = [_result("I", c, st) for c, st in zip(("baseline", "augmented"), statuses, strict=False)]
     assert outcome(batch, done, 3 if batch["state"] != "complete" else 2, "OUT",
                    "cosim/run.py", interrupted) == (code, line)

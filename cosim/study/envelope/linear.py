@@ -155,6 +155,7 @@ class SampledLoop:
         """Set the blocks and signals to ``x`` (non-state entries from ``base``)."""
         import copy
         states = copy.deepcopy(base[0])
+        # x holds the leaves first, then the signals (set below): the zip stops at the leaves
         for (i, path), v in zip(self.leaves, x, strict=False):
             node: Any = states[i]
             for p in path[:-1]:
