@@ -8,9 +8,8 @@ Usage (from the project root, after ``make fmus``)::
     .venv/bin/python tests/interop/c_hosts/measure_exits.py --host fmucheck --runs 20 --bin-dir DIR
 
 ``D`` holds the FMUs (default ``build/fmus``); ``DIR`` holds ``fmusim`` and ``fmuCheck.linux64`` as
-built by ``build_fmusim.sh`` and
-``build_fmucheck.sh`` of ``docs/c-hosts/`` (docs/hosts.md, "C hosts"); ``--host-env``
-names that folder's ``host-env.sh``. A manual check, not part of ``make test`` (the C hosts are
+built by ``build_fmusim.sh`` and ``build_fmucheck.sh`` of ``docs/c-hosts/`` (docs/hosts.md, "C
+hosts"); ``--host-env`` names that folder's ``host-env.sh``. A manual check, not part of ``make test`` (the C hosts are
 not installable from a registry).
 
 Every run is a fresh host process simulating one unit with the inputs of its cross-check
