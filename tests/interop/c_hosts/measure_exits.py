@@ -9,8 +9,8 @@ Usage (from the project root, after ``make fmus``)::
 
 ``D`` holds the FMUs (default ``build/fmus``); ``DIR`` holds ``fmusim`` and ``fmuCheck.linux64`` as
 built by ``build_fmusim.sh`` and ``build_fmucheck.sh`` of ``docs/c-hosts/`` (docs/hosts.md, "C
-hosts"); ``--host-env`` names that folder's ``host-env.sh``. A manual check, not part of ``make test`` (the C hosts are
-not installable from a registry).
+hosts"); ``--host-env`` names that folder's ``host-env.sh``. A manual check, not part of
+``make test`` (the C hosts are not installable from a registry).
 
 Every run is a fresh host process simulating one unit with the inputs of its cross-check
 (``components/<M>/<M>_in.csv``) for ``--stop-time`` seconds at 0.01 s; the heap layout is varied
