@@ -4,15 +4,16 @@ A *batch* is one invocation of ``cosim/run.py``. It never writes into ``OUT`` it
 
 1. :meth:`BatchOutput.open` checks ``OUT`` (:func:`check_out`: a directory or absent, not a file,
    not an ancestor of the working directory or the repository, and a directory a batch may replace:
-   see "Ownership" below), takes the lock ``.<name>.lock`` beside ``OUT``
-   (``flock`` plus the holder's pid; a second batch into the same ``OUT`` is refused, the lock of
-   a dead process is taken over because the kernel drops its ``flock``) and creates the staging
-   directory ``.<name>.staging-<pid>`` beside ``OUT``, on the same file system.
+   see "Ownership" below), takes the lock ``.<name>.lock`` beside ``OUT`` (``filelock``'s
+   ``flock`` lock plus the holder's pid, :meth:`BatchOutput._lock`; a second batch into the same
+   ``OUT`` is refused, the lock of a dead process is taken over because the kernel drops its
+   ``flock``) and creates the staging directory ``.<name>.staging-<pid>`` beside ``OUT``, on the
+   same file system.
 2. The batch writes everything into :attr:`BatchOutput.staging`.
 3. :meth:`BatchOutput.carry_over` hard-links (or copies) into the staging directory every entry of
    the old ``OUT`` the batch does *not* own: a matrix batch owns :data:`MATRIX_OWNED`, a
    Monte-Carlo campaign :data:`CAMPAIGN_OWNED`; files of other commands (``performance.md``,
-   ``design.md`` of ``python -m cosim.study.design_report``) and of the other kind of batch are kept.
+   ``design.md`` of ``hsvl1-cosim report``) and of the other kind of batch are kept.
 4. :meth:`BatchOutput.commit` swaps the staging directory and ``OUT`` in one ``renameat2``
    ``RENAME_EXCHANGE`` call (fallback where the kernel or file system lacks it: two renames) and
    removes the old content. A batch that is abandoned (:meth:`BatchOutput.discard`, e.g. no run
@@ -41,15 +42,16 @@ from __future__ import annotations
 
 import ctypes
 import errno
-import fcntl
 import json
 import logging
 import os
 import re
 import shutil
 import tempfile
+from collections.abc import Iterable
 from pathlib import Path
-from typing import Iterable
+
+from filelock import FileLock, Timeout
 
 from cosim.common.files import atomic_write
 from cosim.common.scratch import pid_alive
@@ -154,6 +156,16 @@ def _is_marker(path: Path) -> bool:
     except (OSError, ValueError):
         return False
     return isinstance(doc, dict) and doc.get("written_by") == json.loads(MARKER_TEXT)["written_by"]
+
+
+def _lock_holder(lock_path: Path) -> str | None:
+    """The pid written in a lock file (``""`` while its holder has not written it yet), or None
+    when there is no lock file."""
+    try:
+        with open(lock_path, "rb") as f:
+            return f.read(64).decode("ascii", "replace").strip()
+    except FileNotFoundError:
+        return None
 
 
 def _ours(name: str) -> bool:
@@ -292,7 +304,7 @@ class BatchOutput:
         self._staging_prefix = _INPLACE_STAGING if self.inplace else f".{name}.staging-"
         self._home = home
         self.staging = home / f"{self._staging_prefix}{os.getpid()}"
-        self._fd: int | None = None
+        self._filelock: FileLock | None = None
         self.committed = False
 
     # -- opening ------------------------------------------------------------------------------
@@ -308,37 +320,53 @@ class BatchOutput:
             raise self._fail(f"cannot create {self.target.parent}: {_describe(exc)}") from None
 
     def _lock(self) -> None:
+        """Take the lock of ``out`` without waiting, or refuse naming its holder.
+
+        The lock is :class:`filelock.FileLock` (on Linux an ``flock`` of :attr:`lock_path`, which
+        the kernel drops when its holder dies: the lock file of a killed batch is simply taken
+        over). filelock names the holder only of its soft (marker-file) locks, so the pid is kept
+        beside it: written into the file on every acquisition (its ``on_acquired`` hook,
+        :meth:`_write_pid`) and read back for the refusal. The soft fallback is off (a file system
+        without ``flock`` is refused, as before): a soft lock left by a killed batch would need a
+        lifetime to expire. :meth:`close` removes the file while still holding it, so a batch that
+        opened it just before sees it unlinked and tries again (up to 20 times).
+
+        Raises
+        ------
+        OutputBusy
+            Another live batch holds the lock.
+        OutputError
+            The lock file cannot be created or locked.
+        """
+        lock = FileLock(self.lock_path, mode=0o644, thread_local=False, blocking=False,
+                        fallback_to_soft=False, on_acquired=self._write_pid)
         for _attempt in range(20):
             try:
-                fd = os.open(self.lock_path, os.O_RDWR | os.O_CREAT, 0o644)
-            except OSError as exc:
-                raise self._fail(f"cannot write in {self.lock_path.parent}: "
-                                 f"{_describe(exc)}") from None
-            try:
-                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except BlockingIOError:
-                holder = os.pread(fd, 64, 0).decode("ascii", "replace").strip() or "unknown"
-                os.close(fd)
+                lock.acquire()
+            except Timeout:
+                holder = _lock_holder(self.lock_path)
+                if holder is None:  # released and removed in the meantime: lock the next one
+                    continue
                 raise OutputBusy(f"--out {self.given}: another batch is writing it (pid "
-                                 f"{holder}, lock {self.lock_path}); wait until it ends") from None
-            except OSError as exc:
-                os.close(fd)
-                raise self._fail(f"cannot lock {self.lock_path}: {_describe(exc)}") from None
-            try:  # the holder we waited for may have unlinked the file: lock the current one
-                same = os.fstat(fd).st_ino == os.stat(self.lock_path).st_ino
-            except FileNotFoundError:
-                same = False
-            if same:
-                old = os.pread(fd, 64, 0).decode("ascii", "replace").strip()
-                if old and old != str(os.getpid()):
-                    log.info("took over the lock of pid %s (%s)", old,
-                             "alive" if old.isdigit() and pid_alive(int(old)) else "dead")
-                os.ftruncate(fd, 0)
-                os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
-                self._fd = fd
-                return
-            os.close(fd)
+                                 f"{holder or 'unknown'}, lock {self.lock_path}); wait until it "
+                                 "ends") from None
+            except OSError as exc:  # opening the file (it names it) or the flock call
+                what = (f"cannot write in {self.lock_path.parent}" if exc.filename
+                        else f"cannot lock {self.lock_path}")
+                raise self._fail(f"{what}: {_describe(exc)}") from None
+            self._filelock = lock
+            return
         raise self._fail(f"cannot lock {self.lock_path}: it keeps being replaced")
+
+    @staticmethod
+    def _write_pid(fd: int) -> None:
+        """``on_acquired`` of the lock: replace the previous holder's pid by ours."""
+        old = os.pread(fd, 64, 0).decode("ascii", "replace").strip()
+        if old and old != str(os.getpid()):
+            log.info("took over the lock of pid %s (%s)", old,
+                     "alive" if old.isdigit() and pid_alive(int(old)) else "dead")
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
 
     def _remove_stale(self) -> None:
         for p in self._home.glob(f"{self._staging_prefix}*"):
@@ -385,7 +413,7 @@ class BatchOutput:
         directory (files of other commands and of the user alike; only the temporary files of
         interrupted :func:`~cosim.common.files.atomic_write` calls are dropped); returns their
         names."""
-        kept = []
+        kept: list[str] = []
         if not self.target.is_dir():
             return kept
         for child in sorted(self.target.iterdir()):
@@ -449,11 +477,11 @@ class BatchOutput:
     def close(self) -> None:
         """Discard unless committed, then release the lock (idempotent)."""
         self.discard()
-        if self._fd is not None:
-            try:
+        if self._filelock is not None:
+            try:  # while still held (filelock keeps the file; see _lock)
                 os.unlink(self.lock_path)
             except OSError:
                 pass
-            os.close(self._fd)
-            self._fd = None
+            self._filelock.release()
+            self._filelock = None
 

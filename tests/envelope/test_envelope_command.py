@@ -14,7 +14,7 @@ from cosim.study.envelope import command
     (["--workers", "0"], "--workers must be >= 1"),
     (["--scenarios", ","], "--scenarios is empty"),
     (["--scenarios", "IX"], "IX"),
-    (["--engine", "nope"], "invalid choice"),
+    (["--engine", "nope"], "--engine 'nope' is not one of fmi, direct"),  # as the matrix's
     (["--ssp", "no/such.ssp"], "no/such.ssp: no such SSP file"),
 ])
 def test_bad_options_are_one_line_exit_2(build_dir, tmp_path, capsys, args, message):

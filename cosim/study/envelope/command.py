@@ -1,4 +1,4 @@
-"""``python cosim/run.py --envelope``: the robustness-envelope batch (issue 13, part 5).
+"""``hsvl1-cosim envelope`` (``python cosim/run.py --envelope``): the robustness-envelope batch.
 
 Runs the time-delay margin search (:mod:`cosim.study.envelope.delay_margin`) for every
 (scenario, controller) cell of the selected matrix (seed 1 by default) on a system with a
@@ -22,6 +22,10 @@ model (:class:`cosim.batch.output_dir.BatchOutput`; the batch owns ``OUT/envelop
 
 Exit status: 0 done, 1 a run failed (nothing written), 2 bad options (one line), 130 Ctrl-C
 (143 SIGTERM, 129 SIGHUP: ``128 + signum``, :mod:`cosim.common.sigdefer`).
+
+The options are :func:`cosim.study.envelope.options.add_options` (a sub-parser of the one command
+line, :mod:`cosim.study.command`); :func:`execute` runs the parsed options, :func:`main` parses and
+runs a list of arguments.
 """
 
 from __future__ import annotations
@@ -31,8 +35,10 @@ import math
 import os
 import sys
 import time
+from collections.abc import Hashable, Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Sequence
+from typing import Any, TypedDict, cast
 
 from cosim.cli import validation as check
 from cosim.cli.parsing import OneLineParser, UsageError, split_list
@@ -46,61 +52,77 @@ from cosim.study.envelope.campaign_authority import (
     summary,
 )
 from cosim.study.envelope.delay_margin import Bracket, SearchError, run_predicate, search
+from cosim.study.envelope.options import DEFAULT_DELAY_SSP, add_options
 from cosim.study.plots import matplotlib_dirs
 from cosim.study.verdicts import AUTHORITY_LIMITED
 from cosim.system.archives import InputError, read_bounded
 
 matplotlib_dirs()  # before python-control imports matplotlib (cosim.study.plots.matplotlib_dirs)
-from cosim.batch.output_dir import BatchOutput, OutputError
-from cosim.common.files import csv_text
-from cosim.common.types import ENGINES, ConfigError, RunResult
+from cosim.batch.output_dir import BatchOutput, OutputError  # noqa: E402
+from cosim.common.files import csv_text  # noqa: E402
+from cosim.common.types import ENGINES, ConfigError, RunResult, RunSpec  # noqa: E402
 from cosim.runner.execution import ClusterLost  # noqa: E402
 from cosim.study.envelope.linear import linear_margins, write_linear_margins  # noqa: E402
-from cosim.study.scenarios import ScenarioError, load_scenarios
-from cosim.system.ssp import SSPError
+from cosim.study.scenarios import ScenarioError, load_scenarios  # noqa: E402
+from cosim.system.ssp import SSPError  # noqa: E402
+
+__all__ = ["DEFAULT_DELAY_SSP", "ENVELOPE_OWNED", "build_parser", "execute", "main", "plan"]
 
 #: Entries of ``OUT`` an envelope batch owns.
 ENVELOPE_OWNED = frozenset({"envelope"})
-DEFAULT_DELAY_SSP = Path("build") / "HypersonicL1Delay.ssp"
 CSV_COLUMNS = ("scenario", "controller", "margin_s", "searched_up_to_s", "runs", "engine")
 
+#: A cell of the delay search: ``(scenario, controller)``.
+CellKey = tuple[str, str]
 
-_Parser = OneLineParser
+
+class CampaignSetup(TypedDict):
+    """``--campaign RUNS_CSV``: its lost rows, system and horizon (:func:`_campaign_setup`)."""
+
+    rows: list[dict[str, str]]
+    ssp: str
+    t_end: float
+    path: str
+
+
+class MapSetup(TypedDict):
+    """The fault-severity maps: definition, planned runs with their cells, system."""
+
+    definition: severity.MapDefinition
+    plan: list[tuple[severity.Cell, RunSpec]]
+    ssp: str
+
+
+@dataclass
+class EnvelopePlan:
+    """Everything :func:`execute` runs, checked up front (:func:`plan`).
+
+    Attributes
+    ----------
+    bases : dict
+        The base run (delay 0) of every ``(scenario, controller)`` cell.
+    target : str
+        ``Component.delay`` of the system.
+    options : dict
+        The options of :func:`cosim.study.api.plan` and the search's (``limit`` [steps],
+        ``limit_s``, ``target``, ``arity``, ``workers``), as the README states them.
+    campaign, maps : optional
+        ``--campaign`` and the fault-severity maps (None: not asked for).
+    """
+
+    bases: dict[CellKey, RunSpec]
+    target: str
+    options: dict[str, Any]
+    campaign: CampaignSetup | None = None
+    maps: MapSetup | None = None
 
 
 def build_parser(prog: str = "cosim/run.py --envelope") -> argparse.ArgumentParser:
-    """Options of the envelope batch."""
-    p = _Parser(prog=prog, description="Time-delay margins by simulation (issue 13).")
-    p.add_argument("--envelope", action="store_true", help="(selects this command)")
-    p.add_argument("--scenarios", default=None, help="comma-separated roman numerals (default: all)")
-    p.add_argument("--controllers", default=None,
-                   help="comma-separated configurations (default: all of scenarios.toml)")
-    p.add_argument("--t-end", type=float, default=None, help="horizon [s] (default 300)")
-    p.add_argument("--seed", type=int, default=1, help="random seed (default 1)")
-    p.add_argument("--out", default="results", help="output directory (default: results)")
-    p.add_argument("--workers", type=int, default=None)
-    p.add_argument("--scheduler", default=None, metavar="ADDRESS")
-    p.add_argument("--engine", choices=ENGINES, default="direct")
-    p.add_argument("--ssp", default=None, help=f"system with a delay (default {DEFAULT_DELAY_SSP})")
-    p.add_argument("--delay-limit", type=float, default=0.5,
-                   help="largest delay searched [s] (default 0.5)")
-    p.add_argument("--arity", type=int, default=1,
-                   help="delays per cell and search level (default 1: bisection)")
-    p.add_argument("--campaign", default=None, metavar="RUNS_CSV",
-                   help="also run the authority test on the lost runs of this Monte-Carlo "
-                        "runs.csv (its campaign.json gives the system and horizon)")
-    p.add_argument("--no-progress", action="store_true")
-    p.add_argument("--no-linear", action="store_true",
-                   help="skip the linear margins of the sampled loop (linear_margins.csv)")
-    p.add_argument("--no-maps", action="store_true",
-                   help="skip the fault-severity maps (severity_map.csv)")
-    p.add_argument("--map-seeds", type=int, default=None, metavar="N",
-                   help="seeds per cell of a random map setting (default: scenarios.toml)")
-    p.add_argument("--map-t-end", type=float, default=None, metavar="T",
-                   help="horizon of the map runs [s] (default: --t-end)")
+    """Options of the envelope batch on their own (:func:`main`; the command line's sub-parser
+    has the same, :mod:`cosim.study.envelope.options`)."""
+    p = OneLineParser(prog=prog, description="Time-delay margins by simulation.")
+    add_options(p)
     return p
-
-
 
 
 def delay_target(ssp: str) -> str:
@@ -133,7 +155,7 @@ def delay_unit(ssp: str) -> tuple[str, tuple[float | None, float | None]]:
     return f"{found[0]}.delay", infos[found[0]].bounds.get("delay", (None, None))
 
 
-def linear_notes(lin: Sequence[dict[str, object]],
+def linear_notes(lin: Sequence[Mapping[str, Any]],
                  gain_factor: tuple[str, float, str] | None = None) -> list[str]:
     """README notes comparing the linear loop's delay onset of both controllers per condition
     (``linear_margins.csv``, :mod:`cosim.study.envelope.linear`).
@@ -186,18 +208,21 @@ def table_csv(rows: Sequence[dict[str, object]]) -> str:
     return csv_text(rows, CSV_COLUMNS)
 
 
-def findings(rows: Sequence[dict[str, object]], limit_s: float) -> list[str]:
+def findings(rows: Sequence[Mapping[str, Any]], limit_s: float) -> list[str]:
     """Sentences comparing the two controllers cell by cell (computed from the table).
 
     Only scenarios where both controllers hold without delay enter the reduced/increased count;
     a controller lost without delay is stated on its own.
     """
-    def value(r: dict[str, object]) -> float:
+    def value(r: Mapping[str, Any]) -> float:
         m = str(r["margin_s"])
         return math.inf if m.startswith(">") else float(m)
 
     by = {(r["scenario"], r["controller"]): r for r in rows}
-    out, lower, higher, equal = [], [], [], []
+    out: list[str] = []
+    lower: list[str] = []
+    higher: list[str] = []
+    equal: list[str] = []
     for s in dict.fromkeys(r["scenario"] for r in rows):
         b, a = by.get((s, "baseline")), by.get((s, "augmented"))
         if b is None or a is None:
@@ -234,7 +259,7 @@ def findings(rows: Sequence[dict[str, object]], limit_s: float) -> list[str]:
     return [head, "", *out]
 
 
-def readme(rows: Sequence[dict[str, object]], options: dict[str, object], wall_s: float,
+def readme(rows: Sequence[dict[str, object]], options: Mapping[str, Any], wall_s: float,
            notes: Sequence[str], sections: Sequence[tuple[str, Sequence[str]]] = (),
            total_wall_s: float | None = None) -> str:
     """``envelope/README.md`` text: the delay margins (with ``notes`` on their search), then each
@@ -271,11 +296,17 @@ def readme(rows: Sequence[dict[str, object]], options: dict[str, object], wall_s
     return "\n".join(md) + "\n"
 
 
-def plan(args: argparse.Namespace) -> tuple[dict, str, dict[str, object]]:
-    """Base specs by cell, the delay target and the options; everything checked up front."""
+def plan(args: argparse.Namespace) -> EnvelopePlan:
+    """Base specs by cell, the delay target and the options; everything checked up front.
+
+    Raises
+    ------
+    UsageError, ConfigError, SSPError, ScenarioError, OutputError
+    """
     scen = split_list(args.scenarios, "scenarios") if args.scenarios else None
     ctrls = (split_list(args.controllers, "controllers") if args.controllers is not None
              else list(load_scenarios().controllers))
+    engine = check.as_choice(args.engine, ENGINES, "--engine")  # before the system, as api.plan
     check.check_count(args.workers, "--workers", check.MAX_WORKERS)
     check.check_count(args.arity, "--arity", check.MAX_ARITY)
     check.check_count(args.map_seeds, "--map-seeds", check.MAX_MAP_SEEDS)
@@ -294,32 +325,33 @@ def plan(args: argparse.Namespace) -> tuple[dict, str, dict[str, object]]:
     check.check_value("real", bounds, args.delay_limit, f"--delay-limit {args.delay_limit:g} s: "
                       f"{target}")
     specs, options = api.plan(scen, ctrls, t_end=args.t_end, seed=args.seed,
-                              overrides={target: 0.0}, ssp=ssp, engine=args.engine)
+                              overrides={target: 0.0}, ssp=ssp, engine=engine)
     step = float(options["step"])
     limit = int(round(args.delay_limit / step))
     if abs(limit * step - args.delay_limit) > 1e-9:
         raise UsageError(f"--delay-limit {args.delay_limit} s is not a multiple of the step "
                          f"{step} s")
+    out = EnvelopePlan({(s.scenario, s.controller): s for s in specs}, target, options)
     if args.campaign:
-        options["campaign"] = _campaign_setup(args.campaign)
+        out.campaign = _campaign_setup(args.campaign)
     if not args.no_maps:
         map_ssp = api.default_ssp() if args.ssp is None else Path(ssp)
         defn = severity.with_seeds(severity.load_definition(), args.map_seeds)
         cells = severity.plan_map(defn, ctrls, t_end=args.map_t_end or args.t_end,
-                                  seed=args.seed, ssp=map_ssp, engine=args.engine)
-        options["maps"] = {"definition": defn, "plan": cells, "ssp": str(map_ssp)}
+                                  seed=args.seed, ssp=map_ssp, engine=engine)
+        out.maps = {"definition": defn, "plan": cells, "ssp": str(map_ssp)}
     options.update(limit=limit, limit_s=limit * step, target=target, arity=args.arity,
                    workers=args.workers or os.cpu_count() or 1)
-    return {(s.scenario, s.controller): s for s in specs}, target, options
+    return out
 
 
-def _campaign_setup(runs_csv: str) -> dict[str, object]:
+def _campaign_setup(runs_csv: str) -> CampaignSetup:
     """Lost rows, system and horizon of a campaign (``campaign.json`` beside ``runs.csv``)."""
     import json
 
     rows = lost_rows(runs_csv)
     meta = Path(runs_csv).with_name("campaign.json")
-    opts: dict[str, object] = {}
+    opts: dict[str, Any] = {}
     if meta.exists():
         try:  # bounded like every input (cosim/README.md, "Input limits")
             opts = json.loads(read_bounded(meta, label=str(meta))).get("options", {})
@@ -340,55 +372,28 @@ def _campaign_setup(runs_csv: str) -> dict[str, object]:
 
 
 def main(argv: Sequence[str] | None = None, prog: str = "cosim/run.py --envelope") -> int:
-    """Entry point (module docstring); returns the exit status."""
+    """Parse ``argv`` (the envelope's options, :func:`build_parser`), then :func:`execute`;
+    returns the exit status (module docstring)."""
     try:
-        args = build_parser().parse_args(argv)
-        bases, target, options = plan(args)
+        args = build_parser(prog).parse_args(argv)
+    except UsageError as exc:
+        print(f"{prog}: error: {exc}", file=sys.stderr)
+        return 2
+    return execute(args, prog)
+
+
+def execute(args: argparse.Namespace, prog: str) -> int:
+    """Plan (exit 2 on a bad option, nothing simulated) and run the envelope batch; write it
+    through :class:`~cosim.batch.output_dir.BatchOutput`; returns the exit status."""
+    try:
+        env = plan(args)
     except (UsageError, ConfigError, SSPError, ScenarioError, OutputError) as exc:
         print(f"{prog}: error: {exc}", file=sys.stderr)
         return 2
     try:
-        with BatchOutput(args.out, ENVELOPE_OWNED, protect=[api.REPO_ROOT]) as bo:
-            t_all = time.perf_counter()
-            rows, notes, wall, n_runs = _search(bases, target, options, args)
-            sections: list[tuple[str, list[str]]] = []
-            options["total_runs"] = n_runs
-            where = bo.staging / "envelope"
-            where.mkdir(parents=True, exist_ok=True)
-            (where / "delay_margin.csv").write_text(table_csv(rows))
-            if not args.no_linear:  # issue 13 part 2, beside the simulated margins
-                lin = linear_margins(controllers=options["controllers"])
-                write_linear_margins(bo.staging, lin)
-                defn = severity.load_definition()
-                row_value, _ = severity.mark_cell(defn)
-                sections.append(("Linear margins", linear_notes(
-                    lin, ("delta_e", row_value,
-                          f"elevator effectiveness of scenario {defn.mark}"))))
-            if "campaign" in options:
-                camp = options["campaign"]
-                t1 = time.perf_counter()
-                auth = rerun_and_classify(camp["rows"], t_end=camp["t_end"], ssp=camp["ssp"],
-                                          engine=args.engine, workers=args.workers,
-                                          scheduler=args.scheduler)
-                (where / "authority.csv").write_text(authority_csv(auth))
-                sections.append(("Authority test of a campaign's lost runs",
-                                 _authority_notes(auth, camp, time.perf_counter() - t1,
-                                                  args.engine)))
-            map_errors = 0
-            if "maps" in options:
-                map_notes, map_errors = _maps(options["maps"], where, args)
-                sections.append(("Fault-severity maps", map_notes))
-            (where / "README.md").write_text(readme(rows, options, wall, notes, sections,
-                                                    time.perf_counter() - t_all))
-            bo.carry_over()
-            bo.commit()
-    except ConfigError as exc:  # a campaign re-run that does not reproduce
-        print(f"{prog}: error: {exc}; nothing written", file=sys.stderr)
-        return 1
-    except SearchError as exc:
-        print(f"{prog}: error: {exc}; nothing written", file=sys.stderr)
-        return 1
-    except ClusterLost as exc:  # the --scheduler went away mid-search (cosim.runner.execution)
+        n_runs, map_errors = _write(env, args)
+    except (ConfigError, SearchError, ClusterLost) as exc:
+        # a campaign re-run that does not reproduce, a failed search, the --scheduler gone
         print(f"{prog}: error: {exc}; nothing written", file=sys.stderr)
         return 1
     except OutputError as exc:
@@ -406,8 +411,47 @@ def main(argv: Sequence[str] | None = None, prog: str = "cosim/run.py --envelope
     return 0
 
 
-def _maps(maps: dict[str, object], where: Path, args: argparse.Namespace
-          ) -> tuple[list[str], int]:
+def _write(env: EnvelopePlan, args: argparse.Namespace) -> tuple[int, int]:
+    """Search, compute and write ``OUT/envelope/`` (module docstring); the number of runs of
+    the search and of failed map runs."""
+    options = env.options
+    with BatchOutput(args.out, ENVELOPE_OWNED, protect=[api.REPO_ROOT]) as bo:
+        t_all = time.perf_counter()
+        rows, notes, wall, n_runs = _search(env.bases, env.target, options, args)
+        sections: list[tuple[str, list[str]]] = []
+        options["total_runs"] = n_runs
+        where = bo.staging / "envelope"
+        where.mkdir(parents=True, exist_ok=True)
+        (where / "delay_margin.csv").write_text(table_csv(rows))
+        if not args.no_linear:  # beside the simulated margins
+            lin = linear_margins(controllers=options["controllers"])
+            write_linear_margins(bo.staging, lin)
+            defn = severity.load_definition()
+            row_value, _ = severity.mark_cell(defn)
+            sections.append(("Linear margins", linear_notes(
+                lin, ("delta_e", row_value, f"elevator effectiveness of scenario {defn.mark}"))))
+        if env.campaign is not None:
+            camp = env.campaign
+            t1 = time.perf_counter()
+            auth = rerun_and_classify(camp["rows"], t_end=camp["t_end"], ssp=camp["ssp"],
+                                      engine=args.engine, workers=args.workers,
+                                      scheduler=args.scheduler)
+            (where / "authority.csv").write_text(authority_csv(auth))
+            sections.append(("Authority test of a campaign's lost runs",
+                             _authority_notes(auth, camp, time.perf_counter() - t1,
+                                              args.engine)))
+        map_errors = 0
+        if env.maps is not None:
+            map_notes, map_errors = _maps(env.maps, where, args)
+            sections.append(("Fault-severity maps", map_notes))
+        (where / "README.md").write_text(readme(rows, options, wall, notes, sections,
+                                                time.perf_counter() - t_all))
+        bo.carry_over()
+        bo.commit()
+    return n_runs, map_errors
+
+
+def _maps(maps: MapSetup, where: Path, args: argparse.Namespace) -> tuple[list[str], int]:
     """Run the severity maps; write their tables and figures into ``where``; README notes and
     the number of failed runs (written too: nothing computed is lost)."""
     from cosim.runner.execution import execute
@@ -426,7 +470,8 @@ def _maps(maps: dict[str, object], where: Path, args: argparse.Namespace
     t_end = plan_[0][1].t_end if plan_ else 0.0
     notes = [f"Fault-severity maps (`severity_map.csv`, one line per lost run in "
              f"`severity_losses.csv`, figures {', '.join(f'`{p.name}`' for p in figures)}; "
-             f"`cosim/study/envelope/severity.py`, grid in `[severity_map]` of `cosim/study/scenarios.toml`): "
+             f"`cosim/study/envelope/severity.py`, grid in `[severity_map]` of "
+             f"`cosim/study/scenarios.toml`): "
              f"{len(results)} runs of {t_end:g} s ({args.engine} engine, system "
              f"`{maps['ssp']}`) in {wall:.0f} s on {args.workers or os.cpu_count()} worker(s); "
              f"{defn.seeds} seeds per cell of a random setting. Fraction in the envelope of the "
@@ -437,7 +482,7 @@ def _maps(maps: dict[str, object], where: Path, args: argparse.Namespace
     return notes, len(failed)
 
 
-def _authority_notes(auth: Sequence[dict[str, object]], camp: dict[str, object], wall: float,
+def _authority_notes(auth: Sequence[dict[str, object]], camp: CampaignSetup, wall: float,
                      engine: str) -> list[str]:
     """README lines of the authority test of a campaign's lost runs."""
     return [f"Authority test (`authority.csv`, `cosim/study/authority.py`) of the "
@@ -450,7 +495,7 @@ def _authority_notes(auth: Sequence[dict[str, object]], camp: dict[str, object],
             *_campaign_agreement(auth, camp)]
 
 
-def _campaign_agreement(auth: Sequence[dict[str, object]], camp: dict[str, object]
+def _campaign_agreement(auth: Sequence[Mapping[str, object]], camp: Mapping[str, Any]
                         ) -> list[str]:
     """Whether the campaign's own verdicts (made in its workers, ``runs.csv``) agree with the
     re-runs', and what the counts say against ``design.md`` section 5."""
@@ -481,8 +526,10 @@ def _controller_lost_reading(n_auth: int, n_lost: int) -> str:
             "the loss, so the loss is the controller's.")
 
 
-def _search(bases: dict, target: str, options: dict[str, object], args: argparse.Namespace
-            ) -> tuple[list[dict[str, object]], list[str], float, int]:
+def _search(bases: dict[CellKey, RunSpec], target: str, options: Mapping[str, Any],
+            args: argparse.Namespace) -> tuple[list[dict[str, object]], list[str], float, int]:
+    """Delay margin of every cell (:func:`~cosim.study.envelope.delay_margin.search`): the
+    table's rows, notes on cells not monotone in the delay, wall time, number of runs."""
     from tqdm import tqdm
 
     limit, arity = int(options["limit"]), int(options["arity"])
@@ -491,13 +538,16 @@ def _search(bases: dict, target: str, options: dict[str, object], args: argparse
     t0 = time.perf_counter()
     with tqdm(total=len(bases) * levels * arity, desc="delay margin", unit="run",
               file=sys.stderr, disable=args.no_progress, dynamic_ncols=True) as bar:
-        lost = run_predicate(bases, target, workers=args.workers, scheduler=args.scheduler,
+        cells = cast("Mapping[Hashable, RunSpec]", bases)  # Mapping's key type is invariant
+        lost = run_predicate(cells, target, workers=args.workers, scheduler=args.scheduler,
                              progress=False, on_result=lambda r: bar.update(1), record=record)
         brackets = search(list(bases), limit, lost, arity=arity)
     wall = time.perf_counter() - t0
     step = float(options["step"])
-    rows, notes = [], []
-    for (s, c), b in brackets.items():
+    rows: list[dict[str, object]] = []
+    notes: list[str] = []
+    for (s, c) in bases:  # the order of the cells, as search keeps it
+        b = brackets[(s, c)]
         rows.append({"scenario": s, "controller": c, "margin_s": margin_text(b, step),
                      "searched_up_to_s": f"{limit * step:.2f}", "runs": b.runs,
                      "engine": options["engine"]})
