@@ -22,8 +22,8 @@ fmus: venv
 # The six scenarios x two controllers into results/, then the design report (results/design.md,
 # computed from the design and from the metrics just written: cosim/study/design_report.py).
 run: fmus
-	$(VENV)/bin/hsvl1-cosim
-	$(PY) -m cosim.study.design_report results
+	$(VENV)/bin/hsvl1-cosim run
+	$(VENV)/bin/hsvl1-cosim report results
 
 # The lint gate (ruff, F rules: [tool.ruff] in pyproject.toml) first, then the whole suite
 # (slow tests included; they are marked `slow` for `pytest -m "not slow"` by hand).

@@ -338,7 +338,8 @@ class BatchOutput:
         OutputError
             The lock file cannot be created or locked.
         """
-        lock = FileLock(self.lock_path, mode=0o644, thread_local=False, blocking=False,
+        # no ``mode``: the file gets 0666 less the umask, like every file a batch writes
+        lock = FileLock(self.lock_path, thread_local=False, blocking=False,
                         fallback_to_soft=False, on_acquired=self._write_pid)
         for _attempt in range(20):
             try:

@@ -118,6 +118,33 @@ def test_lock_held_by_a_live_process_is_refused(tmp_path):
         assert bo.lock_path.read_text().strip() == str(os.getpid())
 
 
+def test_a_forked_child_of_a_killed_batch_does_not_keep_the_lock(tmp_path):
+    """The lock is the batch process's alone: a forked child (a run) closes its inherited copy
+    (filelock's fork hook), so a child still alive after its batch was killed does not block the
+    next batch (with a bare ``flock`` it held the lock for as long as it lived)."""
+    out = tmp_path / "res"
+    holder = subprocess.Popen(
+        [sys.executable, "-c", textwrap.dedent(f"""
+            import os, sys, time
+            from cosim.batch.output_dir import BatchOutput
+            bo = BatchOutput({str(out)!r}, ["metrics.csv"]).open()
+            child = os.fork()
+            if child == 0:            # a run child that outlives its batch
+                time.sleep(120)
+                os._exit(0)
+            print(child, flush=True)
+            os._exit(0)               # the batch dies without releasing anything (as SIGKILL)
+        """)], stdout=subprocess.PIPE, text=True)
+    child = int(holder.stdout.readline())
+    holder.wait()
+    try:
+        os.kill(child, 0)  # still alive
+        with BatchOutput(out, MATRIX_OWNED) as bo:
+            assert bo.lock_path.read_text() == f"{os.getpid()}\n"
+    finally:
+        os.kill(child, signal.SIGKILL)
+
+
 def test_stale_lock_and_staging_of_a_dead_pid_are_taken_over(tmp_path):
     dead = subprocess.Popen(["true"])
     dead.wait()
