@@ -59,8 +59,9 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the exit status (module docstring, ``cosim/README.md``).
 
-    The batch runs inside a private temporary root (:class:`cosim.common.scratch.ScratchRoot`, removed on
-    every exit path) and writes through the output model of :mod:`cosim.batch.output_dir`.
+    The batch runs inside a private temporary root (:class:`cosim.common.scratch.ScratchRoot`,
+    removed on every exit path) and writes through the output model of
+    :mod:`cosim.batch.output_dir`.
     """
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     try:
