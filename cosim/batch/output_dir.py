@@ -326,9 +326,9 @@ class BatchOutput:
         the kernel drops when its holder dies: the lock file of a killed batch is simply taken
         over). filelock names the holder only of its soft (marker-file) locks, so the pid is kept
         beside it: written into the file on every acquisition (its ``on_acquired`` hook,
-        :meth:`_write_pid`) and read back for the refusal. The soft fallback is off (a file system
-        without ``flock`` is refused, as before): a soft lock left by a killed batch would need a
-        lifetime to expire. :meth:`close` removes the file while still holding it, so a batch that
+        :meth:`_write_pid`) and read back for the refusal. The soft fallback is off (filelock
+        allows none with ``on_acquired``): a file system without ``flock`` is refused, as before
+        filelock. :meth:`close` removes the file while still holding it, so a batch that
         opened it just before sees it unlinked and tries again (up to 20 times).
 
         Raises
