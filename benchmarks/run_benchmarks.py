@@ -73,7 +73,8 @@ from cosim.common.types import RunSpec
 from cosim.engine import direct, fmi
 from cosim.engine.dispatch import run_one
 from cosim.engine.schedule import execution_order
-from cosim.runner.execution import _quiet_dask, execute
+from cosim.runner.cluster import quiet_dask as _quiet_dask
+from cosim.runner.execution import execute
 from cosim.study.reducers import METRICS_ONLY
 from cosim.study.scenarios import load_scenarios
 from hsvl1.model import KERNEL as vehicle_kernel

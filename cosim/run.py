@@ -14,14 +14,14 @@ Exit status: 0 when every run finished (``ok`` or ``unstable``), 1 when a run fa
 or the batch stopped on an error (cluster, writing), 2 for bad options, an unusable system or an
 unusable ``--out`` (one-line message on stderr, nothing simulated), ``128 + signum`` on a stop
 signal: 130 Ctrl-C (SIGINT), 143 SIGTERM, 129 SIGHUP (what finished is saved;
-:mod:`cosim.common.sigdefer`). The output directory is replaced as a whole at the end of a batch
+:mod:`cosim.common.signals`). The output directory is replaced as a whole at the end of a batch
 (:mod:`cosim.batch.output_dir`, :mod:`cosim.study.batches`).
 """
 
 from __future__ import annotations
 
 if __name__ == "__main__":  # a stop signal before main() installs its handlers: quiet exit
-    from cosim.common.sigdefer import install_early  # tiny: signal and threading only
+    from cosim.common.signals import install_early  # tiny: signal and threading only
 
     install_early("cosim/run.py")  # 130 Ctrl-C, 143 SIGTERM, 129 SIGHUP
 
@@ -31,13 +31,14 @@ import sys  # noqa: E402
 from pathlib import Path  # noqa: E402
 from typing import Any, NoReturn, Sequence  # noqa: E402
 
+from cosim.batch.outcome import BatchOutcome  # noqa: E402
 from cosim.batch.output_dir import OutputError  # noqa: E402
 from cosim.cli import validation as check  # noqa: E402
 from cosim.cli.parsing import OneLineParser, UsageError, split_list  # noqa: E402
-from cosim.common import sigdefer  # noqa: E402
+from cosim.common import signals  # noqa: E402
 from cosim.common.scratch import ScratchRoot  # noqa: E402
+from cosim.common.signals import install_stop_handlers  # noqa: E402
 from cosim.common.types import ENGINES, SCHEMES, ConfigError, RunSpec  # noqa: E402
-from cosim.runner.execution import install_interrupt_flag  # noqa: E402
 from cosim.study import api  # noqa: E402
 from cosim.study.batches import run_campaign_batch, run_matrix  # noqa: E402
 from cosim.study.scenarios import ScenarioError, load_scenarios  # noqa: E402
@@ -120,18 +121,20 @@ def plan(args: argparse.Namespace) -> tuple[list[RunSpec], dict[str, Any]]:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the exit status (module docstring, ``cosim/README.md``).
 
-    The batch runs inside a private temporary root (:class:`cosim.common.scratch.ScratchRoot`, removed on
-    every exit path) and writes through the output model of :mod:`cosim.batch.output_dir`.
+    The batch runs inside a private temporary root (:class:`cosim.common.scratch.ScratchRoot`,
+    removed on every exit path) and writes through the output model of
+    :mod:`cosim.batch.output_dir`. A stop signal is only recorded (:mod:`cosim.common.signals`):
+    planning ends with a look at it; the batch and its runners poll it.
     """
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    install_stop_handlers()  # replaces the start-up handler: a signal from here on is recorded
     try:
-        install_interrupt_flag()  # replaces the start-up handler: a signal from here on is caught
         with ScratchRoot():
             return _main(argv)
-    except KeyboardInterrupt as exc:  # in a gap between the batch's own handlers
-        signum = sigdefer.signum_of(exc)
-        print(f"cosim/run.py: {sigdefer.cause(signum)}", file=sys.stderr)
-        return sigdefer.exit_status(signum)
+    except KeyboardInterrupt as exc:  # recorded before the temporary root was whole
+        signum = signals.signum_of(exc)
+        print(f"cosim/run.py: {signals.cause(signum)}", file=sys.stderr)
+        return signals.exit_status(signum)
 
 
 def _main(argv: Sequence[str] | None) -> int:
@@ -144,13 +147,14 @@ def _main(argv: Sequence[str] | None) -> int:
     try:
         args = build_parser().parse_args(argv)
         specs, options = plan(args)
+        signals.STOP.raise_if_set()
     except (UsageError, ConfigError, SSPError, ScenarioError) as exc:
         print(f"{prog}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt as exc:  # while planning: nothing simulated, nothing written
-        signum = sigdefer.signum_of(exc)
-        print(f"{prog}: {sigdefer.cause(signum)}; nothing written", file=sys.stderr)
-        return sigdefer.exit_status(signum)
+        end = BatchOutcome(prog, signum=signals.signum_of(exc))
+        print(end.nothing_written(), file=sys.stderr)
+        return end.status
     try:
         if args.monte_carlo is not None:  # runs.csv, summary.md, box plots under OUT/montecarlo
             return run_campaign_batch(specs, args.monte_carlo, options["seed"], options,
@@ -168,7 +172,7 @@ def console() -> NoReturn:
     """:func:`main`, then exit: what ``hsvl1-cosim`` runs (through :mod:`cosim.console`, which
     installs the start-up signal handler before importing this module)."""
     status = main()
-    sigdefer.ignore_stop_signals()  # the batch has ended: a late Ctrl-C or SIGTERM is moot
+    signals.ignore_stop_signals()  # the batch has ended: a late Ctrl-C or SIGTERM is moot
     sys.exit(status)
 
 

@@ -53,7 +53,7 @@ from typing import Iterable
 
 from cosim.common.files import atomic_write
 from cosim.common.scratch import pid_alive
-from cosim.common.sigdefer import deferred_sigint
+from cosim.common.signals import STOP
 
 log = logging.getLogger("cosim.batch.output_dir")
 
@@ -207,13 +207,12 @@ def ownership(target: Path, owned: Iterable[str] = ()) -> str | None:
 
 def _probe_writable(given: str, d: Path) -> None:
     """Create and remove a directory in ``d`` (catches read-only file systems and permissions)."""
-    with deferred_sigint() as sig:  # a stop signal in between would leave the probe behind
-        try:
-            tmp = tempfile.mkdtemp(prefix=".hsvl1-probe-", dir=d)
-        except OSError as exc:
-            raise OutputError(f"--out {given}: cannot write in {d} ({_describe(exc)})") from None
-        shutil.rmtree(tmp, ignore_errors=True)
-    sig.raise_received()
+    try:  # a stop signal only records itself (cosim.common.signals): the probe goes in any case
+        tmp = tempfile.mkdtemp(prefix=".hsvl1-probe-", dir=d)
+    except OSError as exc:
+        raise OutputError(f"--out {given}: cannot write in {d} ({_describe(exc)})") from None
+    shutil.rmtree(tmp, ignore_errors=True)
+    STOP.raise_if_set()
 
 
 def check_out(out: str | os.PathLike[str], owned: Iterable[str] = (),
@@ -365,14 +364,13 @@ class BatchOutput:
         return self
 
     def __enter__(self) -> BatchOutput:
-        """:meth:`open` with the stop signals held: a signal in the middle of it would leave the
-        lock file and the staging directory beside ``out``; it is raised once they are removed
-        again (:class:`~cosim.common.sigdefer.BatchInterrupt`)."""
-        with deferred_sigint() as sig:
-            self.open()
-        if sig.received:
+        """:meth:`open`, then a look at the stop flag: after a stop signal the lock file and the
+        staging directory are removed again and :class:`~cosim.common.signals.BatchInterrupt`
+        is raised."""
+        self.open()
+        if STOP.is_set():
             self.close()
-            sig.raise_received()
+            STOP.raise_if_set()
         return self
 
     def __exit__(self, *exc: object) -> None:

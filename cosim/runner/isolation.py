@@ -1,10 +1,11 @@
-"""Every run in its own forked child process, so that a unit that crashes cannot take the batch down.
+"""Every run in its own forked child process, so that a unit that crashes cannot take the batch
+down; :class:`LocalRunner`, the local runner, keeps up to ``--workers`` such children at once.
 
-:func:`run_isolated` forks (a few milliseconds: the child shares the parent's imported modules,
-extracted FMUs and, in a dask worker, its FMU instances copy-on-write), runs the spec in the child
-(:func:`cosim.engine.dispatch.run_one`) and receives the pickled :class:`~cosim.common.types.RunResult`
-through a pipe. A child that dies without delivering a result (killed by a signal: SIGSEGV in a
-unit's native code, SIGBUS from a truncated FMU binary, ...; or an ``exit`` inside a unit) becomes
+A :class:`Child` forks (a few milliseconds: the child shares the parent's imported modules,
+extracted FMUs and FMU instances copy-on-write), runs the spec in the child
+(:func:`cosim.engine.dispatch.run_one`) and sends the pickled :class:`~cosim.common.types.RunResult`
+back through a pipe. A child that dies without delivering a result (killed by a signal: SIGSEGV in
+a unit's native code, SIGBUS from a truncated FMU binary, ...; or an ``exit`` inside a unit) becomes
 a result with status ``error`` whose message names the unit, the FMI call and the time read from
 the child's :mod:`cosim.engine.breadcrumb`, and the signal.
 
@@ -14,29 +15,26 @@ A child still running at the limit (an endless ``doStep``, a deadlock in a host 
 killed, and the run ends in ``error`` with "timed out in <call> of <unit> at t = ..." read from
 the breadcrumb; the batch goes on.
 
-In a dask worker (:func:`run_in_worker`) the parent extracts the system before forking and, after
-a first run of a configuration succeeded in a child, instantiates its FMUs once in the worker
-process itself; later children inherit those fresh instances instead of instantiating their own.
+The process that forks (the batch, or a dask worker: :mod:`cosim.runner.cluster`) extracts the
+system before forking and, after a run of a configuration succeeded in a child, instantiates its
+FMUs once itself (:func:`warm`); later children inherit those fresh instances instead of
+instantiating their own.
 """
 
 from __future__ import annotations
 
 import ctypes
-import hashlib
 import math
 import os
 import pickle
 import select
 import signal
-import stat
 import sys
-import tempfile
 import time
-from dataclasses import replace
-from pathlib import Path
-from typing import Any
+from collections import deque
+from collections.abc import Callable, Sequence
 
-from cosim.common.sigdefer import STOP_SIGNALS, BatchInterrupt
+from cosim.common.signals import STOP, STOP_SIGNALS, StopFlag
 from cosim.common.types import RunResult, RunSpec
 from cosim.engine import breadcrumb, dispatch, fmi
 from cosim.runner.progress import progress_bar
@@ -125,12 +123,11 @@ def _child(spec: RunSpec, progress: bool, wfd: int, parent: int
     code = 0
     try:
         _die_with_parent(parent)
-        for s in STOP_SIGNALS:  # SIGINT raises (exit 130); SIGTERM/SIGHUP end the child at once
-            if s != signal.SIGINT:
-                signal.signal(s, signal.SIG_DFL)
+        for s in STOP_SIGNALS:  # a stop signal ends the child at once; the parent decides
+            signal.signal(s, signal.SIG_DFL)
         if progress:  # dispatch.run_one looked up at call time: tests replace it in the parent
             with progress_bar(True, total=spec.n_steps(), desc=spec.name, unit="step",
-                               mininterval=0.5) as bar:
+                              mininterval=0.5) as bar:
                 def tick(k: int) -> None:
                     bar.update(k - bar.n)
                 res = dispatch.run_one(spec, tick)
@@ -139,8 +136,6 @@ def _child(spec: RunSpec, progress: bool, wfd: int, parent: int
         blob = pickle.dumps(res, protocol=pickle.HIGHEST_PROTOCOL)
         with os.fdopen(wfd, "wb", closefd=True) as w:
             w.write(blob)
-    except KeyboardInterrupt:
-        code = 130
     except BaseException:  # noqa: BLE001 - the parent reports a child without a result
         code = 70
     finally:
@@ -152,14 +147,179 @@ def _child(spec: RunSpec, progress: bool, wfd: int, parent: int
         os._exit(code)
 
 
-def run_isolated(spec: RunSpec, progress: bool = False) -> RunResult:
-    """Run ``spec`` in a forked child; never raises except KeyboardInterrupt.
+class Child:
+    """One run in a forked child: its pid, the read end of its result pipe, its breadcrumb and
+    its deadline (:func:`run_time_limit`); :meth:`read` collects the pickled result,
+    :meth:`result` reaps the child and says how it ended.
 
     Parameters
     ----------
     spec : RunSpec
     progress : bool
-        Show the per-step tqdm bar (drawn by the child on the inherited stderr).
+        The child draws the per-step tqdm bar on the inherited stderr.
+    """
+
+    def __init__(self, spec: RunSpec, progress: bool = False) -> None:
+        _prepare(spec)  # temporary directories belong to this process, which removes them at exit
+        self.spec = spec
+        self.progress = progress
+        self.limit = run_time_limit(spec)
+        self.crumb = breadcrumb.fresh()
+        #: The stop signal that killed the child (the batch is being stopped), else None.
+        self.stopped_by: int | None = None
+        self._chunks: list[bytes] = []
+        rfd, wfd = os.pipe()
+        sys.stderr.flush()
+        sys.stdout.flush()
+        parent = os.getpid()
+        pid = os.fork()
+        if pid == 0:  # pragma: no cover - the child
+            os.close(rfd)
+            _child(spec, progress, wfd, parent)
+        os.close(wfd)
+        self.pid, self.fd = pid, rfd
+        self.deadline = time.monotonic() + self.limit
+
+    def read(self) -> bool:
+        """Read what the pipe holds now; True at its end (the child closed it or died)."""
+        chunk = os.read(self.fd, 1 << 20)
+        if chunk:
+            self._chunks.append(chunk)
+            return False
+        os.close(self.fd)
+        return True
+
+    def result(self) -> RunResult:
+        """Reap the child (after :meth:`read` returned True) and turn its ending into a result:
+        its own, or ``error`` naming unit, call, time and signal if it died without one (a stop
+        signal also sets :attr:`stopped_by`)."""
+        _, status = os.waitpid(self.pid, 0)
+        blob = b"".join(self._chunks)
+        if self.progress and not blob:  # the child's progress bar was left mid-line
+            sys.stderr.write("\n")
+        if os.WIFSIGNALED(status):
+            sig = os.WTERMSIG(status)
+            if sig in STOP_SIGNALS:  # a stop signal to the process group: the batch stops too
+                self.stopped_by = sig
+            return RunResult(self.spec, "error", message=crash_message(
+                self.spec, self.crumb, f"was killed by {_signal_name(sig)}"))
+        code = os.WEXITSTATUS(status)
+        if code != 0 or not blob:
+            return RunResult(self.spec, "error", message=crash_message(
+                self.spec, self.crumb, f"exited with status {code} without a result"))
+        try:
+            return pickle.loads(blob)
+        except Exception as exc:
+            return RunResult(self.spec, "error", message=f"the run's result could not be read "
+                                                         f"({type(exc).__name__}: {exc})")
+
+    def timed_out(self) -> RunResult:
+        """Kill the child, which passed its deadline: ``error`` naming where it hangs."""
+        message = timeout_message(self.spec, self.crumb, self.limit)
+        self.kill()
+        return RunResult(self.spec, "error", message=message)
+
+    def kill(self) -> None:
+        """Kill and reap the child; close the pipe if still open."""
+        _kill(self.pid)
+        try:
+            os.close(self.fd)
+        except OSError:
+            pass
+        if self.progress:  # the killed child's progress bar was left mid-line
+            sys.stderr.write("\n")
+
+
+#: Longest wait [s] of the local runner between two looks at the stop flag and the deadlines.
+POLL_S = 0.2
+
+
+class LocalRunner:
+    """Runs specs in forked children of this process, at most ``workers`` at a time.
+
+    The loop waits on the children's pipes with :data:`POLL_S` timeouts; between waits it looks
+    at ``stop`` (:data:`cosim.common.signals.STOP`) and at each child's deadline. A stop kills
+    the children in hand and raises :class:`~cosim.common.signals.BatchInterrupt`; so does a
+    child killed by a stop signal (one sent to the whole process group). After a run of a
+    configuration succeeded, its FMUs are instantiated in this process once (:func:`warm`),
+    so the children forked after it inherit fresh instances.
+
+    Parameters
+    ----------
+    workers : int, optional
+        Children at once (default: number of cores; 0: one).
+    progress : bool
+        A single run: the child's per-step bar; several: a bar over runs on stderr.
+    stop : StopFlag, optional
+        Polled between results; None: never stop (a dask worker, whose batch decides).
+    """
+
+    def __init__(self, workers: int | None = None, progress: bool = True,
+                 stop: StopFlag | None = STOP) -> None:
+        self.workers = workers
+        self.progress = progress
+        self.stop = stop
+
+    def _check(self) -> None:
+        if self.stop is not None:
+            self.stop.raise_if_set()
+
+    def run(self, specs: Sequence[RunSpec],
+            on_result: Callable[[RunResult], None] | None = None) -> list[RunResult]:
+        """Run every spec; the results in the order of ``specs``
+        (:class:`cosim.runner.execution.Runner`)."""
+        n = max(1, min(self.workers or os.cpu_count() or 1, len(specs)))
+        single = len(specs) == 1
+        results: list[RunResult | None] = [None] * len(specs)
+        todo = deque(range(len(specs)))
+        running: dict[int, tuple[int, Child]] = {}
+        poller = select.poll()
+
+        def start(i: int) -> None:
+            child = Child(specs[i], self.progress and single)
+            running[child.fd] = (i, child)
+            poller.register(child.fd, select.POLLIN | select.POLLHUP | select.POLLERR)
+
+        def ended(fd: int, res: RunResult) -> None:
+            poller.unregister(fd)
+            i, child = running.pop(fd)
+            if child.stopped_by is not None and self.stop is not None:
+                self.stop.record(child.stopped_by)
+                self._check()
+            if res.status != "error" and todo:
+                warm(res.spec)
+            results[i] = res
+            if on_result:
+                on_result(res)
+            bar.set_postfix_str(f"{res.spec.name}: {res.status}", refresh=False)
+            bar.update(1)
+
+        with progress_bar(self.progress and not single, total=len(specs), desc="runs",
+                          unit="run") as bar:
+            try:
+                while todo or running:
+                    self._check()
+                    while todo and len(running) < n:
+                        start(todo.popleft())
+                    left = min(c.deadline for _, c in running.values()) - time.monotonic()
+                    events = poller.poll(math.ceil(max(0.0, min(left, POLL_S)) * 1000))
+                    self._check()
+                    for fd, _ in events:
+                        child = running[fd][1]
+                        if child.read():
+                            ended(fd, child.result())
+                    now = time.monotonic()
+                    for fd in [fd for fd, (_, c) in running.items() if now >= c.deadline]:
+                        ended(fd, running[fd][1].timed_out())
+            finally:
+                for _, child in running.values():
+                    child.kill()
+        return [r for r in results if r is not None]
+
+
+def run_isolated(spec: RunSpec, progress: bool = False, stop: StopFlag | None = STOP
+                 ) -> RunResult:
+    """Run ``spec`` in a forked child (:class:`LocalRunner` with one spec).
 
     Returns
     -------
@@ -167,73 +327,13 @@ def run_isolated(spec: RunSpec, progress: bool = False) -> RunResult:
         The child's result, or status ``error`` naming unit, call, time and signal if the child
         died without one, or naming call, unit and time if it passed its wall-clock limit
         (:func:`run_time_limit`; the child is then killed).
+
+    Raises
+    ------
+    BatchInterrupt
+        ``stop`` was set, or the child was killed by a stop signal (with ``stop`` given).
     """
-    _prepare(spec)  # temporary directories belong to this process, which removes them at exit
-    limit = run_time_limit(spec)
-    crumb = breadcrumb.fresh()
-    rfd, wfd = os.pipe()
-    sys.stderr.flush()
-    sys.stdout.flush()
-    parent = os.getpid()
-    pid = os.fork()
-    if pid == 0:  # pragma: no cover - the child
-        os.close(rfd)
-        _child(spec, progress, wfd, parent)
-    os.close(wfd)
-    try:
-        try:
-            blob, finished = _receive(rfd, time.monotonic() + limit)
-        finally:
-            os.close(rfd)
-        if not finished:  # past the limit: the breadcrumb says where it hangs
-            message = timeout_message(spec, crumb, limit)
-            _kill(pid)
-            if progress:
-                sys.stderr.write("\n")
-            return RunResult(spec, "error", message=message)
-        _, status = os.waitpid(pid, 0)
-    except BaseException:
-        _kill(pid)
-        if progress:  # the killed child's progress bar was left mid-line
-            sys.stderr.write("\n")
-        raise
-    if progress and not blob:  # the child's progress bar was left mid-line
-        sys.stderr.write("\n")
-    if os.WIFSIGNALED(status):
-        sig = os.WTERMSIG(status)
-        if sig in STOP_SIGNALS:  # a stop signal to the process group: the batch stops too
-            raise BatchInterrupt(sig)
-        return RunResult(spec, "error", message=crash_message(
-            spec, crumb, f"was killed by {_signal_name(sig)}"))
-    code = os.WEXITSTATUS(status)
-    if code == 130:
-        raise KeyboardInterrupt
-    if code != 0 or not blob:
-        return RunResult(spec, "error", message=crash_message(
-            spec, crumb, f"exited with status {code} without a result"))
-    try:
-        return pickle.loads(blob)
-    except Exception as exc:
-        return RunResult(spec, "error", message=f"the run's result could not be read "
-                                                f"({type(exc).__name__}: {exc})")
-
-
-def _receive(rfd: int, deadline: float) -> tuple[bytes, bool]:
-    """Read the pipe ``rfd`` until end of file or ``deadline`` (``time.monotonic``); returns the
-    bytes read and whether the end of file was reached in time."""
-    chunks: list[bytes] = []
-    poller = select.poll()
-    poller.register(rfd, select.POLLIN | select.POLLHUP | select.POLLERR)
-    while True:
-        left = deadline - time.monotonic()
-        if left <= 0:
-            return b"".join(chunks), False
-        if not poller.poll(math.ceil(min(left, 1.0) * 1000)):
-            continue
-        chunk = os.read(rfd, 1 << 20)
-        if not chunk:
-            return b"".join(chunks), True
-        chunks.append(chunk)
+    return LocalRunner(1, progress, stop).run([spec])[0]
 
 
 def _kill(pid: int) -> None:
@@ -259,7 +359,7 @@ def _prepare(spec: RunSpec) -> None:
         pass
 
 
-def _warm(spec: RunSpec) -> None:
+def warm(spec: RunSpec) -> None:
     """Instantiate the FMUs of ``spec``'s configuration in this process (once); children then
     inherit fresh instances. Only called after a child ran the configuration without crashing."""
     key = (spec.engine, spec.ssp, tuple(sorted(spec.drop)))
@@ -272,86 +372,3 @@ def _warm(spec: RunSpec) -> None:
             fmi.acquire_unit(c)
     except Exception:  # children instantiate on their own
         pass
-
-
-def run_in_worker(spec: RunSpec) -> bytes:
-    """What a dask task runs: :func:`run_isolated`, result pickled (plain bytes for the cluster)."""
-    res = run_isolated(spec)
-    if res.status != "error":
-        _warm(spec)
-    return pickle.dumps(res, protocol=pickle.HIGHEST_PROTOCOL)
-
-
-def _materialize(data: bytes, digest: str, name: str) -> str:
-    """The shipped SSP as a file on this worker (content-addressed, written once per worker;
-    a file there is reused only if it holds exactly ``data``)."""
-    folder = Path(tempfile.gettempdir()) / f"hsvl1-shipped-{os.getuid()}"
-    folder.mkdir(mode=0o700, exist_ok=True)
-    target = folder / f"{digest[:16]}-{Path(name).name}"
-    if not _holds(target, data):
-        if hashlib.sha256(data).hexdigest() != digest:
-            raise ValueError(f"the SSP {name} arrived damaged (checksum mismatch)")
-        tmp = folder / f".{target.name}.{os.getpid()}.tmp"
-        tmp.write_bytes(data)
-        os.replace(tmp, target)
-    return str(target)
-
-
-def _holds(path: Path, data: bytes) -> bool:
-    """Whether the regular file ``path`` holds exactly ``data`` (size first, then content)."""
-    try:
-        st = os.lstat(path)
-        if not stat.S_ISREG(st.st_mode) or st.st_size != len(data):
-            return False
-        with open(path, "rb") as f:
-            return f.read(len(data) + 1) == data
-    except OSError:
-        return False
-
-
-class ClusterRunner:
-    """Runs specs on the workers of an external cluster with the SSP shipped as data.
-
-    Submitted as ``client.submit(pickle.loads, ClusterRunner().payload())`` once per batch; each
-    run is then ``client.submit(operator.call, runner, RemoteRun(spec).payload(), ssp, digest)``
-    with ``ssp`` a scattered future of the SSP's bytes. The scheduler sees only builtins
-    (``pickle.loads``, ``operator.call``), bytes and futures, so it needs nothing but dask; a
-    worker needs only an install of this project (no shared file system, no copy of the SSP).
-    """
-
-    def __call__(self, spec_payload: bytes, ssp: bytes, digest: str) -> bytes:
-        """Run one spec (pickled :class:`RunSpec`) against the shipped SSP; pickled result."""
-        spec = pickle.loads(spec_payload)
-        if isinstance(spec, bytes):  # RemoteRun payloads unpickle to the worker's answer
-            raise TypeError("ClusterRunner takes a pickled RunSpec")
-        local = replace(spec, ssp=_materialize(ssp, digest, spec.ssp))
-        res = run_isolated(local)
-        if res.status != "error":
-            _warm(local)
-        res.spec = spec  # report the spec as the user gave it
-        return pickle.dumps(res, protocol=pickle.HIGHEST_PROTOCOL)
-
-    def payload(self) -> bytes:
-        """Pickled self (unpickled on a worker by ``pickle.loads``)."""
-        return pickle.dumps(self, protocol=pickle.HIGHEST_PROTOCOL)
-
-
-class RemoteRun:
-    """A run as plain data for a dask scheduler: ``pickle.loads(bytes)`` on a worker *calls*
-    :func:`run_in_worker` (via ``__reduce__``), so the scheduler handles only the builtin
-    ``pickle.loads`` and bytes and needs nothing but dask installed.
-
-    Parameters
-    ----------
-    spec : RunSpec
-    """
-
-    def __init__(self, spec: RunSpec) -> None:
-        self.spec = spec
-
-    def __reduce__(self) -> tuple[Any, tuple[Any, ...]]:
-        return (run_in_worker, (self.spec,))
-
-    def payload(self) -> bytes:
-        """The bytes to submit as ``client.submit(pickle.loads, payload)``."""
-        return pickle.dumps(self, protocol=pickle.HIGHEST_PROTOCOL)

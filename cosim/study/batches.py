@@ -15,8 +15,11 @@ no run finished (signal, error)  unchanged: the previous batch stays whole      
 writing failed (disk full, ...)  unchanged                                                   1
 ===============================  ==========================================================  ====
 
-(*) A stop signal (:mod:`cosim.common.sigdefer`) ends the batch with ``128 + signum``: 130 for SIGINT
-(Ctrl-C), 143 for SIGTERM, 129 for SIGHUP; ``run_metadata.json["batch"]["signal"]`` names it.
+(*) A stop signal (:mod:`cosim.common.signals`, seen through :mod:`cosim.batch.outcome`) ends
+the batch with ``128 + signum``: 130 for SIGINT (Ctrl-C), 143 for SIGTERM, 129 for SIGHUP;
+``run_metadata.json["batch"]["signal"]`` names it. One that comes while the batch writes its files
+stops the figures only; the files are committed and the exit status is still ``128 + signum``.
+The status and the last line are computed by :class:`cosim.batch.outcome.BatchOutcome`.
 
 ``run_metadata.json["batch"]`` and the README's section "This batch" say which it was. A run is
 listed (``metrics.csv``, metadata, README) exactly when its time series, if it has data, is in the
@@ -27,21 +30,27 @@ Ctrl-C between writing a time series and recording its run cannot make them disa
 from __future__ import annotations
 
 import shutil
-import signal
 import sys
 import time
 import uuid
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
-from typing import Any, Callable, Mapping, Sequence
+from typing import Any
 
+from cosim.batch.outcome import (
+    CTRL_C,
+    Attempt,
+    BatchOutcome,
+    signal_label,
+    stop_of_status,
+    stop_recorded,
+)
 from cosim.batch.output_dir import CAMPAIGN_OWNED, MATRIX_OWNED, BatchOutput
-from cosim.common import sigdefer
-from cosim.common.sigdefer import DeferredSigint, deferred_sigint
 from cosim.common.types import RunResult, RunSpec
 
 # modules, not names: the tests replace single functions of them (monkeypatch). cosim.study.plots,
 # cosim.study.montecarlo and tqdm are imported where used: a run without figures, a matrix, a batch
-# without a progress bar do not pay for them (issue 14).
+# without a progress bar do not pay for them.
 from cosim.runner import execution
 from cosim.study import report, results_io
 
@@ -64,7 +73,7 @@ def run_line(res: RunResult) -> str:
     if res.message:
         line += f" ({res.message})"
     wall = res.info.get("wall_time_s")
-    if isinstance(wall, (int, float)):
+    if isinstance(wall, int | float):
         line += f" [{wall:.1f} s]"
     return line
 
@@ -82,12 +91,12 @@ def reconcile_timeseries(stage: Path, done: Sequence[RunResult], full: bool) -> 
             results_io.write_timeseries(stage, r, full=full)
 
 
-def _figures(stage: Path, done: Sequence[RunResult], options: dict[str, Any],
-             sig: DeferredSigint) -> str:
+def _figures(stage: Path, done: Sequence[RunResult], options: dict[str, Any]) -> str:
     from cosim.study import plots
 
     try:
-        paths = plots.plot_all(done, stage, options.get("scenario_names"), stop=lambda: sig.received)
+        paths = plots.plot_all(done, stage, options.get("scenario_names"),
+                               stop=lambda: stop_recorded() is not None)
     except plots.PlotsInterrupted:
         shutil.rmtree(stage / "figures", ignore_errors=True)
         return "not written (interrupted while plotting)"
@@ -99,8 +108,7 @@ def _figures(stage: Path, done: Sequence[RunResult], options: dict[str, Any],
 
 
 def write_batch(bo: BatchOutput, done: Sequence[RunResult], options: dict[str, Any],
-                batch: dict[str, Any], *, skip_figures: str, full: bool,
-                sig: DeferredSigint) -> None:
+                batch: dict[str, Any], *, skip_figures: str, full: bool) -> None:
     """Write tables, metadata, figures and README into the staging directory and commit it.
 
     ``skip_figures`` is the reason not to draw figures (``""``: draw them). ``batch``
@@ -111,7 +119,7 @@ def write_batch(bo: BatchOutput, done: Sequence[RunResult], options: dict[str, A
     if skip_figures:
         batch["figures"] = f"not written ({skip_figures})"
     else:
-        batch["figures"] = _figures(stage, done, options, sig)
+        batch["figures"] = _figures(stage, done, options)
     results_io.write_metrics(stage, done)
     results_io.write_metadata(stage, done, {"options": options, "batch": batch,
                                  "interrupted": batch["state"] == "interrupted"})
@@ -121,25 +129,22 @@ def write_batch(bo: BatchOutput, done: Sequence[RunResult], options: dict[str, A
 
 
 def outcome(batch: Mapping[str, Any], done: Sequence[RunResult], planned: int, out: str,
-            prog: str, interrupted: bool, signum: int = signal.SIGINT) -> tuple[int, str]:
+            prog: str, interrupted: bool, signum: int = CTRL_C
+            ) -> tuple[int, str]:
     """Exit status and the one-line outcome message of a committed batch (``cosim/README.md``,
     "Exit codes"); ``interrupted``: stopped by the signal ``signum``."""
-    n_failed = sum(r.status == "error" for r in done)
-    if interrupted:
-        return sigdefer.exit_status(signum), (
-            f"{prog}: {sigdefer.cause(signum)}; saved {len(done)} of {planned} run(s) in {out}"
-            + (f"; {n_failed} failed" if n_failed else ""))
-    if batch.get("state") == "failed":
-        return 1, (f"{prog}: error: {batch.get('error')}; saved {len(done)} of {planned} run(s) "
-                   f"in {out}")
-    if n_failed:
-        first = next(r for r in done if r.status == "error")
-        why = first.message.splitlines()[0] if first.message else "no message"
-        return 1, (f"{prog}: error: {n_failed} of {len(done)} run(s) failed, first "
-                   f"{first.spec.name}: {why}; results in {out}{figures_note(batch)}")
+    failed = [r for r in done if r.status == "error"]
+    first = None
+    if failed:
+        why = failed[0].message.splitlines()[0] if failed[0].message else "no message"
+        first = f"{failed[0].spec.name}: {why}"
+    end = BatchOutcome(prog, out, planned, len(done), len(failed),
+                       signum if interrupted else None,
+                       str(batch.get("error")) if batch.get("state") == "failed" else "")
     wall = batch.get("wall_time_total_s")
-    took = f" in {wall:.1f} s" if isinstance(wall, (int, float)) else ""
-    return 0, f"{len(done)} run(s){took}; results in {out}{figures_note(batch)}"
+    took = f" in {wall:.1f} s" if isinstance(wall, int | float) else ""
+    return end.status, end.line(f"{len(done)} run(s){took}", first_failure=first,
+                                note=figures_note(batch), count_failed_on_error=False)
 
 
 def figures_note(batch: Mapping[str, Any]) -> str:
@@ -176,47 +181,43 @@ def run_matrix(specs: Sequence[RunSpec], options: dict[str, Any], out: str | Pat
             _say(run_line(res))
 
         t0 = time.perf_counter()
-        ctrl_c = False  # stopped by a signal (Ctrl-C, SIGTERM, SIGHUP): which one is ``stop``
-        stop: int = signal.SIGINT
-        try:
+        with Attempt() as runs:
             execute(specs, workers=workers, scheduler=scheduler, progress=True,
                     on_result=on_result)
-        except KeyboardInterrupt as exc:
-            ctrl_c = True
-            stop = sigdefer.signum_of(exc)
-            batch["state"] = "interrupted"
-            batch["signal"] = sigdefer.signal_name(stop)
-        except Exception as exc:  # cluster could not start, scheduler unreachable or lost, ...
+        stop = runs.stop
+        if runs.error:
             batch["state"] = "failed"
-            batch["error"] = execution.batch_error(exc)
-        with deferred_sigint() as sig:
-            if not done:
-                return _nothing_finished(bo, prog, out, batch.get("error") if
-                                         batch["state"] == "failed" else None, stop)
-            if ctrl_c and len(done) == len(specs):  # the interrupt came after the last run
-                batch["state"] = "complete"
-            order = {s.name: i for i, s in enumerate(specs)}
-            done.sort(key=lambda r: order.get(r.spec.name, len(order)))
-            options = {**options, "wall_time_total_s": time.perf_counter() - t0}
-            batch["wall_time_total_s"] = options["wall_time_total_s"]
-            batch["runs_finished"] = len(done)
-            batch["runs_failed"] = sum(r.status == "error" for r in done)
-            try:
-                skip = ("--no-plots" if not plots else "batch interrupted" if ctrl_c
-                        else "" if batch["state"] == "complete" else f"batch {batch['state']}")
-                write_batch(bo, done, options, batch, skip_figures=skip, full=full_timeseries,
-                            sig=sig)
-            except Exception as exc:  # disk full, permissions changed under us, ...
-                bo.discard()
-                print(f"{prog}: error: cannot write the results: {type(exc).__name__}: {exc}; "
-                      f"{out} left unchanged", file=sys.stderr)
-                return 1
-            if not ctrl_c and sig.signum is not None:
-                stop = sig.signum
-            status, line = outcome(batch, done, len(specs), str(out), prog,
-                                   ctrl_c or sig.received, stop)
-            print(line, file=sys.stderr)
-            return status
+            batch["error"] = runs.error
+        if stop is not None:
+            batch["state"] = "interrupted"
+            batch["signal"] = signal_label(stop)
+        if not done:
+            return _nothing_finished(bo, BatchOutcome(
+                prog, str(out), signum=stop,
+                error=batch["error"] if batch["state"] == "failed" else ""))
+        if stop is not None and len(done) == len(specs):  # the signal came after the last run
+            batch["state"] = "complete"
+        order = {s.name: i for i, s in enumerate(specs)}
+        done.sort(key=lambda r: order.get(r.spec.name, len(order)))
+        options = {**options, "wall_time_total_s": time.perf_counter() - t0}
+        batch["wall_time_total_s"] = options["wall_time_total_s"]
+        batch["runs_finished"] = len(done)
+        batch["runs_failed"] = sum(r.status == "error" for r in done)
+        try:
+            skip = ("--no-plots" if not plots else "batch interrupted" if stop is not None
+                    else "" if batch["state"] == "complete" else f"batch {batch['state']}")
+            write_batch(bo, done, options, batch, skip_figures=skip, full=full_timeseries)
+        except Exception as exc:  # disk full, permissions changed under us, ...
+            bo.discard()
+            print(f"{prog}: error: cannot write the results: {type(exc).__name__}: {exc}; "
+                  f"{out} left unchanged", file=sys.stderr)
+            return 1
+        if stop is None:  # one while the files were written: committed, and the batch stops
+            stop = stop_recorded()
+        status, line = outcome(batch, done, len(specs), str(out), prog, stop is not None,
+                               stop if stop is not None else CTRL_C)
+        print(line, file=sys.stderr)
+        return status
 
 
 def run_campaign_batch(specs: Sequence[RunSpec], n: int, base_seed: int,
@@ -238,50 +239,41 @@ def run_campaign_batch(specs: Sequence[RunSpec], n: int, base_seed: int,
 
     with BatchOutput(out, CAMPAIGN_OWNED, protect=protect) as bo:
         status, campaign = montecarlo.run_campaign(specs, n, base_seed, bo.staging, options,
-                                        workers=workers, scheduler=scheduler, plots=plots)
+                                                   workers=workers, scheduler=scheduler,
+                                                   plots=plots)
         where = Path(out) / "montecarlo"
-        with deferred_sigint() as sig:
-            if not campaign.rows:
-                return _nothing_finished(bo, prog, where, campaign.error,
-                                         status - 128 if sigdefer.is_stop_status(status)
-                                         else signal.SIGINT)
-            try:
-                bo.carry_over()
-                stage = bo.staging
-                if (stage / "metrics.csv").is_file() and (stage / "run_metadata.json").is_file():
-                    try:
-                        report.write_report(stage)
-                    except Exception as exc:  # an old matrix batch we cannot read: keep its README
-                        _say(f"{prog}: warning: README.md not re-rendered: "
-                             f"{type(exc).__name__}: {exc}")
-                bo.commit()
-            except Exception as exc:
-                bo.discard()
-                print(f"{prog}: error: cannot write the results: {type(exc).__name__}: {exc}; "
-                      f"{where} left unchanged", file=sys.stderr)
-                return 1
-            if sig.received and not sigdefer.is_stop_status(status):
-                status = sigdefer.exit_status(sig.signum or signal.SIGINT)
-            n_err = sum(r.status == "error" for r in campaign.rows)
-            planned = len(specs) * n
-            if sigdefer.is_stop_status(status):
-                head = f"{prog}: {sigdefer.cause(status - 128)}; "
-            else:
-                head = f"{prog}: error: {campaign.error}; " if campaign.error else ""
-            kept = f"{len(campaign.rows)} of {planned} Monte-Carlo run(s)"
-            kept = f"saved {kept} in {where}" if head else f"{kept}; results in {where}"
-            print(head + kept + (f"; {n_err} failed" if n_err else ""), file=sys.stderr)
-            return status
+        stop = stop_of_status(status)
+        n_err = sum(r.status == "error" for r in campaign.rows)
+        end = BatchOutcome(prog, str(where), len(specs) * n, len(campaign.rows), n_err, stop,
+                           campaign.error, noun="Monte-Carlo run(s)")
+        if not campaign.rows:
+            return _nothing_finished(bo, end)
+        try:
+            bo.carry_over()
+            stage = bo.staging
+            if (stage / "metrics.csv").is_file() and (stage / "run_metadata.json").is_file():
+                try:
+                    report.write_report(stage)
+                except Exception as exc:  # an old matrix batch we cannot read: keep its README
+                    _say(f"{prog}: warning: README.md not re-rendered: "
+                         f"{type(exc).__name__}: {exc}")
+            bo.commit()
+        except Exception as exc:
+            bo.discard()
+            print(f"{prog}: error: cannot write the results: {type(exc).__name__}: {exc}; "
+                  f"{where} left unchanged", file=sys.stderr)
+            return 1
+        late = stop_recorded()
+        if stop is None and late is not None:  # while the files were written
+            end = BatchOutcome(prog, str(where), end.planned, end.finished, n_err, late,
+                               campaign.error, noun=end.noun)
+        print(end.line(f"{end.finished} of {end.planned} {end.noun}"), file=sys.stderr)
+        return end.status
 
 
-def _nothing_finished(bo: BatchOutput, prog: str, where: str | Path, error: str | None,
-                      signum: int = signal.SIGINT) -> int:
-    """No run finished: discard the staging, leave ``where`` unchanged and say why (exit 1 for an
-    error, ``128 + signum`` for a stop signal)."""
+def _nothing_finished(bo: BatchOutput, end: BatchOutcome) -> int:
+    """No run finished: discard the staging, leave ``end.where`` unchanged and say why (exit 1
+    for an error, ``128 + signum`` for a stop signal)."""
     bo.discard()
-    if error:
-        print(f"{prog}: error: {error}; no run finished, {where} left unchanged", file=sys.stderr)
-        return 1
-    print(f"{prog}: {sigdefer.cause(signum)} before any run finished; {where} left unchanged",
-          file=sys.stderr)
-    return sigdefer.exit_status(signum)
+    print(end.nothing_finished(), file=sys.stderr)
+    return end.nothing_finished_status

@@ -1,12 +1,13 @@
 """Monte-Carlo campaigns: N seeds of each random scenario, both controllers (issue 6, SPEC 6).
 
-``python cosim/run.py --monte-carlo N`` plans the usual scenario/controller matrix (restricted to the
-scenarios that have a random process: II, III, IV, VI unless ``--scenarios`` narrows it), repeats it
-for the seeds ``base, base + 1, ..., base + N - 1`` (``base`` = ``--seed``, default the scenario
-file's seed) and runs everything through :func:`cosim.runner.execution.execute`: a ``LocalCluster`` of
-worker processes (``--workers``) or an existing cluster (``--scheduler``). Each worker process keeps
-one instance per FMU and reuses it through ``fmi2Reset`` (:func:`cosim.engine.fmi.acquire_unit`), so a
-campaign unpacks and instantiates every FMU once per worker.
+``python cosim/run.py --monte-carlo N`` plans the usual scenario/controller matrix (restricted to
+the scenarios that have a random process: II, III, IV, VI unless ``--scenarios`` narrows it),
+repeats it for the seeds ``base, base + 1, ..., base + N - 1`` (``base`` = ``--seed``, default the
+scenario file's seed) and runs everything through :func:`cosim.runner.execution.execute`: forked
+children of the batch, ``--workers`` at a time, or an existing cluster (``--scheduler``). The
+process that forks the runs instantiates every FMU once (:func:`cosim.runner.isolation.warm`) and
+each run's child inherits a fresh instance, so a campaign unpacks and instantiates every FMU once
+per forking process.
 
 A campaign run is marked ``keep_data=False``: the worker computes the four metrics
 (:mod:`cosim.study.metrics`) and sends back a result without time series, so neither memory nor disk grows
@@ -42,7 +43,6 @@ import csv
 import io
 import json
 import math
-import signal
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -50,9 +50,8 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
-from cosim.common import sigdefer
+from cosim.batch import outcome
 from cosim.common.files import atomic_write, jsonable, tool_versions
-from cosim.common.sigdefer import deferred_sigint
 from cosim.common.types import RunResult, RunSpec
 from cosim.runner import execution
 from cosim.study.metrics import METRIC_COLUMNS, SCENARIO_ORDER, reduce_result
@@ -185,7 +184,7 @@ def summary_markdown(rows: Sequence[RunRow], options: Mapping[str, Any] | None =
                 f"{options.get('t_end')} s, step {options.get('step')} s, scheme "
                 f"{options.get('scheme')}, engine {options.get('engine')}.", ""]
         if not complete:
-            why = (sigdefer.phrase(options.get("signal")) if options.get("interrupted")
+            why = (outcome.phrase(options.get("signal")) if options.get("interrupted")
                    else f"stopped by an error ({options.get('error')})" if options.get("error")
                    else "incomplete")
             ran = seed_coverage(rows, options.get("groups", 0))
@@ -380,30 +379,24 @@ def run_campaign(specs: Sequence[RunSpec], n: int, base_seed: int, out: Path,
             "runs_planned": len(mc_specs), "workers": workers, "scheduler": scheduler}
 
     t0 = time.perf_counter()
-    status = 0
-    try:
+    with outcome.Attempt() as runs:
         execution.execute(mc_specs, workers=workers, scheduler=scheduler, progress=progress,
-                on_result=campaign.add)
-    except KeyboardInterrupt as exc:  # Ctrl-C, SIGTERM, SIGHUP (cosim.common.sigdefer)
-        status = sigdefer.exit_status(sigdefer.signum_of(exc))
-    except Exception as exc:  # cluster could not start, scheduler unreachable, ...
-        campaign.error = execution.batch_error(exc)
-        status = 1
-    with deferred_sigint() as sig:
-        opts["wall_time_total_s"] = time.perf_counter() - t0
-        opts["interrupted"] = sigdefer.is_stop_status(status)
-        if opts["interrupted"]:
-            opts["signal"] = sigdefer.signal_name(status - 128)
-        opts["error"] = campaign.error
-        opts["state"] = ("interrupted" if opts["interrupted"] else "failed" if campaign.error
-                         else "complete")
-        opts["groups"] = len(specs)
-        opts["runs_finished"] = len(campaign.rows)
-        opts["seeds_run"] = seed_coverage(campaign.rows, len(specs))["ran"]
-        if campaign.rows:
-            campaign.finish(opts, plots=plots and status == 0)
-    if sig.received and not sigdefer.is_stop_status(status):
-        status = sigdefer.exit_status(sig.signum or signal.SIGINT)
-    if status == 0 and any(r.status == "error" for r in campaign.rows):
-        status = 1
-    return status, campaign
+                          on_result=campaign.add)
+    stop, campaign.error = runs.stop, runs.error
+    opts["wall_time_total_s"] = time.perf_counter() - t0
+    opts["interrupted"] = stop is not None
+    if stop is not None:
+        opts["signal"] = outcome.signal_label(stop)
+    opts["error"] = campaign.error
+    opts["state"] = ("interrupted" if stop is not None else "failed" if campaign.error
+                     else "complete")
+    opts["groups"] = len(specs)
+    opts["runs_finished"] = len(campaign.rows)
+    opts["seeds_run"] = seed_coverage(campaign.rows, len(specs))["ran"]
+    if campaign.rows:
+        campaign.finish(opts, plots=plots and stop is None and not campaign.error)
+    if stop is None:  # one while the files were written still stops the campaign
+        stop = outcome.stop_recorded()
+    n_err = sum(r.status == "error" for r in campaign.rows)
+    end = outcome.BatchOutcome("", failed=n_err, signum=stop, error=campaign.error)
+    return end.status, campaign

@@ -15,7 +15,7 @@ import os
 from pathlib import Path
 from typing import Any, Mapping
 
-from cosim.common import sigdefer
+from cosim.batch import outcome
 from cosim.common.files import atomic_write
 from cosim.study.scenarios import load_scenarios
 from hsvl1.parameters import load_paper_results
@@ -210,7 +210,7 @@ def batch_lines(meta: Mapping[str, Any]) -> list[str]:
     if state == "complete":
         head = f"Complete: all {planned} planned run(s) finished"
     elif state == "interrupted":
-        head = (f"{sigdefer.title(batch.get('signal'))} after {len(runs)} of {planned} planned "
+        head = (f"{outcome.title(batch.get('signal'))} after {len(runs)} of {planned} planned "
                 "run(s)")
     else:
         head = f"Stopped by an error after {len(runs)} of {planned} planned run(s)"

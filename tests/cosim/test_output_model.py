@@ -19,7 +19,7 @@ import pytest
 
 from cosim.batch import output_dir as od
 from cosim.batch.output_dir import MATRIX_OWNED, BatchOutput, OutputBusy, OutputError
-from cosim.common import sigdefer
+from cosim.common import signals
 from cosim.common.scratch import PREFIX, ScratchRoot, remove_stale_roots
 from cosim.common.types import RunResult, RunSpec
 from cosim.engine.schedule import exceeds
@@ -206,7 +206,7 @@ def test_interrupted_batch_is_committed_with_what_finished(tmp_path):
                                                   (signal.SIGHUP, 129, "Terminated (SIGHUP)")])
 def test_batch_stopped_by_sigterm_or_sighup_names_the_signal(tmp_path, capsys, signum, status,
                                                              word):
-    from cosim.common.sigdefer import BatchInterrupt
+    from cosim.common.signals import BatchInterrupt
 
     out = tmp_path / "res"
     got = run_matrix(_specs("I_baseline", "I_augmented"), OPTIONS, out, workers=None,
@@ -222,7 +222,7 @@ def test_batch_stopped_by_sigterm_or_sighup_names_the_signal(tmp_path, capsys, s
 
 
 def test_sigterm_before_any_run_finished_leaves_out_unchanged(tmp_path, capsys):
-    from cosim.common.sigdefer import BatchInterrupt
+    from cosim.common.signals import BatchInterrupt
 
     out = _owned(tmp_path / "res", {"metrics.csv": "old"})
     got = run_matrix(_specs("I_baseline"), OPTIONS, out, workers=None, scheduler=None,
@@ -493,8 +493,8 @@ def _sigterm_inside(monkeypatch, name: str, directory: Path) -> Iterator[list]:
             os.kill(os.getpid(), signal.SIGTERM)
         return out
 
-    previous = {s: signal.getsignal(s) for s in sigdefer.STOP_SIGNALS}
-    sigdefer.install_stop_handlers()
+    previous = {s: signal.getsignal(s) for s in signals.STOP_SIGNALS}
+    signals.install_stop_handlers()
     monkeypatch.setattr(os, name, call_then_signal)
     try:
         yield sent
@@ -502,7 +502,7 @@ def _sigterm_inside(monkeypatch, name: str, directory: Path) -> Iterator[list]:
         monkeypatch.setattr(os, name, real)
         for s, handler in previous.items():
             signal.signal(s, handler)
-        sigdefer.reset()
+        signals.STOP.clear()
     assert sent, f"os.{name} was not called in {directory}"
 
 
@@ -514,7 +514,7 @@ def test_a_stop_signal_while_the_scratch_root_is_made_leaks_nothing(tmp_path, mo
     monkeypatch.setenv("TMPDIR", str(tmp_path))
     monkeypatch.setattr(tempfile, "tempdir", None)
     with _sigterm_inside(monkeypatch, where, tmp_path):
-        with pytest.raises(sigdefer.BatchInterrupt) as caught:
+        with pytest.raises(signals.BatchInterrupt) as caught:
             with ScratchRoot():
                 raise AssertionError("the batch must not start after the signal")
     assert caught.value.signum == signal.SIGTERM
@@ -526,7 +526,7 @@ def test_a_stop_signal_while_the_output_is_opened_leaks_nothing(tmp_path, monkey
     left beside ``out``, and ``out`` untouched."""
     out = _owned(tmp_path / "res", {"metrics.csv": "old"})
     with _sigterm_inside(monkeypatch, "mkdir", tmp_path):
-        with pytest.raises(sigdefer.BatchInterrupt):
+        with pytest.raises(signals.BatchInterrupt):
             with BatchOutput(out, MATRIX_OWNED):
                 raise AssertionError("the batch must not start after the signal")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["res"]
@@ -539,6 +539,6 @@ def test_a_stop_signal_while_out_is_probed_leaks_nothing(tmp_path, monkeypatch):
     from cosim.cli.validation import check_output_dir
 
     with _sigterm_inside(monkeypatch, "mkdir", tmp_path):
-        with pytest.raises(sigdefer.BatchInterrupt):
+        with pytest.raises(signals.BatchInterrupt):
             check_output_dir(tmp_path / "res")
     assert list(tmp_path.iterdir()) == []

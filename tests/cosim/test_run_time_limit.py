@@ -11,7 +11,8 @@ import pytest
 
 from cosim.common.types import RunSpec
 from cosim.runner import isolation
-from cosim.runner.execution import ClusterLost, _lost_cluster, batch_error
+from cosim.runner.cluster import _lost_cluster
+from cosim.runner.execution import ClusterLost, batch_error
 
 _HANGING_BLOCK = '''import time
 

@@ -1,25 +1,28 @@
-"""The stop-signal mechanism (:mod:`cosim.common.sigdefer`): SIGINT, SIGTERM and SIGHUP raise, defer and
-report alike; the exit status is ``128 + signum``."""
+"""The stop-signal mechanism (:mod:`cosim.common.signals`): SIGINT, SIGTERM and SIGHUP are
+recorded alike, the loops that wait poll the record, the exit status is ``128 + signum``."""
 
 from __future__ import annotations
 
 import os
 import signal
+import threading
+import time
 
 import pytest
 
-from cosim.common import sigdefer
-from cosim.common.sigdefer import BatchInterrupt, deferred_sigint
+from cosim.batch import outcome
+from cosim.common import signals
+from cosim.common.signals import STOP, BatchInterrupt
 
 
 @pytest.fixture
 def handlers():
     """Restore the handlers of the stop signals and forget received signals after the test."""
-    saved = {s: signal.getsignal(s) for s in sigdefer.STOP_SIGNALS}
+    saved = {s: signal.getsignal(s) for s in signals.STOP_SIGNALS}
     yield
     for s, h in saved.items():
         signal.signal(s, h)
-    sigdefer.reset()
+    STOP.clear()
 
 
 @pytest.mark.parametrize("signum, status, cause, title", [
@@ -27,52 +30,44 @@ def handlers():
     (signal.SIGTERM, 143, "terminated (SIGTERM)", "Terminated (SIGTERM)"),
     (signal.SIGHUP, 129, "terminated (SIGHUP)", "Terminated (SIGHUP)")])
 def test_wording_and_status(signum, status, cause, title):
-    assert sigdefer.exit_status(signum) == status and sigdefer.is_stop_status(status)
-    assert sigdefer.cause(signum) == cause
-    assert sigdefer.title(signal.Signals(signum).name) == title
-    assert sigdefer.signum_of(BatchInterrupt(signum)) == signum
+    assert signals.exit_status(signum) == status and signals.is_stop_status(status)
+    assert signals.cause(signum) == cause
+    assert outcome.title(signal.Signals(signum).name) == title
+    assert signals.signum_of(BatchInterrupt(signum)) == signum
 
 
 def test_plain_keyboard_interrupt_and_old_records_mean_ctrl_c():
-    assert sigdefer.signum_of(KeyboardInterrupt()) == signal.SIGINT
-    assert sigdefer.title(None) == "Interrupted (Ctrl-C)"
-    assert not sigdefer.is_stop_status(1) and not sigdefer.is_stop_status(2)
+    assert signals.signum_of(KeyboardInterrupt()) == signal.SIGINT
+    assert outcome.title(None) == "Interrupted (Ctrl-C)"
+    assert not signals.is_stop_status(1) and not signals.is_stop_status(2)
     assert isinstance(BatchInterrupt(signal.SIGTERM), KeyboardInterrupt)
 
 
 @pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGHUP, signal.SIGINT])
-def test_installed_handler_raises_and_records(handlers, signum):
-    sigdefer.install_stop_handlers()
+def test_installed_handler_only_records(handlers, signum):
+    """The batch's handler raises nothing: the code it lands in goes on; the signal is in STOP."""
+    signals.install_stop_handlers()
+    os.kill(os.getpid(), signum)
+    signal.sigtimedwait([], 0)  # let the handler run (it runs between bytecodes)
+    went_on = True
+    assert went_on and STOP.signum == signum and STOP.is_set()
     with pytest.raises(BatchInterrupt) as info:
-        os.kill(os.getpid(), signum)
-        signal.sigtimedwait([], 0)  # let the handler run (it runs between bytecodes)
+        STOP.raise_if_set()
     assert info.value.signum == signum
-    assert sigdefer.received() == signum and sigdefer.INTERRUPTED.is_set()
 
 
-def test_first_signal_wins_until_reset(handlers):
-    sigdefer.note(signal.SIGTERM)
-    sigdefer.note(signal.SIGINT)
-    assert sigdefer.received() == signal.SIGTERM
-    sigdefer.reset()
-    assert sigdefer.received() is None and not sigdefer.INTERRUPTED.is_set()
-
-
-def test_deferred_block_records_sigterm_and_restores_the_handler(handlers):
-    sigdefer.install_stop_handlers()
-    before = signal.getsignal(signal.SIGTERM)
-    with deferred_sigint() as sig:
-        os.kill(os.getpid(), signal.SIGHUP)
-        os.kill(os.getpid(), signal.SIGTERM)
-        signal.sigtimedwait([], 0)
-        assert sig.received and sig.signum == signal.SIGHUP   # the first one
-    assert signal.getsignal(signal.SIGTERM) is before
-    assert sigdefer.received() == signal.SIGHUP
+def test_first_signal_wins_until_cleared(handlers):
+    STOP.record(signal.SIGTERM)
+    STOP.record(signal.SIGINT)
+    assert STOP.signum == signal.SIGTERM
+    STOP.clear()
+    assert STOP.signum is None and not STOP.is_set()
+    STOP.raise_if_set()  # nothing recorded: no exception
 
 
 _EARLY = r"""
 import os, signal, sys, weakref
-from cosim.common.sigdefer import install_early
+from cosim.common.signals import install_early
 install_early("prog")
 how = sys.argv[1]
 if how == "plain":
@@ -111,7 +106,7 @@ print("went on", flush=True)
     ("except BaseException", 143, "SIGTERM"), ("constant folding", 143, "SIGTERM"),
     ("two signals", 129, "SIGHUP")])
 def test_early_handler_ends_the_process_wherever_the_signal_lands(how, status, name):
-    """The start-up handler (:func:`cosim.common.sigdefer.install_early`): one line, exit
+    """The start-up handler (:func:`cosim.common.signals.install_early`): one line, exit
     ``128 + signum``, and nothing after it, even where Python drops an exception a handler
     raises (a SystemExit was lost there and start-up went on) and when a second stop signal
     comes while the first one is acted upon (it printed a second line and took its status)."""
@@ -124,7 +119,7 @@ def test_early_handler_ends_the_process_wherever_the_signal_lands(how, status, n
     assert proc.stderr == f"prog: terminated ({name}) during start-up; nothing written\n"
 
 
-def test_run_child_killed_by_sigterm_stops_the_batch(monkeypatch):
+def test_run_child_killed_by_sigterm_stops_the_batch(handlers, monkeypatch):
     """A SIGTERM to the process group kills the run's child (default action): that is the batch
     being stopped, not a failed run."""
     import cosim.engine.dispatch
@@ -142,57 +137,63 @@ def test_run_child_killed_by_sigterm_stops_the_batch(monkeypatch):
     assert info.value.signum == signal.SIGTERM
 
 
-def test_stop_signal_while_the_cluster_closes_does_not_cut_the_close_short(handlers):
-    """SIGTERM while the client closes: the cluster is still closed, the signal is returned (and
-    :func:`cosim.runner.execution.execute` then raises it)."""
-    from cosim.runner.execution import _close_quietly
-
-    closed = []
-
-    class Thing:
-        def __init__(self, name, signum=None):
-            self.name, self.signum = name, signum
-
-        def close(self, timeout=None):
-            if self.signum:
-                os.kill(os.getpid(), self.signum)
-                signal.sigtimedwait([], 0)
-            closed.append(self.name)
-
-    sigdefer.install_stop_handlers()
-    assert _close_quietly(Thing("client", signal.SIGTERM), Thing("cluster")) == signal.SIGTERM
-    assert closed == ["client", "cluster"] and sigdefer.received() == signal.SIGTERM
-    assert _close_quietly(Thing("client"), None) is None
+_SLOW_RUN = """
+def slow(spec, progress=None):
+    import os, time
+    with open(os.environ["PID_DIR"] + "/" + str(os.getpid()), "w"):
+        pass
+    time.sleep(120)
+"""
 
 
-def test_terminal_signals_are_kept_from_threads_and_processes_started_inside():
-    """What a child inherits (the blocked mask, read from /proc), what a signal meanwhile
-    becomes (recorded, not raised) and that the mask is restored on exit."""
-    import subprocess
-    import threading
+def test_a_stop_while_the_local_runner_waits_ends_its_children(handlers, monkeypatch, tmp_path):
+    """The local runner polls the stop flag while its children run: a stop recorded then (as
+    the batch's handler does) kills every child within a few poll periods and raises
+    BatchInterrupt, with no result for the runs cut short."""
+    import cosim.engine.dispatch
+    from cosim.common.types import RunSpec
+    from cosim.runner.isolation import LocalRunner
 
-    def blocked(status: str) -> set[int]:
-        mask = int(next(l.split()[1] for l in status.splitlines() if l.startswith("SigBlk")), 16)
-        return {n for n in range(1, 64) if mask >> (n - 1) & 1}
+    namespace: dict = {}
+    exec(_SLOW_RUN, namespace)
+    monkeypatch.setenv("PID_DIR", str(tmp_path))
+    monkeypatch.setattr(cosim.engine.dispatch, "run_one", namespace["slow"])  # forked children
+    specs = [RunSpec(ssp="absent.ssp", scenario="I", controller=c, t_end=0.05, engine="direct")
+             for c in ("baseline", "augmented")]
 
-    before = signal.pthread_sigmask(signal.SIG_BLOCK, [])
-    seen: dict[str, set[int]] = {}
-    with sigdefer.deferred_sigint() as held:
-        with sigdefer.terminal_signals_kept_from_children(held):
-            t = threading.Thread(target=lambda: seen.update(
-                thread=set(signal.pthread_sigmask(signal.SIG_BLOCK, []))))
-            t.start()
-            t.join()
-            child = subprocess.run(["cat", "/proc/self/status"], capture_output=True, text=True,
-                                   check=True).stdout
-            signal.pthread_kill(threading.main_thread().ident, signal.SIGINT)  # stays pending
-            assert not held.received
-        assert held.received and held.signum == signal.SIGINT
-    assert {signal.SIGINT, signal.SIGHUP} <= seen["thread"]
-    assert {int(signal.SIGINT), int(signal.SIGHUP)} <= blocked(child)
-    assert int(signal.SIGTERM) not in blocked(child)
-    assert signal.pthread_sigmask(signal.SIG_BLOCK, []) == before
-    sigdefer.reset()
+    def stop_when_both_run() -> None:
+        end = time.monotonic() + 120
+        while len(list(tmp_path.iterdir())) < 2 and time.monotonic() < end:
+            time.sleep(0.05)
+        STOP.record(signal.SIGTERM)
+
+    got: list = []
+    threading.Thread(target=stop_when_both_run, daemon=True).start()
+    t0 = time.monotonic()
+    with pytest.raises(BatchInterrupt) as info:
+        LocalRunner(workers=2, progress=False).run(specs, on_result=got.append)
+    assert info.value.signum == signal.SIGTERM and got == []
+    assert time.monotonic() - t0 < 100
+    for pid in (int(p.name) for p in tmp_path.iterdir()):
+        with pytest.raises(ChildProcessError):
+            os.waitpid(pid, os.WNOHANG)  # reaped already
+        with pytest.raises(ProcessLookupError):
+            os.kill(pid, 0)
+
+
+def test_execute_raises_at_once_when_a_stop_is_recorded(handlers, monkeypatch):
+    """A stop recorded before a list of runs starts (between two levels of a margin search):
+    nothing is forked."""
+    from cosim.common.types import RunSpec
+    from cosim.runner import isolation
+    from cosim.runner.execution import execute
+
+    monkeypatch.setattr(isolation, "Child", None)  # any fork would fail with a TypeError
+    STOP.record(signal.SIGHUP)
+    with pytest.raises(BatchInterrupt) as info:
+        execute([RunSpec(ssp="absent.ssp", scenario="I", controller="baseline", t_end=0.05)],
+                progress=False)
+    assert info.value.signum == signal.SIGHUP
 
 
 def test_stop_signal_as_the_batch_handlers_take_over_is_the_batch_ending(handlers, monkeypatch,
@@ -203,10 +204,10 @@ def test_stop_signal_as_the_batch_handlers_take_over_is_the_batch_ending(handler
     import cosim.run
 
     def installed_then_signalled() -> None:
-        sigdefer.install_stop_handlers()
+        signals.install_stop_handlers()
         os.kill(os.getpid(), signal.SIGTERM)
 
-    monkeypatch.setattr(cosim.run, "install_interrupt_flag", installed_then_signalled)
+    monkeypatch.setattr(cosim.run, "install_stop_handlers", installed_then_signalled)
     try:
         status = cosim.run.main(["--t-end", "1"])
     except KeyboardInterrupt as exc:

@@ -467,7 +467,7 @@ def test_a_same_size_edit_of_a_shipped_ssp_is_replaced(tmp_path, monkeypatch):
     shipped bytes, not merely as many."""
     import hashlib
 
-    from cosim.runner.isolation import _materialize
+    from cosim.runner.cluster import _materialize
 
     monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
     data = b"the shipped system"

@@ -483,7 +483,7 @@ def wait_for_handlers(proc: subprocess.Popen,
     """Block until ``proc`` catches every one of ``signals`` (``SigCgt``).
 
     The interpreter catches SIGINT from its own start; SIGTERM and SIGHUP are caught only once
-    :func:`cosim.common.sigdefer.install_early` has run (SIGHUP last): the default waits for the
+    :func:`cosim.common.signals.install_early` has run (SIGHUP last): the default waits for the
     start-up handler of all three stop signals, the moment a "during start-up" signal can be
     sent without killing the process outright."""
     want = {int(s) for s in signals}

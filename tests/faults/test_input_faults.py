@@ -391,7 +391,7 @@ def test_shipped_ssp_is_checked_against_its_digest(tmp_path: Path,
     import hashlib
     import tempfile
 
-    from cosim.runner.isolation import _materialize
+    from cosim.runner.cluster import _materialize
 
     monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
     data = b"ssp bytes"

@@ -1,5 +1,5 @@
 """Fault injection, stop signals: SIGTERM (``kill``, systemd, CI runners, ``timeout``) and SIGHUP
-(terminal closed) end a batch as gracefully as Ctrl-C (:mod:`cosim.common.sigdefer`).
+(terminal closed) end a batch as gracefully as Ctrl-C (:mod:`cosim.common.signals`).
 
 Each case runs ``cosim/run.py`` in a subprocess (``harness.start_cli``) with a private ``TMPDIR``
 that must be empty afterwards, sends the signal at a chosen moment and checks: the documented exit
@@ -33,14 +33,15 @@ from harness import (
     wait_for_mapped,
 )
 
-from cosim.common import sigdefer
+from cosim.batch import outcome
+from cosim.common import signals
 
 PREVIOUS = {"II_baseline", "II_augmented", "III_baseline", "III_augmented"}
 STATUS = {signal.SIGINT: 130, signal.SIGTERM: 143, signal.SIGHUP: 129}
 
 
 def _word(signum: int) -> str:
-    return sigdefer.cause(signum)
+    return signals.cause(signum)
 
 
 @pytest.mark.parametrize("signum, group", [(signal.SIGTERM, False), (signal.SIGHUP, False),
@@ -52,7 +53,7 @@ def test_stop_signal_mid_matrix_saves_what_finished(real_ssp, seeded, tmp_path, 
     """To the batch alone (``kill PID``, ``timeout``) or to its whole process group (Ctrl-C in a
     terminal, a closing terminal, systemd: the dask workers, multiprocessing's resource tracker
     and the run children get it too). Before the workers started with Ctrl-C and SIGHUP blocked
-    (``cosim.common.sigdefer.terminal_signals_kept_from_children``), a Ctrl-C printed each worker's
+    (``cosim.common.signals.terminal_signals_kept_from_children``), a Ctrl-C printed each worker's
     ``KeyboardInterrupt`` traceback, and a hang-up killed the resource tracker, whose
     replacement printed ``KeyError`` tracebacks."""
     tmp = tmp_path / "tmp"
@@ -70,7 +71,7 @@ def test_stop_signal_mid_matrix_saves_what_finished(real_ssp, seeded, tmp_path, 
     assert f"saved {len(st.runs)} of 6 run(s)" in line
     assert st.meta["batch"]["signal"] == signal.Signals(signum).name
     readme = (seeded / "README.md").read_text()
-    assert f"{sigdefer.title(signal.Signals(signum).name)} after {len(st.runs)} of 6" in readme
+    assert f"{outcome.title(signal.Signals(signum).name)} after {len(st.runs)} of 6" in readme
     assert not survivors(started), "worker or run processes outlived the batch"
 
 
@@ -324,33 +325,3 @@ def test_sigterm_during_start_up_ends_it_even_where_python_drops_the_exit(real_s
         proc.stderr[-3000:]
     assert not out.exists(), "the batch ran after its start-up was stopped"
     assert not list(tmp.iterdir()), "temporary files left in TMPDIR"
-
-
-def test_only_dasks_sync_cancel_bug_is_dropped_from_tornados_log():
-    """The filter of :mod:`cosim.runner.execution` drops tornado's record of the NameError that
-    ``distributed.utils.sync``'s ``cancel()`` raises when interrupted early (seen in a SIGTERM
-    test of an envelope batch), and nothing else."""
-    import logging
-    import sys
-
-    from cosim.runner.execution import DaskSyncCancelFilter
-
-    def record_of(filename: str, func: str, body: str) -> logging.LogRecord:
-        namespace: dict = {}
-        exec(compile(f"def {func}():\n    {body}\n", filename, "exec"), namespace)
-        try:
-            namespace[func]()
-        except Exception:
-            info = sys.exc_info()
-        return logging.LogRecord("tornado.application", logging.ERROR, filename, 1,
-                                 "Exception in callback", None, info)
-
-    f = DaskSyncCancelFilter()
-    dask_utils = "/site-packages/distributed/utils.py"
-    assert not f.filter(record_of(dask_utils, "cancel", "future"))            # the dask bug
-    assert f.filter(record_of(dask_utils, "cancel", "other_name"))            # another name
-    assert f.filter(record_of(dask_utils, "wait", "future"))                  # another function
-    assert f.filter(record_of("/work/cosim/x.py", "cancel", "future"))        # our code
-    assert f.filter(record_of(dask_utils, "cancel", "1 / 0"))                 # another error
-    assert f.filter(logging.LogRecord("tornado.application", logging.ERROR, "", 1, "plain",
-                                      None, None))

@@ -21,7 +21,8 @@ model (:class:`cosim.batch.output_dir.BatchOutput`; the batch owns ``OUT/envelop
 * ``OUT/envelope/README.md``: the findings in words, the tables, the wall times.
 
 Exit status: 0 done, 1 a run failed (nothing written), 2 bad options (one line), 130 Ctrl-C
-(143 SIGTERM, 129 SIGHUP: ``128 + signum``, :mod:`cosim.common.sigdefer`).
+(143 SIGTERM, 129 SIGHUP: ``128 + signum``, :mod:`cosim.batch.outcome`; a stop signal at any
+moment before the commit writes nothing).
 """
 
 from __future__ import annotations
@@ -34,9 +35,9 @@ import time
 from pathlib import Path
 from typing import Sequence
 
+from cosim.batch.outcome import BatchOutcome, raise_if_stopped, stop_of
 from cosim.cli import validation as check
 from cosim.cli.parsing import OneLineParser, UsageError, split_list
-from cosim.common import sigdefer
 from cosim.study import api
 from cosim.study.envelope import severity
 from cosim.study.envelope.campaign_authority import (
@@ -380,30 +381,30 @@ def main(argv: Sequence[str] | None = None, prog: str = "cosim/run.py --envelope
                 sections.append(("Fault-severity maps", map_notes))
             (where / "README.md").write_text(readme(rows, options, wall, notes, sections,
                                                     time.perf_counter() - t_all))
+            raise_if_stopped()  # a stop signal while writing: nothing is committed
             bo.carry_over()
             bo.commit()
-    except ConfigError as exc:  # a campaign re-run that does not reproduce
-        print(f"{prog}: error: {exc}; nothing written", file=sys.stderr)
-        return 1
-    except SearchError as exc:
-        print(f"{prog}: error: {exc}; nothing written", file=sys.stderr)
-        return 1
-    except ClusterLost as exc:  # the --scheduler went away mid-search (cosim.runner.execution)
-        print(f"{prog}: error: {exc}; nothing written", file=sys.stderr)
-        return 1
+    except (ConfigError, SearchError, ClusterLost) as exc:
+        # a campaign re-run that does not reproduce; the --scheduler went away mid-search
+        return _ended(BatchOutcome(prog, error=str(exc)))
     except OutputError as exc:
         print(f"{prog}: error: {exc}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt as exc:  # Ctrl-C, SIGTERM, SIGHUP (cosim.common.sigdefer)
-        signum = sigdefer.signum_of(exc)
-        print(f"{prog}: {sigdefer.cause(signum)}; nothing written", file=sys.stderr)
-        return sigdefer.exit_status(signum)
-    print(f"{prog}: {n_runs} runs; results in {Path(args.out) / 'envelope'}", file=sys.stderr)
+    except KeyboardInterrupt as exc:  # a stop signal (cosim.batch.outcome)
+        return _ended(BatchOutcome(prog, signum=stop_of(exc)))
+    done = BatchOutcome(prog, str(Path(args.out) / "envelope"), n_runs, n_runs)
+    print(done.line(f"{prog}: {n_runs} runs"), file=sys.stderr)
     if map_errors:
         print(f"{prog}: error: {map_errors} severity-map run(s) failed (listed in "
               f"{Path(args.out) / 'envelope' / 'README.md'})", file=sys.stderr)
         return 1
     return 0
+
+
+def _ended(end: BatchOutcome) -> int:
+    """Say that nothing was written and why; the exit status (1 error, ``128 + signum``)."""
+    print(end.nothing_written(), file=sys.stderr)
+    return end.status
 
 
 def _maps(maps: dict[str, object], where: Path, args: argparse.Namespace
