@@ -30,12 +30,14 @@ import uuid
 from collections.abc import Callable, Sequence
 from dataclasses import replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from cosim.common.signals import STOP, StopFlag
 from cosim.common.types import RunResult, RunSpec
 from cosim.runner.isolation import LocalRunner, warm
 from cosim.runner.progress import progress_bar
+
+if TYPE_CHECKING:
+    from cosim.common.signals import StopFlag
 
 #: Longest wait [s] for the next result between two looks at the stop flag.
 POLL_S = 0.2
@@ -146,10 +148,10 @@ class DaskRunner:
     progress : bool
         A bar over runs on stderr.
     stop : StopFlag
-        Polled between results.
+        Polled between results (:data:`cosim.common.signals.STOP`).
     """
 
-    def __init__(self, scheduler: str, progress: bool = True, stop: StopFlag = STOP) -> None:
+    def __init__(self, scheduler: str, stop: StopFlag, progress: bool = True) -> None:
         self.scheduler = scheduler
         self.progress = progress
         self.stop = stop

@@ -84,6 +84,6 @@ def execute(specs: Sequence[RunSpec], *, workers: int | None = None,
     if not specs:
         return []
     STOP.raise_if_set()
-    runner: Runner = (LocalRunner(workers, progress) if scheduler is None
-                      else DaskRunner(scheduler, progress))
+    runner: Runner = (LocalRunner(workers, progress, STOP) if scheduler is None
+                      else DaskRunner(scheduler, STOP, progress))
     return runner.run(specs, on_result)
