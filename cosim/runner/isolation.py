@@ -108,7 +108,7 @@ def _die_with_parent(parent: int) -> None:  # pragma: no cover - in the child
     """Have the kernel SIGKILL this child when the thread that forked it ends (Linux
     ``prctl(PR_SET_PDEATHSIG)``): a batch or dask worker that is killed, or shut down with its
     cluster, leaves no run child behind. That thread waits for the child in
-    :func:`run_isolated`, so it cannot end earlier. Elsewhere a no-op."""
+    :meth:`LocalRunner.run`, so it cannot end earlier. Elsewhere a no-op."""
     try:
         libc = ctypes.CDLL(None, use_errno=True)
         libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
@@ -178,7 +178,13 @@ class Child:
             _child(spec, progress, wfd, parent)
         os.close(wfd)
         self.pid, self.fd = pid, rfd
+        self._open = True
         self.deadline = time.monotonic() + self.limit
+
+    def _close(self) -> None:
+        if self._open:  # once: the number may belong to a newer pipe afterwards
+            self._open = False
+            os.close(self.fd)
 
     def read(self) -> bool:
         """Read what the pipe holds now; True at its end (the child closed it or died)."""
@@ -186,7 +192,7 @@ class Child:
         if chunk:
             self._chunks.append(chunk)
             return False
-        os.close(self.fd)
+        self._close()
         return True
 
     def result(self) -> RunResult:
@@ -222,10 +228,7 @@ class Child:
     def kill(self) -> None:
         """Kill and reap the child; close the pipe if still open."""
         _kill(self.pid)
-        try:
-            os.close(self.fd)
-        except OSError:
-            pass
+        self._close()
         if self.progress:  # the killed child's progress bar was left mid-line
             sys.stderr.write("\n")
 
