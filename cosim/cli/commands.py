@@ -19,8 +19,8 @@ import sys
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 
+from cosim.batch.outcome import BatchOutcome, stop_of
 from cosim.cli.parsing import OneLineParser, UsageError
-from cosim.common import sigdefer
 
 
 @dataclass(frozen=True)
@@ -142,9 +142,9 @@ class CommandLine:
             print(f"{prog}: error: {exc}", file=sys.stderr)
             return 2
         except KeyboardInterrupt as exc:  # nothing run, nothing written
-            signum = sigdefer.signum_of(exc)
-            print(f"{prog}: {sigdefer.cause(signum)}; nothing written", file=sys.stderr)
-            return sigdefer.exit_status(signum)
+            end = BatchOutcome(prog, signum=stop_of(exc))
+            print(end.nothing_written(), file=sys.stderr)
+            return end.status
         return inv.command.run(inv.args, inv.prog)
 
 

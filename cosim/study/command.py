@@ -21,11 +21,11 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from cosim.batch.outcome import BatchOutcome, raise_if_stopped, stop_of
 from cosim.batch.output_dir import OutputError
 from cosim.cli import validation as check
 from cosim.cli.commands import Command, CommandLine
 from cosim.cli.parsing import UsageError, split_list
-from cosim.common import sigdefer
 from cosim.common.types import ENGINES, SCHEMES, ConfigError, RunSpec
 from cosim.study import api
 from cosim.study.batches import run_campaign_batch, run_matrix
@@ -128,13 +128,14 @@ def run_batch(args: argparse.Namespace, prog: str) -> int:
     matrix batch or, with a count, the campaign (:mod:`cosim.study.batches`); the exit status."""
     try:
         specs, options = plan(args)
+        raise_if_stopped()  # a stop recorded while planning: nothing simulated, nothing written
     except (UsageError, ConfigError, SSPError, ScenarioError) as exc:
         print(f"{prog}: error: {exc}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt as exc:  # while planning: nothing simulated, nothing written
-        signum = sigdefer.signum_of(exc)
-        print(f"{prog}: {sigdefer.cause(signum)}; nothing written", file=sys.stderr)
-        return sigdefer.exit_status(signum)
+    except KeyboardInterrupt as exc:
+        end = BatchOutcome(prog, signum=stop_of(exc))
+        print(end.nothing_written(), file=sys.stderr)
+        return end.status
     try:
         if args.monte_carlo is not None:  # runs.csv, summary.md, box plots under OUT/montecarlo
             return run_campaign_batch(specs, args.monte_carlo, options["seed"], options,

@@ -20,7 +20,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from cosim.common import sigdefer
+from cosim.batch import outcome
 from cosim.common.files import atomic_write
 from cosim.study.rendering import render
 from cosim.study.scenarios import load_scenarios
@@ -168,7 +168,7 @@ def batch_context(meta: Mapping[str, Any]) -> dict[str, Any]:
     runs = meta.get("runs", [])
     return {
         "state": batch.get("state", "interrupted" if meta.get("interrupted") else "complete"),
-        "stop": sigdefer.title(batch.get("signal")),
+        "stop": outcome.title(batch.get("signal")),
         "planned": batch.get("runs_planned", len(runs)),
         "present": len(runs), "failed": sum(r.get("status") == "error" for r in runs),
         "id": batch.get("id", "?"), "error": batch.get("error"), "figures": batch.get("figures"),
