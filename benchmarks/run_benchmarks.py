@@ -11,7 +11,8 @@ Usage (from the repository root, after ``make fmus``)::
 Everything is measured in ONE run on this machine, side by side:
 
 1. **Direct vs FMI** on scenario I (augmented, Gauss-Seidel) over ``--t-end`` (300 s): the direct
-   in-process engine (``cosim.engine.direct``) and the FMI co-simulation (``cosim.engine.fmi``), each after a
+   in-process engine (``cosim.engine.direct``) and the FMI co-simulation (``cosim.engine.fmi``),
+   each after a
    1-s warm-up run in the same process (imports, FMU unpacking and instantiation are reported
    separately as cold start). Wall time, macro steps per second, ratio FMI/direct, real-time factor.
 2. **Where the time goes**: per unit, the core block's ``do_step`` time in the direct engine
@@ -25,7 +26,8 @@ Everything is measured in ONE run on this machine, side by side:
    causalities, kinds generated from the Block declarations into ``build/bench/``, built with
    pythonfmu in a subprocess, unique module names, globals pinned as in our slave scripts), driven
    by a bare fmpy loop (preallocated buffers, raw ``fmi2SetReal``/``fmi2DoStep``/
-   ``fmi2GetReal``, called through the master's compiled macro step :class:`cosim.engine._fmi_step.MacroStep`
+   ``fmi2GetReal``, called through the master's compiled macro step
+   :class:`cosim.engine._fmi_step.MacroStep`
    where it is built, so that floor and master pay the same per call; otherwise through ctypes)
    for the same number of steps. Two variants are measured: ``plain`` (a bare
    ``pythonfmu.Fmi2Slave`` registering the variables, ``do_step`` returns True) and ``adapter``
@@ -186,7 +188,8 @@ def fmi_call_times(t_end: float) -> dict[str, dict[str, float]]:
 
     Instrumented, not copied: the real :meth:`cosim.engine.fmi.FmuUnit.stepper` builds its step from
     the unit's raw FMI functions, which are swapped for timed wrappers while it does; the step
-    it returns is wrapped in a timer; :func:`cosim.engine.schedule.run_loop`, as the engine calls it, is
+    it returns is wrapped in a timer; :func:`cosim.engine.schedule.run_loop`, as the engine calls
+    it, is
     wrapped too. The timers add about 0.3 us per call.
     """
     acc: dict[str, dict[str, float]] = {}
@@ -241,7 +244,8 @@ def fmi_call_times(t_end: float) -> dict[str, dict[str, float]]:
 
 
 # -- 3. the floor ------------------------------------------------------------------------------
-_PLAIN = '''"""Do-nothing PythonFMU slave with the variables of {model} (benchmark floor, generated)."""
+_PLAIN = '''"""Do-nothing PythonFMU slave with the variables of {model} (benchmark floor,
+generated)."""
 import ctypes
 
 from pythonfmu import Fmi2Slave
@@ -276,7 +280,8 @@ class {cls}(Fmi2Slave):
         return True
 '''
 
-_ADAPTER = '''"""Do-nothing BlockSlave with the variables of {model} (benchmark floor, generated)."""
+_ADAPTER = '''"""Do-nothing BlockSlave with the variables of {model} (benchmark floor,
+generated)."""
 from hsvl1.block import Block, Variable
 from hsvl1.fmi_adapter import BlockSlave, pin_script_globals
 from {module} import {block} as _Real
@@ -408,7 +413,7 @@ def floor_loop(fmus: list[Path], n_steps: int) -> tuple[float, dict[str, float]]
                if v.causality == "input" and v.type == "Real"]
         outs = [v.valueReference for v in md.modelVariables
                 if v.causality == "output" and v.type == "Real"]
-        f = fmu._functions
+        f = fmi.raw_fmi_functions(fmu, ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal"))
         units.append((md.modelName, fmu.component, f["fmi2SetReal"], f["fmi2DoStep"],
                       f["fmi2GetReal"], len(ins), (ctypes.c_uint * max(1, len(ins)))(*ins),
                       (ctypes.c_double * max(1, len(ins)))(), len(outs),
@@ -469,7 +474,7 @@ def _floor_macro_step(units: list[tuple[Any, ...]], h: float) -> Any:
     specs = [fmi.macro_step_entry(comp, set_real, do_step, get_real, n_in, ix, in_vr, in_c,
                                      n_out, out_vr, out_c)
              for (_n, comp, set_real, do_step, get_real, n_in, in_vr, in_c, n_out, out_vr, out_c,
-                  _f), ix in zip(units, idx)]
+                  _f), ix in zip(units, idx, strict=False)]
     return MacroStep(specs, src.ctypes.data, ctypes.addressof(crumb), h, (units, src, idx, crumb))
 
 
@@ -481,13 +486,14 @@ _LOAD_SELF = ("import json, importlib.util as u; s = u.spec_from_file_location('
 
 def _floor_code(variant: str, n_steps: int) -> str:
     fmus = build_floor(variant)
-    return (_LOAD_SELF + "w, per = b.floor_loop([__import__('pathlib').Path(p) for p in %r], %d); "
-            "print(json.dumps({'wall': w, 'per': per}))" % ([str(f) for f in fmus], n_steps))
+    paths = [str(f) for f in fmus]
+    return (_LOAD_SELF + f"w, per = b.floor_loop([__import__('pathlib').Path(p) for p in "
+            f"{paths!r}], {n_steps:d}); print(json.dumps({{'wall': w, 'per': per}}))")
 
 
 def _campaign_code(n_seeds: int, t_end: float, part: int, parts: int) -> str:
-    return (_LOAD_SELF + "print(json.dumps({'wall': b.campaign_part(%d, %r, %d, %d)}))"
-            % (n_seeds, t_end, part, parts))
+    return (_LOAD_SELF + f"print(json.dumps({{'wall': b.campaign_part({n_seeds:d}, {t_end!r}, "
+            f"{part:d}, {parts:d})}}))")
 
 
 def _run_concurrently(codes: list[str], what: str) -> list[dict[str, Any]]:
@@ -569,7 +575,8 @@ def mc_throughput(workers: int, n_seeds: int, t_end: float) -> float:
 
 # -- report ------------------------------------------------------------------------------------
 def unit_rows(blocks: dict[str, float], calls: dict[str, dict[str, float]], n: int,
-              floors: dict[str, dict[str, Any]] | None = None) -> tuple[list[str], dict[str, float]]:
+              floors: dict[str, dict[str, Any]] | None = None
+              ) -> tuple[list[str], dict[str, float]]:
     """Rows of the per-unit table (us per macro step) and their totals."""
     rows, tot = [], {"c": 0.0, "s": 0.0, "d": 0.0, "g": 0.0, "t": 0.0}
     for model, _cls in floor_units():
@@ -633,7 +640,8 @@ def _ok(flag: bool) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run every measurement and write the report; returns 0 (targets are reported, not enforced)."""
+    """Run every measurement and write the report; returns 0 (targets are reported, not
+    enforced)."""
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--t-end", type=float, default=300.0, help="horizon of scenario I [s]")
     ap.add_argument("--mc-seeds", type=int, default=3, help="seeds per scenario/controller")
@@ -775,7 +783,8 @@ def main(argv: list[str] | None = None) -> int:
           "ratio can fall below 1). The two engines' logged outputs are "
           f"{'identical bit for bit' if identical else 'NOT identical'}. Wall times are of the "
           f"fastest of {args.repeat} interleaved runs (all: direct "
-          + ", ".join(f"{w:.2f}" for w in d_walls) + "; FMI " + ", ".join(f"{w:.2f}" for w in f_walls)
+          + ", ".join(f"{w:.2f}" for w in d_walls) + "; FMI "
+          + ", ".join(f"{w:.2f}" for w in f_walls)
           + " s; floor loops, each in a fresh process: plain "
           + ", ".join(f"{r['wall']:.2f}" for r in floor_runs["plain"]) + ", adapter "
           + ", ".join(f"{r['wall']:.2f}" for r in floor_runs["adapter"])
@@ -787,7 +796,8 @@ def main(argv: list[str] | None = None) -> int:
           "whole step (`step`: the calls plus the input gather and status checks) in an FMI run "
           "of the master's real loop, timed around its real step functions (the timers add "
           "about 0.3 us per call; this one run uses the master's Python step of each unit, "
-          "which the timers need, every other run the compiled macro step `cosim.engine._fmi_step`). "
+          "which the timers need, every other run the compiled macro step "
+          "`cosim.engine._fmi_step`). "
           "FMI overhead = step - compute. Floor: the same three calls on the do-nothing FMU "
           "with the same variables (bare fmpy loop; its whole-loop time through the same "
           "compiled macro step as the master, its per-unit split through ctypes).", "",
@@ -835,7 +845,8 @@ def main(argv: list[str] | None = None) -> int:
           "## Monte-Carlo throughput", "",
           f"Campaign: scenarios IV and VI x baseline/augmented x {args.mc_seeds} seeds = "
           f"{n_mc} runs of {args.mc_t_end:g} s (metrics only), FMI engine, fresh LocalCluster "
-          "(cluster start excluded; every worker is warmed with one 0.1-s run first, so this is the "
+          "(cluster start excluded; every worker is warmed with one 0.1-s run first, so this is "
+          "the "
           "steady-state throughput of workers that keep their FMU instances).", "",
           "| workers | wall [s] | runs/min | simulated s per wall s |", "|---|---|---|---|",
           f"| 1 | {t1:.2f} | {n_mc / t1 * 60:.1f} | {n_mc * args.mc_t_end / t1:.0f} |",

@@ -21,8 +21,9 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 ROOT = Path(__file__).resolve().parent.parent
 RUN_PY = ROOT / "cosim" / "run.py"
@@ -91,8 +92,9 @@ def campaign_runs(seeds: int, t_end: float | None = None,
 
 
 #: Run in a fresh interpreter by :func:`phases`: the single run of ``cosim/run.py`` taken apart.
-#: Each phase calls what the command calls (cosim.run.plan, cosim.runner.isolation.run_isolated's fork is
-#: replaced by an in-process run plus the pickle round trip it costs, cosim.study.results_io writers).
+#: Each phase calls what the command calls (cosim.run.plan, cosim.runner.isolation.run_isolated's
+#: fork is replaced by an in-process run plus the pickle round trip it costs, cosim.study.results_io
+#: writers).
 _PHASES_CODE = r"""
 import time
 t_start = time.perf_counter()
@@ -150,7 +152,8 @@ print(json.dumps({"imports": t_imports - t_start, "plan": t_plan - t_imports,
                   "first_init": t_init - t_plan, "per_run_init": per_run_init,
                   "run": t_run - t_init2,
                   "stepping": t_run - t_init2 - per_run_init - max(0.0, t_log),
-                  "logging": max(0.0, t_log), "transfer": t_pickle - t_run, "timeseries": t_ts - t_pickle,
+                  "logging": max(0.0, t_log), "transfer": t_pickle - t_run,
+                  "timeseries": t_ts - t_pickle,
                   "tables": t_tables - t_ts, "rows": n + 1, "status": res.status}))
 """
 

@@ -32,9 +32,9 @@ from __future__ import annotations
 import hashlib
 import struct
 import tomllib
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Callable, Iterator, Sequence
 
 import numpy as np
 
@@ -172,7 +172,8 @@ def write(entries: dict[str, dict[str, np.ndarray]], path: Path | None = None) -
     """Write ``entries`` (``{kind: {key: 2-D array}}``) as the whole cache file ``path``
     (default :data:`CACHE_FILE`)."""
     lines = ["# Solver results (float.hex) keyed by SHA-256 of the problem and the scipy/numpy",
-             "# versions; written by `python -m cosim.study.solver_cache_update` (hsvl1/solver_cache.py).",
+             "# versions; written by `python -m cosim.study.solver_cache_update` "
+             "(hsvl1/solver_cache.py).",
              "# A key that does not match is simply not used.", ""]
     for kind in KINDS:
         for key in sorted(entries.get(kind, {})):

@@ -1,16 +1,27 @@
-"""One temporary root per batch, removed on every exit path (issue 10, item 7).
+"""One temporary root per batch, removed on every exit path.
 
-With the unpack cache off (``HSVL1_UNPACK_CACHE=off``, :mod:`cosim.system.unpack_cache`) the master
-unpacks the SSP and every FMU into temporary directories (``cosim.system.ssp.process_temp_dir``, removed by
-``atexit``, which a fast ``os._exit`` or a killed worker skips), and dask's local cluster keeps its
-scratch space in the temporary directory in any case. :class:`ScratchRoot` points ``TMPDIR`` (and
-:data:`tempfile.tempdir`) of this process, and therefore of every worker process it starts, at a
-fresh directory ``<system temp>/hsvl1-batch-<pid>-XXXX`` and removes that whole directory when the
-batch ends, however it ends (normal end, error, Ctrl-C). Roots left by processes that were killed
+With the unpack cache off (``HSVL1_UNPACK_CACHE=off``, :mod:`cosim.system.unpack_cache`) the
+master unpacks the SSP and every FMU into temporary directories
+(``cosim.system.ssp.process_temp_dir``, removed by ``atexit``, which a fast ``os._exit`` or a
+killed worker skips), and dask's local cluster keeps its scratch space in the temporary directory
+in any case. :class:`ScratchRoot` points ``TMPDIR`` (and :data:`tempfile.tempdir`) of this
+process, and therefore of every worker process it starts, at a fresh directory
+``<system temp>/hsvl1-batch-<pid>-XXXX`` and removes that whole directory when the batch ends,
+however it ends (normal end, error, Ctrl-C). Roots left by processes that were killed
 (``SIGKILL``) are removed by the next batch of the same user once their pid is gone.
 
 Workers of an external cluster (``--scheduler``) have their own environment; their unpacked files
 are theirs to clean (``atexit`` of the worker process).
+
+What it buys over ``tempfile.TemporaryDirectory`` is behaviour, not speed: a
+``TemporaryDirectory`` is not where the workers' and the libraries' temporary files go unless
+``TMPDIR`` points at it, stays behind when its process is killed (nothing sweeps it), and a stop
+signal while it is made can leave a file or a directory nobody removes (:meth:`ScratchRoot.
+__enter__`). ``tests/cosim/test_output_model.py`` (the scratch-root tests: removed with what the
+batch left in it, ``TMPDIR`` restored, a dead batch's root swept, a live one's kept, nothing leaked
+by a stop signal) and the fault tests' clean-``TMPDIR`` checks show it. Its cost is none to
+measure: ``benchmarks/infra_ab.py`` (``scratch-root``) times the whole process against a plain
+``TemporaryDirectory`` as ``TMPDIR`` (MEASURED-SCRATCH).
 """
 
 from __future__ import annotations
@@ -40,7 +51,7 @@ def pid_alive(pid: int) -> bool:
 
 def remove_stale_roots(base: str | os.PathLike[str]) -> list[Path]:
     """Remove ``hsvl1-batch-<pid>-*`` roots in ``base`` owned by this user whose pid is dead."""
-    removed = []
+    removed: list[Path] = []
     try:
         entries = list(Path(base).iterdir())
     except OSError:

@@ -182,6 +182,28 @@ def describe(ssp: str) -> tuple[SystemDescription, dict[str, UnitInfo]]:
     return system, {c.name: unit_info(c, system.origin) for c in system.components}
 
 
+def raw_fmi_functions(fmu: Any, names: tuple[str, ...]) -> dict[str, Any]:
+    """The ctypes functions ``names`` of the FMU's shared library as fmpy configured them
+    (argument and result types set), ``None`` for each one fmpy did not configure.
+
+    The one place that relies on how fmpy loads an FMU: fmpy's public ``FMU2Slave.fmi2SetReal``
+    etc. are Python wrappers (about 1 us per call), and the master's step calls the library
+    functions themselves. They are found through the public ``fmu.dll`` (the
+    :class:`ctypes.CDLL` fmpy loaded): ctypes caches a function fetched as an attribute, so
+    ``fmu.dll.fmi2SetReal`` is the very object fmpy looked up the same way and gave its
+    ``argtypes``/``restype``. A function without ``argtypes`` (fmpy no longer sets them there)
+    is returned as ``None``, and the unit then steps through fmpy's wrappers
+    (:meth:`FmuUnit._slow_stepper`); ``tests/cosim/test_engines.py`` fails when that happens on
+    the installed fmpy.
+    """
+    dll = getattr(fmu, "dll", None)
+    found: dict[str, Any] = {}
+    for name in names:
+        f = getattr(dll, name, None) if dll is not None else None
+        found[name] = f if f is not None and getattr(f, "argtypes", None) else None
+    return found
+
+
 class FmuUnit:
     """One FMU instance, kept across runs (``fmi2Reset`` between them).
 
@@ -224,8 +246,7 @@ class FmuUnit:
         except Exception as exc:
             raise StepError(self._explain(f"{self.name}: fmi2Instantiate failed ({exc})"),
                             self.name, None, "fmi2Instantiate") from None
-        funcs = getattr(self.fmu, "_functions", {})
-        self._raw = {n: funcs.get(n) for n in ("fmi2SetReal", "fmi2GetReal", "fmi2DoStep")}
+        self._raw = raw_fmi_functions(self.fmu, ("fmi2SetReal", "fmi2GetReal", "fmi2DoStep"))
 
     # -- logging ------------------------------------------------------------------------------
     def _make_callbacks(self) -> Any:

@@ -2,11 +2,12 @@
 
 A system file given to the master (``--ssp``) or found in it is opened only if it is a regular
 file (a FIFO, ``/dev/zero``, a device or a directory is refused, never read), and an archive is
-unpacked only if its zip directory stays within the limits below. The declared sizes are not
-trusted on their own: :meth:`Archive.extract` counts the bytes it actually writes and stops at
-each member's declared size, so a member whose data inflates to more than its directory entry
-says (a zip bomb that lies) is refused after at most that many bytes, never after the disk or the
-memory is full. Nothing is written before the checks pass.
+unpacked only if its zip directory stays within the limits below. The declared sizes bound what
+is written: :meth:`Archive.extract` is :meth:`zipfile.ZipFile.extract`, which reads a member
+up to the size its directory entry declares and then checks the CRC-32, so a member whose data
+inflates to more than its entry says (a zip bomb that lies) is refused as damaged after at most
+that many bytes, never after the disk or the memory is full (``tests/cosim/test_unpack_cache.py``
+checks it). Nothing is written before the checks pass.
 
 ===================================  ==========================  ===================================
 environment variable                 default                     bounds
@@ -34,7 +35,7 @@ import struct
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
-from typing import BinaryIO
+from typing import IO, Any, BinaryIO
 
 #: Environment variables of the limits (module docstring).
 ENV_MAX_BYTES = "HSVL1_MAX_UNPACKED_BYTES"
@@ -46,8 +47,12 @@ DEFAULT_MAX_MEMBERS = 10_000
 #: Zip central directory allowed per member [bytes] (a 46-byte header, the name, extra fields):
 #: bounds what :mod:`zipfile` reads into memory before the members can be counted.
 DIRECTORY_BYTES_PER_MEMBER = 1024
-#: Bytes copied at a time while unpacking.
+#: Bytes read at a time where a file is checked by its content.
 CHUNK = 1 << 20
+#: A zip member's local file header (APPNOTE.TXT 4.3.7): signature, version, flags, method,
+#: time, date, CRC-32, compressed and uncompressed size, name length, extra field length.
+_LOCAL_HEADER = struct.Struct("<4s5H3L2H")
+_LOCAL_HEADER_SIGNATURE = b"PK\x03\x04"
 
 _SUFFIX = {"": 1, "k": 1 << 10, "m": 1 << 20, "g": 1 << 30, "t": 1 << 40}
 _SIZE = re.compile(r"\s*(\d+)\s*([kmgt]?)(?:i?b)?\s*", re.IGNORECASE)
@@ -271,10 +276,11 @@ class Archive:
 
     def __init__(self, path: Path, label: str | None = None,
                  limits: Limits | None = None) -> None:
-        self.path = Path(path)
+        #: The archive file (``None`` for an archive held by another, :meth:`_inner`).
+        self.path: Path | None = Path(path)
         self.where = label or str(path)
         self.limits = limits or Limits.from_env()
-        self._file: BinaryIO = open_regular(self.path, label)
+        self._file: IO[bytes] = open_regular(self.path, label)
         try:
             self.stat = os.fstat(self._file.fileno())
             self._open(self.stat.st_size)
@@ -283,7 +289,7 @@ class Archive:
             raise
 
     @classmethod
-    def _inner(cls, file: BinaryIO, size: int, where: str, limits: Limits) -> Archive:
+    def _inner(cls, file: IO[bytes], size: int, where: str, limits: Limits) -> Archive:
         """An archive held by another (read through ``file``, ``size`` bytes)."""
         self = cls.__new__(cls)
         self.path, self.where, self.limits, self._file = None, where, limits, file
@@ -327,10 +333,7 @@ class Archive:
             raise LimitError(f"{self.where}: the file is {human(size)}, more than the limit of "
                              f"{human(lim.total)} ({ENV_MAX_BYTES}); refused without unpacking "
                              "it")
-        end = zipfile._EndRecData(self._file)  # the end record only (64 KiB at most)
-        if end is None:
-            raise zipfile.BadZipFile("File is not a zip file")
-        count, dir_size = end[zipfile._ECD_ENTRIES_TOTAL], end[zipfile._ECD_SIZE]
+        count, dir_size = directory_extent(self._file)
         if count > lim.members or dir_size > lim.members * DIRECTORY_BYTES_PER_MEMBER:
             raise self._too_many(max(count, dir_size // DIRECTORY_BYTES_PER_MEMBER))
 
@@ -380,8 +383,8 @@ class Archive:
         A stored member (how the project packs its FMUs) is read in place (:class:`_Window`);
         a compressed one through :mod:`zipfile` (within this archive's limits). Measured on the
         project's SSP: 8 ms in place, 97 ms through ``ZipFile.open`` (whose seek to the inner
-        archive's end record reads each FMU through), per process start. A member that is not a readable
-        zip is left to be reported when it is used.
+        archive's end record reads each FMU through), per process start. A member that is not a
+        readable zip is left to be reported when it is used.
 
         Raises
         ------
@@ -406,62 +409,36 @@ class Archive:
         where = f"{self.where}: {m.name}"
         info = self._zip.getinfo(m.name)
         if info.compress_type == zipfile.ZIP_STORED and hasattr(self._file, "fileno"):
-            header = os.pread(self._file.fileno(), zipfile.sizeFileHeader, info.header_offset)
-            if len(header) == zipfile.sizeFileHeader:
-                fh = struct.unpack(zipfile.structFileHeader, header)
-                start = (info.header_offset + zipfile.sizeFileHeader
-                         + fh[zipfile._FH_FILENAME_LENGTH] + fh[zipfile._FH_EXTRA_FIELD_LENGTH])
+            start = stored_data_offset(self._file.fileno(), info.header_offset)
+            if start is not None:
                 window = io.BufferedReader(_Window(self._file.fileno(), start, m.size))
                 return Archive._inner(window, m.size, where, self.limits)
         return Archive._inner(self._zip.open(m.name), m.size, where, self.limits)
 
     def extract(self, target: Path) -> None:
-        """Unpack every member into the existing directory ``target``, counting the bytes:
-        a member that yields more than its declared size is refused at that size.
+        """Unpack every member into the existing directory ``target``
+        (:meth:`zipfile.ZipFile.extract` of each; the names were checked by the constructor).
+
+        :mod:`zipfile` reads each member up to the size its directory declares (within the
+        limits) and then checks its CRC-32: a member that inflates to more is refused as damaged
+        (``Bad CRC-32``) after at most its declared size was written.
 
         Raises
         ------
-        LimitError
-            A member inflates to more than declared.
         UnpackWriteError
             Writing failed (``the disk is full`` for ENOSPC / EDQUOT), naming the path.
         zipfile.BadZipFile, EOFError, zlib.error, OSError
             A damaged member (CRC, truncated data) or the archive cannot be read.
         """
-        for m in self.members:
-            dest = target.joinpath(*m.parts) if m.parts else target
-            if m.is_dir:
-                self._mkdir(dest)
-                continue
-            self._mkdir(dest.parent)
-            self._extract_member(m, dest)
-
-    def _mkdir(self, path: Path) -> None:
-        try:
-            path.mkdir(parents=True, exist_ok=True)
-        except OSError as exc:
-            raise write_error(exc, self.where, path) from None
-
-    def _extract_member(self, m: Member, dest: Path) -> None:
-        with self._zip.open(m.name) as src:
+        for info, m in zip(self._zip.infolist(), self.members, strict=True):
             try:
-                fd = os.open(dest, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_CLOEXEC, 0o644)
-            except OSError as exc:
-                raise write_error(exc, self.where, dest) from None
-            try:
-                written = 0
-                while True:
-                    chunk = src.read(CHUNK)
-                    if not chunk:
-                        break
-                    written += len(chunk)
-                    if written > m.size:
-                        raise LimitError(f"{self.where}: member {m.name!r} inflates to more than "
-                                         f"the {m.size} bytes its zip directory declares (a zip "
-                                         "bomb or a damaged archive); refused")
-                    _write_all(fd, chunk, self.where, dest)
-            finally:
-                os.close(fd)
+                self._zip.extract(info, target)
+            except OSError as exc:  # a write names its path; a full disk may not
+                if exc.errno in _FULL or (exc.filename is not None
+                                          and Path(exc.filename).is_relative_to(target)):
+                    raise write_error(exc, self.where,
+                                      exc.filename or target.joinpath(*m.parts)) from None
+                raise
 
 
 class _Window(io.RawIOBase):
@@ -486,7 +463,7 @@ class _Window(io.RawIOBase):
         self._pos = max(0, min(self._size, base + offset))
         return self._pos
 
-    def readinto(self, buf) -> int:  # noqa: ANN001 (a writable buffer)
+    def readinto(self, buf: Any) -> int:  # a writable buffer
         n = min(len(buf), self._size - self._pos)
         if n <= 0:
             return 0
@@ -496,13 +473,37 @@ class _Window(io.RawIOBase):
         return len(data)
 
 
-def _write_all(fd: int, data: bytes, where: str, dest: Path) -> None:
-    view = memoryview(data)
-    try:
-        while view:
-            view = view[os.write(fd, view):]
-    except OSError as exc:
-        raise write_error(exc, where, dest) from None
+def directory_extent(file: IO[bytes]) -> tuple[int, int]:
+    """``(members, bytes)`` of the central directory, as the zip end record of ``file``
+    declares them (zip64 included), read without reading the directory itself.
+
+    The one use of :mod:`zipfile`'s private API (``_EndRecData`` and its ``_ECD_*`` indices):
+    the standard library has no public reader of the end record alone, and
+    :class:`zipfile.ZipFile` reads the whole directory into memory, which is what the member
+    limit must be checked before. ``tests/cosim/test_unpack_cache.py`` fails on a Python whose
+    :mod:`zipfile` no longer has them.
+
+    Raises
+    ------
+    zipfile.BadZipFile
+        No end record: not a zip file.
+    """
+    zf: Any = zipfile  # private names, not in the stubs
+    end = zf._EndRecData(file)  # the end record only (64 KiB at most)
+    if end is None:
+        raise zipfile.BadZipFile("File is not a zip file")
+    return int(end[zf._ECD_ENTRIES_TOTAL]), int(end[zf._ECD_SIZE])
+
+
+def stored_data_offset(fd: int, header_offset: int) -> int | None:
+    """Where the data of the member whose local header starts at ``header_offset`` of the file
+    ``fd`` begin (the header's fixed part, name and extra field skipped; APPNOTE.TXT 4.3.7);
+    ``None`` if no local header is there."""
+    header = os.pread(fd, _LOCAL_HEADER.size, header_offset)
+    if len(header) != _LOCAL_HEADER.size or not header.startswith(_LOCAL_HEADER_SIGNATURE):
+        return None
+    *_, name_length, extra_length = _LOCAL_HEADER.unpack(header)
+    return int(header_offset + _LOCAL_HEADER.size + name_length + extra_length)
 
 
 def write_error(exc: OSError, where: str, path: Path | str) -> UnpackWriteError:

@@ -6,8 +6,9 @@ in a per-user cache directory, named by a fingerprint of the archive's contents,
 only while its content still matches the archive:
 
 * the archive is checked before anything is written (a regular file, within the limits of
-  :mod:`cosim.system.archives`) and unpacked by :meth:`cosim.system.archives.Archive.extract`, which counts the
-  bytes it writes; a refused archive leaves nothing in the cache;
+  :mod:`cosim.system.archives`) and unpacked by :meth:`cosim.system.archives.Archive.extract`,
+  which writes no member beyond its declared size; a refused archive leaves nothing in the
+  cache;
 * the fingerprint is the SHA-256 of the archive file's identity (resolved path, device, inode,
   size, modification time in ns) and of every member's name, CRC-32, sizes and date (the zip's
   central directory; no member is read), so a rebuilt or replaced archive gets a new tree, and a
@@ -55,8 +56,8 @@ import stat
 import tempfile
 import time
 import zlib
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 import platformdirs
 
@@ -85,7 +86,9 @@ def cache_root() -> Path | None:
 
 
 def fingerprint(archive: Archive) -> str:
-    """Hex digest of an open archive: its file's identity and its central directory."""
+    """Hex digest of an open archive file: its identity and its central directory."""
+    if archive.path is None:
+        raise ValueError(f"{archive.where}: not an archive file of its own")
     st = archive.stat
     h = hashlib.sha256(repr((str(archive.path.resolve()), st.st_dev, st.st_ino, st.st_size,
                              st.st_mtime_ns)).encode())
@@ -138,7 +141,7 @@ def verified(tree: Path, archive: Archive) -> bool:
         rows = stamp["members"]
         if [r[:3] for r in rows] != [[m.name, m.size, m.crc] for m in files]:
             return False
-        for m, row in zip(files, rows):
+        for m, row in zip(files, rows, strict=True):
             file = tree.joinpath(*m.parts)
             st = os.lstat(file)
             if not stat.S_ISREG(st.st_mode) or st.st_size != m.size:

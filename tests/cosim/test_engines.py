@@ -58,6 +58,28 @@ def test_dummy_instances_are_reused_and_runs_repeat(dummy_ssp):
     assert not np.array_equal(first.signal("V"), other_seed.signal("V"))
 
 
+def test_the_raw_fmi_functions_are_found_on_the_installed_fmpy(dummy_ssp):
+    """:func:`cosim.engine.fmi.raw_fmi_functions`, the one place that relies on how fmpy loads an
+    FMU, still finds the library functions fmpy configured (fails on an fmpy that no longer
+    sets their types where ``fmu.dll`` gives them, which would make every unit step through
+    fmpy's Python wrappers): they are the very objects fmpy calls, and the compiled macro step
+    is used."""
+    import ctypes
+
+    spec = RunSpec(ssp=str(dummy_ssp), scenario="III", controller="augmented", t_end=0.05,
+                   start_values={"HypersonicVehicle.input_disturbance": True})
+    assert fmi.run(spec).status == "ok"
+    unit = fmi.acquire_unit(fmi.get_engine(str(dummy_ssp), ()).system.component(
+        "HypersonicVehicle"))
+    names = ("fmi2SetReal", "fmi2GetReal", "fmi2DoStep")
+    raw = fmi.raw_fmi_functions(unit.fmu, names)
+    for name in names:
+        assert raw[name] is not None, f"{name}: fmpy no longer configures it on fmu.dll"
+        assert raw[name] is unit.fmu._functions[name]  # what fmpy's own wrapper calls
+    assert list(raw["fmi2DoStep"].argtypes)[1:3] == [ctypes.c_double, ctypes.c_double]
+    assert unit.macro_step_spec() is not None
+
+
 def test_dummy_discard_is_an_error_naming_component_and_time(dummy_ssp):
     spec = RunSpec(ssp=str(dummy_ssp), scenario="I", controller="augmented", t_end=1.0,
                    start_values={"HypersonicVehicle.fail_time": 0.5})

@@ -86,6 +86,31 @@ def test_commit_without_rename_exchange(tmp_path, monkeypatch):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["res"]
 
 
+def test_commit_swaps_out_in_one_step_where_the_kernel_can(tmp_path, monkeypatch):
+    """What the ``renameat2`` exchange buys (cosim/batch/output_dir.py): ``out`` exists at every
+    instant of the commit, holding the old batch or the new one; the commit never renames
+    ``out`` away, as the two-rename fallback does (a reader between those renames finds no
+    ``out``): the staging directory itself becomes ``out``."""
+    a, b = tmp_path / "probe-a", tmp_path / "probe-b"
+    a.mkdir()
+    b.mkdir()
+    if not od._exchange(a, b):
+        pytest.skip("no RENAME_EXCHANGE on this kernel or file system")
+    out = _owned(tmp_path / "res", {"metrics.csv": "old"})
+    real = os.rename
+
+    def rename(src, dst, *args, **kw):
+        assert Path(src) != out, "out renamed away: a moment without it"
+        return real(src, dst, *args, **kw)
+
+    monkeypatch.setattr(od.os, "rename", rename)
+    with BatchOutput(out, MATRIX_OWNED) as bo:
+        _dir(bo.staging, {"metrics.csv": "new"})
+        staged = bo.staging.stat().st_ino
+        bo.commit()
+    assert out.stat().st_ino == staged and (out / "metrics.csv").read_text() == "new"
+
+
 def test_abandoned_batch_leaves_the_target_untouched(tmp_path):
     out = _owned(tmp_path / "res", {"metrics.csv": "old"})
     with pytest.raises(KeyboardInterrupt):

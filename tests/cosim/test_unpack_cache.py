@@ -5,8 +5,10 @@ old temporary behaviour when the cache is off or cannot be written."""
 
 from __future__ import annotations
 
+import builtins
 import errno
 import fcntl
+import io
 import json
 import os
 import tempfile
@@ -193,16 +195,28 @@ def test_no_cache_unpacks_into_the_temporary_directory(tmp_path, monkeypatch, se
     assert made == [got] and (got / "f").read_text() == "x"
 
 
+class _FullDisk(io.RawIOBase):
+    """A file opened for writing on a full disk: every write fails with ENOSPC."""
+
+    def writable(self) -> bool:
+        return True
+
+    def write(self, data) -> int:
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+
 def _full_disk_below(monkeypatch, below: Path) -> None:
-    """Make every ``os.write`` to a file below ``below`` fail with ENOSPC."""
-    real = os.write
+    """Make every file opened for writing below ``below`` (by :func:`open`, as
+    :mod:`zipfile` opens what it unpacks) fail its writes with ENOSPC."""
+    real = builtins.open
 
-    def write(fd, data):
-        if os.readlink(f"/proc/self/fd/{fd}").startswith(str(below)):
-            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
-        return real(fd, data)
+    def fake_open(file, mode="r", *args, **kw):
+        if "w" in str(mode) and str(os.path.abspath(file)).startswith(str(below)):
+            real(file, mode, *args, **kw).close()  # the file is created, as on a full disk
+            return _FullDisk()
+        return real(file, mode, *args, **kw)
 
-    monkeypatch.setattr(os, "write", write)
+    monkeypatch.setattr(builtins, "open", fake_open)
 
 
 @pytest.mark.parametrize("setting", ["cache", "off"])
@@ -408,24 +422,6 @@ def test_a_second_process_reuses_the_unpacked_system(tmp_path, run_cli, monkeypa
 
 # -- the bytes written are bounded by the zip directory, not by what the data inflates to --------
 
-def test_a_member_inflating_beyond_its_declared_size_is_stopped_there(tmp_path, cache):
-    """The extraction counts the bytes it gets: a member that yields more than its directory
-    entry declares is refused before the excess is written (:mod:`zipfile` stops at the declared
-    size as well; this is the bound that does not depend on it)."""
-    import dataclasses
-
-    from cosim.system.archives import LimitError
-
-    a = _archive(tmp_path / "a.fmu", {"big": "z" * 100_000})
-    target = tmp_path / "out"
-    target.mkdir()
-    with Archive(a) as arc:
-        arc.members = tuple(dataclasses.replace(m, size=100) for m in arc.members)
-        with pytest.raises(LimitError, match=r"'big' inflates to more than the 100 bytes"):
-            arc.extract(target)
-    assert (target / "big").stat().st_size <= 100
-
-
 def _lying(path: Path, name: str, real: int, declared: int) -> Path:
     """A zip whose only member inflates to ``real`` zero bytes while its local header and its
     central directory declare ``declared``."""
@@ -439,6 +435,18 @@ def _lying(path: Path, name: str, real: int, declared: int) -> Path:
     data[cd + 24:cd + 28] = struct.pack("<I", declared)  # central directory entry
     path.write_bytes(bytes(data))
     return path
+
+
+def test_a_member_inflating_beyond_its_declared_size_is_stopped_there(tmp_path, cache):
+    """The extraction writes no more of a member than its directory entry declares: a member
+    whose data inflate to 1 MiB while it declares 100 bytes is refused as damaged (its CRC-32)
+    with at most those 100 bytes written."""
+    a = _lying(tmp_path / "a.fmu", "big", 1 << 20, 100)
+    target = tmp_path / "out"
+    target.mkdir()
+    with Archive(a) as arc, pytest.raises(zipfile.BadZipFile, match="CRC"):
+        arc.extract(target)
+    assert (target / "big").stat().st_size <= 100
 
 
 def test_a_zip_that_lies_about_its_sizes_writes_no_more_than_it_declares(tmp_path, cache):
@@ -458,6 +466,44 @@ def test_a_zip_that_lies_about_its_sizes_writes_no_more_than_it_declares(tmp_pat
         tracemalloc.stop()
     assert peak < 8 << 20
     assert not cache.exists() or not [p for p in cache.rglob("*") if p.is_file()]
+
+
+# -- the two places that rely on the zip format below zipfile's public API ------------------------
+
+def test_the_zip_end_record_is_read_through_zipfile(tmp_path):
+    """:func:`cosim.system.archives.directory_extent` (``zipfile._EndRecData``, the one use of
+    zipfile's private API) gives the members and the bytes of the central directory; fails on a
+    Python whose zipfile changed them."""
+    from cosim.system.archives import directory_extent
+
+    a = _archive(tmp_path / "a.zip", {"x": "1", "dir/y": "22", "z": "333"})
+    with zipfile.ZipFile(a) as z:
+        expected = sum(46 + len(i.filename.encode()) + len(i.extra) + len(i.comment)
+                       for i in z.infolist())
+    with open(a, "rb") as f:
+        assert directory_extent(f) == (3, expected)
+    (tmp_path / "not.zip").write_bytes(b"no end record here")
+    with open(tmp_path / "not.zip", "rb") as f, pytest.raises(zipfile.BadZipFile):
+        directory_extent(f)
+
+
+def test_a_stored_members_data_are_found_from_its_local_header(tmp_path):
+    """:func:`cosim.system.archives.stored_data_offset` (the local header, APPNOTE.TXT 4.3.7)
+    points at the bytes :mod:`zipfile` reads for a stored member, with an extra field too."""
+    from cosim.system.archives import stored_data_offset
+
+    path = tmp_path / "s.zip"
+    with zipfile.ZipFile(path, "w", zipfile.ZIP_STORED) as z:
+        z.writestr("first.txt", "abc")
+        info = zipfile.ZipInfo("second.bin")
+        info.extra = b"\xca\xfe\x04\x00abcd"
+        z.writestr(info, b"payload-bytes")
+    with zipfile.ZipFile(path) as z, open(path, "rb") as f:
+        for info in z.infolist():
+            start = stored_data_offset(f.fileno(), info.header_offset)
+            assert start is not None
+            assert os.pread(f.fileno(), info.file_size, start) == z.read(info.filename)
+        assert stored_data_offset(f.fileno(), 1) is None
 
 
 # -- the SSP shipped to a cluster's workers is a cache too -------------------------------------
