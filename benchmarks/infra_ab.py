@@ -9,9 +9,11 @@ Usage (from the repository root, after ``make fmus``; ``make bench`` runs it too
 
 Each comparison times fresh ``cosim/run.py`` processes of one command, A (the project as it is)
 and B (one piece replaced by the simpler way, :mod:`infra_variants`), interleaved A B A B ...
-after one untimed warm-up of each (which also fills the unpack cache), and reports the median
-wall time of each, their spread and the ratio A/B of the medians (below 1: the piece saves
-time). The machine may be loaded: only medians of interleaved runs are compared.
+after one untimed warm-up of each (which also fills the unpack cache), and reports for each the
+median and range of the wall time and of the CPU time (user + system of the process and of the
+processes it waited for) and the ratios A/B of the medians (below 1: the piece saves time). The
+machine may be loaded: only medians of interleaved runs are compared, and the CPU time, which the
+load disturbs far less, resolves what the wall time cannot.
 
 The comparisons (:data:`COMPARISONS`) and the modules whose docstrings quote them:
 
@@ -20,13 +22,20 @@ The comparisons (:data:`COMPARISONS`) and the modules whose docstrings quote the
 * ``solver-cache``: ``components/hsvl1/solver_cache.py`` against solving at every start;
 * ``scratch-root``: :class:`cosim.common.scratch.ScratchRoot` against a plain
   ``tempfile.TemporaryDirectory`` as ``TMPDIR``;
-* ``exchange``: the ``renameat2`` exchange of :mod:`cosim.batch.output_dir` against two renames;
-* ``split-format``: :mod:`cosim.batch.split_format` against formatting in one process.
+* ``exchange``: the ``renameat2`` exchange of :mod:`cosim.batch.output_dir` against two renames.
 
-All but the last run ``cosim/run.py --scenarios I --t-end 5 --no-plots`` (both controllers):
-start-up, unpacking, initialization and the writing of the output dominate such a process, which
-is where these pieces act. ``split-format`` runs the whole matrix, ``cosim/run.py --no-plots``
-(what ``make run`` runs, without the figures): 18 time series of 30,001 rows.
+All run ``cosim/run.py --scenarios I --controllers augmented --t-end 5 --no-plots`` (one run, in
+the forked child of ``cosim/run.py``: no cluster start to drown the difference): start-up,
+unpacking, initialization and the writing of the output dominate such a process, which is where
+these pieces act.
+
+Removed after this measurement: ``cosim/batch/split_format.py``, which formatted the second half
+of a long time series in a forked child. A process that formats and writes the 18 time series of
+30,001 rows that ``make run`` writes (a committed one, 18 times) took 7.90 s with it and 6.23 s
+without (wall, median of 11 interleaved pairs, ratio 1.27; CPU 4.04 s against 3.64 s, ratio
+1.11) on this 2-core machine under load; in the matrix batch itself the two dask workers keep
+both cores busy while the time series are written. ``results_io.format_rows`` in the batch's
+process replaces it (the same text).
 """
 
 from __future__ import annotations
@@ -44,7 +53,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 VARIANTS_PY = ROOT / "benchmarks" / "infra_variants.py"
 #: The short whole-process command (the output directory is appended per run).
-SHORT = ("--scenarios", "I", "--t-end", "5", "--no-plots")
+SHORT = ("--scenarios", "I", "--controllers", "augmented", "--t-end", "5", "--no-plots")
 
 
 @dataclass(frozen=True)
@@ -55,6 +64,8 @@ class Comparison:
     variant: str
     args: tuple[str, ...]
     what: str
+    #: The script run (with ``--out DIR`` appended to ``args``).
+    script: str = "cosim/run.py"
 
 
 COMPARISONS = (
@@ -66,42 +77,55 @@ COMPARISONS = (
                "ScratchRoot vs tempfile.TemporaryDirectory as TMPDIR"),
     Comparison("exchange", "two-renames", SHORT,
                "renameat2 exchange vs two renames (commit of --out)"),
-    Comparison("split-format", "single-format", ("--no-plots",),
-               "time series formatted on two cores vs in one process (the whole matrix: 18 "
-               "time series of 300 s)"),
 )
 
 
-def timed(variant: str, args: tuple[str, ...], out: Path, env: dict[str, str]) -> float:
-    """Wall time of one fresh ``cosim/run.py`` process under ``variant`` writing into ``out``."""
-    argv = [sys.executable, str(VARIANTS_PY), variant, "cosim/run.py", *args, "--out", str(out)]
-    t0 = time.perf_counter()
-    proc = subprocess.run(argv, cwd=ROOT, env=env, capture_output=True, text=True, timeout=1800)
-    wall = time.perf_counter() - t0
-    if proc.returncode != 0:
-        raise RuntimeError(f"{variant} {' '.join(args)}: exit {proc.returncode}\n"
-                           f"{proc.stderr[-3000:]}")
-    return wall
+def timed(c: Comparison, variant: str, out: Path, env: dict[str, str]) -> tuple[float, float]:
+    """``(wall, cpu)`` seconds of one fresh process of ``c`` under ``variant`` writing into
+    ``out``; ``cpu`` is the user + system time of the process and of every process it waited
+    for (its forked run child, its workers), which a loaded machine disturbs far less than the
+    wall time."""
+    argv = [sys.executable, str(VARIANTS_PY), variant, c.script, *c.args, "--out", str(out)]
+    with tempfile.TemporaryFile() as err:
+        t0 = time.perf_counter()
+        proc = subprocess.Popen(argv, cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=err)
+        _, status, usage = os.wait4(proc.pid, 0)
+        wall = time.perf_counter() - t0
+        proc.returncode = os.waitstatus_to_exitcode(status)
+        if proc.returncode != 0:
+            err.seek(0)
+            raise RuntimeError(f"{variant} {' '.join(argv)}: exit {proc.returncode}\n"
+                               f"{err.read()[-3000:].decode(errors='replace')}")
+    return wall, usage.ru_utime + usage.ru_stime
 
 
-def compare(c: Comparison, repeat: int, tmp: Path, env: dict[str, str]
-            ) -> tuple[list[float], list[float]]:
-    """Wall times ``(A, B)`` of ``repeat`` interleaved pairs after one warm-up of each."""
-    a: list[float] = []
-    b: list[float] = []
+Times = dict[str, list[float]]
+
+
+def compare(c: Comparison, repeat: int, tmp: Path, env: dict[str, str]) -> tuple[Times, Times]:
+    """``(A, B)``, each ``{"wall": [...], "cpu": [...]}`` of ``repeat`` interleaved pairs after
+    one warm-up of each."""
+    a: Times = {"wall": [], "cpu": []}
+    b: Times = {"wall": [], "cpu": []}
     for rep in range(-1, repeat):
         for variant, into in (("default", a), (c.variant, b)):
-            wall = timed(variant, c.args, tmp / f"{c.name}-{variant}-{rep}", env)
+            wall, cpu = timed(c, variant, tmp / f"{c.name}-{variant}-{rep}", env)
             if rep >= 0:
-                into.append(wall)
+                into["wall"].append(wall)
+                into["cpu"].append(cpu)
     return a, b
 
 
-def row(c: Comparison, a: list[float], b: list[float]) -> str:
-    """Markdown row: medians, spreads, ratio A/B."""
-    ma, mb = statistics.median(a), statistics.median(b)
-    return (f"| {c.name} | {c.what} | {ma:.2f} ({min(a):.2f}-{max(a):.2f}) | "
-            f"{mb:.2f} ({min(b):.2f}-{max(b):.2f}) | {ma / mb:.2f} | {len(a)} |")
+def _cell(x: list[float]) -> str:
+    return f"{statistics.median(x):.2f} ({min(x):.2f}-{max(x):.2f})"
+
+
+def row(c: Comparison, a: Times, b: Times) -> str:
+    """Markdown row: medians and ranges of wall and CPU time, ratios A/B of the medians."""
+    ratio = {k: statistics.median(a[k]) / statistics.median(b[k]) for k in ("wall", "cpu")}
+    return (f"| {c.name} | {c.what} | {_cell(a['wall'])} | {_cell(b['wall'])} | "
+            f"{ratio['wall']:.2f} | {_cell(a['cpu'])} | {_cell(b['cpu'])} | {ratio['cpu']:.2f} "
+            f"| {len(a['wall'])} |")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -112,8 +136,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", default="", help="also write the table to this file")
     args = p.parse_args(argv)
     chosen = [c for c in COMPARISONS if not args.only or c.name in args.only.split(",")]
-    lines = ["| piece | comparison | A: as is, median (range) [s] | B: simpler way [s] | "
-             "ratio A/B | pairs |", "|---|---|---|---|---|---|"]
+    lines = ["| piece | comparison | wall A: as is, median (range) [s] | wall B: simpler way [s] "
+             "| wall A/B | CPU A [s] | CPU B [s] | CPU A/B | pairs |",
+             "|---|---|---|---|---|---|---|---|---|"]
     with tempfile.TemporaryDirectory(prefix="hsvl1-bench-infra-") as d:
         tmp = Path(d)
         env = dict(os.environ, HSVL1_UNPACK_CACHE=str(tmp / "unpack-cache"))

@@ -65,17 +65,6 @@ def _no_solver_cache() -> None:
     tomllib.load = refusing_load
 
 
-def _single_format() -> None:
-    """The time series formatted in this process alone: ``format_rows(table)`` in place of
-    :func:`cosim.batch.split_format.format_rows_split` (the same text)."""
-    from cosim.study import results_io
-
-    def one_process(format_rows: Callable[[Any], str], table: Any, min_rows: int = 0) -> str:
-        return format_rows(table)
-
-    results_io.format_rows_split = one_process
-
-
 def _tempdir_scratch() -> None:
     """:class:`cosim.common.scratch.ScratchRoot` replaced by a ``tempfile.TemporaryDirectory``
     that ``TMPDIR`` points at while the batch runs (no stale-root sweep, no held signals)."""
@@ -111,7 +100,6 @@ VARIANTS: dict[str, Callable[[], None]] = {
     "default": _default,
     "fmpy-extract": _fmpy_extract,
     "no-solver-cache": _no_solver_cache,
-    "single-format": _single_format,
     "tempdir-scratch": _tempdir_scratch,
     "two-renames": _two_renames,
 }

@@ -20,6 +20,14 @@ unreadable or malformed file) calls the solver itself, importing scipy only then
 make a run faster, never different; a trim read from it is still checked against the trim
 tolerance on the current model (:func:`hsvl1.trim.solve_trim`).
 
+What it buys, measured (``benchmarks/infra_ab.py``, ``solver-cache``, which makes every unit's
+copy of this module find the file unreadable): the whole process ``cosim/run.py --scenarios I
+--controllers augmented --t-end 5 --no-plots`` took 0.62 s against 1.39 s solving at every start
+(wall, median of 11 interleaved pairs, ratio 0.45; CPU 0.68 s against 1.60 s, ratio 0.43; on the
+machine under heavy load 4.75 s against 11.03 s, ratio 0.43). Nothing simpler buys it: the time is
+scipy's import and the solvers themselves, which only a stored answer avoids; the key makes a
+stale answer impossible to use.
+
 Regenerate after a change of the design data, of the model, of a solver call, or of scipy or
 numpy (``tests/cosim/test_solver_cache_update.py`` fails when a committed run's initialization
 misses the cache)::

@@ -12,7 +12,8 @@ A *batch* is one invocation of ``cosim/run.py``. It never writes into ``OUT`` it
 3. :meth:`BatchOutput.carry_over` hard-links (or copies) into the staging directory every entry of
    the old ``OUT`` the batch does *not* own: a matrix batch owns :data:`MATRIX_OWNED`, a
    Monte-Carlo campaign :data:`CAMPAIGN_OWNED`; files of other commands (``performance.md``,
-   ``design.md`` of ``python -m cosim.study.design_report``) and of the other kind of batch are kept.
+   ``design.md`` of ``python -m cosim.study.design_report``) and of the other kind of batch are
+   kept.
 4. :meth:`BatchOutput.commit` swaps the staging directory and ``OUT`` in one ``renameat2``
    ``RENAME_EXCHANGE`` call (fallback where the kernel or file system lacks it: two renames) and
    removes the old content. A batch that is abandoned (:meth:`BatchOutput.discard`, e.g. no run
@@ -35,6 +36,21 @@ the next batch that takes the lock.
 A mount point (a container volume) cannot be renamed: then the lock (``.hsvl1-batch.lock``) and the
 staging directory (``.hsvl1-staging-<pid>``) are inside ``OUT`` and :meth:`BatchOutput.commit` swaps
 each owned entry on its own (every swap atomic, the set of them not).
+
+Why not ``os.replace``: it cannot replace a non-empty directory, so the standard way is two
+renames (``OUT`` aside, the staging directory into place), between which ``OUT`` does not exist:
+a reader at that instant (a viewer, another tool, the next batch's check) finds no output, and a
+crash there leaves the previous batch under another name. ``renameat2(RENAME_EXCHANGE)`` (Linux
+3.15 and later; the standard library has no binding, hence :func:`_exchange` through
+:mod:`ctypes`) swaps the two directories in one step: ``OUT`` exists at every instant and holds
+one whole batch. What it buys is that behaviour, not speed (``benchmarks/infra_ab.py``,
+``exchange``: ``cosim/run.py --scenarios I --controllers augmented --t-end 5 --no-plots``
+0.55 s against 0.56 s with two renames, wall, median of 11 interleaved pairs, ratio 0.98; CPU
+ratio 0.97; under heavy load 1.25 s against 1.18 s: the same); ``tests/cosim/test_output_model.py``
+(``test_commit_swaps_out_in_one_step_where_the_kernel_can``) fails if the commit ever renames
+``OUT`` away where the kernel can exchange. The mount-point mode is behaviour as well: renaming a
+mount point fails (``EBUSY``), so without it a batch into a container volume could not commit
+(``test_mount_point_out_is_committed_entry_by_entry``).
 """
 
 from __future__ import annotations
@@ -48,8 +64,8 @@ import os
 import re
 import shutil
 import tempfile
+from collections.abc import Iterable
 from pathlib import Path
-from typing import Iterable
 
 from cosim.common.files import atomic_write
 from cosim.common.scratch import pid_alive
@@ -385,7 +401,7 @@ class BatchOutput:
         directory (files of other commands and of the user alike; only the temporary files of
         interrupted :func:`~cosim.common.files.atomic_write` calls are dropped); returns their
         names."""
-        kept = []
+        kept: list[str] = []
         if not self.target.is_dir():
             return kept
         for child in sorted(self.target.iterdir()):

@@ -21,7 +21,9 @@ __enter__`). ``tests/cosim/test_output_model.py`` (the scratch-root tests: remov
 batch left in it, ``TMPDIR`` restored, a dead batch's root swept, a live one's kept, nothing leaked
 by a stop signal) and the fault tests' clean-``TMPDIR`` checks show it. Its cost is none to
 measure: ``benchmarks/infra_ab.py`` (``scratch-root``) times the whole process against a plain
-``TemporaryDirectory`` as ``TMPDIR`` (MEASURED-SCRATCH).
+``TemporaryDirectory`` as ``TMPDIR``: ``cosim/run.py --scenarios I --controllers augmented
+--t-end 5 --no-plots`` 0.57 s against 0.58 s (wall, median of 11 interleaved pairs, ratio 0.97;
+CPU 0.67 s against 0.67 s, ratio 0.99; under heavy load 2.18 s against 2.25 s): the same.
 """
 
 from __future__ import annotations

@@ -13,13 +13,11 @@ from __future__ import annotations
 import json
 import math
 import os
-from functools import partial
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
-from cosim.batch.split_format import format_rows_split
 from cosim.common.files import atomic_write, jsonable, tool_versions
 from cosim.common.types import RunResult
 from cosim.study.metrics import (
@@ -85,8 +83,7 @@ def format_rows(table: np.ndarray, formats: Sequence[str], delimiter: str = ",")
 
 def timeseries_csv(result: RunResult, full: bool = False) -> str:
     """Time-series CSV text of a run (quoted header; values with 12 significant digits, the time
-    with 10), written by :func:`format_rows` straight from the run's logged array (a long one on
-    two cores: :func:`cosim.batch.split_format.format_rows_split`, the same text)."""
+    with 10), written by :func:`format_rows` straight from the run's logged array."""
     cols = timeseries_columns(result, full)
     idx = [result.names.index(c) for c in cols]
     if result.data.size:
@@ -98,7 +95,7 @@ def timeseries_csv(result: RunResult, full: bool = False) -> str:
         table = np.zeros((0, len(cols) + 1))
     header = ",".join(f'"{c}"' for c in ["time"] + cols) + "\n"
     formats = ["%.10g"] + ["%.12g"] * len(cols)
-    return header + format_rows_split(partial(format_rows, formats=formats), table)
+    return header + format_rows(table, formats)
 
 
 def has_timeseries(result: RunResult) -> bool:

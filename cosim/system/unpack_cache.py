@@ -41,6 +41,17 @@ The cache directory is ``$HSVL1_UNPACK_CACHE`` if set, else ``hsvl1-cosim/unpack
 cache directory (``platformdirs.user_cache_dir``: ``$XDG_CACHE_HOME``, default ``~/.cache``, on
 Linux). ``HSVL1_UNPACK_CACHE=off`` (or a directory that cannot
 be created or written) gives the old behaviour: a temporary directory removed at exit.
+
+What it buys, measured (``benchmarks/infra_ab.py``, ``unpack-cache``): the whole process
+``cosim/run.py --scenarios I --controllers augmented --t-end 5 --no-plots`` took 0.60 s with the
+warm cache against 0.66 s with ``fmpy.extract`` of the SSP and of every FMU into a temporary
+directory of the process, the archive checks still made first (wall, median of 11 interleaved
+pairs, ratio 0.91; CPU 0.58 s against 0.65 s, ratio 0.89; the same ratios, 0.90, on the machine
+under heavy load, 4.11 s against 4.58 s). Every process that opens the system saves this, the
+workers of a campaign included. Nothing simpler buys the same: every rule above is
+behaviour a shared cache must have (``tests/cosim/test_unpack_cache.py``: a same-size edit found,
+no half tree seen, no tree removed while in use, a full disk named as such), and without them
+the simpler way is the temporary directory of ``HSVL1_UNPACK_CACHE=off``.
 """
 
 from __future__ import annotations
