@@ -31,8 +31,11 @@ test: fmus
 	$(PY) -m ruff check .
 	$(PY) -m pytest
 
+# results/performance.md, then what each hand-written piece of infrastructure buys on the
+# whole-process time (benchmarks/infra_ab.py: A/B-interleaved processes, medians and ratios).
 bench: fmus
 	$(PY) benchmarks/run_benchmarks.py
+	$(PY) benchmarks/infra_ab.py --out build/bench/infra_ab.md
 
 # Mutation testing, slow and by hand (not part of `make test`): mutmut 2 (the `mutation` extra)
 # changes the vehicle, the scenario processes and the metrics IN PLACE, one mutant at a time (leave

@@ -23,6 +23,14 @@ from pathlib import Path
 from typing import Any
 
 
+def replace(module: Any, name: str, value: Any) -> None:
+    """Set ``module.name`` to ``value``; raises if the module has no such attribute (a variant
+    that replaced nothing would time the project against itself)."""
+    if not hasattr(module, name):
+        raise AttributeError(f"{module.__name__} has no {name}: the variant is out of date")
+    setattr(module, name, value)
+
+
 def _default() -> None:
     """Nothing replaced."""
 
@@ -47,8 +55,8 @@ def _fmpy_extract() -> None:
         fmpy.extract(str(archive), str(target))
         return target
 
-    ssp.unpacked = unpacked
-    fmi.unpacked = unpacked
+    replace(ssp, "unpacked", unpacked)
+    replace(fmi, "unpacked", unpacked)
 
 
 def _no_solver_cache() -> None:
@@ -62,7 +70,7 @@ def _no_solver_cache() -> None:
             raise tomllib.TOMLDecodeError("benchmark: solver cache off")
         return load(f, **kw)
 
-    tomllib.load = refusing_load
+    replace(tomllib, "load", refusing_load)
 
 
 def _tempdir_scratch() -> None:
@@ -84,7 +92,7 @@ def _tempdir_scratch() -> None:
                 else:
                     os.environ["TMPDIR"] = old
 
-    scratch_module.ScratchRoot = scratch  # type: ignore[assignment,misc]
+    replace(scratch_module, "ScratchRoot", scratch)
 
 
 def _two_renames() -> None:
@@ -92,7 +100,7 @@ def _two_renames() -> None:
     ``--out`` aside and the staging directory into place (its fallback)."""
     from cosim.batch import output_dir
 
-    output_dir._exchange = lambda a, b: False
+    replace(output_dir, "_exchange", lambda a, b: False)
 
 
 #: Variant name -> what it does (the function's docstring says what).
