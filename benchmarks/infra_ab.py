@@ -30,12 +30,14 @@ unpacking, initialization and the writing of the output dominate such a process,
 these pieces act.
 
 Removed after this measurement: ``cosim/batch/split_format.py``, which formatted the second half
-of a long time series in a forked child. A process that formats and writes the 18 time series of
-30,001 rows that ``make run`` writes (a committed one, 18 times) took 7.90 s with it and 6.23 s
-without (wall, median of 11 interleaved pairs, ratio 1.27; CPU 4.04 s against 3.64 s, ratio
-1.11) on this 2-core machine under load; in the matrix batch itself the two dask workers keep
-both cores busy while the time series are written. ``results_io.format_rows`` in the batch's
-process replaces it (the same text).
+of a long time series in a forked child. The real batch, ``cosim/run.py --no-plots`` (what ``make
+run`` runs, without the figures: 18 time series of 30,001 rows), took 33.58 s with it and 27.52 s
+without (wall, median of 5 interleaved pairs on this 2-core machine under load, ratio 1.22; CPU
+31.46 s against 27.99 s, ratio 1.12; the 18 time series byte-identical): the two dask workers keep
+both cores busy while the batch's process writes the time series, so the forked child only
+competes with them. A process that only formats and writes those 18 time series took 7.90 s with
+it and 6.23 s without (11 pairs, ratio 1.27). ``results_io.format_rows`` in the batch's process
+replaces it (the same text). To rerun: this script at commit c681473 (``--only split-format``).
 """
 
 from __future__ import annotations
