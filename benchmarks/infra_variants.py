@@ -116,8 +116,6 @@ VARIANTS: dict[str, Callable[[], None]] = {
 def main(argv: list[str]) -> None:
     """Apply ``argv[0]``'s variant, then run the script ``argv[1]`` with the rest as arguments."""
     variant, script, *rest = argv
-    root = Path(__file__).resolve().parent.parent
-    sys.path.insert(0, str(root))
     VARIANTS[variant]()
     sys.argv = [script, *rest]
     runpy.run_path(script, run_name="__main__")

@@ -1,5 +1,5 @@
-"""The per-user unpack cache (:mod:`cosim.system.unpack_cache`): reused when the archive is the same and
-the tree still matches it (a same-size edit of a cached file is found), a new tree when it
+"""The per-user unpack cache (:mod:`cosim.system.unpack_cache`): reused when the archive is the
+same and the tree still matches it (a same-size edit of a cached file is found), a new tree when it
 changed, a damaged tree unpacked again, never half a tree, a full disk reported as such, and the
 old temporary behaviour when the cache is off or cannot be written."""
 
