@@ -21,6 +21,14 @@ unreadable or malformed file) calls the solver itself, importing scipy only then
 make a run faster, never different; a trim read from it is still checked against the trim
 tolerance on the current model (:func:`hsvl1.trim.solve_trim`).
 
+What it buys, measured (``benchmarks/infra_ab.py``, ``solver-cache``, which makes every unit's
+copy of this module find the file unreadable): the whole process ``cosim/run.py --scenarios I
+--controllers augmented --t-end 5 --no-plots`` took 0.62 s against 1.39 s solving at every start
+(wall, median of 11 interleaved pairs, ratio 0.45; CPU 0.68 s against 1.60 s, ratio 0.43; on the
+machine under heavy load 4.75 s against 11.03 s, ratio 0.43). Nothing simpler buys it: the time is
+scipy's import and the solvers themselves, which only a stored answer avoids; the key makes a
+stale answer impossible to use.
+
 Regenerate after a change of the design data, of the model, of a solver call, or of scipy or
 numpy (``tests/cosim/test_solver_cache_update.py`` fails when a committed run's initialization
 misses the cache)::
@@ -33,9 +41,9 @@ from __future__ import annotations
 import hashlib
 import struct
 import tomllib
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Callable, Iterator, Sequence
 
 import numpy as np
 
@@ -173,7 +181,8 @@ def write(entries: dict[str, dict[str, np.ndarray]], path: Path | None = None) -
     """Write ``entries`` (``{kind: {key: 2-D array}}``) as the whole cache file ``path``
     (default :data:`CACHE_FILE`)."""
     lines = ["# Solver results (float.hex) keyed by SHA-256 of the problem and the scipy/numpy",
-             "# versions; written by `python -m cosim.study.solver_cache_update` (hsvl1/solver_cache.py).",
+             "# versions; written by `python -m cosim.study.solver_cache_update` "
+             "(hsvl1/solver_cache.py).",
              "# A key that does not match is simply not used.", ""]
     for kind in KINDS:
         for key in sorted(entries.get(kind, {})):
