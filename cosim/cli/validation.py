@@ -20,9 +20,10 @@ import numbers
 import os
 import socket
 import sys
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Mapping, Sequence
+from typing import Any
 from urllib.parse import urlsplit
 
 import numpy as np
@@ -297,7 +298,7 @@ def _dask_identity(url: str, timeout: float) -> tuple[str | None, str]:
         return None, f"no dask answer within {timeout:g} s"
     except Exception as exc:  # another protocol: garbage, a closed connection, an HTTP reply ...
         text = " ".join(str(exc).split())
-        if "Timed out" in text or isinstance(exc.__cause__, (asyncio.TimeoutError, TimeoutError)):
+        if "Timed out" in text or isinstance(exc.__cause__, asyncio.TimeoutError | TimeoutError):
             return None, f"no dask handshake within {timeout:g} s"
         return None, ("no dask answer: another protocol or a closed connection "
                       f"({type(exc).__name__})")
@@ -441,7 +442,7 @@ def check_system(system: SystemDescription, ports: Mapping[str, Mapping[str, Por
     check_connectors(system, ports)
 
 
-# -- the arguments of cosim.study.api.plan (what the command line passes, and Python callers) ----------
+# -- the arguments of cosim.study.api.plan (what the command line passes, and Python callers) --
 #
 # Messages name an argument by its command-line spelling (``t_end`` as ``--t-end``, an override as
 # ``--set C.v=X``), so that a refused value reads the same from the API and from cosim/run.py.
@@ -451,7 +452,7 @@ def _type_name(value: object) -> str:
 
 
 def _is_bool(value: object) -> bool:
-    return isinstance(value, (bool, np.bool_))
+    return isinstance(value, bool | np.bool_)
 
 
 def as_names(value: object, option: str) -> list[str] | None:
@@ -465,7 +466,7 @@ def as_names(value: object, option: str) -> list[str] | None:
     if value is None:
         return None
     items = [value] if isinstance(value, str) else value
-    if not isinstance(items, Sequence) or isinstance(items, (bytes, bytearray)):
+    if not isinstance(items, Sequence) or isinstance(items, bytes | bytearray):
         raise ConfigError(f"{option} {value!r}: expected a name or a list of names, not "
                           f"{_type_name(value)}")
     for x in items:

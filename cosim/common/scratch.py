@@ -34,7 +34,7 @@ import shutil
 import tempfile
 from pathlib import Path
 
-from cosim.common.sigdefer import deferred_sigint
+from cosim.common.signals import deferred_sigint
 
 PREFIX = "hsvl1-batch-"
 _NAME = re.compile(re.escape(PREFIX) + r"(\d+)-")
@@ -87,7 +87,7 @@ class ScratchRoot:
 
     def __enter__(self) -> ScratchRoot:
         """Make the root; a stop signal meanwhile is held until it is whole, then the root is
-        removed again and :class:`~cosim.common.sigdefer.BatchInterrupt` raised.
+        removed again and :class:`~cosim.common.signals.BatchInterrupt` raised.
 
         Held, because a signal raised in between leaks files into the system temporary
         directory: the first :func:`tempfile.gettempdir` of a process probes the directory by

@@ -17,8 +17,7 @@ released, the exit status is ``128 + signum`` (130, 143, 129) and one line names
   :func:`early_exit_handler`).
 - :func:`ignore_stop_signals`: the batch has ended, a late signal is moot.
 - :func:`deferred_sigint`: the former "hold the signal in this block", now only the look at
-  :data:`STOP` after a block (kept for :mod:`cosim.common.scratch`; the former module name
-  :mod:`cosim.common.sigdefer` re-exports it).
+  :data:`STOP` after a block (:mod:`cosim.common.scratch`).
 """
 
 from __future__ import annotations

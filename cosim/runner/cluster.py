@@ -174,7 +174,7 @@ class DaskRunner:
         return futures
 
     def run(self, specs: Sequence[RunSpec],
-            on_result: Callable[[RunResult], None] | None = None) -> list[RunResult]:
+            on_result: Callable[[RunResult], object] | None = None) -> list[RunResult]:
         """Run every spec; the results in the order of ``specs``
         (:class:`cosim.runner.execution.Runner`).
 

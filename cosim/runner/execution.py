@@ -34,7 +34,7 @@ class Runner(Protocol):
     """Something that runs a list of specs."""
 
     def run(self, specs: Sequence[RunSpec],
-            on_result: Callable[[RunResult], None] | None = None) -> list[RunResult]:
+            on_result: Callable[[RunResult], object] | None = None) -> list[RunResult]:
         """Run every spec and return the results in the order of ``specs``; ``on_result`` gets
         each result in this process as soon as it arrives.
 
@@ -55,7 +55,7 @@ def batch_error(exc: BaseException) -> str:
 
 def execute(specs: Sequence[RunSpec], *, workers: int | None = None,
             scheduler: str | None = None, progress: bool = True,
-            on_result: Callable[[RunResult], None] | None = None) -> list[RunResult]:
+            on_result: Callable[[RunResult], object] | None = None) -> list[RunResult]:
     """Run every spec and return the results in the order of ``specs``.
 
     Parameters

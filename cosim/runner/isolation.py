@@ -268,7 +268,7 @@ class LocalRunner:
             self.stop.raise_if_set()
 
     def run(self, specs: Sequence[RunSpec],
-            on_result: Callable[[RunResult], None] | None = None) -> list[RunResult]:
+            on_result: Callable[[RunResult], object] | None = None) -> list[RunResult]:
         """Run every spec; the results in the order of ``specs``
         (:class:`cosim.runner.execution.Runner`)."""
         n = max(1, min(self.workers or os.cpu_count() or 1, len(specs)))

@@ -23,7 +23,7 @@ import os
 import sys
 import tempfile
 from collections import defaultdict
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from functools import cache
 from pathlib import Path
 from typing import Any
@@ -115,7 +115,7 @@ def closed_loop_context(out_dir: str | os.PathLike[str]) -> dict[str, Any]:
 
 
 # -- the design (sections 1-4 and 6) --------------------------------------------------------------
-def _flexible_mode(full_open: Sequence[complex]) -> complex:
+def _flexible_mode(full_open: Iterable[complex]) -> complex:
     """The first bending mode: the slowest lightly damped (zeta < 0.1) oscillatory open-loop pair
     above 1 rad/s (0 if none)."""
     flex = sorted((complex(z) for z in full_open

@@ -9,13 +9,15 @@ process that forks the runs instantiates every FMU once (:func:`cosim.runner.iso
 each run's child inherits a fresh instance, so a campaign unpacks and instantiates every FMU once
 per forking process.
 
-A campaign run is marked ``keep_data=False``: the worker computes the four metrics
-(:mod:`cosim.study.metrics`) and sends back a result without time series, so neither memory nor disk grows
+A campaign run names the reducer ``AUTHORITY_AND_METRICS`` (:mod:`cosim.study.reducers`): the
+worker computes the four metrics (:mod:`cosim.study.metrics`) and the authority test of a lost
+run, and sends back a result without time series, so neither memory nor disk grows
 with the number of runs. A run's outcome depends only on its spec (seed included), never on the
 worker or on the runs made before it in that process: same seed, same result on one process or many.
 
 Output under ``OUT/montecarlo/``, written into the batch's staging directory and swapped in at the
-end like every batch (:mod:`cosim.batch.output_dir`, :func:`cosim.study.batches.run_campaign_batch`):
+end like every batch (:mod:`cosim.batch.output_dir`,
+:func:`cosim.study.batches.run_campaign_batch`):
 
 ``runs.csv``
     One row per finished run: ``seed,scenario,controller,V_Linf,V_L2,gamma_Linf,gamma_L2,status,
@@ -44,9 +46,10 @@ import io
 import json
 import math
 import time
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -284,7 +287,7 @@ def plot_boxes(rows: Sequence[RunRow], out: Path) -> list[Path]:
         ctrls = [c for c in CONTROLLER_ORDER if (scen, c) in groups]
         ctrls += sorted(c for s, c in groups if s == scen and c not in ctrls)
         fig, axes = plt.subplots(1, len(METRIC_COLUMNS), figsize=(13, 3.6))
-        for ax, (v, m) in zip(axes, METRIC_COLUMNS):
+        for ax, (v, m) in zip(axes, METRIC_COLUMNS, strict=False):
             data, labels = [], []
             for c in ctrls:
                 ok = [r for r in groups[(scen, c)] if r.status == "ok"]

@@ -56,7 +56,7 @@ def lost_rows(runs_csv: str | Path) -> list[dict[str, str]]:
 def rerun_and_classify(rows: Sequence[dict[str, str]], *, t_end: float, ssp: str | Path,
                        engine: str = "direct", workers: int | None = None,
                        scheduler: str | None = None,
-                       on_result: Callable[[RunResult], None] | None = None
+                       on_result: Callable[[RunResult], object] | None = None
                        ) -> list[dict[str, object]]:
     """Re-run each lost row with data and classify it; one output row per input row.
 

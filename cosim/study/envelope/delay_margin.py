@@ -158,7 +158,7 @@ def delay_spec(base: RunSpec, target: str, n: int) -> RunSpec:
 
 def run_predicate(bases: Mapping[Hashable, RunSpec], target: str, *, workers: int | None = None,
                   scheduler: str | None = None, progress: bool = True,
-                  on_result: Callable[[RunResult], None] | None = None,
+                  on_result: Callable[[RunResult], object] | None = None,
                   record: list[RunResult] | None = None) -> BatchPredicate:
     """The predicate of :func:`search` that co-simulates each candidate.
 
