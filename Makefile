@@ -1,4 +1,4 @@
-# Top-level entry points (SPEC section 6). Everything runs in the project's own venv.
+# Top-level entry points (docs/spec.md, section 6). Everything runs in the project's own venv.
 PYTHON_BOOT ?= python3.11
 VENV        := .venv
 PY          := $(VENV)/bin/python

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Performance benchmark of the co-simulation (issue 6), written to ``results/performance.md``.
+"""Performance benchmark of the co-simulation, written to ``results/performance.md``.
 
 Usage (from the repository root, after ``make fmus``)::
 
@@ -39,18 +39,18 @@ Everything is measured in ONE run on this machine, side by side:
    second process without dask: the floor loop and a pure-Python arithmetic loop, each run alone
    and as two concurrent copies.
 
-5. **Whole processes** (issue 14, :mod:`whole_process`): ``cosim/run.py --scenarios I --controllers
+5. **Whole processes** (:mod:`whole_process`): ``cosim/run.py --scenarios I --controllers
    augmented --no-plots`` as fresh processes, FMI and ``--engine direct`` interleaved (``--repeat``
    each, median and spread), and the table of where such a process's time goes (start-up,
    initialization, stepping, logging, writing).
-6. **The 400-run campaign** (issue 14): ``cosim/run.py --monte-carlo 50 --scenarios II,III,IV,VI
+6. **The 400-run campaign**: ``cosim/run.py --monte-carlo 50 --scenarios II,III,IV,VI
    --controllers baseline,augmented --workers 2`` as one process, FMI then direct (about 5-11
    minutes each; ``--no-campaign`` skips it, ``--campaign-seeds`` sizes it).
 
-Targets (issue 6): FMI overhead per FMU per macro step (FMI time minus direct time, / 6 / steps)
+Targets: FMI overhead per FMU per macro step (FMI time minus direct time, / 6 / steps)
 within 1.2x the floor's per-FMU-per-step cost, as the median of the interleaved repetitions with
-their spread (issue 14); the 300-s scenario in co-simulation >= 100x real time (the loop in a warm
-process); 2-worker Monte-Carlo efficiency >= 0.8. Issue 14: the whole process of the scenario-I
+their spread; the 300-s scenario in co-simulation >= 100x real time (the loop in a warm
+process); 2-worker Monte-Carlo efficiency >= 0.8. The whole process of the scenario-I
 command >= 150x real time; the 400-run campaign <= 300 s on 2 workers (FMI).
 """
 
@@ -94,7 +94,7 @@ def _sibling(name: str) -> Any:
     return mod
 
 
-wp = _sibling("whole_process")  # benchmarks/whole_process.py (issue 14)
+wp = _sibling("whole_process")  # benchmarks/whole_process.py
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -105,9 +105,9 @@ STEP = 0.01
 TARGET_OVERHEAD_RATIO = 1.2
 TARGET_RTF = 100.0
 TARGET_EFFICIENCY = 0.8
-#: issue 14: whole-process real-time factor of the single scenario-I run (time series written)
+#: whole-process real-time factor of the single scenario-I run (time series written)
 TARGET_CLI_RTF = 150.0
-#: issue 14: wall time of the 400-run, 50-seed campaign on 2 workers (FMI engine) [s]
+#: wall time of the 400-run, 50-seed campaign on 2 workers (FMI engine) [s]
 TARGET_CAMPAIGN_S = 300.0
 CAMPAIGN_SEEDS = 50
 
@@ -613,7 +613,7 @@ def smoke(out: Path, t_end: float = 2.0) -> int:
                  and calls[m]["set"] + calls[m]["doStep"] + calls[m]["get"] > calls[m]["total"]]
     if sum(calls[m]["total"] for m in units if m in calls) > calls["loop"]["total"]:
         problems.append("the steps exceed the loop")
-    # the whole-process measurements of issue 14 on the same short horizon, and a 1-seed campaign
+    # the whole-process measurements on the same short horizon, and a 1-seed campaign
     cli = wp.cli_runs(1, t_end)
     phases = {e: wp.phases(e, t_end) for e in ("fmi", "direct")}
     campaign = wp.campaign_runs(1, t_end, engines=("fmi",))  # the machinery; direct: full run
@@ -653,7 +653,7 @@ def main(argv: list[str] | None = None) -> int:
                          "overhead target)")
     ap.add_argument("--campaign-seeds", type=int, default=CAMPAIGN_SEEDS,
                     help="seeds of the whole-process Monte-Carlo campaign (50: the 400-run "
-                         "campaign of issue 14, about 5-11 minutes per engine)")
+                         "campaign, about 5-11 minutes per engine)")
     ap.add_argument("--no-campaign", action="store_true",
                     help="skip the whole-process Monte-Carlo campaign")
     ap.add_argument("--quick", action="store_true", help="30-s horizon, tiny MC")
@@ -819,7 +819,7 @@ def main(argv: list[str] | None = None) -> int:
           "copy, logging row, envelope checks). Floor loops (six FMUs, per macro step): plain "
           f"{floors['plain']['wall'] / n * 1e6:.1f} us, adapter "
           f"{floors['adapter']['wall'] / n * 1e6:.1f} us.", "",
-          "## Whole processes, as a user runs them (issue 14)", "",
+          "## Whole processes, as a user runs them", "",
           "Fresh processes of `cosim/run.py`, timed from outside (interpreter start, imports, "
           "FMU unpacking, the run in its forked child, time series and tables written), "
           f"FMI and `--engine direct` interleaved, {args.repeat} of each.", "",

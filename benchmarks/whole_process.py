@@ -1,4 +1,4 @@
-"""Speed as a user feels it (issue 14): whole processes of ``cosim/run.py``, timed from outside.
+"""Speed as a user feels it: whole processes of ``cosim/run.py``, timed from outside.
 
 Three measurements, used by ``benchmarks/run_benchmarks.py`` (full run and ``--smoke``):
 

@@ -1,27 +1,24 @@
-"""Co-simulation master of the hypersonic L1 project.
+"""Co-simulation master of the hypersonic L1 project, in layers (README.md, "Architecture").
 
-Modules
--------
-ssp
-    Read an SSP archive (or a bare SSD) into a :class:`~cosim.system.ssp.SystemDescription`.
-scenarios
-    The six scenarios of SPEC section 4, the controller configurations, the divergence envelope
-    and the Monte-Carlo switches (``scenarios.toml``).
-units
-    What the master learns about a unit without naming it: timing, core block (``unit.toml``).
-schedule
-    Signal layout and the execution order (derived from the SSD and the units' timing).
-master
-    The FMI engine (fmpy ``FMU2Slave``), fixed step, Gauss-Seidel or Jacobi.
-direct
-    The same core blocks driven in-process without FMI (``--engine direct``).
-metrics, results_io, plots
-    Eq. 28 of the paper, the output files of SPEC section 6 and the figures.
-execution
-    Runs executed in parallel worker processes through dask.distributed.
-api
-    The Python API: :func:`cosim.study.api.run` (arrays and metrics back),
-    :func:`cosim.study.api.plan`.
-run
-    The command line (``python cosim/run.py``, console script ``hsvl1-cosim``).
+Each subpackage may import only those listed after it; the import contract in ``pyproject.toml``
+(``lint-imports``) checks it, and nothing below :mod:`cosim.study` imports the vehicle's core.
+
+Entry points
+    :mod:`cosim.console` (``hsvl1-cosim``), :mod:`cosim.run` (``python cosim/run.py``),
+    :mod:`cosim.api` (the Python API: :func:`cosim.api.run`, :func:`cosim.api.plan`).
+:mod:`cosim.study`
+    The paper's study: scenarios, metrics, reports, figures, campaigns, the robustness envelope.
+:mod:`cosim.cli`
+    Command-line plumbing: one parser with subcommands, one-line errors, argument checks.
+:mod:`cosim.batch`
+    A batch's output directory (ownership, staging, commit) and its outcome (exit status, last
+    line).
+:mod:`cosim.runner`
+    How a list of runs is executed: forked children locally, a dask cluster with ``--scheduler``.
+:mod:`cosim.engine`
+    One run: the schedule and loop, the FMI engine (fmpy), the direct engine (core blocks).
+:mod:`cosim.system`
+    The system description (SSP/SSD), unit declarations, bounded archives, the unpack cache.
+:mod:`cosim.common`
+    Shared types and constants, stop signals, the temporary root, atomic file output.
 """

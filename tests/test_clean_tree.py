@@ -1,5 +1,5 @@
 """A fresh checkout stays clean: building the FMUs (twice) and regenerating the cross-check files
-modify no tracked file and leave no untracked one (issue 12: nothing the build does on an unchanged
+modify no tracked file and leave no untracked one (nothing the build does on an unchanged
 tree shows in ``git status``)."""
 
 from __future__ import annotations

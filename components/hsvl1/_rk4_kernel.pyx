@@ -1,7 +1,7 @@
 # cython: language_level=3, boundscheck=False, wraparound=False, cdivision=False
-"""Compiled twin of :func:`hsvl1.model.rk4_hold_python` (issue 6: a compiled vehicle kernel).
+"""Compiled twin of :func:`hsvl1.model.rk4_hold_python`.
 
-The same RK4 on the same right-hand side (seed eqs. 1-5, SPEC section 2), on C doubles. It is
+The same RK4 on the same right-hand side (seed eqs. 1-5, docs/spec.md, section 2), on C doubles. It is
 meant to be *bit-identical* to the pure-Python reference, so that switching between the two never
 changes a result:
 
@@ -14,7 +14,7 @@ changes a result:
   same exceptions (``OverflowError`` on overflow, ``ValueError`` for ``sin(inf)``), as does
   division by zero (``ZeroDivisionError``, Cython's ``cdivision=False``).
 
-The time-varying scenario processes (issue 14) have a compiled twin as well: :class:`Processes`
+The time-varying scenario processes have a compiled twin as well: :class:`Processes`
 evaluates :meth:`hsvl1.scenario_processes.ScenarioProcesses.apply` followed by
 :func:`hsvl1.model._scaled_terms` at each stage time, in the same operations and order, on the
 same samples (read from the process's own lazily drawn sequence, which it extends through the same
@@ -120,14 +120,14 @@ cdef int _f(const Constants* k, const double* s, double* out) except -1:
     out[1] = (qS * CL + T * _sin(alpha)) / (k.m * V) - k.g * _cos(gamma) / V        # eq. 1
     out[2] = q
     out[3] = (M + k.p1 * e1 + k.p2 * e2) / k.Iyy                                    # eq. 1
-    out[4] = V * sin_g                                                              # SPEC 2
+    out[4] = V * sin_g                                                              # docs/spec.md, section 2
     out[5] = eta1_dot
     out[6] = e1
     out[7] = eta2_dot
     out[8] = e2
     out[9] = Phi_dot
     out[10] = k.zwe * Phi_dot - k.we2 * Phi + k.we2_in                              # eq. 5
-    out[11] = (k.delta_e_in - de) / k.tau_e                                         # SPEC 2
+    out[11] = (k.delta_e_in - de) / k.tau_e                                         # docs/spec.md, section 2
     return 0
 
 
@@ -148,7 +148,7 @@ cdef inline int _stage(const Constants* k, const double* xs, const double* slope
 
 
 cdef class Processes:
-    """Compiled twin of ``ScenarioProcesses.apply`` + ``model._scaled_terms`` (issue 14).
+    """Compiled twin of ``ScenarioProcesses.apply`` + ``model._scaled_terms``.
 
     Parameters
     ----------

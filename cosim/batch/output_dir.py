@@ -74,7 +74,7 @@ from cosim.common.signals import STOP
 
 log = logging.getLogger("cosim.batch.output_dir")
 
-#: Entries of ``OUT`` a scenario-matrix batch owns (replaced as a whole; SPEC section 6).
+#: Entries of ``OUT`` a scenario-matrix batch owns (replaced as a whole; docs/spec.md, section 6).
 MATRIX_OWNED: frozenset[str] = frozenset(
     {"metrics.csv", "metrics.md", "run_metadata.json", "README.md", "timeseries", "figures"})
 #: Entries of ``OUT`` a Monte-Carlo campaign owns (``README.md`` is re-rendered from the kept

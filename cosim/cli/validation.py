@@ -1,4 +1,4 @@
-"""Checks made before anything is simulated (issue 10, item 2; cosim/README.md "Validation").
+"""Checks made before anything is simulated (cosim/README.md "Validation").
 
 Every command-line value and every start value (``--set`` and the scenarios' own) is checked up
 front, against the model descriptions of the FMUs in the SSP (``min``/``max``, type, settable or

@@ -1,6 +1,6 @@
 # cython: language_level=3, boundscheck=False, wraparound=False
 """Compiled macro step of the FMI master: every unit's ``fmi2SetReal``, ``fmi2DoStep`` and
-``fmi2GetReal`` in one C loop (issue 14: speed as a user feels it).
+``fmi2GetReal`` in one C loop.
 
 The master's Python step of one unit (:meth:`cosim.engine.fmi.FmuUnit.stepper`) gathers the unit's
 inputs with one ``ndarray.take``, makes three ``ctypes`` calls (about 0.5 us each for the call

@@ -148,7 +148,8 @@ def execution_order(system: SystemDescription, timing: Mapping[str, str],
                     order: Sequence[str] = ()) -> list[str]:
     """Component names in Gauss-Seidel execution order.
 
-    Without an explicit ``order`` (SPEC section 6: every unit reads the newest outputs of the
+    Without an explicit ``order`` (docs/spec.md, section 6: every unit reads the newest outputs of
+    the
     units before it), the order is derived from the system alone:
 
     1. the sampled units, in topological order of the connections among them (a unit runs after
@@ -424,7 +425,8 @@ class StepError(RuntimeError):
         super().__init__(message)
         self.component, self.time, self.call = component, time, call
         #: the unit refused the step because its state would become non-finite (FMI log
-        #: category ``hsvl1.block.DIVERGED_LOG_CATEGORY``): the run left the envelope (SPEC 5)
+        #: category ``hsvl1.block.DIVERGED_LOG_CATEGORY``): the run left the envelope
+        #: (docs/spec.md, section 6)
         self.diverged = diverged
 
 
@@ -507,7 +509,8 @@ def run_loop(schedule: Schedule, steppers: Sequence[Callable[[float], None]], si
     except StepError as exc:
         if k > 0:
             data[k, :S] = data[k - 1, :S]
-        if exc.diverged:  # a non-finite state is the envelope's first criterion (SPEC 5)
+        # a non-finite state is the envelope's first criterion (docs/spec.md, section 6)
+        if exc.diverged:
             return LoopOutcome(k + 1, "unstable", (k + 1) * h, f"non-finite state ({exc})")
         return LoopOutcome(k + 1, "error", k * h, str(exc))
     data[n, :S] = data[n - 1, :S]
@@ -556,7 +559,8 @@ def envelope_indices(schedule: Schedule, envelope: Envelope
 
 def exceeds(value: float, limit: float, unit: str, digits: int = 4) -> str:
     """``"<value> <unit> > <limit> <unit>"`` with as many digits as it takes for the two numbers
-    to read differently (``20.00004 deg > 20 deg``, never ``20 deg > 20 deg``; SPEC section 6,
+    to read differently (``20.00004 deg > 20 deg``, never ``20 deg > 20 deg``; docs/spec.md,
+    section 6,
     envelope)."""
     for shown in range(digits, 18):
         v, lim = f"{value:.{shown}g}", f"{limit:.{shown}g}"

@@ -1,4 +1,4 @@
-"""The Python API of the master: plan and run scenarios from a script or a notebook (issue 12).
+"""The Python API of the master: plan and run scenarios from a script or a notebook.
 
 In the style of FMPy's ``simulate_fmu``: one call, arrays back::
 

@@ -1,13 +1,15 @@
-"""Authority test of a lost run (issue 13, part 4): could any controller have held the vehicle?
+"""Authority test of a lost run: could any controller have held the vehicle?
 
-For a run that leaves the envelope at ``t_loss``, the trim of the vehicle (SPEC section 2,
+For a run that leaves the envelope at ``t_loss``, the trim of the vehicle (docs/spec.md, section 2,
 :func:`hsvl1.trim.solve_trim`: ``V' = gamma' = q' = 0`` for ``(alpha, Phi, delta_e)``) is solved
 at every sample of the run's own trajectory over ``[t_loss - 10 s, t_loss]``, at the sample's
 ``(V, h, gamma)`` and with the coefficients in force then: the vehicle's diagnostic outputs
-``eps_*`` (aerodynamic and geometry factors, SPEC section 4) and ``m_t``, ``Iyy_t`` (mass and
+``eps_*`` (aerodynamic and geometry factors, docs/spec.md, section 4) and ``m_t``, ``Iyy_t`` (mass
+and
 inertia) scale the nominal coefficients (:meth:`hsvl1.model.Coefficients.scale`).
 
-The trim need is compared with the actuators' effective limits at that time (SPEC sections 2
+The trim need is compared with the actuators' effective limits at that time (docs/spec.md, sections
+2
 and 4: the command is saturated, then multiplied by the effectiveness)::
 
     elevator:  |delta_e_trim| <= eff_de(t) de_max
@@ -109,7 +111,8 @@ def vehicle_setup(start_values: Mapping[str, StartValue]) -> tuple[VehicleParame
 
 
 def effectiveness(settings: ScenarioSettings, t: float) -> tuple[float, float]:
-    """``(Phi, delta_e)`` effectiveness at ``t`` (SPEC section 4, scenario V; the formula of
+    """``(Phi, delta_e)`` effectiveness at ``t`` (docs/spec.md, section 4, scenario V; the formula
+    of
     :meth:`hsvl1.scenario_processes.ScenarioProcesses.effectiveness`)."""
     if not settings.reduced_control:
         return (1.0, 1.0)

@@ -80,7 +80,7 @@ def add_run_options(p: argparse.ArgumentParser) -> None:
                         "into OUT/montecarlo/ (the same as: campaign --seeds N)")
     add_system_options(p)
     p.add_argument("--full-timeseries", action="store_true",
-                   help="write every logged signal to the time series, not just the SPEC set")
+                   help="write every logged signal to the time series, not just the documented set")
     add_run_timeout(p)
 
 

@@ -1,4 +1,4 @@
-"""Tracking metrics of the paper's eq. 28 and the metric tables (SPEC section 6).
+"""Tracking metrics of the paper's eq. 28 and the metric tables (docs/spec.md, section 6).
 
 ``E_Linf = max_t |psi - psi_ref|`` and ``E_L2 = sqrt(integral (psi - psi_ref)^2 dt)`` over the run,
 for ``psi = V`` [ft/s] and ``psi = gamma`` [deg]. The integral is the trapezoidal rule on the logged
@@ -143,7 +143,7 @@ def metrics_markdown(rows: Sequence[MetricRow], paper: Mapping[str, Any] | None 
            "seed's Tables 4 and 5 ('unstable' where the paper records '/'). For a run that went "
            "unstable the value covers the time up to the stop.", ""]
     titles = {"Linf": "Table 4 - E_Linf", "L2": "Table 5 - E_L2"}
-    # configurations beyond the paper's two (e.g. augmented-sat, issue 15): one more column each
+    # configurations beyond the paper's two (e.g. augmented-sat): one more column each
     extra = sorted({r.controller for r in rows} - set(PAPER_CONTROLLERS))
     if extra:
         out += ["Columns marked *beyond the paper* are configurations the paper does not have "

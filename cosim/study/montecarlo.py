@@ -1,4 +1,5 @@
-"""Monte-Carlo campaigns: N seeds of each random scenario, both controllers (issue 6, SPEC 6).
+"""Monte-Carlo campaigns: N seeds of each random scenario, both controllers (docs/spec.md, section
+6).
 
 ``python cosim/run.py --monte-carlo N`` plans the usual scenario/controller matrix (restricted to
 the scenarios that have a random process: II, III, IV, VI unless ``--scenarios`` narrows it),

@@ -7,7 +7,8 @@
   below (Figures 6, 8, ..., 16).
 
 Configurations beyond the paper's two (``beyond_paper`` in ``scenarios.toml``, e.g. the
-saturation-aware ``augmented-sat`` of issue 15) get one more row each, below the paper's two and
+saturation-aware ``augmented-sat``, docs/design-log.md) get one more row each, below the paper's
+two and
 titled "beyond the paper".
 """
 

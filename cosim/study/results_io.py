@@ -1,4 +1,5 @@
-"""Output files of SPEC section 6, each written atomically (temp file in the same directory, then
+"""Output files of docs/spec.md, section 6, each written atomically (temp file in the same
+directory, then
 ``os.replace``), so that an interrupted run never leaves a half-written file.
 
 - ``OUT/timeseries/<name>.csv``: quoted header, first column ``time``, then
@@ -31,7 +32,7 @@ from cosim.study.metrics import (
 )
 from hsvl1.parameters import load_paper_results
 
-#: Columns every time series has (SPEC section 6), after ``time``.
+#: Columns every time series has (docs/spec.md, section 6), after ``time``.
 TIMESERIES_COLUMNS: tuple[str, ...] = (
     "V", "V_ref", "gamma", "gamma_ref", "theta", "q", "h", "alpha", "Phi", "delta_e", "Phi_c",
     "delta_e_c")

@@ -1,4 +1,4 @@
-"""Rewrite ``components/hsvl1/data/solver_cache.toml`` (:mod:`hsvl1.solver_cache`, issue 14).
+"""Rewrite ``components/hsvl1/data/solver_cache.toml`` (:mod:`hsvl1.solver_cache`).
 
 Every committed run's initialization (the six scenarios x every controller configuration of
 ``scenarios.toml``, default seed, both systems: ``HypersonicL1.ssp`` and ``HypersonicL1Delay.ssp``)

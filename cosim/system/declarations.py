@@ -1,6 +1,6 @@
 """What the master learns about a unit without knowing it: its timing and (direct engine) its core.
 
-The master names no model (issue 12). Everything it needs about a unit comes from data:
+The master names no model. Everything it needs about a unit comes from data:
 
 Timing (``"sampled"`` | ``"continuous"``, see :data:`unitdecl.TIMINGS`)
     * FMI engine: the FMU's ``modelDescription.xml``,

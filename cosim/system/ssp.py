@@ -9,7 +9,7 @@ connection, external parameter files that are missing) is refused with :class:`S
 An ``.ssp`` archive is extracted once per process (through the per-user cache of
 :mod:`cosim.system.unpack_cache`, or into a private temporary directory that lives until the process
 exits: PythonFMU modules keep pointing at the directory they were first loaded from, see
-``pythonfmu-notes.md``). Before anything is read, the file must be a regular file (a FIFO, a
+``docs/pythonfmu-notes.md``). Before anything is read, the file must be a regular file (a FIFO, a
 device such as ``/dev/zero`` or a directory is refused), and an archive must stay within the
 limits of :mod:`cosim.system.archives` (members, each member's and the total uncompressed size, the
 FMUs it holds included); a bare SSD, and a parameter file it names, is read only up to the

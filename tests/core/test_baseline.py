@@ -1,4 +1,4 @@
-"""Tests of the baseline pole placement and block (seed 3.1, SPEC 3)."""
+"""Tests of the baseline pole placement and block (seed 3.1, docs/spec.md, section 3)."""
 
 import numpy as np
 import pytest

@@ -1,4 +1,4 @@
-"""RK4 with substeps (SPEC section 2): order of accuracy and convergence of the default."""
+"""RK4 with substeps (docs/spec.md, section 2): order of accuracy and convergence of the default."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Tests of the three L1 augmenter blocks (seed 3.2, SPEC 3)."""
+"""Tests of the three L1 augmenter blocks (seed 3.2, docs/spec.md, section 3)."""
 
 import json
 import math
@@ -131,7 +131,8 @@ def test_pitch_filter_is_second_order_with_roll_off():
 def test_interface_names_and_dependencies():
     assert L1Velocity.MODEL_NAME == "L1Velocity"
     assert L1FlightPath.output_names() == ("theta_c", "q_c", "gamma_hat", "sigma_hat")
-    assert L1Pitch.input_names() == ("q", "q_c", "V", "h", "delta_e_c")   # delta_e_c: issue 15
+    # delta_e_c: saturation-aware law
+    assert L1Pitch.input_names() == ("q", "q_c", "V", "h", "delta_e_c")
     for cls in (L1Velocity, L1FlightPath, L1Pitch):
         names = set(cls.input_names())
         for v in cls.OUTPUTS:

@@ -1,4 +1,4 @@
-"""Pre-emptive pitch-moment allocation S7 of ``L1Velocity`` (issue 15, beyond the paper;
+"""Pre-emptive pitch-moment allocation S7 of ``L1Velocity`` (beyond the paper;
 ``results/design.md`` section 6).
 
 Off by default (``preemptive_gain = 0``) and inactive while the elevator command stays inside

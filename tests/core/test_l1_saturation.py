@@ -1,4 +1,4 @@
-"""Saturation-aware L1 law (issue 15, beyond the paper; design.md "Saturation-aware augmentation").
+"""Saturation-aware L1 law (beyond the paper; design.md "Saturation-aware augmentation").
 
 Unsaturated, the saturation-aware blocks are bit-identical to the paper's law and their hedges are
 exactly zero; saturated, the estimate ``sigma_hat`` stays at the true uncertainty instead of winding

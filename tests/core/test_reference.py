@@ -1,4 +1,4 @@
-"""Tests of the reference generator (seed eqs. 22-25, SPEC 5)."""
+"""Tests of the reference generator (seed eqs. 22-25, docs/spec.md, section 5)."""
 
 import math
 
@@ -82,7 +82,7 @@ def test_state_roundtrip():
 
 def test_zoh_discretize_is_cont2discrete_bit_for_bit():
     """The command filters' ZOH (scipy.linalg.expm directly, no scipy.signal import at run time,
-    issue 14) equals scipy.signal.cont2discrete(..., "zoh") bit for bit."""
+    the solver cache) equals scipy.signal.cont2discrete(..., "zoh") bit for bit."""
     from scipy.signal import cont2discrete
 
     from hsvl1.reference import filter_state_space, zoh_discretize

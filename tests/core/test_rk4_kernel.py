@@ -124,7 +124,7 @@ def test_compiled_rejects_a_state_of_the_wrong_length(trim):
                         0.01, 2)
 
 
-# -- the scenario processes evaluated in the kernel (issue 14) ------------------------------------
+# -- the scenario processes evaluated in the kernel ------------------------------------
 
 SETTINGS = {
     "II": dict(aero_uncertainty=True),

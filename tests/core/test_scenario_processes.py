@@ -1,4 +1,4 @@
-"""Seeded scenario processes (SPEC section 4): statistics, clipping, correlation,
+"""Seeded scenario processes (docs/spec.md, section 4): statistics, clipping, correlation,
 reproducibility."""
 
 from __future__ import annotations

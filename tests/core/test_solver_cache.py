@@ -1,4 +1,4 @@
-"""The stored solver results of :mod:`hsvl1.solver_cache` (issue 14): a hit is the solver's own
+"""The stored solver results of :mod:`hsvl1.solver_cache`: a hit is the solver's own
 answer bit for bit, every committed run's initialization hits, and anything else is solved."""
 
 from __future__ import annotations

@@ -1,5 +1,5 @@
 """Start-up of the controllers in hosts that propagate nothing, the vehicle's refusal of a
-non-finite state, and the reference generator's sample period (issue 11, points 2, 4 and 6).
+non-finite state, and the reference generator's sample period (points 2, 4 and 6).
 
 The FMU-level counterparts are in ``tests/fmu/test_fmu_host_start.py``; the hosts themselves in
 ``tests/interop/test_hosts_pypi.py``.
@@ -87,7 +87,7 @@ def test_l1_refuses_zero_airspeed_with_a_physical_reference(cls):
 
 # -- vehicle: non-finite state ---------------------------------------------------------------------
 def test_open_loop_vehicle_is_refused_when_it_leaves_the_floating_point_range():
-    """Open loop with zero commands (issue 11: non-finite at t = 6.07 s): the step from 6.06 s is
+    """Open loop with zero commands (non-finite at t = 6.07 s): the step from 6.06 s is
     refused naming the time; the vehicle then stays at its last finite state."""
     v = Vehicle()
     v.initialize([])
@@ -117,12 +117,14 @@ def test_non_finite_new_state_names_the_variables_that_left():
 
 
 def test_envelope_is_left_long_before_the_state_is_refused():
-    """The master's envelope (SPEC 6: |alpha| > 20 deg, |V - V_ref| > 2000 ft/s) stops a diverging
+    """The master's envelope (docs/spec.md, section 6: |alpha| > 20 deg, |V - V_ref| > 2000 ft/s)
+    stops a diverging
     run as *unstable* long before the vehicle refuses a step: open loop, alpha passes 20 deg at
     1.25 s, the refusal comes at 6.06 s."""
     from cosim.study.scenarios import load_scenarios
 
-    env = load_scenarios().envelope  # SPEC 6 limits, data in cosim/study/scenarios.toml
+    # docs/spec.md, section 6 limits, data in cosim/study/scenarios.toml
+    env = load_scenarios().envelope
     alpha_max_deg, dV_max = env.limit("HypersonicVehicle.alpha"), env.limit("HypersonicVehicle.V")
     v = Vehicle()
     v.initialize([])

@@ -94,7 +94,8 @@ def test_reduced_control_cuts_actuator_input():
     u = [v.trim.Phi, v.trim.delta_e]
     _run(v, 300, u)                                     # 3 s >> tau_e and engine time constant
     Phi, de = v.outputs()[10], v.outputs()[11]
-    # SPEC 4, scenario V: from the fault times the engine gets Phi_effectiveness (0.8) and the
+    # docs/spec.md, section 4, scenario V: from the fault times the engine gets Phi_effectiveness
+    # (0.8) and the
     # elevator delta_e_effectiveness (0.5) times the commanded, saturated input
     assert Phi == pytest.approx(0.8 * u[0], rel=1e-3)
     assert de == pytest.approx(0.5 * u[1], rel=1e-3)

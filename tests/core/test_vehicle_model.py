@@ -1,4 +1,5 @@
-"""Core vehicle model: trim, hold at trim, linearization, flexible coupling (SPEC section 2)."""
+"""Core vehicle model: trim, hold at trim, linearization, flexible coupling (docs/spec.md, section
+2)."""
 
 from __future__ import annotations
 
@@ -44,7 +45,8 @@ def test_trimmed_vehicle_with_trim_inputs_stays_put():
     V0 = v.outputs()[0]
     for k in range(100):
         v.do_step(k * 0.01, 0.01, u)
-    assert abs(v.outputs()[0] - V0) < 1e-6                       # SPEC 2: drift < 1e-6 ft/s in 1 s
+    # docs/spec.md, section 2: drift < 1e-6 ft/s in 1 s
+    assert abs(v.outputs()[0] - V0) < 1e-6
     assert max(abs(a - b) for a, b in zip(v.state, v.trim.state, strict=True)) < 1e-9
 
 

@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 from dummy_system import build_dummy_ssp
 
-# No sys.path or PYTHONPATH edits (issue 12): cosim and hsvl1 are installed (make venv), pytest puts
+# No sys.path or PYTHONPATH edits: cosim and hsvl1 are installed (make venv), pytest puts
 # this folder on sys.path for the test modules' helpers (dummy_system, mini_blocks), and the dummy
 # core blocks are given to the direct engine as files (dummy_system.DUMMY_BLOCKS), which dask
 # workers import the same way.

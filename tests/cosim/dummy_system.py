@@ -46,7 +46,7 @@ _WIRES = {
 
 
 def connections() -> list[Connection]:
-    """The real system's wiring (as far as the SPEC's variable contract implies it)."""
+    """The real system's wiring (as far as docs/spec.md's variable contract implies it)."""
     return [Connection(src, var, dst, var) for src, outs in _WIRES.items()
             for var, dsts in outs.items() for dst in dsts]
 

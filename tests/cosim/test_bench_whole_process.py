@@ -1,4 +1,4 @@
-"""Helpers of the whole-process benchmark (benchmarks/whole_process.py, issue 14)."""
+"""Helpers of the whole-process benchmark (benchmarks/whole_process.py)."""
 
 from __future__ import annotations
 
@@ -20,7 +20,7 @@ def _load(name: str):
 
 
 def test_benchmark_phase_table_and_spread():
-    """The whole-process report helpers of benchmarks/whole_process.py (issue 14)."""
+    """The whole-process report helpers of benchmarks/whole_process.py."""
     wp = _load("whole_process")
     assert wp.median_spread([3.0, 1.0, 2.0, 10.0, 4.0]) == (3.0, 1.0, 10.0)
     phases = {k: 0.5 for k, _ in wp.PHASE_ROWS}

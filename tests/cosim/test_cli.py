@@ -1,5 +1,5 @@
 """The command line: errors give one line and exit 2; a short run through the SSP writes the
-SPEC's files."""
+files of docs/spec.md, section 6."""
 
 from __future__ import annotations
 
@@ -68,7 +68,7 @@ def test_short_run_through_the_ssp_writes_results(run_cli, real_ssp, tmp_path: P
     proc = run_cli("--ssp", str(real_ssp), "--scenarios", "I,V", "--t-end", "2", "--out",
                    str(out), "--workers", "2", "--seed", "7")
     assert proc.returncode == 0, proc.stderr
-    # the default matrix: the paper's two configurations and augmented-sat (issue 15)
+    # the default matrix: the paper's two configurations and augmented-sat
     for name in ("I_baseline", "I_augmented", "I_augmented-sat", "V_baseline", "V_augmented",
                  "V_augmented-sat"):
         path = out / "timeseries" / f"{name}.csv"

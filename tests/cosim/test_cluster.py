@@ -1,4 +1,4 @@
-"""A real cluster started from the command line (issue 10, item 6; cosim/README.md "Real clusters").
+"""A real cluster started from the command line (cosim/README.md "Real clusters").
 
 The scheduler runs as its own process with the project made unimportable (``python -I`` from a
 temporary directory, and ``cosim``/``hsvl1`` blocked in ``sys.modules``): it has dask and nothing

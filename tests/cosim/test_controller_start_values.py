@@ -1,4 +1,4 @@
-"""Controller configurations with start values (``[controllers.X.start_values]``, issue 15)."""
+"""Controller configurations with start values (``[controllers.X.start_values]``)."""
 
 import re
 from pathlib import Path

@@ -220,7 +220,8 @@ def test_two_systems_with_the_same_component_names_keep_their_units_messages(rea
 def test_a_diverged_vehicle_state_is_unstable_not_error(real_ssp, engine):
     """The vehicle alone, open loop with zero commands and the alpha and speed limits switched
     off, runs until it refuses a step whose state would become non-finite (fmi2Discard, log
-    category ``logStateDiverged``): the run is ``unstable`` (SPEC 5, non-finite state), not
+    category ``logStateDiverged``): the run is ``unstable`` (docs/spec.md, section 6, non-finite
+    state), not
     ``error``."""
     from cosim.common.types import DIVERGED_LOG_CATEGORY as MASTER_CATEGORY
     from hsvl1.block import DIVERGED_LOG_CATEGORY

@@ -64,7 +64,7 @@ def test_fresh_scenario_I_reproduces_committed_metrics(real_ssp, run_cli, tmp_pa
         a, b = fresh[k]["value"], committed[k]["value"]
         assert math.isclose(a, b, rel_tol=1e-9, abs_tol=1e-12), (k, a, b)
     # the time series are written from the logged arrays by results_io.format_rows: the files
-    # are the committed ones byte for byte (issue 14)
+    # are the committed ones byte for byte
     for name in ("I_baseline.csv", "I_augmented.csv"):
         assert (tmp_path / "timeseries" / name).read_bytes() == \
             (RESULTS / "timeseries" / name).read_bytes(), f"timeseries/{name} differs"

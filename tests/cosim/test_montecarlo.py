@@ -1,4 +1,4 @@
-"""Monte-Carlo campaigns (issue 6): CLI output, determinism across processes, interruption."""
+"""Monte-Carlo campaigns: CLI output, determinism across processes, interruption."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""An open component set (issue 12): the master names no model, derives the execution order from
+"""An open component set: the master names no model, derives the execution order from
 the SSD and the units' timing, runs the TransportDelay system and an FMU that is not the
 project's, unchanged."""
 
@@ -37,8 +37,9 @@ L1 = ("L1Velocity", "L1FlightPath", "L1Pitch")
 ALL_ON = {f"HypersonicVehicle.{k}": True for k in ("aero_uncertainty", "input_disturbance",
                                                      "parametric_variation", "reduced_control")}
 ENGINES = {"fmi": fmi, "direct": direct}
-#: The execution order SPEC section 6 prescribes for the project's system (the order the master
-#: kept by hand before issue 12): the derived order must reproduce it.
+#: The execution order docs/spec.md, section 6 prescribes for the project's system (the order the
+#: master
+#: kept by hand before the order was derived): the derived order must reproduce it.
 SPEC_ORDER = ("ReferenceGenerator", "L1Velocity", "L1FlightPath", "L1Pitch", "BaselineController",
               "HypersonicVehicle")
 
@@ -426,6 +427,6 @@ def test_benchmark_smoke_times_the_real_master_loop(real_ssp, tmp_path: Path):
     system, infos = direct.describe(str(real_ssp))
     assert all(f"| {i.model_name} |" in text for i in infos.values())
     assert "problem" not in text and "master loop" in text
-    # issue 14: the whole-process runs (CLI, 1-seed campaign) and the phase table
+    # the whole-process runs (CLI, 1-seed campaign) and the phase table
     assert "Whole process `cosim/run.py --scenarios I" in text and "Campaign of 8 runs" in text
     assert "| **sum of the phases** |" in text and "| writing the time series" in text

@@ -1,4 +1,4 @@
-"""The output model in-process (issue 10): lock, staging, carry-over, commit, the writing flow of a
+"""The output model in-process: lock, staging, carry-over, commit, the writing flow of a
 batch with a stand-in ``execute``, the scratch root, and the texts that must not lie."""
 
 from __future__ import annotations
@@ -298,7 +298,7 @@ def test_batch_without_a_finished_run_leaves_out_unchanged(tmp_path, capsys, end
 
 def test_ctrl_c_between_time_series_and_record_cannot_list_a_run_without_data(tmp_path,
                                                                                monkeypatch):
-    """The race of issue 10: the interrupt arrives after the file is written but before the run
+    """The race: the interrupt arrives after the file is written but before the run
     is recorded; the run is then not listed and its file is not kept."""
     import cosim.study.results_io as rio
 

@@ -1,4 +1,4 @@
-"""The vectorized time-series writer (issue 14): byte for byte what ``numpy.savetxt`` wrote."""
+"""The vectorized time-series writer: byte for byte what ``numpy.savetxt`` wrote."""
 
 from __future__ import annotations
 
@@ -47,7 +47,7 @@ def test_format_rows_empty_and_bad_shape():
 
 
 def _old_timeseries_csv(result: RunResult, cols: list[str]) -> str:
-    """The writer before issue 14 (np.column_stack + np.savetxt), for the comparison."""
+    """The earlier writer (np.column_stack + np.savetxt), for the comparison."""
     idx = [result.names.index(c) for c in cols]
     table = np.column_stack([result.time] + [result.data[:, i] for i in idx]) + 0.0
     buf = io.StringIO()

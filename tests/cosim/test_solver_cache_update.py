@@ -1,5 +1,5 @@
 """The committed ``hsvl1/data/solver_cache.toml`` is what :mod:`cosim.study.solver_cache_update`
-writes now (issue 14): a stale file fails here, not silently in the speed of a run."""
+writes now: a stale file fails here, not silently in the speed of a run."""
 
 from __future__ import annotations
 

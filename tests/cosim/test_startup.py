@@ -1,4 +1,4 @@
-"""Start-up of a plain single run (issue 14): nothing it does not need is imported."""
+"""Start-up of a plain single run: nothing it does not need is imported."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The authority test inside a Monte-Carlo campaign (issue 13, part 4): every lost run of
+"""The authority test inside a Monte-Carlo campaign: every lost run of
 ``runs.csv`` carries its verdict and margins, made in the worker along the run's own trajectory;
 the summary counts them; a run the test cannot be made on says why instead of failing."""
 

@@ -1,4 +1,4 @@
-"""The committed delay-margin table (results/envelope/delay_margin.csv) holds (issue 13): for two
+"""The committed delay-margin table (results/envelope/delay_margin.csv) holds: for two
 of its cells, a 300-s run at the reported margin minus 0.01 s stays in the envelope and a run at the
 margin leaves it. Direct engine (bit-identical to the FMI engine), as the table was made."""
 

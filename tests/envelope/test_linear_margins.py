@@ -1,4 +1,4 @@
-"""Linear margins of the sampled loop (cosim/study/envelope/linear.py, issue 13 part 2)."""
+"""Linear margins of the sampled loop (cosim/study/envelope/linear.py)."""
 
 from __future__ import annotations
 

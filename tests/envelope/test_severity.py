@@ -1,4 +1,4 @@
-"""Fault-severity maps (issue 13, part 3): definition, plan, aggregation, and one small map end
+"""Fault-severity maps: definition, plan, aggregation, and one small map end
 to end through ``cosim/run.py --envelope`` (short horizon, reduced grid)."""
 
 from __future__ import annotations

@@ -1,5 +1,5 @@
 """Shared harness of the fault-injection tests: run the CLI in a subprocess, check how it ended,
-check that the output directory tells the truth (issue 10).
+check that the output directory tells the truth.
 
 - :func:`run_cli` / :func:`start_cli`: ``python cosim/run.py ARGS`` from the repository root, with
   a private ``TMPDIR`` (so that :func:`assert_clean_exit` can check that no temporary file leaked).
@@ -128,7 +128,7 @@ class Cli:
 def _paper_pair(args: Sequence[str]) -> list[str]:
     """``args`` as strings, with ``--controllers baseline,augmented`` when none is given: these
     tests count the runs of a batch, written for the paper's two configurations (the default
-    matrix also has ``augmented-sat`` since issue 15)."""
+    matrix also has ``augmented-sat``)."""
     out = [str(a) for a in args]
     if "--controllers" not in out and "--envelope" not in out:
         out += ["--controllers", "baseline,augmented"]
@@ -305,7 +305,7 @@ class OutputState:
 
 
 def check_output_dir(out: Path, *, kept: dict[str, str] | None = None) -> OutputState:
-    """The consistency check of a matrix batch's output directory (issue 10).
+    """The consistency check of a matrix batch's output directory.
 
     - no lock, staging directory or ``*.tmp`` file is left beside or in ``out``;
     - ``run_metadata.json``, ``metrics.csv`` and the README's "This batch" table list the same

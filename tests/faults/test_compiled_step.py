@@ -1,4 +1,4 @@
-"""The master's compiled macro step (:mod:`cosim.engine._fmi_step`, issue 14) against the Python
+"""The master's compiled macro step (:mod:`cosim.engine._fmi_step`) against the Python
 step of each unit: the same run bit for bit, the same report of a failing call, and the Python step
 where the compiled one is not built or not used (Jacobi)."""
 

@@ -1,4 +1,4 @@
-"""Bad input and faulty units, through the CLI in subprocesses (issue 10, items 2, 3, 4).
+"""Bad input and faulty units, through the CLI in subprocesses (items 2, 3, 4).
 
 Every case asserts the documented exit status (0, 1, 2, 130, never a signal), no Python traceback
 on stderr, and one stderr line naming the cause (component, variable, value, allowed range; or the

@@ -1,4 +1,4 @@
-"""Fault injection, output side (issue 10): however a batch ends, the output directory tells the
+"""Fault injection, output side: however a batch ends, the output directory tells the
 truth and the CLI ends with its documented status, one outcome line and no traceback.
 
 Every case runs ``cosim/run.py`` in a subprocess (``harness.run_cli``/``start_cli``) with a private

@@ -1,4 +1,4 @@
-"""The five controller FMUs alone through fmpy (issue 3): each L1 unit closed around a scalar plant
+"""The five controller FMUs alone through fmpy: each L1 unit closed around a scalar plant
 written here with a large constant matched disturbance tracks its command; the baseline's outputs
 are ``-K chi`` plus trim plus augmentation; the reference generator follows the analytic step
 responses of its filters (eqs. 22-25)."""
@@ -68,7 +68,8 @@ def test_l1_flight_path_fmu_tracks_despite_large_disturbance(make_instance):
 
 @pytest.mark.parametrize("aware", [False, True])
 def test_l1_pitch_fmu_saturation_inputs(make_instance, aware):
-    """Issue 15: the FMU's input delta_e_c (the baseline's total command) and output q_h. Around
+    """Saturation-aware law: the FMU's input delta_e_c (the baseline's total command) and output
+    q_h. Around
     a plant whose elevator saturates at +-de_max and that needs 0.7 rad > de_max, the paper's law
     (saturation_aware false: delta_e_c unused, q_h = 0) winds sigma_hat up; the saturation-aware
     law keeps sigma_hat at the true uncertainty and reports the hedge q_h."""
@@ -77,7 +78,8 @@ def test_l1_pitch_fmu_saturation_inputs(make_instance, aware):
     inst.initialize(inputs=sig, parameters={"saturation_aware": aware,
                                             "hedge_reference": False})
     b, q, de_c, A_m = b_pitch(V0, H0), 0.0, 0.0, -8.0
-    de_max = 0.5236                                  # the unit's delta_e_max (SPEC 2: 30 deg)
+    # the unit's delta_e_max (docs/spec.md, section 2: 30 deg)
+    de_max = 0.5236
     for k in range(1500):
         y = inst.step(k, _row(inst, {**sig, "q": q, "delta_e_c": de_c}))
         out = dict(zip(inst.outputs, y, strict=True))

@@ -1,5 +1,5 @@
 """FMU level: start-up hold of the controllers, the vehicle's non-finite refusal, the reference
-generator's step (issue 11, points 2, 4 and 6). Core-level tests:
+generator's step (points 2, 4 and 6). Core-level tests:
 ``tests/core/test_start_and_state_refusals.py``.
 
 Every controller unit is started as a host that propagates nothing does it (cofmupy, an

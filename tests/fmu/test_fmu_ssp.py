@@ -13,7 +13,7 @@ NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription"}
 #: The units of the shipped system (read from its SSD; every one is a declared unit).
 SYSTEM = tuple(build_fmus.ssd_models(build_fmus.SSD_SOURCE))
 
-#: SPEC section 1 wiring, (start component, connector) -> set of (end component, connector)
+#: docs/spec.md, section 1 wiring, (start component, connector) -> set of (end component, connector)
 EXPECTED = {
     ("ReferenceGenerator", "V_ref"): {("BaselineController", "V_ref"), ("L1Velocity", "V_ref")},
     ("ReferenceGenerator", "gamma_ref"): {("BaselineController", "gamma_ref"),
@@ -30,7 +30,7 @@ EXPECTED = {
     ("L1Velocity", "Phi_a"): {("BaselineController", "Phi_a")},
     ("L1Pitch", "delta_e_a"): {("BaselineController", "delta_e_a")},
     # the commands also go back to the L1 units and the pitch hedge to the flight-path unit
-    # (issue 15, read only with saturation_aware = true)
+    # (read only with saturation_aware = true)
     ("BaselineController", "Phi_c"): {("HypersonicVehicle", "Phi_c"), ("L1Velocity", "Phi_c")},
     ("BaselineController", "delta_e_c"): {("HypersonicVehicle", "delta_e_c"),
                                           ("L1Pitch", "delta_e_c"), ("L1Velocity", "delta_e_c")},

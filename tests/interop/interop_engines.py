@@ -46,7 +46,7 @@ SIGNALS: tuple[tuple[str, str], ...] = (
     ("ReferenceGenerator", "V_ref"), ("ReferenceGenerator", "gamma_ref"),
     ("BaselineController", "Phi_c"), ("BaselineController", "delta_e_c"),
     ("L1Velocity", "Phi_a"), ("L1FlightPath", "q_c"), ("L1Pitch", "delta_e_a"),
-    ("L1Pitch", "q_h"),                       # connected to L1FlightPath since issue 15
+    ("L1Pitch", "q_h"),                       # connected to L1FlightPath (saturation-aware law)
 )
 CONTINUOUS = {"HypersonicVehicle"}
 

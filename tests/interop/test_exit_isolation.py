@@ -1,4 +1,4 @@
-"""Clean exits in every Python host and isolated code per FMU (issue 11 points 1 and 3).
+"""Clean exits in every Python host and isolated code per FMU.
 
 * Exit status of fresh ``fmpy simulate`` processes, :data:`RUNS` per unit, two at a time, each with
   another heap layout (``PYTHONHASHSEED`` and the length of a padding variable: PythonFMU 0.7.0's
@@ -35,7 +35,7 @@ from interop_common import FMU_DIR, HERE, MODELS, ROOT
 
 FMPY = Path(sys.executable).with_name("fmpy")
 HOST = HERE / "exit_isolation_host.py"
-#: Fresh ``fmpy simulate`` processes per unit (issue 11: at least 20).
+#: Fresh ``fmpy simulate`` processes per unit (at least 20).
 RUNS = 20
 
 

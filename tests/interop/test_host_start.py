@@ -1,4 +1,4 @@
-"""What the shipped SSD gives hosts that read it themselves (issue 11, points 2 and 5).
+"""What the shipped SSD gives hosts that read it themselves (points 2 and 5).
 
 * libcosim: ``CosimExecution.from_ssp_file(dir)`` *without* ``step_size`` segfaulted inside libcosim
   on an SSD with no algorithm; the SSD's ``DefaultExperiment`` now carries libcosim's OSP

@@ -103,7 +103,7 @@ def test_annotate_fmu_rewrites_only_the_model_description(tmp_path):
 
 
 def test_annotate_fmu_adds_hash_checked_bytecode_the_import_system_uses(tmp_path):
-    """Issue 14: each Python source in resources/ gets its __pycache__ bytecode (hash-checked),
+    """Each Python source in resources/ gets its __pycache__ bytecode (hash-checked),
     which an unpacked copy imports without compiling; an edited source is compiled instead."""
     import importlib.util
     import subprocess

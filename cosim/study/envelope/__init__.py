@@ -1,7 +1,9 @@
-"""Robustness envelope of the two controllers (issue 13).
+"""Robustness envelope of the controllers (``hsvl1-cosim envelope``).
 
-One concern per module: :mod:`~cosim.study.envelope.delay_margin` (time-delay margin by simulation),
-:mod:`~cosim.study.authority` (is a lost run authority-limited or controller-lost),
-:mod:`~cosim.study.envelope.command` (``hsvl1-cosim envelope`` = ``python cosim/run.py --envelope``)
-with its options in :mod:`~cosim.study.envelope.options`.
+- :mod:`~cosim.study.envelope.delay_margin`: time-delay margin by simulation.
+- :mod:`~cosim.study.envelope.linear`: gain, phase and delay margins of the sampled loop.
+- :mod:`~cosim.study.envelope.severity`: fault-severity maps.
+- :mod:`~cosim.study.envelope.campaign_authority`: the authority test of a campaign's lost runs.
+- :mod:`~cosim.study.envelope.options`, :mod:`~cosim.study.envelope.command`: its options and
+  the batch that writes ``OUT/envelope/``.
 """

@@ -1,4 +1,4 @@
-"""Authority test of every lost run of a Monte-Carlo campaign (issue 13, part 4).
+"""Authority test of every lost run of a Monte-Carlo campaign.
 
 A campaign's ``runs.csv`` (:mod:`cosim.study.montecarlo`) keeps metrics only; the lost runs
 (status ``unstable``) are run again with their time series (same scenario, controller, seed,

@@ -1,8 +1,9 @@
-"""Time-delay margin by simulation (issue 13, part 1).
+"""Time-delay margin by simulation.
 
 The delay margin of one (scenario, controller) cell is the smallest transport delay
 ``d = n T_s`` (``n`` integer, ``T_s`` the communication step) of the actuator commands at which
-the run leaves the envelope (SPEC section 5) within its horizon. It is found by a k-ary search on
+the run leaves the envelope (docs/spec.md, section 6) within its horizon. It is found by a k-ary
+search on
 ``n`` in ``[0, N]`` (``N T_s`` = the searched limit), assuming that a run lost at ``n`` is lost at
 every larger delay:
 

@@ -1,4 +1,4 @@
-"""Linear gain, phase and delay margins of the complete sampled loop (issue 13, part 2).
+"""Linear gain, phase and delay margins of the complete sampled loop.
 
 The loop is the one the master runs (:mod:`cosim.engine.direct`: same SSD, same core blocks, same
 Gauss-Seidel execution order, communication step ``T_s = 0.01 s``), with the reference generator
@@ -27,7 +27,8 @@ gamma and V errors; the absolute ``theta_c`` is consumed only through ``q_c``).
 
 Conditions (:data:`CONDITIONS`): nominal, and the corners ``results/design.md`` sections 3-4 name
 (m and Iyy -25 %, scenario IV's box; CM_a +30 % with c_e -30 %, 3-sigma pitch aerodynamics).
-Equations: the vehicle eqs. 1-5 with actuators (SPEC 2), baseline eqs. 10-11, L1 eqs. 16-21, as
+Equations: the vehicle eqs. 1-5 with actuators (docs/spec.md, section 2), baseline eqs. 10-11, L1
+eqs. 16-21, as
 implemented by the core blocks; nothing here re-implements them.
 """
 
@@ -62,7 +63,7 @@ SSD = Path(__file__).resolve().parents[3] / "components" / "HypersonicL1.ssd"
 
 
 def _setup() -> tuple[str, frozenset[str], dict[str, dict[str, float]]]:
-    """``[linear_margins]`` of ``cosim/study/scenarios.toml`` (the model names are data, issue 12):
+    """``[linear_margins]`` of ``cosim/study/scenarios.toml`` (the model names are data):
     the plant whose inputs are broken, the held units, and the conditions."""
     with open(SCENARIO_FILE, "rb") as fh:
         sec = tomllib.load(fh).get("linear_margins", {})

@@ -1,4 +1,4 @@
-"""Fault-severity maps (issue 13, part 3): where on the actuator-fault grid each controller holds.
+"""Fault-severity maps: where on the actuator-fault grid each controller holds.
 
 The grid and its settings are data: ``[severity_map]`` of ``cosim/study/scenarios.toml`` gives two
 axes (a start value each, e.g. the elevator effectiveness after its fault time and the engine

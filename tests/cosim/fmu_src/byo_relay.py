@@ -1,4 +1,4 @@
-"""A unit that is not part of the project (bring-your-own-FMU test, issue 12).
+"""A unit that is not part of the project (bring-your-own-FMU test).
 
 ``CommandRelay`` scales two commands by ``gain`` (``y = gain * u``; ``gain = 1`` passes them
 through bit for bit). Its FMU is built from :mod:`cosimtest_fmu_CommandRelay` with the tests'
