@@ -72,7 +72,7 @@ from typing import Any
 
 import hsvl1
 from cosim.common.types import RunSpec
-from cosim.engine import direct, fmi
+from cosim.engine import direct, fmi, schedule
 from cosim.engine.dispatch import run_one
 from cosim.engine.schedule import execution_order
 from cosim.runner.cluster import quiet_dask as _quiet_dask
@@ -204,7 +204,7 @@ def fmi_call_times(t_end: float) -> dict[str, dict[str, float]]:
             return status
         return call
 
-    orig_stepper, orig_loop = fmi.FmuUnit.stepper, fmi.run_loop
+    orig_stepper, orig_loop = fmi.FmuUnit.stepper, schedule.run_loop
 
     def stepper(self, src, sig, h):  # type: ignore[no-untyped-def]
         a = acc.setdefault(self.name, {"set": 0.0, "doStep": 0.0, "get": 0.0, "total": 0.0})
@@ -231,13 +231,13 @@ def fmi_call_times(t_end: float) -> dict[str, dict[str, float]]:
             acc["loop"] = {"total": pc() - t0}
 
     fmi.FmuUnit.stepper = stepper  # type: ignore[method-assign]
-    fmi.run_loop = loop  # type: ignore[assignment]
+    schedule.run_loop = loop  # type: ignore[assignment]
     compiled, fmi.COMPILED_STEP = fmi.COMPILED_STEP, False  # the per-unit Python steps
     try:
         res = fmi.run(spec_for("I", "augmented", t_end, "fmi"))
     finally:
         fmi.FmuUnit.stepper = orig_stepper  # type: ignore[method-assign]
-        fmi.run_loop = orig_loop  # type: ignore[assignment]
+        schedule.run_loop = orig_loop  # type: ignore[assignment]
         fmi.COMPILED_STEP = compiled
     if res.status != "ok":
         raise RuntimeError(f"instrumented FMI run: {res.status}")

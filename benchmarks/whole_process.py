@@ -102,14 +102,14 @@ import json, pickle, sys, tempfile
 from dataclasses import replace
 from pathlib import Path
 import numpy as np
-import cosim.run as cli
+import cosim.run
 from cosim.engine import fmi, direct
-from cosim.study import results_io, report
+from cosim.study import command, results_io, report
 t_imports = time.perf_counter()
-args = cli.build_parser().parse_args(["--scenarios", "I", "--controllers", "augmented",
-                                      "--no-plots", "--out", sys.argv[2], "--engine",
-                                      sys.argv[1]] + sys.argv[3:])
-specs, options = cli.plan(args)
+args = command.command_line().parser().parse_args(
+    ["run", "--scenarios", "I", "--controllers", "augmented", "--no-plots", "--out", sys.argv[2],
+     "--engine", sys.argv[1]] + sys.argv[3:])
+specs, options = command.plan(args)
 spec = specs[0]
 eng = direct if spec.engine == "direct" else fmi
 t_plan = time.perf_counter()

@@ -19,14 +19,14 @@ import numpy as np
 from cosim.common.types import DIVERGED_LOG_CATEGORY, RunResult, RunSpec, StartValue
 from cosim.engine import breadcrumb
 from cosim.engine.schedule import (
+    Schedule,
+    Starts,
     StepError,
     UnitInfo,
     UnitSlots,
-    apply_free_inputs,
     build_schedule,
-    initialize,
     resolve_start_values,
-    run_loop,
+    simulate,
 )
 from cosim.system import declarations
 from cosim.system.ssp import Component, SystemDescription, load_system
@@ -146,11 +146,42 @@ class BlockDriver:
         return step
 
 
+class _Blocks:
+    """The direct engine's :class:`~cosim.engine.schedule.EngineUnits`: one
+    :class:`BlockDriver` per unit, built from its start values."""
+
+    def __init__(self, overrides: Mapping[str, str]) -> None:
+        self.overrides = overrides
+        self.drivers: list[BlockDriver] = []
+
+    def prepare(self, sched: Schedule, starts: Starts, sig: np.ndarray, t_end: float,
+                info: dict[str, Any]) -> list[BlockDriver]:
+        for slots in sched.units:
+            ui = slots.info
+            cls = block_class(ui.model_name, self.overrides)
+            params = {k: v for k, v in starts[ui.name].items() if k not in ui.inputs}
+            self.drivers.append(BlockDriver(slots, cls, params))
+        return self.drivers
+
+    def started(self) -> None:
+        """Nothing to do: a block has no initialization mode."""
+
+    def steppers(self, src: np.ndarray, sig: np.ndarray, h: float,
+                 jacobi: bool) -> list[Callable[[float], None]]:
+        return [d.stepper(src, sig, h) for d in self.drivers]
+
+    def finish(self) -> None:
+        """Nothing to release."""
+
+    def messages(self) -> list[str]:
+        return []
+
+
 def run(spec: RunSpec, progress: Callable[[int], None] | None = None) -> RunResult:
     """Run one simulation with the core blocks in this process (same contract as
-    :func:`cosim.engine.fmi.run`)."""
+    :func:`cosim.engine.fmi.run`; the steps of :func:`cosim.engine.schedule.simulate`)."""
     wall0 = _time.perf_counter()
-    n = spec.n_steps()
+    spec.n_steps()  # a horizon that is not a whole number of steps is refused before any loading
     full = load_system(spec.ssp, require_fmus=False)
     system = full.without(spec.drop)
     kept = {c.name for c in system.components}
@@ -159,33 +190,8 @@ def run(spec: RunSpec, progress: Callable[[int], None] | None = None) -> RunResu
     sched = build_schedule(system, infos, spec.order)
     starts = resolve_start_values(system, infos, spec.start_values, spec.seed,
                                   ignore=tuple(dropped))
-    sig = np.zeros(sched.n_signals)
-    apply_free_inputs(sched, starts, sig)
     info: dict[str, Any] = {"engine": "direct", "scheme": spec.scheme, "seed": spec.seed,
                             "start_values": {c: dict(v) for c, v in starts.items() if v},
                             "blocks": {c: declarations.core_target(infos[c].model_name, spec.blocks)
                                        for c in infos}}
-    try:
-        drivers = []
-        for slots in sched.units:
-            ui = slots.info
-            cls = block_class(ui.model_name, spec.blocks)
-            params = {k: v for k, v in starts[ui.name].items() if k not in ui.inputs}
-            drivers.append(BlockDriver(slots, cls, params))
-        info["init_sweeps"] = initialize(drivers, sig, sched.n_signals)
-    except StepError as exc:
-        return RunResult(spec, "error", 0.0, f"initialization: {exc}", info=info)
-    calculated = {s.info.name: {nm: float(sig[s.calc_start + i])
-                                for i, nm in enumerate(s.info.calculated)}
-                  for s in sched.units if s.info.calculated}
-    data = np.zeros((n + 1, sched.n_logged))
-    prev = sig.copy() if spec.scheme == "jacobi" else None
-    src = prev if prev is not None else sig
-    steppers = [d.stepper(src, sig, spec.step) for d in drivers]
-    outcome = run_loop(sched, steppers, sig, prev, data, spec, progress)
-    info["wall_time_s"] = _time.perf_counter() - wall0
-    info["steps"] = outcome.rows - 1
-    rows = outcome.rows
-    return RunResult(spec, outcome.status,
-                     outcome.t_stop if outcome.status == "unstable" else None, outcome.message,
-                     np.arange(rows) * spec.step, sched.names, data[:rows], calculated, info)
+    return simulate(spec, sched, starts, _Blocks(spec.blocks), info, progress, wall0)

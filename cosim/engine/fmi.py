@@ -32,14 +32,13 @@ from cosim.common.types import DIVERGED_LOG_CATEGORY, ConfigError, RunResult, Ru
 from cosim.engine import breadcrumb
 from cosim.engine.schedule import (
     Schedule,
+    Starts,
     StepError,
     UnitInfo,
     UnitSlots,
-    apply_free_inputs,
     build_schedule,
-    initialize,
     resolve_start_values,
-    run_loop,
+    simulate,
 )
 from cosim.system import declarations
 from cosim.system.archives import Archive, InputError
@@ -532,50 +531,50 @@ class FmiEngine:
         return acquire_unit(self.system.component(name))
 
     def run(self, spec: RunSpec, progress: Callable[[int], None] | None = None) -> RunResult:
-        """Run ``spec`` (see :func:`run`)."""
+        """Run ``spec`` (see :func:`run`; the steps of :func:`cosim.engine.schedule.simulate`)."""
         wall0 = _time.perf_counter()
-        n = spec.n_steps()
+        spec.n_steps()  # a horizon that is not a whole number of steps is refused first
         sched = self.schedule(tuple(spec.order))
         starts = resolve_start_values(self.system, self.infos, spec.start_values, spec.seed,
                                       ignore=tuple(self.dropped))
-        sig = np.zeros(sched.n_signals)
-        apply_free_inputs(sched, starts, sig)
-        units: list[FmuUnit] = []
         info: dict[str, Any] = {"engine": "fmi", "scheme": spec.scheme, "seed": spec.seed,
                                 "start_values": {c: dict(v) for c, v in starts.items() if v}}
-        try:
-            for slots in sched.units:
-                u = self._unit(slots.info.name)
-                units.append(u)
-                u.prepare(slots, starts[slots.info.name], spec.t_end, sig)
-            info["guids"] = {u.name: u.guid for u in units}
-            sweeps = initialize(units, sig, sched.n_signals)
-            info["init_sweeps"] = sweeps
-            for u in units:
-                u.exit_initialization()
-        except StepError as exc:
-            for u in units:
-                u.finish()
-            return RunResult(spec, "error", 0.0, f"initialization: {exc}", info=info,
-                             fmu_messages=[m for u in units for m in u.warnings()])
-        calculated = _calculated(sched, sig)
-        data = np.zeros((n + 1, sched.n_logged))
-        prev = sig.copy() if spec.scheme == "jacobi" else None
-        src = prev if prev is not None else sig
-        steppers = macro_stepper(units, sig, spec.step) if prev is None else None
-        if steppers is None:
-            steppers = [u.stepper(src, sig, spec.step) for u in units]
-        outcome = run_loop(sched, steppers, sig, prev, data, spec, progress)
-        for u in units:
-            u.finish()
-        info["wall_time_s"] = _time.perf_counter() - wall0
-        info["steps"] = outcome.rows - 1
-        rows = outcome.rows
-        return RunResult(spec, outcome.status, outcome.t_stop if outcome.status == "unstable"
-                         else None, outcome.message, np.arange(rows) * spec.step, sched.names,
-                         data[:rows], calculated, info,
-                         [m for u in units for m in u.warnings()])
+        return simulate(spec, sched, starts, _Instances(self), info, progress, wall0)
 
+
+class _Instances:
+    """The FMI engine's :class:`~cosim.engine.schedule.EngineUnits`: the system's FMU
+    instances (:class:`FmuUnit`), set up for one run."""
+
+    def __init__(self, engine: FmiEngine) -> None:
+        self.engine = engine
+        self.units: list[FmuUnit] = []
+
+    def prepare(self, sched: Schedule, starts: Starts, sig: np.ndarray, t_end: float,
+                info: dict[str, Any]) -> list[FmuUnit]:
+        for slots in sched.units:
+            u = self.engine._unit(slots.info.name)
+            self.units.append(u)
+            u.prepare(slots, starts[slots.info.name], t_end, sig)
+        info["guids"] = {u.name: u.guid for u in self.units}
+        return self.units
+
+    def started(self) -> None:
+        for u in self.units:
+            u.exit_initialization()
+
+    def steppers(self, src: np.ndarray, sig: np.ndarray, h: float,
+                 jacobi: bool) -> list[Callable[[float], None]]:
+        # Gauss-Seidel: one compiled call for all units where it is built (macro_stepper)
+        steppers = None if jacobi else macro_stepper(self.units, sig, h)
+        return steppers if steppers is not None else [u.stepper(src, sig, h) for u in self.units]
+
+    def finish(self) -> None:
+        for u in self.units:
+            u.finish()
+
+    def messages(self) -> list[str]:
+        return [m for u in self.units for m in u.warnings()]
 
 
 def macro_step_entry(component: Any, set_real: Any, do_step: Any, get_real: Any, n_in: int,
@@ -637,11 +636,6 @@ def macro_stepper(units: list[FmuUnit], sig: np.ndarray, h: float
         if i >= 0:
             units[i]._fail(CALLS[kernel.failed_call], kernel.failed_status, t)
     return [step_all]
-
-
-def _calculated(sched: Schedule, sig: np.ndarray) -> dict[str, dict[str, float]]:
-    return {s.info.name: {n: float(sig[s.calc_start + i]) for i, n in enumerate(s.info.calculated)}
-            for s in sched.units if s.info.calculated}
 
 
 def _slave_key(component: Component) -> str:

@@ -1,9 +1,10 @@
 """Signal layout, execution order, start values and the fixed-step loop shared by both engines.
 
 Both engines (:mod:`cosim.engine.fmi` through FMI, :mod:`cosim.engine.direct` in-process) build the
-same :class:`Schedule` from the same system description and run the same :func:`run_loop`; they
-differ only in how one unit is initialized and stepped (a *driver*). That is what makes them agree
-bit for bit in Gauss-Seidel mode.
+same :class:`Schedule` from the same system description and run the same :func:`simulate` (start
+values, initialization sweeps, :func:`run_loop`, the result); they differ only in their units
+(:class:`EngineUnits`) and how one unit is initialized and stepped (a *driver*). That is what
+makes them agree bit for bit in Gauss-Seidel mode.
 
 Signal vector
 -------------
@@ -32,13 +33,14 @@ current signal values and read back; sweeps repeat until no signal changes (at m
 from __future__ import annotations
 
 import math
+import time as _time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
-from cosim.common.types import ConfigError, Envelope, EnvelopeCheck, RunSpec, StartValue
+from cosim.common.types import ConfigError, Envelope, EnvelopeCheck, RunResult, RunSpec, StartValue
 from cosim.engine import breadcrumb
 from cosim.system.ssp import SystemDescription
 
@@ -573,3 +575,70 @@ def _stop(data: np.ndarray, k: int, S: int, status: str, why: str, h: float) -> 
     data[k + 1, :S] = data[k, :S]
     t = (k + 1) * h
     return LoopOutcome(k + 2, status, t, f"{why} at t = {t:.2f} s")
+
+
+# -- one run: the same skeleton for both engines --------------------------------------------------
+
+Starts = Mapping[str, Mapping[str, StartValue]]
+
+
+class EngineUnits(Protocol):
+    """What an engine brings to :func:`simulate`: the units of one run and their steps."""
+
+    def prepare(self, sched: Schedule, starts: Starts, sig: np.ndarray, t_end: float,
+                info: dict[str, Any]) -> Sequence[Driver]:
+        """The units in execution order, given their start values (may add to ``info``; a
+        failure of a unit raises :class:`~cosim.engine.schedule.StepError`)."""
+
+    def started(self) -> None:
+        """The initialization sweeps have settled (FMI: leave initialization mode)."""
+
+    def steppers(self, src: np.ndarray, sig: np.ndarray, h: float,
+                 jacobi: bool) -> list[Callable[[float], None]]:
+        """One ``step(t)`` per unit, in execution order (inputs from ``src``, outputs into
+        ``sig``)."""
+
+    def finish(self) -> None:
+        """The run has ended, well or not."""
+
+    def messages(self) -> list[str]:
+        """Warnings and errors the units logged."""
+
+
+def simulate(spec: RunSpec, sched: Schedule, starts: Starts, units: EngineUnits,
+             info: dict[str, Any], progress: Callable[[int], None] | None = None,
+             wall0: float | None = None) -> RunResult:
+    """Run ``spec`` on ``sched`` with ``units``; the :class:`RunResult` (``info`` completed with
+    the initialization sweeps, the wall time and the number of steps).
+
+    ``wall0`` is the :func:`time.perf_counter` reading the run's wall time counts from (default:
+    now).
+    """
+    wall0 = _time.perf_counter() if wall0 is None else wall0
+    n = spec.n_steps()
+    sig = np.zeros(sched.n_signals)
+    apply_free_inputs(sched, starts, sig)
+    try:
+        drivers = units.prepare(sched, starts, sig, spec.t_end, info)
+        info["init_sweeps"] = initialize(drivers, sig, sched.n_signals)
+        units.started()
+    except StepError as exc:
+        units.finish()
+        return RunResult(spec, "error", 0.0, f"initialization: {exc}", info=info,
+                         fmu_messages=units.messages())
+    calculated = {s.info.name: {nm: float(sig[s.calc_start + i])
+                                for i, nm in enumerate(s.info.calculated)}
+                  for s in sched.units if s.info.calculated}
+    data = np.zeros((n + 1, sched.n_logged))
+    prev = sig.copy() if spec.scheme == "jacobi" else None
+    src = prev if prev is not None else sig
+    steppers = units.steppers(src, sig, spec.step, prev is not None)
+    outcome = run_loop(sched, steppers, sig, prev, data, spec, progress)
+    units.finish()
+    info["wall_time_s"] = _time.perf_counter() - wall0
+    info["steps"] = outcome.rows - 1
+    rows = outcome.rows
+    return RunResult(spec, outcome.status,
+                     outcome.t_stop if outcome.status == "unstable" else None, outcome.message,
+                     np.arange(rows) * spec.step, sched.names, data[:rows], calculated, info,
+                     units.messages())
