@@ -6,6 +6,7 @@ with exit 2."""
 from __future__ import annotations
 
 import argparse
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -135,9 +136,13 @@ def test_run_writes_what_the_flag_form_writes(run_cli, real_ssp, tmp_path):
     assert flag.returncode == sub.returncode == 0, (flag.stderr, sub.stderr)
     for name in ("metrics.csv", "metrics.md", "timeseries/I_baseline.csv"):
         assert (tmp_path / "sub" / name).read_bytes() == (tmp_path / "flag" / name).read_bytes()
-    assert sub.stderr.splitlines()[-1] == flag.stderr.splitlines()[-1].replace(
-        "cosim/run.py:", "cosim/run.py run:").replace(str(tmp_path / "flag"),
-                                                      str(tmp_path / "sub"))
+    def last(proc: subprocess.CompletedProcess[str], out: str) -> str:
+        # the last line without its wall time (" in 0.1 s"), which differs from run to run
+        line = proc.stderr.splitlines()[-1].replace(str(tmp_path / out), "OUT")
+        return re.sub(r" in \d+\.\d s;", " in T s;", line)
+
+    assert last(sub, "sub") == last(flag, "flag").replace("cosim/run.py:", "cosim/run.py run:")
+    assert last(sub, "sub") == "1 run(s) in T s; results in OUT"
 
 
 @pytest.mark.slow

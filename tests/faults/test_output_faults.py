@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import signal
 import time
 
 import psutil
@@ -149,8 +150,14 @@ def test_second_batch_into_the_same_out_is_refused(real_ssp, seeded, tmp_path):
             break
         time.sleep(0.05)
     assert lock.read_text().strip() == str(first.proc.pid)
-    second = run_cli(["--ssp", real_ssp, "--scenarios", "III", "--t-end", "1", "--out", seeded,
-                      "--no-plots"], tmp_path / "tmp2")
+    # the first batch is held (SIGSTOP) while the second one starts, so it holds the lock however
+    # fast it would have finished; it goes on afterwards (SIGCONT)
+    os.kill(first.proc.pid, signal.SIGSTOP)
+    try:
+        second = run_cli(["--ssp", real_ssp, "--scenarios", "III", "--t-end", "1", "--out",
+                          seeded, "--no-plots"], tmp_path / "tmp2")
+    finally:
+        os.kill(first.proc.pid, signal.SIGCONT)
     assert_clean_exit(second, 2, ["another batch is writing it", f"pid {first.proc.pid}"],
                       tmp_path / "tmp2")
     assert_clean_exit(first.finish(), 0, tmpdir=tmp_path / "tmp1")
