@@ -1,14 +1,13 @@
 """How a batch ended, as its exit status and its last line on stderr (cosim/README.md,
-"Exit codes"), and the one view the batches take of the stop signals.
+"Exit codes").
 
-A batch names no signal mechanism: :class:`Attempt` wraps its runs and says how they ended (a stop
-signal, a batch-level error, or neither); :func:`stop_recorded` is its look at the stop flag after
-writing its files (:data:`cosim.common.signals.STOP`), :func:`raise_if_stopped` a checkpoint
-before an all-or-nothing commit. :class:`BatchOutcome` holds the counts and the cause of the
-ending (a stop signal, a batch-level error, failed runs) and words them the one way every batch
-does; the batch passes in only what is its own (its name, the directory the line names, the noun
-of its runs, a summary of a complete batch, the first failure). :func:`phrase` and :func:`title`
-word a stop in a summary.
+:class:`Attempt` wraps a batch's runs and says how they ended (a stop signal, a batch-level error,
+or neither); the batch itself looks at the stop flag (:data:`cosim.common.signals.STOP`) after
+writing its files and before an all-or-nothing commit. :class:`BatchOutcome` holds the counts and
+the cause of the ending (a stop signal, a batch-level error, failed runs) and words them the one
+way every batch does; the batch passes in only what is its own (its name, the directory the line
+names, the noun of its runs, a summary of a complete batch, the first failure). :func:`phrase` and
+:func:`title` word a stop in a summary.
 """
 
 from __future__ import annotations
@@ -17,11 +16,9 @@ from dataclasses import dataclass
 from types import TracebackType
 
 from cosim.common.signals import (
-    STOP,
     cause,
     exit_status,
     is_stop_status,
-    signal_name,
     signum_of,
 )
 from cosim.runner.execution import batch_error
@@ -55,31 +52,9 @@ class Attempt:
         return False
 
 
-def stop_recorded() -> int | None:
-    """The stop signal recorded so far, e.g. one that came while the batch wrote its files: they
-    are committed, and the batch still ends with ``128 + signum``."""
-    return STOP.signum
-
-
-def raise_if_stopped() -> None:
-    """Raise :class:`~cosim.common.signals.BatchInterrupt` if a stop signal was recorded (before
-    a commit that is all or nothing)."""
-    STOP.raise_if_set()
-
-
-def stop_of(exc: BaseException) -> int:
-    """The stop signal a KeyboardInterrupt stands for."""
-    return signum_of(exc)
-
-
 def stop_of_status(status: int) -> int | None:
     """The stop signal of the exit status ``status`` (143: SIGTERM), or None."""
     return status - 128 if is_stop_status(status) else None
-
-
-def signal_label(signum: int) -> str:
-    """The name recorded for a stop (``run_metadata.json["batch"]["signal"]``): ``SIGTERM``."""
-    return signal_name(signum)
 
 
 def phrase(name: str | None) -> str:

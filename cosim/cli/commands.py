@@ -19,8 +19,9 @@ import sys
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 
-from cosim.batch.outcome import BatchOutcome, stop_of
+from cosim.batch.outcome import BatchOutcome
 from cosim.cli.parsing import OneLineParser, UsageError
+from cosim.common.signals import signum_of
 
 
 @dataclass(frozen=True)
@@ -142,7 +143,7 @@ class CommandLine:
             print(f"{prog}: error: {exc}", file=sys.stderr)
             return 2
         except KeyboardInterrupt as exc:  # nothing run, nothing written
-            end = BatchOutcome(prog, signum=stop_of(exc))
+            end = BatchOutcome(prog, signum=signum_of(exc))
             print(end.nothing_written(), file=sys.stderr)
             return end.status
         return inv.command.run(inv.args, inv.prog)

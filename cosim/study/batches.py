@@ -41,11 +41,10 @@ from cosim.batch.outcome import (
     CTRL_C,
     Attempt,
     BatchOutcome,
-    signal_label,
     stop_of_status,
-    stop_recorded,
 )
 from cosim.batch.output_dir import CAMPAIGN_OWNED, MATRIX_OWNED, BatchOutput
+from cosim.common.signals import STOP, signal_name
 from cosim.common.types import RunResult, RunSpec
 
 # modules, not names: the tests replace single functions of them (monkeypatch). cosim.study.plots,
@@ -96,7 +95,7 @@ def _figures(stage: Path, done: Sequence[RunResult], options: dict[str, Any]) ->
 
     try:
         paths = plots.plot_all(done, stage, options.get("scenario_names"),
-                               stop=lambda: stop_recorded() is not None)
+                               stop=STOP.is_set)
     except plots.PlotsInterrupted:
         shutil.rmtree(stage / "figures", ignore_errors=True)
         return "not written (interrupted while plotting)"
@@ -190,7 +189,7 @@ def run_matrix(specs: Sequence[RunSpec], options: dict[str, Any], out: str | Pat
             batch["error"] = runs.error
         if stop is not None:
             batch["state"] = "interrupted"
-            batch["signal"] = signal_label(stop)
+            batch["signal"] = signal_name(stop)
         if not done:
             return _nothing_finished(bo, BatchOutcome(
                 prog, str(out), signum=stop,
@@ -213,7 +212,7 @@ def run_matrix(specs: Sequence[RunSpec], options: dict[str, Any], out: str | Pat
                   f"{out} left unchanged", file=sys.stderr)
             return 1
         if stop is None:  # one while the files were written: committed, and the batch stops
-            stop = stop_recorded()
+            stop = STOP.signum
         status, line = outcome(batch, done, len(specs), str(out), prog, stop is not None,
                                stop if stop is not None else CTRL_C)
         print(line, file=sys.stderr)
@@ -263,7 +262,7 @@ def run_campaign_batch(specs: Sequence[RunSpec], n: int, base_seed: int,
             print(f"{prog}: error: cannot write the results: {type(exc).__name__}: {exc}; "
                   f"{where} left unchanged", file=sys.stderr)
             return 1
-        late = stop_recorded()
+        late = STOP.signum
         if stop is None and late is not None:  # while the files were written
             end = BatchOutcome(prog, str(where), end.planned, end.finished, n_err, late,
                                campaign.error, noun=end.noun)

@@ -21,11 +21,12 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from cosim.batch.outcome import BatchOutcome, raise_if_stopped, stop_of
+from cosim.batch.outcome import BatchOutcome
 from cosim.batch.output_dir import OutputError
 from cosim.cli import validation as check
 from cosim.cli.commands import Command, CommandLine
 from cosim.cli.parsing import UsageError, split_list
+from cosim.common.signals import STOP, signum_of
 from cosim.common.types import ENGINES, SCHEMES, ConfigError, RunSpec
 from cosim.study import api
 from cosim.study.batches import run_campaign_batch, run_matrix
@@ -128,12 +129,12 @@ def run_batch(args: argparse.Namespace, prog: str) -> int:
     matrix batch or, with a count, the campaign (:mod:`cosim.study.batches`); the exit status."""
     try:
         specs, options = plan(args)
-        raise_if_stopped()  # a stop recorded while planning: nothing simulated, nothing written
+        STOP.raise_if_set()  # a stop recorded while planning: nothing simulated, nothing written
     except (UsageError, ConfigError, SSPError, ScenarioError) as exc:
         print(f"{prog}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt as exc:
-        end = BatchOutcome(prog, signum=stop_of(exc))
+        end = BatchOutcome(prog, signum=signum_of(exc))
         print(end.nothing_written(), file=sys.stderr)
         return end.status
     try:

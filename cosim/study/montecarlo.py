@@ -56,6 +56,7 @@ import numpy as np
 
 from cosim.batch import outcome
 from cosim.common.files import atomic_write, jsonable, tool_versions
+from cosim.common.signals import STOP, signal_name
 from cosim.common.types import RunResult, RunSpec
 from cosim.runner import execution
 from cosim.study.metrics import METRIC_COLUMNS, SCENARIO_ORDER, reduce_result
@@ -388,7 +389,7 @@ def run_campaign(specs: Sequence[RunSpec], n: int, base_seed: int, out: Path,
     opts["wall_time_total_s"] = time.perf_counter() - t0
     opts["interrupted"] = stop is not None
     if stop is not None:
-        opts["signal"] = outcome.signal_label(stop)
+        opts["signal"] = signal_name(stop)
     opts["error"] = campaign.error
     opts["state"] = ("interrupted" if stop is not None else "failed" if campaign.error
                      else "complete")
@@ -398,7 +399,7 @@ def run_campaign(specs: Sequence[RunSpec], n: int, base_seed: int, out: Path,
     if campaign.rows:
         campaign.finish(opts, plots=plots and stop is None and not campaign.error)
     if stop is None:  # one while the files were written still stops the campaign
-        stop = outcome.stop_recorded()
+        stop = STOP.signum
     n_err = sum(r.status == "error" for r in campaign.rows)
     end = outcome.BatchOutcome("", failed=n_err, signum=stop, error=campaign.error)
     return end.status, campaign

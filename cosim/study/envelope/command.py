@@ -41,7 +41,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TypedDict, cast
 
-from cosim.batch.outcome import BatchOutcome, raise_if_stopped, stop_of
+from cosim.batch.outcome import BatchOutcome
 from cosim.cli import validation as check
 from cosim.cli.parsing import OneLineParser, UsageError, split_list
 from cosim.study import api
@@ -61,6 +61,7 @@ from cosim.system.archives import InputError, read_bounded
 matplotlib_dirs()  # before python-control imports matplotlib (cosim.study.plots.matplotlib_dirs)
 from cosim.batch.output_dir import BatchOutput, OutputError  # noqa: E402
 from cosim.common.files import csv_text  # noqa: E402
+from cosim.common.signals import STOP, signum_of  # noqa: E402
 from cosim.common.types import ENGINES, ConfigError, RunResult, RunSpec  # noqa: E402
 from cosim.runner.execution import ClusterLost  # noqa: E402
 from cosim.study.envelope.linear import linear_margins, write_linear_margins  # noqa: E402
@@ -400,7 +401,7 @@ def execute(args: argparse.Namespace, prog: str) -> int:
         print(f"{prog}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt as exc:  # a stop signal (cosim.batch.outcome)
-        return _ended(BatchOutcome(prog, signum=stop_of(exc)))
+        return _ended(BatchOutcome(prog, signum=signum_of(exc)))
     done = BatchOutcome(prog, str(Path(args.out) / "envelope"), n_runs, n_runs)
     print(done.line(f"{prog}: {n_runs} runs"), file=sys.stderr)
     if map_errors:
@@ -445,7 +446,7 @@ def _write(env: EnvelopePlan, args: argparse.Namespace) -> tuple[int, int]:
             sections.append(("Fault-severity maps", map_notes))
         (where / "README.md").write_text(readme(rows, options, wall, notes, sections,
                                                 time.perf_counter() - t_all))
-        raise_if_stopped()  # a stop signal while writing: nothing is committed
+        STOP.raise_if_set()  # a stop signal while writing: nothing is committed
         bo.carry_over()
         bo.commit()
     return n_runs, map_errors
