@@ -153,10 +153,13 @@ def test_a_forked_child_of_a_killed_batch_does_not_keep_the_lock(tmp_path):
             import os, sys, time
             from cosim.batch.output_dir import BatchOutput
             bo = BatchOutput({str(out)!r}, ["metrics.csv"]).open()
+            ready_r, ready_w = os.pipe()
             child = os.fork()
             if child == 0:            # a run child that outlives its batch
+                os.write(ready_w, b"1")   # running its own code: the fork hooks have run
                 time.sleep(120)
                 os._exit(0)
+            os.read(ready_r, 1)       # not before the child runs (a loaded machine may delay it)
             print(child, flush=True)
             os._exit(0)               # the batch dies without releasing anything (as SIGKILL)
         """)], stdout=subprocess.PIPE, text=True)
