@@ -26,18 +26,17 @@ the smallest margin of the preceding 10 s is reported beside it.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
-from cosim.common.types import ConfigError, RunResult, StartValue
+from cosim.common.types import ConfigError, RunResult
+from cosim.study.run_judgment import vehicle_setup
 from cosim.study.verdicts import AUTHORITY_LIMITED, CONTROLLER_LOST, UNTESTED
 from hsvl1.model import Coefficients
-from hsvl1.parameters import VEHICLE_PARAMETER_NAMES, VehicleParameters
+from hsvl1.parameters import VehicleParameters
 from hsvl1.scenario_processes import ScenarioSettings
 from hsvl1.trim import TrimError, solve_trim
 
@@ -88,26 +87,6 @@ class Authority:
     engine_margin_min_10s: float
     margin_min_1s: float
     samples: int
-
-
-def _by_variable(start_values: Mapping[str, StartValue]) -> dict[str, StartValue]:
-    """``{"Component.var": x}`` as ``{var: x}`` (the vehicle's variables are unambiguous)."""
-    return {k.rpartition(".")[2]: v for k, v in start_values.items()}
-
-
-def vehicle_setup(start_values: Mapping[str, StartValue]) -> tuple[VehicleParameters,
-                                                                     ScenarioSettings]:
-    """Nominal vehicle parameters and scenario settings with the run's start values applied."""
-    given = _by_variable(start_values)
-    nominal = VehicleParameters.nominal()
-    changes = {k: float(v) for k, v in given.items() if k in VEHICLE_PARAMETER_NAMES}
-    if changes:
-        nominal = nominal.with_values(**changes)
-    names = {f.name for f in dataclasses.fields(ScenarioSettings)}
-    # the start values (bool, int or float, as their variables) become ScenarioSettings fields
-    chosen: dict[str, Any] = {k: v for k, v in given.items() if k in names}
-    settings = ScenarioSettings(**chosen)
-    return nominal, settings
 
 
 def effectiveness(settings: ScenarioSettings, t: float) -> tuple[float, float]:

@@ -1,5 +1,6 @@
 """Loader of ``scenarios.toml``: the scenarios, the controller configurations, the divergence
-envelope and the Monte-Carlo switches; the master itself names no model.
+envelope, the Monte-Carlo switches and the loss-of-control criterion; the master itself names
+no model.
 
 The file's format is ONE declared schema (:class:`ScenarioFile`, pydantic models, strict types,
 unknown keys refused); :func:`load_scenarios` turns a validation failure into a one-line
@@ -32,6 +33,7 @@ from pydantic import (
 from pydantic_core import ErrorDetails, PydanticCustomError
 
 from cosim.common.types import Envelope, EnvelopeCheck, StartValue
+from cosim.study.judgment import Criterion, Floor
 
 #: The packaged experiment file (package data of ``cosim.study``; installed as a file).
 SCENARIO_FILE = Path(str(resources.files("cosim.study").joinpath("scenarios.toml")))
@@ -78,6 +80,8 @@ class ScenarioBook:
     envelope: Envelope = Envelope()
     #: ``"Component.variable"`` switches that make a scenario random (a seeded process is on).
     random_switches: tuple[str, ...] = ()
+    #: The loss-of-control criterion (``[judgment]``; :mod:`cosim.study.judgment`).
+    criterion: Criterion = Criterion()
 
     def scenario(self, key: str) -> Scenario:
         """Scenario by roman numeral (``"I"`` .. ``"VI"``)."""
@@ -166,6 +170,40 @@ class MonteCarloTable(_Table):
                                           description='a list of "Component.variable"')
 
 
+class FloorEntry(_Table):
+    """One watched signal of ``[judgment]`` (:class:`cosim.study.judgment.Floor`)."""
+
+    WHERE = "judgment entry {n}"
+    signal: str = Field(min_length=1, description="a logged signal name")
+    limit: float = Field(gt=0, description="a number > 0")
+    unit: str = Field(default="", description="a string")
+    reference: str = Field(default="", description="a logged signal name")
+    reason: str = Field(min_length=1, description="a string saying why this value")
+
+
+class JudgmentTable(_Table):
+    """``[judgment]``: the thresholds of the loss-of-control criterion, each with its reason."""
+
+    WHERE = "[judgment]"
+    window: float = Field(default=5.0, gt=0, description="a number > 0 [s]")
+    detrend: float = Field(default=2.0, gt=0, description="a number > 0 [s]")
+    sustain: float = Field(default=20.0, gt=0, description="a number > 0 [s]")
+    windup_time: float = Field(default=5.0, gt=0, description="a number > 0 [s]")
+    tracking_time: float = Field(default=10.0, gt=0, description="a number > 0 [s]")
+    reasons: dict[str, str] = Field(default={}, description="a table of strings")
+    oscillation: list[FloorEntry] = Field(default=[], description="an array of tables")
+    tracking: list[FloorEntry] = Field(default=[], description="an array of tables")
+
+    def criterion(self) -> Criterion:
+        """The :class:`~cosim.study.judgment.Criterion` of this table."""
+        def floors(entries: list[FloorEntry]) -> tuple[Floor, ...]:
+            return tuple(Floor(e.signal, float(e.limit), e.unit, e.reference) for e in entries)
+
+        return Criterion(float(self.window), float(self.detrend), float(self.sustain),
+                         floors(self.oscillation), float(self.windup_time),
+                         float(self.tracking_time), floors(self.tracking))
+
+
 class ControllerTable(_Table):
     """One ``[controllers.NAME]`` table."""
 
@@ -201,6 +239,7 @@ class ScenarioFile(_Table):
     envelope: list[EnvelopeEntry] = Field(default=[],
                                           description="an array of [[envelope]] tables")
     montecarlo: MonteCarloTable = MonteCarloTable()
+    judgment: JudgmentTable = JudgmentTable()
     controllers: dict[str, ControllerTable] = Field(description="a table of controller tables")
     scenarios: dict[str, ScenarioTable] = Field(description="a table of scenario tables")
     linear_margins: dict[str, Any] = Field(default={}, description="a table")
@@ -297,7 +336,7 @@ def _book(doc: ScenarioFile) -> ScenarioBook:
     d = doc.defaults
     return ScenarioBook(MappingProxyType(scenarios), MappingProxyType(controllers), d.seed,
                         float(d.step), float(d.t_end), envelope,
-                        tuple(doc.montecarlo.random_switches))
+                        tuple(doc.montecarlo.random_switches), doc.judgment.criterion())
 
 
 def load_scenarios(path: str | os.PathLike[str] = SCENARIO_FILE) -> ScenarioBook:

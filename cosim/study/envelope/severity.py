@@ -124,8 +124,8 @@ def with_seeds(defn: MapDefinition, seeds: int | None) -> MapDefinition:
 
 def mark_cell(defn: MapDefinition) -> tuple[float, float]:
     """``(row, column)`` values of the marked scenario: its start values for the two targets,
-    else the vehicle's defaults (:func:`cosim.study.authority.vehicle_setup`)."""
-    from cosim.study.authority import vehicle_setup
+    else the vehicle's defaults (:func:`cosim.study.run_judgment.vehicle_setup`)."""
+    from cosim.study.run_judgment import vehicle_setup
 
     starts = load_scenarios().scenario(defn.mark).start_values
     _, settings = vehicle_setup(starts)

@@ -1,0 +1,84 @@
+"""The loss-of-control verdict and the control activity of one run (:mod:`cosim.study.judgment`
+applied to a :class:`~cosim.common.types.RunResult`).
+
+The actuator limits are those of the run's own vehicle (the nominal parameters with the run's
+start values applied, :func:`vehicle_setup`); the criterion is ``[judgment]`` of the experiment
+file (default: the packaged ``scenarios.toml``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from cosim.common.types import RunResult, StartValue
+from cosim.study.judgment import (
+    DEPARTURE,
+    Criterion,
+    Limits,
+    Verdict,
+    control_activity,
+    judge,
+    sensitivity,
+)
+from hsvl1.parameters import VEHICLE_PARAMETER_NAMES, VehicleParameters
+from hsvl1.scenario_processes import ScenarioSettings
+
+
+def _by_variable(start_values: Mapping[str, StartValue]) -> dict[str, StartValue]:
+    """``{"Component.var": x}`` as ``{var: x}`` (the vehicle's variables are unambiguous)."""
+    return {k.rpartition(".")[2]: v for k, v in start_values.items()}
+
+
+def vehicle_setup(start_values: Mapping[str, StartValue]) -> tuple[VehicleParameters,
+                                                                     ScenarioSettings]:
+    """Nominal vehicle parameters and scenario settings with the run's start values applied."""
+    given = _by_variable(start_values)
+    nominal = VehicleParameters.nominal()
+    changes = {k: float(v) for k, v in given.items() if k in VEHICLE_PARAMETER_NAMES}
+    if changes:
+        nominal = nominal.with_values(**changes)
+    names = {f.name for f in dataclasses.fields(ScenarioSettings)}
+    # the start values (bool, int or float, as their variables) become ScenarioSettings fields
+    chosen: dict[str, Any] = {k: v for k, v in given.items() if k in names}
+    return nominal, ScenarioSettings(**chosen)
+
+
+def limits_of(start_values: Mapping[str, StartValue]) -> Limits:
+    """The actuator position limits of the run's vehicle (``de_max``, ``Phi_min``, ``Phi_max``)."""
+    p, _ = vehicle_setup(start_values)
+    return Limits(p.de_max, p.Phi_min, p.Phi_max)
+
+
+def _columns(result: RunResult) -> dict[str, np.ndarray]:
+    return {n: result.data[:, i] for i, n in enumerate(result.names)}
+
+
+def verdict_of(result: RunResult, criterion: Criterion) -> Verdict:
+    """The verdict of a run with its time series (a departure at ``t_unstable`` if lost)."""
+    departed = result.t_unstable if result.status == "unstable" else None
+    if result.data.shape[0] == 0:
+        return Verdict(DEPARTURE, departed, departed) if departed is not None else Verdict("holds")
+    return judge(result.time, _columns(result), limits_of(result.spec.start_values), criterion,
+                 departed)
+
+
+def judgment_record(result: RunResult, criterion: Criterion,
+                    with_sensitivity: bool = False) -> dict[str, Any]:
+    """The verdict, its times and signal, and the control activity of a run as plain values
+    (``info["judgment"]`` of a reduced result); with the verdicts at half and double each
+    threshold under ``"sensitivity"`` if asked."""
+    v = verdict_of(result, criterion)
+    rec: dict[str, Any] = {"verdict": v.reason, "t_verdict": v.t_decided, "t_onset": v.t_onset,
+                           "verdict_signal": v.signal}
+    if result.data.shape[0]:
+        limits = limits_of(result.spec.start_values)
+        cols = _columns(result)
+        rec["activity"] = control_activity(result.time, cols, limits, criterion)
+        if with_sensitivity:
+            departed = result.t_unstable if result.status == "unstable" else None
+            rec["sensitivity"] = sensitivity(result.time, cols, limits, criterion, departed)
+    return rec
