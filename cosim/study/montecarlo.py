@@ -59,17 +59,24 @@ from cosim.common.files import atomic_write, jsonable, tool_versions
 from cosim.common.signals import STOP, signal_name
 from cosim.common.types import RunResult, RunSpec
 from cosim.runner import execution
+from cosim.study.judgment import ACTIVITY_KEYS, DEPARTURE, HOLDS, REASONS
 from cosim.study.metrics import METRIC_COLUMNS, SCENARIO_ORDER, reduce_result
 from cosim.study.plots import _pyplot, _save
 from cosim.study.reducers import AUTHORITY_AND_METRICS
 from cosim.study.rendering import macro, render
+from cosim.study.run_judgment import judgment_record
 from cosim.study.scenarios import is_random, load_scenarios  # noqa: F401 - is_random: re-exported
 from cosim.study.verdicts import AUTHORITY_LIMITED, RECORD_KEYS, UNTESTED
 
+#: The verdict columns of ``runs.csv`` (:func:`cosim.study.run_judgment.judgment_record`).
+VERDICT_COLUMNS = ("verdict", "t_verdict", "verdict_signal")
 RUN_COLUMNS: tuple[str, ...] = (("seed", "scenario", "controller")
                                 + tuple(f"{v}_{m}" for v, m in METRIC_COLUMNS)
-                                + ("status", "t_unstable") + RECORD_KEYS
+                                + ("status", "t_unstable") + VERDICT_COLUMNS
+                                + tuple(k for k, _u in ACTIVITY_KEYS) + RECORD_KEYS
                                 + ("wall_time_s", "message"))
+#: Confidence level of the loss-rate intervals (Wilson score interval).
+CONFIDENCE = 0.95
 UNITS = {"V": "ft/s", "gamma": "deg"}
 #: Controllers in the order of ``[controllers]`` of ``scenarios.toml`` (the paper's two first).
 CONTROLLER_ORDER = tuple(load_scenarios().controllers)
@@ -110,6 +117,18 @@ class RunRow:
     message: str
     #: Authority test of a lost run (:data:`cosim.study.verdicts.RECORD_KEYS`); empty otherwise.
     authority: Mapping[str, str] = field(default_factory=dict)
+    #: Loss-of-control verdict, control activity and sensitivity (``info["judgment"]``).
+    judgment: Mapping[str, Any] = field(default_factory=dict)
+
+    @property
+    def verdict(self) -> str:
+        """The run's verdict (:data:`cosim.study.judgment.REASONS`; '' for a failed run)."""
+        return str(self.judgment.get("verdict") or "")
+
+    @property
+    def holds(self) -> bool:
+        """True if the run holds by the loss-of-control criterion."""
+        return self.verdict == HOLDS
 
     @classmethod
     def of(cls, result: RunResult) -> RunRow:
@@ -121,13 +140,26 @@ class RunRow:
             message = f"{message}; authority test not made: {auth.get('authority_error', '')}"
         return cls(result.spec.seed, result.spec.scenario, result.spec.controller, dict(m),
                    result.status, result.t_unstable, result.info.get("wall_time_s"),
-                   message, auth)
+                   message, auth, _judgment(result))
 
     def key(self) -> tuple[Any, ...]:
         """Sort key: scenario, controller (baseline first), seed."""
         s = SCENARIO_ORDER.index(self.scenario) if self.scenario in SCENARIO_ORDER else 99
         c = CONTROLLER_ORDER.index(self.controller) if self.controller in CONTROLLER_ORDER else 9
         return (s, self.scenario, c, self.controller, self.seed)
+
+
+def _judgment(result: RunResult) -> dict[str, Any]:
+    """``info["judgment"]`` of a reduced result; judged here for a full one; for a result
+    without time series, the verdict its status gives (holds / departure) and nothing else."""
+    if result.info.get("judgment"):
+        return dict(result.info["judgment"])
+    if result.status not in ("ok", "unstable"):
+        return {}
+    if result.data.shape[0]:
+        return judgment_record(result, load_scenarios().criterion, with_sensitivity=True)
+    return {"verdict": HOLDS if result.status == "ok" else DEPARTURE,
+            "t_verdict": result.t_unstable}
 
 
 def _num(x: float | None, fmt: str = ".9g") -> str:
@@ -142,9 +174,61 @@ def runs_csv(rows: Iterable[RunRow]) -> str:
     for r in sorted(rows, key=RunRow.key):
         w.writerow([r.seed, r.scenario, r.controller]
                    + [_num(r.metrics.get(f"{v}_{m}")) for v, m in METRIC_COLUMNS]
-                   + [r.status, _num(r.t_unstable, ".2f")]
+                   + [r.status, _num(r.t_unstable, ".2f"), r.verdict,
+                      _num(r.judgment.get("t_verdict"), ".2f"),
+                      r.judgment.get("verdict_signal", "")]
+                   + [_num((r.judgment.get("activity") or {}).get(k), ".6g")
+                      for k, _u in ACTIVITY_KEYS]
                    + [r.authority.get(k, "") for k in RECORD_KEYS]
                    + [_num(r.wall_time_s, ".3f"), r.message])
+    return buf.getvalue()
+
+
+def wilson_interval(k: int, n: int, confidence: float = CONFIDENCE) -> tuple[float, float]:
+    """Wilson score interval of a proportion ``k / n`` (``scipy.stats.binomtest``); NaN for
+    ``n == 0``."""
+    if n == 0:
+        return (math.nan, math.nan)
+    from scipy.stats import binomtest  # lazy: only the summary needs it
+
+    ci = binomtest(k, n).proportion_ci(confidence_level=confidence, method="wilson")
+    return (float(ci.low), float(ci.high))
+
+
+def loss_rate(group: Sequence[RunRow]) -> dict[str, Any]:
+    """The runs of a group that do not hold: count, rate and its Wilson interval, the count per
+    reason, and the same for departures alone (the old judgment)."""
+    judged = [r for r in group if r.verdict]
+    n = len(judged)
+    lost = sum(not r.holds for r in judged)
+    departed = sum(r.verdict == "departure" for r in judged)
+    return {"n": n, "lost": lost, "rate": lost / n if n else math.nan,
+            "interval": wilson_interval(lost, n), "departed": departed,
+            "departure_rate": departed / n if n else math.nan,
+            "departure_interval": wilson_interval(departed, n),
+            "reasons": [(why, sum(r.verdict == why for r in judged)) for why in REASONS[1:]
+                        if any(r.verdict == why for r in judged)]}
+
+
+def sensitivity_csv(rows: Iterable[RunRow]) -> str:
+    """``judgment_sensitivity.csv``: per scenario, controller and varied threshold, how many of
+    the judged runs do not hold (the nominal criterion first, ``threshold`` = ``nominal``)."""
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(("scenario", "controller", "threshold", "factor", "runs", "lost", "rate"))
+    for (scen, ctrl), group in _groups(rows).items():
+        judged = [r for r in group if r.verdict]
+        if not judged:
+            continue
+        lost = sum(not r.holds for r in judged)
+        w.writerow((scen, ctrl, "nominal", 1, len(judged), lost, f"{lost / len(judged):.4f}"))
+        keys = sorted({k for r in judged for k in (r.judgment.get("sensitivity") or {})})
+        for key in keys:
+            name, _, factor = key.rpartition("*")
+            n_lost = sum((r.judgment.get("sensitivity") or {}).get(key, r.verdict) != HOLDS
+                         for r in judged)
+            w.writerow((scen, ctrl, name, factor, len(judged), n_lost,
+                        f"{n_lost / len(judged):.4f}"))
     return buf.getvalue()
 
 
@@ -192,19 +276,26 @@ def summary_context(rows: Sequence[RunRow],
     """
     groups = []
     for (scen, ctrl), group in _groups(rows).items():
-        ok = [r for r in group if r.status == "ok"]
+        holding = [r for r in group if r.holds]
         unstable = sum(r.status == "unstable" for r in group)
         errors = sum(r.status == "error" for r in group)
         done = len(group) - errors
         stats = [{"variable": v, "metric": m, "unit": UNITS[v],
-                  **statistics([r.metrics.get(f"{v}_{m}", math.nan) for r in ok])}
+                  **statistics([r.metrics.get(f"{v}_{m}", math.nan) for r in holding])}
                  for v, m in METRIC_COLUMNS]
-        groups.append({"scenario": scen, "controller": ctrl, "runs": len(group), "ok": len(ok),
-                       "unstable": unstable, "errors": errors,
+        activity = [{"name": k, "unit": u,
+                     **statistics([(r.judgment.get("activity") or {}).get(k, math.nan)
+                                   for r in group if r.verdict])}
+                    for k, u in ACTIVITY_KEYS]
+        groups.append({"scenario": scen, "controller": ctrl, "runs": len(group),
+                       "holds": len(holding), "unstable": unstable, "errors": errors,
                        "fraction_unstable": unstable / done if done else math.nan,
-                       "losses": loss_verdicts(group) if unstable else None, "stats": stats})
+                       "loss": loss_rate(group),
+                       "losses": loss_verdicts(group) if unstable else None, "stats": stats,
+                       "activity": activity})
     return {"header": _header_context(rows, options) if options else None, "groups": groups,
-            "metrics": [{"variable": v, "metric": m} for v, m in METRIC_COLUMNS]}
+            "metrics": [{"variable": v, "metric": m} for v, m in METRIC_COLUMNS],
+            "confidence": CONFIDENCE}
 
 
 def _header_context(rows: Sequence[RunRow], options: Mapping[str, Any]) -> dict[str, Any]:
@@ -280,7 +371,8 @@ def seed_coverage(rows: Sequence[RunRow], groups: int) -> dict[str, str]:
 
 
 def plot_boxes(rows: Sequence[RunRow], out: Path) -> list[Path]:
-    """``box_<scenario>.png``: the controllers side by side, one panel per metric (ok runs)."""
+    """``box_<scenario>.png``: the controllers side by side, one panel per metric (runs that
+    hold)."""
     plt = _pyplot()
     paths = []
     groups = _groups(rows)
@@ -292,12 +384,12 @@ def plot_boxes(rows: Sequence[RunRow], out: Path) -> list[Path]:
         for ax, (v, m) in zip(axes, METRIC_COLUMNS, strict=False):
             data, labels = [], []
             for c in ctrls:
-                ok = [r for r in groups[(scen, c)] if r.status == "ok"]
-                vals = [r.metrics[f"{v}_{m}"] for r in ok
+                held = [r for r in groups[(scen, c)] if r.holds]
+                vals = [r.metrics[f"{v}_{m}"] for r in held
                         if math.isfinite(r.metrics.get(f"{v}_{m}", math.nan))]
                 n_all = len([r for r in groups[(scen, c)] if r.status != "error"])
                 data.append(vals if vals else [math.nan])
-                labels.append(f"{c}\n{len(vals)}/{n_all} ok")
+                labels.append(f"{c}\n{len(vals)}/{n_all} hold")
             ax.boxplot(data, whis=(5, 95), showfliers=True)
             ax.set_xticks(range(1, len(labels) + 1), labels)
             ax.set_title(f"E_{m}({v}) [{UNITS[v]}]", fontsize=10)
@@ -336,10 +428,12 @@ class Campaign:
 
         atomic_write(self.out / "runs.csv", runs_csv(self.rows))
         atomic_write(self.out / "summary.md", summary_markdown(self.rows, options))
+        atomic_write(self.out / "judgment_sensitivity.csv", sensitivity_csv(self.rows))
         doc = {"tools": tool_versions(), "options": jsonable(dict(options)),
                "runs": len(self.rows),
                "status": {s: sum(r.status == s for r in self.rows)
-                          for s in ("ok", "unstable", "error")}}
+                          for s in ("ok", "unstable", "error")},
+               "verdicts": {v: sum(r.verdict == v for r in self.rows) for v in REASONS}}
         atomic_write(self.out / "campaign.json", json.dumps(doc, indent=2) + "\n")
         if plots and self.rows:
             plot_boxes(self.rows, self.out)

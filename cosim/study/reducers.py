@@ -1,25 +1,39 @@
 """What the study keeps of a campaign run, computed in the worker (``RunSpec.reduce``).
 
 The engine layer applies the function a spec names (:func:`cosim.engine.dispatch.run_one`); these
-are the study's: both drop the time series and keep the four metrics (eq. 28 of the paper,
-:func:`cosim.study.metrics.reduce_result`), the second first classifies a lost run along its own
-trajectory (:func:`cosim.study.authority.authority_record`).
+are the study's: both judge the run while its time series is still there (the loss-of-control
+verdict, the control activity and the verdicts at half and double each threshold,
+:func:`cosim.study.run_judgment.judgment_record`, under ``info["judgment"]``), then drop the time
+series and keep the four metrics (eq. 28 of the paper, :func:`cosim.study.metrics.reduce_result`);
+the second first classifies a lost run along its own trajectory
+(:func:`cosim.study.authority.authority_record`).
 """
 
 from __future__ import annotations
 
 from cosim.common.types import RunResult
 from cosim.study.metrics import reduce_result
+from cosim.study.run_judgment import judgment_record
+from cosim.study.scenarios import load_scenarios
 
-#: ``RunSpec.reduce`` of a run whose metrics alone are kept.
+#: ``RunSpec.reduce`` of a run whose metrics and verdict alone are kept.
 METRICS_ONLY = "cosim.study.reducers:metrics_only"
-#: ``RunSpec.reduce`` of a run whose metrics are kept and whose loss, if lost, is classified.
+#: ``RunSpec.reduce`` of a run whose metrics and verdict are kept and whose loss, if lost, is
+#: classified.
 AUTHORITY_AND_METRICS = "cosim.study.reducers:authority_and_metrics"
 
 
+def _judged(result: RunResult) -> RunResult:
+    if result.status in ("ok", "unstable"):
+        result.info["judgment"] = judgment_record(result, load_scenarios().criterion,
+                                                  with_sensitivity=True)
+    return result
+
+
 def metrics_only(result: RunResult) -> RunResult:
-    """The result reduced to its metrics (``info["metrics"]``), no time series."""
-    return reduce_result(result)
+    """The result reduced to its metrics (``info["metrics"]``) and its verdict
+    (``info["judgment"]``), no time series."""
+    return reduce_result(_judged(result))
 
 
 def authority_and_metrics(result: RunResult) -> RunResult:
@@ -29,4 +43,4 @@ def authority_and_metrics(result: RunResult) -> RunResult:
         from cosim.study.authority import authority_record  # lazy: only lost runs pay
 
         result.info["authority"] = authority_record(result)
-    return reduce_result(result)
+    return reduce_result(_judged(result))

@@ -70,14 +70,20 @@ def judgment_record(result: RunResult, criterion: Criterion,
                     with_sensitivity: bool = False) -> dict[str, Any]:
     """The verdict, its times and signal, and the control activity of a run as plain values
     (``info["judgment"]`` of a reduced result); with the verdicts at half and double each
-    threshold under ``"sensitivity"`` if asked."""
+    threshold under ``"sensitivity"`` if asked. The activity of a run that does not hold covers
+    the time up to its verdict."""
     v = verdict_of(result, criterion)
     rec: dict[str, Any] = {"verdict": v.reason, "t_verdict": v.t_decided, "t_onset": v.t_onset,
                            "verdict_signal": v.signal}
     if result.data.shape[0]:
         limits = limits_of(result.spec.start_values)
         cols = _columns(result)
-        rec["activity"] = control_activity(result.time, cols, limits, criterion)
+        # a run that does not hold: its activity up to the verdict (not the divergence after it)
+        end = (len(result.time) if v.t_decided is None
+               else int(np.searchsorted(result.time, v.t_decided, side="right")))
+        rec["activity"] = control_activity(result.time[:end],
+                                           {k: x[:end] for k, x in cols.items()}, limits,
+                                           criterion)
         if with_sensitivity:
             departed = result.t_unstable if result.status == "unstable" else None
             rec["sensitivity"] = sensitivity(result.time, cols, limits, criterion, departed)

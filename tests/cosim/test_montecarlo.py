@@ -55,7 +55,7 @@ def test_campaign_writes_rows_summary_and_box_plots(campaign_2_workers):
         assert all(math.isfinite(float(r[m])) and float(r[m]) >= 0.0 for m in METRICS)
     text = (d / "summary.md").read_text()
     for word in ("Scenario II, baseline", "Scenario VI, augmented", "p5", "p95",
-                 "fraction unstable"):
+                 "loss rate", "Wilson score interval", "departure rate"):
         assert word in text
     for s in ("II", "III", "IV", "VI"):
         assert (d / f"box_{s}.png").stat().st_size > 1000
@@ -145,7 +145,9 @@ def test_interrupt_keeps_finished_rows(tmp_path, monkeypatch):
     assert [(r["seed"], r["status"], r["t_unstable"]) for r in rows] == [
         ("1", "ok", ""), ("2", "unstable", "1.50")]
     summary = (tmp_path / "montecarlo" / "summary.md").read_text()
-    assert "1 ok, 1 unstable (fraction unstable 0.5)" in summary
+    # judged without time series: the run that left the envelope is a departure, the other holds
+    assert "2 runs: 1 hold, 1 do not (loss rate 50.0 %" in summary
+    assert "1 left the envelope (departure rate 50.0 %" in summary
 
 
 def test_runs_csv_is_rewritten_after_every_result(tmp_path):

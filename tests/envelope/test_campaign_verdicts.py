@@ -29,7 +29,7 @@ def test_campaign_rows_carry_the_verdict_of_the_rerun(build_dir, tmp_path):
     text = (tmp_path / "montecarlo" / "summary.md").read_text()
     n_auth = sum(r["authority"] == "authority-limited" for r in rows)
     assert f"VI baseline: 2 lost, of which {n_auth} authority-limited" in text
-    assert "lost (authority-limited)" in text
+    assert "departed (authority-limited)" in text
 
 
 def test_a_run_without_the_signals_is_untested_with_the_reason():

@@ -2,8 +2,10 @@
 
 The delay margin of one (scenario, controller) cell is the smallest transport delay
 ``d = n T_s`` (``n`` integer, ``T_s`` the communication step) of the actuator commands at which
-the run leaves the envelope (docs/spec.md, section 6) within its horizon. It is found by a k-ary
-search on
+the run no longer holds by the loss-of-control criterion (:mod:`cosim.study.judgment`: a
+departure from the envelope, or a sustained oscillation, a wound-up command or a lost track
+inside it; docs/judgment.md) within its horizon: the onset of sustained oscillation, not the
+delay at which the oscillation finally leaves the envelope. It is found by a k-ary search on
 ``n`` in ``[0, N]`` (``N T_s`` = the searched limit), assuming that a run lost at ``n`` is lost at
 every larger delay:
 
@@ -31,10 +33,19 @@ from dataclasses import dataclass, field
 
 from cosim.common.types import ConfigError, RunResult, RunSpec
 from cosim.runner.execution import execute
+from cosim.study.judgment import HOLDS
 from cosim.study.reducers import METRICS_ONLY
 
 #: A batch predicate: ``[(cell, n), ...] -> [lost?, ...]`` (one entry per pair, same order).
 BatchPredicate = Callable[[list[tuple[Hashable, int]]], list[bool]]
+
+
+def holds(result: RunResult) -> bool:
+    """True if a (reduced) result holds by the loss-of-control criterion (``info["judgment"]``
+    of :data:`~cosim.study.reducers.METRICS_ONLY`; a run judged without it: it holds unless it
+    left the envelope)."""
+    verdict = (result.info.get("judgment") or {}).get("verdict")
+    return verdict == HOLDS if verdict else result.status == "ok"
 
 
 class SearchError(RuntimeError):
@@ -113,7 +124,7 @@ def search(cells: Sequence[Hashable], limit: int, lost: BatchPredicate, *,
         Largest delay searched [steps] (``N``), >= 0.
     lost : callable
         ``[(cell, n), ...] -> [bool, ...]``: whether the run of ``cell`` with delay ``n`` steps
-        leaves the envelope; called once per level with the candidates of every open cell.
+        does not hold; called once per level with the candidates of every open cell.
     arity : int
         Delays per cell and level (1: bisection).
 
@@ -148,7 +159,8 @@ def search(cells: Sequence[Hashable], limit: int, lost: BatchPredicate, *,
 
 
 def delay_spec(base: RunSpec, target: str, n: int) -> RunSpec:
-    """``base`` with the start value ``target`` (``Component.delay``) = ``n`` steps, reduced.
+    """``base`` with the start value ``target`` (``Component.delay``) = ``n`` steps, reduced to its
+    metrics and verdict.
 
     The delay is rounded to 12 decimals so that ``n T_s`` is the multiple the unit accepts.
     """
@@ -188,6 +200,6 @@ def run_predicate(bases: Mapping[Hashable, RunSpec], target: str, *, workers: in
         for r in results:
             if r.status == "error":
                 raise SearchError(f"run {r.spec.name} failed: {r.message}")
-        return [r.status == "unstable" for r in results]
+        return [not holds(r) for r in results]
 
     return lost
