@@ -105,11 +105,20 @@ class Criterion:
     def scaled(self, name: str, factor: float) -> Criterion:
         """This criterion with one threshold (:meth:`threshold_names`) times ``factor``."""
         kind, _, signal = name.partition(":")
-        if kind in ("oscillation", "tracking"):
-            floors = tuple(replace(f, limit=f.limit * factor) if f.signal == signal else f
-                           for f in getattr(self, kind))
-            return replace(self, **{kind: floors})
-        return replace(self, **{name: getattr(self, name) * factor})
+
+        def scale(floors: tuple[Floor, ...]) -> tuple[Floor, ...]:
+            return tuple(replace(f, limit=f.limit * factor) if f.signal == signal else f
+                         for f in floors)
+
+        if kind == "oscillation":
+            return replace(self, oscillation=scale(self.oscillation))
+        if kind == "tracking":
+            return replace(self, tracking=scale(self.tracking))
+        times = {"window": self.window, "detrend": self.detrend, "sustain": self.sustain,
+                 "windup_time": self.windup_time, "tracking_time": self.tracking_time}
+        if name not in times:
+            raise ValueError(f"unknown threshold {name!r}")
+        return replace(self, **{name: times[name] * factor})  # type: ignore[arg-type]
 
     def threshold_names(self) -> tuple[str, ...]:
         """Names of the thresholds :meth:`scaled` varies (the sensitivity study)."""
