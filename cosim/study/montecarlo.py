@@ -22,20 +22,27 @@ end like every batch (:mod:`cosim.batch.output_dir`,
 
 ``runs.csv``
     One row per finished run: ``seed,scenario,controller,V_Linf,V_L2,gamma_Linf,gamma_L2,status,
-    t_unstable,authority,elevator_margin_at_loss_deg,engine_margin_at_loss,
-    elevator_margin_min_10s_deg,engine_margin_min_10s,wall_time_s,message``; rewritten atomically
-    after every result, so an interrupted campaign keeps every finished row. For a lost run
-    (``unstable``) ``authority`` is the verdict of the authority test along the run's own
-    trajectory, made in the worker (:mod:`cosim.study.authority`: ``authority-limited``,
-    ``controller-lost``, or ``untested`` with the reason in ``message``), with the static margins
-    at the loss and their smallest values in the preceding 10 s.
+    t_unstable,verdict,t_verdict,verdict_signal,<control activity>,authority,t_no_return,no_trim_s,
+    elevator_margin_min_deg,engine_margin_min,recovery,wall_time_s,message``; rewritten atomically
+    after every result, so an interrupted campaign keeps every finished row. ``verdict`` is the
+    loss-of-control verdict (:mod:`cosim.study.judgment`: holds, departure, oscillation, wind-up,
+    tracking) with the time it was decided and the signal that decided it, followed by the
+    control activity. For a run that left the envelope (``unstable``) ``authority`` is the
+    verdict of the authority test at its point of no return, made in the worker
+    (:mod:`cosim.study.authority`: ``authority-limited``, ``controller-lost``, or ``untested``
+    with the reason in ``message``), with the smallest static margins before it and the outcome
+    of the recovery attempt.
 ``summary.md``
-    Per scenario and controller: runs, fraction unstable, errors, how many of the lost runs are
-    authority-limited, and mean, std, p5, p50, p95 of each metric over the runs that stayed in
-    the envelope. A campaign that did not finish (Ctrl-C,
-    cluster error) says so and names the seeds that ran (:func:`seed_coverage`).
+    Per scenario and controller: runs, the loss rate (runs that do not hold) with its Wilson
+    interval, the departures, errors, how many departures are authority-limited, mean, std, p5,
+    p50, p95 of each metric over the runs that hold, and the control activity. A campaign that
+    did not finish (Ctrl-C, cluster error) says so and names the seeds that ran
+    (:func:`seed_coverage`).
+``judgment_sensitivity.csv``
+    Per scenario and controller, the number of runs that do not hold with each threshold of the
+    criterion halved and doubled.
 ``box_<scenario>.png``
-    Box plots of the controllers side by side, the four metrics (runs that stayed in the envelope).
+    Box plots of the controllers side by side, the four metrics (runs that hold).
 ``campaign.json``
     Options, seeds, tool versions, wall time.
 """
@@ -122,8 +129,11 @@ class RunRow:
 
     @property
     def verdict(self) -> str:
-        """The run's verdict (:data:`cosim.study.judgment.REASONS`; '' for a failed run)."""
-        return str(self.judgment.get("verdict") or "")
+        """The run's verdict (:data:`cosim.study.judgment.REASONS`; '' for a failed run). A row
+        without a recorded verdict (a ``runs.csv`` written before the criterion) is judged by
+        its status alone: ok holds, unstable is a departure."""
+        return str(self.judgment.get("verdict")
+                   or {"ok": HOLDS, "unstable": DEPARTURE}.get(self.status, ""))
 
     @property
     def holds(self) -> bool:
@@ -331,8 +341,8 @@ def loss_verdicts(group: Sequence[RunRow]) -> dict[str, Any]:
         v = r.authority.get("authority") or "not tested"
         counts[v] = counts.get(v, 0) + 1
     n_auth = counts.pop(AUTHORITY_LIMITED, 0)
-    margins = [float(r.authority["elevator_margin_at_loss_deg"]) for r in lost
-               if r.authority.get("elevator_margin_at_loss_deg")]
+    margins = [float(r.authority["elevator_margin_min_deg"]) for r in lost
+               if r.authority.get("elevator_margin_min_deg")]
     return {"lost": len(lost), "authority_limited": n_auth, "others": sorted(counts.items()),
             "margin_min": min(margins) if margins else None,
             "margin_max": max(margins) if margins else None}

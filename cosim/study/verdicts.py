@@ -7,14 +7,16 @@ without importing it.
 
 from __future__ import annotations
 
-#: No trim within the effective actuator limits at any sample of the second before the loss.
+#: No trim within the effective actuator limits for a sustained time before the point of no
+#: return.
 AUTHORITY_LIMITED = "authority-limited"
-#: A trim within the limits existed in that second; the controller did not reach it.
+#: A trim within the limits existed up to the point of no return; the controller did not reach it.
 CONTROLLER_LOST = "controller-lost"
 #: A lost run whose test could not be made (the reason is under ``authority_error``).
 UNTESTED = "untested"
-#: Keys of :func:`cosim.study.authority.authority_record`: the verdict, then the static margins
-#: at the loss and their smallest values over the preceding 10 s (elevator in deg, engine in
-#: Phi units).
-RECORD_KEYS = ("authority", "elevator_margin_at_loss_deg", "engine_margin_at_loss",
-               "elevator_margin_min_10s_deg", "engine_margin_min_10s")
+#: Keys of :func:`cosim.study.authority.authority_record`: the verdict, the point of no return
+#: [s], the longest time without a trim within the limits on the 10 s before it [s], the
+#: smallest static margins there (elevator in deg, engine in Phi units), and the recovery
+#: attempt's outcome (``holds`` or ``lost at T s``).
+RECORD_KEYS = ("authority", "t_no_return", "no_trim_s", "elevator_margin_min_deg",
+               "engine_margin_min", "recovery")

@@ -122,7 +122,7 @@ def test_batch_context_counts_and_cleans_the_reasons():
 
 def test_summary_context_statistics_and_losses():
     def row(seed, status, v, authority=None):
-        auth = {"authority": authority, "elevator_margin_at_loss_deg": f"{seed / 10}"} \
+        auth = {"authority": authority, "elevator_margin_min_deg": f"{seed / 10}"} \
             if authority else {}
         return RunRow(seed, "VI", "augmented", {f"{a}_{m}": v for a, m in
                                                 montecarlo.METRIC_COLUMNS},
@@ -133,14 +133,17 @@ def test_summary_context_statistics_and_losses():
     ctx = montecarlo.summary_context(rows)
     assert ctx["header"] is None
     (g,) = ctx["groups"]
-    assert (g["runs"], g["ok"], g["unstable"], g["errors"], g["fraction_unstable"]) == \
+    assert (g["runs"], g["holds"], g["unstable"], g["errors"], g["fraction_unstable"]) == \
         (5, 2, 2, 1, 0.5)
+    assert (g["loss"]["n"], g["loss"]["lost"], g["loss"]["departed"]) == (4, 2, 2)
+    low, high = g["loss"]["interval"]
+    assert low == pytest.approx(0.15004, abs=1e-4) and high == pytest.approx(0.84996, abs=1e-4)
     assert g["stats"][0]["n"] == 2 and g["stats"][0]["mean"] == 2.0 and g["stats"][0]["std"] == 1.0
     assert g["losses"] == {"lost": 2, "authority_limited": 1, "others": [("controller-lost", 1)],
                            "margin_min": 0.3, "margin_max": 0.4}
     assert montecarlo.authority_sentence(rows) == (
-        "2 lost, of which 1 authority-limited, 1 controller-lost; elevator static margin at the "
-        "loss 0.30 .. 0.40 deg.")
+        "2 departed, of which 1 authority-limited, 1 controller-lost; smallest elevator static "
+        "margin before the point of no return 0.30 .. 0.40 deg.")
     head = montecarlo.summary_context(rows[:2], {"runs_planned": 4, "groups": 1,
                                                  "interrupted": True})["header"]
     assert (head["complete"], head["finished"], head["planned"], head["ran"]) == \

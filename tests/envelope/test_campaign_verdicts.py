@@ -24,11 +24,12 @@ def test_campaign_rows_carry_the_verdict_of_the_rerun(build_dir, tmp_path):
     assert all(r[k] for r in rows for k in RECORD_KEYS)
     again = rerun_and_classify(rows, t_end=205.0, ssp=ssp, engine="direct", workers=2)
     assert [r["authority"] for r in rows] == [a["verdict"] for a in again]
-    assert [r["elevator_margin_at_loss_deg"] for r in rows] == \
-        [a["elevator_margin_at_loss_deg"] for a in again]
+    assert [r["elevator_margin_min_deg"] for r in rows] == \
+        [a["elevator_margin_min_deg"] for a in again]
+    assert [r["t_no_return"] for r in rows] == [a["t_no_return"] for a in again]
     text = (tmp_path / "montecarlo" / "summary.md").read_text()
     n_auth = sum(r["authority"] == "authority-limited" for r in rows)
-    assert f"VI baseline: 2 lost, of which {n_auth} authority-limited" in text
+    assert f"VI baseline: 2 departed, of which {n_auth} authority-limited" in text
     assert "departed (authority-limited)" in text
 
 
@@ -41,7 +42,7 @@ def test_a_run_without_the_signals_is_untested_with_the_reason():
     res.info["metrics"] = {}
     row = mc.RunRow.of(res)
     assert "authority test not made: " in row.message and "no time series" in row.message
-    assert mc.authority_sentence([row]) == "1 lost, of which 0 authority-limited, 1 untested."
+    assert mc.authority_sentence([row]) == "1 departed, of which 0 authority-limited, 1 untested."
 
 
 def test_the_reading_of_controller_lost_losses_names_them_right():

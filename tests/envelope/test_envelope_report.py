@@ -70,17 +70,16 @@ def test_a_rerun_that_does_not_reproduce_the_loss_is_refused(build_dir, tmp_path
 
 def test_summary_counts_verdicts():
     rows = [{"seed": seed, "scenario": "VI", "controller": "augmented", "verdict": v,
-             "elevator_margin_at_loss_deg": m, "elevator_margin_min_10s_deg": m10,
-             "engine_margin_min_10s": "0.2", "margin_min_1s_is_negative": n1}
-            for seed, v, m, m10, n1 in (("1", "authority-limited", "-1.0", "-2", "true"),
-                                         ("2", "controller-lost", "2.5", "-0.5", "true"),
-                                         ("3", "controller-lost", "3", "1", "false"))]
+             "t_unstable": "230.00", "t_no_return": nr, "elevator_margin_min_deg": m,
+             "recovery": rec}
+            for seed, v, nr, m, rec in (("1", "authority-limited", "229.50", "-1.0", "lost"),
+                                         ("2", "controller-lost", "228.00", "2.5", "holds"),
+                                         ("3", "controller-lost", "229.00", "3", "holds"))]
     assert summary(rows) == ["- scenario VI augmented: 3 lost, of which 1 authority-limited and "
-                             "2 controller-lost; elevator static margin at the loss -1.00 .. "
-                             "3.00 deg; the trim need exceeded the effective limits at some "
-                             "time of the last 10 s in 2 run(s) (seeds 1, 2), of the last "
-                             "second in 2."]
-
+                             "2 controller-lost; point of no return 0.50 .. 2.00 s before the "
+                             "loss; smallest elevator static margin in the 10 s before it "
+                             "-1.00 .. 3.00 deg; the recovery law, from 1 s before the point of "
+                             "no return, holds the vehicle in 2 of 3 (seeds 2, 3)."]
 
 def test_linear_notes_name_both_controllers_per_condition():
     from cosim.study.envelope.command import linear_notes

@@ -73,7 +73,7 @@ def _result(status: str, gamma: float = math.nan, verdict: str = "") -> RunResul
     spec = RunSpec(ssp="x.ssp", scenario="VI", controller="augmented", engine="direct")
     info = {"metrics": {"gamma_Linf": gamma, "V_Linf": 2 * gamma}}
     if verdict:
-        info["authority"] = {"authority": verdict, "elevator_margin_at_loss_deg": "-1.000"}
+        info["authority"] = {"authority": verdict, "elevator_margin_min_deg": "-1.000"}
     return RunResult(spec, status, t_unstable=201.0 if status == "unstable" else None, info=info)
 
 
@@ -116,7 +116,7 @@ def test_small_map_end_to_end(build_dir, tmp_path, capsys, monkeypatch):
             weak = by[setting, ctrl, "0.2"]
             assert (weak["lost"], weak["authority_limited"]) == (str(n), str(n))
     losses = list(csv.DictReader((env / "severity_losses.csv").open()))
-    assert len(losses) == 2 * 3 and all(float(x["elevator_margin_at_loss_deg"]) < 0
+    assert len(losses) == 2 * 3 and all(float(x["elevator_margin_min_deg"]) < 0
                                         for x in losses)
     assert (env / "severity_nominal.png").stat().st_size > 10_000
     assert (env / "severity_combined.png").stat().st_size > 10_000

@@ -18,13 +18,12 @@ from cosim.common.files import csv_text
 from cosim.common.types import ConfigError, RunResult
 from cosim.runner.execution import execute
 from cosim.study import api
-from cosim.study.authority import AUTHORITY_LIMITED, Authority, classify
+from cosim.study.authority import AUTHORITY_LIMITED, Authority, classify, recovery_text
 from cosim.system.archives import InputError, read_bounded
 
-AUTHORITY_COLUMNS = ("seed", "scenario", "controller", "t_unstable", "verdict",
-                     "elevator_margin_at_loss_deg", "engine_margin_at_loss",
-                     "elevator_margin_min_10s_deg", "engine_margin_min_10s",
-                     "margin_min_1s_is_negative", "engine")
+AUTHORITY_COLUMNS = ("seed", "scenario", "controller", "t_unstable", "verdict", "t_no_return",
+                     "no_trim_s", "elevator_margin_min_deg", "engine_margin_min", "recovery",
+                     "engine")
 
 
 def lost_rows(runs_csv: str | Path) -> list[dict[str, str]]:
@@ -84,12 +83,10 @@ def rerun_and_classify(rows: Sequence[dict[str, str]], *, t_end: float, ssp: str
         a: Authority = classify(res)
         out.append({"seed": r["seed"], "scenario": r["scenario"], "controller": r["controller"],
                     "t_unstable": f"{a.t_loss:.2f}", "verdict": a.verdict,
-                    "elevator_margin_at_loss_deg": f"{math.degrees(a.elevator_margin_at_loss):.3f}",
-                    "engine_margin_at_loss": f"{a.engine_margin_at_loss:.4f}",
-                    "elevator_margin_min_10s_deg": f"{math.degrees(a.elevator_margin_min_10s):.3f}",
-                    "engine_margin_min_10s": f"{a.engine_margin_min_10s:.4f}",
-                    "margin_min_1s_is_negative": str(a.margin_min_1s < 0).lower(),
-                    "engine": engine})
+                    "t_no_return": f"{a.t_no_return:.2f}", "no_trim_s": f"{a.no_trim_s:.2f}",
+                    "elevator_margin_min_deg": f"{math.degrees(a.elevator_margin_min):.3f}",
+                    "engine_margin_min": f"{a.engine_margin_min:.4f}",
+                    "recovery": recovery_text(a), "engine": engine})
     return out
 
 
@@ -106,15 +103,14 @@ def summary(rows: Sequence[dict[str, object]]) -> list[str]:
     lines = []
     for (s, c), rs in groups.items():
         n_auth = sum(r["verdict"] == AUTHORITY_LIMITED for r in rs)
-        el = [float(str(r["elevator_margin_at_loss_deg"])) for r in rs]
-        short10 = [str(r["seed"]) for r in rs
-                   if float(str(r.get("elevator_margin_min_10s_deg", "0"))) < 0
-                   or float(str(r.get("engine_margin_min_10s", "0"))) < 0]
-        short1 = sum(str(r.get("margin_min_1s_is_negative", "false")) == "true" for r in rs)
+        el = [float(str(r["elevator_margin_min_deg"])) for r in rs]
+        lead = [float(str(r["t_unstable"])) - float(str(r["t_no_return"])) for r in rs]
+        held = [str(r["seed"]) for r in rs if r.get("recovery") == "holds"]
         lines.append(f"- scenario {s} {c}: {len(rs)} lost, of which {n_auth} authority-limited "
-                     f"and {len(rs) - n_auth} controller-lost; elevator static margin at the "
-                     f"loss {min(el):.2f} .. {max(el):.2f} deg; the trim need exceeded the "
-                     f"effective limits at some time of the last 10 s in {len(short10)} run(s)"
-                     + (f" (seeds {', '.join(short10)})" if short10 else "")
-                     + f", of the last second in {short1}.")
+                     f"and {len(rs) - n_auth} controller-lost; point of no return "
+                     f"{min(lead):.2f} .. {max(lead):.2f} s before the loss; smallest elevator "
+                     f"static margin in the 10 s before it {min(el):.2f} .. {max(el):.2f} deg; "
+                     f"the recovery law, from 1 s before the point of no return, holds the "
+                     f"vehicle in {len(held)} of {len(rs)}"
+                     + (f" (seeds {', '.join(held)})" if held else "") + ".")
     return lines
