@@ -1,8 +1,13 @@
-"""Tracking metrics of the paper's eq. 28 and the metric tables (docs/spec.md, section 6).
+"""Tracking metrics of the paper's eq. 28, the run's verdict and control activity, and the metric
+tables (docs/spec.md, section 6).
 
 ``E_Linf = max_t |psi - psi_ref|`` and ``E_L2 = sqrt(integral (psi - psi_ref)^2 dt)`` over the run,
 for ``psi = V`` [ft/s] and ``psi = gamma`` [deg]. The integral is the trapezoidal rule on the logged
 samples ``t_k = k h``. For an unstable run the metrics cover the time up to the stop.
+
+Beside them, every row carries the run's loss-of-control verdict (:mod:`cosim.study.judgment`) and
+the time it was decided, and six more rows per run give its control activity
+(:data:`ACTIVITY_ROWS`; for a run that does not hold, up to its verdict).
 """
 
 from __future__ import annotations
@@ -20,7 +25,16 @@ from cosim.common.types import RunResult
 
 VARIABLES = (("V", "V_ref", 1.0, "ft/s"), ("gamma", "gamma_ref", 180.0 / math.pi, "deg"))
 METRICS = ("Linf", "L2")
-CSV_COLUMNS = ("scenario", "controller", "variable", "metric", "value", "status", "t_unstable")
+CSV_COLUMNS = ("scenario", "controller", "variable", "metric", "value", "status", "t_unstable",
+               "verdict", "t_verdict")
+#: Control-activity rows of ``metrics.csv``: (variable, metric, unit, key of
+#: :func:`cosim.study.judgment.control_activity`).
+ACTIVITY_ROWS = (("delta_e_c", "limit_fraction", "-", "delta_e_limit_fraction"),
+                 ("Phi_c", "limit_fraction", "-", "Phi_limit_fraction"),
+                 ("delta_e_c", "peak_over_limit", "deg", "delta_e_c_peak_over_deg"),
+                 ("Phi_c", "peak_over_limit", "-", "Phi_c_peak_over"),
+                 ("delta_e", "rate_rms", "deg/s", "delta_e_rate_rms_deg_s"),
+                 ("q", "oscillation_index", "deg/s", "q_oscillation_deg_s"))
 SCENARIO_ORDER = ("I", "II", "III", "IV", "V", "VI")
 #: The paper's two controller configurations (Tables 4-5 have their values).
 PAPER_CONTROLLERS = ("baseline", "augmented")
@@ -55,6 +69,8 @@ class MetricRow:
     value: float
     status: str
     t_unstable: float | None
+    verdict: str = ""
+    t_verdict: float | None = None
 
 
 #: Metric columns of a Monte-Carlo ``runs.csv`` and of :func:`reduce_result` (variable, metric).
@@ -62,16 +78,35 @@ METRIC_COLUMNS: tuple[tuple[str, str], ...] = (("V", "Linf"), ("V", "L2"), ("gam
                                                ("gamma", "L2"))
 
 
-def run_metrics(result: RunResult) -> list[MetricRow]:
-    """The four metric rows of one run (none for a run that failed with an error)."""
+def _judgment(result: RunResult) -> dict[str, Any]:
+    if result.info.get("judgment"):
+        return dict(result.info["judgment"])
+    from cosim.study.run_judgment import judgment_record  # the vehicle's limits: hsvl1
+    from cosim.study.scenarios import load_scenarios
+
+    return judgment_record(result, load_scenarios().criterion)
+
+
+def run_metrics(result: RunResult, *, activity: bool = True) -> list[MetricRow]:
+    """The four metric rows of one run, each with its verdict, then (``activity``) its
+    :data:`ACTIVITY_ROWS`; none for a run that failed with an error."""
     if result.status not in ("ok", "unstable") or result.data.shape[0] == 0:
         return []
+    judged = _judgment(result)
+    verdict, t_verdict = str(judged.get("verdict", "")), judged.get("t_verdict")
+    s = result.spec
     rows = []
     for var, ref, scale, _unit in VARIABLES:
         err = (result.signal(var) - result.signal(ref)) * scale
         for metric, value in (("Linf", e_linf(err)), ("L2", e_l2(result.time, err))):
-            rows.append(MetricRow(result.spec.scenario, result.spec.controller, var, metric,
-                                  value, result.status, result.t_unstable))
+            rows.append(MetricRow(s.scenario, s.controller, var, metric, value, result.status,
+                                  result.t_unstable, verdict, t_verdict))
+    if activity:
+        values = judged.get("activity") or {}
+        rows += [MetricRow(s.scenario, s.controller, var, metric,
+                           float(values.get(key, math.nan)), result.status, result.t_unstable,
+                           verdict, t_verdict)
+                 for var, metric, _unit, key in ACTIVITY_ROWS]
     return rows
 
 
@@ -82,7 +117,7 @@ def reduce_result(result: RunResult) -> RunResult:
     values (NaN for a failed run).
     """
     values = {f"{v}_{m}": math.nan for v, m in METRIC_COLUMNS}
-    for row in run_metrics(result):
+    for row in run_metrics(result, activity=False):
         values[f"{row.variable}_{row.metric}"] = row.value
     info = dict(result.info)
     info["metrics"] = values
@@ -91,20 +126,26 @@ def reduce_result(result: RunResult) -> RunResult:
                      fmu_messages=result.fmu_messages[:20])
 
 
+_ROW_ORDER = ([(v[0], m) for v in VARIABLES for m in METRICS]
+              + [(v, m) for v, m, _u, _k in ACTIVITY_ROWS])
+
+
 def _sort_key(row: MetricRow) -> tuple[Any, ...]:
     s = SCENARIO_ORDER.index(row.scenario) if row.scenario in SCENARIO_ORDER else 99
     return (s, row.scenario, row.controller != "baseline", row.controller,
-            [v[0] for v in VARIABLES].index(row.variable), METRICS.index(row.metric))
+            _ROW_ORDER.index((row.variable, row.metric)))
 
 
 def metrics_csv(rows: Iterable[MetricRow]) -> str:
-    """``metrics.csv`` text: ``scenario,controller,variable,metric,value,status,t_unstable``."""
+    """``metrics.csv`` text: ``scenario,controller,variable,metric,value,status,t_unstable,
+    verdict,t_verdict``."""
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(CSV_COLUMNS)
     for r in sorted(rows, key=_sort_key):
         w.writerow([r.scenario, r.controller, r.variable, r.metric, repr(float(r.value)), r.status,
-                    "" if r.t_unstable is None else f"{r.t_unstable:.2f}"])
+                    "" if r.t_unstable is None else f"{r.t_unstable:.2f}", r.verdict,
+                    "" if r.t_verdict is None else f"{r.t_verdict:.2f}"])
     return buf.getvalue()
 
 
@@ -170,4 +211,32 @@ def metrics_markdown(rows: Sequence[MetricRow], paper: Mapping[str, Any] | None 
                                        if ctrl in PAPER_CONTROLLERS else [])
                 out.append(f"| {scen} | {var} [{units[var]}] | " + " | ".join(cells) + " |")
         out.append("")
-    return "\n".join(out)
+    return "\n".join(out + activity_markdown(rows))
+
+
+def activity_markdown(rows: Sequence[MetricRow]) -> list[str]:
+    """The verdict and control-activity table of ``metrics.md`` (beyond the paper)."""
+    runs: dict[tuple[str, str], dict[tuple[str, str], MetricRow]] = {}
+    for r in sorted(rows, key=_sort_key):
+        runs.setdefault((r.scenario, r.controller), {})[(r.variable, r.metric)] = r
+    if not any(len(cells) > len(VARIABLES) * len(METRICS) for cells in runs.values()):
+        return []
+    out = ["## Verdict and control activity (*beyond the paper*)", "",
+           "The loss-of-control verdict (docs/judgment.md: `holds`, or why not and when it was "
+           "decided) and how each run used its actuators: fraction of the time each command is "
+           "at or beyond its limit, its largest excess over the limit, the RMS of the elevator "
+           "rate and the RMS oscillation amplitude of the pitch rate over the last 60 s (for a "
+           "run that does not hold, up to its verdict).", "",
+           "| Scenario | Controller | Verdict | " + " | ".join(
+               f"{v} {m.replace('_', ' ')} [{u}]" for v, m, u, _k in ACTIVITY_ROWS) + " |",
+           "|---|---|---|" + "---|" * len(ACTIVITY_ROWS)]
+    for (scen, ctrl), cells in runs.items():
+        first = next(iter(cells.values()))
+        verdict = first.verdict or "-"
+        if first.t_verdict is not None and verdict != "holds":
+            verdict += f" at {first.t_verdict:.2f} s"
+        vals = [cells.get((v, m)) for v, m, _u, _k in ACTIVITY_ROWS]
+        out.append(f"| {scen} | {ctrl} | {verdict} | "
+                   + " | ".join(_fmt(c.value) if c else "-" for c in vals) + " |")
+    out.append("")
+    return out

@@ -39,10 +39,13 @@ Rows = Mapping[tuple[str, str, str, str], Mapping[str, Any]]
 
 
 def read_metrics(path: Path) -> dict[tuple[str, str, str, str], dict[str, Any]]:
-    """``metrics.csv`` as ``{(scenario, controller, variable, metric): row}``."""
+    """The tracking rows (eq. 28) of ``metrics.csv`` as ``{(scenario, controller, variable,
+    metric): row}``."""
     rows: dict[tuple[str, str, str, str], dict[str, Any]] = {}
     with open(path, newline="") as stream:
         for r in csv.DictReader(stream):
+            if r["metric"] not in METRICS:  # the control-activity rows: not the paper's tables
+                continue
             key = (r["scenario"], r["controller"], r["variable"], r["metric"])
             rows[key] = {"value": float(r["value"] or "nan"), "status": r["status"],
                          "t_unstable": float(r["t_unstable"]) if r["t_unstable"] else None}

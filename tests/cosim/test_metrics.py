@@ -10,7 +10,14 @@ import numpy as np
 import pytest
 
 from cosim.common.types import RunResult, RunSpec
-from cosim.study.metrics import e_l2, e_linf, metrics_csv, metrics_markdown, run_metrics
+from cosim.study.metrics import (
+    ACTIVITY_ROWS,
+    e_l2,
+    e_linf,
+    metrics_csv,
+    metrics_markdown,
+    run_metrics,
+)
 
 
 def test_sine_error_has_amplitude_and_rms_energy():
@@ -56,8 +63,8 @@ def test_metrics_csv_columns_and_unstable_rows():
     rows = run_metrics(_result()) + run_metrics(_result("unstable", 7.68, controller="augmented"))
     table = list(csv.DictReader(io.StringIO(metrics_csv(rows))))
     assert list(table[0]) == ["scenario", "controller", "variable", "metric", "value", "status",
-                              "t_unstable"]
-    assert len(table) == 8
+                              "t_unstable", "verdict", "t_verdict"]
+    assert len(table) == 2 * (4 + 6)   # the four tracking metrics, the six activity rows
     assert {r["status"] for r in table} == {"ok", "unstable"}
     unstable = [r for r in table if r["status"] == "unstable"]
     assert all(r["t_unstable"] == "7.68" for r in unstable)
@@ -151,7 +158,7 @@ def test_reduce_result_keeps_the_metrics_and_drops_the_series():
     r = _result()
     reduced = reduce_result(r)
     assert reduced.info["metrics"] == {f"{row.variable}_{row.metric}": row.value
-                                       for row in run_metrics(r)}
+                                       for row in run_metrics(r, activity=False)}
     assert reduced.data.shape[0] == 0
     failed = _result()
     failed.status = "error"
@@ -168,7 +175,7 @@ def _short(n_rows: int, status: str = "ok") -> RunResult:
 
 def test_a_run_with_no_sample_has_no_metric_rows_and_one_sample_has_them():
     assert run_metrics(_short(0)) == []
-    rows = {(r.variable, r.metric): r.value for r in run_metrics(_short(1))}
+    rows = {(r.variable, r.metric): r.value for r in run_metrics(_short(1), activity=False)}
     assert rows == {("V", "Linf"): 2.0, ("V", "L2"): 0.0,
                     ("gamma", "Linf"): pytest.approx(0.5, rel=1e-12), ("gamma", "L2"): 0.0}
 
@@ -191,8 +198,9 @@ def test_metrics_csv_rows_in_table_order():
         rows += run_metrics(r)[::-1]
     table = list(csv.DictReader(io.StringIO(metrics_csv(rows))))
     order = [(r["scenario"], r["controller"], r["variable"], r["metric"]) for r in table]
-    runs = [(s, c) for s, c, _, _ in order[::4]]
+    runs = [(s, c) for s, c, _, _ in order[::10]]   # 4 tracking + 6 activity rows per run
     assert runs == [("II", "baseline"), ("II", "augmented"), ("II", "augmented-sat"),
                     ("VI", "augmented"), ("A", "baseline")]
     assert [(v, m) for _, _, v, m in order[:4]] == [("V", "Linf"), ("V", "L2"),
                                                     ("gamma", "Linf"), ("gamma", "L2")]
+    assert [(v, m) for _, _, v, m in order[4:10]] == [(v, m) for v, m, _u, _k in ACTIVITY_ROWS]
