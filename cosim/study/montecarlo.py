@@ -90,19 +90,40 @@ CONTROLLER_ORDER = tuple(load_scenarios().controllers)
 PERCENTILES = (5.0, 50.0, 95.0)
 
 
-def seeds(n: int, base: int) -> list[int]:
-    """The campaign's seeds ``base .. base + n - 1``."""
-    return [base + i for i in range(n)]
+def seeds(n: int, base: int, exclude: Iterable[int] = ()) -> list[int]:
+    """The campaign's ``n`` evaluation seeds: ``base, base + 1, ...`` without ``exclude``."""
+    skip = set(exclude)
+    out: list[int] = []
+    s = base
+    while len(out) < n:
+        if s not in skip:
+            out.append(s)
+        s += 1
+    return out
 
 
-def expand(specs: Sequence[RunSpec], n: int, base: int) -> list[RunSpec]:
+def tuning_seeds(specs: Sequence[RunSpec]) -> dict[str, dict[str, list[int]]]:
+    """The seeds the specs' configurations were tuned on in the specs' scenarios
+    (``tuned_on`` of ``scenarios.toml``): ``{controller: {scenario: [seeds]}}``."""
+    book = load_scenarios()
+    out: dict[str, dict[str, list[int]]] = {}
+    for spec in specs:
+        cfg = book.controllers.get(spec.controller)
+        tuned = cfg.tuned_on.get(spec.scenario, ()) if cfg else ()
+        if tuned:
+            out.setdefault(spec.controller, {})[spec.scenario] = sorted(tuned)
+    return out
+
+
+def expand(specs: Sequence[RunSpec], n: int, base: int,
+           exclude: Iterable[int] = ()) -> list[RunSpec]:
     """Repeat every spec for the ``n`` seeds, without time series (``keep_data=False``), with the
     authority test of every lost run in the worker (``authority_test=True``).
 
     Runs are ordered seed-major, so an interrupted campaign has whole seeds of every scenario.
     """
     out = []
-    for s in seeds(n, base):
+    for s in seeds(n, base, exclude):
         for spec in specs:
             out.append(replace(spec, seed=s, reduce=AUTHORITY_AND_METRICS,
                                label=f"{spec.scenario}_{spec.controller}_seed{s}"))
@@ -315,7 +336,8 @@ def _header_context(rows: Sequence[RunRow], options: Mapping[str, Any]) -> dict[
     complete = (len(rows) >= planned and not options.get("interrupted")
                 and not options.get("error"))
     head = {k: options.get(k) for k in ("seed_first", "seed_last", "n_seeds", "t_end", "step",
-                                        "scheme", "engine", "error")}
+                                        "scheme", "engine", "error", "seeds_excluded",
+                                        "tuning_seeds")}
     coverage = seed_coverage(rows, options.get("groups", 0))
     head.update(complete=complete, planned=planned, finished=len(rows),
                 interrupted=bool(options.get("interrupted")),
@@ -479,10 +501,16 @@ def run_campaign(specs: Sequence[RunSpec], n: int, base_seed: int, out: Path,
         a signal: 130 Ctrl-C, 143 SIGTERM, 129 SIGHUP) and the campaign.
     """
 
-    mc_specs = expand(specs, n, base_seed)
+    tuned = tuning_seeds(specs)
+    # one set of evaluation seeds for every configuration (paired), none a tuning seed
+    excluded = sorted({s for by in tuned.values() for ss in by.values() for s in ss})
+    mc_specs = expand(specs, n, base_seed, excluded)
     campaign = Campaign(Path(out) / "montecarlo")
-    sd = seeds(n, base_seed)
+    sd = seeds(n, base_seed, excluded)
+    skipped = [s for s in excluded if sd[0] <= s <= sd[-1]]
     opts = {**dict(options), "n_seeds": n, "seed_first": sd[0], "seed_last": sd[-1],
+            "tuning_seeds": tuned, "seeds_excluded": skipped,
+            "evaluation_seeds": seed_ranges(sd),
             "runs_planned": len(mc_specs), "workers": workers, "scheduler": scheduler}
 
     t0 = time.perf_counter()

@@ -58,7 +58,8 @@ class ControllerConfig:
     values ``{"Component.variable": value}`` it sets on the others (applied after the scenario's,
     before ``--set`` overrides; checked against the system by :func:`cosim.study.api.plan`).
 
-    ``beyond_paper`` marks a configuration that is not one of the paper's (reports label it).
+    ``beyond_paper`` marks a configuration that is not one of the paper's (reports label it);
+    ``tuned_on`` names the seeds, by scenario, it was tuned on.
     """
 
     key: str
@@ -66,6 +67,9 @@ class ControllerConfig:
     drop: tuple[str, ...]
     start_values: Mapping[str, StartValue] = field(default_factory=lambda: MappingProxyType({}))
     beyond_paper: bool = False
+    #: Seeds the configuration was tuned on, by scenario (kept out of a campaign's evaluation).
+    tuned_on: Mapping[str, tuple[int, ...]] = field(
+        default_factory=lambda: MappingProxyType({}))
 
 
 @dataclass(frozen=True)
@@ -212,6 +216,8 @@ class ControllerTable(_Table):
     drop: list[str] = Field(default=[], description="a list of component names")
     start_values: dict[Target, Value] = Field(default={}, description=_STARTS)
     beyond_paper: bool = Field(default=False, description="true or false")
+    tuned_on: dict[str, list[int]] = Field(
+        default={}, description="a table of scenario = [seeds]")
 
     @model_validator(mode="after")
     def _sets_no_dropped_component(self) -> ControllerTable:
@@ -329,7 +335,9 @@ def _book(doc: ScenarioFile) -> ScenarioBook:
     scenarios = {k: Scenario(k, t.name, MappingProxyType(dict(t.start_values)))
                  for k, t in doc.scenarios.items()}
     controllers = {k: ControllerConfig(k, t.description, tuple(t.drop),
-                                       MappingProxyType(dict(t.start_values)), t.beyond_paper)
+                                       MappingProxyType(dict(t.start_values)), t.beyond_paper,
+                                       MappingProxyType({s: tuple(v)
+                                                         for s, v in t.tuned_on.items()}))
                    for k, t in doc.controllers.items()}
     envelope = Envelope(tuple(EnvelopeCheck(e.signal, float(e.limit), e.minus, e.unit, e.digits)
                               for e in doc.envelope))
