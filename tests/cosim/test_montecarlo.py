@@ -33,7 +33,7 @@ def campaign_2_workers(tmp_path_factory, real_ssp):
     root = Path(__file__).resolve().parents[2]
     out = tmp_path_factory.mktemp("mc2")
     proc = subprocess.run([sys.executable, str(root / "cosim" / "run.py"), "--ssp", str(real_ssp),
-                           "--monte-carlo", "2", "--seed", "11", "--t-end", "2", "--workers", "2",
+                           "--monte-carlo", "2", "--seed", "20", "--t-end", "2", "--workers", "2",
                            "--out", str(out)], cwd=root, capture_output=True, text=True,
                           timeout=300)
     return proc, out
@@ -48,7 +48,7 @@ def test_campaign_writes_rows_summary_and_box_plots(campaign_2_workers):
     assert list(rows[0]) == list(mc.RUN_COLUMNS)
     assert len(rows) == 4 * 3 * 2  # II, III, IV, VI x controllers x seeds
     assert {r["scenario"] for r in rows} == {"II", "III", "IV", "VI"}
-    assert {r["seed"] for r in rows} == {"11", "12"}
+    assert {r["seed"] for r in rows} == {"20", "21"}
     assert {r["controller"] for r in rows} == {"baseline", "augmented", "augmented-sat"}
     for r in rows:
         assert r["status"] == "ok"
@@ -68,7 +68,7 @@ def test_campaign_writes_rows_summary_and_box_plots(campaign_2_workers):
 def test_same_seed_same_result_on_one_process_or_many(campaign_2_workers, run_cli, real_ssp,
                                                       tmp_path):
     _, out2 = campaign_2_workers
-    proc = run_cli("--ssp", str(real_ssp), "--monte-carlo", "2", "--seed", "11", "--t-end", "2",
+    proc = run_cli("--ssp", str(real_ssp), "--monte-carlo", "2", "--seed", "20", "--t-end", "2",
                    "--workers", "1", "--scenarios", "VI,III", "--no-plots", "--out",
                    str(tmp_path / "one"))
     _ok(proc)
@@ -79,20 +79,20 @@ def test_same_seed_same_result_on_one_process_or_many(campaign_2_workers, run_cl
         assert [row[m] for m in METRICS] == [many[key][m] for m in METRICS], key
     # ... and a plain single run with that seed in a fresh process gives the same metrics
     proc = run_cli("--ssp", str(real_ssp), "--scenarios", "VI", "--controllers", "augmented",
-                   "--seed", "12", "--t-end", "2", "--no-plots", "--out", str(tmp_path / "single"))
+                   "--seed", "21", "--t-end", "2", "--no-plots", "--out", str(tmp_path / "single"))
     _ok(proc)
     import csv
 
     with open(tmp_path / "single" / "metrics.csv", newline="") as f:
         single = {f"{r['variable']}_{r['metric']}": float(r["value"]) for r in csv.DictReader(f)}
     for m in METRICS:
-        assert float(many[("VI", "augmented", "12")][m]) == pytest.approx(single[m], rel=1e-5)
+        assert float(many[("VI", "augmented", "21")][m]) == pytest.approx(single[m], rel=1e-5)
 
 
 @pytest.mark.slow
 def test_direct_engine_campaign_matches_fmi(campaign_2_workers, run_cli, real_ssp, tmp_path):
     _, out2 = campaign_2_workers
-    proc = run_cli("--ssp", str(real_ssp), "--monte-carlo", "1", "--seed", "12", "--t-end", "2",
+    proc = run_cli("--ssp", str(real_ssp), "--monte-carlo", "1", "--seed", "21", "--t-end", "2",
                    "--scenarios", "IV", "--engine", "direct", "--workers", "2", "--no-plots",
                    "--out", str(tmp_path))
     _ok(proc)
@@ -107,6 +107,11 @@ def test_is_random_and_seeds():
     assert not mc.is_random({"HypersonicVehicle.reduced_control": True})
     assert not mc.is_random({"HypersonicVehicle.input_disturbance": False})
     assert mc.seeds(3, 5) == [5, 6, 7]
+    assert mc.seeds(3, 8, exclude=[9, 2]) == [8, 10, 11]
+    tuned = mc.tuning_seeds([RunSpec(ssp="x.ssp", scenario="VI", controller="augmented-sat"),
+                             RunSpec(ssp="x.ssp", scenario="II", controller="augmented-sat"),
+                             RunSpec(ssp="x.ssp", scenario="VI", controller="augmented")])
+    assert tuned == {"augmented-sat": {"VI": [9, 12]}}
     spec = RunSpec(ssp="x.ssp", scenario="II", controller="baseline")
     out = mc.expand([spec], 2, 40)
     assert [(s.seed, s.reduce, s.name) for s in out] == [
