@@ -17,6 +17,7 @@ import numpy as np
 from cosim.common.types import RunResult, StartValue
 from cosim.study.judgment import (
     DEPARTURE,
+    HOLDS,
     Criterion,
     Limits,
     Verdict,
@@ -88,3 +89,11 @@ def judgment_record(result: RunResult, criterion: Criterion,
             departed = result.t_unstable if result.status == "unstable" else None
             rec["sensitivity"] = sensitivity(result.time, cols, limits, criterion, departed)
     return rec
+
+
+def holds(result: RunResult) -> bool:
+    """True if a (reduced) result holds by the loss-of-control criterion (``info["judgment"]``
+    of :data:`~cosim.study.reducers.METRICS_ONLY`); a result judged without it holds unless it
+    left the envelope."""
+    verdict = (result.info.get("judgment") or {}).get("verdict")
+    return verdict == HOLDS if verdict else result.status == "ok"

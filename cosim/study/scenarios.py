@@ -238,8 +238,9 @@ class ScenarioTable(_Table):
 
 
 class ScenarioFile(_Table):
-    """The whole ``scenarios.toml``. ``[linear_margins]`` and ``[severity_map]`` are read by
-    :mod:`cosim.study.envelope.linear` and :mod:`cosim.study.envelope.severity`."""
+    """The whole ``scenarios.toml``. ``[linear_margins]``, ``[severity_map]`` and
+    ``[generalization]`` are read by :mod:`cosim.study.envelope.linear`,
+    :mod:`cosim.study.envelope.severity` and :mod:`cosim.study.generalization`."""
 
     defaults: DefaultsTable = DefaultsTable()
     envelope: list[EnvelopeEntry] = Field(default=[],
@@ -250,6 +251,7 @@ class ScenarioFile(_Table):
     scenarios: dict[str, ScenarioTable] = Field(description="a table of scenario tables")
     linear_margins: dict[str, Any] = Field(default={}, description="a table")
     severity_map: dict[str, Any] = Field(default={}, description="a table")
+    generalization: dict[str, Any] = Field(default={}, description="a table")
 
 
 # -- one-line messages of a validation failure -----------------------------------------------------

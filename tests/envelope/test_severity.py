@@ -85,9 +85,9 @@ def test_aggregate_fractions_medians_and_verdicts():
                _result("unstable", 60.0, CONTROLLER_LOST), _result("error")]
     rows, losses = severity.aggregate(d, [cell] * len(results), results)
     (r,) = rows
-    assert (r["runs"], r["in_envelope"], r["lost"], r["authority_limited"], r["errors"]) == \
+    assert (r["runs"], r["holds"], r["lost"], r["authority_limited"], r["errors"]) == \
         (6, 3, 2, 1, 1)
-    assert r["fraction_in_envelope"] == "0.600"  # of the 5 that finished
+    assert r["fraction_holds"] == "0.600"  # of the 5 that finished
     assert r["median_gamma_Linf_deg"] == "2" and r["median_V_Linf_ft_s"] == "4"  # ok runs only
     assert [x["authority"] for x in losses] == [AUTHORITY_LIMITED, CONTROLLER_LOST]
     text = severity.map_csv(d, rows)
@@ -112,7 +112,7 @@ def test_small_map_end_to_end(build_dir, tmp_path, capsys, monkeypatch):
     by = {(r["setting"], r["controller"], r["elevator_effectiveness"]): r for r in rows}
     for setting, n in (("nominal", 1), ("combined", 2)):
         for ctrl in ("baseline", "augmented"):
-            assert by[setting, ctrl, "1"]["fraction_in_envelope"] == "1.000"
+            assert by[setting, ctrl, "1"]["fraction_holds"] == "1.000"
             weak = by[setting, ctrl, "0.2"]
             assert (weak["lost"], weak["authority_limited"]) == (str(n), str(n))
     losses = list(csv.DictReader((env / "severity_losses.csv").open()))

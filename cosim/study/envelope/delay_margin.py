@@ -33,19 +33,11 @@ from dataclasses import dataclass, field
 
 from cosim.common.types import ConfigError, RunResult, RunSpec
 from cosim.runner.execution import execute
-from cosim.study.judgment import HOLDS
 from cosim.study.reducers import METRICS_ONLY
+from cosim.study.run_judgment import holds
 
 #: A batch predicate: ``[(cell, n), ...] -> [lost?, ...]`` (one entry per pair, same order).
 BatchPredicate = Callable[[list[tuple[Hashable, int]]], list[bool]]
-
-
-def holds(result: RunResult) -> bool:
-    """True if a (reduced) result holds by the loss-of-control criterion (``info["judgment"]``
-    of :data:`~cosim.study.reducers.METRICS_ONLY`; a run judged without it: it holds unless it
-    left the envelope)."""
-    verdict = (result.info.get("judgment") or {}).get("verdict")
-    return verdict == HOLDS if verdict else result.status == "ok"
 
 
 class SearchError(RuntimeError):

@@ -8,11 +8,11 @@ cell is marked (the paper's scenario V). Every run is metrics-only, with the aut
 lost run made in the worker (``RunSpec.authority_test``,
 :mod:`cosim.study.authority`).
 
-Per cell (setting, controller, row value, column value) the map reports: runs, runs that stayed
-in the envelope and their fraction (of the runs that finished: ``ok`` or ``unstable``), lost runs
-and how many of them are authority-limited, errors, and the median E_Linf of gamma [deg] and V
-[ft/s] (eq. 28) over the runs that stayed (a lost run's metrics cover only the time up to its
-loss, so they are not comparable).
+Per cell (setting, controller, row value, column value) the map reports: runs, runs that hold
+by the loss-of-control criterion (:mod:`cosim.study.judgment`) and their fraction (of the runs
+that finished: ``ok`` or ``unstable``), runs that do not hold (``lost``), of which those that
+left the envelope (``departed``) and how many of those are authority-limited, errors, and the
+median E_Linf of gamma [deg] and V [ft/s] (eq. 28) over the runs that hold.
 """
 
 from __future__ import annotations
@@ -32,14 +32,15 @@ from cosim.common.types import ConfigError, RunResult, RunSpec
 from cosim.study import api
 from cosim.study.montecarlo import is_random
 from cosim.study.reducers import AUTHORITY_AND_METRICS
+from cosim.study.run_judgment import holds
 from cosim.study.scenarios import SCENARIO_FILE, load_scenarios
 from cosim.study.verdicts import AUTHORITY_LIMITED, RECORD_KEYS
 
-MAP_COLUMNS = ("setting", "controller", "{row}", "{column}", "runs", "in_envelope",
-               "fraction_in_envelope", "lost", "authority_limited", "errors",
+MAP_COLUMNS = ("setting", "controller", "{row}", "{column}", "runs", "holds",
+               "fraction_holds", "lost", "departed", "authority_limited", "errors",
                "median_gamma_Linf_deg", "median_V_Linf_ft_s", "engine")
-LOSS_COLUMNS = ("setting", "controller", "{row}", "{column}", "seed", "t_unstable",
-                *RECORD_KEYS)
+LOSS_COLUMNS = ("setting", "controller", "{row}", "{column}", "seed", "verdict", "t_verdict",
+                "t_unstable", *RECORD_KEYS)
 
 
 @dataclass(frozen=True)
@@ -197,17 +198,19 @@ def aggregate(defn: MapDefinition, cells: Sequence[Cell], results: Sequence[RunR
     rn, cn = defn.rows.name, defn.columns.name
     rows, losses = [], []
     for cell, rs in groups.items():
-        ok = [r for r in rs if r.status == "ok"]
-        lost = [r for r in rs if r.status == "unstable"]
-        done = len(ok) + len(lost)
-        metrics = [r.info.get("metrics", {}) for r in ok]
+        done_runs = [r for r in rs if r.status in ("ok", "unstable")]
+        held = [r for r in done_runs if holds(r)]
+        lost = [r for r in done_runs if not holds(r)]
+        departed = [r for r in done_runs if r.status == "unstable"]
+        done = len(done_runs)
+        metrics = [r.info.get("metrics", {}) for r in held]
         rows.append({
             "setting": cell.setting, "controller": cell.controller, rn: f"{cell.row:g}",
-            cn: f"{cell.column:g}", "runs": len(rs), "in_envelope": len(ok),
-            "fraction_in_envelope": _num(len(ok) / done if done else math.nan, ".3f"),
-            "lost": len(lost),
+            cn: f"{cell.column:g}", "runs": len(rs), "holds": len(held),
+            "fraction_holds": _num(len(held) / done if done else math.nan, ".3f"),
+            "lost": len(lost), "departed": len(departed),
             "authority_limited": sum((r.info.get("authority") or {}).get("authority")
-                                     == AUTHORITY_LIMITED for r in lost),
+                                     == AUTHORITY_LIMITED for r in departed),
             "errors": len(rs) - done,
             "median_gamma_Linf_deg": _num(_median([m.get("gamma_Linf", math.nan)
                                                    for m in metrics]), ".4g"),
@@ -216,9 +219,13 @@ def aggregate(defn: MapDefinition, cells: Sequence[Cell], results: Sequence[RunR
             "engine": rs[0].spec.engine})
         for r in lost:
             auth = r.info.get("authority") or {}
+            j = r.info.get("judgment") or {}
             losses.append({"setting": cell.setting, "controller": cell.controller,
                            rn: f"{cell.row:g}", cn: f"{cell.column:g}", "seed": r.spec.seed,
-                           "t_unstable": f"{r.t_unstable:.2f}",
+                           "verdict": j.get("verdict", "departure"),
+                           "t_verdict": "" if j.get("t_verdict") is None
+                           else f"{j['t_verdict']:.2f}",
+                           "t_unstable": "" if r.t_unstable is None else f"{r.t_unstable:.2f}",
                            **{k: auth.get(k, "") for k in RECORD_KEYS}})
     return rows, losses
 
@@ -250,8 +257,9 @@ def _grid(defn: MapDefinition, rows: Sequence[dict[str, object]], setting: str,
 def plot_maps(defn: MapDefinition, rows: Sequence[dict[str, object]], out: Path
               ) -> list[Path]:
     """``severity_<setting>.png``: per setting the controllers side by side; colour = fraction
-    of runs in the envelope, text = that fraction and the median E_Linf(gamma) [deg]; hatched:
-    every loss of the cell authority-limited; framed: the marked scenario's cell."""
+    of runs that hold, text = that fraction and the median E_Linf(gamma) [deg]; hatched:
+    every loss of the cell a departure and authority-limited; framed: the marked scenario's
+    cell."""
     from matplotlib.patches import Rectangle
 
     from cosim.study.plots import _pyplot, _save
@@ -267,7 +275,7 @@ def plot_maps(defn: MapDefinition, rows: Sequence[dict[str, object]], out: Path
         fig, axes = plt.subplots(1, len(ctrls), figsize=(3.6 * len(ctrls) + 1.2, 5.4),
                                  squeeze=False)
         for ax, ctrl in zip(axes[0], ctrls, strict=True):
-            frac = _grid(defn, rows, st.name, ctrl, "fraction_in_envelope")
+            frac = _grid(defn, rows, st.name, ctrl, "fraction_holds")
             gam = _grid(defn, rows, st.name, ctrl, "median_gamma_Linf_deg")
             lost = _grid(defn, rows, st.name, ctrl, "lost")
             auth = _grid(defn, rows, st.name, ctrl, "authority_limited")
@@ -291,9 +299,9 @@ def plot_maps(defn: MapDefinition, rows: Sequence[dict[str, object]], out: Path
             ax.set_xlabel(defn.columns.label, fontsize=8)
             ax.set_title(ctrl, fontsize=10)
         axes[0][0].set_ylabel(defn.rows.label, fontsize=8)
-        fig.colorbar(im, ax=list(axes[0]), shrink=0.8, label="fraction of runs in the envelope")
-        fig.suptitle(f"Fault severity, {st.name} ({st.description})\ntext: fraction in the "
-                     f"envelope, median E_Linf(gamma) [deg]; blue frame: scenario {defn.mark}; "
+        fig.colorbar(im, ax=list(axes[0]), shrink=0.8, label="fraction of runs that hold")
+        fig.suptitle(f"Fault severity, {st.name} ({st.description})\ntext: fraction that "
+                     f"holds, median E_Linf(gamma) [deg]; blue frame: scenario {defn.mark}; "
                      "hatched: every loss authority-limited", fontsize=8)
         paths.append(_save(fig, out / f"severity_{st.name}.png"))
     return paths
@@ -309,30 +317,31 @@ def findings(defn: MapDefinition, rows: Sequence[dict[str, object]],
     for st in defn.settings:
         for ctrl in dict.fromkeys(str(r["controller"]) for r in rows if r["setting"] == st.name):
             rs = [r for r in rows if r["setting"] == st.name and r["controller"] == ctrl]
-            full = [r for r in rs if r["fraction_in_envelope"] == "1.000"]
+            full = [r for r in rs if r["fraction_holds"] == "1.000"]
             n_lost = sum(int(str(r["lost"])) for r in rs)
             n_runs = sum(int(str(r["runs"])) for r in rs)
             n_auth = sum(int(str(r["authority_limited"])) for r in rs)
+            n_dep = sum(int(str(r["departed"])) for r in rs)
             only_auth = [r for r in rs if int(str(r["lost"])) > 0
                          and r["authority_limited"] == r["lost"]]
             m = next((r for r in rs if float(str(r[rn])) == mark[0]
                       and float(str(r[cn])) == mark[1]), None)
             at_mark = (f"; at scenario {defn.mark}'s cell ({rn} {mark[0]:g}, {cn} {mark[1]:g}) "
-                       f"{m['in_envelope']} of {m['runs']} stay" if m else "")
+                       f"{m['holds']} of {m['runs']} hold" if m else "")
             lowest = _lowest_held(defn, rs)
-            out.append(f"- {st.name}, {ctrl}: every run stays in {len(full)} of {len(rs)} cells; "
-                       f"{n_lost} of {n_runs} runs lost, of which {n_auth} authority-limited "
-                       f"({len(only_auth)} cell(s) where every loss is authority-limited)"
-                       f"{at_mark}. {lowest}")
+            out.append(f"- {st.name}, {ctrl}: every run holds in {len(full)} of {len(rs)} cells; "
+                       f"{n_lost} of {n_runs} runs do not hold, {n_dep} of them departed, of "
+                       f"which {n_auth} authority-limited ({len(only_auth)} cell(s) where every "
+                       f"loss is authority-limited){at_mark}. {lowest}")
     return out
 
 
 def _lowest_held(defn: MapDefinition, rs: Sequence[dict[str, object]]) -> str:
-    """"Lowest row value with every run in the envelope, per column value" sentence."""
+    """"Lowest row value with every run holding, per column value" sentence."""
     rn, cn = defn.rows.name, defn.columns.name
     parts = []
     for cv in defn.columns.values:
         held = [float(str(r[rn])) for r in rs if float(str(r[cn])) == cv
-                and r["fraction_in_envelope"] == "1.000"]
+                and r["fraction_holds"] == "1.000"]
         parts.append(f"{cn} {cv:g}: {min(held):g}" if held else f"{cn} {cv:g}: none")
-    return f"Lowest {rn} with every run in the envelope, by {cn}: " + ", ".join(parts) + "."
+    return f"Lowest {rn} with every run holding, by {cn}: " + ", ".join(parts) + "."
