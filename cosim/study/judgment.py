@@ -313,6 +313,38 @@ def control_activity(time: np.ndarray, columns: Mapping[str, np.ndarray], limits
     return out
 
 
+def longest(mask: np.ndarray, step: float) -> float:
+    """Duration of the longest run of ``True`` in ``mask`` [s] (samples times ``step``)."""
+    mask = np.asarray(mask, dtype=bool)
+    if not mask.any():
+        return 0.0
+    edges = np.diff(np.concatenate(([0], mask.astype(np.int8), [0])))
+    return float(np.max(np.flatnonzero(edges == -1) - np.flatnonzero(edges == 1))) * step
+
+
+def exposure(time: np.ndarray, columns: Mapping[str, np.ndarray], limits: Limits,
+             criterion: Criterion) -> dict[str, float]:
+    """For every rule of the criterion, the longest time the run spent beyond its threshold
+    [s]: how close a run that holds came to a verdict, and how far past it one that does not
+    went. Keys: ``oscillation:<signal>``, ``wind-up:<command>``, ``tracking:<signal>``."""
+    time = np.asarray(time, dtype=float)
+    if time.size < 2:
+        return {}
+    step = float(time[1] - time[0])
+    out = {}
+    for f in criterion.oscillation:
+        if f.signal in columns:
+            amp = oscillation_amplitude(f.values(columns), step, criterion.window,
+                                        criterion.detrend)
+            out[f"oscillation:{f.signal}"] = longest(amp > f.limit, step)
+    for name, mask in _beyond(columns, limits).items():
+        out[f"wind-up:{name}"] = longest(mask, step)
+    for f in criterion.tracking:
+        if f.signal in columns and f.reference in columns:
+            out[f"tracking:{f.signal}"] = longest(np.abs(f.values(columns)) > f.limit, step)
+    return out
+
+
 def sensitivity(time: np.ndarray, columns: Mapping[str, np.ndarray], limits: Limits,
                 criterion: Criterion, t_departure: float | None = None,
                 factors: Sequence[float] = (0.5, 2.0)) -> dict[str, str]:

@@ -326,7 +326,30 @@ def summary_context(rows: Sequence[RunRow],
                        "activity": activity})
     return {"header": _header_context(rows, options) if options else None, "groups": groups,
             "metrics": [{"variable": v, "metric": m} for v, m in METRIC_COLUMNS],
-            "confidence": CONFIDENCE}
+            "confidence": CONFIDENCE, "exposure": exposure_context(rows)}
+
+
+def exposure_context(rows: Sequence[RunRow]) -> list[dict[str, Any]]:
+    """Per rule of the criterion: the time it must be sustained and the longest time a run that
+    holds spent beyond its threshold (with that run), and the shortest a run decided by the
+    rule did; empty for rows without the record."""
+    crit = load_scenarios().criterion
+    sustain = {"oscillation": crit.sustain, "wind-up": crit.windup_time,
+               "tracking": crit.tracking_time}
+    keys = sorted({k for r in rows for k in (r.judgment.get("exposure") or {})})
+    out = []
+    for key in keys:
+        kind, _, signal = key.partition(":")
+        held = [(float(r.judgment["exposure"][key]), r) for r in rows
+                if r.holds and key in (r.judgment.get("exposure") or {})]
+        decided = [r for r in rows if r.verdict == kind and r.judgment.get("verdict_signal")
+                   == signal]
+        top = max(held, key=lambda p: p[0], default=None)
+        out.append({"rule": key, "sustain": sustain.get(kind, math.nan),
+                    "held_max": top[0] if top else math.nan,
+                    "held_max_run": f"{top[1].scenario} {top[1].controller} seed {top[1].seed}"
+                    if top else "", "decided": len(decided)})
+    return out
 
 
 def _header_context(rows: Sequence[RunRow], options: Mapping[str, Any]) -> dict[str, Any]:

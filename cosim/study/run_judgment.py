@@ -22,6 +22,7 @@ from cosim.study.judgment import (
     Limits,
     Verdict,
     control_activity,
+    exposure,
     judge,
     sensitivity,
 )
@@ -88,6 +89,12 @@ def judgment_record(result: RunResult, criterion: Criterion,
         if with_sensitivity:
             departed = result.t_unstable if result.status == "unstable" else None
             rec["sensitivity"] = sensitivity(result.time, cols, limits, criterion, departed)
+            # before a departure: the divergence itself is no evidence about the thresholds
+            stop = (len(result.time) if departed is None
+                    else int(np.searchsorted(result.time, departed - criterion.window)))
+            rec["exposure"] = exposure(result.time[:stop],
+                                       {k: x[:stop] for k, x in cols.items()}, limits,
+                                       criterion)
     return rec
 
 

@@ -165,3 +165,16 @@ def test_packaged_criterion_has_a_reason_for_every_threshold() -> None:
     for entry in table["oscillation"] + table["tracking"]:
         assert entry["reason"].strip(), entry["signal"]
     assert load_scenarios().criterion.oscillation
+
+
+def test_exposure_is_the_longest_time_beyond_each_threshold() -> None:
+    from cosim.study.judgment import exposure
+
+    cols = quiet()
+    cols["Phi_c"][(T >= 40) & (T < 43)] = 1.5
+    cols["Phi_c"][(T >= 50) & (T < 51)] = 1.5
+    e = exposure(T, cols, LIMITS, CRITERION)
+    assert e["wind-up:Phi_c"] == pytest.approx(3.0, abs=0.011)
+    assert e["wind-up:delta_e_c"] == 0.0 and e["tracking:V"] == 0.0
+    assert set(e) == {"oscillation:q", "oscillation:delta_e_c", "oscillation:Phi_c",
+                      "wind-up:delta_e_c", "wind-up:Phi_c", "tracking:V", "tracking:gamma"}
