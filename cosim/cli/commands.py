@@ -23,6 +23,10 @@ from cosim.batch.outcome import BatchOutcome
 from cosim.cli.parsing import OneLineParser, UsageError
 from cosim.common.signals import signum_of
 
+#: What a command planned: called without arguments, it runs and returns the exit status (a
+#: batch, once every option was checked; cosim/README.md, "One run's path").
+Work = Callable[[], int]
+
 
 @dataclass(frozen=True)
 class Command:
@@ -37,8 +41,8 @@ class Command:
     add_options : callable
         ``add_options(parser)`` adds its options to its sub-parser.
     run : callable
-        ``run(args, prog) -> int``: runs it with the parsed options; ``prog`` starts its messages.
-        Returns the exit status.
+        ``run(args, prog)`` with the parsed options (``prog`` starts its messages): the exit
+        status, or the work it planned (:data:`Work`), which :meth:`CommandLine.main` then runs.
     description : str, optional
         The text of ``PROG NAME --help`` (default: ``help``).
     """
@@ -46,7 +50,7 @@ class Command:
     name: str
     help: str
     add_options: Callable[[argparse.ArgumentParser], None]
-    run: Callable[[argparse.Namespace, str], int]
+    run: Callable[[argparse.Namespace, str], int | Work]
     description: str | None = None
 
 
@@ -89,10 +93,7 @@ class CommandLine:
 
     def command(self, name: str) -> Command:
         """The command called ``name`` (KeyError if none)."""
-        for c in self.commands:
-            if c.name == name:
-                return c
-        raise KeyError(name)
+        return {c.name: c for c in self.commands}[name]
 
     def parser(self) -> argparse.ArgumentParser:
         """The one parser: a sub-parser per command, errors as :class:`UsageError`."""
@@ -146,7 +147,8 @@ class CommandLine:
             end = BatchOutcome(prog, signum=signum_of(exc))
             print(end.nothing_written(), file=sys.stderr)
             return end.status
-        return inv.command.run(inv.args, inv.prog)
+        todo = inv.command.run(inv.args, inv.prog)
+        return todo if isinstance(todo, int) else todo()
 
 
 def add_flag(parser: argparse.ArgumentParser, flag: str) -> None:

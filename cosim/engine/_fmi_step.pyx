@@ -13,7 +13,8 @@ from the signal vector by index, ``fmi2SetReal(c, vr, n_in, inputs)``,
 signal vector, the breadcrumb word (:mod:`cosim.engine.breadcrumb`) stored before each call. So the
 values every unit sees, and the run's results, are the same bit for bit
 (``tests/faults/test_compiled_step.py``). The first status above ``fmi2Warning`` stops the step and is
-reported to the caller, which raises exactly as the Python step does.
+reported to ``fail``, which raises exactly as the Python step does: the master's loop calls
+:meth:`MacroStep.step` itself, like a unit's Python step (cosim/README.md, "One run's path").
 
 The GIL stays held: PythonFMU units run Python code in every call, and a signal handler (Ctrl-C)
 runs as soon as the step returns to the master's loop.
@@ -26,7 +27,7 @@ ctypedef int (*set_real_t)(void*, const unsigned int*, size_t, const double*)
 ctypedef int (*do_step_t)(void*, double, double, int)
 ctypedef int (*get_real_t)(void*, const unsigned int*, size_t, double*)
 
-#: Which call failed (:attr:`MacroStep.failed_call`).
+#: A unit's calls in order; ``fail`` gets the index of the one that failed.
 CALLS = ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal")
 
 
@@ -68,11 +69,9 @@ cdef class MacroStep:
         Communication step size [s].
     keep : object
         Whatever owns the memory behind the addresses (kept alive as long as this object).
-
-    Attributes
-    ----------
-    failed_call, failed_status : int
-        After :meth:`step` returned a unit index: index into :data:`CALLS` and the FMI status.
+    fail : callable, optional
+        ``fail(unit index, index into CALLS, FMI status, t)``, called when a call failed (it
+        raises).
     """
 
     cdef Unit* units
@@ -81,10 +80,9 @@ cdef class MacroStep:
     cdef int64_t* crumb
     cdef double h
     cdef object keep
-    cdef public int failed_call
-    cdef public int failed_status
+    cdef object fail
 
-    def __cinit__(self, units, uintptr_t src, uintptr_t crumb, double h, keep):
+    def __cinit__(self, units, uintptr_t src, uintptr_t crumb, double h, keep, fail=None):
         cdef Py_ssize_t i
         cdef Unit* u
         self.n = len(units)
@@ -115,15 +113,19 @@ cdef class MacroStep:
         self.crumb = <int64_t*> crumb
         self.h = h
         self.keep = keep
-        self.failed_call = -1
-        self.failed_status = 0
+        self.fail = fail
 
     def __dealloc__(self):
         free(self.units)
 
+    cdef object _failed(self, Py_ssize_t i, int call, int status, double t):
+        if self.fail is not None:
+            self.fail(i, call, status, t)
+        return i
+
     def step(self, double t):
-        """Step every unit from ``t`` by ``h``; ``-1`` if all calls returned OK or warning,
-        else the index of the unit whose call failed (see :attr:`failed_call`)."""
+        """Step every unit from ``t`` by ``h``; ``-1`` if all calls returned OK or warning, else
+        (``fail`` not given or returned) the index of the unit whose call failed."""
         cdef Py_ssize_t i
         cdef size_t j
         cdef int st
@@ -139,19 +141,13 @@ cdef class MacroStep:
                     u.in_buf[j] = src[u.in_idx[j]]
                 st = u.set_real(u.comp, u.in_vr, u.n_in, u.in_buf)
                 if st > 1:
-                    self.failed_call = 0
-                    self.failed_status = st
-                    return i
+                    return self._failed(i, 0, st, t)
             crumb[0] = u.c_step
             st = u.do_step(u.comp, t, h, 1)
             if st > 1:
-                self.failed_call = 1
-                self.failed_status = st
-                return i
+                return self._failed(i, 1, st, t)
             crumb[0] = u.c_get
             st = u.get_real(u.comp, u.out_vr, u.n_out, u.out)
             if st > 1:
-                self.failed_call = 2
-                self.failed_status = st
-                return i
+                return self._failed(i, 2, st, t)
         return -1

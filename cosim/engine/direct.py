@@ -20,6 +20,7 @@ from cosim.common.types import DIVERGED_LOG_CATEGORY, RunResult, RunSpec, StartV
 from cosim.engine import breadcrumb
 from cosim.engine.schedule import (
     Schedule,
+    Setup,
     Starts,
     StepError,
     UnitInfo,
@@ -177,9 +178,9 @@ class _Blocks:
         return []
 
 
-def run(spec: RunSpec, progress: Callable[[int], None] | None = None) -> RunResult:
-    """Run one simulation with the core blocks in this process (same contract as
-    :func:`cosim.engine.fmi.run`; the steps of :func:`cosim.engine.schedule.simulate`)."""
+def setup(spec: RunSpec) -> Setup:
+    """One simulation with the core blocks in this process, set up for
+    :func:`cosim.engine.schedule.simulate` (same contract as :func:`cosim.engine.fmi.setup`)."""
     wall0 = _time.perf_counter()
     spec.n_steps()  # a horizon that is not a whole number of steps is refused before any loading
     full = load_system(spec.ssp, require_fmus=False)
@@ -194,4 +195,10 @@ def run(spec: RunSpec, progress: Callable[[int], None] | None = None) -> RunResu
                             "start_values": {c: dict(v) for c, v in starts.items() if v},
                             "blocks": {c: declarations.core_target(infos[c].model_name, spec.blocks)
                                        for c in infos}}
-    return simulate(spec, sched, starts, _Blocks(spec.blocks), info, progress, wall0)
+    return Setup(sched, starts, _Blocks(spec.blocks), info, wall0)
+
+
+def run(spec: RunSpec, progress: Callable[[int], None] | None = None) -> RunResult:
+    """Run one simulation with the core blocks in this process (same contract as
+    :func:`cosim.engine.fmi.run`): :func:`setup`, then :func:`cosim.engine.schedule.simulate`."""
+    return simulate(spec, setup(spec), progress)

@@ -13,6 +13,7 @@ from functools import cache
 
 from cosim.common.types import ConfigError, RunResult, RunSpec
 from cosim.engine import direct, fmi
+from cosim.engine.schedule import simulate
 
 Reducer = Callable[[RunResult], RunResult]
 
@@ -40,14 +41,15 @@ def reducer(target: str) -> Reducer:
 
 def run_one(spec: RunSpec, progress: Callable[[int], None] | None = None) -> RunResult:
     """Run one spec with its engine, then its reducer; never raises (failures become
-    ``status="error"``).
+    ``status="error"``). The engine sets the run up and returns, the loop is called from here
+    (cosim/README.md, "One run's path").
 
     ``spec.reduce`` names the function applied to the result here, in the worker, before it
     travels back (e.g. the study's metrics-only reduction of campaign runs, which drops the time
     series); an empty name keeps the result whole. A reducer that fails makes the run an error.
     """
     try:
-        res = (direct if spec.engine == "direct" else fmi).run(spec, progress)
+        res = simulate(spec, (direct if spec.engine == "direct" else fmi).setup(spec), progress)
     except Exception as exc:  # a failing run must not lose the others
         res = RunResult(spec, "error", message=f"{type(exc).__name__}: {exc}")
     if spec.reduce:

@@ -32,6 +32,7 @@ from cosim.common.types import DIVERGED_LOG_CATEGORY, ConfigError, RunResult, Ru
 from cosim.engine import breadcrumb
 from cosim.engine.schedule import (
     Schedule,
+    Setup,
     Starts,
     StepError,
     UnitInfo,
@@ -530,8 +531,8 @@ class FmiEngine:
     def _unit(self, name: str) -> FmuUnit:
         return acquire_unit(self.system.component(name))
 
-    def run(self, spec: RunSpec, progress: Callable[[int], None] | None = None) -> RunResult:
-        """Run ``spec`` (see :func:`run`; the steps of :func:`cosim.engine.schedule.simulate`)."""
+    def setup(self, spec: RunSpec) -> Setup:
+        """``spec`` set up on these instances (see :func:`setup`)."""
         wall0 = _time.perf_counter()
         spec.n_steps()  # a horizon that is not a whole number of steps is refused first
         sched = self.schedule(tuple(spec.order))
@@ -539,7 +540,7 @@ class FmiEngine:
                                       ignore=tuple(self.dropped))
         info: dict[str, Any] = {"engine": "fmi", "scheme": spec.scheme, "seed": spec.seed,
                                 "start_values": {c: dict(v) for c, v in starts.items() if v}}
-        return simulate(spec, sched, starts, _Instances(self), info, progress, wall0)
+        return Setup(sched, starts, _Instances(self), info, wall0)
 
 
 class _Instances:
@@ -614,9 +615,10 @@ COMPILED_STEP = True
 def macro_stepper(units: list[FmuUnit], sig: np.ndarray, h: float
                   ) -> list[Callable[[float], None]] | None:
     """One step function for all ``units`` in order (Gauss-Seidel: inputs read from ``sig`` as
-    updated by the units before), the calls made by :class:`cosim.engine._fmi_step.MacroStep`;
-    ``None`` where that is not built, switched off (:data:`COMPILED_STEP`) or a unit lacks the raw
-    FMI functions. A failed call raises :class:`StepError` as the unit's Python step does."""
+    updated by the units before): :meth:`cosim.engine._fmi_step.MacroStep.step` itself, which the
+    loop calls; ``None`` where that is not built, switched off (:data:`COMPILED_STEP`) or a unit
+    lacks the raw FMI functions. A failed call raises :class:`StepError` as the unit's Python step
+    does."""
     if not COMPILED_STEP:
         return None
     try:
@@ -627,15 +629,11 @@ def macro_stepper(units: list[FmuUnit], sig: np.ndarray, h: float
     if any(s is None for s in specs):
         return None
     crumb = breadcrumb.current()
-    kernel = MacroStep(specs, sig.ctypes.data, ctypes.addressof(crumb.ints), h,
-                       (units, sig, crumb))
-    kernel_step = kernel.step
 
-    def step_all(t: float) -> None:
-        i = kernel_step(t)
-        if i >= 0:
-            units[i]._fail(CALLS[kernel.failed_call], kernel.failed_status, t)
-    return [step_all]
+    def fail(i: int, call: int, status: int, t: float) -> None:
+        units[i]._fail(CALLS[call], status, t)
+    return [MacroStep(specs, sig.ctypes.data, ctypes.addressof(crumb.ints), h,
+                      (units, sig, crumb), fail).step]
 
 
 def _slave_key(component: Component) -> str:
@@ -690,24 +688,15 @@ def get_engine(ssp: str, drop: tuple[str, ...]) -> FmiEngine:
         return _ENGINES[key]
 
 
+def setup(spec: RunSpec) -> Setup:
+    """One co-simulation through FMI on the system's instances (:func:`get_engine`), set up for
+    :func:`cosim.engine.schedule.simulate`; ConfigError, SSPError if it cannot be (bad SSP,
+    unknown start value target, ...)."""
+    return get_engine(spec.ssp, tuple(spec.drop)).setup(spec)
+
+
 def run(spec: RunSpec, progress: Callable[[int], None] | None = None) -> RunResult:
-    """Run one co-simulation through FMI.
-
-    Parameters
-    ----------
-    spec : RunSpec
-    progress : callable, optional
-        Called with the step index now and then.
-
-    Returns
-    -------
-    RunResult
-        Status ``ok``, ``unstable`` (envelope left, data up to then) or ``error`` (an FMU call
-        failed; the message names component, time and call).
-
-    Raises
-    ------
-    ConfigError, cosim.system.ssp.SSPError
-        If the run cannot be set up at all (bad SSP, unknown start value target, ...).
-    """
-    return get_engine(spec.ssp, tuple(spec.drop)).run(spec, progress)
+    """Run one co-simulation through FMI (:func:`setup`, then the loop); ``progress`` is called
+    with the step index now and then. Status ``ok``, ``unstable`` (envelope left, data up to
+    then) or ``error`` (an FMU call failed; the message names component, time and call)."""
+    return simulate(spec, setup(spec), progress)

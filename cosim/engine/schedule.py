@@ -36,7 +36,7 @@ import math
 import time as _time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Any, NamedTuple, Protocol
 
 import numpy as np
 
@@ -605,16 +605,22 @@ class EngineUnits(Protocol):
         """Warnings and errors the units logged."""
 
 
-def simulate(spec: RunSpec, sched: Schedule, starts: Starts, units: EngineUnits,
-             info: dict[str, Any], progress: Callable[[int], None] | None = None,
-             wall0: float | None = None) -> RunResult:
-    """Run ``spec`` on ``sched`` with ``units``; the :class:`RunResult` (``info`` completed with
-    the initialization sweeps, the wall time and the number of steps).
+class Setup(NamedTuple):
+    """A run set up by its engine (``fmi.setup``, ``direct.setup``) for :func:`simulate`; ``wall0``:
+    the :func:`time.perf_counter` reading the run's wall time counts from."""
 
-    ``wall0`` is the :func:`time.perf_counter` reading the run's wall time counts from (default:
-    now).
-    """
-    wall0 = _time.perf_counter() if wall0 is None else wall0
+    sched: Schedule
+    starts: Starts
+    units: EngineUnits
+    info: dict[str, Any]
+    wall0: float
+
+
+def simulate(spec: RunSpec, setup: Setup, progress: Callable[[int], None] | None = None
+             ) -> RunResult:
+    """Run ``spec`` as set up by its engine; the :class:`RunResult` (``info`` completed with the
+    initialization sweeps, the wall time and the number of steps)."""
+    sched, starts, units, info, wall0 = setup
     n = spec.n_steps()
     sig = np.zeros(sched.n_signals)
     apply_free_inputs(sched, starts, sig)

@@ -185,6 +185,9 @@ class DaskRunner:
         ClusterLost
             The scheduler went away mid-batch; results delivered so far went to ``on_result``.
         """
+        if not specs:
+            return []
+        self.stop.raise_if_set()
         from dask.distributed import Client  # lazy: ~1 s of start-up
 
         quiet_dask()

@@ -1,4 +1,4 @@
-"""Execute a list of runs: the :class:`Runner` interface and :func:`execute`, which picks one.
+"""Execute a list of runs: the :class:`Runner` interface, :func:`pick_runner` and :func:`execute`.
 
 :func:`execute` takes any list of :class:`~cosim.common.types.RunSpec` (the scenario matrix, a
 Monte-Carlo sample, the levels of a margin search) and returns one
@@ -12,9 +12,10 @@ Two runners implement :class:`Runner`:
 - :class:`cosim.runner.cluster.DaskRunner` (``scheduler`` given): the runs on the workers of an
   existing dask cluster, each forked from its worker.
 
-Both poll the stop flag (:data:`cosim.common.signals.STOP`) between results and, once it is
-set, end their children or close their client and raise
-:class:`~cosim.common.signals.BatchInterrupt` (cosim/README.md, "How a run is executed").
+:func:`pick_runner` returns one, :func:`execute` runs the specs on it. Both runners poll the stop
+flag (:data:`cosim.common.signals.STOP`) between results and, once it is set, end their children
+or close their client and raise :class:`~cosim.common.signals.BatchInterrupt` (cosim/README.md,
+"How a run is executed").
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ from cosim.common.types import RunResult, RunSpec
 from cosim.runner.cluster import ClusterLost, DaskRunner
 from cosim.runner.isolation import LocalRunner
 
-__all__ = ["ClusterLost", "Runner", "batch_error", "execute"]
+__all__ = ["ClusterLost", "Runner", "batch_error", "execute", "pick_runner"]
 
 
 class Runner(Protocol):
@@ -36,12 +37,13 @@ class Runner(Protocol):
     def run(self, specs: Sequence[RunSpec],
             on_result: Callable[[RunResult], object] | None = None) -> list[RunResult]:
         """Run every spec and return the results in the order of ``specs``; ``on_result`` gets
-        each result in this process as soon as it arrives.
+        each result in this process as soon as it arrives. No spec: nothing is started.
 
         Raises
         ------
         BatchInterrupt
-            A stop signal was recorded; the runs in hand are ended first.
+            A stop signal was recorded (before the first run too); the runs in hand are ended
+            first.
         """
         ...
 
@@ -53,37 +55,29 @@ def batch_error(exc: BaseException) -> str:
     return text.splitlines()[0] if text else type(exc).__name__
 
 
+def pick_runner(workers: int | None = None, scheduler: str | None = None,
+                progress: bool = True) -> Runner:
+    """The local runner (no ``scheduler``) or the dask runner (parameters: :func:`execute`)."""
+    return (LocalRunner(workers, progress, STOP) if scheduler is None
+            else DaskRunner(scheduler, STOP, progress))
+
+
 def execute(specs: Sequence[RunSpec], *, workers: int | None = None,
             scheduler: str | None = None, progress: bool = True,
             on_result: Callable[[RunResult], object] | None = None) -> list[RunResult]:
-    """Run every spec and return the results in the order of ``specs``.
+    """Run every spec on :func:`pick_runner`'s runner; the results in the order of ``specs``.
 
-    Parameters
-    ----------
-    specs : sequence of RunSpec
-    workers : int, optional
-        Runs at once on this machine (default: number of cores, at most one per run).
-    scheduler : str, optional
-        Address of an existing dask scheduler (it needs only dask); its workers need an install
-        of this project. The SSP is shipped to them as bytes (:mod:`cosim.runner.cluster`).
-    progress : bool
-        Show a tqdm bar (per step for a single local run, per run otherwise) on stderr.
-    on_result : callable, optional
-        Called in this process with each result as soon as it arrives (used to write files
-        incrementally, so that a stop keeps what finished).
+    ``workers``: runs at once on this machine (default: number of cores, at most one per run).
+    ``scheduler``: address of an existing dask scheduler (it needs only dask; its workers an
+    install of this project, the SSP is shipped as bytes: :mod:`cosim.runner.cluster`).
+    ``progress``: a tqdm bar on stderr (per step for a single local run, per run otherwise).
+    ``on_result``: called in this process with each result as soon as it arrives (to write files
+    incrementally, so that a stop keeps what finished).
 
     Raises
     ------
-    BatchInterrupt
-        A stop signal (:data:`cosim.common.signals.STOP`); results delivered so far went to
-        ``on_result``.
-    ClusterLost
-        The scheduler went away mid-batch; results delivered so far went to ``on_result``.
+    BatchInterrupt, ClusterLost
+        A stop signal (:data:`cosim.common.signals.STOP`), the scheduler gone mid-batch; the
+        results delivered so far went to ``on_result``.
     """
-    specs = list(specs)
-    if not specs:
-        return []
-    STOP.raise_if_set()
-    runner: Runner = (LocalRunner(workers, progress, STOP) if scheduler is None
-                      else DaskRunner(scheduler, STOP, progress))
-    return runner.run(specs, on_result)
+    return pick_runner(workers, scheduler, progress).run(list(specs), on_result)

@@ -271,6 +271,9 @@ class LocalRunner:
             on_result: Callable[[RunResult], object] | None = None) -> list[RunResult]:
         """Run every spec; the results in the order of ``specs``
         (:class:`cosim.runner.execution.Runner`)."""
+        if not specs:
+            return []
+        self._check()
         n = max(1, min(self.workers or os.cpu_count() or 1, len(specs)))
         single = len(specs) == 1
         results: list[RunResult | None] = [None] * len(specs)
@@ -322,20 +325,10 @@ class LocalRunner:
 
 def run_isolated(spec: RunSpec, progress: bool = False, stop: StopFlag | None = STOP
                  ) -> RunResult:
-    """Run ``spec`` in a forked child (:class:`LocalRunner` with one spec).
-
-    Returns
-    -------
-    RunResult
-        The child's result, or status ``error`` naming unit, call, time and signal if the child
-        died without one, or naming call, unit and time if it passed its wall-clock limit
-        (:func:`run_time_limit`; the child is then killed).
-
-    Raises
-    ------
-    BatchInterrupt
-        ``stop`` was set, or the child was killed by a stop signal (with ``stop`` given).
-    """
+    """Run ``spec`` in a forked child (:class:`LocalRunner` with one spec): the child's result,
+    or ``error`` naming unit, call, time and signal if the child died without one, or call, unit
+    and time if it passed its wall-clock limit (:func:`run_time_limit`; the child is killed).
+    Raises BatchInterrupt: ``stop`` was set, or the child was killed by a stop signal."""
     return LocalRunner(1, progress, stop).run([spec])[0]
 
 

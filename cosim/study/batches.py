@@ -33,9 +33,9 @@ import shutil
 import sys
 import time
 import uuid
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from cosim.batch.outcome import (
     CTRL_C,
@@ -43,7 +43,7 @@ from cosim.batch.outcome import (
     BatchOutcome,
     stop_of_status,
 )
-from cosim.batch.output_dir import CAMPAIGN_OWNED, MATRIX_OWNED, BatchOutput
+from cosim.batch.output_dir import CAMPAIGN_OWNED, MATRIX_OWNED, BatchOutput, OutputError
 from cosim.common.signals import STOP, signal_name
 from cosim.common.types import RunResult, RunSpec
 
@@ -51,7 +51,11 @@ from cosim.common.types import RunResult, RunSpec
 # cosim.study.montecarlo and tqdm are imported where used: a run without figures, a matrix, a batch
 # without a progress bar do not pay for them.
 from cosim.runner import execution
+from cosim.runner.execution import Runner
 from cosim.study import report, results_io
+
+if TYPE_CHECKING:
+    from cosim.study.montecarlo import Campaign
 
 
 def _say(line: str) -> None:
@@ -158,65 +162,67 @@ def figures_note(batch: Mapping[str, Any]) -> str:
 def run_matrix(specs: Sequence[RunSpec], options: dict[str, Any], out: str | Path, *,
                workers: int | None, scheduler: str | None, plots: bool, full_timeseries: bool,
                prog: str = "cosim/run.py", protect: Sequence[str | Path] = (),
-               execute: Callable[..., Any] | None = None) -> int:
-    """Run the batch ``specs`` into ``out`` (see the module docstring); returns the exit status.
+               runner: Runner | None = None) -> int:
+    """Run the batch ``specs`` into ``out`` (see the module docstring) on ``runner`` (default:
+    :func:`cosim.runner.execution.pick_runner`); returns the exit status (2, one line on stderr:
+    ``out`` cannot be used, checked before any simulation)."""
+    runner = runner or execution.pick_runner(workers, scheduler)
+    try:
+        with BatchOutput(out, MATRIX_OWNED, protect=protect) as bo:
+            return _matrix(bo, specs, options, runner, str(out), plots, full_timeseries, prog)
+    except OutputError as exc:
+        print(f"{prog}: error: {exc}", file=sys.stderr)
+        return 2
 
-    Raises
-    ------
-    cosim.batch.output_dir.OutputError
-        ``out`` cannot be used (checked before any simulation).
-    """
-    if execute is None:
-        execute = execution.execute
+
+def _matrix(bo: BatchOutput, specs: Sequence[RunSpec], options: dict[str, Any], runner: Runner,
+            out: str, plots: bool, full_timeseries: bool, prog: str) -> int:
     batch: dict[str, Any] = {"id": uuid.uuid4().hex[:12], "runs_planned": len(specs),
                              "state": "complete", "error": ""}
-    with BatchOutput(out, MATRIX_OWNED, protect=protect) as bo:
-        done: list[RunResult] = []
+    done: list[RunResult] = []
 
-        def on_result(res: RunResult) -> None:
-            if res.data.size:
-                results_io.write_timeseries(bo.staging, res, full=full_timeseries)
-            done.append(res)
-            _say(run_line(res))
+    def on_result(res: RunResult) -> None:
+        if res.data.size:
+            results_io.write_timeseries(bo.staging, res, full=full_timeseries)
+        done.append(res)
+        _say(run_line(res))
 
-        t0 = time.perf_counter()
-        with Attempt() as runs:
-            execute(specs, workers=workers, scheduler=scheduler, progress=True,
-                    on_result=on_result)
-        stop = runs.stop
-        if runs.error:
-            batch["state"] = "failed"
-            batch["error"] = runs.error
-        if stop is not None:
-            batch["state"] = "interrupted"
-            batch["signal"] = signal_name(stop)
-        if not done:
-            return _nothing_finished(bo, BatchOutcome(
-                prog, str(out), signum=stop,
-                error=batch["error"] if batch["state"] == "failed" else ""))
-        if stop is not None and len(done) == len(specs):  # the signal came after the last run
-            batch["state"] = "complete"
-        order = {s.name: i for i, s in enumerate(specs)}
-        done.sort(key=lambda r: order.get(r.spec.name, len(order)))
-        options = {**options, "wall_time_total_s": time.perf_counter() - t0}
-        batch["wall_time_total_s"] = options["wall_time_total_s"]
-        batch["runs_finished"] = len(done)
-        batch["runs_failed"] = sum(r.status == "error" for r in done)
-        try:
-            skip = ("--no-plots" if not plots else "batch interrupted" if stop is not None
-                    else "" if batch["state"] == "complete" else f"batch {batch['state']}")
-            write_batch(bo, done, options, batch, skip_figures=skip, full=full_timeseries)
-        except Exception as exc:  # disk full, permissions changed under us, ...
-            bo.discard()
-            print(f"{prog}: error: cannot write the results: {type(exc).__name__}: {exc}; "
-                  f"{out} left unchanged", file=sys.stderr)
-            return 1
-        if stop is None:  # one while the files were written: committed, and the batch stops
-            stop = STOP.signum
-        status, line = outcome(batch, done, len(specs), str(out), prog, stop is not None,
-                               stop if stop is not None else CTRL_C)
-        print(line, file=sys.stderr)
-        return status
+    t0 = time.perf_counter()
+    with Attempt() as runs:
+        runner.run(specs, on_result)
+    stop = runs.stop
+    if runs.error:
+        batch["state"] = "failed"
+        batch["error"] = runs.error
+    if stop is not None:
+        batch["state"] = "interrupted"
+        batch["signal"] = signal_name(stop)
+    if not done:
+        return _nothing_finished(bo, BatchOutcome(
+            prog, out, signum=stop, error=batch["error"] if batch["state"] == "failed" else ""))
+    if stop is not None and len(done) == len(specs):  # the signal came after the last run
+        batch["state"] = "complete"
+    order = {s.name: i for i, s in enumerate(specs)}
+    done.sort(key=lambda r: order.get(r.spec.name, len(order)))
+    options = {**options, "wall_time_total_s": time.perf_counter() - t0}
+    batch["wall_time_total_s"] = options["wall_time_total_s"]
+    batch["runs_finished"] = len(done)
+    batch["runs_failed"] = sum(r.status == "error" for r in done)
+    try:
+        skip = ("--no-plots" if not plots else "batch interrupted" if stop is not None
+                else "" if batch["state"] == "complete" else f"batch {batch['state']}")
+        write_batch(bo, done, options, batch, skip_figures=skip, full=full_timeseries)
+    except Exception as exc:  # disk full, permissions changed under us, ...
+        bo.discard()
+        print(f"{prog}: error: cannot write the results: {type(exc).__name__}: {exc}; "
+              f"{out} left unchanged", file=sys.stderr)
+        return 1
+    if stop is None:  # one while the files were written: committed, and the batch stops
+        stop = STOP.signum
+    status, line = outcome(batch, done, len(specs), out, prog, stop is not None,
+                           stop if stop is not None else CTRL_C)
+    print(line, file=sys.stderr)
+    return status
 
 
 def run_campaign_batch(specs: Sequence[RunSpec], n: int, base_seed: int,
@@ -227,47 +233,52 @@ def run_campaign_batch(specs: Sequence[RunSpec], n: int, base_seed: int,
     ``out/montecarlo`` (:data:`cosim.batch.output_dir.CAMPAIGN_OWNED`); returns the exit status.
 
     The campaign is staged like a matrix batch; when the kept matrix files are present the README
-    is re-rendered, so that its campaign section is this campaign's summary.
-
-    Raises
-    ------
-    cosim.batch.output_dir.OutputError
-        ``out`` cannot be used (checked before any simulation).
+    is re-rendered, so that its campaign section is this campaign's summary. Exit status 2 (one
+    line on stderr): ``out`` cannot be used (checked before any simulation).
     """
     from cosim.study import montecarlo
 
-    with BatchOutput(out, CAMPAIGN_OWNED, protect=protect) as bo:
-        status, campaign = montecarlo.run_campaign(specs, n, base_seed, bo.staging, options,
-                                                   workers=workers, scheduler=scheduler,
-                                                   plots=plots)
-        where = Path(out) / "montecarlo"
-        stop = stop_of_status(status)
-        n_err = sum(r.status == "error" for r in campaign.rows)
-        end = BatchOutcome(prog, str(where), len(specs) * n, len(campaign.rows), n_err, stop,
-                           campaign.error, noun="Monte-Carlo run(s)")
-        if not campaign.rows:
-            return _nothing_finished(bo, end)
-        try:
-            bo.carry_over()
-            stage = bo.staging
-            if (stage / "metrics.csv").is_file() and (stage / "run_metadata.json").is_file():
-                try:
-                    report.write_report(stage)
-                except Exception as exc:  # an old matrix batch we cannot read: keep its README
-                    _say(f"{prog}: warning: README.md not re-rendered: "
-                         f"{type(exc).__name__}: {exc}")
-            bo.commit()
-        except Exception as exc:
-            bo.discard()
-            print(f"{prog}: error: cannot write the results: {type(exc).__name__}: {exc}; "
-                  f"{where} left unchanged", file=sys.stderr)
-            return 1
-        late = STOP.signum
-        if stop is None and late is not None:  # while the files were written
-            end = BatchOutcome(prog, str(where), end.planned, end.finished, n_err, late,
-                               campaign.error, noun=end.noun)
-        print(end.line(f"{end.finished} of {end.planned} {end.noun}"), file=sys.stderr)
-        return end.status
+    try:
+        with BatchOutput(out, CAMPAIGN_OWNED, protect=protect) as bo:
+            ran = montecarlo.run_campaign(specs, n, base_seed, bo.staging, options,
+                                          workers=workers, scheduler=scheduler, plots=plots)
+            return _campaign(bo, *ran, len(specs) * n, out, prog)
+    except OutputError as exc:
+        print(f"{prog}: error: {exc}", file=sys.stderr)
+        return 2
+
+
+def _campaign(bo: BatchOutput, status: int, campaign: Campaign, planned: int, out: str | Path,
+              prog: str) -> int:
+    """Commit a campaign that ran (:func:`run_campaign_batch`); its exit status."""
+    where = Path(out) / "montecarlo"
+    stop = stop_of_status(status)
+    n_err = sum(r.status == "error" for r in campaign.rows)
+    end = BatchOutcome(prog, str(where), planned, len(campaign.rows), n_err, stop,
+                       campaign.error, noun="Monte-Carlo run(s)")
+    if not campaign.rows:
+        return _nothing_finished(bo, end)
+    try:
+        bo.carry_over()
+        stage = bo.staging
+        if (stage / "metrics.csv").is_file() and (stage / "run_metadata.json").is_file():
+            try:
+                report.write_report(stage)
+            except Exception as exc:  # an old matrix batch we cannot read: keep its README
+                _say(f"{prog}: warning: README.md not re-rendered: "
+                     f"{type(exc).__name__}: {exc}")
+        bo.commit()
+    except Exception as exc:
+        bo.discard()
+        print(f"{prog}: error: cannot write the results: {type(exc).__name__}: {exc}; "
+              f"{where} left unchanged", file=sys.stderr)
+        return 1
+    late = STOP.signum
+    if stop is None and late is not None:  # while the files were written
+        end = BatchOutcome(prog, str(where), end.planned, end.finished, n_err, late,
+                           campaign.error, noun=end.noun)
+    print(end.line(f"{end.finished} of {end.planned} {end.noun}"), file=sys.stderr)
+    return end.status
 
 
 def _nothing_finished(bo: BatchOutput, end: BatchOutcome) -> int:

@@ -18,13 +18,13 @@ from __future__ import annotations
 
 import argparse
 import sys
+from functools import partial
 from pathlib import Path
 from typing import Any
 
 from cosim.batch.outcome import BatchOutcome
-from cosim.batch.output_dir import OutputError
 from cosim.cli import validation as check
-from cosim.cli.commands import Command, CommandLine
+from cosim.cli.commands import Command, CommandLine, Work
 from cosim.cli.parsing import UsageError, split_list
 from cosim.common.signals import STOP, signum_of
 from cosim.common.types import ENGINES, SCHEMES, ConfigError, RunSpec
@@ -124,9 +124,9 @@ def plan(args: argparse.Namespace) -> tuple[list[RunSpec], dict[str, Any]]:
                     monte_carlo=args.monte_carlo, run_timeout=args.run_timeout)
 
 
-def run_batch(args: argparse.Namespace, prog: str) -> int:
-    """``run`` and ``campaign``: plan (exit 2 on a bad option, nothing simulated), then the
-    matrix batch or, with a count, the campaign (:mod:`cosim.study.batches`); the exit status."""
+def run_batch(args: argparse.Namespace, prog: str) -> int | Work:
+    """``run`` and ``campaign``: plan (exit 2 on a bad option, nothing simulated), then hand back
+    the matrix batch or, with a count, the campaign (:mod:`cosim.study.batches`) to run."""
     try:
         specs, options = plan(args)
         STOP.raise_if_set()  # a stop recorded while planning: nothing simulated, nothing written
@@ -137,19 +137,13 @@ def run_batch(args: argparse.Namespace, prog: str) -> int:
         end = BatchOutcome(prog, signum=signum_of(exc))
         print(end.nothing_written(), file=sys.stderr)
         return end.status
-    try:
-        if args.monte_carlo is not None:  # runs.csv, summary.md, box plots under OUT/montecarlo
-            return run_campaign_batch(specs, args.monte_carlo, options["seed"], options,
-                                      args.out, workers=args.workers, scheduler=args.scheduler,
-                                      plots=not args.no_plots, prog=prog,
-                                      protect=[api.REPO_ROOT])
-        return run_matrix(specs, options, args.out, workers=args.workers,
-                          scheduler=args.scheduler, plots=not args.no_plots,
-                          full_timeseries=args.full_timeseries, prog=prog,
-                          protect=[api.REPO_ROOT])
-    except OutputError as exc:
-        print(f"{prog}: error: {exc}", file=sys.stderr)
-        return 2
+    common: dict[str, Any] = {"workers": args.workers, "scheduler": args.scheduler,
+                              "plots": not args.no_plots, "prog": prog, "protect": [api.REPO_ROOT]}
+    if args.monte_carlo is not None:  # runs.csv, summary.md, box plots under OUT/montecarlo
+        return partial(run_campaign_batch, specs, args.monte_carlo, options["seed"], options,
+                       args.out, **common)
+    return partial(run_matrix, specs, options, args.out, full_timeseries=args.full_timeseries,
+                   **common)
 
 
 # -- envelope and report ---------------------------------------------------------------------

@@ -1,5 +1,5 @@
 """The output model in-process: lock, staging, carry-over, commit, the writing flow of a
-batch with a stand-in ``execute``, the scratch root, and the texts that must not lie."""
+batch with a stand-in runner, the scratch root, and the texts that must not lie."""
 
 from __future__ import annotations
 
@@ -217,13 +217,23 @@ OPTIONS = {"engine": "fmi", "scheme": "gauss-seidel", "seed": 1, "t_end": 0.1, "
            "overrides": {}, "scenarios": ["I"], "controllers": ["baseline", "augmented"]}
 
 
+class _FakeRunner:
+    """A stand-in runner: delivers ``results``, then raises ``then``."""
+
+    def __init__(self, results, then=None):
+        self.results, self.then = results, then
+
+    def run(self, specs, on_result=None):
+        for r in self.results:
+            on_result(r)
+        if self.then is not None:
+            raise self.then
+        return self.results
+
+
 def _fake_execute(results, then=None):
     def execute(specs, *, workers, scheduler, progress, on_result):
-        for r in results:
-            on_result(r)
-        if then is not None:
-            raise then
-        return results
+        return _FakeRunner(results, then).run(specs, on_result)
     return execute
 
 
@@ -232,7 +242,7 @@ def test_batch_with_an_error_run_writes_report_and_rows(tmp_path, capsys):
     res = [_result("I", "baseline"), _result("I", "augmented", "error", n=0)]
     status = run_matrix(_specs("I_baseline", "I_augmented"), OPTIONS, out, workers=None,
                         scheduler=None, plots=False, full_timeseries=False,
-                        execute=_fake_execute(res))
+                        runner=_FakeRunner(res))
     assert status == 1
     assert "1 of 2 run(s) failed, first I_augmented" in capsys.readouterr().err
     rows = (out / "metrics.csv").read_text().splitlines()
@@ -248,7 +258,7 @@ def test_interrupted_batch_is_committed_with_what_finished(tmp_path):
     out = _owned(tmp_path / "res", {"timeseries/VI_baseline.csv": "old", "metrics.csv": "old"})
     status = run_matrix(_specs("I_baseline", "I_augmented", "V_baseline"), OPTIONS, out,
                         workers=None, scheduler=None, plots=True, full_timeseries=False,
-                        execute=_fake_execute([_result("I", "baseline")], KeyboardInterrupt()))
+                        runner=_FakeRunner([_result("I", "baseline")], KeyboardInterrupt()))
     assert status == 130
     meta = json.loads((out / "run_metadata.json").read_text())
     assert meta["interrupted"] is True and meta["batch"]["state"] == "interrupted"
@@ -266,7 +276,7 @@ def test_batch_stopped_by_sigterm_or_sighup_names_the_signal(tmp_path, capsys, s
     out = tmp_path / "res"
     got = run_matrix(_specs("I_baseline", "I_augmented"), OPTIONS, out, workers=None,
                      scheduler=None, plots=True, full_timeseries=False,
-                     execute=_fake_execute([_result("I", "baseline")], BatchInterrupt(signum)))
+                     runner=_FakeRunner([_result("I", "baseline")], BatchInterrupt(signum)))
     assert got == status
     assert capsys.readouterr().err.strip().endswith(
         f"cosim/run.py: {word[0].lower()}{word[1:]}; saved 1 of 2 run(s) in {out}")
@@ -282,7 +292,7 @@ def test_sigterm_before_any_run_finished_leaves_out_unchanged(tmp_path, capsys):
     out = _owned(tmp_path / "res", {"metrics.csv": "old"})
     got = run_matrix(_specs("I_baseline"), OPTIONS, out, workers=None, scheduler=None,
                      plots=False, full_timeseries=False,
-                     execute=_fake_execute([], BatchInterrupt(signal.SIGTERM)))
+                     runner=_FakeRunner([], BatchInterrupt(signal.SIGTERM)))
     assert got == 143
     assert "terminated (SIGTERM) before any run finished" in capsys.readouterr().err
     assert sorted(p.name for p in out.iterdir()) == [od.MARKER, "metrics.csv"]
@@ -293,7 +303,7 @@ def test_sigterm_before_any_run_finished_leaves_out_unchanged(tmp_path, capsys):
 def test_batch_without_a_finished_run_leaves_out_unchanged(tmp_path, capsys, ending, status):
     out = _owned(tmp_path / "res", {"metrics.csv": "old"})
     got = run_matrix(_specs("I_baseline"), OPTIONS, out, workers=None, scheduler="tcp://x:1",
-                     plots=False, full_timeseries=False, execute=_fake_execute([], ending))
+                     plots=False, full_timeseries=False, runner=_FakeRunner([], ending))
     assert got == status and "left unchanged" in capsys.readouterr().err
     assert sorted(p.name for p in out.iterdir()) == [od.MARKER, "metrics.csv"]
     assert (out / "metrics.csv").read_text() == "old"
@@ -319,7 +329,7 @@ def test_ctrl_c_between_time_series_and_record_cannot_list_a_run_without_data(tm
     out = tmp_path / "res"
     status = run_matrix(_specs("I_baseline", "I_augmented"), OPTIONS, out, workers=None,
                         scheduler=None, plots=False, full_timeseries=False,
-                        execute=_fake_execute([_result("I", "baseline"),
+                        runner=_FakeRunner([_result("I", "baseline"),
                                                _result("I", "augmented")]))
     assert status == 130
     meta = json.loads((out / "run_metadata.json").read_text())
@@ -410,7 +420,7 @@ def test_failure_while_writing_leaves_out_unchanged(tmp_path, monkeypatch, capsy
     out = _owned(tmp_path / "res", {"metrics.csv": "old"})
     status = run_matrix(_specs("I_baseline"), OPTIONS, out, workers=None, scheduler=None,
                         plots=False, full_timeseries=False,
-                        execute=_fake_execute([_result("I", "baseline")]))
+                        runner=_FakeRunner([_result("I", "baseline")]))
     assert status == 1
     assert "cannot write the results: OSError: [Errno 28] No space left on device" in \
         capsys.readouterr().err
@@ -500,7 +510,7 @@ def test_batch_stopped_by_a_cluster_error_is_committed_as_failed(tmp_path, capsy
     out = tmp_path / "res"
     status = run_matrix(_specs("I_baseline", "I_augmented"), OPTIONS, out, workers=None,
                         scheduler="tcp://x:1", plots=True, full_timeseries=False,
-                        execute=_fake_execute([_result("I", "baseline")],
+                        runner=_FakeRunner([_result("I", "baseline")],
                                               RuntimeError("scheduler lost\nmore lines")))
     assert status == 1
     assert capsys.readouterr().err.strip().splitlines()[-1] == (
