@@ -135,8 +135,8 @@ class CommandLine:
         return Invocation(self.command(args.command), args, prog)
 
     def main(self, argv: Sequence[str]) -> int:
-        """Parse ``argv`` and run its command; returns the exit status (2: a bad command line,
-        one line on stderr; ``128 + signum`` for a stop signal while parsing)."""
+        """Parse ``argv``, run its command (and the work it planned); returns the exit status
+        (2: a bad command line, one line on stderr; ``128 + signum``: a stop while parsing)."""
         prog = self.spelled(argv)[1]
         try:
             inv = self.parse(argv)

@@ -5,6 +5,7 @@
 - :mod:`cosim.engine.fmi`: the FMI engine (fmpy ``FMU2Slave`` per component), with the compiled
   macro step ``_fmi_step`` where it is built.
 - :mod:`cosim.engine.direct`: the same core blocks in-process, without FMI (``--engine direct``).
-- :mod:`cosim.engine.dispatch`: ``run_one``, the spec's engine then its reducer; never raises.
+- :mod:`cosim.engine.dispatch`: ``run_one``, the spec's engine (its ``setup``), ``simulate``, then
+  the spec's reducer; never raises.
 - :mod:`cosim.engine.breadcrumb`: where a run is (unit, call, step), readable after a crash.
 """

@@ -595,8 +595,8 @@ class EngineUnits(Protocol):
 
     def steppers(self, src: np.ndarray, sig: np.ndarray, h: float,
                  jacobi: bool) -> list[Callable[[float], None]]:
-        """One ``step(t)`` per unit, in execution order (inputs from ``src``, outputs into
-        ``sig``)."""
+        """``step(t)`` per unit in execution order, or one for all (Gauss-Seidel; inputs from
+        ``src``, outputs into ``sig``)."""
 
     def finish(self) -> None:
         """The run has ended, well or not."""
@@ -606,8 +606,8 @@ class EngineUnits(Protocol):
 
 
 class Setup(NamedTuple):
-    """A run set up by its engine (``fmi.setup``, ``direct.setup``) for :func:`simulate`; ``wall0``:
-    the :func:`time.perf_counter` reading the run's wall time counts from."""
+    """A run set up by its engine (``fmi.setup``, ``direct.setup``) for :func:`simulate`; ``wall0``
+    is the :func:`time.perf_counter` reading its wall time counts from."""
 
     sched: Schedule
     starts: Starts
