@@ -18,7 +18,9 @@ load disturbs far less, resolves what the wall time cannot.
 The comparisons (:data:`COMPARISONS`) and the modules whose docstrings quote them:
 
 * ``unpack-cache``: :mod:`cosim.system.unpack_cache` against ``fmpy.extract`` of the SSP and of
-  every FMU into a temporary directory per process;
+  every FMU into a temporary directory per process (last measured after the cache was cut to one
+  lock over its directory and a signature per file: CPU 0.85 s against 0.96 s, ratio 0.86; wall
+  1.64 s against 2.00 s, ratio 0.81; 11 interleaved pairs under load, docs/benchmarks.md);
 * ``solver-cache``: ``components/hsvl1/solver_cache.py`` against solving at every start;
 * ``scratch-root``: :class:`cosim.common.scratch.ScratchRoot` against a plain
   ``tempfile.TemporaryDirectory`` as ``TMPDIR``;

@@ -9,7 +9,6 @@ import builtins
 import errno
 import fcntl
 import io
-import json
 import os
 import tempfile
 import time
@@ -67,6 +66,11 @@ def _held_elsewhere(tree: Path) -> int:
     return fd
 
 
+def _entries(cache: Path) -> list[str]:
+    """The names in the cache directory but its lock file."""
+    return sorted(p.name for p in cache.iterdir() if p.name != ".lock")
+
+
 def _temp(tmp_path: Path):
     made = []
 
@@ -86,7 +90,7 @@ def test_the_same_archive_is_unpacked_once(tmp_path, cache, extractions):
     assert first == second and first.parent == cache and first.name.startswith("A-")
     assert len(extractions) == 1 and made == []
     assert (first / "resources" / "r.txt").read_text() == "r"
-    assert [p.name for p in cache.iterdir()] == [first.name]   # no work directory left
+    assert _entries(cache) == [first.name]   # nothing else left
 
 
 def test_a_changed_archive_gets_its_own_tree(tmp_path, cache):
@@ -155,30 +159,36 @@ def test_a_same_size_edit_of_a_cached_file_is_found(tmp_path, cache, extractions
     assert (again / "resources" / "slave.py").read_text() == "GAIN = 1.5\n"
 
 
-def test_a_touched_but_unchanged_file_is_read_and_kept(tmp_path, cache, extractions):
-    """Times that moved with the content unchanged (``touch``): the CRC-32 decides, the tree
-    is reused."""
+def test_a_touched_file_makes_the_tree_stale(tmp_path, cache, extractions):
+    """Times that moved with the content unchanged (``touch``): the tree is unpacked afresh,
+    in the same place (no other process uses it)."""
     a = _archive(tmp_path / "a.fmu", {"f": "content"})
     fallback, _ = _temp(tmp_path)
-    tree = unpacked(a, "A-", fallback)
+    tree = _ended(unpacked(a, "A-", fallback))
     _tick_after(tree)
     os.utime(tree / "f")
-    assert unpacked(a, "A-", fallback) == tree and len(extractions) == 1
+    assert unpacked(a, "A-", fallback) == tree and len(extractions) == 2
 
 
-def test_an_unchanged_tree_is_reused_without_reading_old_files(tmp_path, cache, extractions,
-                                                                monkeypatch):
-    """Files older than the stamp and with their recorded times are not read again (what
-    makes the check cheaper than unpacking)."""
-    a = _archive(tmp_path / "a.fmu", {"f": "content"})
+def test_an_unchanged_tree_is_reused_without_reading_its_files(tmp_path, cache, extractions,
+                                                               monkeypatch):
+    """Reuse reads the stamp only, no file of the tree (what makes it cheaper than
+    unpacking)."""
+    a = _archive(tmp_path / "a.fmu", {"f": "content", "g": "more"})
     fallback, _ = _temp(tmp_path)
     tree = unpacked(a, "A-", fallback)
-    stamp = json.loads((tree / STAMP).read_text())
-    stamp["seal"] = [t + 10**9 for t in stamp["seal"]]   # as if sealed a second later
-    (tree / STAMP).write_text(json.dumps(stamp))
-    read = []
-    monkeypatch.setattr(unpack_cache, "_crc32", lambda p: read.append(p) or 0)
-    assert unpacked(a, "A-", fallback) == tree and read == [] and len(extractions) == 1
+    opened = []
+    real_open = builtins.open
+
+    def recording(file, *args, **kwargs):
+        if not isinstance(file, int):
+            opened.append(Path(file))
+        return real_open(file, *args, **kwargs)
+
+    monkeypatch.setattr(builtins, "open", recording)
+    monkeypatch.setattr(io, "open", recording)
+    assert unpacked(a, "A-", fallback) == tree and len(extractions) == 1
+    assert [p for p in opened if tree in p.parents] == [tree / STAMP]
 
 
 @pytest.mark.parametrize("setting", ["off", "unwritable"])
@@ -234,7 +244,7 @@ def test_a_full_disk_is_reported_as_a_full_disk(tmp_path, cache, monkeypatch, se
     assert "the disk is full" in msg and "f.txt" in msg and "x.ssp: resources/A.fmu" in msg
     assert "corrupt" not in msg and "\n" not in msg
     if setting == "cache":
-        assert list(cache.iterdir()) == []
+        assert _entries(cache) == []
 
 
 def test_a_full_disk_in_the_ssp_is_reported_by_load_system(tmp_path, cache, monkeypatch):
@@ -258,7 +268,7 @@ def test_a_failed_unpack_leaves_nothing(tmp_path, cache, monkeypatch):
     fallback, _ = _temp(tmp_path)
     with pytest.raises(OSError, match="disk full"):
         unpacked(a, "A-", fallback)
-    assert list(cache.iterdir()) == []
+    assert _entries(cache) == []
 
 
 def test_an_unreadable_archive_is_refused_before_anything_is_made(tmp_path, cache):
@@ -270,23 +280,25 @@ def test_an_unreadable_archive_is_refused_before_anything_is_made(tmp_path, cach
     assert made == [] and not cache.exists()
 
 
-def test_a_tree_finished_meanwhile_by_another_process_is_used(tmp_path, cache, monkeypatch):
-    """The race: while this process unpacks, another one completes the same tree first."""
+def test_a_tree_finished_meanwhile_by_another_process_is_used(tmp_path, cache, monkeypatch,
+                                                               extractions):
+    """While this process waits for the cache's lock, another one unpacks the same archive:
+    this one uses that tree and unpacks nothing."""
     a = _archive(tmp_path / "a.fmu", {"f": "x"})
     fallback, _ = _temp(tmp_path)
-    real = Archive.extract
+    real_lock = unpack_cache._lock
     state = {"raced": False}
 
-    def racing(self, target: Path) -> None:
+    def after_another(root: Path) -> int | None:
         if not state["raced"]:
             state["raced"] = True
-            unpacked(a, "A-", fallback)       # "the other process" finishes first
-        real(self, target)
+            _ended(unpacked(a, "A-", fallback))  # "the other process" holds the lock first
+        return real_lock(root)
 
-    monkeypatch.setattr(Archive, "extract", racing)
+    monkeypatch.setattr(unpack_cache, "_lock", after_another)
     tree = unpacked(a, "A-", fallback)
-    assert (tree / "f").read_text() == "x"
-    assert [p.name for p in cache.iterdir()] == [tree.name]
+    assert (tree / "f").read_text() == "x" and len(extractions) == 1
+    assert _entries(cache) == [tree.name]
 
 
 def test_unused_trees_are_pruned_when_a_new_one_is_made(tmp_path, cache):
@@ -302,26 +314,15 @@ def test_unused_trees_are_pruned_when_a_new_one_is_made(tmp_path, cache):
     assert not t_old.exists() and t_kept.exists()
 
 
-def test_abandoned_unpacking_directories_are_removed_when_a_new_tree_is_made(tmp_path, cache):
-    """A process killed while unpacking (or stopped by a signal before it held its directory)
-    leaves ``.unpacking-<pid>-*`` behind; the next new tree removes it once that pid is gone, or
-    after a day. A live process's fresh one stays."""
-    import subprocess
-
-    dead = subprocess.Popen(["true"])
-    dead.wait()
+def test_a_half_made_tree_is_removed_when_a_new_tree_is_made(tmp_path, cache):
+    """A process killed while unpacking leaves a tree without its stamp (unpacking is done
+    under the cache's lock, so nobody is still making it): the next new tree removes it."""
     cache.mkdir()
-    gone = cache / f"{unpack_cache.WORK_PREFIX}{dead.pid}-abc"
-    old = cache / f"{unpack_cache.WORK_PREFIX}{os.getpid()}-old"
-    busy = cache / f"{unpack_cache.WORK_PREFIX}{os.getpid()}-busy"
-    for d in (gone, old, busy):
-        (d / "half").mkdir(parents=True)
-    two_days = time.time() - 2 * 86400.0
-    os.utime(old, (two_days, two_days))
+    half = cache / "X-0123"
+    (half / "resources").mkdir(parents=True)
     fallback, _ = _temp(tmp_path)
-    a = _archive(tmp_path / "a.fmu", {"f": "x"})
-    tree = unpacked(a, "A-", fallback)
-    assert sorted(p.name for p in cache.iterdir()) == sorted([busy.name, tree.name])
+    tree = unpacked(_archive(tmp_path / "a.fmu", {"f": "x"}), "A-", fallback)
+    assert _entries(cache) == [tree.name]
 
 
 def test_only_the_most_recently_used_trees_are_kept(tmp_path, cache, monkeypatch):
@@ -370,27 +371,6 @@ def test_a_stale_tree_in_use_elsewhere_is_kept_and_a_fresh_one_made_beside_it(tm
     os.close(fd)
 
 
-def test_a_tree_removed_while_its_lock_was_awaited_is_unpacked_afresh(tmp_path, cache,
-                                                                     monkeypatch, extractions):
-    """A remover renames the tree aside under its exclusive lock: a process granted its shared
-    lock afterwards finds the stamp gone from the tree's name and unpacks again."""
-    a = _archive(tmp_path / "a.fmu", {"f": "one"})
-    fallback, _ = _temp(tmp_path)
-    tree = _ended(unpacked(a, "A-", fallback))
-    real_flock = fcntl.flock
-    removals = []
-
-    def removed_meanwhile(fd: int, op: int) -> None:
-        if op == fcntl.LOCK_SH and not removals:  # the first wait only
-            removals.append(unpack_cache._evict(tree))
-        real_flock(fd, op)
-
-    monkeypatch.setattr(unpack_cache.fcntl, "flock", removed_meanwhile)
-    again = unpacked(a, "A-", fallback)
-    assert removals == [True]
-    assert (again / "f").read_text() == "one" and len(extractions) == 2
-
-
 def test_a_damaged_copy_of_a_cached_archive_is_not_served_the_good_tree(tmp_path, cache):
     good = _archive(tmp_path / "good.fmu", {"f": "x" * 1000})
     fallback, _ = _temp(tmp_path)
@@ -411,7 +391,7 @@ def test_a_second_process_reuses_the_unpacked_system(tmp_path, run_cli, monkeypa
         proc = run_cli("--scenarios", "I", "--controllers", "baseline", "--t-end", "0.05",
                        "--no-plots", "--out", str(tmp_path / f"out{i}"))
         assert proc.returncode == 0, proc.stderr
-        trees = sorted(p.name for p in root.iterdir())
+        trees = _entries(root)
         stamps = {p: (root / p / STAMP).stat().st_ino for p in trees}
         if i == 0:
             first = stamps
@@ -465,7 +445,8 @@ def test_a_zip_that_lies_about_its_sizes_writes_no_more_than_it_declares(tmp_pat
     finally:
         tracemalloc.stop()
     assert peak < 8 << 20
-    assert not cache.exists() or not [p for p in cache.rglob("*") if p.is_file()]
+    assert not cache.exists() or not [p for p in cache.rglob("*")
+                                      if p.is_file() and p.name != ".lock"]
 
 
 # -- the two places that rely on the zip format below zipfile's public API ------------------------
