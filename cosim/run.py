@@ -45,7 +45,6 @@ from cosim.common.signals import install_stop_handlers  # noqa: E402
 from cosim.study import api  # noqa: E402
 from cosim.study.command import command_line  # noqa: E402
 
-REPO_ROOT = api.REPO_ROOT
 DEFAULT_SSP = api.DEFAULT_SSP
 PROG = "cosim/run.py"
 

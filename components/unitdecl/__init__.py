@@ -18,17 +18,20 @@ Modules
     master's reader, are the build's: ``build_fmus.check_ssd``).
 :mod:`unitdecl.readme`
     The generated unit ``README.md``.
+:mod:`unitdecl.checkout`
+    :func:`~unitdecl.checkout.checkout_root`: where the checkout (``components/``, ``build/``,
+    ``results/``) is, for every path into it (the master's too).
 """
 
 from .declaration import (
-                          COMPONENTS_DIR,
                           TIMINGS,
                           UnitDecl,
                           UnitDeclError,
+                          components_dir,
                           discover_units,
                           load_unit,
                           unit_by_name,
 )
 
-__all__ = ["COMPONENTS_DIR", "TIMINGS", "UnitDecl", "UnitDeclError", "discover_units", "load_unit",
-           "unit_by_name"]
+__all__ = ["TIMINGS", "UnitDecl", "UnitDeclError", "components_dir", "discover_units",
+           "load_unit", "unit_by_name"]

@@ -49,8 +49,8 @@ from pydantic import (
 )
 from pydantic_core import ErrorDetails, PydanticCustomError
 
-#: The folder whose sub-folders are the units (this package lives in it).
-COMPONENTS_DIR = Path(__file__).resolve().parents[1]
+from .checkout import checkout_root
+
 #: File name of a unit declaration.
 DECL_FILE = "unit.toml"
 #: Allowed values of ``timing``.
@@ -329,13 +329,19 @@ def load_unit(folder: str | Path) -> UnitDecl:
                     sections=tuple((s.title.strip(), s.text.strip()) for s in table.sections))
 
 
+def components_dir() -> Path:
+    """The checkout's ``components/`` folder, whose sub-folders are the units
+    (:func:`unitdecl.checkout.checkout_root`)."""
+    return checkout_root() / "components"
+
+
 def discover_units(components: str | Path | None = None) -> tuple[UnitDecl, ...]:
     """All units: every sub-folder of ``components`` holding a ``unit.toml``, sorted by name.
 
     Parameters
     ----------
     components : path-like, optional
-        The components folder (default :data:`COMPONENTS_DIR`).
+        The components folder (default :func:`components_dir`).
 
     Returns
     -------
@@ -346,7 +352,7 @@ def discover_units(components: str | Path | None = None) -> tuple[UnitDecl, ...]
     UnitDeclError
         When a declaration is invalid, or when there is none at all.
     """
-    base = Path(components) if components is not None else COMPONENTS_DIR
+    base = Path(components) if components is not None else components_dir()
     units = tuple(load_unit(d) for d in sorted(base.iterdir(), key=lambda p: p.name)
                   if d.is_dir() and (d / DECL_FILE).is_file()) if base.is_dir() else ()
     if not units:

@@ -57,6 +57,7 @@ from __future__ import annotations
 
 import ctypes
 import errno
+import importlib.resources
 import json
 import logging
 import os
@@ -71,6 +72,7 @@ from filelock import FileLock, Timeout
 from cosim.common.files import atomic_write
 from cosim.common.scratch import pid_alive
 from cosim.common.signals import STOP
+from unitdecl.checkout import CheckoutNotFound, checkout_root
 
 log = logging.getLogger("cosim.batch.output_dir")
 
@@ -105,8 +107,6 @@ _WRITER_TMP = re.compile(r"^\..+\.[A-Za-z0-9_]{8}\.tmp$")
 #: Names a batch itself puts into a mount-point ``OUT`` (lock and staging; module docstring).
 _INPLACE_LOCK = ".hsvl1-batch.lock"
 _INPLACE_STAGING = ".hsvl1-staging-"
-#: The directory that holds the package (the repository in a checkout): never a ``--out``.
-_PACKAGE_HOME = Path(__file__).resolve().parents[2]
 
 _RENAME_EXCHANGE = 2
 _AT_FDCWD = -100
@@ -232,6 +232,16 @@ def ownership(target: Path, owned: Iterable[str] = ()) -> str | None:
     return None
 
 
+def _never_out() -> list[Path]:
+    """The folder holding the ``cosim`` package and the checkout, if there is one
+    (:func:`unitdecl.checkout.checkout_root`): never a ``--out``."""
+    package = Path(str(importlib.resources.files("cosim"))).resolve().parent
+    try:
+        return [package, checkout_root()]
+    except CheckoutNotFound:
+        return [package]
+
+
 def _probe_writable(given: str, d: Path) -> None:
     """Create and remove a directory in ``d`` (catches read-only file systems and permissions)."""
     try:  # a stop signal only records itself (cosim.common.signals): the probe goes in any case
@@ -247,9 +257,10 @@ def check_out(out: str | os.PathLike[str], owned: Iterable[str] = (),
     """The check of ``--out``, made before anything is written (module docstring).
 
     ``out`` must be a directory or absent (not a file, not below a file), must not be or contain
-    the working directory, the directory holding this package or any of ``protect``, must be one
-    a batch owning ``owned`` may replace (:func:`ownership`) and must be writable, as must the
-    directory that holds it (the lock and the staging directory go there). Nothing is created.
+    the working directory, the directory holding this package, the checkout or any of
+    ``protect``, must be one a batch owning ``owned`` may replace (:func:`ownership`) and must be
+    writable, as must the directory that holds it (the lock and the staging directory go there).
+    Nothing is created.
 
     Returns
     -------
@@ -266,7 +277,7 @@ def check_out(out: str | os.PathLike[str], owned: Iterable[str] = (),
     if t.exists() and not t.is_dir():
         raise OutputError(f"--out {given}: is a file, not a directory")
     for p in (*(Path(os.path.realpath(x)) for x in protect), Path(os.path.realpath(os.getcwd())),
-              _PACKAGE_HOME):
+              *_never_out()):
         if p == t or t in p.parents:
             raise OutputError(f"--out {given}: contains {p}, which a batch must not replace; "
                               "give a directory of its own")

@@ -33,17 +33,27 @@ from cosim.runner.execution import execute
 from cosim.study.metrics import run_metrics
 from cosim.study.scenarios import SCENARIO_FILE, ScenarioBook, is_random, load_scenarios
 from cosim.system.ssp import SSPError, SystemDescription
+from unitdecl.checkout import CheckoutNotFound, checkout_root
 
-#: The repository root (where ``build/`` lives for an editable install).
-REPO_ROOT = Path(__file__).resolve().parents[2]
 #: The system run when none is given: ``build/HypersonicL1.ssp`` of the working directory if it
-#: exists, else of the repository.
+#: exists, else of the checkout.
 DEFAULT_SSP = Path("build") / "HypersonicL1.ssp"
 
 
+def in_checkout(path: Path) -> Path:
+    """``path`` if it exists (relative to the working directory), else relative to the checkout
+    (:func:`unitdecl.checkout.checkout_root`); ``path`` itself outside a checkout."""
+    if path.exists() or path.is_absolute():
+        return path
+    try:
+        return checkout_root() / path
+    except CheckoutNotFound:
+        return path
+
+
 def default_ssp() -> Path:
-    """:data:`DEFAULT_SSP` relative to the working directory, else to :data:`REPO_ROOT`."""
-    return DEFAULT_SSP if DEFAULT_SSP.exists() else REPO_ROOT / DEFAULT_SSP
+    """:data:`DEFAULT_SSP` relative to the working directory, else to the checkout."""
+    return in_checkout(DEFAULT_SSP)
 
 
 @dataclass

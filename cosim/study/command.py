@@ -141,12 +141,10 @@ def run_batch(args: argparse.Namespace, prog: str) -> int:
         if args.monte_carlo is not None:  # runs.csv, summary.md, box plots under OUT/montecarlo
             return run_campaign_batch(specs, args.monte_carlo, options["seed"], options,
                                       args.out, workers=args.workers, scheduler=args.scheduler,
-                                      plots=not args.no_plots, prog=prog,
-                                      protect=[api.REPO_ROOT])
+                                      plots=not args.no_plots, prog=prog)
         return run_matrix(specs, options, args.out, workers=args.workers,
                           scheduler=args.scheduler, plots=not args.no_plots,
-                          full_timeseries=args.full_timeseries, prog=prog,
-                          protect=[api.REPO_ROOT])
+                          full_timeseries=args.full_timeseries, prog=prog)
     except OutputError as exc:
         print(f"{prog}: error: {exc}", file=sys.stderr)
         return 2

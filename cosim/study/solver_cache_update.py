@@ -25,11 +25,12 @@ from cosim.engine import direct
 from cosim.study import api
 from cosim.study.scenarios import load_scenarios
 from hsvl1 import solver_cache
+from unitdecl.checkout import checkout_root
 
 
 def systems() -> list[Path]:
     """The built systems whose initializations are recorded."""
-    build = api.REPO_ROOT / "build"
+    build = checkout_root() / "build"
     return [p for p in (build / "HypersonicL1.ssp", build / "HypersonicL1Delay.ssp") if p.exists()]
 
 

@@ -15,10 +15,10 @@ Timing (``"sampled"`` | ``"continuous"``, see :data:`unitdecl.TIMINGS`)
 
 Core block (direct engine only)
     ``core = "module:Class"`` of ``<dir>/<ModelName>/unit.toml`` for the first ``dir`` of
-    :func:`unit_dirs` that has one (the project's ``components/`` folder, after the folders listed
-    in the environment variable :data:`UNIT_PATH_ENV`); a module that is not importable as written
-    is looked up inside the core package ``hsvl1``. ``RunSpec.blocks`` overrides it, with a module
-    name or a file (``"/path/blocks.py:Class"``, imported without touching ``sys.path``).
+    :func:`unit_dirs` that has one (the folders listed in the environment variable
+    :data:`UNIT_PATH_ENV`, then the checkout's ``components/``); a module that is not importable as
+    written is looked up inside the core package ``hsvl1``. ``RunSpec.blocks`` overrides it, with a
+    module name or a file (``"/path/blocks.py:Class"``, imported without touching ``sys.path``).
 """
 
 from __future__ import annotations
@@ -39,13 +39,12 @@ from typing import Any
 
 from cosim.common.types import ConfigError
 from cosim.system.ssp import TOOL_ANNOTATION, Component
-from unitdecl import TIMINGS
+from unitdecl import TIMINGS, components_dir
+from unitdecl.checkout import CheckoutNotFound
 from unitdecl.declaration import read_table
 
 #: Environment variable: extra folders (``os.pathsep``-separated) holding ``<ModelName>/unit.toml``.
 UNIT_PATH_ENV = "HSVL1_UNIT_PATH"
-#: The project's unit folders (``components/<ModelName>/unit.toml``), beside the ``cosim`` package.
-PROJECT_UNITS = Path(__file__).resolve().parents[2] / "components"
 #: The package a bare core module name (``"vehicle:Vehicle"``) is looked up in.
 CORE_PACKAGE = "hsvl1"
 
@@ -73,10 +72,13 @@ class UnitDeclaration:
 
 
 def unit_dirs() -> list[Path]:
-    """Folders searched for ``<ModelName>/unit.toml``: :data:`UNIT_PATH_ENV`, then
-    :data:`PROJECT_UNITS`."""
+    """Folders searched for ``<ModelName>/unit.toml``: :data:`UNIT_PATH_ENV`, then the
+    checkout's ``components/`` (:func:`unitdecl.components_dir`; none outside a checkout)."""
     extra = [Path(p) for p in os.environ.get(UNIT_PATH_ENV, "").split(os.pathsep) if p]
-    return extra + [PROJECT_UNITS]
+    try:
+        return [*extra, components_dir()]
+    except CheckoutNotFound:
+        return extra
 
 
 @lru_cache(maxsize=64)

@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from unitdecl import TIMINGS, UnitDeclError, discover_units, load_unit
-from unitdecl.declaration import COMPONENTS_DIR
+from unitdecl.declaration import components_dir
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -37,8 +37,8 @@ def _unit(tmp_path: Path, text: str = GOOD, name: str = "Thing", script: bool = 
 def test_discovery_finds_every_unit_folder_and_nothing_else():
     """Every folder of components/ that is not a Python package is a declared unit."""
     units = discover_units()
-    assert COMPONENTS_DIR == ROOT / "components"
-    folders = sorted(d.name for d in COMPONENTS_DIR.iterdir()
+    assert components_dir() == ROOT / "components"
+    folders = sorted(d.name for d in components_dir().iterdir()
                      if d.is_dir() and not (d / "__init__.py").exists()
                      and d.name != "__pycache__" and not d.name.endswith(".egg-info"))
     assert [u.model for u in units] == folders

@@ -55,11 +55,13 @@ from cosim.engine.schedule import (
 )
 from cosim.study.scenarios import SCENARIO_FILE, load_scenarios
 from cosim.system.ssp import load_system
+from unitdecl import components_dir
 
 #: Communication step = L1 sample period (seed 3.2.2) [s].
 T_S = 0.01
-#: The full system (augmented); the baseline drops the three L1 components.
-SSD = Path(__file__).resolve().parents[3] / "components" / "HypersonicL1.ssd"
+#: The full system (augmented), in the checkout's ``components/``; the baseline drops the three L1
+#: components.
+SSD_NAME = "HypersonicL1.ssd"
 
 
 def _setup() -> tuple[str, frozenset[str], dict[str, dict[str, float]]]:
@@ -222,7 +224,7 @@ def build_loop(condition: str, controller: str, loop: str | Sequence[str],
         factors = CONDITIONS[condition]
     else:
         factors = {}
-    full = load_system(str(SSD), require_fmus=False)
+    full = load_system(str(components_dir() / SSD_NAME), require_fmus=False)
     drop = config.drop
     system = full.without(drop)
     infos = {c.name: unit_info(c) for c in system.components}
