@@ -55,6 +55,7 @@ from cosim.study.envelope.campaign_authority import (
 from cosim.study.envelope.delay_margin import Bracket, SearchError, run_predicate, search
 from cosim.study.envelope.options import DEFAULT_DELAY_SSP, add_options
 from cosim.study.plots import matplotlib_dirs
+from cosim.study.rendering import macro, render
 from cosim.study.verdicts import AUTHORITY_LIMITED
 from cosim.system.archives import InputError, read_bounded
 
@@ -157,6 +158,28 @@ def delay_unit(ssp: str) -> tuple[str, tuple[float | None, float | None]]:
     return f"{found[0]}.delay", infos[found[0]].bounds.get("delay", (None, None))
 
 
+def linear_context(lin: Sequence[Mapping[str, Any]],
+                   gain_factor: tuple[str, float, str] | None = None) -> dict[str, Any]:
+    """What :func:`linear_notes` says: the delay onset on both commands by condition and
+    controller, and with ``gain_factor`` the lower gain margin of that loop against it."""
+    by = {(str(r["condition"]), str(r["controller"])): r for r in lin}
+    conds = list(dict.fromkeys(c for c, _ in by))
+    ctrls = list(dict.fromkeys(k for _, k in by))
+    onsets = [(cond, [(ctrl, float(by[cond, ctrl]["delay_both_s"])) for ctrl in ctrls
+                      if (cond, ctrl) in by]) for cond in conds]
+    gain = None
+    if gain_factor is not None:
+        loop, factor, what = gain_factor
+        db = 20.0 * math.log10(factor)
+        rows = {(str(r["condition"]), str(r["controller"])): r for r in lin
+                if str(r["loop"]) == loop}
+        lows = [(cond, [(ctrl, float(str(rows[cond, ctrl]["gain_margin_lower_dB"])))
+                        for ctrl in ctrls if (cond, ctrl) in rows]) for cond in conds]
+        gain = {"loop": loop, "factor": factor, "db": db, "what": what,  # -inf: no lower limit
+                "conditions": [(c, [(k, low, not low > db) for k, low in v]) for c, v in lows]}
+    return {"onsets": onsets, "gain": gain}
+
+
 def linear_notes(lin: Sequence[Mapping[str, Any]],
                  gain_factor: tuple[str, float, str] | None = None) -> list[str]:
     """README notes comparing the linear loop's delay onset of both controllers per condition
@@ -166,38 +189,12 @@ def linear_notes(lin: Sequence[Mapping[str, Any]],
     gain reduction of that broken loop to ``factor`` (e.g. the elevator effectiveness of scenario
     V) lies inside its lower gain margin (``gain_margin_lower_dB < 20 log10 factor``).
     """
-    by = {(str(r["condition"]), str(r["controller"])): r for r in lin}
-    conds = list(dict.fromkeys(c for c, _ in by))
-    ctrls = list(dict.fromkeys(k for _, k in by))
-    parts = [f"{cond}: " + ", ".join(f"{ctrl} {float(by[cond, ctrl]['delay_both_s']):.2f} s"
-                                     for ctrl in ctrls if (cond, ctrl) in by)
-             for cond in conds]
-    out = ["Linear margins (`linear_margins.csv`: the complete sampled loop linearized about "
-           "trim, one loop broken at a time at the plant input, python-control). Smallest delay "
-           "on both commands that makes the linear loop unstable: " + "; ".join(parts) + ". A "
-           "linear onset first shows in simulation as a growing oscillation, which can stay "
-           "inside the envelope for a step or more of delay beyond it."]
-    if gain_factor is not None:
-        loop, factor, what = gain_factor
-        db = 20.0 * math.log10(factor)
-        rows = {(str(r["condition"]), str(r["controller"])): r for r in lin
-                if str(r["loop"]) == loop}
-        for cond in conds:
-            verdicts = []
-            for ctrl in ctrls:
-                r = rows.get((cond, ctrl))
-                if r is None:
-                    continue
-                low = float(str(r["gain_margin_lower_dB"]))
-                ok = not (low > db)  # -inf: no lower limit
-                verdicts.append(f"{ctrl} lower gain margin {low:.1f} dB: "
-                                + ("inside" if ok else "OUTSIDE"))
-            out.append(f"{cond}: a gain factor {factor:g} ({db:.1f} dB) on the {loop} loop "
-                       f"({what}) is " + "; ".join(verdicts) + ".")
-        out.append("The linearization is about the full-effectiveness trim: it says whether "
-                   "the loop tolerates the lost gain, not whether the actuator's remaining "
-                   "range can hold the trim (the authority test and the maps answer that).")
-    return out
+    return _lines("linear", linear_context(lin, gain_factor))
+
+
+def _lines(part: str, context: Mapping[str, Any]) -> list[str]:
+    """The lines of the macro ``part`` of ``templates/envelope_parts.j2`` for ``context``."""
+    return macro("envelope_parts.j2", part)(context).rstrip("\n").split("\n")
 
 
 def margin_text(b: Bracket, step: float) -> str:
@@ -210,92 +207,62 @@ def table_csv(rows: Sequence[dict[str, object]]) -> str:
     return csv_text(rows, CSV_COLUMNS)
 
 
+def findings_context(rows: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+    """The two controllers compared cell by cell (:func:`findings`): the scenarios where the
+    augmentation's margin is lower, higher or equal, and each cell's comparison."""
+    def value(r: Mapping[str, Any]) -> float:
+        m = str(r["margin_s"])
+        return math.inf if m.startswith(">") else float(m)
+
+    by = {(r["scenario"], r["controller"]): r for r in rows}
+    scenarios = list(dict.fromkeys(r["scenario"] for r in rows))
+    out: dict[str, Any] = {"lower": [], "higher": [], "equal": [], "cells": []}
+    for s in scenarios:
+        b, a = by.get((s, "baseline")), by.get((s, "augmented"))
+        if b is None or a is None:
+            continue
+        margins = (("baseline", value(b), b["margin_s"]), ("augmented", value(a), a["margin_s"]))
+        if any(v == 0.0 for _, v, _ in margins):
+            out["cells"].append({"kind": "lost", "scenario": s,
+                                 "lost": [n for n, v, _ in margins if v == 0.0],
+                                 "held": [(n, m) for n, v, m in margins if v > 0]})
+            continue
+        relation = (value(a) > value(b)) - (value(a) < value(b))
+        out[("equal", "higher", "lower")[relation]].append(s)
+        out["cells"].append({"kind": "compare", "scenario": s, "relation": relation,
+                             "augmented": a["margin_s"], "baseline": b["margin_s"]})
+    for c in dict.fromkeys(r["controller"] for r in rows):
+        if c in ("baseline", "augmented"):
+            continue  # configurations beyond the paper's two, against the paper's augmentation
+        for s in scenarios:
+            x, a = by.get((s, c)), by.get((s, "augmented"))
+            if x is not None:
+                out["cells"].append({"kind": "other", "scenario": s, "controller": c,
+                                     "margin": x["margin_s"], "lost": value(x) == 0.0,
+                                     "augmented": None if a is None else a["margin_s"]})
+    return out
+
+
 def findings(rows: Sequence[Mapping[str, Any]], limit_s: float) -> list[str]:
     """Sentences comparing the two controllers cell by cell (computed from the table).
 
     Only scenarios where both controllers hold without delay enter the reduced/increased count;
     a controller lost without delay is stated on its own.
     """
-    def value(r: Mapping[str, Any]) -> float:
-        m = str(r["margin_s"])
-        return math.inf if m.startswith(">") else float(m)
-
-    by = {(r["scenario"], r["controller"]): r for r in rows}
-    out: list[str] = []
-    lower: list[str] = []
-    higher: list[str] = []
-    equal: list[str] = []
-    for s in dict.fromkeys(r["scenario"] for r in rows):
-        b, a = by.get((s, "baseline")), by.get((s, "augmented"))
-        if b is None or a is None:
-            continue
-        vb, va = value(b), value(a)
-        if vb == 0.0 or va == 0.0:
-            lost = " and ".join(n for n, v in (("baseline", vb), ("augmented", va)) if v == 0.0)
-            other = [(n, r) for n, v, r in (("baseline", vb, b), ("augmented", va, a)) if v > 0]
-            tail = "".join(f"; the {n} margin is {r['margin_s']} s" for n, r in other)
-            out.append(f"- Scenario {s}: the {lost} run is lost already without delay{tail}.")
-            continue
-        (lower if va < vb else higher if va > vb else equal).append(s)
-        word = "smaller than" if va < vb else "larger than" if va > vb else "equal to"
-        out.append(f"- Scenario {s}: augmented margin {a['margin_s']} s, {word} the "
-                   f"baseline's {b['margin_s']} s.")
-    others = [c for c in dict.fromkeys(r["controller"] for r in rows)
-              if c not in ("baseline", "augmented")]
-    for c in others:  # configurations beyond the paper's two, against the paper's augmentation
-        for s in dict.fromkeys(r["scenario"] for r in rows):
-            x, a = by.get((s, c)), by.get((s, "augmented"))
-            if x is None:
-                continue
-            vs = f" (augmented {a['margin_s']} s)" if a is not None else ""
-            lost = " (lost already without delay)" if value(x) == 0.0 else ""
-            out.append(f"- Scenario {s}: {c} margin {x['margin_s']} s{lost}{vs}.")
-    n = len(lower) + len(higher) + len(equal)
-    verdict = ("the same direction as here" if lower and not higher and not equal else
-               "not what happens here" if higher and not lower else "here the picture is mixed")
-    head = (f"Of the {n} scenario(s) where both controllers hold without delay, the L1 "
-            f"augmentation reduces the time-delay margin in {len(lower)}"
-            + (f" ({', '.join(lower)})" if lower else "")
-            + f", increases it in {len(higher)}, leaves it equal in {len(equal)}. The paper's "
-            f"ref. [37] reports a reduced delay margin for its L1 augmentation: {verdict}.")
-    return [head, "", *out]
+    return _lines("findings", findings_context(rows))
 
 
 def readme(rows: Sequence[dict[str, object]], options: Mapping[str, Any], wall_s: float,
            notes: Sequence[str], sections: Sequence[tuple[str, Sequence[str]]] = (),
            total_wall_s: float | None = None) -> str:
-    """``envelope/README.md`` text: the delay margins (with ``notes`` on their search), then each
-    ``(title, [paragraph, *bullets])`` of ``sections``, then the total wall time."""
-    md = ["# Robustness envelope", "",
-          "Produced by one command, `python cosim/run.py --envelope` (`cosim/study/envelope/`). "
-          "Sections: time-delay margin by simulation, then "
-          + (", ".join(t.lower() for t, _ in sections) or "nothing else") + ".", "",
-          "## Time-delay margin by simulation", "",
-          "Smallest transport delay of the baseline's commands (`Phi_c`, `delta_e_c`, between the "
-          "baseline and the vehicle) at which the run leaves the envelope within "
-          f"{options['t_end']:g} s, seed {options['seed']}, resolution {options['step']:g} s, "
-          f"searched up to {options['limit_s']:.2f} s by bisection on the number of steps "
-          "(`cosim/study/envelope/delay_margin.py`). For every cell with a margin, the run at the "
-          "margin minus one step stays and the run at the margin leaves (both were run). "
-          "`0.00`: lost without delay; `>L`: no delay up to L loses the run.", "",
-          "### Findings", "", *findings(rows, float(options["limit_s"])), "",
-          "### Table", "", "| scenario | controller | margin [s] | searched up to [s] | runs | "
-          "engine |", "|---|---|---|---|---|---|"]
-    md += [f"| {r['scenario']} | {r['controller']} | {r['margin_s']} | "
-           f"{r['searched_up_to_s']} | {r['runs']} | {r['engine']} |" for r in rows]
-    md += ["", f"Produced by `python cosim/run.py --envelope` with the {options['engine']} engine "
-           f"(bit-identical to the FMI engine), system `{options['ssp']}`, "
-           f"{options['total_runs']} runs on {options['workers']} worker(s) in {wall_s:.0f} s "
-           f"wall time ({os.cpu_count()} cores)."]
-    md += [f"- {n}" for n in notes]
-    for title, (para, *bullets) in sections:
-        md += ["", f"## {title}", "", para]
-        if bullets:
-            md += ["", *[f"- {b}" for b in bullets]]
-    if total_wall_s is not None:
-        md += ["", f"Whole regeneration: {total_wall_s:.0f} s wall time on {os.cpu_count()} "
-               f"core(s), {options['workers']} worker(s)."]
-    return "\n".join(md) + "\n"
+    """``envelope/README.md`` text (``templates/envelope.md.j2``): the delay margins (with
+    ``notes`` on their search), then each ``(title, [paragraph, *bullets])`` of ``sections``,
+    then the total wall time."""
+    return render("envelope.md.j2", {
+        "o": options, "rows": rows, "wall_s": wall_s, "notes": notes,
+        "findings": "\n".join(findings(rows, float(options["limit_s"]))),
+        "sections": [{"title": t, "lines": lines} for t, lines in sections],
+        "total_wall_s": total_wall_s, "cores": os.cpu_count()})
 
 
 def plan(args: argparse.Namespace) -> EnvelopePlan:
@@ -317,8 +284,7 @@ def plan(args: argparse.Namespace) -> EnvelopePlan:
     check.check_output_dir(Path(args.out))
     if args.scheduler is not None:
         check.check_scheduler(args.scheduler)
-    ssp = args.ssp or str(DEFAULT_DELAY_SSP if DEFAULT_DELAY_SSP.exists()
-                          else api.REPO_ROOT / DEFAULT_DELAY_SSP)
+    ssp = args.ssp or str(api.in_checkout(DEFAULT_DELAY_SSP))
     if not Path(ssp).exists():
         raise SSPError(f"{ssp}: no such SSP file" + ("" if args.ssp else " (build it with "
                                                      "`make fmus`)"))
@@ -364,9 +330,7 @@ def _campaign_setup(runs_csv: str) -> CampaignSetup:
                               f"the metadata of --campaign {runs_csv})") from None
         if not isinstance(opts, dict):
             raise ConfigError(f"{meta}: not a campaign.json ('options' is not an object)")
-    ssp = Path(str(opts.get("ssp", api.DEFAULT_SSP)))
-    if not ssp.is_absolute() and not ssp.exists():
-        ssp = api.REPO_ROOT / ssp
+    ssp = api.in_checkout(Path(str(opts.get("ssp", api.DEFAULT_SSP))))
     if not ssp.exists():
         raise SSPError(f"{ssp}: no such SSP file (the system of --campaign {runs_csv})")
     return {"rows": rows, "ssp": str(ssp), "t_end": float(opts.get("t_end", 300.0)),
@@ -415,7 +379,7 @@ def _write(env: EnvelopePlan, args: argparse.Namespace) -> tuple[int, int]:
     """Search, compute and write ``OUT/envelope/`` (module docstring); the number of runs of
     the search and of failed map runs."""
     options = env.options
-    with BatchOutput(args.out, ENVELOPE_OWNED, protect=[api.REPO_ROOT]) as bo:
+    with BatchOutput(args.out, ENVELOPE_OWNED) as bo:
         t_all = time.perf_counter()
         rows, notes, wall, n_runs = _search(env.bases, env.target, options, args)
         sections: list[tuple[str, list[str]]] = []
@@ -474,63 +438,41 @@ def _maps(maps: MapSetup, where: Path, args: argparse.Namespace) -> tuple[list[s
     (where / "severity_losses.csv").write_text(severity.losses_csv(defn, losses))
     figures = severity.plot_maps(defn, rows, where)
     failed = [r for r in results if r.status == "error"]
-    t_end = plan_[0][1].t_end if plan_ else 0.0
-    notes = [f"Fault-severity maps (`severity_map.csv`, one line per lost run in "
-             f"`severity_losses.csv`, figures {', '.join(f'`{p.name}`' for p in figures)}; "
-             f"`cosim/study/envelope/severity.py`, grid in `[severity_map]` of "
-             f"`cosim/study/scenarios.toml`): "
-             f"{len(results)} runs of {t_end:g} s ({args.engine} engine, system "
-             f"`{maps['ssp']}`) in {wall:.0f} s on {args.workers or os.cpu_count()} worker(s); "
-             f"{defn.seeds} seeds per cell of a random setting. Fraction in the envelope of the "
-             "runs that finished; medians of E_Linf over the runs that stayed; every lost run got "
-             "the authority test along its own trajectory.",
-             *[x[2:] for x in severity.findings(defn, rows, losses)]]
-    notes += [f"FAILED map run {r.spec.name}: {r.message}" for r in failed]
+    notes = _lines("maps", {
+        "figures": [p.name for p in figures], "runs": len(results),
+        "t_end": plan_[0][1].t_end if plan_ else 0.0, "engine": args.engine, "ssp": maps["ssp"],
+        "wall_s": wall, "workers": args.workers or os.cpu_count(), "seeds": defn.seeds,
+        "findings": [x[2:] for x in severity.findings(defn, rows, losses)],
+        "failed": [(r.spec.name, r.message) for r in failed]})
     return notes, len(failed)
 
 
 def _authority_notes(auth: Sequence[dict[str, object]], camp: CampaignSetup, wall: float,
                      engine: str) -> list[str]:
     """README lines of the authority test of a campaign's lost runs."""
-    return [f"Authority test (`authority.csv`, `cosim/study/authority.py`) of the "
-            f"{len(auth)} lost run(s) of `{camp['path']}`, re-run with data ({engine} engine, "
-            f"{wall:.0f} s): a loss is authority-limited when no trim exists within the "
-            "effective actuator limits at any sample of the second before the loss, "
-            "controller-lost otherwise. The vehicle's own diverging state in that second can "
-            "pass through trimmable conditions; the 10-s and last-second minima say whether the "
-            "trim need left the limits on the way.", *[x[2:] for x in summary(auth)],
-            *_campaign_agreement(auth, camp)]
+    return _lines("authority", {**_agreement_context(auth, camp), "path": camp["path"],
+                                "engine": engine, "wall_s": wall,
+                                "summary": [x[2:] for x in summary(auth)]})
+
+
+def _agreement_context(auth: Sequence[Mapping[str, object]], camp: Mapping[str, Any]
+                       ) -> dict[str, Any]:
+    """The lost runs, the authority-limited ones among them, and the runs whose verdict in the
+    campaign's own ``runs.csv`` differs from the re-run's (``None``: the campaign made none)."""
+    own = {(r["seed"], r["scenario"], r["controller"]): r.get("authority", "")
+           for r in camp["rows"]}
+    differ = [k for a in auth
+              if own.get(k := (a["seed"], a["scenario"], a["controller"]), a["verdict"])
+              != a["verdict"]]
+    return {"lost": len(auth), "differ": differ if any(own.values()) else None,
+            "authority_limited": sum(a["verdict"] == AUTHORITY_LIMITED for a in auth)}
 
 
 def _campaign_agreement(auth: Sequence[Mapping[str, object]], camp: Mapping[str, Any]
                         ) -> list[str]:
     """Whether the campaign's own verdicts (made in its workers, ``runs.csv``) agree with the
     re-runs', and what the counts say against ``design.md`` section 5."""
-    own = {(r["seed"], r["scenario"], r["controller"]): r.get("authority", "")
-           for r in camp["rows"]}
-    out = []
-    if any(own.values()):
-        differ = [k for a in auth
-                  if own.get(k := (a["seed"], a["scenario"], a["controller"]), a["verdict"])
-                  != a["verdict"]]
-        out.append(f"The campaign's own verdicts (`authority` of `runs.csv`, made in its "
-                   f"workers) agree with the re-runs' in {len(auth) - len(differ)} of "
-                   f"{len(auth)} lost run(s)"
-                   + (f"; they differ for {differ}." if differ else "."))
-    n_auth = sum(a["verdict"] == AUTHORITY_LIMITED for a in auth)
-    out.append(f"`design.md` section 5 reads the losses after the elevator fault as candidates "
-               f"for the controllability limit of the faulty vehicle; the test finds "
-               f"{n_auth} of {len(auth)} authority-limited"
-               + (_controller_lost_reading(n_auth, len(auth)) if n_auth < len(auth) else "."))
-    return out
-
-
-def _controller_lost_reading(n_auth: int, n_lost: int) -> str:
-    """The clause after "the test finds n_auth of n_lost authority-limited" when some loss is
-    the controller's: "for the others" only when there are authority-limited ones."""
-    whom = "for the others" if n_auth else "for every one of them"
-    return (f": {whom} a trim within the remaining actuator range existed in the second before "
-            "the loss, so the loss is the controller's.")
+    return _lines("agreement", _agreement_context(auth, camp))
 
 
 def _search(bases: dict[CellKey, RunSpec], target: str, options: Mapping[str, Any],
