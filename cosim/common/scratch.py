@@ -34,7 +34,7 @@ import shutil
 import tempfile
 from pathlib import Path
 
-from cosim.common.signals import deferred_sigint
+from cosim.common.signals import STOP
 
 PREFIX = "hsvl1-batch-"
 _NAME = re.compile(re.escape(PREFIX) + r"(\d+)-")
@@ -86,25 +86,25 @@ class ScratchRoot:
         self._tempdir: str | None = None
 
     def __enter__(self) -> ScratchRoot:
-        """Make the root; a stop signal meanwhile is held until it is whole, then the root is
-        removed again and :class:`~cosim.common.signals.BatchInterrupt` raised.
+        """Make the root; after a stop signal meanwhile (which only records itself,
+        :mod:`cosim.common.signals`, so the root is made whole) it is removed again and
+        :class:`~cosim.common.signals.BatchInterrupt` raised.
 
-        Held, because a signal raised in between leaks files into the system temporary
+        Whole, because a signal raised in between would leak files into the system temporary
         directory: the first :func:`tempfile.gettempdir` of a process probes the directory by
-        creating and removing a file with a bare random name (a signal right after that file's
-        ``os.open`` leaves it behind), and ``mkdtemp`` can return a directory nobody holds.
+        creating and removing a file with a bare random name, and ``mkdtemp`` could return a
+        directory nobody holds.
         """
-        with deferred_sigint() as sig:
-            base = tempfile.gettempdir()
-            remove_stale_roots(base)
-            self.path = Path(tempfile.mkdtemp(prefix=f"{PREFIX}{os.getpid()}-", dir=base))
-            self._env = os.environ.get("TMPDIR")
-            self._tempdir = tempfile.tempdir
-            os.environ["TMPDIR"] = str(self.path)
-            tempfile.tempdir = str(self.path)
-        if sig.received:
+        base = tempfile.gettempdir()
+        remove_stale_roots(base)
+        self.path = Path(tempfile.mkdtemp(prefix=f"{PREFIX}{os.getpid()}-", dir=base))
+        self._env = os.environ.get("TMPDIR")
+        self._tempdir = tempfile.tempdir
+        os.environ["TMPDIR"] = str(self.path)
+        tempfile.tempdir = str(self.path)
+        if STOP.is_set():
             self.close()
-            sig.raise_received()
+            STOP.raise_if_set()
         return self
 
     def __exit__(self, *exc: object) -> None:
@@ -114,11 +114,10 @@ class ScratchRoot:
         """Restore ``TMPDIR`` and remove the root (idempotent)."""
         if self.path is None:
             return
-        with deferred_sigint():  # a Ctrl-C now must not leave half of the root behind
-            if self._env is None:
-                os.environ.pop("TMPDIR", None)
-            else:
-                os.environ["TMPDIR"] = self._env
-            tempfile.tempdir = self._tempdir
-            shutil.rmtree(self.path, ignore_errors=True)
-            self.path = None
+        if self._env is None:  # a stop signal only records itself: the root goes whole
+            os.environ.pop("TMPDIR", None)
+        else:
+            os.environ["TMPDIR"] = self._env
+        tempfile.tempdir = self._tempdir
+        shutil.rmtree(self.path, ignore_errors=True)
+        self.path = None

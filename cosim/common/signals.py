@@ -16,8 +16,6 @@ released, the exit status is ``128 + signum`` (130, 143, 129) and one line names
   line, then the process ends at once with ``128 + signum`` (``os._exit``, see
   :func:`early_exit_handler`).
 - :func:`ignore_stop_signals`: the batch has ended, a late signal is moot.
-- :func:`deferred_sigint`: the former "hold the signal in this block", now only the look at
-  :data:`STOP` after a block (:mod:`cosim.common.scratch`).
 """
 
 from __future__ import annotations
@@ -194,37 +192,3 @@ def ignore_stop_signals() -> None:
     """Ignore the stop signals (the batch has ended: a late one is moot)."""
     if _on_main_thread():
         _install(signal.SIG_IGN)
-
-
-class StopCheck:
-    """What ``with deferred_sigint() as sig:`` yields: :data:`STOP` seen as ``received`` and
-    ``signum``, and :meth:`raise_received` (:meth:`StopFlag.raise_if_set`)."""
-
-    @property
-    def received(self) -> bool:
-        """Whether a stop signal was recorded."""
-        return STOP.is_set()
-
-    @property
-    def signum(self) -> int | None:
-        """The recorded stop signal, or None."""
-        return STOP.signum
-
-    def raise_received(self) -> None:
-        """Raise :class:`BatchInterrupt` if a stop signal was recorded."""
-        STOP.raise_if_set()
-
-    def __enter__(self) -> StopCheck:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        return None
-
-
-def deferred_sigint() -> StopCheck:
-    """A block that a stop signal cannot cut short, followed by a check of :data:`STOP`.
-
-    Since the handlers only record (:func:`install_stop_handlers`), every block is such a block;
-    this context manager names the check after it, for :mod:`cosim.common.scratch`.
-    """
-    return StopCheck()
