@@ -21,7 +21,6 @@ import csv
 import math
 import os
 import sys
-import tempfile
 from collections import defaultdict
 from collections.abc import Iterable, Sequence
 from functools import cache
@@ -30,6 +29,7 @@ from typing import Any
 
 import numpy as np
 
+from cosim.common.files import atomic_write
 from cosim.study.rendering import ZERO_REL, format_eigenvalues, render
 from cosim.study.scenarios import load_scenarios
 from cosim.study.verdicts import AUTHORITY_LIMITED, CONTROLLER_LOST
@@ -243,9 +243,9 @@ def design_report_text(out_dir: str | os.PathLike[str]) -> str:
 def write_design_report(out_dir: str | os.PathLike[str]) -> Path:
     """Write ``<out_dir>/design.md`` (:func:`design_report_text`); return its path.
 
-    The file is written under a temporary name and renamed into place, so that a ``design.md``
-    hard-linked from an earlier batch (``cosim.batch.output_dir`` carry-over) is replaced, not
-    modified.
+    The file is written under a temporary name and renamed into place
+    (:func:`cosim.common.files.atomic_write`), so that a ``design.md`` hard-linked from an earlier
+    batch (``cosim.batch.output_dir`` carry-over) is replaced, not modified.
 
     Parameters
     ----------
@@ -258,20 +258,7 @@ def write_design_report(out_dir: str | os.PathLike[str]) -> Path:
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    path = out / REPORT_NAME
-    data = design_report_text(out).encode("utf-8")
-    # a new file renamed into place: a design.md hard-linked from the previous batch (the output
-    # model's carry-over) is replaced, never written through
-    fd, tmp = tempfile.mkstemp(prefix=".design-", suffix=".md.tmp", dir=out)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    return atomic_write(out / REPORT_NAME, design_report_text(out))
 
 
 def main(argv: Sequence[str] | None = None) -> int:
