@@ -13,7 +13,7 @@ from cosim.cli.commands import add_flag
 from cosim.common.types import ENGINES
 
 #: The system with a transport delay the search runs on (``--ssp``), relative to the working
-#: directory, else to the repository.
+#: directory, else to the checkout (:func:`unitdecl.checkout.checkout_root`).
 DEFAULT_DELAY_SSP = Path("build") / "HypersonicL1Delay.ssp"
 
 
