@@ -138,7 +138,7 @@ def run_batch(args: argparse.Namespace, prog: str) -> int | Work:
         print(end.nothing_written(), file=sys.stderr)
         return end.status
     common: dict[str, Any] = {"workers": args.workers, "scheduler": args.scheduler,
-                              "plots": not args.no_plots, "prog": prog, "protect": [api.REPO_ROOT]}
+                              "plots": not args.no_plots, "prog": prog}
     if args.monte_carlo is not None:  # runs.csv, summary.md, box plots under OUT/montecarlo
         return partial(run_campaign_batch, specs, args.monte_carlo, options["seed"], options,
                        args.out, **common)
