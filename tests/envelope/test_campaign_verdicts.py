@@ -46,7 +46,13 @@ def test_a_run_without_the_signals_is_untested_with_the_reason():
 
 
 def test_the_reading_of_controller_lost_losses_names_them_right():
-    from cosim.study.envelope.command import _controller_lost_reading
+    from cosim.study.envelope.command import _campaign_agreement
 
-    assert "for every one of them" in _controller_lost_reading(0, 68)
-    assert "for the others" in _controller_lost_reading(2, 68)
+    def auth(n_limited: int, n: int) -> list[dict[str, object]]:
+        return [{"seed": str(i), "scenario": "VI", "controller": "augmented",
+                 "verdict": "authority-limited" if i < n_limited else "controller-lost"}
+                for i in range(n)]
+
+    camp: dict[str, object] = {"rows": []}
+    assert "for every one of them" in " ".join(_campaign_agreement(auth(0, 68), camp))
+    assert "for the others" in " ".join(_campaign_agreement(auth(2, 68), camp))

@@ -23,8 +23,9 @@ def test_margin_text_and_csv():
     b.update({3: True, 2: False})
     assert margin_text(b, 0.01) == "0.03"
     assert table_csv([_row("I", "baseline", "0.23")]).splitlines() == [
-        "scenario,controller,margin_s,searched_up_to_s,runs,engine",
-        "I,baseline,0.23,0.50,6,direct"]
+        "scenario,controller,margin_s,verdict_at_margin,margin_departure_s,linear_condition,"
+        "linear_margin_s,agreement,searched_up_to_s,runs,engine",
+        "I,baseline,0.23,,,,,,0.50,6,direct"]
 
 
 def test_findings_count_only_scenarios_both_controllers_hold():

@@ -8,9 +8,12 @@ level through :func:`cosim.runner.execution.execute` on ``--workers`` local work
 parameter ``delay`` (found in the system, not named here). Writes, through the project's output
 model (:class:`cosim.batch.output_dir.BatchOutput`; the batch owns ``OUT/envelope/``):
 
-* ``OUT/envelope/delay_margin.csv``: ``scenario, controller, margin_s, searched_up_to_s, runs,
-  engine`` (``margin_s`` is ``>L`` when no delay up to the limit ``L`` loses the run, ``0.00``
-  when the run is lost without delay);
+* ``OUT/envelope/delay_margin.csv``: ``scenario, controller, margin_s, verdict_at_margin,
+  margin_departure_s, linear_condition, linear_margin_s, agreement, searched_up_to_s, runs,
+  engine`` (``margin_s``: the smallest delay at which the run does not hold by the
+  loss-of-control criterion, ``>L`` when no delay up to the limit ``L`` loses the run, ``0.00``
+  when the run is lost without delay; ``margin_departure_s`` the same by departure alone;
+  the linear comparison of :mod:`cosim.study.envelope.margin_comparison`);
 * ``OUT/envelope/linear_margins.csv``: the linear margins of the sampled loop
   (:mod:`cosim.study.envelope.linear`; ``--no-linear`` skips them);
 * ``OUT/envelope/severity_map.csv``, ``severity_losses.csv``, ``severity_<setting>.png``: the
@@ -66,6 +69,7 @@ from cosim.common.signals import STOP, signum_of  # noqa: E402
 from cosim.common.types import ENGINES, ConfigError, RunResult, RunSpec  # noqa: E402
 from cosim.runner.execution import ClusterLost  # noqa: E402
 from cosim.study.envelope.linear import linear_margins, write_linear_margins  # noqa: E402
+from cosim.study.envelope.margin_comparison import compare  # noqa: E402
 from cosim.study.scenarios import ScenarioError, load_scenarios  # noqa: E402
 from cosim.system.ssp import SSPError  # noqa: E402
 
@@ -73,7 +77,9 @@ __all__ = ["DEFAULT_DELAY_SSP", "ENVELOPE_OWNED", "build_parser", "execute", "ma
 
 #: Entries of ``OUT`` an envelope batch owns.
 ENVELOPE_OWNED = frozenset({"envelope"})
-CSV_COLUMNS = ("scenario", "controller", "margin_s", "searched_up_to_s", "runs", "engine")
+CSV_COLUMNS = ("scenario", "controller", "margin_s", "verdict_at_margin", "margin_departure_s",
+               "linear_condition", "linear_margin_s", "agreement", "searched_up_to_s", "runs",
+               "engine")
 
 #: A cell of the delay search: ``(scenario, controller)``.
 CellKey = tuple[str, str]
@@ -386,9 +392,10 @@ def _write(env: EnvelopePlan, args: argparse.Namespace) -> tuple[int, int]:
         options["total_runs"] = n_runs
         where = bo.staging / "envelope"
         where.mkdir(parents=True, exist_ok=True)
+        lin = [] if args.no_linear else linear_margins(controllers=options["controllers"])
+        rows = compare(rows, lin, float(options["step"]))  # beside the simulated margins
         (where / "delay_margin.csv").write_text(table_csv(rows))
-        if not args.no_linear:  # beside the simulated margins
-            lin = linear_margins(controllers=options["controllers"])
+        if not args.no_linear:
             write_linear_margins(bo.staging, lin)
             defn = severity.load_definition()
             row_value, _ = severity.mark_cell(defn)
@@ -484,21 +491,36 @@ def _search(bases: dict[CellKey, RunSpec], target: str, options: Mapping[str, An
     limit, arity = int(options["limit"]), int(options["arity"])
     levels = max(1, math.ceil(math.log(limit + 2, arity + 1)))
     record: list[RunResult] = []
+    cache: dict[tuple[Hashable, int], RunResult] = {}
     t0 = time.perf_counter()
-    with tqdm(total=len(bases) * levels * arity, desc="delay margin", unit="run",
+    with tqdm(total=2 * len(bases) * levels * arity, desc="delay margin", unit="run",
               file=sys.stderr, disable=args.no_progress, dynamic_ncols=True) as bar:
         cells = cast("Mapping[Hashable, RunSpec]", bases)  # Mapping's key type is invariant
-        lost = run_predicate(cells, target, workers=args.workers, scheduler=args.scheduler,
-                             progress=False, on_result=lambda r: bar.update(1), record=record)
-        brackets = search(list(bases), limit, lost, arity=arity)
+        common = {"workers": args.workers, "scheduler": args.scheduler, "progress": False,
+                  "on_result": lambda r: bar.update(1), "record": record, "cache": cache}
+        # the onset by the loss-of-control criterion, then departure alone (the judgment before
+        # it); the delays both searches try are run once
+        brackets = search(list(bases), limit, run_predicate(cells, target, **common),
+                          arity=arity)
+        departure = search(list(bases), limit,
+                           run_predicate(cells, target, lost_if=lambda r: r.status == "unstable",
+                                         **common), arity=arity)
     wall = time.perf_counter() - t0
     step = float(options["step"])
     rows: list[dict[str, object]] = []
     notes: list[str] = []
     for (s, c) in bases:  # the order of the cells, as search keeps it
         b = brackets[(s, c)]
+        at = cache.get(((s, c), b.hi))
+        verdict = (at.info.get("judgment") or {}) if at is not None else {}
+        why = verdict.get("verdict", "")
+        if why and verdict.get("verdict_signal"):
+            why += f" of {verdict['verdict_signal']}"
         rows.append({"scenario": s, "controller": c, "margin_s": margin_text(b, step),
-                     "searched_up_to_s": f"{limit * step:.2f}", "runs": b.runs,
+                     "verdict_at_margin": why,
+                     "margin_departure_s": margin_text(departure[(s, c)], step),
+                     "searched_up_to_s": f"{limit * step:.2f}",
+                     "runs": sum(1 for (cell, _n) in cache if cell == (s, c)),
                      "engine": options["engine"]})
         if not b.monotone:
             notes.append(f"{s} {c}: not monotone in the delay (runs stayed above a lost delay: "

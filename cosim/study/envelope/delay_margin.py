@@ -164,7 +164,9 @@ def delay_spec(base: RunSpec, target: str, n: int) -> RunSpec:
 def run_predicate(bases: Mapping[Hashable, RunSpec], target: str, *, workers: int | None = None,
                   scheduler: str | None = None, progress: bool = True,
                   on_result: Callable[[RunResult], object] | None = None,
-                  record: list[RunResult] | None = None) -> BatchPredicate:
+                  record: list[RunResult] | None = None,
+                  lost_if: Callable[[RunResult], bool] | None = None,
+                  cache: dict[tuple[Hashable, int], RunResult] | None = None) -> BatchPredicate:
     """The predicate of :func:`search` that co-simulates each candidate.
 
     Parameters
@@ -176,22 +178,34 @@ def run_predicate(bases: Mapping[Hashable, RunSpec], target: str, *, workers: in
     workers, scheduler, progress, on_result
         As :func:`cosim.runner.execution.execute` (one call per level).
     record : list, optional
-        Every result is appended here (for the run count and the engine).
+        Every result run is appended here (for the run count and the engine).
+    lost_if : callable, optional
+        Whether a result counts as lost (default: it does not hold by the loss-of-control
+        criterion, :func:`cosim.study.run_judgment.holds`; ``lambda r: r.status == "unstable"``
+        gives the margin by departure alone).
+    cache : dict, optional
+        ``{(cell, n): result}`` shared by several searches: a delay already run is not run
+        again.
 
     Raises
     ------
     SearchError
         (When called) a run ended with status ``error``.
     """
+    is_lost = lost_if or (lambda r: not holds(r))
+    seen = cache if cache is not None else {}
+
     def lost(batch: list[tuple[Hashable, int]]) -> list[bool]:
-        specs = [delay_spec(bases[c], target, n) for c, n in batch]
+        todo = [(c, n) for c, n in batch if (c, n) not in seen]
+        specs = [delay_spec(bases[c], target, n) for c, n in todo]
         results = execute(specs, workers=workers, scheduler=scheduler, progress=progress,
-                          on_result=on_result)
+                          on_result=on_result) if specs else []
         if record is not None:
             record.extend(results)
-        for r in results:
+        for key, r in zip(todo, results, strict=True):
             if r.status == "error":
                 raise SearchError(f"run {r.spec.name} failed: {r.message}")
-        return [not holds(r) for r in results]
+            seen[key] = r
+        return [is_lost(seen[key]) for key in batch]
 
     return lost
