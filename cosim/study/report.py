@@ -48,7 +48,8 @@ def read_metrics(path: Path) -> dict[tuple[str, str, str, str], dict[str, Any]]:
                 continue
             key = (r["scenario"], r["controller"], r["variable"], r["metric"])
             rows[key] = {"value": float(r["value"] or "nan"), "status": r["status"],
-                         "t_unstable": float(r["t_unstable"]) if r["t_unstable"] else None}
+                         "t_unstable": float(r["t_unstable"]) if r["t_unstable"] else None,
+                         "verdict": r.get("verdict") or ""}
     return rows
 
 
@@ -77,6 +78,15 @@ def pattern_rows(rows: Rows, paper: Mapping[str, Any]) -> list[dict[str, Any]]:
                     "paper_augmented": pa,
                     "same": None if failed else sb["status"] == pb and sa["status"] == pa})
     return out
+
+
+def verdict_rows(rows: Rows) -> list[dict[str, Any]]:
+    """Per run (its V Linf row): the loss-of-control verdict, when recorded (docs/judgment.md);
+    the runs whose verdict is not what their status alone says (a run inside the envelope that
+    does not hold) first."""
+    out = [{"scenario": s, "controller": c, "status": r["status"], "verdict": r["verdict"]}
+           for (s, c, v, m), r in rows.items() if (v, m) == ("V", "Linf") and r["verdict"]]
+    return sorted(out, key=lambda r: (r["status"] != "ok" or r["verdict"] == "holds"))
 
 
 def _cell(r: Mapping[str, Any]) -> dict[str, Any]:
@@ -222,7 +232,8 @@ def report_context(out: str | os.PathLike[str]) -> dict[str, Any]:
         # the components whose parameters the scenarios switch on
         "switched": sorted({t.partition(".")[0] for s in book.scenarios.values()
                             for t in s.start_values}),
-        "pattern": pattern_rows(rows, paper), "comparison": comparison, "tally": tally,
+        "pattern": pattern_rows(rows, paper), "verdicts": verdict_rows(rows),
+        "comparison": comparison, "tally": tally,
         "magnitudes": magnitude_ratios(rows, paper), "beyond": beyond_paper_context(rows, book),
         "montecarlo": _campaign_summary(out / "montecarlo" / "summary.md"),
         "envelope": (out / "envelope" / "README.md").exists(),
