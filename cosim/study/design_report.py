@@ -22,7 +22,7 @@ import math
 import os
 import sys
 from collections import defaultdict
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from functools import cache
 from pathlib import Path
 from typing import Any
@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 
 from cosim.common.files import atomic_write
+from cosim.study.montecarlo import wilson_interval
 from cosim.study.rendering import ZERO_REL, format_eigenvalues, render
 from cosim.study.scenarios import load_scenarios
 from cosim.study.verdicts import AUTHORITY_LIMITED, CONTROLLER_LOST
@@ -76,15 +77,23 @@ def campaign_rows(path: Path) -> list[dict[str, Any]]:
             groups[(row["scenario"], row["controller"])].append(row)
     out = []
     for (sc, ctl), rows in groups.items():
-        bad = sorted((r for r in rows if r["status"] != "ok"), key=lambda r: int(r["seed"]))
+        def verdict(r: Mapping[str, str]) -> str:  # a runs.csv before the criterion: status
+            return r.get("verdict") or ("holds" if r["status"] == "ok" else r["status"])
+
+        bad = sorted((r for r in rows if verdict(r) != "holds"), key=lambda r: int(r["seed"]))
         lost = [r for r in bad if r["status"] == "unstable"]
+        judged = [r for r in rows if r["status"] != "error"]
+        n_bad = sum(r["status"] != "error" for r in bad)
         out.append({
             "scenario": sc, "controller": ctl, "runs": len(rows), "ok": len(rows) - len(bad),
+            "rate": n_bad / len(judged) if judged else math.nan,
+            "interval": wilson_interval(n_bad, len(judged)),
             "lost": len(lost), "tested": all(r.get("authority") for r in lost),
             "authority_limited": sum(r.get("authority") == AUTHORITY_LIMITED for r in lost),
             "controller_lost": sum(r.get("authority") == CONTROLLER_LOST for r in lost),
-            "not_ok": [{"seed": r["seed"], "status": r["status"],
-                        "t_unstable": r.get("t_unstable") or "",
+            "recovered": sum(r.get("recovery") == "holds" for r in lost),
+            "not_ok": [{"seed": r["seed"], "status": verdict(r),
+                        "t_unstable": r.get("t_verdict") or r.get("t_unstable") or "",
                         "authority_limited": r.get("authority") == AUTHORITY_LIMITED}
                        for r in bad]})
     return out

@@ -61,8 +61,8 @@ def test_campaign_summary_counts_the_runs(tmp_path):
         w.writerow([1, "VI", "augmented", 3.0, "ok", ""])
         w.writerow([10, "VI", "augmented", 3.0, "unstable", "202.40"])
     text = design_report_text(tmp_path)
-    assert "| VI | augmented | 3 | 1 | not tested | 2: unstable at 228.83, 10: unstable at " \
-        "202.40 |" in text  # a campaign from before the authority test
+    assert ("| VI | augmented | 3 | 1 | 66.7 % [20.8 .. 93.9 %] | not tested | 0 | 2: unstable at "
+            "228.83, 10: unstable at 202.40 |") in text  # a campaign from before the authority test
 
 
 def test_report_is_byte_stable_and_written(tmp_path, empty_report):

@@ -1,6 +1,7 @@
 """The committed delay-margin table (results/envelope/delay_margin.csv) holds: for two
-of its cells, a 300-s run at the reported margin minus 0.01 s stays in the envelope and a run at the
-margin leaves it. Direct engine (bit-identical to the FMI engine), as the table was made."""
+of its cells, a 300-s run at the reported margin minus 0.01 s holds by the loss-of-control
+criterion (docs/judgment.md) and a run at the margin does not, for the reason the table gives.
+Direct engine (bit-identical to the FMI engine), as the table was made."""
 
 from __future__ import annotations
 
@@ -14,6 +15,7 @@ from cosim.runner.execution import execute
 from cosim.study import api
 from cosim.study.envelope.command import delay_target
 from cosim.study.reducers import METRICS_ONLY
+from cosim.study.run_judgment import holds
 
 TABLE = Path(__file__).resolve().parents[2] / "results" / "envelope" / "delay_margin.csv"
 CELLS = [("I", "augmented"), ("III", "baseline")]
@@ -37,5 +39,9 @@ def test_two_committed_cells_hold(build_dir):
                 base, reduce=METRICS_ONLY, label=f"{scen}_{ctrl}_{delay}",
                 start_values={**base.start_values, target: delay}))
     results = execute(checks, workers=2, progress=False)
-    assert [r.status for r in results] == ["ok", "unstable"] * len(CELLS), \
-        [(r.spec.name, r.status, r.message) for r in results]
+    assert [holds(r) for r in results] == [True, False] * len(CELLS), \
+        [(r.spec.name, r.status, r.info.get("judgment", {}).get("verdict")) for r in results]
+    for (scen, ctrl), at_margin in zip(CELLS, results[1::2], strict=True):
+        j = at_margin.info["judgment"]
+        why = j["verdict"] + (f" of {j['verdict_signal']}" if j["verdict_signal"] else "")
+        assert why == rows[scen, ctrl]["verdict_at_margin"], (scen, ctrl, why)
