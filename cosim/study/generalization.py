@@ -29,6 +29,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from cosim.batch.output_dir import BatchOutput, OutputError
 from cosim.common.files import atomic_write, csv_text
 from cosim.common.types import ConfigError, RunResult, RunSpec
 from cosim.runner.execution import execute
@@ -39,6 +40,8 @@ from cosim.study.plots import _pyplot, _save
 from cosim.study.reducers import METRICS_ONLY
 from cosim.study.scenarios import SCENARIO_FILE
 
+#: Entries of ``OUT`` the study owns.
+OWNED = frozenset({"generalization"})
 GRID_COLUMNS = ("cell", "{axes}", "controller", "verdict", "t_verdict", "V_Linf", "gamma_Linf")
 
 
@@ -114,6 +117,8 @@ def ratios(grid: Grid, rows: Sequence[Mapping[str, object]]) -> list[dict[str, A
         a, x = pair.get(grid.reference), pair.get(grid.configuration)
         if a is None or x is None or a["verdict"] != HOLDS or x["verdict"] != HOLDS:
             continue
+        if not (float(str(a["V_Linf"])) > 0 and float(str(a["gamma_Linf"])) > 0):
+            continue  # no tracking error to compare with (a horizon before the steps)
         out.append({"cell": cell, **{k: float(str(a[k])) for k, _ in grid.axes},
                     "V": float(str(x["V_Linf"])) / float(str(a["V_Linf"])),
                     "gamma": float(str(x["gamma_Linf"])) / float(str(a["gamma_Linf"]))})
@@ -244,19 +249,26 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ConfigError as exc:
         print(f"{p.prog}: error: {exc}", file=sys.stderr)
         return 2
-    t0 = time.perf_counter()
-    results = execute([s for _, s in planned], workers=args.workers, progress=True)
-    wall = time.perf_counter() - t0
-    failed = [r for r in results if r.status == "error"]
-    rows = [_row(grid, cell, r) for (cell, _), r in zip(planned, results, strict=True)]
-    where = Path(args.out) / "generalization"
-    where.mkdir(parents=True, exist_ok=True)
-    columns = tuple(c for col in GRID_COLUMNS
-                    for c in ([k for k, _ in grid.axes] if col == "{axes}" else [col]))
-    atomic_write(where / "grid.csv", csv_text(rows, columns))
-    plot(grid, ratios(grid, rows), where / "ratios.png")
-    atomic_write(where / "README.md", readme(grid, rows, wall))
-    print(f"{len(results)} run(s) in {wall:.0f} s; results in {where}"
+    try:  # OUT/generalization is replaced as a whole when the study ends (cosim/README.md)
+        with BatchOutput(args.out, OWNED) as bo:
+            t0 = time.perf_counter()
+            results = execute([s for _, s in planned], workers=args.workers, progress=True)
+            wall = time.perf_counter() - t0
+            failed = [r for r in results if r.status == "error"]
+            rows = [_row(grid, cell, r) for (cell, _), r in zip(planned, results, strict=True)]
+            where = bo.staging / "generalization"
+            where.mkdir(parents=True, exist_ok=True)
+            columns = tuple(c for col in GRID_COLUMNS
+                            for c in ([k for k, _ in grid.axes] if col == "{axes}" else [col]))
+            atomic_write(where / "grid.csv", csv_text(rows, columns))
+            plot(grid, ratios(grid, rows), where / "ratios.png")
+            atomic_write(where / "README.md", readme(grid, rows, wall))
+            bo.carry_over()
+            bo.commit()
+    except OutputError as exc:
+        print(f"{p.prog}: error: {exc}", file=sys.stderr)
+        return 2
+    print(f"{len(results)} run(s) in {wall:.0f} s; results in {Path(args.out) / 'generalization'}"
           + (f"; {len(failed)} failed" if failed else ""))
     return 1 if failed else 0
 
