@@ -4,9 +4,9 @@ them."""
 
 from __future__ import annotations
 
-import pytest
-
 from pathlib import Path
+
+import pytest
 
 from cosim.study.design_report import campaign_rows, design_report_text, loss_counts
 
