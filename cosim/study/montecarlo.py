@@ -43,6 +43,9 @@ end like every batch (:mod:`cosim.batch.output_dir`,
     criterion halved and doubled.
 ``box_<scenario>.png``
     Box plots of the controllers side by side, the four metrics (runs that hold).
+``paired.md``, ``paired_<configuration>_<scenario>.png``
+    A configuration beyond the paper against ``augmented``, seed by seed
+    (:mod:`cosim.study.paired`).
 ``campaign.json``
     Options, seeds, tool versions, wall time.
 """
@@ -492,6 +495,9 @@ class Campaign:
         atomic_write(self.out / "campaign.json", json.dumps(doc, indent=2) + "\n")
         if plots and self.rows:
             plot_boxes(self.rows, self.out)
+            from cosim.study.paired import write_paired  # the pairs of runs.csv
+
+            write_paired(self.out.parent)
 
 
 def run_campaign(specs: Sequence[RunSpec], n: int, base_seed: int, out: Path,
