@@ -8,9 +8,11 @@ VENV_STAMP  := $(VENV)/.installed-stamp
 
 venv: $(VENV_STAMP)
 
-# Re-installed only when pyproject.toml or a compiled module's source changes (the vehicle kernel,
-# the master's macro step; or the venv is missing); the editable install builds them in place.
-$(VENV_STAMP): pyproject.toml components/hsvl1/_rk4_kernel.pyx cosim/engine/_fmi_step.pyx
+# Re-installed only when pyproject.toml or a compiled module's source changes (the block kernels,
+# components/hsvl1/_*.pyx and the .pxi they include; the master's macro step; or the venv is
+# missing); the editable install builds them in place.
+$(VENV_STAMP): pyproject.toml $(wildcard components/hsvl1/_*.pyx components/hsvl1/_*.pxi) \
+               cosim/engine/_fmi_step.pyx
 	test -x $(PY) || $(PYTHON_BOOT) -m venv $(VENV)
 	$(PY) -m pip install -e ".[test]"
 	touch $@

@@ -31,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from . import design, solver_cache
+from . import design, kernels, solver_cache
 from .block import Block, BlockInputError, Variable
 from .linearization import appendix_matrices, finite_difference_matrices, full_jacobian
 from .model import IGAMMA, IQ, ITHETA, IV
@@ -126,6 +126,8 @@ def design_baseline(poles: tuple[complex, ...] = design.BASELINE_POLES) -> Basel
 
 
 _DESIGN = design_baseline()
+#: The compiled twin of :meth:`BaselineController.do_step` (None: not built; :mod:`hsvl1.kernels`).
+_KERNEL = kernels.load("_baseline_kernel")
 _K = _DESIGN.K
 _isfinite = math.isfinite
 
@@ -181,6 +183,8 @@ class BaselineController(Block):
         # Hot-path constants as one flat tuple of plain floats: K row by row, then the trim values.
         self._law = self.K[0] + self.K[1] + (p["alpha_trim"], p["Phi_trim"], p["delta_e_trim"])
         self._out = [p["Phi_trim"], p["delta_e_trim"], 0.0, 0.0]
+        module = kernels.active(_KERNEL)
+        self._kernel = None if module is None else module.BaselineKernel(self._law)
 
     def _compute(self, inputs: Sequence[float]) -> list[float]:
         V, gamma, theta, q, V_ref, gamma_ref, Phi_a, de_a = inputs
@@ -231,6 +235,11 @@ class BaselineController(Block):
             On a non-finite input, a step ``h <= 0``, or an airspeed ``V <= 0`` (outside the
             model's envelope); the held commands are then unchanged.
         """
+        if self._kernel is not None:               # the compiled twin (hsvl1.kernels)
+            out = self._kernel.step(h, inputs)
+            if out is not None:
+                self._out = out
+                return
         self.check_inputs(inputs)                  # names the first non-finite input
         if not (_isfinite(h) and h > 0.0):
             raise BlockInputError(f"{self.MODEL_NAME}: communication step {h!r} must be > 0")

@@ -22,6 +22,7 @@ from collections import deque
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+from . import kernels
 from .block import Block, BlockInputError, BlockParameterError, Variable
 from .design import T_S
 
@@ -29,6 +30,8 @@ from .design import T_S
 MAX_DELAY = 100.0
 #: Relative tolerance of "a multiple of T_s" and of the step size check.
 _TOL = 1e-9
+#: The compiled twin of :meth:`TransportDelay.do_step` (None: not built; :mod:`hsvl1.kernels`).
+_KERNEL = kernels.load("_delay_kernel")
 
 
 def delay_steps(delay: float, t_s: float = T_S) -> int:
@@ -81,6 +84,9 @@ class TransportDelay(Block):
         self.n = delay_steps(self.parameters["delay"])
         self._buffer: deque[tuple[float, ...]] = deque()
         self._y: list[float] = [v.start for v in self.INPUTS]
+        module = kernels.active(_KERNEL)
+        #: The compiled twin of :meth:`do_step` (the samples stay in ``_buffer``).
+        self._kernel = None if module is None else module.DelayKernel(self, T_S, _TOL)
 
     def initialize(self, inputs: Sequence[float]) -> None:
         """Outputs at ``t_0`` = inputs at ``t_0``; the history before ``t_0`` holds them too."""
@@ -97,6 +103,9 @@ class TransportDelay(Block):
         BlockInputError
             If ``h`` differs from ``T_s`` or an input is not finite (state unchanged).
         """
+        kernel = self._kernel
+        if kernel is not None and kernel.step(h, inputs):   # the compiled twin (hsvl1.kernels)
+            return
         if not (math.isfinite(h) and abs(h - T_S) <= _TOL * T_S):
             raise BlockInputError(f"{self.MODEL_NAME}: communication step h={h!r} s differs from "
                                   f"the sample period T_s={T_S!r} s; the delay is counted in "

@@ -55,7 +55,7 @@ import math
 from collections.abc import Mapping, Sequence
 from typing import Any, ClassVar
 
-from . import design
+from . import design, kernels
 from .block import POSITIVE, Block, BlockInputError, BlockParameterError, Variable
 from .l1_hedge import SaturationHedge, clip_deficit
 from .l1_law import FilterRealization, ScalarL1Loop, integrator_filter, second_order_filter
@@ -64,6 +64,8 @@ from .parameters import PARAMETER_ENTRIES, VehicleParameters
 
 _NOM = VehicleParameters.nominal()
 _STEP_TOL = 1e-9
+#: The compiled twin of :meth:`_L1Block.do_step` (None: not built; :mod:`hsvl1.kernels`).
+_KERNEL = kernels.load("_l1_kernel")
 
 
 # -- input gains from the Appendix, nominal parameters, plain floats -------------------------------
@@ -124,6 +126,8 @@ class _L1Block(Block):
     #: Index in INPUTS of the measured state and of the reference.
     _X: ClassVar[int] = 0
     _R: ClassVar[int] = 1
+    #: Which augmenter, for the compiled kernel: 0 velocity, 1 flight path, 2 pitch.
+    _CHANNEL: ClassVar[int] = -1
 
     def __init__(self, parameters: Mapping[str, float] | None = None) -> None:
         super().__init__(parameters)
@@ -147,6 +151,10 @@ class _L1Block(Block):
         self.y0: float | None = None
         self.k_next = 0
         self._out = [v.start for v in self.OUTPUTS]
+        module = kernels.active(_KERNEL)
+        #: The compiled twin of :meth:`do_step` (its state stays in the attributes here).
+        self._kernel = (module.L1Kernel(self, self._CHANNEL, _NOM)
+                        if module is not None and self.loop.n in (1, 2) else None)
 
     # hooks
     def _filter(self) -> FilterRealization:
@@ -204,6 +212,9 @@ class _L1Block(Block):
         BlockInputError
             If ``h`` differs from ``T_s``, an input is not finite, or ``b(t)`` is zero/non-finite.
         """
+        kernel = self._kernel
+        if kernel is not None and kernel.step(h, inputs):  # the compiled twin (hsvl1.kernels)
+            return
         if not (_isfinite(h) and abs(h - self.T_s) <= self._h_tol):
             raise BlockInputError(
                 f"{self.MODEL_NAME}: communication step h={h!r} s differs from T_s={self.T_s!r} s; "
@@ -274,6 +285,7 @@ class L1Velocity(_L1Block):
     """Outer-loop L1 augmenter, velocity channel: ``Phi_a`` so that ``V`` tracks ``V_ref``."""
 
     MODEL_NAME = "L1Velocity"
+    _CHANNEL = 0
     DESCRIPTION = "L1 adaptive augmentation of the velocity channel (seed 3.2.2), output Phi_a"
     INPUTS = (
         Variable("V", "ft/s", "measured airspeed", PARAMETER_ENTRIES["V_init"].value),
@@ -414,6 +426,7 @@ class L1FlightPath(_L1Block):
     """Outer-loop L1 augmenter, flight-path channel: virtual command ``theta_c`` and ``q_c``."""
 
     MODEL_NAME = "L1FlightPath"
+    _CHANNEL = 1
     DESCRIPTION = ("L1 adaptive augmentation of the flight-path channel (seed 3.2.2), outputs the "
                    "virtual pitch command theta_c and its rate q_c")
     INPUTS = (
@@ -514,6 +527,7 @@ class L1Pitch(_L1Block):
     """
 
     MODEL_NAME = "L1Pitch"
+    _CHANNEL = 2
     DESCRIPTION = ("L1 adaptive augmentation of the pitch-rate channel (seed 3.2.3), "
                    "output delta_e_a")
     INPUTS = (

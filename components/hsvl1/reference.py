@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from . import kernels
 from .block import POSITIVE, Block, BlockInputError, BlockParameterError, Variable
 from .design import T_S
 from .parameters import PARAMETER_ENTRIES
@@ -35,6 +36,8 @@ _DEG = math.pi / 180.0
 _TIME_TOL = 1e-9
 #: Relative tolerance on the communication step against :data:`~hsvl1.design.T_S`.
 _STEP_TOL = 1e-9
+#: The compiled twin of :meth:`ReferenceGenerator.do_step` (None: not built; :mod:`hsvl1.kernels`).
+_KERNEL = kernels.load("_reference_kernel")
 
 
 def filter_state_space(w1: float, w2: float, eps: float) -> tuple[np.ndarray, np.ndarray,
@@ -165,6 +168,9 @@ class ReferenceGenerator(Block):
         self.xV = [0.0, 0.0, 0.0]
         self.xg = [0.0, 0.0, 0.0]
         self._out = [p["V0"], p["gamma0"]]
+        module = kernels.active(_KERNEL)
+        #: The compiled twin of :meth:`do_step` (the filter states stay in ``xV``, ``xg``).
+        self._kernel = None if module is None else module.ReferenceKernel(self, T_S, _STEP_TOL)
 
     # -- schedule ----------------------------------------------------------------------------------
     @staticmethod
@@ -215,6 +221,9 @@ class ReferenceGenerator(Block):
             If ``h`` is not the sample period :data:`T_S` (see the class docstring) or ``t`` is
             not finite; the state is then unchanged.
         """
+        kernel = self._kernel
+        if kernel is not None and kernel.step(t, h):   # the compiled twin (hsvl1.kernels)
+            return
         if not (math.isfinite(h) and abs(h - T_S) <= _STEP_TOL * T_S):
             raise BlockInputError(
                 f"{self.MODEL_NAME}: communication step h={h!r} s differs from the sample period "

@@ -24,6 +24,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import fields
 from typing import Any, overload
 
+from . import kernels, model
 from .block import (
     BELOW_ONE,
     INT32_MAX,
@@ -55,6 +56,11 @@ from .model import (
 from .parameters import PARAMETER_ENTRIES, VEHICLE_PARAMETER_NAMES, VehicleParameters
 from .scenario_processes import ScenarioProcesses, ScenarioSettings
 from .trim import TrimError, TrimPoint, solve_trim
+
+#: The compiled twin of :meth:`Vehicle.do_step` around its RK4 (None: not built;
+#: :mod:`hsvl1.kernels`), and the compiled RK4 it calls (loaded by :mod:`hsvl1.model`).
+_KERNEL = kernels.load("_processes_kernel")
+_RK4 = kernels.load("_rk4_kernel")
 
 #: Default RK4 substeps per communication step (converged: see tests/core/test_integrator.py).
 DEFAULT_SUBSTEPS = 2
@@ -199,6 +205,14 @@ class Vehicle(Block):
         self.time = 0.0
         self._next_k = 0
         self._outputs: list[float] = [v.start for v in self.OUTPUTS]
+        module = kernels.active(_KERNEL)
+        #: The compiled twin of :meth:`do_step` (None: the reference; also when the RK4 runs its
+        #: Python reference, :data:`hsvl1.model.KERNEL`).
+        self._kernel = (module.VehicleStep(self, _RK4.rk4_hold, _RK4.rk4_hold_processes,
+                                           model._scaled_terms)
+                        if module is not None and _RK4 is not None and model.KERNEL == "compiled"
+                        and (self._kernel_processes is not None
+                             or not self.processes.time_varying) else None)
 
     # -- Block interface -------------------------------------------------------------------------
     def initialize(self, inputs: Sequence[float] = ()) -> None:
@@ -239,6 +253,9 @@ class Vehicle(Block):
             time and outputs stay at ``t``: the outputs are those of the last successful time,
             as FMI expects after ``fmi2Discard``.
         """
+        kernel = self._kernel
+        if kernel is not None and kernel.step(t, h, inputs):   # the compiled twin (hsvl1.kernels)
+            return
         Phi_c, de_c = inputs[0], inputs[1]
         if not (_isfinite(Phi_c) and _isfinite(de_c)):
             self.check_inputs(inputs)  # raises, naming the input

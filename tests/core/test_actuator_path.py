@@ -17,6 +17,7 @@ integrator (:func:`hsvl1.model.rk4_hold`, or its compiled twin with the processe
 from __future__ import annotations
 
 import math
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -31,20 +32,23 @@ PHI_MIN, PHI_MAX, DE_MAX = NOMINAL.Phi_min, NOMINAL.Phi_max, NOMINAL.de_max
 
 @pytest.fixture
 def inputs_seen(monkeypatch):
-    """The ``(t, Phi_in, delta_e_in)`` of every step, as handed to the integrator."""
+    """The ``(t, Phi_in, delta_e_in)`` of every step, as handed to the integrator (by the
+    Python step, or by its compiled twin to the compiled RK4: hsvl1/kernels.py)."""
     seen: list[tuple[float, float, float]] = []
-    hold, hold_processes = vehicle_module.rk4_hold, vehicle_module.rk4_hold_processes
 
-    def spy(x, Phi_in, de_in, c, t, *rest):
-        seen.append((t, Phi_in, de_in))
-        return hold(x, Phi_in, de_in, c, t, *rest)
+    def spy(hold):
+        def call(x, Phi_in, de_in, c, t, *rest):
+            seen.append((t, Phi_in, de_in))
+            return hold(x, Phi_in, de_in, c, t, *rest)
+        return call
 
-    def spy_processes(x, Phi_in, de_in, c, t, *rest):
-        seen.append((t, Phi_in, de_in))
-        return hold_processes(x, Phi_in, de_in, c, t, *rest)
-
-    monkeypatch.setattr(vehicle_module, "rk4_hold", spy)
-    monkeypatch.setattr(vehicle_module, "rk4_hold_processes", spy_processes)
+    monkeypatch.setattr(vehicle_module, "rk4_hold", spy(vehicle_module.rk4_hold))
+    monkeypatch.setattr(vehicle_module, "rk4_hold_processes",
+                        spy(vehicle_module.rk4_hold_processes))
+    compiled = vehicle_module._RK4      # what the compiled step of vehicles built now calls
+    if compiled is not None:
+        monkeypatch.setattr(vehicle_module, "_RK4", SimpleNamespace(
+            rk4_hold=spy(compiled.rk4_hold), rk4_hold_processes=spy(compiled.rk4_hold_processes)))
     return seen
 
 
