@@ -44,8 +44,8 @@ SSP_DELAY = ROOT / "build" / "HypersonicL1Delay.ssp"
 SYSTEMS: tuple[tuple[str, Path, str, str, dict[str, Any]], ...] = (
     ("scenario I, augmented", SSP, "I", "augmented", {}),
     ("scenario VI, augmented-sat", SSP, "VI", "augmented-sat", {}),
-    ("scenario I, augmented, transport delay 0.05 s", SSP_DELAY, "I", "augmented",
-     {"TransportDelay.delay": 0.05}),
+    ("scenario I, augmented, transport delay 0.02 s", SSP_DELAY, "I", "augmented",
+     {"TransportDelay.delay": 0.02}),
 )
 
 
@@ -104,7 +104,6 @@ def wall(spec: RunSpec) -> tuple[float, Any]:
 
 def measure(spec: RunSpec, repeat: int) -> dict[str, Any]:
     """Interleaved kernel/reference runs of ``spec``: per-block and whole-step times."""
-    n = spec.n_steps()
     for flag in (True, False):                                  # warm-up (imports, designs)
         with_kernels(flag, lambda: direct.run(spec))
     blocks: dict[bool, dict[str, list[float]]] = {True: {}, False: {}}
@@ -113,6 +112,7 @@ def measure(spec: RunSpec, repeat: int) -> dict[str, Any]:
         data = {}
         for flag in (True, False):
             times, res = with_kernels(flag, lambda: timed_blocks(spec))
+            n = len(res.time) - 1                               # macro steps taken
             for name, s in times.items():
                 blocks[flag].setdefault(name, []).append(s / n * 1e6)
             w, res2 = with_kernels(flag, lambda: wall(spec))
