@@ -21,7 +21,12 @@ Steps
    ``python -m pythonfmu build`` in a subprocess (PythonFMU imports the slave module, and a module
    once imported keeps its code in a process), adds the unit's declared timing to the model
    description (:func:`unitdecl.fmu_stage.annotate_fmu`) and moves the FMU to
-   ``build/fmus/<Model>.fmu``.
+   ``build/fmus/<Model>.fmu``. The staged core keeps only the compiled kernels the unit's block
+   runs (its ``KERNELS``, hsvl1/kernels.py), each for every CPython of this machine from 3.11 on
+   (:func:`bundle_kernels`: the in-place build's module for this interpreter, the others compiled
+   from the same generated C with each interpreter's headers and the same flags, cached in
+   ``build/kernels/``), with their debug information stripped; on another Python the unit runs
+   its Python reference and says so once (a warning through the FMI logger).
 2. **Validate.** The archive's ``modelDescription.xml`` is checked against the core Block
    declarations and ``unit.toml`` (:func:`unitdecl.checks.check_model_description`) and by
    ``fmpy.validation.validate_fmu``; any problem makes the script exit with status 1. The unit's
@@ -42,6 +47,8 @@ import argparse
 import hashlib
 import json
 import os
+import re
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -140,6 +147,96 @@ def file_sha256(path: Path) -> str:
     return h.hexdigest()
 
 
+# -- compiled kernels ----------------------------------------------------------------------------
+KERNEL_CACHE = BUILD_DIR / "kernels"
+#: The flags that keep a kernel bit-identical to its Python reference (pyproject.toml,
+#: ``[[tool.setuptools.ext-modules]]``), added to the interpreter's own compile flags.
+KERNEL_FLAGS = ("-ffp-contract=off", "-fno-builtin-pow")
+#: The compiled modules of the core: ``_<name>.<ext suffix>`` next to ``_<name>.pyx``.
+_COMPILED = re.compile(r"^(_[A-Za-z0-9_]+)\.(?:cpython-[^.]+\.so|abi3\.so|so|pyx)$")
+_CONFIG = ("import json, sys, sysconfig as s; print(json.dumps({'suffix': "
+           "s.get_config_var('EXT_SUFFIX'), 'cc': s.get_config_var('CC'), 'cflags': "
+           "s.get_config_var('CFLAGS'), 'ccshared': s.get_config_var('CCSHARED'), "
+           "'include': s.get_paths()['include'], 'version': list(sys.version_info[:2])}))")
+
+
+def interpreters() -> list[dict[str, Any]]:
+    """The CPython interpreters of this machine from 3.11 on other than the running one (on
+    ``PATH`` as ``python3.N`` and under ``~/.pyenv/versions``), one per extension suffix, each
+    with its build configuration (``suffix``, ``cc``, ``cflags``, ``ccshared``, ``include``)."""
+    candidates = [Path(p) for n in range(11, 20) if (p := shutil.which(f"python3.{n}"))]
+    pyenv = Path(os.environ.get("PYENV_ROOT", Path.home() / ".pyenv")) / "versions"
+    candidates += sorted(pyenv.glob("3.1[1-9]*/bin/python3.1[1-9]"))
+    own = {sysconfig_suffix()}
+    found = []
+    for exe in candidates:
+        try:
+            proc = subprocess.run([str(exe), "-c", _CONFIG], capture_output=True, text=True,
+                                  timeout=60)
+            config = json.loads(proc.stdout) if proc.returncode == 0 else None
+        except (OSError, ValueError, subprocess.TimeoutExpired):
+            config = None
+        if (not isinstance(config, dict) or config["suffix"] in own
+                or tuple(config["version"]) < (3, 11)
+                or not (Path(config["include"]) / "Python.h").is_file()):
+            continue
+        own.add(config["suffix"])
+        found.append(config)
+    return found
+
+
+def sysconfig_suffix() -> str:
+    """The extension suffix of the running interpreter (the in-place build's)."""
+    import sysconfig
+    return str(sysconfig.get_config_var("EXT_SUFFIX"))
+
+
+def compile_kernel(name: str, config: dict[str, Any]) -> Path | None:
+    """``name`` compiled for the interpreter of ``config`` from the C the in-place build
+    generated (``components/hsvl1/<name>.c``), cached in ``build/kernels/``; ``None`` when there
+    is no C source or the compiler fails (the FMU then lacks that kernel on that Python)."""
+    source = CORE_DIR / f"{name}.c"
+    if not source.is_file():
+        return None
+    cmd = [*config["cc"].split(), *config["cflags"].split(), *config["ccshared"].split(),
+           *KERNEL_FLAGS, "-I", config["include"], "-shared", str(source), "-o"]
+    key = hashlib.sha256(source.read_bytes() + json.dumps(cmd).encode()).hexdigest()
+    target = KERNEL_CACHE / key[:16] / f"{name}{config['suffix']}"
+    if target.is_file():
+        return target
+    target.parent.mkdir(parents=True, exist_ok=True)
+    tmp = target.with_name(target.name + ".tmp")
+    proc = subprocess.run([*cmd, str(tmp)], capture_output=True, text=True)
+    if proc.returncode != 0:
+        print(f"warning  {name}{config['suffix']} not compiled: {proc.stderr[-500:]}",
+              file=sys.stderr)
+        return None
+    os.replace(tmp, target)
+    return target
+
+
+def bundle_kernels(pkg_dir: Path, needed: Sequence[str],
+                   configs: Sequence[dict[str, Any]]) -> list[str]:
+    """Keep in the staged core ``pkg_dir`` only the compiled modules ``needed`` (a block's
+    ``KERNELS``), add them for the other interpreters ``configs``, strip their debug information;
+    the names of the compiled files bundled."""
+    for path in sorted(pkg_dir.iterdir()):
+        match = _COMPILED.match(path.name)
+        if match and match.group(1) not in needed:
+            path.unlink()
+    for name in needed:
+        for config in configs:
+            built = compile_kernel(name, config)
+            if built is not None:
+                shutil.copyfile(built, pkg_dir / built.name)
+    bundled = sorted(p.name for p in pkg_dir.iterdir() if p.suffix == ".so")
+    strip = shutil.which("strip")
+    if strip and bundled:
+        subprocess.run([strip, "--strip-debug", *(str(pkg_dir / n) for n in bundled)],
+                       capture_output=True)
+    return bundled
+
+
 # -- build ---------------------------------------------------------------------------------------
 def build_unit(unit: Unit, digest: str) -> None:
     """Run ``pythonfmu build`` for one unit in a subprocess, annotate and move the FMU into place.
@@ -154,6 +251,7 @@ def build_unit(unit: Unit, digest: str) -> None:
         stage = Path(tmp) / "stage"
         stage.mkdir()
         script, pkg_dir = stage_sources(unit.decl, digest, CORE_DIR, stage)
+        bundle_kernels(pkg_dir, unit.block_class().KERNELS, _interpreter_configs())
         proc = subprocess.run(pythonfmu_command(unit.decl, script, Path(tmp), pkg_dir), cwd=ROOT,
                               env=build_env(stage), capture_output=True, text=True)
         built = Path(tmp) / f"{unit.model}.fmu"
@@ -162,6 +260,17 @@ def build_unit(unit: Unit, digest: str) -> None:
                                f"{proc.stdout}\n{proc.stderr}")
         annotate_fmu(built, unit.timing)
         os.replace(built, unit.fmu_path)
+
+
+_CONFIGS: list[dict[str, Any]] | None = None
+
+
+def _interpreter_configs() -> list[dict[str, Any]]:
+    """:func:`interpreters`, found once per build."""
+    global _CONFIGS
+    if _CONFIGS is None:
+        _CONFIGS = interpreters()
+    return _CONFIGS
 
 
 def stale_reason(unit: Unit, digest: str, stamp: object) -> str | None:

@@ -137,6 +137,7 @@ class BaselineController(Block):
     section 3)."""
 
     MODEL_NAME = "BaselineController"
+    KERNELS = ("_baseline_kernel",)
     DESCRIPTION = ("Pole-placement state feedback on chi = [theta - (gamma_ref + alpha_trim), q, "
                    "gamma - gamma_ref, V - V_ref]; sums trim, baseline and L1 augmentation")
     INPUTS = (

@@ -129,6 +129,9 @@ class Block:
     OUTPUTS: ClassVar[tuple[Variable, ...]] = ()
     PARAMETERS: ClassVar[tuple[Variable, ...]] = ()
     CALCULATED: ClassVar[tuple[Variable, ...]] = ()
+    #: The compiled modules of this package the block's step runs where they are built
+    #: (:mod:`hsvl1.kernels`); an FMU of the block bundles these and no others (build_fmus.py).
+    KERNELS: ClassVar[tuple[str, ...]] = ()
 
     def __init__(self, parameters: Mapping[str, float] | None = None) -> None:
         values = {p.name: p.start for p in self.PARAMETERS}

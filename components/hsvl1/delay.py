@@ -65,6 +65,7 @@ class TransportDelay(Block):
     """
 
     MODEL_NAME = "TransportDelay"
+    KERNELS = ("_delay_kernel",)
     DESCRIPTION = "Pure transport delay of the actuator commands (multiple of T_s = 0.01 s)"
     INPUTS = (
         Variable("Phi_c", "-", "fuel-to-air ratio command to delay"),

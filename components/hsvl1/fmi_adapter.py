@@ -93,6 +93,7 @@ from pythonfmu.default_experiment import DefaultExperiment
 from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Status, Fmi2Variability
 from pythonfmu.variables import Boolean, Integer, Real, ScalarVariable
 
+from . import kernels
 from .block import (
     DIVERGED_LOG_CATEGORY,
     Block,
@@ -276,6 +277,11 @@ class BlockSlave(Fmi2Slave):
         if reason is not None:
             self.log(reason, Fmi2Status.warning)
         block_cls = self.BLOCK
+        # a kernel missing for this host's Python (an FMU carries kernels for the CPython
+        # versions of its build machine, build_fmus.py) is said once per instance
+        missing = kernels.missing_warning(type(self).__name__, block_cls.KERNELS)
+        if missing is not None:
+            self.log(missing, Fmi2Status.warning)
         # (ignore: a class object is hashable; mypy checks the Block instances' __hash__ instead)
         lay = layout_of(block_cls)  # type: ignore[arg-type]
         self._layout = lay

@@ -36,8 +36,10 @@ the block kernels off for the blocks it builds afterwards.
 from __future__ import annotations
 
 import importlib
+import importlib.machinery
 import os
 import sys
+from collections.abc import Sequence
 from types import ModuleType
 
 #: ``HSVL1_PURE_PYTHON=1`` in the environment: every block runs its Python reference.
@@ -64,6 +66,25 @@ def load(name: str) -> ModuleType | None:
     if __package__ != "hsvl1" and sys.modules.get(alias) is module:
         del sys.modules[alias]
     return module
+
+
+def missing(names: Sequence[str]) -> list[str]:
+    """The modules among ``names`` (a block's ``KERNELS``) that are not built for this
+    interpreter: the block runs its Python reference there."""
+    return [name for name in names if load(name) is None]
+
+
+def missing_warning(model: str, names: Sequence[str]) -> str | None:
+    """The one warning an FMU of ``model`` logs when a kernel of ``names`` is missing (``None``
+    when all are there, or when ``HSVL1_PURE_PYTHON`` asked for the reference)."""
+    gone = [] if FORCE_PYTHON else missing(names)
+    if not gone:
+        return None
+    suffix = importlib.machinery.EXTENSION_SUFFIXES[0]
+    listed = ", ".join(f"{name} ({name}{suffix})" for name in gone)
+    return (f"{model}: compiled kernel{'s' if len(gone) > 1 else ''} {listed} not available "
+            f"for this Python ({sys.version.split()[0]}); the unit runs its pure-Python "
+            "reference: the same results, several times slower (hsvl1/kernels.py)")
 
 
 def active(module: ModuleType | None) -> ModuleType | None:

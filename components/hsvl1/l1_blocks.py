@@ -128,6 +128,7 @@ class _L1Block(Block):
     _R: ClassVar[int] = 1
     #: Which augmenter, for the compiled kernel: 0 velocity, 1 flight path, 2 pitch.
     _CHANNEL: ClassVar[int] = -1
+    KERNELS = ("_l1_kernel",)
 
     def __init__(self, parameters: Mapping[str, float] | None = None) -> None:
         super().__init__(parameters)

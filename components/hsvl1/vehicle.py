@@ -131,6 +131,7 @@ class Vehicle(Block):
     processes."""
 
     MODEL_NAME = "HypersonicVehicle"
+    KERNELS = ("_rk4_kernel", "_processes_kernel")
     DESCRIPTION = ("Flexible curve-fitted air-breathing hypersonic vehicle (Parker et al.), "
                    "longitudinal, with engine and elevator actuators and scenario uncertainties")
     INPUTS = (
