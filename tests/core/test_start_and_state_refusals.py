@@ -168,9 +168,9 @@ def test_reference_accepts_T_s_within_round_off():
 def test_finite_state_whose_sum_overflows_is_accepted(monkeypatch):
     """The fast check sums the state; a sum that overflows with every component finite is no
     refusal (the per-variable check decides)."""
-    import hsvl1.vehicle as vehicle_module
-
     from types import SimpleNamespace
+
+    import hsvl1.vehicle as vehicle_module
 
     big = [1e308] * 12
     monkeypatch.setattr(vehicle_module, "rk4_hold", lambda *args: list(big))

@@ -9,8 +9,8 @@ experiment file) at 4, 10 and 16 s, the faults of scenarios V and VI (120 and 20
 so every switching instant lies inside the runs, and those that go unstable end at the same row
 with the same message.
 
-The FMI engine (the kernels inside the FMUs) agrees with the direct engine bit for bit on scenario
-VI with augmented-sat.
+The FMI engine (the kernels inside the FMUs, unless ``HSVL1_PURE_PYTHON=1``) agrees with the
+direct engine bit for bit on scenario VI with augmented-sat.
 """
 
 from __future__ import annotations
@@ -36,10 +36,13 @@ CASES = ([(s, c, 1) for s in ("I", "II", "III", "IV", "V") for c in CONTROLLERS]
 
 
 @contextmanager
-def reference_only() -> Iterator[None]:
-    """Blocks built inside run their Python reference, the vehicle's RK4 too."""
+def kernels_in_force(on: bool) -> Iterator[None]:
+    """Blocks built inside run their compiled kernels, the vehicle's RK4 too (``on``), or every
+    block its Python reference (also under ``HSVL1_PURE_PYTHON=1``, which only sets the
+    default)."""
     saved = kernels.ENABLED, model._FORCE_PYTHON, model.KERNEL
-    kernels.ENABLED, model._FORCE_PYTHON, model.KERNEL = False, True, "python"
+    kernels.ENABLED, model._FORCE_PYTHON, model.KERNEL = on, not on, \
+        "compiled" if on else "python"
     try:
         yield
     finally:
@@ -53,10 +56,14 @@ def spec(real_ssp, scenario: str, controller: str, seed: int, engine: str = "dir
     return specs[0]
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture
 def compiled_everywhere():
-    if kernels.FORCE_PYTHON or model.KERNEL != "compiled":
-        pytest.skip("HSVL1_PURE_PYTHON=1: this process runs the reference only")
+    """The kernels are built (a build without them fails in tests/core/test_block_kernels.py);
+    blocks built in the test use them unless a test says otherwise."""
+    if model._compiled_rk4_hold is None:
+        pytest.skip("the compiled kernels are not built")
+    with kernels_in_force(True):
+        yield
 
 
 @pytest.mark.parametrize(("scenario", "controller", "seed"), CASES)
@@ -64,7 +71,7 @@ def test_kernels_give_the_reference_time_series(real_ssp, compiled_everywhere, s
                                                 controller, seed):
     s = spec(real_ssp, scenario, controller, seed)
     fast = direct.run(s)
-    with reference_only():
+    with kernels_in_force(False):
         ref = direct.run(s)
     assert fast.status in ("ok", "unstable"), fast.message
     assert (fast.status, fast.message, fast.names) == (ref.status, ref.message, ref.names)

@@ -9,6 +9,7 @@ pure-Python reference: the same outputs bit for bit.
 from __future__ import annotations
 
 import json
+import os
 import re
 import subprocess
 import sys
@@ -70,8 +71,9 @@ def host_run(unzip: Path, md: Path) -> dict:
     """The L1Pitch FMU unzipped at ``unzip``, stepped in a fresh host process (modules are cached
     by name: the FMU with and without its kernel share the package's name)."""
     code = _HOST.format(harness=str(ROOT / "tests" / "fmu"), unzip=str(unzip), md=str(md))
+    env = {k: v for k, v in os.environ.items() if k != "HSVL1_PURE_PYTHON"}  # kernels on
     proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True,
-                          text=True, timeout=300)
+                          text=True, timeout=300, env=env)
     assert proc.returncode == 0, proc.stderr[-3000:]
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
