@@ -199,6 +199,7 @@ def case_and_expected():
     return make_case()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("config", interpreter_ids() or [None],
                          ids=lambda c: "none" if c is None else f"cp{c['suffix'].split('-')[1]}")
 def test_kernels_for_other_pythons_are_the_reference(built_fmus, case_and_expected, config,
