@@ -15,7 +15,10 @@ interleaved ``--repeat`` times after a warm-up of each:
   :meth:`cosim.engine.direct.BlockDriver.stepper`, the block's ``do_step`` timed around; the timer
   adds the same to both), the minimum over the repetitions, and the ratio reference / kernel;
 * the whole macro step: the wall time of an uninstrumented run per macro step, minimum and median,
-  and its ratio.
+  and its ratio;
+* the FMI engine (``cosim.engine.fmi``, the kernels inside the FMUs: the ``kernels`` module of
+  each FMU's bundled core switched like the host's), scenario I with ``augmented``: the macro
+  step, kernels on and off.
 
 Every pair of runs is checked to give the same time series bit for bit.
 """
@@ -23,8 +26,10 @@ Every pair of runs is checked to give the same time series bit for bit.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import platform
+import re
 import statistics
 import sys
 import time
@@ -33,7 +38,7 @@ from pathlib import Path
 from typing import Any
 
 from cosim.common.types import RunSpec
-from cosim.engine import direct
+from cosim.engine import direct, fmi
 from cosim.study.scenarios import load_scenarios
 from hsvl1 import kernels
 
@@ -61,13 +66,18 @@ def spec_for(ssp: Path, scenario: str, controller: str, t_end: float,
 
 
 def with_kernels(flag: bool, fn: Callable[[], Any]) -> Any:
-    """``fn()`` with the block kernels on or off for the blocks it builds."""
-    old = kernels.ENABLED
-    kernels.ENABLED = flag
+    """``fn()`` with the block kernels on or off for the blocks it builds (the host's and those
+    of the FMUs loaded in this process: each FMU bundles the core under its own name)."""
+    mods = [kernels] + [m for name, m in list(sys.modules.items())
+                        if re.fullmatch(r"hsvl1_[0-9a-f]+\.kernels", name)]
+    old = [m.ENABLED for m in mods]
+    for m in mods:
+        m.ENABLED = flag
     try:
         return fn()
     finally:
-        kernels.ENABLED = old
+        for m, o in zip(mods, old, strict=True):
+            m.ENABLED = o
 
 
 def timed_blocks(spec: RunSpec) -> tuple[dict[str, float], Any]:
@@ -95,11 +105,26 @@ def timed_blocks(spec: RunSpec) -> tuple[dict[str, float], Any]:
     return {k: v[0] for k, v in acc.items()}, res
 
 
-def wall(spec: RunSpec) -> tuple[float, Any]:
-    """Wall time of one uninstrumented direct run, and its result."""
+def wall(spec: RunSpec, engine: Any = direct) -> tuple[float, Any]:
+    """Wall time of one uninstrumented run (``engine.run``), and its result."""
     t0 = time.perf_counter()
-    res = direct.run(spec)
+    res = engine.run(spec)
     return time.perf_counter() - t0, res
+
+
+def measure_fmi(spec: RunSpec, repeat: int) -> dict[bool, list[float]]:
+    """Interleaved FMI runs of ``spec`` with the FMUs' kernels on and off: us per macro step."""
+    wall(spec, fmi)                                             # warm-up: FMUs loaded
+    walls: dict[bool, list[float]] = {True: [], False: []}
+    for _ in range(repeat):
+        data = {}
+        for flag in (True, False):
+            w, res = with_kernels(flag, lambda: wall(spec, fmi))
+            walls[flag].append(w / (len(res.time) - 1) * 1e6)
+            data[flag] = (res.status, res.data.tobytes())
+        if data[True] != data[False]:
+            raise RuntimeError(f"{spec.label}: FMI kernels and reference differ")
+    return walls
 
 
 def measure(spec: RunSpec, repeat: int) -> dict[str, Any]:
@@ -156,6 +181,16 @@ def report(results: list[tuple[str, dict[str, Any]]], t_end: float, repeat: int,
     return "\n".join(lines)
 
 
+def fmi_report(walls: dict[bool, list[float]]) -> str:
+    """The FMI engine's line."""
+    wr, wk = walls[False], walls[True]
+    return ("## FMI engine, scenario I, augmented (kernels inside the FMUs)\n\n"
+            f"Macro step: reference {min(wr):.2f} (median {statistics.median(wr):.2f}) us, "
+            f"kernels {min(wk):.2f} (median {statistics.median(wk):.2f}) us: ratio "
+            f"{min(wr) / min(wk):.2f} (medians {statistics.median(wr) / statistics.median(wk):.2f})"
+            "; the same time series bit for bit.\n")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--t-end", type=float, default=60.0)
@@ -173,7 +208,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"[kernels] {label}", file=sys.stderr, flush=True)
         results.append((label, measure(spec_for(ssp, scenario, controller, args.t_end, extra),
                                        args.repeat)))
+    print("[kernels] FMI engine", file=sys.stderr, flush=True)
+    fmi_spec = spec_for(SSP, "I", "augmented", args.t_end, {})
+    fmi_walls = measure_fmi(dataclasses.replace(fmi_spec, engine="fmi"), args.repeat)
     text = report(results, args.t_end, args.repeat, (load0, os.getloadavg()[0]))
+    text += "\n" + fmi_report(fmi_walls)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(text + "\n")
     print(text)
