@@ -6,7 +6,8 @@ disturbance of step ``k`` and the actuator effectiveness at ``t``
 (:meth:`hsvl1.scenario_processes.ScenarioProcesses.disturbances`, ``effectiveness``), the actuator
 limits, and after the step the diagnostic outputs at ``t + h`` (aerodynamic factors, geometry,
 mass and inertia, the disturbance of step ``k + 1``). The RK4 itself is the compiled vehicle kernel
-(``hsvl1._rk4_kernel``, called with the arguments :meth:`Vehicle.do_step` gives it), its
+(``hsvl1._rk4_kernel.Integrator``: ``rk4_hold`` / ``rk4_hold_processes`` with the arguments
+:meth:`Vehicle.do_step` gives them, the vehicle's constant coefficients read once), its
 time-varying coefficients computed there (``Processes``).
 
 Bit-identical to the reference: the same operations in the same order on C doubles (the build
@@ -33,31 +34,26 @@ cdef class VehicleStep:
     ----------
     block : hsvl1.vehicle.Vehicle
         The vehicle (built: nominal parameters, processes, compiled processes in place).
-    rk4_hold, rk4_hold_processes : callable
-        The compiled RK4 of ``hsvl1._rk4_kernel`` (constant and compiled time-varying
-        coefficients).
-    scaled_terms : callable
-        :func:`hsvl1.model._scaled_terms`.
+    integrator : hsvl1._rk4_kernel.Integrator
+        The compiled RK4 of the block's coefficients (and compiled processes where they vary);
+        its ``step(x, Phi_in, delta_e_in, t, h, substeps)`` is what :meth:`Vehicle.do_step`
+        computes with :func:`hsvl1.model.rk4_hold` / ``rk4_hold_processes``.
     """
 
-    cdef object block, proc, kp, rk4, rk4_proc, scaled_terms, coefficients, dist, aero
+    cdef object block, proc, kp, integrator, dist, aero
     cdef bint disturbed, reduced, param, aero_on, varying
     cdef double scale_Phi, scale_de, eff_Phi, t_Phi, eff_de, t_de, frac, T_sim
     cdef double Phi_min, Phi_max, de_max, m, Iyy, g0, g1, g2
     cdef int substeps
 
-    def __init__(self, object block, object rk4_hold, object rk4_hold_processes,
-                 object scaled_terms):
+    def __init__(self, object block, object integrator):
         proc = block.processes
         s = proc.settings
         n = block.nominal
         self.block = block
         self.proc = proc
         self.kp = block._kernel_processes
-        self.rk4 = rk4_hold
-        self.rk4_proc = rk4_hold_processes
-        self.scaled_terms = scaled_terms
-        self.coefficients = block.coefficients
+        self.integrator = integrator
         self.substeps = block.substeps
         self.varying = proc.time_varying
         if self.varying and self.kp is None:
@@ -136,12 +132,7 @@ cdef class VehicleStep:
         de_in = eff_e * v
         block = self.block
         try:
-            if self.varying:
-                x = self.rk4_proc(block.state, Phi_in, de_in, self.coefficients, t, h,
-                                  self.substeps, self.kp, self.scaled_terms)
-            else:
-                x = self.rk4(block.state, Phi_in, de_in, self.coefficients, t, h,
-                             self.substeps, None, self.scaled_terms)
+            x = self.integrator.step(block.state, Phi_in, de_in, t, h, self.substeps)
         except (ArithmeticError, ValueError):
             return False
         for j in range(12):

@@ -264,30 +264,58 @@ def rk4_hold_processes(list x, double Phi_in, double delta_e_in, object c, doubl
     return _integrate(x, Phi_in, delta_e_in, c, t, h, substeps, None, scaled_terms, processes)
 
 
-cdef list _integrate(list x, double Phi_in, double delta_e_in, object c, double t, double h,
-                     int substeps, object apply, object scaled_terms, Processes proc):
-    """The RK4 of :func:`hsvl1.model.rk4_hold_python`; the stage coefficients from ``apply``
-    (callback), ``proc`` (compiled processes) or neither (constant)."""
+cdef class Integrator:
+    """:func:`rk4_hold` (``apply=None``) or :func:`rk4_hold_processes` for one vehicle's
+    coefficients ``c``, whose never-rescaled entries (and the constants derived from them) are
+    read once, here, instead of at every call: the same operations on the same values, so the
+    same result bit for bit. For a :class:`hsvl1.vehicle.Vehicle`, whose scenario processes
+    rescale only the entries :func:`hsvl1.model._scaled_terms` returns (re-read every call, or
+    computed per stage by ``processes``).
+
+    Parameters
+    ----------
+    c : hsvl1.model.Coefficients
+    scaled_terms : callable
+        :func:`hsvl1.model._scaled_terms`.
+    processes : Processes or None
+        The compiled processes (time-varying coefficients), ``None`` for constant ones.
+    """
+
     cdef Constants k
-    cdef double xs[12]
-    cdef double st[12]
-    cdef double a[12]
-    cdef double b[12]
-    cdef double cc[12]
-    cdef double d[12]
-    cdef double dt, half, sixth, ts, p11, p22, p12, we
-    cdef int i, j
-    cdef bint varying = apply is not None
-    cdef bint compiled = proc is not None
+    cdef double p11, p22, p12, we
+    cdef object c, scaled_terms
+    cdef Processes proc
+
+    def __init__(self, object c, object scaled_terms, Processes processes=None):
+        cdef double p[4]
+        _load_constants(&self.k, c, p)
+        self.p11, self.p22, self.p12, self.we = p[0], p[1], p[2], p[3]
+        self.c = c
+        self.scaled_terms = scaled_terms
+        self.proc = processes
+
+    def step(self, list x, double Phi_in, double delta_e_in, double t, double h, int substeps):
+        """``rk4_hold(x, Phi_in, delta_e_in, c, t, h, substeps, None, scaled_terms)``, or
+        ``rk4_hold_processes(..., processes, scaled_terms)`` (same result and exceptions)."""
+        self.k.we2_in = self.we * self.we * Phi_in
+        self.k.delta_e_in = delta_e_in
+        return _run(&self.k, x, self.c, t, h, substeps, None, self.scaled_terms, self.proc,
+                    self.p11, self.p22, self.p12)
+
+
+cdef int _load_constants(Constants* k, object c, double* p) except -1:
+    """``k``'s coefficients that no scenario process rescales, and the constants derived from
+    them, read from ``c``; ``p`` = ``[psi1 psi1, psi2 psi2, psi1 psi2, omega_e]``."""
+    cdef double we
     k.rho0, k.h0, k.hs, k.g = c.rho0, c.h0, c.hs, c.g
     k.CL_0, k.CD_a2, k.CD_de2, k.CD_de, k.CD_0 = c.CL_0, c.CD_a2, c.CD_de2, c.CD_de, c.CD_0
     k.CM_a2, k.CM_0 = c.CM_a2, c.CM_0
     k.b1, k.b2, k.b3, k.b4 = c.beta1, c.beta2, c.beta3, c.beta4
     k.b5, k.b6, k.b7, k.b8 = c.beta5, c.beta6, c.beta7, c.beta8
     k.p1, k.p2 = c.psi1, c.psi2
-    p11 = k.p1 * k.p1
-    p22 = k.p2 * k.p2
-    p12 = k.p1 * k.p2
+    p[0] = k.p1 * k.p1
+    p[1] = k.p2 * k.p2
+    p[2] = k.p1 * k.p2
     k.zw1 = -2.0 * <double>c.zeta1 * <double>c.omega1
     k.zw2 = -2.0 * <double>c.zeta2 * <double>c.omega2
     k.w1sq = _py_pow(c.omega1, 2.0)
@@ -295,11 +323,40 @@ cdef list _integrate(list x, double Phi_in, double delta_e_in, object c, double 
     k.N1_a2, k.N1_a, k.N1_0 = c.N1_a2, c.N1_a, c.N1_0
     k.N2_a2, k.N2_a, k.N2_0 = c.N2_a2, c.N2_a, c.N2_0
     we = c.omega_e
+    p[3] = we
     k.zwe = -2.0 * <double>c.zeta_e * we
     k.we2 = we * we
-    k.we2_in = we * we * Phi_in
     k.tau_e = c.tau_e
+    return 0
+
+
+cdef list _integrate(list x, double Phi_in, double delta_e_in, object c, double t, double h,
+                     int substeps, object apply, object scaled_terms, Processes proc):
+    """The RK4 of :func:`hsvl1.model.rk4_hold_python`; the stage coefficients from ``apply``
+    (callback), ``proc`` (compiled processes) or neither (constant)."""
+    cdef Constants k
+    cdef double p[4]
+    _load_constants(&k, c, p)
+    k.we2_in = p[3] * p[3] * Phi_in
     k.delta_e_in = delta_e_in
+    return _run(&k, x, c, t, h, substeps, apply, scaled_terms, proc, p[0], p[1], p[2])
+
+
+cdef list _run(Constants* kp, list x, object c, double t, double h, int substeps, object apply,
+               object scaled_terms, Processes proc, double p11, double p22, double p12):
+    """The substeps of :func:`_integrate` from the loaded constants ``kp`` (not changed: the
+    stage coefficients go into a copy)."""
+    cdef Constants k = kp[0]
+    cdef double xs[12]
+    cdef double st[12]
+    cdef double a[12]
+    cdef double b[12]
+    cdef double cc[12]
+    cdef double d[12]
+    cdef double dt, half, sixth, ts
+    cdef int i, j
+    cdef bint varying = apply is not None
+    cdef bint compiled = proc is not None
     if compiled:
         proc._fetch()
     else:

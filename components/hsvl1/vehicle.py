@@ -209,11 +209,16 @@ class Vehicle(Block):
         module = kernels.active(_KERNEL)
         #: The compiled twin of :meth:`do_step` (None: the reference; also when the RK4 runs its
         #: Python reference, :data:`hsvl1.model.KERNEL`).
-        self._kernel = (module.VehicleStep(self, _RK4.rk4_hold, _RK4.rk4_hold_processes,
-                                           model._scaled_terms)
-                        if module is not None and _RK4 is not None and model.KERNEL == "compiled"
-                        and (self._kernel_processes is not None
-                             or not self.processes.time_varying) else None)
+        self._kernel = None
+        if (module is not None and _RK4 is not None and model.KERNEL == "compiled"
+                and (self._kernel_processes is not None or not self.processes.time_varying)):
+            try:
+                integrator = _RK4.Integrator(self.coefficients, model._scaled_terms,
+                                             self._kernel_processes)
+            except (ArithmeticError, ValueError):   # e.g. omega1 ** 2 overflows: the reference
+                integrator = None                   # raises it at every step
+            if integrator is not None:
+                self._kernel = module.VehicleStep(self, integrator)
 
     # -- Block interface -------------------------------------------------------------------------
     def initialize(self, inputs: Sequence[float] = ()) -> None:

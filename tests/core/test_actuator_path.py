@@ -47,8 +47,14 @@ def inputs_seen(monkeypatch):
                         spy(vehicle_module.rk4_hold_processes))
     compiled = vehicle_module._RK4      # what the compiled step of vehicles built now calls
     if compiled is not None:
-        monkeypatch.setattr(vehicle_module, "_RK4", SimpleNamespace(
-            rk4_hold=spy(compiled.rk4_hold), rk4_hold_processes=spy(compiled.rk4_hold_processes)))
+        def integrator(*args):
+            inner = compiled.Integrator(*args)
+
+            def step(x, Phi_in, de_in, t, *rest):
+                seen.append((t, Phi_in, de_in))
+                return inner.step(x, Phi_in, de_in, t, *rest)
+            return SimpleNamespace(step=step)
+        monkeypatch.setattr(vehicle_module, "_RK4", SimpleNamespace(Integrator=integrator))
     return seen
 
 

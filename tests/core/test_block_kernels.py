@@ -285,3 +285,41 @@ def test_vehicle_step_kernel_leaves_a_diverging_step_to_the_reference(compiled_r
     ref.initialize()
     fast.state[0] = ref.state[0] = 1e200         # an absurd airspeed: the dynamics overflow
     assert step_both(fast, ref, 0.0, T, [PHI0, DE0]) == "raises"
+
+
+@pytest.mark.parametrize("scenario", ["I", "VI"])
+def test_the_vehicle_integrator_is_the_reference_rk4(scenario):
+    """``_rk4_kernel.Integrator`` (the vehicle's constants read once) is
+    :func:`hsvl1.model.rk4_hold_python` bit for bit, exceptions included, on random states."""
+    from hsvl1.parameters import VehicleParameters
+    from hsvl1.scenario_processes import ScenarioProcesses, ScenarioSettings
+
+    rk4 = kernels.load("_rk4_kernel")
+    assert rk4 is not None
+    nominal = VehicleParameters.nominal()
+    settings = {k: v for k, v in SCENARIOS[scenario].items()
+                if k not in ("Phi_fault_time", "delta_e_fault_time", "reduced_control",
+                             "input_disturbance")}
+    processes = ScenarioProcesses(ScenarioSettings(**settings))
+    ref_c, fast_c = model.Coefficients(nominal), model.Coefficients(nominal)
+    compiled = rk4.Processes(processes, nominal) if processes.time_varying else None
+    integrator = rk4.Integrator(fast_c, model._scaled_terms, compiled)
+    apply = processes.apply if processes.time_varying else None
+    trim = Vehicle()
+    trim.initialize()
+    rng = random.Random(8)
+    for k in range(300):
+        x = [v * (1.0 + rng.uniform(-0.02, 0.02)) for v in trim.state]
+        if k % 50 == 7:
+            x[0] = 1e200                         # the dynamics overflow: both raise alike
+        Phi, de = rng.uniform(0.0, 1.2), rng.uniform(-0.5, 0.5)
+        args = (Phi, de)
+        try:
+            want = repr(model.rk4_hold_python(x, *args, ref_c, k * T, T, 2, apply))
+        except (ArithmeticError, ValueError) as exc:
+            want = type(exc).__name__
+        try:
+            got = repr(integrator.step(x, *args, k * T, T, 2))
+        except (ArithmeticError, ValueError) as exc:
+            got = type(exc).__name__
+        assert got == want, k

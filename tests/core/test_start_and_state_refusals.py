@@ -176,7 +176,7 @@ def test_finite_state_whose_sum_overflows_is_accepted(monkeypatch):
     monkeypatch.setattr(vehicle_module, "rk4_hold", lambda *args: list(big))
     # and for the compiled step (hsvl1/kernels.py), the compiled RK4 it calls
     monkeypatch.setattr(vehicle_module, "_RK4", SimpleNamespace(
-        rk4_hold=lambda *args: list(big), rk4_hold_processes=lambda *args: list(big)))
+        Integrator=lambda *args: SimpleNamespace(step=lambda *args: list(big))))
     v = Vehicle()
     v.initialize([])
     v.do_step(0.0, H, [0.2, 0.2])
