@@ -52,10 +52,10 @@ def test_each_fmu_bundles_only_its_kernels_for_every_python(built_fmus, other_su
         assert found[name] == {SUFFIX} | other_suffixes, (model, name)
 
 
+# run from the repository root with the harness's folder on PYTHONPATH, as pytest's pythonpath
 _HOST = """
-import json, sys
+import json
 from pathlib import Path
-sys.path.insert(0, {harness!r})
 from fmpy import read_model_description
 from fmu_harness import Instance
 inst = Instance(Path({unzip!r}), read_model_description({md!r}))
@@ -70,8 +70,9 @@ inst.free()
 def host_run(unzip: Path, md: Path) -> dict:
     """The L1Pitch FMU unzipped at ``unzip``, stepped in a fresh host process (modules are cached
     by name: the FMU with and without its kernel share the package's name)."""
-    code = _HOST.format(harness=str(ROOT / "tests" / "fmu"), unzip=str(unzip), md=str(md))
+    code = _HOST.format(unzip=str(unzip), md=str(md))
     env = {k: v for k, v in os.environ.items() if k != "HSVL1_PURE_PYTHON"}  # kernels on
+    env = {**env, "PYTHONPATH": str(ROOT / "tests" / "fmu")}
     proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True,
                           text=True, timeout=300, env=env)
     assert proc.returncode == 0, proc.stderr[-3000:]

@@ -43,11 +43,11 @@ L1_CASES = ((L1Velocity, {"saturation_aware": True, "hedge_reference": False,
             (L1Pitch, {"saturation_aware": True}),
             (L1Pitch, {"accumulator": False}))
 
+# run in the folder of the compiled modules (``-c`` puts the working directory first on the path)
 _DRIVER = r'''
 import collections, json, sys
 from types import SimpleNamespace as NS
-sys.path.insert(0, sys.argv[1])
-case = json.load(open(sys.argv[2]))
+case = json.load(open(sys.argv[1]))
 import _l1_kernel, _baseline_kernel, _reference_kernel, _delay_kernel, _rk4_kernel
 out = {"l1": [], "baseline": None, "reference": None, "delay": None, "rk4": None}
 for c in case["l1"]:
@@ -219,7 +219,7 @@ def test_kernels_for_other_pythons_are_the_reference(built_fmus, case_and_expect
     (tmp_path / "case.json").write_text(json.dumps(case))
     exe = Path(config["include"]).parents[1] / "bin" / f"python{config['version'][0]}." \
         f"{config['version'][1]}"
-    proc = subprocess.run([str(exe), "-c", _DRIVER, str(modules), str(tmp_path / "case.json")],
+    proc = subprocess.run([str(exe), "-c", _DRIVER, str(tmp_path / "case.json")], cwd=modules,
                           capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-3000:]
     got = json.loads(proc.stdout)
