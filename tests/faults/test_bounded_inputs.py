@@ -294,12 +294,25 @@ def test_the_limits_are_set_by_environment_variables(tmp_path: Path, env: dict[s
     assert _cache_files(tmp_path) == []
 
 
+def _unpacked_sizes(ssp: Path) -> tuple[int, int]:
+    """Uncompressed bytes of the SSP's own members and of the members of the FMUs it holds."""
+    with zipfile.ZipFile(ssp) as z:
+        own = sum(i.file_size for i in z.infolist())
+        fmus = 0
+        for i in z.infolist():
+            if i.filename.endswith(".fmu"):
+                with z.open(i) as f, zipfile.ZipFile(f) as fmu:
+                    fmus += sum(j.file_size for j in fmu.infolist())
+    return own, fmus
+
+
 def test_the_fmus_inside_an_ssp_count_towards_its_total(tmp_path: Path):
-    """The SSP's own members (16 MB) pass 20 MB; with its FMUs unpacked (17 MB more) it does
-    not: refused before anything is written."""
+    """A limit the SSP's own members pass (about 10 MB) but not with its FMUs unpacked (about
+    11 MB more; the limit halfway): refused before anything is written."""
+    own, fmus = _unpacked_sizes(SSP)
     m = run_measured(["--ssp", SSP, "--scenarios", "I", "--controllers", "baseline",
                       "--t-end", "0.05", "--no-plots", "--out", tmp_path / "o"], tmp_path,
-                     {"HSVL1_MAX_UNPACKED_BYTES": "20M"})
+                     {"HSVL1_MAX_UNPACKED_BYTES": str(own + fmus // 2)})
     assert_clean_exit(m.proc, 2, ["HypersonicL1.ssp", "with the FMUs it holds",
                                   "HSVL1_MAX_UNPACKED_BYTES"], tmpdir=tmp_path / "tmp")
     assert _cache_files(tmp_path) == []
