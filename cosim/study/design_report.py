@@ -21,15 +21,16 @@ import csv
 import math
 import os
 import sys
-import tempfile
 from collections import defaultdict
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from functools import cache
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from cosim.common.files import atomic_write
+from cosim.study.montecarlo import wilson_interval
 from cosim.study.rendering import ZERO_REL, format_eigenvalues, render
 from cosim.study.scenarios import load_scenarios
 from cosim.study.verdicts import AUTHORITY_LIMITED, CONTROLLER_LOST
@@ -76,15 +77,23 @@ def campaign_rows(path: Path) -> list[dict[str, Any]]:
             groups[(row["scenario"], row["controller"])].append(row)
     out = []
     for (sc, ctl), rows in groups.items():
-        bad = sorted((r for r in rows if r["status"] != "ok"), key=lambda r: int(r["seed"]))
+        def verdict(r: Mapping[str, str]) -> str:  # a runs.csv before the criterion: status
+            return r.get("verdict") or ("holds" if r["status"] == "ok" else r["status"])
+
+        bad = sorted((r for r in rows if verdict(r) != "holds"), key=lambda r: int(r["seed"]))
         lost = [r for r in bad if r["status"] == "unstable"]
+        judged = [r for r in rows if r["status"] != "error"]
+        n_bad = sum(r["status"] != "error" for r in bad)
         out.append({
             "scenario": sc, "controller": ctl, "runs": len(rows), "ok": len(rows) - len(bad),
+            "rate": n_bad / len(judged) if judged else math.nan,
+            "interval": wilson_interval(n_bad, len(judged)),
             "lost": len(lost), "tested": all(r.get("authority") for r in lost),
             "authority_limited": sum(r.get("authority") == AUTHORITY_LIMITED for r in lost),
             "controller_lost": sum(r.get("authority") == CONTROLLER_LOST for r in lost),
-            "not_ok": [{"seed": r["seed"], "status": r["status"],
-                        "t_unstable": r.get("t_unstable") or "",
+            "recovered": sum(r.get("recovery") == "holds" for r in lost),
+            "not_ok": [{"seed": r["seed"], "status": verdict(r),
+                        "t_unstable": r.get("t_verdict") or r.get("t_unstable") or "",
                         "authority_limited": r.get("authority") == AUTHORITY_LIMITED}
                        for r in bad]})
     return out
@@ -243,9 +252,9 @@ def design_report_text(out_dir: str | os.PathLike[str]) -> str:
 def write_design_report(out_dir: str | os.PathLike[str]) -> Path:
     """Write ``<out_dir>/design.md`` (:func:`design_report_text`); return its path.
 
-    The file is written under a temporary name and renamed into place, so that a ``design.md``
-    hard-linked from an earlier batch (``cosim.batch.output_dir`` carry-over) is replaced, not
-    modified.
+    The file is written under a temporary name and renamed into place
+    (:func:`cosim.common.files.atomic_write`), so that a ``design.md`` hard-linked from an earlier
+    batch (``cosim.batch.output_dir`` carry-over) is replaced, not modified.
 
     Parameters
     ----------
@@ -258,20 +267,7 @@ def write_design_report(out_dir: str | os.PathLike[str]) -> Path:
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    path = out / REPORT_NAME
-    data = design_report_text(out).encode("utf-8")
-    # a new file renamed into place: a design.md hard-linked from the previous batch (the output
-    # model's carry-over) is replaced, never written through
-    fd, tmp = tempfile.mkstemp(prefix=".design-", suffix=".md.tmp", dir=out)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    return atomic_write(out / REPORT_NAME, design_report_text(out))
 
 
 def main(argv: Sequence[str] | None = None) -> int:

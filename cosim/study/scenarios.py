@@ -1,5 +1,6 @@
 """Loader of ``scenarios.toml``: the scenarios, the controller configurations, the divergence
-envelope and the Monte-Carlo switches; the master itself names no model.
+envelope, the Monte-Carlo switches and the loss-of-control criterion; the master itself names
+no model.
 
 The file's format is ONE declared schema (:class:`ScenarioFile`, pydantic models, strict types,
 unknown keys refused); :func:`load_scenarios` turns a validation failure into a one-line
@@ -32,6 +33,7 @@ from pydantic import (
 from pydantic_core import ErrorDetails, PydanticCustomError
 
 from cosim.common.types import Envelope, EnvelopeCheck, StartValue
+from cosim.study.judgment import Criterion, Floor
 
 #: The packaged experiment file (package data of ``cosim.study``; installed as a file).
 SCENARIO_FILE = Path(str(resources.files("cosim.study").joinpath("scenarios.toml")))
@@ -56,7 +58,8 @@ class ControllerConfig:
     values ``{"Component.variable": value}`` it sets on the others (applied after the scenario's,
     before ``--set`` overrides; checked against the system by :func:`cosim.study.api.plan`).
 
-    ``beyond_paper`` marks a configuration that is not one of the paper's (reports label it).
+    ``beyond_paper`` marks a configuration that is not one of the paper's (reports label it);
+    ``tuned_on`` names the seeds, by scenario, it was tuned on.
     """
 
     key: str
@@ -64,6 +67,9 @@ class ControllerConfig:
     drop: tuple[str, ...]
     start_values: Mapping[str, StartValue] = field(default_factory=lambda: MappingProxyType({}))
     beyond_paper: bool = False
+    #: Seeds the configuration was tuned on, by scenario (kept out of a campaign's evaluation).
+    tuned_on: Mapping[str, tuple[int, ...]] = field(
+        default_factory=lambda: MappingProxyType({}))
 
 
 @dataclass(frozen=True)
@@ -78,6 +84,8 @@ class ScenarioBook:
     envelope: Envelope = Envelope()
     #: ``"Component.variable"`` switches that make a scenario random (a seeded process is on).
     random_switches: tuple[str, ...] = ()
+    #: The loss-of-control criterion (``[judgment]``; :mod:`cosim.study.judgment`).
+    criterion: Criterion = Criterion()
 
     def scenario(self, key: str) -> Scenario:
         """Scenario by roman numeral (``"I"`` .. ``"VI"``)."""
@@ -166,6 +174,40 @@ class MonteCarloTable(_Table):
                                           description='a list of "Component.variable"')
 
 
+class FloorEntry(_Table):
+    """One watched signal of ``[judgment]`` (:class:`cosim.study.judgment.Floor`)."""
+
+    WHERE = "judgment entry {n}"
+    signal: str = Field(min_length=1, description="a logged signal name")
+    limit: float = Field(gt=0, description="a number > 0")
+    unit: str = Field(default="", description="a string")
+    reference: str = Field(default="", description="a logged signal name")
+    reason: str = Field(min_length=1, description="a string saying why this value")
+
+
+class JudgmentTable(_Table):
+    """``[judgment]``: the thresholds of the loss-of-control criterion, each with its reason."""
+
+    WHERE = "[judgment]"
+    window: float = Field(default=5.0, gt=0, description="a number > 0 [s]")
+    detrend: float = Field(default=2.0, gt=0, description="a number > 0 [s]")
+    sustain: float = Field(default=20.0, gt=0, description="a number > 0 [s]")
+    windup_time: float = Field(default=5.0, gt=0, description="a number > 0 [s]")
+    tracking_time: float = Field(default=10.0, gt=0, description="a number > 0 [s]")
+    reasons: dict[str, str] = Field(default={}, description="a table of strings")
+    oscillation: list[FloorEntry] = Field(default=[], description="an array of tables")
+    tracking: list[FloorEntry] = Field(default=[], description="an array of tables")
+
+    def criterion(self) -> Criterion:
+        """The :class:`~cosim.study.judgment.Criterion` of this table."""
+        def floors(entries: list[FloorEntry]) -> tuple[Floor, ...]:
+            return tuple(Floor(e.signal, float(e.limit), e.unit, e.reference) for e in entries)
+
+        return Criterion(float(self.window), float(self.detrend), float(self.sustain),
+                         floors(self.oscillation), float(self.windup_time),
+                         float(self.tracking_time), floors(self.tracking))
+
+
 class ControllerTable(_Table):
     """One ``[controllers.NAME]`` table."""
 
@@ -174,6 +216,8 @@ class ControllerTable(_Table):
     drop: list[str] = Field(default=[], description="a list of component names")
     start_values: dict[Target, Value] = Field(default={}, description=_STARTS)
     beyond_paper: bool = Field(default=False, description="true or false")
+    tuned_on: dict[str, list[int]] = Field(
+        default={}, description="a table of scenario = [seeds]")
 
     @model_validator(mode="after")
     def _sets_no_dropped_component(self) -> ControllerTable:
@@ -194,17 +238,20 @@ class ScenarioTable(_Table):
 
 
 class ScenarioFile(_Table):
-    """The whole ``scenarios.toml``. ``[linear_margins]`` and ``[severity_map]`` are read by
-    :mod:`cosim.study.envelope.linear` and :mod:`cosim.study.envelope.severity`."""
+    """The whole ``scenarios.toml``. ``[linear_margins]``, ``[severity_map]`` and
+    ``[generalization]`` are read by :mod:`cosim.study.envelope.linear`,
+    :mod:`cosim.study.envelope.severity` and :mod:`cosim.study.generalization`."""
 
     defaults: DefaultsTable = DefaultsTable()
     envelope: list[EnvelopeEntry] = Field(default=[],
                                           description="an array of [[envelope]] tables")
     montecarlo: MonteCarloTable = MonteCarloTable()
+    judgment: JudgmentTable = JudgmentTable()
     controllers: dict[str, ControllerTable] = Field(description="a table of controller tables")
     scenarios: dict[str, ScenarioTable] = Field(description="a table of scenario tables")
     linear_margins: dict[str, Any] = Field(default={}, description="a table")
     severity_map: dict[str, Any] = Field(default={}, description="a table")
+    generalization: dict[str, Any] = Field(default={}, description="a table")
 
 
 # -- one-line messages of a validation failure -----------------------------------------------------
@@ -290,14 +337,16 @@ def _book(doc: ScenarioFile) -> ScenarioBook:
     scenarios = {k: Scenario(k, t.name, MappingProxyType(dict(t.start_values)))
                  for k, t in doc.scenarios.items()}
     controllers = {k: ControllerConfig(k, t.description, tuple(t.drop),
-                                       MappingProxyType(dict(t.start_values)), t.beyond_paper)
+                                       MappingProxyType(dict(t.start_values)), t.beyond_paper,
+                                       MappingProxyType({s: tuple(v)
+                                                         for s, v in t.tuned_on.items()}))
                    for k, t in doc.controllers.items()}
     envelope = Envelope(tuple(EnvelopeCheck(e.signal, float(e.limit), e.minus, e.unit, e.digits)
                               for e in doc.envelope))
     d = doc.defaults
     return ScenarioBook(MappingProxyType(scenarios), MappingProxyType(controllers), d.seed,
                         float(d.step), float(d.t_end), envelope,
-                        tuple(doc.montecarlo.random_switches))
+                        tuple(doc.montecarlo.random_switches), doc.judgment.criterion())
 
 
 def load_scenarios(path: str | os.PathLike[str] = SCENARIO_FILE) -> ScenarioBook:

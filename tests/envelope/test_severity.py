@@ -73,7 +73,7 @@ def _result(status: str, gamma: float = math.nan, verdict: str = "") -> RunResul
     spec = RunSpec(ssp="x.ssp", scenario="VI", controller="augmented", engine="direct")
     info = {"metrics": {"gamma_Linf": gamma, "V_Linf": 2 * gamma}}
     if verdict:
-        info["authority"] = {"authority": verdict, "elevator_margin_at_loss_deg": "-1.000"}
+        info["authority"] = {"authority": verdict, "elevator_margin_min_deg": "-1.000"}
     return RunResult(spec, status, t_unstable=201.0 if status == "unstable" else None, info=info)
 
 
@@ -85,9 +85,9 @@ def test_aggregate_fractions_medians_and_verdicts():
                _result("unstable", 60.0, CONTROLLER_LOST), _result("error")]
     rows, losses = severity.aggregate(d, [cell] * len(results), results)
     (r,) = rows
-    assert (r["runs"], r["in_envelope"], r["lost"], r["authority_limited"], r["errors"]) == \
+    assert (r["runs"], r["holds"], r["lost"], r["authority_limited"], r["errors"]) == \
         (6, 3, 2, 1, 1)
-    assert r["fraction_in_envelope"] == "0.600"  # of the 5 that finished
+    assert r["fraction_holds"] == "0.600"  # of the 5 that finished
     assert r["median_gamma_Linf_deg"] == "2" and r["median_V_Linf_ft_s"] == "4"  # ok runs only
     assert [x["authority"] for x in losses] == [AUTHORITY_LIMITED, CONTROLLER_LOST]
     text = severity.map_csv(d, rows)
@@ -112,11 +112,11 @@ def test_small_map_end_to_end(build_dir, tmp_path, capsys, monkeypatch):
     by = {(r["setting"], r["controller"], r["elevator_effectiveness"]): r for r in rows}
     for setting, n in (("nominal", 1), ("combined", 2)):
         for ctrl in ("baseline", "augmented"):
-            assert by[setting, ctrl, "1"]["fraction_in_envelope"] == "1.000"
+            assert by[setting, ctrl, "1"]["fraction_holds"] == "1.000"
             weak = by[setting, ctrl, "0.2"]
             assert (weak["lost"], weak["authority_limited"]) == (str(n), str(n))
     losses = list(csv.DictReader((env / "severity_losses.csv").open()))
-    assert len(losses) == 2 * 3 and all(float(x["elevator_margin_at_loss_deg"]) < 0
+    assert len(losses) == 2 * 3 and all(float(x["elevator_margin_min_deg"]) < 0
                                         for x in losses)
     assert (env / "severity_nominal.png").stat().st_size > 10_000
     assert (env / "severity_combined.png").stat().st_size > 10_000

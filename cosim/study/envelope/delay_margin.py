@@ -2,8 +2,10 @@
 
 The delay margin of one (scenario, controller) cell is the smallest transport delay
 ``d = n T_s`` (``n`` integer, ``T_s`` the communication step) of the actuator commands at which
-the run leaves the envelope (docs/spec.md, section 6) within its horizon. It is found by a k-ary
-search on
+the run no longer holds by the loss-of-control criterion (:mod:`cosim.study.judgment`: a
+departure from the envelope, or a sustained oscillation, a wound-up command or a lost track
+inside it; docs/judgment.md) within its horizon: the onset of sustained oscillation, not the
+delay at which the oscillation finally leaves the envelope. It is found by a k-ary search on
 ``n`` in ``[0, N]`` (``N T_s`` = the searched limit), assuming that a run lost at ``n`` is lost at
 every larger delay:
 
@@ -32,6 +34,7 @@ from dataclasses import dataclass, field
 from cosim.common.types import ConfigError, RunResult, RunSpec
 from cosim.runner.execution import execute
 from cosim.study.reducers import METRICS_ONLY
+from cosim.study.run_judgment import holds
 
 #: A batch predicate: ``[(cell, n), ...] -> [lost?, ...]`` (one entry per pair, same order).
 BatchPredicate = Callable[[list[tuple[Hashable, int]]], list[bool]]
@@ -113,7 +116,7 @@ def search(cells: Sequence[Hashable], limit: int, lost: BatchPredicate, *,
         Largest delay searched [steps] (``N``), >= 0.
     lost : callable
         ``[(cell, n), ...] -> [bool, ...]``: whether the run of ``cell`` with delay ``n`` steps
-        leaves the envelope; called once per level with the candidates of every open cell.
+        does not hold; called once per level with the candidates of every open cell.
     arity : int
         Delays per cell and level (1: bisection).
 
@@ -148,7 +151,8 @@ def search(cells: Sequence[Hashable], limit: int, lost: BatchPredicate, *,
 
 
 def delay_spec(base: RunSpec, target: str, n: int) -> RunSpec:
-    """``base`` with the start value ``target`` (``Component.delay``) = ``n`` steps, reduced.
+    """``base`` with the start value ``target`` (``Component.delay``) = ``n`` steps, reduced to its
+    metrics and verdict.
 
     The delay is rounded to 12 decimals so that ``n T_s`` is the multiple the unit accepts.
     """
@@ -160,7 +164,9 @@ def delay_spec(base: RunSpec, target: str, n: int) -> RunSpec:
 def run_predicate(bases: Mapping[Hashable, RunSpec], target: str, *, workers: int | None = None,
                   scheduler: str | None = None, progress: bool = True,
                   on_result: Callable[[RunResult], object] | None = None,
-                  record: list[RunResult] | None = None) -> BatchPredicate:
+                  record: list[RunResult] | None = None,
+                  lost_if: Callable[[RunResult], bool] | None = None,
+                  cache: dict[tuple[Hashable, int], RunResult] | None = None) -> BatchPredicate:
     """The predicate of :func:`search` that co-simulates each candidate.
 
     Parameters
@@ -172,22 +178,34 @@ def run_predicate(bases: Mapping[Hashable, RunSpec], target: str, *, workers: in
     workers, scheduler, progress, on_result
         As :func:`cosim.runner.execution.execute` (one call per level).
     record : list, optional
-        Every result is appended here (for the run count and the engine).
+        Every result run is appended here (for the run count and the engine).
+    lost_if : callable, optional
+        Whether a result counts as lost (default: it does not hold by the loss-of-control
+        criterion, :func:`cosim.study.run_judgment.holds`; ``lambda r: r.status == "unstable"``
+        gives the margin by departure alone).
+    cache : dict, optional
+        ``{(cell, n): result}`` shared by several searches: a delay already run is not run
+        again.
 
     Raises
     ------
     SearchError
         (When called) a run ended with status ``error``.
     """
+    is_lost = lost_if or (lambda r: not holds(r))
+    seen = cache if cache is not None else {}
+
     def lost(batch: list[tuple[Hashable, int]]) -> list[bool]:
-        specs = [delay_spec(bases[c], target, n) for c, n in batch]
+        todo = [(c, n) for c, n in batch if (c, n) not in seen]
+        specs = [delay_spec(bases[c], target, n) for c, n in todo]
         results = execute(specs, workers=workers, scheduler=scheduler, progress=progress,
-                          on_result=on_result)
+                          on_result=on_result) if specs else []
         if record is not None:
             record.extend(results)
-        for r in results:
+        for key, r in zip(todo, results, strict=True):
             if r.status == "error":
                 raise SearchError(f"run {r.spec.name} failed: {r.message}")
-        return [r.status == "unstable" for r in results]
+            seen[key] = r
+        return [is_lost(seen[key]) for key in batch]
 
     return lost
