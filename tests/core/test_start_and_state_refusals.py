@@ -168,10 +168,15 @@ def test_reference_accepts_T_s_within_round_off():
 def test_finite_state_whose_sum_overflows_is_accepted(monkeypatch):
     """The fast check sums the state; a sum that overflows with every component finite is no
     refusal (the per-variable check decides)."""
+    from types import SimpleNamespace
+
     import hsvl1.vehicle as vehicle_module
 
     big = [1e308] * 12
     monkeypatch.setattr(vehicle_module, "rk4_hold", lambda *args: list(big))
+    # and for the compiled step (hsvl1/kernels.py), the compiled RK4 it calls
+    monkeypatch.setattr(vehicle_module, "_RK4", SimpleNamespace(
+        Integrator=lambda *args: SimpleNamespace(step=lambda *args: list(big))))
     v = Vehicle()
     v.initialize([])
     v.do_step(0.0, H, [0.2, 0.2])
