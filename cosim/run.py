@@ -33,7 +33,6 @@ if __name__ == "__main__":  # a stop signal before main() installs its handlers:
 
     install_early("cosim/run.py")  # 130 Ctrl-C, 143 SIGTERM, 129 SIGHUP
 
-import argparse  # noqa: E402
 import logging  # noqa: E402
 import sys  # noqa: E402
 from collections.abc import Sequence  # noqa: E402
@@ -42,17 +41,9 @@ from typing import NoReturn  # noqa: E402
 from cosim.common import signals  # noqa: E402
 from cosim.common.scratch import ScratchRoot  # noqa: E402
 from cosim.common.signals import install_stop_handlers  # noqa: E402
-from cosim.study import api  # noqa: E402
 from cosim.study.command import command_line  # noqa: E402
 
-DEFAULT_SSP = api.DEFAULT_SSP
 PROG = "cosim/run.py"
-
-
-def build_parser() -> argparse.ArgumentParser:
-    """The one parser: the subcommands ``run``, ``campaign``, ``envelope``, ``report``
-    (:mod:`cosim.study.command`; ``cosim/README.md``, "Command line")."""
-    return command_line(PROG).parser()
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -61,23 +52,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     The batch runs inside a private temporary root (:class:`cosim.common.scratch.ScratchRoot`,
     removed on every exit path) and writes through the output model of
     :mod:`cosim.batch.output_dir`. A stop signal is only recorded (:mod:`cosim.common.signals`):
-    planning ends with a look at it; the batch and its runners poll it.
+    planning ends with a look at it; the batch and its runners poll it. The command line is parsed
+    in either spelling (subcommand or flag form) and run by
+    :meth:`cosim.cli.commands.CommandLine.main`.
     """
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     install_stop_handlers()  # replaces the start-up handler: a signal from here on is recorded
     try:
         with ScratchRoot():
-            return _main(argv)
+            return command_line(PROG).main(list(sys.argv[1:] if argv is None else argv))
     except KeyboardInterrupt as exc:  # recorded before the temporary root was whole
         signum = signals.signum_of(exc)
         print(f"cosim/run.py: {signals.cause(signum)}", file=sys.stderr)
         return signals.exit_status(signum)
-
-
-def _main(argv: Sequence[str] | None) -> int:
-    """Parse either spelling (subcommand or flag form) and run its command
-    (:meth:`cosim.cli.commands.CommandLine.main`)."""
-    return command_line(PROG).main(list(sys.argv[1:] if argv is None else argv))
 
 
 def console() -> NoReturn:

@@ -486,10 +486,7 @@ def as_real(value: object, option: str, what: str) -> float:
     ConfigError
         For a ``bool``, a ``str``, a complex number or anything else that is not a real number.
     """
-    if _is_bool(value) or not isinstance(value, numbers.Real):
-        raise ConfigError(f"{option} {value!r}: {what} must be a number, not "
-                          f"{_type_name(value)}")
-    return float(value)
+    return float(_number(value, numbers.Real, option, f"{what} must be a number"))
 
 
 def as_integer(value: object, option: str, what: str) -> int:
@@ -500,10 +497,14 @@ def as_integer(value: object, option: str, what: str) -> int:
     ConfigError
         For anything that is not an integer.
     """
-    if _is_bool(value) or not isinstance(value, numbers.Integral):
-        raise ConfigError(f"{option} {value!r}: {what} must be an integer, not "
-                          f"{_type_name(value)}")
-    return int(value)
+    return int(_number(value, numbers.Integral, option, f"{what} must be an integer"))
+
+
+def _number(value: object, kind: type, option: str, must: str) -> Any:
+    """``value`` if it is a ``kind`` and not a Boolean, else the :class:`ConfigError` ``must``."""
+    if _is_bool(value) or not isinstance(value, kind):
+        raise ConfigError(f"{option} {value!r}: {must}, not {_type_name(value)}")
+    return value
 
 
 #: Upper bounds of the count options (cosim/README.md, "Validation"), checked before anything is
@@ -587,11 +588,10 @@ def as_start_value(target: str, value: object,
         raise ConfigError(f"--set {target!r}: the target must be a str 'Component.variable', "
                           f"not {_type_name(target)}")
     if isinstance(value, str):
-        origin = f"--set {target}={value.strip()}"
         try:
             parsed = parse(value)
         except ConfigError as exc:
-            raise ConfigError(f"{origin}: {exc}") from None
+            raise ConfigError(f"--set {target}={value.strip()}: {exc}") from None
     elif _is_bool(value):
         parsed = bool(value)
     elif isinstance(value, numbers.Integral):

@@ -53,37 +53,26 @@ class StopFlag:
     """The first stop signal received since :meth:`clear`, set from a handler, polled by loops."""
 
     def __init__(self) -> None:
-        self._event = threading.Event()
-        self._signum: int | None = None
+        #: The first stop signal recorded, or None.
+        self.signum: int | None = None
 
     def record(self, signum: int) -> None:
-        """Record ``signum`` (the first one wins) and wake :meth:`wait`."""
-        if self._signum is None:
-            self._signum = int(signum)
-        self._event.set()
-
-    @property
-    def signum(self) -> int | None:
-        """The first stop signal recorded, or None."""
-        return self._signum
+        """Record ``signum`` (the first one wins)."""
+        if self.signum is None:
+            self.signum = int(signum)
 
     def is_set(self) -> bool:
         """Whether a stop signal was recorded."""
-        return self._event.is_set()
-
-    def wait(self, timeout: float) -> bool:
-        """Wait up to ``timeout`` seconds for a stop signal; whether one was recorded."""
-        return self._event.wait(timeout)
+        return self.signum is not None
 
     def clear(self) -> None:
         """Forget the recorded signal (a new batch starts)."""
-        self._signum = None
-        self._event.clear()
+        self.signum = None
 
     def raise_if_set(self) -> None:
         """Raise :class:`BatchInterrupt` for the recorded signal, if there is one."""
-        if self._signum is not None:
-            raise BatchInterrupt(self._signum)
+        if self.signum is not None:
+            raise BatchInterrupt(self.signum)
 
 
 #: The stop flag of this process.

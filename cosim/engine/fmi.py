@@ -56,6 +56,11 @@ _LEVEL = (logging.DEBUG, logging.WARNING, logging.WARNING, logging.ERROR, loggin
           logging.INFO)
 _KIND = {"Real": "real", "Integer": "integer", "Boolean": "boolean"}
 
+
+def _status_name(status: int) -> str:
+    """``"discard"`` for the FMI status 2 (the number itself for one FMI 2 does not define)."""
+    return _STATUS[status] if 0 <= status < len(_STATUS) else str(status)
+
 #: PythonFMU's own text for an exception it caught; never shown without the unit's reason.
 _GENERIC = ("PyObject_CallMethod\nunknown error", "PyObject_CallMethod unknown error")
 
@@ -271,8 +276,7 @@ class FmuUnit:
             if category == _DIVERGED_CATEGORY:
                 unit.diverged = True
             level = _LEVEL[status] if 0 <= status < len(_LEVEL) else logging.ERROR
-            fmu_log.log(level, "%s [%s] %s", unit.name,
-                        _STATUS[status] if 0 <= status < 6 else status, text)
+            fmu_log.log(level, "%s [%s] %s", unit.name, _status_name(status), text)
 
         cb = fmi2CallbackFunctions()
         cb.logger = fmi2CallbackLoggerTYPE(logger)
@@ -304,8 +308,7 @@ class FmuUnit:
 
     def warnings(self) -> list[str]:
         """Messages of status warning or worse logged since the last :meth:`prepare`."""
-        return [f"{self.name} [{_STATUS[s] if 0 <= s < 6 else s}] {m}"
-                for s, m in self.messages if s >= 1]
+        return [f"{self.name} [{_status_name(s)}] {m}" for s, m in self.messages if s >= 1]
 
     def _call(self, call: str, fn: Callable[[], Any], t: float | None) -> None:
         from fmpy.fmi1 import FMICallException
@@ -314,11 +317,7 @@ class FmuUnit:
         try:
             fn()
         except FMICallException as exc:
-            self.broken = True
-            label = _STATUS[exc.status] if 0 <= exc.status < 6 else str(exc.status)
-            at = f" at t = {t:.2f} s" if t is not None else ""
-            raise StepError(self._explain(f"{self.name}: {call}{at} returned {label}"),
-                            self.name, t, call, self.diverged and exc.status == 2) from None
+            self._fail(call, exc.status, t)
         except Exception as exc:
             self.broken = True
             raise StepError(self._explain(f"{self.name}: {call} failed ({exc})"),
@@ -422,31 +421,21 @@ class FmuUnit:
         c_set, c_step, c_get = (breadcrumb.where(uid, c)  # happened (cosim/engine/breadcrumb.py)
                                 for c in ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal"))
 
-        if n_in:
-            def step(t: float) -> None:
+        def step(t: float) -> None:
+            if n_in:  # a unit without inputs makes no fmi2SetReal
                 ci[0] = c_set
                 take(idx, None, in_np, "clip")
                 st = set_real(comp, in_vr, n_in, in_c)
                 if st > 1:
                     fail("fmi2SetReal", st, t)
-                ci[0] = c_step
-                st = do_step(comp, t, h, 1)
-                if st > 1:
-                    fail("fmi2DoStep", st, t)
-                ci[0] = c_get
-                st = get_real(comp, out_vr, n_out, out_c)
-                if st > 1:
-                    fail("fmi2GetReal", st, t)
-        else:
-            def step(t: float) -> None:
-                ci[0] = c_step
-                st = do_step(comp, t, h, 1)
-                if st > 1:
-                    fail("fmi2DoStep", st, t)
-                ci[0] = c_get
-                st = get_real(comp, out_vr, n_out, out_c)
-                if st > 1:
-                    fail("fmi2GetReal", st, t)
+            ci[0] = c_step
+            st = do_step(comp, t, h, 1)
+            if st > 1:
+                fail("fmi2DoStep", st, t)
+            ci[0] = c_get
+            st = get_real(comp, out_vr, n_out, out_c)
+            if st > 1:
+                fail("fmi2GetReal", st, t)
         return step
 
     def macro_step_spec(self) -> tuple[Any, ...] | None:
@@ -479,11 +468,13 @@ class FmuUnit:
                 fmu.component, self.out_vr, self.n_out, self.out_c), t)
         return step
 
-    def _fail(self, call: str, status: int, t: float) -> None:
+    def _fail(self, call: str, status: int, t: float | None) -> None:
+        """Raise the :class:`StepError` of ``call`` returning ``status`` at ``t`` (None: before
+        the experiment's time exists, ``fmi2Reset``)."""
         self.broken = True
-        label = _STATUS[status] if 0 <= status < 6 else str(status)
-        raise StepError(self._explain(f"{self.name}: {call} at t = {t:.2f} s returned {label}"),
-                        self.name, t, call, self.diverged and status == 2)
+        at = f" at t = {t:.2f} s" if t is not None else ""
+        raise StepError(self._explain(f"{self.name}: {call}{at} returned {_status_name(status)}"),
+                        self.name, t, call, self.diverged and status == 2) from None
 
     def finish(self) -> None:
         """Terminate after a run (errors ignored: the next run resets or re-creates)."""

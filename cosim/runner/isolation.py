@@ -34,7 +34,7 @@ import time
 from collections import deque
 from collections.abc import Callable, Sequence
 
-from cosim.common.signals import STOP, STOP_SIGNALS, StopFlag
+from cosim.common.signals import STOP, STOP_SIGNALS, StopFlag, signal_name
 from cosim.common.types import RunResult, RunSpec
 from cosim.engine import breadcrumb, dispatch, fmi
 from cosim.runner.progress import progress_bar
@@ -44,12 +44,9 @@ _WARM: set[tuple[str, str, tuple[str, ...]]] = set()
 
 
 def _signal_name(signum: int) -> str:
-    try:
-        name = signal.Signals(signum).name
-    except ValueError:
-        name = f"signal {signum}"
-    desc = signal.strsignal(signum) or ""
-    return f"{name} ({desc})" if desc else name
+    """``"SIGSEGV (Segmentation fault)"``: the name and the system's description of a signal."""
+    desc = signal.strsignal(signum)
+    return f"{signal_name(signum)} ({desc})" if desc else signal_name(signum)
 
 
 def crash_message(spec: RunSpec, crumb: breadcrumb.Breadcrumb, how: str) -> str:

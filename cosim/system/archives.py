@@ -144,28 +144,6 @@ def human(n: int) -> str:
 
 # -- regular files ---------------------------------------------------------------------------------
 
-def check_regular(path: Path, label: str | None = None) -> os.stat_result:
-    """``os.stat`` of ``path`` (which does not open it, so a FIFO cannot block), if it is a
-    regular file.
-
-    Raises
-    ------
-    FileNotFoundError
-        If there is no such file.
-    InputError
-        If it is a directory, FIFO, device or socket, or cannot be examined.
-    """
-    where = label or str(path)
-    try:
-        st = os.stat(path)
-    except FileNotFoundError:
-        raise
-    except OSError as exc:
-        raise InputError(f"{where}: cannot read it: {exc.strerror}") from None
-    _refuse_irregular(st, where)
-    return st
-
-
 def _refuse_irregular(st: os.stat_result, where: str) -> None:
     if stat.S_ISREG(st.st_mode):
         return
@@ -176,17 +154,20 @@ def _refuse_irregular(st: os.stat_result, where: str) -> None:
 def open_regular(path: Path, label: str | None = None) -> BinaryIO:
     """``path`` opened for reading, if it is a regular file.
 
-    It is examined with ``os.stat`` first and opened non-blocking, then examined again through
-    the open descriptor, so a file swapped for a FIFO or a device in between is refused too.
+    It is examined with ``os.stat`` first (which does not open it, so a FIFO cannot block), then
+    opened non-blocking and examined again through the open descriptor, so a file swapped for a
+    FIFO or a device in between is refused too.
 
     Raises
     ------
-    FileNotFoundError, InputError
-        As :func:`check_regular`.
+    FileNotFoundError
+        If there is no such file.
+    InputError
+        If it is a directory, FIFO, device or socket, or cannot be examined or opened.
     """
     where = label or str(path)
-    check_regular(path, label)
     try:
+        _refuse_irregular(os.stat(path), where)
         fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_CLOEXEC)
     except FileNotFoundError:
         raise
@@ -201,16 +182,16 @@ def open_regular(path: Path, label: str | None = None) -> BinaryIO:
         raise
 
 
-def read_bounded(path: Path, limit: int | None = None, label: str | None = None) -> bytes:
-    """The bytes of a regular file of at most ``limit`` bytes (default: the member limit); the
-    limit is checked on the size before reading and on the bytes read.
+def read_bounded(path: Path, label: str | None = None) -> bytes:
+    """The bytes of a regular file of at most the member limit; the limit is checked on the size
+    before reading and on the bytes read.
 
     Raises
     ------
     FileNotFoundError, InputError, LimitError
     """
     where = label or str(path)
-    limit = Limits.from_env().member if limit is None else limit
+    limit = Limits.from_env().member
     with open_regular(path, label) as f:
         size = os.fstat(f.fileno()).st_size
         if size > limit:
@@ -263,8 +244,6 @@ class Archive:
     path : Path
     label : str, optional
         How messages name the archive (default: ``path``).
-    limits : Limits, optional
-        Default: :meth:`Limits.from_env`.
 
     Raises
     ------
@@ -274,12 +253,12 @@ class Archive:
         A damaged archive.
     """
 
-    def __init__(self, path: Path, label: str | None = None,
-                 limits: Limits | None = None) -> None:
+    def __init__(self, path: Path, label: str | None = None) -> None:
         #: The archive file (``None`` for an archive held by another, :meth:`_inner`).
         self.path: Path | None = Path(path)
         self.where = label or str(path)
-        self.limits = limits or Limits.from_env()
+        #: The limits of the module docstring, read from the environment now.
+        self.limits = Limits.from_env()
         self._file: IO[bytes] = open_regular(self.path, label)
         try:
             self.stat = os.fstat(self._file.fileno())
