@@ -337,13 +337,6 @@ class BatchOutput:
     def _fail(self, why: str) -> OutputError:
         return OutputError(f"--out {self.given}: {why}")
 
-    def _check_target(self) -> None:
-        check_out(self.given, self.owned, self.protect)
-        try:
-            self.target.parent.mkdir(parents=True, exist_ok=True)
-        except OSError as exc:
-            raise self._fail(f"cannot create {self.target.parent}: {_describe(exc)}") from None
-
     def _lock(self) -> None:
         """Take the lock of ``out`` without waiting, or refuse naming its holder.
 
@@ -394,10 +387,6 @@ class BatchOutput:
         os.ftruncate(fd, 0)
         os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
 
-    def _remove_stale(self) -> None:
-        for p in self._home.glob(f"{self._staging_prefix}*"):
-            shutil.rmtree(p, ignore_errors=True)  # we hold the lock: nobody else stages now
-
     def open(self) -> BatchOutput:
         """Check ``out``, take the lock, create an empty staging directory.
 
@@ -408,10 +397,15 @@ class BatchOutput:
             (:func:`check_out`), not writable, or (:class:`OutputBusy`) locked by another live
             batch.
         """
-        self._check_target()
+        check_out(self.given, self.owned, self.protect)
+        try:
+            self.target.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise self._fail(f"cannot create {self.target.parent}: {_describe(exc)}") from None
         self._lock()
         try:
-            self._remove_stale()
+            for p in self._home.glob(f"{self._staging_prefix}*"):
+                shutil.rmtree(p, ignore_errors=True)  # we hold the lock: nobody else stages now
             self.staging.mkdir()
         except OSError as exc:
             self.close()

@@ -192,23 +192,30 @@ def describe(ssp: str) -> tuple[SystemDescription, dict[str, UnitInfo]]:
 
 def raw_fmi_functions(fmu: Any, names: tuple[str, ...]) -> dict[str, Any]:
     """The ctypes functions ``names`` of the FMU's shared library as fmpy configured them
-    (argument and result types set), ``None`` for each one fmpy did not configure.
+    (argument and result types set).
 
     The one place that relies on how fmpy loads an FMU: fmpy's public ``FMU2Slave.fmi2SetReal``
     etc. are Python wrappers (about 1 us per call), and the master's step calls the library
     functions themselves. They are found through the public ``fmu.dll`` (the
     :class:`ctypes.CDLL` fmpy loaded): ctypes caches a function fetched as an attribute, so
     ``fmu.dll.fmi2SetReal`` is the very object fmpy looked up the same way and gave its
-    ``argtypes``/``restype``. A function without ``argtypes`` (fmpy no longer sets them there)
-    is returned as ``None``, and the unit then steps through fmpy's wrappers
-    (:meth:`FmuUnit._slow_stepper`); ``tests/cosim/test_engines.py`` fails when that happens on
-    the installed fmpy.
+    ``argtypes``/``restype``. The pinned fmpy (``pyproject.toml``) does; one that no longer sets
+    them there is refused here, and ``tests/cosim/test_engines.py`` fails on it.
+
+    Raises
+    ------
+    RuntimeError
+        If fmpy did not configure one of ``names`` on ``fmu.dll``.
     """
     dll = getattr(fmu, "dll", None)
     found: dict[str, Any] = {}
     for name in names:
         f = getattr(dll, name, None) if dll is not None else None
-        found[name] = f if f is not None and getattr(f, "argtypes", None) else None
+        if f is None or not getattr(f, "argtypes", None):
+            raise RuntimeError(f"{name}: the installed fmpy did not configure it on the FMU's "
+                               "library (FMU2Slave.dll); the master needs the fmpy version "
+                               "pinned in pyproject.toml")
+        found[name] = f
     return found
 
 
@@ -409,8 +416,6 @@ class FmuUnit:
         comp = self.fmu.component
         set_real, get_real, do_step = (self._raw["fmi2SetReal"], self._raw["fmi2GetReal"],
                                        self._raw["fmi2DoStep"])
-        if set_real is None or get_real is None or do_step is None:  # pragma: no cover
-            return self._slow_stepper(src, h)
         n_in, in_vr, in_c, in_np, idx = self.n_in, self.in_vr, self.in_c, self.in_np, \
             self.slots.in_idx
         n_out, out_vr, out_c = self.n_out, self.out_vr, self.out_c
@@ -438,13 +443,11 @@ class FmuUnit:
                 fail("fmi2GetReal", st, t)
         return step
 
-    def macro_step_spec(self) -> tuple[Any, ...] | None:
+    def macro_step_spec(self) -> tuple[Any, ...]:
         """This unit's entry of :class:`cosim.engine._fmi_step.MacroStep` (inputs read from the
-        bound signal vector; ``None`` if fmpy did not give the raw FMI functions)."""
+        bound signal vector)."""
         calls = ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal")
         raw = self._raw
-        if any(raw[n] is None for n in calls):
-            return None
         self._in_idx = np.ascontiguousarray(self.slots.in_idx, dtype=np.intp)
         uid = breadcrumb.current().unit_id(self.name)
         crumbs = (breadcrumb.where(uid, calls[0]), breadcrumb.where(uid, calls[1]),
@@ -453,20 +456,6 @@ class FmuUnit:
                                 raw["fmi2GetReal"], self.n_in,
                                 self._in_idx, self.in_vr, self.in_c, self.n_out, self.out_vr,
                                 self.out_c, crumbs)
-
-    def _slow_stepper(self, src: np.ndarray, h: float) -> Callable[[float], None]:
-        fmu = self.fmu
-        idx = self.slots.in_idx
-
-        def step(t: float) -> None:
-            if self.n_in:
-                np.take(src, idx, out=self.in_np, mode="clip")
-                self._call("fmi2SetReal", lambda: fmu.fmi2SetReal(
-                    fmu.component, self.in_vr, self.n_in, self.in_c), t)
-            self._call("fmi2DoStep", lambda: fmu.doStep(t, h), t)
-            self._call("fmi2GetReal", lambda: fmu.fmi2GetReal(
-                fmu.component, self.out_vr, self.n_out, self.out_c), t)
-        return step
 
     def _fail(self, call: str, status: int, t: float | None) -> None:
         """Raise the :class:`StepError` of ``call`` returning ``status`` at ``t`` (None: before
@@ -513,20 +502,14 @@ class FmiEngine:
                         for n in (c.name, c.model_name)}
         self._schedules: dict[tuple[str, ...], Schedule] = {}
 
-    def schedule(self, order: tuple[str, ...]) -> Schedule:
-        """The (cached) :class:`Schedule` for an execution order."""
-        if order not in self._schedules:
-            self._schedules[order] = build_schedule(self.system, self.infos, order)
-        return self._schedules[order]
-
-    def _unit(self, name: str) -> FmuUnit:
-        return acquire_unit(self.system.component(name))
-
     def setup(self, spec: RunSpec) -> Setup:
         """``spec`` set up on these instances (see :func:`setup`)."""
         wall0 = _time.perf_counter()
         spec.n_steps()  # a horizon that is not a whole number of steps is refused first
-        sched = self.schedule(tuple(spec.order))
+        order = tuple(spec.order)
+        if order not in self._schedules:  # one Schedule per execution order, kept
+            self._schedules[order] = build_schedule(self.system, self.infos, order)
+        sched = self._schedules[order]
         starts = resolve_start_values(self.system, self.infos, spec.start_values, spec.seed,
                                       ignore=tuple(self.dropped))
         info: dict[str, Any] = {"engine": "fmi", "scheme": spec.scheme, "seed": spec.seed,
@@ -545,7 +528,7 @@ class _Instances:
     def prepare(self, sched: Schedule, starts: Starts, sig: np.ndarray, t_end: float,
                 info: dict[str, Any]) -> list[FmuUnit]:
         for slots in sched.units:
-            u = self.engine._unit(slots.info.name)
+            u = acquire_unit(self.engine.system.component(slots.info.name))
             self.units.append(u)
             u.prepare(slots, starts[slots.info.name], t_end, sig)
         info["guids"] = {u.name: u.guid for u in self.units}
@@ -607,9 +590,8 @@ def macro_stepper(units: list[FmuUnit], sig: np.ndarray, h: float
                   ) -> list[Callable[[float], None]] | None:
     """One step function for all ``units`` in order (Gauss-Seidel: inputs read from ``sig`` as
     updated by the units before): :meth:`cosim.engine._fmi_step.MacroStep.step` itself, which the
-    loop calls; ``None`` where that is not built, switched off (:data:`COMPILED_STEP`) or a unit
-    lacks the raw FMI functions. A failed call raises :class:`StepError` as the unit's Python step
-    does."""
+    loop calls; ``None`` where that is not built or switched off (:data:`COMPILED_STEP`). A failed
+    call raises :class:`StepError` as the unit's Python step does."""
     if not COMPILED_STEP:
         return None
     try:
@@ -617,8 +599,6 @@ def macro_stepper(units: list[FmuUnit], sig: np.ndarray, h: float
     except ImportError:
         return None
     specs = [u.macro_step_spec() for u in units]
-    if any(s is None for s in specs):
-        return None
     crumb = breadcrumb.current()
 
     def fail(i: int, call: int, status: int, t: float) -> None:

@@ -320,13 +320,13 @@ class LocalRunner:
         return [r for r in results if r is not None]
 
 
-def run_isolated(spec: RunSpec, progress: bool = False, stop: StopFlag | None = STOP
-                 ) -> RunResult:
+def run_isolated(spec: RunSpec, progress: bool = False) -> RunResult:
     """Run ``spec`` in a forked child (:class:`LocalRunner` with one spec): the child's result,
     or ``error`` naming unit, call, time and signal if the child died without one, or call, unit
     and time if it passed its wall-clock limit (:func:`run_time_limit`; the child is killed).
-    Raises BatchInterrupt: ``stop`` was set, or the child was killed by a stop signal."""
-    return LocalRunner(1, progress, stop).run([spec])[0]
+    Raises BatchInterrupt: :data:`~cosim.common.signals.STOP` was set, or the child was killed by
+    a stop signal."""
+    return LocalRunner(1, progress).run([spec])[0]
 
 
 def _kill(pid: int) -> None:
