@@ -29,6 +29,7 @@ from urllib.parse import urlsplit
 import numpy as np
 
 from cosim.common.types import INT32_MAX, INT32_MIN, ConfigError, StartValue
+from cosim.engine.schedule import split_target
 from cosim.system.ssp import SSPError, SystemDescription
 
 #: Longest horizon accepted [s]: 10^6 steps of 0.01 s (a 300-s run has 3*10^4); the time series
@@ -139,9 +140,7 @@ def check_start_values(system: SystemDescription, infos: Mapping[str, Any],
                                f"{k.start_connector}" for k in sub.connections}))
     for target, value in start_values.items():
         origin = origins.get(target, target)
-        comp, dot, var = target.partition(".")
-        if not dot or not comp or not var:
-            raise ConfigError(f"{origin}: target {target!r} is not Component.variable")
+        comp, var = split_target(target, f"{origin}: ")
         try:
             c = system.component(comp)
         except KeyError:
@@ -602,9 +601,7 @@ def as_start_value(target: str, value: object,
         raise ConfigError(f"--set {target}={value!r}: value {value!r} is not a number or "
                           f"true/false ({_type_name(value)})")
     origin = f"--set {target}={value.strip() if isinstance(value, str) else value_text(parsed)}"
-    comp, dot, var = target.partition(".")
-    if not dot or not comp or not var:
-        raise ConfigError(f"{origin}: target {target!r} is not Component.variable")
+    split_target(target, f"{origin}: ")
     return parsed, origin
 
 

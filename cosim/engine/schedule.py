@@ -320,11 +320,12 @@ def parse_value(raw: str) -> StartValue:
         raise ConfigError(f"value {raw!r} is not a number or true/false") from None
 
 
-def split_target(target: str) -> tuple[str, str]:
-    """Split ``"Component.variable"`` at the first dot (variables may contain dots/brackets)."""
+def split_target(target: str, where: str = "start value ") -> tuple[str, str]:
+    """Split ``"Component.variable"`` at the first dot (variables may contain dots/brackets);
+    ``where`` starts the message that refuses a target without a component or a variable."""
     comp, dot, var = target.partition(".")
     if not dot or not comp or not var:
-        raise ConfigError(f"start value target {target!r} is not Component.variable")
+        raise ConfigError(f"{where}target {target!r} is not Component.variable")
     return comp, var
 
 
