@@ -288,11 +288,8 @@ def _dask_identity(url: str, timeout: float) -> tuple[str | None, str]:
         finally:
             comm.abort()
 
-    async def bounded() -> object:
-        return await asyncio.wait_for(ask(), timeout)
-
     try:
-        answer = asyncio.run(bounded())
+        answer = asyncio.run(asyncio.wait_for(ask(), timeout))
     except TimeoutError:
         return None, f"no dask answer within {timeout:g} s"
     except Exception as exc:  # another protocol: garbage, a closed connection, an HTTP reply ...

@@ -32,6 +32,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from cosim.common.files import atomic_write
 from cosim.common.types import RunResult, RunSpec
 from cosim.runner.isolation import LocalRunner, warm
 from cosim.runner.progress import progress_bar
@@ -108,9 +109,7 @@ def _materialize(data: bytes, digest: str, name: str) -> str:
     if not _holds(target, data):
         if hashlib.sha256(data).hexdigest() != digest:
             raise ValueError(f"the SSP {name} arrived damaged (checksum mismatch)")
-        tmp = folder / f".{target.name}.{os.getpid()}.tmp"
-        tmp.write_bytes(data)
-        os.replace(tmp, target)
+        atomic_write(target, data)
     return str(target)
 
 
