@@ -57,9 +57,8 @@ def unit_info(component: Component, overrides: Mapping[str, str] | None = None) 
                                   f"unit.toml of {component.model_name}")
     params = {p.name: p.kind for p in cls.PARAMETERS}
     params.update({v.name: "real" for v in cls.INPUTS})
-    bounds = {v.name: (getattr(v, "min", None), getattr(v, "max", None))
-              for v in (*cls.PARAMETERS, *cls.INPUTS)
-              if getattr(v, "min", None) is not None or getattr(v, "max", None) is not None}
+    bounds = {v.name: b for v in (*cls.PARAMETERS, *cls.INPUTS)
+              if (b := (getattr(v, "min", None), getattr(v, "max", None))) != (None, None)}
     return UnitInfo(component.name, component.model_name,
                     tuple(v.name for v in cls.INPUTS), tuple(float(v.start) for v in cls.INPUTS),
                     tuple(v.name for v in cls.OUTPUTS),

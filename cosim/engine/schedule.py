@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import math
 import time as _time
+from collections import Counter
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, NamedTuple, Protocol
@@ -288,10 +289,7 @@ def _resolve_connections(system: SystemDescription, infos: Mapping[str, UnitInfo
 def _column_names(units: Sequence[UnitInfo], index: Mapping[tuple[str, str], int],
                   n_logged: int) -> tuple[str, ...]:
     """Column names of the logged outputs: plain where unique, ``Component.name`` otherwise."""
-    counts: dict[str, int] = {}
-    for u in units:
-        for n in u.outputs:
-            counts[n] = counts.get(n, 0) + 1
+    counts = Counter(n for u in units for n in u.outputs)
     col = [""] * n_logged
     for u in units:
         for n in u.outputs:
