@@ -65,6 +65,7 @@ import re
 import shutil
 import tempfile
 from collections.abc import Iterable
+from contextlib import suppress
 from pathlib import Path
 
 from filelock import FileLock, Timeout
@@ -497,10 +498,8 @@ class BatchOutput:
         """Discard unless committed, then release the lock (idempotent)."""
         self.discard()
         if self._filelock is not None:
-            try:  # while still held (filelock keeps the file; see _lock)
+            with suppress(OSError):  # while still held (filelock keeps the file; see _lock)
                 os.unlink(self.lock_path)
-            except OSError:
-                pass
             self._filelock.release()
             self._filelock = None
 

@@ -9,6 +9,7 @@ import platform
 import secrets
 import sys
 from collections.abc import Iterable, Mapping, Sequence
+from contextlib import suppress
 from importlib import metadata as _md
 from pathlib import Path
 from typing import Any
@@ -44,10 +45,8 @@ def atomic_write(path: str | os.PathLike[str], data: str | bytes) -> Path:
             os.fsync(f.fileno())
         os.replace(tmp, path)
     except BaseException:
-        try:
+        with suppress(OSError):
             os.unlink(tmp)
-        except OSError:
-            pass
         raise
     return path
 

@@ -25,6 +25,7 @@ import signal
 import sys
 import threading
 from collections.abc import Callable
+from contextlib import suppress
 from types import FrameType
 from typing import Any
 
@@ -134,16 +135,12 @@ _EARLY_EXIT: list[int] = []  # the stop signal that ended the start-up, once it 
 def _write_stderr(text: str) -> None:
     """``text`` straight to file descriptor 2 (a signal handler may have interrupted a write to
     ``sys.stderr``, whose buffer does not allow a reentrant call)."""
-    try:
+    with suppress(Exception):  # a closed or busy stream: the line below still goes out
         sys.stderr.flush()
-    except Exception:  # noqa: BLE001 - a closed or busy stream: the line below still goes out
-        pass
     data = text.encode("utf-8", "replace")
-    try:
+    with suppress(OSError):
         while data:
             data = data[os.write(2, data):]
-    except OSError:
-        pass
 
 
 def early_exit_handler(prog: str) -> Callable[[int, FrameType | None], None]:

@@ -23,6 +23,7 @@ import logging
 import threading
 import time as _time
 from collections.abc import Callable, Mapping
+from contextlib import suppress
 from pathlib import Path
 from typing import Any
 
@@ -289,12 +290,10 @@ class FmuUnit:
         cb.logger = fmi2CallbackLoggerTYPE(logger)
         cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        try:
+        with suppress(Exception):  # the proxy only formats variadic messages
             from fmpy.logging import addLoggerProxy
 
             addLoggerProxy(ctypes.byref(cb))
-        except Exception:  # pragma: no cover - the proxy only formats variadic messages
-            pass
         self._logger_ref = logger
         return cb
 
@@ -476,10 +475,8 @@ class FmuUnit:
 
     def free(self) -> None:
         """Free the instance (and fmpy's handle on the library)."""
-        try:
+        with suppress(Exception):
             self.fmu.freeInstance()
-        except Exception:
-            pass
 
 
 class FmiEngine:

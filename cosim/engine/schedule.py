@@ -36,6 +36,7 @@ import math
 import time as _time
 from collections import Counter
 from collections.abc import Callable, Mapping, Sequence
+from contextlib import suppress
 from dataclasses import dataclass, field
 from typing import Any, NamedTuple, Protocol
 
@@ -308,10 +309,8 @@ def parse_value(raw: str) -> StartValue:
     low = raw.strip().lower()
     if low in ("true", "false"):
         return low == "true"
-    try:
+    with suppress(ValueError):
         return int(low)
-    except ValueError:
-        pass
     try:
         return float(low)
     except ValueError:

@@ -28,6 +28,7 @@ import stat
 import tempfile
 import uuid
 from collections.abc import Callable, Sequence
+from contextlib import suppress
 from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -213,10 +214,8 @@ class DaskRunner:
             quiet_dask(logging.CRITICAL)  # its reconnection attempts, cancelled by the close
             raise
         finally:
-            try:
+            with suppress(Exception):  # a lost scheduler or a dying worker: nothing to save
                 client.close(timeout=10)
-            except Exception:  # a lost scheduler or a dying worker: nothing left to save
-                pass
         return [r for r in results if r is not None]
 
     def _next(self, done: queue.SimpleQueue[Any]) -> Any:

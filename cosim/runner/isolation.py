@@ -33,6 +33,7 @@ import sys
 import time
 from collections import deque
 from collections.abc import Callable, Sequence
+from contextlib import suppress
 
 from cosim.common.signals import STOP, STOP_SIGNALS, StopFlag, signal_name
 from cosim.common.types import RunResult, RunSpec
@@ -136,11 +137,9 @@ def _child(spec: RunSpec, progress: bool, wfd: int, parent: int
     except BaseException:  # noqa: BLE001 - the parent reports a child without a result
         code = 70
     finally:
-        try:
+        with suppress(Exception):
             sys.stderr.flush()
             sys.stdout.flush()
-        except Exception:
-            pass
         os._exit(code)
 
 
@@ -330,26 +329,20 @@ def run_isolated(spec: RunSpec, progress: bool = False) -> RunResult:
 
 
 def _kill(pid: int) -> None:
-    try:
+    with suppress(ProcessLookupError):
         os.kill(pid, signal.SIGKILL)
-    except ProcessLookupError:
-        pass
-    try:
+    with suppress(ChildProcessError):
         os.waitpid(pid, 0)
-    except ChildProcessError:
-        pass
 
 
 def _prepare(spec: RunSpec) -> None:
     """Extract the system (and, for FMI, its FMUs: no binary is loaded) in this process, so that
     children share one copy and create no temporary directories of their own."""
-    try:
+    with suppress(Exception):  # the child reports it as the run's error
         if spec.engine == "direct":
             load_system(spec.ssp, require_fmus=False)
         else:
             fmi.describe(spec.ssp)
-    except Exception:  # the child reports it as the run's error
-        pass
 
 
 def warm(spec: RunSpec) -> None:
@@ -359,9 +352,7 @@ def warm(spec: RunSpec) -> None:
     if spec.engine != "fmi" or key in _WARM:
         return
     _WARM.add(key)
-    try:
+    with suppress(Exception):  # children instantiate on their own
         engine = fmi.get_engine(spec.ssp, tuple(spec.drop))
         for c in engine.system.components:
             fmi.acquire_unit(c)
-    except Exception:  # children instantiate on their own
-        pass

@@ -61,9 +61,8 @@ def test_dummy_instances_are_reused_and_runs_repeat(dummy_ssp):
 def test_the_raw_fmi_functions_are_found_on_the_installed_fmpy(dummy_ssp):
     """:func:`cosim.engine.fmi.raw_fmi_functions`, the one place that relies on how fmpy loads an
     FMU, still finds the library functions fmpy configured (fails on an fmpy that no longer
-    sets their types where ``fmu.dll`` gives them, which would make every unit step through
-    fmpy's Python wrappers): they are the very objects fmpy calls, and the compiled macro step
-    is used."""
+    sets their types where ``fmu.dll`` gives them, on which the engine refuses to load a unit):
+    they are the very objects fmpy calls, and the compiled macro step is used."""
     import ctypes
 
     spec = RunSpec(ssp=str(dummy_ssp), scenario="III", controller="augmented", t_end=0.05,
