@@ -29,6 +29,7 @@ from urllib.parse import urlsplit
 import numpy as np
 
 from cosim.common.types import INT32_MAX, INT32_MIN, ConfigError, StartValue
+from cosim.engine.schedule import split_target
 from cosim.system.ssp import SSPError, SystemDescription
 
 #: Longest horizon accepted [s]: 10^6 steps of 0.01 s (a 300-s run has 3*10^4); the time series
@@ -139,9 +140,7 @@ def check_start_values(system: SystemDescription, infos: Mapping[str, Any],
                                f"{k.start_connector}" for k in sub.connections}))
     for target, value in start_values.items():
         origin = origins.get(target, target)
-        comp, dot, var = target.partition(".")
-        if not dot or not comp or not var:
-            raise ConfigError(f"{origin}: target {target!r} is not Component.variable")
+        comp, var = split_target(target, f"{origin}: ")
         try:
             c = system.component(comp)
         except KeyError:
@@ -289,11 +288,8 @@ def _dask_identity(url: str, timeout: float) -> tuple[str | None, str]:
         finally:
             comm.abort()
 
-    async def bounded() -> object:
-        return await asyncio.wait_for(ask(), timeout)
-
     try:
-        answer = asyncio.run(bounded())
+        answer = asyncio.run(asyncio.wait_for(ask(), timeout))
     except TimeoutError:
         return None, f"no dask answer within {timeout:g} s"
     except Exception as exc:  # another protocol: garbage, a closed connection, an HTTP reply ...
@@ -486,10 +482,7 @@ def as_real(value: object, option: str, what: str) -> float:
     ConfigError
         For a ``bool``, a ``str``, a complex number or anything else that is not a real number.
     """
-    if _is_bool(value) or not isinstance(value, numbers.Real):
-        raise ConfigError(f"{option} {value!r}: {what} must be a number, not "
-                          f"{_type_name(value)}")
-    return float(value)
+    return float(_number(value, numbers.Real, option, f"{what} must be a number"))
 
 
 def as_integer(value: object, option: str, what: str) -> int:
@@ -500,10 +493,14 @@ def as_integer(value: object, option: str, what: str) -> int:
     ConfigError
         For anything that is not an integer.
     """
-    if _is_bool(value) or not isinstance(value, numbers.Integral):
-        raise ConfigError(f"{option} {value!r}: {what} must be an integer, not "
-                          f"{_type_name(value)}")
-    return int(value)
+    return int(_number(value, numbers.Integral, option, f"{what} must be an integer"))
+
+
+def _number(value: object, kind: type, option: str, must: str) -> Any:
+    """``value`` if it is a ``kind`` and not a Boolean, else the :class:`ConfigError` ``must``."""
+    if _is_bool(value) or not isinstance(value, kind):
+        raise ConfigError(f"{option} {value!r}: {must}, not {_type_name(value)}")
+    return value
 
 
 #: Upper bounds of the count options (cosim/README.md, "Validation"), checked before anything is
@@ -587,11 +584,10 @@ def as_start_value(target: str, value: object,
         raise ConfigError(f"--set {target!r}: the target must be a str 'Component.variable', "
                           f"not {_type_name(target)}")
     if isinstance(value, str):
-        origin = f"--set {target}={value.strip()}"
         try:
             parsed = parse(value)
         except ConfigError as exc:
-            raise ConfigError(f"{origin}: {exc}") from None
+            raise ConfigError(f"--set {target}={value.strip()}: {exc}") from None
     elif _is_bool(value):
         parsed = bool(value)
     elif isinstance(value, numbers.Integral):
@@ -602,9 +598,7 @@ def as_start_value(target: str, value: object,
         raise ConfigError(f"--set {target}={value!r}: value {value!r} is not a number or "
                           f"true/false ({_type_name(value)})")
     origin = f"--set {target}={value.strip() if isinstance(value, str) else value_text(parsed)}"
-    comp, dot, var = target.partition(".")
-    if not dot or not comp or not var:
-        raise ConfigError(f"{origin}: target {target!r} is not Component.variable")
+    split_target(target, f"{origin}: ")
     return parsed, origin
 
 

@@ -25,6 +25,7 @@ import signal
 import sys
 import threading
 from collections.abc import Callable
+from contextlib import suppress
 from types import FrameType
 from typing import Any
 
@@ -53,37 +54,26 @@ class StopFlag:
     """The first stop signal received since :meth:`clear`, set from a handler, polled by loops."""
 
     def __init__(self) -> None:
-        self._event = threading.Event()
-        self._signum: int | None = None
+        #: The first stop signal recorded, or None.
+        self.signum: int | None = None
 
     def record(self, signum: int) -> None:
-        """Record ``signum`` (the first one wins) and wake :meth:`wait`."""
-        if self._signum is None:
-            self._signum = int(signum)
-        self._event.set()
-
-    @property
-    def signum(self) -> int | None:
-        """The first stop signal recorded, or None."""
-        return self._signum
+        """Record ``signum`` (the first one wins)."""
+        if self.signum is None:
+            self.signum = int(signum)
 
     def is_set(self) -> bool:
         """Whether a stop signal was recorded."""
-        return self._event.is_set()
-
-    def wait(self, timeout: float) -> bool:
-        """Wait up to ``timeout`` seconds for a stop signal; whether one was recorded."""
-        return self._event.wait(timeout)
+        return self.signum is not None
 
     def clear(self) -> None:
         """Forget the recorded signal (a new batch starts)."""
-        self._signum = None
-        self._event.clear()
+        self.signum = None
 
     def raise_if_set(self) -> None:
         """Raise :class:`BatchInterrupt` for the recorded signal, if there is one."""
-        if self._signum is not None:
-            raise BatchInterrupt(self._signum)
+        if self.signum is not None:
+            raise BatchInterrupt(self.signum)
 
 
 #: The stop flag of this process.
@@ -145,16 +135,12 @@ _EARLY_EXIT: list[int] = []  # the stop signal that ended the start-up, once it 
 def _write_stderr(text: str) -> None:
     """``text`` straight to file descriptor 2 (a signal handler may have interrupted a write to
     ``sys.stderr``, whose buffer does not allow a reentrant call)."""
-    try:
+    with suppress(Exception):  # a closed or busy stream: the line below still goes out
         sys.stderr.flush()
-    except Exception:  # noqa: BLE001 - a closed or busy stream: the line below still goes out
-        pass
     data = text.encode("utf-8", "replace")
-    try:
+    with suppress(OSError):
         while data:
             data = data[os.write(2, data):]
-    except OSError:
-        pass
 
 
 def early_exit_handler(prog: str) -> Callable[[int, FrameType | None], None]:

@@ -23,6 +23,7 @@ import logging
 import threading
 import time as _time
 from collections.abc import Callable, Mapping
+from contextlib import suppress
 from pathlib import Path
 from typing import Any
 
@@ -55,6 +56,11 @@ _DIVERGED_CATEGORY = DIVERGED_LOG_CATEGORY.encode()  # cosim.common.types: the c
 _LEVEL = (logging.DEBUG, logging.WARNING, logging.WARNING, logging.ERROR, logging.CRITICAL,
           logging.INFO)
 _KIND = {"Real": "real", "Integer": "integer", "Boolean": "boolean"}
+
+
+def _status_name(status: int) -> str:
+    """``"discard"`` for the FMI status 2 (the number itself for one FMI 2 does not define)."""
+    return _STATUS[status] if 0 <= status < len(_STATUS) else str(status)
 
 #: PythonFMU's own text for an exception it caught; never shown without the unit's reason.
 _GENERIC = ("PyObject_CallMethod\nunknown error", "PyObject_CallMethod unknown error")
@@ -187,23 +193,30 @@ def describe(ssp: str) -> tuple[SystemDescription, dict[str, UnitInfo]]:
 
 def raw_fmi_functions(fmu: Any, names: tuple[str, ...]) -> dict[str, Any]:
     """The ctypes functions ``names`` of the FMU's shared library as fmpy configured them
-    (argument and result types set), ``None`` for each one fmpy did not configure.
+    (argument and result types set).
 
     The one place that relies on how fmpy loads an FMU: fmpy's public ``FMU2Slave.fmi2SetReal``
     etc. are Python wrappers (about 1 us per call), and the master's step calls the library
     functions themselves. They are found through the public ``fmu.dll`` (the
     :class:`ctypes.CDLL` fmpy loaded): ctypes caches a function fetched as an attribute, so
     ``fmu.dll.fmi2SetReal`` is the very object fmpy looked up the same way and gave its
-    ``argtypes``/``restype``. A function without ``argtypes`` (fmpy no longer sets them there)
-    is returned as ``None``, and the unit then steps through fmpy's wrappers
-    (:meth:`FmuUnit._slow_stepper`); ``tests/cosim/test_engines.py`` fails when that happens on
-    the installed fmpy.
+    ``argtypes``/``restype``. The pinned fmpy (``pyproject.toml``) does; one that no longer sets
+    them there is refused here, and ``tests/cosim/test_engines.py`` fails on it.
+
+    Raises
+    ------
+    RuntimeError
+        If fmpy did not configure one of ``names`` on ``fmu.dll``.
     """
     dll = getattr(fmu, "dll", None)
     found: dict[str, Any] = {}
     for name in names:
         f = getattr(dll, name, None) if dll is not None else None
-        found[name] = f if f is not None and getattr(f, "argtypes", None) else None
+        if f is None or not getattr(f, "argtypes", None):
+            raise RuntimeError(f"{name}: the installed fmpy did not configure it on the FMU's "
+                               "library (FMU2Slave.dll); the master needs the fmpy version "
+                               "pinned in pyproject.toml")
+        found[name] = f
     return found
 
 
@@ -237,6 +250,7 @@ class FmuUnit:
             self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=str(unzip),
                                  modelIdentifier=md.coSimulation.modelIdentifier,
                                  instanceName=self.instance_name)
+            self._raw = raw_fmi_functions(self.fmu, ("fmi2SetReal", "fmi2GetReal", "fmi2DoStep"))
         except Exception as exc:  # missing or truncated shared library, missing symbol, ...
             text = " ".join(str(exc).split())
             raise StepError(f"{self.name}: cannot load the FMU binary of {component.source} "
@@ -249,7 +263,6 @@ class FmuUnit:
         except Exception as exc:
             raise StepError(self._explain(f"{self.name}: fmi2Instantiate failed ({exc})"),
                             self.name, None, "fmi2Instantiate") from None
-        self._raw = raw_fmi_functions(self.fmu, ("fmi2SetReal", "fmi2GetReal", "fmi2DoStep"))
 
     # -- logging ------------------------------------------------------------------------------
     def _make_callbacks(self) -> Any:
@@ -271,19 +284,16 @@ class FmuUnit:
             if category == _DIVERGED_CATEGORY:
                 unit.diverged = True
             level = _LEVEL[status] if 0 <= status < len(_LEVEL) else logging.ERROR
-            fmu_log.log(level, "%s [%s] %s", unit.name,
-                        _STATUS[status] if 0 <= status < 6 else status, text)
+            fmu_log.log(level, "%s [%s] %s", unit.name, _status_name(status), text)
 
         cb = fmi2CallbackFunctions()
         cb.logger = fmi2CallbackLoggerTYPE(logger)
         cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        try:
+        with suppress(Exception):  # the proxy only formats variadic messages
             from fmpy.logging import addLoggerProxy
 
             addLoggerProxy(ctypes.byref(cb))
-        except Exception:  # pragma: no cover - the proxy only formats variadic messages
-            pass
         self._logger_ref = logger
         return cb
 
@@ -304,8 +314,7 @@ class FmuUnit:
 
     def warnings(self) -> list[str]:
         """Messages of status warning or worse logged since the last :meth:`prepare`."""
-        return [f"{self.name} [{_STATUS[s] if 0 <= s < 6 else s}] {m}"
-                for s, m in self.messages if s >= 1]
+        return [f"{self.name} [{_status_name(s)}] {m}" for s, m in self.messages if s >= 1]
 
     def _call(self, call: str, fn: Callable[[], Any], t: float | None) -> None:
         from fmpy.fmi1 import FMICallException
@@ -314,11 +323,7 @@ class FmuUnit:
         try:
             fn()
         except FMICallException as exc:
-            self.broken = True
-            label = _STATUS[exc.status] if 0 <= exc.status < 6 else str(exc.status)
-            at = f" at t = {t:.2f} s" if t is not None else ""
-            raise StepError(self._explain(f"{self.name}: {call}{at} returned {label}"),
-                            self.name, t, call, self.diverged and exc.status == 2) from None
+            self._fail(call, exc.status, t)
         except Exception as exc:
             self.broken = True
             raise StepError(self._explain(f"{self.name}: {call} failed ({exc})"),
@@ -410,8 +415,6 @@ class FmuUnit:
         comp = self.fmu.component
         set_real, get_real, do_step = (self._raw["fmi2SetReal"], self._raw["fmi2GetReal"],
                                        self._raw["fmi2DoStep"])
-        if set_real is None or get_real is None or do_step is None:  # pragma: no cover
-            return self._slow_stepper(src, h)
         n_in, in_vr, in_c, in_np, idx = self.n_in, self.in_vr, self.in_c, self.in_np, \
             self.slots.in_idx
         n_out, out_vr, out_c = self.n_out, self.out_vr, self.out_c
@@ -422,40 +425,28 @@ class FmuUnit:
         c_set, c_step, c_get = (breadcrumb.where(uid, c)  # happened (cosim/engine/breadcrumb.py)
                                 for c in ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal"))
 
-        if n_in:
-            def step(t: float) -> None:
+        def step(t: float) -> None:
+            if n_in:  # a unit without inputs makes no fmi2SetReal
                 ci[0] = c_set
                 take(idx, None, in_np, "clip")
                 st = set_real(comp, in_vr, n_in, in_c)
                 if st > 1:
                     fail("fmi2SetReal", st, t)
-                ci[0] = c_step
-                st = do_step(comp, t, h, 1)
-                if st > 1:
-                    fail("fmi2DoStep", st, t)
-                ci[0] = c_get
-                st = get_real(comp, out_vr, n_out, out_c)
-                if st > 1:
-                    fail("fmi2GetReal", st, t)
-        else:
-            def step(t: float) -> None:
-                ci[0] = c_step
-                st = do_step(comp, t, h, 1)
-                if st > 1:
-                    fail("fmi2DoStep", st, t)
-                ci[0] = c_get
-                st = get_real(comp, out_vr, n_out, out_c)
-                if st > 1:
-                    fail("fmi2GetReal", st, t)
+            ci[0] = c_step
+            st = do_step(comp, t, h, 1)
+            if st > 1:
+                fail("fmi2DoStep", st, t)
+            ci[0] = c_get
+            st = get_real(comp, out_vr, n_out, out_c)
+            if st > 1:
+                fail("fmi2GetReal", st, t)
         return step
 
-    def macro_step_spec(self) -> tuple[Any, ...] | None:
+    def macro_step_spec(self) -> tuple[Any, ...]:
         """This unit's entry of :class:`cosim.engine._fmi_step.MacroStep` (inputs read from the
-        bound signal vector; ``None`` if fmpy did not give the raw FMI functions)."""
+        bound signal vector)."""
         calls = ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal")
         raw = self._raw
-        if any(raw[n] is None for n in calls):
-            return None
         self._in_idx = np.ascontiguousarray(self.slots.in_idx, dtype=np.intp)
         uid = breadcrumb.current().unit_id(self.name)
         crumbs = (breadcrumb.where(uid, calls[0]), breadcrumb.where(uid, calls[1]),
@@ -465,25 +456,13 @@ class FmuUnit:
                                 self._in_idx, self.in_vr, self.in_c, self.n_out, self.out_vr,
                                 self.out_c, crumbs)
 
-    def _slow_stepper(self, src: np.ndarray, h: float) -> Callable[[float], None]:
-        fmu = self.fmu
-        idx = self.slots.in_idx
-
-        def step(t: float) -> None:
-            if self.n_in:
-                np.take(src, idx, out=self.in_np, mode="clip")
-                self._call("fmi2SetReal", lambda: fmu.fmi2SetReal(
-                    fmu.component, self.in_vr, self.n_in, self.in_c), t)
-            self._call("fmi2DoStep", lambda: fmu.doStep(t, h), t)
-            self._call("fmi2GetReal", lambda: fmu.fmi2GetReal(
-                fmu.component, self.out_vr, self.n_out, self.out_c), t)
-        return step
-
-    def _fail(self, call: str, status: int, t: float) -> None:
+    def _fail(self, call: str, status: int, t: float | None) -> None:
+        """Raise the :class:`StepError` of ``call`` returning ``status`` at ``t`` (None: before
+        the experiment's time exists, ``fmi2Reset``)."""
         self.broken = True
-        label = _STATUS[status] if 0 <= status < 6 else str(status)
-        raise StepError(self._explain(f"{self.name}: {call} at t = {t:.2f} s returned {label}"),
-                        self.name, t, call, self.diverged and status == 2)
+        at = f" at t = {t:.2f} s" if t is not None else ""
+        raise StepError(self._explain(f"{self.name}: {call}{at} returned {_status_name(status)}"),
+                        self.name, t, call, self.diverged and status == 2) from None
 
     def finish(self) -> None:
         """Terminate after a run (errors ignored: the next run resets or re-creates)."""
@@ -496,10 +475,8 @@ class FmuUnit:
 
     def free(self) -> None:
         """Free the instance (and fmpy's handle on the library)."""
-        try:
+        with suppress(Exception):
             self.fmu.freeInstance()
-        except Exception:
-            pass
 
 
 class FmiEngine:
@@ -522,20 +499,14 @@ class FmiEngine:
                         for n in (c.name, c.model_name)}
         self._schedules: dict[tuple[str, ...], Schedule] = {}
 
-    def schedule(self, order: tuple[str, ...]) -> Schedule:
-        """The (cached) :class:`Schedule` for an execution order."""
-        if order not in self._schedules:
-            self._schedules[order] = build_schedule(self.system, self.infos, order)
-        return self._schedules[order]
-
-    def _unit(self, name: str) -> FmuUnit:
-        return acquire_unit(self.system.component(name))
-
     def setup(self, spec: RunSpec) -> Setup:
         """``spec`` set up on these instances (see :func:`setup`)."""
         wall0 = _time.perf_counter()
         spec.n_steps()  # a horizon that is not a whole number of steps is refused first
-        sched = self.schedule(tuple(spec.order))
+        order = tuple(spec.order)
+        if order not in self._schedules:  # one Schedule per execution order, kept
+            self._schedules[order] = build_schedule(self.system, self.infos, order)
+        sched = self._schedules[order]
         starts = resolve_start_values(self.system, self.infos, spec.start_values, spec.seed,
                                       ignore=tuple(self.dropped))
         info: dict[str, Any] = {"engine": "fmi", "scheme": spec.scheme, "seed": spec.seed,
@@ -554,7 +525,7 @@ class _Instances:
     def prepare(self, sched: Schedule, starts: Starts, sig: np.ndarray, t_end: float,
                 info: dict[str, Any]) -> list[FmuUnit]:
         for slots in sched.units:
-            u = self.engine._unit(slots.info.name)
+            u = acquire_unit(self.engine.system.component(slots.info.name))
             self.units.append(u)
             u.prepare(slots, starts[slots.info.name], t_end, sig)
         info["guids"] = {u.name: u.guid for u in self.units}
@@ -616,9 +587,8 @@ def macro_stepper(units: list[FmuUnit], sig: np.ndarray, h: float
                   ) -> list[Callable[[float], None]] | None:
     """One step function for all ``units`` in order (Gauss-Seidel: inputs read from ``sig`` as
     updated by the units before): :meth:`cosim.engine._fmi_step.MacroStep.step` itself, which the
-    loop calls; ``None`` where that is not built, switched off (:data:`COMPILED_STEP`) or a unit
-    lacks the raw FMI functions. A failed call raises :class:`StepError` as the unit's Python step
-    does."""
+    loop calls; ``None`` where that is not built or switched off (:data:`COMPILED_STEP`). A failed
+    call raises :class:`StepError` as the unit's Python step does."""
     if not COMPILED_STEP:
         return None
     try:
@@ -626,8 +596,6 @@ def macro_stepper(units: list[FmuUnit], sig: np.ndarray, h: float
     except ImportError:
         return None
     specs = [u.macro_step_spec() for u in units]
-    if any(s is None for s in specs):
-        return None
     crumb = breadcrumb.current()
 
     def fail(i: int, call: int, status: int, t: float) -> None:

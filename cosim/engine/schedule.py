@@ -34,7 +34,9 @@ from __future__ import annotations
 
 import math
 import time as _time
+from collections import Counter
 from collections.abc import Callable, Mapping, Sequence
+from contextlib import suppress
 from dataclasses import dataclass, field
 from typing import Any, NamedTuple, Protocol
 
@@ -288,10 +290,7 @@ def _resolve_connections(system: SystemDescription, infos: Mapping[str, UnitInfo
 def _column_names(units: Sequence[UnitInfo], index: Mapping[tuple[str, str], int],
                   n_logged: int) -> tuple[str, ...]:
     """Column names of the logged outputs: plain where unique, ``Component.name`` otherwise."""
-    counts: dict[str, int] = {}
-    for u in units:
-        for n in u.outputs:
-            counts[n] = counts.get(n, 0) + 1
+    counts = Counter(n for u in units for n in u.outputs)
     col = [""] * n_logged
     for u in units:
         for n in u.outputs:
@@ -310,21 +309,20 @@ def parse_value(raw: str) -> StartValue:
     low = raw.strip().lower()
     if low in ("true", "false"):
         return low == "true"
-    try:
+    with suppress(ValueError):
         return int(low)
-    except ValueError:
-        pass
     try:
         return float(low)
     except ValueError:
         raise ConfigError(f"value {raw!r} is not a number or true/false") from None
 
 
-def split_target(target: str) -> tuple[str, str]:
-    """Split ``"Component.variable"`` at the first dot (variables may contain dots/brackets)."""
+def split_target(target: str, where: str = "start value ") -> tuple[str, str]:
+    """Split ``"Component.variable"`` at the first dot (variables may contain dots/brackets);
+    ``where`` starts the message that refuses a target without a component or a variable."""
     comp, dot, var = target.partition(".")
     if not dot or not comp or not var:
-        raise ConfigError(f"start value target {target!r} is not Component.variable")
+        raise ConfigError(f"{where}target {target!r} is not Component.variable")
     return comp, var
 
 

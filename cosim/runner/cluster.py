@@ -28,10 +28,12 @@ import stat
 import tempfile
 import uuid
 from collections.abc import Callable, Sequence
+from contextlib import suppress
 from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from cosim.common.files import atomic_write
 from cosim.common.types import RunResult, RunSpec
 from cosim.runner.isolation import LocalRunner, warm
 from cosim.runner.progress import progress_bar
@@ -108,9 +110,7 @@ def _materialize(data: bytes, digest: str, name: str) -> str:
     if not _holds(target, data):
         if hashlib.sha256(data).hexdigest() != digest:
             raise ValueError(f"the SSP {name} arrived damaged (checksum mismatch)")
-        tmp = folder / f".{target.name}.{os.getpid()}.tmp"
-        tmp.write_bytes(data)
-        os.replace(tmp, target)
+        atomic_write(target, data)
     return str(target)
 
 
@@ -214,10 +214,8 @@ class DaskRunner:
             quiet_dask(logging.CRITICAL)  # its reconnection attempts, cancelled by the close
             raise
         finally:
-            try:
+            with suppress(Exception):  # a lost scheduler or a dying worker: nothing to save
                 client.close(timeout=10)
-            except Exception:  # a lost scheduler or a dying worker: nothing left to save
-                pass
         return [r for r in results if r is not None]
 
     def _next(self, done: queue.SimpleQueue[Any]) -> Any:

@@ -33,8 +33,9 @@ import sys
 import time
 from collections import deque
 from collections.abc import Callable, Sequence
+from contextlib import suppress
 
-from cosim.common.signals import STOP, STOP_SIGNALS, StopFlag
+from cosim.common.signals import STOP, STOP_SIGNALS, StopFlag, signal_name
 from cosim.common.types import RunResult, RunSpec
 from cosim.engine import breadcrumb, dispatch, fmi
 from cosim.runner.progress import progress_bar
@@ -44,12 +45,9 @@ _WARM: set[tuple[str, str, tuple[str, ...]]] = set()
 
 
 def _signal_name(signum: int) -> str:
-    try:
-        name = signal.Signals(signum).name
-    except ValueError:
-        name = f"signal {signum}"
-    desc = signal.strsignal(signum) or ""
-    return f"{name} ({desc})" if desc else name
+    """``"SIGSEGV (Segmentation fault)"``: the name and the system's description of a signal."""
+    desc = signal.strsignal(signum)
+    return f"{signal_name(signum)} ({desc})" if desc else signal_name(signum)
 
 
 def crash_message(spec: RunSpec, crumb: breadcrumb.Breadcrumb, how: str) -> str:
@@ -139,11 +137,9 @@ def _child(spec: RunSpec, progress: bool, wfd: int, parent: int
     except BaseException:  # noqa: BLE001 - the parent reports a child without a result
         code = 70
     finally:
-        try:
+        with suppress(Exception):
             sys.stderr.flush()
             sys.stdout.flush()
-        except Exception:
-            pass
         os._exit(code)
 
 
@@ -323,36 +319,30 @@ class LocalRunner:
         return [r for r in results if r is not None]
 
 
-def run_isolated(spec: RunSpec, progress: bool = False, stop: StopFlag | None = STOP
-                 ) -> RunResult:
+def run_isolated(spec: RunSpec, progress: bool = False) -> RunResult:
     """Run ``spec`` in a forked child (:class:`LocalRunner` with one spec): the child's result,
     or ``error`` naming unit, call, time and signal if the child died without one, or call, unit
     and time if it passed its wall-clock limit (:func:`run_time_limit`; the child is killed).
-    Raises BatchInterrupt: ``stop`` was set, or the child was killed by a stop signal."""
-    return LocalRunner(1, progress, stop).run([spec])[0]
+    Raises BatchInterrupt: :data:`~cosim.common.signals.STOP` was set, or the child was killed by
+    a stop signal."""
+    return LocalRunner(1, progress).run([spec])[0]
 
 
 def _kill(pid: int) -> None:
-    try:
+    with suppress(ProcessLookupError):
         os.kill(pid, signal.SIGKILL)
-    except ProcessLookupError:
-        pass
-    try:
+    with suppress(ChildProcessError):
         os.waitpid(pid, 0)
-    except ChildProcessError:
-        pass
 
 
 def _prepare(spec: RunSpec) -> None:
     """Extract the system (and, for FMI, its FMUs: no binary is loaded) in this process, so that
     children share one copy and create no temporary directories of their own."""
-    try:
+    with suppress(Exception):  # the child reports it as the run's error
         if spec.engine == "direct":
             load_system(spec.ssp, require_fmus=False)
         else:
             fmi.describe(spec.ssp)
-    except Exception:  # the child reports it as the run's error
-        pass
 
 
 def warm(spec: RunSpec) -> None:
@@ -362,9 +352,7 @@ def warm(spec: RunSpec) -> None:
     if spec.engine != "fmi" or key in _WARM:
         return
     _WARM.add(key)
-    try:
+    with suppress(Exception):  # children instantiate on their own
         engine = fmi.get_engine(spec.ssp, tuple(spec.drop))
         for c in engine.system.components:
             fmi.acquire_unit(c)
-    except Exception:  # children instantiate on their own
-        pass
