@@ -80,11 +80,16 @@ from cosim.study.verdicts import AUTHORITY_LIMITED, RECORD_KEYS, UNTESTED
 
 #: The verdict columns of ``runs.csv`` (:func:`cosim.study.run_judgment.judgment_record`).
 VERDICT_COLUMNS = ("verdict", "t_verdict", "verdict_signal")
+#: Exposure columns of ``runs.csv``: the longest time beyond each threshold of the criterion
+#: (:func:`cosim.study.judgment.exposure`), so that the summary can be made again from the file.
+EXPOSURE_COLUMNS = ("exposure:oscillation:q", "exposure:oscillation:delta_e_c",
+                    "exposure:oscillation:Phi_c", "exposure:wind-up:delta_e_c",
+                    "exposure:wind-up:Phi_c", "exposure:tracking:V", "exposure:tracking:gamma")
 RUN_COLUMNS: tuple[str, ...] = (("seed", "scenario", "controller")
                                 + tuple(f"{v}_{m}" for v, m in METRIC_COLUMNS)
                                 + ("status", "t_unstable") + VERDICT_COLUMNS
                                 + tuple(k for k, _u in ACTIVITY_KEYS) + RECORD_KEYS
-                                + ("wall_time_s", "message"))
+                                + EXPOSURE_COLUMNS + ("wall_time_s", "message"))
 #: Confidence level of the loss-rate intervals (Wilson score interval).
 CONFIDENCE = 0.95
 UNITS = {"V": "ft/s", "gamma": "deg"}
@@ -214,6 +219,8 @@ def runs_csv(rows: Iterable[RunRow]) -> str:
                    + [_num((r.judgment.get("activity") or {}).get(k), ".6g")
                       for k, _u in ACTIVITY_KEYS]
                    + [r.authority.get(k, "") for k in RECORD_KEYS]
+                   + [_num((r.judgment.get("exposure") or {}).get(k.partition(":")[2]), ".2f")
+                      for k in EXPOSURE_COLUMNS]
                    + [_num(r.wall_time_s, ".3f"), r.message])
     return buf.getvalue()
 
@@ -235,7 +242,7 @@ def loss_rate(group: Sequence[RunRow]) -> dict[str, Any]:
     judged = [r for r in group if r.verdict]
     n = len(judged)
     lost = sum(not r.holds for r in judged)
-    departed = sum(r.verdict == "departure" for r in judged)
+    departed = sum(r.status == "unstable" for r in judged)  # left the envelope, whenever
     return {"n": n, "lost": lost, "rate": lost / n if n else math.nan,
             "interval": wilson_interval(lost, n), "departed": departed,
             "departure_rate": departed / n if n else math.nan,
@@ -264,6 +271,42 @@ def sensitivity_csv(rows: Iterable[RunRow]) -> str:
             w.writerow((scen, ctrl, name, factor, len(judged), n_lost,
                         f"{n_lost / len(judged):.4f}"))
     return buf.getvalue()
+
+
+def rows_of_csv(path: str | Path) -> list[RunRow]:
+    """A campaign's ``runs.csv`` read back into rows: metrics, verdicts, control activity,
+    authority record and exposure as written (the verdicts at half and double each threshold
+    are in ``judgment_sensitivity.csv``, not here)."""
+    def num(x: str) -> float:
+        return float(x) if x else math.nan
+
+    out = []
+    for d in read_runs_csv(path):
+        judgment: dict[str, Any] = {}
+        if d.get("verdict"):
+            judgment = {"verdict": d["verdict"],
+                        "t_verdict": float(d["t_verdict"]) if d.get("t_verdict") else None,
+                        "verdict_signal": d.get("verdict_signal", ""),
+                        "activity": {k: num(d.get(k, "")) for k, _u in ACTIVITY_KEYS}}
+            exposure = {k.partition(":")[2]: float(d[k]) for k in EXPOSURE_COLUMNS if d.get(k)}
+            if exposure:
+                judgment["exposure"] = exposure
+        out.append(RunRow(int(d["seed"]), d["scenario"], d["controller"],
+                          {f"{v}_{m}": num(d.get(f"{v}_{m}", "")) for v, m in METRIC_COLUMNS},
+                          d["status"], float(d["t_unstable"]) if d.get("t_unstable") else None,
+                          float(d["wall_time_s"]) if d.get("wall_time_s") else None,
+                          d.get("message", ""), {k: d[k] for k in RECORD_KEYS if d.get(k)},
+                          judgment))
+    return out
+
+
+def rewrite_summary(out: str | Path) -> Path:
+    """``OUT/montecarlo/summary.md`` made again from its ``runs.csv`` and ``campaign.json``
+    (e.g. after a change of the summary's wording): ``python -m cosim.study.montecarlo OUT``."""
+    where = Path(out) / "montecarlo"
+    options = json.loads((where / "campaign.json").read_text())["options"]
+    return atomic_write(where / "summary.md",
+                        summary_markdown(rows_of_csv(where / "runs.csv"), options))
 
 
 def read_runs_csv(path: str | Path) -> list[dict[str, str]]:
@@ -564,3 +607,9 @@ def run_campaign(specs: Sequence[RunSpec], n: int, base_seed: int, out: Path,
     n_err = sum(r.status == "error" for r in campaign.rows)
     end = outcome.BatchOutcome("", failed=n_err, signum=stop, error=campaign.error)
     return end.status, campaign
+
+
+if __name__ == "__main__":
+    import sys
+
+    print(rewrite_summary(sys.argv[1] if len(sys.argv) > 1 else "results"))
