@@ -202,6 +202,21 @@ def _campaign_summary(path: Path) -> list[str] | None:
     return ["#" + ln if ln.startswith("## ") else ln for ln in body if not ln.startswith("# ")]
 
 
+def _table_lines(path: Path) -> list[str] | None:
+    """The table lines of a Markdown file (None if absent)."""
+    if not path.exists():
+        return None
+    return [ln for ln in path.read_text().splitlines() if ln.startswith("|")]
+
+
+def _section_lines(path: Path, heading: str) -> list[str] | None:
+    """The bullet lines of one section of a Markdown file (None if absent)."""
+    if not path.exists() or heading not in path.read_text():
+        return None
+    body = path.read_text().split(heading, 1)[1].split("\n## ", 1)[0]
+    return [ln for ln in body.splitlines() if ln.startswith("- ")]
+
+
 def report_context(out: str | os.PathLike[str]) -> dict[str, Any]:
     """The report's context, from the files in ``out``.
 
@@ -236,6 +251,8 @@ def report_context(out: str | os.PathLike[str]) -> dict[str, Any]:
         "comparison": comparison, "tally": tally,
         "magnitudes": magnitude_ratios(rows, paper), "beyond": beyond_paper_context(rows, book),
         "montecarlo": _campaign_summary(out / "montecarlo" / "summary.md"),
+        "paired": _table_lines(out / "montecarlo" / "paired.md"),
+        "costs": _section_lines(out / "generalization" / "README.md", "## Where it costs"),
         "envelope": (out / "envelope" / "README.md").exists(),
         "performance": (out / "performance.md").exists()}
 
