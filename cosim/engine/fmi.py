@@ -250,7 +250,6 @@ class FmuUnit:
             self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=str(unzip),
                                  modelIdentifier=md.coSimulation.modelIdentifier,
                                  instanceName=self.instance_name)
-            self._raw = raw_fmi_functions(self.fmu, ("fmi2SetReal", "fmi2GetReal", "fmi2DoStep"))
         except Exception as exc:  # missing or truncated shared library, missing symbol, ...
             text = " ".join(str(exc).split())
             raise StepError(f"{self.name}: cannot load the FMU binary of {component.source} "
@@ -263,6 +262,7 @@ class FmuUnit:
         except Exception as exc:
             raise StepError(self._explain(f"{self.name}: fmi2Instantiate failed ({exc})"),
                             self.name, None, "fmi2Instantiate") from None
+        self._raw = raw_fmi_functions(self.fmu, ("fmi2SetReal", "fmi2GetReal", "fmi2DoStep"))
 
     # -- logging ------------------------------------------------------------------------------
     def _make_callbacks(self) -> Any:
