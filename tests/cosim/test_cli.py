@@ -81,7 +81,9 @@ def test_short_run_through_the_ssp_writes_results(run_cli, real_ssp, tmp_path: P
         assert len(ts["time"]) == 201 and ts["time"][-1] == 2.0
         assert np.allclose(np.diff(ts["time"]), 0.01)
     rows = list(csv.DictReader((out / "metrics.csv").open()))
-    assert len(rows) == 24 and {r["status"] for r in rows} == {"ok"}
+    # per run: the four tracking metrics of eq. 28 and the six control-activity rows
+    assert len(rows) == 6 * 10 and {r["status"] for r in rows} == {"ok"}
+    assert {r["verdict"] for r in rows} == {"holds"}
     assert {r["controller"] for r in rows} == {"baseline", "augmented", "augmented-sat"}
     md = (out / "metrics.md").read_text()
     assert "Table 4" in md and "0.773" in md                    # paper value beside ours
@@ -131,5 +133,5 @@ def test_ctrl_c_saves_what_finished(real_ssp, tmp_path: Path):
     done = list((out / "timeseries").glob("*.csv"))
     assert 1 <= len(done) < 6
     rows = list(csv.DictReader((out / "metrics.csv").open()))
-    assert len(rows) == 4 * len(done)
+    assert len(rows) == 10 * len(done)  # four tracking metrics, six control-activity rows
     assert json.loads((out / "run_metadata.json").read_text())["interrupted"] is True
