@@ -246,7 +246,8 @@ def test_batch_with_an_error_run_writes_report_and_rows(tmp_path, capsys):
     assert status == 1
     assert "1 of 2 run(s) failed, first I_augmented" in capsys.readouterr().err
     rows = (out / "metrics.csv").read_text().splitlines()
-    assert "I,augmented,V,Linf,nan,error," in rows and len(rows) == 9
+    # header, the ok run's four tracking and six activity rows, the failed run's four
+    assert "I,augmented,V,Linf,nan,error,,," in rows and len(rows) == 1 + 10 + 4
     readme = (out / "README.md").read_text()
     assert "| I_augmented | error | - | none | L1Pitch: fmi2DoStep" in readme
     meta = json.loads((out / "run_metadata.json").read_text())
@@ -461,7 +462,8 @@ def test_interrupted_campaign_is_committed_and_keeps_the_matrix_files(tmp_path, 
     assert run_campaign_batch([spec], 3, 4, OPTIONS, out, workers=None, scheduler=None,
                               plots=True) == 130
     mc = out / "montecarlo"
-    assert sorted(p.name for p in mc.iterdir()) == ["campaign.json", "runs.csv", "summary.md"]
+    assert sorted(p.name for p in mc.iterdir()) == ["campaign.json", "judgment_sensitivity.csv",
+                                                    "runs.csv", "summary.md"]
     summary = (mc / "summary.md").read_text()
     assert "after 1 of 3 planned runs. Seeds that ran: 4;" in summary
     assert json.loads((mc / "campaign.json").read_text())["options"]["seeds_run"] == "4"
