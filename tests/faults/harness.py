@@ -357,7 +357,11 @@ def check_output_dir(out: Path, *, kept: dict[str, str] | None = None) -> Output
         {n: r["status"] for n, r in runs.items()}, (listed, sorted(runs))
     for name, run in runs.items():
         mrows = by_run[name]
-        assert len(mrows) == 4 and {m["status"] for m in mrows} == {run["status"]}, name
+        # four tracking rows (eq. 28); a run that finished also has six control-activity rows
+        want = 4 if run["status"] == "error" else 10
+        assert len(mrows) == want and {m["status"] for m in mrows} == {run["status"]}, name
+        if run["status"] != "error":
+            assert len({m["verdict"] for m in mrows}) == 1 and mrows[0]["verdict"], name
         if run["status"] == "error":
             assert all(math.isnan(float(m["value"])) for m in mrows), name
             assert run["message"] and listed[name][1], f"{name}: no reason given"
