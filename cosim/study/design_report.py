@@ -22,7 +22,7 @@ import math
 import os
 import sys
 from collections import defaultdict
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Iterable, Sequence
 from functools import cache
 from pathlib import Path
 from typing import Any
@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 
 from cosim.common.files import atomic_write
+from cosim.study.judgment import row_verdict
 from cosim.study.montecarlo import wilson_interval
 from cosim.study.rendering import ZERO_REL, format_eigenvalues, render
 from cosim.study.scenarios import load_scenarios
@@ -77,10 +78,7 @@ def campaign_rows(path: Path) -> list[dict[str, Any]]:
             groups[(row["scenario"], row["controller"])].append(row)
     out = []
     for (sc, ctl), rows in groups.items():
-        def verdict(r: Mapping[str, str]) -> str:  # a runs.csv before the criterion: status
-            return r.get("verdict") or ("holds" if r["status"] == "ok" else r["status"])
-
-        bad = sorted((r for r in rows if verdict(r) != "holds"), key=lambda r: int(r["seed"]))
+        bad = sorted((r for r in rows if row_verdict(r) != "holds"), key=lambda r: int(r["seed"]))
         lost = [r for r in bad if r["status"] == "unstable"]
         judged = [r for r in rows if r["status"] != "error"]
         n_bad = sum(r["status"] != "error" for r in bad)
@@ -92,7 +90,7 @@ def campaign_rows(path: Path) -> list[dict[str, Any]]:
             "authority_limited": sum(r.get("authority") == AUTHORITY_LIMITED for r in lost),
             "controller_lost": sum(r.get("authority") == CONTROLLER_LOST for r in lost),
             "recovered": sum(r.get("recovery") == "holds" for r in lost),
-            "not_ok": [{"seed": r["seed"], "status": verdict(r),
+            "not_ok": [{"seed": r["seed"], "status": row_verdict(r),
                         "t_unstable": r.get("t_verdict") or r.get("t_unstable") or "",
                         "authority_limited": r.get("authority") == AUTHORITY_LIMITED}
                        for r in bad]})

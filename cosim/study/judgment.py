@@ -43,6 +43,12 @@ TRACKING = "tracking"
 REASONS = (HOLDS, DEPARTURE, OSCILLATION, WINDUP, TRACKING)
 
 
+def row_verdict(row: Mapping[str, str]) -> str:
+    """The verdict of a ``runs.csv`` row: as recorded, or, for a file written before the
+    criterion, its status (``ok`` holds; any other status stands as it is)."""
+    return row.get("verdict") or (HOLDS if row["status"] == "ok" else row["status"])
+
+
 @dataclass(frozen=True)
 class Floor:
     """A watched signal and the amplitude (or error) it must not sustain.

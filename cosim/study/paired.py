@@ -22,14 +22,11 @@ from typing import Any
 import numpy as np
 
 from cosim.common.files import atomic_write
+from cosim.study.judgment import row_verdict
 from cosim.study.plots import _pyplot, _save
 from cosim.study.scenarios import load_scenarios
 
 REFERENCE = "augmented"
-
-
-def _verdict(r: dict[str, str]) -> str:
-    return r.get("verdict") or ("holds" if r["status"] == "ok" else r["status"])
 
 
 def pairs(rows: Sequence[dict[str, str]], config: str, scenario: str) -> dict[str, Any]:
@@ -39,7 +36,7 @@ def pairs(rows: Sequence[dict[str, str]], config: str, scenario: str) -> dict[st
         if r["scenario"] == scenario and r["controller"] in (config, REFERENCE):
             by.setdefault(r["seed"], {})[r["controller"]] = r
     both = [p for p in by.values() if len(p) == 2]
-    held = [p for p in both if _verdict(p[config]) == _verdict(p[REFERENCE]) == "holds"]
+    held = [p for p in both if row_verdict(p[config]) == row_verdict(p[REFERENCE]) == "holds"]
     ratios: dict[str, list[float]] = {"V": [], "gamma": []}
     for p in held:
         for var in ratios:
@@ -47,10 +44,10 @@ def pairs(rows: Sequence[dict[str, str]], config: str, scenario: str) -> dict[st
             if a > 0 and math.isfinite(a) and math.isfinite(x):
                 ratios[var].append(x / a)
     return {"config": config, "scenario": scenario, "pairs": len(both), "both_hold": len(held),
-            "only_reference": sum(_verdict(p[REFERENCE]) == "holds"
-                                  and _verdict(p[config]) != "holds" for p in both),
-            "only_config": sum(_verdict(p[config]) == "holds"
-                               and _verdict(p[REFERENCE]) != "holds" for p in both),
+            "only_reference": sum(row_verdict(p[REFERENCE]) == "holds"
+                                  and row_verdict(p[config]) != "holds" for p in both),
+            "only_config": sum(row_verdict(p[config]) == "holds"
+                               and row_verdict(p[REFERENCE]) != "holds" for p in both),
             "ratios": ratios}
 
 
