@@ -95,6 +95,7 @@ def _sibling(name: str) -> Any:
 
 
 wp = _sibling("whole_process")  # benchmarks/whole_process.py
+st = _sibling("speed_targets")  # benchmarks/speed_targets.py
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -655,7 +656,11 @@ def main(argv: list[str] | None = None) -> int:
                     help="seeds of the whole-process Monte-Carlo campaign (50: the 400-run "
                          "campaign, about 5-11 minutes per engine)")
     ap.add_argument("--no-campaign", action="store_true",
-                    help="skip the whole-process Monte-Carlo campaign")
+                    help="skip the whole-process Monte-Carlo campaigns (the FMI one and the "
+                         "scenario VI speed target)")
+    ap.add_argument("--vi-runs", type=int, default=st.CAMPAIGN_RUNS,
+                    help="runs of the scenario VI speed-target campaign (direct engine, "
+                         f"default {st.CAMPAIGN_RUNS:,}: the target's size)")
     ap.add_argument("--quick", action="store_true", help="30-s horizon, tiny MC")
     ap.add_argument("--smoke", action="store_true",
                     help="2-s horizon, sections 1-2 and the whole-process runs (one each, a "
@@ -669,8 +674,9 @@ def main(argv: list[str] | None = None) -> int:
     if not SSP.exists():
         print(f"{SSP} missing: run `make fmus`", file=sys.stderr)
         return 2
-    if args.repeat < 1 or args.campaign_seeds < 1:
-        print("run_benchmarks.py: --repeat and --campaign-seeds must be >= 1", file=sys.stderr)
+    if args.repeat < 1 or args.campaign_seeds < 1 or args.vi_runs < 1:
+        print("run_benchmarks.py: --repeat, --campaign-seeds and --vi-runs must be >= 1",
+              file=sys.stderr)
         return 2
     if args.smoke:
         return smoke(Path(args.out) if args.out else BENCH_DIR / "performance-smoke.md")
@@ -713,12 +719,19 @@ def main(argv: list[str] | None = None) -> int:
     cli = wp.cli_runs(args.repeat, cli_t_end)
     log("whole process taken apart (phases) ...")
     phases = {e: wp.phases(e, cli_t_end) for e in ("fmi", "direct")}
+    log(f"60-s Jacobi system: fmpy's SSP runner and the FMI master ({args.repeat} each) ...")
+    ssp_pair = st.ssp_runner_pair(args.repeat)
     campaign: dict[str, float] = {}
+    vi: Any = None  # speed_targets.CampaignReading once measured
     if not args.no_campaign:
         log(f"whole-process campaign: {args.campaign_seeds} seeds x {wp.CAMPAIGN_SCENARIOS} x 2 "
-            "controllers, 2 workers, FMI then direct (minutes) ...")
-        campaign = wp.campaign_runs(args.campaign_seeds)
+            "controllers, 2 workers, FMI (minutes) ...")
+        campaign = wp.campaign_runs(args.campaign_seeds, engines=("fmi",))
+        log(f"scenario VI campaign, {args.vi_runs:,} runs, direct engine, 2 workers (minutes to "
+            "an hour) ...")
+        vi = st.vi_campaign(args.vi_runs)
     load1 = os.getloadavg()
+    loop_kind = getattr(direct, "loop_kind", lambda: "Python loop")()
 
     n_units = 6
     overhead_total = f_wall - d_wall
@@ -752,7 +765,14 @@ def main(argv: list[str] | None = None) -> int:
           "disturb every number here). Vehicle kernel: "
           f"{'compiled (`hsvl1._rk4_kernel`)' if vehicle_kernel == 'compiled' else 'pure Python'}"
           ".", "",
-          "## Targets", "",
+          "## Speed targets (docs/benchmarks.md, \"Speed targets\")", "",
+          *st.target_rows(d_wall, cli_fmi,
+                          (n_campaign * 300.0 / campaign["fmi"]) if campaign else None, vi,
+                          ssp_pair, min(f["wall"] for f in floors.values()) / n * 1e6,
+                          d_wall / n * 1e6, loop_kind), "",
+          *(["The scenario VI campaign was not run (`--no-campaign`).", ""] if vi is None
+            else []),
+          "## Earlier targets", "",
           "| target | measured | required | result |", "|---|---|---|---|",
           f"| FMI overhead per FMU per macro step vs floor (median of {args.repeat} "
           f"interleaved repetitions) | {ratio_med:.2f} x floor (spread {ratio_lo:.2f}-"
