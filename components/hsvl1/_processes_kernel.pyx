@@ -2,17 +2,18 @@
 """Compiled twin of :meth:`hsvl1.vehicle.Vehicle.do_step` around the RK4: the scenario processes.
 
 What the vehicle's step does besides integrating (docs/spec.md, sections 2 and 4): the input
-disturbance of step ``k`` and the actuator effectiveness at ``t``
+disturbance in force at ``t`` (sample ``k`` of its grid, :func:`hsvl1.sampling.sample_index`) and
+the actuator effectiveness at ``t``
 (:meth:`hsvl1.scenario_processes.ScenarioProcesses.disturbances`, ``effectiveness``), the actuator
 limits, and after the step the diagnostic outputs at ``t + h`` (aerodynamic factors, geometry,
-mass and inertia, the disturbance of step ``k + 1``). The RK4 itself is the compiled vehicle kernel
+mass and inertia, the disturbance in force at ``t + h``). The RK4 itself is the compiled vehicle kernel
 (``hsvl1._rk4_kernel.Integrator``: ``rk4_hold`` / ``rk4_hold_processes`` with the arguments
 :meth:`Vehicle.do_step` gives them, the vehicle's constant coefficients read once), its
 time-varying coefficients computed there (``Processes``).
 
 Bit-identical to the reference: the same operations in the same order on C doubles (the build
 passes ``-ffp-contract=off``: no fused multiply-add), ``round`` as Python's (half to even, ``rint``
-in the default rounding mode), ``min``/``max`` with Python's comparisons, the disturbance samples
+in the default rounding mode) and ``floor`` in :func:`hsvl1.sampling.sample_index`, ``min``/``max`` with Python's comparisons, the disturbance samples
 read from the processes' own lazily drawn sequence (extended through the same Python call when a
 sample is not drawn yet). The state stays in the block (``state``, ``time``, ``_next_k``,
 ``_outputs``). A step the reference refuses or ends with an exception (a non-finite command, a
@@ -24,7 +25,19 @@ and the block runs its Python step, which recomputes the same RK4 and raises its
 
 from cpython.float cimport PyFloat_AS_DOUBLE, PyFloat_CheckExact
 from cpython.list cimport PyList_GET_ITEM, PyList_GET_SIZE
-from libc.math cimport isfinite, rint
+from libc.math cimport fabs, floor, isfinite, rint
+
+
+cdef inline double _sample_index(double t, double period, double tol):
+    """:func:`hsvl1.sampling.sample_index` on C doubles (a float holding the integer index)."""
+    cdef double q = t / period
+    cdef double r = rint(q)
+    cdef double a = fabs(r)
+    if a < 1.0:
+        a = 1.0
+    if fabs(q - r) <= tol * a:
+        return r
+    return floor(q)
 
 
 cdef class VehicleStep:
@@ -43,7 +56,7 @@ cdef class VehicleStep:
     cdef object block, proc, kp, integrator, dist, aero
     cdef bint disturbed, reduced, param, aero_on, varying
     cdef double scale_Phi, scale_de, eff_Phi, t_Phi, eff_de, t_de, frac, T_sim
-    cdef double Phi_min, Phi_max, de_max, m, Iyy, g0, g1, g2
+    cdef double Phi_min, Phi_max, de_max, m, Iyy, g0, g1, g2, dist_period, dist_tol
     cdef int substeps
 
     def __init__(self, object block, object integrator):
@@ -71,6 +84,7 @@ cdef class VehicleStep:
         self.Phi_min, self.Phi_max, self.de_max = n.Phi_min, n.Phi_max, n.de_max
         self.m, self.Iyy = n.m, n.Iyy
         self.g0, self.g1, self.g2 = proc.geometry_factors
+        self.dist_period, self.dist_tol = block.disturbance_grid
 
     cdef int _disturbance(self, Py_ssize_t k, double* d) except -1:
         """``d = ScenarioProcesses.disturbances(k)`` (sample ``k`` of the lazy sequence)."""
@@ -91,10 +105,10 @@ cdef class VehicleStep:
     def step(self, double t, double h, object inputs):
         """``do_step(t, h, inputs)`` of the block; False (nothing changed) where the reference
         is to run instead (see the module docstring)."""
-        cdef double Phi_c, de_c, q, v, Phi_in, de_in, eff_P, eff_e, mi, t1
+        cdef double Phi_c, de_c, q, q1, v, Phi_in, de_in, eff_P, eff_e, mi, t1
         cdef double d[2]
         cdef double e[5]
-        cdef Py_ssize_t k, j
+        cdef Py_ssize_t k, k1, j
         cdef list x
         if type(inputs) is not list or PyList_GET_SIZE(inputs) < 2:
             return False
@@ -108,10 +122,12 @@ cdef class VehicleStep:
             return False
         if not (h > 0.0 and isfinite(h)):
             return False
-        q = rint(t / h)                          # round(t / h), half to even
-        if not (q >= 0.0 and q < 1073741824.0):
+        q = _sample_index(t, self.dist_period, self.dist_tol)        # the sample at t
+        q1 = _sample_index(t + h, self.dist_period, self.dist_tol)   # ... and at t + h
+        if not (q >= 0.0 and q1 < 1073741824.0):
             return False
         k = <Py_ssize_t>q
+        k1 = <Py_ssize_t>q1
         self._disturbance(k, d)
         eff_P = 1.0
         eff_e = 1.0
@@ -150,10 +166,10 @@ cdef class VehicleStep:
         else:
             e[0] = e[1] = e[2] = e[3] = e[4] = 1.0
         mi = (1.0 - self.frac * t1 / self.T_sim) if self.param else 1.0
-        self._disturbance(k + 1, d)
+        self._disturbance(k1, d)
         block.state = x
         block.time = t1
-        block._next_k = k + 1
+        block._next_k = k1
         block._outputs = [x[0], x[1], x[2], x[3], x[4], x[2] - x[1], x[5], x[6], x[7], x[8],
                           x[9], x[11], e[0], e[1], e[2], e[3], e[4], self.g0, self.g1, self.g2,
                           mi * self.m, mi * self.Iyy, d[0], d[1]]

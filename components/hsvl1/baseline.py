@@ -138,6 +138,11 @@ class BaselineController(Block):
 
     MODEL_NAME = "BaselineController"
     KERNELS = ("_baseline_kernel",)
+    #: The digital controller's sample period (docs/spec.md, section 3): the law itself is
+    #: static and :meth:`do_step` takes any ``h``, but as an FMU it samples every ``T_s`` and holds
+    #: in between (:mod:`hsvl1.sampling`), so that a finer communication step does not make it a
+    #: faster controller.
+    sample_period = design.T_S
     DESCRIPTION = ("Pole-placement state feedback on chi = [theta - (gamma_ref + alpha_trim), q, "
                    "gamma - gamma_ref, V - V_ref]; sums trim, baseline and L1 augmentation")
     INPUTS = (

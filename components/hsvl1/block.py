@@ -132,6 +132,11 @@ class Block:
     #: The compiled modules of this package the block's step runs where they are built
     #: (:mod:`hsvl1.kernels`); an FMU of the block bundles these and no others (build_fmus.py).
     KERNELS: ClassVar[tuple[str, ...]] = ()
+    #: Sample period ``T_s`` [s] a *sampled* block is discretized for (its :meth:`do_step` takes
+    #: ``h = T_s`` only); ``None`` for a continuous block, which integrates any ``h``. The FMU
+    #: adapter steps a sampled block at its sample instants and holds its outputs in between, so
+    #: that a master may use any communication step ``T_s / n`` (:mod:`hsvl1.sampling`).
+    sample_period: float | None = None
 
     def __init__(self, parameters: Mapping[str, float] | None = None) -> None:
         values = {p.name: p.start for p in self.PARAMETERS}

@@ -65,6 +65,7 @@ class TransportDelay(Block):
     """
 
     MODEL_NAME = "TransportDelay"
+    sample_period = T_S
     KERNELS = ("_delay_kernel",)
     DESCRIPTION = "Pure transport delay of the actuator commands (multiple of T_s = 0.01 s)"
     INPUTS = (

@@ -54,6 +54,16 @@ is logged under the category ``logStateDiverged`` (declared in ``LogCategories``
 can tell a diverged system from a failed unit; the project's master stops such a run as
 ``unstable``. No logging, no allocation beyond the output copy per step.
 
+Communication step of a sampled block (one with a ``sample_period`` ``T_s``: the reference
+generator, the baseline, the L1 augmenters, the transport delay). Any step ``h = T_s / n``, ``n``
+an integer ``>= 1`` (relative tolerance :data:`hsvl1.sampling.STEP_TOL`), is accepted: at the
+sample instants (the first step after initialization and every ``T_s`` after it) the block's
+``do_step(t, T_s, inputs)`` runs and its outputs are copied; over the ``n - 1`` steps in between the
+block is not called and the outputs hold (a non-finite input is still refused). Every other step
+(``h > T_s``, ``T_s / h`` not an integer, a step past the next sample instant) is refused with one
+``error`` message naming ``T_s`` and ``h`` and ``fmi2Discard``. Where the unit stands in its sample
+period is part of the FMU state. See :mod:`hsvl1.sampling`.
+
 Start-up hold (for masters without initial-value propagation). Some hosts start every connector
 at 0.0 and propagate nothing during initialization (FMPy's own SSP runner ``fmpy.ssp.simulate_ssp``;
 cofmupy, which also sets every input to 0 before initializing), or initialize a unit before the
@@ -103,6 +113,7 @@ from .block import (
     Variable,
 )
 from .fmi_exit import register_clean_exit
+from .sampling import SampleClock
 
 __all__ = ["BlockSlave", "DEFAULT_EXPERIMENT", "VariableLayout", "layout_of", "pin_script_globals"]
 
@@ -292,6 +303,8 @@ class BlockSlave(Fmi2Slave):
         self._built_from: tuple[Any, ...] | None = None
         self._lazy_valid = False
         self._stepped = False  # a step has succeeded since initialization (start-up hold)
+        #: where a sampled block stands in its sample period (None: continuous, or not stepping)
+        self._clock: SampleClock | None = None
         self._in = lay.inputs
         self._out = lay.outputs
         v = self._v
@@ -358,25 +371,46 @@ class BlockSlave(Fmi2Slave):
         self._lazy_valid = False
 
     def exit_initialization_mode(self) -> None:
-        """Build and initialize the core block from the current parameters and inputs."""
+        """Build and initialize the core block from the current parameters and inputs; a sampled
+        block's first step is a sample instant."""
         if not (self._lazy_valid and self._block is not None):
             self._initialize_block()
         self._mode = _STEPPING
         self._stepped = False
+        self._clock = _clock_of(self._block)
 
     def do_step(self, current_time: float, step_size: float) -> bool:
-        """One communication step; ``False`` (fmi2Discard) when the block refuses its inputs."""
+        """One communication step; ``False`` (fmi2Discard) when the block refuses its inputs.
+
+        A sampled block (one with a :attr:`~hsvl1.block.Block.sample_period` ``T_s``) accepts
+        every ``h = T_s / n`` (:mod:`hsvl1.sampling`): at a sample instant it runs the block's
+        ``do_step(t, T_s, inputs)``, in between its outputs hold; any other step is refused with
+        one message naming ``T_s`` and ``h``.
+        """
         v = self._v
         block = self._block
+        clock = self._clock
+        h = step_size
+        if clock is not None:
+            why = clock.refusal(self.modelName, step_size)
+            if why is not None:
+                self._stepped = True
+                self.log(why, Fmi2Status.error)
+                return False
+            if not clock.due():
+                return self._hold(clock, step_size)
+            h = clock.period
         try:
-            block.do_step(current_time, step_size, v[self._in])  # type: ignore[union-attr]
+            block.do_step(current_time, h, v[self._in])  # type: ignore[union-attr]
         except BlockInputError as exc:
-            if not self._stepped and self._startup_hold(step_size, v[self._in]):
+            if not self._stepped and self._startup_hold(h, v[self._in]):
                 self._stepped = True  # only the first step after initialization is held
                 self.log(f"{self.modelName}: first step at t={current_time!r} with measurements "
                          "that are not physical yet (connectors not initialized by the master?) "
                          f"refused ({exc}); step skipped, outputs held at their initialized "
                          "values", Fmi2Status.warning)
+                if clock is not None:
+                    clock.advance(step_size)
                 return True
             self._stepped = True
             self.log(str(exc), Fmi2Status.error, DIVERGED_LOG_CATEGORY
@@ -389,7 +423,24 @@ class BlockSlave(Fmi2Slave):
             self._fail(f"{self.modelName}: step at t={current_time!r} failed: "
                        f"{type(exc).__name__}: {exc}", Fmi2Status.fatal, exc)
         v[self._out] = block.outputs()  # type: ignore[union-attr]
+        if clock is not None:
+            clock.advance(step_size)
         self._stepped = True
+        return True
+
+    def _hold(self, clock: SampleClock, step_size: float) -> bool:
+        """A step between two sample instants: the outputs hold, the block is not called.
+
+        The inputs are not sampled, but a non-finite one is still refused (fmi2Discard, the
+        message naming it), as at a sample instant.
+        """
+        try:
+            self._block.check_inputs(self._v[self._in])  # type: ignore[union-attr]
+        except BlockInputError as exc:
+            self._stepped = True
+            self.log(str(exc), Fmi2Status.error)
+            return False
+        clock.advance(step_size)
         return True
 
     def _startup_hold(self, step_size: float, inputs: Sequence[Any]) -> bool:
@@ -397,18 +448,16 @@ class BlockSlave(Fmi2Slave):
 
         True if the block declares ``unphysical_start(inputs)`` (the controllers: measured
         airspeed finite and ``<= 0``) and it holds, every input is finite, and the step size is
-        valid: finite, ``> 0`` and equal to the block's sample period ``T_s`` when it has one. So
-        a non-finite input or a wrong step is still refused on the first step too.
+        finite and ``> 0`` (a sampled block's step was checked against its sample period before:
+        :meth:`do_step`). So a non-finite input or a wrong step is still refused on the first step
+        too.
         """
         unphysical = getattr(self._block, "unphysical_start", None)
         if unphysical is None or not inputs or not unphysical(inputs):
             return False
         if not all(math.isfinite(x) for x in inputs):
             return False
-        if not (math.isfinite(step_size) and step_size > 0.0):
-            return False
-        t_s = getattr(self._block, "T_s", None)
-        return t_s is None or abs(step_size - t_s) <= 1e-9 * abs(t_s)
+        return math.isfinite(step_size) and step_size > 0.0
 
     # -- failure path --------------------------------------------------------------------------
     def _fail(self, message: str, status: Fmi2Status = Fmi2Status.error,
@@ -555,6 +604,7 @@ class BlockSlave(Fmi2Slave):
             "values": list(self._v),
             "lazy_valid": self._lazy_valid,
             "stepped": self._stepped,
+            "clock": None if self._clock is None else self._clock.get_state(),
             "block": None if self._block is None else self._block.get_state(),
         }
         # A JSON round trip makes the snapshot independent of the live objects and makes
@@ -589,6 +639,15 @@ class BlockSlave(Fmi2Slave):
         self._mode = int(state["mode"])
         self._lazy_valid = bool(state["lazy_valid"]) and self._block is not None
         self._stepped = bool(state.get("stepped", True))
+        self._clock = _clock_of(self._block) if self._mode == _STEPPING else None
+        if self._clock is not None:
+            self._clock.set_state(state.get("clock"))
+
+
+def _clock_of(block: Block | None) -> SampleClock | None:
+    """A fresh :class:`~hsvl1.sampling.SampleClock` of a sampled block (None: continuous)."""
+    period = None if block is None else block.sample_period
+    return None if period is None else SampleClock(period)
 
 
 def _annotate_variables(variables: Element, lay: VariableLayout) -> list[str]:

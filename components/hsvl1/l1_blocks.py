@@ -143,6 +143,7 @@ class _L1Block(Block):
         except ValueError as exc:
             raise BlockParameterError(f"{self.MODEL_NAME}: {exc}") from None
         self.T_s = p["T_s"]
+        self.sample_period = self.T_s
         self._iv = self.input_names().index("V")   # every augmenter measures the airspeed
         #: Beyond the paper (docs/design-log.md): deficit-driven predictor and hedge, None = the
         #: paper's law.

@@ -108,6 +108,7 @@ class ReferenceGenerator(Block):
     """
 
     MODEL_NAME = "ReferenceGenerator"
+    sample_period = T_S
     KERNELS = ("_reference_kernel",)
     DESCRIPTION = "Step schedule and command filters F_V, F_gamma (seed eqs. 22-25)"
     INPUTS = ()

@@ -11,7 +11,8 @@ Readings adopted (docs/spec.md, section 4; each a parameter of :class:`ScenarioS
   ``aero_corr_time`` seconds (sample ``j`` at ``t = j aero_corr_time``), linearly interpolated in
   between, each sample clipped to [0.3, 1.3].
 * III, input disturbances: two normal sequences with 3-sigma values ``Phi_dist_3sigma`` [-] and
-  ``delta_e_dist_3sigma`` [rad], one sample per communication step ``k`` (held over the step),
+  ``delta_e_dist_3sigma`` [rad], one sample ``k`` per sample period ``T_s`` = 0.01 s (held over
+  ``[k T_s, (k + 1) T_s)``, whatever the communication step: :data:`hsvl1.vehicle.DISTURBANCE_PERIOD`),
   clipped at 3 sigma.
 * IV, parametric variation: ``m(t) = (1 - mass_loss_fraction t/T_sim) m0``, the same for ``Iyy``;
   ``S, cbar, zT`` scaled by constant factors drawn once from a normal with mean 1 and 3-sigma
@@ -200,7 +201,8 @@ class ScenarioProcesses:
         return 1.0 - self.settings.mass_loss_fraction * t / self.settings.T_sim
 
     def disturbances(self, k: int) -> tuple[float, float]:
-        """``(d_Phi, d_delta_e)`` held over communication step ``k`` (zeros when off)."""
+        """``(d_Phi, d_delta_e)`` held over sample period ``k`` (``[k T_s, (k + 1) T_s)``; zeros
+        when off)."""
         if not self.settings.input_disturbance:
             return (0.0, 0.0)
         z = self._dist[k]

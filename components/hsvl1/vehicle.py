@@ -6,15 +6,18 @@ Signal path of each command (docs/spec.md, sections 2 and 4)::
     Phi_c     -> + d_Phi     -> clip [Phi_min, Phi_max] -> x Phi effectiveness     -> engine (eq. 5)
     delta_e_c -> + d_delta_e -> clip [-de_max, de_max]  -> x delta_e effectiveness -> elevator lag
 
-The commands are held over the communication step ``[t_k, t_k + h]`` (so are the disturbance of step
-``k`` and the effectiveness at ``t_k``); the aerodynamic factors, mass and inertia are evaluated at
-every Runge-Kutta stage time. At :meth:`Vehicle.initialize` the vehicle trims itself (``V' = gamma'
+The commands are held over the communication step ``[t_k, t_k + h]`` (so are the disturbance in
+force at ``t_k`` and the effectiveness at ``t_k``); the aerodynamic factors, mass and inertia are
+evaluated at every Runge-Kutta stage time. The input disturbance (scenario III) draws one sample per
+:data:`DISTURBANCE_PERIOD` = ``T_s`` = 0.01 s on the grid ``j T_s`` (:func:`hsvl1.sampling.sample_index`),
+not per communication step, so a master stepping by ``T_s / n`` flies the same disturbance as one
+stepping by ``T_s``, and the same seed gives the same realization at any step that divides ``T_s``. At :meth:`Vehicle.initialize` the vehicle trims itself (``V' = gamma'
 = q' = 0``, modes at rest) at ``V_init, h_init, gamma_init`` with the coefficients in force at ``t =
 0``.
 
 Outputs after a step are valid at ``t_{k+1}``; the diagnostic outputs describe what the vehicle
-experiences from that instant (factors, mass and inertia at ``t_{k+1}``, the disturbance of step
-``k + 1``).
+experiences from that instant (factors, mass and inertia at ``t_{k+1}``, the disturbance in force
+at ``t_{k+1}``).
 """
 
 from __future__ import annotations
@@ -53,7 +56,9 @@ from .model import (
     rk4_hold,
     rk4_hold_processes,
 )
+from .design import T_S
 from .parameters import PARAMETER_ENTRIES, VEHICLE_PARAMETER_NAMES, VehicleParameters
+from .sampling import STEP_TOL, sample_index
 from .scenario_processes import ScenarioProcesses, ScenarioSettings
 from .trim import TrimError, TrimPoint, solve_trim
 
@@ -61,6 +66,10 @@ from .trim import TrimError, TrimPoint, solve_trim
 #: :mod:`hsvl1.kernels`), and the compiled RK4 it calls (loaded by :mod:`hsvl1.model`).
 _KERNEL = kernels.load("_processes_kernel")
 _RK4 = kernels.load("_rk4_kernel")
+
+#: Sample period of the input disturbance [s] (docs/spec.md, section 4, III: one sample per
+#: ``T_s``, held over it): the system's sample period, whatever the communication step.
+DISTURBANCE_PERIOD = T_S
 
 #: Default RK4 substeps per communication step (converged: see tests/core/test_integrator.py).
 DEFAULT_SUBSTEPS = 2
@@ -131,6 +140,9 @@ class Vehicle(Block):
     processes."""
 
     MODEL_NAME = "HypersonicVehicle"
+    #: ``(period, relative tolerance)`` of the input disturbance's sample grid
+    #: (:data:`DISTURBANCE_PERIOD`, :func:`hsvl1.sampling.sample_index`; read by the compiled step)
+    disturbance_grid = (DISTURBANCE_PERIOD, STEP_TOL)
     KERNELS = ("_rk4_kernel", "_processes_kernel")
     DESCRIPTION = ("Flexible curve-fitted air-breathing hypersonic vehicle (Parker et al.), "
                    "longitudinal, with engine and elevator actuators and scenario uncertainties")
@@ -267,7 +279,7 @@ class Vehicle(Block):
             self.check_inputs(inputs)  # raises, naming the input
         if not (h > 0.0 and _isfinite(h)):
             raise BlockInputError(f"{self.MODEL_NAME}: communication step {h!r} must be > 0")
-        k = int(round(t / h))
+        k = sample_index(t, DISTURBANCE_PERIOD)   # the disturbance sample in force at t
         c = self.coefficients
         n = self.nominal
         proc = self.processes
@@ -291,8 +303,8 @@ class Vehicle(Block):
                 raise err
         self.state = x
         self.time = t + h
-        self._next_k = k + 1
-        self._update_outputs(self.time, k + 1)
+        self._next_k = sample_index(self.time, DISTURBANCE_PERIOD)
+        self._update_outputs(self.time, self._next_k)
 
     def outputs(self) -> list[float]:
         """Current outputs in :attr:`OUTPUTS` order."""
