@@ -189,6 +189,32 @@ def check_t_end(t_end: float, step: float) -> None:
                           f"(0, {T_END_MAX:g}] (a multiple of the step {step:g} s)")
 
 
+#: Most communication steps of one run (``--step``): the time series of a 10^4-s run at 0.01 s.
+MAX_STEPS = 1_000_000
+
+
+def check_step(step: float, default: float, t_end: float, engine: str) -> None:
+    """Check ``--step``: finite, > 0, at most :data:`MAX_STEPS` steps over the horizon; for the
+    direct engine only the experiment file's step ``default``.
+
+    Whether a unit accepts the step is the unit's to say (a sampled unit takes ``T_s / n``:
+    ``hsvl1.sampling``; the master names no model); the FMI engine reports its refusal as the run's
+    error. The direct engine calls the core blocks' ``do_step`` with the communication step itself
+    and the sampled blocks take only their sample period, the sub-steps being the FMU adapter's.
+    """
+    if not (math.isfinite(step) and step > 0.0):
+        raise ConfigError(f"--step {step!r}: the communication step must be a finite number of "
+                          "seconds > 0")
+    if t_end / step > MAX_STEPS:
+        raise ConfigError(f"--step {step:g}: {t_end:g} s would take {t_end / step:.4g} steps, "
+                          f"more than {MAX_STEPS} (shorten --t-end or take a longer step)")
+    if engine == "direct" and abs(step - default) > 1e-9 * default:
+        raise ConfigError(f"--step {step:g}: the direct engine steps the core blocks by the "
+                          f"communication step itself, and the sampled ones take only their "
+                          f"sample period ({default:g} s, scenarios.toml [defaults] step); a "
+                          "finer step is sub-sampled by the FMU adapter only: use --engine fmi")
+
+
 def check_unique(items: Sequence[str], option: str) -> None:
     """Refuse a name given twice (``--scenarios I,I`` would run and write the same run twice)."""
     seen: set[str] = set()

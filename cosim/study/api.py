@@ -102,6 +102,7 @@ def plan(scenarios: str | Sequence[str] | None = None,
          overrides: Mapping[str, StartValue | str] | None = None,
          ssp: str | Path | None = None, engine: str = "fmi", scheme: str = "gauss-seidel",
          monte_carlo: int | None = None, run_timeout: float | None = None,
+         step: float | None = None,
          origins: Mapping[str, str] | None = None,
          experiment: str | os.PathLike[str] = SCENARIO_FILE
          ) -> tuple[list[RunSpec], dict[str, Any]]:
@@ -137,6 +138,9 @@ def plan(scenarios: str | Sequence[str] | None = None,
     run_timeout : int or float, optional
         Wall-clock limit of each run [s] (``--run-timeout``; default: derived from the horizon,
         :func:`cosim.runner.isolation.run_time_limit`); finite and > 0.
+    step : int or float, optional
+        Communication step [s] (``--step``; default: the experiment file's, 0.01 s). A sampled
+        unit takes every ``T_s / n`` (``hsvl1.sampling``); the direct engine only the default.
     origins : mapping, optional
         How messages name each override (the CLI passes ``"--set C.v=x"``).
     experiment : path-like, optional
@@ -166,7 +170,9 @@ def plan(scenarios: str | Sequence[str] | None = None,
     for c in ctrls:
         book.controller(c)
     t_end = book.t_end if t_end is None else check.as_real(t_end, "--t-end", "the horizon")
-    check.check_t_end(t_end, book.step)
+    step = book.step if step is None else check.as_real(step, "--step", "the communication step")
+    check.check_t_end(t_end, step)
+    check.check_step(step, book.step, t_end, engine)
     if seed is not None:
         seed = check.as_integer(seed, "--seed", "the seed")
     run_seed = book.seed if seed is None else seed
@@ -209,13 +215,13 @@ def plan(scenarios: str | Sequence[str] | None = None,
                 [(c, cfg.drop)])
             resolve_start_values(full, infos, starts, run_seed)  # raises for unknown targets
             spec = RunSpec(ssp=str(path), scenario=s, controller=c, drop=cfg.drop,
-                           start_values=starts, seed=run_seed, t_end=t_end, step=book.step,
+                           start_values=starts, seed=run_seed, t_end=t_end, step=step,
                            scheme=scheme, engine=engine, envelope=book.envelope,
                            run_timeout=run_timeout)
             spec.n_steps()
             specs.append(spec)
     options = {"ssp": str(path), "engine": engine, "scheme": scheme, "seed": run_seed,
-               "t_end": t_end, "step": book.step, "overrides": overrides,
+               "t_end": t_end, "step": step, "overrides": overrides,
                "scenarios": scen, "controllers": ctrls,
                "scenario_names": {s: book.scenario(s).name for s in scen}}
     if run_timeout is not None:  # recorded only when given: the default follows the horizon
@@ -271,7 +277,8 @@ def run(scenario: str = "I", controller: str = "augmented", *, t_end: float | No
         seed: int | None = None, overrides: Mapping[str, StartValue] | None = None,
         ssp: str | Path | None = None, engine: str = "fmi",
         scheme: str = "gauss-seidel", run_timeout: float | None = None,
-        experiment: str | os.PathLike[str] = SCENARIO_FILE) -> Simulation:
+        experiment: str | os.PathLike[str] = SCENARIO_FILE,
+        step: float | None = None) -> Simulation:
     """Run one scenario with one controller configuration and return its arrays and metrics.
 
     The run is checked like the command line's (:func:`plan`) and executed in a child process
@@ -287,5 +294,5 @@ def run(scenario: str = "I", controller: str = "augmented", *, t_end: float | No
     """
     specs, _ = plan([scenario], [controller], t_end=t_end, seed=seed, overrides=overrides,
                     ssp=ssp, engine=engine, scheme=scheme, run_timeout=run_timeout,
-                    experiment=experiment)
+                    experiment=experiment, step=step)
     return simulation(execute(specs, progress=False)[0])

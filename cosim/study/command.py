@@ -55,6 +55,9 @@ def add_matrix_options(p: argparse.ArgumentParser) -> None:
                    help="worker processes (default: number of cores)")
     p.add_argument("--no-plots", action="store_true", help="skip the figures")
     p.add_argument("--engine", default="fmi", metavar="{" + ",".join(ENGINES) + "}")
+    p.add_argument("--step", type=float, default=None, metavar="H",
+                   help="communication step [s] (default 0.01); a divisor 0.01/n of the sample "
+                        "period, FMI engine only (cosim/README.md)")
 
 
 def add_system_options(p: argparse.ArgumentParser) -> None:
@@ -121,7 +124,8 @@ def plan(args: argparse.Namespace) -> tuple[list[RunSpec], dict[str, Any]]:
         check.check_scheduler(args.scheduler)
     return api.plan(scen, ctrls, t_end=args.t_end, seed=args.seed, overrides=overrides,
                     ssp=args.ssp, engine=args.engine, scheme=args.scheme,
-                    monte_carlo=args.monte_carlo, run_timeout=args.run_timeout)
+                    monte_carlo=args.monte_carlo, run_timeout=args.run_timeout,
+                    step=args.step)
 
 
 def run_batch(args: argparse.Namespace, prog: str) -> int | Work:

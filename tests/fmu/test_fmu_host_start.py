@@ -109,7 +109,7 @@ def test_open_loop_vehicle_discards_the_step_that_leaves_the_floating_point_rang
     assert info.value.status == FMI_DISCARD
 
 
-@pytest.mark.parametrize("h", [0.02, 0.05])
+@pytest.mark.parametrize("h", [0.02, 0.05, 0.003])
 def test_reference_generator_refuses_other_steps(make_instance, extracted, built_fmus, h):
     from fmpy import read_model_description
 
@@ -123,5 +123,6 @@ def test_reference_generator_refuses_other_steps(make_instance, extracted, built
     assert info.value.status == FMI_DISCARD
     assert inst.output_values() == before
     errors = [m for m in inst.messages if m[0] == FMI_ERROR]
-    assert errors and f"h={h!r} s differs from the sample period T_s=0.01 s" in errors[-1][2]
+    assert errors and (f"h={h!r} s does not divide the sample period T_s=0.01 s"
+                       in errors[-1][2])
     inst.step(0)                                          # the right step still works
