@@ -62,6 +62,7 @@ from typing import Any
 from fmpy.ssp.ssd import validate_tree
 from lxml import etree
 
+from cosim.study import parameter_sets
 from cosim.system.ssp import SSD_NS, SSPError, load_system
 from unitdecl import UnitDecl, UnitDeclError, discover_units
 from unitdecl.checks import (  # noqa: F401
@@ -431,15 +432,42 @@ def ssd_models(ssd: Path) -> list[str]:
     return sorted({c.model_name for c in load_system(ssd, require_fmus=False).components})
 
 
-def write_ssp(ssd: Path, fmus: dict[str, Path], target: Path) -> None:
-    """Write the SSP archive ``target`` (``SystemStructure.ssd`` plus the FMUs) atomically."""
+def write_ssp(ssd: Path, fmus: dict[str, Path], target: Path,
+              extra: dict[str, bytes] | None = None) -> None:
+    """Write the SSP archive ``target`` (``SystemStructure.ssd``, ``extra`` members, the FMUs)
+    atomically."""
     target.parent.mkdir(parents=True, exist_ok=True)
     tmp = target.with_suffix(".ssp.tmp")
     with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
         z.write(ssd, "SystemStructure.ssd")
+        for name, data in sorted((extra or {}).items()):
+            z.writestr(name, data)
         for model, path in sorted(fmus.items()):
             z.write(path, f"resources/{model}.fmu", compress_type=zipfile.ZIP_STORED)
     os.replace(tmp, target)
+
+
+def _parameter_sets(ssd: Path, fmus: dict[str, Path], found: list[str]
+                    ) -> tuple[dict[str, bytes], list[str]]:
+    """The SSV parameter sets and SSD variants of ``ssd`` (:mod:`cosim.study.parameter_sets`),
+    each variant and set checked against the SSP 1.0 schema; ``found`` plus their problems."""
+    if found:
+        return {}, found
+    model_of = {c.name: c.model_name for c in load_system(ssd, require_fmus=False).components}
+    try:
+        extra = parameter_sets.archive_members(
+            ssd, parameter_sets.fmu_variable_types(fmus, model_of))
+    except parameter_sets.ParameterSetError as exc:
+        return {}, [f"{ssd.name}: {exc}"]
+    problems = []
+    for name, data in extra.items():
+        schema = ("SystemStructureParameterValues.xsd" if name.endswith(".ssv")
+                  else "SystemStructureDescription.xsd")
+        try:
+            validate_tree(etree.fromstring(data), schema)
+        except Exception as exc:
+            problems.append(f"{ssd.name}: {name}: {exc}")
+    return extra, problems
 
 
 def pack_systems(all_fmus: dict[str, Path]) -> list[str]:
@@ -458,9 +486,11 @@ def pack_systems(all_fmus: dict[str, Path]) -> list[str]:
         fmus = {m: all_fmus[m] for m in models}
         found = check_ssd(ssd, fmus)
         problems += found
+        # the scenarios and configurations of scenarios.toml as SSV parameter sets and variants
+        extra, found = _parameter_sets(ssd, fmus, found)
         if not found:
             target = BUILD_DIR / f"{ssd.stem}.ssp"
-            write_ssp(ssd, fmus, target)
+            write_ssp(ssd, fmus, target, extra)
             print(f"packed   {target.relative_to(ROOT)}")
     return problems
 

@@ -76,10 +76,20 @@ def test_every_input_of_the_system_is_driven(built_fmus):
 
 
 def test_ssp_archive_layout(built_fmus):
+    """The SSD, the FMUs, and the parameter sets and variants generated from the current
+    ``scenarios.toml`` (``cosim.study.parameter_sets``), byte for byte."""
+    from cosim.study import parameter_sets
+
+    model_of = {c: c for c in SYSTEM}
+    sets = parameter_sets.archive_members(
+        build_fmus.SSD_SOURCE, parameter_sets.fmu_variable_types(built_fmus, model_of))
     with zipfile.ZipFile(build_fmus.SSP_FILE) as z:
         names = set(z.namelist())
-        assert names == {"SystemStructure.ssd"} | {f"resources/{m}.fmu" for m in SYSTEM}
+        assert names == ({"SystemStructure.ssd"} | {f"resources/{m}.fmu" for m in SYSTEM}
+                         | set(sets))
         assert z.read("SystemStructure.ssd") == build_fmus.SSD_SOURCE.read_bytes()
+        for name, data in sets.items():
+            assert z.read(name) == data, name
         for m in SYSTEM:
             assert z.read(f"resources/{m}.fmu") == built_fmus[m].read_bytes()
 
