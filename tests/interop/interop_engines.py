@@ -8,7 +8,10 @@ Usage::
 
 ``ENGINE`` is ``master`` (the project's master, :func:`cosim.engine.dispatch.run_one`, Jacobi
 scheme), ``libcosim`` (``libcosimpy``'s ``CosimExecution.from_ssp_file`` on the unpacked archive) or
-``fmpy-ssp`` (``fmpy.ssp.simulate_ssp`` on the archive itself). Every engine runs in a fresh
+``fmpy-ssp`` (``fmpy.ssp.simulate_ssp`` on the archive itself). With ``--scenario S --controller
+C`` the master plans that run from ``scenarios.toml`` (:func:`cosim.study.api.plan`) and libcosim
+loads the archive's SSD variant ``C_S.ssd`` with its SSV parameter sets
+(:mod:`cosim.study.parameter_sets`) instead of ``SystemStructure.ssd``. Every engine runs in a fresh
 process: PythonFMU runs the slave code inside the host interpreter and caches modules by name, and
 ``fmpy.ssp`` deletes its unzip directories when it is done.
 
@@ -64,29 +67,41 @@ def _parse_sets(items: list[str]) -> dict[str, float]:
     return out
 
 
-def run_master(ssp: str, t_end: float, sets: dict[str, float]) -> dict[str, np.ndarray]:
-    """The project's master (FMI engine) in Jacobi mode."""
+def run_master(ssp: str, t_end: float, sets: dict[str, float],
+               case: tuple[str, str] | None = None) -> dict[str, np.ndarray]:
+    """The project's master (FMI engine) in Jacobi mode (``case``: scenario and controller
+    configuration planned from ``scenarios.toml``)."""
     from cosim.common.types import RunSpec
     from cosim.engine.dispatch import run_one
+    from cosim.study import api
     from cosim.study.scenarios import load_scenarios
 
-    spec = RunSpec(ssp=ssp, scenario="I", controller="augmented", t_end=t_end,
-                   scheme="jacobi", start_values=sets, envelope=load_scenarios().envelope,
-                   label="interop")
+    if case is not None:
+        specs, _ = api.plan([case[0]], [case[1]], t_end=t_end, ssp=ssp, scheme="jacobi",
+                            overrides=sets)
+        spec = specs[0]
+    else:
+        spec = RunSpec(ssp=ssp, scenario="I", controller="augmented", t_end=t_end,
+                       scheme="jacobi", start_values=sets, envelope=load_scenarios().envelope,
+                       label="interop")
     res = run_one(spec)
     if res.status != "ok":
         raise RuntimeError(f"master run {res.status}: {res.message}")
     n = spec.n_steps()
     out = {"time": np.arange(1, n + 1) * H}
     for comp, var in SIGNALS:
+        if comp in spec.drop:
+            continue
         col = res.signal(var) if var in res.names else res.signal(f"{comp}.{var}")
         # continuous: row k is the state at t_k -> rows 1..n; sampled: row k holds [t_k, t_k+1)
         out[key(comp, var)] = col[1:n + 1] if comp in CONTINUOUS else col[0:n]
     return out
 
 
-def run_libcosim(ssp: str, t_end: float, sets: dict[str, float]) -> dict[str, np.ndarray]:
-    """libcosim on the unpacked archive, ``real_initial_value`` for the start values."""
+def run_libcosim(ssp: str, t_end: float, sets: dict[str, float],
+                 case: tuple[str, str] | None = None) -> dict[str, np.ndarray]:
+    """libcosim on the unpacked archive, ``real_initial_value`` for the start values (``case``:
+    the SSD variant of that scenario and configuration)."""
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
     from libcosimpy.CosimObserver import CosimObserver
@@ -95,7 +110,8 @@ def run_libcosim(ssp: str, t_end: float, sets: dict[str, float]) -> dict[str, np
     tmp = tempfile.mkdtemp(prefix="interop_libcosim_")
     with zipfile.ZipFile(ssp) as z:
         z.extractall(tmp)
-    ex = CosimExecution.from_ssp_file(ssp_path=tmp, step_size=int(round(H * 1e9)))
+    path = tmp if case is None else str(Path(tmp) / f"{case[1]}_{case[0]}.ssd")
+    ex = CosimExecution.from_ssp_file(ssp_path=path, step_size=int(round(H * 1e9)))
     index = {s.name.decode(): s.index for s in ex.slave_infos()}
     refs = {c: {v.name.decode(): v.reference for v in ex.slave_variables(i)}
             for c, i in index.items()}
@@ -105,7 +121,7 @@ def run_libcosim(ssp: str, t_end: float, sets: dict[str, float]) -> dict[str, np
                               value=value)
     obs = CosimObserver.create_last_value()
     ex.add_observer(observer=obs)
-    comps = sorted({c for c, _ in SIGNALS})
+    comps = sorted({c for c, _ in SIGNALS if c in index})
     n = int(round(t_end / H))
     rows: dict[str, list[list[float]]] = {c: [] for c in comps}
     for _ in range(n):
@@ -122,8 +138,12 @@ def run_libcosim(ssp: str, t_end: float, sets: dict[str, float]) -> dict[str, np
     return out
 
 
-def run_fmpy_ssp(ssp: str, t_end: float, sets: dict[str, float]) -> dict[str, np.ndarray]:
+def run_fmpy_ssp(ssp: str, t_end: float, sets: dict[str, float],
+                 case: tuple[str, str] | None = None) -> dict[str, np.ndarray]:
     """``fmpy.ssp.simulate_ssp`` with its own ``parameter_set`` argument for the start values."""
+    if case is not None:
+        raise SystemExit("fmpy-ssp: --scenario is not supported (fmpy.ssp ignores the SSD's "
+                         "parameter bindings)")
     from fmpy.ssp.simulation import simulate_ssp
     from fmpy.ssp.ssd import Parameter, ParameterSet
 
@@ -154,8 +174,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--t-end", type=float, default=20.0)
     ap.add_argument("--out", required=True)
     ap.add_argument("--set", action="append", default=[], metavar="C.V=X")
+    ap.add_argument("--scenario", default=None)
+    ap.add_argument("--controller", default="augmented")
     args = ap.parse_args(argv)
-    data = ENGINES[args.engine](args.ssp, args.t_end, _parse_sets(args.set))
+    case = None if args.scenario is None else (args.scenario, args.controller)
+    data = ENGINES[args.engine](args.ssp, args.t_end, _parse_sets(args.set), case)
     np.savez(args.out, **data)
     return 0
 
