@@ -12,8 +12,8 @@ Readings adopted (docs/spec.md, section 4; each a parameter of :class:`ScenarioS
   between, each sample clipped to [0.3, 1.3].
 * III, input disturbances: two normal sequences with 3-sigma values ``Phi_dist_3sigma`` [-] and
   ``delta_e_dist_3sigma`` [rad], one sample ``k`` per sample period ``T_s`` = 0.01 s (held over
-  ``[k T_s, (k + 1) T_s)``, whatever the communication step: :data:`hsvl1.vehicle.DISTURBANCE_PERIOD`),
-  clipped at 3 sigma.
+  ``[k T_s, (k + 1) T_s)``, whatever the communication step:
+  :data:`hsvl1.vehicle.DISTURBANCE_PERIOD`), clipped at 3 sigma.
 * IV, parametric variation: ``m(t) = (1 - mass_loss_fraction t/T_sim) m0``, the same for ``Iyy``;
   ``S, cbar, zT`` scaled by constant factors drawn once from a normal with mean 1 and 3-sigma
   ``geometry_3sigma``, clipped to [0.8, 1.2].

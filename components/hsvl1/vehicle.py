@@ -8,12 +8,13 @@ Signal path of each command (docs/spec.md, sections 2 and 4)::
 
 The commands are held over the communication step ``[t_k, t_k + h]`` (so are the disturbance in
 force at ``t_k`` and the effectiveness at ``t_k``); the aerodynamic factors, mass and inertia are
-evaluated at every Runge-Kutta stage time. The input disturbance (scenario III) draws one sample per
-:data:`DISTURBANCE_PERIOD` = ``T_s`` = 0.01 s on the grid ``j T_s`` (:func:`hsvl1.sampling.sample_index`),
-not per communication step, so a master stepping by ``T_s / n`` flies the same disturbance as one
-stepping by ``T_s``, and the same seed gives the same realization at any step that divides ``T_s``. At :meth:`Vehicle.initialize` the vehicle trims itself (``V' = gamma'
-= q' = 0``, modes at rest) at ``V_init, h_init, gamma_init`` with the coefficients in force at ``t =
-0``.
+evaluated at every Runge-Kutta stage time. The input disturbance (scenario III) draws one sample
+per :data:`DISTURBANCE_PERIOD` = ``T_s`` = 0.01 s on the grid ``j T_s``
+(:func:`hsvl1.sampling.sample_index`), not per communication step, so a master stepping by
+``T_s / n`` flies the same disturbance as one stepping by ``T_s``: the same seed gives the same
+realization at any step that divides ``T_s``. At :meth:`Vehicle.initialize` the vehicle trims
+itself (``V' = gamma' = q' = 0``, modes at rest) at ``V_init, h_init, gamma_init`` with the
+coefficients in force at ``t = 0``.
 
 Outputs after a step are valid at ``t_{k+1}``; the diagnostic outputs describe what the vehicle
 experiences from that instant (factors, mass and inertia at ``t_{k+1}``, the disturbance in force
@@ -38,6 +39,7 @@ from .block import (
     BlockParameterError,
     Variable,
 )
+from .design import T_S
 from .model import (
     IDE,
     IETA1,
@@ -56,7 +58,6 @@ from .model import (
     rk4_hold,
     rk4_hold_processes,
 )
-from .design import T_S
 from .parameters import PARAMETER_ENTRIES, VEHICLE_PARAMETER_NAMES, VehicleParameters
 from .sampling import STEP_TOL, sample_index
 from .scenario_processes import ScenarioProcesses, ScenarioSettings
