@@ -392,13 +392,16 @@ class BlockSlave(Fmi2Slave):
         clock = self._clock
         h = step_size
         if clock is not None:
-            why = clock.refusal(self.modelName, step_size)
-            if why is not None:
-                self._stepped = True
-                self.log(why, Fmi2Status.error)
-                return False
-            if not clock.due():
-                return self._hold(clock, step_size)
+            # h = T_s at a sample instant (every step of a master at T_s): nothing to check
+            e = clock.elapsed
+            if not (step_size == clock.period and (e is None or e >= clock.due_after)):
+                why = clock.refusal(self.modelName, step_size)
+                if why is not None:
+                    self._stepped = True
+                    self.log(why, Fmi2Status.error)
+                    return False
+                if not clock.due():
+                    return self._hold(clock, step_size)
             h = clock.period
         try:
             block.do_step(current_time, h, v[self._in])  # type: ignore[union-attr]
@@ -410,7 +413,7 @@ class BlockSlave(Fmi2Slave):
                          f"refused ({exc}); step skipped, outputs held at their initialized "
                          "values", Fmi2Status.warning)
                 if clock is not None:
-                    clock.advance(step_size)
+                    clock.elapsed = step_size  # the step started at a sample instant
                 return True
             self._stepped = True
             self.log(str(exc), Fmi2Status.error, DIVERGED_LOG_CATEGORY
@@ -424,7 +427,7 @@ class BlockSlave(Fmi2Slave):
                        f"{type(exc).__name__}: {exc}", Fmi2Status.fatal, exc)
         v[self._out] = block.outputs()  # type: ignore[union-attr]
         if clock is not None:
-            clock.advance(step_size)
+            clock.elapsed = step_size  # the step started at a sample instant (SampleClock.advance)
         self._stepped = True
         return True
 

@@ -73,6 +73,8 @@ class SampleClock:
         self.period = float(period)
         self.elapsed: float | None = None
         self._tol = STEP_TOL * self.period
+        #: :meth:`due` once :attr:`elapsed` reaches this (``T_s`` less the tolerance)
+        self.due_after = self.period - self._tol
 
     def refusal(self, model: str, h: float) -> str | None:
         """Why a step ``h`` from here is refused (None: accepted; nothing changes)."""
@@ -90,7 +92,7 @@ class SampleClock:
     def due(self) -> bool:
         """Whether the current time is a sample instant (the next step must sample)."""
         e = self.elapsed
-        return e is None or e >= self.period - self._tol
+        return e is None or e >= self.due_after
 
     def advance(self, h: float) -> None:
         """Account for an accepted step ``h`` (sampling at its start if :meth:`due`)."""

@@ -11,11 +11,12 @@ coupled system with a fixed-step master; without the annotation its importer abo
 from __future__ import annotations
 
 import re
-import zipfile
 import xml.etree.ElementTree as ET
+import zipfile
+
+import pytest
 
 import build_fmus
-import pytest
 
 SSD = "{http://ssp-standard.org/SSP1/SystemStructureDescription}"
 SSC = "{http://ssp-standard.org/SSP1/SystemStructureCommon}"
