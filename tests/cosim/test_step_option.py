@@ -23,6 +23,8 @@ RK4 substeps per communication step its internal step is ``h / substeps``. Hence
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 
@@ -108,6 +110,14 @@ def test_the_direct_engine_refuses_a_step_other_than_the_sample_period(real_ssp)
     specs, options = api.plan("I", "augmented", t_end=1.0, step=0.01, ssp=real_ssp,
                               engine="direct")
     assert specs[0].step == options["step"] == 0.01
+
+
+@pytest.mark.parametrize("step, words", [
+    ("0.01", "--step '0.01'"), (True, "--step True"), (-0.01, "--step -0.01: the communication"),
+])
+def test_the_api_checks_step_like_the_command_line(real_ssp, step, words):
+    with pytest.raises(ConfigError, match=re.escape(words)):
+        api.plan("I", "augmented", t_end=1.0, step=step, ssp=real_ssp)
 
 
 @pytest.mark.parametrize("args, words", [
