@@ -35,7 +35,9 @@ Steps
 3. **Pack.** Every ``components/<System>.ssd`` is checked against the SSP 1.0 schema and the FMUs
    (:func:`check_ssd`, reading the SSD with :func:`cosim.system.ssp.load_system`) and
    written to ``build/<System>.ssp`` as ``SystemStructure.ssd`` plus ``resources/<Model>.fmu`` of
-   its components.
+   its components, with the scenarios and controller configurations of ``scenarios.toml`` as SSV
+   parameter sets and one SSD variant per pair (:mod:`cosim.study.parameter_sets`, each checked
+   against the SSP 1.0 schema).
 
 Nothing here writes a tracked file other than a unit README whose content changed; the design
 report is written by the report layer (:mod:`cosim.study.design_report`).
