@@ -15,10 +15,11 @@ RK4 substeps per communication step its internal step is ``h / substeps``. Hence
    2.5e-7 of the signal's range + 1 (``Phi_c`` 4.5e-7, ``delta_e_c`` 4.0e-7 rad, ``delta_e_a``
    3.1e-7 rad, ``Phi_a`` 3.4e-7), for ``h = 0.001`` and ``0.005`` alike, and equal to the difference
    between ``substeps = 2`` and ``20`` at ``h = 0.01``. The tolerance :data:`RK4_TOL` = 5e-6 is
-   twenty times that: it admits the RK4 error (4th order: it halves the error 16-fold per halved
-   step, so no tighter bound holds across the scenarios' transients), and it fails on any timing
-   mistake (a controller sampling off its instants or a disturbance redrawn per step moves the
-   commands by 1e-3 or more).
+   twenty times that: it admits the RK4 error of the 0.01-s run (which depends on the transients
+   a scenario excites), and it is far below what a timing mistake costs, measured on this run at
+   ``h = 0.001`` with a deliberately broken build: a baseline that recomputes at every sub-step
+   instead of holding moves the commands by 7e-3 to 9e-3 of the range, a disturbance drawn per
+   communication step instead of per ``T_s`` by 1e-2 to 1.8e-2.
 """
 
 from __future__ import annotations
