@@ -44,7 +44,9 @@ depend on a parameter). ``initialize`` resets the loop and sets provisional outp
 hats equal to the inputs given); the latch happens at the first ``do_step``, so inputs not yet valid
 during FMI initialization cannot corrupt it.
 
-Refusals: a step ``h`` different from ``T_s`` (relative tolerance 1e-9), a non-finite input or an
+Refusals: a step ``h`` different from ``T_s`` (relative tolerance 1e-9; the FMU adapter steps the
+block at ``T_s`` only and holds in between, so that a master may use any ``T_s / n``:
+:mod:`hsvl1.sampling`), a non-finite input or an
 input gain that is zero or non-finite raise :class:`~hsvl1.block.BlockInputError` with the state
 unchanged; invalid parameters raise :class:`~hsvl1.block.BlockParameterError` in ``__init__``.
 """
@@ -108,7 +110,8 @@ def _common_parameters(loop: Mapping[str, float], unit_k: str, unit_b: str) -> t
                  min=POSITIVE),
         Variable("omega_0", "-", f"nominal input gain (eq. 17), > 0; b(t) in {unit_b}",
                  loop["omega_0"], min=POSITIVE),
-        Variable("T_s", "s", "adaptation sample period = communication step (seed 3.2.2)",
+        Variable("T_s", "s", "adaptation sample period (seed 3.2.2); the communication step "
+                 "must divide it",
                  design.T_S, min=POSITIVE),
         Variable("accumulator", "-", "modified piecewise-constant law with accumulator h "
                  "(eq. 18); false holds h at 0 (standard law)", 1.0, "boolean"),
