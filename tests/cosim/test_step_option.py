@@ -24,6 +24,7 @@ RK4 substeps per communication step its internal step is ``h / substeps``. Hence
 
 from __future__ import annotations
 
+import math
 import re
 
 import numpy as np
@@ -113,20 +114,22 @@ def test_the_direct_engine_refuses_a_step_other_than_the_sample_period(real_ssp)
     assert specs[0].step == options["step"] == 0.01
 
 
-@pytest.mark.parametrize("step, words", [
-    ("0.01", "--step '0.01'"), (True, "--step True"), (-0.01, "--step -0.01: the communication"),
+@pytest.mark.parametrize("step, t_end, words", [
+    ("0.01", 1.0, "--step '0.01'"), (True, 1.0, "--step True"),
+    (-0.01, 1.0, "--step -0.01: the communication step must be a finite number of seconds > 0"),
+    (0.0, 1.0, "--step 0.0: the communication step must be a finite number of seconds > 0"),
+    (math.nan, 1.0, "--step nan: the communication step"),
+    (0.003, 1.0, "not a multiple of the step 0.003 s"),
+    (1e-6, 2.0, "--step 1e-06: 2 s would take 2e+06 steps, more than 1000000"),
 ])
-def test_the_api_checks_step_like_the_command_line(real_ssp, step, words):
+def test_the_api_checks_step_like_the_command_line(real_ssp, step, t_end, words):
     with pytest.raises(ConfigError, match=re.escape(words)):
-        api.plan("I", "augmented", t_end=1.0, step=step, ssp=real_ssp)
+        api.plan("I", "augmented", t_end=t_end, step=step, ssp=real_ssp)
 
 
 @pytest.mark.parametrize("args, words", [
-    (["--step", "0"], "--step 0.0: the communication step must be a finite number of seconds > 0"),
-    (["--step", "nan"], "--step nan"),
     (["--step", "0.001", "--engine", "direct"], "use --engine fmi"),
-    (["--step", "0.003"], "not a multiple of the step"),
-    (["--step", "1e-6", "--t-end", "2"], "more than 1000000"),
+    (["--step", "0"], "--step 0.0: the communication step must be a finite number of seconds > 0"),
 ])
 def test_bad_step_options_exit_2_with_one_line(run_cli, real_ssp, args, words):
     proc = run_cli("--ssp", str(real_ssp), "--t-end", "1", "--scenarios", "I", *args)
