@@ -103,6 +103,8 @@ from .block import (
     Variable,
 )
 from .fmi_exit import register_clean_exit
+from .host import WARNINGS as HOST_WARNINGS
+from .host import MissingRequirementError
 
 __all__ = ["BlockSlave", "DEFAULT_EXPERIMENT", "VariableLayout", "layout_of", "pin_script_globals"]
 
@@ -282,6 +284,8 @@ class BlockSlave(Fmi2Slave):
         missing = kernels.missing_warning(type(self).__name__, block_cls.KERNELS)
         if missing is not None:
             self.log(missing, Fmi2Status.warning)
+        for warning in HOST_WARNINGS:  # a host Python newer than tested (hsvl1.host)
+            self.log(warning, Fmi2Status.warning)
         # (ignore: a class object is hashable; mypy checks the Block instances' __hash__ instead)
         lay = layout_of(block_cls)  # type: ignore[arg-type]
         self._layout = lay
@@ -439,6 +443,8 @@ class BlockSlave(Fmi2Slave):
             block = lay.block(dict(zip(lay.parameter_names, values, strict=True)))
         except BlockParameterError as exc:
             self._fail(str(exc), Fmi2Status.error, exc)
+        except MissingRequirementError as exc:  # a solver the cache cannot replace (hsvl1.host)
+            self._fail(f"{self.modelName}: {exc}", Fmi2Status.error, exc)
         except Exception as exc:
             self._fail(f"{self.modelName}: building the block failed: {type(exc).__name__}: "
                        f"{exc}", Fmi2Status.fatal, exc)
@@ -455,6 +461,8 @@ class BlockSlave(Fmi2Slave):
             block.initialize(self._v[lay.inputs])
         except (BlockParameterError, BlockInputError) as exc:
             self._fail(str(exc), Fmi2Status.error, exc)
+        except MissingRequirementError as exc:  # a solver the cache cannot replace (hsvl1.host)
+            self._fail(f"{self.modelName}: {exc}", Fmi2Status.error, exc)
         except Exception as exc:
             self._fail(f"{self.modelName}: initialization failed: {type(exc).__name__}: {exc}",
                        Fmi2Status.fatal, exc)

@@ -21,6 +21,13 @@ unreadable or malformed file) calls the solver itself, importing scipy only then
 make a run faster, never different; a trim read from it is still checked against the trim
 tolerance on the current model (:func:`hsvl1.trim.solve_trim`).
 
+scipy is never imported for the key: its version is read from its installed metadata
+(:func:`installed_versions`). A host without scipy (only numpy is needed at run time,
+docs/hosts.md) keys the problems with the versions the file was written with (its ``[solver]``
+table), so it uses exactly the answers a host with those versions computes; a problem the file does
+not hold then needs scipy, and its absence is one sentence naming it
+(:func:`hsvl1.host.import_solver`).
+
 What it buys, measured (``benchmarks/infra_ab.py``, ``solver-cache``, which makes every unit's
 copy of this module find the file unreadable): the whole process ``cosim/run.py --scenarios I
 --controllers augmented --t-end 5 --no-plots`` took 0.62 s against 1.39 s solving at every start
@@ -39,6 +46,8 @@ misses the cache)::
 from __future__ import annotations
 
 import hashlib
+import importlib.metadata
+import importlib.util
 import struct
 import tomllib
 from collections.abc import Callable, Iterator, Sequence
@@ -47,34 +56,61 @@ from pathlib import Path
 
 import numpy as np
 
+from .host import import_solver
+
 CACHE_FILE = Path(__file__).resolve().parent / "data" / "solver_cache.toml"
 #: The problem kinds, each a table of the file.
 KINDS = ("place_poles", "expm", "trim")
 
+#: Table of the file holding the versions that computed its entries: ``[solver] versions = ...``.
+VERSIONS_TABLE = "solver"
+
 _loaded: dict[Path, dict[str, dict[str, np.ndarray]]] = {}
+_loaded_versions: dict[Path, str | None] = {}
 _recording: list[dict[str, dict[str, np.ndarray]]] = []
 _fresh: list[bool] = []
-_versions_text: list[bytes] = []
+_installed: list[str | None] = []
 
 
-def _versions() -> bytes:
-    if not _versions_text:
-        import scipy
+def installed_versions() -> str | None:
+    """``"scipy X numpy Y"`` of this Python, without importing scipy (its installed metadata);
+    ``None`` when scipy is not installed."""
+    if not _installed:
+        if importlib.util.find_spec("scipy") is None:
+            _installed.append(None)
+        else:
+            try:
+                scipy_version = importlib.metadata.version("scipy")
+            except importlib.metadata.PackageNotFoundError:  # importable without metadata
+                import scipy
 
-        _versions_text.append(f"scipy {scipy.__version__} numpy {np.__version__}".encode())
-    return _versions_text[0]
+                scipy_version = scipy.__version__
+            _installed.append(f"scipy {scipy_version} numpy {np.__version__}")
+    return _installed[0]
 
 
-def problem_key(kind: str, arrays: Sequence[np.ndarray], extra: Sequence[float] = ()) -> str:
+def _versions(path: Path | None) -> bytes:
+    """The versions a key is made with: this Python's, or without scipy those the file ``path``
+    was written with (an empty string when it records none: then no key matches)."""
+    own = installed_versions()
+    if own is None:
+        read(path)
+        own = _loaded_versions.get(CACHE_FILE if path is None else Path(path)) or ""
+    return own.encode()
+
+
+def problem_key(kind: str, arrays: Sequence[np.ndarray], extra: Sequence[float] = (),
+                path: Path | None = None) -> str:
     """SHA-256 (hex) of one problem: its kind, the shapes and bytes of ``arrays``, the floats
-    ``extra`` and the scipy/numpy versions."""
+    ``extra`` and the scipy/numpy versions (:func:`_versions`, of the file ``path`` without
+    scipy)."""
     h = hashlib.sha256(kind.encode())
     for arr in arrays:
         a = np.ascontiguousarray(arr)
         h.update(f"{a.dtype.str}{a.shape}".encode())
         h.update(a.tobytes())
     h.update(struct.pack(f"<{len(extra)}d", *extra))
-    h.update(_versions())
+    h.update(_versions(path))
     return h.hexdigest()
 
 
@@ -97,16 +133,21 @@ def read(path: Path | None = None) -> dict[str, dict[str, np.ndarray]]:
     if path not in _loaded:
         try:
             with open(path, "rb") as f:
-                _loaded[path] = _parse(tomllib.load(f))
+                raw = tomllib.load(f)
+            _loaded[path] = _parse(raw)
+            versions = raw.get(VERSIONS_TABLE, {}).get("versions")
+            _loaded_versions[path] = versions if isinstance(versions, str) else None
         except (OSError, tomllib.TOMLDecodeError, KeyError, TypeError, ValueError,
                 AttributeError):
             _loaded[path] = {kind: {} for kind in KINDS}
+            _loaded_versions[path] = None
     return _loaded[path]
 
 
 def forget() -> None:
     """Drop what :func:`read` has read (after the file was rewritten)."""
     _loaded.clear()
+    _loaded_versions.clear()
 
 
 def cached(kind: str, key: str, shape: tuple[int, int], solve: Callable[[], np.ndarray],
@@ -133,11 +174,11 @@ def expm(M: np.ndarray, path: Path | None = None) -> np.ndarray:
     M = np.asarray(M, dtype=float)
 
     def solve() -> np.ndarray:
-        from scipy.linalg import expm as scipy_expm
+        linalg = import_solver("scipy.linalg", f"The {M.shape[0]}x{M.shape[1]} matrix "
+                               "exponential (a discretization)")
+        return linalg.expm(M)
 
-        return scipy_expm(M)
-
-    return cached("expm", problem_key("expm", [M]), M.shape, solve, path)
+    return cached("expm", problem_key("expm", [M], path=path), M.shape, solve, path)
 
 
 def place(A: np.ndarray, B: np.ndarray, poles: Sequence[complex],
@@ -149,11 +190,10 @@ def place(A: np.ndarray, B: np.ndarray, poles: Sequence[complex],
     P = np.asarray(poles)  # as given: real poles take another path in place_poles than complex
 
     def solve() -> np.ndarray:
-        from scipy.signal import place_poles
+        signal = import_solver("scipy.signal", f"The pole placement at the poles {P.tolist()}")
+        return signal.place_poles(A, B, P).gain_matrix
 
-        return place_poles(A, B, P).gain_matrix
-
-    return cached("place_poles", problem_key("place_poles", [A, B, P]),
+    return cached("place_poles", problem_key("place_poles", [A, B, P], path=path),
                   (B.shape[1], A.shape[0]), solve, path)
 
 
@@ -179,11 +219,17 @@ def recording(fresh: bool = False) -> Iterator[dict[str, dict[str, np.ndarray]]]
 
 def write(entries: dict[str, dict[str, np.ndarray]], path: Path | None = None) -> Path:
     """Write ``entries`` (``{kind: {key: 2-D array}}``) as the whole cache file ``path``
-    (default :data:`CACHE_FILE`)."""
+    (default :data:`CACHE_FILE`), with the versions of this Python (which computed them) in its
+    ``[solver]`` table."""
+    versions = installed_versions()
+    if versions is None:
+        raise RuntimeError("writing the solver cache needs scipy (the versions that computed it)")
     lines = ["# Solver results (float.hex) keyed by SHA-256 of the problem and the scipy/numpy",
              "# versions; written by `python -m cosim.study.solver_cache_update` "
              "(hsvl1/solver_cache.py).",
-             "# A key that does not match is simply not used.", ""]
+             "# A key that does not match is simply not used. [solver] versions: the versions",
+             "# that computed the entries (the keys of a host without scipy).", "",
+             f"[{VERSIONS_TABLE}]", f'versions = "{versions}"', ""]
     for kind in KINDS:
         for key in sorted(entries.get(kind, {})):
             rows = ", ".join("[" + ", ".join(f'"{float(x).hex()}"' for x in row) + "]"
@@ -192,4 +238,5 @@ def write(entries: dict[str, dict[str, np.ndarray]], path: Path | None = None) -
     path = CACHE_FILE if path is None else Path(path)
     path.write_text("\n".join(lines))
     _loaded.pop(path, None)
+    _loaded_versions.pop(path, None)
     return path

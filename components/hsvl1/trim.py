@@ -10,6 +10,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from . import solver_cache
+from .host import import_solver
 from .model import IGAMMA, IQ, IV, N_STATES, Coefficients, derivatives, forces
 from .parameters import VehicleParameters
 
@@ -65,10 +66,11 @@ def _coefficient_values(c: Coefficients | VehicleParameters) -> np.ndarray:
 
 
 def _root(residual: Callable[[np.ndarray], np.ndarray],
-          guess: tuple[float, float, float]) -> np.ndarray:
+          guess: tuple[float, float, float], what: str) -> np.ndarray:
     """``(alpha, Phi, delta_e)`` with ``residual = 0``: :func:`scipy.optimize.root` (``hybr``),
-    then up to three Newton polish steps."""
-    from scipy.optimize import root
+    then up to three Newton polish steps (``what``: the problem, for the message of a host
+    without scipy, :func:`hsvl1.host.import_solver`)."""
+    root = import_solver("scipy.optimize", what).root
 
     solution = root(residual, np.asarray(guess, dtype=float), method="hybr",
                     options={"xtol": 1e-14})
@@ -132,7 +134,9 @@ def solve_trim(V: float, h: float, gamma: float, c: Coefficients | VehicleParame
     key = solver_cache.problem_key(
         "trim", [np.array([V, h, gamma], dtype=float), _coefficient_values(c),
                  np.asarray(guess, dtype=float)], tuple(float(r) for r in residual(guess)))
-    z = solver_cache.cached("trim", key, (1, 3), lambda: _root(residual, guess).reshape(1, 3),
+    what = f"The trim at V={V!r} ft/s, h={h!r} ft, gamma={gamma!r} rad for these parameters"
+    z = solver_cache.cached("trim", key, (1, 3),
+                            lambda: _root(residual, guess, what).reshape(1, 3),
                             accept=lambda hit: _converged(residual(hit[0])))[0]
     worst = float(np.max(np.abs(residual(z))))
     if not math.isfinite(worst) or worst > TRIM_TOLERANCE:

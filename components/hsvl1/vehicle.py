@@ -53,7 +53,12 @@ from .model import (
     rk4_hold,
     rk4_hold_processes,
 )
-from .parameters import PARAMETER_ENTRIES, VEHICLE_PARAMETER_NAMES, VehicleParameters
+from .parameters import (
+    PARAMETER_ENTRIES,
+    VEHICLE_PARAMETER_NAMES,
+    CruiseCondition,
+    VehicleParameters,
+)
 from .scenario_processes import ScenarioProcesses, ScenarioSettings
 from .trim import TrimError, TrimPoint, solve_trim
 
@@ -118,6 +123,18 @@ _SCENARIO_VARIABLES: tuple[Variable, ...] = (
 _isfinite = math.isfinite
 
 
+def _nominal_trim() -> TrimPoint:
+    """The trim at the default initial condition with the nominal parameters (docs/spec.md,
+    section 2): the commands that are the inputs' start values, so that a unit run alone (``fmpy
+    simulate HypersonicVehicle.fmu``) starts at its equilibrium (docs/hosts.md)."""
+    cc = CruiseCondition()
+    return solve_trim(cc.V_init, cc.h_init, cc.gamma_init, VehicleParameters.nominal())
+
+
+#: :func:`_nominal_trim` (read from the solver cache, like the baseline's design trim).
+NOMINAL_TRIM = _nominal_trim()
+
+
 class VehicleStateError(BlockDivergedError):
     """A step would leave the vehicle's state non-finite (diverging vehicle); it is refused.
 
@@ -135,8 +152,10 @@ class Vehicle(Block):
     DESCRIPTION = ("Flexible curve-fitted air-breathing hypersonic vehicle (Parker et al.), "
                    "longitudinal, with engine and elevator actuators and scenario uncertainties")
     INPUTS = (
-        Variable("Phi_c", "-", "commanded fuel-to-air ratio", 0.0),
-        Variable("delta_e_c", "rad", "commanded elevator deflection", 0.0),
+        Variable("Phi_c", "-", "commanded fuel-to-air ratio (start: the nominal trim)",
+                 NOMINAL_TRIM.Phi),
+        Variable("delta_e_c", "rad", "commanded elevator deflection (start: the nominal trim)",
+                 NOMINAL_TRIM.delta_e),
     )
     OUTPUTS = tuple(Variable(n, u, d, s, depends_on=()) for n, u, d, s in (
         ("V", "ft/s", "airspeed", PARAMETER_ENTRIES["V_init"].value),
