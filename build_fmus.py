@@ -31,10 +31,13 @@ Steps
    declarations and ``unit.toml`` (:func:`unitdecl.checks.check_model_description`) and by
    ``fmpy.validation.validate_fmu``; any problem makes the script exit with status 1. The unit's
    ``README.md`` is regenerated from the same declarations (:mod:`unitdecl.readme`; written only
-   when its text changes).
+   when its text changes), and so are the FMU's ``documentation/index.html`` and its model
+   description's ``description`` (:func:`unitdecl.documentation.stage_documentation`: the archive
+   is rewritten only when they changed, without a rebuild, and its stamp follows).
 3. **Pack.** Every ``components/<System>.ssd`` is checked against the SSP 1.0 schema and the FMUs
    (:func:`check_ssd`, reading the SSD with :func:`cosim.system.ssp.load_system`) and
-   written to ``build/<System>.ssp`` as ``SystemStructure.ssd`` plus ``resources/<Model>.fmu`` of
+   written to ``build/<System>.ssp`` as ``SystemStructure.ssd`` (each component described by its
+   FMU's model description: :func:`unitdecl.ssd.described_ssd`) plus ``resources/<Model>.fmu`` of
    its components.
 
 Nothing here writes a tracked file other than a unit README whose content changed; the design
@@ -79,7 +82,9 @@ from unitdecl.fmu_stage import (
     source_hash,
     stage_sources,
 )
+from unitdecl.documentation import check_documentation, stage_documentation
 from unitdecl.readme import update_readme
+from unitdecl.ssd import described_ssd
 
 ROOT = Path(__file__).resolve().parent
 COMPONENTS = ROOT / "components"
@@ -341,7 +346,12 @@ def _build_and_validate(unit: Unit, stamps: dict[str, dict[str, str]], force: bo
         _save_stamps(stamps)
         print(f"built    {unit.model:<20} -> {unit.fmu_path.relative_to(ROOT)} "
               f"({reason}; {time.perf_counter() - t0:.1f} s)")
+    if stage_documentation(unit.decl, unit.fmu_path) and unit.model in stamps:
+        stamps[unit.model]["fmu_sha256"] = file_sha256(unit.fmu_path)
+        _save_stamps(stamps)
+        print(f"documented {unit.model:<18} (documentation/index.html, description)")
     found = check_model_description(unit.decl, read_model_description_xml(unit.fmu_path))
+    found += check_documentation(unit.decl, unit.fmu_path)
     found += [f"{unit.model}: {p}" for p in validate(unit.fmu_path)]
     print(f"{'valid   ' if not found else 'INVALID '} {unit.model:<20} "
           f"({len(found)} problem{'s' if len(found) != 1 else ''})")
@@ -436,7 +446,7 @@ def write_ssp(ssd: Path, fmus: dict[str, Path], target: Path) -> None:
     target.parent.mkdir(parents=True, exist_ok=True)
     tmp = target.with_suffix(".ssp.tmp")
     with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
-        z.write(ssd, "SystemStructure.ssd")
+        z.writestr("SystemStructure.ssd", described_ssd(ssd.read_bytes(), fmus))
         for model, path in sorted(fmus.items()):
             z.write(path, f"resources/{model}.fmu", compress_type=zipfile.ZIP_STORED)
     os.replace(tmp, target)

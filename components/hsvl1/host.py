@@ -60,7 +60,9 @@ def host_python() -> str:
     """``CPython 3.11.7 (/usr/bin/python3.11)``: what the host runs, for the messages."""
     version = ".".join(str(n) for n in sys.version_info[:3])
     where = sys.executable or "embedded interpreter"
-    return f"{sys.implementation.name.capitalize()} {version} ({where})"
+    name = {"cpython": "CPython", "pypy": "PyPy"}.get(sys.implementation.name,
+                                                       sys.implementation.name)
+    return f"{name} {version} ({where})"
 
 
 def _who(req: dict) -> str:

@@ -18,6 +18,15 @@ Format (all keys required unless marked optional; unknown keys are refused)::
     stop_time = 5.0                        # simulated horizon [s] (default 5.0)
     amplitude = 1e-3                       # relative amplitude of the input excitation
 
+    [host]                                 # optional: what the unit needs of the host's Python
+    packages = ["numpy"]                   # importable when the FMU is instantiated
+    solver_packages = ["scipy"]            # imported only for a design or trim the solver cache
+                                           # does not hold (hsvl1/solver_cache.py)
+
+The versions of the ``[host]`` packages and the Python range are the project's
+(``pyproject.toml``: ``unitdecl.host``); the build writes them into the FMU, which checks them
+(``hsvl1.host``).
+
 ``timing`` tells a master how the unit behaves over a communication step: ``"sampled"`` units read
 their inputs at ``t_k`` and hold their outputs over ``[t_k, t_k+1)``; ``"continuous"`` units
 integrate over the step with the inputs held. The build writes it into the model description
@@ -105,6 +114,10 @@ class UnitDecl:
     crosscheck_amplitude: float = 1e-3
     #: Further README sections ``(title, text)`` after the equations (optional ``[[sections]]``).
     sections: tuple[tuple[str, str], ...] = ()
+    #: Packages the host's Python must import at instantiation (``[host] packages``).
+    host_packages: tuple[str, ...] = ()
+    #: Packages imported only when the solver cache misses (``[host] solver_packages``).
+    solver_packages: tuple[str, ...] = ()
 
     @property
     def script_path(self) -> Path:
@@ -129,7 +142,9 @@ class UnitDecl:
     def fmu_fields(self) -> dict[str, Any]:
         """The declared values that go into the FMU (hashed by the build; not the README prose)."""
         return {"model": self.model, "core": self.core, "script": self.script,
-                "timing": self.timing, "variable_step": self.variable_step}
+                "timing": self.timing, "variable_step": self.variable_step,
+                "host_packages": list(self.host_packages),
+                "solver_packages": list(self.solver_packages)}
 
     def block_class(self) -> type:
         """Import and return the core Block class.
@@ -177,6 +192,16 @@ class CrosscheckTable(_Table):
     amplitude: float = Field(default=1e-3, gt=0, description="a number")
 
 
+_Package = Annotated[str, StringConstraints(pattern=r"^[A-Za-z0-9_][A-Za-z0-9_.-]*$")]
+
+
+class HostTable(_Table):
+    """``[host]``: what the unit needs of the host's Python (versions: ``pyproject.toml``)."""
+
+    packages: list[_Package] = Field(default=[], description="an array of package names")
+    solver_packages: list[_Package] = Field(default=[], description="an array of package names")
+
+
 class SectionTable(_Table):
     """One ``[[sections]]`` entry: a further README section."""
 
@@ -196,6 +221,7 @@ class UnitTable(_Table):
     summary: str = Field(description="a string")
     equations: list[_Text] = Field(min_length=1, description="an array of strings (non-empty)")
     crosscheck: CrosscheckTable = Field(default=CrosscheckTable(), description="a table")
+    host: HostTable = Field(default=HostTable(), description="a table")
     sections: list[SectionTable] = Field(default=[], description="an array of tables")
 
     @field_validator("model")
@@ -258,7 +284,8 @@ def schema_message(exc: ValidationError, raw: dict[str, Any]) -> str:
     if loc[0] == "sections" and len(loc) > 1:
         return (f"sections[{loc[1]}] must be a table with the non-empty strings 'title' and "
                 "'text' only")
-    table: type[_Table] = CrosscheckTable if loc[0] == "crosscheck" and len(loc) > 1 else UnitTable
+    sub: dict[str | int, type[_Table]] = {"crosscheck": CrosscheckTable, "host": HostTable}
+    table: type[_Table] = sub[loc[0]] if loc[0] in sub and len(loc) > 1 else UnitTable
     if error["type"] == "extra_forbidden":
         inside = tuple(loc[:-1])
         unknown = [repr(e["loc"][-1]) for e in errors
@@ -268,7 +295,7 @@ def schema_message(exc: ValidationError, raw: dict[str, Any]) -> str:
                 f"{', '.join(table.model_fields)})")
     if error["type"] == "missing":
         return f"missing key {'.'.join(map(str, loc))!r}"
-    return _key_message(table, loc[:2] if table is CrosscheckTable else loc[:1], error, raw)
+    return _key_message(table, loc[:2] if table is not UnitTable else loc[:1], error, raw)
 
 
 def read_table(path: Path) -> dict[str, Any]:
@@ -326,7 +353,9 @@ def load_unit(folder: str | Path) -> UnitDecl:
                     equations=tuple(e.strip() for e in table.equations), folder=folder,
                     crosscheck_stop_time=float(cross.stop_time),
                     crosscheck_amplitude=float(cross.amplitude),
-                    sections=tuple((s.title.strip(), s.text.strip()) for s in table.sections))
+                    sections=tuple((s.title.strip(), s.text.strip()) for s in table.sections),
+                    host_packages=tuple(table.host.packages),
+                    solver_packages=tuple(table.host.solver_packages))
 
 
 def components_dir() -> Path:

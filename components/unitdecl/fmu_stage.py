@@ -1,8 +1,10 @@
 """Everything that shapes a unit's FMU, and nothing else (its source is part of the FMU hash).
 
 * :func:`source_hash`: SHA-256 over what goes into the FMU: the unit's FMU-relevant declaration
-  (:meth:`~unitdecl.declaration.UnitDecl.fmu_fields`, not the README prose), its slave script, the
-  core package files, this module's source and the pythonfmu version.
+  (:meth:`~unitdecl.declaration.UnitDecl.fmu_fields`, not the README prose), its host requirements
+  (:func:`unitdecl.host.requirements_json`), its slave script, the core package files, this
+  module's source and the pythonfmu version. (The documentation, generated from the prose, is
+  staged into a built FMU without rebuilding it: :mod:`unitdecl.documentation`.)
 * :func:`bundle_names` / :func:`stage_sources`: the per-build names of the bundled core package and
   slave module (docs/architecture.md, "Isolated code per FMU": no two different FMUs, and no FMU
   and the host's installed core, share a module in one process; the core must import itself
@@ -36,6 +38,7 @@ from pathlib import Path
 import pythonfmu
 
 from .declaration import TIMINGS, UnitDecl
+from .host import requirements_json
 
 #: ``name`` of the ``VendorAnnotations/Tool`` element the build writes.
 TOOL_NAME = "hypersonic-l1-cosim"
@@ -79,6 +82,7 @@ def source_hash(unit: UnitDecl, core_dir: Path) -> str:
     h.update(f"pythonfmu {pythonfmu.__version__}\n".encode())
     h.update(Path(__file__).read_bytes() + b"\0")
     h.update(json.dumps(unit.fmu_fields(), sort_keys=True).encode() + b"\0")
+    h.update(requirements_json(unit).encode() + b"\0")
     base = core_dir.parent
     for path in (unit.script_path, *iter_core_files(core_dir)):
         h.update(str(path.relative_to(base)).encode() + b"\0")
@@ -117,7 +121,8 @@ def stage_sources(unit: UnitDecl, digest: str, core_dir: Path, stage: Path) -> t
     """Write the slave script and the core package under their per-build names into ``stage``.
 
     The script's ``from <core>... import`` lines are pointed at the per-build package; the core is
-    copied unchanged (its imports are relative).
+    copied unchanged (its imports are relative), with the unit's host requirements added
+    (``host_requirements.json``, read by the core's ``host`` module when it is imported).
 
     Returns
     -------
@@ -133,6 +138,7 @@ def stage_sources(unit: UnitDecl, digest: str, core_dir: Path, stage: Path) -> t
     package, module = bundle_names(unit, digest, core)
     pkg_dir = stage / package
     shutil.copytree(core_dir, pkg_dir, ignore=shutil.ignore_patterns(*NOT_BUNDLED))
+    (pkg_dir / "host_requirements.json").write_text(requirements_json(unit), encoding="utf-8")
     leaks = [hit for f in sorted(pkg_dir.rglob("*.py"))
              for hit in absolute_core_imports(f.read_text(), f"{core}/{f.relative_to(pkg_dir)}",
                                               core)]

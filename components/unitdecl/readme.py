@@ -11,6 +11,8 @@ from collections.abc import Sequence
 from typing import Any
 
 from .declaration import UnitDecl
+from .documentation import DOC_MEMBER, default_command
+from .host import host_requirements, requirement_text
 
 __all__ = ["GENERATED_NOTE", "readme_text", "standalone_command", "update_readme", "usage_lines"]
 
@@ -40,7 +42,11 @@ def usage_lines(unit: UnitDecl, has_inputs: bool) -> list[str]:
     """The README section "Using the unit alone"."""
     files = (f"`{unit.model}_in.csv` (time and every input) and " if has_inputs else "")
     return ["## Using the unit alone", "",
-            "After `make fmus`, from the repository root (the `fmpy` of the project's venv):", "",
+            "After `make fmus`, from the repository root (the `fmpy` of the project's venv), the "
+            "whole default experiment (0 to 300 s, step 0.01 s, "
+            + ("every input at its start value" if has_inputs else "no inputs") + "):", "",
+            "```sh", " ".join(default_command(unit)), "```", "",
+            "Its cross-check experiment:", "",
             "```sh", " ".join(standalone_command(unit, has_inputs)), "```", "",
             f"The files beside this README, {files}`{unit.model}_ref.csv` / "
             f"`{unit.model}_ref.opt` (the expected outputs and the experiment), follow the FMI "
@@ -111,8 +117,10 @@ def readme_text(unit: UnitDecl) -> str:
               "the model description as `VendorAnnotations/Tool[@name=\"hypersonic-l1-cosim\"]/"
               f"Unit[@timing=\"{unit.timing}\"]`).",
               "- Default experiment: 0 to 300 s, step 0.01 s.",
-              "- The unit runs inside the host's own Python interpreter (CPython 3.11 or newer "
-              "with numpy and scipy): what a host needs, in `docs/hosts.md`; the PythonFMU facts "
+              "- The unit runs inside the host's own Python interpreter: "
+              f"{requirement_text(host_requirements(unit))} (`[host]` in `unit.toml`, versions "
+              "in `pyproject.toml`). What a host needs and what the unit logs when a requirement "
+              f"is missing: the FMU's `{DOC_MEMBER}` and `docs/hosts.md`; the PythonFMU facts "
               "behind these rules, in `docs/pythonfmu-notes.md`.", ""]
     lines += usage_lines(unit, bool(block.INPUTS))
     lines += ["## Inputs", ""]

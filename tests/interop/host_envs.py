@@ -2,7 +2,10 @@
 
 cofmupy 1.0.0 pins an older fmpy (0.3.20) than the project's (0.3.32), so it cannot share ``.venv``;
 fmu-manipulation-toolbox gets its own environment too, so that neither host's dependencies can
-change the other or the project's. Each environment is created on first use with the base
+change the other or the project's. The plain fmpy hosts without scipy (``noscipy``: what the units
+need at run time and nothing else, docs/hosts.md) are the same for CPython 3.11, 3.12 and 3.13
+(``noscipy``, ``noscipy-py312``, ``noscipy-py313``: the 3.11-built FMUs in other Pythons), with
+the numpy of the project's venv so that the solver cache's keys are the venv's. Each environment is created on first use with the base
 interpreter of the running Python (``python3.11 -m venv``) under ``build/host-envs/<name>/`` and
 reused by later sessions: a marker file holds the exact requirements it was installed with, so a
 changed pin rebuilds it, and an interrupted installation (no marker) is discarded and redone. A lock
@@ -13,6 +16,7 @@ which brings pandas, scikit-learn and streamlit; seconds for fmu-manipulation-to
 from __future__ import annotations
 
 import fcntl
+import importlib.metadata
 import os
 import shutil
 import subprocess
@@ -23,10 +27,16 @@ ROOT = Path(__file__).resolve().parents[2]
 HOST_ENVS = ROOT / "build" / "host-envs"
 
 #: environment name -> exact requirements (versions checked against the registry's package list)
+_NO_SCIPY = (f"numpy=={importlib.metadata.version('numpy')}", "fmpy==0.3.32")
 REQUIREMENTS: dict[str, tuple[str, ...]] = {
     "cofmupy": ("cofmupy==1.0.0",),
     "fmutool": ("fmu-manipulation-toolbox==2.0",),
+    "noscipy": _NO_SCIPY,
+    "noscipy-py312": _NO_SCIPY,
+    "noscipy-py313": _NO_SCIPY,
 }
+#: environment name -> the CPython version it is made with (default: :func:`base_python`)
+INTERPRETERS: dict[str, str] = {"noscipy-py312": "3.12", "noscipy-py313": "3.13"}
 
 MARKER = ".hsvl1-host-env"
 INSTALL_TIMEOUT_S = 1200
@@ -41,6 +51,29 @@ def base_python() -> str:
     interpreter of the running Python (the one its ``.venv`` was made from)."""
     found = shutil.which(f"python{sys.version_info.major}.{sys.version_info.minor}")
     return found or getattr(sys, "_base_executable", sys.executable)
+
+
+def find_python(version: str) -> str | None:
+    """A working ``python<version>``: under ``~/.pyenv/versions`` (``$PYENV_ROOT``), else on
+    PATH (a pyenv shim there may name a version that is not installed: each candidate must run);
+    ``None`` when there is none."""
+    pyenv = Path(os.environ.get("PYENV_ROOT", Path.home() / ".pyenv")) / "versions"
+    candidates = [str(p) for p in sorted(pyenv.glob(f"{version}.*/bin/python{version}"))[::-1]]
+    candidates += [p for p in [shutil.which(f"python{version}")] if p]
+    for exe in candidates:
+        try:
+            ok = subprocess.run([exe, "-c", "pass"], capture_output=True, timeout=60)
+        except (OSError, subprocess.TimeoutExpired):
+            continue
+        if ok.returncode == 0:
+            return exe
+    return None
+
+
+def env_python(name: str) -> str | None:
+    """The interpreter environment ``name`` is made with, ``None`` when this machine lacks it."""
+    version = INTERPRETERS.get(name)
+    return base_python() if version is None else find_python(version)
 
 
 def _run(cmd: list[str], what: str) -> None:
@@ -61,9 +94,13 @@ def ensure_env(name: str) -> Path:
     KeyError
         For an unknown environment name.
     HostEnvError
-        If ``venv`` or ``pip install`` fails (the message carries the tail of their output).
+        If the interpreter is missing, or ``venv`` or ``pip install`` fails (the message carries
+        the tail of their output).
     """
     requirements = REQUIREMENTS[name]
+    python = env_python(name)
+    if python is None:
+        raise HostEnvError(f"{name}: no python{INTERPRETERS[name]} on this machine")
     env = HOST_ENVS / name
     wanted = "\n".join(requirements) + "\n"
     HOST_ENVS.mkdir(parents=True, exist_ok=True)
@@ -74,7 +111,7 @@ def ensure_env(name: str) -> Path:
             return env / "bin"
         if env.exists():
             shutil.rmtree(env)
-        _run([base_python(), "-m", "venv", str(env)], f"creating the {name} environment")
+        _run([python, "-m", "venv", str(env)], f"creating the {name} environment")
         pip = [str(env / "bin" / "python"), "-m", "pip", "install", "--disable-pip-version-check",
                "--no-input", "-q"]
         _run(pip + list(requirements), f"pip install {' '.join(requirements)} into {env}")
