@@ -1,6 +1,11 @@
 # Top-level entry points (docs/spec.md, section 6). Everything runs in the project's own venv.
+# PYTHON_BOOT: the CPython (3.11 to 3.13, pyproject.toml's requires-python) the venv is made with,
+# a command or a path; a name that does not run (a pyenv shim of a version not selected) is looked
+# up under ~/.pyenv/versions. VENV: where (e.g. `make fmus PYTHON_BOOT=python3.13 VENV=.venv313`).
 PYTHON_BOOT ?= python3.11
-VENV        := .venv
+VENV        ?= .venv
+BOOT         = $(shell $(PYTHON_BOOT) -c 'import sys; print(sys.executable)' 2>/dev/null || \
+                 ls -d $${PYENV_ROOT:-$$HOME/.pyenv}/versions/*/bin/$(PYTHON_BOOT) 2>/dev/null | tail -1)
 PY          := $(VENV)/bin/python
 VENV_STAMP  := $(VENV)/.installed-stamp
 
@@ -13,7 +18,8 @@ venv: $(VENV_STAMP)
 # missing); the editable install builds them in place.
 $(VENV_STAMP): pyproject.toml $(wildcard components/hsvl1/_*.pyx components/hsvl1/_*.pxi) \
                cosim/engine/_fmi_step.pyx
-	test -x $(PY) || $(PYTHON_BOOT) -m venv $(VENV)
+	@test -x $(PY) || test -n "$(BOOT)" || { echo "make venv: no Python '$(PYTHON_BOOT)' (set PYTHON_BOOT to a CPython 3.11-3.13)" >&2; exit 2; }
+	test -x $(PY) || $(BOOT) -m venv $(VENV)
 	$(PY) -m pip install -e ".[test]"
 	touch $@
 

@@ -188,6 +188,9 @@ class ReferenceGenerator(Block):
         return self._schedule(self._V_steps, t), self._schedule(self._g_steps, t)
 
     def _discrete(self, h: float) -> tuple[_DiscreteFilter, _DiscreteFilter]:
+        # a step accepted as T_s (a host's round-off, e.g. fmpy's 0.03 - 0.02) is sampled at T_s,
+        # whose discretization the solver cache holds: no scipy at run time (docs/hosts.md)
+        h = T_S if abs(h - T_S) <= _STEP_TOL * T_S else h
         f = self._filters.get(h)
         if f is None:
             p = self.parameters
