@@ -69,15 +69,16 @@ _loaded: dict[Path, dict[str, dict[str, np.ndarray]]] = {}
 _loaded_versions: dict[Path, str | None] = {}
 _recording: list[dict[str, dict[str, np.ndarray]]] = []
 _fresh: list[bool] = []
-_installed: list[str | None] = []
+#: this Python's versions, encoded (None: no scipy), once per process
+_versions_text: list[bytes | None] = []
 
 
 def installed_versions() -> str | None:
     """``"scipy X numpy Y"`` of this Python, without importing scipy (its installed metadata);
     ``None`` when scipy is not installed."""
-    if not _installed:
+    if not _versions_text:
         if importlib.util.find_spec("scipy") is None:
-            _installed.append(None)
+            _versions_text.append(None)
         else:
             try:
                 scipy_version = importlib.metadata.version("scipy")
@@ -85,8 +86,9 @@ def installed_versions() -> str | None:
                 import scipy
 
                 scipy_version = scipy.__version__
-            _installed.append(f"scipy {scipy_version} numpy {np.__version__}")
-    return _installed[0]
+            _versions_text.append(f"scipy {scipy_version} numpy {np.__version__}".encode())
+    own = _versions_text[0]
+    return None if own is None else own.decode()
 
 
 def _versions(path: Path | None) -> bytes:

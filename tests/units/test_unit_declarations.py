@@ -135,7 +135,7 @@ BAD = [
      r"^\S+: key 'equations' must be an array of strings \(non-empty\), got \['eq. 1', ' '\]$"),
     ("two unknown keys", GOOD + 'colour = "red"\nage = 3\n',
      r"^\S+: unknown key\(s\) 'age', 'colour' \(allowed: model, core, script, timing, "
-     r"variable_step, summary, equations, crosscheck, sections\)$"),
+     r"variable_step, summary, equations, crosscheck, host, sections\)$"),
     ("missing summary", GOOD.replace('summary = "A thing."\n', ""),
      r"^\S+: missing key 'summary'$"),
 ]
