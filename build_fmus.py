@@ -74,6 +74,7 @@ from unitdecl.checks import (  # noqa: F401
     read_model_description_xml,
     validate,
 )
+from unitdecl.documentation import check_documentation, stage_documentation
 from unitdecl.fmu_stage import (
     annotate_fmu,
     build_env,
@@ -82,7 +83,6 @@ from unitdecl.fmu_stage import (
     source_hash,
     stage_sources,
 )
-from unitdecl.documentation import check_documentation, stage_documentation
 from unitdecl.readme import update_readme
 from unitdecl.ssd import described_ssd
 

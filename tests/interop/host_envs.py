@@ -5,8 +5,9 @@ fmu-manipulation-toolbox gets its own environment too, so that neither host's de
 change the other or the project's. The plain fmpy hosts without scipy (``noscipy``: what the units
 need at run time and nothing else, docs/hosts.md) are the same for CPython 3.11, 3.12 and 3.13
 (``noscipy``, ``noscipy-py312``, ``noscipy-py313``: the 3.11-built FMUs in other Pythons), with
-the numpy of the project's venv so that the solver cache's keys are the venv's. Each environment is created on first use with the base
-interpreter of the running Python (``python3.11 -m venv``) under ``build/host-envs/<name>/`` and
+the numpy of the project's venv so that the solver cache's keys are the venv's. Each environment
+is created on first use with the base interpreter of the running Python (``python3.11 -m venv``;
+the ``INTERPRETERS`` entry's CPython for the others) under ``build/host-envs/<name>/`` and
 reused by later sessions: a marker file holds the exact requirements it was installed with, so a
 changed pin rebuilds it, and an interrupted installation (no marker) is discarded and redone. A lock
 file serializes concurrent sessions. Installing needs access to PyPI (about 3 minutes for cofmupy,
