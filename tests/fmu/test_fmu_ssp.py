@@ -8,6 +8,7 @@ import zipfile
 from fmu_harness import MODELS
 
 import build_fmus
+from unitdecl.ssd import described_ssd
 
 NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription"}
 #: The units of the shipped system (read from its SSD; every one is a declared unit).
@@ -79,7 +80,9 @@ def test_ssp_archive_layout(built_fmus):
     with zipfile.ZipFile(build_fmus.SSP_FILE) as z:
         names = set(z.namelist())
         assert names == {"SystemStructure.ssd"} | {f"resources/{m}.fmu" for m in SYSTEM}
-        assert z.read("SystemStructure.ssd") == build_fmus.SSD_SOURCE.read_bytes()
+        # the source with each component described by its FMU (unitdecl.ssd)
+        assert z.read("SystemStructure.ssd") == described_ssd(
+            build_fmus.SSD_SOURCE.read_bytes(), {m: built_fmus[m] for m in SYSTEM})
         for m in SYSTEM:
             assert z.read(f"resources/{m}.fmu") == built_fmus[m].read_bytes()
 

@@ -11,6 +11,7 @@ from pathlib import Path
 import pytest
 
 import build_fmus
+from unitdecl.ssd import described_ssd
 
 SSD = build_fmus.SSD_SOURCE.read_text()
 
@@ -67,5 +68,6 @@ def test_every_ssd_is_packed_and_a_foreign_component_refused(built_fmus, tmp_pat
     assert "Foreign.ssd: components of no declared unit: NoSuchUnit" in problems
     assert any("Garbage.ssd" in p and "root element" in p for p in problems), problems
     with zipfile.ZipFile(tmp_path / "build" / "Second.ssp") as z:
-        assert z.read("SystemStructure.ssd") == (comps / "Second.ssd").read_bytes()
+        assert z.read("SystemStructure.ssd") == described_ssd(
+            (comps / "Second.ssd").read_bytes(), dict(built_fmus))
         assert sorted(z.namelist())[0] == "SystemStructure.ssd"
