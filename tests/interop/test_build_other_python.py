@@ -29,6 +29,29 @@ def _copy_checkout(dest: Path) -> None:
             shutil.copy2(src, target)
 
 
+@pytest.mark.parametrize("version", ["3.12", "3.13"])
+def test_make_venv_finds_the_interpreter_by_name(tmp_path, version):
+    """``make venv PYTHON_BOOT=python3.X`` makes the venv with that CPython (dry run: the command
+    it would run), and a name that is no interpreter is refused with one line."""
+    python = find_python(version)
+    if python is None:
+        pytest.skip(f"no python{version} on this machine")
+    venv = tmp_path / "venv"
+    dry = subprocess.run(["make", "-n", "venv", f"PYTHON_BOOT=python{version}", f"VENV={venv}"],
+                         cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert dry.returncode == 0, dry.stderr
+    made_with = [line.split(" -m venv ")[0].split("|| ")[-1] for line in dry.stdout.splitlines()
+                 if " -m venv " in line]
+    assert len(made_with) == 1
+    out = subprocess.run([made_with[0].strip(), "-c", "import sys; print(sys.version_info[:2])"],
+                         capture_output=True, text=True, timeout=60)
+    assert out.stdout.strip() == f"(3, {version.split('.')[1]})"
+    bad = subprocess.run(["make", "venv", "PYTHON_BOOT=python3.99", f"VENV={venv}"], cwd=ROOT,
+                         capture_output=True, text=True, timeout=120)
+    assert bad.returncode != 0 and "make venv: no Python 'python3.99'" in bad.stderr
+    assert not venv.exists()
+
+
 @pytest.mark.slow
 def test_make_fmus_and_one_scenario_in_python313(tmp_path):
     python = find_python("3.13")
@@ -38,7 +61,8 @@ def test_make_fmus_and_one_scenario_in_python313(tmp_path):
     _copy_checkout(tree)
     env = host_environment()
     env.pop("HSVL1_CHECKOUT", None)
-    make = subprocess.run(["make", "fmus", f"PYTHON_BOOT={python}"], cwd=tree, env=env,
+    # by name, as a user types it (the Makefile finds a pyenv version a shim does not select)
+    make = subprocess.run(["make", "fmus", "PYTHON_BOOT=python3.13"], cwd=tree, env=env,
                           capture_output=True, text=True, timeout=3600)
     assert make.returncode == 0, make.stdout[-3000:] + make.stderr[-3000:]
     venv_python = tree / ".venv" / "bin" / "python"
