@@ -49,11 +49,25 @@ def main(out: str, fmu_dir: str, ssp: str, t_end: float) -> None:
             entry["replay"] = _rows(result)
         units[model] = entry
     system = simulate_ssp(ssp, stop_time=t_end, step_size=0.01)
+    scipy = {"importable": importlib.util.find_spec("scipy") is not None,
+             "imported": "scipy" in sys.modules}  # before the miss, which imports it if it can
+    messages: list = []
+
+    def log(env, name, status, category, message):
+        messages.append([status, message.decode("utf-8", "replace")])
+
+    try:
+        simulate_fmu(str(Path(fmu_dir) / "HypersonicVehicle.fmu"), stop_time=0.02,
+                     output_interval=0.01, start_values={"V_init": 7000.0}, debug_logging=True,
+                     logger=log)
+        outcome = "ran"
+    except Exception as exc:  # fmpy's FMICallException: the status the unit returned
+        outcome = type(exc).__name__
     doc = {"python": list(sys.version_info[:3]),
-           "scipy": {"importable": importlib.util.find_spec("scipy") is not None,
-                     "imported": "scipy" in sys.modules},
+           "scipy": scipy,
            "units": units,
-           "ssp": {name: [float(x) for x in system[name]] for name in system.dtype.names}}
+           "ssp": {name: [float(x) for x in system[name]] for name in system.dtype.names},
+           "miss": {"outcome": outcome, "messages": messages}}
     Path(out).write_text(json.dumps(doc))
 
 

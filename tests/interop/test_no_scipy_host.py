@@ -74,6 +74,15 @@ def test_units_and_ssp_run_without_scipy(built, venv_run, tmp_path):
     got = _host_run("noscipy", built, tmp_path)
     assert got["python"][:2] == list(sys.version_info[:2])
     _check_equal(got, venv_run)
+    # a trim the cache does not hold needs scipy: one sentence at fmi2ExitInitializationMode
+    assert venv_run["miss"]["outcome"] == "ran"
+    assert got["miss"]["outcome"] == "FMICallException"
+    errors = [text for status, text in got["miss"]["messages"] if status == 3]  # fmi2Error
+    assert len(errors) == 1, got["miss"]
+    assert errors[0].startswith("HypersonicVehicle: The trim at V=7000.0 ft/s, h=85000.0 ft, "
+                                "gamma=0.0 rad for these parameters is not in the solver cache")
+    assert "needs scipy>=1.11, which CPython 3.11" in errors[0]
+    assert errors[0].endswith("cannot import (No module named 'scipy').")
 
 
 @pytest.mark.slow
