@@ -197,13 +197,18 @@ def test_existing_scheduler_is_used(dummy_ssp):
     assert results[0].data.shape == results[1].data.shape
 
 
+#: The vehicle alone with zero commands (its inputs start at the trim): open loop, it diverges.
+ZERO_COMMANDS = {"HypersonicVehicle.Phi_c": 0.0, "HypersonicVehicle.delta_e_c": 0.0}
+
+
 def test_two_systems_with_the_same_component_names_keep_their_units_messages(real_ssp,
                                                                               dummy_ssp):
     """A process that instantiates the project's vehicle, then the dummy system's (the same
     component name ``HypersonicVehicle``, another FMU), still attributes the project vehicle's
     own log messages to it: its refusal of a diverging step is ``unstable``, with its reason."""
     real = RunSpec(ssp=str(real_ssp), scenario="I", controller="baseline",
-                   drop=L1 + ("BaselineController",), t_end=0.05, envelope=Envelope(()))
+                   drop=L1 + ("BaselineController",), t_end=0.05, envelope=Envelope(()),
+                   start_values=ZERO_COMMANDS)
     assert fmi.run(real).status == "ok"
     dummy = RunSpec(ssp=str(dummy_ssp), scenario="III", controller="x", t_end=0.05,
                     blocks=DUMMY_BLOCKS)
@@ -228,7 +233,7 @@ def test_a_diverged_vehicle_state_is_unstable_not_error(real_ssp, engine):
     assert MASTER_CATEGORY == DIVERGED_LOG_CATEGORY            # one convention on both sides
     spec = RunSpec(ssp=str(real_ssp), scenario="I", controller="baseline",
                    drop=L1 + ("BaselineController",), t_end=20.0, engine=engine,
-                   envelope=Envelope(()))
+                   envelope=Envelope(()), start_values=ZERO_COMMANDS)
     r = (fmi if engine == "fmi" else direct).run(spec)
     assert r.status == "unstable", r.message
     assert "non-finite state" in r.message and "HypersonicVehicle" in r.message
