@@ -31,13 +31,16 @@ Steps
    declarations and ``unit.toml`` (:func:`unitdecl.checks.check_model_description`) and by
    ``fmpy.validation.validate_fmu``; any problem makes the script exit with status 1. The unit's
    ``README.md`` is regenerated from the same declarations (:mod:`unitdecl.readme`; written only
-   when its text changes).
+   when its text changes), and so are the FMU's ``documentation/index.html`` and its model
+   description's ``description`` (:func:`unitdecl.documentation.stage_documentation`: the archive
+   is rewritten only when they changed, without a rebuild, and its stamp follows).
 3. **Pack.** Every ``components/<System>.ssd`` is checked against the SSP 1.0 schema and the FMUs
    (:func:`check_ssd`, reading the SSD with :func:`cosim.system.ssp.load_system`) and
    written to ``build/<System>.ssp`` as ``SystemStructure.ssd`` plus ``resources/<Model>.fmu`` of
    its components, with the scenarios and controller configurations of ``scenarios.toml`` as SSV
    parameter sets and one SSD variant per pair (:mod:`cosim.study.parameter_sets`, each checked
-   against the SSP 1.0 schema).
+   against the SSP 1.0 schema); in every SSD of the archive each component is described by its
+   FMU's model description (:func:`unitdecl.ssd.described_ssd`).
 
 Nothing here writes a tracked file other than a unit README whose content changed; the design
 report is written by the report layer (:mod:`cosim.study.design_report`).
@@ -74,6 +77,7 @@ from unitdecl.checks import (  # noqa: F401
     read_model_description_xml,
     validate,
 )
+from unitdecl.documentation import check_documentation, stage_documentation
 from unitdecl.fmu_stage import (
     annotate_fmu,
     build_env,
@@ -83,6 +87,7 @@ from unitdecl.fmu_stage import (
     stage_sources,
 )
 from unitdecl.readme import update_readme
+from unitdecl.ssd import described_ssd
 
 ROOT = Path(__file__).resolve().parent
 COMPONENTS = ROOT / "components"
@@ -344,7 +349,12 @@ def _build_and_validate(unit: Unit, stamps: dict[str, dict[str, str]], force: bo
         _save_stamps(stamps)
         print(f"built    {unit.model:<20} -> {unit.fmu_path.relative_to(ROOT)} "
               f"({reason}; {time.perf_counter() - t0:.1f} s)")
+    if stage_documentation(unit.decl, unit.fmu_path) and unit.model in stamps:
+        stamps[unit.model]["fmu_sha256"] = file_sha256(unit.fmu_path)
+        _save_stamps(stamps)
+        print(f"documented {unit.model:<18} (documentation/index.html, description)")
     found = check_model_description(unit.decl, read_model_description_xml(unit.fmu_path))
+    found += check_documentation(unit.decl, unit.fmu_path)
     found += [f"{unit.model}: {p}" for p in validate(unit.fmu_path)]
     print(f"{'valid   ' if not found else 'INVALID '} {unit.model:<20} "
           f"({len(found)} problem{'s' if len(found) != 1 else ''})")
@@ -441,9 +451,9 @@ def write_ssp(ssd: Path, fmus: dict[str, Path], target: Path,
     target.parent.mkdir(parents=True, exist_ok=True)
     tmp = target.with_suffix(".ssp.tmp")
     with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
-        z.write(ssd, "SystemStructure.ssd")
+        z.writestr("SystemStructure.ssd", described_ssd(ssd.read_bytes(), fmus))
         for name, data in sorted((extra or {}).items()):
-            z.writestr(name, data)
+            z.writestr(name, described_ssd(data, fmus) if name.endswith(".ssd") else data)
         for model, path in sorted(fmus.items()):
             z.write(path, f"resources/{model}.fmu", compress_type=zipfile.ZIP_STORED)
     os.replace(tmp, target)

@@ -8,6 +8,7 @@ import zipfile
 from fmu_harness import MODELS
 
 import build_fmus
+from unitdecl.ssd import described_ssd
 
 NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription"}
 #: The units of the shipped system (read from its SSD; every one is a declared unit).
@@ -87,9 +88,13 @@ def test_ssp_archive_layout(built_fmus):
         names = set(z.namelist())
         assert names == ({"SystemStructure.ssd"} | {f"resources/{m}.fmu" for m in SYSTEM}
                          | set(sets))
-        assert z.read("SystemStructure.ssd") == build_fmus.SSD_SOURCE.read_bytes()
+        fmus = {m: built_fmus[m] for m in SYSTEM}
+        # the source with each component described by its FMU (unitdecl.ssd), the variants too
+        assert z.read("SystemStructure.ssd") == described_ssd(
+            build_fmus.SSD_SOURCE.read_bytes(), fmus)
         for name, data in sets.items():
-            assert z.read(name) == data, name
+            assert z.read(name) == (described_ssd(data, fmus) if name.endswith(".ssd")
+                                    else data), name
         for m in SYSTEM:
             assert z.read(f"resources/{m}.fmu") == built_fmus[m].read_bytes()
 
