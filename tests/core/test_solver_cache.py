@@ -1,5 +1,6 @@
-"""The stored solver results of :mod:`hsvl1.solver_cache`: a hit is the solver's own
-answer bit for bit, every committed run's initialization hits, and anything else is solved."""
+"""The stored solver results of :mod:`hsvl1.solver_cache`: a hit is the stored value bit for bit
+and the solver's own answer to round-off (bit for bit only on a CPU like the recording one:
+tests/cosim/test_solver_cache_update.py), the design uses it, and anything else is solved."""
 
 from __future__ import annotations
 
@@ -19,10 +20,13 @@ def test_a_hit_is_the_solver_result_and_the_design_uses_it():
 
     A, B, poles = design_problem()
     K = place_poles(A, B, np.asarray(poles)).gain_matrix
-    assert solver_cache.place(A, B, poles).tobytes() == K.tobytes()
-    assert design_baseline().K.tobytes() == K.tobytes()
+    hit = solver_cache.place(A, B, poles)
+    key = solver_cache.problem_key("place_poles", [A, B, np.asarray(poles)])
+    assert hit.tobytes() == solver_cache.read()["place_poles"][key].tobytes()
+    assert np.max(np.abs(hit - K)) <= 1e-13 * np.max(np.abs(K))
+    assert design_baseline().K.tobytes() == hit.tobytes()
     M = np.array([[-0.5, 1.0], [0.0, -2.0]]) * 0.01
-    assert solver_cache.expm(M).tobytes() == expm(M).tobytes()
+    assert np.max(np.abs(solver_cache.expm(M) - expm(M))) <= 1e-15
 
 
 def _nominal_trim_problem():
