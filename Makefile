@@ -12,7 +12,7 @@ venv: $(VENV_STAMP)
 # components/hsvl1/_*.pyx and the .pxi they include; the master's macro step; or the venv is
 # missing); the editable install builds them in place.
 $(VENV_STAMP): pyproject.toml $(wildcard components/hsvl1/_*.pyx components/hsvl1/_*.pxi) \
-               cosim/engine/_fmi_step.pyx
+               cosim/engine/_fmi_step.pyx cosim/engine/_direct_loop.pyx
 	test -x $(PY) || $(PYTHON_BOOT) -m venv $(VENV)
 	$(PY) -m pip install -e ".[test]"
 	touch $@

@@ -18,10 +18,15 @@ The state stays where the reference keeps it (the block's, the loop's and the he
 attributes keep their meaning. Whatever would make the reference refuse the step or raise (a wrong
 step size, a non-finite input, an unusable ``b(t)``, an overflowing density, a zero ``Phi``, an
 input row of another length) is detected before anything is written: ``step`` then returns False
-and the block runs the reference. ``tests/core/test_block_kernels.py`` checks the identity.
+and the block runs the reference. The step itself runs on a C copy of that state
+(:meth:`L1Kernel.load`, written back by ``store``): the Python :meth:`L1Kernel.step` loads, steps
+and stores every call, a compiled master loop (``hsvl1/_unit_kernel.pxi``,
+:meth:`L1Kernel.capsule`) once per chunk. ``tests/core/test_block_kernels.py`` checks the
+identity.
 """
 
 include "_rows.pxi"
+include "_unit_kernel.pxi"
 
 from libc.math cimport cos, exp, fabs, isinf, isnan, pow, sin
 
@@ -83,6 +88,15 @@ cdef class L1Kernel:
     cdef double beta1, beta2, beta3, beta4, beta5, beta6, beta7, beta8
     cdef double m, S, cbar, ce, Iyy, zT, CL_a, rho0, h0, hs
     cdef double Phi_min, Phi_max, de_max, gain, onset, g_pre
+    # the C state between load and store (the attributes the reference keeps it in)
+    cdef bint latched, have_prev, loaded, dirty
+    cdef double y0, theta0, x_hat, z0, z1, h_acc, x_tilde, sigma_hat, u, u_rate
+    cdef double allocation, theta_h, x_h, Phi_prev
+    cdef object k_next
+    cdef Py_ssize_t k_steps
+    cdef double out[4]
+    cdef Py_ssize_t n_out
+    cdef UnitKernel api
 
     def __init__(self, object block, int channel, object nominal):
         loop = block.loop
@@ -118,6 +132,87 @@ cdef class L1Kernel:
             self.onset, self.g_pre = p["allocation_onset"], p["preemptive_gain"]
         elif channel == PITCH:
             self.de_max = p["delta_e_max"]
+        self.n_out = len(block.OUTPUTS)
+        self.loaded = False
+        self.dirty = False
+        self.api.ctx = <void*>self
+        self.api.load = _load
+        self.api.store = _store
+        self.api.step = _step
+        self.api.n_in = self.n_inputs
+        self.api.n_out = self.n_out
+
+    def capsule(self):
+        """The :data:`CAPSULE_NAME` capsule of this kernel (``hsvl1/_unit_kernel.pxi``)."""
+        return unit_capsule(&self.api)
+
+    cdef int load(self) except -1:
+        """The state a step reads, from the block's, the loop's and the hedge's attributes."""
+        cdef object block = self.block, loop = self.loop, hedge = self.hedge
+        self.loaded = False
+        self.dirty = False
+        py_y0 = block.y0
+        self.latched = py_y0 is not None
+        if self.latched:
+            self.y0 = py_y0
+            if self.channel == FLIGHT_PATH:
+                self.theta0 = block.theta0
+        self.x_hat = loop.x_hat
+        z = loop.z
+        if len(z) != self.n:
+            return 0
+        self.z0 = z[0]
+        if self.n == 2:
+            self.z1 = z[1]
+        if self.acc:
+            self.h_acc = loop.h_acc
+        if self.aware:
+            if self.channel == VELOCITY:
+                self.allocation = block.allocation
+            elif self.channel == FLIGHT_PATH:
+                self.theta_h = block.theta_h
+            self.x_h = hedge.x_h
+            prev = hedge.Phi_prev
+            self.have_prev = prev is not None
+            if self.have_prev:
+                self.Phi_prev = prev
+        self.k_next = block.k_next
+        self.k_steps = 0
+        self.loaded = True
+        return 0
+
+    cdef int store(self) except -1:
+        """What the C steps since :meth:`load` changed, written where the reference keeps it."""
+        cdef object block = self.block, loop = self.loop, hedge = self.hedge
+        cdef Py_ssize_t i
+        if not self.dirty:
+            return 0
+        block.y0 = self.y0
+        if self.channel == FLIGHT_PATH:
+            block.theta0 = self.theta0
+        if self.aware:
+            if self.channel == VELOCITY:
+                block.allocation = self.allocation
+            elif self.channel == FLIGHT_PATH:
+                block.theta_h = self.theta_h
+            hedge.x_h = self.x_h
+            hedge.Phi_prev = self.Phi_prev
+        z = loop.z
+        z[0] = self.z0
+        if self.n == 2:
+            z[1] = self.z1
+        loop.x_tilde = self.x_tilde
+        loop.h_acc = self.h_acc
+        loop.sigma_hat = self.sigma_hat
+        loop.x_hat = self.x_hat
+        loop.u = self.u
+        loop.u_rate = self.u_rate
+        block._out = [self.out[i] for i in range(self.n_out)]
+        block.k_next = self.k_next + self.k_steps
+        self.k_next = block.k_next
+        self.k_steps = 0
+        self.dirty = False
+        return 0
 
     # -- b(t), Appendix; False where the reference's b is not usable (or raises) -----------------
     cdef bint _qbar(self, double V, double h, double* qbar):
@@ -186,60 +281,56 @@ cdef class L1Kernel:
         alloc[0] = a
         return True
 
-    def step(self, double h, object inputs):
-        """``do_step(t, h, inputs)`` of the block; False (nothing changed) where the reference
-        is to run instead (see the module docstring)."""
-        cdef double x[7]
+    cdef int cstep(self, double h, const double* x, double* y) except -1:
+        """The step on the C state, inputs ``x``: 1 taken (outputs into ``y`` when not NULL), 0
+        not handled (nothing changed; see the module docstring)."""
         cdef double b, Phi, y0, theta0, xm, r, x_hat, h_acc, x_tilde, sigma_hat, w_r, w
         cdef double z0, z1, u, u_rate, x_hat_next, nz0, nz1
         cdef double alloc = 0.0, deficit = 0.0, x_h = 0.0, theta_h = 0.0, d
-        cdef bint latch, have_prev = False
+        cdef bint latch
         cdef double Phi_prev = 0.0
-        cdef object block = self.block, loop = self.loop, hedge = self.hedge
-        cdef object py_y0, z, prev
-        cdef list out
+        cdef double* out = self.out
+        cdef Py_ssize_t i
+        if not self.loaded:
+            return 0
         if not (isfinite(h) and fabs(h - self.T_s) <= self.h_tol):
-            return False
-        if not read_row(inputs, x, self.n_inputs):
-            return False
+            return 0
+        for i in range(self.n_inputs):
+            if not isfinite(x[i]):
+                return 0
         if not (x[0 if self.channel == VELOCITY else 2] > 0.0):      # V, the model's envelope
-            return False
+            return 0
         if not self._b(x, &b):
-            return False
+            return 0
         Phi = self.gamma_T * b                                                  # eq. 19
         if Phi == 0.0:
-            return False
+            return 0
         if self.aware and self.channel == VELOCITY:
             if not self._allocation(x, &alloc):
-                return False
+                return 0
         # -- nothing below refuses: read the state --------------------------------------------
-        py_y0 = block.y0
-        latch = py_y0 is None
+        latch = not self.latched
         if latch:
             y0 = x[0]
             theta0 = x[0] + x[3]                                       # theta = gamma + alpha
         else:
-            y0 = py_y0
-            if self.channel == FLIGHT_PATH:
-                theta0 = block.theta0
-        x_hat = loop.x_hat
-        z = loop.z
+            y0 = self.y0
+            theta0 = self.theta0
+        x_hat = self.x_hat
         if self.aware:                                    # beyond the paper: design.md S1-S5
             if self.channel == VELOCITY:
-                deficit = <double>block.allocation + _clip_deficit(x[5], self.Phi_min,
-                                                                   self.Phi_max)   # S1
+                deficit = self.allocation + _clip_deficit(x[5], self.Phi_min,
+                                                          self.Phi_max)            # S1
             elif self.channel == FLIGHT_PATH:
-                theta_h = block.theta_h
+                theta_h = self.theta_h
                 if x[6] != 0.0 or theta_h != 0.0:                               # S5
                     theta_h = self.e * theta_h + self.gamma_T * x[6]
                 deficit = theta_h
             else:
                 deficit = _clip_deficit(x[4], -self.de_max, self.de_max)        # S1
-            x_h = hedge.x_h
-            prev = hedge.Phi_prev
-            have_prev = prev is not None
-            if have_prev:                                                       # before_step
-                Phi_prev = prev
+            x_h = self.x_h
+            if self.have_prev:                                                  # before_step
+                Phi_prev = self.Phi_prev
                 if deficit != 0.0:
                     d = Phi_prev * (self.omega_0 * deficit)
                     x_hat = x_hat + d                                           # S2
@@ -253,14 +344,14 @@ cdef class L1Kernel:
             r = r + x_h                                                         # S4
         x_tilde = x_hat - xm                                                    # eq. 18
         if self.acc:
-            h_acc = -x_tilde + <double>loop.h_acc                               # eq. 18
+            h_acc = -x_tilde + self.h_acc                                       # eq. 18
         else:
             h_acc = 0.0
         sigma_hat = (self.neg_e * x_tilde + h_acc) / Phi                        # eq. 18
         w_r = (self.neg_A_m / b) * r                                            # eq. 20
         if self.n == 2:
-            z0 = z[0]
-            z1 = z[1]
+            z0 = self.z0
+            z1 = self.z1
             u = 0.0 + self.C0 * z0 + self.C1 * z1                               # eq. 20
             u_rate = 0.0 + self.CA0 * z0 + self.CA1 * z1
             x_hat_next = self.e * x_hat + Phi * (self.omega_0 * u + sigma_hat)  # eq. 17
@@ -268,39 +359,79 @@ cdef class L1Kernel:
             nz0 = 0.0 + self.A00 * z0 + self.A01 * z1 + self.B0 * w
             nz1 = 0.0 + self.A10 * z0 + self.A11 * z1 + self.B1 * w
         else:
-            z0 = z[0]
+            z0 = self.z0
             u = 0.0 + self.C0 * z0                                              # eq. 20
             u_rate = 0.0 + self.CA0 * z0
             x_hat_next = self.e * x_hat + Phi * (self.omega_0 * u + sigma_hat)  # eq. 17
             w = sigma_hat - w_r
             nz0 = self.A00 * z0 + self.B0 * w
-        # -- write the state back where the reference keeps it ---------------------------------
+            nz1 = 0.0
+        # -- the new state ----------------------------------------------------------------------
         if latch:
-            block.y0 = y0
+            self.latched = True
+            self.y0 = y0
             if self.channel == FLIGHT_PATH:
-                block.theta0 = theta0
+                self.theta0 = theta0
         if self.aware:
             if self.channel == VELOCITY:
-                block.allocation = alloc
+                self.allocation = alloc
             elif self.channel == FLIGHT_PATH:
-                block.theta_h = theta_h
-            hedge.x_h = x_h
-            hedge.Phi_prev = self.gamma_T * b                                   # after_step
-        z[0] = nz0
+                self.theta_h = theta_h
+            self.x_h = x_h
+            self.have_prev = True
+            self.Phi_prev = self.gamma_T * b                                    # after_step
+        self.z0 = nz0
         if self.n == 2:
-            z[1] = nz1
-        loop.x_tilde = x_tilde
-        loop.h_acc = h_acc
-        loop.sigma_hat = sigma_hat
-        loop.x_hat = x_hat_next
-        loop.u = u
-        loop.u_rate = u_rate
+            self.z1 = nz1
+        self.x_tilde = x_tilde
+        self.h_acc = h_acc
+        self.sigma_hat = sigma_hat
+        self.x_hat = x_hat_next
+        self.u = u
+        self.u_rate = u_rate
         if self.channel == VELOCITY:
-            out = [u + alloc if self.aware else u, y0 + x_hat, sigma_hat]      # S6
+            out[0] = u + alloc if self.aware else u                             # S6
+            out[1] = y0 + x_hat
+            out[2] = sigma_hat
         elif self.channel == FLIGHT_PATH:
-            out = [theta0 + u, u_rate, y0 + x_hat, sigma_hat]
+            out[0] = theta0 + u
+            out[1] = u_rate
+            out[2] = y0 + x_hat
+            out[3] = sigma_hat
         else:
-            out = [u, y0 + x_hat, sigma_hat, x_h if self.aware else 0.0]
-        block._out = out
-        block.k_next = block.k_next + 1
+            out[0] = u
+            out[1] = y0 + x_hat
+            out[2] = sigma_hat
+            out[3] = x_h if self.aware else 0.0
+        if y != NULL:
+            for i in range(self.n_out):
+                y[i] = out[i]
+        self.k_steps += 1
+        self.dirty = True
+        return 1
+
+    def step(self, double h, object inputs):
+        """``do_step(t, h, inputs)`` of the block; False (nothing changed) where the reference
+        is to run instead (see the module docstring)."""
+        cdef double x[7]
+        if not read_row(inputs, x, self.n_inputs):
+            return False
+        self.load()
+        if not self.cstep(h, x, NULL):
+            self.loaded = False
+            return False
+        self.store()
+        self.loaded = False
         return True
+
+
+cdef int _load(void* ctx) except -1:
+    return (<L1Kernel>ctx).load()
+
+
+cdef int _store(void* ctx) except -1:
+    return (<L1Kernel>ctx).store()
+
+
+cdef int _step(void* ctx, double t, double h, const double* u, double* y) except -1:
+    return (<L1Kernel>ctx).cstep(h, u, y)

@@ -19,12 +19,28 @@ sample is not drawn yet). The state stays in the block (``state``, ``time``, ``_
 step ``h <= 0``, a negative or huge step index, an RK4 that fails or leaves the floating-point
 range) is left to the reference: :meth:`VehicleStep.step` returns False with the block unchanged
 and the block runs its Python step, which recomputes the same RK4 and raises its refusal.
+The step runs on a C copy of the state (:meth:`VehicleStep.load`, written back by
+:meth:`VehicleStep.store`): the Python :meth:`VehicleStep.step` loads, steps and stores every call;
+a compiled master loop (``hsvl1/_unit_kernel.pxi``, :meth:`VehicleStep.capsule`) loads once, steps
+many times and stores at the end of its chunk.
 ``tests/core/test_block_kernels.py`` checks the identity.
 """
 
 from cpython.float cimport PyFloat_AS_DOUBLE, PyFloat_CheckExact
 from cpython.list cimport PyList_GET_ITEM, PyList_GET_SIZE
+from cpython.exc cimport PyErr_Clear, PyErr_ExceptionMatches
 from libc.math cimport isfinite, rint
+from libc.stdint cimport uintptr_t
+
+include "_unit_kernel.pxi"
+
+#: The RK4 of hsvl1._rk4_kernel on C arrays and its aerodynamic factors (Integrator.c_api).
+ctypedef int (*integrator_step_fn)(void* ctx, const double* x, double* out, double Phi_in,
+                                   double delta_e_in, double t, double h,
+                                   int substeps) except -1
+ctypedef int (*factors_fn)(void* ctx, double t, double* e) except -1
+
+DEF N_OUT = 24
 
 
 cdef class VehicleStep:
@@ -40,13 +56,25 @@ cdef class VehicleStep:
         computes with :func:`hsvl1.model.rk4_hold` / ``rk4_hold_processes``.
     """
 
-    cdef object block, proc, kp, integrator, dist, aero
+    cdef object block, proc, kp, integrator, dist
     cdef bint disturbed, reduced, param, aero_on, varying
     cdef double scale_Phi, scale_de, eff_Phi, t_Phi, eff_de, t_de, frac, T_sim
     cdef double Phi_min, Phi_max, de_max, m, Iyy, g0, g1, g2
     cdef int substeps
+    cdef integrator_step_fn rk4
+    cdef void* rk4_ctx
+    cdef factors_fn factors
+    cdef void* factors_ctx
+    # the C state between load and store
+    cdef double x[12]
+    cdef double time
+    cdef Py_ssize_t next_k
+    cdef double out[N_OUT]
+    cdef bint loaded, dirty
+    cdef UnitKernel api
 
     def __init__(self, object block, object integrator):
+        cdef uintptr_t f, fc, a, ac
         proc = block.processes
         s = proc.settings
         n = block.nominal
@@ -67,10 +95,28 @@ cdef class VehicleStep:
         self.param = s.parametric_variation
         self.frac, self.T_sim = s.mass_loss_fraction, s.T_sim
         self.aero_on = s.aero_uncertainty
-        self.aero = self.kp.aero_factors if self.kp is not None else proc.aero_factors
+        f, fc, a, ac = integrator.c_api()
+        self.rk4 = <integrator_step_fn>f
+        self.rk4_ctx = <void*>fc
+        self.factors = <factors_fn>a
+        self.factors_ctx = <void*>ac
+        if self.aero_on and self.factors == NULL:
+            raise ValueError("the aerodynamic uncertainty needs the compiled processes of the RK4")
         self.Phi_min, self.Phi_max, self.de_max = n.Phi_min, n.Phi_max, n.de_max
         self.m, self.Iyy = n.m, n.Iyy
         self.g0, self.g1, self.g2 = proc.geometry_factors
+        self.loaded = False
+        self.dirty = False
+        self.api.ctx = <void*>self
+        self.api.load = _load
+        self.api.store = _store
+        self.api.step = _step
+        self.api.n_in = len(block.INPUTS)
+        self.api.n_out = N_OUT
+
+    def capsule(self):
+        """The :data:`CAPSULE_NAME` capsule of this kernel (``hsvl1/_unit_kernel.pxi``)."""
+        return unit_capsule(&self.api)
 
     cdef int _disturbance(self, Py_ssize_t k, double* d) except -1:
         """``d = ScenarioProcesses.disturbances(k)`` (sample ``k`` of the lazy sequence)."""
@@ -88,29 +134,52 @@ cdef class VehicleStep:
         d[1] = <double>z[1] * self.scale_de
         return 0
 
-    def step(self, double t, double h, object inputs):
-        """``do_step(t, h, inputs)`` of the block; False (nothing changed) where the reference
-        is to run instead (see the module docstring)."""
-        cdef double Phi_c, de_c, q, v, Phi_in, de_in, eff_P, eff_e, mi, t1
+    cdef int load(self) except -1:
+        """The block's ``state`` into C (not loadable: a state that is not 12 numbers)."""
+        cdef Py_ssize_t j
+        state = self.block.state
+        self.loaded = False
+        self.dirty = False
+        if type(state) is not list or PyList_GET_SIZE(state) != 12:
+            return 0
+        for j in range(12):
+            self.x[j] = <double>(<object>PyList_GET_ITEM(state, j))
+        self.loaded = True
+        return 0
+
+    cdef int store(self) except -1:
+        """What the C steps since :meth:`load` changed, written back into the block."""
+        cdef Py_ssize_t j
+        cdef double* x = self.x
+        if not self.dirty:
+            return 0
+        block = self.block
+        block.state = [x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7], x[8], x[9], x[10], x[11]]
+        block.time = self.time
+        block._next_k = self.next_k
+        block._outputs = [self.out[j] for j in range(N_OUT)]
+        self.dirty = False
+        return 0
+
+    cdef int cstep(self, double t, double h, double Phi_c, double de_c, double* y) except -1:
+        """The step on the C state: 1 taken (outputs into ``y`` when not NULL), 0 not handled
+        (nothing changed)."""
+        cdef double q, v, Phi_in, de_in, eff_P, eff_e, mi, t1
         cdef double d[2]
         cdef double e[5]
+        cdef double xn[12]
+        cdef double* o = self.out
         cdef Py_ssize_t k, j
-        cdef list x
-        if type(inputs) is not list or PyList_GET_SIZE(inputs) < 2:
-            return False
-        a0 = <object>PyList_GET_ITEM(inputs, 0)
-        a1 = <object>PyList_GET_ITEM(inputs, 1)
-        if not (PyFloat_CheckExact(a0) and PyFloat_CheckExact(a1)):
-            return False
-        Phi_c = PyFloat_AS_DOUBLE(a0)
-        de_c = PyFloat_AS_DOUBLE(a1)
+        cdef int r
+        if not self.loaded:
+            return 0
         if not (isfinite(Phi_c) and isfinite(de_c)):
-            return False
+            return 0
         if not (h > 0.0 and isfinite(h)):
-            return False
+            return 0
         q = rint(t / h)                          # round(t / h), half to even
         if not (q >= 0.0 and q < 1073741824.0):
-            return False
+            return 0
         k = <Py_ssize_t>q
         self._disturbance(k, d)
         eff_P = 1.0
@@ -130,31 +199,74 @@ cdef class VehicleStep:
         if self.de_max < v:
             v = self.de_max
         de_in = eff_e * v
-        block = self.block
         try:
-            x = self.integrator.step(block.state, Phi_in, de_in, t, h, self.substeps)
+            self.rk4(self.rk4_ctx, self.x, xn, Phi_in, de_in, t, h, self.substeps)
         except (ArithmeticError, ValueError):
-            return False
+            return 0
         for j in range(12):
-            if not isfinite(PyFloat_AS_DOUBLE(<object>PyList_GET_ITEM(x, j))):
-                return False
+            if not isfinite(xn[j]):
+                return 0
         # -- the step is taken: state, time, outputs at t + h (Vehicle._update_outputs) ---------
         t1 = t + h
         if self.aero_on:
-            a = self.aero(t1)
-            e[0] = a[0]
-            e[1] = a[1]
-            e[2] = a[2]
-            e[3] = a[3]
-            e[4] = a[4]
+            self.factors(self.factors_ctx, t1, e)
         else:
             e[0] = e[1] = e[2] = e[3] = e[4] = 1.0
         mi = (1.0 - self.frac * t1 / self.T_sim) if self.param else 1.0
         self._disturbance(k + 1, d)
-        block.state = x
-        block.time = t1
-        block._next_k = k + 1
-        block._outputs = [x[0], x[1], x[2], x[3], x[4], x[2] - x[1], x[5], x[6], x[7], x[8],
-                          x[9], x[11], e[0], e[1], e[2], e[3], e[4], self.g0, self.g1, self.g2,
-                          mi * self.m, mi * self.Iyy, d[0], d[1]]
+        for j in range(12):
+            self.x[j] = xn[j]
+        self.time = t1
+        self.next_k = k + 1
+        o[0] = xn[0]
+        o[1] = xn[1]
+        o[2] = xn[2]
+        o[3] = xn[3]
+        o[4] = xn[4]
+        o[5] = xn[2] - xn[1]
+        for j in range(6):
+            o[6 + j] = xn[5 + j]
+        o[11] = xn[11]
+        for j in range(5):
+            o[12 + j] = e[j]
+        o[17] = self.g0
+        o[18] = self.g1
+        o[19] = self.g2
+        o[20] = mi * self.m
+        o[21] = mi * self.Iyy
+        o[22] = d[0]
+        o[23] = d[1]
+        if y != NULL:
+            for j in range(N_OUT):
+                y[j] = o[j]
+        self.dirty = True
+        return 1
+
+    def step(self, double t, double h, object inputs):
+        """``do_step(t, h, inputs)`` of the block; False (nothing changed) where the reference
+        is to run instead (see the module docstring)."""
+        if type(inputs) is not list or PyList_GET_SIZE(inputs) < 2:
+            return False
+        a0 = <object>PyList_GET_ITEM(inputs, 0)
+        a1 = <object>PyList_GET_ITEM(inputs, 1)
+        if not (PyFloat_CheckExact(a0) and PyFloat_CheckExact(a1)):
+            return False
+        self.load()
+        if not self.cstep(t, h, PyFloat_AS_DOUBLE(a0), PyFloat_AS_DOUBLE(a1), NULL):
+            self.loaded = False
+            return False
+        self.store()
+        self.loaded = False
         return True
+
+
+cdef int _load(void* ctx) except -1:
+    return (<VehicleStep>ctx).load()
+
+
+cdef int _store(void* ctx) except -1:
+    return (<VehicleStep>ctx).store()
+
+
+cdef int _step(void* ctx, double t, double h, const double* u, double* y) except -1:
+    return (<VehicleStep>ctx).cstep(t, h, u[0], u[1], y)

@@ -26,6 +26,7 @@ time-varying coefficients (callback and compiled processes), and the exceptions.
 """
 
 from libc.math cimport exp, sin, cos, pow, fabs, floor, isinf, isfinite, isnan
+from libc.stdint cimport uintptr_t
 
 
 cdef double _py_pow(double x, double n) except? -1.0:
@@ -302,6 +303,16 @@ cdef class Integrator:
         return _run(&self.k, x, self.c, t, h, substeps, None, self.scaled_terms, self.proc,
                     self.p11, self.p22, self.p12)
 
+    def c_api(self):
+        """``(step, ctx, factors, factors_ctx)`` as addresses: the C function of :meth:`step` on
+        C arrays and this integrator, the C function of ``Processes.aero_factors`` and the
+        compiled processes (``0, 0`` without). Valid while this object lives."""
+        cdef uintptr_t f = 0, fc = 0
+        if self.proc is not None:
+            f = <uintptr_t>&_processes_factors
+            fc = <uintptr_t><void*>self.proc
+        return (<uintptr_t>&_integrator_step, <uintptr_t><void*>self, f, fc)
+
 
 cdef int _load_constants(Constants* k, object c, double* p) except -1:
     """``k``'s coefficients that no scenario process rescales, and the constants derived from
@@ -342,12 +353,23 @@ cdef list _integrate(list x, double Phi_in, double delta_e_in, object c, double 
     return _run(&k, x, c, t, h, substeps, apply, scaled_terms, proc, p[0], p[1], p[2])
 
 
-cdef list _run(Constants* kp, list x, object c, double t, double h, int substeps, object apply,
-               object scaled_terms, Processes proc, double p11, double p22, double p12):
-    """The substeps of :func:`_integrate` from the loaded constants ``kp`` (not changed: the
-    stage coefficients go into a copy)."""
-    cdef Constants k = kp[0]
-    cdef double xs[12]
+cdef int _prelude(Constants* k, object c, object scaled_terms, Processes proc, double p11,
+                  double p22, double p12) except -1:
+    """What :func:`_run` does before the substeps: the compiled processes' samples re-read, or
+    the constant run's rescaled coefficients loaded once."""
+    if proc is not None:
+        proc._fetch()
+    else:
+        _load_scaled(k, scaled_terms(c, p11, p22, p12))
+    return 0
+
+
+cdef int _substeps(Constants* kp, double* xs, object c, double t, double h, int substeps,
+                   object apply, object scaled_terms, Processes proc, double p11, double p22,
+                   double p12) except -1:
+    """The RK4 substeps of :func:`_integrate` on the state ``xs`` (updated in place; on an
+    exception it is partly updated: the callers integrate a copy), ``kp`` the loaded constants
+    (the stage coefficients are written into it)."""
     cdef double st[12]
     cdef double a[12]
     cdef double b[12]
@@ -357,40 +379,82 @@ cdef list _run(Constants* kp, list x, object c, double t, double h, int substeps
     cdef int i, j
     cdef bint varying = apply is not None
     cdef bint compiled = proc is not None
-    if compiled:
-        proc._fetch()
-    else:
-        _load_scaled(&k, scaled_terms(c, p11, p22, p12))
-    if len(x) != 12:
-        raise ValueError(f"state must have 12 entries, got {len(x)}")
-    for j in range(12):
-        xs[j] = x[j]
     dt = h / substeps
     half = 0.5 * dt
     sixth = dt / 6.0
     for i in range(substeps):
         ts = t + i * dt
         if compiled:
-            proc.load(&k, ts, p11, p22, p12)
+            proc.load(kp, ts, p11, p22, p12)
         elif varying:
-            _rescale(&k, c, apply, scaled_terms, ts, p11, p22, p12)
-        _f(&k, xs, a)
+            _rescale(kp, c, apply, scaled_terms, ts, p11, p22, p12)
+        _f(kp, xs, a)
         if compiled:
-            proc.load(&k, ts + half, p11, p22, p12)
+            proc.load(kp, ts + half, p11, p22, p12)
         elif varying:
-            _rescale(&k, c, apply, scaled_terms, ts + half, p11, p22, p12)
-        _stage(&k, xs, a, half, st, b)
+            _rescale(kp, c, apply, scaled_terms, ts + half, p11, p22, p12)
+        _stage(kp, xs, a, half, st, b)
         if compiled:
-            proc.load(&k, ts + half, p11, p22, p12)
+            proc.load(kp, ts + half, p11, p22, p12)
         elif varying:
-            _rescale(&k, c, apply, scaled_terms, ts + half, p11, p22, p12)
-        _stage(&k, xs, b, half, st, cc)
+            _rescale(kp, c, apply, scaled_terms, ts + half, p11, p22, p12)
+        _stage(kp, xs, b, half, st, cc)
         if compiled:
-            proc.load(&k, ts + dt, p11, p22, p12)
+            proc.load(kp, ts + dt, p11, p22, p12)
         elif varying:
-            _rescale(&k, c, apply, scaled_terms, ts + dt, p11, p22, p12)
-        _stage(&k, xs, cc, dt, st, d)
+            _rescale(kp, c, apply, scaled_terms, ts + dt, p11, p22, p12)
+        _stage(kp, xs, cc, dt, st, d)
         for j in range(12):
             xs[j] = xs[j] + sixth * (a[j] + 2.0 * b[j] + 2.0 * cc[j] + d[j])
+    return 0
+
+
+cdef list _run(Constants* kp, list x, object c, double t, double h, int substeps, object apply,
+               object scaled_terms, Processes proc, double p11, double p22, double p12):
+    """The substeps of :func:`_integrate` from the loaded constants ``kp`` (not changed: the
+    stage coefficients go into a copy)."""
+    cdef Constants k = kp[0]
+    cdef double xs[12]
+    cdef int j
+    _prelude(&k, c, scaled_terms, proc, p11, p22, p12)
+    if len(x) != 12:
+        raise ValueError(f"state must have 12 entries, got {len(x)}")
+    for j in range(12):
+        xs[j] = x[j]
+    _substeps(&k, xs, c, t, h, substeps, apply, scaled_terms, proc, p11, p22, p12)
     return [xs[0], xs[1], xs[2], xs[3], xs[4], xs[5], xs[6], xs[7], xs[8], xs[9], xs[10],
             xs[11]]
+
+
+# -- the C entry points of the vehicle's compiled step (hsvl1._processes_kernel) ---------------
+# Passed as addresses (Integrator.c_api), as the two modules share no Cython declarations: an FMU
+# bundles them under a per-build package name (build_fmus.py).
+ctypedef int (*integrator_step_fn)(void* ctx, const double* x, double* out, double Phi_in,
+                                   double delta_e_in, double t, double h,
+                                   int substeps) except -1
+ctypedef int (*factors_fn)(void* ctx, double t, double* e) except -1
+
+
+cdef int _integrator_step(void* ctx, const double* x, double* out, double Phi_in,
+                          double delta_e_in, double t, double h, int substeps) except -1:
+    """``out = Integrator.step(x, Phi_in, delta_e_in, t, h, substeps)`` on C arrays (``ctx`` an
+    :class:`Integrator`; the same operations, the same exceptions)."""
+    cdef Integrator self = <Integrator>ctx
+    cdef Constants k
+    cdef int j
+    self.k.we2_in = self.we * self.we * Phi_in
+    self.k.delta_e_in = delta_e_in
+    k = self.k
+    _prelude(&k, self.c, self.scaled_terms, self.proc, self.p11, self.p22, self.p12)
+    for j in range(12):
+        out[j] = x[j]
+    return _substeps(&k, out, self.c, t, h, substeps, None, self.scaled_terms, self.proc,
+                     self.p11, self.p22, self.p12)
+
+
+cdef int _processes_factors(void* ctx, double t, double* e) except -1:
+    """``e[0:5] = Processes.aero_factors(t)`` (``ctx`` a :class:`Processes` with the aerodynamic
+    uncertainty on)."""
+    cdef Processes self = <Processes>ctx
+    self._fetch()
+    return self._factors(t, e)

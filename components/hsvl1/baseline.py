@@ -185,7 +185,7 @@ class BaselineController(Block):
         self._law = self.K[0] + self.K[1] + (p["alpha_trim"], p["Phi_trim"], p["delta_e_trim"])
         self._out = [p["Phi_trim"], p["delta_e_trim"], 0.0, 0.0]
         module = kernels.active(_KERNEL)
-        self._kernel = None if module is None else module.BaselineKernel(self._law)
+        self._kernel = None if module is None else module.BaselineKernel(self._law, self)
 
     def _compute(self, inputs: Sequence[float]) -> list[float]:
         V, gamma, theta, q, V_ref, gamma_ref, Phi_a, de_a = inputs

@@ -188,6 +188,14 @@ class Block:
         """Restore what :meth:`get_state` returned."""
         raise NotImplementedError
 
+    def unit_kernel(self) -> Any:
+        """The C step of the block's compiled kernel for a compiled master loop: a ``PyCapsule``
+        named ``hsvl1.unit_kernel.v1`` (``hsvl1/_unit_kernel.pxi``, :mod:`hsvl1.kernels`), valid
+        while the block lives; ``None`` where the block runs its Python step (no kernel built,
+        ``HSVL1_PURE_PYTHON``, a mode the kernel does not cover)."""
+        capsule = getattr(getattr(self, "_kernel", None), "capsule", None)
+        return None if capsule is None else capsule()
+
     # -- helpers for subclasses ------------------------------------------------------------------
     @classmethod
     def input_names(cls) -> tuple[str, ...]:

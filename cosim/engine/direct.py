@@ -6,10 +6,18 @@ name) is mapped to a core :class:`hsvl1.block.Block` class through the unit's ``
 schedule, the initialization sweeps and the loop are those of :mod:`cosim.engine.schedule`, so in
 Gauss-Seidel mode the two engines hand the same doubles to the same arithmetic in the same order and
 agree bit for bit (provided the FMU adapters forward values unchanged).
+
+Where every block offers a compiled kernel (:meth:`BlockDriver.unit_kernel`), the steps run in
+the compiled loop :mod:`cosim.engine._direct_loop` (cosim/README.md, "The compiled direct loop"),
+bit-identical to the Python loop; a system with a unit without one (a block of your own, an
+override through ``RunSpec.blocks``) runs the Python loop, and the engine says so once per process
+and system (logger ``cosim.engine.direct``; ``info["direct_loop"]`` of every run).
 """
 
 from __future__ import annotations
 
+import ctypes
+import logging
 import time as _time
 from collections.abc import Callable, Mapping
 from typing import Any
@@ -19,6 +27,7 @@ import numpy as np
 from cosim.common.types import DIVERGED_LOG_CATEGORY, RunResult, RunSpec, StartValue
 from cosim.engine import breadcrumb
 from cosim.engine.schedule import (
+    CompiledLoop,
     Schedule,
     Setup,
     Starts,
@@ -26,11 +35,21 @@ from cosim.engine.schedule import (
     UnitInfo,
     UnitSlots,
     build_schedule,
+    envelope_indices,
     resolve_start_values,
     simulate,
 )
 from cosim.system import declarations
 from cosim.system.ssp import Component, SystemDescription, load_system
+
+log = logging.getLogger("cosim.engine.direct")
+
+#: Use the compiled loop (:mod:`cosim.engine._direct_loop`) where it is built and every unit has a
+#: compiled kernel; ``False``: the Python loop (the same results; tests compare the two).
+COMPILED_LOOP = True
+
+#: The fallbacks already reported in this process (one message each).
+_REPORTED: set[str] = set()
 
 
 def block_class(model_name: str, overrides: Mapping[str, str] | None = None) -> type[Any]:
@@ -146,6 +165,14 @@ class BlockDriver:
         return step
 
 
+    def unit_kernel(self) -> Any:
+        """The block's compiled step for :mod:`cosim.engine._direct_loop` (a capsule, see
+        there), or ``None`` where it has none (a block without ``unit_kernel``, or one that
+        answers ``None``)."""
+        offer = getattr(self.block, "unit_kernel", None)
+        return offer() if callable(offer) else None
+
+
 class _Blocks:
     """The direct engine's :class:`~cosim.engine.schedule.EngineUnits`: one
     :class:`BlockDriver` per unit, built from its start values."""
@@ -169,6 +196,46 @@ class _Blocks:
     def steppers(self, src: np.ndarray, sig: np.ndarray, h: float,
                  jacobi: bool) -> list[Callable[[float], None]]:
         return [d.stepper(src, sig, h) for d in self.drivers]
+
+    def compiled_loop(self, sched: Schedule, sig: np.ndarray, prev: np.ndarray | None,
+                      data: np.ndarray, spec: RunSpec, info: dict[str, Any]
+                      ) -> CompiledLoop | None:
+        """The compiled loop of this run, or ``None`` for the Python loop (the reason in
+        ``info["direct_loop"]``, and once per process in the log)."""
+        if not COMPILED_LOOP:
+            info["direct_loop"] = "python (switched off)"
+            return None
+        try:
+            from cosim.engine._direct_loop import DirectLoop
+        except ImportError:
+            return self._fallback(info, "the compiled loop cosim.engine._direct_loop is not "
+                                  "built for this Python")
+        capsules = [d.unit_kernel() for d in self.drivers]
+        lacking = [d.name for d, c in zip(self.drivers, capsules, strict=True) if c is None]
+        if lacking:
+            return self._fallback(info, "no compiled kernel for " + ", ".join(
+                f"{d.name} ({declarations.core_target(d.slots.info.model_name, self.overrides)})"
+                for d in self.drivers if d.name in lacking))
+        crumb = breadcrumb.current()
+        units = [(c, d.slots.in_idx, d.slots.out_start, len(d.slots.info.outputs),
+                  d.slots.info.link and prev is not None,
+                  breadcrumb.where(crumb.unit_id(d.name), "do_step"))
+                 for d, c in zip(self.drivers, capsules, strict=True)]
+        checks = [(i, j, limit) for _, i, j, limit in envelope_indices(sched, spec.envelope)]
+        loop = DirectLoop(units, sig, prev, data, sched.n_sampled, checks,
+                          ctypes.addressof(crumb.ints), spec.step,
+                          (self.drivers, capsules, sig, prev, data, crumb))
+        info["direct_loop"] = "compiled"
+        return loop
+
+    def _fallback(self, info: dict[str, Any], why: str) -> None:
+        """Record (and, once per process, log) that this run steps in the Python loop."""
+        info["direct_loop"] = f"python ({why})"
+        if why not in _REPORTED:
+            _REPORTED.add(why)
+            log.warning("direct engine: %s; this system steps in the Python loop (the same "
+                        "results, several times slower)", why)
+        return None
 
     def finish(self) -> None:
         """Nothing to release."""

@@ -459,9 +459,28 @@ class LoopOutcome:
     message: str = ""
 
 
+class CompiledLoop(Protocol):
+    """Many steps of :func:`run_loop` in one call (:mod:`cosim.engine._direct_loop`)."""
+
+    def load(self) -> None:
+        """The units' states into the compiled loop."""
+
+    def store(self) -> None:
+        """The units' states back into the units."""
+
+    def run(self, k: int, stop: int) -> tuple[int, int, int]:
+        """Steps from ``k`` up to ``stop``: ``(k, DONE, 0)``, ``(k, UNIT, j)`` or
+        ``(k, CHECK, 0)`` (:meth:`cosim.engine._direct_loop.DirectLoop.run`)."""
+
+
+#: The answers of :meth:`CompiledLoop.run` (as :mod:`cosim.engine._direct_loop` numbers them).
+LOOP_DONE, LOOP_UNIT, LOOP_CHECK = 0, 1, 2
+
+
 def run_loop(schedule: Schedule, steppers: Sequence[Callable[[float], None]], sig: np.ndarray,
              prev: np.ndarray | None, data: np.ndarray, spec: RunSpec,
-             progress: Callable[[int], None] | None = None) -> LoopOutcome:
+             progress: Callable[[int], None] | None = None,
+             compiled: CompiledLoop | None = None) -> LoopOutcome:
     """Fixed-step loop ``t_k = k h``; fills ``data`` (``n_steps + 1`` rows) as described above.
 
     ``prev`` is the snapshot buffer of the Jacobi scheme (``None`` for Gauss-Seidel: every unit
@@ -470,10 +489,16 @@ def run_loop(schedule: Schedule, steppers: Sequence[Callable[[float], None]], si
     copied into the snapshot at once, so the units after it read them: a link adds no step of
     delay of its own (a transport delay of ``n`` steps then shifts by exactly ``n`` steps in both
     schemes).
+
+    With ``compiled`` (the direct engine's compiled loop, cosim/README.md) the steps run there in
+    chunks up to each progress call; a step it leaves (a unit's kernel did not take it, or its
+    checks might stop the run) is finished here by the same code as below.
     """
     if prev is not None:
         steppers = [_linked(step, prev, sig, s.out_start, s.out_stop) if s.info.link else step
                     for step, s in zip(steppers, schedule.units, strict=True)]
+    if compiled is not None:
+        return _run_compiled(compiled, schedule, steppers, sig, prev, data, spec, progress)
     n = spec.n_steps()
     h = spec.step
     S, L = schedule.n_sampled, schedule.n_logged
@@ -510,6 +535,64 @@ def run_loop(schedule: Schedule, steppers: Sequence[Callable[[float], None]], si
         if k > 0:
             data[k, :S] = data[k - 1, :S]
         # a non-finite state is the envelope's first criterion (docs/spec.md, section 6)
+        if exc.diverged:
+            return LoopOutcome(k + 1, "unstable", (k + 1) * h, f"non-finite state ({exc})")
+        return LoopOutcome(k + 1, "error", k * h, str(exc))
+    data[n, :S] = data[n - 1, :S]
+    if progress is not None:
+        progress(n)
+    return LoopOutcome(n + 1, "ok")
+
+
+def _run_compiled(fast: CompiledLoop, schedule: Schedule,
+                  steppers: Sequence[Callable[[float], None]], sig: np.ndarray,
+                  prev: np.ndarray | None, data: np.ndarray, spec: RunSpec,
+                  progress: Callable[[int], None] | None) -> LoopOutcome:
+    """:func:`run_loop` with the steps in the compiled loop ``fast`` (see there): the same rows,
+    checks, progress calls and outcome."""
+    n = spec.n_steps()
+    h = spec.step
+    S, L = schedule.n_sampled, schedule.n_logged
+    data[0, :L] = sig[:L]
+    checks = envelope_indices(schedule, spec.envelope)
+    logged = sig[:L]
+    every = max(1, n // 200)
+    ci = breadcrumb.current().ints
+    k = 0
+    try:
+        while k < n:
+            stop = min(n, (k + every - 1) // every * every + 1)  # through the next progress call
+            fast.load()
+            try:
+                k, why, j = fast.run(k, stop)
+            finally:
+                fast.store()
+            if why == LOOP_DONE:
+                if progress is not None and (k - 1) % every == 0:
+                    progress(k - 1)
+                continue
+            ci[2] = k
+            if why == LOOP_UNIT:                   # the rest of step k by the units' Python steps
+                t = k * h
+                for step in steppers[j:]:
+                    step(t)
+                data[k, :S] = sig[:S]
+                data[k + 1, S:L] = sig[S:L]
+            s = float(np.add.reduce(logged))
+            if s - s != 0.0:
+                bad = [schedule.names[i] for i in range(L) if not math.isfinite(sig[i])]
+                return _stop(data, k, S, "unstable", f"non-finite {', '.join(bad[:4])}", h)
+            for check, i, jj, limit in checks:
+                x = abs(sig[i] - sig[jj]) if jj >= 0 else abs(sig[i])
+                if not x <= limit:
+                    return _stop(data, k, S, "unstable", f"{check.label} = " + exceeds(
+                        check.shown(x), check.limit, check.unit, check.digits), h)
+            if progress is not None and k % every == 0:
+                progress(k)
+            k += 1
+    except StepError as exc:
+        if k > 0:
+            data[k, :S] = data[k - 1, :S]
         if exc.diverged:
             return LoopOutcome(k + 1, "unstable", (k + 1) * h, f"non-finite state ({exc})")
         return LoopOutcome(k + 1, "error", k * h, str(exc))
@@ -637,7 +720,10 @@ def simulate(spec: RunSpec, setup: Setup, progress: Callable[[int], None] | None
     prev = sig.copy() if spec.scheme == "jacobi" else None
     src = prev if prev is not None else sig
     steppers = units.steppers(src, sig, spec.step, prev is not None)
-    outcome = run_loop(sched, steppers, sig, prev, data, spec, progress)
+    make_loop = getattr(units, "compiled_loop", None)   # the direct engine's (cosim/README.md)
+    compiled = (make_loop(sched, sig, prev, data, spec, info)
+                if make_loop is not None else None)
+    outcome = run_loop(sched, steppers, sig, prev, data, spec, progress, compiled)
     units.finish()
     info["wall_time_s"] = _time.perf_counter() - wall0
     info["steps"] = outcome.rows - 1
