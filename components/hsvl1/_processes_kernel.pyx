@@ -39,6 +39,7 @@ ctypedef int (*integrator_step_fn)(void* ctx, const double* x, double* out, doub
                                    double delta_e_in, double t, double h,
                                    int substeps) except -1
 ctypedef int (*factors_fn)(void* ctx, double t, double* e) except -1
+ctypedef int (*prepare_fn)(void* ctx) except -1
 
 DEF N_OUT = 24
 
@@ -61,6 +62,7 @@ cdef class VehicleStep:
     cdef double scale_Phi, scale_de, eff_Phi, t_Phi, eff_de, t_de, frac, T_sim
     cdef double Phi_min, Phi_max, de_max, m, Iyy, g0, g1, g2
     cdef int substeps
+    cdef prepare_fn rk4_prepare
     cdef integrator_step_fn rk4
     cdef void* rk4_ctx
     cdef factors_fn factors
@@ -70,11 +72,11 @@ cdef class VehicleStep:
     cdef double time
     cdef Py_ssize_t next_k
     cdef double out[N_OUT]
-    cdef bint loaded, dirty
+    cdef bint loaded, dirty, prepared
     cdef UnitKernel api
 
     def __init__(self, object block, object integrator):
-        cdef uintptr_t f, fc, a, ac
+        cdef uintptr_t p, f, fc, a, ac
         proc = block.processes
         s = proc.settings
         n = block.nominal
@@ -95,7 +97,8 @@ cdef class VehicleStep:
         self.param = s.parametric_variation
         self.frac, self.T_sim = s.mass_loss_fraction, s.T_sim
         self.aero_on = s.aero_uncertainty
-        f, fc, a, ac = integrator.c_api()
+        p, f, fc, a, ac = integrator.c_api()
+        self.rk4_prepare = <prepare_fn>p
         self.rk4 = <integrator_step_fn>f
         self.rk4_ctx = <void*>fc
         self.factors = <factors_fn>a
@@ -135,7 +138,8 @@ cdef class VehicleStep:
         return 0
 
     cdef int load(self) except -1:
-        """The block's ``state`` into C (not loadable: a state that is not 12 numbers)."""
+        """The block's ``state`` into C (not loadable: a state that is not 12 numbers), the RK4
+        prepared for the steps until :meth:`store` (``_integrator_prepare``)."""
         cdef Py_ssize_t j
         state = self.block.state
         self.loaded = False
@@ -145,6 +149,7 @@ cdef class VehicleStep:
         for j in range(12):
             self.x[j] = <double>(<object>PyList_GET_ITEM(state, j))
         self.loaded = True
+        self.prepared = False
         return 0
 
     cdef int store(self) except -1:
@@ -200,6 +205,9 @@ cdef class VehicleStep:
             v = self.de_max
         de_in = eff_e * v
         try:
+            if not self.prepared:              # where Integrator.step reads the coefficients
+                self.rk4_prepare(self.rk4_ctx)
+                self.prepared = True
             self.rk4(self.rk4_ctx, self.x, xn, Phi_in, de_in, t, h, self.substeps)
         except (ArithmeticError, ValueError):
             return 0

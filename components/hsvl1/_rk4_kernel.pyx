@@ -283,6 +283,7 @@ cdef class Integrator:
     """
 
     cdef Constants k
+    cdef Constants prepared
     cdef double p11, p22, p12, we
     cdef object c, scaled_terms
     cdef Processes proc
@@ -304,14 +305,17 @@ cdef class Integrator:
                     self.p11, self.p22, self.p12)
 
     def c_api(self):
-        """``(step, ctx, factors, factors_ctx)`` as addresses: the C function of :meth:`step` on
-        C arrays and this integrator, the C function of ``Processes.aero_factors`` and the
-        compiled processes (``0, 0`` without). Valid while this object lives."""
+        """``(prepare, step, ctx, factors, factors_ctx)`` as addresses: the C functions of
+        :meth:`step` on C arrays (``prepare`` before the first of a series of steps, see
+        :func:`_integrator_prepare`) and this integrator, the C function of
+        ``Processes.aero_factors`` and the compiled processes (``0, 0`` without). Valid while
+        this object lives."""
         cdef uintptr_t f = 0, fc = 0
         if self.proc is not None:
             f = <uintptr_t>&_processes_factors
             fc = <uintptr_t><void*>self.proc
-        return (<uintptr_t>&_integrator_step, <uintptr_t><void*>self, f, fc)
+        return (<uintptr_t>&_integrator_prepare, <uintptr_t>&_integrator_step,
+                <uintptr_t><void*>self, f, fc)
 
 
 cdef int _load_constants(Constants* k, object c, double* p) except -1:
@@ -433,19 +437,33 @@ ctypedef int (*integrator_step_fn)(void* ctx, const double* x, double* out, doub
                                    double delta_e_in, double t, double h,
                                    int substeps) except -1
 ctypedef int (*factors_fn)(void* ctx, double t, double* e) except -1
+ctypedef int (*prepare_fn)(void* ctx) except -1
+
+
+cdef int _integrator_prepare(void* ctx) except -1:
+    """What :meth:`Integrator.step` does before its substeps (``_prelude``), done once for the
+    steps that follow until the next call: the compiled processes' samples re-read, or the
+    rescaled coefficients of a constant run loaded (``c`` is not rescaled between steps: only
+    ``Vehicle.initialize`` and ``set_state`` rescale it, and the callers prepare after those)."""
+    cdef Integrator self = <Integrator>ctx
+    self.prepared = self.k
+    return _prelude(&self.prepared, self.c, self.scaled_terms, self.proc, self.p11, self.p22,
+                    self.p12)
 
 
 cdef int _integrator_step(void* ctx, const double* x, double* out, double Phi_in,
                           double delta_e_in, double t, double h, int substeps) except -1:
     """``out = Integrator.step(x, Phi_in, delta_e_in, t, h, substeps)`` on C arrays (``ctx`` an
-    :class:`Integrator`; the same operations, the same exceptions)."""
+    :class:`Integrator` prepared by :func:`_integrator_prepare`; the same operations on the same
+    values, the same exceptions)."""
     cdef Integrator self = <Integrator>ctx
     cdef Constants k
     cdef int j
     self.k.we2_in = self.we * self.we * Phi_in
     self.k.delta_e_in = delta_e_in
-    k = self.k
-    _prelude(&k, self.c, self.scaled_terms, self.proc, self.p11, self.p22, self.p12)
+    k = self.prepared
+    k.we2_in = self.k.we2_in
+    k.delta_e_in = delta_e_in
     for j in range(12):
         out[j] = x[j]
     return _substeps(&k, out, self.c, t, h, substeps, None, self.scaled_terms, self.proc,
@@ -454,7 +472,7 @@ cdef int _integrator_step(void* ctx, const double* x, double* out, double Phi_in
 
 cdef int _processes_factors(void* ctx, double t, double* e) except -1:
     """``e[0:5] = Processes.aero_factors(t)`` (``ctx`` a :class:`Processes` with the aerodynamic
-    uncertainty on)."""
+    uncertainty on, its samples fetched by :func:`_integrator_prepare`: every sample drawn since
+    is fetched where it is drawn, ``Processes._sample``)."""
     cdef Processes self = <Processes>ctx
-    self._fetch()
     return self._factors(t, e)

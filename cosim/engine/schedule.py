@@ -561,7 +561,9 @@ def _run_compiled(fast: CompiledLoop, schedule: Schedule,
     k = 0
     try:
         while k < n:
-            stop = min(n, (k + every - 1) // every * every + 1)  # through the next progress call
+            # through the next progress call (without one: to the end; a stop signal is only
+            # recorded while a run steps, cosim/README.md, "Stop signals")
+            stop = min(n, (k + every - 1) // every * every + 1) if progress is not None else n
             fast.load()
             try:
                 k, why, j = fast.run(k, stop)
