@@ -28,8 +28,9 @@ the pitch rate over the last part of the run.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Hashable, Mapping, Sequence
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 from scipy.ndimage import maximum_filter1d, minimum_filter1d, uniform_filter1d
@@ -224,8 +225,40 @@ def _beyond(columns: Mapping[str, np.ndarray], limits: Limits) -> dict[str, np.n
     return out
 
 
+class Memo:
+    """What :func:`judge` derives from one run's series (amplitudes, masks, first sustained
+    intervals), kept for the next judgment of the same run with other thresholds
+    (:func:`sensitivity`): each is computed once, from the same arrays by the same functions, so
+    the verdicts are those computed afresh. Valid for one run's ``time`` and ``columns`` only."""
+
+    def __init__(self) -> None:
+        self._values: dict[Hashable, Any] = {}
+
+    def get(self, key: Hashable, make: Callable[[], Any]) -> Any:
+        """The value under ``key``, made by ``make()`` the first time."""
+        try:
+            return self._values[key]
+        except KeyError:
+            value = self._values[key] = make()
+            return value
+
+
+def _amplitude(memo: Memo, f: Floor, columns: Mapping[str, np.ndarray], step: float,
+               criterion: Criterion) -> np.ndarray:
+    key = ("amplitude", f.signal, f.unit, f.reference, criterion.window, criterion.detrend)
+    return memo.get(key, lambda: oscillation_amplitude(f.values(columns), step, criterion.window,
+                                                       criterion.detrend))
+
+
+def _sustained(memo: Memo, key: Hashable, mask: Callable[[], np.ndarray], time: np.ndarray,
+               duration: float) -> tuple[float, float] | None:
+    return memo.get(("sustained", key, duration),
+                    lambda: first_sustained(memo.get(("mask", key), mask), time, duration))
+
+
 def judge(time: np.ndarray, columns: Mapping[str, np.ndarray], limits: Limits,
-          criterion: Criterion, t_departure: float | None = None) -> Verdict:
+          criterion: Criterion, t_departure: float | None = None,
+          memo: Memo | None = None) -> Verdict:
     """The verdict of one run (module docstring).
 
     Parameters
@@ -240,26 +273,32 @@ def judge(time: np.ndarray, columns: Mapping[str, np.ndarray], limits: Limits,
     t_departure : float, optional
         Time the run left the envelope (its ``t_unstable``); the verdict is then a departure
         unless another reason was decided before it.
+    memo : Memo, optional
+        What earlier judgments of the same run derived (:func:`sensitivity`).
     """
     time = np.asarray(time, dtype=float)
+    memo = Memo() if memo is None else memo
     found: list[Verdict] = []
     if time.size > 1:
         step = float(time[1] - time[0])
         for f in criterion.oscillation:
             if f.signal in columns:
-                amp = oscillation_amplitude(f.values(columns), step, criterion.window,
-                                            criterion.detrend)
-                hit = first_sustained(amp > f.limit, time, criterion.sustain)
+                amp = _amplitude(memo, f, columns, step, criterion)
+                hit = _sustained(memo, ("oscillation", f, criterion.window, criterion.detrend),
+                                 lambda amp=amp, f=f: amp > f.limit, time, criterion.sustain)
                 if hit:
                     found.append(Verdict(OSCILLATION, hit[1], hit[0], f.signal))
-        for name, mask in _beyond(columns, limits).items():
-            hit = first_sustained(mask, time, criterion.windup_time)
+        beyond = memo.get(("beyond", limits), lambda: _beyond(columns, limits))
+        for name, mask in beyond.items():
+            hit = _sustained(memo, ("beyond", limits, name), lambda mask=mask: mask, time,
+                             criterion.windup_time)
             if hit:
                 found.append(Verdict(WINDUP, hit[1], hit[0], name))
         for f in criterion.tracking:
             if f.signal in columns and f.reference in columns:
-                hit = first_sustained(np.abs(f.values(columns)) > f.limit, time,
-                                      criterion.tracking_time)
+                hit = _sustained(memo, ("tracking", f),
+                                 lambda f=f: np.abs(f.values(columns)) > f.limit, time,
+                                 criterion.tracking_time)
                 if hit:
                     found.append(Verdict(TRACKING, hit[1], hit[0], f.signal))
     if t_departure is not None:
@@ -353,9 +392,13 @@ def exposure(time: np.ndarray, columns: Mapping[str, np.ndarray], limits: Limits
 
 def sensitivity(time: np.ndarray, columns: Mapping[str, np.ndarray], limits: Limits,
                 criterion: Criterion, t_departure: float | None = None,
-                factors: Sequence[float] = (0.5, 2.0)) -> dict[str, str]:
+                factors: Sequence[float] = (0.5, 2.0), memo: Memo | None = None
+                ) -> dict[str, str]:
     """The verdict's reason with each threshold scaled by each factor:
-    ``{"<threshold>*<factor>": reason}`` (e.g. ``"sustain*0.5": "oscillation"``)."""
+    ``{"<threshold>*<factor>": reason}`` (e.g. ``"sustain*0.5": "oscillation"``); the
+    amplitudes and masks the thresholds do not change are derived once (:class:`Memo`, shared
+    with the caller's own :func:`judge` of the run if given)."""
+    memo = Memo() if memo is None else memo
     return {f"{name}*{k:g}": judge(time, columns, limits, criterion.scaled(name, k),
-                                   t_departure).reason
+                                   t_departure, memo).reason
             for name in criterion.threshold_names() for k in factors}

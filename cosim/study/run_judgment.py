@@ -20,6 +20,7 @@ from cosim.study.judgment import (
     HOLDS,
     Criterion,
     Limits,
+    Memo,
     Verdict,
     control_activity,
     exposure,
@@ -59,13 +60,14 @@ def _columns(result: RunResult) -> dict[str, np.ndarray]:
     return {n: result.data[:, i] for i, n in enumerate(result.names)}
 
 
-def verdict_of(result: RunResult, criterion: Criterion) -> Verdict:
-    """The verdict of a run with its time series (a departure at ``t_unstable`` if lost)."""
+def verdict_of(result: RunResult, criterion: Criterion, memo: Memo | None = None) -> Verdict:
+    """The verdict of a run with its time series (a departure at ``t_unstable`` if lost);
+    ``memo`` keeps what it derived for further judgments of the run (:class:`Memo`)."""
     departed = result.t_unstable if result.status == "unstable" else None
     if result.data.shape[0] == 0:
         return Verdict(DEPARTURE, departed, departed) if departed is not None else Verdict("holds")
     return judge(result.time, _columns(result), limits_of(result.spec.start_values), criterion,
-                 departed)
+                 departed, memo)
 
 
 def judgment_record(result: RunResult, criterion: Criterion,
@@ -74,7 +76,8 @@ def judgment_record(result: RunResult, criterion: Criterion,
     (``info["judgment"]`` of a reduced result); with the verdicts at half and double each
     threshold under ``"sensitivity"`` if asked. The activity of a run that does not hold covers
     the time up to its verdict."""
-    v = verdict_of(result, criterion)
+    memo = Memo()       # the verdict's amplitudes and masks, again for the sensitivity
+    v = verdict_of(result, criterion, memo)
     rec: dict[str, Any] = {"verdict": v.reason, "t_verdict": v.t_decided, "t_onset": v.t_onset,
                            "verdict_signal": v.signal}
     if result.data.shape[0]:
@@ -88,7 +91,8 @@ def judgment_record(result: RunResult, criterion: Criterion,
                                            criterion)
         if with_sensitivity:
             departed = result.t_unstable if result.status == "unstable" else None
-            rec["sensitivity"] = sensitivity(result.time, cols, limits, criterion, departed)
+            rec["sensitivity"] = sensitivity(result.time, cols, limits, criterion, departed,
+                                             memo=memo)
             # before a departure: the divergence itself is no evidence about the thresholds
             stop = (len(result.time) if departed is None
                     else int(np.searchsorted(result.time, departed - criterion.window)))
