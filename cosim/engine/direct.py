@@ -208,14 +208,16 @@ class _Blocks:
         try:
             from cosim.engine._direct_loop import DirectLoop
         except ImportError:
-            return self._fallback(info, "the compiled loop cosim.engine._direct_loop is not "
-                                  "built for this Python")
+            self._fallback(info, "the compiled loop cosim.engine._direct_loop is not built for "
+                           "this Python")
+            return None
         capsules = [d.unit_kernel() for d in self.drivers]
         lacking = [d.name for d, c in zip(self.drivers, capsules, strict=True) if c is None]
         if lacking:
-            return self._fallback(info, "no compiled kernel for " + ", ".join(
+            self._fallback(info, "no compiled kernel for " + ", ".join(
                 f"{d.name} ({declarations.core_target(d.slots.info.model_name, self.overrides)})"
                 for d in self.drivers if d.name in lacking))
+            return None
         crumb = breadcrumb.current()
         units = [(c, d.slots.in_idx, d.slots.out_start, len(d.slots.info.outputs),
                   d.slots.info.link and prev is not None,
@@ -235,7 +237,6 @@ class _Blocks:
             _REPORTED.add(why)
             log.warning("direct engine: %s; this system steps in the Python loop (the same "
                         "results, several times slower)", why)
-        return None
 
     def finish(self) -> None:
         """Nothing to release."""

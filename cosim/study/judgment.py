@@ -250,10 +250,17 @@ def _amplitude(memo: Memo, f: Floor, columns: Mapping[str, np.ndarray], step: fl
                                                        criterion.detrend))
 
 
-def _sustained(memo: Memo, key: Hashable, mask: Callable[[], np.ndarray], time: np.ndarray,
-               duration: float) -> tuple[float, float] | None:
+def _sustained(memo: Memo, key: Hashable, time: np.ndarray, duration: float,
+               mask: Callable[..., np.ndarray], *args: Any) -> tuple[float, float] | None:
+    """:func:`first_sustained` of the mask ``mask(*args)`` (both kept in ``memo`` under
+    ``key``)."""
     return memo.get(("sustained", key, duration),
-                    lambda: first_sustained(memo.get(("mask", key), mask), time, duration))
+                    lambda: first_sustained(memo.get(("mask", key), lambda: mask(*args)), time,
+                                            duration))
+
+
+def _tracking_mask(f: Floor, columns: Mapping[str, np.ndarray]) -> np.ndarray:
+    return np.abs(f.values(columns)) > f.limit
 
 
 def judge(time: np.ndarray, columns: Mapping[str, np.ndarray], limits: Limits,
@@ -285,20 +292,19 @@ def judge(time: np.ndarray, columns: Mapping[str, np.ndarray], limits: Limits,
             if f.signal in columns:
                 amp = _amplitude(memo, f, columns, step, criterion)
                 hit = _sustained(memo, ("oscillation", f, criterion.window, criterion.detrend),
-                                 lambda amp=amp, f=f: amp > f.limit, time, criterion.sustain)
+                                 time, criterion.sustain, np.greater, amp, f.limit)
                 if hit:
                     found.append(Verdict(OSCILLATION, hit[1], hit[0], f.signal))
         beyond = memo.get(("beyond", limits), lambda: _beyond(columns, limits))
         for name, mask in beyond.items():
-            hit = _sustained(memo, ("beyond", limits, name), lambda mask=mask: mask, time,
-                             criterion.windup_time)
+            hit = _sustained(memo, ("beyond", limits, name), time, criterion.windup_time,
+                             np.asarray, mask)
             if hit:
                 found.append(Verdict(WINDUP, hit[1], hit[0], name))
         for f in criterion.tracking:
             if f.signal in columns and f.reference in columns:
-                hit = _sustained(memo, ("tracking", f),
-                                 lambda f=f: np.abs(f.values(columns)) > f.limit, time,
-                                 criterion.tracking_time)
+                hit = _sustained(memo, ("tracking", f), time, criterion.tracking_time,
+                                 _tracking_mask, f, columns)
                 if hit:
                     found.append(Verdict(TRACKING, hit[1], hit[0], f.signal))
     if t_departure is not None:

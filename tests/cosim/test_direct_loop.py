@@ -1,4 +1,5 @@
-"""The direct engine's compiled loop (cosim/engine/_direct_loop.pyx) is its Python loop, bit for bit.
+"""The direct engine's compiled loop (cosim/engine/_direct_loop.pyx) is its Python loop, bit
+for bit.
 
 Every scenario (I-VI) and every controller configuration of ``cosim/study/scenarios.toml``, both
 schemes, scenario VI with several seeds, through the direct engine twice with the same compiled
