@@ -28,6 +28,8 @@ time-varying coefficients (callback and compiled processes), and the exceptions.
 from libc.math cimport exp, sin, cos, pow, fabs, floor, isinf, isfinite, isnan
 from libc.stdint cimport uintptr_t
 
+import numpy as _np
+
 
 cdef double _py_pow(double x, double n) except? -1.0:
     """``x ** n`` for a positive integral ``n``, as CPython's ``float_pow`` computes it."""
@@ -476,3 +478,106 @@ cdef int _processes_factors(void* ctx, double t, double* e) except -1:
     is fetched where it is drawn, ``Processes._sample``)."""
     cdef Processes self = <Processes>ctx
     return self._factors(t, e)
+
+
+# -- the trim residual (hsvl1.trim.solve_trim) ---------------------------------------------------
+
+cdef class TrimResidual:
+    """Compiled twin of the residual :func:`hsvl1.trim.solve_trim` solves: ``z = (alpha, Phi,
+    delta_e)`` -> ``[V', gamma', q']`` of :func:`hsvl1.model.derivatives` at
+    :func:`hsvl1.trim.trim_state` (seed eqs. 1-5, docs/spec.md, section 2), at one condition
+    ``(V, h, gamma)`` with the coefficients ``c`` (read once, here: the solver calls the residual
+    some twenty times per trim).
+
+    Bit-identical to the Python residual: :func:`hsvl1.model.forces`,
+    :func:`hsvl1.trim.trim_state`, :func:`hsvl1.model.derivatives` and
+    :func:`hsvl1.model.pitch_and_modal_accelerations` written out in their order on C doubles
+    (``**`` as CPython's ``float_pow``, the libm ``exp``, ``sin``, ``cos`` with :mod:`math`'s
+    exceptions, in the order the reference meets them); what the residual does not return and
+    cannot raise (lift and drag of the trim state, ``Phi''``) is left out.
+    ``tests/core/test_trim_kernel.py`` checks the identity and the exceptions.
+    """
+
+    cdef double V, h, gamma
+    cdef double rho0, h0, hs, g, CL_a, CL_de, CL_0, CD_a2, CD_a, CD_de2, CD_de, CD_0
+    cdef double CM_a2, CM_a, CM_0, ce, b1, b2, b3, b4, b5, b6, b7, b8
+    cdef double S, cbar, zT, m, Iyy, psi1, psi2, zeta1, omega1, zeta2, omega2
+    cdef double N1_a2, N1_a, N1_0, N2_a2, N2_a, N2_0
+
+    def __init__(self, double V, double h, double gamma, object c):
+        self.V, self.h, self.gamma = V, h, gamma
+        self.rho0, self.h0, self.hs, self.g = c.rho0, c.h0, c.hs, c.g
+        self.CL_a, self.CL_de, self.CL_0 = c.CL_a, c.CL_de, c.CL_0
+        self.CD_a2, self.CD_a, self.CD_de2, self.CD_de, self.CD_0 = (c.CD_a2, c.CD_a, c.CD_de2,
+                                                                     c.CD_de, c.CD_0)
+        self.CM_a2, self.CM_a, self.CM_0, self.ce = c.CM_a2, c.CM_a, c.CM_0, c.ce
+        self.b1, self.b2, self.b3, self.b4 = c.beta1, c.beta2, c.beta3, c.beta4
+        self.b5, self.b6, self.b7, self.b8 = c.beta5, c.beta6, c.beta7, c.beta8
+        self.S, self.cbar, self.zT, self.m, self.Iyy = c.S, c.cbar, c.zT, c.m, c.Iyy
+        self.psi1, self.psi2 = c.psi1, c.psi2
+        self.zeta1, self.omega1, self.zeta2, self.omega2 = c.zeta1, c.omega1, c.zeta2, c.omega2
+        self.N1_a2, self.N1_a, self.N1_0 = c.N1_a2, c.N1_a, c.N1_0
+        self.N2_a2, self.N2_a, self.N2_0 = c.N2_a2, c.N2_a, c.N2_0
+
+    cdef int _forces(self, double alpha, double Phi, double de, double* out) except -1:
+        """``out = (T, L, D, M, N1, N2)`` of :func:`hsvl1.model.forces` at ``(V, h)``."""
+        cdef double qbar, a2, CL, CD, CM, T
+        qbar = 0.5 * (self.rho0 * _exp(-(self.h - self.h0) / self.hs)) * self.V * self.V  # eq. 4
+        a2 = alpha * alpha
+        CL = self.CL_a * alpha + self.CL_de * de + self.CL_0                            # eq. 3
+        CD = (self.CD_a2 * a2 + self.CD_a * alpha + self.CD_de2 * de * de
+              + self.CD_de * de + self.CD_0)                                           # eq. 3
+        CM = self.CM_a2 * a2 + self.CM_a * alpha + self.CM_0 + self.ce * de             # eq. 3
+        T = ((self.b1 * Phi + self.b2) * _py_pow(alpha, 3.0)
+             + (self.b3 * Phi + self.b4) * _py_pow(alpha, 2.0)
+             + (self.b5 * Phi + self.b6) * alpha + (self.b7 * Phi + self.b8))          # eq. 2
+        out[0] = T
+        out[1] = qbar * self.S * CL                                                     # eq. 2
+        out[2] = qbar * self.S * CD                                                     # eq. 2
+        out[3] = self.zT * T + qbar * self.S * self.cbar * CM                           # eq. 2
+        out[4] = self.N1_a2 * a2 + self.N1_a * alpha + self.N1_0                        # eq. 2
+        out[5] = self.N2_a2 * a2 + self.N2_a * alpha + self.N2_0                        # eq. 2
+        return 0
+
+    cdef int residual(self, double alpha, double Phi, double de, double* r) except -1:
+        """``r = [V', gamma', q']`` (see the class docstring)."""
+        cdef double f[6]
+        cdef double eta1, eta2, theta, a, m, sin_g, cos_g, Iyy, p1, p2, k1, k2, k12
+        cdef double F1, F2, det, eta1_dd, eta2_dd, M, N1, N2
+        cdef double V = self.V, gamma = self.gamma
+        # trim_state: the modes at static equilibrium with M of the guess
+        self._forces(alpha, Phi, de, f)
+        eta1 = (f[4] - self.psi1 * f[3] / self.Iyy) / _py_pow(self.omega1, 2.0)
+        eta2 = (f[5] - self.psi2 * f[3] / self.Iyy) / _py_pow(self.omega2, 2.0)
+        theta = alpha + gamma
+        # derivatives of x = [V, gamma, theta, 0, h, eta1, 0, eta2, 0, Phi, 0, de]
+        a = theta - gamma
+        self._forces(a, Phi, de, f)
+        M, N1, N2 = f[3], f[4], f[5]
+        m = self.m
+        sin_g = _sin(gamma)
+        cos_g = _cos(gamma)
+        r[0] = (f[0] * _cos(a) - f[2]) / m - self.g * sin_g                             # eq. 1
+        r[1] = (f[1] + f[0] * _sin(a)) / (m * V) - self.g * cos_g / V                   # eq. 1
+        Iyy = self.Iyy                                    # pitch_and_modal_accelerations, eq. 1
+        p1 = self.psi1
+        p2 = self.psi2
+        k1 = 1.0 + p1 * p1 / Iyy
+        k2 = 1.0 + p2 * p2 / Iyy
+        k12 = p1 * p2 / Iyy
+        F1 = (-2.0 * self.zeta1 * self.omega1 * 0.0 - _py_pow(self.omega1, 2.0) * eta1 + N1
+              - p1 * M / Iyy)
+        F2 = (-2.0 * self.zeta2 * self.omega2 * 0.0 - _py_pow(self.omega2, 2.0) * eta2 + N2
+              - p2 * M / Iyy)
+        det = k1 * k2 - k12 * k12
+        eta1_dd = (F1 * k2 - k12 * F2) / det
+        eta2_dd = (k1 * F2 - k12 * F1) / det
+        r[2] = (M + p1 * eta1_dd + p2 * eta2_dd) / Iyy                                  # eq. 1
+        return 0
+
+    def __call__(self, z):
+        """The residual at ``z = (alpha, Phi, delta_e)`` as a float64 array of 3."""
+        cdef double r[3]
+        alpha, Phi, de = (float(v) for v in z)
+        self.residual(alpha, Phi, de, r)
+        return _np.array([r[0], r[1], r[2]])

@@ -9,12 +9,14 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from . import solver_cache
+from . import kernels, model, solver_cache
 from .model import IGAMMA, IQ, IV, N_STATES, Coefficients, derivatives, forces
 from .parameters import VehicleParameters
 
 #: Initial guess (alpha [rad], Phi [-], delta_e [rad]) near the nominal trim.
 _GUESS = (math.radians(1.6), 0.27, math.radians(12.5))
+#: The compiled vehicle kernel, which holds the compiled trim residual (None: not built).
+_RK4 = kernels.load("_rk4_kernel")
 TRIM_TOLERANCE = 1e-10
 
 
@@ -57,6 +59,28 @@ def trim_state(V: float, h: float, gamma: float, alpha: float, Phi: float, delta
     x = [0.0] * N_STATES
     x[:] = [V, gamma, alpha + gamma, 0.0, h, eta1, 0.0, eta2, 0.0, Phi, 0.0, delta_e]
     return x
+
+
+def trim_residual(V: float, h: float, gamma: float, c: Coefficients | VehicleParameters
+                  ) -> Callable[[Sequence[float] | np.ndarray], np.ndarray]:
+    """The residual :func:`solve_trim` solves at ``(V, h, gamma)``: ``(alpha, Phi, delta_e)`` ->
+    ``[V', gamma', q']`` of :func:`hsvl1.model.derivatives` at :func:`trim_state`.
+
+    Its compiled twin (:class:`hsvl1._rk4_kernel.TrimResidual`, bit for bit the same values and
+    exceptions, ``tests/core/test_trim_kernel.py``) where the vehicle kernel is in use
+    (:data:`hsvl1.model.KERNEL`), else the Python reference below.
+    """
+    if model.KERNEL == "compiled" and _RK4 is not None:
+        compiled: Callable[[Sequence[float] | np.ndarray], np.ndarray] = _RK4.TrimResidual(
+            V, h, gamma, c)
+        return compiled
+
+    def residual(z: Sequence[float] | np.ndarray) -> np.ndarray:
+        alpha, Phi, de = (float(v) for v in z)
+        x = trim_state(V, h, gamma, alpha, Phi, de, c)
+        dx = derivatives(x, Phi, de, c)
+        return np.array([dx[IV], dx[IGAMMA], dx[IQ]])
+    return residual
 
 
 def _coefficient_values(c: Coefficients | VehicleParameters) -> np.ndarray:
@@ -123,11 +147,7 @@ def solve_trim(V: float, h: float, gamma: float, c: Coefficients | VehicleParame
     (else solved afresh).
     """
 
-    def residual(z: Sequence[float] | np.ndarray) -> np.ndarray:
-        alpha, Phi, de = (float(v) for v in z)
-        x = trim_state(V, h, gamma, alpha, Phi, de, c)
-        dx = derivatives(x, Phi, de, c)
-        return np.array([dx[IV], dx[IGAMMA], dx[IQ]])
+    residual = trim_residual(V, h, gamma, c)
 
     key = solver_cache.problem_key(
         "trim", [np.array([V, h, gamma], dtype=float), _coefficient_values(c),
