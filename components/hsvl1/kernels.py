@@ -10,7 +10,8 @@ module                     twin of
 =========================  ==========================================================
 ``_rk4_kernel``            the vehicle's RK4 and its time-varying coefficients
                            (:func:`hsvl1.model.rk4_hold_python`; loaded by
-                           :mod:`hsvl1.model` itself)
+                           :mod:`hsvl1.model` itself), and the trim residual
+                           (:func:`hsvl1.trim.trim_residual`)
 ``_processes_kernel``      the rest of :meth:`hsvl1.vehicle.Vehicle.do_step`: the scenario
                            processes' disturbances and effectiveness, the actuator limits,
                            the diagnostic outputs
@@ -22,8 +23,12 @@ module                     twin of
 =========================  ==========================================================
 
 A kernel takes the common path of a step only: it reads the block's state from the block's own
-Python attributes and writes it back there, so :meth:`get_state`, :meth:`set_state` and every
-attribute keep their meaning. Whatever is unusual (a refused input, a step the reference would end
+Python attributes into C (its ``load``), steps there and writes it back (``store``), so
+:meth:`get_state`, :meth:`set_state` and every attribute keep their meaning. Called from Python
+(:meth:`do_step`, the FMU) a kernel loads and stores around every step; a compiled master loop
+(the direct engine's, ``cosim/engine/_direct_loop.pyx``) takes the kernel's C step through
+:meth:`hsvl1.block.Block.unit_kernel` (a capsule, ``_unit_kernel.pxi``) and loads and stores
+once per chunk of steps. Whatever is unusual (a refused input, a step the reference would end
 with an exception, an input row of another length) it leaves to the reference: it answers "not
 handled" before it has changed anything, and the block runs its Python step, which raises or
 computes exactly as without the kernel.
