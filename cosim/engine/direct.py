@@ -10,14 +10,16 @@ agree bit for bit (provided the FMU adapters forward values unchanged).
 Where every block offers a compiled kernel (:meth:`BlockDriver.unit_kernel`), the steps run in
 the compiled loop :mod:`cosim.engine._direct_loop` (cosim/README.md, "The compiled direct loop"),
 bit-identical to the Python loop; a system with a unit without one (a block of your own, an
-override through ``RunSpec.blocks``) runs the Python loop, and the engine says so once per process
-and system (logger ``cosim.engine.direct``; ``info["direct_loop"]`` of every run).
+override through ``RunSpec.blocks``) runs the Python loop, and the engine says so once per batch
+and reason (logger ``cosim.engine.direct``; ``info["direct_loop"]`` of every run).
 """
 
 from __future__ import annotations
 
 import ctypes
+import hashlib
 import logging
+import mmap
 import time as _time
 from collections.abc import Callable, Mapping
 from typing import Any
@@ -48,8 +50,41 @@ log = logging.getLogger("cosim.engine.direct")
 #: compiled kernel; ``False``: the Python loop (the same results; tests compare the two).
 COMPILED_LOOP = True
 
-#: The fallbacks already reported in this process (one message each).
-_REPORTED: set[str] = set()
+class _Reported:
+    """The fallback reasons already reported, in an anonymous shared page (as
+    :mod:`cosim.engine.breadcrumb`'s): the page is made when this module is imported, so the run
+    children a batch forks share it, and each reason is reported once per batch rather than
+    once per run (a dask worker, its own process, reports once)."""
+
+    _SLOTS = 512
+
+    def __init__(self) -> None:
+        self._mm = mmap.mmap(-1, 8 * self._SLOTS)  # MAP_SHARED | MAP_ANONYMOUS
+        self._words = (ctypes.c_uint64 * self._SLOTS).from_buffer(self._mm)
+
+    @staticmethod
+    def _key(why: str) -> int:
+        return int.from_bytes(hashlib.blake2b(why.encode(), digest_size=8).digest(), "big") | 1
+
+    def add(self, why: str) -> bool:
+        """Mark ``why`` reported; False if it already was (a full page reports every time)."""
+        key = self._key(why)
+        for i in range(self._SLOTS):
+            word = self._words[i]
+            if word == key:
+                return False
+            if word == 0:
+                self._words[i] = key
+                return True
+        return True
+
+    def clear(self) -> None:
+        """Forget every reason (tests)."""
+        ctypes.memset(ctypes.addressof(self._words), 0, 8 * self._SLOTS)
+
+
+#: The fallbacks already reported (one message each per batch).
+_REPORTED = _Reported()
 
 
 def block_class(model_name: str, overrides: Mapping[str, str] | None = None) -> type[Any]:
@@ -233,8 +268,7 @@ class _Blocks:
     def _fallback(self, info: dict[str, Any], why: str) -> None:
         """Record (and, once per process, log) that this run steps in the Python loop."""
         info["direct_loop"] = f"python ({why})"
-        if why not in _REPORTED:
-            _REPORTED.add(why)
+        if _REPORTED.add(why):
             log.warning("direct engine: %s; this system steps in the Python loop (the same "
                         "results, several times slower)", why)
 

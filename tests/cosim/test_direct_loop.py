@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+import multiprocessing
 
 import numpy as np
 import pytest
@@ -142,6 +143,17 @@ def test_a_unit_without_a_kernel_runs_the_python_loop_and_says_so_once(dummy_ssp
     messages = [rec.getMessage() for rec in caplog.records if rec.name == "cosim.engine.direct"]
     assert len(messages) == 1, messages
     assert "steps in the Python loop" in messages[0] and "DummyVehicle" in messages[0]
+
+
+def test_a_reason_reported_in_a_forked_run_child_is_not_reported_again():
+    direct._REPORTED.clear()
+    ctx = multiprocessing.get_context("fork")
+    child = ctx.Process(target=direct._REPORTED.add, args=("no compiled kernel for X (y)",))
+    child.start()
+    child.join()
+    assert child.exitcode == 0
+    assert not direct._REPORTED.add("no compiled kernel for X (y)")
+    assert direct._REPORTED.add("no compiled kernel for Z (y)")
 
 
 def test_the_pure_python_blocks_run_the_python_loop(real_ssp):
