@@ -92,6 +92,21 @@ def test_compiled_loop_is_the_python_loop(real_ssp, scenario, controller, seed, 
     assert fast_calls[-1] == 3000 or fast.status == "unstable"
 
 
+@pytest.mark.parametrize("scheme", SCHEMES)
+@pytest.mark.parametrize("delay", [0.0, 0.05])
+def test_the_delay_system_is_the_python_loop(real_ssp, scheme, delay):
+    """The transport delay (a link component: in the Jacobi scheme its outputs reach the units
+    after it in the same step) in the compiled loop, scenario VI."""
+    specs, _ = api.plan(["VI"], ["augmented"], t_end=30.0, seed=2,
+                        ssp=real_ssp.parent / "HypersonicL1Delay.ssp", engine="direct",
+                        scheme=scheme, overrides={**SCHEDULE, **FAULTS,
+                                                  "TransportDelay.delay": delay})
+    fast, ref, fast_calls, ref_calls = run_both(specs[0])
+    assert "TransportDelay.Phi_c_delayed" in fast.names or "Phi_c_delayed" in fast.names
+    assert_same(fast, ref)
+    assert fast_calls == ref_calls
+
+
 @pytest.mark.parametrize(("scenario", "controller", "seed", "scheme"), [
     ("I", "augmented", 1, "gauss-seidel"),
     ("V", "augmented-sat", 1, "jacobi"),
