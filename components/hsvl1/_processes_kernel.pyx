@@ -97,13 +97,17 @@ cdef class VehicleStep:
         self.param = s.parametric_variation
         self.frac, self.T_sim = s.mass_loss_fraction, s.T_sim
         self.aero_on = s.aero_uncertainty
-        p, f, fc, a, ac = integrator.c_api()
+        c_api = getattr(integrator, "c_api", None)
+        if c_api is not None:
+            p, f, fc, a, ac = c_api()
+        else:            # an integrator of another kind (a test's wrapper): its Python step
+            p = f = fc = a = ac = 0
         self.rk4_prepare = <prepare_fn>p
         self.rk4 = <integrator_step_fn>f
         self.rk4_ctx = <void*>fc
         self.factors = <factors_fn>a
         self.factors_ctx = <void*>ac
-        if self.aero_on and self.factors == NULL:
+        if self.aero_on and self.factors == NULL and self.kp is None:
             raise ValueError("the aerodynamic uncertainty needs the compiled processes of the RK4")
         self.Phi_min, self.Phi_max, self.de_max = n.Phi_min, n.Phi_max, n.de_max
         self.m, self.Iyy = n.m, n.Iyy
@@ -205,10 +209,13 @@ cdef class VehicleStep:
             v = self.de_max
         de_in = eff_e * v
         try:
-            if not self.prepared:              # where Integrator.step reads the coefficients
-                self.rk4_prepare(self.rk4_ctx)
-                self.prepared = True
-            self.rk4(self.rk4_ctx, self.x, xn, Phi_in, de_in, t, h, self.substeps)
+            if self.rk4 == NULL:
+                self._python_rk4(xn, Phi_in, de_in, t, h)
+            else:
+                if not self.prepared:          # where Integrator.step reads the coefficients
+                    self.rk4_prepare(self.rk4_ctx)
+                    self.prepared = True
+                self.rk4(self.rk4_ctx, self.x, xn, Phi_in, de_in, t, h, self.substeps)
         except (ArithmeticError, ValueError):
             return 0
         for j in range(12):
@@ -216,8 +223,12 @@ cdef class VehicleStep:
                 return 0
         # -- the step is taken: state, time, outputs at t + h (Vehicle._update_outputs) ---------
         t1 = t + h
-        if self.aero_on:
+        if self.aero_on and self.factors != NULL:
             self.factors(self.factors_ctx, t1, e)
+        elif self.aero_on:
+            a = self.kp.aero_factors(t1)
+            for j in range(5):
+                e[j] = a[j]
         else:
             e[0] = e[1] = e[2] = e[3] = e[4] = 1.0
         mi = (1.0 - self.frac * t1 / self.T_sim) if self.param else 1.0
@@ -249,6 +260,17 @@ cdef class VehicleStep:
                 y[j] = o[j]
         self.dirty = True
         return 1
+
+    cdef int _python_rk4(self, double* xn, double Phi_in, double de_in, double t,
+                         double h) except -1:
+        """``xn`` = the integrator's Python ``step`` from the C state (an integrator without
+        ``c_api``)."""
+        cdef Py_ssize_t j
+        x = self.integrator.step([self.x[j] for j in range(12)], Phi_in, de_in, t, h,
+                                 self.substeps)
+        for j in range(12):
+            xn[j] = x[j]
+        return 0
 
     def step(self, double t, double h, object inputs):
         """``do_step(t, h, inputs)`` of the block; False (nothing changed) where the reference
