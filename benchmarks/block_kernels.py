@@ -98,10 +98,12 @@ def timed_blocks(spec: RunSpec) -> tuple[dict[str, float], Any]:
         return orig(self, src, sig, h)
 
     direct.BlockDriver.stepper = stepper  # type: ignore[method-assign]
+    saved, direct.COMPILED_LOOP = direct.COMPILED_LOOP, False   # the steps that are timed
     try:
         res = direct.run(spec)
     finally:
         direct.BlockDriver.stepper = orig  # type: ignore[method-assign]
+        direct.COMPILED_LOOP = saved
     return {k: v[0] for k, v in acc.items()}, res
 
 

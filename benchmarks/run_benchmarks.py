@@ -156,7 +156,8 @@ def timed_run(engine: str, t_end: float) -> tuple[float, Any]:
 # -- 2. where the time goes --------------------------------------------------------------------
 def direct_block_times(t_end: float) -> dict[str, float]:
     """Seconds spent in each core block's ``do_step`` during a direct run (the real
-    :meth:`cosim.engine.direct.BlockDriver.stepper`, with the block's ``do_step`` timed)."""
+    :meth:`cosim.engine.direct.BlockDriver.stepper`, with the block's ``do_step`` timed; the
+    Python loop, which calls those steps: the compiled loop calls the kernels' C steps)."""
     acc: dict[str, list[float]] = {}
     orig = direct.BlockDriver.stepper
     pc = time.perf_counter
@@ -173,10 +174,12 @@ def direct_block_times(t_end: float) -> dict[str, float]:
         return orig(self, src, sig, h)
 
     direct.BlockDriver.stepper = stepper  # type: ignore[method-assign]
+    saved, direct.COMPILED_LOOP = direct.COMPILED_LOOP, False   # the steps that are timed
     try:
         res = direct.run(spec_for("I", "augmented", t_end, "direct"))
     finally:
         direct.BlockDriver.stepper = orig  # type: ignore[method-assign]
+        direct.COMPILED_LOOP = saved
     if res.status != "ok":
         raise RuntimeError(f"instrumented direct run: {res.status}")
     return {k: v[0] for k, v in acc.items()}
