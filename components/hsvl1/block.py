@@ -28,6 +28,8 @@ from dataclasses import dataclass
 from typing import Any, ClassVar
 
 _isfinite = math.isfinite
+#: This package's name (``hsvl1``, or an FMU's per-build name).
+_PACKAGE = __name__.rpartition(".")[0]
 
 #: Smallest positive normal double: the ``min`` that stands for "> 0" on a Real (FMI 2 bounds are
 #: inclusive, see :class:`Variable`).
@@ -192,7 +194,14 @@ class Block:
         """The C step of the block's compiled kernel for a compiled master loop: a ``PyCapsule``
         named ``hsvl1.unit_kernel.v1`` (``hsvl1/_unit_kernel.pxi``, :mod:`hsvl1.kernels`), valid
         while the block lives; ``None`` where the block runs its Python step (no kernel built,
-        ``HSVL1_PURE_PYTHON``, a mode the kernel does not cover)."""
+        ``HSVL1_PURE_PYTHON``, a mode the kernel does not cover, or a subclass from outside this
+        package that overrides :meth:`do_step` or :meth:`outputs`, which the loop would not
+        call)."""
+        cls = type(self)
+        for name in ("do_step", "outputs"):
+            owner = next(c for c in cls.__mro__ if name in c.__dict__)
+            if not owner.__module__.startswith(_PACKAGE + "."):
+                return None
         capsule = getattr(getattr(self, "_kernel", None), "capsule", None)
         return None if capsule is None else capsule()
 

@@ -29,6 +29,7 @@ loop bit for bit whenever the kernels are those of the Python steps
 (``tests/cosim/test_direct_loop.py``). The GIL stays held.
 """
 
+from cpython.exc cimport PyErr_Clear
 from cpython.pycapsule cimport PyCapsule_GetPointer, PyCapsule_IsValid
 from libc.math cimport fabs, isfinite
 from libc.stdint cimport int64_t, uintptr_t
@@ -36,7 +37,10 @@ from libc.stdlib cimport calloc, free
 from libc.string cimport memcpy
 
 ctypedef int (*unit_sync_fn)(void* ctx) except -1
-ctypedef int (*unit_step_fn)(void* ctx, double t, double h, const double* u, double* y) except -1
+# the step's -1 (a Python exception) is looked at here, not raised: the exception is cleared and
+# the step left to the unit's Python step, which meets the same error (declared without the
+# exception value, the same C signature, so that no exception state is saved per call)
+ctypedef int (*unit_step_fn)(void* ctx, double t, double h, const double* u, double* y) noexcept
 
 cdef struct UnitKernel:
     void* ctx
@@ -241,11 +245,10 @@ cdef class DirectLoop:
                 self.crumb[0] = u.crumb
                 for i in range(u.n_in):
                     u.in_buf[i] = src[u.in_idx[i]]
-                try:
-                    r = u.api.step(u.api.ctx, t, self.h, u.in_buf, sig + u.out_start)
-                except Exception:
-                    r = 0            # left to the Python step, which meets the same error
+                r = u.api.step(u.api.ctx, t, self.h, u.in_buf, sig + u.out_start)
                 if r != 1:
+                    if r == -1:
+                        PyErr_Clear()    # left to the Python step, which meets the same error
                     return k, UNIT, j
                 if u.link and prev != NULL:
                     memcpy(prev + u.out_start, sig + u.out_start, u.n_out * sizeof(double))

@@ -17,6 +17,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 import multiprocessing
+import sys
 
 import numpy as np
 import pytest
@@ -158,6 +159,32 @@ def test_a_unit_without_a_kernel_runs_the_python_loop_and_says_so_once(dummy_ssp
     messages = [rec.getMessage() for rec in caplog.records if rec.name == "cosim.engine.direct"]
     assert len(messages) == 1, messages
     assert "steps in the Python loop" in messages[0] and "DummyVehicle" in messages[0]
+
+
+_OWN_STEP = '''from hsvl1.l1_blocks import L1Pitch
+
+CALLS = []
+
+
+class Counted(L1Pitch):
+    def do_step(self, t, h, u):
+        CALLS.append(t)
+        return super().do_step(t, h, u)
+'''
+
+
+def test_a_block_subclass_with_its_own_step_runs_the_python_loop(real_ssp, tmp_path):
+    """A block of one's own that overrides ``do_step`` keeps its step: the kernel it inherits
+    is not offered to the compiled loop (``Block.unit_kernel``)."""
+    block = tmp_path / "counted_block.py"
+    block.write_text(_OWN_STEP)
+    base = plan(real_ssp, "I", "augmented", 1, 0.5, "gauss-seidel", moved=False)
+    spec = dataclasses.replace(base, blocks={"L1Pitch": f"{block}:Counted"})
+    own = direct.run(spec)
+    assert own.info["direct_loop"].startswith("python (no compiled kernel for L1Pitch (")
+    module = sys.modules[direct.block_class("L1Pitch", spec.blocks).__module__]
+    assert len(module.CALLS) == 50
+    assert own.data.tobytes() == direct.run(base).data.tobytes()
 
 
 def test_a_reason_reported_in_a_forked_run_child_is_not_reported_again():
