@@ -57,17 +57,20 @@ def spec_for(scenario: str, controller: str, seed: int = 1, t_end: float = 300.0
                    envelope=book.envelope, label=f"{scenario}_{controller}")
 
 
-def timed_run(spec: RunSpec, compiled: bool) -> tuple[float, float, Any]:
-    """``(loop seconds, whole-run seconds, result)`` of one direct run."""
+def timed_run(spec: RunSpec, compiled: bool) -> tuple[float, float, float, Any]:
+    """``(loop seconds, loop CPU seconds of the thread, whole-run seconds, result)`` of one
+    direct run (the thread's CPU time does not count the time the loaded machine gave others)."""
     spent: list[float] = []
+    cpu: list[float] = []
     inner = schedule.run_loop
 
     def run_loop(*args: Any, **kwargs: Any) -> Any:
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         try:
             return inner(*args, **kwargs)
         finally:
             spent.append(time.perf_counter() - t0)
+            cpu.append(time.thread_time() - c0)
 
     saved = direct.COMPILED_LOOP
     direct.COMPILED_LOOP = compiled
@@ -79,33 +82,36 @@ def timed_run(spec: RunSpec, compiled: bool) -> tuple[float, float, Any]:
     finally:
         schedule.run_loop = inner  # type: ignore[assignment]
         direct.COMPILED_LOOP = saved
-    return spent[0], whole, result
+    return spent[0], cpu[0], whole, result
 
 
 def loop_table(repeat: int) -> list[str]:
     """Markdown rows of part 1."""
-    rows = ["| system | steps | compiled loop us/step (min, median) | Python loop us/step "
-            "(min, median) | ratio (min) | whole run compiled / Python [s] |",
+    rows = ["| system | steps | compiled loop us/step (min, median; CPU min) | Python loop "
+            "us/step (min, median; CPU min) | ratio (min) | whole run compiled / Python [s] |",
             "|---|---|---|---|---|---|"]
     for scenario, controller in SYSTEMS:
         spec = spec_for(scenario, controller)
         n = spec.n_steps()
         times: dict[bool, list[float]] = {True: [], False: []}
+        cpus: dict[bool, list[float]] = {True: [], False: []}
         whole: dict[bool, list[float]] = {True: [], False: []}
         data: dict[bool, bytes] = {}
         for flag in (True, False):            # warm-up
             timed_run(spec, flag)
         for _ in range(repeat):
             for flag in (True, False):
-                loop_s, whole_s, result = timed_run(spec, flag)
+                loop_s, cpu_s, whole_s, result = timed_run(spec, flag)
                 times[flag].append(loop_s / n * 1e6)
+                cpus[flag].append(cpu_s / n * 1e6)
                 whole[flag].append(whole_s)
                 data[flag] = result.data.tobytes()
         if data[True] != data[False]:
             raise SystemExit(f"{scenario} {controller}: the loops differ")
         c, p = times[True], times[False]
         rows.append(f"| {scenario}, {controller} | {n} | {min(c):.2f}, "
-                    f"{statistics.median(c):.2f} | {min(p):.2f}, {statistics.median(p):.2f} | "
+                    f"{statistics.median(c):.2f}; {min(cpus[True]):.2f} | {min(p):.2f}, "
+                    f"{statistics.median(p):.2f}; {min(cpus[False]):.2f} | "
                     f"{min(p) / min(c):.1f} | {min(whole[True]):.3f} / "
                     f"{min(whole[False]):.3f} |")
     return rows
