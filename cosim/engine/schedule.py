@@ -666,7 +666,13 @@ Starts = Mapping[str, Mapping[str, StartValue]]
 
 
 class EngineUnits(Protocol):
-    """What an engine brings to :func:`simulate`: the units of one run and their steps."""
+    """What an engine brings to :func:`simulate`: the units of one run and their steps.
+
+    An engine may also offer ``compiled_loop(sched, sig, prev, data, spec, info)``, a
+    :class:`CompiledLoop` of the run or ``None`` (the direct engine's,
+    :meth:`cosim.engine.direct._Blocks.compiled_loop`); :func:`simulate` hands it to
+    :func:`run_loop`.
+    """
 
     def prepare(self, sched: Schedule, starts: Starts, sig: np.ndarray, t_end: float,
                 info: dict[str, Any]) -> Sequence[Driver]:
