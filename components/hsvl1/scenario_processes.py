@@ -124,7 +124,7 @@ class _LazyNormalSequence:
         while j >= len(self._samples):
             draw = self._rng.normal(self._mean, self._sigma, size=(_CHUNK, self._width))
             np.clip(draw, self._low, self._high, out=draw)
-            self._samples.extend(zip(*draw.T.tolist()))   # rows as tuples of the same floats
+            self._samples.extend(zip(*draw.T.tolist(), strict=True))  # rows: the same floats
         return self._samples[j]
 
     def get_state(self) -> dict[str, Any]:

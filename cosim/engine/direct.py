@@ -259,9 +259,13 @@ class _Blocks:
                   breadcrumb.where(crumb.unit_id(d.name), "do_step"))
                  for d, c in zip(self.drivers, capsules, strict=True)]
         checks = [(i, j, limit) for _, i, j, limit in envelope_indices(sched, spec.envelope)]
-        loop = DirectLoop(units, sig, prev, data, sched.n_sampled, checks,
-                          ctypes.addressof(crumb.ints), spec.step,
-                          (self.drivers, capsules, sig, prev, data, crumb))
+        try:
+            loop = DirectLoop(units, sig, prev, data, sched.n_sampled, checks,
+                              ctypes.addressof(crumb.ints), spec.step,
+                              (self.drivers, capsules, sig, prev, data, crumb))
+        except ValueError as exc:   # a kernel that does not fit its unit's slots
+            self._fallback(info, f"the compiled loop refused the system ({exc})")
+            return None
         info["direct_loop"] = "compiled"
         return loop
 
