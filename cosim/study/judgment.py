@@ -30,6 +30,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Hashable, Mapping, Sequence
 from dataclasses import dataclass, replace
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -325,7 +326,8 @@ ACTIVITY_KEYS: tuple[tuple[str, str], ...] = (
 
 
 def control_activity(time: np.ndarray, columns: Mapping[str, np.ndarray], limits: Limits,
-                     criterion: Criterion, last: float = 60.0) -> dict[str, float]:
+                     criterion: Criterion, last: float = 60.0,
+                     memo: Memo | None = None) -> dict[str, float]:
     """How the run used its actuators (module docstring); NaN where a signal is not logged.
 
     * ``delta_e_limit_fraction``, ``Phi_limit_fraction``: fraction of the samples at which the
@@ -337,6 +339,8 @@ def control_activity(time: np.ndarray, columns: Mapping[str, np.ndarray], limits
     * ``q_oscillation_deg_s``: RMS of the pitch rate's oscillation amplitude
       (:func:`oscillation_amplitude`, the criterion's window and detrend) over the last ``last``
       seconds of the run (before the loss for a lost run).
+
+    ``memo``: what :func:`judge` derived from the same ``time`` and ``columns`` (:class:`Memo`).
     """
     out = {k: math.nan for k, _u in ACTIVITY_KEYS}
     time = np.asarray(time, dtype=float)
@@ -357,8 +361,8 @@ def control_activity(time: np.ndarray, columns: Mapping[str, np.ndarray], limits
         rate = np.diff(np.degrees(np.asarray(columns["delta_e"], dtype=float))) / step
         out["delta_e_rate_rms_deg_s"] = float(np.sqrt(np.mean(rate * rate)))
     if "q" in columns:
-        amp = oscillation_amplitude(np.degrees(np.asarray(columns["q"], dtype=float)), step,
-                                    criterion.window, criterion.detrend)
+        amp = _amplitude(Memo() if memo is None else memo, Floor("q", 0.0, "deg/s"), columns,
+                         step, criterion)
         tail = amp[time >= time[-1] - last]
         out["q_oscillation_deg_s"] = float(np.sqrt(np.mean(tail * tail)))
     return out
@@ -374,25 +378,30 @@ def longest(mask: np.ndarray, step: float) -> float:
 
 
 def exposure(time: np.ndarray, columns: Mapping[str, np.ndarray], limits: Limits,
-             criterion: Criterion) -> dict[str, float]:
+             criterion: Criterion, memo: Memo | None = None) -> dict[str, float]:
     """For every rule of the criterion, the longest time the run spent beyond its threshold
     [s]: how close a run that holds came to a verdict, and how far past it one that does not
-    went. Keys: ``oscillation:<signal>``, ``wind-up:<command>``, ``tracking:<signal>``."""
+    went. Keys: ``oscillation:<signal>``, ``wind-up:<command>``, ``tracking:<signal>``.
+    ``memo``: what :func:`judge` derived from the same ``time`` and ``columns``."""
     time = np.asarray(time, dtype=float)
     if time.size < 2:
         return {}
+    memo = Memo() if memo is None else memo
     step = float(time[1] - time[0])
     out = {}
     for f in criterion.oscillation:
         if f.signal in columns:
-            amp = oscillation_amplitude(f.values(columns), step, criterion.window,
-                                        criterion.detrend)
-            out[f"oscillation:{f.signal}"] = longest(amp > f.limit, step)
-    for name, mask in _beyond(columns, limits).items():
+            amp = _amplitude(memo, f, columns, step, criterion)
+            mask = memo.get(("mask", ("oscillation", f, criterion.window, criterion.detrend)),
+                            partial(np.greater, amp, f.limit))
+            out[f"oscillation:{f.signal}"] = longest(mask, step)
+    beyond = memo.get(("beyond", limits), lambda: _beyond(columns, limits))
+    for name, mask in beyond.items():
         out[f"wind-up:{name}"] = longest(mask, step)
     for f in criterion.tracking:
         if f.signal in columns and f.reference in columns:
-            out[f"tracking:{f.signal}"] = longest(np.abs(f.values(columns)) > f.limit, step)
+            mask = memo.get(("mask", ("tracking", f)), partial(_tracking_mask, f, columns))
+            out[f"tracking:{f.signal}"] = longest(mask, step)
     return out
 
 

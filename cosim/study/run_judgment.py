@@ -86,9 +86,10 @@ def judgment_record(result: RunResult, criterion: Criterion,
         # a run that does not hold: its activity up to the verdict (not the divergence after it)
         end = (len(result.time) if v.t_decided is None
                else int(np.searchsorted(result.time, v.t_decided, side="right")))
+        whole = end == len(result.time)     # the verdict's own series: its memo applies
         rec["activity"] = control_activity(result.time[:end],
                                            {k: x[:end] for k, x in cols.items()}, limits,
-                                           criterion)
+                                           criterion, memo=memo if whole else None)
         if with_sensitivity:
             departed = result.t_unstable if result.status == "unstable" else None
             rec["sensitivity"] = sensitivity(result.time, cols, limits, criterion, departed,
@@ -98,7 +99,7 @@ def judgment_record(result: RunResult, criterion: Criterion,
                     else int(np.searchsorted(result.time, departed - criterion.window)))
             rec["exposure"] = exposure(result.time[:stop],
                                        {k: x[:stop] for k, x in cols.items()}, limits,
-                                       criterion)
+                                       criterion, memo=memo if stop == len(result.time) else None)
     return rec
 
 
