@@ -24,6 +24,8 @@ instantiating their own.
 from __future__ import annotations
 
 import ctypes
+import importlib
+import importlib.util
 import math
 import os
 import pickle
@@ -119,6 +121,7 @@ def _die_with_parent(parent: int) -> None:  # pragma: no cover - in the child
 def _child(spec: RunSpec, progress: bool, wfd: int, parent: int
            ) -> None:  # pragma: no cover - in the child
     code = 0
+    before = set(sys.modules)
     try:
         _die_with_parent(parent)
         for s in STOP_SIGNALS:  # a stop signal ends the child at once; the parent decides
@@ -131,7 +134,10 @@ def _child(spec: RunSpec, progress: bool, wfd: int, parent: int
                 res = dispatch.run_one(spec, tick)
         else:
             res = dispatch.run_one(spec)
-        blob = pickle.dumps(res, protocol=pickle.HIGHEST_PROTOCOL)
+        loaded = [(name, path) for name, module in list(sys.modules.items())
+                  if name not in before
+                  and isinstance(path := getattr(module, "__file__", None), str)]
+        blob = pickle.dumps((res, loaded), protocol=pickle.HIGHEST_PROTOCOL)
         with os.fdopen(wfd, "wb", closefd=True) as w:
             w.write(blob)
     except BaseException:  # noqa: BLE001 - the parent reports a child without a result
@@ -164,6 +170,8 @@ class Child:
         #: The stop signal that killed the child (the batch is being stopped), else None.
         self.stopped_by: int | None = None
         self._chunks: list[bytes] = []
+        #: ``(module name, file)`` of the modules the child imported (:func:`adopt`).
+        self.loaded: list[tuple[str, str]] = []
         rfd, wfd = os.pipe()
         sys.stderr.flush()
         sys.stdout.flush()
@@ -210,7 +218,8 @@ class Child:
             return RunResult(self.spec, "error", message=crash_message(
                 self.spec, self.crumb, f"exited with status {code} without a result"))
         try:
-            return pickle.loads(blob)
+            res, self.loaded = pickle.loads(blob)
+            return res
         except Exception as exc:
             return RunResult(self.spec, "error", message=f"the run's result could not be read "
                                                          f"({type(exc).__name__}: {exc})")
@@ -290,6 +299,7 @@ class LocalRunner:
                 self._check()
             if res.status != "error" and todo:
                 warm(res.spec)
+                adopt(child.loaded)
             results[i] = res
             if on_result:
                 on_result(res)
@@ -343,6 +353,22 @@ def _prepare(spec: RunSpec) -> None:
             load_system(spec.ssp, require_fmus=False)
         else:
             fmi.describe(spec.ssp)
+
+
+def adopt(loaded: Sequence[tuple[str, str]]) -> None:
+    """Import here the modules a finished child imported, each only from the very file the
+    child imported it from (a name this process would find elsewhere, or not at all, is
+    skipped): the next children inherit them instead of importing them again. What one run
+    imports the next one usually does too (a trim not in the solver cache, every seed of a
+    scenario with random geometry, and the authority test of a lost run import
+    ``scipy.optimize``, about 0.5 s of every child otherwise; docs/benchmarks.md)."""
+    for name, path in loaded:
+        if name in sys.modules:
+            continue
+        with suppress(Exception):  # the children import it on their own
+            found = importlib.util.find_spec(name)
+            if found is not None and found.origin == path:
+                importlib.import_module(name)
 
 
 def warm(spec: RunSpec) -> None:
