@@ -26,6 +26,9 @@ time-varying coefficients (callback and compiled processes), and the exceptions.
 """
 
 from libc.math cimport exp, sin, cos, pow, fabs, floor, isinf, isfinite, isnan
+from libc.stdint cimport uintptr_t
+
+import numpy as _np
 
 
 cdef double _py_pow(double x, double n) except? -1.0:
@@ -282,6 +285,7 @@ cdef class Integrator:
     """
 
     cdef Constants k
+    cdef Constants prepared
     cdef double p11, p22, p12, we
     cdef object c, scaled_terms
     cdef Processes proc
@@ -301,6 +305,19 @@ cdef class Integrator:
         self.k.delta_e_in = delta_e_in
         return _run(&self.k, x, self.c, t, h, substeps, None, self.scaled_terms, self.proc,
                     self.p11, self.p22, self.p12)
+
+    def c_api(self):
+        """``(prepare, step, ctx, factors, factors_ctx)`` as addresses: the C functions of
+        :meth:`step` on C arrays (``prepare`` before the first of a series of steps, see
+        :func:`_integrator_prepare`) and this integrator, the C function of
+        ``Processes.aero_factors`` and the compiled processes (``0, 0`` without). Valid while
+        this object lives."""
+        cdef uintptr_t f = 0, fc = 0
+        if self.proc is not None:
+            f = <uintptr_t>&_processes_factors
+            fc = <uintptr_t><void*>self.proc
+        return (<uintptr_t>&_integrator_prepare, <uintptr_t>&_integrator_step,
+                <uintptr_t><void*>self, f, fc)
 
 
 cdef int _load_constants(Constants* k, object c, double* p) except -1:
@@ -342,12 +359,23 @@ cdef list _integrate(list x, double Phi_in, double delta_e_in, object c, double 
     return _run(&k, x, c, t, h, substeps, apply, scaled_terms, proc, p[0], p[1], p[2])
 
 
-cdef list _run(Constants* kp, list x, object c, double t, double h, int substeps, object apply,
-               object scaled_terms, Processes proc, double p11, double p22, double p12):
-    """The substeps of :func:`_integrate` from the loaded constants ``kp`` (not changed: the
-    stage coefficients go into a copy)."""
-    cdef Constants k = kp[0]
-    cdef double xs[12]
+cdef int _prelude(Constants* k, object c, object scaled_terms, Processes proc, double p11,
+                  double p22, double p12) except -1:
+    """What :func:`_run` does before the substeps: the compiled processes' samples re-read, or
+    the constant run's rescaled coefficients loaded once."""
+    if proc is not None:
+        proc._fetch()
+    else:
+        _load_scaled(k, scaled_terms(c, p11, p22, p12))
+    return 0
+
+
+cdef int _substeps(Constants* kp, double* xs, object c, double t, double h, int substeps,
+                   object apply, object scaled_terms, Processes proc, double p11, double p22,
+                   double p12) except -1:
+    """The RK4 substeps of :func:`_integrate` on the state ``xs`` (updated in place; on an
+    exception it is partly updated: the callers integrate a copy), ``kp`` the loaded constants
+    (the stage coefficients are written into it)."""
     cdef double st[12]
     cdef double a[12]
     cdef double b[12]
@@ -357,40 +385,199 @@ cdef list _run(Constants* kp, list x, object c, double t, double h, int substeps
     cdef int i, j
     cdef bint varying = apply is not None
     cdef bint compiled = proc is not None
-    if compiled:
-        proc._fetch()
-    else:
-        _load_scaled(&k, scaled_terms(c, p11, p22, p12))
-    if len(x) != 12:
-        raise ValueError(f"state must have 12 entries, got {len(x)}")
-    for j in range(12):
-        xs[j] = x[j]
     dt = h / substeps
     half = 0.5 * dt
     sixth = dt / 6.0
     for i in range(substeps):
         ts = t + i * dt
         if compiled:
-            proc.load(&k, ts, p11, p22, p12)
+            proc.load(kp, ts, p11, p22, p12)
         elif varying:
-            _rescale(&k, c, apply, scaled_terms, ts, p11, p22, p12)
-        _f(&k, xs, a)
+            _rescale(kp, c, apply, scaled_terms, ts, p11, p22, p12)
+        _f(kp, xs, a)
         if compiled:
-            proc.load(&k, ts + half, p11, p22, p12)
+            proc.load(kp, ts + half, p11, p22, p12)
         elif varying:
-            _rescale(&k, c, apply, scaled_terms, ts + half, p11, p22, p12)
-        _stage(&k, xs, a, half, st, b)
+            _rescale(kp, c, apply, scaled_terms, ts + half, p11, p22, p12)
+        _stage(kp, xs, a, half, st, b)
         if compiled:
-            proc.load(&k, ts + half, p11, p22, p12)
+            proc.load(kp, ts + half, p11, p22, p12)
         elif varying:
-            _rescale(&k, c, apply, scaled_terms, ts + half, p11, p22, p12)
-        _stage(&k, xs, b, half, st, cc)
+            _rescale(kp, c, apply, scaled_terms, ts + half, p11, p22, p12)
+        _stage(kp, xs, b, half, st, cc)
         if compiled:
-            proc.load(&k, ts + dt, p11, p22, p12)
+            proc.load(kp, ts + dt, p11, p22, p12)
         elif varying:
-            _rescale(&k, c, apply, scaled_terms, ts + dt, p11, p22, p12)
-        _stage(&k, xs, cc, dt, st, d)
+            _rescale(kp, c, apply, scaled_terms, ts + dt, p11, p22, p12)
+        _stage(kp, xs, cc, dt, st, d)
         for j in range(12):
             xs[j] = xs[j] + sixth * (a[j] + 2.0 * b[j] + 2.0 * cc[j] + d[j])
+    return 0
+
+
+cdef list _run(Constants* kp, list x, object c, double t, double h, int substeps, object apply,
+               object scaled_terms, Processes proc, double p11, double p22, double p12):
+    """The substeps of :func:`_integrate` from the loaded constants ``kp`` (not changed: the
+    stage coefficients go into a copy)."""
+    cdef Constants k = kp[0]
+    cdef double xs[12]
+    cdef int j
+    _prelude(&k, c, scaled_terms, proc, p11, p22, p12)
+    if len(x) != 12:
+        raise ValueError(f"state must have 12 entries, got {len(x)}")
+    for j in range(12):
+        xs[j] = x[j]
+    _substeps(&k, xs, c, t, h, substeps, apply, scaled_terms, proc, p11, p22, p12)
     return [xs[0], xs[1], xs[2], xs[3], xs[4], xs[5], xs[6], xs[7], xs[8], xs[9], xs[10],
             xs[11]]
+
+
+# -- the C entry points of the vehicle's compiled step (hsvl1._processes_kernel) ---------------
+# Passed as addresses (Integrator.c_api), as the two modules share no Cython declarations: an FMU
+# bundles them under a per-build package name (build_fmus.py).
+ctypedef int (*integrator_step_fn)(void* ctx, const double* x, double* out, double Phi_in,
+                                   double delta_e_in, double t, double h,
+                                   int substeps) except -1
+ctypedef int (*factors_fn)(void* ctx, double t, double* e) except -1
+ctypedef int (*prepare_fn)(void* ctx) except -1
+
+
+cdef int _integrator_prepare(void* ctx) except -1:
+    """What :meth:`Integrator.step` does before its substeps (``_prelude``), done once for the
+    steps that follow until the next call: the compiled processes' samples re-read, or the
+    rescaled coefficients of a constant run loaded (``c`` is not rescaled between steps: only
+    ``Vehicle.initialize`` and ``set_state`` rescale it, and the callers prepare after those)."""
+    cdef Integrator self = <Integrator>ctx
+    self.prepared = self.k
+    return _prelude(&self.prepared, self.c, self.scaled_terms, self.proc, self.p11, self.p22,
+                    self.p12)
+
+
+cdef int _integrator_step(void* ctx, const double* x, double* out, double Phi_in,
+                          double delta_e_in, double t, double h, int substeps) except -1:
+    """``out = Integrator.step(x, Phi_in, delta_e_in, t, h, substeps)`` on C arrays (``ctx`` an
+    :class:`Integrator` prepared by :func:`_integrator_prepare`; the same operations on the same
+    values, the same exceptions)."""
+    cdef Integrator self = <Integrator>ctx
+    cdef Constants k
+    cdef int j
+    self.k.we2_in = self.we * self.we * Phi_in
+    self.k.delta_e_in = delta_e_in
+    k = self.prepared
+    k.we2_in = self.k.we2_in
+    k.delta_e_in = delta_e_in
+    for j in range(12):
+        out[j] = x[j]
+    return _substeps(&k, out, self.c, t, h, substeps, None, self.scaled_terms, self.proc,
+                     self.p11, self.p22, self.p12)
+
+
+cdef int _processes_factors(void* ctx, double t, double* e) except -1:
+    """``e[0:5] = Processes.aero_factors(t)`` (``ctx`` a :class:`Processes` with the aerodynamic
+    uncertainty on, its samples fetched by :func:`_integrator_prepare`: every sample drawn since
+    is fetched where it is drawn, ``Processes._sample``)."""
+    cdef Processes self = <Processes>ctx
+    return self._factors(t, e)
+
+
+# -- the trim residual (hsvl1.trim.solve_trim) ---------------------------------------------------
+
+cdef class TrimResidual:
+    """Compiled twin of the residual :func:`hsvl1.trim.solve_trim` solves: ``z = (alpha, Phi,
+    delta_e)`` -> ``[V', gamma', q']`` of :func:`hsvl1.model.derivatives` at
+    :func:`hsvl1.trim.trim_state` (seed eqs. 1-5, docs/spec.md, section 2), at one condition
+    ``(V, h, gamma)`` with the coefficients ``c`` (read once, here: the solver calls the residual
+    some twenty times per trim).
+
+    Bit-identical to the Python residual: :func:`hsvl1.model.forces`,
+    :func:`hsvl1.trim.trim_state`, :func:`hsvl1.model.derivatives` and
+    :func:`hsvl1.model.pitch_and_modal_accelerations` written out in their order on C doubles
+    (``**`` as CPython's ``float_pow``, the libm ``exp``, ``sin``, ``cos`` with :mod:`math`'s
+    exceptions, in the order the reference meets them); what the residual does not return and
+    cannot raise (lift and drag of the trim state, ``Phi''``) is left out.
+    ``tests/core/test_trim_kernel.py`` checks the identity and the exceptions.
+    """
+
+    cdef double V, h, gamma
+    cdef double rho0, h0, hs, g, CL_a, CL_de, CL_0, CD_a2, CD_a, CD_de2, CD_de, CD_0
+    cdef double CM_a2, CM_a, CM_0, ce, b1, b2, b3, b4, b5, b6, b7, b8
+    cdef double S, cbar, zT, m, Iyy, psi1, psi2, zeta1, omega1, zeta2, omega2
+    cdef double N1_a2, N1_a, N1_0, N2_a2, N2_a, N2_0
+
+    def __init__(self, double V, double h, double gamma, object c):
+        self.V, self.h, self.gamma = V, h, gamma
+        self.rho0, self.h0, self.hs, self.g = c.rho0, c.h0, c.hs, c.g
+        self.CL_a, self.CL_de, self.CL_0 = c.CL_a, c.CL_de, c.CL_0
+        self.CD_a2, self.CD_a, self.CD_de2, self.CD_de, self.CD_0 = (c.CD_a2, c.CD_a, c.CD_de2,
+                                                                     c.CD_de, c.CD_0)
+        self.CM_a2, self.CM_a, self.CM_0, self.ce = c.CM_a2, c.CM_a, c.CM_0, c.ce
+        self.b1, self.b2, self.b3, self.b4 = c.beta1, c.beta2, c.beta3, c.beta4
+        self.b5, self.b6, self.b7, self.b8 = c.beta5, c.beta6, c.beta7, c.beta8
+        self.S, self.cbar, self.zT, self.m, self.Iyy = c.S, c.cbar, c.zT, c.m, c.Iyy
+        self.psi1, self.psi2 = c.psi1, c.psi2
+        self.zeta1, self.omega1, self.zeta2, self.omega2 = c.zeta1, c.omega1, c.zeta2, c.omega2
+        self.N1_a2, self.N1_a, self.N1_0 = c.N1_a2, c.N1_a, c.N1_0
+        self.N2_a2, self.N2_a, self.N2_0 = c.N2_a2, c.N2_a, c.N2_0
+
+    cdef int _forces(self, double alpha, double Phi, double de, double* out) except -1:
+        """``out = (T, L, D, M, N1, N2)`` of :func:`hsvl1.model.forces` at ``(V, h)``."""
+        cdef double qbar, a2, CL, CD, CM, T
+        qbar = 0.5 * (self.rho0 * _exp(-(self.h - self.h0) / self.hs)) * self.V * self.V  # eq. 4
+        a2 = alpha * alpha
+        CL = self.CL_a * alpha + self.CL_de * de + self.CL_0                            # eq. 3
+        CD = (self.CD_a2 * a2 + self.CD_a * alpha + self.CD_de2 * de * de
+              + self.CD_de * de + self.CD_0)                                           # eq. 3
+        CM = self.CM_a2 * a2 + self.CM_a * alpha + self.CM_0 + self.ce * de             # eq. 3
+        T = ((self.b1 * Phi + self.b2) * _py_pow(alpha, 3.0)
+             + (self.b3 * Phi + self.b4) * _py_pow(alpha, 2.0)
+             + (self.b5 * Phi + self.b6) * alpha + (self.b7 * Phi + self.b8))          # eq. 2
+        out[0] = T
+        out[1] = qbar * self.S * CL                                                     # eq. 2
+        out[2] = qbar * self.S * CD                                                     # eq. 2
+        out[3] = self.zT * T + qbar * self.S * self.cbar * CM                           # eq. 2
+        out[4] = self.N1_a2 * a2 + self.N1_a * alpha + self.N1_0                        # eq. 2
+        out[5] = self.N2_a2 * a2 + self.N2_a * alpha + self.N2_0                        # eq. 2
+        return 0
+
+    cdef int residual(self, double alpha, double Phi, double de, double* r) except -1:
+        """``r = [V', gamma', q']`` (see the class docstring)."""
+        cdef double f[6]
+        cdef double eta1, eta2, theta, a, m, sin_g, cos_g, Iyy, p1, p2, k1, k2, k12
+        cdef double F1, F2, det, eta1_dd, eta2_dd, M, N1, N2
+        cdef double V = self.V, gamma = self.gamma
+        # trim_state: the modes at static equilibrium with M of the guess
+        self._forces(alpha, Phi, de, f)
+        eta1 = (f[4] - self.psi1 * f[3] / self.Iyy) / _py_pow(self.omega1, 2.0)
+        eta2 = (f[5] - self.psi2 * f[3] / self.Iyy) / _py_pow(self.omega2, 2.0)
+        theta = alpha + gamma
+        # derivatives of x = [V, gamma, theta, 0, h, eta1, 0, eta2, 0, Phi, 0, de]
+        a = theta - gamma
+        self._forces(a, Phi, de, f)
+        M, N1, N2 = f[3], f[4], f[5]
+        m = self.m
+        sin_g = _sin(gamma)
+        cos_g = _cos(gamma)
+        r[0] = (f[0] * _cos(a) - f[2]) / m - self.g * sin_g                             # eq. 1
+        r[1] = (f[1] + f[0] * _sin(a)) / (m * V) - self.g * cos_g / V                   # eq. 1
+        Iyy = self.Iyy                                    # pitch_and_modal_accelerations, eq. 1
+        p1 = self.psi1
+        p2 = self.psi2
+        k1 = 1.0 + p1 * p1 / Iyy
+        k2 = 1.0 + p2 * p2 / Iyy
+        k12 = p1 * p2 / Iyy
+        F1 = (-2.0 * self.zeta1 * self.omega1 * 0.0 - _py_pow(self.omega1, 2.0) * eta1 + N1
+              - p1 * M / Iyy)
+        F2 = (-2.0 * self.zeta2 * self.omega2 * 0.0 - _py_pow(self.omega2, 2.0) * eta2 + N2
+              - p2 * M / Iyy)
+        det = k1 * k2 - k12 * k12
+        eta1_dd = (F1 * k2 - k12 * F2) / det
+        eta2_dd = (k1 * F2 - k12 * F1) / det
+        r[2] = (M + p1 * eta1_dd + p2 * eta2_dd) / Iyy                                  # eq. 1
+        return 0
+
+    def __call__(self, z):
+        """The residual at ``z = (alpha, Phi, delta_e)`` as a float64 array of 3."""
+        cdef double r[3]
+        alpha, Phi, de = (float(v) for v in z)
+        self.residual(alpha, Phi, de, r)
+        return _np.array([r[0], r[1], r[2]])

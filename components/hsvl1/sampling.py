@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import math
 
-__all__ = ["STEP_TOL", "SampleClock", "sample_index", "step_refusal"]
+__all__ = ["STEP_TOL", "SampleClock", "event_onset", "sample_index", "step_refusal"]
 
 #: Relative tolerance of "``T_s / h`` is an integer" and of "at a sample instant": ``|n h - T_s|
 #: <= STEP_TOL T_s``. Far above the round-off of ``T_s / h`` in doubles (about 1e-16) and far
@@ -121,3 +121,16 @@ def sample_index(t: float, period: float) -> int:
     if abs(q - r) <= STEP_TOL * max(1.0, abs(r)):
         return int(r)
     return math.floor(q)
+
+
+def event_onset(t_event: float) -> float:
+    """The earliest host time at which an event at ``t_event`` (a fault of scenario V) is in
+    force: ``t_event`` less :data:`STEP_TOL` of ``max(1, |t_event|)``.
+
+    A host that accumulates its time step by step (OMSimulator: ``t += h``) reaches 200 s as
+    199.99999999997; without the tolerance the fault would start one step late there, while the
+    project's master (``t_k = k h``, exactly 120.0 and 200.0 at the fault steps) is unaffected:
+    its grid times before an event are a whole step below it. The same tolerance as the reference
+    generator's steps (``hsvl1/reference.py``, ``_TIME_TOL``).
+    """
+    return t_event - STEP_TOL * max(1.0, abs(t_event))

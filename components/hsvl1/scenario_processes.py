@@ -31,6 +31,8 @@ from typing import Any
 
 import numpy as np
 
+from .sampling import event_onset
+
 #: Clipping range of the aerodynamic factors (docs/spec.md, section 4; Table 2: 3-sigma upper
 #: limit 1.3).
 AERO_CLIP = (0.3, 1.3)
@@ -63,6 +65,11 @@ class ScenarioSettings:
     delta_e_effectiveness: float = 0.5
     delta_e_fault_time: float = 200.0
     seed: int = 0
+
+    def fault_onsets(self) -> tuple[float, float]:
+        """``(Phi, delta_e)``: the host times from which the effectiveness losses are in force
+        (:func:`hsvl1.sampling.event_onset` of the fault times)."""
+        return (event_onset(self.Phi_fault_time), event_onset(self.delta_e_fault_time))
 
     def validate(self) -> None:
         """Refuse meaningless settings.
@@ -125,7 +132,7 @@ class _LazyNormalSequence:
         while j >= len(self._samples):
             draw = self._rng.normal(self._mean, self._sigma, size=(_CHUNK, self._width))
             np.clip(draw, self._low, self._high, out=draw)
-            self._samples.extend(tuple(float(v) for v in row) for row in draw)
+            self._samples.extend(zip(*draw.T.tolist(), strict=True))  # rows: the same floats
         return self._samples[j]
 
     def get_state(self) -> dict[str, Any]:
@@ -154,6 +161,7 @@ class ScenarioProcesses:
     def __init__(self, settings: ScenarioSettings) -> None:
         settings.validate()
         self.settings = settings
+        self._fault_onsets = settings.fault_onsets()
         aero_ss, dist_ss, geom_ss = np.random.SeedSequence(settings.seed).spawn(3)
         s = settings
         self._aero = _LazyNormalSequence(aero_ss, len(AERO_FACTOR_NAMES), 1.0, s.aero_sigma,
@@ -213,8 +221,9 @@ class ScenarioProcesses:
         s = self.settings
         if not s.reduced_control:
             return (1.0, 1.0)
-        return (s.Phi_effectiveness if t >= s.Phi_fault_time else 1.0,
-                s.delta_e_effectiveness if t >= s.delta_e_fault_time else 1.0)
+        t_Phi, t_de = self._fault_onsets
+        return (s.Phi_effectiveness if t >= t_Phi else 1.0,
+                s.delta_e_effectiveness if t >= t_de else 1.0)
 
     def apply(self, coefficients: Any, t: float) -> None:
         """Scale ``coefficients`` (a :class:`hsvl1.model.Coefficients`) to the values in force at

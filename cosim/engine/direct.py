@@ -6,10 +6,20 @@ name) is mapped to a core :class:`hsvl1.block.Block` class through the unit's ``
 schedule, the initialization sweeps and the loop are those of :mod:`cosim.engine.schedule`, so in
 Gauss-Seidel mode the two engines hand the same doubles to the same arithmetic in the same order and
 agree bit for bit (provided the FMU adapters forward values unchanged).
+
+Where every block offers a compiled kernel (:meth:`BlockDriver.unit_kernel`), the steps run in
+the compiled loop :mod:`cosim.engine._direct_loop` (cosim/README.md, "The compiled direct loop"),
+bit-identical to the Python loop; a system with a unit without one (a block of your own, an
+override through ``RunSpec.blocks``) runs the Python loop, and the engine says so once per batch
+and reason (logger ``cosim.engine.direct``; ``info["direct_loop"]`` of every run).
 """
 
 from __future__ import annotations
 
+import ctypes
+import hashlib
+import logging
+import mmap
 import time as _time
 from collections.abc import Callable, Mapping
 from typing import Any
@@ -19,6 +29,7 @@ import numpy as np
 from cosim.common.types import DIVERGED_LOG_CATEGORY, RunResult, RunSpec, StartValue
 from cosim.engine import breadcrumb
 from cosim.engine.schedule import (
+    CompiledLoop,
     Schedule,
     Setup,
     Starts,
@@ -26,11 +37,54 @@ from cosim.engine.schedule import (
     UnitInfo,
     UnitSlots,
     build_schedule,
+    envelope_indices,
     resolve_start_values,
     simulate,
 )
 from cosim.system import declarations
 from cosim.system.ssp import Component, SystemDescription, load_system
+
+log = logging.getLogger("cosim.engine.direct")
+
+#: Use the compiled loop (:mod:`cosim.engine._direct_loop`) where it is built and every unit has a
+#: compiled kernel; ``False``: the Python loop (the same results; tests compare the two).
+COMPILED_LOOP = True
+
+class _Reported:
+    """The fallback reasons already reported, in an anonymous shared page (as
+    :mod:`cosim.engine.breadcrumb`'s): the page is made when this module is imported, so the run
+    children a batch forks share it, and each reason is reported once per batch rather than
+    once per run (a dask worker, its own process, reports once)."""
+
+    _SLOTS = 512
+
+    def __init__(self) -> None:
+        self._mm = mmap.mmap(-1, 8 * self._SLOTS)  # MAP_SHARED | MAP_ANONYMOUS
+        self._words = (ctypes.c_uint64 * self._SLOTS).from_buffer(self._mm)
+
+    @staticmethod
+    def _key(why: str) -> int:
+        return int.from_bytes(hashlib.blake2b(why.encode(), digest_size=8).digest(), "big") | 1
+
+    def add(self, why: str) -> bool:
+        """Mark ``why`` reported; False if it already was (a full page reports every time)."""
+        key = self._key(why)
+        for i in range(self._SLOTS):
+            word = self._words[i]
+            if word == key:
+                return False
+            if word == 0:
+                self._words[i] = key
+                return True
+        return True
+
+    def clear(self) -> None:
+        """Forget every reason (tests)."""
+        ctypes.memset(ctypes.addressof(self._words), 0, 8 * self._SLOTS)
+
+
+#: The fallbacks already reported (one message each per batch).
+_REPORTED = _Reported()
 
 
 def block_class(model_name: str, overrides: Mapping[str, str] | None = None) -> type[Any]:
@@ -146,6 +200,14 @@ class BlockDriver:
         return step
 
 
+    def unit_kernel(self) -> Any:
+        """The block's compiled step for :mod:`cosim.engine._direct_loop` (a capsule, see
+        there), or ``None`` where it has none (a block without ``unit_kernel``, or one that
+        answers ``None``)."""
+        offer = getattr(self.block, "unit_kernel", None)
+        return offer() if callable(offer) else None
+
+
 class _Blocks:
     """The direct engine's :class:`~cosim.engine.schedule.EngineUnits`: one
     :class:`BlockDriver` per unit, built from its start values."""
@@ -169,6 +231,50 @@ class _Blocks:
     def steppers(self, src: np.ndarray, sig: np.ndarray, h: float,
                  jacobi: bool) -> list[Callable[[float], None]]:
         return [d.stepper(src, sig, h) for d in self.drivers]
+
+    def compiled_loop(self, sched: Schedule, sig: np.ndarray, prev: np.ndarray | None,
+                      data: np.ndarray, spec: RunSpec, info: dict[str, Any]
+                      ) -> CompiledLoop | None:
+        """The compiled loop of this run, or ``None`` for the Python loop (the reason in
+        ``info["direct_loop"]``, and once per process in the log)."""
+        if not COMPILED_LOOP:
+            info["direct_loop"] = "python (switched off)"
+            return None
+        try:
+            from cosim.engine._direct_loop import DirectLoop
+        except ImportError:
+            self._fallback(info, "the compiled loop cosim.engine._direct_loop is not built for "
+                           "this Python")
+            return None
+        capsules = [d.unit_kernel() for d in self.drivers]
+        lacking = [d.name for d, c in zip(self.drivers, capsules, strict=True) if c is None]
+        if lacking:
+            self._fallback(info, "no compiled kernel for " + ", ".join(
+                f"{d.name} ({declarations.core_target(d.slots.info.model_name, self.overrides)})"
+                for d in self.drivers if d.name in lacking))
+            return None
+        crumb = breadcrumb.current()
+        units = [(c, d.slots.in_idx, d.slots.out_start, len(d.slots.info.outputs),
+                  d.slots.info.link and prev is not None,
+                  breadcrumb.where(crumb.unit_id(d.name), "do_step"))
+                 for d, c in zip(self.drivers, capsules, strict=True)]
+        checks = [(i, j, limit) for _, i, j, limit in envelope_indices(sched, spec.envelope)]
+        try:
+            loop = DirectLoop(units, sig, prev, data, sched.n_sampled, checks,
+                              ctypes.addressof(crumb.ints), spec.step,
+                              (self.drivers, capsules, sig, prev, data, crumb))
+        except ValueError as exc:   # a kernel that does not fit its unit's slots
+            self._fallback(info, f"the compiled loop refused the system ({exc})")
+            return None
+        info["direct_loop"] = "compiled"
+        return loop
+
+    def _fallback(self, info: dict[str, Any], why: str) -> None:
+        """Record (and, once per process, log) that this run steps in the Python loop."""
+        info["direct_loop"] = f"python ({why})"
+        if _REPORTED.add(why):
+            log.warning("direct engine: %s; this system steps in the Python loop (the same "
+                        "results, several times slower)", why)
 
     def finish(self) -> None:
         """Nothing to release."""

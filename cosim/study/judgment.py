@@ -28,8 +28,10 @@ the pitch rate over the last part of the run.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Hashable, Mapping, Sequence
 from dataclasses import dataclass, replace
+from functools import partial
+from typing import Any
 
 import numpy as np
 from scipy.ndimage import maximum_filter1d, minimum_filter1d, uniform_filter1d
@@ -224,8 +226,47 @@ def _beyond(columns: Mapping[str, np.ndarray], limits: Limits) -> dict[str, np.n
     return out
 
 
+class Memo:
+    """What :func:`judge` derives from one run's series (amplitudes, masks, first sustained
+    intervals), kept for the next judgment of the same run with other thresholds
+    (:func:`sensitivity`): each is computed once, from the same arrays by the same functions, so
+    the verdicts are those computed afresh. Valid for one run's ``time`` and ``columns`` only."""
+
+    def __init__(self) -> None:
+        self._values: dict[Hashable, Any] = {}
+
+    def get(self, key: Hashable, make: Callable[[], Any]) -> Any:
+        """The value under ``key``, made by ``make()`` the first time."""
+        try:
+            return self._values[key]
+        except KeyError:
+            value = self._values[key] = make()
+            return value
+
+
+def _amplitude(memo: Memo, f: Floor, columns: Mapping[str, np.ndarray], step: float,
+               criterion: Criterion) -> np.ndarray:
+    key = ("amplitude", f.signal, f.unit, f.reference, criterion.window, criterion.detrend)
+    return memo.get(key, lambda: oscillation_amplitude(f.values(columns), step, criterion.window,
+                                                       criterion.detrend))
+
+
+def _sustained(memo: Memo, key: Hashable, time: np.ndarray, duration: float,
+               mask: Callable[..., np.ndarray], *args: Any) -> tuple[float, float] | None:
+    """:func:`first_sustained` of the mask ``mask(*args)`` (both kept in ``memo`` under
+    ``key``)."""
+    return memo.get(("sustained", key, duration),
+                    lambda: first_sustained(memo.get(("mask", key), lambda: mask(*args)), time,
+                                            duration))
+
+
+def _tracking_mask(f: Floor, columns: Mapping[str, np.ndarray]) -> np.ndarray:
+    return np.abs(f.values(columns)) > f.limit
+
+
 def judge(time: np.ndarray, columns: Mapping[str, np.ndarray], limits: Limits,
-          criterion: Criterion, t_departure: float | None = None) -> Verdict:
+          criterion: Criterion, t_departure: float | None = None,
+          memo: Memo | None = None) -> Verdict:
     """The verdict of one run (module docstring).
 
     Parameters
@@ -240,26 +281,31 @@ def judge(time: np.ndarray, columns: Mapping[str, np.ndarray], limits: Limits,
     t_departure : float, optional
         Time the run left the envelope (its ``t_unstable``); the verdict is then a departure
         unless another reason was decided before it.
+    memo : Memo, optional
+        What earlier judgments of the same run derived (:func:`sensitivity`).
     """
     time = np.asarray(time, dtype=float)
+    memo = Memo() if memo is None else memo
     found: list[Verdict] = []
     if time.size > 1:
         step = float(time[1] - time[0])
         for f in criterion.oscillation:
             if f.signal in columns:
-                amp = oscillation_amplitude(f.values(columns), step, criterion.window,
-                                            criterion.detrend)
-                hit = first_sustained(amp > f.limit, time, criterion.sustain)
+                amp = _amplitude(memo, f, columns, step, criterion)
+                hit = _sustained(memo, ("oscillation", f, criterion.window, criterion.detrend),
+                                 time, criterion.sustain, np.greater, amp, f.limit)
                 if hit:
                     found.append(Verdict(OSCILLATION, hit[1], hit[0], f.signal))
-        for name, mask in _beyond(columns, limits).items():
-            hit = first_sustained(mask, time, criterion.windup_time)
+        beyond = memo.get(("beyond", limits), lambda: _beyond(columns, limits))
+        for name, mask in beyond.items():
+            hit = _sustained(memo, ("beyond", limits, name), time, criterion.windup_time,
+                             np.asarray, mask)
             if hit:
                 found.append(Verdict(WINDUP, hit[1], hit[0], name))
         for f in criterion.tracking:
             if f.signal in columns and f.reference in columns:
-                hit = first_sustained(np.abs(f.values(columns)) > f.limit, time,
-                                      criterion.tracking_time)
+                hit = _sustained(memo, ("tracking", f), time, criterion.tracking_time,
+                                 _tracking_mask, f, columns)
                 if hit:
                     found.append(Verdict(TRACKING, hit[1], hit[0], f.signal))
     if t_departure is not None:
@@ -280,7 +326,8 @@ ACTIVITY_KEYS: tuple[tuple[str, str], ...] = (
 
 
 def control_activity(time: np.ndarray, columns: Mapping[str, np.ndarray], limits: Limits,
-                     criterion: Criterion, last: float = 60.0) -> dict[str, float]:
+                     criterion: Criterion, last: float = 60.0,
+                     memo: Memo | None = None) -> dict[str, float]:
     """How the run used its actuators (module docstring); NaN where a signal is not logged.
 
     * ``delta_e_limit_fraction``, ``Phi_limit_fraction``: fraction of the samples at which the
@@ -292,6 +339,8 @@ def control_activity(time: np.ndarray, columns: Mapping[str, np.ndarray], limits
     * ``q_oscillation_deg_s``: RMS of the pitch rate's oscillation amplitude
       (:func:`oscillation_amplitude`, the criterion's window and detrend) over the last ``last``
       seconds of the run (before the loss for a lost run).
+
+    ``memo``: what :func:`judge` derived from the same ``time`` and ``columns`` (:class:`Memo`).
     """
     out = {k: math.nan for k, _u in ACTIVITY_KEYS}
     time = np.asarray(time, dtype=float)
@@ -312,8 +361,8 @@ def control_activity(time: np.ndarray, columns: Mapping[str, np.ndarray], limits
         rate = np.diff(np.degrees(np.asarray(columns["delta_e"], dtype=float))) / step
         out["delta_e_rate_rms_deg_s"] = float(np.sqrt(np.mean(rate * rate)))
     if "q" in columns:
-        amp = oscillation_amplitude(np.degrees(np.asarray(columns["q"], dtype=float)), step,
-                                    criterion.window, criterion.detrend)
+        amp = _amplitude(Memo() if memo is None else memo, Floor("q", 0.0, "deg/s"), columns,
+                         step, criterion)
         tail = amp[time >= time[-1] - last]
         out["q_oscillation_deg_s"] = float(np.sqrt(np.mean(tail * tail)))
     return out
@@ -329,33 +378,42 @@ def longest(mask: np.ndarray, step: float) -> float:
 
 
 def exposure(time: np.ndarray, columns: Mapping[str, np.ndarray], limits: Limits,
-             criterion: Criterion) -> dict[str, float]:
+             criterion: Criterion, memo: Memo | None = None) -> dict[str, float]:
     """For every rule of the criterion, the longest time the run spent beyond its threshold
     [s]: how close a run that holds came to a verdict, and how far past it one that does not
-    went. Keys: ``oscillation:<signal>``, ``wind-up:<command>``, ``tracking:<signal>``."""
+    went. Keys: ``oscillation:<signal>``, ``wind-up:<command>``, ``tracking:<signal>``.
+    ``memo``: what :func:`judge` derived from the same ``time`` and ``columns``."""
     time = np.asarray(time, dtype=float)
     if time.size < 2:
         return {}
+    memo = Memo() if memo is None else memo
     step = float(time[1] - time[0])
     out = {}
     for f in criterion.oscillation:
         if f.signal in columns:
-            amp = oscillation_amplitude(f.values(columns), step, criterion.window,
-                                        criterion.detrend)
-            out[f"oscillation:{f.signal}"] = longest(amp > f.limit, step)
-    for name, mask in _beyond(columns, limits).items():
+            amp = _amplitude(memo, f, columns, step, criterion)
+            mask = memo.get(("mask", ("oscillation", f, criterion.window, criterion.detrend)),
+                            partial(np.greater, amp, f.limit))
+            out[f"oscillation:{f.signal}"] = longest(mask, step)
+    beyond = memo.get(("beyond", limits), lambda: _beyond(columns, limits))
+    for name, mask in beyond.items():
         out[f"wind-up:{name}"] = longest(mask, step)
     for f in criterion.tracking:
         if f.signal in columns and f.reference in columns:
-            out[f"tracking:{f.signal}"] = longest(np.abs(f.values(columns)) > f.limit, step)
+            mask = memo.get(("mask", ("tracking", f)), partial(_tracking_mask, f, columns))
+            out[f"tracking:{f.signal}"] = longest(mask, step)
     return out
 
 
 def sensitivity(time: np.ndarray, columns: Mapping[str, np.ndarray], limits: Limits,
                 criterion: Criterion, t_departure: float | None = None,
-                factors: Sequence[float] = (0.5, 2.0)) -> dict[str, str]:
+                factors: Sequence[float] = (0.5, 2.0), memo: Memo | None = None
+                ) -> dict[str, str]:
     """The verdict's reason with each threshold scaled by each factor:
-    ``{"<threshold>*<factor>": reason}`` (e.g. ``"sustain*0.5": "oscillation"``)."""
+    ``{"<threshold>*<factor>": reason}`` (e.g. ``"sustain*0.5": "oscillation"``); the
+    amplitudes and masks the thresholds do not change are derived once (:class:`Memo`, shared
+    with the caller's own :func:`judge` of the run if given)."""
+    memo = Memo() if memo is None else memo
     return {f"{name}*{k:g}": judge(time, columns, limits, criterion.scaled(name, k),
-                                   t_departure).reason
+                                   t_departure, memo).reason
             for name in criterion.threshold_names() for k in factors}

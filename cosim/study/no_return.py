@@ -69,8 +69,9 @@ def effectiveness(settings: ScenarioSettings, t: float) -> tuple[float, float]:
     of :meth:`hsvl1.scenario_processes.ScenarioProcesses.effectiveness`)."""
     if not settings.reduced_control:
         return (1.0, 1.0)
-    return (settings.Phi_effectiveness if t >= settings.Phi_fault_time else 1.0,
-            settings.delta_e_effectiveness if t >= settings.delta_e_fault_time else 1.0)
+    t_Phi, t_de = settings.fault_onsets()
+    return (settings.Phi_effectiveness if t >= t_Phi else 1.0,
+            settings.delta_e_effectiveness if t >= t_de else 1.0)
 
 
 def restoring_acceleration(state: Mapping[str, float], c: Coefficients,
