@@ -17,4 +17,4 @@ def main() -> None:
     install_early("hsvl1-cosim")
     from cosim.run import console
 
-    console()
+    console("hsvl1-cosim")

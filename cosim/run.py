@@ -46,7 +46,7 @@ from cosim.study.command import command_line  # noqa: E402
 PROG = "cosim/run.py"
 
 
-def main(argv: Sequence[str] | None = None) -> int:
+def main(argv: Sequence[str] | None = None, prog: str = PROG) -> int:
     """Entry point; returns the exit status (module docstring, ``cosim/README.md``).
 
     The batch runs inside a private temporary root (:class:`cosim.common.scratch.ScratchRoot`,
@@ -60,17 +60,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     install_stop_handlers()  # replaces the start-up handler: a signal from here on is recorded
     try:
         with ScratchRoot():
-            return command_line(PROG).main(list(sys.argv[1:] if argv is None else argv))
+            return command_line(prog).main(list(sys.argv[1:] if argv is None else argv))
     except KeyboardInterrupt as exc:  # recorded before the temporary root was whole
         signum = signals.signum_of(exc)
-        print(f"cosim/run.py: {signals.cause(signum)}", file=sys.stderr)
+        print(f"{prog}: {signals.cause(signum)}", file=sys.stderr)
         return signals.exit_status(signum)
 
 
-def console() -> NoReturn:
+def console(prog: str = PROG) -> NoReturn:
     """:func:`main`, then exit: what ``hsvl1-cosim`` runs (through :mod:`cosim.console`, which
-    installs the start-up signal handler before importing this module)."""
-    status = main()
+    installs the start-up signal handler before importing this module, and names the program
+    ``hsvl1-cosim`` in usage lines and messages)."""
+    status = main(prog=prog)
     signals.ignore_stop_signals()  # the batch has ended: a late Ctrl-C or SIGTERM is moot
     sys.exit(status)
 

@@ -98,10 +98,10 @@ MARKER_TEXT = json.dumps({
 #: What may be inside an owned directory entry (matched against each file's name; no
 #: subdirectories): a batch refuses to replace one that holds anything else.
 OWNED_CONTENT: dict[str, tuple[str, ...]] = {
-    "figures": ("*.png",),
-    "timeseries": ("*.csv",),
-    "montecarlo": ("*.csv", "*.md", "*.json", "*.png"),
-    "envelope": ("*.csv", "*.md", "*.json", "*.png"),
+    "figures": ("*.png", "*.svg"),
+    "timeseries": ("*.csv", "*.mat", "*.parquet"),
+    "montecarlo": ("*.csv", "*.md", "*.json", "*.png", "*.svg", "*.parquet"),
+    "envelope": ("*.csv", "*.md", "*.json", "*.png", "*.svg", "*.parquet"),
 }
 #: Temporary file of an interrupted :func:`cosim.common.files.atomic_write` (dropped, not kept).
 _WRITER_TMP = re.compile(r"^\..+\.[A-Za-z0-9_]{8}\.tmp$")

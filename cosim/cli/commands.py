@@ -82,6 +82,8 @@ class CommandLine:
         the command's own options accept the flag.
     epilog : str, optional
         Text below the list of commands in ``PROG --help``.
+    version : str, optional
+        What ``PROG --version`` prints after the program's name (no ``--version`` without it).
     """
 
     prog: str
@@ -90,6 +92,7 @@ class CommandLine:
     default: str
     flags: Mapping[str, str] = field(default_factory=dict)
     epilog: str | None = None
+    version: str | None = None
 
     def command(self, name: str) -> Command:
         """The command called ``name`` (KeyError if none)."""
@@ -99,6 +102,8 @@ class CommandLine:
         """The one parser: a sub-parser per command, errors as :class:`UsageError`."""
         p = OneLineParser(prog=self.prog, description=self.description, epilog=self.epilog,
                           formatter_class=argparse.RawDescriptionHelpFormatter)
+        if self.version is not None:
+            p.add_argument("--version", action="version", version=f"%(prog)s {self.version}")
         sub = p.add_subparsers(dest="command", metavar="COMMAND", title="commands",
                                parser_class=OneLineParser)
         for c in self.commands:
@@ -115,7 +120,7 @@ class CommandLine:
         names = {c.name for c in self.commands}
         if argv and argv[0] in names:
             return list(argv), f"{self.prog} {argv[0]}"
-        if argv and (argv[0] in ("-h", "--help") or not argv[0].startswith("-")):
+        if argv and (argv[0] in ("-h", "--help", "--version") or not argv[0].startswith("-")):
             return list(argv), self.prog
         for flag, name in self.flags.items():
             if flag in argv:
@@ -149,6 +154,16 @@ class CommandLine:
             return end.status
         todo = inv.command.run(inv.args, inv.prog)
         return todo if isinstance(todo, int) else todo()
+
+
+def package_version(dist: str = "hypersonic-l1-cosim") -> str:
+    """The installed version of the distribution ``dist`` (``"unknown"`` when not installed)."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version(dist)
+    except PackageNotFoundError:
+        return "unknown"
 
 
 def add_flag(parser: argparse.ArgumentParser, flag: str) -> None:

@@ -56,6 +56,30 @@ def default_ssp() -> Path:
     return in_checkout(DEFAULT_SSP)
 
 
+def resolve_ssp(ssp: str | os.PathLike[str] | None) -> Path:
+    """The system file a run uses: ``ssp`` (default :data:`DEFAULT_SSP`), a relative path read
+    like the default, against the working directory and, where nothing is there, the checkout (so
+    ``ssp="build/HypersonicL1Delay.ssp"`` means the same from a notebook in another folder).
+
+    Raises
+    ------
+    ConfigError
+        ``ssp`` is not a path.
+    SSPError
+        Nothing is there (the message names every place looked at).
+    """
+    given = None if ssp is None else check.as_path(ssp, "--ssp")
+    path = in_checkout(given if given is not None else DEFAULT_SSP)
+    if path.exists():
+        return path
+    rel = given if given is not None else DEFAULT_SSP
+    tried = [str(rel)] if rel.is_absolute() else [str(Path.cwd() / rel)]
+    if str(path) not in tried:
+        tried.append(str(path))
+    hint = "" if given is not None else "; build it with `make fmus`"
+    raise SSPError(f"{rel}: no such SSP file (looked at {' and '.join(tried)}{hint})")
+
+
 @dataclass
 class Simulation:
     """What :func:`run` returns.
@@ -74,6 +98,10 @@ class Simulation:
         ``{(variable, metric): value}``, eq. 28 of the paper (``("V", "Linf")``, ...).
     result : RunResult
         The engine's full result (start values applied, calculated parameters, FMU messages).
+    units : dict of str to str
+        The unit of ``time`` and of every signal, as the units declare it (angles in ``rad``,
+        angular rates in ``rad/s``: the time series keep the units' SI angles, the metrics and
+        figures convert to degrees; docs/running.md, "Units").
     """
 
     status: str
@@ -81,7 +109,29 @@ class Simulation:
     time: np.ndarray
     signals: dict[str, np.ndarray] = field(default_factory=dict)
     metrics: dict[tuple[str, str], float] = field(default_factory=dict)
-    result: RunResult | None = None
+    result: RunResult | None = field(default=None, repr=False)
+    units: dict[str, str] = field(default_factory=dict)
+
+    def __repr__(self) -> str:
+        """One line: name, status, horizon, samples and signal names (not the arrays)."""
+        name = self.result.spec.name if self.result is not None else "run"
+        t_end = f"{self.time[-1]:g} s" if len(self.time) else "no data"
+        why = f" ({self.message.splitlines()[0]})" if self.message else ""
+        at = f" at t = {self.t_unstable:g} s" if self.t_unstable is not None else ""
+        names = list(self.signals)
+        shown = ", ".join(names[:8]) + (f", ... ({len(names)} in all)" if len(names) > 8 else "")
+        return (f"<Simulation {name}: {self.status}{at}{why}; t = 0 .. {t_end}, "
+                f"{len(self.time)} samples; signals {shown}; {len(self.metrics)} metrics>")
+
+    @property
+    def t_unstable(self) -> float | None:
+        """When the run left the envelope [s] (``None``: it did not)."""
+        return self.result.t_unstable if self.result is not None else None
+
+    @property
+    def name(self) -> str:
+        """The run's name (``V_augmented``), as the batch's files are named."""
+        return self.result.spec.name if self.result is not None else "run"
 
     def __getitem__(self, name: str) -> np.ndarray:
         """``sim["V"]``: one signal (``sim["time"]`` is the time)."""
@@ -95,9 +145,60 @@ class Simulation:
             out[n] = self[n]
         return out
 
+    def to_pandas(self) -> Any:
+        """The results as a :class:`pandas.DataFrame` indexed by ``time`` [s]; the units are in
+        ``df.attrs["units"]``, the run's metadata in ``df.attrs["metadata"]``."""
+        import pandas as pd  # lazy: only callers of to_pandas pay for pandas
+
+        df = pd.DataFrame(dict(self.signals), index=pd.Index(self.time.copy(), name="time"))
+        df.attrs["units"] = dict(self.units)
+        df.attrs["metadata"] = self.metadata()
+        return df
+
+    def to_mat(self, path: str | os.PathLike[str]) -> Path:
+        """Write the results to a MATLAB file (:func:`cosim.study.timeseries_formats.write_mat`:
+        ``time`` and every signal as double vectors, ``units`` and ``metadata`` structs)."""
+        from cosim.study import timeseries_formats
+
+        return timeseries_formats.write_mat(Path(path), self.table(), self.units,
+                                            self.metadata())
+
+    def table(self) -> dict[str, np.ndarray]:
+        """``{"time": ..., signal: ...}`` in column order."""
+        return {"time": self.time, **self.signals}
+
+    def metadata(self) -> dict[str, Any]:
+        """The run's facts as plain values (the record of ``run_metadata.json``)."""
+        if self.result is None:
+            return {"status": self.status, "message": self.message}
+        from cosim.study.results_io import run_record
+
+        return run_record(self.result)
+
+    def plot(self, *names: str, reference: bool = True, ax: Any = None) -> Any:
+        """Plot signals against time (:func:`cosim.study.plots.plot_signals`; angles in deg).
+
+        Parameters
+        ----------
+        *names : str
+            Signals to draw (default ``V`` and ``gamma``); each with its ``<name>_ref`` when the
+            run has one and ``reference`` is true.
+        reference : bool
+            Overlay the reference signals.
+        ax : matplotlib Axes, optional
+            Draw into it (all names on one axis); default: a new figure, one axis per name.
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+        """
+        from cosim.study import plots
+
+        return plots.plot_signals(self, names or ("V", "gamma"), reference=reference, ax=ax)
+
 
 def plan(scenarios: str | Sequence[str] | None = None,
-         controllers: str | Sequence[str] | None = ("baseline", "augmented"), *,
+         controllers: str | Sequence[str] | None = None, *,
          t_end: float | None = None, seed: int | None = None,
          overrides: Mapping[str, StartValue | str] | None = None,
          ssp: str | Path | None = None, engine: str = "fmi", scheme: str = "gauss-seidel",
@@ -117,7 +218,8 @@ def plan(scenarios: str | Sequence[str] | None = None,
     scenarios : str or sequence of str, optional
         Roman numerals of the experiment file (a ``str`` is one name; default: all).
     controllers : str or sequence of str, optional
-        Controller configurations of the experiment file (``None``: all, as the command line).
+        Controller configurations of the experiment file (default ``None``: all of them, as the
+        command line runs).
     t_end : int or float, optional
         Horizon [s] (default: the experiment file's); not a ``bool`` or a ``str``.
     seed : int, optional
@@ -129,7 +231,8 @@ def plan(scenarios: str | Sequence[str] | None = None,
         (:func:`cosim.engine.schedule.parse_value`). An override of a component that every selected
         configuration drops is refused.
     ssp : str or Path, optional
-        The system (default: :func:`default_ssp`).
+        The system (default :data:`DEFAULT_SSP`); relative paths as :func:`resolve_ssp` reads
+        them (the working directory, else the checkout).
     engine, scheme : str
         ``"fmi"`` | ``"direct"``; ``"gauss-seidel"`` | ``"jacobi"``.
     monte_carlo : int, optional
@@ -180,12 +283,7 @@ def plan(scenarios: str | Sequence[str] | None = None,
                               f"got {run_timeout!r}")
     overrides, named = check.as_start_values(overrides, parse_value)
     origins = {**named, **(origins or {})}
-    if ssp is not None:
-        ssp = check.as_path(ssp, "--ssp")
-    path = Path(ssp) if ssp is not None else default_ssp()
-    if not path.exists():
-        hint = "" if ssp is not None else " (build it with `make fmus`)"
-        raise SSPError(f"{path}: no such SSP file{hint}")
+    path = resolve_ssp(ssp)
     full, infos = (direct if engine == "direct" else fmi).describe(str(path))
     check.check_system(full, unit_ports(full, engine))
     seeded = [n for n, i in infos.items() if i.parameters.get("seed") == "integer"]

@@ -81,9 +81,12 @@ def run_line(res: RunResult) -> str:
     return line
 
 
-def reconcile_timeseries(stage: Path, done: Sequence[RunResult], full: bool) -> None:
-    """Make ``stage/timeseries`` hold exactly one file per finished run that has data."""
-    wanted = {f"{r.spec.name}.csv": r for r in done if results_io.has_timeseries(r)}
+def reconcile_timeseries(stage: Path, done: Sequence[RunResult], full: bool,
+                         formats: Sequence[str] = ("csv",)) -> None:
+    """Make ``stage/timeseries`` hold exactly one file per format per finished run that has
+    data."""
+    wanted = {n: r for r in done if results_io.has_timeseries(r)
+              for n in results_io.timeseries_files(r.spec.name, formats)}
     ts = stage / "timeseries"
     if ts.is_dir():
         for p in ts.iterdir():
@@ -91,7 +94,7 @@ def reconcile_timeseries(stage: Path, done: Sequence[RunResult], full: bool) -> 
                 p.unlink()
     for name, r in wanted.items():
         if not (ts / name).is_file():
-            results_io.write_timeseries(stage, r, full=full)
+            results_io.write_timeseries(stage, r, full=full, formats=[name.rpartition(".")[2]])
 
 
 def _figures(stage: Path, done: Sequence[RunResult], options: dict[str, Any]) -> str:
@@ -118,7 +121,7 @@ def write_batch(bo: BatchOutput, done: Sequence[RunResult], options: dict[str, A
     (``run_metadata.json["batch"]``) gets its ``figures`` entry here.
     """
     stage = bo.staging
-    reconcile_timeseries(stage, done, full)
+    reconcile_timeseries(stage, done, full, options.get("formats") or ("csv",))
     if skip_figures:
         batch["figures"] = f"not written ({skip_figures})"
     else:
@@ -181,9 +184,11 @@ def _matrix(bo: BatchOutput, specs: Sequence[RunSpec], options: dict[str, Any], 
                              "state": "complete", "error": ""}
     done: list[RunResult] = []
 
+    formats = options.get("formats") or ("csv",)
+
     def on_result(res: RunResult) -> None:
         if res.data.size:
-            results_io.write_timeseries(bo.staging, res, full=full_timeseries)
+            results_io.write_timeseries(bo.staging, res, full=full_timeseries, formats=formats)
         done.append(res)
         _say(run_line(res))
 

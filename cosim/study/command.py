@@ -24,10 +24,12 @@ from typing import Any
 
 from cosim.batch.outcome import BatchOutcome
 from cosim.cli import validation as check
-from cosim.cli.commands import Command, CommandLine, Work
+from cosim.cli.commands import Command, CommandLine, Work, add_flag, package_version
+from cosim.cli.defaults import OUT_HELP, fresh_out_dir
 from cosim.cli.parsing import UsageError, split_list
 from cosim.common.signals import STOP, signum_of
 from cosim.common.types import ENGINES, SCHEMES, ConfigError, RunSpec
+from cosim.runner.progress import quiet
 from cosim.study import api
 from cosim.study.batches import run_campaign_batch, run_matrix
 from cosim.study.envelope import options as envelope_options
@@ -47,14 +49,21 @@ def add_matrix_options(p: argparse.ArgumentParser) -> None:
                    help="comma-separated configurations of scenarios.toml: baseline, augmented, "
                         "augmented-sat (beyond the paper) (default: all)")
     p.add_argument("--t-end", type=float, default=None, help="horizon [s] (default 300)")
-    p.add_argument("--out", default="results", help="output directory (default: results)")
+    p.add_argument("--out", default=None, help=OUT_HELP)
     # --scheme and --engine are checked by api.plan, in the words of the Python API
-    p.add_argument("--scheme", default="gauss-seidel", metavar="{" + ",".join(SCHEMES) + "}")
+    p.add_argument("--scheme", default="gauss-seidel", metavar="{" + ",".join(SCHEMES) + "}",
+                   help="coupling of the units per step: gauss-seidel (each reads the outputs "
+                        "its predecessors computed this step) or jacobi (all read the previous "
+                        "step's) (default: gauss-seidel)")
     p.add_argument("--seed", type=int, default=None, help="random seed of the scenario processes")
     p.add_argument("--workers", type=int, default=None,
                    help="worker processes (default: number of cores)")
     p.add_argument("--no-plots", action="store_true", help="skip the figures")
-    p.add_argument("--engine", default="fmi", metavar="{" + ",".join(ENGINES) + "}")
+    p.add_argument("--no-progress", action="store_true",
+                   help="no progress bars (off by itself when stderr is not a terminal)")
+    p.add_argument("--engine", default="fmi", metavar="{" + ",".join(ENGINES) + "}",
+                   help="fmi: the FMUs of the SSP through fmpy; direct: the same core blocks "
+                        "in-process, without FMI (faster, bit-identical) (default: fmi)")
 
 
 def add_system_options(p: argparse.ArgumentParser) -> None:
@@ -82,6 +91,10 @@ def add_run_options(p: argparse.ArgumentParser) -> None:
     add_system_options(p)
     p.add_argument("--full-timeseries", action="store_true",
                    help="write every logged signal to the time series, not just the documented set")
+    p.add_argument("--format", default="csv", metavar="FMT[,FMT]", dest="formats",
+                   help="time-series formats, any of csv (12 digits, units row), mat (MATLAB), "
+                        "parquet; the binary ones lossless with units and metadata inside "
+                        "(default: csv)")
     add_run_timeout(p)
 
 
@@ -116,17 +129,41 @@ def plan(args: argparse.Namespace) -> tuple[list[RunSpec], dict[str, Any]]:
         if not eq:
             raise UsageError(f"--set {item!r}: expected Component.variable=value")
         overrides[target.strip()] = raw  # read (parse_value) and checked by api.plan
+    formats = _formats(args)
+    if args.out is None:  # a fresh directory, never the committed results/ (cosim.cli.defaults)
+        args.out = str(fresh_out_dir())
     check.check_output_dir(Path(args.out))
     if args.scheduler is not None:
         check.check_scheduler(args.scheduler)
-    return api.plan(scen, ctrls, t_end=args.t_end, seed=args.seed, overrides=overrides,
+    specs, options = api.plan(scen, ctrls, t_end=args.t_end, seed=args.seed, overrides=overrides,
                     ssp=args.ssp, engine=args.engine, scheme=args.scheme,
                     monte_carlo=args.monte_carlo, run_timeout=args.run_timeout)
+    if formats != ("csv",):  # recorded only when chosen: run_metadata.json stays as it was
+        options["formats"] = list(formats)
+    return specs, options
+
+
+def _formats(args: argparse.Namespace) -> tuple[str, ...]:
+    """The time-series formats of ``--format`` (``run`` only; a campaign writes none).
+
+    Raises
+    ------
+    UsageError
+        An empty list or an unknown format.
+    """
+    from cosim.study.timeseries_formats import parse_formats
+
+    try:
+        return parse_formats(getattr(args, "formats", "csv"))
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
 
 
 def run_batch(args: argparse.Namespace, prog: str) -> int | Work:
     """``run`` and ``campaign``: plan (exit 2 on a bad option, nothing simulated), then hand back
     the matrix batch or, with a count, the campaign (:mod:`cosim.study.batches`) to run."""
+    if getattr(args, "no_progress", False):
+        quiet()
     try:
         specs, options = plan(args)
         STOP.raise_if_set()  # a stop recorded while planning: nothing simulated, nothing written
@@ -153,6 +190,10 @@ def run_envelope(args: argparse.Namespace, prog: str) -> int:
     python-control and matplotlib, which the other commands do without)."""
     from cosim.study.envelope import command
 
+    if args.out is None:  # a fresh directory, never the committed results/ (cosim.cli.defaults)
+        args.out = str(fresh_out_dir())
+    if args.no_progress:
+        quiet()
     return command.execute(args, prog)
 
 
@@ -171,6 +212,46 @@ def run_report(args: argparse.Namespace, prog: str) -> int:
     return 0
 
 
+def add_scenarios_options(p: argparse.ArgumentParser) -> None:
+    """``scenarios [--experiment FILE]``."""
+    add_flag(p, "--list-scenarios")
+    p.add_argument("--experiment", default=None, metavar="FILE",
+                   help="scenarios file (default: the packaged cosim/study/scenarios.toml)")
+
+
+def run_scenarios(args: argparse.Namespace, prog: str) -> int:
+    """``scenarios``: print the scenarios and configurations (:mod:`cosim.study.listing`)."""
+    from cosim.study import listing
+
+    try:
+        print(listing.scenarios_text(args.experiment or listing.SCENARIO_FILE), end="")
+    except ScenarioError as exc:
+        print(f"{prog}: error: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
+def add_parameters_options(p: argparse.ArgumentParser) -> None:
+    """``parameters [--ssp FILE] [--engine E]``."""
+    add_flag(p, "--list-parameters")
+    p.add_argument("--ssp", default=None, help=f"system archive (default: {api.DEFAULT_SSP})")
+    p.add_argument("--engine", default="fmi", metavar="{" + ",".join(ENGINES) + "}",
+                   help="read the FMUs' model descriptions (fmi) or the core blocks' "
+                        "declarations (direct) (default: fmi)")
+
+
+def run_parameters(args: argparse.Namespace, prog: str) -> int:
+    """``parameters``: print every settable variable of the system (:mod:`cosim.study.listing`)."""
+    from cosim.study import listing
+
+    try:
+        print(listing.parameters_text(args.ssp, args.engine), end="")
+    except (ConfigError, SSPError) as exc:
+        print(f"{prog}: error: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
 COMMANDS = (
     Command("run", "the scenario matrix: time series, metrics, figures, README into OUT "
                    "(the default without a command)", add_run_options, run_batch,
@@ -186,16 +267,29 @@ COMMANDS = (
     Command("report", "the design report OUT/design.md (python -m cosim.study.design_report)",
             add_report_options, run_report,
             description="Write the design report design.md of a results directory."),
+    Command("scenarios", "list the scenarios and controller configurations (--list-scenarios)",
+            add_scenarios_options, run_scenarios,
+            description="List the scenarios and controller configurations of the experiment "
+                        "file."),
+    Command("parameters", "list every settable Component.variable with start, unit, range "
+                          "(--list-parameters)", add_parameters_options, run_parameters,
+            description="List every variable --set accepts: type, start value, unit, allowed "
+                        "range, description."),
 )
 
 EPILOG = """\
 Without a command, the options are those of `run` (the flag form): `--monte-carlo N` among them
-runs a campaign, `--envelope` the envelope with its options. `PROG COMMAND --help` lists a
-command's options; cosim/README.md describes them, the output directory and the exit codes."""
+runs a campaign, `--envelope` the envelope with its options, `--list-scenarios` and
+`--list-parameters` what can be chosen. Without `--out` a batch writes into a new directory
+hsvl1-runs/<date-time>/ of the working directory (`--out results` replaces the committed
+reproduction, as `make run` does). `PROG COMMAND --help` lists a command's options;
+cosim/README.md describes them, the output directory and the exit codes."""
 
 
 def command_line(prog: str = PROG) -> CommandLine:
     """The command line of the study (module docstring)."""
     return CommandLine(prog=prog, description="Co-simulate the hypersonic L1 system.",
-                       commands=COMMANDS, default="run", flags={"--envelope": "envelope"},
-                       epilog=EPILOG.replace("PROG", prog))
+                       commands=COMMANDS, default="run",
+                       flags={"--envelope": "envelope", "--list-scenarios": "scenarios",
+                              "--list-parameters": "parameters"},
+                       epilog=EPILOG.replace("PROG", prog), version=package_version())

@@ -494,7 +494,8 @@ def _search(bases: dict[CellKey, RunSpec], target: str, options: Mapping[str, An
     cache: dict[tuple[Hashable, int], RunResult] = {}
     t0 = time.perf_counter()
     with tqdm(total=2 * len(bases) * levels * arity, desc="delay margin", unit="run",
-              file=sys.stderr, disable=args.no_progress, dynamic_ncols=True) as bar:
+              file=sys.stderr, disable=True if args.no_progress else None,  # None: off on no TTY
+              dynamic_ncols=True) as bar:
         cells = cast("Mapping[Hashable, RunSpec]", bases)  # Mapping's key type is invariant
         common = {"workers": args.workers, "scheduler": args.scheduler, "progress": False,
                   "on_result": lambda r: bar.update(1), "record": record, "cache": cache}

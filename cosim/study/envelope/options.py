@@ -10,6 +10,7 @@ import argparse
 from pathlib import Path
 
 from cosim.cli.commands import add_flag
+from cosim.cli.defaults import OUT_HELP
 from cosim.common.types import ENGINES
 
 #: The system with a transport delay the search runs on (``--ssp``), relative to the working
@@ -27,9 +28,11 @@ def add_options(p: argparse.ArgumentParser) -> None:
                    help="comma-separated configurations (default: all of scenarios.toml)")
     p.add_argument("--t-end", type=float, default=None, help="horizon [s] (default 300)")
     p.add_argument("--seed", type=int, default=1, help="random seed (default 1)")
-    p.add_argument("--out", default="results", help="output directory (default: results)")
-    p.add_argument("--workers", type=int, default=None)
-    p.add_argument("--scheduler", default=None, metavar="ADDRESS")
+    p.add_argument("--out", default=None, help=OUT_HELP)
+    p.add_argument("--workers", type=int, default=None,
+                   help="worker processes (default: number of cores)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="address of an existing dask scheduler")
     p.add_argument("--engine", default="direct", metavar="{" + ",".join(ENGINES) + "}",
                    help="engine of the runs (default: direct)")
     p.add_argument("--ssp", default=None, help=f"system with a delay (default {DEFAULT_DELAY_SSP})")
@@ -40,7 +43,8 @@ def add_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--campaign", default=None, metavar="RUNS_CSV",
                    help="also run the authority test on the lost runs of this Monte-Carlo "
                         "runs.csv (its campaign.json gives the system and horizon)")
-    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--no-progress", action="store_true",
+                   help="no progress bars (off by itself when stderr is not a terminal)")
     p.add_argument("--no-linear", action="store_true",
                    help="skip the linear margins of the sampled loop (linear_margins.csv)")
     p.add_argument("--no-maps", action="store_true",
