@@ -32,6 +32,7 @@ from cosim.engine.schedule import parse_value, resolve_start_values, split_targe
 from cosim.runner.execution import execute
 from cosim.study.metrics import run_metrics
 from cosim.study.scenarios import SCENARIO_FILE, ScenarioBook, is_random, load_scenarios
+from cosim.study.signal_units import result_units
 from cosim.system.ssp import SSPError, SystemDescription
 from unitdecl.checkout import CheckoutNotFound, checkout_root
 
@@ -362,7 +363,7 @@ def simulation(result: RunResult) -> Simulation:
     metrics = {(r.variable, r.metric): float(r.value) for r in run_metrics(result)}
     signals = {n: result.data[:, i].copy() for i, n in enumerate(result.names)}
     return Simulation(result.status, result.message, result.time.copy(), signals, metrics,
-                      result)
+                      result, result_units(result))
 
 
 def run(scenario: str = "I", controller: str = "augmented", *, t_end: float | None = None,
