@@ -104,9 +104,16 @@ def read_mat(path: str | Path) -> tuple[dict[str, np.ndarray], dict[str, str], d
     units_struct = doc["units"]
     columns = {n: np.atleast_1d(np.asarray(doc[matlab_name(n)], dtype=np.float64))
                for n in names}
-    units = {n: str(units_struct[matlab_name(n)]) if units_struct[matlab_name(n)].size else ""
-             for n in names}
+    units = {n: _mat_text(units_struct[matlab_name(n)]) for n in names}
     return columns, units, json.loads(str(doc["metadata"]))
+
+
+def _mat_text(value: Any) -> str:
+    """A string read back by :func:`scipy.io.loadmat` (``""`` for MATLAB's empty char array)."""
+    a = np.asarray(value)
+    while a.dtype == object and a.size == 1:
+        a = np.asarray(a.item())
+    return "" if a.size == 0 else str(a.item()) if a.ndim == 0 else "".join(map(str, a.ravel()))
 
 
 def parquet_bytes(table: Mapping[str, np.ndarray], units: Mapping[str, str],

@@ -319,8 +319,8 @@ def test_ctrl_c_between_time_series_and_record_cannot_list_a_run_without_data(tm
     real = rio.write_timeseries
     calls = []
 
-    def write_then_interrupt(out, res, full=False):
-        path = real(out, res, full)
+    def write_then_interrupt(out, res, full=False, **kw):
+        path = real(out, res, full, **kw)
         calls.append(res.spec.name)
         if len(calls) == 2:
             raise KeyboardInterrupt

@@ -66,10 +66,14 @@ def test_timeseries_csv_is_the_old_writer_and_has_no_negative_zero():
     res = RunResult(RunSpec("x.ssp", "I", "augmented", t_end=0.4), "ok",
                     time=np.arange(41) * 0.01, names=names, data=data)
     text = timeseries_csv(res)
-    assert text == _old_timeseries_csv(res, list(names[:12]))
+    header, units, body = text.split("\n", 2)
+    # the units row (x.ssp cannot be read: no declared unit, time in s) after the header
+    assert units == '"s"' + ',""' * 12
+    assert f"{header}\n{body}" == _old_timeseries_csv(res, list(names[:12]))
     assert "-0," not in text and ",-0\n" not in text
     full = timeseries_csv(res, full=True)
-    assert full == _old_timeseries_csv(res, list(names))
+    header, units, body = full.split("\n", 2)
+    assert f"{header}\n{body}" == _old_timeseries_csv(res, list(names))
     empty = RunResult(res.spec, "error", names=names, data=np.zeros((0, len(names))))
-    assert timeseries_csv(empty).count("\n") == 1
+    assert timeseries_csv(empty).count("\n") == 2
 

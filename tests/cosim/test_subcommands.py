@@ -19,7 +19,7 @@ from cosim.study.command import COMMANDS, command_line
 from cosim.study.montecarlo import read_runs_csv
 
 ROOT = Path(__file__).resolve().parents[2]
-NAMES = ["run", "campaign", "envelope", "report"]
+NAMES = ["run", "campaign", "envelope", "report", "scenarios", "parameters"]
 
 
 def _one_line(proc: subprocess.CompletedProcess, code: int = 2) -> str:
@@ -71,13 +71,15 @@ def test_bad_command_or_option_is_a_usage_error(capsys):
     assert capsys.readouterr().err == "tool go: error: unrecognized arguments: --bogus\n"
 
 
-def test_the_study_registers_four_commands_and_run_is_the_default():
+def test_the_study_registers_six_commands_and_run_is_the_default():
     assert [c.name for c in COMMANDS] == NAMES
     line = command_line()
-    assert line.default == "run" and dict(line.flags) == {"--envelope": "envelope"}
+    assert line.default == "run" and dict(line.flags) == {
+        "--envelope": "envelope", "--list-scenarios": "scenarios",
+        "--list-parameters": "parameters"}
     help_text = line.parser().format_help()
     for name in NAMES:
-        assert f"    {name} " in help_text, help_text
+        assert re.search(rf"^    {name}\b", help_text, re.M), help_text
     assert "--monte-carlo N" in help_text and "--envelope" in help_text
 
 
@@ -99,15 +101,19 @@ def test_help_lists_the_subcommands(run_cli):
     assert proc.returncode == 0, proc.stderr
     assert "COMMAND" in proc.stdout
     for name in NAMES:
-        assert f"    {name} " in proc.stdout, proc.stdout
+        assert re.search(rf"^    {name}\b", proc.stdout, re.M), proc.stdout
     exe = Path(sys.executable).parent / "hsvl1-cosim"
     console = subprocess.run([str(exe), "--help"], capture_output=True, text=True, cwd=ROOT)
-    assert console.returncode == 0 and console.stdout == proc.stdout
+    # the same help, under its own name (not cosim/run.py)
+    assert console.returncode == 0, console.stderr
+    assert console.stdout.startswith("usage: hsvl1-cosim ") and "cosim/run.py" not in console.stdout
+    assert console.stdout.replace("hsvl1-cosim", "PROG") == proc.stdout.replace("cosim/run.py",
+                                                                                 "PROG")
 
 
 @pytest.mark.parametrize("args, line", [
     (["bogus"], "cosim/run.py: error: argument COMMAND: invalid choice: 'bogus' (choose from "
-                "'run', 'campaign', 'envelope', 'report')"),
+                "'run', 'campaign', 'envelope', 'report', 'scenarios', 'parameters')"),
     (["run", "--bogus"], "cosim/run.py run: error: unrecognized arguments: --bogus"),
     (["campaign", "--seeds", "0", "--out", "OUT"],
      "cosim/run.py campaign: error: --monte-carlo must be >= 1, got 0"),
