@@ -254,6 +254,21 @@ def _grid(defn: MapDefinition, rows: Sequence[dict[str, object]], setting: str,
     return g
 
 
+def _cell_text(ax, i: int, j: int, frac: float, held: float, runs: float, gamma: float) -> None:
+    """A map cell's text: ``holds/runs`` and the median ``E_Linf(gamma)``, in white on the dark
+    ends of the colour map and black elsewhere, 8 pt."""
+    if math.isnan(frac):
+        ax.text(j, i, "n/a", ha="center", va="center", fontsize=8, color="0.3")
+        return
+    text = f"{held:.0f}/{runs:.0f}" if not (math.isnan(held) or math.isnan(runs)) \
+        else f"{frac:.2g}"
+    if not math.isnan(gamma):
+        text += f"\n{gamma:.2g} deg"
+    dark = frac < 0.2 or frac > 0.85  # RdYlGn: dark red and dark green at the ends
+    ax.text(j, i, text, ha="center", va="center", fontsize=8,
+            color="white" if dark else "black", fontweight="bold" if dark else "normal")
+
+
 def plot_maps(defn: MapDefinition, rows: Sequence[dict[str, object]], out: Path
               ) -> list[Path]:
     """``severity_<setting>.png``: per setting the controllers side by side; colour = fraction
@@ -272,23 +287,24 @@ def plot_maps(defn: MapDefinition, rows: Sequence[dict[str, object]], out: Path
                                    if r["setting"] == st.name))
         if not ctrls:
             continue
-        fig, axes = plt.subplots(1, len(ctrls), figsize=(3.6 * len(ctrls) + 1.2, 5.4),
-                                 squeeze=False)
+        fig, axes = plt.subplots(1, len(ctrls), figsize=(3.4 * len(ctrls) + 1.4, 4.6),
+                                 squeeze=False, layout="constrained")
         for ax, ctrl in zip(axes[0], ctrls, strict=True):
             frac = _grid(defn, rows, st.name, ctrl, "fraction_holds")
             gam = _grid(defn, rows, st.name, ctrl, "median_gamma_Linf_deg")
             lost = _grid(defn, rows, st.name, ctrl, "lost")
             auth = _grid(defn, rows, st.name, ctrl, "authority_limited")
+            held = _grid(defn, rows, st.name, ctrl, "holds")
+            runs = _grid(defn, rows, st.name, ctrl, "runs") \
+                - np.nan_to_num(_grid(defn, rows, st.name, ctrl, "errors"))  # that finished
             im = ax.imshow(frac, cmap="RdYlGn", vmin=0.0, vmax=1.0, aspect="auto")
             for i in range(frac.shape[0]):
                 for j in range(frac.shape[1]):
-                    text = "n/a" if math.isnan(frac[i, j]) else f"{frac[i, j]:.2g}"
-                    if not math.isnan(gam[i, j]):
-                        text += f"\n{gam[i, j]:.2g}"
-                    ax.text(j, i, text, ha="center", va="center", fontsize=6.5)
+                    _cell_text(ax, i, j, frac[i, j], held[i, j], runs[i, j], gam[i, j])
                     if lost[i, j] > 0 and auth[i, j] == lost[i, j]:
                         ax.add_patch(Rectangle((j - 0.5, i - 0.5), 1, 1, fill=False,
-                                               hatch="///", edgecolor="0.25", lw=0))
+                                               hatch="xx", edgecolor="black", lw=0,
+                                               alpha=0.55))
             if mark[0] in defn.rows.values and mark[1] in defn.columns.values:
                 i, j = defn.rows.values.index(mark[0]), defn.columns.values.index(mark[1])
                 ax.add_patch(Rectangle((j - 0.5, i - 0.5), 1, 1, fill=False, edgecolor="blue",
@@ -296,13 +312,14 @@ def plot_maps(defn: MapDefinition, rows: Sequence[dict[str, object]], out: Path
             ax.set_xticks(range(len(defn.columns.values)),
                           [f"{v:g}" for v in defn.columns.values])
             ax.set_yticks(range(len(defn.rows.values)), [f"{v:g}" for v in defn.rows.values])
-            ax.set_xlabel(defn.columns.label, fontsize=8)
+            ax.set_xlabel(defn.columns.label, fontsize=9)
             ax.set_title(ctrl, fontsize=10)
-        axes[0][0].set_ylabel(defn.rows.label, fontsize=8)
-        fig.colorbar(im, ax=list(axes[0]), shrink=0.8, label="fraction of runs that hold")
-        fig.suptitle(f"Fault severity, {st.name} ({st.description})\ntext: fraction that "
-                     f"holds, median E_Linf(gamma) [deg]; blue frame: scenario {defn.mark}; "
-                     "hatched: every loss authority-limited", fontsize=8)
+        axes[0][0].set_ylabel(defn.rows.label, fontsize=9)
+        fig.colorbar(im, ax=list(axes[0]), shrink=0.85, label="fraction of runs that hold")
+        fig.suptitle(f"Fault severity, {st.name} ({st.description}). Cell text: runs that hold "
+                     "of runs (n), median E_Linf(gamma) [deg] of those; blue frame: scenario "
+                     f"{defn.mark}; hatched: every loss a departure at the authority limit",
+                     fontsize=9)
         paths.append(_save(fig, out / f"severity_{st.name}.png"))
     return paths
 
