@@ -24,7 +24,7 @@ fmus: venv
 # The six scenarios x two controllers into results/, then the design report (results/design.md,
 # computed from the design and from the metrics just written: cosim/study/design_report.py).
 run: fmus
-	$(VENV)/bin/hsvl1-cosim run
+	$(VENV)/bin/hsvl1-cosim run --out results
 	$(VENV)/bin/hsvl1-cosim report results
 
 # The gates first: lint (ruff: [tool.ruff]), types (mypy: [tool.mypy]) and the layer contract of

@@ -254,7 +254,35 @@ def report_context(out: str | os.PathLike[str]) -> dict[str, Any]:
         "paired": _table_lines(out / "montecarlo" / "paired.md"),
         "costs": _section_lines(out / "generalization" / "README.md", "## Where it costs"),
         "envelope": (out / "envelope" / "README.md").exists(),
-        "performance": (out / "performance.md").exists()}
+        "performance": (out / "performance.md").exists(),
+        "produced_by": produced_by(opts, book)}
+
+
+def produced_by(options: Mapping[str, Any], book: Any) -> str:
+    """The command that wrote a batch with ``options`` (``run_metadata.json["options"]``), ``""``
+    for the paper's reproduction (``make run``: every scenario and configuration, the experiment
+    file's horizon and seed, no overrides, the FMI engine and Gauss-Seidel, ``build/``'s system,
+    CSV only)."""
+    args: list[str] = []
+    scen, ctrls = list(options.get("scenarios") or []), list(options.get("controllers") or [])
+    if scen and scen != list(book.scenarios):
+        args += ["--scenarios", ",".join(scen)]
+    if ctrls and ctrls != list(book.controllers):
+        args += ["--controllers", ",".join(ctrls)]
+    if options.get("t_end") not in (None, book.t_end):
+        args += ["--t-end", f"{options['t_end']:g}"]
+    if options.get("seed") not in (None, book.seed):
+        args += ["--seed", str(options["seed"])]
+    for key, default in (("engine", "fmi"), ("scheme", "gauss-seidel")):
+        if options.get(key) not in (None, default):
+            args += [f"--{key}", str(options[key])]
+    if Path(str(options.get("ssp") or "build/HypersonicL1.ssp")).name != "HypersonicL1.ssp":
+        args += ["--ssp", str(options["ssp"])]
+    for target, value in dict(options.get("overrides") or {}).items():
+        args += ["--set", f"{target}={value}"]
+    if list(options.get("formats") or ["csv"]) != ["csv"]:
+        args += ["--format", ",".join(options["formats"])]
+    return " ".join(["hsvl1-cosim run", *args]) if args else ""
 
 
 def write_report(out: str | os.PathLike[str]) -> Path:

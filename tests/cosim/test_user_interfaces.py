@@ -225,3 +225,15 @@ def test_parse_formats():
     assert timeseries_formats.parse_formats("parquet, csv,parquet") == ("parquet", "csv")
     with pytest.raises(ValueError, match="empty"):
         timeseries_formats.parse_formats(" , ")
+
+
+def test_a_script_without_a_main_guard_runs_several_runs(tmp_path, real_ssp):
+    script = tmp_path / "two_runs.py"
+    script.write_text("from cosim.api import run\n"
+                      f"a = run('I', 'baseline', t_end=0.2, ssp={str(real_ssp)!r}, "
+                      "engine='direct')\n"
+                      f"b = run('I', 'augmented', t_end=0.2, ssp={str(real_ssp)!r})\n"
+                      "print(a.status, b.status)\n")
+    proc = subprocess.run([sys.executable, str(script)], cwd=tmp_path, capture_output=True,
+                          text=True, timeout=300)
+    assert proc.returncode == 0 and proc.stdout.split() == ["ok", "ok"], proc.stderr
