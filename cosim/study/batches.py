@@ -124,8 +124,11 @@ def write_batch(bo: BatchOutput, done: Sequence[RunResult], options: dict[str, A
     reconcile_timeseries(stage, done, full, options.get("formats") or ("csv",))
     if skip_figures:
         batch["figures"] = f"not written ({skip_figures})"
-    else:
+    else:  # up to half a minute for a full batch: said, timed and counted in the last line
+        _say(f"drawing the figures of {len(done)} run(s) ...")
+        t0 = time.perf_counter()
         batch["figures"] = _figures(stage, done, options)
+        batch["figures_wall_s"] = time.perf_counter() - t0
     results_io.write_metrics(stage, done)
     results_io.write_metadata(stage, done, {"options": options, "batch": batch,
                                  "interrupted": batch["state"] == "interrupted"})
@@ -149,6 +152,8 @@ def outcome(batch: Mapping[str, Any], done: Sequence[RunResult], planned: int, o
                        str(batch.get("error")) if batch.get("state") == "failed" else "")
     wall = batch.get("wall_time_total_s")
     took = f" in {wall:.1f} s" if isinstance(wall, int | float) else ""
+    figs = batch.get("figures_wall_s")
+    took += f", figures {figs:.1f} s" if isinstance(figs, int | float) else ""
     return end.status, end.line(f"{len(done)} run(s){took}", first_failure=first,
                                 note=figures_note(batch), count_failed_on_error=False)
 

@@ -87,11 +87,11 @@ def actuator_facts(spec: RunSpec) -> ActuatorFacts:
     def value(name: str) -> float:
         return float(starts.get(f"{VEHICLE}.{name}", defaults.get(name, 0.0)))
 
-    limits = {k: float(PARAMETER_ENTRIES[k].value) for k in ("Phi_min", "Phi_max", "de_max")}
+    lo, hi, de = (float(PARAMETER_ENTRIES[k].value) for k in ("Phi_min", "Phi_max", "de_max"))
     if not value("reduced_control") or VEHICLE in spec.drop:
-        return ActuatorFacts(**limits)
+        return ActuatorFacts(lo, hi, de)
     t_phi, t_de = value("Phi_fault_time"), value("delta_e_fault_time")
     faults = tuple(sorted(((t_phi, "engine fault"), (t_de, "elevator fault"))))
-    return ActuatorFacts(**limits, faults=faults, Phi_effectiveness=value("Phi_effectiveness"),
+    return ActuatorFacts(lo, hi, de, faults=faults, Phi_effectiveness=value("Phi_effectiveness"),
                          delta_e_effectiveness=value("delta_e_effectiveness"),
                          Phi_fault_time=t_phi, delta_e_fault_time=t_de)

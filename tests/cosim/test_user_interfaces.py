@@ -237,3 +237,16 @@ def test_a_script_without_a_main_guard_runs_several_runs(tmp_path, real_ssp):
     proc = subprocess.run([sys.executable, str(script)], cwd=tmp_path, capture_output=True,
                           text=True, timeout=300)
     assert proc.returncode == 0 and proc.stdout.split() == ["ok", "ok"], proc.stderr
+
+
+def test_the_figure_phase_is_said_and_counted(run_cli, real_ssp, tmp_path):
+    proc = run_cli("--ssp", str(real_ssp), "--scenarios", "I", "--controllers", "augmented",
+                   "--t-end", "0.5", "--engine", "direct", "--out", str(tmp_path / "o"))
+    assert proc.returncode == 0, proc.stderr
+    lines = proc.stderr.splitlines()
+    assert "drawing the figures of 1 run(s) ..." in lines
+    import re
+
+    assert re.fullmatch(r"1 run\(s\) in \d+\.\d s, figures \d+\.\d s; results in .*", lines[-1])
+    meta = json.loads((tmp_path / "o" / "run_metadata.json").read_text())
+    assert meta["batch"]["figures_wall_s"] > 0
