@@ -62,6 +62,7 @@ from typing import Any
 from fmpy.ssp.ssd import validate_tree
 from lxml import etree
 
+from cosim.system.ssd_units import ssd_with_units
 from cosim.system.ssp import SSD_NS, SSPError, load_system
 from unitdecl import UnitDecl, UnitDeclError, discover_units
 from unitdecl.checks import (  # noqa: F401
@@ -436,7 +437,8 @@ def write_ssp(ssd: Path, fmus: dict[str, Path], target: Path) -> None:
     target.parent.mkdir(parents=True, exist_ok=True)
     tmp = target.with_suffix(".ssp.tmp")
     with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
-        z.write(ssd, "SystemStructure.ssd")
+        # the connectors' units and unit definitions from the FMUs (cosim/system/ssd_units.py)
+        z.writestr("SystemStructure.ssd", ssd_with_units(ssd.read_bytes(), fmus))
         for model, path in sorted(fmus.items()):
             z.write(path, f"resources/{model}.fmu", compress_type=zipfile.ZIP_STORED)
     os.replace(tmp, target)
