@@ -148,4 +148,4 @@ def ssd_with_units(ssd: bytes, fmus: Mapping[str, Path]) -> bytes:
         system = root.find("ssd:System", ns)
         anchor = root.find("ssd:Enumerations", ns)
         (anchor if anchor is not None else system).addnext(units_el)
-    return etree.tostring(tree, xml_declaration=True, encoding="UTF-8")
+    return etree.tostring(tree, xml_declaration=True, encoding="UTF-8") + b"\n"

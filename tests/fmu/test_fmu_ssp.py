@@ -79,7 +79,11 @@ def test_ssp_archive_layout(built_fmus):
     with zipfile.ZipFile(build_fmus.SSP_FILE) as z:
         names = set(z.namelist())
         assert names == {"SystemStructure.ssd"} | {f"resources/{m}.fmu" for m in SYSTEM}
-        assert z.read("SystemStructure.ssd") == build_fmus.SSD_SOURCE.read_bytes()
+        # the hand-written SSD with the connectors' units added (cosim/system/ssd_units.py)
+        from cosim.system.ssd_units import ssd_with_units
+
+        assert z.read("SystemStructure.ssd") == ssd_with_units(
+            build_fmus.SSD_SOURCE.read_bytes(), {m: built_fmus[m] for m in SYSTEM})
         for m in SYSTEM:
             assert z.read(f"resources/{m}.fmu") == built_fmus[m].read_bytes()
 

@@ -67,5 +67,9 @@ def test_every_ssd_is_packed_and_a_foreign_component_refused(built_fmus, tmp_pat
     assert "Foreign.ssd: components of no declared unit: NoSuchUnit" in problems
     assert any("Garbage.ssd" in p and "root element" in p for p in problems), problems
     with zipfile.ZipFile(tmp_path / "build" / "Second.ssp") as z:
-        assert z.read("SystemStructure.ssd") == (comps / "Second.ssd").read_bytes()
+        # the SSD with the connectors' units added (cosim/system/ssd_units.py)
+        from cosim.system.ssd_units import ssd_with_units
+
+        assert z.read("SystemStructure.ssd") == ssd_with_units(
+            (comps / "Second.ssd").read_bytes(), dict(built_fmus))
         assert sorted(z.namelist())[0] == "SystemStructure.ssd"
