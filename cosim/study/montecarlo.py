@@ -71,7 +71,6 @@ from cosim.common.types import RunResult, RunSpec
 from cosim.runner import execution
 from cosim.study.judgment import ACTIVITY_KEYS, DEPARTURE, HOLDS, REASONS
 from cosim.study.metrics import METRIC_COLUMNS, SCENARIO_ORDER, reduce_result
-from cosim.study.plots import _pyplot, _save
 from cosim.study.reducers import AUTHORITY_AND_METRICS
 from cosim.study.rendering import macro, render
 from cosim.study.run_judgment import judgment_record
@@ -473,33 +472,17 @@ def seed_coverage(rows: Sequence[RunRow], groups: int) -> dict[str, str]:
 
 def plot_boxes(rows: Sequence[RunRow], out: Path) -> list[Path]:
     """``box_<scenario>.png``: the controllers side by side, one panel per metric (runs that
-    hold)."""
-    plt = _pyplot()
-    paths = []
+    hold; drawn by :func:`cosim.study.box_plots.plot_boxes`)."""
+    from cosim.study.box_plots import plot_boxes as draw
+
     groups = _groups(rows)
+    by_scen: dict[str, dict[str, list[RunRow]]] = {}
     for scen in sorted({s for s, _ in groups},
                        key=lambda s: (SCENARIO_ORDER.index(s) if s in SCENARIO_ORDER else 99, s)):
         ctrls = [c for c in CONTROLLER_ORDER if (scen, c) in groups]
         ctrls += sorted(c for s, c in groups if s == scen and c not in ctrls)
-        fig, axes = plt.subplots(1, len(METRIC_COLUMNS), figsize=(13, 3.6))
-        for ax, (v, m) in zip(axes, METRIC_COLUMNS, strict=False):
-            data, labels = [], []
-            for c in ctrls:
-                held = [r for r in groups[(scen, c)] if r.holds]
-                vals = [r.metrics[f"{v}_{m}"] for r in held
-                        if math.isfinite(r.metrics.get(f"{v}_{m}", math.nan))]
-                n_all = len([r for r in groups[(scen, c)] if r.status != "error"])
-                data.append(vals if vals else [math.nan])
-                labels.append(f"{c}\n{len(vals)}/{n_all} hold")
-            ax.boxplot(data, whis=(5, 95), showfliers=True)
-            ax.set_xticks(range(1, len(labels) + 1), labels)
-            ax.set_title(f"E_{m}({v}) [{UNITS[v]}]", fontsize=10)
-            ax.grid(True, axis="y", alpha=0.3)
-        fig.suptitle(f"Scenario {scen}: {' vs '.join(ctrls)} ({len(groups[(scen, ctrls[0])])} "
-                     "seeds; whiskers p5-p95)", fontsize=11)
-        fig.tight_layout()
-        paths.append(_save(fig, out / f"box_{scen}.png"))
-    return paths
+        by_scen[scen] = {c: groups[(scen, c)] for c in ctrls}
+    return draw(by_scen, METRIC_COLUMNS, UNITS, out)
 
 
 class Campaign:

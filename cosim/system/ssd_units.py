@@ -3,10 +3,10 @@
 The hand-written ``components/<System>.ssd`` names connectors and their types only; the unit of
 each variable is declared once, on the core block (``hsvl1.block.Variable.unit``), and written by
 PythonFMU into every FMU's model description. When ``build_fmus.py`` packs an SSP it calls
-:func:`ssd_with_units`, which gives every ``ssc:Real`` connector the ``unit`` of its FMU variable and
-adds the SSP unit definitions (``ssd:Units``, SSP 1.0 ``ssc:TUnit`` with its ``ssc:BaseUnit``: SI
-exponents and factor) for the units used; a dimensionless variable (no unit in the model
-description) gets none.
+:func:`ssd_with_units`, which gives every ``ssc:Real`` connector the ``unit`` of its FMU variable
+and adds the SSP unit definitions (``ssd:Units``, SSP 1.0 ``ssc:TUnit`` with its
+``ssc:BaseUnit``: SI exponents and factor) for the units used; a dimensionless variable (no unit
+in the model description) gets none.
 
 The SI decomposition of a unit name is computed from :data:`BASE_UNITS` (the symbols the project's
 declarations use: ``ft``, ``s``, ``rad``, ``slug``, ``lbf``) by reading the name as a product of

@@ -35,23 +35,22 @@ def _run(ssp: Path, scenario: str, ctrl: str, t_end: float, starts=None,
 
 
 def _outside(fig) -> list[str]:
-    """Texts whose drawn extent leaves the canvas (a pixel of slack)."""
+    """What is drawn outside the canvas (a pixel of slack): each axes with everything it draws
+    (ticks in view, labels, title, legend, texts: ``Axes.get_tightbbox``), the figure's title
+    and its other texts."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.text import Text
 
     if not hasattr(fig.canvas, "get_renderer"):  # closed by _save: draw it on Agg again
         FigureCanvasAgg(fig)
     fig.canvas.draw()
     renderer = fig.canvas.get_renderer()
     w, h = fig.bbox.width, fig.bbox.height
-    bad = []
-    for t in fig.findobj(Text):
-        if not t.get_visible() or not t.get_text().strip():
-            continue
-        bb = t.get_window_extent(renderer)
-        if bb.x0 < -1 or bb.y0 < -1 or bb.x1 > w + 1 or bb.y1 > h + 1:
-            bad.append(f"{t.get_text()!r} at {bb}")
-    return bad
+    parts = [(f"axes {ax.get_title()!r}", ax.get_tightbbox(renderer)) for ax in fig.axes]
+    texts = [t for t in [getattr(fig, "_suptitle", None), *fig.texts] if t is not None]
+    parts += [(repr(t.get_text()), t.get_window_extent(renderer)) for t in texts
+              if t.get_visible() and t.get_text().strip()]
+    return [f"{what} at {bb}" for what, bb in parts if bb is not None
+            and (bb.x0 < -1 or bb.y0 < -1 or bb.x1 > w + 1 or bb.y1 > h + 1)]
 
 
 @pytest.fixture
@@ -170,3 +169,31 @@ def test_fit_texts_wraps_a_title_wider_than_the_figure():
     assert _outside(fig) == [] and "\n" in fig._suptitle.get_text()
     plt.close(fig)
     assert math.isclose(plots.DPI, 150) or plots.DPI > 150
+
+
+def test_box_plots_mark_losses_and_their_labels_do_not_collide(tmp_path, captured):
+    from types import SimpleNamespace
+
+    from cosim.study import box_plots
+    from cosim.study.montecarlo import METRIC_COLUMNS, UNITS
+
+    rng = np.random.default_rng(2)
+
+    def runs(n_hold: int, n: int = 5) -> list[SimpleNamespace]:
+        return [SimpleNamespace(holds=i < n_hold, status="ok" if i < n_hold else "unstable",
+                                metrics={f"{v}_{m}": float(rng.random())
+                                         for v, m in METRIC_COLUMNS}) for i in range(n)]
+
+    groups = {"VI": {"baseline": runs(0), "augmented": runs(5), "augmented-sat": runs(3)}}
+    paths = box_plots.plot_boxes(groups, METRIC_COLUMNS, UNITS, tmp_path)
+    assert [p.name for p in paths] == ["box_VI.png"] and (tmp_path / "box_VI.svg").is_file()
+    fig = captured["box_VI.png"]
+    assert _outside(fig) == []
+    renderer = fig.canvas.get_renderer()
+    for ax in fig.axes:
+        texts = [t.get_text() for t in ax.texts]
+        assert texts == ["all 5 lost"]
+        boxes = [ax.get_xticklabels()[i].get_window_extent(renderer) for i in range(3)]
+        assert all(a.x1 <= b.x0 for a, b in zip(boxes, boxes[1:])), "tick labels overlap"
+    labels = [t.get_text() for t in fig.axes[0].get_xticklabels()]
+    assert labels == ["baseline\n0/5 hold", "augmented\n5/5 hold", "augmented-sat\n3/5 hold"]
