@@ -269,6 +269,9 @@ def _campaign(bo: BatchOutput, status: int, campaign: Campaign, planned: int, ou
     if not campaign.rows:
         return _nothing_finished(bo, end)
     try:
+        from cosim.study.timeseries_formats import parquet_beside_csv
+
+        parquet_beside_csv(bo.staging / "montecarlo")  # the campaign's tables for large campaigns
         bo.carry_over()
         stage = bo.staging
         if (stage / "metrics.csv").is_file() and (stage / "run_metadata.json").is_file():

@@ -164,3 +164,26 @@ def table_parquet_bytes(rows: Sequence[Mapping[str, Any]],
     buf = io.BytesIO()
     pq.write_table(arrow, buf, compression="zstd")
     return buf.getvalue()
+
+
+def parquet_beside_csv(directory: Path) -> list[Path]:
+    """A ``.parquet`` copy of every ``*.csv`` table in ``directory`` (a campaign's ``runs.csv``,
+    ``judgment_sensitivity.csv``, ...), read by :func:`pyarrow.csv.read_csv`: the columns typed
+    (integers, floats, strings; an empty cell null), the values exactly those of the CSV text.
+
+    Returns
+    -------
+    list of Path
+        The files written.
+    """
+    import pyarrow.csv as pacsv
+    import pyarrow.parquet as pq
+
+    written = []
+    for path in sorted(directory.glob("*.csv")):
+        table = pacsv.read_csv(path, convert_options=pacsv.ConvertOptions(
+            strings_can_be_null=False))
+        buf = io.BytesIO()
+        pq.write_table(table, buf, compression="zstd")
+        written.append(atomic_write(path.with_suffix(".parquet"), buf.getvalue()))
+    return written

@@ -250,3 +250,23 @@ def test_the_figure_phase_is_said_and_counted(run_cli, real_ssp, tmp_path):
     assert re.fullmatch(r"1 run\(s\) in \d+\.\d s, figures \d+\.\d s; results in .*", lines[-1])
     meta = json.loads((tmp_path / "o" / "run_metadata.json").read_text())
     assert meta["batch"]["figures_wall_s"] > 0
+
+
+def test_a_campaign_writes_its_tables_in_parquet_as_well(run_cli, real_ssp, tmp_path):
+    import pyarrow.parquet as pq
+
+    from cosim.study.montecarlo import read_runs_csv
+
+    out = tmp_path / "mc"
+    proc = run_cli("campaign", "--seeds", "2", "--scenarios", "II", "--controllers",
+                   "baseline,augmented", "--t-end", "0.5", "--engine", "direct", "--no-plots",
+                   "--ssp", str(real_ssp), "--out", str(out))
+    assert proc.returncode == 0, proc.stderr
+    where = out / "montecarlo"
+    rows = read_runs_csv(where / "runs.csv")
+    table = pq.read_table(where / "runs.parquet").to_pylist()
+    assert len(table) == len(rows) == 4
+    for got, want in zip(table, rows, strict=True):
+        assert got["seed"] == int(want["seed"]) and got["controller"] == want["controller"]
+        assert got["V_Linf"] == float(want["V_Linf"]) and got["status"] == want["status"]
+    assert (where / "judgment_sensitivity.parquet").is_file()
