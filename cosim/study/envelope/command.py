@@ -392,7 +392,8 @@ def _write(env: EnvelopePlan, args: argparse.Namespace) -> tuple[int, int]:
         options["total_runs"] = n_runs
         where = bo.staging / "envelope"
         where.mkdir(parents=True, exist_ok=True)
-        lin = [] if args.no_linear else linear_margins(controllers=options["controllers"])
+        lin = [] if args.no_linear else _timed("linear margins of the sampled loop",
+                                               linear_margins, controllers=options["controllers"])
         rows = compare(rows, lin, float(options["step"]))  # beside the simulated margins
         (where / "delay_margin.csv").write_text(table_csv(rows))
         if not args.no_linear:
@@ -423,6 +424,16 @@ def _write(env: EnvelopePlan, args: argparse.Namespace) -> tuple[int, int]:
     return n_runs, map_errors
 
 
+def _timed(what: str, fn: Any, *args: Any, **kw: Any) -> Any:
+    """``fn(*args, **kw)``, said before and timed after on stderr (a phase without runs, up to
+    half a minute, would otherwise be silent)."""
+    print(f"{what} ...", file=sys.stderr)
+    t0 = time.perf_counter()
+    out = fn(*args, **kw)
+    print(f"{what}: {time.perf_counter() - t0:.1f} s", file=sys.stderr)
+    return out
+
+
 def _ended(end: BatchOutcome) -> int:
     """Say that nothing was written and why; the exit status (1 error, ``128 + signum``)."""
     print(end.nothing_written(), file=sys.stderr)
@@ -443,7 +454,7 @@ def _maps(maps: MapSetup, where: Path, args: argparse.Namespace) -> tuple[list[s
     rows, losses = severity.aggregate(defn, [c for c, _ in plan_], results)
     (where / "severity_map.csv").write_text(severity.map_csv(defn, rows))
     (where / "severity_losses.csv").write_text(severity.losses_csv(defn, losses))
-    figures = severity.plot_maps(defn, rows, where)
+    figures = _timed("severity-map figures", severity.plot_maps, defn, rows, where)
     failed = [r for r in results if r.status == "error"]
     notes = _lines("maps", {
         "figures": [p.name for p in figures], "runs": len(results),
