@@ -264,9 +264,13 @@ def _cell_text(ax, i: int, j: int, frac: float, held: float, runs: float, gamma:
         else f"{frac:.2g}"
     if not math.isnan(gamma):
         text += f"\n{gamma:.2g} deg"
+    from matplotlib import patheffects
+
     dark = frac < 0.2 or frac > 0.85  # RdYlGn: dark red and dark green at the ends
     ax.text(j, i, text, ha="center", va="center", fontsize=8,
-            color="white" if dark else "black", fontweight="bold" if dark else "normal")
+            color="white" if dark else "black", fontweight="bold" if dark else "normal",
+            path_effects=[patheffects.withStroke(linewidth=2.2,  # legible over the hatching
+                                                 foreground="black" if dark else "white")])
 
 
 def plot_maps(defn: MapDefinition, rows: Sequence[dict[str, object]], out: Path
@@ -303,8 +307,8 @@ def plot_maps(defn: MapDefinition, rows: Sequence[dict[str, object]], out: Path
                     _cell_text(ax, i, j, frac[i, j], held[i, j], runs[i, j], gam[i, j])
                     if lost[i, j] > 0 and auth[i, j] == lost[i, j]:
                         ax.add_patch(Rectangle((j - 0.5, i - 0.5), 1, 1, fill=False,
-                                               hatch="xx", edgecolor="black", lw=0,
-                                               alpha=0.55))
+                                               hatch="//", edgecolor="black", lw=0,
+                                               alpha=0.45))
             if mark[0] in defn.rows.values and mark[1] in defn.columns.values:
                 i, j = defn.rows.values.index(mark[0]), defn.columns.values.index(mark[1])
                 ax.add_patch(Rectangle((j - 0.5, i - 0.5), 1, 1, fill=False, edgecolor="blue",
