@@ -130,14 +130,17 @@ def plan(args: argparse.Namespace) -> tuple[list[RunSpec], dict[str, Any]]:
             raise UsageError(f"--set {item!r}: expected Component.variable=value")
         overrides[target.strip()] = raw  # read (parse_value) and checked by api.plan
     formats = _formats(args)
-    if args.out is None:  # a fresh directory, never the committed results/ (cosim.cli.defaults)
-        args.out = str(fresh_out_dir())
-    check.check_output_dir(Path(args.out))
+    if args.out is not None:
+        check.check_output_dir(Path(args.out))
     if args.scheduler is not None:
         check.check_scheduler(args.scheduler)
-    specs, options = api.plan(scen, ctrls, t_end=args.t_end, seed=args.seed, overrides=overrides,
-                    ssp=args.ssp, engine=args.engine, scheme=args.scheme,
-                    monte_carlo=args.monte_carlo, run_timeout=args.run_timeout)
+    specs, options = api.plan(scen, ctrls, t_end=args.t_end, seed=args.seed,
+                              overrides=overrides, ssp=args.ssp, engine=args.engine,
+                              scheme=args.scheme, monte_carlo=args.monte_carlo,
+                              run_timeout=args.run_timeout)
+    if args.out is None:  # a fresh directory, never the committed results/ (cosim.cli.defaults),
+        args.out = str(fresh_out_dir())  # chosen once everything else was accepted
+        check.check_output_dir(Path(args.out))
     if formats != ("csv",):  # recorded only when chosen: run_metadata.json stays as it was
         options["formats"] = list(formats)
     return specs, options

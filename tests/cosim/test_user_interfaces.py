@@ -51,6 +51,13 @@ def test_run_without_out_writes_a_fresh_directory_not_results(tmp_path, real_ssp
     assert "\r" not in proc.stderr
 
 
+def test_a_refused_run_without_out_creates_nothing(tmp_path):
+    proc = subprocess.run([sys.executable, str(ROOT / "cosim" / "run.py"), "--scenarios", "IX"],
+                          cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 2 and "unknown scenario 'IX'" in proc.stderr
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_the_defaults_of_out_are_none_everywhere():
     parser = command_line().parser()
     for argv in (["run"], ["campaign", "--seeds", "2"], ["envelope"]):
