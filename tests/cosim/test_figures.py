@@ -194,6 +194,7 @@ def test_box_plots_mark_losses_and_their_labels_do_not_collide(tmp_path, capture
         texts = [t.get_text() for t in ax.texts]
         assert texts == ["all 5 lost"]
         boxes = [ax.get_xticklabels()[i].get_window_extent(renderer) for i in range(3)]
-        assert all(a.x1 <= b.x0 for a, b in zip(boxes, boxes[1:], strict=False)), "tick labels overlap"
+        assert all(a.x1 <= b.x0 for a, b in zip(boxes, boxes[1:], strict=False)), \
+            "tick labels overlap"
     labels = [t.get_text() for t in fig.axes[0].get_xticklabels()]
     assert labels == ["baseline\n0/5 hold", "augmented\n5/5 hold", "augmented-sat\n3/5 hold"]
