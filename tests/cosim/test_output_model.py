@@ -462,8 +462,9 @@ def test_interrupted_campaign_is_committed_and_keeps_the_matrix_files(tmp_path, 
     assert run_campaign_batch([spec], 3, 4, OPTIONS, out, workers=None, scheduler=None,
                               plots=True) == 130
     mc = out / "montecarlo"
-    assert sorted(p.name for p in mc.iterdir()) == ["campaign.json", "judgment_sensitivity.csv",
-                                                    "runs.csv", "summary.md"]
+    assert sorted(p.name for p in mc.iterdir()) == [
+        "campaign.json", "judgment_sensitivity.csv", "judgment_sensitivity.parquet", "runs.csv",
+        "runs.parquet", "summary.md"]
     summary = (mc / "summary.md").read_text()
     assert "after 1 of 3 planned runs. Seeds that ran: 4;" in summary
     assert json.loads((mc / "campaign.json").read_text())["options"]["seeds_run"] == "4"
