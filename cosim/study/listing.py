@@ -36,7 +36,9 @@ def scenarios_text(experiment: str | os.PathLike[str] = SCENARIO_FILE) -> str:
     scen = _table(("scenario", "random", "name / start values"),
                   ((s.key, "yes" if is_random(dict(s.start_values), book.random_switches)
                     else "no",
-                    f"{s.name}: " + ", ".join(f"{k}={v}" for k, v in s.start_values.items()))
+                    ": ".join([s.name, *([", ".join(f"{k}={check.value_text(v)}"
+                                                    for k, v in s.start_values.items())]
+                                         if s.start_values else [])]))
                    for s in book.scenarios.values()))
     ctrl = _table(("controller", "paper", "drops", "description"),
                   ((c.key, "beyond" if c.beyond_paper else "yes", ",".join(c.drop) or "-",
