@@ -82,11 +82,13 @@ def parameters_text(ssp: str | os.PathLike[str] | None = None, engine: str = "fm
 
 def _declared(component: Any, engine: str) -> dict[str, dict[str, Any]]:
     """Causality, start, unit and description of each variable of one component."""
-    from cosim.engine import direct, fmi
+    from cosim.engine import fmi
+    from cosim.system import declarations
 
     out: dict[str, dict[str, Any]] = {}
     if engine == "direct":
-        block = direct.block_class(component.model_name)
+        block = declarations.import_core(declarations.core_target(component.model_name),
+                                         component.model_name)
         for attr, causality in (("INPUTS", "input"), ("PARAMETERS", "parameter")):
             for v in getattr(block, attr, ()):
                 out[v.name] = {"causality": causality, "start": getattr(v, "start", None),
