@@ -129,7 +129,7 @@ def fit_texts(fig) -> None:
 def _save(fig, path: Path) -> Path:
     """Write ``path`` (PNG, :data:`DPI`) and the same figure as SVG beside it; close the figure.
     Titles are wrapped to fit the canvas first (:func:`fit_texts`)."""
-    fig.canvas.draw()
+    fig.draw_without_rendering()  # the layout, for the extents fit_texts measures
     fit_texts(fig)
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=DPI)
