@@ -98,7 +98,8 @@ CASES = [
      ["connection HypersonicVehicle.alpha_trim -> L1Pitch.accumulator",
       "HypersonicVehicle.alpha_trim is Real but L1Pitch.accumulator is Boolean"]),
     ("SSD connector type",
-     _replace('<ssd:Connector name="delta_e_a" kind="output"><ssc:Real/>',
+     # the packed SSD carries the unit of the connector (cosim/system/ssd_units.py)
+     _replace('<ssd:Connector name="delta_e_a" kind="output"><ssc:Real unit="rad"/>',
               '<ssd:Connector name="delta_e_a" kind="output"><ssc:Boolean/>'),
      ["component L1Pitch: connector delta_e_a is declared Boolean but L1Pitch.delta_e_a is "
       "Real"]),
