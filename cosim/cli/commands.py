@@ -169,3 +169,21 @@ def package_version(dist: str = "hypersonic-l1-cosim") -> str:
 def add_flag(parser: argparse.ArgumentParser, flag: str) -> None:
     """Accept the flag that selects a command in the flag form (hidden from its help)."""
     parser.add_argument(flag, action="store_true", help=argparse.SUPPRESS)
+
+
+def add_progress_options(parser: argparse.ArgumentParser) -> None:
+    """``--no-progress`` and ``--progress`` (one or the other; default: bars on a terminal only,
+    :mod:`cosim.runner.progress`)."""
+    g = parser.add_mutually_exclusive_group()
+    g.add_argument("--no-progress", action="store_true",
+                   help="no progress bars (they are off by themselves when stderr is not a "
+                        "terminal)")
+    g.add_argument("--progress", action="store_true",
+                   help="progress bars even when stderr is not a terminal (to watch a pipe)")
+
+
+def progress_mode(args: argparse.Namespace) -> str:
+    """The :func:`cosim.runner.progress.set_mode` mode of parsed options."""
+    if getattr(args, "no_progress", False):
+        return "never"
+    return "always" if getattr(args, "progress", False) else "auto"

@@ -24,12 +24,20 @@ from typing import Any
 
 from cosim.batch.outcome import BatchOutcome
 from cosim.cli import validation as check
-from cosim.cli.commands import Command, CommandLine, Work, add_flag, package_version
+from cosim.cli.commands import (
+    Command,
+    CommandLine,
+    Work,
+    add_flag,
+    add_progress_options,
+    package_version,
+    progress_mode,
+)
 from cosim.cli.defaults import OUT_HELP, fresh_out_dir
 from cosim.cli.parsing import UsageError, split_list
 from cosim.common.signals import STOP, signum_of
 from cosim.common.types import ENGINES, SCHEMES, ConfigError, RunSpec
-from cosim.runner.progress import quiet
+from cosim.runner.progress import set_mode
 from cosim.study import api
 from cosim.study.batches import run_campaign_batch, run_matrix
 from cosim.study.envelope import options as envelope_options
@@ -59,8 +67,7 @@ def add_matrix_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--workers", type=int, default=None,
                    help="worker processes (default: number of cores)")
     p.add_argument("--no-plots", action="store_true", help="skip the figures")
-    p.add_argument("--no-progress", action="store_true",
-                   help="no progress bars (off by itself when stderr is not a terminal)")
+    add_progress_options(p)
     p.add_argument("--engine", default="fmi", metavar="{" + ",".join(ENGINES) + "}",
                    help="fmi: the FMUs of the SSP through fmpy; direct: the same core blocks "
                         "in-process, without FMI (faster, bit-identical) (default: fmi)")
@@ -165,8 +172,7 @@ def _formats(args: argparse.Namespace) -> tuple[str, ...]:
 def run_batch(args: argparse.Namespace, prog: str) -> int | Work:
     """``run`` and ``campaign``: plan (exit 2 on a bad option, nothing simulated), then hand back
     the matrix batch or, with a count, the campaign (:mod:`cosim.study.batches`) to run."""
-    if getattr(args, "no_progress", False):
-        quiet()
+    set_mode(progress_mode(args))
     try:
         specs, options = plan(args)
         STOP.raise_if_set()  # a stop recorded while planning: nothing simulated, nothing written
@@ -195,8 +201,7 @@ def run_envelope(args: argparse.Namespace, prog: str) -> int:
 
     if args.out is None:  # a fresh directory, never the committed results/ (cosim.cli.defaults)
         args.out = str(fresh_out_dir())
-    if args.no_progress:
-        quiet()
+    set_mode(progress_mode(args))
     return command.execute(args, prog)
 
 

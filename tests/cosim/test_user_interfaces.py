@@ -277,3 +277,13 @@ def test_a_campaign_writes_its_tables_in_parquet_as_well(run_cli, real_ssp, tmp_
         assert got["seed"] == int(want["seed"]) and got["controller"] == want["controller"]
         assert got["V_Linf"] == float(want["V_Linf"]) and got["status"] == want["status"]
     assert (where / "judgment_sensitivity.parquet").is_file()
+
+
+def test_progress_forces_the_bars_on_a_pipe(run_cli, real_ssp, tmp_path):
+    proc = run_cli("--ssp", str(real_ssp), "--scenarios", "I", "--controllers", "augmented",
+                   "--t-end", "0.5", "--no-plots", "--engine", "direct", "--progress",
+                   "--out", str(tmp_path / "o"))
+    assert proc.returncode == 0, proc.stderr
+    assert "step/s" in proc.stderr or "it/s" in proc.stderr, proc.stderr
+    both = run_cli("--progress", "--no-progress", "--out", str(tmp_path / "p"))
+    assert both.returncode == 2 and "not allowed with argument" in both.stderr

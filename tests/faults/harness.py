@@ -138,7 +138,11 @@ def _paper_pair(args: Sequence[str]) -> list[str]:
 def start_cli(args: Sequence[str], tmpdir: Path, new_session: bool = False) -> Cli:
     """Start ``cosim/run.py ARGS`` (stdout discarded) with ``TMPDIR=tmpdir`` (``new_session``: in
     a process group of its own, for :meth:`Cli.send` to the group)."""
-    proc = subprocess.Popen([sys.executable, str(RUN), *_paper_pair(args)], cwd=ROOT,
+    # --progress: the bars on this pipe are what the tests wait for (off a terminal they are off
+    # by default, cosim/runner/progress.py)
+    full = _paper_pair(args)
+    full += [] if "--no-progress" in full else ["--progress"]
+    proc = subprocess.Popen([sys.executable, str(RUN), *full], cwd=ROOT,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
                             env=_env(tmpdir), start_new_session=new_session)
     cli = Cli(proc, tmpdir)

@@ -353,7 +353,7 @@ def test_ctrl_c_during_an_isolated_run_exits_130(tmp_path: Path):
     from _input_helpers import ROOT, RUN
 
     proc = subprocess.Popen([sys.executable, str(RUN), "--scenarios", "I", "--controllers",
-                             "augmented", "--no-plots", "--t-end", "300",
+                             "augmented", "--no-plots", "--t-end", "300", "--progress",
                              "--out", str(tmp_path / "o")], cwd=ROOT, stderr=subprocess.PIPE,
                             text=True, start_new_session=True)
     seen = ""

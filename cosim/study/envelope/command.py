@@ -47,6 +47,7 @@ from typing import Any, TypedDict, cast
 from cosim.batch.outcome import BatchOutcome
 from cosim.cli import validation as check
 from cosim.cli.parsing import OneLineParser, UsageError, split_list
+from cosim.runner import progress
 from cosim.study import api
 from cosim.study.envelope import severity
 from cosim.study.envelope.campaign_authority import (
@@ -505,7 +506,7 @@ def _search(bases: dict[CellKey, RunSpec], target: str, options: Mapping[str, An
     cache: dict[tuple[Hashable, int], RunResult] = {}
     t0 = time.perf_counter()
     with tqdm(total=2 * len(bases) * levels * arity, desc="delay margin", unit="run",
-              file=sys.stderr, disable=True if args.no_progress else None,  # None: off on no TTY
+              file=sys.stderr, disable=progress.disable(not args.no_progress),
               dynamic_ncols=True) as bar:
         cells = cast("Mapping[Hashable, RunSpec]", bases)  # Mapping's key type is invariant
         common = {"workers": args.workers, "scheduler": args.scheduler, "progress": False,

@@ -9,7 +9,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from cosim.cli.commands import add_flag
+from cosim.cli.commands import add_flag, add_progress_options
 from cosim.cli.defaults import OUT_HELP
 from cosim.common.types import ENGINES
 
@@ -43,8 +43,7 @@ def add_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--campaign", default=None, metavar="RUNS_CSV",
                    help="also run the authority test on the lost runs of this Monte-Carlo "
                         "runs.csv (its campaign.json gives the system and horizon)")
-    p.add_argument("--no-progress", action="store_true",
-                   help="no progress bars (off by itself when stderr is not a terminal)")
+    add_progress_options(p)
     p.add_argument("--no-linear", action="store_true",
                    help="skip the linear margins of the sampled loop (linear_margins.csv)")
     p.add_argument("--no-maps", action="store_true",
