@@ -34,8 +34,9 @@ Steps
    when its text changes).
 3. **Pack.** Every ``components/<System>.ssd`` is checked against the SSP 1.0 schema and the FMUs
    (:func:`check_ssd`, reading the SSD with :func:`cosim.system.ssp.load_system`) and
-   written to ``build/<System>.ssp`` as ``SystemStructure.ssd`` plus ``resources/<Model>.fmu`` of
-   its components.
+   written to ``build/<System>.ssp`` as ``SystemStructure.ssd`` (with the unit of every connector
+   and the SSP unit definitions, from the FMUs: :mod:`cosim.system.ssd_units`) plus
+   ``resources/<Model>.fmu`` of its components.
 
 Nothing here writes a tracked file other than a unit README whose content changed; the design
 report is written by the report layer (:mod:`cosim.study.design_report`).
