@@ -39,8 +39,9 @@ Steps
    written to ``build/<System>.ssp`` as ``SystemStructure.ssd`` plus ``resources/<Model>.fmu`` of
    its components, with the scenarios and controller configurations of ``scenarios.toml`` as SSV
    parameter sets and one SSD variant per pair (:mod:`cosim.study.parameter_sets`, each checked
-   against the SSP 1.0 schema); in every SSD of the archive each component is described by its
-   FMU's model description (:func:`unitdecl.ssd.described_ssd`).
+   against the SSP 1.0 schema); every SSD of the archive is :func:`packed_ssd` of its source: each
+   component described by its FMU's model description (:func:`unitdecl.ssd.described_ssd`), every
+   connector with its FMU's unit and the SSP unit definitions (:mod:`cosim.system.ssd_units`).
 
 Nothing here writes a tracked file other than a unit README whose content changed; the design
 report is written by the report layer (:mod:`cosim.study.design_report`).
@@ -68,6 +69,7 @@ from fmpy.ssp.ssd import validate_tree
 from lxml import etree
 
 from cosim.study import parameter_sets
+from cosim.system.ssd_units import ssd_with_units
 from cosim.system.ssp import SSD_NS, SSPError, load_system
 from unitdecl import UnitDecl, UnitDeclError, discover_units
 from unitdecl.checks import (  # noqa: F401
@@ -444,6 +446,13 @@ def ssd_models(ssd: Path) -> list[str]:
     return sorted({c.model_name for c in load_system(ssd, require_fmus=False).components})
 
 
+def packed_ssd(ssd: bytes, fmus: dict[str, Path]) -> bytes:
+    """An SSD (its bytes) as the archive carries it: each component described by its FMU
+    (:func:`unitdecl.ssd.described_ssd`), each connector with its FMU's unit and the SSP unit
+    definitions (:func:`cosim.system.ssd_units.ssd_with_units`)."""
+    return ssd_with_units(described_ssd(ssd, fmus), fmus)
+
+
 def write_ssp(ssd: Path, fmus: dict[str, Path], target: Path,
               extra: dict[str, bytes] | None = None) -> None:
     """Write the SSP archive ``target`` (``SystemStructure.ssd``, ``extra`` members, the FMUs)
@@ -451,9 +460,9 @@ def write_ssp(ssd: Path, fmus: dict[str, Path], target: Path,
     target.parent.mkdir(parents=True, exist_ok=True)
     tmp = target.with_suffix(".ssp.tmp")
     with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
-        z.writestr("SystemStructure.ssd", described_ssd(ssd.read_bytes(), fmus))
+        z.writestr("SystemStructure.ssd", packed_ssd(ssd.read_bytes(), fmus))
         for name, data in sorted((extra or {}).items()):
-            z.writestr(name, described_ssd(data, fmus) if name.endswith(".ssd") else data)
+            z.writestr(name, packed_ssd(data, fmus) if name.endswith(".ssd") else data)
         for model, path in sorted(fmus.items()):
             z.write(path, f"resources/{model}.fmu", compress_type=zipfile.ZIP_STORED)
     os.replace(tmp, target)

@@ -81,9 +81,12 @@ def run_line(res: RunResult) -> str:
     return line
 
 
-def reconcile_timeseries(stage: Path, done: Sequence[RunResult], full: bool) -> None:
-    """Make ``stage/timeseries`` hold exactly one file per finished run that has data."""
-    wanted = {f"{r.spec.name}.csv": r for r in done if results_io.has_timeseries(r)}
+def reconcile_timeseries(stage: Path, done: Sequence[RunResult], full: bool,
+                         formats: Sequence[str] = ("csv",)) -> None:
+    """Make ``stage/timeseries`` hold exactly one file per format per finished run that has
+    data."""
+    wanted = {n: r for r in done if results_io.has_timeseries(r)
+              for n in results_io.timeseries_files(r.spec.name, formats)}
     ts = stage / "timeseries"
     if ts.is_dir():
         for p in ts.iterdir():
@@ -91,7 +94,7 @@ def reconcile_timeseries(stage: Path, done: Sequence[RunResult], full: bool) -> 
                 p.unlink()
     for name, r in wanted.items():
         if not (ts / name).is_file():
-            results_io.write_timeseries(stage, r, full=full)
+            results_io.write_timeseries(stage, r, full=full, formats=[name.rpartition(".")[2]])
 
 
 def _figures(stage: Path, done: Sequence[RunResult], options: dict[str, Any]) -> str:
@@ -118,11 +121,14 @@ def write_batch(bo: BatchOutput, done: Sequence[RunResult], options: dict[str, A
     (``run_metadata.json["batch"]``) gets its ``figures`` entry here.
     """
     stage = bo.staging
-    reconcile_timeseries(stage, done, full)
+    reconcile_timeseries(stage, done, full, options.get("formats") or ("csv",))
     if skip_figures:
         batch["figures"] = f"not written ({skip_figures})"
-    else:
+    else:  # up to half a minute for a full batch: said, timed and counted in the last line
+        _say(f"drawing the figures of {len(done)} run(s) ...")
+        t0 = time.perf_counter()
         batch["figures"] = _figures(stage, done, options)
+        batch["figures_wall_s"] = time.perf_counter() - t0
     results_io.write_metrics(stage, done)
     results_io.write_metadata(stage, done, {"options": options, "batch": batch,
                                  "interrupted": batch["state"] == "interrupted"})
@@ -146,6 +152,8 @@ def outcome(batch: Mapping[str, Any], done: Sequence[RunResult], planned: int, o
                        str(batch.get("error")) if batch.get("state") == "failed" else "")
     wall = batch.get("wall_time_total_s")
     took = f" in {wall:.1f} s" if isinstance(wall, int | float) else ""
+    figs = batch.get("figures_wall_s")
+    took += f", figures {figs:.1f} s" if isinstance(figs, int | float) else ""
     return end.status, end.line(f"{len(done)} run(s){took}", first_failure=first,
                                 note=figures_note(batch), count_failed_on_error=False)
 
@@ -181,9 +189,11 @@ def _matrix(bo: BatchOutput, specs: Sequence[RunSpec], options: dict[str, Any], 
                              "state": "complete", "error": ""}
     done: list[RunResult] = []
 
+    formats = options.get("formats") or ("csv",)
+
     def on_result(res: RunResult) -> None:
         if res.data.size:
-            results_io.write_timeseries(bo.staging, res, full=full_timeseries)
+            results_io.write_timeseries(bo.staging, res, full=full_timeseries, formats=formats)
         done.append(res)
         _say(run_line(res))
 
@@ -259,6 +269,9 @@ def _campaign(bo: BatchOutput, status: int, campaign: Campaign, planned: int, ou
     if not campaign.rows:
         return _nothing_finished(bo, end)
     try:
+        from cosim.study.timeseries_formats import parquet_beside_csv
+
+        parquet_beside_csv(bo.staging / "montecarlo")  # the campaign's tables for large campaigns
         bo.carry_over()
         stage = bo.staging
         if (stage / "metrics.csv").is_file() and (stage / "run_metadata.json").is_file():

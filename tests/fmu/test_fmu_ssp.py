@@ -89,11 +89,12 @@ def test_ssp_archive_layout(built_fmus):
         assert names == ({"SystemStructure.ssd"} | {f"resources/{m}.fmu" for m in SYSTEM}
                          | set(sets))
         fmus = {m: built_fmus[m] for m in SYSTEM}
-        # the source with each component described by its FMU (unitdecl.ssd), the variants too
-        assert z.read("SystemStructure.ssd") == described_ssd(
+        # the source described by its FMUs and with their units (build_fmus.packed_ssd: the
+        # two steps are tested in tests/units and tests/cosim/test_ssd_units.py), the variants too
+        assert z.read("SystemStructure.ssd") == build_fmus.packed_ssd(
             build_fmus.SSD_SOURCE.read_bytes(), fmus)
         for name, data in sets.items():
-            assert z.read(name) == (described_ssd(data, fmus) if name.endswith(".ssd")
+            assert z.read(name) == (build_fmus.packed_ssd(data, fmus) if name.endswith(".ssd")
                                     else data), name
         for m in SYSTEM:
             assert z.read(f"resources/{m}.fmu") == built_fmus[m].read_bytes()

@@ -68,6 +68,7 @@ def test_every_ssd_is_packed_and_a_foreign_component_refused(built_fmus, tmp_pat
     assert "Foreign.ssd: components of no declared unit: NoSuchUnit" in problems
     assert any("Garbage.ssd" in p and "root element" in p for p in problems), problems
     with zipfile.ZipFile(tmp_path / "build" / "Second.ssp") as z:
-        assert z.read("SystemStructure.ssd") == described_ssd(
+        # the SSD as packed: described and with the connectors' units (build_fmus.packed_ssd)
+        assert z.read("SystemStructure.ssd") == build_fmus.packed_ssd(
             (comps / "Second.ssd").read_bytes(), dict(built_fmus))
         assert sorted(z.namelist())[0] == "SystemStructure.ssd"

@@ -47,6 +47,7 @@ from typing import Any, TypedDict, cast
 from cosim.batch.outcome import BatchOutcome
 from cosim.cli import validation as check
 from cosim.cli.parsing import OneLineParser, UsageError, split_list
+from cosim.runner import progress
 from cosim.study import api
 from cosim.study.envelope import severity
 from cosim.study.envelope.campaign_authority import (
@@ -392,7 +393,8 @@ def _write(env: EnvelopePlan, args: argparse.Namespace) -> tuple[int, int]:
         options["total_runs"] = n_runs
         where = bo.staging / "envelope"
         where.mkdir(parents=True, exist_ok=True)
-        lin = [] if args.no_linear else linear_margins(controllers=options["controllers"])
+        lin = [] if args.no_linear else _timed("linear margins of the sampled loop",
+                                               linear_margins, controllers=options["controllers"])
         rows = compare(rows, lin, float(options["step"]))  # beside the simulated margins
         (where / "delay_margin.csv").write_text(table_csv(rows))
         if not args.no_linear:
@@ -423,6 +425,16 @@ def _write(env: EnvelopePlan, args: argparse.Namespace) -> tuple[int, int]:
     return n_runs, map_errors
 
 
+def _timed(what: str, fn: Any, *args: Any, **kw: Any) -> Any:
+    """``fn(*args, **kw)``, said before and timed after on stderr (a phase without runs, up to
+    half a minute, would otherwise be silent)."""
+    print(f"{what} ...", file=sys.stderr)
+    t0 = time.perf_counter()
+    out = fn(*args, **kw)
+    print(f"{what}: {time.perf_counter() - t0:.1f} s", file=sys.stderr)
+    return out
+
+
 def _ended(end: BatchOutcome) -> int:
     """Say that nothing was written and why; the exit status (1 error, ``128 + signum``)."""
     print(end.nothing_written(), file=sys.stderr)
@@ -443,7 +455,7 @@ def _maps(maps: MapSetup, where: Path, args: argparse.Namespace) -> tuple[list[s
     rows, losses = severity.aggregate(defn, [c for c, _ in plan_], results)
     (where / "severity_map.csv").write_text(severity.map_csv(defn, rows))
     (where / "severity_losses.csv").write_text(severity.losses_csv(defn, losses))
-    figures = severity.plot_maps(defn, rows, where)
+    figures = _timed("severity-map figures", severity.plot_maps, defn, rows, where)
     failed = [r for r in results if r.status == "error"]
     notes = _lines("maps", {
         "figures": [p.name for p in figures], "runs": len(results),
@@ -494,7 +506,8 @@ def _search(bases: dict[CellKey, RunSpec], target: str, options: Mapping[str, An
     cache: dict[tuple[Hashable, int], RunResult] = {}
     t0 = time.perf_counter()
     with tqdm(total=2 * len(bases) * levels * arity, desc="delay margin", unit="run",
-              file=sys.stderr, disable=args.no_progress, dynamic_ncols=True) as bar:
+              file=sys.stderr, disable=progress.disable(not args.no_progress),
+              dynamic_ncols=True) as bar:
         cells = cast("Mapping[Hashable, RunSpec]", bases)  # Mapping's key type is invariant
         common = {"workers": args.workers, "scheduler": args.scheduler, "progress": False,
                   "on_result": lambda r: bar.update(1), "record": record, "cache": cache}
