@@ -8,7 +8,6 @@ import zipfile
 from fmu_harness import MODELS
 
 import build_fmus
-from unitdecl.ssd import described_ssd
 
 NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription"}
 #: The units of the shipped system (read from its SSD; every one is a declared unit).

@@ -11,7 +11,6 @@ from pathlib import Path
 import pytest
 
 import build_fmus
-from unitdecl.ssd import described_ssd
 
 SSD = build_fmus.SSD_SOURCE.read_text()
 
