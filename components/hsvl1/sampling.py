@@ -28,10 +28,12 @@ import math
 __all__ = ["STEP_TOL", "SampleClock", "event_onset", "sample_index", "step_refusal"]
 
 #: Relative tolerance of "``T_s / h`` is an integer" and of "at a sample instant": ``|n h - T_s|
-#: <= STEP_TOL T_s``. Far above the round-off of ``T_s / h`` in doubles (about 1e-16) and far
-#: below any step a master means (``n`` would have to exceed 10^9 for two admissible steps to be
-#: this close).
-STEP_TOL = 1e-9
+#: <= STEP_TOL T_s``. Far above the round-off of ``T_s / h`` in doubles (about 1e-16) and of the
+#: time a host accumulates step by step (OMSimulator adds ``h`` to its time and shortens the last
+#: step to end on the stop time: measured ``h = 0.0009999999985410568`` for 0.001 at 20 s, 1.5e-10
+#: of ``T_s``; 1e-9 refused it), and far below any step a master means (``n`` would have to exceed
+#: 10^7 for two admissible steps to be this close).
+STEP_TOL = 1e-7
 
 
 def step_refusal(model: str, period: float, h: float) -> str | None:

@@ -111,8 +111,9 @@ def readme_text(unit: UnitDecl) -> str:
               "with an error message naming the input; the state is unchanged.",
               "- `canGetAndSetFMUstate` and `canSerializeFMUstate` are true; the state includes "
               "the core block's internal state (bit-identical resumption).",
-              f"- `canHandleVariableCommunicationStepSize` is "
-              f"{'true' if unit.variable_step else 'false (the step must equal `T_s`)'}.",
+              "- `canHandleVariableCommunicationStepSize` is "
+              + ("true." if unit.variable_step
+                 else "false (a constant step that divides `T_s`: \"Communication step\" above)."),
               f"- Timing: {TIMING_TEXT[unit.timing]} (declared in `unit.toml`, written into "
               "the model description as `VendorAnnotations/Tool[@name=\"hypersonic-l1-cosim\"]/"
               f"Unit[@timing=\"{unit.timing}\"]`).",

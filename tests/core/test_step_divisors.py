@@ -115,3 +115,9 @@ def test_vehicle_disturbance_keeps_its_grid_at_a_finer_step():
     for j in range(1, len(coarse)):                      # sample j held over [j T_s, (j+1) T_s)
         held = {row[1:] for row in fine[10 * j - 1: 10 * j + 9]}
         assert held == {coarse[j - 1][1:]}, j
+
+
+def test_a_hosts_accumulated_time_is_still_the_divisor():
+    """OMSimulator's last step of a 20-s run at 0.001 s (its time accumulated step by step, the
+    step shortened onto the stop time), measured: accepted as T_s/10."""
+    assert step_refusal("U", T_S, 0.0009999999985410568) is None
