@@ -90,6 +90,7 @@ def _sibling(name: str) -> Any:
     spec = importlib.util.spec_from_file_location(f"hsvl1_bench_{name}",
                                                   Path(__file__).resolve().parent / f"{name}.py")
     mod = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = mod  # dataclasses look their module up there
     spec.loader.exec_module(mod)  # type: ignore[union-attr]
     return mod
 

@@ -44,4 +44,6 @@ def test_a_failing_timed_process_is_reported_with_its_stderr():
 def test_benchmark_refuses_a_bad_repeat(real_ssp, capsys):
     bench = _load("run_benchmarks")
     assert bench.main(["--repeat", "0"]) == 2
-    assert "--repeat and --campaign-seeds must be >= 1" in capsys.readouterr().err
+    assert "--repeat, --campaign-seeds and --vi-runs must be >= 1" in capsys.readouterr().err
+    assert bench.main(["--vi-runs", "0"]) == 2
+    assert "--vi-runs must be >= 1" in capsys.readouterr().err
