@@ -171,6 +171,21 @@ def run_report(args: argparse.Namespace, prog: str) -> int:
     return 0
 
 
+def add_study_options(p: argparse.ArgumentParser) -> None:
+    """``study [OUT] [...]``: :func:`cosim.study.design_study.command.add_options`."""
+    from cosim.study.design_study.command import add_options
+
+    add_options(p)
+
+
+def run_study(args: argparse.Namespace, prog: str) -> int:
+    """``study``: the design study of the L1 filters into ``OUT/study/``
+    (:mod:`cosim.study.design_study`; imported here: it loads python-control)."""
+    from cosim.study.design_study.command import execute
+
+    return execute(args, prog)
+
+
 COMMANDS = (
     Command("run", "the scenario matrix: time series, metrics, figures, README into OUT "
                    "(the default without a command)", add_run_options, run_batch,
@@ -186,6 +201,10 @@ COMMANDS = (
     Command("report", "the design report OUT/design.md (python -m cosim.study.design_report)",
             add_report_options, run_report,
             description="Write the design report design.md of a results directory."),
+    Command("study", "the design study of the L1 filters for robustness into OUT/study/ "
+                     "(issue #22)", add_study_options, run_study,
+            description="Design study of the L1 filters: linear and simulated margins, "
+                        "Tables 4-5, scenario-VI loss rates, the Pareto front."),
 )
 
 EPILOG = """\

@@ -180,7 +180,26 @@ def design_context() -> dict[str, Any]:
         "p_zeta": p_zeta,
         # gain attenuation of the roll-off D_q at the bending mode: |j w_b + omega_f| / omega_f
         "bend_attenuation": abs(complex(0, abs(bend)) + p["omega_f"]) / p["omega_f"],
-        **_l1_norm_context(), **saturation_context()}
+        **_l1_norm_context(), **saturation_context(), **robust_context()}
+
+
+def robust_context() -> dict[str, Any]:
+    """Section 7's context: the robust design of the study (``[study] robust`` of
+    ``scenarios.toml``, issue #22) against the baseline and the paper's design: margins and loop
+    gain at the bending modes and actuators at both loop breaks (nominal), and where each L1
+    filter's bandwidth sits (:mod:`cosim.study.design_study.loop_responses`). ``robust`` is None
+    when that configuration is not in the file."""
+    from cosim.study.design_study.config import robust_configuration
+    from cosim.study.design_study.loop_responses import loop_table, plant_frequencies
+
+    name = robust_configuration()
+    if name is None:
+        return {"robust": None}
+    designs: list[tuple[str, str, dict[str, float]]] = [
+        ("baseline", "baseline", {}), ("augmented", "augmented", {}), (name, name, {})]
+    cfg = load_scenarios().controller(name)
+    return {"robust": {"name": name, "start_values": dict(cfg.start_values),
+                       "rows": loop_table(designs), "plant": plant_frequencies()}}
 
 
 def _start_value(cfg: Any, variable: str, default: float) -> float:
@@ -219,7 +238,8 @@ def saturation_context() -> dict[str, Any]:
     M_Phi, M_de = float(d.B[1, 0]), float(d.B[1, 1])      # q row of B_hv (eq. 8): q' per input
     kappa = M_de / M_Phi
     beyond = [_beyond_paper(cfg, k, c, kappa, tp.Phi)
-              for k, cfg in load_scenarios().controllers.items() if cfg.beyond_paper]
+              for k, cfg in load_scenarios().controllers.items() if cfg.beyond_paper
+              and _start_value(cfg, "saturation_aware", 0.0)]  # S1-S7: saturation-aware ones
     return {
         "vehicle": c, "de_max": math.degrees(c.de_max),
         "de_max_effective": math.degrees(c.de_max) / 2, "M_Phi": M_Phi, "M_de": M_de,

@@ -240,7 +240,8 @@ class ScenarioTable(_Table):
 class ScenarioFile(_Table):
     """The whole ``scenarios.toml``. ``[linear_margins]``, ``[severity_map]`` and
     ``[generalization]`` are read by :mod:`cosim.study.envelope.linear`,
-    :mod:`cosim.study.envelope.severity` and :mod:`cosim.study.generalization`."""
+    :mod:`cosim.study.envelope.severity` and :mod:`cosim.study.generalization`, ``[study]`` by
+    :mod:`cosim.study.design_study`."""
 
     defaults: DefaultsTable = DefaultsTable()
     envelope: list[EnvelopeEntry] = Field(default=[],
@@ -252,6 +253,7 @@ class ScenarioFile(_Table):
     linear_margins: dict[str, Any] = Field(default={}, description="a table")
     severity_map: dict[str, Any] = Field(default={}, description="a table")
     generalization: dict[str, Any] = Field(default={}, description="a table")
+    study: dict[str, Any] = Field(default={}, description="a table")
 
 
 # -- one-line messages of a validation failure -----------------------------------------------------
