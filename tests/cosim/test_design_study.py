@@ -82,8 +82,7 @@ def test_the_choice_needs_tracking_delay_and_loss_and_then_takes_the_largest_pha
 
 def _committed_rows() -> list[dict[str, str]]:
     path = COMMITTED / "candidates.csv"
-    if not path.is_file():
-        pytest.skip("no committed results/study/candidates.csv")
+    assert path.is_file(), "results/study/candidates.csv is committed (hsvl1-cosim study)"
     return list(csv.DictReader(path.open()))
 
 

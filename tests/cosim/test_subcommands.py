@@ -19,7 +19,7 @@ from cosim.study.command import COMMANDS, command_line
 from cosim.study.montecarlo import read_runs_csv
 
 ROOT = Path(__file__).resolve().parents[2]
-NAMES = ["run", "campaign", "envelope", "report"]
+NAMES = ["run", "campaign", "envelope", "report", "study"]
 
 
 def _one_line(proc: subprocess.CompletedProcess, code: int = 2) -> str:
@@ -107,7 +107,7 @@ def test_help_lists_the_subcommands(run_cli):
 
 @pytest.mark.parametrize("args, line", [
     (["bogus"], "cosim/run.py: error: argument COMMAND: invalid choice: 'bogus' (choose from "
-                "'run', 'campaign', 'envelope', 'report')"),
+                "'run', 'campaign', 'envelope', 'report', 'study')"),
     (["run", "--bogus"], "cosim/run.py run: error: unrecognized arguments: --bogus"),
     (["campaign", "--seeds", "0", "--out", "OUT"],
      "cosim/run.py campaign: error: --monte-carlo must be >= 1, got 0"),

@@ -80,6 +80,7 @@ def execute(args: argparse.Namespace, prog: str = PROG) -> int:
             where.mkdir(parents=True, exist_ok=True)
             report.write_tables(study, where)
             report.plot_front(study, where / "front.png")
+            report.write_loop_figure(study, where / "loop_responses.png")
             line = prog + (f" {args.out}" if args.out != "results" else "")
             atomic_write(where / "README.md", report.readme(study, line))
             bo.carry_over()

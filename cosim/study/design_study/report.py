@@ -112,6 +112,20 @@ def plot_front(study: Study, path: Path) -> Path:
     return _save(fig, path)
 
 
+def write_loop_figure(study: Study, path: Path) -> Path | None:
+    """``loop_responses.png``: the loop at both breaks (nominal) of the baseline, the paper's
+    design and the chosen design (:func:`.loop_responses.plot_loops`); None when nothing was
+    chosen."""
+    from cosim.study.design_study.loop_responses import plot_loops
+
+    ch = [r for r in study.rows if r.get("chosen")]
+    if not ch:
+        return None
+    values = {a: float(ch[0][a]) for a, _ in study.config.axes}
+    return plot_loops([("baseline", BASELINE, {}), ("paper design", PAPER, {}),
+                       (f"chosen ({ch[0]['name']})", str(ch[0]["variant"]), values)], path)
+
+
 def _f(x: Any, fmt: str = ".3g") -> str:
     try:
         v = float(x)
