@@ -28,7 +28,7 @@ def columns(study: Study) -> list[str]:
     return (["name", "variant", *axes, "stage", *lin, "min_delay_both_s", "stable",
              "meets_linear", *tab, "kept_min", "kept_cell", "holds_where_baseline_fails",
              "meets_tracking", *dly, "sim_delay_min_s", "meets_delay", "vi_n", "vi_lost",
-             "vi_rate", "vi_lo", "vi_hi", "meets_loss", "pareto", "chosen"])
+             "vi_rate", "vi_lo", "vi_hi", "meets_loss", "pareto", "chosen", "meets_all"])
 
 
 def _cell(v: Any) -> Any:
@@ -313,17 +313,21 @@ def _findings(study: Study, chosen: Mapping[str, Any] | None) -> list[str]:
                    f"Phi {_f(pm_best.get('Phi_pm_deg'))}, delta_e "
                    f"{_f(pm_best.get('delta_e_pm_deg'))} deg.")
     if chosen is None:
-        out.append("- **No candidate meets the tracking, delay and loss requirements together**;"
-                   " no design is chosen.")
-    else:
-        vals = ", ".join(f"`{k}` = {chosen[k]:g}" for k, _ in study.config.axes)
-        miss = [k for k, ok in (("linear gain margin", chosen.get("Phi_gm_ok")
-                                 and chosen.get("delta_e_gm_ok")),
-                                ("linear phase margin", chosen.get("Phi_pm_ok")
-                                 and chosen.get("delta_e_pm_ok"))) if not ok]
-        out.append(f"- **Chosen** (`augmented-robust`): `{chosen['name']}`, {vals} on "
-                   f"`{chosen['variant']}`. It meets the tracking, delay and loss requirements"
-                   + (f"; it misses the {' and the '.join(miss)} (table below: the best any "
-                      "grid point reaches, and which requirement binds)." if miss
-                      else " and the linear margins: every requirement."))
+        out.append("- **No candidate keeps the tracking and the loss requirements together**; "
+                   "no design is chosen.")
+        return out
+    vals = ", ".join(f"`{k}` = {chosen[k]:g}" for k, _ in study.config.axes)
+    miss = selection.shortfalls(chosen, t)
+    if not miss:
+        out.append(f"- **Chosen**: `{chosen['name']}`, {vals} on `{chosen['variant']}`: it "
+                   "meets every requirement.")
+        return out
+    out.append(f"- **No candidate meets every requirement.** The best trade (chosen: among the "
+               f"finalists that keep the tracking and the loss requirements, the largest "
+               f"simulated delay margin, then the largest phase margins of both breaks) is "
+               f"`{chosen['name']}`, {vals} on `{chosen['variant']}`. It misses: "
+               + "; ".join(miss) + ".")
+    out.append("- Which requirement binds: the table below gives, per break and condition, the "
+               "best margin any grid point reaches whatever its tracking, beside the baseline's "
+               "and the paper design's.")
     return out

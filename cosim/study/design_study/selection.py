@@ -129,3 +129,49 @@ def choose(rows: Sequence[Mapping[str, Any]], reference: Mapping[str, Any],
     if not ok:
         return None
     return max(ok, key=lambda r: (worst_pm(r), worst_gm(r)))
+
+
+def best_trade(rows: Sequence[Mapping[str, Any]], reference: Mapping[str, Any],
+               t: Targets) -> Mapping[str, Any] | None:
+    """When no finalist meets every requirement (:func:`choose` is None): among the finalists
+    that meet the tracking and loss requirements, the one with the largest simulated delay
+    margin, then the largest phase margins of the two breaks together (sum of the worst per
+    break); None when no finalist keeps tracking and loss."""
+    ok = [r for r in rows if r.get("vi_rate") is not None
+          and float(r.get("kept_min", -math.inf)) >= t.improvement_kept
+          and bool(r.get("holds_where_baseline_fails")) and loss_ok(r, reference)]
+    if not ok:
+        return None
+    return max(ok, key=lambda r: (float(r.get("sim_delay_min_s", -math.inf)),
+                                  sum(float(r.get(f"{lp}_pm_deg", -math.inf)) for lp in LOOPS)))
+
+
+def shortfalls(row: Mapping[str, Any], t: Targets) -> list[str]:
+    """The requirements ``row`` misses, each with its value and the target (plain words)."""
+    out = []
+    for lp in LOOPS:
+        up, lo = float(row.get(f"{lp}_gm_upper_dB", math.nan)), float(
+            row.get(f"{lp}_gm_lower_dB", math.nan))
+        if not up >= t.gain_margin_dB:
+            out.append(f"upper gain margin at the {lp} break {up:.3g} dB (target "
+                       f"{t.gain_margin_dB:g}, {t.gain_margin_dB - up:.3g} dB short)")
+        if not lo <= -t.gain_margin_dB:
+            out.append(f"lower gain margin at the {lp} break {lo:.3g} dB (target "
+                       f"{-t.gain_margin_dB:g}, {lo + t.gain_margin_dB:.3g} dB short)")
+        pm = float(row.get(f"{lp}_pm_deg", math.nan))
+        if not pm >= t.phase_margin_deg:
+            out.append(f"phase margin at the {lp} break {pm:.3g} deg (target "
+                       f"{t.phase_margin_deg:g}, {t.phase_margin_deg - pm:.3g} deg short)")
+    dm = float(row.get("sim_delay_min_s", math.nan))
+    if not dm >= t.delay_margin_s:
+        where = [s for s in ("I", "II", "III", "IV")
+                 if float(row.get(f"{s}_sim_delay_s", math.inf)) < t.delay_margin_s]
+        out.append(f"simulated delay margin {dm:.2f} s in {', '.join(where)} (target "
+                   f"{t.delay_margin_s:g} s, {t.delay_margin_s - dm:.2f} s short)")
+    kept = float(row.get("kept_min", math.nan))
+    if not kept >= t.improvement_kept:
+        out.append(f"improvement kept {kept:.3g} in {row.get('kept_cell')} (target "
+                   f"{t.improvement_kept:g})")
+    if not row.get("holds_where_baseline_fails"):
+        out.append("does not hold in V or VI")
+    return out

@@ -227,10 +227,14 @@ def finish(study: Study) -> dict[str, Any] | None:
     for r, on in zip(pool, selection.pareto(pts), strict=True):
         r["pareto"] = on
     rows = {r["name"]: r for r in study.rows}
-    chosen = selection.choose([r for r in study.rows if r["name"] not in (BASELINE, PAPER)],
-                              rows[PAPER], study.config.targets)
+    pool = [r for r in study.rows if r["name"] not in (BASELINE, PAPER)]
+    chosen = selection.choose(pool, rows[PAPER], study.config.targets)
+    meets_all = chosen is not None and bool(chosen.get("meets_linear"))
+    if chosen is None:  # the best trade, the requirements it misses in the README
+        chosen = selection.best_trade(pool, rows[PAPER], study.config.targets)
     for r in study.rows:
         r["chosen"] = chosen is not None and r["name"] == chosen["name"]
+        r["meets_all"] = r["chosen"] and meets_all
     return dict(chosen) if chosen else None
 
 
