@@ -1,7 +1,8 @@
 """The design report ``design.md`` of a results directory.
 
 :func:`write_design_report` writes ``<out_dir>/design.md``, the template
-``cosim/study/templates/design.md.j2`` (with ``design_saturation.md.j2``, section 6) rendered over
+``cosim/study/templates/design.md.j2`` (with ``design_saturation.md.j2``, section 6, and
+``design_robust.md.j2``, section 7: the robust filter design of the study) rendered over
 the context of :func:`design_context` and :func:`closed_loop_context`: trim and linearization, the
 baseline pole placement, the three L1 augmenters and the L1-norm condition, all computed from
 :mod:`hsvl1.design` and the core functions (:func:`hsvl1.baseline.design_baseline`,
@@ -237,9 +238,12 @@ def saturation_context() -> dict[str, Any]:
     c = VehicleParameters.nominal()
     M_Phi, M_de = float(d.B[1, 0]), float(d.B[1, 1])      # q row of B_hv (eq. 8): q' per input
     kappa = M_de / M_Phi
+    from cosim.study.design_study.config import robust_configuration
+
+    robust = robust_configuration()  # section 7 (it repeats augmented-sat's S1-S7 settings)
     beyond = [_beyond_paper(cfg, k, c, kappa, tp.Phi)
               for k, cfg in load_scenarios().controllers.items() if cfg.beyond_paper
-              and _start_value(cfg, "saturation_aware", 0.0)]  # S1-S7: saturation-aware ones
+              and k != robust]
     return {
         "vehicle": c, "de_max": math.degrees(c.de_max),
         "de_max_effective": math.degrees(c.de_max) / 2, "M_Phi": M_Phi, "M_de": M_de,

@@ -207,7 +207,8 @@ def test_numpy_scalars_are_python_values(real_ssp: Path):
 def test_names_and_defaults(real_ssp: Path):
     specs, options = api.plan("I", None, t_end=1, ssp=real_ssp)
     assert options["scenarios"] == ["I"] and options["t_end"] == 1.0
-    assert options["controllers"] == ["baseline", "augmented", "augmented-sat"]  # like the CLI
+    assert options["controllers"] == ["baseline", "augmented", "augmented-sat",
+                                      "augmented-robust"]  # like the CLI
     specs, _ = api.plan(["IV"], ["baseline"], t_end=0.05, seed=np.int64(3), ssp=real_ssp)
     assert [s.scenario for s in specs] == ["IV"] and specs[0].seed == 3
 

@@ -141,3 +141,18 @@ def test_one_simulated_delay_margin_re_derived_matches_the_committed_table(build
     lost, stays = execute([delay_spec(base, target, n), delay_spec(base, target, n - 1)],
                           workers=2, progress=False)
     assert not holds(lost) and holds(stays)
+
+
+def test_the_robust_configuration_carries_the_committed_chosen_design():
+    """``augmented-robust`` = the chosen row's variant with the chosen row's axis values."""
+    from cosim.study.scenarios import load_scenarios
+
+    chosen = [r for r in _committed_rows() if r["chosen"] == "True"]
+    assert len(chosen) == 1
+    name = config.robust_configuration()
+    assert name == "augmented-robust"
+    book = load_scenarios()
+    robust = book.controller(name)
+    assert robust.beyond_paper
+    variant = dict(book.controller(chosen[0]["variant"]).start_values)
+    assert dict(robust.start_values) == {**variant, **_values(chosen[0])}
