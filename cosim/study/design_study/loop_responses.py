@@ -96,15 +96,26 @@ def plot_loops(designs: Sequence[tuple[str, str, Mapping[str, float]]], path: Pa
     omega = np.logspace(-1, math.log10(math.pi / linear.T_S), 600)[:-1]
     fig, axes = plt.subplots(2, len(linear.LOOPS), figsize=(12, 7), sharex=True)
     marks = plant_frequencies()
+    unit_of = {"Phi": "L1Velocity", "delta_e": "L1Pitch"}   # the filter nearest each break
     for col, lp in enumerate(linear.LOOPS):
         for label, ctrl, values in designs:
             L = response(ctrl, values, lp, omega, condition)
-            axes[0][col].semilogx(omega, 20 * np.log10(np.abs(L)), label=label, lw=1.2)
+            line, = axes[0][col].semilogx(omega, 20 * np.log10(np.abs(L)), label=label, lw=1.2)
             axes[1][col].semilogx(omega, np.degrees(np.unwrap(np.angle(L))), lw=1.2)
+            filt = filter_parameters(ctrl, values).get(unit_of[lp])
+            if filt is not None:  # dashed, in the design's colour: its filter's bandwidth
+                axes[0][col].axvline(bandwidth(unit_of[lp], filt), color=line.get_color(),
+                                     lw=0.9, ls="--")
+        by_w: dict[float, list[str]] = {}
         for name, w in marks.items():
+            by_w.setdefault(w, []).append(name)
+        lowest = min(by_w)
+        for w, names in by_w.items():  # the lowest frequency's label left of its line
             for row in (0, 1):
                 axes[row][col].axvline(w, color="grey", lw=0.7, ls=":")
-            axes[0][col].annotate(name, (w, 0), rotation=90, fontsize=6, va="bottom")
+            axes[0][col].annotate(" / ".join(names), (w, 0.97), xycoords=("data", "axes fraction"),
+                                  rotation=90, fontsize=6, va="top",
+                                  ha="right" if w == lowest else "left")
         axes[0][col].axhline(0.0, color="k", lw=0.7)
         axes[0][col].set_title(f"loop broken at {linear.LOOPS[lp]} ({condition})", fontsize=10)
         axes[0][col].set_ylabel("|L| [dB]")
@@ -114,7 +125,8 @@ def plot_loops(designs: Sequence[tuple[str, str, Mapping[str, float]]], path: Pa
             axes[row][col].grid(True, which="both", alpha=0.25)
     axes[0][0].legend(fontsize=8)
     fig.suptitle("Loop frequency responses at the plant inputs (dotted: bending modes, "
-                 "actuators)", fontsize=11)
+                 "actuators; dashed: the L1 filter's bandwidth, velocity left, pitch right)",
+                 fontsize=10)
     fig.tight_layout()
     return _save(fig, path)
 

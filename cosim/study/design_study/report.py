@@ -244,8 +244,7 @@ def readme(study: Study, command: str) -> str:
     lines += [f"- `{k}`: {', '.join(f'{x:g}' for x in v)}" for k, v in cfg.axes]
     lines += [f"on each configuration of {', '.join(f'`{v}`' for v in cfg.variants)} (the "
               "paper's law; the saturation-aware velocity loop with its thrust allocation). "
-              "Flight-path loop, velocity `A_m` and `omega_0` at the paper's values "
-              "(`hsvl1/design.py`).", "",
+              f"At the paper's values (`hsvl1/design.py`): {_fixed(cfg)}.", "",
               "Stages (each on the survivors of the one before):", "",
               f"1. linear margins at both loop breaks, nominal and the design corners "
               f"(`[linear_margins]`, {cfg.n_freq} frequency points): {by_stage[1]} candidates;",
@@ -279,6 +278,16 @@ def readme(study: Study, command: str) -> str:
     if study.failed:
         lines += ["## Runs that failed", ""] + [f"- {f}" for f in study.failed] + [""]
     return "\n".join(lines)
+
+
+def _fixed(cfg: Any) -> str:
+    """The L1 filter and predictor parameters the grid does not vary."""
+    from cosim.study.design_study.loop_responses import FILTERS
+
+    varied = {a for a, _ in cfg.axes}
+    names = [f"`{u}.{p}`" for u in FILTERS for p in ("k", "A_m", "omega_f")
+             if f"{u}.{p}" not in varied and not (u == "L1Velocity" and p == "omega_f")]
+    return ", ".join(names) or "none"
 
 
 def _seed_text(seeds: Sequence[int]) -> str:
