@@ -25,7 +25,7 @@ def _m(holds: bool, v: float, g: float) -> dict[str, object]:
 def test_the_packaged_grid_has_both_bandwidths_and_a_predictor_pole_on_every_variant():
     cfg = config.load_study()
     axes = dict(cfg.axes)
-    assert {"L1Velocity.k", "L1Pitch.k", "L1Pitch.omega_f", "L1Pitch.A_m"} <= set(axes)
+    assert {"L1Velocity.k", "L1Velocity.A_m", "L1Pitch.k", "L1Pitch.omega_f"} <= set(axes)
     n = math.prod(len(v) for v in axes.values())
     cands = cfg.candidates()
     assert len(cands) == n * len(cfg.variants)

@@ -46,10 +46,13 @@ def test_campaign_writes_rows_summary_and_box_plots(campaign_2_workers):
     d = out / "montecarlo"
     rows = read_runs_csv(d / "runs.csv")
     assert list(rows[0]) == list(mc.RUN_COLUMNS)
-    assert len(rows) == 4 * 3 * 2  # II, III, IV, VI x controllers x seeds
+    assert len(rows) == 4 * 4 * 2  # II, III, IV, VI x controllers x seeds
     assert {r["scenario"] for r in rows} == {"II", "III", "IV", "VI"}
-    assert {r["seed"] for r in rows} == {"20", "21"}
-    assert {r["controller"] for r in rows} == {"baseline", "augmented", "augmented-sat"}
+    # augmented-robust was chosen on seeds 1-52 (tuned_on): every configuration's evaluation
+    # seeds leave them out (one paired set), so --seed 20 starts at 53
+    assert {r["seed"] for r in rows} == {"53", "54"}
+    assert {r["controller"] for r in rows} == {"baseline", "augmented", "augmented-sat",
+                                               "augmented-robust"}
     for r in rows:
         assert r["status"] == "ok"
         assert all(math.isfinite(float(r[m])) and float(r[m]) >= 0.0 for m in METRICS)
@@ -74,19 +77,19 @@ def test_same_seed_same_result_on_one_process_or_many(campaign_2_workers, run_cl
     _ok(proc)
     one = _by_key(read_runs_csv(tmp_path / "one" / "montecarlo" / "runs.csv"))
     many = _by_key(read_runs_csv(out2 / "montecarlo" / "runs.csv"))
-    assert len(one) == 12
+    assert len(one) == 16  # 2 scenarios x 4 configurations x 2 seeds (53, 54: tuned_on)
     for key, row in one.items():
         assert [row[m] for m in METRICS] == [many[key][m] for m in METRICS], key
     # ... and a plain single run with that seed in a fresh process gives the same metrics
     proc = run_cli("--ssp", str(real_ssp), "--scenarios", "VI", "--controllers", "augmented",
-                   "--seed", "21", "--t-end", "2", "--no-plots", "--out", str(tmp_path / "single"))
+                   "--seed", "54", "--t-end", "2", "--no-plots", "--out", str(tmp_path / "single"))
     _ok(proc)
     import csv
 
     with open(tmp_path / "single" / "metrics.csv", newline="") as f:
         single = {f"{r['variable']}_{r['metric']}": float(r["value"]) for r in csv.DictReader(f)}
     for m in METRICS:
-        assert float(many[("VI", "augmented", "21")][m]) == pytest.approx(single[m], rel=1e-5)
+        assert float(many[("VI", "augmented", "54")][m]) == pytest.approx(single[m], rel=1e-5)
 
 
 @pytest.mark.slow

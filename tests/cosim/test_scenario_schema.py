@@ -39,7 +39,7 @@ BAD = [
      "s.toml: scenario II must be a table, got 2"),
     ("unknown key, top level", "[defaults]", "[defualts]",
      "s.toml: unknown key(s) defualts (allowed: controllers, defaults, envelope, "
-     "generalization, judgment, linear_margins, montecarlo, scenarios, severity_map)"),
+     "generalization, judgment, linear_margins, montecarlo, scenarios, severity_map, study)"),
     ("unknown key, scenario", 'name = "nominal"', 'name = "nominal"\ntitle = "x"\nnote = 1',
      "s.toml: scenario I: unknown key(s) note, title (allowed: name, start_values)"),
     ("unknown key, defaults", "seed = 1 ", "seed = 1\nsed = 2 ",
@@ -50,7 +50,7 @@ BAD = [
      "s.toml: envelope entry 2: missing key 'limit'"),
     ("misspelt table", "[controllers.baseline]", "[controller.baseline]",
      "s.toml: unknown key(s) controller (allowed: controllers, defaults, envelope, "
-     "generalization, judgment, linear_margins, montecarlo, scenarios, severity_map)"),
+     "generalization, judgment, linear_margins, montecarlo, scenarios, severity_map, study)"),
     ("random switch", '"HypersonicVehicle.input_disturbance",\n', '"input_disturbance",\n',
      "s.toml: [montecarlo]: random_switches entry 'input_disturbance' is not "
      "Component.variable"),
