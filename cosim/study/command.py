@@ -263,6 +263,21 @@ def run_parameters(args: argparse.Namespace, prog: str) -> int:
     return 0
 
 
+def add_study_options(p: argparse.ArgumentParser) -> None:
+    """``study [OUT] [...]``: :func:`cosim.study.design_study.command.add_options`."""
+    from cosim.study.design_study.command import add_options
+
+    add_options(p)
+
+
+def run_study(args: argparse.Namespace, prog: str) -> int:
+    """``study``: the design study of the L1 filters into ``OUT/study/``
+    (:mod:`cosim.study.design_study`; imported here: it loads python-control)."""
+    from cosim.study.design_study.command import execute
+
+    return execute(args, prog)
+
+
 COMMANDS = (
     Command("run", "the scenario matrix: time series, metrics, figures, README into OUT "
                    "(the default without a command)", add_run_options, run_batch,
@@ -286,6 +301,10 @@ COMMANDS = (
                           "(--list-parameters)", add_parameters_options, run_parameters,
             description="List every variable --set accepts: type, start value, unit, allowed "
                         "range, description."),
+    Command("study", "the design study of the L1 filters for robustness into OUT/study/ "
+                     "(issue #22)", add_study_options, run_study,
+            description="Design study of the L1 filters: linear and simulated margins, "
+                        "Tables 4-5, scenario-VI loss rates, the Pareto front."),
 )
 
 EPILOG = """\
