@@ -74,6 +74,7 @@ cdef class VehicleStep:
     cdef bint disturbed, reduced, param, aero_on, varying
     cdef double scale_Phi, scale_de, eff_Phi, t_Phi, eff_de, t_de, frac, T_sim
     cdef double Phi_min, Phi_max, de_max, m, Iyy, g0, g1, g2, dist_period, dist_tol
+    cdef double long_step
     cdef int substeps
     cdef prepare_fn rk4_prepare
     cdef integrator_step_fn rk4
@@ -126,6 +127,7 @@ cdef class VehicleStep:
         self.m, self.Iyy = n.m, n.Iyy
         self.g0, self.g1, self.g2 = proc.geometry_factors
         self.dist_period, self.dist_tol = block.disturbance_grid
+        self.long_step = block.long_step   # T_s (1 + STEP_TOL): above it, the reference
         self.loaded = False
         self.dirty = False
         self.api.ctx = <void*>self
@@ -199,6 +201,8 @@ cdef class VehicleStep:
         if not (isfinite(Phi_c) and isfinite(de_c)):
             return 0
         if not (h > 0.0 and isfinite(h)):
+            return 0
+        if h > self.long_step:       # more substeps than `substeps` (vehicle.substeps_for)
             return 0
         q = _sample_index(t, self.dist_period, self.dist_tol)        # the sample at t
         q1 = _sample_index(t + h, self.dist_period, self.dist_tol)   # ... and at t + h

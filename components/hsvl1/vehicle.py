@@ -80,6 +80,21 @@ DISTURBANCE_PERIOD = T_S
 #: Default RK4 substeps per communication step (converged: see tests/core/test_integrator.py).
 DEFAULT_SUBSTEPS = 2
 
+#: Longest RK4 substep of a communication step longer than ``T_s`` [s]: the default's
+#: ``T_s / DEFAULT_SUBSTEPS``. A host that steps the vehicle alone by more than ``T_s`` (``fmpy
+#: simulate`` over 300 s without ``--output-interval`` steps by 0.32 s) gets ``ceil(h / 0.005)``
+#: substeps instead of ``substeps`` (two RK4 substeps of 0.16 s are unstable at the flexible
+#: modes); a step up to ``T_s`` keeps ``substeps`` exactly.
+LONG_STEP_SUBSTEP = T_S / DEFAULT_SUBSTEPS
+
+
+def substeps_for(h: float, substeps: int) -> int:
+    """RK4 substeps of a communication step ``h``: ``substeps`` up to ``T_s`` (within
+    :data:`hsvl1.sampling.STEP_TOL`), at least ``ceil(h / LONG_STEP_SUBSTEP)`` above it."""
+    if h <= T_S * (1.0 + STEP_TOL):
+        return substeps
+    return max(substeps, math.ceil(h / LONG_STEP_SUBSTEP - STEP_TOL))
+
 
 #: Parameters that must be > 0 (VehicleParameters.validate, Vehicle.__init__): declared min.
 _POSITIVE_PARAMETERS = frozenset(("m", "Iyy", "S", "cbar", "g", "rho0", "hs", "zeta1", "zeta2",
@@ -161,6 +176,8 @@ class Vehicle(Block):
     #: ``(period, relative tolerance)`` of the input disturbance's sample grid
     #: (:data:`DISTURBANCE_PERIOD`, :func:`hsvl1.sampling.sample_index`; read by the compiled step)
     disturbance_grid = (DISTURBANCE_PERIOD, STEP_TOL)
+    #: The longest step the compiled kernel takes with :attr:`substeps` (:func:`substeps_for`)
+    long_step = T_S * (1.0 + STEP_TOL)
     KERNELS = ("_rk4_kernel", "_processes_kernel")
     DESCRIPTION = ("Flexible curve-fitted air-breathing hypersonic vehicle (Parker et al.), "
                    "longitudinal, with engine and elevator actuators and scenario uncertainties")
@@ -309,11 +326,12 @@ class Vehicle(Block):
         de_in = eff_de * min(max(de_c + d_de, -n.de_max), n.de_max)        # docs/spec.md, 2 and 4
         # RK4 on model.derivatives, written out (bit-identical to integrator.rk4_step)
         try:
+            m = substeps_for(h, self.substeps)
             if self._kernel_processes is not None:  # time-varying, evaluated in the kernel
-                x = rk4_hold_processes(self.state, Phi_in, de_in, c, t, h, self.substeps,
+                x = rk4_hold_processes(self.state, Phi_in, de_in, c, t, h, m,
                                        self._kernel_processes)
             else:
-                x = rk4_hold(self.state, Phi_in, de_in, c, t, h, self.substeps,
+                x = rk4_hold(self.state, Phi_in, de_in, c, t, h, m,
                              proc.apply if proc.time_varying else None)
         except (ArithmeticError, ValueError) as exc:
             raise self._refused(t, h, None, exc) from None

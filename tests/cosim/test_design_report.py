@@ -116,7 +116,8 @@ def test_design_module_has_no_import_cycle():
     proc = subprocess.run([sys.executable, "-c", "import sys, hsvl1.design; "
                            "print(sorted(m for m in sys.modules if m.startswith('hsvl1.')))"],
                           capture_output=True, text=True, timeout=60)
-    assert proc.stdout.strip() == "['hsvl1.design']", proc.stdout + proc.stderr
+    # the package itself runs its host check first (hsvl1/__init__.py: hsvl1.host, stdlib only)
+    assert proc.stdout.strip() == "['hsvl1.design', 'hsvl1.host']", proc.stdout + proc.stderr
 
 
 def test_the_fmu_build_does_not_write_the_design_report():

@@ -11,6 +11,7 @@ A ``--set`` of a component that the selected configuration drops is refused the 
 
 from __future__ import annotations
 
+import re
 from collections.abc import Callable
 from pathlib import Path
 
@@ -50,10 +51,15 @@ def _connector(name: str, kind: str, kind_type: str = "Real") -> str:
 
 
 def _declare(component: str, *connectors: str) -> Callable[[str], str]:
-    """Add connector declarations at the top of ``component``'s ``ssd:Connectors``."""
-    head = (f'<ssd:Component name="{component}" type="application/x-fmu-sharedlibrary" '
-            f'source="resources/{component}.fmu">\n        <ssd:Connectors>')
-    return _replace(head, head + "".join(connectors))
+    """Add connector declarations at the top of ``component``'s ``ssd:Connectors`` (the packed
+    component carries its description and further attributes: matched up to its ``>``)."""
+    head = re.compile(f'<ssd:Component name="{component}"[^>]*>\\s*<ssd:Connectors>')
+
+    def edit(text: str) -> str:
+        found = head.findall(text)
+        assert len(found) == 1, f"{head.pattern!r} occurs {len(found)} times in the SSD"
+        return text.replace(found[0], found[0] + "".join(connectors))
+    return edit
 
 
 def _both(*edits: Callable[[str], str]) -> Callable[[str], str]:

@@ -9,11 +9,11 @@ Usage::
 
 ``cli`` runs OMSimulator's command-line program ``DIR/bin/OMSimulator`` on the archive as shipped
 (step from the SSD's OMSimulator annotation); ``python`` uses OMSimulator's Python package
-(``DIR/lib/x86_64-linux-gnu/OMSimulator``, loaded with the interpreter that runs this script, which
-must also be one the FMUs can run in: numpy importable) with its defaults, or with ``--step`` and
-``--set`` start values. The process needs the environment a C host needs for PythonFMU units
-(``eval "$(docs/c-hosts/host-env.sh .venv/bin/python)"``) and ``LD_LIBRARY_PATH`` at OMSimulator's
-library directory (the ``python`` mode puts it on ``sys.path`` itself).
+(``DIR/lib/x86_64-linux-gnu/OMSimulator``, on ``PYTHONPATH``, loaded with the interpreter that
+runs this script, which must also be one the FMUs can run in: numpy importable) with its
+defaults, or with ``--step`` and ``--set`` start values. The process needs the environment a C
+host needs for PythonFMU units (``eval "$(docs/c-hosts/host-env.sh .venv/bin/python)"``) and
+``LD_LIBRARY_PATH`` at OMSimulator's library directory.
 
 OMSimulator's result file has a row per communication point ``t_k`` with the values after the step
 that ends there, named ``<model>.<system>.<Component>.<variable>``; the saved ``.npz`` uses the
@@ -67,8 +67,11 @@ def run_cli(oms_home: Path, ssp: Path, t_end: float, work: Path) -> tuple[int, P
 def run_python(oms_home: Path, ssp: Path, t_end: float, work: Path, step: float | None,
                sets: dict[str, float]) -> Path:
     """OMSimulator's Python package with its defaults (or ``step``) and start values."""
-    sys.path.insert(0, str(oms_home / "lib" / "x86_64-linux-gnu"))
-    import OMSimulator as oms  # noqa: PLC0415 - found at oms_home only
+    try:
+        import OMSimulator as oms  # noqa: PLC0415 - on PYTHONPATH only (module docstring)
+    except ImportError:
+        sys.exit(f"OMSimulator's Python package is not importable: put "
+                 f"{oms_home / 'lib' / 'x86_64-linux-gnu'} on PYTHONPATH")
 
     os.chdir(work)
     model = oms.importFile(str(ssp))

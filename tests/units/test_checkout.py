@@ -4,6 +4,7 @@ a parent of it, ``$HSVL1_CHECKOUT`` first; a clear error outside any."""
 
 from __future__ import annotations
 
+import re
 import subprocess
 from pathlib import Path
 
@@ -51,5 +52,9 @@ def test_no_module_derives_a_checkout_path_from_its_own_file():
     out = subprocess.run(["git", "grep", "-n", "__file__", "--", "cosim/*.py",
                           "components/unitdecl/*.py"], cwd=ROOT, capture_output=True, text=True,
                          check=False)
-    hits = [line for line in out.stdout.splitlines() if "read_bytes()" not in line]
+    # the own file only: ``__file__`` as a name, not the attribute name read off another module
+    # (``getattr(module, "__file__")``, cosim/runner/isolation.py's adopt)
+    own = re.compile(r"(?<![\"'])\b__file__\b(?![\"'])")
+    hits = [line for line in out.stdout.splitlines()
+            if "read_bytes()" not in line and own.search(line.split(":", 2)[-1])]
     assert hits == [], "\n".join(hits)

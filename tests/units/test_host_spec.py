@@ -62,8 +62,8 @@ def test_host_table_is_validated_and_must_name_project_dependencies(tmp_path):
         load_unit(_unit(tmp_path / "a", '[host]\npackages = ["num py"]\n'))
     with pytest.raises(UnitDeclError, match=r"unknown key\(s\) 'extra' in \[host\]"):
         load_unit(_unit(tmp_path / "b", '[host]\nextra = 1\n'))
-    unit = load_unit(_unit(tmp_path / "c", '[host]\npackages = ["pandas"]\n'))
-    with pytest.raises(HostSpecError, match=r"\[host\] packages \['pandas'\] are not "
+    unit = load_unit(_unit(tmp_path / "c", '[host]\npackages = ["torch"]\n'))
+    with pytest.raises(HostSpecError, match=r"\[host\] packages \['torch'\] are not "
                                             r"dependencies in pyproject.toml"):
         host_requirements(unit)
     assert load_unit(_unit(tmp_path / "d", "")).host_packages == ()
