@@ -84,3 +84,21 @@ def test_scenario_switch_changes_only_its_diagnostics(make_instance, extracted, 
     if switch == "reduced_control":
         assert nominal[-1]["Phi"] != switched[-1]["Phi"]
         assert nominal[-1]["delta_e"] != switched[-1]["delta_e"]
+
+
+def test_bare_fmpy_simulate_reaches_the_default_stop_time(built_fmus, tmp_path):
+    """``fmpy simulate HypersonicVehicle.fmu`` with no option at all (fmpy then steps by 0.32 s
+    over the 300-s default experiment): the vehicle integrates the long step with substeps of
+    at most 0.005 s (hsvl1.vehicle.substeps_for) and the run reaches 300 s, exit 0."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    out = tmp_path / "bare.csv"
+    proc = subprocess.run([str(Path(sys.executable).with_name("fmpy")), "simulate",
+                           str(built_fmus["HypersonicVehicle"]), "--output-file", str(out)],
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    last = out.read_text().strip().splitlines()[-1].split(",")
+    assert float(last[0]) == pytest.approx(300.0)
+    assert all(math.isfinite(float(x)) for x in last)
