@@ -521,27 +521,46 @@ def run_loop(schedule: Schedule, steppers: Sequence[Callable[[float], None]], si
             data[k, :S] = sig[:S]
             data[k + 1, S:L] = sig[S:L]
             s = float(add(logged))
-            if s - s != 0.0:
-                bad = [schedule.names[i] for i in range(L) if not math.isfinite(sig[i])]
-                return _stop(data, k, S, "unstable", f"non-finite {', '.join(bad[:4])}", h)
-            for check, i, j, limit in checks:
-                x = abs(sig[i] - sig[j]) if j >= 0 else abs(sig[i])
-                if not x <= limit:
-                    return _stop(data, k, S, "unstable", f"{check.label} = " + exceeds(
-                        check.shown(x), check.limit, check.unit, check.digits), h)
+            if s - s != 0.0 or checks:
+                stopped = _after_step(schedule, sig, s, checks, data, k, h)
+                if stopped is not None:
+                    return stopped
             if progress is not None and k % every == 0:
                 progress(k)
     except StepError as exc:
-        if k > 0:
-            data[k, :S] = data[k - 1, :S]
-        # a non-finite state is the envelope's first criterion (docs/spec.md, section 6)
-        if exc.diverged:
-            return LoopOutcome(k + 1, "unstable", (k + 1) * h, f"non-finite state ({exc})")
-        return LoopOutcome(k + 1, "error", k * h, str(exc))
+        return _step_failed(exc, data, k, S, h)
     data[n, :S] = data[n - 1, :S]
     if progress is not None:
         progress(n)
     return LoopOutcome(n + 1, "ok")
+
+
+def _after_step(schedule: Schedule, sig: np.ndarray, total: float,
+                checks: Sequence[tuple[Any, int, int, float]], data: np.ndarray, k: int,
+                h: float) -> LoopOutcome | None:
+    """The envelope after step ``k`` (docs/spec.md, section 6): the run's outcome when a logged
+    signal is not finite (``total``, their sum, is not) or a check exceeds its limit, else
+    ``None``. Shared by the Python and the compiled loop."""
+    S, L = schedule.n_sampled, schedule.n_logged
+    if total - total != 0.0:
+        bad = [schedule.names[i] for i in range(L) if not math.isfinite(sig[i])]
+        return _stop(data, k, S, "unstable", f"non-finite {', '.join(bad[:4])}", h)
+    for check, i, j, limit in checks:
+        x = abs(sig[i] - sig[j]) if j >= 0 else abs(sig[i])
+        if not x <= limit:
+            return _stop(data, k, S, "unstable", f"{check.label} = " + exceeds(
+                check.shown(x), check.limit, check.unit, check.digits), h)
+    return None
+
+
+def _step_failed(exc: StepError, data: np.ndarray, k: int, S: int, h: float) -> LoopOutcome:
+    """The outcome of a unit's refused step ``k``: ``unstable`` for a non-finite state (the
+    envelope's first criterion, docs/spec.md, section 6), else ``error``."""
+    if k > 0:
+        data[k, :S] = data[k - 1, :S]
+    if exc.diverged:
+        return LoopOutcome(k + 1, "unstable", (k + 1) * h, f"non-finite state ({exc})")
+    return LoopOutcome(k + 1, "error", k * h, str(exc))
 
 
 def _run_compiled(fast: CompiledLoop, schedule: Schedule,
@@ -580,24 +599,15 @@ def _run_compiled(fast: CompiledLoop, schedule: Schedule,
                     step(t)
                 data[k, :S] = sig[:S]
                 data[k + 1, S:L] = sig[S:L]
-            s = float(np.add.reduce(logged))
-            if s - s != 0.0:
-                bad = [schedule.names[i] for i in range(L) if not math.isfinite(sig[i])]
-                return _stop(data, k, S, "unstable", f"non-finite {', '.join(bad[:4])}", h)
-            for check, i, jj, limit in checks:
-                x = abs(sig[i] - sig[jj]) if jj >= 0 else abs(sig[i])
-                if not x <= limit:
-                    return _stop(data, k, S, "unstable", f"{check.label} = " + exceeds(
-                        check.shown(x), check.limit, check.unit, check.digits), h)
+            stopped = _after_step(schedule, sig, float(np.add.reduce(logged)), checks, data, k,
+                                  h)
+            if stopped is not None:
+                return stopped
             if progress is not None and k % every == 0:
                 progress(k)
             k += 1
     except StepError as exc:
-        if k > 0:
-            data[k, :S] = data[k - 1, :S]
-        if exc.diverged:
-            return LoopOutcome(k + 1, "unstable", (k + 1) * h, f"non-finite state ({exc})")
-        return LoopOutcome(k + 1, "error", k * h, str(exc))
+        return _step_failed(exc, data, k, S, h)
     data[n, :S] = data[n - 1, :S]
     if progress is not None:
         progress(n)
