@@ -68,9 +68,9 @@ def test_short_run_through_the_ssp_writes_results(run_cli, real_ssp, tmp_path: P
     proc = run_cli("--ssp", str(real_ssp), "--scenarios", "I,V", "--t-end", "2", "--out",
                    str(out), "--workers", "2", "--seed", "7")
     assert proc.returncode == 0, proc.stderr
-    # the default matrix: the paper's two configurations and augmented-sat
-    for name in ("I_baseline", "I_augmented", "I_augmented-sat", "V_baseline", "V_augmented",
-                 "V_augmented-sat"):
+    # the default matrix: the paper's two configurations, augmented-sat and augmented-robust
+    for name in ("I_baseline", "I_augmented", "I_augmented-sat", "I_augmented-robust",
+                 "V_baseline", "V_augmented", "V_augmented-sat", "V_augmented-robust"):
         path = out / "timeseries" / f"{name}.csv"
         header = path.read_text().splitlines()[0]
         assert header.startswith('"time","V","V_ref","gamma","gamma_ref"')
@@ -82,15 +82,16 @@ def test_short_run_through_the_ssp_writes_results(run_cli, real_ssp, tmp_path: P
         assert np.allclose(np.diff(ts["time"]), 0.01)
     rows = list(csv.DictReader((out / "metrics.csv").open()))
     # per run: the four tracking metrics of eq. 28 and the six control-activity rows
-    assert len(rows) == 6 * 10 and {r["status"] for r in rows} == {"ok"}
+    assert len(rows) == 8 * 10 and {r["status"] for r in rows} == {"ok"}
     assert {r["verdict"] for r in rows} == {"holds"}
-    assert {r["controller"] for r in rows} == {"baseline", "augmented", "augmented-sat"}
+    assert {r["controller"] for r in rows} == {"baseline", "augmented", "augmented-sat",
+                                               "augmented-robust"}
     md = (out / "metrics.md").read_text()
     assert "Table 4" in md and "0.773" in md                    # paper value beside ours
     assert "augmented-sat (ours, *beyond the paper*)" in md
     assert "## Beyond the paper: `augmented-sat`" in (out / "README.md").read_text()
     meta = json.loads((out / "run_metadata.json").read_text())
-    assert meta["tools"]["fmpy"] == "0.3.32" and len(meta["runs"]) == 6
+    assert meta["tools"]["fmpy"] == "0.3.32" and len(meta["runs"]) == 8
     aug = next(r for r in meta["runs"] if r["name"] == "I_augmented")
     assert aug["seed"] == 7 and aug["scheme"] == "gauss-seidel" and aug["engine"] == "fmi"
     assert len(aug["fmu_guids"]) == 6 and aug["wall_time_s"] > 0
