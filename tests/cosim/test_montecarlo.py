@@ -64,7 +64,8 @@ def test_campaign_writes_rows_summary_and_box_plots(campaign_2_workers):
         assert (d / f"box_{s}.png").stat().st_size > 1000
     assert (d / "campaign.json").exists()
     assert not (out / "timeseries").exists()  # no per-run time series
-    assert "runs" in proc.stderr  # tqdm bar over all runs
+    # off a terminal the bars are off (tqdm's disable=None, cosim/README.md): the last line only
+    assert "32 of 32 Monte-Carlo run(s)" in proc.stderr and "\r" not in proc.stderr
 
 
 @pytest.mark.slow
