@@ -265,7 +265,7 @@ def run_parameters(args: argparse.Namespace, prog: str) -> int:
 
 def add_study_options(p: argparse.ArgumentParser) -> None:
     """``study [OUT] [...]``: :func:`cosim.study.design_study.command.add_options`."""
-    from cosim.study.design_study.command import add_options
+    from cosim.study.design_study.options import add_options
 
     add_options(p)
 

@@ -14,13 +14,14 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from cosim.study.design_study.options import add_options  # noqa: F401 (re-exported)
 from cosim.study.plots import matplotlib_dirs
 
 matplotlib_dirs()  # before python-control imports matplotlib (cosim.study.plots.matplotlib_dirs)
 from cosim.batch.output_dir import BatchOutput, OutputError  # noqa: E402
 from cosim.cli.parsing import OneLineParser  # noqa: E402
 from cosim.common.files import atomic_write  # noqa: E402
-from cosim.common.types import ENGINES, ConfigError  # noqa: E402
+from cosim.common.types import ConfigError  # noqa: E402
 from cosim.study import api  # noqa: E402
 from cosim.study.design_study import report, stages  # noqa: E402
 from cosim.study.design_study.config import load_study  # noqa: E402
@@ -31,26 +32,6 @@ from cosim.system.ssp import SSPError  # noqa: E402
 #: Entries of ``OUT`` the study owns.
 OWNED = frozenset({"study"})
 PROG = "hsvl1-cosim study"
-
-
-def add_options(p: argparse.ArgumentParser) -> None:
-    """Options of ``study``."""
-    p.add_argument("out", nargs="?", default="results", metavar="OUT",
-                   help="output root; the study writes OUT/study/ (default: results)")
-    p.add_argument("--workers", type=int, default=None,
-                   help="worker processes (default: number of cores)")
-    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                   help="address of an existing dask scheduler (the runs; the linear screen "
-                        "runs on this machine)")
-    p.add_argument("--engine", default="direct", choices=ENGINES,
-                   help="engine of the runs (default: direct, the fast path)")
-    p.add_argument("--t-end", type=float, default=None,
-                   help="horizon [s] (default: the experiment file's, 300; Tables 4-5 are 300-s "
-                        "runs)")
-    p.add_argument("--ssp", default=None, help=f"system (default: {api.DEFAULT_SSP})")
-    p.add_argument("--delay-ssp", default=None,
-                   help=f"system with the transport delay (default: {DEFAULT_DELAY_SSP})")
-    p.add_argument("--no-progress", action="store_true", help="no progress bars")
 
 
 def execute(args: argparse.Namespace, prog: str = PROG) -> int:
