@@ -96,7 +96,9 @@ def test_same_seed_same_result_on_one_process_or_many(campaign_2_workers, run_cl
 @pytest.mark.slow
 def test_direct_engine_campaign_matches_fmi(campaign_2_workers, run_cli, real_ssp, tmp_path):
     _, out2 = campaign_2_workers
-    proc = run_cli("--ssp", str(real_ssp), "--monte-carlo", "1", "--seed", "21", "--t-end", "2",
+    # the two-worker campaign's seeds start at 53 (every scenario's tuning seeds left out,
+    # augmented-robust's VI 1-52 among them); scenario IV alone leaves out only its own: seed 53
+    proc = run_cli("--ssp", str(real_ssp), "--monte-carlo", "1", "--seed", "53", "--t-end", "2",
                    "--scenarios", "IV", "--engine", "direct", "--workers", "2", "--no-plots",
                    "--out", str(tmp_path))
     _ok(proc)
