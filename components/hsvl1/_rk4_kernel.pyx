@@ -28,8 +28,6 @@ time-varying coefficients (callback and compiled processes), and the exceptions.
 from libc.math cimport exp, sin, cos, pow, fabs, floor, isinf, isfinite, isnan
 from libc.stdint cimport uintptr_t
 
-import numpy as _np
-
 
 cdef double _py_pow(double x, double n) except? -1.0:
     """``x ** n`` for a positive integral ``n``, as CPython's ``float_pow`` computes it."""
@@ -580,4 +578,7 @@ cdef class TrimResidual:
         cdef double r[3]
         alpha, Phi, de = (float(v) for v in z)
         self.residual(alpha, Phi, de, r)
-        return _np.array([r[0], r[1], r[2]])
+        # numpy imported here, not at module import: the kernels an FMU carries for other
+        # interpreters must import where numpy is absent (tests/fmu/test_fmu_kernels_other_pythons.py)
+        import numpy
+        return numpy.array([r[0], r[1], r[2]])

@@ -6,12 +6,16 @@ verdict, the control activity and the verdicts at half and double each threshold
 :func:`cosim.study.run_judgment.judgment_record`, under ``info["judgment"]``), then drop the time
 series and keep the four metrics (eq. 28 of the paper, :func:`cosim.study.metrics.reduce_result`);
 the second first classifies a lost run along its own trajectory
-(:func:`cosim.study.authority.authority_record`).
+(:func:`cosim.study.authority.authority_record`). :func:`classified` keeps the whole outcome of
+that classification and the metrics, for the envelope's re-run of a campaign's losses (which then
+holds one small record per run, not 300 s of time series: a 1,600-loss campaign held 11 GB).
 """
 
 from __future__ import annotations
 
-from cosim.common.types import RunResult
+import dataclasses
+
+from cosim.common.types import ConfigError, RunResult
 from cosim.study.metrics import reduce_result
 from cosim.study.run_judgment import judgment_record
 from cosim.study.scenarios import load_scenarios
@@ -21,6 +25,9 @@ METRICS_ONLY = "cosim.study.reducers:metrics_only"
 #: ``RunSpec.reduce`` of a run whose metrics and verdict are kept and whose loss, if lost, is
 #: classified.
 AUTHORITY_AND_METRICS = "cosim.study.reducers:authority_and_metrics"
+#: ``RunSpec.reduce`` of a lost run re-run to be classified: ``info["classified"]`` holds the
+#: fields of :class:`cosim.study.authority.Authority` (or ``info["classify_error"]`` why not).
+CLASSIFIED = "cosim.study.reducers:classified"
 
 
 def _judged(result: RunResult) -> RunResult:
@@ -44,3 +51,17 @@ def authority_and_metrics(result: RunResult) -> RunResult:
 
         result.info["authority"] = authority_record(result)
     return reduce_result(_judged(result))
+
+
+def classified(result: RunResult) -> RunResult:
+    """The metrics (:func:`cosim.study.metrics.reduce_result`) and, for a lost run, the fields of
+    :func:`cosim.study.authority.classify` under ``info["classified"]``; a run it cannot be
+    made on gets the reason under ``info["classify_error"]`` instead."""
+    if result.status == "unstable":
+        from cosim.study.authority import classify  # lazy: only lost runs pay
+
+        try:
+            result.info["classified"] = dataclasses.asdict(classify(result))
+        except (ConfigError, ValueError, ArithmeticError) as exc:
+            result.info["classify_error"] = " ".join(str(exc).split())
+    return reduce_result(result)

@@ -56,3 +56,22 @@ def test_the_reading_of_controller_lost_losses_names_them_right():
     camp: dict[str, object] = {"rows": []}
     assert "for every one of them" in " ".join(_campaign_agreement(auth(0, 68), camp))
     assert "for the others" in " ".join(_campaign_agreement(auth(2, 68), camp))
+
+
+def test_the_rerun_classifies_in_the_worker_and_keeps_no_time_series(build_dir):
+    """:data:`cosim.study.reducers.CLASSIFIED`: the outcome of ``classify`` on the run's own data,
+    then the time series dropped (the envelope's re-run of 1,600 losses held 11 GB otherwise)."""
+    import dataclasses
+
+    from cosim.engine.dispatch import run_one
+    from cosim.study.authority import classify
+    from cosim.study.reducers import classified
+
+    (spec,), _ = api.plan(["VI"], ["baseline"], t_end=205.0, seed=1,
+                          ssp=build_dir / "HypersonicL1.ssp", engine="direct")
+    full = run_one(spec)
+    assert full.status == "unstable" and full.time.size
+    want = dataclasses.asdict(classify(full))
+    kept = classified(run_one(spec))
+    assert kept.info["classified"] == want
+    assert kept.time.size == 0 and kept.info["metrics"]

@@ -56,7 +56,10 @@ def test_the_readme_renders_the_committed_envelope(monkeypatch):
     options = {"t_end": 300.0, "seed": 1, "step": 0.01, "limit_s": 0.5, "engine": "direct",
                "ssp": "build/HypersonicL1Delay.ssp",
                "total_runs": int(_number(r"(\d+) runs on \d+ worker\(s\) in", expected)),
-               "workers": 2}
+               "workers": 2,
+               "command": re.search(r"Produced by one command, `([^`]+)`", expected).group(1)}
+    if "## Authority test of a campaign's lost runs" in expected:  # the committed campaign's
+        assert "--campaign results/montecarlo/runs.csv" in options["command"]
     text = command.readme(_rows(env / "delay_margin.csv"), options,
                           _number(r"worker\(s\) in (\d+) s wall time", expected), [], sections,
                           _number(r"Whole regeneration: (\d+) s", expected))
@@ -67,7 +70,8 @@ def test_a_search_note_and_a_failed_map_run_are_listed():
     rows = [{"scenario": "I", "controller": "baseline", "margin_s": "0.23",
              "searched_up_to_s": "0.50", "runs": 6, "engine": "direct"}]
     options = {"t_end": 5.0, "seed": 1, "step": 0.01, "limit_s": 0.5, "engine": "direct",
-               "ssp": "x.ssp", "total_runs": 6, "workers": 1}
+               "ssp": "x.ssp", "total_runs": 6, "workers": 1,
+               "command": "hsvl1-cosim envelope"}
     maps = command._lines("maps", {"figures": ["a.png"], "runs": 2, "t_end": 5.0,
                                    "engine": "direct", "ssp": "x.ssp", "wall_s": 1.0,
                                    "workers": 1, "seeds": 1, "findings": [],

@@ -55,7 +55,8 @@ for c in case["l1"]:
               sigma_hat=0.0, x_tilde=0.0, z=[0.0] * c["n"], u=0.0, u_rate=0.0)
     hedge = None if c["hedge_reference"] is None else NS(
         hedge_reference=c["hedge_reference"], x_h=0.0, Phi_prev=None)
-    block = NS(loop=loop, hedge=hedge, INPUTS=(None,) * c["n_inputs"], T_s=c["T_s"],
+    block = NS(loop=loop, hedge=hedge, INPUTS=(None,) * c["n_inputs"],
+               OUTPUTS=(None,) * c["n_outputs"], T_s=c["T_s"],
                _h_tol=c["h_tol"], parameters=c["parameters"], y0=None, theta0=None,
                theta_h=0.0, allocation=0.0, k_next=0, _out=None)
     k = _l1_kernel.L1Kernel(block, c["channel"], NS(**c["nominal"]))
@@ -139,7 +140,8 @@ def make_case() -> tuple[dict, dict]:
         case["l1"].append({
             "n": block.loop.n, "acc": block.loop.use_accumulator, "fast": list(block.loop._fast),
             "hedge_reference": None if block.hedge is None else block.hedge.hedge_reference,
-            "n_inputs": len(cls.INPUTS), "T_s": block.T_s, "h_tol": block._h_tol,
+            "n_inputs": len(cls.INPUTS),
+            "n_outputs": len(cls.OUTPUTS), "T_s": block.T_s, "h_tol": block._h_tol,
             "parameters": block.parameters, "channel": cls._CHANNEL,
             "nominal": {n: getattr(NOM, n) for n in NOMINAL_NAMES}, "rows": rows})
         expected["l1"].append(outs)

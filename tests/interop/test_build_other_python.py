@@ -83,4 +83,4 @@ def test_make_fmus_and_one_scenario_in_python313(tmp_path):
     assert tracking and all(r["status"] == "ok" for r in tracking), rows
     series = out / "timeseries" / "I_augmented.csv"
     with series.open(newline="") as f:
-        assert sum(1 for _ in f) == 502  # header + t = 0 .. 5 s every 0.01 s
+        assert sum(1 for _ in f) == 503  # header, units row, t = 0 .. 5 s every 0.01 s

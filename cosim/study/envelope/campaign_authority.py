@@ -3,12 +3,15 @@
 A campaign's ``runs.csv`` (:mod:`cosim.study.montecarlo`) keeps metrics only; the lost runs
 (status ``unstable``) are run again with their time series (same scenario, controller, seed,
 horizon and system; the direct engine is bit-identical to the FMI engine), checked to leave the
-envelope at the recorded time, and classified by :func:`cosim.study.authority.classify`.
+envelope at the recorded time, and classified by :func:`cosim.study.authority.classify`, in the
+worker (:data:`cosim.study.reducers.CLASSIFIED`: the time series do not travel back, so memory
+stays flat in the number of losses).
 """
 
 from __future__ import annotations
 
 import csv
+import dataclasses
 import io
 import math
 from collections.abc import Callable, Sequence
@@ -18,7 +21,8 @@ from cosim.common.files import csv_text
 from cosim.common.types import ConfigError, RunResult
 from cosim.runner.execution import execute
 from cosim.study import api
-from cosim.study.authority import AUTHORITY_LIMITED, Authority, classify, recovery_text
+from cosim.study.authority import AUTHORITY_LIMITED, Authority, recovery_text
+from cosim.study.reducers import CLASSIFIED
 from cosim.system.archives import InputError, read_bounded
 
 AUTHORITY_COLUMNS = ("seed", "scenario", "controller", "t_unstable", "verdict", "t_no_return",
@@ -69,7 +73,7 @@ def rerun_and_classify(rows: Sequence[dict[str, str]], *, t_end: float, ssp: str
     for r in rows:
         (spec,), _ = api.plan([r["scenario"]], [r["controller"]], t_end=t_end,
                               seed=int(r["seed"]), ssp=ssp, engine=engine)
-        specs.append(spec)
+        specs.append(dataclasses.replace(spec, reduce=CLASSIFIED))
     results = execute(specs, workers=workers, scheduler=scheduler, progress=False,
                       on_result=on_result)
     out: list[dict[str, object]] = []
@@ -80,7 +84,10 @@ def rerun_and_classify(rows: Sequence[dict[str, str]], *, t_end: float, ssp: str
             raise ConfigError(f"re-run of seed {r['seed']} {r['scenario']} {r['controller']} "
                               f"gave {res.status} at {res.t_unstable}, campaign says unstable at "
                               f"{want}: {res.message}")
-        a: Authority = classify(res)
+        if "classified" not in res.info:
+            raise ConfigError(f"re-run of seed {r['seed']} {r['scenario']} {r['controller']}: "
+                              f"authority test not made: {res.info.get('classify_error')}")
+        a = Authority(**res.info["classified"])
         out.append({"seed": r["seed"], "scenario": r["scenario"], "controller": r["controller"],
                     "t_unstable": f"{a.t_loss:.2f}", "verdict": a.verdict,
                     "t_no_return": f"{a.t_no_return:.2f}", "no_trim_s": f"{a.no_trim_s:.2f}",

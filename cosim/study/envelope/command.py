@@ -21,7 +21,12 @@ model (:class:`cosim.batch.output_dir.BatchOutput`; the batch owns ``OUT/envelop
   ``--map-seeds N`` sets the seeds per random cell);
 * ``OUT/envelope/authority.csv``: with ``--campaign RUNS_CSV``, the authority test of that
   campaign's lost runs, re-run with data (:mod:`cosim.study.envelope.campaign_authority`);
-* ``OUT/envelope/README.md``: the findings in words, the tables, the wall times.
+* ``OUT/envelope/*.parquet``: a Parquet copy of every CSV table above
+  (:func:`cosim.study.timeseries_formats.parquet_beside_csv`);
+* ``OUT/envelope/README.md``: the command line that made it, the findings in words, the tables,
+  the wall times.
+
+The last line on stderr gives the number of runs and the total wall time.
 
 Exit status: 0 done, 1 a run failed (nothing written), 2 bad options (one line), 130 Ctrl-C
 (143 SIGTERM, 129 SIGHUP: ``128 + signum``, :mod:`cosim.batch.outcome`; a stop signal at any
@@ -125,6 +130,28 @@ class EnvelopePlan:
     options: dict[str, Any]
     campaign: CampaignSetup | None = None
     maps: MapSetup | None = None
+
+
+#: Options that change only what is printed, left out of the README's command line.
+_DISPLAY_ONLY = frozenset({"envelope", "progress", "no_progress", "quiet", "dashboard"})
+
+
+def command_line(args: argparse.Namespace) -> str:
+    """``hsvl1-cosim envelope`` with every option of ``args`` that differs from its default (the
+    output directory as resolved), for the README: the command that reproduces the batch."""
+    import shlex
+
+    words = ["hsvl1-cosim", "envelope"]
+    for action in build_parser()._actions:
+        if action.dest in _DISPLAY_ONLY or not action.option_strings or action.dest == "help":
+            continue
+        value = getattr(args, action.dest, action.default)
+        if value == action.default:
+            continue
+        flag = max(action.option_strings, key=len)
+        words += [flag] if action.nargs == 0 else [flag, f"{value:g}" if isinstance(
+            value, float) else str(value)]
+    return shlex.join(words)
 
 
 def build_parser(prog: str = "cosim/run.py --envelope") -> argparse.ArgumentParser:
@@ -358,6 +385,7 @@ def main(argv: Sequence[str] | None = None, prog: str = "cosim/run.py --envelope
 def execute(args: argparse.Namespace, prog: str) -> int:
     """Plan (exit 2 on a bad option, nothing simulated) and run the envelope batch; write it
     through :class:`~cosim.batch.output_dir.BatchOutput`; returns the exit status."""
+    t_start = time.perf_counter()
     try:
         env = plan(args)
     except (UsageError, ConfigError, SSPError, ScenarioError, OutputError) as exc:
@@ -374,7 +402,8 @@ def execute(args: argparse.Namespace, prog: str) -> int:
     except KeyboardInterrupt as exc:  # a stop signal (cosim.batch.outcome)
         return _ended(BatchOutcome(prog, signum=signum_of(exc)))
     done = BatchOutcome(prog, str(Path(args.out) / "envelope"), n_runs, n_runs)
-    print(done.line(f"{prog}: {n_runs} runs"), file=sys.stderr)
+    print(done.line(f"{prog}: {n_runs} runs, {time.perf_counter() - t_start:.0f} s in all"),
+          file=sys.stderr)
     if map_errors:
         print(f"{prog}: error: {map_errors} severity-map run(s) failed (listed in "
               f"{Path(args.out) / 'envelope' / 'README.md'})", file=sys.stderr)
@@ -391,6 +420,7 @@ def _write(env: EnvelopePlan, args: argparse.Namespace) -> tuple[int, int]:
         rows, notes, wall, n_runs = _search(env.bases, env.target, options, args)
         sections: list[tuple[str, list[str]]] = []
         options["total_runs"] = n_runs
+        options["command"] = command_line(args)
         where = bo.staging / "envelope"
         where.mkdir(parents=True, exist_ok=True)
         lin = [] if args.no_linear else _timed("linear margins of the sampled loop",
@@ -419,6 +449,9 @@ def _write(env: EnvelopePlan, args: argparse.Namespace) -> tuple[int, int]:
             sections.append(("Fault-severity maps", map_notes))
         (where / "README.md").write_text(readme(rows, options, wall, notes, sections,
                                                 time.perf_counter() - t_all))
+        from cosim.study.timeseries_formats import parquet_beside_csv
+
+        parquet_beside_csv(where)  # the envelope's tables, typed, beside the CSVs
         STOP.raise_if_set()  # a stop signal while writing: nothing is committed
         bo.carry_over()
         bo.commit()
