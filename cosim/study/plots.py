@@ -126,15 +126,24 @@ def fit_texts(fig) -> None:
         fig.tight_layout()
 
 
+#: Seed of the ids in the SVG files (matplotlib draws them at random otherwise).
+SVG_SALT = "hsvl1"
+
+
 def _save(fig, path: Path) -> Path:
-    """Write ``path`` (PNG, :data:`DPI`) and the same figure as SVG beside it; close the figure.
-    Titles are wrapped to fit the canvas first (:func:`fit_texts`)."""
+    """Write ``path`` (PNG, :data:`DPI`) and the same figure as SVG beside it (byte for byte the
+    same for the same figure); close the figure. Titles are wrapped to fit the canvas first
+    (:func:`fit_texts`)."""
     fig.draw_without_rendering()  # the layout, for the extents fit_texts measures
     fit_texts(fig)
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=DPI)
     svg = io.BytesIO()
-    fig.savefig(svg, format="svg")
+    import matplotlib
+
+    # the same figure gives the same bytes: fixed ids (svg.hashsalt) and no date in the metadata
+    with matplotlib.rc_context({"svg.hashsalt": SVG_SALT}):
+        fig.savefig(svg, format="svg", metadata={"Date": None})
     _pyplot().close(fig)
     atomic_write(path.with_suffix(".svg"), svg.getvalue())
     return atomic_write(path, buf.getvalue())

@@ -198,3 +198,17 @@ def test_box_plots_mark_losses_and_their_labels_do_not_collide(tmp_path, capture
             "tick labels overlap"
     labels = [t.get_text() for t in fig.axes[0].get_xticklabels()]
     assert labels == ["baseline\n0/5 hold", "augmented\n5/5 hold", "augmented-sat\n3/5 hold"]
+
+
+def test_the_same_figure_gives_the_same_svg_bytes(tmp_path):
+    """Fixed SVG ids (``svg.hashsalt``) and no date: a regenerated figure that did not change
+    leaves its committed SVG unchanged."""
+    plt = plots._pyplot()
+    written = []
+    for name in ("a.png", "b.png"):
+        fig, ax = plt.subplots(figsize=(4, 3))
+        ax.plot([0, 1, 2], [0, 1, 0], label="x")
+        ax.legend()
+        ax.set_title("t")
+        written.append(plots._save(fig, tmp_path / name).with_suffix(".svg").read_bytes())
+    assert written[0] == written[1] and b"<dc:date>" not in written[0]
