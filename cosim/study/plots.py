@@ -93,7 +93,8 @@ SYMBOLS = {"V": r"$V$", "V_ref": r"$V_{ref}$", "gamma": r"$\gamma$", "gamma_ref"
 #: Smallest half-height of an axis, by displayed unit: a short run whose error is round-off
 #: noise is drawn on this scale instead of being blown up to fill the axis.
 MIN_HALF_SPAN = {"ft/s": 0.5, "deg": 0.01, "-": 0.005, "ft": 1.0, "deg/s": 0.01}
-COLORS = {"baseline": "C0", "augmented": "C2", "augmented-sat": "C3"}
+#: Line colour of each configuration; none is a red, which marks the actuator limits and losses.
+COLORS = {"baseline": "C0", "augmented": "C2", "augmented-sat": "C1", "augmented-robust": "C4"}
 
 
 def symbol(name: str) -> str:

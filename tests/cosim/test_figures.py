@@ -212,3 +212,12 @@ def test_the_same_figure_gives_the_same_svg_bytes(tmp_path):
         ax.set_title("t")
         written.append(plots._save(fig, tmp_path / name).with_suffix(".svg").read_bytes())
     assert written[0] == written[1] and b"<dc:date>" not in written[0]
+
+
+def test_no_configuration_is_drawn_in_the_red_of_the_limits_and_losses():
+    from matplotlib.colors import to_rgb
+
+    reds = [to_rgb(c) for c in ("firebrick", "red")]
+    for ctrl, color in plots.COLORS.items():
+        rgb = to_rgb(color)
+        assert all(math.dist(rgb, red) > 0.35 for red in reds), (ctrl, color)
