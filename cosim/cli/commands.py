@@ -172,18 +172,40 @@ def add_flag(parser: argparse.ArgumentParser, flag: str) -> None:
 
 
 def add_progress_options(parser: argparse.ArgumentParser) -> None:
-    """``--no-progress`` and ``--progress`` (one or the other; default: bars on a terminal only,
-    :mod:`cosim.runner.progress`)."""
+    """``--no-progress``, ``--progress`` and ``--quiet`` (one of them; default: bars on a
+    terminal only, :mod:`cosim.runner.progress`)."""
     g = parser.add_mutually_exclusive_group()
     g.add_argument("--no-progress", action="store_true",
                    help="no progress bars (they are off by themselves when stderr is not a "
                         "terminal)")
     g.add_argument("--progress", action="store_true",
                    help="progress bars even when stderr is not a terminal (to watch a pipe)")
+    g.add_argument("--quiet", action="store_true",
+                   help="no progress bars and no phase lines (one per run, figures, linear "
+                        "margins): only warnings, errors and the last line")
+    parser.add_argument("--dashboard", action="store_true",
+                        help="print the address of dask's dashboard (with --scheduler; local "
+                             "runs are forked processes of this one and have no dashboard)")
 
 
 def progress_mode(args: argparse.Namespace) -> str:
-    """The :func:`cosim.runner.progress.set_mode` mode of parsed options."""
-    if getattr(args, "no_progress", False):
+    """The :func:`cosim.runner.progress.set_mode` mode of parsed options (``--quiet``: see
+    :func:`apply_progress_options`)."""
+    if getattr(args, "no_progress", False) or getattr(args, "quiet", False):
         return "never"
     return "always" if getattr(args, "progress", False) else "auto"
+
+
+def apply_progress_options(args: argparse.Namespace) -> None:
+    """Set this process's progress output from parsed options: the bars' mode
+    (:func:`progress_mode`) and, with ``--quiet``, no phase lines either."""
+    from cosim.runner import progress
+
+    progress.set_mode(progress_mode(args))
+    progress.quiet_lines(bool(getattr(args, "quiet", False)))
+    dashboard = bool(getattr(args, "dashboard", False))
+    progress.show_dashboard(dashboard)
+    if dashboard and getattr(args, "scheduler", None) is None:
+        progress.say("--dashboard: no dask dashboard for local runs (forked processes of this "
+                     "one, no dask); give --scheduler ADDRESS to run on a dask cluster",
+                     asked=True)

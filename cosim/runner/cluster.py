@@ -26,6 +26,7 @@ import pickle
 import queue
 import stat
 import tempfile
+import time
 import uuid
 from collections.abc import Callable, Sequence
 from contextlib import suppress
@@ -36,7 +37,7 @@ from typing import TYPE_CHECKING, Any
 from cosim.common.files import atomic_write
 from cosim.common.types import RunResult, RunSpec
 from cosim.runner.isolation import LocalRunner, warm
-from cosim.runner.progress import progress_bar
+from cosim.runner.progress import dashboard_wanted, progress_bar, say
 
 if TYPE_CHECKING:
     from cosim.common.signals import StopFlag
@@ -191,7 +192,13 @@ class DaskRunner:
         from dask.distributed import Client  # lazy: ~1 s of start-up
 
         quiet_dask()
+        t0 = time.perf_counter()
         client = Client(self.scheduler, timeout="10s")
+        say(f"connected to the dask scheduler {self.scheduler} in "
+            f"{time.perf_counter() - t0:.1f} s")
+        if dashboard_wanted():
+            say(f"dask dashboard: {client.dashboard_link or 'none (the scheduler serves none)'}",
+                asked=True)
         results: list[RunResult | None] = [None] * len(specs)
         try:
             self.stop.raise_if_set()

@@ -19,7 +19,7 @@ from __future__ import annotations
 import math
 import os
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -103,6 +103,11 @@ class Simulation:
         The unit of ``time`` and of every signal, as the units declare it (angles in ``rad``,
         angular rates in ``rad/s``: the time series keep the units' SI angles, the metrics and
         figures convert to degrees; docs/running.md, "Units").
+    verdict : str
+        The loss-of-control verdict of the run (docs/judgment.md): ``holds``, or why not
+        (``departure``, ``oscillation of q``, ...); ``""`` for a run that failed with an error.
+    t_verdict : float or None
+        When the verdict's condition began [s] (``None``: the run holds).
     """
 
     status: str
@@ -112,6 +117,8 @@ class Simulation:
     metrics: dict[tuple[str, str], float] = field(default_factory=dict)
     result: RunResult | None = field(default=None, repr=False)
     units: dict[str, str] = field(default_factory=dict)
+    verdict: str = ""
+    t_verdict: float | None = None
 
     def __repr__(self) -> str:
         """One line: name, status, horizon, samples and signal names (not the arrays)."""
@@ -121,8 +128,39 @@ class Simulation:
         at = f" at t = {self.t_unstable:g} s" if self.t_unstable is not None else ""
         names = list(self.signals)
         shown = ", ".join(names[:8]) + (f", ... ({len(names)} in all)" if len(names) > 8 else "")
-        return (f"<Simulation {name}: {self.status}{at}{why}; t = 0 .. {t_end}, "
+        verdict = f", {self.verdict}" if self.verdict else ""
+        return (f"<Simulation {name}: {self.status}{at}{verdict}{why}; t = 0 .. {t_end}, "
                 f"{len(self.time)} samples; signals {shown}; {len(self.metrics)} metrics>")
+
+    def _repr_html_(self) -> str:
+        """A notebook's view: scenario, configuration, status and verdict, horizon, the metrics
+        (eq. 28; V in ft/s, gamma in deg) and the signals with their units; no arrays."""
+        from html import escape
+
+        spec = self.result.spec if self.result is not None else None
+        facts = [("run", self.name),
+                 ("scenario", spec.scenario if spec else ""),
+                 ("configuration", spec.controller if spec else ""),
+                 ("status", self.status + (f" at t = {self.t_unstable:g} s"
+                                           if self.t_unstable is not None else "")),
+                 ("verdict", self.verdict + (f" (from t = {self.t_verdict:g} s)"
+                                             if self.t_verdict is not None else "")),
+                 ("horizon", f"0 .. {self.time[-1]:g} s, {len(self.time)} samples"
+                  if len(self.time) else "no data")]
+        if self.message:
+            facts.append(("message", self.message.splitlines()[0]))
+        rows = "".join(f"<tr><th style='text-align:left'>{escape(k)}</th><td>{escape(str(v))}"
+                       f"</td></tr>" for k, v in facts)
+        unit = {"V": "ft/s", "gamma": "deg"}
+        metrics = "".join(f"<tr><td>{escape(v)}</td><td>{escape(m)}</td><td>{x:.6g}</td>"
+                          f"<td>{unit.get(v, '')}{'·s^½' if m == 'L2' else ''}</td></tr>"
+                          for (v, m), x in self.metrics.items() if v in unit)
+        signals = ", ".join(f"{escape(n)} [{escape(self.units.get(n, '') or '-')}]"
+                            for n in self.signals)
+        return (f"<table>{rows}</table>"
+                + (f"<table><tr><th>variable</th><th>metric</th><th>value</th><th>unit</th>"
+                   f"</tr>{metrics}</table>" if metrics else "")
+                + f"<p><b>signals</b>: {signals}</p>")
 
     @property
     def t_unstable(self) -> float | None:
@@ -366,10 +404,12 @@ def unit_ports(system: SystemDescription, engine: str) -> dict[str, dict[str, ch
 
 def simulation(result: RunResult) -> Simulation:
     """A :class:`Simulation` of an engine's result (metrics computed here)."""
-    metrics = {(r.variable, r.metric): float(r.value) for r in run_metrics(result)}
+    rows = run_metrics(result)
+    metrics = {(r.variable, r.metric): float(r.value) for r in rows}
     signals = {n: result.data[:, i].copy() for i, n in enumerate(result.names)}
+    verdict, t_verdict = (rows[0].verdict, rows[0].t_verdict) if rows else ("", None)
     return Simulation(result.status, result.message, result.time.copy(), signals, metrics,
-                      result, result_units(result))
+                      result, result_units(result), verdict, t_verdict)
 
 
 def run(scenario: str = "I", controller: str = "augmented", *, t_end: float | None = None,
@@ -395,3 +435,53 @@ def run(scenario: str = "I", controller: str = "augmented", *, t_end: float | No
                     ssp=ssp, engine=engine, scheme=scheme, run_timeout=run_timeout,
                     experiment=experiment, step=step)
     return simulation(execute(specs, progress=False)[0])
+
+
+def run_many(runs: Sequence[tuple[str, str]], *, workers: int | None = None,
+             t_end: float | None = None, seed: int | None = None,
+             overrides: Mapping[str, StartValue] | None = None, ssp: str | Path | None = None,
+             engine: str = "fmi", scheme: str = "gauss-seidel",
+             run_timeout: float | None = None,
+             experiment: str | os.PathLike[str] = SCENARIO_FILE,
+             step: float | None = None) -> list[Simulation]:
+    """Run several ``(scenario, controller)`` pairs at once and return their simulations in the
+    order asked.
+
+    Every pair is checked first, as :func:`run` checks one (nothing is simulated if one is
+    bad); the runs then go to ``workers`` forked children of this process at a time (default:
+    the number of cores), so it works from a plain script without a ``__main__`` guard and from
+    a notebook; a run that fails returns with ``status == "error"`` and does not stop the
+    others. The other parameters are :func:`run`'s, the same for every pair.
+
+    Raises
+    ------
+    ConfigError, SSPError, ScenarioError
+        For a pair that cannot be set up (nothing is simulated).
+    """
+    specs: list[RunSpec] = []
+    for i, pair in enumerate(runs):
+        if not (isinstance(pair, tuple | list) and len(pair) == 2
+                and all(isinstance(x, str) for x in pair)):
+            raise ConfigError(f"run_many: item {i} must be a (scenario, controller) pair of "
+                              f"names, got {pair!r}")
+        (spec,), _ = plan([pair[0]], [pair[1]], t_end=t_end, seed=seed, overrides=overrides,
+                          ssp=ssp, engine=engine, scheme=scheme, run_timeout=run_timeout,
+                          experiment=experiment, step=step)
+        specs.append(replace(spec, label=f"{spec.name}_{i}") if any(
+            s.name == spec.name for s in specs) else spec)
+    check.check_count(workers, "workers", check.MAX_WORKERS)
+    return [simulation(r) for r in execute(specs, workers=workers, progress=False)]
+
+
+def compare(sims: Sequence[Simulation], name: str = "V", *, reference: bool = True,
+            ax: Any = None) -> Any:
+    """One signal of several simulations on one axis, each labelled with its run's name, with
+    the first one's reference (:func:`cosim.study.plots.plot_comparison`; angles in deg).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    from cosim.study import plots
+
+    return plots.plot_comparison(sims, name, reference=reference, ax=ax)

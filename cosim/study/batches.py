@@ -50,7 +50,7 @@ from cosim.common.types import RunResult, RunSpec
 # modules, not names: the tests replace single functions of them (monkeypatch). cosim.study.plots,
 # cosim.study.montecarlo and tqdm are imported where used: a run without figures, a matrix, a batch
 # without a progress bar do not pay for them.
-from cosim.runner import execution
+from cosim.runner import execution, progress
 from cosim.runner.execution import Runner
 from cosim.study import report, results_io
 
@@ -59,15 +59,8 @@ if TYPE_CHECKING:
 
 
 def _say(line: str) -> None:
-    try:
-        if "tqdm" not in sys.modules:  # no bar can be on the screen: nothing to write around
-            print(line, file=sys.stderr)
-            return
-        from tqdm import tqdm
-
-        tqdm.write(line, file=sys.stderr)
-    except Exception:  # progress output must never fail a batch
-        print(line, file=sys.stderr)
+    """A phase line (:func:`cosim.runner.progress.say`: nothing under ``--quiet``)."""
+    progress.say(line)
 
 
 def run_line(res: RunResult) -> str:

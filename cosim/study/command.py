@@ -30,14 +30,13 @@ from cosim.cli.commands import (
     Work,
     add_flag,
     add_progress_options,
+    apply_progress_options,
     package_version,
-    progress_mode,
 )
 from cosim.cli.defaults import OUT_HELP, fresh_out_dir
 from cosim.cli.parsing import UsageError, split_list
 from cosim.common.signals import STOP, signum_of
 from cosim.common.types import ENGINES, SCHEMES, ConfigError, RunSpec
-from cosim.runner.progress import set_mode
 from cosim.study import api
 from cosim.study.batches import run_campaign_batch, run_matrix
 from cosim.study.envelope import options as envelope_options
@@ -175,7 +174,7 @@ def _formats(args: argparse.Namespace) -> tuple[str, ...]:
 def run_batch(args: argparse.Namespace, prog: str) -> int | Work:
     """``run`` and ``campaign``: plan (exit 2 on a bad option, nothing simulated), then hand back
     the matrix batch or, with a count, the campaign (:mod:`cosim.study.batches`) to run."""
-    set_mode(progress_mode(args))
+    apply_progress_options(args)
     try:
         specs, options = plan(args)
         STOP.raise_if_set()  # a stop recorded while planning: nothing simulated, nothing written
@@ -204,7 +203,7 @@ def run_envelope(args: argparse.Namespace, prog: str) -> int:
 
     if args.out is None:  # a fresh directory, never the committed results/ (cosim.cli.defaults)
         args.out = str(fresh_out_dir())
-    set_mode(progress_mode(args))
+    apply_progress_options(args)
     return command.execute(args, prog)
 
 

@@ -23,8 +23,9 @@ end like every batch (:mod:`cosim.batch.output_dir`,
 ``runs.csv``
     One row per finished run: ``seed,scenario,controller,V_Linf,V_L2,gamma_Linf,gamma_L2,status,
     t_unstable,verdict,t_verdict,verdict_signal,<control activity>,authority,t_no_return,no_trim_s,
-    elevator_margin_min_deg,engine_margin_min,recovery,wall_time_s,message``; rewritten atomically
-    after every result, so an interrupted campaign keeps every finished row. ``verdict`` is the
+    elevator_margin_min_deg,engine_margin_min,recovery,wall_time_s,message``; each result's line
+    appended as it arrives and the file written again, sorted, when the campaign ends (also when
+    it is interrupted), so an interrupted campaign keeps every finished row. ``verdict`` is the
     loss-of-control verdict (:mod:`cosim.study.judgment`: holds, departure, oscillation, wind-up,
     tracking) with the time it was decided and the signal that decided it, followed by the
     control activity. For a run that left the envelope (``unstable``) ``authority`` is the
@@ -204,23 +205,28 @@ def _num(x: float | None, fmt: str = ".9g") -> str:
     return "" if x is None or (isinstance(x, float) and math.isnan(x)) else format(x, fmt)
 
 
+def _row_cells(r: RunRow) -> list[object]:
+    """The cells of one line of ``runs.csv`` (:data:`RUN_COLUMNS`)."""
+    return ([r.seed, r.scenario, r.controller]
+            + [_num(r.metrics.get(f"{v}_{m}")) for v, m in METRIC_COLUMNS]
+            + [r.status, _num(r.t_unstable, ".2f"), r.verdict,
+               _num(r.judgment.get("t_verdict"), ".2f"),
+               r.judgment.get("verdict_signal", "")]
+            + [_num((r.judgment.get("activity") or {}).get(k), ".6g")
+               for k, _u in ACTIVITY_KEYS]
+            + [r.authority.get(k, "") for k in RECORD_KEYS]
+            + [_num((r.judgment.get("exposure") or {}).get(k.partition(":")[2]), ".2f")
+               for k in EXPOSURE_COLUMNS]
+            + [_num(r.wall_time_s, ".3f"), r.message])
+
+
 def runs_csv(rows: Iterable[RunRow]) -> str:
     """Text of ``runs.csv`` (sorted by scenario, controller, seed)."""
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(RUN_COLUMNS)
     for r in sorted(rows, key=RunRow.key):
-        w.writerow([r.seed, r.scenario, r.controller]
-                   + [_num(r.metrics.get(f"{v}_{m}")) for v, m in METRIC_COLUMNS]
-                   + [r.status, _num(r.t_unstable, ".2f"), r.verdict,
-                      _num(r.judgment.get("t_verdict"), ".2f"),
-                      r.judgment.get("verdict_signal", "")]
-                   + [_num((r.judgment.get("activity") or {}).get(k), ".6g")
-                      for k, _u in ACTIVITY_KEYS]
-                   + [r.authority.get(k, "") for k in RECORD_KEYS]
-                   + [_num((r.judgment.get("exposure") or {}).get(k.partition(":")[2]), ".2f")
-                      for k in EXPOSURE_COLUMNS]
-                   + [_num(r.wall_time_s, ".3f"), r.message])
+        w.writerow(_row_cells(r))
     return buf.getvalue()
 
 
@@ -501,10 +507,22 @@ class Campaign:
         self.error = ""
 
     def add(self, result: RunResult) -> RunRow:
-        """Record one result and rewrite ``runs.csv`` atomically."""
+        """Record one result and append its line to ``runs.csv`` (the header first), in the
+        order the results arrive; :meth:`finish` writes the file again sorted.
+
+        Appending keeps the cost of a result constant: rewriting the whole file after every
+        result made a 10,000-run campaign quadratic (the batch process spent most of a core on
+        it by the 6,000th run, beside the two workers on a 2-core machine)."""
         row = RunRow.of(result)
         self.rows.append(row)
-        atomic_write(self.out / "runs.csv", runs_csv(self.rows))
+        first = len(self.rows) == 1
+        if first:
+            self.out.mkdir(parents=True, exist_ok=True)
+        with open(self.out / "runs.csv", "w" if first else "a", newline="") as f:
+            w = csv.writer(f, lineterminator="\n")
+            if first:
+                w.writerow(RUN_COLUMNS)
+            w.writerow(_row_cells(row))
         return row
 
     def finish(self, options: Mapping[str, Any], plots: bool) -> None:

@@ -342,6 +342,42 @@ def plot_signals(sim, names: Sequence[str], reference: bool = True, ax=None):
     return fig
 
 
+def plot_comparison(sims, name: str, reference: bool = True, ax=None):
+    """One signal of several :class:`cosim.study.api.Simulation` on one axis (angles in deg),
+    each labelled with its run's name and drawn in its configuration's colour where it has one
+    (:data:`COLORS`), with the first one's ``<name>_ref`` when present (``cosim.api.compare``);
+    returns the figure."""
+    if not sims:
+        raise ValueError("compare: no simulations given")
+    plt = _pyplot()
+    if ax is None:
+        fig, ax = plt.subplots(figsize=(9, 3.4), layout="constrained")
+    else:
+        fig = ax.figure
+    shown = "-"
+    for i, sim in enumerate(sims):
+        if name not in sim.signals:
+            raise KeyError(f"{name!r} is not a signal of {sim.name} (it has "
+                           f"{', '.join(sim.signals)})")
+        unit = sim.units.get(name, "")
+        factor, shown = (DEG, "deg") if unit == "rad" else (DEG, "deg/s") if unit == "rad/s" \
+            else (1.0, unit or "-")
+        ctrl = sim.result.spec.controller if sim.result is not None else ""
+        ax.plot(sim.time, sim[name] * factor, lw=0.9, color=COLORS.get(ctrl, f"C{5 + i}"),
+                label=sim.name)
+    first = sims[0]
+    if reference and f"{name}_ref" in first.signals:
+        unit = first.units.get(name, "")
+        factor = DEG if unit in ("rad", "rad/s") else 1.0
+        ax.plot(first.time, first[f"{name}_ref"] * factor, "k--", lw=0.9,
+                label=symbol(f"{name}_ref"))
+    ax.set_ylabel(f"{symbol(name)} [{shown}]")
+    ax.set_xlabel("time [s]")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    return fig
+
+
 def figure_name(scenario: str, kind: str) -> str:
     """File name of the ``kind`` (``tracking``/``controls``) figure of ``scenario``."""
     num = SCENARIO_FIGURES.get(scenario)

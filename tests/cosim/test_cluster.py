@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 import sys
 import time
@@ -190,3 +191,19 @@ def test_a_worker_address_is_not_taken_for_the_scheduler(cluster: str, tmp_path:
         f"cosim/run.py: error: --scheduler {worker}: {worker.split('://')[1]} is a dask "
         "Worker, not a scheduler")
     assert not (tmp_path / "o").exists()
+
+
+def test_dashboard_on_request_and_the_connection_timed(cluster: str, tmp_path: Path):
+    """``--dashboard``: the dashboard's address (this scheduler serves none: it says so); the
+    connection to the scheduler is a timed phase line; ``--quiet`` keeps the asked-for line."""
+    proc = _cli("--scenarios", "I", "--controllers", "augmented", "--t-end", "0.05",
+                "--no-plots", "--scheduler", cluster, "--dashboard", "--quiet",
+                "--out", str(tmp_path / "o"))
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    lines = proc.stderr.strip().splitlines()
+    assert any(line.startswith("dask dashboard: ") for line in lines), lines
+    assert not any("connected to the dask scheduler" in line for line in lines)  # --quiet
+    proc = _cli("--scenarios", "I", "--controllers", "augmented", "--t-end", "0.05",
+                "--no-plots", "--scheduler", cluster, "--out", str(tmp_path / "p"))
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert re.search(r"connected to the dask scheduler \S+ in \d+\.\d s", proc.stderr)

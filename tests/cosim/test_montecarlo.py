@@ -161,11 +161,17 @@ def test_interrupt_keeps_finished_rows(tmp_path, monkeypatch):
     assert "1 left the envelope (departure rate 50.0 %" in summary
 
 
-def test_runs_csv_is_rewritten_after_every_result(tmp_path):
+def test_runs_csv_holds_every_result_as_it_arrives_and_is_sorted_at_the_end(tmp_path):
     camp = mc.Campaign(tmp_path)
     for s in (3, 1, 2):
         camp.add(_fake(s))
         rows = read_runs_csv(tmp_path / "runs.csv")
         assert len(rows) == len(camp.rows)
-    assert [r["seed"] for r in rows] == ["1", "2", "3"]
+    assert [r["seed"] for r in rows] == ["3", "1", "2"]  # appended in the order of arrival
+    appended = (tmp_path / "runs.csv").read_text().splitlines()
+    final = mc.runs_csv(camp.rows).splitlines()
+    assert appended[0] == final[0] and sorted(appended[1:]) == sorted(final[1:])  # same lines
+    camp.finish({"t_end": 300.0}, plots=False)
+    assert [r["seed"] for r in read_runs_csv(tmp_path / "runs.csv")] == ["1", "2", "3"]
+    assert (tmp_path / "runs.csv").read_text() == mc.runs_csv(camp.rows)
     assert not list(tmp_path.glob(".*tmp"))

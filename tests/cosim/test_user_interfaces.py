@@ -152,7 +152,7 @@ def sim(real_ssp) -> api.Simulation:
 def test_simulation_repr_is_one_short_line(sim):
     text = repr(sim)
     assert "\n" not in text and len(text) < 400, text
-    assert text.startswith("<Simulation V_baseline: ok; t = 0 .. 0.5 s, 51 samples")
+    assert text.startswith("<Simulation V_baseline: ok, holds; t = 0 .. 0.5 s, 51 samples")
 
 
 def test_simulation_units_and_t_unstable(sim):

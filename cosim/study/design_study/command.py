@@ -36,8 +36,10 @@ PROG = "hsvl1-cosim study"
 
 def execute(args: argparse.Namespace, prog: str = PROG) -> int:
     """Run the study with parsed options (module docstring)."""
+    from cosim.cli.commands import apply_progress_options
     from cosim.study.envelope.command import delay_target
 
+    apply_progress_options(args)
     if args.workers is not None and args.workers < 1:
         print(f"{prog}: error: --workers must be >= 1, got {args.workers}", file=sys.stderr)
         return 2

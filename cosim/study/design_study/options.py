@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 
+from cosim.cli.commands import add_progress_options
 from cosim.common.types import ENGINES
 from cosim.study.api import DEFAULT_SSP
 from cosim.study.envelope.options import DEFAULT_DELAY_SSP
@@ -29,4 +30,4 @@ def add_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--ssp", default=None, help=f"system (default: {DEFAULT_SSP})")
     p.add_argument("--delay-ssp", default=None,
                    help=f"system with the transport delay (default: {DEFAULT_DELAY_SSP})")
-    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    add_progress_options(p)

@@ -461,10 +461,10 @@ def _write(env: EnvelopePlan, args: argparse.Namespace) -> tuple[int, int]:
 def _timed(what: str, fn: Any, *args: Any, **kw: Any) -> Any:
     """``fn(*args, **kw)``, said before and timed after on stderr (a phase without runs, up to
     half a minute, would otherwise be silent)."""
-    print(f"{what} ...", file=sys.stderr)
+    progress.say(f"{what} ...")
     t0 = time.perf_counter()
     out = fn(*args, **kw)
-    print(f"{what}: {time.perf_counter() - t0:.1f} s", file=sys.stderr)
+    progress.say(f"{what}: {time.perf_counter() - t0:.1f} s")
     return out
 
 
