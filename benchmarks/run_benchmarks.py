@@ -735,7 +735,13 @@ def main(argv: list[str] | None = None) -> int:
             "an hour) ...")
         vi = st.vi_campaign(args.vi_runs)
     load1 = os.getloadavg()
-    loop_kind = getattr(direct, "loop_kind", lambda: "Python loop")()
+    # the loop the direct runs above took: the compiled one where it is switched on and built
+    # (cosim.engine.direct.COMPILED_LOOP; every unit of this system has a kernel)
+    import importlib.util
+
+    compiled = (getattr(direct, "COMPILED_LOOP", False) and not os.environ.get("HSVL1_PURE_PYTHON")
+                and importlib.util.find_spec("cosim.engine._direct_loop") is not None)
+    loop_kind = "compiled loop" if compiled else "Python loop"
 
     n_units = 6
     overhead_total = f_wall - d_wall
