@@ -57,11 +57,16 @@ def test_stop_signal_mid_matrix_saves_what_finished(real_ssp, seeded, tmp_path, 
     ``KeyboardInterrupt`` traceback, and a hang-up killed the resource tracker, whose
     replacement printed ``KeyError`` tracebacks."""
     tmp = tmp_path / "tmp"
-    cli = start_cli(["--ssp", real_ssp, "--engine", "direct", "--scenarios", "I,II,III",
+    # the FMI engine: a run of the compiled direct loop (about 30 ms) can end before a loaded
+    # machine lets this process look for its child, and all six before the signal
+    cli = start_cli(["--ssp", real_ssp, "--engine", "fmi", "--scenarios", "I,II,III",
                      "--t-end", "120", "--out", seeded, "--no-plots", "--workers", "2"], tmp,
                     new_session=group)
     cli.wait_for(r"^[IV]+_\w+: (ok|unstable|error)")
+    deadline = time.monotonic() + 30.0
     started = descendants(cli.proc.pid)
+    while not started and time.monotonic() < deadline:  # the next run's child, once forked
+        started = descendants(cli.proc.pid)
     assert started, "no worker process seen"
     cli.send(signum, group=group)
     proc = cli.finish()
