@@ -38,8 +38,7 @@ def set_mode(mode: str) -> None:
 def quiet(on: bool = True) -> None:
     """Switch every later progress bar and phase line (:func:`say`) of this process off
     (``on`` false: both back, bars in ``auto``)."""
-    global _QUIET
-    _QUIET = on
+    quiet_lines(on)
     set_mode("never" if on else "auto")
 
 
@@ -59,11 +58,6 @@ def show_dashboard(on: bool = True) -> None:
 def dashboard_wanted() -> bool:
     """Whether :func:`show_dashboard` is on."""
     return _DASHBOARD
-
-
-def is_quiet() -> bool:
-    """Whether :func:`quiet` is on."""
-    return _QUIET
 
 
 def say(line: str, asked: bool = False) -> None:

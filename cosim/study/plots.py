@@ -330,11 +330,11 @@ def plot_signals(sim, names: Sequence[str], reference: bool = True, ax=None):
         if n not in sim.signals:
             raise KeyError(f"{n!r} is not a signal of this run (it has {', '.join(sim.signals)})")
         unit = sim.units.get(n, "")
-        factor, shown = (DEG, "deg") if unit == "rad" else (DEG, "deg/s") if unit == "rad/s" \
-            else (1.0, unit or "-")
-        a.plot(sim.time, sim[n] * factor, label=symbol(n))
+        y, shown = _display(sim.result, sim[n], unit)
+        a.plot(sim.time, y, label=symbol(n))
         if reference and f"{n}_ref" in sim.signals:
-            a.plot(sim.time, sim[f"{n}_ref"] * factor, "k--", lw=0.9, label=symbol(f"{n}_ref"))
+            a.plot(sim.time, _display(sim.result, sim[f"{n}_ref"], unit)[0], "k--", lw=0.9,
+                   label=symbol(f"{n}_ref"))
         a.set_ylabel(f"{symbol(n)} [{shown}]" if ax is None else f"[{shown}]")
         a.grid(True, alpha=0.3)
         a.legend(fontsize=8)
@@ -359,18 +359,13 @@ def plot_comparison(sims, name: str, reference: bool = True, ax=None):
         if name not in sim.signals:
             raise KeyError(f"{name!r} is not a signal of {sim.name} (it has "
                            f"{', '.join(sim.signals)})")
-        unit = sim.units.get(name, "")
-        factor, shown = (DEG, "deg") if unit == "rad" else (DEG, "deg/s") if unit == "rad/s" \
-            else (1.0, unit or "-")
+        y, shown = _display(sim.result, sim[name], sim.units.get(name, ""))
         ctrl = sim.result.spec.controller if sim.result is not None else ""
-        ax.plot(sim.time, sim[name] * factor, lw=0.9, color=COLORS.get(ctrl, f"C{5 + i}"),
-                label=sim.name)
+        ax.plot(sim.time, y, lw=0.9, color=COLORS.get(ctrl, f"C{5 + i}"), label=sim.name)
     first = sims[0]
     if reference and f"{name}_ref" in first.signals:
-        unit = first.units.get(name, "")
-        factor = DEG if unit in ("rad", "rad/s") else 1.0
-        ax.plot(first.time, first[f"{name}_ref"] * factor, "k--", lw=0.9,
-                label=symbol(f"{name}_ref"))
+        ref, _u = _display(first.result, first[f"{name}_ref"], first.units.get(name, ""))
+        ax.plot(first.time, ref, "k--", lw=0.9, label=symbol(f"{name}_ref"))
     ax.set_ylabel(f"{symbol(name)} [{shown}]")
     ax.set_xlabel("time [s]")
     ax.grid(True, alpha=0.3)
