@@ -60,8 +60,10 @@ CHECK = 2
 
 #: A logged value at or beyond this magnitude makes the loop check the step in Python: below it a
 #: sum of fewer than 1e8 values cannot overflow, so the Python check's sum is finite exactly when
-#: every value is.
-LARGE = 1e300
+#: every value is. A C constant: compared per logged value and step (as a module global it cost a
+#: float object and a dictionary lookup each time, a quarter of the loop's time).
+cdef double LARGE_C = 1e300
+LARGE = LARGE_C
 
 
 cdef struct Unit:
@@ -259,7 +261,7 @@ cdef class DirectLoop:
             flag = False
             for m in range(self.L):
                 x = sig[m]
-                if not (fabs(x) < LARGE):       # also NaN
+                if not (fabs(x) < LARGE_C):     # also NaN
                     flag = True
                     break
             if not flag:

@@ -24,6 +24,7 @@ instantiating their own.
 from __future__ import annotations
 
 import ctypes
+import gc
 import importlib
 import importlib.util
 import math
@@ -176,7 +177,17 @@ class Child:
         sys.stderr.flush()
         sys.stdout.flush()
         parent = os.getpid()
-        pid = os.fork()
+        # The parent's objects are frozen for the fork (gc.freeze, as the gc module's documentation
+        # advises for fork without exec): the child's collections then skip them instead of
+        # writing to every one of them, which copied the parent's pages into each child
+        # (docs/benchmarks.md, "Campaign runs"). The parent's are collectable again at once.
+        gc.freeze()
+        pid = -1
+        try:
+            pid = os.fork()
+        finally:
+            if pid != 0:
+                gc.unfreeze()
         if pid == 0:  # pragma: no cover - the child
             os.close(rfd)
             _child(spec, progress, wfd, parent)

@@ -40,6 +40,7 @@ from typing import Any
 from cosim.common.types import ConfigError
 from cosim.system.ssp import TOOL_ANNOTATION, Component
 from unitdecl import TIMINGS, components_dir
+from unitdecl.checkout import ENV as CHECKOUT_ENV
 from unitdecl.checkout import CheckoutNotFound
 from unitdecl.declaration import read_table
 
@@ -98,12 +99,27 @@ def _read_declaration(path: Path) -> UnitDeclaration:
     return UnitDeclaration(model, core, timing, path)
 
 
+#: Declarations found, by model name and what decides where they are looked for (the
+#: environment's folders, the named checkout, the working directory): a run looks its units up
+#: several times, and every search resolves the checkout on the file system (about 10 ms of each
+#: campaign run before this was kept). A model not found is not kept: a ``unit.toml`` added
+#: later is found then.
+_FOUND: dict[tuple[str, str, str, str], UnitDeclaration] = {}
+
+
 def find_declaration(model_name: str) -> UnitDeclaration | None:
-    """The ``unit.toml`` of ``model_name`` in the first of :func:`unit_dirs` that has one."""
+    """The ``unit.toml`` of ``model_name`` in the first of :func:`unit_dirs` that has one (found
+    once per model, :envvar:`HSVL1_UNIT_PATH`, :envvar:`HSVL1_CHECKOUT` and working directory)."""
+    key = (model_name, os.environ.get(UNIT_PATH_ENV, ""), os.environ.get(CHECKOUT_ENV, ""),
+           os.getcwd())
+    found = _FOUND.get(key)
+    if found is not None:
+        return found
     for d in unit_dirs():
         path = d / model_name / "unit.toml"
         if path.is_file():
-            return _read_declaration(path.resolve())
+            found = _FOUND[key] = _read_declaration(path.resolve())
+            return found
     return None
 
 
