@@ -39,7 +39,7 @@ from collections.abc import Callable, Sequence
 from contextlib import suppress
 
 from cosim.common.signals import STOP, STOP_SIGNALS, StopFlag, signal_name
-from cosim.common.types import RunResult, RunSpec
+from cosim.common.types import ConfigError, RunResult, RunSpec
 from cosim.engine import breadcrumb, dispatch, fmi
 from cosim.runner.progress import progress_bar
 from cosim.system.ssp import load_system
@@ -119,28 +119,86 @@ def _die_with_parent(parent: int) -> None:  # pragma: no cover - in the child
         os._exit(70)
 
 
-def _child(spec: RunSpec, progress: bool, wfd: int, parent: int
+#: Runs one forked child makes, one after the other, in a batch of several runs (the child then
+#: takes the next spec through a pipe instead of a fresh fork; docs/benchmarks.md, "Campaign
+#: runs": the fork, the pages it copies and the exit cost about a third of a campaign run).
+#: A child that delivers an ``error`` result is not given another run, so a unit whose failure
+#: leaves something broken behind takes no other run with it. ``1``: a fresh child per run.
+RUNS_PER_CHILD = 50
+#: Environment variable overriding :data:`RUNS_PER_CHILD` (a whole number >= 1).
+RUNS_PER_CHILD_ENV = "HSVL1_RUNS_PER_CHILD"
+
+_HEADER = 8  # bytes of the length that precedes every pickled message on the pipes
+#: This process's ends of its children's pipes. A child closes them right after the fork: holding
+#: the write end of another child's run pipe, it would keep that child from ever seeing the end.
+_PARENT_FDS: set[int] = set()
+
+
+def runs_per_child() -> int:
+    """:data:`RUNS_PER_CHILD`, or the whole number >= 1 that :data:`RUNS_PER_CHILD_ENV` gives.
+
+    Raises
+    ------
+    ConfigError
+        If the variable is set to anything else.
+    """
+    raw = os.environ.get(RUNS_PER_CHILD_ENV, "").strip()
+    if not raw:
+        return RUNS_PER_CHILD
+    try:
+        n = int(raw)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise ConfigError(f"{RUNS_PER_CHILD_ENV}={raw!r}: expected a whole number of runs >= 1 "
+                          "(1: a fresh process for every run)")
+    return n
+
+
+def _frame(obj: object) -> bytes:
+    blob = pickle.dumps(obj, protocol=pickle.HIGHEST_PROTOCOL)
+    return len(blob).to_bytes(_HEADER, "little") + blob
+
+
+def _read_exactly(fd: int, n: int) -> bytes | None:  # pragma: no cover - in the child
+    """``n`` bytes from ``fd`` (blocking), or None at the end of the pipe."""
+    parts, got = [], 0
+    while got < n:
+        chunk = os.read(fd, n - got)
+        if not chunk:
+            return None
+        parts.append(chunk)
+        got += len(chunk)
+    return b"".join(parts)
+
+
+def _next_spec(fd: int) -> RunSpec | None:  # pragma: no cover - in the child
+    """The next spec the parent sends, or None when it closed the pipe (no more runs)."""
+    head = _read_exactly(fd, _HEADER)
+    if head is None:
+        return None
+    blob = _read_exactly(fd, int.from_bytes(head, "little"))
+    return None if blob is None else pickle.loads(blob)
+
+
+def _child(spec: RunSpec, progress: bool, wfd: int, task_fd: int, parent: int
            ) -> None:  # pragma: no cover - in the child
     code = 0
-    before = set(sys.modules)
     try:
         _die_with_parent(parent)
         for s in STOP_SIGNALS:  # a stop signal ends the child at once; the parent decides
             signal.signal(s, signal.SIG_DFL)
-        if progress:  # dispatch.run_one looked up at call time: tests replace it in the parent
-            with progress_bar(True, total=spec.n_steps(), desc=spec.name, unit="step",
-                              mininterval=0.5) as bar:
-                def tick(k: int) -> None:
-                    bar.update(k - bar.n)
-                res = dispatch.run_one(spec, tick)
-        else:
-            res = dispatch.run_one(spec)
-        loaded = [(name, path) for name, module in list(sys.modules.items())
-                  if name not in before
-                  and isinstance(path := getattr(module, "__file__", None), str)]
-        blob = pickle.dumps((res, loaded), protocol=pickle.HIGHEST_PROTOCOL)
         with os.fdopen(wfd, "wb", closefd=True) as w:
-            w.write(blob)
+            current: RunSpec | None = spec
+            while current is not None:
+                before = set(sys.modules)
+                res = _run_one(current, progress)
+                loaded = [(name, path) for name, module in list(sys.modules.items())
+                          if name not in before
+                          and isinstance(path := getattr(module, "__file__", None), str)]
+                w.write(_frame((res, loaded)))
+                w.flush()
+                current = _next_spec(task_fd) if task_fd >= 0 else None
     except BaseException:  # noqa: BLE001 - the parent reports a child without a result
         code = 70
     finally:
@@ -150,30 +208,48 @@ def _child(spec: RunSpec, progress: bool, wfd: int, parent: int
         os._exit(code)
 
 
+def _run_one(spec: RunSpec, progress: bool) -> RunResult:  # pragma: no cover - in the child
+    """The run, with its per-step bar if asked (``dispatch.run_one`` looked up at call time:
+    tests replace it in the parent)."""
+    if not progress:
+        return dispatch.run_one(spec)
+    with progress_bar(True, total=spec.n_steps(), desc=spec.name, unit="step",
+                      mininterval=0.5) as bar:
+        def tick(k: int) -> None:
+            bar.update(k - bar.n)
+        return dispatch.run_one(spec, tick)
+
+
 class Child:
-    """One run in a forked child: its pid, the read end of its result pipe, its breadcrumb and
-    its deadline (:func:`run_time_limit`); :meth:`read` collects the pickled result,
-    :meth:`result` reaps the child and says how it ended.
+    """A forked child that makes one run, or up to ``runs`` one after the other: its pid, the
+    read end of its result pipe, its breadcrumb and the deadline of the run in hand
+    (:func:`run_time_limit`). :meth:`read` collects the pickled result, :meth:`result` says how
+    the run ended; :meth:`next` gives the child another run, :meth:`finish` lets it go.
 
     Parameters
     ----------
     spec : RunSpec
+        The first run (inherited through the fork).
     progress : bool
         The child draws the per-step tqdm bar on the inherited stderr.
+    runs : int
+        Runs this child may make (``1``: it ends after the first; otherwise it waits for the
+        next spec on a second pipe, :meth:`next`).
     """
 
-    def __init__(self, spec: RunSpec, progress: bool = False) -> None:
+    def __init__(self, spec: RunSpec, progress: bool = False, runs: int = 1) -> None:
         _prepare(spec)  # temporary directories belong to this process, which removes them at exit
-        self.spec = spec
         self.progress = progress
-        self.limit = run_time_limit(spec)
         self.crumb = breadcrumb.fresh()
         #: The stop signal that killed the child (the batch is being stopped), else None.
         self.stopped_by: int | None = None
-        self._chunks: list[bytes] = []
         #: ``(module name, file)`` of the modules the child imported (:func:`adopt`).
         self.loaded: list[tuple[str, str]] = []
+        #: Further runs this child may be given.
+        self.left = max(1, runs) - 1
+        self._begin(spec)
         rfd, wfd = os.pipe()
+        task_r, task_w = os.pipe() if self.left else (-1, -1)
         sys.stderr.flush()
         sys.stdout.flush()
         parent = os.getpid()
@@ -189,33 +265,66 @@ class Child:
             if pid != 0:
                 gc.unfreeze()
         if pid == 0:  # pragma: no cover - the child
-            os.close(rfd)
-            _child(spec, progress, wfd, parent)
+            for fd in (rfd, task_w, *_PARENT_FDS):
+                if fd >= 0:
+                    with suppress(OSError):
+                        os.close(fd)
+            _child(spec, progress, wfd, task_r, parent)
         os.close(wfd)
-        self.pid, self.fd = pid, rfd
+        if task_r >= 0:
+            os.close(task_r)
+        self.pid, self.fd, self._task = pid, rfd, task_w
+        _PARENT_FDS.update(fd for fd in (rfd, task_w) if fd >= 0)
         self._open = True
+        self._reaped = False
+
+    def _begin(self, spec: RunSpec) -> None:
+        """The bookkeeping of a run about to start in this child."""
+        self.spec = spec
+        self.limit = run_time_limit(spec)
+        self._buf = bytearray()
         self.deadline = time.monotonic() + self.limit
 
     def _close(self) -> None:
         if self._open:  # once: the number may belong to a newer pipe afterwards
             self._open = False
+            _PARENT_FDS.discard(self.fd)
             os.close(self.fd)
+        if self._task >= 0:
+            _PARENT_FDS.discard(self._task)
+            os.close(self._task)
+            self._task = -1
+
+    def _whole(self) -> bool:
+        """A whole result message is in hand."""
+        buf = self._buf
+        return len(buf) >= _HEADER and len(buf) >= _HEADER + int.from_bytes(buf[:_HEADER],
+                                                                             "little")
+
+    @property
+    def alive(self) -> bool:
+        """The child delivered its result and may take another run (its pipe is open)."""
+        return self._open and not self._reaped
 
     def read(self) -> bool:
-        """Read what the pipe holds now; True at its end (the child closed it or died)."""
+        """Read what the pipe holds now; True when the run ended: at the end of the pipe (the
+        child exited or died), or, for a child that may take further runs, once its whole
+        result is in hand."""
         chunk = os.read(self.fd, 1 << 20)
         if chunk:
-            self._chunks.append(chunk)
-            return False
+            self._buf += chunk
+            return bool(self._task >= 0 and self._whole())
         self._close()
         return True
 
     def result(self) -> RunResult:
-        """Reap the child (after :meth:`read` returned True) and turn its ending into a result:
-        its own, or ``error`` naming unit, call, time and signal if it died without one (a stop
-        signal also sets :attr:`stopped_by`)."""
-        _, status = os.waitpid(self.pid, 0)
-        blob = b"".join(self._chunks)
+        """The run's result (after :meth:`read` returned True): its own, or ``error`` naming
+        unit, call, time and signal if the child died without one (the child is reaped then; a
+        stop signal also sets :attr:`stopped_by`)."""
+        blob = bytes(self._buf)
+        if self._open and self._task >= 0 and self._whole():  # alive, result in hand
+            return self._unpickle(blob)
+        status = self._reap()
         if self.progress and not blob:  # the child's progress bar was left mid-line
             sys.stderr.write("\n")
         if os.WIFSIGNALED(status):
@@ -228,12 +337,45 @@ class Child:
         if code != 0 or not blob:
             return RunResult(self.spec, "error", message=crash_message(
                 self.spec, self.crumb, f"exited with status {code} without a result"))
+        return self._unpickle(blob)
+
+    def _unpickle(self, blob: bytes) -> RunResult:
         try:
-            res, self.loaded = pickle.loads(blob)
+            if len(blob) < _HEADER or len(blob) != _HEADER + int.from_bytes(blob[:_HEADER],
+                                                                            "little"):
+                raise ValueError(f"{len(blob)} bytes, not one whole message")
+            res, self.loaded = pickle.loads(blob[_HEADER:])
             return res
         except Exception as exc:
+            self.left = 0  # what else it sends cannot be trusted either
             return RunResult(self.spec, "error", message=f"the run's result could not be read "
                                                          f"({type(exc).__name__}: {exc})")
+
+    def _reap(self) -> int:
+        self._reaped = True
+        return os.waitpid(self.pid, 0)[1]
+
+    def next(self, spec: RunSpec) -> None:
+        """Give the child (:attr:`alive`, :attr:`left` > 0) its next run. If it died meanwhile,
+        its pipe ends and :meth:`result` says so for this run."""
+        _prepare(spec)
+        self.left -= 1
+        self._begin(spec)
+        self.crumb.ints[0] = -1  # the page of the last run: nothing recorded for this one yet
+        self.crumb.ints[2] = -1
+        data = memoryview(_frame(spec))
+        with suppress(BrokenPipeError):
+            while data:
+                data = data[os.write(self._task, data):]
+
+    def finish(self) -> None:
+        """Let a child that delivered its result go: close its pipes and reap it (a stop signal
+        that killed it meanwhile sets :attr:`stopped_by`)."""
+        self._close()
+        if not self._reaped:
+            status = self._reap()
+            if os.WIFSIGNALED(status) and os.WTERMSIG(status) in STOP_SIGNALS:
+                self.stopped_by = os.WTERMSIG(status)
 
     def timed_out(self) -> RunResult:
         """Kill the child, which passed its deadline: ``error`` naming where it hangs."""
@@ -242,8 +384,10 @@ class Child:
         return RunResult(self.spec, "error", message=message)
 
     def kill(self) -> None:
-        """Kill and reap the child; close the pipe if still open."""
-        _kill(self.pid)
+        """Kill and reap the child; close the pipes if still open."""
+        if not self._reaped:
+            self._reaped = True
+            _kill(self.pid)
         self._close()
         if self.progress:  # the killed child's progress bar was left mid-line
             sys.stderr.write("\n")
@@ -297,17 +441,30 @@ class LocalRunner:
         running: dict[int, tuple[int, Child]] = {}
         poller = select.poll()
 
+        runs = 1 if single else runs_per_child()
+
         def start(i: int) -> None:
-            child = Child(specs[i], self.progress and single)
+            child = Child(specs[i], self.progress and single, runs)
             running[child.fd] = (i, child)
             poller.register(child.fd, select.POLLIN | select.POLLHUP | select.POLLERR)
 
-        def ended(fd: int, res: RunResult) -> None:
-            poller.unregister(fd)
-            i, child = running.pop(fd)
+        def stopped(child: Child) -> None:
             if child.stopped_by is not None and self.stop is not None:
                 self.stop.record(child.stopped_by)
                 self._check()
+
+        def ended(fd: int, res: RunResult) -> None:
+            i, child = running[fd]
+            if child.alive and res.status != "error" and child.left and todo:
+                j = todo.popleft()
+                child.next(specs[j])  # the same child, its next run
+                running[fd] = (j, child)
+            else:
+                poller.unregister(fd)
+                del running[fd]
+                if child.alive:
+                    child.finish()
+            stopped(child)
             if res.status != "error" and todo:
                 warm(res.spec)
                 adopt(child.loaded)

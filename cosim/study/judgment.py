@@ -34,7 +34,6 @@ from functools import partial
 from typing import Any
 
 import numpy as np
-from scipy.ndimage import maximum_filter1d, minimum_filter1d, uniform_filter1d
 
 #: Verdict reasons, in the order they are reported.
 HOLDS = "holds"
@@ -185,6 +184,10 @@ def oscillation_amplitude(x: np.ndarray, step: float, window: float, detrend: fl
                           ) -> np.ndarray:
     """Half the peak-to-peak value of ``x`` minus its centred ``detrend``-s moving mean, over the
     trailing window ``[t - window, t]`` (module docstring); same length as ``x``."""
+    # imported here, not with the module: the scenario book imports this module at every start,
+    # and scipy.ndimage costs a third of a second there (docs/benchmarks.md, "Start-up")
+    from scipy.ndimage import maximum_filter1d, minimum_filter1d, uniform_filter1d
+
     x = np.asarray(x, dtype=float)
     n_mean = max(1, int(round(detrend / step)))
     n_win = max(1, int(round(window / step)))
