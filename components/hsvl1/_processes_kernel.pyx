@@ -70,7 +70,9 @@ cdef class VehicleStep:
         computes with :func:`hsvl1.model.rk4_hold` / ``rk4_hold_processes``.
     """
 
-    cdef object block, proc, kp, integrator, dist
+    cdef object block, proc, kp, integrator, dist, dist_buf
+    cdef double[:, ::1] dist_rows
+    cdef Py_ssize_t n_dist
     cdef bint disturbed, reduced, param, aero_on, varying
     cdef double scale_Phi, scale_de, eff_Phi, t_Phi, eff_de, t_de, frac, T_sim
     cdef double Phi_min, Phi_max, de_max, m, Iyy, g0, g1, g2, dist_period, dist_tol
@@ -104,6 +106,8 @@ cdef class VehicleStep:
             raise ValueError("time-varying processes need the compiled processes of the RK4")
         self.disturbed = s.input_disturbance
         self.dist = proc._dist
+        self.dist_buf = None
+        self.n_dist = 0
         self.scale_Phi, self.scale_de = proc._dist_scale
         self.reduced = s.reduced_control
         self.eff_Phi, self.eff_de = s.Phi_effectiveness, s.delta_e_effectiveness
@@ -143,18 +147,17 @@ cdef class VehicleStep:
 
     cdef int _disturbance(self, Py_ssize_t k, double* d) except -1:
         """``d = ScenarioProcesses.disturbances(k)`` (sample ``k`` of the lazy sequence)."""
-        cdef list samples
         if not self.disturbed:
             d[0] = 0.0
             d[1] = 0.0
             return 0
-        samples = self.dist._samples
-        if k >= PyList_GET_SIZE(samples):
+        if k >= self.n_dist or self.dist._buf is not self.dist_buf:   # or a state was set
             self.dist[k]                     # the reference's read: draws as it would
-            samples = self.dist._samples
-        z = samples[k]
-        d[0] = <double>z[0] * self.scale_Phi
-        d[1] = <double>z[1] * self.scale_de
+            self.dist_buf = self.dist._buf
+            self.dist_rows = self.dist.array
+            self.n_dist = self.dist_rows.shape[0]
+        d[0] = self.dist_rows[k, 0] * self.scale_Phi
+        d[1] = self.dist_rows[k, 1] * self.scale_de
         return 0
 
     cdef int load(self) except -1:

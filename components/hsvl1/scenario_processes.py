@@ -106,7 +106,9 @@ class _LazyNormalSequence:
     """Clipped normal samples ``s[j]`` of ``width`` channels, drawn in chunks on demand.
 
     Sample ``j`` depends only on the generator seed and ``j`` (chunks are drawn in order), so the
-    sequence does not depend on how far or in which pattern it is read.
+    sequence does not depend on how far or in which pattern it is read. The samples are kept in
+    one float64 buffer that doubles when full (a Python tuple per sample cost about a tenth of a
+    scenario VI run); ``self[j]`` gives row ``j`` as Python floats, the same numbers.
     """
 
     def __init__(self, seed_sequence: np.random.SeedSequence, width: int, mean: float,
@@ -117,31 +119,43 @@ class _LazyNormalSequence:
         self._sigma = sigma
         self._low = low
         self._high = high
-        self._samples: list[tuple[float, ...]] = []
-        self._array = np.zeros((0, width))
+        self._buf = np.zeros((0, width))
+        self._n = 0
+
+    def __len__(self) -> int:
+        """Samples drawn so far."""
+        return self._n
 
     @property
     def array(self) -> np.ndarray:
-        """The samples drawn so far as a ``(n, width)`` float64 array (row ``j`` is ``self[j]``;
-        read by the compiled kernel, :class:`hsvl1._rk4_kernel.Processes`)."""
-        if self._array.shape[0] != len(self._samples):
-            self._array = np.array(self._samples, dtype=float).reshape(-1, self._width)
-        return self._array
+        """The samples drawn so far as a C-contiguous ``(n, width)`` float64 array (row ``j`` is
+        ``self[j]``; read by the compiled kernels, :class:`hsvl1._rk4_kernel.Processes` and
+        :class:`hsvl1._processes_kernel.VehicleStep`). A view: valid until the next draw."""
+        return self._buf[:self._n]
+
+    def _draw(self) -> None:
+        draw = self._rng.normal(self._mean, self._sigma, size=(_CHUNK, self._width))
+        np.clip(draw, self._low, self._high, out=draw)
+        if self._n + _CHUNK > self._buf.shape[0]:
+            grown = np.zeros((max(2 * self._buf.shape[0], self._n + _CHUNK), self._width))
+            grown[:self._n] = self._buf[:self._n]
+            self._buf = grown
+        self._buf[self._n:self._n + _CHUNK] = draw
+        self._n += _CHUNK
 
     def __getitem__(self, j: int) -> tuple[float, ...]:
-        while j >= len(self._samples):
-            draw = self._rng.normal(self._mean, self._sigma, size=(_CHUNK, self._width))
-            np.clip(draw, self._low, self._high, out=draw)
-            self._samples.extend(zip(*draw.T.tolist(), strict=True))  # rows: the same floats
-        return self._samples[j]
+        while j >= self._n:
+            self._draw()
+        return tuple(self._buf[j].tolist())
 
     def get_state(self) -> dict[str, Any]:
-        return {"rng": self._rng.bit_generator.state, "samples": [list(s) for s in self._samples]}
+        return {"rng": self._rng.bit_generator.state, "samples": self.array.tolist()}
 
     def set_state(self, state: Mapping[str, Any]) -> None:
         self._rng.bit_generator.state = state["rng"]
-        self._samples = [tuple(float(v) for v in s) for s in state["samples"]]
-        self._array = np.zeros((0, self._width))
+        rows = [[float(v) for v in s] for s in state["samples"]]
+        self._buf = np.array(rows, dtype=float).reshape(-1, self._width)
+        self._n = self._buf.shape[0]
 
 
 class ScenarioProcesses:

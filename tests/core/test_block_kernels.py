@@ -278,6 +278,30 @@ def test_vehicle_step_kernel_is_the_reference(scenario, compiled_rk4):
     step_both(fast, ref, -0.5, T, [PHI0, DE0])   # a negative step index: the reference decides
 
 
+def test_vehicle_step_kernel_reads_the_disturbances_across_draws_and_restored_states(
+        compiled_rk4):
+    """Past several chunks of the lazily drawn disturbance sequence (its buffer grows and is
+    replaced), and after both twins are given the state of a vehicle of another seed (other
+    samples, a shorter sequence, a new buffer), the compiled disturbance read is the
+    reference's, bit for bit."""
+    fast, ref = twins(lambda: Vehicle(SCENARIOS["VI"]))
+    other = Vehicle({**SCENARIOS["VI"], "seed": 6})
+    for block in (fast, ref, other):
+        block.initialize()
+    rng = random.Random(11)
+    rows = [[PHI0 + rng.uniform(-0.05, 0.05), DE0 + rng.uniform(-0.01, 0.01)]
+            for _ in range(1300)]
+    for k in range(600):
+        other.do_step(k * T, T, list(rows[k]))
+    for k in range(1300):
+        step_both(fast, ref, k * T, T, rows[k])
+    assert len(fast.processes._dist) > 1024     # three chunks drawn, the buffer grown twice
+    fast.set_state(other.get_state())
+    ref.set_state(other.get_state())
+    for k in range(600, 1300):
+        step_both(fast, ref, k * T, T, rows[k])
+
+
 def test_vehicle_step_kernel_leaves_a_diverging_step_to_the_reference(compiled_rk4):
     """A command that makes the RK4 leave the floating-point range: both refuse alike."""
     fast, ref = twins(lambda: Vehicle({"substeps": 1}))
