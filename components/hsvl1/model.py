@@ -30,7 +30,7 @@ from collections.abc import Callable
 from dataclasses import fields
 from typing import Any
 
-from .parameters import VehicleParameters
+from .parameters import VEHICLE_PARAMETER_NAMES, VehicleParameters
 
 STATE_NAMES: tuple[str, ...] = (
     "V", "gamma", "theta", "q", "h", "eta1", "eta1_dot", "eta2", "eta2_dot",
@@ -107,8 +107,8 @@ class Coefficients:
 
     def __init__(self, nominal: VehicleParameters) -> None:
         self.nominal = nominal
-        for f in fields(VehicleParameters):
-            setattr(self, f.name, getattr(nominal, f.name))
+        for name in VEHICLE_PARAMETER_NAMES:  # the names once: fields() per call cost 5 us
+            setattr(self, name, getattr(nominal, name))
 
     def scale(self, *, eps_CL_a: float = 1.0, eps_CL_de: float = 1.0, eps_CD_a: float = 1.0,
               eps_CM_a: float = 1.0, eps_ce: float = 1.0, mass_factor: float = 1.0,

@@ -5,14 +5,14 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 
 from . import kernels, model, solver_cache
 from .host import import_solver
 from .model import IGAMMA, IQ, IV, N_STATES, Coefficients, derivatives, forces
-from .parameters import VehicleParameters
+from .parameters import VEHICLE_PARAMETER_NAMES, VehicleParameters
 
 #: Initial guess (alpha [rad], Phi [-], delta_e [rad]) near the nominal trim.
 _GUESS = (math.radians(1.6), 0.27, math.radians(12.5))
@@ -86,7 +86,7 @@ def trim_residual(V: float, h: float, gamma: float, c: Coefficients | VehiclePar
 
 def _coefficient_values(c: Coefficients | VehicleParameters) -> np.ndarray:
     """Every coefficient in force, in :class:`VehicleParameters` field order."""
-    return np.array([getattr(c, f.name) for f in fields(VehicleParameters)], dtype=float)
+    return np.array([getattr(c, name) for name in VEHICLE_PARAMETER_NAMES], dtype=float)
 
 
 def _root(residual: Callable[[np.ndarray], np.ndarray],

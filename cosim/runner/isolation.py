@@ -427,6 +427,23 @@ class LocalRunner:
         if self.stop is not None:
             self.stop.raise_if_set()
 
+    def _stopped(self, child: Child) -> None:
+        """Record the stop signal that killed ``child`` (the batch is being stopped) and stop."""
+        if child.stopped_by is not None and self.stop is not None:
+            self.stop.record(child.stopped_by)
+            self._check()
+
+    @staticmethod
+    def _hand_on(child: Child, res: RunResult, todo: deque[int]) -> int | None:
+        """The next spec's index for a child that just delivered ``res``, taken from ``todo``;
+        None (the child let go, :meth:`Child.finish`) if it died, failed, has made its runs or
+        nothing is left."""
+        if child.alive and res.status != "error" and child.left and todo:
+            return todo.popleft()
+        if child.alive:
+            child.finish()
+        return None
+
     def run(self, specs: Sequence[RunSpec],
             on_result: Callable[[RunResult], object] | None = None) -> list[RunResult]:
         """Run every spec; the results in the order of ``specs``
@@ -448,23 +465,16 @@ class LocalRunner:
             running[child.fd] = (i, child)
             poller.register(child.fd, select.POLLIN | select.POLLHUP | select.POLLERR)
 
-        def stopped(child: Child) -> None:
-            if child.stopped_by is not None and self.stop is not None:
-                self.stop.record(child.stopped_by)
-                self._check()
-
         def ended(fd: int, res: RunResult) -> None:
             i, child = running[fd]
-            if child.alive and res.status != "error" and child.left and todo:
-                j = todo.popleft()
+            j = self._hand_on(child, res, todo)
+            if j is not None:
                 child.next(specs[j])  # the same child, its next run
                 running[fd] = (j, child)
             else:
                 poller.unregister(fd)
                 del running[fd]
-                if child.alive:
-                    child.finish()
-            stopped(child)
+            self._stopped(child)
             if res.status != "error" and todo:
                 warm(res.spec)
                 adopt(child.loaded)
