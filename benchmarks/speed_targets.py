@@ -223,4 +223,12 @@ def target_rows(direct_in_process_s: float, fmi_whole_process_s: float,
              f"{m_ssp:.2f} s = **{f_ssp / m_ssp:.2f}** | a ratio (reported) | - |",
              f"| floor: six do-nothing FMUs, per macro step / the direct loop per macro step | "
              f"{floor_us_per_step:.1f} us / {direct_us_per_step:.2f} us | reported | - |"]
+    # What the floor leaves the two FMI targets: PythonFMU's own cost per call, with units that
+    # compute nothing, for the 30,000 macro steps of a 300-s run (docs/benchmarks.md, "Speed
+    # targets").
+    floor_run_s = floor_us_per_step * 1e-6 * 30_000
+    rows.append(f"| FMI bounds at the floor: a 300-s run's stepping alone / 2 workers stepping "
+                f"nothing but the floor | {floor_run_s:.2f} s (of the 1-s target) / "
+                f"{2 * 300.0 / floor_run_s:,.0f} simulated s per wall s (of the "
+                f"{FMI_CAMPAIGN_MIN_SIM_PER_WALL:,.0f} required) | reported | - |")
     return rows
