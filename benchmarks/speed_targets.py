@@ -5,9 +5,12 @@ What this module measures, each as whole processes started from the repository r
 
 * :func:`vi_campaign`: the scenario VI campaign ``cosim/run.py campaign --seeds N --scenarios VI
   --controllers augmented --engine direct --workers 2 --no-plots`` (300 s runs, metrics only, the
-  authority test of every lost run included, as a user's campaign does), with the resident memory
-  of its whole process tree sampled while it runs (:func:`sampled_tree_rss`), so that "memory flat
-  in the number of runs" is a reading, not a claim;
+  authority test of every lost run included, as a user's campaign does), with the memory of its
+  whole process tree sampled while it runs (:func:`sampled_tree_rss`), so that "memory flat in
+  the number of runs" is a reading, not a claim: the proportional set size (PSS: each page
+  shared by k processes counted 1/k in each, so the tree's pages are counted once), beside the
+  plain sum of the processes' RSS (which counts every page a forked child shares with the batch
+  once more per child);
 * :func:`ssp_runner_pair`: the same 60-s Jacobi system (the SSP's own start values, scenario I)
   through FMPy's SSP runner (``fmpy.ssp.simulation.simulate_ssp``) and through the project's FMI
   master (:func:`cosim.engine.dispatch.run_one`), fresh processes interleaved, medians and ratio.
@@ -20,6 +23,7 @@ the rows of the report's target table.
 from __future__ import annotations
 
 import csv
+import math
 import statistics
 import subprocess
 import sys
@@ -41,7 +45,7 @@ CAMPAIGN_RUNS = 10_000                # scenario VI, augmented, 300 s each
 CAMPAIGN_MAX_S = 600.0                # ... in at most 10 minutes whole process on 2 cores
 FMI_WHOLE_PROCESS_MAX_S = 1.0         # scenario I, 300 s, FMI engine, whole process (300 x)
 FMI_CAMPAIGN_MIN_SIM_PER_WALL = 1000.0
-#: "memory flat": the median tree RSS of the last quarter of the campaign at most this many
+#: "memory flat": the median tree PSS of the last quarter of the campaign at most this many
 #: times the median of its second quarter (the first quarter holds the cluster's start-up)
 MEMORY_FLAT_RATIO = 1.10
 
@@ -56,6 +60,10 @@ class CampaignReading:
     rss_second_quarter_mb: float
     rss_last_quarter_mb: float
     rss_peak_mb: float
+    #: The same three of the summed RSS (see the module docstring).
+    rss_sum_second_quarter_mb: float = math.nan
+    rss_sum_last_quarter_mb: float = math.nan
+    rss_sum_peak_mb: float = math.nan
 
     @property
     def sim_per_wall(self) -> float:
@@ -64,19 +72,22 @@ class CampaignReading:
 
     @property
     def memory_ratio(self) -> float:
-        """Median RSS of the last quarter over that of the second quarter."""
+        """Median tree PSS of the last quarter over that of the second quarter."""
         return self.rss_last_quarter_mb / self.rss_second_quarter_mb
 
 
-def tree_rss(proc: psutil.Process) -> int:
-    """Resident bytes of ``proc`` and all its descendants (0 for those already gone)."""
-    total = 0
+def tree_rss(proc: psutil.Process) -> tuple[int, int]:
+    """``(PSS, summed RSS)`` in bytes of ``proc`` and all its descendants (0 for those already
+    gone; RSS where the system gives no PSS)."""
+    pss = rss = 0
     for p in (proc, *proc.children(recursive=True)):
         try:
-            total += p.memory_info().rss
+            full = p.memory_full_info()
         except psutil.Error:
             continue
-    return total
+        rss += full.rss
+        pss += getattr(full, "pss", full.rss)
+    return pss, rss
 
 
 def sampled_tree_rss(argv: Sequence[str], timeout: float, interval: float = 0.5
@@ -101,7 +112,7 @@ def sampled_tree_rss(argv: Sequence[str], timeout: float, interval: float = 0.5
         t0 = time.perf_counter()
         proc = subprocess.Popen(list(argv), cwd=ROOT, stdout=subprocess.DEVNULL, stderr=err)
         ps = psutil.Process(proc.pid)
-        samples: list[tuple[float, int]] = []
+        samples: list[tuple[float, tuple[int, int]]] = []
         while proc.poll() is None:
             now = time.perf_counter() - t0
             if now > timeout:
@@ -121,10 +132,12 @@ def sampled_tree_rss(argv: Sequence[str], timeout: float, interval: float = 0.5
     return wall, samples, tail
 
 
-def _quarter_median(samples: list[tuple[float, int]], wall: float, q: int) -> float:
-    """Median RSS [MB] of the samples in quarter ``q`` (1..4) of the wall time."""
+def _quarter_median(samples: list[tuple[float, tuple[int, int]]], wall: float, q: int,
+                    which: int = 0) -> float:
+    """Median [MB] of the samples in quarter ``q`` (1..4) of the wall time (``which``: 0 the
+    tree's PSS, 1 its summed RSS)."""
     lo, hi = (q - 1) * wall / 4.0, q * wall / 4.0
-    values = [rss for t, rss in samples if lo <= t < hi] or [samples[-1][1]]
+    values = [m[which] for t, m in samples if lo <= t < hi] or [samples[-1][1][which]]
     return statistics.median(values) / 2**20
 
 
@@ -147,7 +160,10 @@ def vi_campaign(runs: int, timeout: float = 4 * 3600.0) -> CampaignReading:
     lost = sum(1 for r in rows if r.get("verdict", r.get("status")) not in ("holds", "ok"))
     return CampaignReading(runs, wall, lost, _quarter_median(samples, wall, 2),
                            _quarter_median(samples, wall, 4),
-                           max(rss for _, rss in samples) / 2**20)
+                           max(m[0] for _, m in samples) / 2**20,
+                           _quarter_median(samples, wall, 2, 1),
+                           _quarter_median(samples, wall, 4, 1),
+                           max(m[1] for _, m in samples) / 2**20)
 
 
 _FMPY_SSP = """
@@ -204,9 +220,11 @@ def target_rows(direct_in_process_s: float, fmi_whole_process_s: float,
             f"| scenario VI campaign, augmented, {campaign.runs:,} runs of 300 s, direct, 2 "
             f"workers, whole process ({campaign.lost} lost, each with its authority test) | "
             f"{campaign.wall_s:.0f} s ({campaign.sim_per_wall:,.0f} simulated s per wall s); "
-            f"memory {campaign.rss_second_quarter_mb:.0f} MB (2nd quarter) -> "
+            f"memory (tree PSS) {campaign.rss_second_quarter_mb:.0f} MB (2nd quarter) -> "
             f"{campaign.rss_last_quarter_mb:.0f} MB (last quarter), peak "
-            f"{campaign.rss_peak_mb:.0f} MB | {CAMPAIGN_RUNS:,} runs in <= {CAMPAIGN_MAX_S:g} s, "
+            f"{campaign.rss_peak_mb:.0f} MB (summed RSS {campaign.rss_sum_second_quarter_mb:.0f} "
+            f"-> {campaign.rss_sum_last_quarter_mb:.0f}, peak {campaign.rss_sum_peak_mb:.0f} MB) | "
+            f"{CAMPAIGN_RUNS:,} runs in <= {CAMPAIGN_MAX_S:g} s, "
             f"memory ratio <= {MEMORY_FLAT_RATIO:g} | {_ok(ok)} |")
     rows.append(f"| FMI engine, whole process, scenario I 300 s (median) | "
                 f"{fmi_whole_process_s:.2f} s ({300.0 / fmi_whole_process_s:.0f} x) | <= "

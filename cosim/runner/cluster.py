@@ -175,8 +175,9 @@ class DaskRunner:
         return futures
 
     def run(self, specs: Sequence[RunSpec],
-            on_result: Callable[[RunResult], object] | None = None) -> list[RunResult]:
-        """Run every spec; the results in the order of ``specs``
+            on_result: Callable[[RunResult], object] | None = None,
+            keep: bool = True) -> list[RunResult]:
+        """Run every spec; the results in the order of ``specs``, none if not ``keep``
         (:class:`cosim.runner.execution.Runner`).
 
         Raises
@@ -212,7 +213,8 @@ class DaskRunner:
                     fut = self._next(done)
                     i = where[fut.key]
                     res = self._result(fut, specs[i], client)
-                    results[i] = res
+                    if keep:
+                        results[i] = res
                     if on_result:
                         on_result(res)
                     bar.set_postfix_str(f"{res.spec.name}: {res.status}", refresh=False)

@@ -35,9 +35,12 @@ class Runner(Protocol):
     """Something that runs a list of specs."""
 
     def run(self, specs: Sequence[RunSpec],
-            on_result: Callable[[RunResult], object] | None = None) -> list[RunResult]:
+            on_result: Callable[[RunResult], object] | None = None,
+            keep: bool = True) -> list[RunResult]:
         """Run every spec and return the results in the order of ``specs``; ``on_result`` gets
-        each result in this process as soon as it arrives. No spec: nothing is started.
+        each result in this process as soon as it arrives. No spec: nothing is started. With
+        ``keep`` false the results go to ``on_result`` only and none is returned (a campaign of
+        many runs then holds no result it has written: about 11 kB each).
 
         Raises
         ------
@@ -64,8 +67,10 @@ def pick_runner(workers: int | None = None, scheduler: str | None = None,
 
 def execute(specs: Sequence[RunSpec], *, workers: int | None = None,
             scheduler: str | None = None, progress: bool = True,
-            on_result: Callable[[RunResult], object] | None = None) -> list[RunResult]:
-    """Run every spec on :func:`pick_runner`'s runner; the results in the order of ``specs``.
+            on_result: Callable[[RunResult], object] | None = None,
+            keep: bool = True) -> list[RunResult]:
+    """Run every spec on :func:`pick_runner`'s runner; the results in the order of ``specs``
+    (none with ``keep`` false: :meth:`Runner.run`).
 
     ``workers``: runs at once on this machine (default: number of cores, at most one per run).
     ``scheduler``: address of an existing dask scheduler (it needs only dask; its workers an
@@ -80,4 +85,4 @@ def execute(specs: Sequence[RunSpec], *, workers: int | None = None,
         A stop signal (:data:`cosim.common.signals.STOP`), the scheduler gone mid-batch; the
         results delivered so far went to ``on_result``.
     """
-    return pick_runner(workers, scheduler, progress).run(list(specs), on_result)
+    return pick_runner(workers, scheduler, progress).run(list(specs), on_result, keep)

@@ -445,8 +445,9 @@ class LocalRunner:
         return None
 
     def run(self, specs: Sequence[RunSpec],
-            on_result: Callable[[RunResult], object] | None = None) -> list[RunResult]:
-        """Run every spec; the results in the order of ``specs``
+            on_result: Callable[[RunResult], object] | None = None,
+            keep: bool = True) -> list[RunResult]:
+        """Run every spec; the results in the order of ``specs``, none if not ``keep``
         (:class:`cosim.runner.execution.Runner`)."""
         if not specs:
             return []
@@ -478,7 +479,8 @@ class LocalRunner:
             if res.status != "error" and todo:
                 warm(res.spec)
                 adopt(child.loaded)
-            results[i] = res
+            if keep:
+                results[i] = res
             if on_result:
                 on_result(res)
             bar.set_postfix_str(f"{res.spec.name}: {res.status}", refresh=False)

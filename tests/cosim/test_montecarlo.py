@@ -143,7 +143,8 @@ def _fake(seed: int, status: str = "ok") -> RunResult:
 def test_interrupt_keeps_finished_rows(tmp_path, monkeypatch):
     import cosim.runner.execution
 
-    def fake_execute(specs, *, workers=None, scheduler=None, progress=True, on_result=None):
+    def fake_execute(specs, *, workers=None, scheduler=None, progress=True, on_result=None,
+                     keep=True):
         on_result(_fake(1))
         on_result(_fake(2, "unstable"))
         raise KeyboardInterrupt

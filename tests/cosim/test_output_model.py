@@ -232,7 +232,7 @@ class _FakeRunner:
 
 
 def _fake_execute(results, then=None):
-    def execute(specs, *, workers, scheduler, progress, on_result):
+    def execute(specs, *, workers, scheduler, progress, on_result, keep=True):
         return _FakeRunner(results, then).run(specs, on_result)
     return execute
 

@@ -147,3 +147,13 @@ def test_a_run_past_its_limit_ends_only_itself(real_ssp, tmp_path: Path, monkeyp
     assert [r.status for r in res] == ["ok", "error", "ok", "ok"]
     assert res[1].message.startswith("timed out in do_step of L1Pitch at t = 0.10 s"), \
         res[1].message
+
+
+def test_a_batch_that_keeps_no_results_hands_each_to_on_result(real_ssp):
+    """``keep=False`` (a campaign, which writes each row as it arrives): every result goes to
+    ``on_result`` and the runner returns none, so it holds none."""
+    specs = _specs(real_ssp, range(1, 4), t_end=0.5)
+    seen: list = []
+    assert LocalRunner(workers=2, progress=False).run(specs, seen.append, keep=False) == []
+    assert sorted(r.spec.label for r in seen) == sorted(s.label for s in specs)
+    assert all(r.status == "ok" for r in seen)
