@@ -157,3 +157,19 @@ def test_a_batch_that_keeps_no_results_hands_each_to_on_result(real_ssp):
     assert LocalRunner(workers=2, progress=False).run(specs, seen.append, keep=False) == []
     assert sorted(r.spec.label for r in seen) == sorted(s.label for s in specs)
     assert all(r.status == "ok" for r in seen)
+
+
+def test_fmi_runs_in_one_child_equal_those_of_fresh_children(real_ssp, monkeypatch,
+                                                              pid_of_each_run):
+    """The FMI engine: a child's later runs reuse its FMU instances through ``fmi2Reset``;
+    their time series are those of a fresh child's first run, bit for bit."""
+    specs = [RunSpec(ssp=str(real_ssp), scenario=scen, controller="augmented", t_end=1.0,
+                     engine="fmi", seed=3, label=f"{scen}_fmi") for scen in ("VI", "I", "V")]
+    monkeypatch.setenv(isolation.RUNS_PER_CHILD_ENV, "3")
+    reused = LocalRunner(workers=1, progress=False).run(specs)
+    monkeypatch.setenv(isolation.RUNS_PER_CHILD_ENV, "1")
+    fresh = LocalRunner(workers=1, progress=False).run(specs)
+    assert len({r.info["pid"] for r in reused}) == 1
+    for a, b in zip(reused, fresh, strict=True):
+        assert a.status == b.status == "ok", (a.message, b.message)
+        assert a.data.tobytes() == b.data.tobytes()
