@@ -27,6 +27,7 @@ import ctypes
 import gc
 import importlib
 import importlib.util
+import io
 import math
 import os
 import pickle
@@ -160,25 +161,14 @@ def _frame(obj: object) -> bytes:
     return len(blob).to_bytes(_HEADER, "little") + blob
 
 
-def _read_exactly(fd: int, n: int) -> bytes | None:  # pragma: no cover - in the child
-    """``n`` bytes from ``fd`` (blocking), or None at the end of the pipe."""
-    parts, got = [], 0
-    while got < n:
-        chunk = os.read(fd, n - got)
-        if not chunk:
-            return None
-        parts.append(chunk)
-        got += len(chunk)
-    return b"".join(parts)
-
-
-def _next_spec(fd: int) -> RunSpec | None:  # pragma: no cover - in the child
+def _next_spec(task: io.BufferedReader) -> RunSpec | None:  # pragma: no cover - in the child
     """The next spec the parent sends, or None when it closed the pipe (no more runs)."""
-    head = _read_exactly(fd, _HEADER)
-    if head is None:
+    head = task.read(_HEADER)  # a buffered read returns short only at the end of the pipe
+    if len(head) < _HEADER:
         return None
-    blob = _read_exactly(fd, int.from_bytes(head, "little"))
-    return None if blob is None else pickle.loads(blob)
+    n = int.from_bytes(head, "little")
+    blob = task.read(n)
+    return pickle.loads(blob) if len(blob) == n else None
 
 
 def _child(spec: RunSpec, progress: bool, wfd: int, task_fd: int, parent: int
@@ -188,6 +178,7 @@ def _child(spec: RunSpec, progress: bool, wfd: int, task_fd: int, parent: int
         _die_with_parent(parent)
         for s in STOP_SIGNALS:  # a stop signal ends the child at once; the parent decides
             signal.signal(s, signal.SIG_DFL)
+        task = os.fdopen(task_fd, "rb") if task_fd >= 0 else None
         with os.fdopen(wfd, "wb", closefd=True) as w:
             current: RunSpec | None = spec
             while current is not None:
@@ -198,7 +189,7 @@ def _child(spec: RunSpec, progress: bool, wfd: int, task_fd: int, parent: int
                           and isinstance(path := getattr(module, "__file__", None), str)]
                 w.write(_frame((res, loaded)))
                 w.flush()
-                current = _next_spec(task_fd) if task_fd >= 0 else None
+                current = _next_spec(task) if task is not None else None
     except BaseException:  # noqa: BLE001 - the parent reports a child without a result
         code = 70
     finally:
@@ -321,7 +312,7 @@ class Child:
         """The run's result (after :meth:`read` returned True): its own, or ``error`` naming
         unit, call, time and signal if the child died without one (the child is reaped then; a
         stop signal also sets :attr:`stopped_by`)."""
-        blob = bytes(self._buf)
+        blob = self._buf
         if self._open and self._task >= 0 and self._whole():  # alive, result in hand
             return self._unpickle(blob)
         status = self._reap()
@@ -339,12 +330,12 @@ class Child:
                 self.spec, self.crumb, f"exited with status {code} without a result"))
         return self._unpickle(blob)
 
-    def _unpickle(self, blob: bytes) -> RunResult:
+    def _unpickle(self, blob: bytearray) -> RunResult:
         try:
             if len(blob) < _HEADER or len(blob) != _HEADER + int.from_bytes(blob[:_HEADER],
                                                                             "little"):
                 raise ValueError(f"{len(blob)} bytes, not one whole message")
-            res, self.loaded = pickle.loads(blob[_HEADER:])
+            res, self.loaded = pickle.loads(memoryview(blob)[_HEADER:])
             return res
         except Exception as exc:
             self.left = 0  # what else it sends cannot be trusted either
